@@ -1,0 +1,1 @@
+//! Coil-spring fatigue chain: spring force → nominal stress → rainflow → damage (Miner).

@@ -1,0 +1,65 @@
+//! The `springride` command line: parse, set up logging, dispatch to [`springride::commands`].
+
+use clap::{Parser, Subcommand};
+use springride::commands;
+
+/// Suspension test-drive DAQ daemon and streaming durability / ride evaluator.
+///
+/// Reads a lower-control-arm accelerometer (serial DAQ, SocketCAN, replayed file or synthetic
+/// road), records it to MCAP, and per road segment evaluates a quarter-car model over a sweep of
+/// spring stiffnesses: coil-spring fatigue life (rainflow, Neuber, SWT, Miner) and ride comfort
+/// (ISO 2631-1 weighted RMS, VDV, MTVV).
+#[derive(Parser, Debug)]
+#[command(name = "springride", version, about, long_about = None)]
+struct Cli {
+    /// Log filter (tracing env-filter syntax), e.g. `info`, `springride=debug`.
+    #[arg(long, global = true, env = "SPRINGRIDE_LOG", default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Acquire and record (the daemon); with no config, a synthetic road at real-time pace.
+    Run(commands::run::Args),
+    /// Evaluate recordings per segment and stiffness variant, as fast as possible.
+    Analyze(commands::analyze::Args),
+    /// Write a synthetic road recording (MCAP or CSV) as fast as possible.
+    Synth(commands::synth::Args),
+    /// Show channels, counts, time range, sample rate and gaps of MCAP files (truncated too).
+    Inspect(commands::inspect::Args),
+    /// Rewrite a truncated MCAP file as a valid one.
+    Recover(commands::recover::Args),
+    /// Check a config file and exit (for systemd ExecStartPre).
+    Validate(commands::validate::Args),
+    /// Fit the ride–durability neural network to a table of (f_n, life, a_w).
+    Train(commands::train::Args),
+    /// Predict a_w from natural frequency and fatigue life with a trained network.
+    Predict(commands::predict::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new(&cli.log))
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Run(a) => commands::run::run(a),
+        Command::Analyze(a) => commands::analyze::run(a),
+        Command::Synth(a) => commands::synth::run(a),
+        Command::Inspect(a) => commands::inspect::run(a),
+        Command::Recover(a) => commands::recover::run(a),
+        Command::Validate(a) => commands::validate::run(a),
+        Command::Train(a) => commands::train::run(a),
+        Command::Predict(a) => commands::predict::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

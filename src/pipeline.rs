@@ -1,0 +1,1 @@
+//! Per-segment streaming evaluation over a sweep of spring stiffnesses.

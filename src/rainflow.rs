@@ -1,0 +1,1 @@
+//! Streaming rainflow cycle counting per ASTM E1049-85.

@@ -1,0 +1,1 @@
+//! Crash-safe, rotating MCAP recorder and reader for springride recordings.

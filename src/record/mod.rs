@@ -1,0 +1,3 @@
+//! Recording to disk.
+
+pub mod mcap;

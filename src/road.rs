@@ -1,0 +1,1 @@
+//! Synthetic road: ISO 8608 random profile plus half-sine speed bumps.

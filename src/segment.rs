@@ -1,0 +1,1 @@
+//! Splitting a drive into road segments.

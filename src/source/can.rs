@@ -1,0 +1,1 @@
+//! SocketCAN source and CAN signal decoding.

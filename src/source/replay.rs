@@ -1,0 +1,1 @@
+//! Replay of recorded files, at pace or as fast as possible.

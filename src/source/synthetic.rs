@@ -1,0 +1,1 @@
+//! Synthetic road source: seeded ISO 8608 road through a 2-DOF quarter car.

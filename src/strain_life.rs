@@ -1,0 +1,1 @@
+//! Strain-life fatigue: Neuber + Ramberg–Osgood local stress-strain, SWT and friends.

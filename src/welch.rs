@@ -1,0 +1,1 @@
+//! Streaming Welch power spectral density (Hann window, 50 % overlap).
