@@ -21,6 +21,7 @@ pub mod welch;
 // Shell.
 pub mod commands;
 pub mod config;
+pub mod envelope;
 pub mod pipeline;
 pub mod record;
 pub mod report;

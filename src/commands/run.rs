@@ -1,10 +1,330 @@
-//! `springride run`.
+//! `springride run`: the daemon. Source → bounded queue → (recorder, segmenter → evaluators →
+//! results). With no config it runs the embedded default: the synthetic residential road at
+//! real-time pace, recorded into `./recordings`.
+//!
+//! systemd integration (`Type=notify`): `READY=1` once the source reports its input open,
+//! `WATCHDOG=1` pings only while samples flow, `STOPPING=1` on SIGTERM/SIGINT, after which the
+//! open segment is evaluated and the MCAP file finalised with its summary and indexes.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Context;
+use sd_notify::NotifyState;
+use tokio::sync::mpsc;
+
+use super::analyze::{load_config, load_model, AnalysisFlags};
+use crate::config::{Config, SourceKind};
+use crate::pipeline::Evaluator;
+use crate::record::mcap::RecorderTask;
+use crate::report;
+use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
+use crate::source::{self, DiagnosticKind, SourceEvent};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(after_help = "Examples:\n  \
+    springride run                                   # synthetic road, real time, ./recordings\n  \
+    springride run --config /etc/springride/serial.toml\n  \
+    springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec")]
+pub struct Args {
+    /// Config file (TOML; see config/*.toml). Without it: the embedded synthetic default.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Recording directory (overrides `recorder.output_dir`).
+    #[arg(long, value_name = "DIR")]
+    pub output_dir: Option<PathBuf>,
+    /// Stop after this many seconds (default: until SIGTERM/SIGINT or the source ends).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    #[command(flatten)]
+    pub flags: AnalysisFlags,
+}
 
 /// Run `springride run`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`run` is being built")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = load_config(args.config.as_deref(), &args.flags)?;
+    if let Some(dir) = &args.output_dir {
+        cfg.recorder.output_dir = dir.clone();
+    }
+    if let Some(d) = args.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be > 0 s, got {d}"
+        );
+    }
+    let config_text = match &args.config {
+        Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+        None => String::from("# embedded default (no --config)\n"),
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    rt.block_on(daemon(cfg, config_text, args.duration))
+}
+
+/// The sample rate the evaluator is built for.
+fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
+    if let Some(fs) = cfg.analysis.sample_rate_hz {
+        return Ok(fs);
+    }
+    Ok(match cfg.source.kind {
+        SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
+        SourceKind::Replay => {
+            let r = cfg.source.replay.as_ref().context("[source.replay]")?;
+            estimate_sample_rate_hz(&r.files[0], &replay_options(cfg))?
+        }
+        // Live DAQs: the accelerometer's nominal rate.
+        SourceKind::Serial | SourceKind::Can => 1000.0,
+    })
+}
+
+fn replay_options(cfg: &Config) -> ReplayOptions {
+    ReplayOptions {
+        sample_rate_hz: cfg
+            .source
+            .replay
+            .as_ref()
+            .and_then(|r| r.sample_rate_hz)
+            .or(cfg.analysis.sample_rate_hz),
+        can: cfg.source.can.clone(),
+    }
+}
+
+/// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
+fn spawn_source(
+    cfg: &Config,
+    tx: mpsc::Sender<SourceEvent>,
+) -> tokio::task::JoinHandle<anyhow::Result<()>> {
+    let src = cfg.source.clone();
+    let opts = replay_options(cfg);
+    tokio::spawn(async move {
+        match src.kind {
+            SourceKind::Serial => {
+                let c = src.serial.context("[source.serial]")?;
+                source::serial::run(c, tx).await?;
+            }
+            SourceKind::Can => {
+                let c = src.can.context("[source.can]")?;
+                source::can::run(c, tx).await?;
+            }
+            SourceKind::Replay => {
+                let r = src.replay.context("[source.replay]")?;
+                source::replay::run(r.files, opts, r.speed, tx).await?;
+            }
+            SourceKind::Synthetic => source::synthetic::run(src.synthetic, tx).await?,
+        }
+        Ok(())
+    })
+}
+
+fn notify(state: &[NotifyState]) {
+    if let Err(e) = sd_notify::notify(state) {
+        tracing::debug!("sd_notify: {e}");
+    }
+}
+
+async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> anyhow::Result<()> {
+    let fs = model_sample_rate_hz(&cfg)?;
+    let specs = match &cfg.analysis.segments_file {
+        Some(p) => Some(crate::segment::read_segments_file(p)?),
+        None => None,
+    };
+    let model = load_model(&cfg.analysis)?;
+    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    eval.begin_input(&cfg.vehicle.name);
+
+    let mut metadata = BTreeMap::new();
+    metadata.insert("vehicle".to_string(), cfg.vehicle.name.clone());
+    metadata.insert(
+        "sensor_position".to_string(),
+        cfg.vehicle.sensor_position.clone(),
+    );
+    metadata.insert("config".to_string(), config_text);
+    metadata.insert(
+        "software_version".to_string(),
+        format!("springride {}", env!("CARGO_PKG_VERSION")),
+    );
+    metadata.insert("source_kind".to_string(), format!("{:?}", cfg.source.kind).to_lowercase());
+    metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
+
+    std::fs::create_dir_all(&cfg.recorder.output_dir).with_context(|| {
+        format!(
+            "creating recording directory {}",
+            cfg.recorder.output_dir.display()
+        )
+    })?;
+    let (recorder, recorder_join) = RecorderTask::spawn(cfg.recorder.clone(), metadata)
+        .context("opening the recorder")?;
+    let results_path = cfg.recorder.output_dir.join(format!(
+        "{}_{}_results.jsonl",
+        cfg.vehicle.name,
+        chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
+    ));
+    let mut results = ResultsFile::new(&results_path);
+
+    let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
+    let mut source_task = spawn_source(&cfg, tx);
+    tracing::info!(
+        source = ?cfg.source.kind,
+        sample_rate_hz = fs,
+        variants = cfg.analysis.stiffness_n_per_mm.len(),
+        output_dir = %cfg.recorder.output_dir.display(),
+        "springride running"
+    );
+
+    let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("installing the SIGTERM handler")?;
+    let deadline = duration_s.map(|d| tokio::time::Instant::now() + Duration::from_secs_f64(d));
+    let watchdog = sd_notify::watchdog_enabled();
+    let mut watchdog_tick =
+        tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
+    let mut ready = false;
+    let mut samples_since_ping: u64 = 0;
+    let mut samples: u64 = 0;
+    let mut source_result: Option<anyhow::Result<()>> = None;
+
+    loop {
+        tokio::select! {
+            ev = rx.recv() => {
+                let Some(ev) = ev else { break };
+                match &ev {
+                    SourceEvent::Sample(_) => {
+                        samples += 1;
+                        samples_since_ping += 1;
+                    }
+                    SourceEvent::Diagnostic(d) => {
+                        if matches!(d.kind, DiagnosticKind::Connected) && !ready {
+                            ready = true;
+                            notify(&[NotifyState::Ready, NotifyState::Status("recording")]);
+                            tracing::info!("input open: {}", d.detail);
+                        } else {
+                            tracing::warn!(kind = d.kind.name(), "{}", d.detail);
+                        }
+                    }
+                    SourceEvent::Marker(m) => tracing::info!(label = %m.label, "segment marker"),
+                }
+                if let Some(seg) = eval.push_event(&ev) {
+                    publish(&seg, &recorder, &mut results);
+                }
+                recorder.send_event(ev);
+            }
+            _ = watchdog_tick.tick(), if watchdog.is_some() => {
+                if samples_since_ping > 0 {
+                    notify(&[NotifyState::Watchdog]);
+                    samples_since_ping = 0;
+                }
+            }
+            _ = sigterm.recv() => { tracing::info!("SIGTERM: finishing"); break; }
+            _ = tokio::signal::ctrl_c() => { tracing::info!("SIGINT: finishing"); break; }
+            _ = sleep_until_opt(deadline) => { tracing::info!("duration reached: finishing"); break; }
+            r = &mut source_task, if source_result.is_none() => {
+                // The source ended (replay done, or a fatal error): drain what it sent.
+                source_result = Some(r.unwrap_or_else(|e| Err(anyhow::anyhow!("source task: {e}"))));
+            }
+        }
+    }
+    notify(&[NotifyState::Stopping]);
+    drop(rx);
+    if source_result.is_none() {
+        source_task.abort();
+    }
+    let (last, summary) = eval.finish();
+    if let Some(seg) = last {
+        publish(&seg, &recorder, &mut results);
+    }
+    let drops = recorder.drops();
+    drop(recorder);
+    let files = recorder_join.finish().await.context("finalising the recording")?;
+    for f in &files {
+        tracing::info!(file = %f.display(), "recording finalised");
+    }
+    tracing::info!(samples, queue_drops = drops, segments = summary.segments, "springride stopped");
+    let summary_path = results_path.with_extension("summary.json");
+    if let Err(e) = std::fs::write(
+        &summary_path,
+        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    ) {
+        tracing::error!("writing {}: {e}", summary_path.display());
+    }
+    match source_result {
+        Some(Err(e)) => Err(e.context("source failed")),
+        _ => Ok(()),
+    }
+}
+
+/// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
+fn publish(
+    seg: &crate::pipeline::SegmentReport,
+    recorder: &crate::record::mcap::RecorderHandle,
+    results: &mut ResultsFile,
+) {
+    let json = report::segment_json(seg);
+    recorder.send_result(source::wall_now_ns(), json.clone());
+    results.append(&json);
+    let nominal = seg
+        .variants
+        .iter()
+        .min_by(|a, b| {
+            (a.stiffness_n_per_mm - 20.0)
+                .abs()
+                .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
+        });
+    match nominal {
+        Some(v) => tracing::info!(
+            segment = seg.segment,
+            label = %seg.label,
+            samples = seg.samples,
+            gaps = seg.gaps,
+            stiffness_n_per_mm = v.stiffness_n_per_mm,
+            aw_mps2 = v.aw_mps2,
+            blocks_to_failure = v.blocks_to_failure,
+            "segment evaluated"
+        ),
+        None => tracing::info!(
+            segment = seg.segment,
+            samples = seg.samples,
+            quality = ?seg.quality,
+            "segment not evaluated"
+        ),
+    }
+}
+
+async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// The per-run JSON Lines results file; I/O errors are logged, never fatal to recording.
+struct ResultsFile {
+    path: PathBuf,
+    failed: bool,
+}
+
+impl ResultsFile {
+    fn new(path: &Path) -> Self {
+        ResultsFile {
+            path: path.to_path_buf(),
+            failed: false,
+        }
+    }
+
+    fn append(&mut self, line: &str) {
+        let r = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.path)
+            .and_then(|mut f| writeln!(f, "{line}"));
+        if let Err(e) = r {
+            if !self.failed {
+                tracing::error!("writing results to {}: {e}", self.path.display());
+                self.failed = true;
+            }
+        }
+    }
 }

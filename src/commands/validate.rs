@@ -1,10 +1,28 @@
-//! `springride validate`.
+//! `springride validate`: parse and check a config file, then exit (for `ExecStartPre=`).
+
+use std::path::PathBuf;
+
+use crate::config::Config;
 
 /// Arguments of `springride validate`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(after_help = "Exit status 0 when the file is valid; otherwise the error names the field.\n\
+    Example (systemd): ExecStartPre=/usr/bin/springride validate --config /etc/springride/springride.toml")]
+pub struct Args {
+    /// The config file to check.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+}
 
 /// Run `springride validate`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`validate` is being built")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = Config::load(&args.config)?;
+    println!(
+        "{}: valid ({:?} source, {} stiffness variants, recording into {})",
+        args.config.display(),
+        cfg.source.kind,
+        cfg.analysis.stiffness_n_per_mm.len(),
+        cfg.recorder.output_dir.display()
+    );
+    Ok(())
 }

@@ -1,0 +1,210 @@
+//! End-to-end through the `springride` binary: synth → analyze reports; run (live) on a replayed
+//! file agrees with analyze; the synthetic daemon records; config errors name the field.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use assert_cmd::prelude::*;
+use springride::record::mcap::{read_events, RecordedEvent};
+use springride::source::SourceEvent;
+
+fn springride() -> Command {
+    Command::cargo_bin("springride").unwrap()
+}
+
+fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
+    let out = dir.join(format!("{road}.mcap"));
+    springride()
+        .args(["synth", "--road", road, "--seconds", &seconds.to_string(), "--seed", &seed.to_string()])
+        .arg(&out)
+        .assert()
+        .success();
+    out
+}
+
+fn json_lines(text: &str) -> Vec<serde_json::Value> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect()
+}
+
+#[test]
+fn analyze_writes_reports_that_parse() {
+    let dir = tempfile::tempdir().unwrap();
+    let res = synth(dir.path(), "residential", 30, 1);
+    let rur = synth(dir.path(), "rural", 30, 2);
+    let out = dir.path().join("report");
+    let o = springride()
+        .args(["analyze", "--segment", "whole", "--stiffness-n-per-mm", "14:32:6", "--format", "json", "--html", "--life-target-blocks", "1e3", "--out"])
+        .arg(&out)
+        .arg(&res)
+        .arg(&rur)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let segs = json_lines(&String::from_utf8(o.stdout).unwrap());
+    assert_eq!(segs.len(), 2);
+    for s in &segs {
+        for key in ["segment", "label", "start_s", "end_s", "samples", "gaps"] {
+            assert!(s.get(key).is_some(), "missing {key}");
+        }
+        for key in ["rms_mps2", "kurtosis", "crest_factor", "psd_peak_hz"] {
+            assert!(s["input"].get(key).is_some(), "missing input.{key}");
+        }
+        let vs = s["variants"].as_array().unwrap();
+        assert_eq!(vs.len(), 4, "14, 20, 26, 32");
+        for v in vs {
+            for key in [
+                "stiffness_n_per_mm", "natural_frequency_hz", "damping_ratio", "aw_mps2", "aw_band_mps2",
+                "vdv_mps175", "mtvv_mps2", "crest_factor", "comfort", "spring_force_min_n",
+                "spring_force_max_n", "cycles", "damage", "blocks_to_failure",
+            ] {
+                assert!(v.get(key).is_some(), "missing variants[].{key}");
+            }
+            let k = v["stiffness_n_per_mm"].as_f64().unwrap();
+            let fnat = v["natural_frequency_hz"].as_f64().unwrap();
+            let expect = (k * 1000.0 / 350.0).sqrt() / (2.0 * std::f64::consts::PI);
+            assert!((fnat - expect).abs() < 1e-12);
+        }
+    }
+    assert_eq!(segs[0]["label"], "residential");
+    assert_eq!(segs[1]["label"], "rural");
+    assert_eq!(segs[0]["samples"], 30_000);
+
+    // JSON Lines file equals stdout.
+    let jsonl = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    assert_eq!(json_lines(&jsonl), segs);
+    // Table 2 CSV: header + one row per variant, every field parses.
+    let t2 = std::fs::read_to_string(out.join("table2.csv")).unwrap();
+    let mut rdr = csv::Reader::from_reader(t2.as_bytes());
+    let head = rdr.headers().unwrap().clone();
+    assert_eq!(&head[0], "natural_frequency_hz");
+    assert!(head.iter().any(|h| h == "residential_aw_mps2"));
+    assert!(head.iter().any(|h| h == "rural_blocks_to_failure"));
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        for f in r.iter() {
+            f.parse::<f64>().unwrap_or_else(|_| panic!("not a number: {f}"));
+        }
+    }
+    let seg_csv = std::fs::read_to_string(out.join("segments.csv")).unwrap();
+    assert_eq!(csv::Reader::from_reader(seg_csv.as_bytes()).records().count(), 8);
+    // HTML: every inline SVG is well-formed XML, and the plots are there.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let mut n_svg = 0;
+    let mut rest = html.as_str();
+    while let Some(i) = rest.find("<svg") {
+        let j = rest[i..].find("</svg>").expect("closed svg") + i + "</svg>".len();
+        roxmltree::Document::parse(&rest[i..j]).unwrap_or_else(|e| panic!("SVG {n_svg} invalid: {e}"));
+        n_svg += 1;
+        rest = &rest[j..];
+    }
+    // 2 Table-2 figures + 2 segments × (time, PSD, histogram).
+    assert_eq!(n_svg, 8, "{html}");
+    assert!(html.contains("Design answer"));
+}
+
+#[test]
+fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = synth(dir.path(), "residential", 25, 4);
+    let rec = dir.path().join("rec");
+    let cfg = dir.path().join("replay.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[vehicle]\nname = \"replaytest\"\n[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+             [analysis]\nsegment = \"fixed\"\nsegment_s = 10.0\nmin_segment_s = 1.0\nstiffness_n_per_mm = [16, 24]\n",
+            input.display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = springride().args(["run", "--config"]).arg(&cfg).arg("--output-dir").arg(&rec).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files: Vec<PathBuf> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let mut live = Vec::new();
+    let mut samples = 0;
+    for ev in read_events(&files[0]).unwrap() {
+        match ev.unwrap() {
+            RecordedEvent::Result { json, .. } => live.push(serde_json::from_str::<serde_json::Value>(&json).unwrap()),
+            RecordedEvent::Source(SourceEvent::Sample(_)) => samples += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(samples, 25_000, "every replayed sample recorded");
+    let o = springride()
+        .args(["analyze", "--config"])
+        .arg(&cfg)
+        .args(["--format", "json"])
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut replay = json_lines(&String::from_utf8(o.stdout).unwrap());
+    assert_eq!(replay.len(), 3);
+    // The live run labels segments with the vehicle name, analyze with the file stem.
+    for r in &mut replay {
+        r["label"] = serde_json::Value::from("replaytest");
+    }
+    assert_eq!(live, replay);
+}
+
+#[test]
+fn default_run_records_the_synthetic_road() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let o = springride()
+        .args(["run", "--duration", "2.5", "--segment", "1", "--output-dir"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mcaps: Vec<PathBuf> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert_eq!(mcaps.len(), 1);
+    let name = mcaps[0].file_name().unwrap().to_string_lossy().to_string();
+    assert!(name.starts_with("springride_") && name.ends_with("_000.mcap"), "{name}");
+    let mut n = 0u64;
+    let mut results = 0;
+    let mut last_seq = None;
+    for ev in read_events(&mcaps[0]).unwrap() {
+        match ev.unwrap() {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => {
+                if let Some(l) = last_seq {
+                    assert_eq!(s.seq, l + 1);
+                }
+                last_seq = Some(s.seq);
+                n += 1;
+            }
+            RecordedEvent::Result { .. } => results += 1,
+            _ => {}
+        }
+    }
+    // Real-time pace: ~2500 samples in 2.5 s (loose bounds: start-up and timer jitter).
+    assert!((1500..=2700).contains(&n), "{n} samples");
+    assert!(results >= 2, "1 s segments → at least 2 results, got {results}");
+}
+
+#[test]
+fn validate_names_the_bad_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("bad.toml");
+    std::fs::write(&cfg, "[analysis]\nsprung_mass_kg = -350\n").unwrap();
+    let o = springride().args(["validate", "--config"]).arg(&cfg).output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("sprung_mass_kg") && err.contains("bad.toml"), "{err}");
+    for example in ["config/synthetic.toml", "config/replay.toml", "config/serial.toml", "config/can.toml"] {
+        springride().args(["validate", "--config", example]).assert().success();
+    }
+}

@@ -1,0 +1,164 @@
+//! The per-segment evaluation: segment boundaries, whole-drive damage, labels, design answer.
+
+use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
+use springride::fatigue::SpringFatigue;
+use springride::pipeline::{Evaluator, SegmentReport};
+use springride::quarter_car::QuarterCar;
+use springride::rainflow::ResidueMode;
+use springride::road::RoadPreset;
+use springride::source::synthetic::SyntheticSamples;
+use springride::source::SourceEvent;
+use springride::Sample;
+
+const FS: f64 = 1000.0;
+
+fn road(preset: RoadPreset, seconds: f64, seed: u64) -> Vec<Sample> {
+    let mut g = SyntheticSamples::new(&SyntheticConfig {
+        road: preset,
+        seed,
+        sample_rate_hz: FS,
+        speed: 0.0,
+    })
+    .unwrap();
+    (0..(seconds * FS) as usize).map(|_| g.next_sample()).collect()
+}
+
+fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
+    AnalysisConfig {
+        segment: mode,
+        segment_s,
+        min_segment_s: 1.0,
+        stiffness_n_per_mm: vec![14.0, 20.0, 32.0],
+        residue: ResidueMode::Half,
+        ..AnalysisConfig::default()
+    }
+}
+
+fn evaluate(cfg: &AnalysisConfig, inputs: &[(&str, &[Sample])]) -> (Vec<SegmentReport>, springride::pipeline::DriveSummary) {
+    let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
+    let mut out = Vec::new();
+    for (label, samples) in inputs {
+        out.extend(e.begin_input(label));
+        for s in samples.iter() {
+            out.extend(e.push_event(&SourceEvent::Sample(*s)));
+        }
+    }
+    let (last, summary) = e.finish();
+    out.extend(last);
+    (out, summary)
+}
+
+#[test]
+fn split_segments_equal_each_piece_evaluated_alone() {
+    let signal = road(RoadPreset::Residential, 30.0, 7);
+    let (split, _) = evaluate(&cfg(SegmentMode::Fixed, 10.0), &[("road", &signal)]);
+    assert_eq!(split.len(), 3);
+    for (i, seg) in split.iter().enumerate() {
+        let piece = &signal[i * 10_000..(i + 1) * 10_000];
+        let (alone, _) = evaluate(&cfg(SegmentMode::Whole, 10.0), &[("road", piece)]);
+        assert_eq!(alone.len(), 1);
+        assert_eq!(seg.samples, 10_000);
+        assert_eq!(seg.input, alone[0].input, "segment {i} input statistics");
+        assert_eq!(seg.variants, alone[0].variants, "segment {i} variants");
+        assert!((seg.start_s - i as f64 * 10.0).abs() < 1e-9);
+        assert!((seg.end_s - (i + 1) as f64 * 10.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn whole_drive_damage_equals_the_unsplit_signal() {
+    let signal = road(RoadPreset::Rural, 40.0, 3);
+    let c = cfg(SegmentMode::Fixed, 7.0);
+    let (segs, split) = evaluate(&c, &[("road", &signal)]);
+    assert_eq!(segs.len(), 6);
+    let (_, whole) = evaluate(&cfg(SegmentMode::Whole, 7.0), &[("road", &signal)]);
+    // Independent reference: one quarter car and one fatigue chain over the whole signal.
+    for (i, &k) in c.stiffness_n_per_mm.iter().enumerate() {
+        let mut car = QuarterCar::new(&c.quarter_car(k), FS).unwrap();
+        let mut fat = SpringFatigue::new(&c.fatigue()).unwrap();
+        for s in &signal {
+            fat.push(car.push(s.az_mps2).spring_force_n);
+        }
+        let reference = fat.finish(ResidueMode::Half);
+        assert!(reference.damage > 0.0);
+        for got in [&split.drive[i], &whole.drive[i]] {
+            let rel = (got.damage - reference.damage).abs() / reference.damage;
+            assert!(rel < 1e-9, "k={k}: drive damage {} vs unsplit {}", got.damage, reference.damage);
+            assert_eq!(got.cycles, reference.cycles);
+        }
+        // The per-segment sum differs (each segment closes its own residue), which is why the
+        // drive chain exists: make sure the test would notice if the drive used the segments.
+        let seg_sum: f64 = segs.iter().map(|s| s.variants[i].damage).sum();
+        assert!(seg_sum != reference.damage);
+    }
+}
+
+#[test]
+fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_target() {
+    let res = road(RoadPreset::Residential, 20.0, 1);
+    let rur = road(RoadPreset::Rural, 20.0, 2);
+    let mut c = cfg(SegmentMode::Fixed, 10.0);
+    c.stiffness_n_per_mm = vec![14.0, 20.0, 26.0, 32.0];
+    let (segs, summary) = evaluate(&c, &[("residential", &res), ("rural", &rur)]);
+    assert_eq!(segs.len(), 4);
+    assert_eq!(summary.labels.len(), 2);
+    for (li, label) in summary.labels.iter().enumerate() {
+        let mine: Vec<&SegmentReport> = segs.iter().filter(|s| s.label == label.label).collect();
+        assert_eq!(mine.len(), 2);
+        for (i, v) in label.variants.iter().enumerate() {
+            let dmg: f64 = mine.iter().map(|s| s.variants[i].damage).sum();
+            assert!((v.damage - dmg).abs() <= 1e-12 * dmg.max(1e-300), "label {li}");
+            let t: f64 = mine.iter().map(|s| s.samples as f64 / FS).sum();
+            let aw2: f64 = mine
+                .iter()
+                .map(|s| s.variants[i].aw_mps2.powi(2) * s.samples as f64 / FS)
+                .sum();
+            assert!((v.aw_mps2 - (aw2 / t).sqrt()).abs() < 1e-12);
+        }
+    }
+    // Brute force over the label table for a target between the extremes.
+    let lives: Vec<f64> = (0..4)
+        .map(|i| summary.labels.iter().map(|l| l.variants[i].blocks_to_failure).fold(f64::INFINITY, f64::min))
+        .collect();
+    let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
+    let d = springride::pipeline::design_answer(target, &summary.labels);
+    let expect: Vec<f64> = (0..4).filter(|&i| lives[i] >= target).map(|i| c.stiffness_n_per_mm[i]).collect();
+    assert_eq!(d.meeting_target_n_per_mm, expect);
+    let best = expect
+        .iter()
+        .map(|&k| {
+            let i = c.stiffness_n_per_mm.iter().position(|&x| x == k).unwrap();
+            (k, summary.labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / 2.0)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    assert_eq!(d.best_n_per_mm, best.map(|b| b.0));
+}
+
+#[test]
+fn short_segments_are_flagged_not_evaluated_and_gaps_are_counted() {
+    let signal = road(RoadPreset::Residential, 12.5, 5);
+    let mut c = cfg(SegmentMode::Fixed, 5.0);
+    c.min_segment_s = 4.0;
+    let mut e = Evaluator::new(&c, FS, None, None).unwrap();
+    e.begin_input("r");
+    let mut out = Vec::new();
+    for (i, s) in signal.iter().enumerate() {
+        if i == 1234 {
+            out.extend(e.push_event(&SourceEvent::Diagnostic(springride::source::Diagnostic {
+                mono_time_ns: 0,
+                kind: springride::source::DiagnosticKind::Gap { after_seq: 1233, missing: 3 },
+                detail: String::new(),
+            })));
+        }
+        out.extend(e.push_event(&SourceEvent::Sample(*s)));
+    }
+    let (last, _) = e.finish();
+    out.extend(last);
+    assert_eq!(out.len(), 3);
+    assert_eq!((out[0].gaps, out[0].missing_samples), (1, 3));
+    assert!(out[0].quality.contains(&"gaps".to_string()));
+    assert!(out[0].evaluated && out[1].evaluated);
+    assert!(!out[2].evaluated, "2.5 s < 4 s minimum");
+    assert!(out[2].quality.contains(&"too_short".to_string()));
+    assert!(out[2].variants.is_empty());
+}
