@@ -19,7 +19,11 @@ fn train_model(dir: &Path) -> (PathBuf, String) {
         .args(["--seed", "3", "--restarts", "3", "--repeats", "5"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "train failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     (model, String::from_utf8(out.stdout).unwrap())
 }
 
@@ -27,7 +31,18 @@ fn train_model(dir: &Path) -> (PathBuf, String) {
 fn train_writes_model_and_prints_statistics() {
     let dir = tempfile::tempdir().unwrap();
     let (model_path, stdout) = train_model(dir.path());
-    for needle in ["train", "validation", "test", "R²", "r²", "MSE", "MLR R²", "best epoch", "20 rows used", "repeated splits: 5"] {
+    for needle in [
+        "train",
+        "validation",
+        "test",
+        "R²",
+        "r²",
+        "MSE",
+        "MLR R²",
+        "best epoch",
+        "20 rows used",
+        "repeated splits: 5",
+    ] {
         assert!(stdout.contains(needle), "missing {needle:?} in:\n{stdout}");
     }
     // Split sizes 14/3/3 in the table rows.
@@ -35,7 +50,10 @@ fn train_writes_model_and_prints_statistics() {
         let line = stdout.lines().find(|l| l.starts_with(name)).unwrap();
         line.split_whitespace().nth(1).unwrap().parse().unwrap()
     };
-    assert_eq!((row_n("train "), row_n("validation "), row_n("test ")), (14, 3, 3));
+    assert_eq!(
+        (row_n("train "), row_n("validation "), row_n("test ")),
+        (14, 3, 3)
+    );
     let text = std::fs::read_to_string(&model_path).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(v["format"], "springride-ann/1");
@@ -61,8 +79,16 @@ fn predict_single_and_batch() {
         .args(["--natural-frequency-hz", "1.2", "--life-blocks", "1e4"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let printed: f64 = String::from_utf8(out.stdout).unwrap().trim().parse().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed: f64 = String::from_utf8(out.stdout)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
     assert!((printed - model.predict_aw(1.2, 1e4)).abs() < 1e-6);
     assert!(printed > 0.2 && printed < 0.9, "a_w {printed}");
 
@@ -76,7 +102,11 @@ fn predict_single_and_batch() {
         .arg(fixture())
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let mut rdr = csv::Reader::from_reader(out.stdout.as_slice());
     let header = rdr.headers().unwrap().clone();
     assert_eq!(header.iter().last(), Some("aw_error_mps2"));
@@ -95,7 +125,11 @@ fn predict_single_and_batch() {
 
     // A bad row is skipped and named.
     let bad = dir.path().join("bad.csv");
-    std::fs::write(&bad, "natural_frequency_hz,life_blocks\n1.2,1e4\n1.3,oops\n").unwrap();
+    std::fs::write(
+        &bad,
+        "natural_frequency_hz,life_blocks\n1.2,1e4\n1.3,oops\n",
+    )
+    .unwrap();
     let out = Command::cargo_bin("springride")
         .unwrap()
         .arg("predict")
@@ -109,7 +143,10 @@ fn predict_single_and_batch() {
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert_eq!(stdout.lines().count(), 2, "{stdout}");
     let stderr = String::from_utf8(out.stderr).unwrap();
-    assert!(stderr.contains("line 3") && stderr.contains("life_blocks"), "{stderr}");
+    assert!(
+        stderr.contains("line 3") && stderr.contains("life_blocks"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -29,8 +29,13 @@ fn tansig_is_tanh_and_network_formula() {
         assert!((net.output(&[x0, x1]) - tansig).abs() < 1e-14);
     }
     // 2-2-1 by hand.
-    let net = Mlp::from_layers(&[vec![1.0, 2.0], vec![-0.5, 0.25]], &[0.1, -0.2], &[3.0, -1.5], 0.4)
-        .unwrap();
+    let net = Mlp::from_layers(
+        &[vec![1.0, 2.0], vec![-0.5, 0.25]],
+        &[0.1, -0.2],
+        &[3.0, -1.5],
+        0.4,
+    )
+    .unwrap();
     let x = [0.6, -0.3];
     let expect = 3.0 * (1.0 * 0.6 + 2.0 * -0.3 + 0.1_f64).tanh()
         - 1.5 * (-0.5 * 0.6 + 0.25 * -0.3 - 0.2_f64).tanh()
@@ -115,7 +120,8 @@ const MISRA_X: [f64; 14] = [
     77.6, 114.9, 141.1, 190.8, 239.9, 289.0, 332.8, 378.4, 434.8, 477.3, 536.8, 593.1, 689.1, 760.0,
 ];
 const MISRA_Y: [f64; 14] = [
-    10.07, 14.73, 17.94, 23.93, 29.61, 35.18, 40.02, 44.82, 50.76, 55.05, 61.01, 66.40, 75.47, 81.78,
+    10.07, 14.73, 17.94, 23.93, 29.61, 35.18, 40.02, 44.82, 50.76, 55.05, 61.01, 66.40, 75.47,
+    81.78,
 ];
 impl LeastSquares for Misra1a {
     fn n_params(&self) -> usize {
@@ -149,13 +155,19 @@ fn lm_config(damping: Damping) -> LmConfig {
 #[test]
 fn lm_reaches_rosenbrock_minimum() {
     for damping in [Damping::Levenberg, Damping::Marquardt] {
-        let mut lm =
-            LevenbergMarquardt::new(&Rosenbrock, DVector::from_vec(vec![-1.2, 1.0]), lm_config(damping))
-                .unwrap();
+        let mut lm = LevenbergMarquardt::new(
+            &Rosenbrock,
+            DVector::from_vec(vec![-1.2, 1.0]),
+            lm_config(damping),
+        )
+        .unwrap();
         let stop = lm.run(&Rosenbrock, 10_000);
         assert!(stop.is_some(), "{damping:?}: did not stop");
         let p = lm.params();
-        assert!((p[0] - 1.0).abs() < 1e-8 && (p[1] - 1.0).abs() < 1e-8, "{damping:?}: {p}");
+        assert!(
+            (p[0] - 1.0).abs() < 1e-8 && (p[1] - 1.0).abs() < 1e-8,
+            "{damping:?}: {p}"
+        );
         assert!(lm.sse() < 1e-20);
     }
 }
@@ -165,15 +177,30 @@ fn lm_reaches_misra1a_certified_values() {
     let (b1, b2, rss) = (2.3894212918E+02, 5.5015643181E-04, 1.2455138894E-01);
     for damping in [Damping::Levenberg, Damping::Marquardt] {
         for start in [[500.0, 1e-4], [250.0, 5e-4]] {
-            let mut lm =
-                LevenbergMarquardt::new(&Misra1a, DVector::from_vec(start.to_vec()), lm_config(damping))
-                    .unwrap();
+            let mut lm = LevenbergMarquardt::new(
+                &Misra1a,
+                DVector::from_vec(start.to_vec()),
+                lm_config(damping),
+            )
+            .unwrap();
             let stop = lm.run(&Misra1a, 20_000);
             assert!(stop.is_some(), "{damping:?} {start:?}: epoch limit");
             let p = lm.params();
-            assert!(((p[0] - b1) / b1).abs() < 1e-6, "{damping:?} {start:?}: b1 {}", p[0]);
-            assert!(((p[1] - b2) / b2).abs() < 1e-6, "{damping:?} {start:?}: b2 {}", p[1]);
-            assert!(((lm.sse() - rss) / rss).abs() < 1e-8, "{damping:?}: rss {}", lm.sse());
+            assert!(
+                ((p[0] - b1) / b1).abs() < 1e-6,
+                "{damping:?} {start:?}: b1 {}",
+                p[0]
+            );
+            assert!(
+                ((p[1] - b2) / b2).abs() < 1e-6,
+                "{damping:?} {start:?}: b2 {}",
+                p[1]
+            );
+            assert!(
+                ((lm.sse() - rss) / rss).abs() < 1e-8,
+                "{damping:?}: rss {}",
+                lm.sse()
+            );
         }
     }
 }
@@ -209,18 +236,34 @@ fn lm_mu_schedule_and_stop_at_mu_max() {
         x: vec![0.0, 1.0, 2.0, 3.0],
         y: vec![1.0, 2.9, 5.2, 6.8],
     };
-    let mut lm =
-        LevenbergMarquardt::new(&line, DVector::from_vec(vec![0.0, 0.0]), lm_config(Damping::Levenberg))
-            .unwrap();
+    let mut lm = LevenbergMarquardt::new(
+        &line,
+        DVector::from_vec(vec![0.0, 0.0]),
+        lm_config(Damping::Levenberg),
+    )
+    .unwrap();
     assert_eq!(lm.mu(), 1e-3);
     assert!(matches!(lm.epoch(&line), EpochOutcome::Step { .. }));
-    assert!((lm.mu() - 1e-4).abs() < 1e-18, "μ after a success: {}", lm.mu());
+    assert!(
+        (lm.mu() - 1e-4).abs() < 1e-18,
+        "μ after a success: {}",
+        lm.mu()
+    );
     let stop = lm.run(&line, 1000);
     assert_eq!(stop, Some(LmStop::MuMax));
-    assert!(lm.mu() > 1e10 && lm.mu() <= 1e11 * 1.000001, "μ at stop: {}", lm.mu());
+    assert!(
+        lm.mu() > 1e10 && lm.mu() <= 1e11 * 1.000001,
+        "μ at stop: {}",
+        lm.mu()
+    );
     // Least squares by the closed form: b = Sxy/Sxx, a = ȳ − b·x̄.
     let (xm, ym) = (1.5, (1.0 + 2.9 + 5.2 + 6.8) / 4.0);
-    let sxy: f64 = line.x.iter().zip(&line.y).map(|(x, y)| (x - xm) * (y - ym)).sum();
+    let sxy: f64 = line
+        .x
+        .iter()
+        .zip(&line.y)
+        .map(|(x, y)| (x - xm) * (y - ym))
+        .sum();
     let sxx: f64 = line.x.iter().map(|x| (x - xm).powi(2)).sum();
     let b = sxy / sxx;
     let a = ym - b * xm;
@@ -273,7 +316,11 @@ fn linear_regression_matches_normal_equations() {
     assert!((m.intercept - 1.0).abs() < 1e-10);
     assert!((m.coefficients[0] - 2.0).abs() < 1e-10 && (m.coefficients[1] + 3.0).abs() < 1e-10);
     // Noisy: compare with (AᵀA) c = Aᵀy solved by Cramer's rule.
-    let y: Vec<f64> = y.iter().enumerate().map(|(i, v)| v + ((i * 13) % 7) as f64 * 0.1).collect();
+    let y: Vec<f64> = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + ((i * 13) % 7) as f64 * 0.1)
+        .collect();
     let m = LinearRegression::fit(&x, &y).unwrap();
     let rows: Vec<[f64; 3]> = x.iter().map(|r| [1.0, r[0], r[1]]).collect();
     let mut ata = [[0.0; 3]; 3];
@@ -287,7 +334,8 @@ fn linear_regression_matches_normal_equations() {
         }
     }
     let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
     };
     let d = det(ata);
@@ -298,7 +346,11 @@ fn linear_regression_matches_normal_equations() {
             mk[i][k] = aty[i];
         }
         let c = det(mk) / d;
-        assert!((got[k] - c).abs() < 1e-9 * (1.0 + c.abs()), "coef {k}: {} vs {c}", got[k]);
+        assert!(
+            (got[k] - c).abs() < 1e-9 * (1.0 + c.abs()),
+            "coef {k}: {} vs {c}",
+            got[k]
+        );
     }
 }
 
@@ -312,10 +364,19 @@ fn split_is_14_3_3_disjoint_and_seeded() {
     let c = random_split(20, &div, &mut ChaCha8Rng::seed_from_u64(2));
     assert_eq!(a, b);
     assert_ne!(a, c);
-    let mut all: Vec<usize> = a.train.iter().chain(&a.validation).chain(&a.test).copied().collect();
+    let mut all: Vec<usize> = a
+        .train
+        .iter()
+        .chain(&a.validation)
+        .chain(&a.test)
+        .copied()
+        .collect();
     all.sort_unstable();
     assert_eq!(all, (0..20).collect::<Vec<_>>());
-    assert_eq!((a.train.len(), a.validation.len(), a.test.len()), (14, 3, 3));
+    assert_eq!(
+        (a.train.len(), a.validation.len(), a.test.len()),
+        (14, 3, 3)
+    );
     let bad = Division {
         train: 0.7,
         validation: 0.2,
@@ -334,19 +395,38 @@ fn reads_paper_table_exactly() {
     assert_eq!(t.observations.len(), 20);
     assert!(t.skipped.is_empty());
     let first = &t.observations[0];
-    assert_eq!((first.natural_frequency_hz, first.aw_mps2, first.blocks_to_failure), (0.92, 0.504, 8.47e5));
+    assert_eq!(
+        (
+            first.natural_frequency_hz,
+            first.aw_mps2,
+            first.blocks_to_failure
+        ),
+        (0.92, 0.504, 8.47e5)
+    );
     assert_eq!(first.road, "residential");
     let rural_first = &t.observations[10];
-    assert_eq!((rural_first.aw_mps2, rural_first.blocks_to_failure), (0.274, 8.33e8));
+    assert_eq!(
+        (rural_first.aw_mps2, rural_first.blocks_to_failure),
+        (0.274, 8.33e8)
+    );
     let last = &t.observations[19];
-    assert_eq!((last.natural_frequency_hz, last.aw_mps2, last.blocks_to_failure, last.road.as_str()), (1.45, 0.401, 4.93e3, "rural"));
+    assert_eq!(
+        (
+            last.natural_frequency_hz,
+            last.aw_mps2,
+            last.blocks_to_failure,
+            last.road.as_str()
+        ),
+        (1.45, 0.401, 4.93e3, "rural")
+    );
     assert_eq!(t.observations[9].blocks_to_failure, 4.92e2);
     assert_eq!(t.observations[9].aw_mps2, 0.731);
 }
 
 #[test]
 fn reads_analyze_csv_and_skips_bad_rows() {
-    let csv = "segment,label,stiffness_n_per_mm,natural_frequency_hz,aw_mps2,vdv,blocks_to_failure\n\
+    let csv =
+        "segment,label,stiffness_n_per_mm,natural_frequency_hz,aw_mps2,vdv,blocks_to_failure\n\
                0,res,20,1.2,0.66,1.0,4.1e3\n\
                0,res,22,abc,0.67,1.0,3e3\n\
                0,res,24,1.3,0.70,1.0,inf\n\
@@ -360,15 +440,48 @@ fn reads_analyze_csv_and_skips_bad_rows() {
     assert_eq!(t.observations[1].blocks_to_failure, 8.2e4);
     let lines: Vec<u64> = t.skipped.iter().map(|s| s.line).collect();
     assert_eq!(lines, vec![3, 4, 5, 6]);
-    assert!(t.skipped[0].reason.contains("natural_frequency_hz"), "{:?}", t.skipped[0]);
-    assert!(t.skipped[1].reason.contains("blocks_to_failure"), "{:?}", t.skipped[1]);
-    assert!(t.skipped[2].reason.contains("blocks_to_failure"), "{:?}", t.skipped[2]);
-    assert!(t.skipped[3].reason.contains("aw_mps2"), "{:?}", t.skipped[3]);
+    assert!(
+        t.skipped[0].reason.contains("natural_frequency_hz"),
+        "{:?}",
+        t.skipped[0]
+    );
+    assert!(
+        t.skipped[1].reason.contains("blocks_to_failure"),
+        "{:?}",
+        t.skipped[1]
+    );
+    assert!(
+        t.skipped[2].reason.contains("blocks_to_failure"),
+        "{:?}",
+        t.skipped[2]
+    );
+    assert!(
+        t.skipped[3].reason.contains("aw_mps2"),
+        "{:?}",
+        t.skipped[3]
+    );
 
-    let err = parse_table("natural_frequency_hz,road,aw_mps2\n1,r,0.5\n".as_bytes(), "x.csv").unwrap_err();
-    assert!(matches!(err, NetworkError::MissingColumn { column: "blocks_to_failure", .. }), "{err}");
+    let err = parse_table(
+        "natural_frequency_hz,road,aw_mps2\n1,r,0.5\n".as_bytes(),
+        "x.csv",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            NetworkError::MissingColumn {
+                column: "blocks_to_failure",
+                ..
+            }
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains("x.csv"));
-    let err = parse_table("natural_frequency_hz,aw_mps2,blocks_to_failure\n".as_bytes(), "y.csv").unwrap_err();
+    let err = parse_table(
+        "natural_frequency_hz,aw_mps2,blocks_to_failure\n".as_bytes(),
+        "y.csv",
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("label"), "{err}");
 }
 
@@ -404,7 +517,11 @@ fn recovers_a_known_2_2_1_network() {
     };
     let report = train(&obs, &config).unwrap();
     let s = &report.record.network;
-    for (name, st) in [("train", s.train), ("validation", s.validation), ("test", s.test)] {
+    for (name, st) in [
+        ("train", s.train),
+        ("validation", s.validation),
+        ("test", s.test),
+    ] {
         assert!(st.r2.unwrap() > 0.999, "{name} R² = {:?}", st.r2);
     }
     // Fresh points from the same network, predicted through the public Model API.
@@ -412,7 +529,11 @@ fn recovers_a_known_2_2_1_network() {
     let t: Vec<f64> = fresh.iter().map(|o| o.aw_mps2).collect();
     let y: Vec<f64> = fresh
         .iter()
-        .map(|o| report.model.predict_aw(o.natural_frequency_hz, o.blocks_to_failure))
+        .map(|o| {
+            report
+                .model
+                .predict_aw(o.natural_frequency_hz, o.blocks_to_failure)
+        })
         .collect();
     let fresh_r2 = fit_stats(&t, &y).r2.unwrap();
     assert!(fresh_r2 > 0.999, "fresh R² = {fresh_r2}");
@@ -431,11 +552,24 @@ fn same_seed_same_model_bit_for_bit() {
     let b = train(&obs, &config).unwrap();
     let bits = |m: &Model| -> Vec<u64> {
         let w = m.weights();
-        w.w1.iter().flatten().chain(&w.b1).chain(&w.w2).chain(std::iter::once(&w.b2)).map(|v| v.to_bits()).collect()
+        w.w1.iter()
+            .flatten()
+            .chain(&w.b1)
+            .chain(&w.w2)
+            .chain(std::iter::once(&w.b2))
+            .map(|v| v.to_bits())
+            .collect()
     };
     assert_eq!(bits(&a.model), bits(&b.model));
     assert_eq!(a.model.to_json(), b.model.to_json());
-    let c = train(&obs, &TrainConfig { seed: 43, ..config.clone() }).unwrap();
+    let c = train(
+        &obs,
+        &TrainConfig {
+            seed: 43,
+            ..config.clone()
+        },
+    )
+    .unwrap();
     assert_ne!(bits(&a.model), bits(&c.model));
 }
 
@@ -451,15 +585,33 @@ fn early_stopping_keeps_best_validation_epoch_and_stats_match_model() {
         let r = &rep.record;
         assert!(r.best_epoch <= r.epochs);
         if r.stop == StopReason::ValidationFailures {
-            assert!(r.epochs >= r.best_epoch + 6, "epochs {} best {}", r.epochs, r.best_epoch);
+            assert!(
+                r.epochs >= r.best_epoch + 6,
+                "epochs {} best {}",
+                r.epochs,
+                r.best_epoch
+            );
         }
-        assert_eq!((r.split.train.len(), r.split.validation.len(), r.split.test.len()), (14, 3, 3));
+        assert_eq!(
+            (
+                r.split.train.len(),
+                r.split.validation.len(),
+                r.split.test.len()
+            ),
+            (14, 3, 3)
+        );
         // Statistics recomputed through Model::predict_aw equal the training path's.
-        for (idx, st) in [(&r.split.train, r.network.train), (&r.split.test, r.network.test)] {
+        for (idx, st) in [
+            (&r.split.train, r.network.train),
+            (&r.split.test, r.network.test),
+        ] {
             let t: Vec<f64> = idx.iter().map(|&i| obs[i].aw_mps2).collect();
             let y: Vec<f64> = idx
                 .iter()
-                .map(|&i| rep.model.predict_aw(obs[i].natural_frequency_hz, obs[i].blocks_to_failure))
+                .map(|&i| {
+                    rep.model
+                        .predict_aw(obs[i].natural_frequency_hz, obs[i].blocks_to_failure)
+                })
                 .collect();
             let again = fit_stats(&t, &y);
             assert!((again.mse.unwrap() - st.mse.unwrap()).abs() < 1e-12);
@@ -485,7 +637,9 @@ fn model_json_round_trip_and_errors() {
     assert_eq!(back.training().unwrap().split, rep.record.split);
     // serde_json without `float_roundtrip` may parse a float 1 ULP off: compare closely.
     for o in &obs {
-        let a = rep.model.predict_aw(o.natural_frequency_hz, o.blocks_to_failure);
+        let a = rep
+            .model
+            .predict_aw(o.natural_frequency_hz, o.blocks_to_failure);
         let b = back.predict_aw(o.natural_frequency_hz, o.blocks_to_failure);
         assert!(a.is_finite() && (a - b).abs() < 1e-12, "{a} vs {b}");
     }
@@ -527,12 +681,21 @@ fn too_few_points_and_bad_config_are_errors() {
         train(&obs[..2], &TrainConfig::default()),
         Err(NetworkError::TooFewObservations { found: 2, .. })
     ));
-    let err = train(&obs, &TrainConfig { restarts: 0, ..TrainConfig::default() }).unwrap_err();
+    let err = train(
+        &obs,
+        &TrainConfig {
+            restarts: 0,
+            ..TrainConfig::default()
+        },
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("restarts"));
 }
 
-/// Floor from measurement: see the report (median test R² over 50 seeded splits).
-const PAPER_MEDIAN_TEST_R2_FLOOR: f64 = 0.0;
+/// Floors from measurement (default config, seed 0, 50 splits, 5 restarts each): median test
+/// R² 0.6646 (IQR 0.26..0.88, min −177), median test r² 0.958, median train R² 0.971, MLR
+/// median test R² 0.401. With 3 test points one split's R² means little; the median is the stable figure.
+const PAPER_MEDIAN_TEST_R2_FLOOR: f64 = 0.5;
 
 #[test]
 fn paper_table_repeated_split_median_test_r2() {
@@ -549,7 +712,18 @@ fn paper_table_repeated_split_median_test_r2() {
          test r² median {:.4}; train R² median {:.4}; MLR test R² median {:.4}",
         test_r2.median, test_r2.q1, test_r2.q3, test_r2.min, test_r2.max, test_pr2.median, train_r2.median, mlr.median
     );
-    assert!(test_r2.median > PAPER_MEDIAN_TEST_R2_FLOOR, "median test R² {}", test_r2.median);
+    assert!(
+        test_r2.median > PAPER_MEDIAN_TEST_R2_FLOOR,
+        "median test R² {}",
+        test_r2.median
+    );
     assert!(test_r2.q1 <= test_r2.median && test_r2.median <= test_r2.q3);
     assert!(train_r2.median > 0.8, "train R² median {}", train_r2.median);
+    assert!(test_pr2.median > 0.9, "test r² median {}", test_pr2.median);
+    assert!(
+        test_r2.median > mlr.median,
+        "network {} vs MLR {}",
+        test_r2.median,
+        mlr.median
+    );
 }

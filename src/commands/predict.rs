@@ -55,7 +55,10 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
         .clone();
     let col = |name: &str| header.iter().position(|h| h == name);
     let Some(fn_col) = col("natural_frequency_hz") else {
-        bail!("{}: header has no column `natural_frequency_hz`", path.display());
+        bail!(
+            "{}: header has no column `natural_frequency_hz`",
+            path.display()
+        );
     };
     let Some(life_col) = col("blocks_to_failure").or_else(|| col("life_blocks")) else {
         bail!(
@@ -86,12 +89,17 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
         };
         let line = rec.position().map_or(fallback, |p| p.line());
         let field = |c: usize, name: &str| -> Result<f64, String> {
-            let s = rec.get(c).ok_or_else(|| format!("field `{name}` is missing"))?;
+            let s = rec
+                .get(c)
+                .ok_or_else(|| format!("field `{name}` is missing"))?;
             s.parse::<f64>()
                 .map_err(|_| format!("field `{name}` = {s:?} is not a number"))
         };
         let pred = field(fn_col, "natural_frequency_hz").and_then(|f| {
-            let n = field(life_col, header.get(life_col).unwrap_or("blocks_to_failure"))?;
+            let n = field(
+                life_col,
+                header.get(life_col).unwrap_or("blocks_to_failure"),
+            )?;
             model.try_predict_aw(f, n).map_err(|e| e.to_string())
         });
         let aw = match pred {

@@ -1,11 +1,11 @@
 //! `springride train`: fit the ride–durability network to a table of (f_n, N, a_w), write the
 //! model JSON and print the statistics per split, the MLR baseline and a repeated-split summary.
 
-use anyhow::Context;
 use crate::network::{
     read_table, repeated_splits, train, Damping, FitStats, LifeTransform, RepeatSummary,
     SplitStats, Summary, TableFormat, TrainConfig,
 };
+use anyhow::Context;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -21,7 +21,7 @@ pub struct Args {
     /// Seed of the division and the initial weights.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Random restarts (Nguyen–Widrow starts); the best validation MSE wins.
+    /// Random restarts (Nguyen–Widrow starts); the lowest train+validation MSE wins.
     #[arg(long, default_value_t = 5)]
     pub restarts: usize,
     /// Seeded splits for the repeated-split summary (0 = skip it).
@@ -111,7 +111,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         o,
         "R² = 1 − SS_res/SS_tot; r² = squared Pearson r (the paper's \"R²\" 0.88/0.98/0.96 are r² of one split);"
     );
-    let _ = writeln!(o, "error = target − output (paper Eq. 8), m/s²; MSE in (m/s²)².");
+    let _ = writeln!(
+        o,
+        "error = target − output (paper Eq. 8), m/s²; MSE in (m/s²)²."
+    );
     if let Some(rep) = &repeats {
         let _ = writeln!(o);
         o.push_str(&repeat_table(rep, config.restarts));
@@ -141,7 +144,8 @@ fn split_table(net: &SplitStats, mlr: &SplitStats) -> String {
             s.n,
             cell(s.r2, 4),
             cell(s.pearson_r2, 4),
-            s.mse.map_or_else(|| "—".to_string(), |x| format!("{x:.3e}")),
+            s.mse
+                .map_or_else(|| "—".to_string(), |x| format!("{x:.3e}")),
             cell(s.error_min, 4),
             cell(s.error_max, 4),
             cell(m.r2, 4),
@@ -179,10 +183,26 @@ fn repeat_table(rep: &RepeatSummary, restarts: usize) -> String {
             let _ = writeln!(o, "{name:<18}   0 (undefined)");
         }
     };
-    row(&mut o, "network test R²", rep.network_summary(|s| s.test.r2));
-    row(&mut o, "network test r²", rep.network_summary(|s| s.test.pearson_r2));
-    row(&mut o, "network train R²", rep.network_summary(|s| s.train.r2));
+    row(
+        &mut o,
+        "network test R²",
+        rep.network_summary(|s| s.test.r2),
+    );
+    row(
+        &mut o,
+        "network test r²",
+        rep.network_summary(|s| s.test.pearson_r2),
+    );
+    row(
+        &mut o,
+        "network train R²",
+        rep.network_summary(|s| s.train.r2),
+    );
     row(&mut o, "MLR test R²", rep.mlr_summary(|s| s.test.r2));
-    row(&mut o, "MLR test r²", rep.mlr_summary(|s| s.test.pearson_r2));
+    row(
+        &mut o,
+        "MLR test r²",
+        rep.mlr_summary(|s| s.test.pearson_r2),
+    );
     o
 }

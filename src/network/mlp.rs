@@ -42,7 +42,10 @@ impl Mlp {
         if params.len() != expected {
             return Err(NetworkError::InvalidConfig {
                 field: "params",
-                reason: format!("has {} values, a {inputs}-{hidden}-1 network needs {expected}", params.len()),
+                reason: format!(
+                    "has {} values, a {inputs}-{hidden}-1 network needs {expected}",
+                    params.len()
+                ),
             });
         }
         if let Some(i) = params.iter().position(|p| !p.is_finite()) {
@@ -51,7 +54,11 @@ impl Mlp {
                 reason: format!("value {i} is not finite"),
             });
         }
-        Ok(Self { inputs, hidden, params })
+        Ok(Self {
+            inputs,
+            hidden,
+            params,
+        })
     }
 
     /// From explicit matrices: `w1[j][k]` (hidden j, input k), `b1[j]`, `w2[j]`, `b2`.

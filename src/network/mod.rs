@@ -81,7 +81,10 @@ pub enum NetworkError {
         source: serde_json::Error,
     },
     /// The model file declares another format.
-    #[error("unsupported model format `{found}` (expected `{}`)", model::MODEL_FORMAT)]
+    #[error(
+        "unsupported model format `{found}` (expected `{}`)",
+        model::MODEL_FORMAT
+    )]
     Format {
         /// The `format` field as found.
         found: String,

@@ -202,7 +202,8 @@ impl Model {
     }
 
     fn validate(&self) -> Result<(), NetworkError> {
-        let bad = |field: &'static str, reason: String| Err(NetworkError::InvalidModel { field, reason });
+        let bad =
+            |field: &'static str, reason: String| Err(NetworkError::InvalidModel { field, reason });
         if self.format != MODEL_FORMAT {
             return Err(NetworkError::Format {
                 found: self.format.clone(),
@@ -221,8 +222,13 @@ impl Model {
         if w.w2.len() != self.hidden {
             return bad("weights.w2", format!("must have {} values", self.hidden));
         }
-        let finite = w.w1.iter().flatten().chain(&w.b1).chain(&w.w2).all(|v| v.is_finite())
-            && w.b2.is_finite();
+        let finite =
+            w.w1.iter()
+                .flatten()
+                .chain(&w.b1)
+                .chain(&w.w2)
+                .all(|v| v.is_finite())
+                && w.b2.is_finite();
         if !finite {
             return bad("weights", "contain a non-finite value".into());
         }
@@ -232,7 +238,10 @@ impl Model {
             ("target_range", self.target_range),
         ] {
             if !(r.min.is_finite() && r.max.is_finite() && r.min <= r.max) {
-                return bad(field, format!("[{}, {}] is not a finite interval", r.min, r.max));
+                return bad(
+                    field,
+                    format!("[{}, {}] is not a finite interval", r.min, r.max),
+                );
             }
         }
         Ok(())

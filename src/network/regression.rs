@@ -33,13 +33,13 @@ impl LinearRegression {
         }
         let a = DMatrix::from_fn(n, d + 1, |i, k| if k == 0 { 1.0 } else { x[i][k - 1] });
         let b = DVector::from_column_slice(y);
-        let c = a
-            .svd(true, true)
-            .solve(&b, 1e-12)
-            .map_err(|reason| NetworkError::InvalidConfig {
-                field: "x",
-                reason: format!("least squares failed: {reason}"),
-            })?;
+        let c =
+            a.svd(true, true)
+                .solve(&b, 1e-12)
+                .map_err(|reason| NetworkError::InvalidConfig {
+                    field: "x",
+                    reason: format!("least squares failed: {reason}"),
+                })?;
         Ok(Self {
             intercept: c[0],
             coefficients: c.iter().skip(1).copied().collect(),
