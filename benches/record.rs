@@ -1,1 +1,92 @@
-fn main() {}
+//! Recorder benchmarks: write speed (samples/s), bytes per sample on disk, read speed.
+
+use std::collections::BTreeMap;
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use springride::record::{read_events, write_samples, RecordedEvent, Recorder, RecorderConfig};
+use springride::source::SourceEvent;
+use springride::Sample;
+
+const N: u64 = 100_000;
+
+fn samples() -> Vec<Sample> {
+    // A 1 kHz road-like signal: two sines plus a deterministic "noise" term.
+    (0..N)
+        .map(|i| {
+            let t = i as f64 * 1e-3;
+            let noise = ((i.wrapping_mul(2_654_435_761) % 1000) as f64 - 500.0) * 1e-3;
+            Sample {
+                seq: i,
+                daq_time_us: Some(i * 1000),
+                host_time_ns: 1_797_120_000_000_000_000 + i as i64 * 1_000_000 + (i % 7) as i64,
+                mono_time_ns: 1_000_000_000 + i * 1_000_000,
+                az_mps2: 9.81
+                    + 3.0 * (2.0 * std::f64::consts::PI * 1.3 * t).sin()
+                    + 0.8 * (2.0 * std::f64::consts::PI * 11.0 * t).sin()
+                    + noise,
+                ax_mps2: None,
+                ay_mps2: None,
+            }
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let data = samples();
+    let dir = tempfile::tempdir().unwrap();
+    let meta = BTreeMap::from([("vehicle".to_string(), "bench".to_string())]);
+
+    // Bytes per sample on disk (printed once).
+    let path = dir.path().join("size.mcap");
+    write_samples(&path, &meta, data.iter().copied()).unwrap();
+    let len = std::fs::metadata(&path).unwrap().len();
+    println!(
+        "record: {N} samples -> {len} bytes = {:.2} bytes/sample on disk (zstd chunks)",
+        len as f64 / N as f64
+    );
+
+    let mut g = c.benchmark_group("record");
+    g.throughput(Throughput::Elements(N));
+    g.sample_size(10);
+    g.bench_function("write_samples_100k", |b| {
+        b.iter(|| {
+            let p = dir.path().join("w.mcap");
+            black_box(write_samples(&p, &meta, data.iter().copied()).unwrap())
+        })
+    });
+    g.bench_function("recorder_write_event_100k", |b| {
+        b.iter(|| {
+            let d = tempfile::tempdir_in(dir.path()).unwrap();
+            let cfg = RecorderConfig {
+                output_dir: d.path().to_path_buf(),
+                vehicle: "bench".into(),
+                min_free_bytes: 0,
+                ..RecorderConfig::default()
+            };
+            let mut rec = Recorder::create(&cfg, &meta).unwrap();
+            for s in &data {
+                rec.write_event(&SourceEvent::Sample(*s)).unwrap();
+            }
+            black_box(rec.finish().unwrap())
+        })
+    });
+    g.bench_function("read_events_100k", |b| {
+        b.iter(|| {
+            let mut n = 0u64;
+            let mut acc = 0.0;
+            for ev in read_events(&path).unwrap() {
+                if let Ok(RecordedEvent::Source(SourceEvent::Sample(s))) = ev {
+                    n += 1;
+                    acc += s.az_mps2;
+                }
+            }
+            assert_eq!(n, N);
+            black_box(acc)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,3 +1,18 @@
-//! Recording to disk.
+//! Recording to disk: crash-safe rotating MCAP recorder ([`Recorder`], [`RecorderTask`]),
+//! reader ([`read_events`]), and the logic behind `inspect` and `recover`.
 
+pub mod inspect;
 pub mod mcap;
+pub mod read;
+pub mod recover;
+pub mod schema;
+pub mod task;
+
+pub use self::inspect::{inspect_file, ChannelReport, FileReport};
+pub use self::mcap::{
+    file_name, statvfs_free_bytes, write_samples, FreeSpaceProbe, RecordError, Recorder,
+    RecorderConfig, RecorderStats, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+};
+pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
+pub use self::recover::{recover_file, RecoverReport};
+pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};

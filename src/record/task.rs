@@ -1,0 +1,201 @@
+//! Async front of the recorder: a bounded queue, `try_send` on the producer side, and a
+//! dedicated writer thread owning the synchronous [`Recorder`].
+//!
+//! Memory is bounded by `queue_capacity` events (a std `sync_channel`); a full queue drops the
+//! event, counts it, and the writer records a `QueueDrop` diagnostic with the count before its
+//! next write. The producer never blocks, so a slow disk cannot stall a live source.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::mcap::{statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig};
+use crate::source::SourceEvent;
+
+enum Msg {
+    Event(SourceEvent),
+    Result { time_ns: i64, json: String },
+}
+
+struct Shared {
+    drops: AtomicU64,
+    closed: AtomicBool,
+}
+
+/// Spawns the writer thread.
+pub struct RecorderTask;
+
+/// Options for [`RecorderTask::spawn_with`].
+#[derive(Clone)]
+pub struct TaskOptions {
+    /// Free-space probe (default: `statvfs`).
+    pub free_space_probe: FreeSpaceProbe,
+    /// Artificial delay per written event: simulates a slow disk (tests); zero in production.
+    pub write_delay: Duration,
+}
+
+impl Default for TaskOptions {
+    fn default() -> Self {
+        TaskOptions {
+            free_space_probe: Arc::new(statvfs_free_bytes),
+            write_delay: Duration::ZERO,
+        }
+    }
+}
+
+/// Producer side; cheap to clone, never blocks.
+#[derive(Clone)]
+pub struct RecorderHandle {
+    tx: SyncSender<Msg>,
+    shared: Arc<Shared>,
+}
+
+/// Owner of the writer thread; [`RecorderJoin::finish`] closes the queue and finalises the file.
+pub struct RecorderJoin {
+    shared: Arc<Shared>,
+    done: tokio::sync::oneshot::Receiver<Result<Vec<PathBuf>, RecordError>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl RecorderTask {
+    /// Create the recorder (opens the first file) and start its writer thread.
+    pub fn spawn(
+        cfg: RecorderConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(RecorderHandle, RecorderJoin), RecordError> {
+        Self::spawn_with(cfg, metadata, TaskOptions::default())
+    }
+
+    /// [`RecorderTask::spawn`] with an injected probe / write delay.
+    pub fn spawn_with(
+        cfg: RecorderConfig,
+        metadata: BTreeMap<String, String>,
+        opts: TaskOptions,
+    ) -> Result<(RecorderHandle, RecorderJoin), RecordError> {
+        let mut rec = Recorder::create_with_probe(&cfg, &metadata, opts.free_space_probe)?;
+        let (tx, rx) = mpsc::sync_channel::<Msg>(cfg.queue_capacity);
+        let shared = Arc::new(Shared {
+            drops: AtomicU64::new(0),
+            closed: AtomicBool::new(false),
+        });
+        let (done_tx, done_rx) = tokio::sync::oneshot::channel();
+        let sh = shared.clone();
+        let poll = Duration::from_secs_f64((cfg.flush_interval_s / 4.0).clamp(0.001, 0.25));
+        let delay = opts.write_delay;
+        let thread = std::thread::Builder::new()
+            .name("springride-recorder".into())
+            .spawn(move || {
+                let mut reported = 0u64;
+                loop {
+                    let msg = match rx.recv_timeout(poll) {
+                        Ok(m) => Some(m),
+                        Err(RecvTimeoutError::Timeout) => None,
+                        Err(RecvTimeoutError::Disconnected) => break,
+                    };
+                    let drops = sh.drops.load(Ordering::Relaxed);
+                    if drops > reported {
+                        let _ = rec.note_queue_drops(
+                            drops - reported,
+                            "recorder queue full: events dropped",
+                        );
+                        reported = drops;
+                    }
+                    let got = msg.is_some();
+                    match msg {
+                        Some(Msg::Event(ev)) => {
+                            let _ = rec.write_event(&ev);
+                        }
+                        Some(Msg::Result { time_ns, json }) => {
+                            let _ = rec.write_result(time_ns, &json);
+                        }
+                        None => {
+                            let _ = rec.tick();
+                        }
+                    }
+                    if !delay.is_zero() && got {
+                        std::thread::sleep(delay);
+                    }
+                    if !got && sh.closed.load(Ordering::Acquire) {
+                        break;
+                    }
+                }
+                // Drain what was queued before close, then finalise.
+                while let Ok(m) = rx.try_recv() {
+                    match m {
+                        Msg::Event(ev) => {
+                            let _ = rec.write_event(&ev);
+                        }
+                        Msg::Result { time_ns, json } => {
+                            let _ = rec.write_result(time_ns, &json);
+                        }
+                    }
+                }
+                let drops = sh.drops.load(Ordering::Relaxed);
+                if drops > reported {
+                    let _ = rec.note_queue_drops(drops - reported, "recorder queue full");
+                }
+                let _ = done_tx.send(rec.finish());
+            })
+            .map_err(|e| RecordError::Task(format!("cannot start the writer thread: {e}")))?;
+        Ok((
+            RecorderHandle {
+                tx,
+                shared: shared.clone(),
+            },
+            RecorderJoin {
+                shared,
+                done: done_rx,
+                thread: Some(thread),
+            },
+        ))
+    }
+}
+
+impl RecorderHandle {
+    fn offer(&self, m: Msg) {
+        if self.shared.closed.load(Ordering::Acquire) {
+            self.shared.drops.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        match self.tx.try_send(m) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.shared.drops.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Queue an event for writing; a full queue drops it and counts the drop.
+    pub fn send_event(&self, ev: SourceEvent) {
+        self.offer(Msg::Event(ev));
+    }
+
+    /// Queue a per-segment result (JSON text) logged at `time_ns`.
+    pub fn send_result(&self, time_ns: i64, json: String) {
+        self.offer(Msg::Result { time_ns, json });
+    }
+
+    /// Events dropped so far because the queue was full (or closed).
+    pub fn drops(&self) -> u64 {
+        self.shared.drops.load(Ordering::Relaxed)
+    }
+}
+
+impl RecorderJoin {
+    /// Close the queue (later sends are counted as drops), write what was queued, finalise
+    /// the open file and return every file written.
+    pub async fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
+        self.shared.closed.store(true, Ordering::Release);
+        let res = (&mut self.done)
+            .await
+            .map_err(|_| RecordError::Task("writer thread ended without a result".into()))?;
+        if let Some(t) = self.thread.take() {
+            // The thread has sent its result; joining is immediate.
+            let _ = tokio::task::spawn_blocking(move || t.join()).await;
+        }
+        res
+    }
+}

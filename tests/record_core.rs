@@ -1,0 +1,616 @@
+//! Recorder/reader: round trip, rotation, disk floor, queue drops, inspect, truncation offsets.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use rand::{Rng, SeedableRng};
+use springride::record::{
+    inspect_file, read_events, recover_file, scan_records, RecordError, RecordedEvent, Recorder,
+    RecorderConfig, RecorderTask, TaskOptions,
+};
+use springride::source::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use springride::Sample;
+
+/// 2026-12-13T00:00:00Z in ns.
+const T0_NS: i64 = 1_797_120_000 * 1_000_000_000;
+
+fn cfg(dir: &Path) -> RecorderConfig {
+    RecorderConfig {
+        output_dir: dir.to_path_buf(),
+        vehicle: "testcar".into(),
+        min_free_bytes: 0,
+        resume_margin_bytes: 0,
+        ..RecorderConfig::default()
+    }
+}
+
+fn meta() -> BTreeMap<String, String> {
+    BTreeMap::from([
+        (
+            "sensor_position".to_string(),
+            "front-left lower arm".to_string(),
+        ),
+        (
+            "config_toml".to_string(),
+            "[recorder]\nvehicle = \"testcar\"\n".to_string(),
+        ),
+    ])
+}
+
+fn sample(seq: u64) -> Sample {
+    Sample {
+        seq,
+        daq_time_us: Some(seq * 1000),
+        host_time_ns: T0_NS + seq as i64 * 1_000_000,
+        mono_time_ns: 5_000_000_000 + seq * 1_000_000,
+        az_mps2: seq as f64 * 0.001 - 2.5,
+        ax_mps2: None,
+        ay_mps2: None,
+    }
+}
+
+fn samples_of(path: &Path) -> Vec<Sample> {
+    read_events(path)
+        .expect("open")
+        .map(|e| e.expect("event"))
+        .filter_map(|e| match e {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
+            _ => None,
+        })
+        .collect()
+}
+
+fn all_events(path: &Path) -> Vec<RecordedEvent> {
+    read_events(path)
+        .expect("open")
+        .collect::<Result<Vec<_>, _>>()
+        .expect("complete file reads without error")
+}
+
+fn summary_counts(path: &Path) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary readable")
+        .expect("summary present");
+    let stats = summary.stats.expect("statistics");
+    summary
+        .channels
+        .iter()
+        .map(|(id, ch)| {
+            (
+                ch.topic.clone(),
+                *stats.channel_message_counts.get(id).unwrap_or(&0),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn round_trip_is_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::create(&cfg(dir.path()), &meta()).unwrap();
+    let specials = [
+        -0.0,
+        0.0,
+        f64::MIN_POSITIVE,
+        5e-324,
+        1e300,
+        -9.80665,
+        f64::INFINITY,
+        std::f64::consts::PI,
+    ];
+    let mut events = Vec::new();
+    for (i, az) in specials.iter().enumerate() {
+        events.push(SourceEvent::Sample(Sample {
+            seq: i as u64,
+            daq_time_us: if i % 2 == 0 {
+                Some(i as u64 * 1000)
+            } else {
+                None
+            },
+            host_time_ns: if i == 3 { -7 } else { T0_NS + i as i64 },
+            mono_time_ns: u64::MAX - i as u64,
+            az_mps2: *az,
+            ax_mps2: if i % 3 == 0 { Some(-*az) } else { None },
+            ay_mps2: if i % 3 == 1 {
+                Some(0.1 + i as f64)
+            } else {
+                None
+            },
+        }));
+    }
+    let kinds = [
+        DiagnosticKind::Gap {
+            after_seq: 41,
+            missing: 3,
+        },
+        DiagnosticKind::CrcError,
+        DiagnosticKind::FramingError,
+        DiagnosticKind::Connected,
+        DiagnosticKind::Disconnected,
+        DiagnosticKind::Reconnected { downtime_ms: 1234 },
+        DiagnosticKind::CanError {
+            class: "bus-off".into(),
+        },
+        DiagnosticKind::QueueDrop { count: 17 },
+        DiagnosticKind::DiskFloor { free_bytes: 99 },
+        DiagnosticKind::Other,
+    ];
+    for (i, k) in kinds.into_iter().enumerate() {
+        events.push(SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: 100 + i as u64,
+            kind: k,
+            detail: format!("detail {i} /dev/ttyUSB0 byte 12"),
+        }));
+    }
+    events.push(SourceEvent::Marker(Marker {
+        time_s: 12.345,
+        label: "résidentiel".into(),
+    }));
+    events.push(SourceEvent::Marker(Marker {
+        time_s: -0.0,
+        label: String::new(),
+    }));
+    for ev in &events {
+        rec.write_event(ev).unwrap();
+    }
+    let json = r#"{"segment":"residential","a_w":0.41,"life_km":[1.5e5,2e5]}"#;
+    rec.write_result(T0_NS + 99, json).unwrap();
+    let files = rec.finish().unwrap();
+    assert_eq!(files.len(), 1);
+
+    let back = all_events(&files[0]);
+    assert_eq!(back.len(), events.len() + 1);
+    for (b, e) in back.iter().zip(&events) {
+        match (b, e) {
+            (RecordedEvent::Source(SourceEvent::Sample(x)), SourceEvent::Sample(y)) => {
+                assert_eq!(
+                    x.az_mps2.to_bits(),
+                    y.az_mps2.to_bits(),
+                    "az bits, seq {}",
+                    y.seq
+                );
+                assert_eq!(x.ax_mps2.map(f64::to_bits), y.ax_mps2.map(f64::to_bits));
+                assert_eq!(x, y);
+            }
+            (RecordedEvent::Source(SourceEvent::Marker(x)), SourceEvent::Marker(y)) => {
+                assert_eq!(x.time_s.to_bits(), y.time_s.to_bits());
+                assert_eq!(x, y);
+            }
+            (RecordedEvent::Source(x), y) => assert_eq!(x, y),
+            (other, _) => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(
+        back.last().unwrap(),
+        &RecordedEvent::Result {
+            time_ns: T0_NS + 99,
+            json: json.to_string()
+        }
+    );
+    // NaN survives bit-exactly too (compared by bits, since NaN != NaN).
+    let dir2 = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::create(&cfg(dir2.path()), &meta()).unwrap();
+    let nan = f64::from_bits(0x7ff8_0000_dead_beef);
+    let mut s = sample(0);
+    s.az_mps2 = nan;
+    rec.write_event(&SourceEvent::Sample(s)).unwrap();
+    let f = rec.finish().unwrap();
+    assert_eq!(samples_of(&f[0])[0].az_mps2.to_bits(), nan.to_bits());
+
+    // Summary: four channels with the right counts; metadata carried.
+    let counts = summary_counts(&files[0]);
+    assert_eq!(counts["/accel/raw"], 8);
+    assert_eq!(counts["/diagnostics"], 10);
+    assert_eq!(counts["/markers"], 2);
+    assert_eq!(counts["/results"], 1);
+    let rep = inspect_file(&files[0]).unwrap();
+    assert!(rep.complete);
+    assert_eq!(rep.metadata["sensor_position"], "front-left lower arm");
+    assert_eq!(rep.metadata["vehicle"], "testcar");
+    assert!(rep.metadata["software_version"].starts_with("springride "));
+}
+
+#[test]
+fn config_validation_names_the_field() {
+    let ok = RecorderConfig::default();
+    assert!(ok.validate().is_ok());
+    let cases: Vec<(RecorderConfig, &str)> = vec![
+        (
+            RecorderConfig {
+                vehicle: "a/b".into(),
+                ..ok.clone()
+            },
+            "recorder.vehicle",
+        ),
+        (
+            RecorderConfig {
+                flush_interval_s: 0.0,
+                ..ok.clone()
+            },
+            "recorder.flush_interval_s",
+        ),
+        (
+            RecorderConfig {
+                sync_interval_s: f64::NAN,
+                ..ok.clone()
+            },
+            "recorder.sync_interval_s",
+        ),
+        (
+            RecorderConfig {
+                max_file_bytes: 10,
+                ..ok.clone()
+            },
+            "recorder.max_file_bytes",
+        ),
+        (
+            RecorderConfig {
+                max_file_duration_s: -1.0,
+                ..ok.clone()
+            },
+            "recorder.max_file_duration_s",
+        ),
+        (
+            RecorderConfig {
+                chunk_size_bytes: 1,
+                ..ok.clone()
+            },
+            "recorder.chunk_size_bytes",
+        ),
+        (
+            RecorderConfig {
+                queue_capacity: 0,
+                ..ok.clone()
+            },
+            "recorder.queue_capacity",
+        ),
+    ];
+    for (c, field) in cases {
+        assert_eq!(c.validate().unwrap_err().field, field);
+    }
+    let parsed: RecorderConfig =
+        toml::from_str("vehicle = \"golf\"\nflush_interval_s = 0.5").unwrap();
+    assert_eq!(parsed.vehicle, "golf");
+    assert_eq!(parsed.flush_interval_s, 0.5);
+    assert_eq!(parsed.max_file_bytes, ok.max_file_bytes);
+    assert!(toml::from_str::<RecorderConfig>("bogus = 1").is_err());
+}
+
+fn check_continuity(files: &[PathBuf]) -> Vec<usize> {
+    let mut next = 0u64;
+    let mut per_file = Vec::new();
+    for f in files {
+        let s = samples_of(f);
+        for x in &s {
+            assert_eq!(
+                x.seq,
+                next,
+                "seq continuity across files at {}",
+                f.display()
+            );
+            next += 1;
+        }
+        per_file.push(s.len());
+        // Every file is complete and carries the metadata.
+        assert!(
+            scan_records(f).unwrap().complete,
+            "{} complete",
+            f.display()
+        );
+        assert_eq!(
+            inspect_file(f).unwrap().metadata["sensor_position"],
+            "front-left lower arm"
+        );
+    }
+    per_file
+}
+
+#[test]
+fn rotation_by_duration_names_and_splits_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = RecorderConfig {
+        max_file_duration_s: 1.0,
+        ..cfg(dir.path())
+    };
+    let mut rec = Recorder::create(&c, &meta()).unwrap();
+    for i in 0..3500 {
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+    }
+    let files = rec.finish().unwrap();
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.len(), 4, "{names:?}");
+    // First file: named from the wall clock at create; the others from the sample time.
+    let first = &names[0];
+    assert!(
+        first.starts_with("testcar_") && first.ends_with("Z_000.mcap"),
+        "{first}"
+    );
+    assert_eq!(first.len(), "testcar_20261213T000000Z_000.mcap".len());
+    assert_eq!(names[1], "testcar_20261213T000001Z_001.mcap");
+    assert_eq!(names[2], "testcar_20261213T000002Z_002.mcap");
+    assert_eq!(names[3], "testcar_20261213T000003Z_003.mcap");
+    assert_eq!(check_continuity(&files), vec![1000, 1000, 1000, 500]);
+}
+
+#[test]
+fn rotation_by_size_keeps_every_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = RecorderConfig {
+        max_file_bytes: 16 * 1024,
+        chunk_size_bytes: 4096,
+        flush_interval_s: 60.0,
+        ..cfg(dir.path())
+    };
+    let mut rec = Recorder::create(&c, &meta()).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for i in 0..20_000 {
+        let mut s = sample(i);
+        s.az_mps2 = rng.random_range(-30.0..30.0); // incompressible-ish payload
+        rec.write_event(&SourceEvent::Sample(s)).unwrap();
+    }
+    let files = rec.finish().unwrap();
+    assert!(files.len() >= 5, "{} files", files.len());
+    let per_file = check_continuity(&files);
+    assert_eq!(per_file.iter().sum::<usize>(), 20_000);
+    for f in &files[..files.len() - 1] {
+        let len = std::fs::metadata(f).unwrap().len();
+        assert!(len >= 16 * 1024, "{} rotated early at {len} B", f.display());
+        assert!(len < 4 * 16 * 1024, "{} overshoots: {len} B", f.display());
+    }
+}
+
+#[test]
+fn disk_floor_stops_reports_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let free = Arc::new(AtomicU64::new(10_000_000));
+    let f2 = free.clone();
+    let c = RecorderConfig {
+        flush_interval_s: 0.001,
+        min_free_bytes: 1_000_000,
+        resume_margin_bytes: 500_000,
+        ..cfg(dir.path())
+    };
+    let mut rec = Recorder::create_with_probe(
+        &c,
+        &meta(),
+        Arc::new(move |_p: &Path| Ok(f2.load(Ordering::SeqCst))),
+    )
+    .unwrap();
+    let pause = || std::thread::sleep(Duration::from_millis(5));
+    let mut seq = 0;
+    let mut write = |rec: &mut Recorder, n: u64| {
+        for _ in 0..n {
+            rec.write_event(&SourceEvent::Sample(sample(seq))).unwrap();
+            seq += 1;
+        }
+    };
+    write(&mut rec, 100);
+    free.store(200_000, Ordering::SeqCst);
+    pause();
+    write(&mut rec, 50);
+    assert!(rec.stats().disk_floor_active);
+    assert_eq!(rec.stats().samples_not_written, 50);
+    // Above the floor but below floor + margin: still paused.
+    free.store(1_200_000, Ordering::SeqCst);
+    pause();
+    write(&mut rec, 10);
+    assert!(rec.stats().disk_floor_active);
+    rec.write_result(T0_NS, "{}").unwrap(); // accepted without error while paused
+    free.store(1_600_000, Ordering::SeqCst);
+    pause();
+    write(&mut rec, 100);
+    let st = rec.stats();
+    assert!(!st.disk_floor_active);
+    assert_eq!(st.samples_not_written, 60);
+    assert_eq!(st.samples_written, 200);
+    assert_eq!(st.events_not_written, 1);
+    let files = rec.finish().unwrap();
+    assert_eq!(files.len(), 1);
+    let ev = all_events(&files[0]);
+    let seqs: Vec<u64> = ev
+        .iter()
+        .filter_map(|e| match e {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s.seq),
+            _ => None,
+        })
+        .collect();
+    let expect: Vec<u64> = (0..100).chain(160..260).collect();
+    assert_eq!(seqs, expect);
+    let diags: Vec<&Diagnostic> = ev
+        .iter()
+        .filter_map(|e| match e {
+            RecordedEvent::Source(SourceEvent::Diagnostic(d)) => Some(d),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(diags.len(), 2, "{diags:?}");
+    assert_eq!(
+        diags[0].kind,
+        DiagnosticKind::DiskFloor {
+            free_bytes: 200_000
+        }
+    );
+    assert_eq!(diags[1].kind, DiagnosticKind::Other);
+    assert!(
+        diags[1].detail.contains("60 samples not written"),
+        "{}",
+        diags[1].detail
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_queue_counts_drops_and_records_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = RecorderConfig {
+        queue_capacity: 8,
+        flush_interval_s: 0.05,
+        ..cfg(dir.path())
+    };
+    let opts = TaskOptions {
+        write_delay: Duration::from_millis(2),
+        ..TaskOptions::default()
+    };
+    let (handle, join) = RecorderTask::spawn_with(c, meta(), opts).unwrap();
+    let h2 = handle.clone();
+    const N: u64 = 400;
+    for i in 0..N {
+        h2.send_event(SourceEvent::Sample(sample(i)));
+    }
+    handle.send_result(T0_NS, r#"{"ok":true}"#.into());
+    let drops = handle.drops();
+    // 400 sends in microseconds vs 2 ms per write and 8 slots: most must drop.
+    assert!(drops >= N / 2, "drops {drops}");
+    let files = join.finish().await.unwrap();
+    let ev = all_events(&files[0]);
+    let written = ev
+        .iter()
+        .filter(|e| matches!(e, RecordedEvent::Source(SourceEvent::Sample(_))))
+        .count() as u64;
+    let results = ev
+        .iter()
+        .filter(|e| matches!(e, RecordedEvent::Result { .. }))
+        .count() as u64;
+    let recorded_drops: u64 = ev
+        .iter()
+        .filter_map(|e| match e {
+            RecordedEvent::Source(SourceEvent::Diagnostic(Diagnostic {
+                kind: DiagnosticKind::QueueDrop { count },
+                ..
+            })) => Some(*count),
+            _ => None,
+        })
+        .sum();
+    assert_eq!(
+        written + results + drops,
+        N + 1,
+        "every event written or counted"
+    );
+    assert_eq!(
+        recorded_drops, drops,
+        "drops recorded as QueueDrop diagnostics"
+    );
+    // Written samples keep their order (a subsequence of what was sent).
+    let seqs: Vec<u64> = ev
+        .iter()
+        .filter_map(|e| match e {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s.seq),
+            _ => None,
+        })
+        .collect();
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]));
+    handle.send_event(SourceEvent::Sample(sample(N)));
+    assert_eq!(handle.drops(), drops + 1, "sends after finish are counted");
+}
+
+#[test]
+fn inspect_reports_rate_gaps_and_truncation_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::create(
+        &RecorderConfig {
+            chunk_size_bytes: 2048,
+            ..cfg(dir.path())
+        },
+        &meta(),
+    )
+    .unwrap();
+    for i in (0..2000).filter(|i| !(500..510).contains(i)) {
+        if i == 510 {
+            rec.write_event(&SourceEvent::Diagnostic(Diagnostic {
+                mono_time_ns: 1,
+                kind: DiagnosticKind::Gap {
+                    after_seq: 499,
+                    missing: 10,
+                },
+                detail: "test".into(),
+            }))
+            .unwrap();
+        }
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+    }
+    let files = rec.finish().unwrap();
+    let r = inspect_file(&files[0]).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.valid_end, r.file_len);
+    assert_eq!(r.sample_count, 1990);
+    assert_eq!((r.seq_gaps, r.seq_missing), (1, 10));
+    assert_eq!((r.gap_diagnostics, r.gap_diagnostic_missing), (1, 10));
+    assert_eq!(r.sample_rate_hz, Some(1000.0));
+    assert_eq!(r.start_log_time_ns, Some(T0_NS as u64));
+    assert_eq!(r.end_log_time_ns, Some(T0_NS as u64 + 1999 * 1_000_000));
+    let accel = r.channels.iter().find(|c| c.topic == "/accel/raw").unwrap();
+    assert_eq!(
+        (
+            accel.schema.as_str(),
+            accel.message_encoding.as_str(),
+            accel.message_count
+        ),
+        ("springride.AccelSample", "protobuf", 1990)
+    );
+
+    // Truncate mid-file: the reader ends with an error naming the offset of the last
+    // complete record; cutting the file exactly there reads the same samples.
+    let full = std::fs::read(&files[0]).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() / 2]).unwrap();
+    let items: Vec<_> = read_events(&cut).unwrap().collect();
+    let last = items.last().unwrap();
+    let valid_end = match last {
+        Err(RecordError::Truncated {
+            valid_end,
+            file_len,
+            ..
+        }) => {
+            assert_eq!(*file_len, full.len() as u64 / 2);
+            *valid_end
+        }
+        other => panic!("expected truncation error, got {other:?}"),
+    };
+    assert!(valid_end > 8 && valid_end < full.len() as u64 / 2);
+    let n_cut = items.iter().filter(|i| i.is_ok()).count();
+    assert!(n_cut > 100, "{n_cut} events readable");
+    let exact = dir.path().join("exact.mcap");
+    std::fs::write(&exact, &full[..valid_end as usize]).unwrap();
+    let n_exact = read_events(&exact).unwrap().filter(|i| i.is_ok()).count();
+    assert_eq!(n_exact, n_cut);
+    let ri = inspect_file(&cut).unwrap();
+    assert!(!ri.complete);
+    assert_eq!(ri.valid_end, valid_end);
+    // Recover: a complete file with the same events.
+    let out = dir.path().join("recovered.mcap");
+    let rep = recover_file(&cut, &out).unwrap();
+    assert_eq!(rep.messages_saved as usize, n_cut);
+    assert_eq!(rep.input_valid_end, valid_end);
+    assert!(scan_records(&out).unwrap().complete);
+    let counts = summary_counts(&out);
+    assert_eq!(counts.values().sum::<u64>() as usize, n_cut);
+    let orig: Vec<_> = read_events(&cut).unwrap().filter_map(Result::ok).collect();
+    assert_eq!(all_events(&out), orig);
+    assert_eq!(inspect_file(&out).unwrap().metadata, r.metadata);
+}
+
+#[test]
+fn garbage_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("junk.mcap");
+    std::fs::write(&p, b"not an mcap file at all").unwrap();
+    assert!(matches!(read_events(&p), Err(RecordError::NotMcap { .. })));
+    assert!(matches!(inspect_file(&p), Err(RecordError::NotMcap { .. })));
+    // Valid magic, then zeros: an error with offset 8, no panic.
+    let mut bytes = b"\x89MCAP0\r\n".to_vec();
+    bytes.extend_from_slice(&[0u8; 100]);
+    std::fs::write(&p, &bytes).unwrap();
+    let s = scan_records(&p).unwrap();
+    assert_eq!((s.valid_end, s.complete), (8, false));
+    let items: Vec<_> = read_events(&p).unwrap().collect();
+    assert!(
+        items.iter().all(|i| i.is_err()) && items.len() == 1,
+        "{items:?}"
+    );
+}
