@@ -418,3 +418,67 @@ async fn unplug_and_replug_reports_disconnect_reconnect_and_gap() {
     );
     let _ = old_slave;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ascii_unplug_replug_continues_numbering_and_reports_time_gap() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let link = dir.path().join("daq");
+    let first = open_pty();
+    point_link(&link, &first.slave);
+    let (tx, mut rx) = mpsc::channel(1024);
+    let src = tokio::spawn(run(test_config(&link, SerialMode::Ascii), tx));
+    let mut ev = Vec::new();
+    recv_until(&mut rx, &mut ev, |e| {
+        is_kind(e, |k| *k == DiagnosticKind::Connected)
+    })
+    .await;
+    let lines = |r: std::ops::Range<u64>| -> Vec<u8> {
+        r.map(|i| encode_ascii_sample(i * 1000, None, None, i as f64))
+            .collect::<String>()
+            .into_bytes()
+    };
+    let mut bytes = lines(0..20);
+    bytes.extend_from_slice(b"20000,9.8"); // cut off by the unplug
+    write_all(&first.master, bytes).await;
+    recv_until(
+        &mut rx,
+        &mut ev,
+        |e| matches!(e, SourceEvent::Sample(s) if s.seq == 19),
+    )
+    .await;
+    drop(first);
+    recv_until(&mut rx, &mut ev, |e| {
+        is_kind(e, |k| *k == DiagnosticKind::Disconnected)
+    })
+    .await;
+    let second = open_pty();
+    point_link(&link, &second.slave);
+    recv_until(&mut rx, &mut ev, |e| {
+        is_kind(e, |k| matches!(k, DiagnosticKind::Reconnected { .. }))
+    })
+    .await;
+    write_all(&second.master, lines(30..40)).await;
+    recv_until(
+        &mut rx,
+        &mut ev,
+        |e| matches!(e, SourceEvent::Sample(s) if s.daq_time_us == Some(39_000)),
+    )
+    .await;
+    drop(rx);
+    let _ = tokio::time::timeout(Duration::from_secs(5), src)
+        .await
+        .expect("source ends");
+
+    assert_eq!(
+        sample_seqs(&ev),
+        (0..30).collect::<Vec<u64>>(),
+        "numbering continues after the replug"
+    );
+    // 19 ms → 30 ms at 1 kHz: 10 samples missing after seq 19.
+    assert_eq!(gaps(&ev), vec![(19, 10)]);
+    assert_eq!(
+        aggregated_count(&ev, &DiagnosticKind::FramingError),
+        1,
+        "the cut-off line"
+    );
+}

@@ -211,7 +211,8 @@ impl ErrorTally {
     }
 
     /// The aggregated diagnostic, if any error was counted since the last one. The detail starts
-    /// with `count=<n> total=<m>`; byte offsets count from the start of the connection.
+    /// with `count=<n> total=<m>`; byte offsets count bytes received since the source started
+    /// (over all connections).
     fn take(&mut self, kind: DiagnosticKind, device: &str) -> Option<Diagnostic> {
         if self.count == 0 {
             return None;
@@ -234,15 +235,13 @@ impl ErrorTally {
     }
 }
 
-/// Per-run state that survives reconnects: gap detectors, aggregated error counts.
+/// Per-run state that survives reconnects: gap detectors, aggregated error counts. (The decoder
+/// survives too: its `finish` drops a partial frame at each loss, ASCII numbering continues.)
 struct Session {
     device: String,
     mode: SerialMode,
     seq_gaps: GapDetector,
     time_gaps: TimeGapDetector,
-    /// ASCII sequence numbers continue across reconnects.
-    ascii_seq_base: u64,
-    ascii_last_seq: Option<u64>,
     crc: ErrorTally,
     framing: ErrorTally,
 }
@@ -287,8 +286,6 @@ impl Session {
                     let gap = match self.mode {
                         SerialMode::Binary => self.seq_gaps.check(s.seq),
                         SerialMode::Ascii => {
-                            s.seq += self.ascii_seq_base;
-                            self.ascii_last_seq = Some(s.seq);
                             s.daq_time_us.and_then(|t| self.time_gaps.check(s.seq, t))
                         }
                     };
@@ -396,8 +393,6 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
         mode: cfg.mode,
         seq_gaps: GapDetector::new(),
         time_gaps: TimeGapDetector::new(1e6 / cfg.sample_rate_hz),
-        ascii_seq_base: 0,
-        ascii_last_seq: None,
         crc: ErrorTally::default(),
         framing: ErrorTally::default(),
     };
@@ -452,13 +447,6 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
         // A partial frame/line from before the loss can never complete.
         let mut items = Vec::new();
         decoder.finish(&mut |d| items.push(d));
-        if matches!(decoder, WireDecoder::Ascii(_)) {
-            // A new LineDecoder numbers from 0 again; keep ASCII sequence numbers increasing.
-            session.ascii_seq_base = session
-                .ascii_last_seq
-                .map_or(session.ascii_seq_base, |s| s + 1);
-            decoder = cfg.decoder();
-        }
         let (host, mono) = (wall_now_ns(), mono_now_ns());
         if session.forward(&mut items, host, mono, &tx).await.is_err()
             || session.flush_errors(&tx).await.is_err()
@@ -607,8 +595,6 @@ mod tests {
             mode: SerialMode::Binary,
             seq_gaps: GapDetector::new(),
             time_gaps: TimeGapDetector::new(1000.0),
-            ascii_seq_base: 0,
-            ascii_last_seq: None,
             crc: ErrorTally::default(),
             framing: ErrorTally::default(),
         };
