@@ -1,1 +1,147 @@
-//! candump `-l` log replay.
+//! candump `-l` log replay: a synchronous iterator of [`SourceEvent`]s.
+//!
+//! Lines (`(1735270496.916858) can0 123#0011...`, FD `123##1...`, error frames
+//! `20000004#...`) are parsed by `socketcan::dump::Reader` and decoded by the same
+//! [`CanDecoder`] as the live source. `daq_time_us` is the log timestamp (µs since the epoch,
+//! as candump writes it), `host_time_ns` the same instant in ns, `mono_time_ns` the time since
+//! the log's first line.
+//!
+//! A line that does not parse is yielded as `Err(CandumpError::Parse { path, line, .. })` and
+//! iteration continues with the next line (count and skip); an I/O error ends the iteration.
+
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use socketcan::dump::{ParseError, Reader};
+
+use super::can::{CanConfig, CanDecoder, CanError, CanStats, FrameTime};
+use super::SourceEvent;
+
+/// Errors of candump replay; each names the file (and line).
+#[derive(Debug, thiserror::Error)]
+pub enum CandumpError {
+    #[error("cannot open candump log {path}: {source}")]
+    Open {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("candump log {path}: {source}")]
+    Config { path: PathBuf, source: CanError },
+    #[error("candump log {path}, line {line}: {source}")]
+    Parse {
+        path: PathBuf,
+        line: u64,
+        source: ParseError,
+    },
+    #[error("candump log {path}, line {line}: read error: {source}")]
+    Io {
+        path: PathBuf,
+        line: u64,
+        source: std::io::Error,
+    },
+}
+
+/// Replays a candump log through a [`CanDecoder`].
+pub struct CandumpReader {
+    path: PathBuf,
+    reader: Reader<BufReader<File>>,
+    decoder: CanDecoder,
+    line: u64,
+    first_t_us: Option<u64>,
+    pending: VecDeque<SourceEvent>,
+    scratch: Vec<SourceEvent>,
+    malformed_lines: u64,
+    done: bool,
+}
+
+impl CandumpReader {
+    /// Open `path`, decoding with the signal of `cfg` (its `interface` is not used: every
+    /// line's frames are decoded whatever interface name they carry).
+    pub fn open(path: impl AsRef<Path>, cfg: &CanConfig) -> Result<Self, CandumpError> {
+        let path = path.as_ref();
+        let decoder = CanDecoder::from_config(cfg).map_err(|source| CandumpError::Config {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::with_decoder(path, decoder)
+    }
+
+    /// Open `path` with an already built decoder.
+    pub fn with_decoder(path: impl AsRef<Path>, decoder: CanDecoder) -> Result<Self, CandumpError> {
+        let path = path.as_ref().to_owned();
+        let reader = Reader::from_file(&path).map_err(|source| CandumpError::Open {
+            path: path.clone(),
+            source,
+        })?;
+        Ok(CandumpReader {
+            path,
+            reader,
+            decoder,
+            line: 0,
+            first_t_us: None,
+            pending: VecDeque::new(),
+            scratch: Vec::new(),
+            malformed_lines: 0,
+            done: false,
+        })
+    }
+
+    /// Decoder counts (frames, samples, error classes, malformed frames, gaps).
+    pub fn stats(&self) -> &CanStats {
+        self.decoder.stats()
+    }
+
+    /// Lines that did not parse.
+    pub fn malformed_lines(&self) -> u64 {
+        self.malformed_lines
+    }
+}
+
+impl Iterator for CandumpReader {
+    type Item = Result<SourceEvent, CandumpError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(ev) = self.pending.pop_front() {
+                return Some(Ok(ev));
+            }
+            if self.done {
+                return None;
+            }
+            self.line += 1;
+            let rec = match self.reader.next_record() {
+                Ok(Some(rec)) => rec,
+                Ok(None) => {
+                    self.done = true;
+                    return None;
+                }
+                Err(ParseError::Io(source)) => {
+                    self.done = true;
+                    return Some(Err(CandumpError::Io {
+                        path: self.path.clone(),
+                        line: self.line,
+                        source,
+                    }));
+                }
+                Err(source) => {
+                    self.malformed_lines += 1;
+                    return Some(Err(CandumpError::Parse {
+                        path: self.path.clone(),
+                        line: self.line,
+                        source,
+                    }));
+                }
+            };
+            let first = *self.first_t_us.get_or_insert(rec.t_us);
+            let t = FrameTime {
+                host_time_ns: i64::try_from(rec.t_us.saturating_mul(1000)).unwrap_or(i64::MAX),
+                mono_time_ns: rec.t_us.saturating_sub(first).saturating_mul(1000),
+                daq_time_us: Some(rec.t_us),
+            };
+            self.decoder.decode(&rec.frame, t, &mut self.scratch);
+            self.pending.extend(self.scratch.drain(..));
+        }
+    }
+}

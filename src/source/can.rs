@@ -1,1 +1,0 @@
-//! SocketCAN source and CAN signal decoding.
