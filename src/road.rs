@@ -25,6 +25,15 @@
 //! (not the paper's overdamped 15,564 N·s/m, see [`crate::quarter_car`]) for realism; the
 //! output is the dynamic unsprung acceleration (gravity not included), what a lower-arm
 //! accelerometer with gravity removed reads.
+//!
+//! **Preset results** (120 s at 1 kHz, seeds 1–4, see `tests/road.rs`): residential kurtosis
+//! 8.9–11.2, mean 9.7 (paper 9.68); rural 3.8–4.0 (paper 4.02); RMS ≈ 3.1 / 9.1 m/s². The
+//! lower-arm acceleration PSD peaks at the wheel-hop frequency (≈ 11.5 Hz), not at the 1–2 Hz
+//! the paper reports: for an ISO 8608 road (w = 2, flat road-velocity spectrum) the unsprung
+//! acceleration of a linear quarter car is necessarily dominated by wheel hop; the 1–2 Hz
+//! content (body bounce ≈ 1.1 Hz, bump fundamental ≈ 1.1 Hz for 3.7 m at 30 km/h) is present
+//! but lower. The paper's peak probably reflects its sensor / pre-processing (or a low-pass),
+//! which is not specified.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -87,9 +96,9 @@ impl Iso8608Class {
 )]
 #[serde(rename_all = "lowercase")]
 pub enum RoadPreset {
-    /// Smooth road (class A), 30 km/h, half-sine speed bumps every 20–40 s.
+    /// Smooth road (class A), 30 km/h, 85 mm × 3.7 m half-sine speed bumps every 20–40 s.
     Residential,
-    /// Rougher road (class B) with roughness modulation, 70 km/h, no bumps.
+    /// Rougher road (class B), log-normal roughness modulation (σ = 0.27, 20 m), 70 km/h, no bumps.
     Rural,
 }
 

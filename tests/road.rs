@@ -142,8 +142,8 @@ fn residential_kurtosis_near_paper() {
         ks.push(k);
     }
     let mean = ks.iter().sum::<f64>() / ks.len() as f64;
-    assert!((7.0..13.0).contains(&mean), "residential kurtosis {ks:?}");
-    assert!(ks.iter().all(|k| *k > 4.0), "{ks:?}");
+    assert!((8.5..11.0).contains(&mean), "residential kurtosis {ks:?}");
+    assert!(ks.iter().all(|k| (6.0..14.0).contains(k)), "{ks:?}");
 }
 
 #[test]
@@ -157,7 +157,8 @@ fn rural_kurtosis_near_paper() {
         ks.push(k);
     }
     let mean = ks.iter().sum::<f64>() / ks.len() as f64;
-    assert!((3.5..4.6).contains(&mean), "rural kurtosis {ks:?}");
+    assert!((3.6..4.4).contains(&mean), "rural kurtosis {ks:?}");
+    assert!(ks.iter().all(|k| (3.3..4.8).contains(k)), "{ks:?}");
 }
 
 #[test]
