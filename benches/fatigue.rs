@@ -63,7 +63,7 @@ fn bench(c: &mut Criterion) {
     let k = params.stress_map.stress_per_newton_mpa();
     let mut cycles: Vec<Cycle> = Vec::new();
     let mut rf = Rainflow::new(20.0).unwrap();
-    let mut to_mpa = |c: Cycle| Cycle {
+    let to_mpa = |c: Cycle| Cycle {
         range: k * c.range,
         mean: k * c.mean,
         count: c.count,
@@ -85,12 +85,7 @@ fn bench(c: &mut Criterion) {
     ] {
         let sl = StrainLife::new(&Material::sae5160(), life, local).unwrap();
         g.bench_function(name, |b| {
-            b.iter(|| {
-                black_box(&cycles)
-                    .iter()
-                    .map(|c| sl.damage(c))
-                    .sum::<f64>()
-            })
+            b.iter(|| black_box(&cycles).iter().map(|c| sl.damage(c)).sum::<f64>())
         });
     }
     g.finish();

@@ -237,8 +237,8 @@ impl StrainLife {
     /// Ramberg–Osgood cyclic curve `ε(σ) = σ/E + (σ/K')^(1/n')` (odd in `σ`).
     pub fn cyclic_strain(&self, sigma_mpa: f64) -> f64 {
         let s = sigma_mpa.abs();
-        let e = s / self.m.youngs_modulus_mpa
-            + (s / self.m.cyclic_strength_coeff_mpa).powf(self.inv_n);
+        let e =
+            s / self.m.youngs_modulus_mpa + (s / self.m.cyclic_strength_coeff_mpa).powf(self.inv_n);
         e.copysign(sigma_mpa)
     }
 
@@ -385,7 +385,7 @@ impl StrainLife {
 /// decreasing, so Newton started at the lower bound `max_i ln(P/A_i)/α_i` (each term alone
 /// undershoots the root) increases monotonically to the root without overshoot.
 fn solve_reversals(p: f64, a: f64, alpha: f64, b: f64, beta: f64) -> f64 {
-    if !(p > 0.0) {
+    if p.is_nan() || p <= 0.0 {
         return f64::INFINITY;
     }
     let ln_p = p.ln();

@@ -32,12 +32,17 @@ fn run(p: &FatigueParams, xs: &[f64], mode: ResidueMode) -> springride::fatigue:
 fn wahl_stress_matches_hand_calculation() {
     // C = 96/12 = 8: K_w = 31/28 + 0.615/8 = 1.184018; τ(1 kN) = K_w·8·1000·96/(π·12³).
     assert!(rel(wahl_factor(8.0), 31.0 / 28.0 + 0.076875) < 1e-15);
-    let map = StressMap::Wahl { wire_diameter_mm: 12.0, coil_diameter_mm: 96.0 };
+    let map = StressMap::Wahl {
+        wire_diameter_mm: 12.0,
+        coil_diameter_mm: 96.0,
+    };
     let tau = 1.184_017_857_142_857 * 768_000.0 / (std::f64::consts::PI * 1728.0);
     assert!((tau - 167.504).abs() < 1e-3, "τ = {tau}");
     assert!(rel(map.stress_mpa(1000.0), 3f64.sqrt() * tau) < 1e-12);
     assert!(rel(map.stress_mpa(-500.0), -0.5 * 3f64.sqrt() * tau) < 1e-12);
-    let lin = StressMap::Linear { stress_per_newton_mpa: 0.25 };
+    let lin = StressMap::Linear {
+        stress_per_newton_mpa: 0.25,
+    };
     assert_eq!(lin.stress_mpa(4000.0), 1000.0);
 }
 
@@ -52,17 +57,40 @@ fn default_preload_stress_is_plausible() {
 #[test]
 fn invalid_parameters_name_the_field() {
     let bad = |map: StressMap| map.validate().unwrap_err();
-    let e = bad(StressMap::Wahl { wire_diameter_mm: 0.0, coil_diameter_mm: 100.0 });
-    assert!(matches!(e, FatigueError::InvalidStressMap { field: "wire_diameter_mm", .. }));
-    let e = bad(StressMap::Wahl { wire_diameter_mm: 12.0, coil_diameter_mm: 10.0 });
+    let e = bad(StressMap::Wahl {
+        wire_diameter_mm: 0.0,
+        coil_diameter_mm: 100.0,
+    });
+    assert!(matches!(
+        e,
+        FatigueError::InvalidStressMap {
+            field: "wire_diameter_mm",
+            ..
+        }
+    ));
+    let e = bad(StressMap::Wahl {
+        wire_diameter_mm: 12.0,
+        coil_diameter_mm: 10.0,
+    });
     assert!(e.to_string().contains("coil_diameter_mm"));
-    let e = bad(StressMap::Linear { stress_per_newton_mpa: f64::NAN });
+    let e = bad(StressMap::Linear {
+        stress_per_newton_mpa: f64::NAN,
+    });
     assert!(e.to_string().contains("stress_per_newton_mpa"));
-    let p = FatigueParams { hysteresis_n: -1.0, ..FatigueParams::default() };
-    assert!(matches!(SpringFatigue::new(&p), Err(FatigueError::InvalidHysteresis(_))));
+    let p = FatigueParams {
+        hysteresis_n: -1.0,
+        ..FatigueParams::default()
+    };
+    assert!(matches!(
+        SpringFatigue::new(&p),
+        Err(FatigueError::InvalidHysteresis(_))
+    ));
     let mut p = FatigueParams::default();
     p.material.youngs_modulus_mpa = -1.0;
-    assert!(SpringFatigue::new(&p).unwrap_err().to_string().contains("youngs_modulus_mpa"));
+    assert!(SpringFatigue::new(&p)
+        .unwrap_err()
+        .to_string()
+        .contains("youngs_modulus_mpa"));
 }
 
 #[test]
@@ -74,7 +102,11 @@ fn sinusoid_damage_is_count_over_closed_form_life() {
         (LifeModel::CoffinManson, LocalModel::Elastic),
         (LifeModel::Basquin, LocalModel::Neuber),
     ] {
-        let p = FatigueParams { life_model: life, local_model: local, ..FatigueParams::default() };
+        let p = FatigueParams {
+            life_model: life,
+            local_model: local,
+            ..FatigueParams::default()
+        };
         let amp = 1500.0;
         let xs = sinusoid(PRELOAD_N, amp, 60);
         let s = run(&p, &xs, ResidueMode::Repeat);
@@ -82,7 +114,12 @@ fn sinusoid_damage_is_count_over_closed_form_life() {
         let sl = StrainLife::new(&Material::sae5160(), life, local).unwrap();
         let n = sl.cycles_to_failure(k * (PRELOAD_N + amp), k * (PRELOAD_N - amp));
         assert_eq!(s.cycles, 60.0, "{life:?}");
-        assert!(rel(s.damage, 60.0 / n) < 1e-9, "{life:?}: {} vs {}", s.damage, 60.0 / n);
+        assert!(
+            rel(s.damage, 60.0 / n) < 1e-9,
+            "{life:?}: {} vs {}",
+            s.damage,
+            60.0 / n
+        );
         assert!(rel(s.blocks_to_failure, n / 60.0) < 1e-9);
         // Histogram: all 60 cycles in the bin of range 2·A·k ≈ 900.5 MPa.
         let bin = (2.0 * amp * k / RangeHistogram::BIN_WIDTH_MPA) as usize;
@@ -134,7 +171,9 @@ fn road_force(secs: usize, std_n: f64, seed: u64) -> Vec<f64> {
     }
     let mean = raw.iter().sum::<f64>() / n as f64;
     let sd = (raw.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-    raw.iter().map(|v| PRELOAD_N + (v - mean) / sd * std_n).collect()
+    raw.iter()
+        .map(|v| PRELOAD_N + (v - mean) / sd * std_n)
+        .collect()
 }
 
 #[test]
@@ -150,6 +189,10 @@ fn default_calibration_gives_table2_range() {
             "std {std_n} N: {:e} blocks",
             s.blocks_to_failure
         );
+        eprintln!(
+            "std {std_n} N, {secs} s: {} cycles, {:e} blocks",
+            s.cycles, s.blocks_to_failure
+        );
         lives.push(s.blocks_to_failure);
     }
     // Rougher road → shorter life, by orders of magnitude (SWT exponent 2b = −0.16).
@@ -162,13 +205,18 @@ fn hysteresis_gate_in_newtons() {
     let xs = sinusoid(PRELOAD_N, 5.0, 2)
         .iter()
         .enumerate()
-        .map(|(i, _)| PRELOAD_N + 5.0 * (2.0 * std::f64::consts::PI * 50.0 * i as f64 / 1000.0).sin())
+        .map(|(i, _)| {
+            PRELOAD_N + 5.0 * (2.0 * std::f64::consts::PI * 50.0 * i as f64 / 1000.0).sin()
+        })
         .collect::<Vec<_>>();
     let gated = run(&FatigueParams::default(), &xs, ResidueMode::Half);
     assert_eq!(gated.cycles, 0.0);
     assert_eq!(gated.damage, 0.0);
     assert_eq!(gated.blocks_to_failure, f64::INFINITY);
-    let p0 = FatigueParams { hysteresis_n: 0.0, ..FatigueParams::default() };
+    let p0 = FatigueParams {
+        hysteresis_n: 0.0,
+        ..FatigueParams::default()
+    };
     let ungated = run(&p0, &xs, ResidueMode::Half);
     assert!(ungated.cycles > 90.0);
     assert!(ungated.damage > 0.0);
@@ -197,12 +245,19 @@ fn params_serde_roundtrip() {
     let back: FatigueParams = serde_json::from_str(&json).unwrap();
     assert_eq!(back, p);
     let t = toml::to_string(&FatigueParams {
-        stress_map: StressMap::Linear { stress_per_newton_mpa: 0.3 },
+        stress_map: StressMap::Linear {
+            stress_per_newton_mpa: 0.3,
+        },
         life_model: LifeModel::CoffinManson,
         ..p
     })
     .unwrap();
     assert!(t.contains("coffin-manson"), "{t}");
     let back: FatigueParams = toml::from_str(&t).unwrap();
-    assert_eq!(back.stress_map, StressMap::Linear { stress_per_newton_mpa: 0.3 });
+    assert_eq!(
+        back.stress_map,
+        StressMap::Linear {
+            stress_per_newton_mpa: 0.3
+        }
+    );
 }

@@ -132,7 +132,10 @@ fn astm_e1049_fig6_example() {
         rf.push(x, &mut |c| during.push(c));
     }
     assert_eq!(during.len(), 1);
-    assert_eq!((during[0].from, during[0].to, during[0].count), (-1.0, 3.0, 1.0));
+    assert_eq!(
+        (during[0].from, during[0].to, during[0].count),
+        (-1.0, 3.0, 1.0)
+    );
     assert_eq!(during[0].max(), 3.0);
     assert_eq!(during[0].min(), -1.0);
     // Residue: the diverging part -2, 1, -3, 5 (ASTM's starting-point half cycles), the
@@ -156,7 +159,14 @@ fn astm_example_repeat_mode() {
 
 /// Per-block counts of a long repetition: counts(4 blocks) − counts(3 blocks), by brute force.
 fn repeated_block_counts(block: &[f64]) -> BTreeMap<Key, f64> {
-    let rep = |k: usize| -> Vec<f64> { block.iter().copied().cycle().take(block.len() * k).collect() };
+    let rep = |k: usize| -> Vec<f64> {
+        block
+            .iter()
+            .copied()
+            .cycle()
+            .take(block.len() * k)
+            .collect()
+    };
     let h4 = histogram(brute_astm(&rep(4)));
     let h3 = histogram(brute_astm(&rep(3)));
     let mut diff = h4;
@@ -233,7 +243,10 @@ fn hysteresis_gate_filters_small_ripple() {
     // Excursions equal to the gate are filtered too (strict "more than").
     let xs = [0.0, 1.0, 0.0, 1.0, 0.0];
     assert!(streaming(&xs, 1.0, ResidueMode::Half).is_empty());
-    let counted: f64 = streaming(&xs, 0.99, ResidueMode::Half).iter().map(|c| c.count).sum();
+    let counted: f64 = streaming(&xs, 0.99, ResidueMode::Half)
+        .iter()
+        .map(|c| c.count)
+        .sum();
     assert_eq!(counted, 2.0);
 }
 
@@ -262,7 +275,19 @@ fn invalid_parameters_are_rejected() {
 
 #[test]
 fn non_finite_samples_are_skipped_and_counted() {
-    let xs = [-2.0, 1.0, f64::NAN, -3.0, 5.0, f64::INFINITY, -1.0, 3.0, -4.0, 4.0, -2.0];
+    let xs = [
+        -2.0,
+        1.0,
+        f64::NAN,
+        -3.0,
+        5.0,
+        f64::INFINITY,
+        -1.0,
+        3.0,
+        -4.0,
+        4.0,
+        -2.0,
+    ];
     let mut rf = Rainflow::new(0.0).unwrap();
     let mut out = Vec::new();
     for &x in &xs {
@@ -278,7 +303,13 @@ fn non_finite_samples_are_skipped_and_counted() {
 fn residue_cap_releases_oldest_and_counts_it() {
     // A converging spiral keeps every reversal in the residue.
     let xs: Vec<f64> = (0..100)
-        .map(|i| if i % 2 == 0 { 1000.0 - i as f64 } else { -1000.0 + i as f64 })
+        .map(|i| {
+            if i % 2 == 0 {
+                1000.0 - i as f64
+            } else {
+                -1000.0 + i as f64
+            }
+        })
         .collect();
     let mut rf = Rainflow::with_max_residue(0.0, 16).unwrap();
     let mut released = Vec::new();

@@ -19,7 +19,8 @@ fn m() -> Material {
 /// Ramberg–Osgood written independently: ε = σ/E + (σ/K')^(1/n').
 fn ro_strain(sigma: f64) -> f64 {
     let m = m();
-    sigma / m.youngs_modulus_mpa + (sigma / m.cyclic_strength_coeff_mpa).powf(1.0 / m.cyclic_hardening_exp)
+    sigma / m.youngs_modulus_mpa
+        + (sigma / m.cyclic_strength_coeff_mpa).powf(1.0 / m.cyclic_hardening_exp)
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -59,7 +60,11 @@ fn invalid_material_names_the_field() {
     assert!(bad.validate().is_err());
     let mut bad = m();
     bad.youngs_modulus_mpa = 0.0;
-    assert!(bad.validate().unwrap_err().to_string().contains("youngs_modulus_mpa"));
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("youngs_modulus_mpa"));
 }
 
 /// Nominal (S_max, S_min) that give exactly `n` cycles under the elastic local model, built
@@ -125,7 +130,12 @@ fn life_solve_satisfies_closed_forms_with_neuber() {
     );
     for model in MODELS {
         let sl = StrainLife::new(&mm, model, LocalModel::Neuber).unwrap();
-        for &(smax, smin) in &[(1400.0, 200.0), (1100.0, 900.0), (2500.0, -1500.0), (600.0, -600.0)] {
+        for &(smax, smin) in &[
+            (1400.0, 200.0),
+            (1100.0, 900.0),
+            (2500.0, -1500.0),
+            (600.0, -600.0),
+        ] {
             let n = sl.cycles_to_failure(smax, smin);
             assert!(n.is_finite() && n > 0.5, "{model:?} {smax} {smin}: {n}");
             let r = 2.0 * n;
@@ -137,14 +147,14 @@ fn life_solve_satisfies_closed_forms_with_neuber() {
                     sigma_max * ea,
                     sf * sf / e * r.powf(2.0 * b) + sf * ef * r.powf(b + c),
                 ),
-                LifeModel::Morrow => (
-                    ea,
-                    (sf - (sigma_max - sa)) / e * r.powf(b) + ef * r.powf(c),
-                ),
+                LifeModel::Morrow => (ea, (sf - (sigma_max - sa)) / e * r.powf(b) + ef * r.powf(c)),
                 LifeModel::CoffinManson => (ea, sf / e * r.powf(b) + ef * r.powf(c)),
                 LifeModel::Basquin => (sa, sf * r.powf(b)),
             };
-            assert!(rel(lhs, rhs) < 1e-10, "{model:?} {smax} {smin}: {lhs} vs {rhs}");
+            assert!(
+                rel(lhs, rhs) < 1e-10,
+                "{model:?} {smax} {smin}: {lhs} vs {rhs}"
+            );
         }
     }
 }
@@ -159,8 +169,14 @@ fn neuber_solutions_satisfy_their_equations() {
         for s in [s, -s] {
             let (sigma, eps) = sl.neuber_cyclic(s);
             assert!(rel(sigma * eps, s * s / e) < 1e-10, "S={s}");
-            assert!(rel(eps, ro_strain(sigma.abs()).copysign(s)) < 1e-10, "S={s}: ε off curve");
-            assert!(sigma.abs() <= s.abs() * (1.0 + 1e-15), "Neuber σ never exceeds S");
+            assert!(
+                rel(eps, ro_strain(sigma.abs()).copysign(s)) < 1e-10,
+                "S={s}: ε off curve"
+            );
+            assert!(
+                sigma.abs() <= s.abs() * (1.0 + 1e-15),
+                "Neuber σ never exceeds S"
+            );
             assert_eq!(sigma.signum(), s.signum());
         }
         let (ds, de) = sl.neuber_masing(s);
@@ -196,7 +212,13 @@ fn swt_compressive_cycles_do_no_damage() {
         let sl = StrainLife::new(&m(), LifeModel::Swt, local).unwrap();
         assert_eq!(sl.cycles_to_failure(-100.0, -900.0), f64::INFINITY);
         assert_eq!(sl.cycles_to_failure(0.0, -900.0), f64::INFINITY);
-        let c = Cycle { range: 800.0, mean: -500.0, count: 1.0, from: -100.0, to: -900.0 };
+        let c = Cycle {
+            range: 800.0,
+            mean: -500.0,
+            count: 1.0,
+            from: -100.0,
+            to: -900.0,
+        };
         assert_eq!(sl.damage(&c), 0.0);
     }
     // Coffin–Manson ignores the mean: same cycle damages.
@@ -208,9 +230,19 @@ fn swt_compressive_cycles_do_no_damage() {
 fn zero_amplitude_is_infinite_life_and_damage_is_count_over_life() {
     for model in MODELS {
         let sl = StrainLife::new(&m(), model, LocalModel::Neuber).unwrap();
-        assert_eq!(sl.cycles_to_failure(800.0, 800.0), f64::INFINITY, "{model:?}");
+        assert_eq!(
+            sl.cycles_to_failure(800.0, 800.0),
+            f64::INFINITY,
+            "{model:?}"
+        );
         let n = sl.cycles_to_failure(1300.0, 500.0);
-        let half = Cycle { range: 800.0, mean: 900.0, count: 0.5, from: 500.0, to: 1300.0 };
+        let half = Cycle {
+            range: 800.0,
+            mean: 900.0,
+            count: 0.5,
+            from: 500.0,
+            to: 1300.0,
+        };
         assert!(rel(sl.damage(&half), 0.5 / n) < 1e-15);
     }
 }
