@@ -1,6 +1,8 @@
 //! Tests of the ride–durability network against independent references: finite differences,
 //! a known generating network, NIST StRD Misra1a certified values, Rosenbrock's minimum,
 //! hand-computed statistics and brute-force normal equations.
+// Index loops mirror the formulas they check.
+#![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};

@@ -52,8 +52,16 @@ pub fn fit_stats(targets: &[f64], outputs: &[f64]) -> FitStats {
         e_min = e_min.min(e);
         e_max = e_max.max(e);
     }
-    let r2 = (ss_tot > 0.0).then(|| 1.0 - ss_res / ss_tot);
-    let pearson_r2 = (ss_tot > 0.0 && s_yy > 0.0).then(|| s_ty * s_ty / (ss_tot * s_yy));
+    let r2 = if ss_tot > 0.0 {
+        Some(1.0 - ss_res / ss_tot)
+    } else {
+        None
+    };
+    let pearson_r2 = if ss_tot > 0.0 && s_yy > 0.0 {
+        Some(s_ty * s_ty / (ss_tot * s_yy))
+    } else {
+        None
+    };
     FitStats {
         n,
         r2,

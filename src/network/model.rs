@@ -7,7 +7,7 @@
 //!
 //! Why log10(N) by default: fatigue lives in Table 2 span 4.92e2 to 8.33e8 blocks, six decades.
 //! Min–max scaling of raw N maps all but the largest life into a sliver next to −1 (every
-//! residential life lands within 0.002 of −1), so the network cannot resolve them; S–N / ε–N
+//! residential life lands within 0.003 of −1), so the network cannot resolve them; S–N / ε–N
 //! relations are power laws, so log N is the natural coordinate and spreads the points evenly.
 //! Raw N is kept as an option for comparison with the paper's (unstated) setup.
 
@@ -317,9 +317,9 @@ impl Model {
         ];
         let w = &self.weights;
         let mut y = w.b2;
-        for j in 0..self.hidden {
-            let a = w.b1[j] + w.w1[j][0] * x[0] + w.w1[j][1] * x[1];
-            y += w.w2[j] * a.tanh();
+        for ((row, b1), w2) in w.w1.iter().zip(&w.b1).zip(&w.w2) {
+            let a = b1 + row[0] * x[0] + row[1] * x[1];
+            y += w2 * a.tanh();
         }
         Ok(self.target_range.unscale(y))
     }
