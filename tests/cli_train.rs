@@ -109,7 +109,7 @@ fn predict_single_and_batch() {
     );
     let mut rdr = csv::Reader::from_reader(out.stdout.as_slice());
     let header = rdr.headers().unwrap().clone();
-    assert_eq!(header.iter().last(), Some("aw_error_mps2"));
+    assert_eq!(header.iter().next_back(), Some("aw_error_mps2"));
     assert!(header.iter().any(|h| h == "aw_predicted_mps2"));
     let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), 20);
