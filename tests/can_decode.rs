@@ -319,11 +319,13 @@ fn inline_sig() -> InlineSignal {
     }
 }
 
+type Mutation = Box<dyn Fn(&mut CanConfig)>;
+
 #[test]
 fn inline_config_validation_names_fields() {
     let ok = CanConfig::inline("vcan0", inline_sig());
     ok.validate().unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut CanConfig)>, &str)> = vec![
+    let cases: Vec<(Mutation, &str)> = vec![
         (
             Box::new(|c| c.interface = String::new()),
             "source.can.interface",
@@ -557,7 +559,7 @@ fn candump_fixture_replays_with_counter_gaps_markers_errors() {
         .collect();
     assert_eq!(markers.len(), 1);
     assert_eq!(markers[0].label, "resident");
-    assert!((markers[0].time_s - 1_765_630_000.0045).abs() < 1e-6);
+    assert!((markers[0].time_s - 1_765_630_000.004_5).abs() < 1e-6);
     let st = reader.stats();
     assert_eq!(st.errors_by_class.get("controller"), Some(&1));
     assert_eq!(st.malformed, 1);

@@ -15,7 +15,6 @@ use springride::source::can::{run, CanConfig, CounterRef, InlineCounter, InlineS
 use springride::source::{DiagnosticKind, Sample, SourceEvent};
 use tokio::sync::mpsc;
 
-const NEEDS: &str = "needs a vcan interface: run tests/vcan-vm/run";
 const G: f64 = 9.80665;
 
 fn iface() -> String {
@@ -158,7 +157,6 @@ fn ip_link(state: &str) {
 #[test]
 #[ignore = "needs a vcan interface: run tests/vcan-vm/run"]
 fn classic_standard_id_little_endian_dbc_signal() {
-    let _ = NEEDS;
     let mut src = Running::start(dbc_cfg("AccelFL", "AccelZ", Some("Counter"), false));
     let tx = sender();
     let raws: [i16; 5] = [0, 1234, -1234, i16::MAX, i16::MIN];

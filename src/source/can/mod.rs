@@ -659,8 +659,11 @@ impl CanDecoder {
     pub fn mean_frame_period_ns(&self) -> Option<f64> {
         let first = self.first_mono_ns?;
         let n = self.stats.samples;
-        (n >= 2 && self.last_mono_ns > first)
-            .then(|| (self.last_mono_ns - first) as f64 / (n - 1) as f64)
+        if n >= 2 && self.last_mono_ns > first {
+            Some((self.last_mono_ns - first) as f64 / (n - 1) as f64)
+        } else {
+            None
+        }
     }
 
     /// After a reconnect without a counter signal: record a gap of `downtime / mean period`
