@@ -5,8 +5,8 @@
 //! plain synchronous iterators (so `analyze` runs at full speed without tokio), wrapped by an
 //! async pacer for `run`.
 
-pub mod candump;
 pub mod can;
+pub mod candump;
 pub mod csv;
 pub mod protocol;
 pub mod replay;

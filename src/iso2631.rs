@@ -1,1 +1,0 @@
-//! ISO 2631-1:1997 frequency weightings and whole-body vibration measures.

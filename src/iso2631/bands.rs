@@ -1,0 +1,346 @@
+//! One-third-octave band method (ISO 2631-1:1997 6.4.2, eq. 5; the paper's Eq. 1):
+//! `a_w = √(Σ_i (W_i·a_i)²)` with `a_i` the r.m.s. of band `i` and `W_i` the Table 3 factor.
+//!
+//! Bands are numbered `n` with exact base-10 centres `f_n = 10^(n/10)` Hz (IEC 61260) and edges
+//! `f_n·10^(∓1/20)`; the evaluator covers `n = −10..=19` (0.1 … 80 Hz nominal).
+//!
+//! Each band filter is the IEC 61260 class 6th-order Butterworth band pass: the 3rd-order
+//! Butterworth low-pass prototype (poles `−1`, `−½ ± j√3/2`) through the low-pass → band-pass
+//! transform `s → (s² + Ω0²)/(B·s)`, designed digitally by the bilinear transform with both edges
+//! pre-warped (`Ω = tan(πf/fs)`, `Ω0² = Ω_lo·Ω_hi`, `B = Ω_hi − Ω_lo`): three biquads per band,
+//! each normalised to unit gain at the centre.
+//!
+//! **Multirate bank.** The 30 bands form 10 groups of three (one octave each). Stage `k` runs at
+//! `fs/2^k`; each group runs at the lowest stage rate that is still ≥ [`RATE_RATIO`] × its upper
+//! band edge (stage 0 if `fs` is already lower). Between stages a 4th-order Butterworth low pass
+//! at [`AA_CUTOFF_FRACTION`]`·r` (pre-warped; ≈ −87 dB where aliases into the next stage's bands
+//! come from, −0.012 dB at their upper edge) precedes decimation by 2. Per input sample this costs
+//! `Σ_k (9 + 2)/2^k ≈ 22` biquads at 1 kHz (≈ 6 at 10 kHz), independent of signal length.
+//! Bands whose upper edge is ≥ [`BAND_NYQUIST_FRACTION`]`·fs` cannot be represented and are
+//! omitted (e.g. 50–80 Hz at fs = 100 Hz).
+
+use super::filters::{AnalogSection, Biquad};
+use super::{Iso2631Error, Weighting, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ};
+use nalgebra::Complex;
+
+/// Band numbers of the evaluator: 0.1 Hz (n = −10) … 80 Hz (n = 19).
+pub const BAND_NUMBERS: std::ops::RangeInclusive<i32> = -10..=19;
+/// A band group runs at a rate ≥ this many times its highest band edge (when `fs` allows).
+pub const RATE_RATIO: f64 = 8.0;
+/// Anti-alias low-pass cutoff as a fraction of the stage's input rate.
+pub const AA_CUTOFF_FRACTION: f64 = 0.125;
+/// Bands with an upper edge at or above this fraction of `fs` are omitted.
+pub const BAND_NYQUIST_FRACTION: f64 = 0.45;
+
+/// Nominal centres (Hz) of bands n = −17 (0.02 Hz) … 19 (80 Hz).
+const NOMINAL_CENTRES_HZ: [f64; 37] = [
+    0.02, 0.025, 0.0315, 0.04, 0.05, 0.063, 0.08, 0.1, 0.125, 0.16, 0.2, 0.25, 0.315, 0.4, 0.5,
+    0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0,
+    31.5, 40.0, 50.0, 63.0, 80.0,
+];
+const FIRST_NOMINAL_BAND: i32 = -17;
+
+/// ISO 2631-1:1997 Table 3, Wk factors × 1000, bands 0.1 … 80 Hz (n = −10..=19).
+const WK_X1000: [f64; 30] = [
+    31.2, 48.6, 79.0, 121.0, 182.0, 263.0, 352.0, 418.0, 459.0, 477.0, 482.0, 484.0, 494.0, 531.0,
+    631.0, 804.0, 967.0, 1039.0, 1054.0, 1036.0, 988.0, 902.0, 768.0, 636.0, 513.0, 405.0, 314.0,
+    246.0, 186.0, 132.0,
+];
+/// Table 3, Wd factors × 1000, bands 0.1 … 80 Hz.
+const WD_X1000: [f64; 30] = [
+    62.4, 97.3, 158.0, 243.0, 365.0, 530.0, 713.0, 853.0, 944.0, 992.0, 1011.0, 1008.0, 968.0,
+    890.0, 776.0, 642.0, 512.0, 409.0, 323.0, 253.0, 202.0, 161.0, 125.0, 100.0, 80.0, 63.2, 49.4,
+    38.8, 29.5, 21.1,
+];
+/// Table 3, Wf factors × 1000, bands 0.02 … 4 Hz (n = −17..=6).
+const WF_X1000: [f64; 24] = [
+    24.2, 37.7, 59.7, 97.1, 157.0, 267.0, 461.0, 695.0, 895.0, 1006.0, 992.0, 854.0, 619.0, 384.0,
+    224.0, 116.0, 53.0, 23.5, 9.98, 3.77, 1.55, 0.64, 0.25, 0.097,
+];
+
+/// Exact centre `10^(n/10)` Hz of band `n`.
+pub fn exact_centre_hz(band_number: i32) -> f64 {
+    10f64.powf(band_number as f64 / 10.0)
+}
+
+/// Nominal centre of band `n` (−17..=19), e.g. 0.315 for n = −5.
+pub fn nominal_centre_hz(band_number: i32) -> Option<f64> {
+    let i = usize::try_from(band_number - FIRST_NOMINAL_BAND).ok()?;
+    NOMINAL_CENTRES_HZ.get(i).copied()
+}
+
+/// Band number whose centre (nominal or exact) is within 5 % of `centre_hz`.
+pub fn band_number(centre_hz: f64) -> Option<i32> {
+    if !(centre_hz.is_finite() && centre_hz > 0.0) {
+        return None;
+    }
+    let n = (10.0 * centre_hz.log10()).round();
+    if n.abs() > 1000.0 {
+        return None;
+    }
+    let n = n as i32;
+    ((centre_hz / exact_centre_hz(n) - 1.0).abs() < 0.05).then_some(n)
+}
+
+/// The standard's one-third-octave weighting factor for `w` at a band centre (nominal or exact,
+/// within 5 %): ISO 2631-1:1997 Table 3, Wk and Wd for 0.1–80 Hz, Wf for 0.02–4 Hz. `None`
+/// outside those rows and for Wc, We, Wj (their Table 4 is not tabulated here; the band method
+/// then uses [`Weighting::analog_magnitude`] at the nominal centre, which is how the tables were
+/// computed — they agree with it to their 3 significant digits).
+pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
+    let n = band_number(nominal_centre_hz)?;
+    let (table, first): (&[f64], i32) = match w {
+        Weighting::Wk => (&WK_X1000, -10),
+        Weighting::Wd => (&WD_X1000, -10),
+        Weighting::Wf => (&WF_X1000, -17),
+        Weighting::Wc | Weighting::We | Weighting::Wj => return None,
+    };
+    let i = usize::try_from(n - first).ok()?;
+    table.get(i).map(|v| v / 1000.0)
+}
+
+/// A 6th-order Butterworth one-third-octave band pass with its square accumulator.
+#[derive(Clone, Debug)]
+struct BandFilter {
+    band_number: i32,
+    weight: f64,
+    sections: [Biquad; 3],
+    sum_sq: f64,
+}
+
+impl BandFilter {
+    fn new(band_number: i32, weight: f64, rate_hz: f64) -> Self {
+        let fc = exact_centre_hz(band_number);
+        let half = 10f64.powf(1.0 / 20.0);
+        let (lo, hi) = (fc / half, fc * half);
+        let warp = |f: f64| (std::f64::consts::PI * f / rate_hz).tan();
+        let (wlo, whi) = (warp(lo), warp(hi));
+        let w0sq = wlo * whi;
+        let bw = whi - wlo;
+        let proto = [
+            Complex::new(-1.0, 0.0),
+            Complex::new(-0.5, 3f64.sqrt() / 2.0),
+        ];
+        let mut poles = Vec::with_capacity(3);
+        for (k, p) in proto.iter().enumerate() {
+            let pb = p * bw;
+            let disc = (pb * pb - 4.0 * w0sq).sqrt();
+            poles.push((pb + disc) / 2.0);
+            if k == 1 {
+                poles.push((pb - disc) / 2.0);
+            }
+        }
+        let fd_centre = rate_hz * w0sq.sqrt().atan() / std::f64::consts::PI;
+        let mut sections = [Biquad::new([1.0, 0.0, 0.0], [0.0, 0.0]); 3];
+        for (slot, s) in sections.iter_mut().zip(&poles) {
+            let z = (Complex::new(1.0, 0.0) + s) / (Complex::new(1.0, 0.0) - s);
+            let a = [-2.0 * z.re, z.norm_sqr()];
+            let unit = Biquad::new([1.0, 0.0, -1.0], a);
+            let g = 1.0 / unit.response(fd_centre, rate_hz).norm();
+            *slot = Biquad::new([g, 0.0, -g], a);
+        }
+        Self {
+            band_number,
+            weight,
+            sections,
+            sum_sq: 0.0,
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, x: f64) {
+        let [s0, s1, s2] = &mut self.sections;
+        let y = s2.push(s1.push(s0.push(x)));
+        self.sum_sq += y * y;
+    }
+}
+
+/// One rate of the multirate bank: its bands, and the anti-alias low pass feeding the next stage.
+#[derive(Clone, Debug)]
+struct Stage {
+    rate_hz: f64,
+    bands: Vec<BandFilter>,
+    anti_alias: Option<[Biquad; 2]>,
+    count: u64,
+    odd: bool,
+}
+
+/// One band of a [`BandSummary`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Band {
+    /// Exact centre `10^(n/10)` Hz.
+    pub centre_hz: f64,
+    /// Nominal centre (0.1, 0.125, 0.16 … 80 Hz).
+    pub nominal_centre_hz: f64,
+    /// Band number `n`.
+    pub band_number: i32,
+    /// Band r.m.s. `a_i` of the unweighted acceleration (m/s²).
+    pub rms_mps2: f64,
+    /// Weighting factor `W_i`.
+    pub weight: f64,
+}
+
+/// Result of the band method.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct BandSummary {
+    /// `a_w = √(Σ (W_i·a_i)²)`.
+    pub aw_mps2: f64,
+    /// Bands from low to high (bands above [`BAND_NYQUIST_FRACTION`]`·fs` omitted).
+    pub bands: Vec<Band>,
+}
+
+/// Streaming one-third-octave analyser for the band method (multirate, see the module docs).
+#[derive(Clone, Debug)]
+pub struct BandEvaluator {
+    weighting: Weighting,
+    stages: Vec<Stage>,
+    skipped: u64,
+}
+
+impl BandEvaluator {
+    /// Bank of the bands 0.1–80 Hz for `w` at `sample_rate_hz` (100 Hz – 10 kHz).
+    pub fn new(w: Weighting, sample_rate_hz: f64) -> Result<Self, Iso2631Error> {
+        if !(MIN_SAMPLE_RATE_HZ..=MAX_SAMPLE_RATE_HZ).contains(&sample_rate_hz) {
+            return Err(Iso2631Error::SampleRate { sample_rate_hz });
+        }
+        let half = 10f64.powf(1.0 / 20.0);
+        // Place each band (grouped by octave from the top) at its stage.
+        let mut placed: Vec<(usize, i32)> = Vec::new();
+        let top = *BAND_NUMBERS.end();
+        for n in BAND_NUMBERS.rev() {
+            let group_top = top - 3 * ((top - n) / 3);
+            let upper_edge = exact_centre_hz(group_top) * half;
+            if exact_centre_hz(n) * half >= BAND_NYQUIST_FRACTION * sample_rate_hz {
+                continue;
+            }
+            let mut k = 0usize;
+            while sample_rate_hz / 2f64.powi(k as i32 + 1) >= RATE_RATIO * upper_edge {
+                k += 1;
+            }
+            placed.push((k, n));
+        }
+        let n_stages = placed.iter().map(|p| p.0).max().unwrap_or(0) + 1;
+        let mut stages: Vec<Stage> = (0..n_stages)
+            .map(|k| {
+                let rate_hz = sample_rate_hz / 2f64.powi(k as i32);
+                let anti_alias = (k + 1 < n_stages).then(|| anti_alias_filter(rate_hz));
+                Stage {
+                    rate_hz,
+                    bands: Vec::new(),
+                    anti_alias,
+                    count: 0,
+                    odd: false,
+                }
+            })
+            .collect();
+        for (k, n) in placed.into_iter().rev() {
+            let nominal = nominal_centre_hz(n).unwrap_or_else(|| exact_centre_hz(n));
+            let weight = band_weight(w, nominal).unwrap_or_else(|| w.analog_magnitude(nominal));
+            let rate = stages[k].rate_hz;
+            stages[k].bands.push(BandFilter::new(n, weight, rate));
+        }
+        Ok(Self {
+            weighting: w,
+            stages,
+            skipped: 0,
+        })
+    }
+
+    /// Add one unweighted acceleration sample (m/s²); non-finite samples are counted and skipped.
+    #[inline]
+    pub fn push(&mut self, accel_mps2: f64) {
+        if !accel_mps2.is_finite() {
+            self.skipped += 1;
+            return;
+        }
+        let mut x = accel_mps2;
+        for stage in &mut self.stages {
+            stage.count += 1;
+            for band in &mut stage.bands {
+                band.push(x);
+            }
+            let Some([a, b]) = &mut stage.anti_alias else {
+                return;
+            };
+            let y = b.push(a.push(x));
+            stage.odd = !stage.odd;
+            if stage.odd {
+                return;
+            }
+            x = y;
+        }
+    }
+
+    /// Number of non-finite samples skipped.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// The weighting whose factors are applied.
+    pub fn weighting(&self) -> Weighting {
+        self.weighting
+    }
+
+    /// Per-input-sample cost in biquad evaluations (bands plus anti-alias filters).
+    pub fn biquads_per_sample(&self) -> f64 {
+        self.stages
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let n = 3 * s.bands.len() + if s.anti_alias.is_some() { 2 } else { 0 };
+                n as f64 / 2f64.powi(k as i32)
+            })
+            .sum()
+    }
+
+    /// Band r.m.s. values and `a_w` so far (readable at any time).
+    pub fn summary(&self) -> BandSummary {
+        let mut bands: Vec<Band> = self
+            .stages
+            .iter()
+            .flat_map(|s| {
+                s.bands.iter().map(move |b| Band {
+                    centre_hz: exact_centre_hz(b.band_number),
+                    nominal_centre_hz: nominal_centre_hz(b.band_number)
+                        .unwrap_or_else(|| exact_centre_hz(b.band_number)),
+                    band_number: b.band_number,
+                    rms_mps2: if s.count == 0 {
+                        0.0
+                    } else {
+                        (b.sum_sq / s.count as f64).sqrt()
+                    },
+                    weight: b.weight,
+                })
+            })
+            .collect();
+        bands.sort_by_key(|b| b.band_number);
+        let aw_mps2 = bands
+            .iter()
+            .map(|b| (b.weight * b.rms_mps2).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        BandSummary { aw_mps2, bands }
+    }
+
+    /// Final band summary.
+    pub fn finish(self) -> BandSummary {
+        self.summary()
+    }
+}
+
+/// 4th-order Butterworth low pass at `AA_CUTOFF_FRACTION·rate` (pole-pair Q = 0.5412, 1.3066).
+fn anti_alias_filter(rate_hz: f64) -> [Biquad; 2] {
+    let fc = AA_CUTOFF_FRACTION * rate_hz;
+    let iw = 1.0 / (2.0 * std::f64::consts::PI * fc);
+    let q = |k: f64| 1.0 / (2.0 * (std::f64::consts::PI * (2.0 * k - 1.0) / 8.0).cos());
+    let section = |qk: f64| {
+        AnalogSection {
+            num: [1.0, 0.0, 0.0],
+            num_prewarp_hz: fc,
+            den: [1.0, iw / qk, iw * iw],
+            den_prewarp_hz: fc,
+        }
+        .to_biquad(rate_hz)
+    };
+    [section(q(1.0)), section(q(2.0))]
+}

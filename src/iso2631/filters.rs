@@ -1,0 +1,308 @@
+//! ISO 2631-1:1997 Annex A frequency weightings as cascaded digital biquads.
+//!
+//! Each weighting is the product of up to four analog sections (Annex A, eqs. A.1–A.4), with
+//! `p = j·2πf`:
+//!
+//! * band-limiting high pass `H_h = 1 / (1 + √2·ω1/p + (ω1/p)²)`,
+//! * band-limiting low pass `H_l = 1 / (1 + √2·p/ω2 + (p/ω2)²)`,
+//! * acceleration–velocity transition `H_t = (1 + p/ω3) / (1 + p/(Q4·ω4) + (p/ω4)²)`,
+//! * upward step `H_s = (1 + p/(Q5·ω5) + (p/ω5)²) / (1 + p/(Q6·ω6) + (p/ω6)²) · (ω5/ω6)²`,
+//!
+//! with the parameters of Table A.2 (an infinite frequency removes its term).
+//!
+//! Each analog section becomes one biquad by the bilinear transform
+//! `p = K·(1 − z⁻¹)/(1 + z⁻¹)`, pre-warped so that the digital response equals the analog one
+//! exactly at the section's characteristic frequency: `K = ω_c / tan(ω_c / (2·fs))`. Numerator
+//! and denominator of a section are pre-warped separately (each at its own `f`), which keeps the
+//! zeros *and* the poles of the transition and step sections at their analog natural
+//! frequencies. Filters run as transposed direct form II in `f64`.
+//!
+//! **Poles near or above Nyquist.** The pre-warp frequency of a polynomial is capped at
+//! [`PREWARP_CAP_FRACTION`]`·fs`. Only the 100 Hz band-limiting low pass (Wk, Wd, Wc, We, Wj)
+//! reaches the cap, for `fs < 250 Hz`. There the digital section matches the analog one exactly at
+//! the cap frequency, is a little flatter below it, and falls to zero at Nyquist (the bilinear
+//! transform maps `f = ∞` to Nyquist).
+//!
+//! **Accuracy (measured, tests/iso2631.rs).** At fs ≥ 1 kHz the digital weighting is within
+//! 0.15 dB of Table 3 at every band 0.1–80 Hz (worst near 80 Hz, where the bilinear transform
+//! compresses the 1/f asymptote). At low rates the same warping limits the ±0.5 dB agreement to
+//! bands ≤ fs/8 (25 Hz at 200 Hz, 12.5 Hz at 100 Hz); bands above Nyquist cannot be represented.
+
+use nalgebra::Complex;
+
+use super::{Iso2631Error, Weighting, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ};
+
+/// Pre-warp frequencies are capped at this fraction of the sample rate (see the module docs).
+pub const PREWARP_CAP_FRACTION: f64 = 0.4;
+
+/// One second-order section, transposed direct form II:
+/// `y = b0·x + s1; s1 = b1·x − a1·y + s2; s2 = b2·x − a2·y`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Biquad {
+    b0: f64,
+    b1: f64,
+    b2: f64,
+    a1: f64,
+    a2: f64,
+    s1: f64,
+    s2: f64,
+}
+
+impl Biquad {
+    /// A section from normalised coefficients (`a0 = 1`), zero state.
+    pub fn new(b: [f64; 3], a: [f64; 2]) -> Self {
+        Self {
+            b0: b[0],
+            b1: b[1],
+            b2: b[2],
+            a1: a[0],
+            a2: a[1],
+            s1: 0.0,
+            s2: 0.0,
+        }
+    }
+
+    /// Filter one sample.
+    #[inline(always)]
+    pub fn push(&mut self, x: f64) -> f64 {
+        let y = self.b0 * x + self.s1;
+        self.s1 = self.b1 * x - self.a1 * y + self.s2;
+        self.s2 = self.b2 * x - self.a2 * y;
+        y
+    }
+
+    /// Zero the state.
+    pub fn reset(&mut self) {
+        self.s1 = 0.0;
+        self.s2 = 0.0;
+    }
+
+    /// Complex response `H(e^{jω})` at `ω = 2πf/fs`.
+    pub fn response(&self, f_hz: f64, sample_rate_hz: f64) -> Complex<f64> {
+        let w = 2.0 * std::f64::consts::PI * f_hz / sample_rate_hz;
+        let z1 = Complex::from_polar(1.0, -w);
+        let z2 = z1 * z1;
+        let num = self.b0 + z1 * self.b1 + z2 * self.b2;
+        let den = Complex::new(1.0, 0.0) + z1 * self.a1 + z2 * self.a2;
+        num / den
+    }
+}
+
+/// `1/ω` for a frequency in Hz (0 for an infinite frequency, which removes the term).
+fn inv_omega(f_hz: f64) -> f64 {
+    if f_hz.is_finite() {
+        1.0 / (2.0 * std::f64::consts::PI * f_hz)
+    } else {
+        0.0
+    }
+}
+
+/// One analog section `N(p)/D(p)` with `N = n0 + n1·p + n2·p²`, `D = d0 + d1·p + d2·p²`, and the
+/// frequencies (Hz) at which numerator and denominator are pre-warped.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AnalogSection {
+    pub(crate) num: [f64; 3],
+    pub(crate) num_prewarp_hz: f64,
+    pub(crate) den: [f64; 3],
+    pub(crate) den_prewarp_hz: f64,
+}
+
+impl AnalogSection {
+    fn response(&self, f_hz: f64) -> Complex<f64> {
+        let p = Complex::new(0.0, 2.0 * std::f64::consts::PI * f_hz);
+        let n = self.num[0] + p * self.num[1] + p * p * self.num[2];
+        let d = self.den[0] + p * self.den[1] + p * p * self.den[2];
+        n / d
+    }
+
+    /// Bilinear transform of each polynomial (both multiplied by `(1 + z⁻¹)²`).
+    pub(crate) fn to_biquad(self, sample_rate_hz: f64) -> Biquad {
+        let warp = |f_hz: f64| -> f64 {
+            let cap = PREWARP_CAP_FRACTION * sample_rate_hz;
+            let f = if f_hz.is_finite() && f_hz > 0.0 {
+                f_hz.min(cap)
+            } else {
+                cap
+            };
+            let w = 2.0 * std::f64::consts::PI * f;
+            w / (w / (2.0 * sample_rate_hz)).tan()
+        };
+        let map = |c: [f64; 3], k: f64| -> [f64; 3] {
+            let k2 = k * k;
+            [
+                c[0] + c[1] * k + c[2] * k2,
+                2.0 * c[0] - 2.0 * c[2] * k2,
+                c[0] - c[1] * k + c[2] * k2,
+            ]
+        };
+        let n = map(self.num, warp(self.num_prewarp_hz));
+        let d = map(self.den, warp(self.den_prewarp_hz));
+        Biquad::new(
+            [n[0] / d[0], n[1] / d[0], n[2] / d[0]],
+            [d[1] / d[0], d[2] / d[0]],
+        )
+    }
+}
+
+/// Table A.2 parameters of one weighting. `f64::INFINITY` removes a term.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnnexAParameters {
+    pub f1_hz: f64,
+    pub f2_hz: f64,
+    pub f3_hz: f64,
+    pub f4_hz: f64,
+    pub q4: f64,
+    pub f5_hz: f64,
+    pub q5: f64,
+    pub f6_hz: f64,
+    pub q6: f64,
+}
+
+impl Weighting {
+    /// ISO 2631-1:1997 Table A.2 parameters.
+    pub fn parameters(&self) -> AnnexAParameters {
+        const INF: f64 = f64::INFINITY;
+        let (f1_hz, f2_hz, f3_hz, f4_hz, q4, f5_hz, q5, f6_hz, q6) = match self {
+            Weighting::Wk => (0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91),
+            Weighting::Wd => (0.4, 100.0, 2.0, 2.0, 0.63, INF, 1.0, INF, 1.0),
+            Weighting::Wf => (0.08, 0.63, INF, 0.25, 0.86, 0.0625, 0.80, 0.1, 0.80),
+            Weighting::Wc => (0.4, 100.0, 8.0, 8.0, 0.63, INF, 1.0, INF, 1.0),
+            Weighting::We => (0.4, 100.0, 1.0, 1.0, 0.63, INF, 1.0, INF, 1.0),
+            Weighting::Wj => (0.4, 100.0, INF, INF, 1.0, 3.75, 0.91, 5.32, 0.91),
+        };
+        AnnexAParameters {
+            f1_hz,
+            f2_hz,
+            f3_hz,
+            f4_hz,
+            q4,
+            f5_hz,
+            q5,
+            f6_hz,
+            q6,
+        }
+    }
+
+    /// The analog sections of Annex A (transition and step only when their frequencies are finite).
+    fn sections(&self) -> Vec<AnalogSection> {
+        let p = self.parameters();
+        let s2 = std::f64::consts::SQRT_2;
+        let (i1, i2) = (inv_omega(p.f1_hz), inv_omega(p.f2_hz));
+        // High pass: p²/ω1² / (1 + √2·p/ω1 + p²/ω1²), identical to eq. A.1.
+        let mut out = vec![
+            AnalogSection {
+                num: [0.0, 0.0, i1 * i1],
+                num_prewarp_hz: p.f1_hz,
+                den: [1.0, s2 * i1, i1 * i1],
+                den_prewarp_hz: p.f1_hz,
+            },
+            AnalogSection {
+                num: [1.0, 0.0, 0.0],
+                num_prewarp_hz: p.f2_hz,
+                den: [1.0, s2 * i2, i2 * i2],
+                den_prewarp_hz: p.f2_hz,
+            },
+        ];
+        if p.f4_hz.is_finite() {
+            let (i3, i4) = (inv_omega(p.f3_hz), inv_omega(p.f4_hz));
+            out.push(AnalogSection {
+                num: [1.0, i3, 0.0],
+                num_prewarp_hz: p.f3_hz,
+                den: [1.0, i4 / p.q4, i4 * i4],
+                den_prewarp_hz: p.f4_hz,
+            });
+        }
+        if p.f5_hz.is_finite() && p.f6_hz.is_finite() {
+            let (i5, i6) = (inv_omega(p.f5_hz), inv_omega(p.f6_hz));
+            let gain = (p.f5_hz / p.f6_hz).powi(2);
+            out.push(AnalogSection {
+                num: [gain, gain * i5 / p.q5, gain * i5 * i5],
+                num_prewarp_hz: p.f5_hz,
+                den: [1.0, i6 / p.q6, i6 * i6],
+                den_prewarp_hz: p.f6_hz,
+            });
+        }
+        out
+    }
+
+    /// Analog transfer function `H(j·2πf) = H_h·H_l·H_t·H_s` (Annex A).
+    pub fn analog_response(&self, f_hz: f64) -> Complex<f64> {
+        self.sections()
+            .iter()
+            .fold(Complex::new(1.0, 0.0), |h, s| h * s.response(f_hz))
+    }
+
+    /// `|H(j·2πf)|` of [`Weighting::analog_response`].
+    pub fn analog_magnitude(&self, f_hz: f64) -> f64 {
+        self.analog_response(f_hz).norm()
+    }
+}
+
+/// Maximum number of sections of any weighting.
+const MAX_SECTIONS: usize = 4;
+
+/// A streaming ISO 2631-1 weighting filter: the Annex A cascade as pre-warped biquads.
+#[derive(Clone, Debug)]
+pub struct WeightingFilter {
+    weighting: Weighting,
+    sample_rate_hz: f64,
+    sections: [Biquad; MAX_SECTIONS],
+    len: usize,
+}
+
+impl WeightingFilter {
+    /// Build the filter for `w` at `sample_rate_hz` (100 Hz – 10 kHz).
+    pub fn new(w: Weighting, sample_rate_hz: f64) -> Result<Self, Iso2631Error> {
+        if !(MIN_SAMPLE_RATE_HZ..=MAX_SAMPLE_RATE_HZ).contains(&sample_rate_hz) {
+            return Err(Iso2631Error::SampleRate { sample_rate_hz });
+        }
+        let analog = w.sections();
+        let mut sections = [Biquad::new([1.0, 0.0, 0.0], [0.0, 0.0]); MAX_SECTIONS];
+        for (slot, s) in sections.iter_mut().zip(&analog) {
+            *slot = s.to_biquad(sample_rate_hz);
+        }
+        Ok(Self {
+            weighting: w,
+            sample_rate_hz,
+            sections,
+            len: analog.len(),
+        })
+    }
+
+    /// Filter one acceleration sample (m/s²), returning the weighted one.
+    #[inline]
+    pub fn push(&mut self, x: f64) -> f64 {
+        self.sections[..self.len]
+            .iter_mut()
+            .fold(x, |acc, s| s.push(acc))
+    }
+
+    /// Digital magnitude `|H(e^{j·2πf/fs})|`.
+    pub fn magnitude(&self, f_hz: f64) -> f64 {
+        self.response(f_hz).norm()
+    }
+
+    /// Digital complex response at `f_hz`.
+    pub fn response(&self, f_hz: f64) -> Complex<f64> {
+        self.sections[..self.len]
+            .iter()
+            .fold(Complex::new(1.0, 0.0), |h, s| {
+                h * s.response(f_hz, self.sample_rate_hz)
+            })
+    }
+
+    /// Zero the filter state.
+    pub fn reset(&mut self) {
+        self.sections.iter_mut().for_each(Biquad::reset);
+    }
+
+    /// The weighting this filter realises.
+    pub fn weighting(&self) -> Weighting {
+        self.weighting
+    }
+
+    /// The sample rate it was built for.
+    pub fn sample_rate_hz(&self) -> f64 {
+        self.sample_rate_hz
+    }
+}
