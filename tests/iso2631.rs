@@ -428,13 +428,18 @@ fn compare_methods(w: Weighting, fs: f64, x: &[f64]) -> f64 {
         bands.push(v);
     }
     let (t, b) = (ride.finish().aw_mps2, bands.finish().aw_mps2);
+    eprintln!(
+        "{w:?} fs={fs}: time a_w {t:.5}, band a_w {b:.5}, band/time − 1 = {:+.4}",
+        b / t - 1.0
+    );
     b / t - 1.0
 }
 
 #[test]
 fn band_method_agrees_with_time_domain_on_white_noise() {
-    // Broadband white noise to Nyquist: the time-domain a_w also holds the > 89 Hz tail
-    // (≈ 1.5 % of a_w for Wk), so the band method reads a little low.
+    // Measured: band method +1.5 … +2.0 % high. A 3-pole-pair Butterworth band has a noise
+    // bandwidth (π/6)/sin(π/6) = 1.047 × its nominal width, so adjacent bands overlap (+2.3 % in
+    // r.m.s. on white noise), partly offset by the > 89 Hz tail that only the time domain sees.
     for (w, fs, tol) in [
         (Weighting::Wk, 1000.0, 0.03),
         (Weighting::Wd, 1000.0, 0.03),
