@@ -251,11 +251,17 @@ impl AnalysisConfig {
         let f = |name: &str, msg: String| ConfigError::new(format!("analysis.{name}"), msg);
         if let Some(fs) = self.sample_rate_hz {
             if !(100.0..=10_000.0).contains(&fs) {
-                return Err(f("sample_rate_hz", format!("must be 100–10000 Hz, got {fs}")));
+                return Err(f(
+                    "sample_rate_hz",
+                    format!("must be 100–10000 Hz, got {fs}"),
+                ));
             }
         }
         if !(self.segment_s.is_finite() && self.segment_s > 0.0) {
-            return Err(f("segment_s", format!("must be > 0 s, got {}", self.segment_s)));
+            return Err(f(
+                "segment_s",
+                format!("must be > 0 s, got {}", self.segment_s),
+            ));
         }
         if !(self.min_segment_s.is_finite() && self.min_segment_s >= 0.0) {
             return Err(f(
@@ -277,7 +283,10 @@ impl AnalysisConfig {
             }
         }
         if self.stiffness_n_per_mm.is_empty() {
-            return Err(f("stiffness_n_per_mm", "needs at least one stiffness".into()));
+            return Err(f(
+                "stiffness_n_per_mm",
+                "needs at least one stiffness".into(),
+            ));
         }
         if self.stiffness_n_per_mm.len() > 64 {
             return Err(f(

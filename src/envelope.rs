@@ -42,7 +42,11 @@ impl Envelope {
                     return;
                 }
             }
-            self.bins.push(Bin { t_s, min: x, max: x });
+            self.bins.push(Bin {
+                t_s,
+                min: x,
+                max: x,
+            });
             self.in_bin = 1;
         } else {
             self.add_to_last(x);
@@ -101,8 +105,17 @@ mod tests {
         assert!(e.bins().len() <= 100);
         let gmin = (0..n).map(x).fold(f64::INFINITY, f64::min);
         let gmax = (0..n).map(x).fold(f64::NEG_INFINITY, f64::max);
-        assert_eq!(e.bins().iter().map(|b| b.min).fold(f64::INFINITY, f64::min), gmin);
-        assert_eq!(e.bins().iter().map(|b| b.max).fold(f64::NEG_INFINITY, f64::max), gmax);
+        assert_eq!(
+            e.bins().iter().map(|b| b.min).fold(f64::INFINITY, f64::min),
+            gmin
+        );
+        assert_eq!(
+            e.bins()
+                .iter()
+                .map(|b| b.max)
+                .fold(f64::NEG_INFINITY, f64::max),
+            gmax
+        );
         // Bins are contiguous in time and each bin's extremes are those of its samples.
         let b = e.bins();
         for w in b.windows(2) {

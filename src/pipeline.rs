@@ -23,13 +23,13 @@ use serde::Serialize;
 
 use crate::config::AnalysisConfig;
 use crate::envelope::{Bin, Envelope};
-use crate::fatigue::SpringFatigue;
+use crate::fatigue::{RangeHistogram, SpringFatigue};
 use crate::iso2631::{BandEvaluator, Comfort, RideEvaluator};
 use crate::network::Model;
 use crate::quarter_car::QuarterCar;
 use crate::rainflow::ResidueMode;
 use crate::sample::Sample;
-use crate::segment::{Decision, Segmenter, SegmentSpec};
+use crate::segment::{Decision, SegmentSpec, Segmenter};
 use crate::source::{DiagnosticKind, SourceEvent};
 use crate::stats::SignalStats;
 use crate::welch::Welch;
@@ -73,8 +73,8 @@ pub struct VariantReport {
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
-    /// Rainflow range histogram of the spring force: (upper bin edge N, cycles).
-    pub range_histogram_n: Vec<(f64, f64)>,
+    /// Rainflow histogram of the nominal stress ranges (fixed bins, MPa).
+    pub stress_range_histogram: RangeHistogram,
     /// a_w predicted by the configured network from (f_n, blocks_to_failure).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub predicted_aw_mps2: Option<f64>,
@@ -244,8 +244,7 @@ impl Evaluator {
             };
             let car = QuarterCar::new(&cfg.quarter_car(k), sample_rate_hz)
                 .map_err(|e| verr(e.to_string()))?;
-            let fatigue =
-                SpringFatigue::new(&fatigue_params).map_err(|e| verr(e.to_string()))?;
+            let fatigue = SpringFatigue::new(&fatigue_params).map_err(|e| verr(e.to_string()))?;
             let ride = RideEvaluator::new(cfg.weighting, sample_rate_hz)
                 .map_err(|e| verr(e.to_string()))?;
             let band = BandEvaluator::new(cfg.weighting, sample_rate_hz)
@@ -433,7 +432,7 @@ impl Evaluator {
                     cycles: fat.cycles,
                     damage: fat.damage,
                     blocks_to_failure: fat.blocks_to_failure,
-                    range_histogram_n: fat.range_histogram.bins(),
+                    stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - ride.aw_mps2),
                 });
@@ -568,9 +567,13 @@ pub fn design_answer(target: f64, labels: &[LabelSummary]) -> DesignAnswer {
     let mut meeting = Vec::new();
     let mut best: Option<(f64, f64)> = None;
     for i in 0..n {
-        if labels.iter().all(|l| l.variants[i].blocks_to_failure >= target) {
+        if labels
+            .iter()
+            .all(|l| l.variants[i].blocks_to_failure >= target)
+        {
             let k = labels[0].variants[i].stiffness_n_per_mm;
-            let aw = labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / labels.len() as f64;
+            let aw =
+                labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / labels.len() as f64;
             meeting.push(k);
             if best.is_none_or(|(_, b)| aw < b) {
                 best = Some((k, aw));

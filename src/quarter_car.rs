@@ -40,7 +40,9 @@ pub const PAPER_DAMPING_NS_PER_M: f64 = 15_564.0;
 pub const LIKELY_INTENDED_DAMPING_NS_PER_M: f64 = 1_556.4;
 
 /// How the input is held between samples for the exact discretisation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Hold {
     /// First-order (triangle) hold: input linear between samples. Default.

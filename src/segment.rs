@@ -261,11 +261,8 @@ mod tests {
 
     #[test]
     fn segments_file_rows_and_outside() {
-        let specs = parse_segments(
-            "start_s,end_s,label\n1,2,a\n2,3,b\n",
-            Path::new("s.csv"),
-        )
-        .unwrap();
+        let specs =
+            parse_segments("start_s,end_s,label\n1,2,a\n2,3,b\n", Path::new("s.csv")).unwrap();
         let mut s = Segmenter::new(SegmentMode::Fixed, 60.0, Some(specs));
         s.begin_input("x");
         assert_eq!(s.decide(0.5), Decision::Outside);

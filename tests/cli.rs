@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use assert_cmd::prelude::*;
-use springride::record::mcap::{read_events, RecordedEvent};
+use springride::record::{read_events, RecordedEvent};
 use springride::source::SourceEvent;
 
 fn springride() -> Command {
@@ -15,7 +15,15 @@ fn springride() -> Command {
 fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     let out = dir.join(format!("{road}.mcap"));
     springride()
-        .args(["synth", "--road", road, "--seconds", &seconds.to_string(), "--seed", &seed.to_string()])
+        .args([
+            "synth",
+            "--road",
+            road,
+            "--seconds",
+            &seconds.to_string(),
+            "--seed",
+            &seed.to_string(),
+        ])
         .arg(&out)
         .assert()
         .success();
@@ -36,7 +44,19 @@ fn analyze_writes_reports_that_parse() {
     let rur = synth(dir.path(), "rural", 30, 2);
     let out = dir.path().join("report");
     let o = springride()
-        .args(["analyze", "--segment", "whole", "--stiffness-n-per-mm", "14:32:6", "--format", "json", "--html", "--life-target-blocks", "1e3", "--out"])
+        .args([
+            "analyze",
+            "--segment",
+            "whole",
+            "--stiffness-n-per-mm",
+            "14:32:6",
+            "--format",
+            "json",
+            "--html",
+            "--life-target-blocks",
+            "1e3",
+            "--out",
+        ])
         .arg(&out)
         .arg(&res)
         .arg(&rur)
@@ -56,9 +76,20 @@ fn analyze_writes_reports_that_parse() {
         assert_eq!(vs.len(), 4, "14, 20, 26, 32");
         for v in vs {
             for key in [
-                "stiffness_n_per_mm", "natural_frequency_hz", "damping_ratio", "aw_mps2", "aw_band_mps2",
-                "vdv_mps175", "mtvv_mps2", "crest_factor", "comfort", "spring_force_min_n",
-                "spring_force_max_n", "cycles", "damage", "blocks_to_failure",
+                "stiffness_n_per_mm",
+                "natural_frequency_hz",
+                "damping_ratio",
+                "aw_mps2",
+                "aw_band_mps2",
+                "vdv_mps175",
+                "mtvv_mps2",
+                "crest_factor",
+                "comfort",
+                "spring_force_min_n",
+                "spring_force_max_n",
+                "cycles",
+                "damage",
+                "blocks_to_failure",
             ] {
                 assert!(v.get(key).is_some(), "missing variants[].{key}");
             }
@@ -86,18 +117,25 @@ fn analyze_writes_reports_that_parse() {
     assert_eq!(rows.len(), 4);
     for r in &rows {
         for f in r.iter() {
-            f.parse::<f64>().unwrap_or_else(|_| panic!("not a number: {f}"));
+            f.parse::<f64>()
+                .unwrap_or_else(|_| panic!("not a number: {f}"));
         }
     }
     let seg_csv = std::fs::read_to_string(out.join("segments.csv")).unwrap();
-    assert_eq!(csv::Reader::from_reader(seg_csv.as_bytes()).records().count(), 8);
+    assert_eq!(
+        csv::Reader::from_reader(seg_csv.as_bytes())
+            .records()
+            .count(),
+        8
+    );
     // HTML: every inline SVG is well-formed XML, and the plots are there.
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     let mut n_svg = 0;
     let mut rest = html.as_str();
     while let Some(i) = rest.find("<svg") {
         let j = rest[i..].find("</svg>").expect("closed svg") + i + "</svg>".len();
-        roxmltree::Document::parse(&rest[i..j]).unwrap_or_else(|e| panic!("SVG {n_svg} invalid: {e}"));
+        roxmltree::Document::parse(&rest[i..j])
+            .unwrap_or_else(|e| panic!("SVG {n_svg} invalid: {e}"));
         n_svg += 1;
         rest = &rest[j..];
     }
@@ -121,7 +159,13 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
         ),
     )
     .unwrap();
-    let o = springride().args(["run", "--config"]).arg(&cfg).arg("--output-dir").arg(&rec).output().unwrap();
+    let o = springride()
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .arg("--output-dir")
+        .arg(&rec)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let files: Vec<PathBuf> = std::fs::read_dir(&rec)
         .unwrap()
@@ -133,7 +177,9 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
     let mut samples = 0;
     for ev in read_events(&files[0]).unwrap() {
         match ev.unwrap() {
-            RecordedEvent::Result { json, .. } => live.push(serde_json::from_str::<serde_json::Value>(&json).unwrap()),
+            RecordedEvent::Result { json, .. } => {
+                live.push(serde_json::from_str::<serde_json::Value>(&json).unwrap())
+            }
             RecordedEvent::Source(SourceEvent::Sample(_)) => samples += 1,
             _ => {}
         }
@@ -173,7 +219,10 @@ fn default_run_records_the_synthetic_road() {
         .collect();
     assert_eq!(mcaps.len(), 1);
     let name = mcaps[0].file_name().unwrap().to_string_lossy().to_string();
-    assert!(name.starts_with("springride_") && name.ends_with("_000.mcap"), "{name}");
+    assert!(
+        name.starts_with("springride_") && name.ends_with("_000.mcap"),
+        "{name}"
+    );
     let mut n = 0u64;
     let mut results = 0;
     let mut last_seq = None;
@@ -192,7 +241,10 @@ fn default_run_records_the_synthetic_road() {
     }
     // Real-time pace: ~2500 samples in 2.5 s (loose bounds: start-up and timer jitter).
     assert!((1500..=2700).contains(&n), "{n} samples");
-    assert!(results >= 2, "1 s segments → at least 2 results, got {results}");
+    assert!(
+        results >= 2,
+        "1 s segments → at least 2 results, got {results}"
+    );
 }
 
 #[test]
@@ -200,11 +252,26 @@ fn validate_names_the_bad_field() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("bad.toml");
     std::fs::write(&cfg, "[analysis]\nsprung_mass_kg = -350\n").unwrap();
-    let o = springride().args(["validate", "--config"]).arg(&cfg).output().unwrap();
+    let o = springride()
+        .args(["validate", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("sprung_mass_kg") && err.contains("bad.toml"), "{err}");
-    for example in ["config/synthetic.toml", "config/replay.toml", "config/serial.toml", "config/can.toml"] {
-        springride().args(["validate", "--config", example]).assert().success();
+    assert!(
+        err.contains("sprung_mass_kg") && err.contains("bad.toml"),
+        "{err}"
+    );
+    for example in [
+        "config/synthetic.toml",
+        "config/replay.toml",
+        "config/serial.toml",
+        "config/can.toml",
+    ] {
+        springride()
+            .args(["validate", "--config", example])
+            .assert()
+            .success();
     }
 }

@@ -20,7 +20,9 @@ fn road(preset: RoadPreset, seconds: f64, seed: u64) -> Vec<Sample> {
         speed: 0.0,
     })
     .unwrap();
-    (0..(seconds * FS) as usize).map(|_| g.next_sample()).collect()
+    (0..(seconds * FS) as usize)
+        .map(|_| g.next_sample())
+        .collect()
 }
 
 fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
@@ -34,7 +36,10 @@ fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
     }
 }
 
-fn evaluate(cfg: &AnalysisConfig, inputs: &[(&str, &[Sample])]) -> (Vec<SegmentReport>, springride::pipeline::DriveSummary) {
+fn evaluate(
+    cfg: &AnalysisConfig,
+    inputs: &[(&str, &[Sample])],
+) -> (Vec<SegmentReport>, springride::pipeline::DriveSummary) {
     let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
     let mut out = Vec::new();
     for (label, samples) in inputs {
@@ -83,7 +88,12 @@ fn whole_drive_damage_equals_the_unsplit_signal() {
         assert!(reference.damage > 0.0);
         for got in [&split.drive[i], &whole.drive[i]] {
             let rel = (got.damage - reference.damage).abs() / reference.damage;
-            assert!(rel < 1e-9, "k={k}: drive damage {} vs unsplit {}", got.damage, reference.damage);
+            assert!(
+                rel < 1e-9,
+                "k={k}: drive damage {} vs unsplit {}",
+                got.damage,
+                reference.damage
+            );
             assert_eq!(got.cycles, reference.cycles);
         }
         // The per-segment sum differs (each segment closes its own residue), which is why the
@@ -107,7 +117,10 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
         assert_eq!(mine.len(), 2);
         for (i, v) in label.variants.iter().enumerate() {
             let dmg: f64 = mine.iter().map(|s| s.variants[i].damage).sum();
-            assert!((v.damage - dmg).abs() <= 1e-12 * dmg.max(1e-300), "label {li}");
+            assert!(
+                (v.damage - dmg).abs() <= 1e-12 * dmg.max(1e-300),
+                "label {li}"
+            );
             let t: f64 = mine.iter().map(|s| s.samples as f64 / FS).sum();
             let aw2: f64 = mine
                 .iter()
@@ -118,17 +131,34 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     }
     // Brute force over the label table for a target between the extremes.
     let lives: Vec<f64> = (0..4)
-        .map(|i| summary.labels.iter().map(|l| l.variants[i].blocks_to_failure).fold(f64::INFINITY, f64::min))
+        .map(|i| {
+            summary
+                .labels
+                .iter()
+                .map(|l| l.variants[i].blocks_to_failure)
+                .fold(f64::INFINITY, f64::min)
+        })
         .collect();
     let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
     let d = springride::pipeline::design_answer(target, &summary.labels);
-    let expect: Vec<f64> = (0..4).filter(|&i| lives[i] >= target).map(|i| c.stiffness_n_per_mm[i]).collect();
+    let expect: Vec<f64> = (0..4)
+        .filter(|&i| lives[i] >= target)
+        .map(|i| c.stiffness_n_per_mm[i])
+        .collect();
     assert_eq!(d.meeting_target_n_per_mm, expect);
     let best = expect
         .iter()
         .map(|&k| {
             let i = c.stiffness_n_per_mm.iter().position(|&x| x == k).unwrap();
-            (k, summary.labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / 2.0)
+            (
+                k,
+                summary
+                    .labels
+                    .iter()
+                    .map(|l| l.variants[i].aw_mps2)
+                    .sum::<f64>()
+                    / 2.0,
+            )
         })
         .min_by(|a, b| a.1.total_cmp(&b.1));
     assert_eq!(d.best_n_per_mm, best.map(|b| b.0));
@@ -144,11 +174,16 @@ fn short_segments_are_flagged_not_evaluated_and_gaps_are_counted() {
     let mut out = Vec::new();
     for (i, s) in signal.iter().enumerate() {
         if i == 1234 {
-            out.extend(e.push_event(&SourceEvent::Diagnostic(springride::source::Diagnostic {
-                mono_time_ns: 0,
-                kind: springride::source::DiagnosticKind::Gap { after_seq: 1233, missing: 3 },
-                detail: String::new(),
-            })));
+            out.extend(
+                e.push_event(&SourceEvent::Diagnostic(springride::source::Diagnostic {
+                    mono_time_ns: 0,
+                    kind: springride::source::DiagnosticKind::Gap {
+                        after_seq: 1233,
+                        missing: 3,
+                    },
+                    detail: String::new(),
+                })),
+            );
         }
         out.extend(e.push_event(&SourceEvent::Sample(*s)));
     }

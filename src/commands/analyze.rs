@@ -112,9 +112,14 @@ pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
         if n > 64 {
             return Err(format!("range {s:?} gives {n} variants; at most 64"));
         }
-        Ok(StiffnessList((0..n).map(|i| from + step * i as f64).collect()))
+        Ok(StiffnessList(
+            (0..n).map(|i| from + step * i as f64).collect(),
+        ))
     } else {
-        s.split(',').map(num).collect::<Result<_, _>>().map(StiffnessList)
+        s.split(',')
+            .map(num)
+            .collect::<Result<_, _>>()
+            .map(StiffnessList)
     }
 }
 
@@ -226,7 +231,8 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
         None => Config::default(),
     };
     flags.apply(&mut cfg.analysis)?;
-    cfg.validate().context("after applying the command-line flags")?;
+    cfg.validate()
+        .context("after applying the command-line flags")?;
     Ok(cfg)
 }
 
@@ -252,7 +258,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         sample_rate_hz: cfg.analysis.sample_rate_hz,
         can: cfg.source.can.clone(),
     };
-    let specs = match args.segments.as_ref().or(cfg.analysis.segments_file.as_ref()) {
+    let specs = match args
+        .segments
+        .as_ref()
+        .or(cfg.analysis.segments_file.as_ref())
+    {
         Some(p) => Some(read_segments_file(p)?),
         None => None,
     };
@@ -264,7 +274,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
     let progress = progress_bar(args.inputs.len());
     let mut segments: Vec<SegmentReport> = Vec::new();
-    let mut emit = |seg: SegmentReport, segments: &mut Vec<SegmentReport>| {
+    let emit = |seg: SegmentReport, segments: &mut Vec<SegmentReport>| {
         if args.format == Format::Json {
             println!("{}", report::segment_json(&seg));
         }
@@ -362,7 +372,10 @@ mod tests {
 
     #[test]
     fn stiffness_lists_and_ranges() {
-        assert_eq!(parse_stiffness("14,16,20").unwrap().0, vec![14.0, 16.0, 20.0]);
+        assert_eq!(
+            parse_stiffness("14,16,20").unwrap().0,
+            vec![14.0, 16.0, 20.0]
+        );
         let r = parse_stiffness("14:32:2").unwrap().0;
         assert_eq!(r.len(), 10);
         assert_eq!(r[0], 14.0);

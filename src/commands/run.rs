@@ -18,7 +18,7 @@ use tokio::sync::mpsc;
 use super::analyze::{load_config, load_model, AnalysisFlags};
 use crate::config::{Config, SourceKind};
 use crate::pipeline::Evaluator;
-use crate::record::mcap::RecorderTask;
+use crate::record::{RecorderHandle, RecorderTask};
 use crate::report;
 use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
 use crate::source::{self, DiagnosticKind, SourceEvent};
@@ -49,6 +49,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(dir) = &args.output_dir {
         cfg.recorder.output_dir = dir.clone();
     }
+    // One name for the vehicle: `[vehicle] name` names the recording files.
+    cfg.recorder.vehicle = cfg.vehicle.name.clone();
     if let Some(d) = args.duration {
         anyhow::ensure!(
             d.is_finite() && d > 0.0,
@@ -148,7 +150,10 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         "software_version".to_string(),
         format!("springride {}", env!("CARGO_PKG_VERSION")),
     );
-    metadata.insert("source_kind".to_string(), format!("{:?}", cfg.source.kind).to_lowercase());
+    metadata.insert(
+        "source_kind".to_string(),
+        format!("{:?}", cfg.source.kind).to_lowercase(),
+    );
     metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
 
     std::fs::create_dir_all(&cfg.recorder.output_dir).with_context(|| {
@@ -157,8 +162,8 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
             cfg.recorder.output_dir.display()
         )
     })?;
-    let (recorder, recorder_join) = RecorderTask::spawn(cfg.recorder.clone(), metadata)
-        .context("opening the recorder")?;
+    let (recorder, recorder_join) =
+        RecorderTask::spawn(cfg.recorder.clone(), metadata).context("opening the recorder")?;
     let results_path = cfg.recorder.output_dir.join(format!(
         "{}_{}_results.jsonl",
         cfg.vehicle.name,
@@ -182,6 +187,12 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     let watchdog = sd_notify::watchdog_enabled();
     let mut watchdog_tick =
         tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
+    // As-fast-as-possible replay / synthesis waits for the recorder instead of dropping.
+    let lossless = match cfg.source.kind {
+        SourceKind::Replay => cfg.source.replay.as_ref().is_some_and(|r| r.speed == 0.0),
+        SourceKind::Synthetic => cfg.source.synthetic.speed == 0.0,
+        _ => false,
+    };
     let mut ready = false;
     let mut samples_since_ping: u64 = 0;
     let mut samples: u64 = 0;
@@ -210,7 +221,11 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                 if let Some(seg) = eval.push_event(&ev) {
                     publish(&seg, &recorder, &mut results);
                 }
-                recorder.send_event(ev);
+                if lossless {
+                    recorder.send_event_blocking(ev);
+                } else {
+                    recorder.send_event(ev);
+                }
             }
             _ = watchdog_tick.tick(), if watchdog.is_some() => {
                 if samples_since_ping > 0 {
@@ -238,11 +253,19 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
     let drops = recorder.drops();
     drop(recorder);
-    let files = recorder_join.finish().await.context("finalising the recording")?;
+    let files = recorder_join
+        .finish()
+        .await
+        .context("finalising the recording")?;
     for f in &files {
         tracing::info!(file = %f.display(), "recording finalised");
     }
-    tracing::info!(samples, queue_drops = drops, segments = summary.segments, "springride stopped");
+    tracing::info!(
+        samples,
+        queue_drops = drops,
+        segments = summary.segments,
+        "springride stopped"
+    );
     let summary_path = results_path.with_extension("summary.json");
     if let Err(e) = std::fs::write(
         &summary_path,
@@ -259,20 +282,17 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
 /// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
 fn publish(
     seg: &crate::pipeline::SegmentReport,
-    recorder: &crate::record::mcap::RecorderHandle,
+    recorder: &RecorderHandle,
     results: &mut ResultsFile,
 ) {
     let json = report::segment_json(seg);
     recorder.send_result(source::wall_now_ns(), json.clone());
     results.append(&json);
-    let nominal = seg
-        .variants
-        .iter()
-        .min_by(|a, b| {
-            (a.stiffness_n_per_mm - 20.0)
-                .abs()
-                .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
-        });
+    let nominal = seg.variants.iter().min_by(|a, b| {
+        (a.stiffness_n_per_mm - 20.0)
+            .abs()
+            .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
+    });
     match nominal {
         Some(v) => tracing::info!(
             segment = seg.segment,

@@ -86,10 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             w.flush()?;
         }
-        _ => bail!(
-            "{}: output must end in .mcap or .csv",
-            args.out.display()
-        ),
+        _ => bail!("{}: output must end in .mcap or .csv", args.out.display()),
     }
     eprintln!("wrote {n} samples to {}", args.out.display());
     Ok(())

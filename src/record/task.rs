@@ -173,6 +173,14 @@ impl RecorderHandle {
         self.offer(Msg::Event(ev));
     }
 
+    /// Queue an event, waiting while the queue is full (for as-fast-as-possible replay, where
+    /// every sample must be recorded and the producer can simply slow down).
+    pub fn send_event_blocking(&self, ev: SourceEvent) {
+        if self.tx.send(Msg::Event(ev)).is_err() {
+            self.shared.drops.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// Queue a per-segment result (JSON text) logged at `time_ns`.
     pub fn send_result(&self, time_ns: i64, json: String) {
         self.offer(Msg::Result { time_ns, json });

@@ -121,7 +121,9 @@ fn escape(s: &str) -> String {
 }
 
 /// Draw into an SVG string.
-fn svg(draw: impl FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> PlotResult) -> Result<String, String> {
+fn svg(
+    draw: impl FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> PlotResult,
+) -> Result<String, String> {
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, (W, H)).into_drawing_area();
@@ -155,7 +157,10 @@ fn plot_time(s: &SegmentReport) -> Result<String, String> {
     let hi = env.iter().map(|b| b.max).fold(f64::NEG_INFINITY, f64::max);
     svg(|root| {
         let mut c = ChartBuilder::on(root)
-            .caption("Input: lower-arm acceleration (min/max envelope)", ("sans-serif", 15))
+            .caption(
+                "Input: lower-arm acceleration (min/max envelope)",
+                ("sans-serif", 15),
+            )
             .margin(8)
             .x_label_area_size(32)
             .y_label_area_size(52)
@@ -164,8 +169,14 @@ fn plot_time(s: &SegmentReport) -> Result<String, String> {
             .x_desc("time from input start (s)")
             .y_desc("accel (m/s²)")
             .draw()?;
-        c.draw_series(LineSeries::new(env.iter().map(|b| (b.t_s, b.max)), PALETTE[0]))?;
-        c.draw_series(LineSeries::new(env.iter().map(|b| (b.t_s, b.min)), PALETTE[0]))?;
+        c.draw_series(LineSeries::new(
+            env.iter().map(|b| (b.t_s, b.max)),
+            PALETTE[0],
+        ))?;
+        c.draw_series(LineSeries::new(
+            env.iter().map(|b| (b.t_s, b.min)),
+            PALETTE[0],
+        ))?;
         Ok(())
     })
 }
@@ -202,25 +213,22 @@ fn plot_psd(s: &SegmentReport) -> Result<String, String> {
 }
 
 fn plot_histogram(s: &SegmentReport, v: &VariantReport) -> Result<String, String> {
-    let bins: Vec<(f64, f64, f64)> = {
-        let mut lo = 0.0;
-        v.range_histogram_n
-            .iter()
-            .map(|&(hi, n)| {
-                let b = (lo, hi, n);
-                lo = hi;
-                b
-            })
-            .filter(|b| b.2 > 0.0)
-            .collect()
-    };
+    let h = &v.stress_range_histogram;
+    let w = h.bin_width_mpa;
+    let bins: Vec<(f64, f64, f64)> = h
+        .counts
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| (i as f64 * w, (i + 1) as f64 * w, n))
+        .filter(|b| b.2 > 0.0)
+        .collect();
     if bins.is_empty() {
         return Err("no rainflow cycles".into());
     }
     let xmax = bins.iter().map(|b| b.1).fold(0.0, f64::max);
     let ymax = bins.iter().map(|b| b.2).fold(0.0, f64::max);
     let title = format!(
-        "Rainflow ranges of the spring force, k = {} N/mm ({})",
+        "Rainflow histogram of nominal stress ranges, k = {} N/mm ({})",
         v.stiffness_n_per_mm, s.label
     );
     svg(|root| {
@@ -231,7 +239,7 @@ fn plot_histogram(s: &SegmentReport, v: &VariantReport) -> Result<String, String
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..xmax, (0.4..ymax * 1.5).log_scale())?;
         c.configure_mesh()
-            .x_desc("force range (N)")
+            .x_desc("nominal stress range (MPa)")
             .y_desc("cycles")
             .draw()?;
         c.draw_series(

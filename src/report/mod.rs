@@ -127,7 +127,10 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
                 .map_or("-".to_string(), |f| format!("{f:.2} Hz"))
         );
         if !s.evaluated {
-            let _ = writeln!(out, "  not evaluated: shorter than the minimum segment length");
+            let _ = writeln!(
+                out,
+                "  not evaluated: shorter than the minimum segment length"
+            );
             continue;
         }
         let _ = writeln!(
@@ -168,7 +171,10 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
         }
     }
     if !summary.labels.is_empty() {
-        let _ = writeln!(out, "\nTable 2 (per road label; a block = all segments of the label)");
+        let _ = writeln!(
+            out,
+            "\nTable 2 (per road label; a block = all segments of the label)"
+        );
         let mut head = format!("  {:>6} {:>6}", "k N/mm", "fn Hz");
         for l in &summary.labels {
             let _ = write!(head, " {:>12} {:>12}", format!("{} aw", l.label), "blocks");

@@ -10,7 +10,7 @@ use tokio::sync::mpsc;
 
 use super::can::CanConfig;
 use super::{mono_now_ns, wall_now_ns, SourceEvent};
-use crate::record::mcap::{read_events, RecordedEvent};
+use crate::record::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
 /// where the format reader knows it).
@@ -82,8 +82,8 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
             })))
         }
         FileKind::Csv => {
-            let it = super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_err(&e))?;
+            let it =
+                super::csv::CsvReader::open(path, opts.sample_rate_hz).map_err(|e| read_err(&e))?;
             Ok(Box::new(it.map(move |r| r.map_err(|e| read_err(&e)))))
         }
         FileKind::Candump => {
@@ -115,8 +115,9 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
     if dts.is_empty() {
         return Err(ReplayError::Read {
             path: path.to_path_buf(),
-            message: "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-                .into(),
+            message:
+                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+                    .into(),
         });
     }
     dts.sort_by(|a, b| a.total_cmp(b));

@@ -57,7 +57,8 @@ pub async fn run(cfg: SyntheticConfig, tx: mpsc::Sender<SourceEvent>) -> Result<
         return Ok(());
     }
     let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
-    let batch_period = Duration::from_secs_f64(batch as f64 / cfg.sample_rate_hz / cfg.speed.max(1e-9));
+    let batch_period =
+        Duration::from_secs_f64(batch as f64 / cfg.sample_rate_hz / cfg.speed.max(1e-9));
     let mut tick = tokio::time::interval(batch_period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     loop {
