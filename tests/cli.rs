@@ -275,3 +275,70 @@ fn validate_names_the_bad_field() {
             .success();
     }
 }
+
+#[test]
+fn bundled_fixtures_are_what_their_documented_commands_make() {
+    let dir = tempfile::tempdir().unwrap();
+    for (road, seed) in [("residential", 1), ("rural", 2)] {
+        let fresh = synth(dir.path(), road, 60, seed);
+        let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/{road}.mcap"));
+        let samples = |p: &Path| -> Vec<springride::Sample> {
+            read_events(p)
+                .unwrap()
+                .filter_map(|e| match e.unwrap() {
+                    RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
+                    _ => None,
+                })
+                .collect()
+        };
+        let (a, b) = (samples(&fresh), samples(&bundled));
+        assert_eq!(a.len(), 60_000);
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| x.az_mps2.to_bits() == y.az_mps2.to_bits() && x.seq == y.seq),
+            "fixtures/{road}.mcap differs from `springride synth --road {road} --seconds 60 --seed {seed}`"
+        );
+        assert_eq!(a.len(), b.len());
+    }
+}
+
+#[test]
+fn analyze_with_a_trained_model_adds_the_prediction() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.json");
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/paper_table2.csv");
+    springride()
+        .arg("train")
+        .arg(&table)
+        .arg("--out")
+        .arg(&model)
+        .assert()
+        .success();
+    let input = synth(dir.path(), "residential", 20, 3);
+    let o = springride()
+        .args([
+            "analyze",
+            "--segment",
+            "whole",
+            "--stiffness-n-per-mm",
+            "16,24",
+            "--format",
+            "json",
+            "--model",
+        ])
+        .arg(&model)
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let segs = json_lines(&String::from_utf8(o.stdout).unwrap());
+    let m = springride::network::Model::load(&model).unwrap();
+    for v in segs[0]["variants"].as_array().unwrap() {
+        let fnat = v["natural_frequency_hz"].as_f64().unwrap();
+        let life = v["blocks_to_failure"].as_f64().unwrap();
+        let aw = v["aw_mps2"].as_f64().unwrap();
+        let pred = v["predicted_aw_mps2"].as_f64().expect("prediction present");
+        assert_eq!(pred, m.predict_aw(fnat, life));
+        let diff = v["predicted_minus_measured_mps2"].as_f64().unwrap();
+        assert!((diff - (pred - aw)).abs() < 1e-12);
+    }
+}

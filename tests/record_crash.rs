@@ -69,7 +69,34 @@ fn crash_child_writer() {
     assert_eq!(inspect_file(&files[0]).unwrap().sample_count, 100);
 }
 
+/// Make sure the Python reader is importable: on a fresh machine, install it (the packages in
+/// tests/python/requirements.txt) so `cargo test` alone sets up what it needs.
+fn ensure_python_mcap() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let ok = Command::new("python3")
+            .args(["-c", "import mcap, mcap_protobuf"])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            let req = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/requirements.txt");
+            let _ = Command::new("python3")
+                .args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--quiet",
+                    "--disable-pip-version-check",
+                    "-r",
+                ])
+                .arg(req)
+                .status();
+        }
+    });
+}
+
 fn python_check(file: &Path, expected: usize, truncated: bool) {
+    ensure_python_mcap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_mcap.py");
     let mut cmd = Command::new("python3");
     cmd.arg(&script).arg(file).arg(expected.to_string());

@@ -1,12 +1,6 @@
 //! The daemon end to end on a real vcan: a sender task feeds `springride run` with a CAN
-//! config; the MCAP it writes is read back with `springride::record::mcap::read_events`.
-//!
-//! Compiled only with `--cfg springride_daemon_e2e` (the harness `tests/vcan-vm/run` sets it
-//! when the crate has `springride run` and `record::mcap::read_events`), because those are
-//! built in parallel to the CAN source. Without the cfg this file is an empty test crate.
-#![allow(unexpected_cfgs)]
+//! config; the MCAP it writes is read back with `springride::record::read_events`.
 
-#[cfg(springride_daemon_e2e)]
 mod e2e {
     use std::io::{BufRead, BufReader};
     use std::path::PathBuf;
@@ -14,6 +8,7 @@ mod e2e {
     use std::time::{Duration, Instant};
 
     use socketcan::{CanDataFrame, CanFrame, CanSocket, EmbeddedFrame, Socket, StandardId};
+    use springride::record::RecordedEvent;
     use springride::source::SourceEvent;
 
     const G: f64 = 9.80665;
@@ -119,8 +114,8 @@ output_dir = "{}"
         assert!(!mcaps.is_empty(), "no MCAP in {}", out_dir.display());
         let mut samples = Vec::new();
         for p in &mcaps {
-            for ev in springride::record::mcap::read_events(p).unwrap() {
-                if let SourceEvent::Sample(s) = ev {
+            for ev in springride::record::read_events(p).unwrap() {
+                if let RecordedEvent::Source(SourceEvent::Sample(s)) = ev.unwrap() {
                     samples.push(s);
                 }
             }

@@ -105,7 +105,7 @@ pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
             return Err(format!("a range is FROM:TO:STEP, got {s:?}"));
         }
         let (from, to, step) = (num(parts[0])?, num(parts[1])?, num(parts[2])?);
-        if !(step > 0.0) || to < from {
+        if !(step.is_finite() && step > 0.0) || to < from {
             return Err(format!("range {s:?} needs STEP > 0 and TO ≥ FROM"));
         }
         let n = ((to - from) / step + 1e-9).floor() as usize + 1;

@@ -140,6 +140,14 @@ pub async fn run(
     speed: f64,
     tx: mpsc::Sender<SourceEvent>,
 ) -> Result<(), ReplayError> {
+    let opened = SourceEvent::Diagnostic(super::Diagnostic {
+        mono_time_ns: mono_now_ns(),
+        kind: super::DiagnosticKind::Connected,
+        detail: format!("replaying {} file(s) at speed {speed}", files.len()),
+    });
+    if tx.send(opened).await.is_err() {
+        return Ok(());
+    }
     let start = tokio::time::Instant::now();
     let mut replayed_s = 0.0;
     for path in files {
