@@ -52,6 +52,9 @@ start_bit = 16
 length = 16
 [recorder]
 output_dir = "{}"
+# The VM's /tmp is a RAM disk of a few hundred MB: lower the free-space floor.
+min_free_bytes = 1048576
+resume_margin_bytes = 1048576
 "#,
                 iface(),
                 out_dir.display()
