@@ -174,17 +174,33 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
         .collect();
     assert_eq!(files.len(), 1, "{files:?}");
     let mut live = Vec::new();
-    let mut samples = 0;
+    let mut recorded = Vec::new();
     for ev in read_events(&files[0]).unwrap() {
         match ev.unwrap() {
             RecordedEvent::Result { json, .. } => {
                 live.push(serde_json::from_str::<serde_json::Value>(&json).unwrap())
             }
-            RecordedEvent::Source(SourceEvent::Sample(_)) => samples += 1,
+            RecordedEvent::Source(SourceEvent::Sample(s)) => recorded.push(s),
             _ => {}
         }
     }
-    assert_eq!(samples, 25_000, "every replayed sample recorded");
+    // Round trip synthetic → MCAP → replay → MCAP: the same samples, bit for bit (host times
+    // are restamped by the replay; sequence numbers, DAQ times and values are kept).
+    let original: Vec<springride::Sample> = read_events(&input)
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(recorded.len(), 25_000, "every replayed sample recorded");
+    assert_eq!(original.len(), recorded.len());
+    for (a, b) in original.iter().zip(&recorded) {
+        assert_eq!(
+            (a.seq, a.daq_time_us, a.az_mps2.to_bits()),
+            (b.seq, b.daq_time_us, b.az_mps2.to_bits())
+        );
+    }
     let o = springride()
         .args(["analyze", "--config"])
         .arg(&cfg)
