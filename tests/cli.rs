@@ -30,6 +30,17 @@ fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     out
 }
 
+/// Every sample of a recording, in file order.
+fn mcap_samples(path: &Path) -> Vec<springride::Sample> {
+    read_events(path)
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
+            _ => None,
+        })
+        .collect()
+}
+
 fn json_lines(text: &str) -> Vec<serde_json::Value> {
     text.lines()
         .filter(|l| !l.trim().is_empty())
@@ -186,13 +197,7 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
     }
     // Round trip synthetic → MCAP → replay → MCAP: the same samples, bit for bit (host times
     // are restamped by the replay; sequence numbers, DAQ times and values are kept).
-    let original: Vec<springride::Sample> = read_events(&input)
-        .unwrap()
-        .filter_map(|e| match e.unwrap() {
-            RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
-            _ => None,
-        })
-        .collect();
+    let original = mcap_samples(&input);
     assert_eq!(recorded.len(), 25_000, "every replayed sample recorded");
     assert_eq!(original.len(), recorded.len());
     for (a, b) in original.iter().zip(&recorded) {
@@ -298,16 +303,7 @@ fn bundled_fixtures_are_what_their_documented_commands_make() {
     for (road, seed) in [("residential", 1), ("rural", 2)] {
         let fresh = synth(dir.path(), road, 60, seed);
         let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/{road}.mcap"));
-        let samples = |p: &Path| -> Vec<springride::Sample> {
-            read_events(p)
-                .unwrap()
-                .filter_map(|e| match e.unwrap() {
-                    RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s),
-                    _ => None,
-                })
-                .collect()
-        };
-        let (a, b) = (samples(&fresh), samples(&bundled));
+        let (a, b) = (mcap_samples(&fresh), mcap_samples(&bundled));
         assert_eq!(a.len(), 60_000);
         assert!(
             a.iter().zip(&b).all(|(x, y)| x.az_mps2.to_bits() == y.az_mps2.to_bits() && x.seq == y.seq),
