@@ -30,6 +30,15 @@ fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     out
 }
 
+/// The MCAP files a run wrote into `dir`.
+fn mcap_files(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect()
+}
+
 /// Every sample of a recording, in file order.
 fn mcap_samples(path: &Path) -> Vec<springride::Sample> {
     read_events(path)
@@ -178,11 +187,7 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let files: Vec<PathBuf> = std::fs::read_dir(&rec)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
+    let files = mcap_files(&rec);
     assert_eq!(files.len(), 1, "{files:?}");
     let mut live = Vec::new();
     let mut recorded = Vec::new();
@@ -233,11 +238,7 @@ fn default_run_records_the_synthetic_road() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mcaps: Vec<PathBuf> = std::fs::read_dir(&rec)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
+    let mcaps = mcap_files(&rec);
     assert_eq!(mcaps.len(), 1);
     let name = mcaps[0].file_name().unwrap().to_string_lossy().to_string();
     assert!(
