@@ -254,9 +254,11 @@ pub fn input_label(path: &Path) -> String {
 /// Run `springride analyze`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
-    let opts = ReplayOptions {
-        sample_rate_hz: cfg.analysis.sample_rate_hz,
-        can: cfg.source.can.clone(),
+    let opts = ReplayOptions::from_config(&cfg);
+    // The models' rate: the configured one, else measured from each input's timestamps.
+    let rate_of = |path: &Path| match opts.sample_rate_hz {
+        Some(fs) => Ok(fs),
+        None => estimate_sample_rate_hz(path, &opts),
     };
     let specs = match args
         .segments
@@ -266,10 +268,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(read_segments_file(p)?),
         None => None,
     };
-    let fs = match cfg.analysis.sample_rate_hz {
-        Some(fs) => fs,
-        None => estimate_sample_rate_hz(&args.inputs[0], &opts)?,
-    };
+    let fs = rate_of(&args.inputs[0])?;
     let model = load_model(&cfg.analysis)?;
     let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
     let progress = progress_bar(args.inputs.len());
@@ -284,10 +283,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     for (i, path) in args.inputs.iter().enumerate() {
         if i > 0 {
-            let file_fs = match cfg.analysis.sample_rate_hz {
-                Some(fs) => fs,
-                None => estimate_sample_rate_hz(path, &opts)?,
-            };
+            let file_fs = rate_of(path)?;
             if (file_fs - fs).abs() > 1e-6 * fs {
                 bail!(
                     "{}: sample rate {file_fs} Hz differs from the first input's {fs} Hz; analyse them separately",

@@ -77,23 +77,11 @@ fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
         SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            estimate_sample_rate_hz(&r.files[0], &replay_options(cfg))?
+            estimate_sample_rate_hz(&r.files[0], &ReplayOptions::from_config(cfg))?
         }
         // Live DAQs: the accelerometer's nominal rate.
         SourceKind::Serial | SourceKind::Can => 1000.0,
     })
-}
-
-fn replay_options(cfg: &Config) -> ReplayOptions {
-    ReplayOptions {
-        sample_rate_hz: cfg
-            .source
-            .replay
-            .as_ref()
-            .and_then(|r| r.sample_rate_hz)
-            .or(cfg.analysis.sample_rate_hz),
-        can: cfg.source.can.clone(),
-    }
 }
 
 /// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
@@ -102,7 +90,7 @@ fn spawn_source(
     tx: mpsc::Sender<SourceEvent>,
 ) -> tokio::task::JoinHandle<anyhow::Result<()>> {
     let src = cfg.source.clone();
-    let opts = replay_options(cfg);
+    let opts = ReplayOptions::from_config(cfg);
     tokio::spawn(async move {
         match src.kind {
             SourceKind::Serial => {
@@ -156,12 +144,6 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     );
     metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
 
-    std::fs::create_dir_all(&cfg.recorder.output_dir).with_context(|| {
-        format!(
-            "creating recording directory {}",
-            cfg.recorder.output_dir.display()
-        )
-    })?;
     let (recorder, recorder_join) =
         RecorderTask::spawn(cfg.recorder.clone(), metadata).context("opening the recorder")?;
     let results_path = cfg.recorder.output_dir.join(format!(

@@ -58,6 +58,22 @@ pub struct ReplayOptions {
     pub can: Option<CanConfig>,
 }
 
+impl ReplayOptions {
+    /// The options a config implies: the CSV rate from `[source.replay]`, else `[analysis]`;
+    /// the CAN signal from `[source.can]`. Shared by `run` and `analyze`.
+    pub fn from_config(cfg: &crate::config::Config) -> Self {
+        ReplayOptions {
+            sample_rate_hz: cfg
+                .source
+                .replay
+                .as_ref()
+                .and_then(|r| r.sample_rate_hz)
+                .or(cfg.analysis.sample_rate_hz),
+            can: cfg.source.can.clone(),
+        }
+    }
+}
+
 /// A boxed stream of events from one file.
 pub type EventIter = Box<dyn Iterator<Item = Result<SourceEvent, ReplayError>> + Send>;
 
