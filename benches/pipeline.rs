@@ -2,6 +2,8 @@
 //!
 //! * `chain/1_variant`: quarter car → Wk ride evaluator (weighted RMS, running RMS/MTVV, VDV)
 //!   + spring-fatigue rainflow, plus the input statistics — the "whole per-sample chain".
+//! * `sweep/*`: the same chain for all variants at once in SIMD lanes ([`Sweep`]); `full_*`
+//!   adds the band method and the whole-drive chain.
 //! * `evaluator/10_variants`: the full [`Evaluator`] (also the band method, Welch PSD, envelope,
 //!   and the continuous whole-drive chain) over the paper's 10-stiffness sweep.
 
@@ -13,9 +15,11 @@ use springride::fatigue::SpringFatigue;
 use springride::iso2631::{RideEvaluator, Weighting};
 use springride::pipeline::Evaluator;
 use springride::quarter_car::QuarterCar;
+use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
 use springride::source::synthetic::SyntheticSamples;
 use springride::stats::SignalStats;
+use springride::sweep::Sweep;
 use springride::Sample;
 
 const FS: f64 = 1000.0;
@@ -63,6 +67,38 @@ fn bench(c: &mut Criterion) {
                     }
                 }
                 black_box((stats.rms(), chains.len()))
+            })
+        });
+    }
+    g.finish();
+
+    // The same chain vectorised across variants (crate::sweep), then with the band method and
+    // the whole-drive chain that the evaluator also runs.
+    let mut g = c.benchmark_group("sweep");
+    g.throughput(Throughput::Elements(N as u64));
+    for (name, variants, band, drive) in [
+        ("chain_1_variant", 1usize, false, false),
+        ("chain_10_variants", 10, false, false),
+        ("full_10_variants", 10, true, true),
+    ] {
+        let cars: Vec<_> = cfg
+            .stiffness_n_per_mm
+            .iter()
+            .take(variants)
+            .map(|&k| cfg.quarter_car(k))
+            .collect();
+        let sweep = Sweep::new(&cars, &cfg.fatigue(), Weighting::Wk, FS)
+            .unwrap()
+            .with_parts(band, drive);
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut stats = SignalStats::new();
+                let mut s = sweep.clone();
+                for &a in &accel {
+                    stats.push(a);
+                    s.push(a, true);
+                }
+                black_box((stats.rms(), s.segment(ResidueMode::Half)))
             })
         });
     }

@@ -289,6 +289,18 @@ impl SpringFatigue {
         self.rainflow.push(force_n, &mut |c| acc.add(c));
     }
 
+    /// The rainflow counter's pending excursion ([`Rainflow::pending`]).
+    #[inline]
+    pub fn pending(&self) -> Option<(f64, f64)> {
+        self.rainflow.pending()
+    }
+
+    /// Moves the pending extreme ([`Rainflow::extend_pending`]).
+    #[inline]
+    pub fn extend_pending(&mut self, force_n: f64) {
+        self.rainflow.extend_pending(force_n);
+    }
+
     /// Miner damage of the cycles closed so far (residue not included).
     pub fn damage(&self) -> f64 {
         self.acc.damage

@@ -23,15 +23,15 @@ use serde::Serialize;
 
 use crate::config::AnalysisConfig;
 use crate::envelope::{Bin, Envelope};
-use crate::fatigue::{RangeHistogram, SpringFatigue};
-use crate::iso2631::{BandEvaluator, Comfort, RideEvaluator};
+use crate::fatigue::RangeHistogram;
+use crate::iso2631::Comfort;
 use crate::network::Model;
-use crate::quarter_car::QuarterCar;
 use crate::rainflow::ResidueMode;
 use crate::sample::Sample;
 use crate::segment::{Decision, SegmentSpec, Segmenter};
 use crate::source::{DiagnosticKind, SourceEvent};
 use crate::stats::SignalStats;
+use crate::sweep::{Sweep, SweepError};
 use crate::welch::Welch;
 
 /// Errors building the evaluator (bad parameters; names the variant).
@@ -95,7 +95,7 @@ pub struct SegmentReport {
     pub gaps: u64,
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
-    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`.
+    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`.
     pub quality: Vec<String>,
     /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
     pub evaluated: bool,
@@ -164,24 +164,6 @@ pub struct DriveSummary {
     pub design: Option<DesignAnswer>,
 }
 
-/// Per-variant state of the open segment.
-#[derive(Debug, Clone)]
-struct VariantState {
-    car: QuarterCar,
-    ride: RideEvaluator,
-    band: BandEvaluator,
-    fatigue: SpringFatigue,
-    force_min_n: f64,
-    force_max_n: f64,
-}
-
-/// Per-variant continuous whole-drive chain.
-#[derive(Debug, Clone)]
-struct DriveState {
-    car: QuarterCar,
-    fatigue: SpringFatigue,
-}
-
 /// Accumulators of one label for Table 2.
 #[derive(Debug, Clone)]
 struct LabelAcc {
@@ -203,10 +185,11 @@ struct OpenSegment {
     missing: u64,
     crc_errors: u64,
     drops: u64,
+    /// Non-finite input samples skipped.
+    non_finite: u64,
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
-    variants: Vec<VariantState>,
 }
 
 /// The streaming evaluator: feed it [`SourceEvent`]s, get a [`SegmentReport`] the moment a
@@ -215,8 +198,8 @@ struct OpenSegment {
 pub struct Evaluator {
     cfg: AnalysisConfig,
     sample_rate_hz: f64,
-    template: Vec<VariantState>,
-    drive: Vec<DriveState>,
+    /// Every variant's segment and whole-drive chains.
+    sweep: Sweep,
     segmenter: Segmenter,
     open: Option<OpenSegment>,
     t0_s: Option<f64>,
@@ -234,42 +217,30 @@ impl Evaluator {
         specs: Option<Vec<SegmentSpec>>,
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
-        let fatigue_params = cfg.fatigue();
-        let mut template = Vec::new();
-        let mut drive = Vec::new();
-        for &k in &cfg.stiffness_n_per_mm {
-            let verr = |message: String| PipelineError::Variant {
-                stiffness_n_per_mm: k,
-                message,
-            };
-            let car = QuarterCar::new(&cfg.quarter_car(k), sample_rate_hz)
-                .map_err(|e| verr(e.to_string()))?;
-            let fatigue = SpringFatigue::new(&fatigue_params).map_err(|e| verr(e.to_string()))?;
-            let ride = RideEvaluator::new(cfg.weighting, sample_rate_hz)
-                .map_err(|e| verr(e.to_string()))?;
-            let band = BandEvaluator::new(cfg.weighting, sample_rate_hz)
-                .map_err(|e| verr(e.to_string()))?;
-            drive.push(DriveState {
-                car: car.clone(),
-                fatigue: fatigue.clone(),
-            });
-            template.push(VariantState {
-                car,
-                ride,
-                band,
-                fatigue,
-                force_min_n: f64::INFINITY,
-                force_max_n: f64::NEG_INFINITY,
-            });
-        }
+        let cars: Vec<_> = cfg
+            .stiffness_n_per_mm
+            .iter()
+            .map(|&k| cfg.quarter_car(k))
+            .collect();
+        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz).map_err(
+            |e| match e {
+                SweepError::QuarterCar {
+                    stiffness_n_per_mm,
+                    source,
+                } => PipelineError::Variant {
+                    stiffness_n_per_mm,
+                    message: source.to_string(),
+                },
+                e => PipelineError::Setup(e.to_string()),
+            },
+        )?;
         // Build one Welch to validate its parameters before the first segment.
         Welch::new(sample_rate_hz, cfg.welch_segment_len)
             .map_err(|e| PipelineError::Setup(format!("analysis.welch_segment_len: {e}")))?;
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,
-            template,
-            drive,
+            sweep,
             segmenter: Segmenter::new(cfg.segment, cfg.segment_s, specs),
             open: None,
             t0_s: None,
@@ -330,29 +301,26 @@ impl Evaluator {
             Decision::Start { label } => {
                 closed = self.close_segment();
                 self.open = Some(self.new_segment(label, t - t0));
+                self.sweep.start_segment();
             }
             Decision::Outside => closed = self.close_segment(),
         }
         self.samples += 1;
         let a = s.az_mps2;
-        for d in &mut self.drive {
-            let out = d.car.push(a);
-            d.fatigue.push(out.spring_force_n);
-        }
         if let Some(open) = self.open.as_mut() {
             open.samples += 1;
             open.last_s = t - t0;
+            if !a.is_finite() {
+                // A model fed NaN stays NaN: skip the sample, flag the segment.
+                open.non_finite += 1;
+                return closed;
+            }
             open.stats.push(a);
             open.welch.push(a);
             open.envelope.push(t - t0, a);
-            for v in &mut open.variants {
-                let out = v.car.push(a);
-                v.ride.push(out.sprung_accel_mps2);
-                v.band.push(out.sprung_accel_mps2);
-                v.fatigue.push(out.spring_force_n);
-                v.force_min_n = v.force_min_n.min(out.spring_force_n);
-                v.force_max_n = v.force_max_n.max(out.spring_force_n);
-            }
+            self.sweep.push(a, true);
+        } else if a.is_finite() {
+            self.sweep.push(a, false);
         }
         closed
     }
@@ -367,11 +335,11 @@ impl Evaluator {
             missing: 0,
             crc_errors: 0,
             drops: 0,
+            non_finite: 0,
             stats: SignalStats::new(),
             welch: Welch::new(self.sample_rate_hz, self.cfg.welch_segment_len)
                 .expect("validated in Evaluator::new"),
             envelope: Envelope::new(1000),
-            variants: self.template.clone(),
         }
     }
 
@@ -393,6 +361,9 @@ impl Evaluator {
         if open.drops > 0 {
             quality.push("queue_drops".to_string());
         }
+        if open.non_finite > 0 {
+            quality.push("non_finite_samples".to_string());
+        }
         let evaluated = duration_s >= self.cfg.min_segment_s;
         if !evaluated {
             quality.push("too_short".to_string());
@@ -407,12 +378,10 @@ impl Evaluator {
         };
         let mut variants = Vec::new();
         if evaluated {
-            for v in open.variants {
-                let params = v.car.params().clone();
-                let ride = v.ride.finish();
-                let band = v.band.finish();
-                let fat = v.fatigue.finish(self.cfg.residue);
+            let results = self.sweep.segment(self.cfg.residue);
+            for (params, r) in self.sweep.params().iter().zip(results) {
                 let natural_frequency_hz = params.natural_frequency_hz();
+                let fat = r.fatigue;
                 let predicted = self
                     .model
                     .as_ref()
@@ -421,20 +390,20 @@ impl Evaluator {
                     stiffness_n_per_mm: params.stiffness_n_per_mm,
                     natural_frequency_hz,
                     damping_ratio: params.damping_ratio(),
-                    aw_mps2: ride.aw_mps2,
-                    aw_band_mps2: band.aw_mps2,
-                    vdv_mps175: ride.vdv_mps175,
-                    mtvv_mps2: ride.mtvv_mps2,
-                    crest_factor: ride.crest_factor,
-                    comfort: ride.comfort,
-                    spring_force_min_n: v.force_min_n,
-                    spring_force_max_n: v.force_max_n,
+                    aw_mps2: r.ride.aw_mps2,
+                    aw_band_mps2: r.aw_band_mps2,
+                    vdv_mps175: r.ride.vdv_mps175,
+                    mtvv_mps2: r.ride.mtvv_mps2,
+                    crest_factor: r.ride.crest_factor,
+                    comfort: r.ride.comfort,
+                    spring_force_min_n: r.spring_force_min_n,
+                    spring_force_max_n: r.spring_force_max_n,
                     cycles: fat.cycles,
                     damage: fat.damage,
                     blocks_to_failure: fat.blocks_to_failure,
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
-                    predicted_minus_measured_mps2: predicted.map(|p| p - ride.aw_mps2),
+                    predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
                 });
             }
             self.add_to_label(&open.label, duration_s, &variants);
@@ -500,18 +469,16 @@ impl Evaluator {
     /// The drive summary so far (the continuous chains are cloned, not consumed).
     pub fn summary_with(&self, residue: ResidueMode) -> DriveSummary {
         let drive: Vec<DriveVariant> = self
-            .drive
+            .sweep
+            .params()
             .iter()
-            .map(|d| {
-                let p = d.car.params();
-                let f = d.fatigue.summary(residue);
-                DriveVariant {
-                    stiffness_n_per_mm: p.stiffness_n_per_mm,
-                    natural_frequency_hz: p.natural_frequency_hz(),
-                    cycles: f.cycles,
-                    damage: f.damage,
-                    blocks_to_failure: f.blocks_to_failure,
-                }
+            .zip(self.sweep.drive(residue))
+            .map(|(p, f)| DriveVariant {
+                stiffness_n_per_mm: p.stiffness_n_per_mm,
+                natural_frequency_hz: p.natural_frequency_hz(),
+                cycles: f.cycles,
+                damage: f.damage,
+                blocks_to_failure: f.blocks_to_failure,
             })
             .collect();
         let labels: Vec<LabelSummary> = self
@@ -522,18 +489,16 @@ impl Evaluator {
                 segments: acc.segments,
                 duration_s: acc.duration_s,
                 variants: self
-                    .template
+                    .sweep
+                    .params()
                     .iter()
                     .enumerate()
-                    .map(|(i, v)| {
-                        let p = v.car.params();
-                        LabelVariant {
-                            stiffness_n_per_mm: p.stiffness_n_per_mm,
-                            natural_frequency_hz: p.natural_frequency_hz(),
-                            aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
-                            damage: acc.damage[i],
-                            blocks_to_failure: blocks(acc.damage[i]),
-                        }
+                    .map(|(i, p)| LabelVariant {
+                        stiffness_n_per_mm: p.stiffness_n_per_mm,
+                        natural_frequency_hz: p.natural_frequency_hz(),
+                        aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
+                        damage: acc.damage[i],
+                        blocks_to_failure: blocks(acc.damage[i]),
                     })
                     .collect(),
             })

@@ -209,6 +209,20 @@ pub struct QuarterCarOutput {
     pub sprung_accel_mps2: f64,
 }
 
+/// The discretised 1-DOF model, `x[k+1] = Φ·x[k] + Γ_prev·u[k] + Γ_cur·u[k+1]` with
+/// `x = (z, ż)`, and its output gains (for vectorised sweeps, [`crate::sweep`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CarCoefficients {
+    pub phi: [[f64; 2]; 2],
+    pub g_prev: [f64; 2],
+    pub g_cur: [f64; 2],
+    pub k_over_m: f64,
+    pub c_over_m: f64,
+    pub k_n_per_m: f64,
+    pub preload_n: f64,
+    pub inv_motion_ratio: f64,
+}
+
 static OVERDAMPED_WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]).
@@ -308,6 +322,20 @@ impl QuarterCar {
             deflection_m,
             spring_force_n: self.k_n_per_m * deflection_m + self.preload_n,
             sprung_accel_mps2: -self.k_over_m * self.z_m - self.c_over_m * self.v_mps,
+        }
+    }
+
+    /// The discretised model (what [`QuarterCar::push`] computes with).
+    pub fn coefficients(&self) -> CarCoefficients {
+        CarCoefficients {
+            phi: self.phi,
+            g_prev: self.g_prev,
+            g_cur: self.g_cur,
+            k_over_m: self.k_over_m,
+            c_over_m: self.c_over_m,
+            k_n_per_m: self.k_n_per_m,
+            preload_n: self.preload_n,
+            inv_motion_ratio: self.inv_motion_ratio,
         }
     }
 

@@ -254,6 +254,33 @@ impl Rainflow {
         &self.stack
     }
 
+    /// The pending excursion as `(direction, running extreme)`, direction `+1.0` rising or
+    /// `−1.0` falling; `None` until the first reversal is established. With `d` the direction
+    /// and `e` the extreme, a finite sample `x` with `d·x > d·e` only moves the extreme
+    /// ([`Rainflow::extend_pending`]) and one with `d·(e − x) ≤ hysteresis` changes nothing:
+    /// only the other samples need [`Rainflow::push`]. This lets a vectorised caller
+    /// ([`crate::sweep`]) keep the extreme in a register and call `push` only near reversals.
+    pub fn pending(&self) -> Option<(f64, f64)> {
+        let top = *self.stack.last()?;
+        match self.dir {
+            Dir::Rising => Some((1.0, top)),
+            Dir::Falling => Some((-1.0, top)),
+            Dir::Unknown => None,
+        }
+    }
+
+    /// Sets the pending running extreme to `x`: what [`Rainflow::push`] does with a sample
+    /// beyond the extreme in the pending direction (see [`Rainflow::pending`]). No-op before the
+    /// first reversal.
+    #[inline]
+    pub fn extend_pending(&mut self, x: f64) {
+        if self.dir != Dir::Unknown {
+            if let Some(top) = self.stack.last_mut() {
+                *top = x;
+            }
+        }
+    }
+
     /// Confirmed turning points (reversals) so far, including the starting one; the pending
     /// extreme is not included.
     pub fn turning_points(&self) -> u64 {

@@ -101,10 +101,10 @@ pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
 
 /// A 6th-order Butterworth one-third-octave band pass with its square accumulator.
 #[derive(Clone, Debug)]
-struct BandFilter {
-    band_number: i32,
-    weight: f64,
-    sections: [Biquad; 3],
+pub(crate) struct BandFilter {
+    pub(crate) band_number: i32,
+    pub(crate) weight: f64,
+    pub(crate) sections: [Biquad; 3],
     sum_sq: f64,
 }
 
@@ -157,10 +157,10 @@ impl BandFilter {
 
 /// One rate of the multirate bank: its bands, and the anti-alias low pass feeding the next stage.
 #[derive(Clone, Debug)]
-struct Stage {
+pub(crate) struct Stage {
     rate_hz: f64,
-    bands: Vec<BandFilter>,
-    anti_alias: Option<[Biquad; 2]>,
+    pub(crate) bands: Vec<BandFilter>,
+    pub(crate) anti_alias: Option<[Biquad; 2]>,
     count: u64,
     odd: bool,
 }
@@ -193,7 +193,7 @@ pub struct BandSummary {
 #[derive(Clone, Debug)]
 pub struct BandEvaluator {
     weighting: Weighting,
-    stages: Vec<Stage>,
+    pub(crate) stages: Vec<Stage>,
     skipped: u64,
 }
 
@@ -295,24 +295,37 @@ impl BandEvaluator {
 
     /// Band r.m.s. values and `a_w` so far (readable at any time).
     pub fn summary(&self) -> BandSummary {
-        let mut bands: Vec<Band> = self
-            .stages
-            .iter()
-            .flat_map(|s| {
-                s.bands.iter().map(move |b| Band {
+        self.summary_from(
+            |k, i| self.stages[k].bands[i].sum_sq,
+            |k| self.stages[k].count,
+        )
+    }
+
+    /// The summary of this bank's layout from externally kept accumulators: `sum_sq(stage,
+    /// band)` of the band outputs and `count(stage)` samples per stage (vectorised sweeps).
+    pub(crate) fn summary_from(
+        &self,
+        sum_sq: impl Fn(usize, usize) -> f64,
+        count: impl Fn(usize) -> u64,
+    ) -> BandSummary {
+        let mut bands: Vec<Band> = Vec::new();
+        for (k, s) in self.stages.iter().enumerate() {
+            for (i, b) in s.bands.iter().enumerate() {
+                let n = count(k);
+                bands.push(Band {
                     centre_hz: exact_centre_hz(b.band_number),
                     nominal_centre_hz: nominal_centre_hz(b.band_number)
                         .unwrap_or_else(|| exact_centre_hz(b.band_number)),
                     band_number: b.band_number,
-                    rms_mps2: if s.count == 0 {
+                    rms_mps2: if n == 0 {
                         0.0
                     } else {
-                        (b.sum_sq / s.count as f64).sqrt()
+                        (sum_sq(k, i) / n as f64).sqrt()
                     },
                     weight: b.weight,
-                })
-            })
-            .collect();
+                });
+            }
+        }
         bands.sort_by_key(|b| b.band_number);
         let aw_mps2 = bands
             .iter()

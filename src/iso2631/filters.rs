@@ -71,6 +71,11 @@ impl Biquad {
         y
     }
 
+    /// Normalised coefficients `([b0, b1, b2], [a1, a2])`.
+    pub fn coefficients(&self) -> ([f64; 3], [f64; 2]) {
+        ([self.b0, self.b1, self.b2], [self.a1, self.a2])
+    }
+
     /// Zero the state.
     pub fn reset(&mut self) {
         self.s1 = 0.0;
@@ -275,6 +280,11 @@ impl WeightingFilter {
         self.sections[..self.len]
             .iter_mut()
             .fold(x, |acc, s| s.push(acc))
+    }
+
+    /// The cascade's sections, input first.
+    pub fn sections(&self) -> &[Biquad] {
+        &self.sections[..self.len]
     }
 
     /// Digital magnitude `|H(e^{j·2πf/fs})|`.

@@ -229,31 +229,87 @@ pub struct RideSummary {
     pub comfort: Comfort,
 }
 
+/// The measures of 6.1–6.3 from their accumulators: `Σa_w²`, `Σa_w⁴`, peak `|a_w|` and the
+/// maximum running mean square over `count` samples at `fs`.
+pub(crate) fn ride_summary(
+    fs: f64,
+    count: u64,
+    sum_sq: f64,
+    sum_4: f64,
+    peak: f64,
+    max_running_ms: f64,
+) -> RideSummary {
+    let n = count as f64;
+    let aw = if count == 0 {
+        0.0
+    } else {
+        (sum_sq / n).max(0.0).sqrt()
+    };
+    let vdv = (sum_4 / fs).max(0.0).powf(0.25);
+    RideSummary {
+        aw_mps2: aw,
+        vdv_mps175: vdv,
+        mtvv_mps2: max_running_ms.sqrt(),
+        crest_factor: if aw > 0.0 { peak / aw } else { 0.0 },
+        peak_weighted_mps2: peak,
+        duration_s: n / fs,
+        comfort: Comfort::from_aw(aw),
+    }
+}
+
 /// Weighting filter plus the accumulators of 6.1–6.3 for one segment.
 #[derive(Clone, Debug)]
 pub struct RideEvaluator {
     filter: WeightingFilter,
     running: Running,
-    sum_sq: f64,
-    sum_sq_c: f64,
-    sum_4: f64,
-    sum_4_c: f64,
+    sum_sq: BlockSum,
+    sum_4: BlockSum,
     peak: f64,
     max_running_ms: f64,
     count: u64,
     skipped: u64,
 }
 
-/// Kahan–Babuška (Neumaier) compensated addition.
+/// Kahan–Babuška (Neumaier) compensated addition: `c` collects the exact rounding error of
+/// each `sum + x`, computed branch-free by Knuth's TwoSum (the same value Neumaier's
+/// branch on `|sum| ≥ |x|` gives, and it vectorises).
 #[inline(always)]
-fn add_compensated(sum: &mut f64, c: &mut f64, x: f64) {
+pub(crate) fn add_compensated(sum: &mut f64, c: &mut f64, x: f64) {
     let t = *sum + x;
-    if sum.abs() >= x.abs() {
-        *c += (*sum - t) + x;
-    } else {
-        *c += (x - t) + *sum;
-    }
+    let bp = t - *sum;
+    *c += (*sum - (t - bp)) + (x - bp);
     *sum = t;
+}
+
+/// Samples per block of [`BlockSum`].
+pub(crate) const SUM_BLOCK: u64 = 1024;
+
+/// A long sum: plain additions into a block partial, which is added to a compensated total
+/// ([`add_compensated`]) every [`SUM_BLOCK`] samples — error of one block of plain additions,
+/// not of the whole signal, at the cost of one add per sample.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct BlockSum {
+    total: f64,
+    c: f64,
+    block: f64,
+}
+
+impl BlockSum {
+    #[inline(always)]
+    fn push(&mut self, x: f64) {
+        self.block += x;
+    }
+
+    #[inline(always)]
+    fn flush(&mut self) {
+        add_compensated(&mut self.total, &mut self.c, self.block);
+        self.block = 0.0;
+    }
+
+    /// The sum so far.
+    pub(crate) fn value(&self) -> f64 {
+        self.total + self.c + self.block
+    }
 }
 
 impl RideEvaluator {
@@ -279,10 +335,8 @@ impl RideEvaluator {
         Ok(Self {
             filter,
             running,
-            sum_sq: 0.0,
-            sum_sq_c: 0.0,
-            sum_4: 0.0,
-            sum_4_c: 0.0,
+            sum_sq: BlockSum::default(),
+            sum_4: BlockSum::default(),
             peak: 0.0,
             max_running_ms: 0.0,
             count: 0,
@@ -300,12 +354,16 @@ impl RideEvaluator {
         }
         let y = self.filter.push(accel_mps2);
         let y2 = y * y;
-        add_compensated(&mut self.sum_sq, &mut self.sum_sq_c, y2);
-        add_compensated(&mut self.sum_4, &mut self.sum_4_c, y2 * y2);
+        self.sum_sq.push(y2);
+        self.sum_4.push(y2 * y2);
         self.peak = self.peak.max(y.abs());
         let ms = self.running.push(y2);
         self.max_running_ms = self.max_running_ms.max(ms);
         self.count += 1;
+        if self.count % SUM_BLOCK == 0 {
+            self.sum_sq.flush();
+            self.sum_4.flush();
+        }
     }
 
     /// Number of non-finite input samples skipped.
@@ -318,10 +376,8 @@ impl RideEvaluator {
     /// as in eq. 2) but keeps the weighting filter's state, so no filter transient is re-introduced.
     pub fn reset_measures(&mut self) {
         self.running.clear();
-        self.sum_sq = 0.0;
-        self.sum_sq_c = 0.0;
-        self.sum_4 = 0.0;
-        self.sum_4_c = 0.0;
+        self.sum_sq = BlockSum::default();
+        self.sum_4 = BlockSum::default();
         self.peak = 0.0;
         self.max_running_ms = 0.0;
         self.count = 0;
@@ -340,23 +396,14 @@ impl RideEvaluator {
 
     /// The measures so far (readable at any time).
     pub fn summary(&self) -> RideSummary {
-        let fs = self.filter.sample_rate_hz();
-        let n = self.count as f64;
-        let aw = if self.count == 0 {
-            0.0
-        } else {
-            ((self.sum_sq + self.sum_sq_c) / n).max(0.0).sqrt()
-        };
-        let vdv = ((self.sum_4 + self.sum_4_c) / fs).max(0.0).powf(0.25);
-        RideSummary {
-            aw_mps2: aw,
-            vdv_mps175: vdv,
-            mtvv_mps2: self.max_running_ms.sqrt(),
-            crest_factor: if aw > 0.0 { self.peak / aw } else { 0.0 },
-            peak_weighted_mps2: self.peak,
-            duration_s: n / fs,
-            comfort: Comfort::from_aw(aw),
-        }
+        ride_summary(
+            self.filter.sample_rate_hz(),
+            self.count,
+            self.sum_sq.value(),
+            self.sum_4.value(),
+            self.peak,
+            self.max_running_ms,
+        )
     }
 
     /// Final measures of the segment.

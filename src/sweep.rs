@@ -1,0 +1,656 @@
+//! The per-sample evaluation chain for a sweep of spring stiffnesses, run for [`LANES`]
+//! variants at a time in SIMD lanes.
+//!
+//! Every variant sees the same input sample, so the chain of each variant — [`QuarterCar`] →
+//! (ISO 2631-1 weighting + [`RideEvaluator`] measures, one-third-octave [`BandEvaluator`],
+//! rainflow turning points of the spring force, force min/max) — runs lane by lane with the
+//! same operations as the scalar models, and gives **bit for bit** their results (the tests
+//! compare against the scalar types). The filters' coefficients are shared by all lanes (they do
+//! not depend on the stiffness); only the quarter-car coefficients differ per lane.
+//!
+//! Rainflow counting and the strain-life damage stay scalar ([`SpringFatigue`]): the lanes only
+//! track each spring force's pending excursion ([`crate::rainflow::Rainflow::pending`]) and
+//! hand a sample to the variant's counter when it may confirm a reversal — a few percent of the
+//! samples.
+//!
+//! Two chains run side by side: the **segment** chain (reset by [`Sweep::start_segment`], all
+//! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the
+//! whole-drive damage with the residue carried across segments.
+//!
+//! On x86-64 the hot loop is compiled a second time with AVX2 enabled and chosen at run time.
+
+use crate::fatigue::{FatigueError, FatigueParams, FatigueSummary, SpringFatigue};
+use crate::iso2631::{
+    ride_summary, BandEvaluator, Biquad, Iso2631Error, RideSummary, Weighting, WeightingFilter,
+    RUNNING_RMS_INTEGRATION_S, SUM_BLOCK,
+};
+use crate::lanes::{and, any, lane, or, Lanes, Mask};
+use crate::quarter_car::{QuarterCar, QuarterCarError, QuarterCarParams};
+use crate::rainflow::ResidueMode;
+
+/// Variants per SIMD group.
+pub const LANES: usize = 4;
+type V = Lanes<LANES>;
+
+/// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("stiffness variant {stiffness_n_per_mm} N/mm: {source}")]
+    QuarterCar {
+        stiffness_n_per_mm: f64,
+        source: QuarterCarError,
+    },
+    #[error(transparent)]
+    Fatigue(#[from] FatigueError),
+    #[error(transparent)]
+    Iso2631(#[from] Iso2631Error),
+    #[error("a sweep needs at least one stiffness variant")]
+    Empty,
+}
+
+/// One variant's results over a segment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentVariant {
+    pub ride: RideSummary,
+    /// a_w by the band method (paper Eq. 1).
+    pub aw_band_mps2: f64,
+    pub fatigue: FatigueSummary,
+    pub spring_force_min_n: f64,
+    pub spring_force_max_n: f64,
+}
+
+/// A biquad's coefficients, splatted to all lanes.
+#[derive(Clone, Copy, Debug)]
+struct Coef {
+    b0: V,
+    b1: V,
+    b2: V,
+    a1: V,
+    a2: V,
+}
+
+impl Coef {
+    fn of(b: &Biquad) -> Self {
+        let ([b0, b1, b2], [a1, a2]) = b.coefficients();
+        Self {
+            b0: V::splat(b0),
+            b1: V::splat(b1),
+            b2: V::splat(b2),
+            a1: V::splat(a1),
+            a2: V::splat(a2),
+        }
+    }
+}
+
+/// Transposed direct form II state, as [`Biquad::push`].
+#[derive(Clone, Copy, Debug, Default)]
+struct Section {
+    s1: V,
+    s2: V,
+}
+
+impl Section {
+    #[inline(always)]
+    fn push(&mut self, c: &Coef, x: V) -> V {
+        let y = c.b0 * x + self.s1;
+        self.s1 = c.b1 * x - c.a1 * y + self.s2;
+        self.s2 = c.b2 * x - c.a2 * y;
+        y
+    }
+}
+
+/// Quarter-car coefficients of one lane group (padding lanes are all zero: output 0).
+#[derive(Clone, Copy, Debug, Default)]
+struct CarCoef {
+    p00: V,
+    p01: V,
+    p10: V,
+    p11: V,
+    gp0: V,
+    gp1: V,
+    gc0: V,
+    gc1: V,
+    neg_k_over_m: V,
+    c_over_m: V,
+    k: V,
+    preload: V,
+    inv_mr: V,
+}
+
+/// Quarter-car state, as [`QuarterCar::push`].
+#[derive(Clone, Copy, Debug, Default)]
+struct Car {
+    z: V,
+    v: V,
+    u_prev: V,
+}
+
+impl Car {
+    /// One sample: returns `(spring force, sprung-mass acceleration)`.
+    #[inline(always)]
+    fn push(&mut self, c: &CarCoef, a: f64, started: bool) -> (V, V) {
+        let u = V::splat(a) * c.inv_mr;
+        if started {
+            let (z, v, up) = (self.z, self.v, self.u_prev);
+            self.z = c.p00 * z + c.p01 * v + c.gp0 * up + c.gc0 * u;
+            self.v = c.p10 * z + c.p11 * v + c.gp1 * up + c.gc1 * u;
+        }
+        self.u_prev = u;
+        let force = c.k * -self.z + c.preload;
+        let accel = c.neg_k_over_m * self.z - c.c_over_m * self.v;
+        (force, accel)
+    }
+}
+
+/// Pending rainflow excursion per lane: direction (+1, −1, 0 = not yet established) and extreme.
+#[derive(Clone, Copy, Debug)]
+struct Turns {
+    dir: V,
+    ext: V,
+}
+
+impl Turns {
+    /// Padding lanes look like a rising excursion that never reverses.
+    fn new(n_real: usize) -> Self {
+        let mut t = Turns {
+            dir: V::default(),
+            ext: V::default(),
+        };
+        for j in n_real..LANES {
+            t.dir.0[j] = 1.0;
+            t.ext.0[j] = f64::NEG_INFINITY;
+        }
+        t
+    }
+
+    /// Moves the extremes; returns the lanes that need the scalar counter.
+    #[inline(always)]
+    fn push(&mut self, f: V, hysteresis: V) -> Mask<LANES> {
+        let y = self.dir * f;
+        let e = self.dir * self.ext;
+        self.ext = V::select(and(y.gt(e), f.finite()), f, self.ext);
+        let unknown = self.dir.eq(V::default());
+        let back = (e - y).gt(hysteresis);
+        or(or(unknown, back), f.not_finite())
+    }
+}
+
+/// Running r.m.s. (linear 1 s window) and the 6.1–6.3 accumulators, as [`RideEvaluator`].
+#[derive(Clone, Debug)]
+struct Ride {
+    filter: Vec<Section>,
+    /// Block sums as `iso2631::BlockSum`: total, compensation, block partial.
+    sum_sq: V,
+    sum_sq_c: V,
+    sum_sq_b: V,
+    sum_4: V,
+    sum_4_c: V,
+    sum_4_b: V,
+    peak: V,
+    ring: Vec<V>,
+    run_sum: V,
+    max_ms: V,
+}
+
+/// Segment chain of one lane group.
+#[derive(Clone, Debug)]
+struct SegmentGroup {
+    car: Car,
+    ride: Ride,
+    /// Band-pass sections, stage by stage: each band's three, then the stage's anti-alias pair.
+    band: Vec<Section>,
+    band_sum: Vec<V>,
+    turns: Turns,
+    force_min: V,
+    force_max: V,
+}
+
+/// Drive chain of one lane group.
+#[derive(Clone, Copy, Debug)]
+struct DriveGroup {
+    car: Car,
+    turns: Turns,
+}
+
+/// Band bank layout (shared by all lanes).
+#[derive(Clone, Debug)]
+struct BandStage {
+    bands: usize,
+    anti_alias: bool,
+}
+
+/// The sweep: `n` stiffness variants, each with a segment chain and a drive chain.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    params: Vec<QuarterCarParams>,
+    sample_rate_hz: f64,
+    cars: Vec<CarCoef>,
+    hysteresis: V,
+    wk: Vec<Coef>,
+    band_coef: Vec<Coef>,
+    band_stages: Vec<BandStage>,
+    band_template: BandEvaluator,
+    ring_len: usize,
+    inv_ring_len: f64,
+    fatigue_template: SpringFatigue,
+    // segment chain
+    seg: Vec<SegmentGroup>,
+    seg_fresh: Vec<SegmentGroup>,
+    seg_fatigue: Vec<SpringFatigue>,
+    seg_started: bool,
+    seg_count: u64,
+    ring_pos: usize,
+    band_count: Vec<u64>,
+    band_odd: Vec<bool>,
+    // drive chain
+    drive: Vec<DriveGroup>,
+    drive_fatigue: Vec<SpringFatigue>,
+    drive_started: bool,
+    band_on: bool,
+    drive_on: bool,
+    avx2: bool,
+}
+
+impl Sweep {
+    /// One variant per quarter-car parameter set, all with the same fatigue chain and ride
+    /// weighting, at `sample_rate_hz`.
+    pub fn new(
+        cars: &[QuarterCarParams],
+        fatigue: &FatigueParams,
+        weighting: Weighting,
+        sample_rate_hz: f64,
+    ) -> Result<Self, SweepError> {
+        if cars.is_empty() {
+            return Err(SweepError::Empty);
+        }
+        let models = cars
+            .iter()
+            .map(|p| {
+                QuarterCar::new(p, sample_rate_hz).map_err(|source| SweepError::QuarterCar {
+                    stiffness_n_per_mm: p.stiffness_n_per_mm,
+                    source,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let groups = cars.len().div_ceil(LANES);
+        let mut coefs = vec![CarCoef::default(); groups];
+        for (i, m) in models.iter().enumerate() {
+            let (g, j) = (&mut coefs[i / LANES], i % LANES);
+            let c = m.coefficients();
+            g.p00.0[j] = c.phi[0][0];
+            g.p01.0[j] = c.phi[0][1];
+            g.p10.0[j] = c.phi[1][0];
+            g.p11.0[j] = c.phi[1][1];
+            g.gp0.0[j] = c.g_prev[0];
+            g.gp1.0[j] = c.g_prev[1];
+            g.gc0.0[j] = c.g_cur[0];
+            g.gc1.0[j] = c.g_cur[1];
+            g.neg_k_over_m.0[j] = -c.k_over_m;
+            g.c_over_m.0[j] = c.c_over_m;
+            g.k.0[j] = c.k_n_per_m;
+            g.preload.0[j] = c.preload_n;
+            g.inv_mr.0[j] = c.inv_motion_ratio;
+        }
+        let fatigue_template = SpringFatigue::new(fatigue)?;
+        let wk: Vec<Coef> = WeightingFilter::new(weighting, sample_rate_hz)?
+            .sections()
+            .iter()
+            .map(Coef::of)
+            .collect();
+        let band_template = BandEvaluator::new(weighting, sample_rate_hz)?;
+        let mut band_coef = Vec::new();
+        let mut band_stages = Vec::new();
+        for st in &band_template.stages {
+            for b in &st.bands {
+                band_coef.extend(b.sections.iter().map(Coef::of));
+            }
+            if let Some(aa) = &st.anti_alias {
+                band_coef.extend(aa.iter().map(Coef::of));
+            }
+            band_stages.push(BandStage {
+                bands: st.bands.len(),
+                anti_alias: st.anti_alias.is_some(),
+            });
+        }
+        let n_bands: usize = band_stages.iter().map(|s| s.bands).sum();
+        let ring_len = (RUNNING_RMS_INTEGRATION_S * sample_rate_hz).round() as usize;
+        let fresh: Vec<SegmentGroup> = (0..groups)
+            .map(|g| SegmentGroup {
+                car: Car::default(),
+                ride: Ride {
+                    filter: vec![Section::default(); wk.len()],
+                    sum_sq: V::default(),
+                    sum_sq_c: V::default(),
+                    sum_sq_b: V::default(),
+                    sum_4: V::default(),
+                    sum_4_c: V::default(),
+                    sum_4_b: V::default(),
+                    peak: V::default(),
+                    ring: vec![V::default(); ring_len],
+                    run_sum: V::default(),
+                    max_ms: V::default(),
+                },
+                band: vec![Section::default(); band_coef.len()],
+                band_sum: vec![V::default(); n_bands],
+                turns: Turns::new(real_lanes(cars.len(), g)),
+                force_min: V::splat(f64::INFINITY),
+                force_max: V::splat(f64::NEG_INFINITY),
+            })
+            .collect();
+        let drive = (0..groups)
+            .map(|g| DriveGroup {
+                car: Car::default(),
+                turns: Turns::new(real_lanes(cars.len(), g)),
+            })
+            .collect();
+        let n_stages = band_stages.len();
+        Ok(Self {
+            params: cars.to_vec(),
+            sample_rate_hz,
+            cars: coefs,
+            hysteresis: V::splat(fatigue.hysteresis_n),
+            wk,
+            band_coef,
+            band_stages,
+            band_template,
+            ring_len,
+            inv_ring_len: 1.0 / ring_len as f64,
+            seg: fresh.clone(),
+            seg_fresh: fresh,
+            seg_fatigue: vec![fatigue_template.clone(); cars.len()],
+            drive_fatigue: vec![fatigue_template.clone(); cars.len()],
+            fatigue_template,
+            seg_started: false,
+            seg_count: 0,
+            ring_pos: 0,
+            band_count: vec![0; n_stages],
+            band_odd: vec![false; n_stages],
+            drive,
+            drive_started: false,
+            band_on: true,
+            drive_on: true,
+            avx2: avx2_available(),
+        })
+    }
+
+    /// Leaves out the band method (its `aw_band_mps2` stays 0) and/or the drive chain (its
+    /// fatigue stays empty), e.g. to benchmark the bare chain.
+    pub fn with_parts(mut self, band: bool, drive: bool) -> Self {
+        self.band_on = band;
+        self.drive_on = drive;
+        self
+    }
+
+    /// Number of variants.
+    pub fn len(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Always false (a sweep has at least one variant).
+    pub fn is_empty(&self) -> bool {
+        self.params.is_empty()
+    }
+
+    /// The variants' quarter-car parameters.
+    pub fn params(&self) -> &[QuarterCarParams] {
+        &self.params
+    }
+
+    /// Sample rate, Hz.
+    pub fn sample_rate_hz(&self) -> f64 {
+        self.sample_rate_hz
+    }
+
+    /// Starts a new segment: the segment chain back to rest (quarter cars at static
+    /// equilibrium, filters and accumulators zero, empty rainflow residue), as a fresh model.
+    pub fn start_segment(&mut self) {
+        self.seg.clone_from(&self.seg_fresh);
+        for f in &mut self.seg_fatigue {
+            f.clone_from(&self.fatigue_template);
+        }
+        self.seg_started = false;
+        self.seg_count = 0;
+        self.ring_pos = 0;
+        self.band_count.iter_mut().for_each(|c| *c = 0);
+        self.band_odd.iter_mut().for_each(|o| *o = false);
+    }
+
+    /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
+    /// `in_segment`, to the segment chain. Non-finite samples must be filtered by the caller.
+    #[inline]
+    pub fn push(&mut self, accel_mps2: f64, in_segment: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 support was detected at run time in `Sweep::new`.
+            unsafe { self.push_avx2(accel_mps2, in_segment) };
+            return;
+        }
+        self.push_lanes(accel_mps2, in_segment);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn push_avx2(&mut self, a: f64, in_segment: bool) {
+        self.push_lanes(a, in_segment);
+    }
+
+    #[inline(always)]
+    fn push_lanes(&mut self, a: f64, in_segment: bool) {
+        let started = self.drive_started;
+        self.drive_started = true;
+        let drive = if self.drive_on {
+            &mut self.drive[..]
+        } else {
+            &mut []
+        };
+        for (g, (d, c)) in drive.iter_mut().zip(&self.cars).enumerate() {
+            let (force, _) = d.car.push(c, a, started);
+            let slow = d.turns.push(force, self.hysteresis);
+            if any(slow) {
+                feed_counters(&mut d.turns, slow, force, &mut self.drive_fatigue, g);
+            }
+        }
+        if in_segment {
+            self.push_segment(a);
+        }
+    }
+
+    #[inline(always)]
+    fn push_segment(&mut self, a: f64) {
+        let started = self.seg_started;
+        self.seg_started = true;
+        self.seg_count += 1;
+        let flush = self.seg_count % SUM_BLOCK == 0;
+        // Which band stages run this sample (shared decimation state), as BandEvaluator::push.
+        let mut depth = 0;
+        let stages = if self.band_on {
+            &self.band_stages[..]
+        } else {
+            &[]
+        };
+        for (k, st) in stages.iter().enumerate() {
+            depth = k + 1;
+            self.band_count[k] += 1;
+            if !st.anti_alias {
+                break;
+            }
+            self.band_odd[k] = !self.band_odd[k];
+            if self.band_odd[k] {
+                break;
+            }
+        }
+        let pos = self.ring_pos;
+        let wrap = pos + 1 == self.ring_len;
+        self.ring_pos = if wrap { 0 } else { pos + 1 };
+        let inv_len = self.inv_ring_len;
+        for (g, (s, c)) in self.seg.iter_mut().zip(&self.cars).enumerate() {
+            let (force, accel) = s.car.push(c, a, started);
+            s.force_min = s.force_min.min(force);
+            s.force_max = s.force_max.max(force);
+            // Ride: weighting cascade and accumulators.
+            let r = &mut s.ride;
+            let y = r
+                .filter
+                .iter_mut()
+                .zip(&self.wk)
+                .fold(accel, |x, (sec, cf)| sec.push(cf, x));
+            let y2 = y * y;
+            r.sum_sq_b += y2;
+            r.sum_4_b += y2 * y2;
+            if flush {
+                V::add_compensated(&mut r.sum_sq, &mut r.sum_sq_c, r.sum_sq_b);
+                V::add_compensated(&mut r.sum_4, &mut r.sum_4_c, r.sum_4_b);
+                r.sum_sq_b = V::default();
+                r.sum_4_b = V::default();
+            }
+            r.peak = r.peak.max(y.abs());
+            let old = std::mem::replace(&mut r.ring[pos], y2);
+            r.run_sum += y2 - old;
+            if wrap {
+                r.run_sum = r.ring.iter().fold(V::default(), |acc, &v| acc + v);
+            }
+            let ms = (r.run_sum * inv_len).max(V::default());
+            r.max_ms = r.max_ms.max(ms);
+            // Band method.
+            push_bands(
+                &mut s.band,
+                &mut s.band_sum,
+                &self.band_coef,
+                &self.band_stages[..depth],
+                accel,
+            );
+            // Rainflow turning points.
+            let slow = s.turns.push(force, self.hysteresis);
+            if any(slow) {
+                feed_counters(&mut s.turns, slow, force, &mut self.seg_fatigue, g);
+            }
+        }
+    }
+
+    /// Results of every variant for the segment so far (residue closed by `residue`).
+    pub fn segment(&self, residue: ResidueMode) -> Vec<SegmentVariant> {
+        (0..self.len())
+            .map(|i| {
+                let (g, j) = (&self.seg[i / LANES], i % LANES);
+                let r = &g.ride;
+                let ride = ride_summary(
+                    self.sample_rate_hz,
+                    self.seg_count,
+                    r.sum_sq.0[j] + r.sum_sq_c.0[j] + r.sum_sq_b.0[j],
+                    r.sum_4.0[j] + r.sum_4_c.0[j] + r.sum_4_b.0[j],
+                    r.peak.0[j],
+                    r.max_ms.0[j],
+                );
+                let mut offsets = Vec::with_capacity(self.band_stages.len());
+                let mut off = 0;
+                for st in &self.band_stages {
+                    offsets.push(off);
+                    off += st.bands;
+                }
+                let band = self.band_template.summary_from(
+                    |k, b| g.band_sum[offsets[k] + b].0[j],
+                    |k| self.band_count[k],
+                );
+                SegmentVariant {
+                    ride,
+                    aw_band_mps2: band.aw_mps2,
+                    fatigue: summary_of(&self.seg_fatigue[i], &g.turns, j, residue),
+                    spring_force_min_n: g.force_min.0[j],
+                    spring_force_max_n: g.force_max.0[j],
+                }
+            })
+            .collect()
+    }
+
+    /// Whole-drive fatigue of every variant so far (residue closed by `residue`).
+    pub fn drive(&self, residue: ResidueMode) -> Vec<FatigueSummary> {
+        (0..self.len())
+            .map(|i| {
+                let g = &self.drive[i / LANES];
+                summary_of(&self.drive_fatigue[i], &g.turns, i % LANES, residue)
+            })
+            .collect()
+    }
+}
+
+/// Lanes of group `g` that hold a variant.
+fn real_lanes(n: usize, g: usize) -> usize {
+    (n - g * LANES).min(LANES)
+}
+
+/// The counter's summary with the lane's pending extreme written back.
+fn summary_of(f: &SpringFatigue, t: &Turns, j: usize, residue: ResidueMode) -> FatigueSummary {
+    let mut f = f.clone();
+    if t.dir.0[j] != 0.0 {
+        f.extend_pending(t.ext.0[j]);
+    }
+    f.finish(residue)
+}
+
+/// Hands the flagged lanes' samples to their scalar rainflow counters and reloads their
+/// pending excursions.
+#[cold]
+#[inline(never)]
+fn feed_counters(
+    t: &mut Turns,
+    slow: Mask<LANES>,
+    force: V,
+    counters: &mut [SpringFatigue],
+    group: usize,
+) {
+    for j in 0..LANES {
+        let Some(f) = counters.get_mut(group * LANES + j) else {
+            break;
+        };
+        if !lane(&slow, j) {
+            continue;
+        }
+        if t.dir.0[j] != 0.0 {
+            f.extend_pending(t.ext.0[j]);
+        }
+        f.push(force.0[j]);
+        let (dir, ext) = f.pending().unwrap_or((0.0, 0.0));
+        t.dir.0[j] = dir;
+        t.ext.0[j] = ext;
+    }
+}
+
+/// One sample through the running band stages (multirate, as `BandEvaluator::push`).
+#[inline(always)]
+fn push_bands(sec: &mut [Section], sums: &mut [V], coef: &[Coef], stages: &[BandStage], x: V) {
+    let mut x = x;
+    let (mut si, mut bi) = (0, 0);
+    let last = stages.len().saturating_sub(1);
+    for (k, st) in stages.iter().enumerate() {
+        for _ in 0..st.bands {
+            let (s, c) = (&mut sec[si..si + 3], &coef[si..si + 3]);
+            let y = s[0].push(&c[0], x);
+            let y = s[1].push(&c[1], y);
+            let y = s[2].push(&c[2], y);
+            sums[bi] += y * y;
+            si += 3;
+            bi += 1;
+        }
+        if st.anti_alias {
+            let (s, c) = (&mut sec[si..si + 2], &coef[si..si + 2]);
+            let y = s[0].push(&c[0], x);
+            let y = s[1].push(&c[1], y);
+            si += 2;
+            if k < last {
+                x = y;
+            }
+        }
+    }
+}
+
+/// Whether the AVX2 build of the hot loop can run here.
+fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
