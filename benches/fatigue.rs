@@ -2,7 +2,7 @@
 //! force (low-pass Gaussian noise 3434 ± 1500 N peak, 1 kHz), and ns/cycle of the damage solve.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use springride::fatigue::{FatigueParams, SpringFatigue};
@@ -81,11 +81,53 @@ fn bench(c: &mut Criterion) {
     for (name, life, local) in [
         ("swt_neuber", LifeModel::Swt, LocalModel::Neuber),
         ("morrow_neuber", LifeModel::Morrow, LocalModel::Neuber),
+        (
+            "coffin_manson_neuber",
+            LifeModel::CoffinManson,
+            LocalModel::Neuber,
+        ),
+        ("basquin_neuber", LifeModel::Basquin, LocalModel::Neuber),
         ("swt_elastic", LifeModel::Swt, LocalModel::Elastic),
+        ("morrow_elastic", LifeModel::Morrow, LocalModel::Elastic),
+        (
+            "coffin_manson_elastic",
+            LifeModel::CoffinManson,
+            LocalModel::Elastic,
+        ),
+        ("basquin_elastic", LifeModel::Basquin, LocalModel::Elastic),
     ] {
         let sl = StrainLife::new(&Material::sae5160(), life, local).unwrap();
         g.bench_function(name, |b| {
             b.iter(|| black_box(&cycles).iter().map(|c| sl.damage(c)).sum::<f64>())
+        });
+    }
+    g.finish();
+
+    // The same solve over a wide spread of cycles: log-uniform amplitude 1 MPa … 3 GPa, mean
+    // −1 … 2 GPa (elastic, transition and fully plastic Neuber; lives 1 … 10³⁰ reversals).
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let wide: Vec<Cycle> = (0..4096)
+        .map(|_| {
+            let amp = 10f64.powf(rng.random_range(0.0..3.5));
+            let mean = rng.random_range(-1000.0..2000.0);
+            Cycle {
+                range: 2.0 * amp,
+                mean,
+                count: 1.0,
+                from: mean + amp,
+                to: mean - amp,
+            }
+        })
+        .collect();
+    let mut g = c.benchmark_group("damage_per_cycle_wide");
+    g.throughput(Throughput::Elements(wide.len() as u64));
+    for (name, life) in [
+        ("swt_neuber", LifeModel::Swt),
+        ("morrow_neuber", LifeModel::Morrow),
+    ] {
+        let sl = StrainLife::new(&Material::sae5160(), life, LocalModel::Neuber).unwrap();
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(&wide).iter().map(|c| sl.damage(c)).sum::<f64>())
         });
     }
     g.finish();
