@@ -23,6 +23,7 @@
 //! `N_f = ∞`. No endurance limit is applied (the curves are pure power laws).
 
 use crate::rainflow::Cycle;
+use std::sync::{Arc, Mutex};
 use thiserror::Error;
 
 /// Errors from material or model parameters.
@@ -184,7 +185,8 @@ pub enum LocalModel {
     Elastic,
 }
 
-/// A strain-life evaluator: material + life curve + local model, with precomputed constants.
+/// A strain-life evaluator: material + life curve + local model, with precomputed constants
+/// and seed tables for the per-cycle solves (shared between clones).
 #[derive(Clone, Debug)]
 pub struct StrainLife {
     m: Material,
@@ -194,6 +196,14 @@ pub struct StrainLife {
     /// `ln K'^(1/n')`.
     ln_k_pow: f64,
     ln_e: f64,
+    inv_e: f64,
+    /// `1/b` (Basquin).
+    inv_b: f64,
+    ln_sf: f64,
+    /// Seed `ln σ(S)` of the Neuber cyclic solve (Neuber local model only).
+    neuber_seed: Option<Arc<SeedTable>>,
+    /// The two-term life curve (SWT, Morrow, Coffin–Manson).
+    curve: Option<TwoTermCurve>,
 }
 
 /// Local response of one cycle.
@@ -202,6 +212,8 @@ struct Local {
     sigma_max: f64,
     sigma_a: f64,
     eps_a: f64,
+    /// `ln σ_a` when the local solve gives it.
+    ln_sigma_a: Option<f64>,
 }
 
 impl StrainLife {
@@ -209,13 +221,44 @@ impl StrainLife {
     pub fn new(m: &Material, life: LifeModel, local: LocalModel) -> Result<Self, StrainLifeError> {
         m.validate()?;
         let inv_n = 1.0 / m.cyclic_hardening_exp;
+        let ln_k_pow = inv_n * m.cyclic_strength_coeff_mpa.ln();
+        let ln_e = m.youngs_modulus_mpa.ln();
+        let neuber_seed = (local == LocalModel::Neuber).then(|| {
+            let key = [
+                m.youngs_modulus_mpa.to_bits(),
+                m.cyclic_strength_coeff_mpa.to_bits(),
+                m.cyclic_hardening_exp.to_bits(),
+            ];
+            cached_table(0, key, || neuber_seed_table(ln_e, ln_k_pow, 1.0 + inv_n))
+        });
+        let (sf, b, ef, c, e) = (
+            m.fatigue_strength_coeff_mpa,
+            m.fatigue_strength_exp,
+            m.fatigue_ductility_coeff,
+            m.fatigue_ductility_exp,
+            m.youngs_modulus_mpa,
+        );
+        let curve = match life {
+            LifeModel::Swt => Some(TwoTermCurve::new(sf * sf / e, 2.0 * b, sf * ef, b + c)),
+            // Morrow's elastic coefficient depends on the cycle's mean stress; `A = σf'/E`
+            // here is a placeholder that `reversals_morrow` replaces per cycle.
+            LifeModel::Morrow | LifeModel::CoffinManson => {
+                Some(TwoTermCurve::new(sf / e, b, ef, c))
+            }
+            LifeModel::Basquin => None,
+        };
         Ok(Self {
             m: m.clone(),
             life,
             local,
             inv_n,
-            ln_k_pow: inv_n * m.cyclic_strength_coeff_mpa.ln(),
-            ln_e: m.youngs_modulus_mpa.ln(),
+            ln_k_pow,
+            ln_e,
+            inv_e: 1.0 / e,
+            inv_b: 1.0 / b,
+            ln_sf: sf.ln(),
+            neuber_seed,
+            curve,
         })
     }
 
@@ -249,14 +292,60 @@ impl StrainLife {
 
     /// Neuber on the cyclic curve: `(σ, ε)` with `σ·ε = S²/E` and `ε = ε_RO(σ)`; odd in `S`.
     ///
-    /// Solved by safeguarded Newton in `u = ln σ` on `ln(σ²/E + σ·(σ/K')^(1/n')) = ln(S²/E)`
-    /// (convex, slope between 2 and 1 + 1/n'), bracketed by `[σ*/√2, σ*]` where `σ*` is the
-    /// smaller of the purely elastic (`|S|`) and purely plastic solutions, both upper bounds.
+    /// Root of `h(u) = ln(σ²/E + σ·(σ/K')^(1/n')) − ln(S²/E)` in `u = ln σ` (convex, slope
+    /// between 2 and 1 + 1/n'), by **table-seeded Halley**: a cubic seed table built at
+    /// [`StrainLife::new`] gives `u` within ~1e-8, one Halley step (cubic convergence) brings it
+    /// to full precision; a step above 3e-7, or `|S|` outside the table (2⁻⁶ … 2²² MPa), falls
+    /// back to the full safeguarded Newton solve.
     pub fn neuber_cyclic(&self, s_mpa: f64) -> (f64, f64) {
         if s_mpa == 0.0 || !s_mpa.is_finite() {
             return (s_mpa, s_mpa / self.m.youngs_modulus_mpa);
         }
+        let (sigma, eps, _) = self.neuber_abs(s_mpa.abs());
+        (sigma.copysign(s_mpa), eps.copysign(s_mpa))
+    }
+
+    /// `(σ, ε, ln σ)` of Neuber on the cyclic curve for finite `s > 0`.
+    #[inline]
+    fn neuber_abs(&self, s: f64) -> (f64, f64, f64) {
+        if let Some(u0) = self.neuber_seed.as_ref().and_then(|t| t.seed(s)) {
+            let p = 1.0 + self.inv_n;
+            let sigma0 = u0.exp();
+            let a = sigma0 * sigma0 * self.inv_e;
+            let q = (p * u0 - self.ln_k_pow).exp();
+            let sum = a + q;
+            let h = ln_1p_small(sum / (s * s * self.inv_e) - 1.0);
+            let d1 = (2.0 * a + p * q) / sum;
+            let d2 = (4.0 * a + p * p * q) / sum - d1 * d1;
+            let du = halley_step(h, d1, d2);
+            // Halley leaves ≤ K·|du|³ with K = |h‴|/(6h′) + (h″/2h′)² < 600 (h′ ≥ 2, h″ and
+            // h‴ are the 2nd/3rd cumulants of {2, 1 + 1/n'}): < 2e-17 for |du| ≤ 3e-7.
+            if du.abs() <= 3e-7 {
+                let sigma = sigma0 * (1.0 + du * (1.0 + 0.5 * du));
+                let eps = s * s / (self.m.youngs_modulus_mpa * sigma);
+                return (sigma, eps, u0 + du);
+            }
+            #[cfg(test)]
+            tests::REJECTED_SEEDS.with(|n| n.set(n.get() + 1));
+        }
+        let u = self.neuber_u_full(s);
+        let sigma = u.exp();
+        (sigma, s * s / (self.m.youngs_modulus_mpa * sigma), u)
+    }
+
+    /// Reference Neuber cyclic solve (the algorithm before the seed tables), for `S ≠ 0` finite.
+    #[cfg(test)]
+    fn neuber_cyclic_full(&self, s_mpa: f64) -> (f64, f64) {
         let s = s_mpa.abs();
+        let sigma = self.neuber_u_full(s).exp();
+        let eps = s * s / (self.m.youngs_modulus_mpa * sigma);
+        (sigma.copysign(s_mpa), eps.copysign(s_mpa))
+    }
+
+    /// `u = ln σ` of Neuber on the cyclic curve for finite `s > 0`, by safeguarded Newton in
+    /// `u`, bracketed by `[σ*/√2, σ*]` where `σ*` is the smaller of the purely elastic (`s`)
+    /// and purely plastic solutions, both upper bounds.
+    fn neuber_u_full(&self, s: f64) -> f64 {
         let ln_target = 2.0 * s.ln() - self.ln_e;
         let p = 1.0 + self.inv_n;
         // Plastic-only: σ^(1+1/n') / K'^(1/n') = S²/E.
@@ -291,10 +380,9 @@ impl StrainLife {
                 break;
             }
         }
-        let sigma = u.exp();
-        // ε from Neuber's product (exact σ·ε = S²/E); equals ε_RO(σ) at convergence.
-        let eps = s * s / (self.m.youngs_modulus_mpa * sigma);
-        (sigma.copysign(s_mpa), eps.copysign(s_mpa))
+        // The caller takes ε from Neuber's product (exact σ·ε = S²/E); it equals ε_RO(σ) at
+        // convergence.
+        u
     }
 
     /// Neuber on the Masing loop: `(Δσ, Δε)` with `Δσ·Δε = ΔS²/E` on the loop branch.
@@ -312,14 +400,31 @@ impl StrainLife {
                 sigma_max: hi,
                 sigma_a: ds / 2.0,
                 eps_a: ds / (2.0 * self.m.youngs_modulus_mpa),
+                ln_sigma_a: None,
             },
             LocalModel::Neuber => {
-                let (sigma_max, _) = self.neuber_cyclic(hi);
-                let (dsigma, deps) = self.neuber_masing(ds);
+                // SWT does no damage when σ_max ≤ 0, i.e. S_max ≤ 0 (Neuber is odd in S).
+                let sigma_max = if self.life == LifeModel::Swt && hi <= 0.0 {
+                    hi
+                } else {
+                    self.neuber_cyclic(hi).0
+                };
+                // Masing loop = 2 × cyclic curve: (σ_a, ε_a) = neuber_cyclic(ΔS/2).
+                let h = ds / 2.0;
+                if h == 0.0 || !h.is_finite() {
+                    return Local {
+                        sigma_max,
+                        sigma_a: h,
+                        eps_a: h / self.m.youngs_modulus_mpa,
+                        ln_sigma_a: None,
+                    };
+                }
+                let (sigma_a, eps_a, u) = self.neuber_abs(h);
                 Local {
                     sigma_max,
-                    sigma_a: dsigma / 2.0,
-                    eps_a: deps / 2.0,
+                    sigma_a,
+                    eps_a,
+                    ln_sigma_a: Some(u),
                 }
             }
         }
@@ -346,6 +451,76 @@ impl StrainLife {
 
     fn reversals_from_local(&self, l: Local) -> f64 {
         let m = &self.m;
+        match self.life {
+            LifeModel::Swt => {
+                if l.sigma_max <= 0.0 {
+                    return f64::INFINITY;
+                }
+                self.curve().reversals(l.sigma_max * l.eps_a)
+            }
+            LifeModel::Morrow => {
+                let sf = m.fatigue_strength_coeff_mpa;
+                let sigma_m = l.sigma_max - l.sigma_a;
+                if sf - sigma_m <= 0.0 {
+                    return if l.eps_a > 0.0 { 1.0 } else { f64::INFINITY };
+                }
+                self.curve()
+                    .reversals_with_a(l.eps_a, (sf - sigma_m) / m.youngs_modulus_mpa)
+            }
+            LifeModel::CoffinManson => self.curve().reversals(l.eps_a),
+            LifeModel::Basquin => {
+                if l.sigma_a <= 0.0 {
+                    return f64::INFINITY;
+                }
+                // (σ_a/σf')^(1/b) with one exp (and the ln σ_a of the Neuber solve).
+                let ln_sa = l.ln_sigma_a.unwrap_or_else(|| l.sigma_a.ln());
+                ((ln_sa - self.ln_sf) * self.inv_b).exp().max(1.0)
+            }
+        }
+    }
+
+    #[inline]
+    fn curve(&self) -> &TwoTermCurve {
+        self.curve
+            .as_ref()
+            .expect("two-term life models build their curve")
+    }
+
+    /// Reference `N_f`: the algorithm before the seed tables (full Newton solves, `powf`).
+    #[cfg(test)]
+    fn cycles_to_failure_reference(&self, nominal_max_mpa: f64, nominal_min_mpa: f64) -> f64 {
+        if !nominal_max_mpa.is_finite() || !nominal_min_mpa.is_finite() {
+            return f64::INFINITY;
+        }
+        let neuber = |s: f64| {
+            if s == 0.0 || !s.is_finite() {
+                (s, s / self.m.youngs_modulus_mpa)
+            } else {
+                self.neuber_cyclic_full(s)
+            }
+        };
+        let ds = (nominal_max_mpa - nominal_min_mpa).abs();
+        let hi = nominal_max_mpa.max(nominal_min_mpa);
+        let l = match self.local {
+            LocalModel::Elastic => Local {
+                sigma_max: hi,
+                sigma_a: ds / 2.0,
+                eps_a: ds / (2.0 * self.m.youngs_modulus_mpa),
+                ln_sigma_a: None,
+            },
+            LocalModel::Neuber => {
+                let (sigma_max, _) = neuber(hi);
+                let (s, e) = neuber(ds / 2.0);
+                let (dsigma, deps) = (2.0 * s, 2.0 * e);
+                Local {
+                    sigma_max,
+                    sigma_a: dsigma / 2.0,
+                    eps_a: deps / 2.0,
+                    ln_sigma_a: None,
+                }
+            }
+        };
+        let m = &self.m;
         let (sf, b, ef, c, e) = (
             m.fatigue_strength_coeff_mpa,
             m.fatigue_strength_exp,
@@ -353,7 +528,7 @@ impl StrainLife {
             m.fatigue_ductility_exp,
             m.youngs_modulus_mpa,
         );
-        match self.life {
+        let r = match self.life {
             LifeModel::Swt => {
                 if l.sigma_max <= 0.0 {
                     return f64::INFINITY;
@@ -363,7 +538,7 @@ impl StrainLife {
             LifeModel::Morrow => {
                 let sigma_m = l.sigma_max - l.sigma_a;
                 if sf - sigma_m <= 0.0 {
-                    return if l.eps_a > 0.0 { 1.0 } else { f64::INFINITY };
+                    return if l.eps_a > 0.0 { 0.5 } else { f64::INFINITY };
                 }
                 solve_reversals(l.eps_a, (sf - sigma_m) / e, b, ef, c)
             }
@@ -372,11 +547,269 @@ impl StrainLife {
                 if l.sigma_a <= 0.0 {
                     return f64::INFINITY;
                 }
-                let r = (l.sigma_a / sf).powf(1.0 / b);
-                r.max(1.0)
+                (l.sigma_a / sf).powf(1.0 / b).max(1.0)
             }
+        };
+        r / 2.0
+    }
+}
+
+/// A two-term life curve `P = A·(2N)^α + B·(2N)^β` (`A, B > 0`, `α, β < 0`) with its seed
+/// table. With `2N = λz`, `λ = (B/A)^(1/(α−β))`, it reads `z^α + z^β = P/K`, `K = Aλ^α`: one
+/// table `ln z(P/K)` per exponent pair serves every `A` (Morrow's `A` depends on the cycle).
+#[derive(Clone, Debug)]
+struct TwoTermCurve {
+    a: f64,
+    ln_a: f64,
+    alpha: f64,
+    b: f64,
+    ln_b: f64,
+    beta: f64,
+    /// `1/(α − β)`.
+    inv_dab: f64,
+    /// `ln λ` and `1/K` for `a`.
+    ln_lambda: f64,
+    inv_k: f64,
+    table: Arc<SeedTable>,
+}
+
+impl TwoTermCurve {
+    fn new(a: f64, alpha: f64, b: f64, beta: f64) -> Self {
+        let table = cached_table(2, [alpha.to_bits(), beta.to_bits(), 0], || {
+            two_term_seed_table(alpha, beta)
+        });
+        let ln_a = a.ln();
+        let mut c = Self {
+            a,
+            ln_a,
+            alpha,
+            b,
+            ln_b: b.ln(),
+            beta,
+            inv_dab: 1.0 / (alpha - beta),
+            ln_lambda: 0.0,
+            inv_k: 0.0,
+            table,
+        };
+        (c.ln_lambda, c.inv_k) = c.scale(ln_a);
+        c
+    }
+
+    /// `(ln λ, 1/K)` for the coefficient `A = e^{ln_a}`.
+    #[inline]
+    fn scale(&self, ln_a: f64) -> (f64, f64) {
+        let ln_lambda = (self.ln_b - ln_a) * self.inv_dab;
+        (ln_lambda, (-(ln_a + self.alpha * ln_lambda)).exp())
+    }
+
+    /// Reversals `2N ≥ 1` at damage parameter `p` (the curve's own `A`).
+    #[inline]
+    fn reversals(&self, p: f64) -> f64 {
+        self.solve(p, self.a, self.ln_a, self.ln_lambda, self.inv_k)
+    }
+
+    /// Reversals `2N ≥ 1` at damage parameter `p` with the coefficient `A = a` instead.
+    #[inline]
+    fn reversals_with_a(&self, p: f64, a: f64) -> f64 {
+        if p.is_nan() || p <= 0.0 {
+            return f64::INFINITY;
+        }
+        let ln_a = a.ln();
+        let (ln_lambda, inv_k) = self.scale(ln_a);
+        self.solve(p, a, ln_a, ln_lambda, inv_k)
+    }
+
+    /// Same result as [`solve_reversals`], by **table-seeded Halley** on
+    /// `g(x) = ln(A e^{αx} + B e^{βx}) − ln P`, `x = ln 2N`: the seed `x = ln λ + z(P/K)` is
+    /// within ~1e-6, one Halley step brings it to full precision; a step above 4e-6, or `P/K`
+    /// outside the table, falls back to [`solve_reversals`].
+    #[inline]
+    fn solve(&self, p: f64, a: f64, ln_a: f64, ln_lambda: f64, inv_k: f64) -> f64 {
+        if p.is_nan() || p <= 0.0 {
+            return f64::INFINITY;
+        }
+        // At x = 0 (one reversal) the curve is A + B.
+        if p >= a + self.b {
+            return 1.0;
+        }
+        if let Some(y0) = self.table.seed(p * inv_k) {
+            let x0 = ln_lambda + y0;
+            let ta = (ln_a + self.alpha * x0).exp();
+            let tb = (self.ln_b + self.beta * x0).exp();
+            let sum = ta + tb;
+            let g = ln_1p_small(sum / p - 1.0);
+            let d1 = (self.alpha * ta + self.beta * tb) / sum;
+            let d2 = (self.alpha * self.alpha * ta + self.beta * self.beta * tb) / sum - d1 * d1;
+            let dx = halley_step(g, d1, d2);
+            // Halley leaves ≤ K·|dx|³, K = |g‴|/(6|g′|) + (g″/2g′)² ≲ 3 (|g′| ≥ |α|, g″ and
+            // g‴ the cumulants of {α, β}): < 2e-16 for |dx| ≤ 4e-6.
+            if dx.abs() <= 4e-6 {
+                return (x0 + dx).exp().max(1.0);
+            }
+            #[cfg(test)]
+            tests::REJECTED_SEEDS.with(|n| n.set(n.get() + 1));
+        }
+        solve_reversals(p, a, self.alpha, self.b, self.beta)
+    }
+}
+
+/// Halley step `−f/f′ / (1 − f·f″/(2f′²))` (cubic convergence).
+#[inline]
+fn halley_step(f: f64, d1: f64, d2: f64) -> f64 {
+    let newton = f / d1;
+    -newton / (1.0 - 0.5 * newton * d2 / d1)
+}
+
+/// `ln(1 + r)` for `|r| ≲ 1e-4` (series to `r³`; error `r⁴/4`). Larger `|r|` only arise
+/// from seeds the callers reject.
+#[inline]
+fn ln_1p_small(r: f64) -> f64 {
+    r * (1.0 - r * (0.5 - r * (1.0 / 3.0)))
+}
+
+/// Seed `y(v)` for `v > 0` on `[2^lo, 2^hi)`: `2^cell_bits` cells per octave, uniform in `v`
+/// within the octave and indexed by the top bits of the `f64` (exponent and first `cell_bits`
+/// mantissa bits, no log), a cubic Hermite interpolant in `v − v_cell` per cell.
+struct SeedTable {
+    /// `52 − cell_bits`.
+    shift: u32,
+    /// `bits >> shift` of the first cell.
+    base: u64,
+    /// `y = c0 + d·(c1 + d·(c2 + d·c3))`, `d = v − v_cell`.
+    coef: Box<[[f64; 4]]>,
+}
+
+impl std::fmt::Debug for SeedTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SeedTable")
+            .field("base", &self.base)
+            .field("cells", &self.coef.len())
+            .finish()
+    }
+}
+
+impl SeedTable {
+    /// Builds the table from `node(v) = (y, dy/dv)` at the cell edges, called in increasing `v`.
+    fn build(
+        cell_bits: u32,
+        lo_exp: i32,
+        hi_exp: i32,
+        mut node: impl FnMut(f64) -> (f64, f64),
+    ) -> Self {
+        let shift = 52 - cell_bits;
+        let base = ((lo_exp + 1023) as u64) << cell_bits;
+        let cells = ((hi_exp - lo_exp) as usize) << cell_bits;
+        let edge = |k: usize| f64::from_bits((base + k as u64) << shift);
+        let mut prev = node(edge(0));
+        let coef = (0..cells)
+            .map(|k| {
+                let h = edge(k + 1) - edge(k);
+                let next = node(edge(k + 1));
+                let ((y0, d0), (y1, d1)) = (prev, next);
+                prev = next;
+                let slope = (y1 - y0) / h;
+                [
+                    y0,
+                    d0,
+                    (3.0 * slope - 2.0 * d0 - d1) / h,
+                    (d0 + d1 - 2.0 * slope) / (h * h),
+                ]
+            })
+            .collect();
+        Self { shift, base, coef }
+    }
+
+    /// The seed at `v`, `None` outside the table (also for `v ≤ 0`, subnormal or non-finite).
+    #[inline]
+    fn seed(&self, v: f64) -> Option<f64> {
+        let bits = v.to_bits();
+        let k = (bits >> self.shift).wrapping_sub(self.base);
+        let c = self.coef.get(k as usize)?;
+        let d = v - f64::from_bits((bits >> self.shift) << self.shift);
+        Some(c[0] + d * (c[1] + d * (c[2] + d * c[3])))
+    }
+}
+
+/// Newton for a table node: root of a convex monotone `h` (`h(y) → (h, h′)`) from `y`.
+fn node_newton(mut y: f64, h: impl Fn(f64) -> (f64, f64)) -> f64 {
+    for _ in 0..100 {
+        let (f, df) = h(y);
+        let step = f / df;
+        y -= step;
+        if !(step.abs() > 1e-15 * y.abs().max(1.0)) {
+            break;
         }
     }
+    y
+}
+
+/// Seed table `u = ln σ(S)` of the Neuber cyclic solve, `S` in `2⁻⁶ … 2²²` MPa, 64 cells per
+/// octave (the elastic–plastic transition of a small `n'` is sharp).
+fn neuber_seed_table(ln_e: f64, ln_k_pow: f64, p: f64) -> SeedTable {
+    let mut u = f64::NAN;
+    SeedTable::build(6, -6, 22, |s| {
+        let t = 2.0 * s.ln() - ln_e;
+        let h = |u: f64| {
+            let a = (2.0 * u - ln_e).exp();
+            let q = (p * u - ln_k_pow).exp();
+            ((a + q).ln() - t, (2.0 * a + p * q) / (a + q))
+        };
+        // Start: previous node (a lower bound), else the elastic solution (an upper bound).
+        u = node_newton(if u.is_finite() { u } else { s.ln() }, h);
+        let du_ds = 2.0 / (s * h(u).1);
+        (u, du_ds)
+    })
+}
+
+/// Seed table `y = ln z(v)` of `z^α + z^β = v`, for `y` in about `−30 … 100`, 32 cells per
+/// octave.
+fn two_term_seed_table(alpha: f64, beta: f64) -> SeedTable {
+    let v_of = |y: f64| (alpha * y).exp() + (beta * y).exp();
+    let lo = v_of(100.0).log2().floor() as i32;
+    let hi = v_of(-30.0).log2().ceil() as i32;
+    let mut y = f64::NAN;
+    SeedTable::build(5, lo, hi, |v| {
+        let ln_v = v.ln();
+        let h = |y: f64| {
+            let (ta, tb) = ((alpha * y).exp(), (beta * y).exp());
+            ((ta + tb).ln() - ln_v, (alpha * ta + beta * tb) / (ta + tb))
+        };
+        // Start: previous node (an upper bound), else the larger one-term solution (a lower
+        // bound).
+        y = node_newton(
+            if y.is_finite() {
+                y
+            } else {
+                (ln_v / alpha).max(ln_v / beta)
+            },
+            h,
+        );
+        (y, 1.0 / (v * h(y).1))
+    })
+}
+
+/// Seed tables shared by every evaluator with the same parameters (bounded cache).
+fn cached_table(kind: u8, key: [u64; 3], build: impl FnOnce() -> SeedTable) -> Arc<SeedTable> {
+    type Cache = Vec<(u8, [u64; 3], Arc<SeedTable>)>;
+    static CACHE: Mutex<Cache> = Mutex::new(Vec::new());
+    let find = |c: &Cache| {
+        c.iter()
+            .find(|(k, kk, _)| *k == kind && *kk == key)
+            .map(|(_, _, t)| Arc::clone(t))
+    };
+    if let Some(t) = find(&CACHE.lock().unwrap_or_else(|e| e.into_inner())) {
+        return t;
+    }
+    let t = Arc::new(build());
+    let mut c = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(t) = find(&c) {
+        return t;
+    }
+    if c.len() >= 16 {
+        c.remove(0);
+    }
+    c.push((kind, key, Arc::clone(&t)));
+    t
 }
 
 /// Reversals `2N ≥ 1` solving `P = A·(2N)^α + B·(2N)^β` (`A, B > 0`, `α, β < 0`).
@@ -413,6 +846,164 @@ fn solve_reversals(p: f64, a: f64, alpha: f64, b: f64, beta: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Seeds inside a table that the Halley step rejected (full-solve fallbacks).
+        pub(super) static REJECTED_SEEDS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    const LIVES: [LifeModel; 4] = [
+        LifeModel::Swt,
+        LifeModel::Morrow,
+        LifeModel::CoffinManson,
+        LifeModel::Basquin,
+    ];
+
+    /// SAE 5160 and a softer steel with other exponents (SAE 1045-like).
+    fn materials() -> [Material; 2] {
+        let soft = Material {
+            youngs_modulus_mpa: 202_000.0,
+            fatigue_strength_coeff_mpa: 1227.0,
+            fatigue_strength_exp: -0.095,
+            fatigue_ductility_coeff: 1.0,
+            fatigue_ductility_exp: -0.66,
+            cyclic_strength_coeff_mpa: 1344.0,
+            cyclic_hardening_exp: 0.18,
+            yield_strength_mpa: 380.0,
+            ultimate_strength_mpa: 621.0,
+        };
+        [Material::sae5160(), soft]
+    }
+
+    /// Uniform in [0, 1) (splitmix64).
+    fn uniform(state: &mut u64) -> f64 {
+        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (z ^ (z >> 31)) as f64 / 2f64.powi(64)
+    }
+
+    /// Relative difference, 0 for identical values (infinities included).
+    fn rel_diff(got: f64, want: f64) -> f64 {
+        if got == want {
+            0.0
+        } else {
+            ((got - want) / want).abs()
+        }
+    }
+
+    #[test]
+    fn neuber_fast_matches_full_solve() {
+        let mut worst = 0.0f64;
+        let mut state = 1;
+        for m in materials() {
+            let sl = StrainLife::new(&m, LifeModel::Swt, LocalModel::Neuber).unwrap();
+            for _ in 0..50_000 {
+                // |S| log-uniform 1e-4 … 1e8 MPa (inside and outside the table), both signs.
+                let s = 10f64.powf(-4.0 + 12.0 * uniform(&mut state));
+                let s = if uniform(&mut state) < 0.5 { -s } else { s };
+                let (sigma, eps) = sl.neuber_cyclic(s);
+                let (sigma_ref, eps_ref) = sl.neuber_cyclic_full(s);
+                let d = rel_diff(sigma, sigma_ref).max(rel_diff(eps, eps_ref));
+                assert!(
+                    d < 1e-12,
+                    "S={s}: ({sigma}, {eps}) vs ({sigma_ref}, {eps_ref})"
+                );
+                worst = worst.max(d);
+            }
+        }
+        eprintln!("neuber_cyclic: max relative deviation {worst:e}");
+        assert_eq!(REJECTED_SEEDS.with(Cell::get), 0);
+    }
+
+    #[test]
+    fn life_fast_matches_reference_all_models() {
+        let specials = [
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            5e-324,
+            1e-300,
+            1e300,
+            f64::MAX,
+            -f64::MAX,
+        ];
+        let mut worst = 0.0f64;
+        let mut state = 2;
+        for m in materials() {
+            for life in LIVES {
+                for local in [LocalModel::Neuber, LocalModel::Elastic] {
+                    let sl = StrainLife::new(&m, life, local).unwrap();
+                    let mut check = |a: f64, b: f64| {
+                        let got = sl.cycles_to_failure(a, b);
+                        let want = sl.cycles_to_failure_reference(a, b);
+                        let d = rel_diff(got, want);
+                        assert!(
+                            d < 1e-12 || (got.is_nan() && want.is_nan()),
+                            "{life:?} {local:?} ({a}, {b}): {got:e} vs {want:e}"
+                        );
+                        worst = worst.max(d);
+                    };
+                    for _ in 0..25_000 {
+                        // Amplitude log-uniform 0.1 MPa … 10 GPa (lives ∞ … 1 reversal), mean
+                        // uniform −3 … 3 GPa; a tenth of them around a fixed nominal level.
+                        let amp = 10f64.powf(-1.0 + 6.0 * uniform(&mut state));
+                        let mean = if uniform(&mut state) < 0.1 {
+                            1031.0
+                        } else {
+                            6000.0 * (uniform(&mut state) - 0.5)
+                        };
+                        check(mean + amp, mean - amp);
+                        // (max, min) drawn independently, magnitudes log-uniform 1 … 1e4 MPa.
+                        let x = 10f64.powf(4.0 * uniform(&mut state));
+                        let y = 10f64.powf(4.0 * uniform(&mut state));
+                        let sx = if uniform(&mut state) < 0.3 { -x } else { x };
+                        check(sx, y.copysign(uniform(&mut state) - 0.5));
+                    }
+                    for &a in &specials {
+                        for &b in &specials {
+                            check(a, b);
+                            check(a, 1000.0);
+                            check(1000.0, a);
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!("cycles_to_failure: max relative deviation {worst:e}");
+        assert_eq!(REJECTED_SEEDS.with(Cell::get), 0);
+    }
+
+    #[test]
+    fn seed_tables_are_close() {
+        let mut state = 3;
+        for m in materials() {
+            let sl = StrainLife::new(&m, LifeModel::Morrow, LocalModel::Neuber).unwrap();
+            let t = sl.neuber_seed.as_ref().unwrap();
+            let mut worst = 0.0f64;
+            for _ in 0..20_000 {
+                let s = 2f64.powf(-6.0 + 28.0 * uniform(&mut state));
+                let u = sl.neuber_u_full(s);
+                worst = worst.max((t.seed(s).unwrap() - u).abs());
+            }
+            eprintln!("neuber seed: max |Δu| {worst:e}");
+            assert!(worst < 1e-7, "{worst:e}");
+            let c = sl.curve();
+            let mut worst = 0.0f64;
+            for _ in 0..20_000 {
+                let y = -30.0 + 130.0 * uniform(&mut state);
+                let v = (c.alpha * y).exp() + (c.beta * y).exp();
+                worst = worst.max((c.table.seed(v).unwrap() - y).abs());
+            }
+            eprintln!("two-term seed: max |Δy| {worst:e}");
+            assert!(worst < 3e-6, "{worst:e}");
+        }
+    }
 
     #[test]
     fn solve_reversals_inverts_two_term_curve() {
