@@ -209,6 +209,7 @@ pub struct StrainLife {
 /// Local response of one cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Local {
+    /// NaN when the life model does not use it.
     sigma_max: f64,
     sigma_a: f64,
     eps_a: f64,
@@ -314,9 +315,10 @@ impl StrainLife {
             let a = sigma0 * sigma0 * self.inv_e;
             let q = (p * u0 - self.ln_k_pow).exp();
             let sum = a + q;
-            let h = ln_1p_small(sum / (s * s * self.inv_e) - 1.0);
-            let d1 = (2.0 * a + p * q) / sum;
-            let d2 = (4.0 * a + p * p * q) / sum - d1 * d1;
+            let inv_sum = 1.0 / sum;
+            let h = ln_1p_small(sum * self.m.youngs_modulus_mpa / (s * s) - 1.0);
+            let d1 = (2.0 * a + p * q) * inv_sum;
+            let d2 = (4.0 * a + p * p * q) * inv_sum - d1 * d1;
             let du = halley_step(h, d1, d2);
             // Halley leaves ≤ K·|du|³ with K = |h‴|/(6h′) + (h″/2h′)² < 600 (h′ ≥ 2, h″ and
             // h‴ are the 2nd/3rd cumulants of {2, 1 + 1/n'}): < 2e-17 for |du| ≤ 3e-7.
@@ -403,11 +405,12 @@ impl StrainLife {
                 ln_sigma_a: None,
             },
             LocalModel::Neuber => {
-                // SWT does no damage when σ_max ≤ 0, i.e. S_max ≤ 0 (Neuber is odd in S).
-                let sigma_max = if self.life == LifeModel::Swt && hi <= 0.0 {
-                    hi
-                } else {
-                    self.neuber_cyclic(hi).0
+                // Coffin–Manson and Basquin do not use σ_max; SWT does no damage when
+                // σ_max ≤ 0, i.e. S_max ≤ 0 (Neuber is odd in S).
+                let sigma_max = match self.life {
+                    LifeModel::CoffinManson | LifeModel::Basquin => f64::NAN,
+                    LifeModel::Swt if hi <= 0.0 => hi,
+                    _ => self.neuber_cyclic(hi).0,
                 };
                 // Masing loop = 2 × cyclic curve: (σ_a, ε_a) = neuber_cyclic(ΔS/2).
                 let h = ds / 2.0;
@@ -440,6 +443,7 @@ impl StrainLife {
     }
 
     /// Miner damage of a rainflow cycle given in MPa: `count / N_f` (0 when `N_f = ∞`).
+    #[inline]
     pub fn damage(&self, c: &Cycle) -> f64 {
         let n = self.cycles_to_failure(c.max(), c.min());
         if n.is_finite() {
@@ -636,15 +640,21 @@ impl TwoTermCurve {
             let x0 = ln_lambda + y0;
             let ta = (ln_a + self.alpha * x0).exp();
             let tb = (self.ln_b + self.beta * x0).exp();
+            // Independent of the step: off the critical path.
+            let r0 = x0.exp();
             let sum = ta + tb;
+            let inv_sum = 1.0 / sum;
             let g = ln_1p_small(sum / p - 1.0);
-            let d1 = (self.alpha * ta + self.beta * tb) / sum;
-            let d2 = (self.alpha * self.alpha * ta + self.beta * self.beta * tb) / sum - d1 * d1;
+            let d1 = (self.alpha * ta + self.beta * tb) * inv_sum;
+            let d2 =
+                (self.alpha * self.alpha * ta + self.beta * self.beta * tb) * inv_sum - d1 * d1;
             let dx = halley_step(g, d1, d2);
             // Halley leaves ≤ K·|dx|³, K = |g‴|/(6|g′|) + (g″/2g′)² ≲ 3 (|g′| ≥ |α|, g″ and
             // g‴ the cumulants of {α, β}): < 2e-16 for |dx| ≤ 4e-6.
             if dx.abs() <= 4e-6 {
-                return (x0 + dx).exp().max(1.0);
+                // e^{x0+dx} (series error dx⁴/24 < 1e-22).
+                let r = r0 * (1.0 + dx * (1.0 + dx * (0.5 + dx * (1.0 / 6.0))));
+                return r.max(1.0);
             }
             #[cfg(test)]
             tests::REJECTED_SEEDS.with(|n| n.set(n.get() + 1));
@@ -653,15 +663,18 @@ impl TwoTermCurve {
     }
 }
 
-/// Halley step `−f/f′ / (1 − f·f″/(2f′²))` (cubic convergence).
+/// Halley step `−f/f′ / (1 − f·f″/(2f′²))` (cubic convergence), with the division by
+/// `1 − t` as `1 + t + t²` (callers accept only steps with `|t| < 1e-4`, error `t³`).
 #[inline]
 fn halley_step(f: f64, d1: f64, d2: f64) -> f64 {
-    let newton = f / d1;
-    -newton / (1.0 - 0.5 * newton * d2 / d1)
+    let inv_d1 = 1.0 / d1;
+    let newton = f * inv_d1;
+    let t = 0.5 * newton * d2 * inv_d1;
+    -newton * (1.0 + t * (1.0 + t))
 }
 
-/// `ln(1 + r)` for `|r| ≲ 1e-4` (series to `r³`; error `r⁴/4`). Larger `|r|` only arise
-/// from seeds the callers reject.
+/// `ln(1 + r)` for `|r| ≲ 1e-4` (series to `r³`; error `r⁴/4`). Monotone, so a large `|r|`
+/// (a bad seed) gives a large step, which the callers reject.
 #[inline]
 fn ln_1p_small(r: f64) -> f64 {
     r * (1.0 - r * (0.5 - r * (1.0 / 3.0)))
@@ -736,7 +749,7 @@ fn node_newton(mut y: f64, h: impl Fn(f64) -> (f64, f64)) -> f64 {
         let (f, df) = h(y);
         let step = f / df;
         y -= step;
-        if !(step.abs() > 1e-15 * y.abs().max(1.0)) {
+        if step.abs() <= 1e-15 * y.abs().max(1.0) || step.is_nan() {
             break;
         }
     }
