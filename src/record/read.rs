@@ -7,13 +7,14 @@
 //! follows the record framing of the MCAP spec (magic, then `opcode u8 | length u64 LE | body`)
 //! to report the byte offset where the last complete record ends.
 
-use std::collections::HashMap;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
-use mcap::records::Metadata;
+use mcap::read::ChannelAccumulator;
+use mcap::records::{op, ChunkHeader, Metadata, Record};
 use mcap::sans_io::LinearReaderOptions;
+use mcap::{McapError, McapResult};
 use prost::Message as _;
 
 use super::mcap::{
@@ -189,8 +190,10 @@ pub(crate) fn truncation_error(path: &Path, reason: String) -> RecordError {
     }
 }
 
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Clone, Copy, PartialEq, Debug)]
 enum Kind {
+    /// No channel record with this id seen yet.
+    Undefined,
     Accel,
     Diagnostic,
     Marker,
@@ -198,13 +201,259 @@ enum Kind {
     Unknown,
 }
 
+impl Kind {
+    fn of_topic(topic: &str) -> Kind {
+        match topic {
+            TOPIC_ACCEL => Kind::Accel,
+            TOPIC_DIAGNOSTICS => Kind::Diagnostic,
+            TOPIC_MARKERS => Kind::Marker,
+            TOPIC_RESULTS => Kind::Result,
+            _ => Kind::Unknown,
+        }
+    }
+}
+
+/// Bytes asked of the file per read.
+const READ_SIZE: usize = 1 << 20;
+/// Largest chunk (uncompressed) the reader accepts.
+const MAX_CHUNK: u64 = 1 << 30;
+/// Message record header: channel id u16, sequence u32, log time u64, publish time u64.
+const MESSAGE_HEADER: usize = 2 + 4 + 8 + 8;
+
 /// Iterator over the events of a recording (see [`read_events`]).
+///
+/// Walks the records by the MCAP framing (not with the crate's `LinearReader`: with
+/// `emit_chunks` it panics on the `!0` length of a chunk the writer had not finished, as a
+/// `kill -9` leaves it), decompresses each chunk whole into one reused buffer, checks its
+/// CRC, and walks the records inside. Samples are decoded by [`decode_sample`].
 pub struct EventReader {
     path: PathBuf,
-    inner: mcap::io::MessageReader<BufReader<File>>,
-    kinds: HashMap<u16, Kind>,
+    file: File,
+    /// File bytes read so far: `buf[start..end]` is unread and begins at file offset `offset`.
+    buf: Vec<u8>,
+    start: usize,
+    end: usize,
+    eof: bool,
+    /// Records of the current chunk (decompressed), and the offset of the next one.
+    chunk: Vec<u8>,
+    pos: usize,
+    /// File offset of the current chunk record (for errors).
+    chunk_offset: u64,
+    offset: u64,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+    /// Schema/channel bookkeeping, with the same checks as `mcap::MessageStream`.
+    channels: ChannelAccumulator<'static>,
+    /// Channel id -> kind.
+    kinds: Vec<Kind>,
     skipped: u64,
     done: bool,
+}
+
+/// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
+fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent> {
+    match kind {
+        Kind::Accel => {
+            let s = decode_sample(data).or_else(|| decode_sample_prost(data))?;
+            Some(RecordedEvent::Source(SourceEvent::Sample(s)))
+        }
+        Kind::Diagnostic => {
+            let d = diagnostic_from_pb(DiagnosticPb::decode(data).ok()?)?;
+            Some(RecordedEvent::Source(SourceEvent::Diagnostic(d)))
+        }
+        Kind::Marker => {
+            let pb = SegmentMarkerPb::decode(data).ok()?;
+            Some(RecordedEvent::Source(SourceEvent::Marker(Marker {
+                time_s: pb.time_s,
+                label: pb.label,
+            })))
+        }
+        Kind::Result => Some(RecordedEvent::Result {
+            time_ns: log_time.min(i64::MAX as u64) as i64,
+            json: String::from_utf8(data.to_vec()).ok()?,
+        }),
+        Kind::Unknown | Kind::Undefined => None,
+    }
+}
+
+fn decode_sample_prost(data: &[u8]) -> Option<Sample> {
+    let pb = AccelSamplePb::decode(data).ok()?;
+    Some(Sample {
+        seq: pb.seq,
+        daq_time_us: pb.daq_time_us,
+        host_time_ns: pb.host_time_ns,
+        mono_time_ns: pb.mono_time_ns,
+        az_mps2: pb.az_mps2,
+        ax_mps2: pb.ax_mps2,
+        ay_mps2: pb.ay_mps2,
+    })
+}
+
+#[inline(always)]
+fn varint(b: &[u8], i: &mut usize) -> Option<u64> {
+    let mut v = 0u64;
+    let mut shift = 0u32;
+    loop {
+        let byte = *b.get(*i)?;
+        *i += 1;
+        if shift == 63 && byte > 1 {
+            return None;
+        }
+        v |= u64::from(byte & 0x7f) << shift;
+        if byte < 0x80 {
+            return Some(v);
+        }
+        shift += 7;
+        if shift > 63 {
+            return None;
+        }
+    }
+}
+
+#[inline(always)]
+fn fixed64(b: &[u8], i: &mut usize) -> Option<f64> {
+    let v: [u8; 8] = b.get(*i..*i + 8)?.try_into().ok()?;
+    *i += 8;
+    Some(f64::from_le_bytes(v))
+}
+
+/// Hand decoder of `springride.AccelSample` (what prost's derive does for the fields the
+/// recorder writes, without allocating). `None` on anything else (unknown field, bad
+/// varint, truncation): the caller then falls back to prost, which is authoritative.
+#[inline]
+pub fn decode_sample(b: &[u8]) -> Option<Sample> {
+    let mut s = Sample {
+        seq: 0,
+        daq_time_us: None,
+        host_time_ns: 0,
+        mono_time_ns: 0,
+        az_mps2: 0.0,
+        ax_mps2: None,
+        ay_mps2: None,
+    };
+    let mut i = 0;
+    while i < b.len() {
+        let key = b[i];
+        i += 1;
+        match key {
+            0x08 => s.seq = varint(b, &mut i)?,
+            0x10 => s.daq_time_us = Some(varint(b, &mut i)?),
+            0x18 => s.host_time_ns = varint(b, &mut i)? as i64,
+            0x20 => s.mono_time_ns = varint(b, &mut i)?,
+            0x29 => s.az_mps2 = fixed64(b, &mut i)?,
+            0x31 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
+            0x39 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
+            _ => return None,
+        }
+    }
+    Some(s)
+}
+
+/// Decode one LZ4 frame of `size` bytes into `out` straight from liblz4 (the `lz4` crate's
+/// `Decoder` copies through its own buffer). The frame's xxHash content checksum is skipped:
+/// the chunk CRC32 covers the same bytes, cheaper.
+fn lz4_frame_decompress(src: &[u8], size: usize, out: &mut Vec<u8>) -> McapResult<()> {
+    use lz4::liblz4::{
+        LZ4FDecompressOptions, LZ4FDecompressionContext, LZ4F_createDecompressionContext,
+        LZ4F_decompress, LZ4F_freeDecompressionContext, LZ4F_getErrorName, LZ4F_isError,
+        LZ4F_VERSION,
+    };
+    let err = |code: usize| {
+        // SAFETY: liblz4 returns a static NUL-terminated string for any code.
+        let name = unsafe { std::ffi::CStr::from_ptr(LZ4F_getErrorName(code)) };
+        McapError::DecompressionError(format!("lz4: {}", name.to_string_lossy()))
+    };
+    out.clear();
+    out.reserve(size);
+    // `reserved[0]` is `skipChecksums` in the bundled liblz4 1.10 `LZ4F_decompressOptions_t`.
+    let opts = LZ4FDecompressOptions {
+        stable_dst: 1,
+        reserved: [1, 0, 0],
+    };
+    let mut ctx = LZ4FDecompressionContext(std::ptr::null_mut());
+    // SAFETY: the context is created, used on valid in/out slices, and freed in this block.
+    let (code, written, read) = unsafe {
+        let code = LZ4F_createDecompressionContext(&mut ctx, LZ4F_VERSION);
+        if LZ4F_isError(code) != 0 {
+            return Err(err(code));
+        }
+        let (mut dn, mut sn) = (size, src.len());
+        let code = LZ4F_decompress(
+            ctx,
+            out.spare_capacity_mut().as_mut_ptr().cast::<u8>(),
+            &mut dn,
+            src.as_ptr(),
+            &mut sn,
+            &opts,
+        );
+        LZ4F_freeDecompressionContext(ctx);
+        (code, dn, sn)
+    };
+    // SAFETY: pure function of the code.
+    if unsafe { LZ4F_isError(code) } != 0 {
+        return Err(err(code));
+    }
+    // `code` = 0 once the frame is complete; more input expected otherwise.
+    if code != 0 || read != src.len() {
+        return Err(McapError::DecompressionError(format!(
+            "lz4: frame incomplete or longer than the chunk's {size} bytes"
+        )));
+    }
+    // SAFETY: liblz4 wrote `written` <= `size` <= capacity bytes.
+    unsafe { out.set_len(written) };
+    Ok(())
+}
+
+/// Decompress (or copy) a chunk's records into `out`, checking size and CRC.
+fn load_chunk(
+    header: &ChunkHeader,
+    data: &[u8],
+    out: &mut Vec<u8>,
+    zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+) -> McapResult<()> {
+    let size = header.uncompressed_size;
+    if size > MAX_CHUNK {
+        return Err(McapError::ChunkTooLarge(size));
+    }
+    let size = size as usize;
+    out.clear();
+    match header.compression.as_str() {
+        "" => out.extend_from_slice(data),
+        "zstd" => {
+            if zstd.is_none() {
+                *zstd = Some(zstd::bulk::Decompressor::new()?);
+            }
+            let d = zstd.as_mut().expect("just created");
+            out.reserve(size);
+            d.decompress_to_buffer(data, out)
+                .map_err(|e| McapError::DecompressionError(e.to_string()))?;
+        }
+        "lz4" => lz4_frame_decompress(data, size, out)?,
+        other => return Err(McapError::UnsupportedCompression(other.to_string())),
+    }
+    if out.len() != size {
+        return Err(McapError::DecompressionError(format!(
+            "chunk decompressed to {} bytes, header says {size}",
+            out.len()
+        )));
+    }
+    if header.uncompressed_crc != 0 {
+        let calculated = crc32fast::hash(out);
+        if calculated != header.uncompressed_crc {
+            return Err(McapError::BadChunkCrc {
+                saved: header.uncompressed_crc,
+                calculated,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// What a record did to the reader.
+enum Step {
+    Event(RecordedEvent),
+    /// A message that is not an event (counted as skipped).
+    Skipped,
+    Nothing,
 }
 
 impl EventReader {
@@ -213,49 +462,105 @@ impl EventReader {
         self.skipped
     }
 
-    fn decode(&mut self, msg: &mcap::Message<'_>) -> Option<RecordedEvent> {
-        let id = msg.channel.id;
-        let kind = *self
-            .kinds
-            .entry(id)
-            .or_insert_with(|| match msg.channel.topic.as_str() {
-                TOPIC_ACCEL => Kind::Accel,
-                TOPIC_DIAGNOSTICS => Kind::Diagnostic,
-                TOPIC_MARKERS => Kind::Marker,
-                TOPIC_RESULTS => Kind::Result,
-                _ => Kind::Unknown,
-            });
-        let data: &[u8] = &msg.data;
-        match kind {
-            Kind::Accel => {
-                let pb = AccelSamplePb::decode(data).ok()?;
-                Some(RecordedEvent::Source(SourceEvent::Sample(Sample {
-                    seq: pb.seq,
-                    daq_time_us: pb.daq_time_us,
-                    host_time_ns: pb.host_time_ns,
-                    mono_time_ns: pb.mono_time_ns,
-                    az_mps2: pb.az_mps2,
-                    ax_mps2: pb.ax_mps2,
-                    ay_mps2: pb.ay_mps2,
-                })))
+    /// A schema, channel or message record (top level or inside a chunk).
+    #[inline(always)]
+    fn record(
+        channels: &mut ChannelAccumulator<'static>,
+        kinds: &mut Vec<Kind>,
+        op: u8,
+        body: &[u8],
+    ) -> McapResult<Step> {
+        match op {
+            op::MESSAGE => {
+                let Some((h, data)) = body.split_first_chunk::<MESSAGE_HEADER>() else {
+                    return Err(McapError::UnexpectedEoc);
+                };
+                let id = u16::from_le_bytes([h[0], h[1]]);
+                let kind = kinds.get(id as usize).copied().unwrap_or(Kind::Undefined);
+                let log_time = u64::from_le_bytes(h[6..14].try_into().expect("8 bytes"));
+                if kind == Kind::Undefined {
+                    let seq = u32::from_le_bytes(h[2..6].try_into().expect("4 bytes"));
+                    return Err(McapError::UnknownChannel(seq, id));
+                }
+                Ok(match decode_event(kind, log_time, data) {
+                    Some(ev) => Step::Event(ev),
+                    None => {
+                        if kind != Kind::Unknown {
+                            tracing::debug!(channel = id, "skipped undecodable message");
+                        }
+                        Step::Skipped
+                    }
+                })
             }
-            Kind::Diagnostic => {
-                let d = diagnostic_from_pb(DiagnosticPb::decode(data).ok()?)?;
-                Some(RecordedEvent::Source(SourceEvent::Diagnostic(d)))
+            op::SCHEMA => {
+                if let Record::Schema { header, data } = mcap::parse_record(op, body)? {
+                    channels.add_schema_from_slice(header, &data)?;
+                }
+                Ok(Step::Nothing)
             }
-            Kind::Marker => {
-                let pb = SegmentMarkerPb::decode(data).ok()?;
-                Some(RecordedEvent::Source(SourceEvent::Marker(Marker {
-                    time_s: pb.time_s,
-                    label: pb.label,
-                })))
+            op::CHANNEL => {
+                if let Record::Channel(c) = mcap::parse_record(op, body)? {
+                    let (id, kind) = (c.id as usize, Kind::of_topic(&c.topic));
+                    channels.add_channel(c)?;
+                    if kinds.len() <= id {
+                        kinds.resize(id + 1, Kind::Undefined);
+                    }
+                    kinds[id] = kind;
+                }
+                Ok(Step::Nothing)
             }
-            Kind::Result => Some(RecordedEvent::Result {
-                time_ns: msg.log_time.min(i64::MAX as u64) as i64,
-                json: String::from_utf8(data.to_vec()).ok()?,
-            }),
-            Kind::Unknown => None,
+            _ => Ok(Step::Nothing),
         }
+    }
+
+    /// Make `n` unread bytes available in `buf`; `false` at EOF before that.
+    fn load(&mut self, n: usize) -> io::Result<bool> {
+        while self.end - self.start < n {
+            if self.eof {
+                return Ok(false);
+            }
+            if self.buf.len() - self.start < n.max(READ_SIZE) {
+                // Move the unread tail to the front; grow to hold `n` (or a full read).
+                self.buf.copy_within(self.start..self.end, 0);
+                self.end -= self.start;
+                self.start = 0;
+                let want = (n + READ_SIZE).max(self.buf.len());
+                self.buf.resize(want, 0);
+            }
+            match self.file.read(&mut self.buf[self.end..]) {
+                Ok(0) => self.eof = true,
+                Ok(k) => self.end += k,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(true)
+    }
+
+    fn io_fail(&mut self, e: io::Error) -> Option<Result<RecordedEvent, RecordError>> {
+        self.done = true;
+        Some(Err(RecordError::io(&self.path, e)))
+    }
+
+    fn fail(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
+        self.done = true;
+        let err = match e {
+            // A chunk that is all there but does not decode: name the chunk.
+            McapError::BadChunkCrc { .. }
+            | McapError::DecompressionError(_)
+            | McapError::UnsupportedCompression(_)
+            | McapError::ChunkTooLarge(_) => {
+                let file_len = self.file.metadata().map(|m| m.len()).unwrap_or(0);
+                RecordError::Truncated {
+                    path: self.path.clone(),
+                    valid_end: self.chunk_offset,
+                    file_len,
+                    reason: format!("chunk at byte {}: {e}", self.chunk_offset),
+                }
+            }
+            e => truncation_error(&self.path, e.to_string()),
+        };
+        Some(Err(err))
     }
 }
 
@@ -263,20 +568,103 @@ impl Iterator for EventReader {
     type Item = Result<RecordedEvent, RecordError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while !self.done {
-            match self.inner.next() {
-                None => self.done = true,
-                Some(Ok(msg)) => match self.decode(&msg) {
-                    Some(ev) => return Some(Ok(ev)),
-                    None => {
-                        self.skipped += 1;
-                        tracing::debug!(topic = %msg.channel.topic, "skipped undecodable message");
+        'outer: while !self.done {
+            // Records inside the current chunk.
+            while self.pos < self.chunk.len() {
+                let rest = &self.chunk[self.pos..];
+                // Fast path: a sample message.
+                if let Some((&[op::MESSAGE], r)) = rest.split_first_chunk::<1>() {
+                    if let Some((len, r)) = r.split_first_chunk::<8>() {
+                        let len = u64::from_le_bytes(*len);
+                        if len >= MESSAGE_HEADER as u64 && len <= r.len() as u64 {
+                            let id = u16::from_le_bytes([r[0], r[1]]) as usize;
+                            if self.kinds.get(id) == Some(&Kind::Accel) {
+                                if let Some(s) = decode_sample(&r[MESSAGE_HEADER..len as usize]) {
+                                    self.pos += 9 + len as usize;
+                                    return Some(Ok(RecordedEvent::Source(SourceEvent::Sample(s))));
+                                }
+                            }
+                        }
                     }
-                },
-                Some(Err(e)) => {
-                    self.done = true;
-                    return Some(Err(truncation_error(&self.path, e.to_string())));
                 }
+                let Some((&[op], rest)) = rest.split_first_chunk::<1>() else {
+                    unreachable!("pos < len")
+                };
+                let Some((len, rest)) = rest.split_first_chunk::<8>() else {
+                    return self.fail(McapError::UnexpectedEoc);
+                };
+                let len = u64::from_le_bytes(*len);
+                if len > rest.len() as u64 {
+                    return self.fail(McapError::UnexpectedEoc);
+                }
+                let body = &rest[..len as usize];
+                self.pos += 9 + len as usize;
+                match Self::record(&mut self.channels, &mut self.kinds, op, body) {
+                    Ok(Step::Event(ev)) => return Some(Ok(ev)),
+                    Ok(Step::Skipped) => self.skipped += 1,
+                    Ok(Step::Nothing) => {}
+                    Err(e) => return self.fail(e),
+                }
+            }
+            // The next top-level record.
+            let (opcode, len) = match self.load(9) {
+                Ok(true) => {
+                    let h = &self.buf[self.start..self.start + 9];
+                    (
+                        h[0],
+                        u64::from_le_bytes(h[1..].try_into().expect("8 bytes")),
+                    )
+                }
+                // EOF between records: the end (like `skip_end_magic`).
+                Ok(false) if self.start == self.end => {
+                    self.done = true;
+                    continue 'outer;
+                }
+                Ok(false) => return self.fail(McapError::UnexpectedEof),
+                Err(e) => return self.io_fail(e),
+            };
+            if len > MAX_CHUNK {
+                return self.fail(McapError::RecordTooLarge { opcode, len });
+            }
+            let total = 9 + len as usize;
+            match self.load(total) {
+                Ok(true) => {}
+                Ok(false) => return self.fail(McapError::UnexpectedEof),
+                Err(e) => return self.io_fail(e),
+            }
+            let at = self.offset;
+            let body = &self.buf[self.start + 9..self.start + total];
+            self.start += total;
+            self.offset += total as u64;
+            let step = match opcode {
+                // Like `MessageReader` with `skip_end_magic`: stop at data end (or a footer).
+                op::DATA_END | op::FOOTER => {
+                    self.done = true;
+                    continue 'outer;
+                }
+                op::CHUNK => {
+                    self.chunk_offset = at;
+                    let r = match mcap::parse_record(opcode, body) {
+                        Ok(Record::Chunk { header, data }) => {
+                            load_chunk(&header, &data, &mut self.chunk, &mut self.zstd)
+                        }
+                        Ok(_) => Ok(()),
+                        Err(e) => Err(e),
+                    };
+                    self.pos = 0;
+                    if let Err(e) = r {
+                        self.chunk.clear();
+                        return self.fail(e);
+                    }
+                    continue 'outer;
+                }
+                _ => Self::record(&mut self.channels, &mut self.kinds, opcode, body),
+            };
+            match step {
+                Ok(Step::Event(ev)) => return Some(Ok(ev)),
+                Ok(Step::Skipped) => self.skipped += 1,
+                Ok(Step::Nothing) => {}
+                Err(e) => return self.fail(e),
             }
         }
         None
@@ -287,13 +675,408 @@ impl Iterator for EventReader {
 ///
 /// Reads complete and truncated files alike; on a truncated file the last item is
 /// `Err(RecordError::Truncated { valid_end, .. })` naming where the readable part ends.
-/// Memory is bounded by one chunk.
+/// Memory is bounded by one chunk (compressed and decompressed).
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
+    let mut file = File::open(path).map_err(|e| RecordError::io(path, e))?;
+    let mut magic = [0u8; 8];
+    let n = read_up_to(&mut file, &mut magic).map_err(|e| RecordError::io(path, e))?;
+    if n < 8 || &magic != MCAP_MAGIC {
+        return Err(RecordError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
     Ok(EventReader {
         path: path.to_path_buf(),
-        inner: open_messages(path)?,
-        kinds: HashMap::new(),
+        file,
+        buf: Vec::new(),
+        start: 0,
+        end: 0,
+        eof: false,
+        chunk: Vec::new(),
+        pos: 0,
+        chunk_offset: 8,
+        offset: 8,
+        zstd: None,
+        channels: ChannelAccumulator::default(),
+        kinds: Vec::new(),
         skipped: 0,
         done: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+    use std::collections::HashMap;
+    use std::io::BufWriter;
+
+    use mcap::records::MessageHeader;
+    use mcap::{Compression, WriteOptions};
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::record::mcap::{diagnostic_to_pb, Recorder, RecorderConfig};
+    use crate::record::schema::schema_bytes;
+    use crate::source::{Diagnostic, DiagnosticKind};
+
+    /// The reader before the fast path: `mcap::io::MessageReader` and prost. The oracle.
+    fn reference_events(path: &Path) -> Vec<Result<RecordedEvent, RecordError>> {
+        let mut kinds: HashMap<u16, Kind> = HashMap::new();
+        let mut out = Vec::new();
+        for item in open_messages(path).expect("open") {
+            match item {
+                Ok(msg) => {
+                    let kind = *kinds
+                        .entry(msg.channel.id)
+                        .or_insert_with(|| Kind::of_topic(&msg.channel.topic));
+                    let ev = match kind {
+                        Kind::Accel => decode_sample_prost(&msg.data)
+                            .map(|s| RecordedEvent::Source(SourceEvent::Sample(s))),
+                        k => decode_event(k, msg.log_time, &msg.data),
+                    };
+                    out.extend(ev.map(Ok));
+                }
+                Err(e) => {
+                    out.push(Err(truncation_error(path, e.to_string())));
+                    break;
+                }
+            }
+        }
+        out
+    }
+
+    /// Events, with errors reduced to where they say the file stops being readable.
+    fn comparable(
+        items: Vec<Result<RecordedEvent, RecordError>>,
+    ) -> Vec<Result<RecordedEvent, String>> {
+        items
+            .into_iter()
+            .map(|i| {
+                i.map_err(|e| match e {
+                    RecordError::Truncated {
+                        valid_end,
+                        file_len,
+                        ..
+                    } => format!("truncated at {valid_end} of {file_len}"),
+                    e => e.to_string(),
+                })
+            })
+            .collect()
+    }
+
+    fn assert_same_as_reference(path: &Path) -> usize {
+        let fast = comparable(read_events(path).expect("open").collect());
+        let slow = comparable(reference_events(path));
+        assert_eq!(fast.len(), slow.len(), "{}", path.display());
+        for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+            assert_eq!(a, b, "{} item {i}", path.display());
+        }
+        fast.len()
+    }
+
+    fn sample(i: u64) -> Sample {
+        Sample {
+            seq: i,
+            daq_time_us: (i % 5 != 0).then_some(i * 1000),
+            host_time_ns: 1_797_120_000_000_000_000 + i as i64 * 1_000_000 - 5_000,
+            mono_time_ns: 5_000_000_000 + i * 1_000_000,
+            az_mps2: if i == 3 { -0.0 } else { i as f64 * 0.001 - 2.5 },
+            ax_mps2: (i % 3 == 0).then_some(0.25 * i as f64),
+            ay_mps2: (i % 4 == 0).then_some(-1e-300),
+        }
+    }
+
+    /// A recorder file with samples, markers, diagnostics and results, small chunks.
+    fn recorder_file(dir: &Path) -> PathBuf {
+        let cfg = RecorderConfig {
+            output_dir: dir.to_path_buf(),
+            vehicle: "eq".into(),
+            min_free_bytes: 0,
+            resume_margin_bytes: 0,
+            chunk_size_bytes: 4096,
+            ..RecorderConfig::default()
+        };
+        let mut rec = Recorder::create(&cfg, &BTreeMap::new()).unwrap();
+        for i in 0..3000 {
+            rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+            if i % 500 == 7 {
+                let m = Marker {
+                    time_s: i as f64 * 1e-3,
+                    label: format!("segment {i}"),
+                };
+                rec.write_event(&SourceEvent::Marker(m)).unwrap();
+            }
+            if i % 700 == 11 {
+                let d = Diagnostic {
+                    mono_time_ns: i,
+                    kind: DiagnosticKind::Gap {
+                        after_seq: i,
+                        missing: 3,
+                    },
+                    detail: "gap".into(),
+                };
+                rec.write_event(&SourceEvent::Diagnostic(d)).unwrap();
+                rec.write_result(i as i64, &format!("{{\"segment\":{i}}}"))
+                    .unwrap();
+            }
+        }
+        let files = rec.finish().unwrap();
+        assert_eq!(files.len(), 1);
+        files[0].clone()
+    }
+
+    /// A file written with the crate directly: one compression, chunked or not, an unknown
+    /// topic and an undecodable sample.
+    fn crate_file(path: &Path, compression: Option<Compression>, chunks: bool) {
+        let f = File::create(path).unwrap();
+        let mut w = WriteOptions::new()
+            .compression(compression)
+            .use_chunks(chunks)
+            .chunk_size(Some(3000))
+            .create(BufWriter::new(f))
+            .unwrap();
+        let pb = schema_bytes();
+        let none = BTreeMap::new();
+        let s = w
+            .add_schema("springride.AccelSample", "protobuf", &pb)
+            .unwrap();
+        let d = w
+            .add_schema("springride.Diagnostic", "protobuf", &pb)
+            .unwrap();
+        let accel = w.add_channel(s, TOPIC_ACCEL, "protobuf", &none).unwrap();
+        let other = w.add_channel(0, "/other", "raw", &none).unwrap();
+        let diag = w
+            .add_channel(d, TOPIC_DIAGNOSTICS, "protobuf", &none)
+            .unwrap();
+        let res = w.add_channel(0, TOPIC_RESULTS, "json", &none).unwrap();
+        let put = |w: &mut mcap::Writer<BufWriter<File>>, ch: u16, seq: u32, data: &[u8]| {
+            let h = MessageHeader {
+                channel_id: ch,
+                sequence: seq,
+                log_time: seq as u64 * 7,
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&h, data).unwrap();
+        };
+        for i in 0..1000u32 {
+            let smp = sample(i as u64);
+            let pb = AccelSamplePb {
+                seq: smp.seq,
+                daq_time_us: smp.daq_time_us,
+                host_time_ns: smp.host_time_ns,
+                mono_time_ns: smp.mono_time_ns,
+                az_mps2: smp.az_mps2,
+                ax_mps2: smp.ax_mps2,
+                ay_mps2: smp.ay_mps2,
+            };
+            put(&mut w, accel, i, &pb.encode_to_vec());
+            if i % 100 == 0 {
+                put(&mut w, other, i, b"opaque");
+                put(&mut w, accel, i, &[0xff, 0xff]); // not a sample: skipped
+                put(&mut w, res, i, b"{\"ok\":true}");
+                let dg = Diagnostic {
+                    mono_time_ns: i as u64,
+                    kind: DiagnosticKind::CanError {
+                        class: "bus-off".into(),
+                    },
+                    detail: String::new(),
+                };
+                put(&mut w, diag, i, &diagnostic_to_pb(&dg).encode_to_vec());
+                // Unknown diagnostic kind: skipped.
+                let mut bad = diagnostic_to_pb(&dg);
+                bad.kind = "nope".into();
+                put(&mut w, diag, i, &bad.encode_to_vec());
+            }
+        }
+        w.finish().unwrap();
+    }
+
+    /// Cut the file at many places. Both readers report the same offset; the fast reader
+    /// yields exactly the messages of complete chunks (the reference may also yield leading
+    /// records of a cut chunk when they can be decoded, e.g. of an uncompressed chunk).
+    fn check_truncations(path: &Path, dir: &Path, step: usize, exact: bool) {
+        let full = std::fs::read(path).unwrap();
+        let cut = dir.join("cut.mcap");
+        let mut cuts: Vec<usize> = (8..full.len()).step_by(step).collect();
+        cuts.extend([full.len() - 1, full.len() - 8, full.len() / 2]);
+        for n in cuts {
+            std::fs::write(&cut, &full[..n]).unwrap();
+            if exact {
+                assert_same_as_reference(&cut);
+                continue;
+            }
+            let mut fast = comparable(read_events(&cut).unwrap().collect());
+            let mut slow = comparable(reference_events(&cut));
+            let err = |v: &mut Vec<Result<RecordedEvent, String>>| {
+                v.last()
+                    .is_some_and(|e| e.is_err())
+                    .then(|| v.pop())
+                    .flatten()
+            };
+            assert_eq!(err(&mut fast), err(&mut slow), "cut at {n}");
+            assert!(
+                fast.len() <= slow.len() && slow[..fast.len()] == fast[..],
+                "cut at {n}"
+            );
+        }
+    }
+
+    #[test]
+    fn fast_reader_matches_message_reader_on_recorder_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path());
+        let n = assert_same_as_reference(&path);
+        let evs: Vec<_> = read_events(&path).unwrap().map(Result::unwrap).collect();
+        assert_eq!(evs.len(), n);
+        let count = |f: fn(&RecordedEvent) -> bool| evs.iter().filter(|e| f(e)).count();
+        assert_eq!(
+            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Sample(_)))),
+            3000
+        );
+        assert_eq!(
+            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Marker(_)))),
+            6
+        );
+        assert_eq!(
+            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Diagnostic(_)))),
+            5
+        );
+        assert_eq!(count(|e| matches!(e, RecordedEvent::Result { .. })), 5);
+        check_truncations(&path, dir.path(), 997, true);
+    }
+
+    #[test]
+    fn fast_reader_matches_message_reader_on_every_chunk_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, comp, chunks) in [
+            ("zstd", Some(Compression::Zstd), true),
+            ("lz4", Some(Compression::Lz4), true),
+            ("none", None, true),
+            ("unchunked", None, false),
+        ] {
+            let path = dir.path().join(format!("{name}.mcap"));
+            crate_file(&path, comp, chunks);
+            let mut r = read_events(&path).unwrap();
+            let n = r.by_ref().map(Result::unwrap).count();
+            assert_eq!(n, 1000 + 10 * 2, "{name}");
+            assert_eq!(
+                r.skipped(),
+                10 * 3,
+                "{name}: unknown topic, bad sample, bad diagnostic"
+            );
+            assert_same_as_reference(&path);
+            check_truncations(&path, dir.path(), 1499, name == "zstd");
+        }
+    }
+
+    #[test]
+    fn corrupt_chunk_is_an_error_naming_the_chunk() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path());
+        let mut bytes = std::fs::read(&path).unwrap();
+        // Flip a byte in the middle of the first chunk's compressed data.
+        let first_chunk = (8..bytes.len())
+            .scan(8usize, |pos, _| {
+                let p = *pos;
+                let len = u64::from_le_bytes(bytes[p + 1..p + 9].try_into().unwrap()) as usize;
+                *pos = p + 9 + len;
+                Some((p, bytes[p]))
+            })
+            .find(|&(_, op)| op == op::CHUNK)
+            .unwrap()
+            .0;
+        bytes[first_chunk + 200] ^= 0x55;
+        std::fs::write(&path, &bytes).unwrap();
+        let items: Vec<_> = read_events(&path).unwrap().collect();
+        assert!(items[..items.len() - 1].iter().all(Result::is_ok));
+        match items.last().unwrap() {
+            Err(RecordError::Truncated {
+                valid_end, reason, ..
+            }) => {
+                assert_eq!(*valid_end, first_chunk as u64, "{reason}");
+                assert!(
+                    reason.contains(&format!("chunk at byte {first_chunk}")),
+                    "{reason}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn pb_of(s: &Sample) -> AccelSamplePb {
+        AccelSamplePb {
+            seq: s.seq,
+            daq_time_us: s.daq_time_us,
+            host_time_ns: s.host_time_ns,
+            mono_time_ns: s.mono_time_ns,
+            az_mps2: s.az_mps2,
+            ax_mps2: s.ax_mps2,
+            ay_mps2: s.ay_mps2,
+        }
+    }
+
+    fn bits(s: &Sample) -> (u64, Option<u64>, i64, u64, u64, Option<u64>, Option<u64>) {
+        (
+            s.seq,
+            s.daq_time_us,
+            s.host_time_ns,
+            s.mono_time_ns,
+            s.az_mps2.to_bits(),
+            s.ax_mps2.map(f64::to_bits),
+            s.ay_mps2.map(f64::to_bits),
+        )
+    }
+
+    proptest! {
+        /// Every sample prost encodes decodes bit for bit by hand.
+        #[test]
+        fn hand_decoder_matches_prost(
+            seq in any::<u64>(), daq in any::<Option<u64>>(), host in any::<i64>(),
+            mono in any::<u64>(), az in any::<u64>(), ax in any::<Option<u64>>(),
+            ay in any::<Option<u64>>(),
+        ) {
+            let s = Sample {
+                seq, daq_time_us: daq, host_time_ns: host, mono_time_ns: mono,
+                az_mps2: f64::from_bits(az), ax_mps2: ax.map(f64::from_bits),
+                ay_mps2: ay.map(f64::from_bits),
+            };
+            let bytes = pb_of(&s).encode_to_vec();
+            let hand = decode_sample(&bytes).expect("hand decoder takes what prost writes");
+            prop_assert_eq!(bits(&hand), bits(&s));
+            prop_assert_eq!(bits(&hand), bits(&decode_sample_prost(&bytes).unwrap()));
+        }
+
+        /// On arbitrary bytes the hand decoder either agrees with prost or declines.
+        #[test]
+        fn hand_decoder_never_disagrees_with_prost(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
+            if let Some(hand) = decode_sample(&bytes) {
+                let pb = decode_sample_prost(&bytes);
+                prop_assert!(pb.is_some(), "prost rejects what the hand decoder took");
+                prop_assert_eq!(bits(&hand), bits(&pb.unwrap()));
+            }
+        }
+    }
+
+    /// Keys the recorder writes, and overlong/ten-byte varints, decode as prost does.
+    #[test]
+    fn hand_decoder_edge_cases() {
+        let max = [
+            0x08, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x01,
+        ];
+        assert_eq!(decode_sample(&max).unwrap().seq, u64::MAX);
+        assert_eq!(decode_sample_prost(&max).unwrap().seq, u64::MAX);
+        let overflow = [
+            0x08, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x02,
+        ];
+        assert!(decode_sample(&overflow).is_none());
+        assert!(decode_sample(&[0x29, 0, 0]).is_none(), "truncated double");
+        assert!(
+            decode_sample(&[0x48, 1]).is_none(),
+            "unknown field: prost decides"
+        );
+        assert_eq!(
+            bits(&decode_sample(&[]).unwrap()),
+            bits(&decode_sample_prost(&[]).unwrap())
+        );
+    }
 }

@@ -1,0 +1,234 @@
+//! Pure read of a one-hour 1 kHz recording (3.6 M samples): all events, summing az.
+//!
+//! Generates the file in a temp dir (sines + noise), or reads `SPRINGRIDE_READ_FILE` if set
+//! (e.g. a `springride synth --road rural --seconds 3600` file). Prints the best of 5 runs.
+
+use std::collections::BTreeMap;
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use springride::record::{read_events, write_samples, RecordedEvent};
+use springride::source::SourceEvent;
+use springride::Sample;
+
+const N: u64 = 3_600_000;
+
+fn sample(i: u64) -> Sample {
+    let t = i as f64 * 1e-3;
+    let noise = ((i.wrapping_mul(2_654_435_761) % 1000) as f64 - 500.0) * 1e-3;
+    Sample {
+        seq: i,
+        daq_time_us: Some(i * 1000),
+        host_time_ns: 1_797_120_000_000_000_000 + i as i64 * 1_000_000 + (i % 7) as i64,
+        mono_time_ns: 1_000_000_000 + i * 1_000_000,
+        az_mps2: 9.81
+            + 3.0 * (2.0 * std::f64::consts::PI * 1.3 * t).sin()
+            + 0.8 * (2.0 * std::f64::consts::PI * 11.0 * t).sin()
+            + noise,
+        ax_mps2: None,
+        ay_mps2: None,
+    }
+}
+
+/// CPU time of this thread, s (less disturbed than wall time on a shared machine).
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: plain clock_gettime into a local timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+fn read_all(path: &Path) -> (u64, f64) {
+    let mut n = 0u64;
+    let mut acc = 0.0;
+    for ev in read_events(path).unwrap() {
+        if let RecordedEvent::Source(SourceEvent::Sample(s)) = ev.unwrap() {
+            n += 1;
+            acc += s.az_mps2;
+        }
+    }
+    (n, acc)
+}
+
+/// The uncompressed record bytes of every chunk of an MCAP file (zstd or uncompressed chunks).
+fn raw_chunks(bytes: &[u8]) -> Vec<Vec<u8>> {
+    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
+    let mut out = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= bytes.len() {
+        let (op, len) = (bytes[pos], u64_at(pos + 1) as usize);
+        let b = pos + 9;
+        if op == 0x06 {
+            let usize_ = u64_at(b + 16) as usize;
+            let cl = u32::from_le_bytes(bytes[b + 28..b + 32].try_into().unwrap()) as usize;
+            let comp = &bytes[b + 32..b + 32 + cl];
+            let cs = u64_at(b + 32 + cl) as usize;
+            let data = &bytes[b + 40 + cl..b + 40 + cl + cs];
+            out.push(match comp {
+                b"zstd" => zstd::bulk::decompress(data, usize_).unwrap(),
+                b"" => data.to_vec(),
+                _ => panic!("compression {comp:?}"),
+            });
+        }
+        if op == 0x02 {
+            break;
+        }
+        pos = b + len;
+    }
+    out
+}
+
+/// One LZ4 frame decoded straight into `dst`; returns the bytes written.
+fn lz4_frame_decompress(src: &[u8], dst: &mut [u8]) -> usize {
+    use lz4::liblz4::*;
+    let mut ctx = LZ4FDecompressionContext(std::ptr::null_mut());
+    // SAFETY: liblz4 frame API on valid slices; the context is freed below.
+    unsafe {
+        assert_eq!(
+            LZ4F_isError(LZ4F_createDecompressionContext(&mut ctx, LZ4F_VERSION)),
+            0
+        );
+        let (mut dn, mut sn) = (dst.len(), src.len());
+        let r = LZ4F_decompress(
+            ctx,
+            dst.as_mut_ptr(),
+            &mut dn,
+            src.as_ptr(),
+            &mut sn,
+            std::ptr::null(),
+        );
+        assert_eq!(LZ4F_isError(r), 0);
+        LZ4F_freeDecompressionContext(ctx);
+        dn
+    }
+}
+
+/// `SPRINGRIDE_CODECS=1`: recompress the file's chunks with other codecs/levels and time
+/// decompression (bytes per sample of the chunk data only; the message index adds 16 B/sample).
+fn codecs(path: &Path, n: u64) {
+    let chunks = raw_chunks(&std::fs::read(path).unwrap());
+    let raw: usize = chunks.iter().map(Vec::len).sum();
+    println!(
+        "codecs: {} chunks, {raw} bytes uncompressed = {:.2} B/sample",
+        chunks.len(),
+        raw as f64 / n as f64
+    );
+    let time = |f: &mut dyn FnMut()| {
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            f();
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        best
+    };
+    for level in [1, 3, 6, 9, 15, 19] {
+        let comp: Vec<Vec<u8>> = chunks
+            .iter()
+            .map(|c| zstd::bulk::compress(c, level).unwrap())
+            .collect();
+        let size: usize = comp.iter().map(Vec::len).sum();
+        let mut out = Vec::with_capacity(chunks.iter().map(Vec::len).max().unwrap());
+        let mut d = zstd::bulk::Decompressor::new().unwrap();
+        let dt = time(&mut || {
+            for c in &comp {
+                out.clear();
+                d.decompress_to_buffer(c, &mut out).unwrap();
+            }
+        });
+        println!(
+            "codecs: zstd {level:2}: {:.2} B/sample, decompress {:.1} ms/hour ({:.1} ns/sample)",
+            size as f64 / n as f64,
+            dt * 1e3 * 3.6e6 / n as f64,
+            dt * 1e9 / n as f64
+        );
+    }
+    for (level, checksum) in [(0, true), (0, false), (9, false)] {
+        let comp: Vec<Vec<u8>> = chunks
+            .iter()
+            .map(|c| {
+                let mut e = lz4::EncoderBuilder::new()
+                    .level(level)
+                    .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
+                    .checksum(if checksum {
+                        lz4::ContentChecksum::ChecksumEnabled
+                    } else {
+                        lz4::ContentChecksum::NoChecksum
+                    })
+                    .build(Vec::new())
+                    .unwrap();
+                std::io::Write::write_all(&mut e, c).unwrap();
+                e.finish().0
+            })
+            .collect();
+        let size: usize = comp.iter().map(Vec::len).sum();
+        let mut out = vec![0u8; chunks.iter().map(Vec::len).max().unwrap()];
+        let dt = time(&mut || {
+            for (c, raw) in comp.iter().zip(&chunks) {
+                black_box(lz4_frame_decompress(c, &mut out[..raw.len()]));
+            }
+        });
+        for (c, raw) in comp.iter().zip(&chunks) {
+            assert_eq!(lz4_frame_decompress(c, &mut out[..raw.len()]), raw.len());
+            assert_eq!(&out[..raw.len()], &raw[..]);
+        }
+        println!("codecs: lz4 {level} (content checksum {checksum}): {:.2} B/sample, decompress {:.1} ms/hour ({:.1} ns/sample)", size as f64 / n as f64, dt * 1e3 * 3.6e6 / n as f64, dt * 1e9 / n as f64);
+    }
+    let dt = time(&mut || {
+        for c in &chunks {
+            black_box(crc32fast::hash(c));
+        }
+    });
+    println!(
+        "codecs: crc32 of the chunk data: {:.1} ms/hour",
+        dt * 1e3 * 3.6e6 / n as f64
+    );
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a filter that does not match this bench skips it.
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with("--"));
+    if filter.is_some_and(|f| !"read_file".contains(&f) && !f.contains("read_file")) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = match std::env::var_os("SPRINGRIDE_READ_FILE") {
+        Some(p) => p.into(),
+        None => {
+            let p = dir.path().join("hour.mcap");
+            let meta = BTreeMap::from([("vehicle".to_string(), "bench".to_string())]);
+            write_samples(&p, &meta, (0..N).map(sample)).unwrap();
+            p
+        }
+    };
+    if std::env::var_os("SPRINGRIDE_CODECS").is_some() {
+        codecs(&path, read_all(&path).0);
+    }
+    let len = std::fs::metadata(&path).unwrap().len();
+    let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
+    let mut n = 0;
+    for _ in 0..5 {
+        let (t, c) = (Instant::now(), thread_cpu_s());
+        let (k, acc) = read_all(&path);
+        best_cpu = best_cpu.min(thread_cpu_s() - c);
+        best = best.min(t.elapsed().as_secs_f64());
+        black_box(acc);
+        n = k;
+    }
+    let n_f = n.max(1) as f64;
+    println!(
+        "read_file: {} ({len} bytes, {:.2} B/sample): {n} samples, best of 5: {:.3} s wall = {:.2} M samples/s ({:.1} ns/sample); {:.3} s CPU = {:.2} M samples/s ({:.1} ns/sample)",
+        path.display(),
+        len as f64 / n_f,
+        best,
+        n_f / best / 1e6,
+        best * 1e9 / n_f,
+        best_cpu,
+        n_f / best_cpu / 1e6,
+        best_cpu * 1e9 / n_f,
+    );
+}
