@@ -8,7 +8,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use springride::record::{read_events, write_samples, RecordedEvent};
+use springride::record::{read_events, write_samples_with, ChunkCompression, RecordedEvent};
 use springride::source::SourceEvent;
 use springride::Sample;
 
@@ -54,7 +54,7 @@ fn read_all(path: &Path) -> (u64, f64) {
     (n, acc)
 }
 
-/// The uncompressed record bytes of every chunk of an MCAP file (zstd or uncompressed chunks).
+/// The uncompressed record bytes of every chunk of an MCAP file.
 fn raw_chunks(bytes: &[u8]) -> Vec<Vec<u8>> {
     let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
     let mut out = Vec::new();
@@ -70,6 +70,11 @@ fn raw_chunks(bytes: &[u8]) -> Vec<Vec<u8>> {
             let data = &bytes[b + 40 + cl..b + 40 + cl + cs];
             out.push(match comp {
                 b"zstd" => zstd::bulk::decompress(data, usize_).unwrap(),
+                b"lz4" => {
+                    let mut v = vec![0u8; usize_];
+                    assert_eq!(lz4_frame_decompress(data, &mut v), usize_);
+                    v
+                }
                 b"" => data.to_vec(),
                 _ => panic!("compression {comp:?}"),
             });
@@ -196,39 +201,44 @@ fn main() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let path = match std::env::var_os("SPRINGRIDE_READ_FILE") {
-        Some(p) => p.into(),
-        None => {
-            let p = dir.path().join("hour.mcap");
-            let meta = BTreeMap::from([("vehicle".to_string(), "bench".to_string())]);
-            write_samples(&p, &meta, (0..N).map(sample)).unwrap();
-            p
-        }
+    let paths: Vec<std::path::PathBuf> = match std::env::var_os("SPRINGRIDE_READ_FILE") {
+        Some(p) => vec![p.into()],
+        None => [ChunkCompression::Lz4, ChunkCompression::Zstd]
+            .into_iter()
+            .map(|c| {
+                let p = dir.path().join(format!("hour-{c:?}.mcap"));
+                let meta = BTreeMap::from([("vehicle".to_string(), "bench".to_string())]);
+                write_samples_with(&p, &meta, (0..N).map(sample), c).unwrap();
+                p
+            })
+            .collect(),
     };
     if std::env::var_os("SPRINGRIDE_CODECS").is_some() {
-        codecs(&path, read_all(&path).0);
+        codecs(&paths[0], read_all(&paths[0]).0);
     }
-    let len = std::fs::metadata(&path).unwrap().len();
-    let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
-    let mut n = 0;
+    // Interleaved runs, so a busy machine disturbs every file alike.
+    let mut best = vec![(f64::INFINITY, f64::INFINITY, 0u64); paths.len()];
     for _ in 0..5 {
-        let (t, c) = (Instant::now(), thread_cpu_s());
-        let (k, acc) = read_all(&path);
-        best_cpu = best_cpu.min(thread_cpu_s() - c);
-        best = best.min(t.elapsed().as_secs_f64());
-        black_box(acc);
-        n = k;
+        for (path, b) in paths.iter().zip(best.iter_mut()) {
+            let (t, c) = (Instant::now(), thread_cpu_s());
+            let (k, acc) = read_all(path);
+            b.1 = b.1.min(thread_cpu_s() - c);
+            b.0 = b.0.min(t.elapsed().as_secs_f64());
+            b.2 = k;
+            black_box(acc);
+        }
     }
-    let n_f = n.max(1) as f64;
-    println!(
-        "read_file: {} ({len} bytes, {:.2} B/sample): {n} samples, best of 5: {:.3} s wall = {:.2} M samples/s ({:.1} ns/sample); {:.3} s CPU = {:.2} M samples/s ({:.1} ns/sample)",
-        path.display(),
-        len as f64 / n_f,
-        best,
-        n_f / best / 1e6,
-        best * 1e9 / n_f,
-        best_cpu,
-        n_f / best_cpu / 1e6,
-        best_cpu * 1e9 / n_f,
-    );
+    for (path, &(wall, cpu, n)) in paths.iter().zip(&best) {
+        let len = std::fs::metadata(path).unwrap().len();
+        let n_f = n.max(1) as f64;
+        println!(
+            "read_file: {} ({len} bytes, {:.2} B/sample): {n} samples, best of 5: {wall:.3} s wall = {:.2} M samples/s ({:.1} ns/sample); {cpu:.3} s CPU = {:.2} M samples/s ({:.1} ns/sample)",
+            path.file_name().unwrap().to_string_lossy(),
+            len as f64 / n_f,
+            n_f / wall / 1e6,
+            wall * 1e9 / n_f,
+            n_f / cpu / 1e6,
+            cpu * 1e9 / n_f,
+        );
+    }
 }

@@ -42,7 +42,7 @@ fn bench(c: &mut Criterion) {
     write_samples(&path, &meta, data.iter().copied()).unwrap();
     let len = std::fs::metadata(&path).unwrap().len();
     println!(
-        "record: {N} samples -> {len} bytes = {:.2} bytes/sample on disk (zstd chunks)",
+        "record: {N} samples -> {len} bytes = {:.2} bytes/sample on disk (default lz4 chunks)",
         len as f64 / N as f64
     );
 

@@ -2,7 +2,7 @@
 //!
 //! Layout of every file (MCAP spec <https://mcap.dev/spec>, written with the `mcap` crate):
 //! one metadata record `springride` (the caller's map plus `vehicle` and `software_version`),
-//! then zstd-compressed chunks holding four channels:
+//! then compressed chunks ([`ChunkCompression`], lz4 by default) holding four channels:
 //!
 //! | topic          | encoding | schema                         | one message per |
 //! |----------------|----------|--------------------------------|-----------------|
@@ -99,6 +99,28 @@ impl RecordError {
     }
 }
 
+/// Compression of the MCAP chunks.
+///
+/// One hour at 1 kHz (`benches/read_file.rs`): lz4 ~44 B/sample on disk, zstd ~36 B/sample
+/// (16 of them the uncompressed message index); zstd decompression alone takes ~150 ms per
+/// hour, more than the reader's whole budget, lz4 ~2.5x less.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ChunkCompression {
+    #[default]
+    Lz4,
+    Zstd,
+}
+
+impl ChunkCompression {
+    pub(crate) fn mcap(self) -> Compression {
+        match self {
+            ChunkCompression::Lz4 => Compression::Lz4,
+            ChunkCompression::Zstd => Compression::Zstd,
+        }
+    }
+}
+
 /// `[recorder]` section of the configuration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -117,8 +139,10 @@ pub struct RecorderConfig {
     pub max_file_bytes: u64,
     /// Rotate when the file spans this much log time (sample host time).
     pub max_file_duration_s: f64,
-    /// Uncompressed chunk size target for the zstd chunks.
+    /// Uncompressed chunk size target.
     pub chunk_size_bytes: u64,
+    /// Chunk compression: `lz4` (default; reads ~2.5x faster) or `zstd` (~20% smaller files).
+    pub compression: ChunkCompression,
     /// Stop writing when the free space of `output_dir` falls below this.
     pub min_free_bytes: u64,
     /// Resume only when free space is back above `min_free_bytes + resume_margin_bytes`.
@@ -137,6 +161,7 @@ impl Default for RecorderConfig {
             max_file_bytes: 1 << 30,
             max_file_duration_s: 3600.0,
             chunk_size_bytes: 4 << 20,
+            compression: ChunkCompression::default(),
             min_free_bytes: 256 << 20,
             resume_margin_bytes: 64 << 20,
             queue_capacity: 65_536,
@@ -404,7 +429,7 @@ impl Recorder {
     fn init_file(&mut self, path: PathBuf, file: File) -> Result<OpenFile, RecordError> {
         let sync_handle = file.try_clone().map_err(|e| RecordError::io(&path, e))?;
         let opts = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
+            .compression(Some(self.cfg.compression.mcap()))
             .compression_threads(0)
             .chunk_size(Some(self.cfg.chunk_size_bytes))
             .profile("")
@@ -880,11 +905,21 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
 }
 
 /// Write samples to one finished MCAP file at `path` (for `synth`): no rotation, no disk
-/// floor, one chunk per `4 MiB`. Returns the number of samples written.
+/// floor, one chunk per `4 MiB`, default compression. Returns the number of samples written.
 pub fn write_samples(
     path: &Path,
     metadata: &BTreeMap<String, String>,
     samples: impl IntoIterator<Item = Sample>,
+) -> Result<u64, RecordError> {
+    write_samples_with(path, metadata, samples, ChunkCompression::default())
+}
+
+/// [`write_samples`] with a given chunk compression.
+pub fn write_samples_with(
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+    samples: impl IntoIterator<Item = Sample>,
+    compression: ChunkCompression,
 ) -> Result<u64, RecordError> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -896,6 +931,7 @@ pub fn write_samples(
         output_dir: dir,
         max_file_bytes: u64::MAX,
         max_file_duration_s: f64::MAX,
+        compression,
         ..RecorderConfig::default()
     };
     let mut md = metadata.clone();

@@ -10,8 +10,9 @@ pub mod task;
 
 pub use self::inspect::{inspect_file, ChannelReport, FileReport};
 pub use self::mcap::{
-    file_name, statvfs_free_bytes, write_samples, FreeSpaceProbe, RecordError, Recorder,
-    RecorderConfig, RecorderStats, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+    file_name, statvfs_free_bytes, write_samples, write_samples_with, ChunkCompression,
+    FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats, TOPIC_ACCEL,
+    TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
 };
 pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
 pub use self::recover::{recover_file, RecoverReport};

@@ -715,7 +715,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::record::mcap::{diagnostic_to_pb, Recorder, RecorderConfig};
+    use crate::record::mcap::{diagnostic_to_pb, ChunkCompression, Recorder, RecorderConfig};
     use crate::record::schema::schema_bytes;
     use crate::source::{Diagnostic, DiagnosticKind};
 
@@ -787,8 +787,9 @@ mod tests {
     }
 
     /// A recorder file with samples, markers, diagnostics and results, small chunks.
-    fn recorder_file(dir: &Path) -> PathBuf {
+    fn recorder_file(dir: &Path, compression: ChunkCompression) -> PathBuf {
         let cfg = RecorderConfig {
+            compression,
             output_dir: dir.to_path_buf(),
             vehicle: "eq".into(),
             min_free_bytes: 0,
@@ -923,26 +924,34 @@ mod tests {
 
     #[test]
     fn fast_reader_matches_message_reader_on_recorder_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = recorder_file(dir.path());
-        let n = assert_same_as_reference(&path);
-        let evs: Vec<_> = read_events(&path).unwrap().map(Result::unwrap).collect();
-        assert_eq!(evs.len(), n);
-        let count = |f: fn(&RecordedEvent) -> bool| evs.iter().filter(|e| f(e)).count();
-        assert_eq!(
-            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Sample(_)))),
-            3000
-        );
-        assert_eq!(
-            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Marker(_)))),
-            6
-        );
-        assert_eq!(
-            count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Diagnostic(_)))),
-            5
-        );
-        assert_eq!(count(|e| matches!(e, RecordedEvent::Result { .. })), 5);
-        check_truncations(&path, dir.path(), 997, true);
+        for c in [ChunkCompression::Lz4, ChunkCompression::Zstd] {
+            let dir = tempfile::tempdir().unwrap();
+            let path = recorder_file(dir.path(), c);
+            let bytes = std::fs::read(&path).unwrap();
+            let name = format!("{c:?}").to_lowercase();
+            assert!(
+                bytes.windows(name.len()).any(|w| w == name.as_bytes()),
+                "{name} chunks"
+            );
+            let n = assert_same_as_reference(&path);
+            let evs: Vec<_> = read_events(&path).unwrap().map(Result::unwrap).collect();
+            assert_eq!(evs.len(), n);
+            let count = |f: fn(&RecordedEvent) -> bool| evs.iter().filter(|e| f(e)).count();
+            assert_eq!(
+                count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Sample(_)))),
+                3000
+            );
+            assert_eq!(
+                count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Marker(_)))),
+                6
+            );
+            assert_eq!(
+                count(|e| matches!(e, RecordedEvent::Source(SourceEvent::Diagnostic(_)))),
+                5
+            );
+            assert_eq!(count(|e| matches!(e, RecordedEvent::Result { .. })), 5);
+            check_truncations(&path, dir.path(), 997, true);
+        }
     }
 
     #[test]
@@ -972,7 +981,7 @@ mod tests {
     #[test]
     fn corrupt_chunk_is_an_error_naming_the_chunk() {
         let dir = tempfile::tempdir().unwrap();
-        let path = recorder_file(dir.path());
+        let path = recorder_file(dir.path(), ChunkCompression::default());
         let mut bytes = std::fs::read(&path).unwrap();
         // Flip a byte in the middle of the first chunk's compressed data.
         let first_chunk = (8..bytes.len())

@@ -10,7 +10,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
-use mcap::{Compression, WriteOptions};
+use mcap::WriteOptions;
 use serde::Serialize;
 
 use super::mcap::RecordError;
@@ -46,7 +46,7 @@ pub fn recover_file(input: &Path, output: &Path) -> Result<RecoverReport, Record
     let out = File::create(output).map_err(|e| RecordError::io(output, e))?;
     let m = |e| RecordError::mcap(output, e);
     let mut w = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
+        .compression(Some(super::mcap::ChunkCompression::default().mcap()))
         .compression_threads(0)
         .profile("")
         .library(format!("springride {} recover", env!("CARGO_PKG_VERSION")))
