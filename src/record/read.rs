@@ -1,9 +1,10 @@
 //! Reading springride MCAP files back: events for replay/`analyze`, and a record walker that
 //! finds where a (possibly truncated) file stops being readable.
 //!
-//! Truncated files (after `kill -9` or power loss) have no summary or footer; they are read
-//! linearly with `mcap::io::MessageReader` and `skip_end_magic` (crate-notes), which yields
-//! every message of every complete chunk and then one error. The walker ([`scan_records`])
+//! Truncated files (after `kill -9` or power loss) have no summary or footer; [`read_events`]
+//! reads them linearly and yields every message of every complete chunk, then one error
+//! (`inspect` and `recover` use `mcap::io::MessageReader` with `skip_end_magic`, which
+//! behaves alike, crate-notes). The walker ([`scan_records`])
 //! follows the record framing of the MCAP spec (magic, then `opcode u8 | length u64 LE | body`)
 //! to report the byte offset where the last complete record ends.
 
