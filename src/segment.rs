@@ -122,6 +122,8 @@ pub struct Segmenter {
     open: Option<usize>,
     pending_marker: Option<String>,
     new_input: bool,
+    /// Times safely inside the open fixed block (no division needed to decide).
+    inside: (f64, f64),
 }
 
 impl Segmenter {
@@ -135,6 +137,7 @@ impl Segmenter {
             open: None,
             pending_marker: None,
             new_input: true,
+            inside: (f64::INFINITY, f64::NEG_INFINITY),
         }
     }
 
@@ -179,7 +182,16 @@ impl Segmenter {
         }
         match self.mode {
             SegmentMode::Fixed => {
+                if !self.new_input && t_rel_s > self.inside.0 && t_rel_s < self.inside.1 {
+                    return Decision::Continue;
+                }
                 let block = (t_rel_s.max(0.0) / self.segment_s).floor() as usize;
+                // Away from the edges by a relative 1e-9 the floor above is unambiguous.
+                let (lo, hi) = (block as f64, block as f64 + 1.0);
+                self.inside = (
+                    self.segment_s * (lo + 1e-9 * hi),
+                    self.segment_s * (hi - 1e-9 * hi),
+                );
                 if self.new_input || self.open != Some(block) {
                     self.new_input = false;
                     self.open = Some(block);

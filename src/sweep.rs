@@ -203,6 +203,8 @@ struct SegmentGroup {
     turns: Turns,
     force_min: V,
     force_max: V,
+    /// Input of the next band stage to run.
+    band_x: V,
 }
 
 /// Drive chain of one lane group.
@@ -217,6 +219,9 @@ struct DriveGroup {
 struct BandStage {
     bands: usize,
     anti_alias: bool,
+    /// First section and first band of the stage.
+    sec_off: usize,
+    band_off: usize,
 }
 
 /// The sweep: `n` stiffness variants, each with a segment chain and a drive chain.
@@ -300,7 +305,9 @@ impl Sweep {
         let band_template = BandEvaluator::new(weighting, sample_rate_hz)?;
         let mut band_coef = Vec::new();
         let mut band_stages = Vec::new();
+        let mut band_off = 0;
         for st in &band_template.stages {
+            let sec_off = band_coef.len();
             for b in &st.bands {
                 band_coef.extend(b.sections.iter().map(Coef::of));
             }
@@ -310,7 +317,10 @@ impl Sweep {
             band_stages.push(BandStage {
                 bands: st.bands.len(),
                 anti_alias: st.anti_alias.is_some(),
+                sec_off,
+                band_off,
             });
+            band_off += st.bands.len();
         }
         let n_bands: usize = band_stages.iter().map(|s| s.bands).sum();
         let ring_len = (RUNNING_RMS_INTEGRATION_S * sample_rate_hz).round() as usize;
@@ -335,6 +345,7 @@ impl Sweep {
                 turns: Turns::new(real_lanes(cars.len(), g)),
                 force_min: V::splat(f64::INFINITY),
                 force_max: V::splat(f64::NEG_INFINITY),
+                band_x: V::default(),
             })
             .collect();
         let drive = (0..groups)
@@ -489,11 +500,10 @@ impl Sweep {
             s.force_max = s.force_max.max(force);
             // Ride: weighting cascade and accumulators.
             let r = &mut s.ride;
-            let y = r
-                .filter
-                .iter_mut()
-                .zip(&self.wk)
-                .fold(accel, |x, (sec, cf)| sec.push(cf, x));
+            let mut y = accel;
+            for (sec, cf) in r.filter.iter_mut().zip(&self.wk) {
+                y = sec.push(cf, y);
+            }
             let y2 = y * y;
             r.sum_sq_b += y2;
             r.sum_4_b += y2 * y2;
@@ -507,22 +517,26 @@ impl Sweep {
             let old = std::mem::replace(&mut r.ring[pos], y2);
             r.run_sum += y2 - old;
             if wrap {
-                r.run_sum = r.ring.iter().fold(V::default(), |acc, &v| acc + v);
+                let mut sum = V::default();
+                for &v in &r.ring {
+                    sum += v;
+                }
+                r.run_sum = sum;
             }
             let ms = (r.run_sum * inv_len).max(V::default());
             r.max_ms = r.max_ms.max(ms);
-            // Band method.
-            push_bands(
-                &mut s.band,
-                &mut s.band_sum,
-                &self.band_coef,
-                &self.band_stages[..depth],
-                accel,
-            );
+            s.band_x = accel;
             // Rainflow turning points.
             let slow = s.turns.push(force, self.hysteresis);
             if any(slow) {
                 feed_counters(&mut s.turns, slow, force, &mut self.seg_fatigue, g);
+            }
+        }
+        // Band method, stage by stage (each stage for every group, then the next stage).
+        for (k, st) in self.band_stages[..depth].iter().enumerate() {
+            let last = k + 1 == depth;
+            for s in &mut self.seg {
+                push_stage(s, st, &self.band_coef, last);
             }
         }
     }
@@ -615,30 +629,28 @@ fn feed_counters(
     }
 }
 
-/// One sample through the running band stages (multirate, as `BandEvaluator::push`).
+/// One sample of one band stage for one lane group (as a stage of `BandEvaluator::push`):
+/// the stage's bands, then its anti-alias low pass, whose output feeds the next stage unless
+/// this is the last stage running for the sample.
 #[inline(always)]
-fn push_bands(sec: &mut [Section], sums: &mut [V], coef: &[Coef], stages: &[BandStage], x: V) {
-    let mut x = x;
-    let (mut si, mut bi) = (0, 0);
-    let last = stages.len().saturating_sub(1);
-    for (k, st) in stages.iter().enumerate() {
-        for _ in 0..st.bands {
-            let (s, c) = (&mut sec[si..si + 3], &coef[si..si + 3]);
-            let y = s[0].push(&c[0], x);
-            let y = s[1].push(&c[1], y);
-            let y = s[2].push(&c[2], y);
-            sums[bi] += y * y;
-            si += 3;
-            bi += 1;
-        }
-        if st.anti_alias {
-            let (s, c) = (&mut sec[si..si + 2], &coef[si..si + 2]);
-            let y = s[0].push(&c[0], x);
-            let y = s[1].push(&c[1], y);
-            si += 2;
-            if k < last {
-                x = y;
-            }
+fn push_stage(s: &mut SegmentGroup, st: &BandStage, coef: &[Coef], last: bool) {
+    let x = s.band_x;
+    let n_sec = 3 * st.bands + if st.anti_alias { 2 } else { 0 };
+    let sec = &mut s.band[st.sec_off..st.sec_off + n_sec];
+    let coef = &coef[st.sec_off..st.sec_off + n_sec];
+    let sums = &mut s.band_sum[st.band_off..st.band_off + st.bands];
+    for ((sec, c), sum) in sec.chunks_exact_mut(3).zip(coef.chunks_exact(3)).zip(sums) {
+        let y = sec[0].push(&c[0], x);
+        let y = sec[1].push(&c[1], y);
+        let y = sec[2].push(&c[2], y);
+        *sum += y * y;
+    }
+    if st.anti_alias {
+        let (sec, c) = (&mut sec[3 * st.bands..], &coef[3 * st.bands..]);
+        let y = sec[0].push(&c[0], x);
+        let y = sec[1].push(&c[1], y);
+        if !last {
+            s.band_x = y;
         }
     }
 }
