@@ -514,9 +514,20 @@ fn band_bank_covers_0_1_to_80_hz_and_drops_bands_above_nyquist() {
     let s = BandEvaluator::new(Weighting::Wk, 100.0).unwrap().summary();
     // 40 Hz band's upper edge 44.9 Hz < 0.45·fs; 50 Hz band's 56 Hz is not.
     assert_eq!(s.bands.last().unwrap().nominal_centre_hz, 40.0);
-    // The multirate cost stays bounded: ≈ 22 biquads per input sample at 1 kHz.
+    // The multirate cost stays bounded (see band_bank_cost_per_sample).
     let c = BandEvaluator::new(Weighting::Wk, 1000.0)
         .unwrap()
         .biquads_per_sample();
     assert!(c < 25.0, "{c}");
+}
+
+#[test]
+fn band_bank_cost_per_sample() {
+    for (fs, max) in [(1000.0, 14.0), (10_000.0, 6.0)] {
+        let c = BandEvaluator::new(Weighting::Wk, fs)
+            .unwrap()
+            .biquads_per_sample();
+        println!("fs={fs}: {c:.2} biquads per input sample");
+        assert!(c < max, "{c}");
+    }
 }

@@ -13,9 +13,12 @@
 //! **Multirate bank.** The 30 bands form 10 groups of three (one octave each). Stage `k` runs at
 //! `fs/2^k`; each group runs at the lowest stage rate that is still ≥ [`RATE_RATIO`] × its upper
 //! band edge (stage 0 if `fs` is already lower). Between stages a 4th-order Butterworth low pass
-//! at [`AA_CUTOFF_FRACTION`]`·r` (pre-warped; ≈ −87 dB where aliases into the next stage's bands
-//! come from, −0.012 dB at their upper edge) precedes decimation by 2. Per input sample this costs
-//! `Σ_k (9 + 2)/2^k ≈ 22` biquads at 1 kHz (≈ 6 at 10 kHz), independent of signal length.
+//! at [`AA_CUTOFF_FRACTION`]`·r` (pre-warped; ≤ −55 dB over 0.4–0.5·r, where aliases into the
+//! next stage's bands come from, −0.02 dB at their upper edge 0.1·r) precedes decimation by 2.
+//! At 1 kHz the top octave (50–80 Hz) thus runs at 500 Hz: per input sample the bank costs
+//! 13 biquads (5.1 at 10 kHz; tested), independent of signal length. (A ratio of 8 with the
+//! cutoff at 0.125·r, the first design, cost 22; both agree with the time-domain a_w within the
+//! same +1.5…+1.9 %.)
 //! Bands whose upper edge is ≥ [`BAND_NYQUIST_FRACTION`]`·fs` cannot be represented and are
 //! omitted (e.g. 50–80 Hz at fs = 100 Hz).
 
@@ -26,9 +29,9 @@ use nalgebra::Complex;
 /// Band numbers of the evaluator: 0.1 Hz (n = −10) … 80 Hz (n = 19).
 pub const BAND_NUMBERS: std::ops::RangeInclusive<i32> = -10..=19;
 /// A band group runs at a rate ≥ this many times its highest band edge (when `fs` allows).
-pub const RATE_RATIO: f64 = 8.0;
+pub const RATE_RATIO: f64 = 5.0;
 /// Anti-alias low-pass cutoff as a fraction of the stage's input rate.
-pub const AA_CUTOFF_FRACTION: f64 = 0.125;
+pub const AA_CUTOFF_FRACTION: f64 = 0.18;
 /// Bands with an upper edge at or above this fraction of `fs` are omitted.
 pub const BAND_NYQUIST_FRACTION: f64 = 0.45;
 
