@@ -1,19 +1,22 @@
 //! Per-segment streaming evaluation over a sweep of spring stiffnesses (the paper's Table 2,
 //! produced sample by sample as the car drives).
 //!
-//! For every stiffness variant the measured lower-arm acceleration drives a [`QuarterCar`]; its
-//! sprung-mass acceleration feeds the ISO 2631-1 evaluators ([`RideEvaluator`], and the
-//! one-third-octave [`BandEvaluator`] of the paper's Eq. 1) and its spring force the
-//! [`SpringFatigue`] chain. The input itself feeds [`SignalStats`] and [`Welch`]. Memory is
-//! bounded: nothing stores the signal.
+//! For every stiffness variant the measured lower-arm acceleration drives a quarter car; its
+//! sprung-mass acceleration feeds the ISO 2631-1 measures (time-domain a_w, VDV, MTVV, and the
+//! one-third-octave band method of the paper's Eq. 1) and its spring force the rainflow /
+//! strain-life fatigue chain — all variants at once in [`Sweep`], which gives the scalar models'
+//! results ([`crate::quarter_car::QuarterCar`], [`crate::iso2631::RideEvaluator`],
+//! [`crate::iso2631::BandEvaluator`], [`crate::fatigue::SpringFatigue`]) bit for bit. The input
+//! itself feeds [`SignalStats`] and [`Welch`]. Memory is bounded: nothing stores the signal.
+//! Non-finite input samples are skipped and flag the segment (`non_finite_samples`).
 //!
 //! **Segments are independent blocks.** At each segment start the per-segment models start from
 //! rest (quarter car at static equilibrium, empty rainflow residue), exactly as if the segment
 //! were evaluated alone — the way the paper replays each road record through its model. Blocks
 //! to failure of a segment is `1 / damage` of that block, its residue closed by
 //! [`ResidueMode`]. **The whole drive** runs a second, continuous quarter car + fatigue chain per
-//! variant that never resets, so its damage is that of the unsplit signal, the rainflow residue
-//! carried across segment boundaries.
+//! variant ([`Sweep::drive`]) that never resets, so its damage is that of the unsplit signal,
+//! the rainflow residue carried across segment boundaries.
 //!
 //! Per road label (e.g. all `residential` segments), a_w is combined by energy over time,
 //! `a_w = sqrt(Σ a_w,i² T_i / Σ T_i)`, and the label's block is all its segments: damage adds

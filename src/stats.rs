@@ -100,7 +100,7 @@ impl SignalStats {
     /// Adds one value. Non-finite values (NaN, ±∞) are counted in [`Self::rejected`] and skipped.
     ///
     /// Values are summed as powers of `x − shift` (the block's first value, so no cancellation)
-    /// in blocks of [`BLOCK`]; each block's central moments then join the running ones by
+    /// in blocks of 256; each block's central moments then join the running ones by
     /// Pébay's merge — no division per sample.
     #[inline]
     pub fn push(&mut self, x: f64) {

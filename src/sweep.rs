@@ -2,8 +2,9 @@
 //! variants at a time in SIMD lanes.
 //!
 //! Every variant sees the same input sample, so the chain of each variant — [`QuarterCar`] →
-//! (ISO 2631-1 weighting + [`RideEvaluator`] measures, one-third-octave [`BandEvaluator`],
-//! rainflow turning points of the spring force, force min/max) — runs lane by lane with the
+//! (ISO 2631-1 weighting + [`crate::iso2631::RideEvaluator`] measures, one-third-octave
+//! [`BandEvaluator`], rainflow turning points of the spring force, force min/max) — runs lane
+//! by lane with the
 //! same operations as the scalar models, and gives **bit for bit** their results (the tests
 //! compare against the scalar types). The filters' coefficients are shared by all lanes (they do
 //! not depend on the stiffness); only the quarter-car coefficients differ per lane.
