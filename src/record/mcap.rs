@@ -746,15 +746,7 @@ impl Recorder {
             .daq_time_us
             .map(|us| us.saturating_mul(1000))
             .unwrap_or(log_time);
-        let pb = AccelSamplePb {
-            seq: s.seq,
-            daq_time_us: s.daq_time_us,
-            host_time_ns: s.host_time_ns,
-            mono_time_ns: s.mono_time_ns,
-            az_mps2: s.az_mps2,
-            ax_mps2: s.ax_mps2,
-            ay_mps2: s.ay_mps2,
-        };
+        let pb = AccelSamplePb::from(s);
         self.buf.clear();
         // Encoding into a Vec cannot fail (it grows).
         let _ = pb.encode(&mut self.buf);

@@ -143,8 +143,8 @@ pub fn scan_records(path: &Path) -> Result<ScanInfo, RecordError> {
     Ok(info)
 }
 
-/// Open a linear message reader that tolerates a missing summary / end magic.
-pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, RecordError> {
+/// Open `path` and check the MCAP magic; the file is left positioned after it.
+fn open_past_magic(path: &Path) -> Result<File, RecordError> {
     let mut file = File::open(path).map_err(|e| RecordError::io(path, e))?;
     let mut magic = [0u8; 8];
     let n = read_up_to(&mut file, &mut magic).map_err(|e| RecordError::io(path, e))?;
@@ -153,6 +153,12 @@ pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<Fi
             path: path.to_path_buf(),
         });
     }
+    Ok(file)
+}
+
+/// Open a linear message reader that tolerates a missing summary / end magic.
+pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, RecordError> {
+    let mut file = open_past_magic(path)?;
     file.seek(SeekFrom::Start(0))
         .map_err(|e| RecordError::io(path, e))?;
     Ok(mcap::io::MessageReader::new_with_options(
@@ -678,14 +684,7 @@ impl Iterator for EventReader {
 /// `Err(RecordError::Truncated { valid_end, .. })` naming where the readable part ends.
 /// Memory is bounded by one chunk (compressed and decompressed).
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
-    let mut file = File::open(path).map_err(|e| RecordError::io(path, e))?;
-    let mut magic = [0u8; 8];
-    let n = read_up_to(&mut file, &mut magic).map_err(|e| RecordError::io(path, e))?;
-    if n < 8 || &magic != MCAP_MAGIC {
-        return Err(RecordError::NotMcap {
-            path: path.to_path_buf(),
-        });
-    }
+    let file = open_past_magic(path)?;
     Ok(EventReader {
         path: path.to_path_buf(),
         file,
@@ -862,15 +861,7 @@ mod tests {
         };
         for i in 0..1000u32 {
             let smp = sample(i as u64);
-            let pb = AccelSamplePb {
-                seq: smp.seq,
-                daq_time_us: smp.daq_time_us,
-                host_time_ns: smp.host_time_ns,
-                mono_time_ns: smp.mono_time_ns,
-                az_mps2: smp.az_mps2,
-                ax_mps2: smp.ax_mps2,
-                ay_mps2: smp.ay_mps2,
-            };
+            let pb = AccelSamplePb::from(&smp);
             put(&mut w, accel, i, &pb.encode_to_vec());
             if i % 100 == 0 {
                 put(&mut w, other, i, b"opaque");
@@ -1013,18 +1004,6 @@ mod tests {
         }
     }
 
-    fn pb_of(s: &Sample) -> AccelSamplePb {
-        AccelSamplePb {
-            seq: s.seq,
-            daq_time_us: s.daq_time_us,
-            host_time_ns: s.host_time_ns,
-            mono_time_ns: s.mono_time_ns,
-            az_mps2: s.az_mps2,
-            ax_mps2: s.ax_mps2,
-            ay_mps2: s.ay_mps2,
-        }
-    }
-
     fn bits(s: &Sample) -> (u64, Option<u64>, i64, u64, u64, Option<u64>, Option<u64>) {
         (
             s.seq,
@@ -1050,7 +1029,7 @@ mod tests {
                 az_mps2: f64::from_bits(az), ax_mps2: ax.map(f64::from_bits),
                 ay_mps2: ay.map(f64::from_bits),
             };
-            let bytes = pb_of(&s).encode_to_vec();
+            let bytes = AccelSamplePb::from(&s).encode_to_vec();
             let hand = decode_sample(&bytes).expect("hand decoder takes what prost writes");
             prop_assert_eq!(bits(&hand), bits(&s));
             prop_assert_eq!(bits(&hand), bits(&decode_sample_prost(&bytes).unwrap()));

@@ -40,6 +40,20 @@ pub struct AccelSamplePb {
     pub ay_mps2: Option<f64>,
 }
 
+impl From<&crate::Sample> for AccelSamplePb {
+    fn from(s: &crate::Sample) -> Self {
+        AccelSamplePb {
+            seq: s.seq,
+            daq_time_us: s.daq_time_us,
+            host_time_ns: s.host_time_ns,
+            mono_time_ns: s.mono_time_ns,
+            az_mps2: s.az_mps2,
+            ax_mps2: s.ax_mps2,
+            ay_mps2: s.ay_mps2,
+        }
+    }
+}
+
 /// A diagnostic: kind name, the kind's counts, free-text detail.
 #[derive(Clone, PartialEq, prost::Message)]
 pub struct DiagnosticPb {
