@@ -74,8 +74,52 @@ impl ReplayOptions {
     }
 }
 
-/// A boxed stream of events from one file.
-pub type EventIter = Box<dyn Iterator<Item = Result<SourceEvent, ReplayError>> + Send>;
+/// The events of one recorded file (statically dispatched: `analyze` pulls millions of them).
+pub enum EventIter {
+    Mcap {
+        path: PathBuf,
+        reader: crate::record::EventReader,
+    },
+    Csv {
+        path: PathBuf,
+        reader: super::csv::CsvReader,
+    },
+    Candump {
+        path: PathBuf,
+        reader: super::candump::CandumpReader,
+    },
+}
+
+fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
+    ReplayError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+impl Iterator for EventIter {
+    type Item = Result<SourceEvent, ReplayError>;
+
+    #[inline]
+    fn next(&mut self) -> Option<Self::Item> {
+        match self {
+            // Results stored in an MCAP are skipped (they are outputs, not inputs).
+            EventIter::Mcap { path, reader } => loop {
+                match reader.next()? {
+                    Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
+                    Ok(RecordedEvent::Result { .. }) => continue,
+                    Err(e) => return Some(Err(read_error(path, &e))),
+                }
+            },
+            EventIter::Csv { path, reader } => {
+                Some(reader.next()?.map_err(|e| read_error(path, &e)))
+            }
+            EventIter::Candump { path, reader } => {
+                Some(reader.next()?.map_err(|e| read_error(path, &e)))
+            }
+        }
+    }
+}
 
 /// Open one recorded file as an event iterator. Results stored in an MCAP are skipped (they are
 /// outputs, not inputs).
@@ -84,30 +128,23 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
         path: path.to_path_buf(),
     })?;
     let p = path.to_path_buf();
-    let read_err = move |e: &dyn std::fmt::Display| ReplayError::Read {
-        path: p.clone(),
-        message: e.to_string(),
-    };
     match kind {
         FileKind::Mcap => {
-            let it = read_events(path).map_err(|e| read_err(&e))?;
-            Ok(Box::new(it.filter_map(move |r| match r {
-                Ok(RecordedEvent::Source(ev)) => Some(Ok(ev)),
-                Ok(RecordedEvent::Result { .. }) => None,
-                Err(e) => Some(Err(read_err(&e))),
-            })))
+            let reader = read_events(path).map_err(|e| read_error(path, &e))?;
+            Ok(EventIter::Mcap { path: p, reader })
         }
         FileKind::Csv => {
-            let it =
-                super::csv::CsvReader::open(path, opts.sample_rate_hz).map_err(|e| read_err(&e))?;
-            Ok(Box::new(it.map(move |r| r.map_err(|e| read_err(&e)))))
+            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)
+                .map_err(|e| read_error(path, &e))?;
+            Ok(EventIter::Csv { path: p, reader })
         }
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            let it = super::candump::CandumpReader::open(path, can).map_err(|e| read_err(&e))?;
-            Ok(Box::new(it.map(move |r| r.map_err(|e| read_err(&e)))))
+            let reader =
+                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?;
+            Ok(EventIter::Candump { path: p, reader })
         }
     }
 }
