@@ -393,6 +393,13 @@ impl Sweep {
         self
     }
 
+    /// Runs the portable build of the hot loop even where AVX2 is available (to test that both
+    /// give the same results).
+    pub fn portable(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+
     /// Number of variants.
     pub fn len(&self) -> usize {
         self.params.len()

@@ -74,6 +74,7 @@ impl Reference {
 /// Runs sweep and references over `x`, starting segments at `starts` (sample indices), with
 /// samples before the first start outside any segment; compares at every segment end.
 fn compare(
+    portable: bool,
     cars: &[QuarterCarParams],
     fat: &FatigueParams,
     w: Weighting,
@@ -82,6 +83,9 @@ fn compare(
     starts: &[usize],
 ) -> usize {
     let mut sweep = Sweep::new(cars, fat, w, fs).unwrap();
+    if portable {
+        sweep = sweep.portable();
+    }
     let mut drive: Vec<(QuarterCar, SpringFatigue)> = cars
         .iter()
         .map(|p| {
@@ -145,15 +149,19 @@ fn ten_variants_equal_the_scalar_models_across_segments() {
     let x = signal(40_000, fs, 1);
     let ks: Vec<f64> = (0..10).map(|i| 14.0 + 2.0 * i as f64).collect();
     let cars = variants(&ks, |_| {});
-    let n = compare(
-        &cars,
-        &FatigueParams::default(),
-        Weighting::Wk,
-        fs,
-        &x,
-        &[1500, 12_000, 12_001, 30_000],
-    );
-    assert_eq!(n, 4);
+    // Both builds of the hot loop (AVX2 where the CPU has it, and the portable one).
+    for portable in [false, true] {
+        let n = compare(
+            portable,
+            &cars,
+            &FatigueParams::default(),
+            Weighting::Wk,
+            fs,
+            &x,
+            &[1500, 12_000, 12_001, 30_000],
+        );
+        assert_eq!(n, 4);
+    }
 }
 
 #[test]
@@ -182,6 +190,6 @@ fn options_and_rates_equal_the_scalar_models() {
             ..FatigueParams::default()
         };
         let starts = [0, (fs * 10.0) as usize, (fs * 10.0) as usize + 3];
-        compare(&cars, &fat, w, fs, &x, &starts);
+        compare(case == 3, &cars, &fat, w, fs, &x, &starts);
     }
 }
