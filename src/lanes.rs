@@ -82,12 +82,6 @@ impl<const N: usize> Lanes<N> {
         self.cmp(o, |a, b| a > b)
     }
 
-    /// `self >= o` per lane.
-    #[inline(always)]
-    pub fn ge(self, o: Self) -> Mask<N> {
-        self.cmp(o, |a, b| a >= b)
-    }
-
     /// `self == o` per lane.
     #[inline(always)]
     pub fn eq(self, o: Self) -> Mask<N> {

@@ -215,8 +215,7 @@ impl SignalStats {
 
     /// Number of non-finite values skipped.
     pub fn rejected(&self) -> u64 {
-        let s = self.folded();
-        s.rejected
+        self.rejected
     }
 
     /// Arithmetic mean.
@@ -233,8 +232,7 @@ impl SignalStats {
 
     /// Population standard deviation `√m₂`.
     pub fn std(&self) -> Option<f64> {
-        let s = self.folded();
-        s.variance().map(f64::sqrt)
+        self.variance().map(f64::sqrt)
     }
 
     /// Sample standard deviation (divide by n − 1); needs two values.
@@ -282,8 +280,7 @@ impl SignalStats {
 
     /// Crest factor `max |x| / rms`; `None` when empty or rms is zero.
     pub fn crest_factor(&self) -> Option<f64> {
-        let s = self.folded();
-        match (s.peak_abs(), s.rms()) {
+        match (self.peak_abs(), self.rms()) {
             (Some(p), Some(r)) if r > 0.0 => Some(p / r),
             _ => None,
         }

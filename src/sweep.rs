@@ -563,14 +563,8 @@ impl Sweep {
                     r.peak.0[j],
                     r.max_ms.0[j],
                 );
-                let mut offsets = Vec::with_capacity(self.band_stages.len());
-                let mut off = 0;
-                for st in &self.band_stages {
-                    offsets.push(off);
-                    off += st.bands;
-                }
                 let band = self.band_template.summary_from(
-                    |k, b| g.band_sum[offsets[k] + b].0[j],
+                    |k, b| g.band_sum[self.band_stages[k].band_off + b].0[j],
                     |k| self.band_count[k],
                 );
                 SegmentVariant {
