@@ -1,10 +1,11 @@
 //! `N` independent `f64` lanes with element-wise arithmetic, for running one model over several
 //! stiffness variants at once ([`crate::sweep`]).
 //!
-//! Every operation is the IEEE-754 scalar operation applied lane by lane (no fused
-//! multiply-add, no reassociation), so a lane computes bit for bit what the scalar model
-//! computes; the compiler turns the fixed-size loops into SIMD instructions (`#[inline(always)]`
-//! lets them inherit the caller's target features, e.g. AVX2).
+//! Every operation is the IEEE-754 scalar operation applied lane by lane (no reassociation), so
+//! a lane computes bit for bit what the scalar model computes; the compiler turns the fixed-size
+//! loops into SIMD instructions (`#[inline(always)]` lets them inherit the caller's target
+//! features, e.g. AVX2). The one exception is [`Lanes::mul_add`], the fused `a·b + c` (one
+//! rounding), which is only fast in code compiled with the `fma` target feature.
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
 
@@ -108,6 +109,17 @@ impl<const N: usize> Lanes<N> {
         let mut out = b.0;
         for ((v, m), a) in out.iter_mut().zip(m).zip(a.0) {
             *v = f64::from_bits((a.to_bits() & m) | (v.to_bits() & !m));
+        }
+        Self(out)
+    }
+
+    /// Fused `self·b + c` per lane (`f64::mul_add`, one rounding). Call it only from code
+    /// compiled with the `fma` target feature: elsewhere it is a library call per lane.
+    #[inline(always)]
+    pub fn mul_add(self, b: Self, c: Self) -> Self {
+        let mut out = self.0;
+        for ((v, b), c) in out.iter_mut().zip(b.0).zip(c.0) {
+            *v = v.mul_add(b, c);
         }
         Self(out)
     }
@@ -216,6 +228,16 @@ mod tests {
         assert_eq!((a * b).not_finite(), [0, 0, 0, TRUE]);
         assert_eq!(Lanes::select([TRUE, 0, TRUE, 0], a, b).0[..2], [1.5, 3.0]);
         assert!(any(a.gt(b)) && !any(Lanes::<4>::splat(0.0).gt(Lanes::splat(1.0))));
+    }
+
+    #[test]
+    fn mul_add_rounds_once() {
+        // 1 + 2⁻³⁰ squared: the 2⁻⁶⁰ term is lost by a separate multiply, kept by the fused one.
+        let x = Lanes::<4>::splat(1.0 + 2f64.powi(-30));
+        let minus_one = Lanes::splat(-1.0);
+        let fused = x.mul_add(x, minus_one).0[0];
+        assert_eq!(fused, 2f64.powi(-29) + 2f64.powi(-60));
+        assert_eq!((x * x + minus_one).0[0], 2f64.powi(-29));
     }
 
     #[test]

@@ -18,7 +18,14 @@
 //! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the
 //! whole-drive damage with the residue carried across segments.
 //!
-//! On x86-64 the hot loop is compiled a second time with AVX2 enabled and chosen at run time.
+//! On x86-64 the hot loop is compiled a second time with AVX2 and FMA enabled and chosen at run
+//! time. That build fuses the multiply-adds of the **weighting and band filters and their
+//! square sums** (one rounding instead of two: 5 operations per Wk biquad instead of 9, 3 per
+//! band-pass section instead of 5), which is where most of the arithmetic is. Their outputs —
+//! a_w, VDV, MTVV, crest factor, band a_w — then differ from the scalar models by rounding
+//! (≤ 1e-10 relative, tested); the quarter car, the spring force and everything that counts
+//! (rainflow, damage, force extremes) stay bit for bit the scalar models' on every build. The
+//! portable build (any CPU) is bit for bit the scalar models throughout.
 
 use crate::fatigue::{FatigueError, FatigueParams, FatigueSummary, SpringFatigue};
 use crate::iso2631::{
@@ -60,7 +67,7 @@ pub struct SegmentVariant {
     pub spring_force_max_n: f64,
 }
 
-/// A biquad's coefficients, splatted to all lanes.
+/// A biquad's coefficients, splatted to all lanes (`na1 = −a1`, `na2 = −a2` for the fused form).
 #[derive(Clone, Copy, Debug)]
 struct Coef {
     b0: V,
@@ -68,6 +75,8 @@ struct Coef {
     b2: V,
     a1: V,
     a2: V,
+    na1: V,
+    na2: V,
 }
 
 impl Coef {
@@ -79,11 +88,13 @@ impl Coef {
             b2: V::splat(b2),
             a1: V::splat(a1),
             a2: V::splat(a2),
+            na1: V::splat(-a1),
+            na2: V::splat(-a2),
         }
     }
 }
 
-/// Transposed direct form II state, as [`Biquad::push`].
+/// Transposed direct form II state, as [`Biquad::push`] (`FUSED`: with multiply-adds).
 #[derive(Clone, Copy, Debug, Default)]
 struct Section {
     s1: V,
@@ -92,10 +103,72 @@ struct Section {
 
 impl Section {
     #[inline(always)]
-    fn push(&mut self, c: &Coef, x: V) -> V {
+    fn push<const FUSED: bool>(&mut self, c: &Coef, x: V) -> V {
+        if FUSED {
+            let y = c.b0.mul_add(x, self.s1);
+            self.s1 = c.na1.mul_add(y, c.b1.mul_add(x, self.s2));
+            self.s2 = c.na2.mul_add(y, c.b2 * x);
+            return y;
+        }
         let y = c.b0 * x + self.s1;
         self.s1 = c.b1 * x - c.a1 * y + self.s2;
         self.s2 = c.b2 * x - c.a2 * y;
+        y
+    }
+}
+
+/// Denominator `[a1, a2]` of a gain-free band-pass or low-pass section, splatted
+/// (`na1 = −a1`, `na2 = −a2`).
+#[derive(Clone, Copy, Debug)]
+struct Poles {
+    a1: V,
+    a2: V,
+    na1: V,
+    na2: V,
+}
+
+/// Band-pass section state, as `bands::BandPassSection` (numerator `1 − z⁻²`, states negated).
+#[derive(Clone, Copy, Debug, Default)]
+struct BandPass {
+    r1: V,
+    r2: V,
+}
+
+impl BandPass {
+    #[inline(always)]
+    fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
+        if FUSED {
+            let y = x - self.r1;
+            self.r1 = c.a1.mul_add(y, self.r2);
+            self.r2 = c.a2.mul_add(y, x);
+            return y;
+        }
+        let y = x - self.r1;
+        self.r1 = self.r2 + c.a1 * y;
+        self.r2 = x + c.a2 * y;
+        y
+    }
+}
+
+/// Low-pass section state, as `bands::LowPassSection` (numerator `(1 + z⁻¹)²`).
+#[derive(Clone, Copy, Debug, Default)]
+struct LowPass {
+    s1: V,
+    s2: V,
+}
+
+impl LowPass {
+    #[inline(always)]
+    fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
+        if FUSED {
+            let y = x + self.s1;
+            self.s1 = c.na1.mul_add(y, x + x + self.s2);
+            self.s2 = c.na2.mul_add(y, x);
+            return y;
+        }
+        let y = x + self.s1;
+        self.s1 = x + x - c.a1 * y + self.s2;
+        self.s2 = x - c.a2 * y;
         y
     }
 }
@@ -198,8 +271,10 @@ struct Ride {
 struct SegmentGroup {
     car: Car,
     ride: Ride,
-    /// Band-pass sections, stage by stage: each band's three, then the stage's anti-alias pair.
-    band: Vec<Section>,
+    /// Band-pass sections, band by band (three each), stage by stage.
+    band: Vec<BandPass>,
+    /// Each stage's anti-alias pair (the last stage's unused).
+    anti_alias: Vec<[LowPass; 2]>,
     band_sum: Vec<V>,
     turns: Turns,
     force_min: V,
@@ -215,14 +290,14 @@ struct DriveGroup {
     turns: Turns,
 }
 
-/// Band bank layout (shared by all lanes).
+/// Band bank layout and coefficients of one stage (shared by all lanes).
 #[derive(Clone, Debug)]
 struct BandStage {
     bands: usize,
-    anti_alias: bool,
-    /// First section and first band of the stage.
-    sec_off: usize,
+    /// First band of the stage.
     band_off: usize,
+    /// The anti-alias pair's poles and joint gain, if a stage follows.
+    anti_alias: Option<([Poles; 2], V)>,
 }
 
 /// The sweep: `n` stiffness variants, each with a segment chain and a drive chain.
@@ -233,7 +308,7 @@ pub struct Sweep {
     cars: Vec<CarCoef>,
     hysteresis: V,
     wk: Vec<Coef>,
-    band_coef: Vec<Coef>,
+    band_coef: Vec<Poles>,
     band_stages: Vec<BandStage>,
     band_template: BandEvaluator,
     ring_len: usize,
@@ -254,7 +329,8 @@ pub struct Sweep {
     drive_started: bool,
     band_on: bool,
     drive_on: bool,
-    avx2: bool,
+    /// Run the AVX2 + FMA build.
+    fused: bool,
 }
 
 impl Sweep {
@@ -307,19 +383,23 @@ impl Sweep {
         let mut band_coef = Vec::new();
         let mut band_stages = Vec::new();
         let mut band_off = 0;
+        let poles = |a1: f64, a2: f64| Poles {
+            a1: V::splat(a1),
+            a2: V::splat(a2),
+            na1: V::splat(-a1),
+            na2: V::splat(-a2),
+        };
         for st in &band_template.stages {
-            let sec_off = band_coef.len();
             for b in &st.bands {
-                band_coef.extend(b.sections.iter().map(Coef::of));
-            }
-            if let Some(aa) = &st.anti_alias {
-                band_coef.extend(aa.iter().map(Coef::of));
+                band_coef.extend(b.sections.iter().map(|s| poles(s.a1, s.a2)));
             }
             band_stages.push(BandStage {
                 bands: st.bands.len(),
-                anti_alias: st.anti_alias.is_some(),
-                sec_off,
                 band_off,
+                anti_alias: st.anti_alias.map(|aa| {
+                    let [p, q] = aa.sections;
+                    ([poles(p.a1, p.a2), poles(q.a1, q.a2)], V::splat(aa.gain))
+                }),
             });
             band_off += st.bands.len();
         }
@@ -341,7 +421,8 @@ impl Sweep {
                     run_sum: V::default(),
                     max_ms: V::default(),
                 },
-                band: vec![Section::default(); band_coef.len()],
+                band: vec![BandPass::default(); band_coef.len()],
+                anti_alias: vec![Default::default(); band_stages.len()],
                 band_sum: vec![V::default(); n_bands],
                 turns: Turns::new(real_lanes(cars.len(), g)),
                 force_min: V::splat(f64::INFINITY),
@@ -381,7 +462,7 @@ impl Sweep {
             drive_started: false,
             band_on: true,
             drive_on: true,
-            avx2: avx2_available(),
+            fused: avx2_fma_available(),
         })
     }
 
@@ -393,11 +474,16 @@ impl Sweep {
         self
     }
 
-    /// Runs the portable build of the hot loop even where AVX2 is available (to test that both
-    /// give the same results).
+    /// Runs the portable build of the hot loop even where AVX2 and FMA are available (bit for
+    /// bit the scalar models; see the module docs).
     pub fn portable(mut self) -> Self {
-        self.avx2 = false;
+        self.fused = false;
         self
+    }
+
+    /// Whether the AVX2 + FMA build runs (fused filter arithmetic, see the module docs).
+    pub fn fused(&self) -> bool {
+        self.fused
     }
 
     /// Number of variants.
@@ -439,22 +525,22 @@ impl Sweep {
     #[inline]
     pub fn push(&mut self, accel_mps2: f64, in_segment: bool) {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 support was detected at run time in `Sweep::new`.
-            unsafe { self.push_avx2(accel_mps2, in_segment) };
+        if self.fused {
+            // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
+            unsafe { self.push_avx2_fma(accel_mps2, in_segment) };
             return;
         }
-        self.push_lanes(accel_mps2, in_segment);
+        self.push_lanes::<false>(accel_mps2, in_segment);
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn push_avx2(&mut self, a: f64, in_segment: bool) {
-        self.push_lanes(a, in_segment);
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn push_avx2_fma(&mut self, a: f64, in_segment: bool) {
+        self.push_lanes::<true>(a, in_segment);
     }
 
     #[inline(always)]
-    fn push_lanes(&mut self, a: f64, in_segment: bool) {
+    fn push_lanes<const FUSED: bool>(&mut self, a: f64, in_segment: bool) {
         let started = self.drive_started;
         self.drive_started = true;
         let drive = if self.drive_on {
@@ -470,12 +556,12 @@ impl Sweep {
             }
         }
         if in_segment {
-            self.push_segment(a);
+            self.push_segment::<FUSED>(a);
         }
     }
 
     #[inline(always)]
-    fn push_segment(&mut self, a: f64) {
+    fn push_segment<const FUSED: bool>(&mut self, a: f64) {
         let started = self.seg_started;
         self.seg_started = true;
         self.seg_count += 1;
@@ -490,7 +576,7 @@ impl Sweep {
         for (k, st) in stages.iter().enumerate() {
             depth = k + 1;
             self.band_count[k] += 1;
-            if !st.anti_alias {
+            if st.anti_alias.is_none() {
                 break;
             }
             self.band_odd[k] = !self.band_odd[k];
@@ -510,11 +596,15 @@ impl Sweep {
             let r = &mut s.ride;
             let mut y = accel;
             for (sec, cf) in r.filter.iter_mut().zip(&self.wk) {
-                y = sec.push(cf, y);
+                y = sec.push::<FUSED>(cf, y);
             }
             let y2 = y * y;
             r.sum_sq_b += y2;
-            r.sum_4_b += y2 * y2;
+            r.sum_4_b = if FUSED {
+                y2.mul_add(y2, r.sum_4_b)
+            } else {
+                r.sum_4_b + y2 * y2
+            };
             if flush {
                 V::add_compensated(&mut r.sum_sq, &mut r.sum_sq_c, r.sum_sq_b);
                 V::add_compensated(&mut r.sum_4, &mut r.sum_4_c, r.sum_4_b);
@@ -544,7 +634,7 @@ impl Sweep {
         for (k, st) in self.band_stages[..depth].iter().enumerate() {
             let last = k + 1 == depth;
             for s in &mut self.seg {
-                push_stage(s, st, &self.band_coef, last);
+                push_stage::<FUSED>(s, k, st, &self.band_coef, last);
             }
         }
     }
@@ -631,37 +721,46 @@ fn feed_counters(
     }
 }
 
-/// One sample of one band stage for one lane group (as a stage of `BandEvaluator::push`):
-/// the stage's bands, then its anti-alias low pass, whose output feeds the next stage unless
-/// this is the last stage running for the sample.
+/// One sample of band stage `k` for one lane group (as a stage of `BandEvaluator::push`):
+/// the stage's bands, then its anti-alias low pass, whose output (times its gain) feeds the next
+/// stage unless this is the last stage running for the sample.
 #[inline(always)]
-fn push_stage(s: &mut SegmentGroup, st: &BandStage, coef: &[Coef], last: bool) {
+fn push_stage<const FUSED: bool>(
+    s: &mut SegmentGroup,
+    k: usize,
+    st: &BandStage,
+    coef: &[Poles],
+    last: bool,
+) {
     let x = s.band_x;
-    let n_sec = 3 * st.bands + if st.anti_alias { 2 } else { 0 };
-    let sec = &mut s.band[st.sec_off..st.sec_off + n_sec];
-    let coef = &coef[st.sec_off..st.sec_off + n_sec];
+    let range = 3 * st.band_off..3 * (st.band_off + st.bands);
+    let sec = &mut s.band[range.clone()];
+    let coef = &coef[range];
     let sums = &mut s.band_sum[st.band_off..st.band_off + st.bands];
     for ((sec, c), sum) in sec.chunks_exact_mut(3).zip(coef.chunks_exact(3)).zip(sums) {
-        let y = sec[0].push(&c[0], x);
-        let y = sec[1].push(&c[1], y);
-        let y = sec[2].push(&c[2], y);
-        *sum += y * y;
+        let y = sec[0].push::<FUSED>(&c[0], x);
+        let y = sec[1].push::<FUSED>(&c[1], y);
+        let y = sec[2].push::<FUSED>(&c[2], y);
+        *sum = if FUSED {
+            y.mul_add(y, *sum)
+        } else {
+            *sum + y * y
+        };
     }
-    if st.anti_alias {
-        let (sec, c) = (&mut sec[3 * st.bands..], &coef[3 * st.bands..]);
-        let y = sec[0].push(&c[0], x);
-        let y = sec[1].push(&c[1], y);
+    if let Some(([p, q], gain)) = &st.anti_alias {
+        let [a, b] = &mut s.anti_alias[k];
+        let y = b.push::<FUSED>(q, a.push::<FUSED>(p, x));
         if !last {
-            s.band_x = y;
+            s.band_x = *gain * y;
         }
     }
 }
 
-/// Whether the AVX2 build of the hot loop can run here.
-fn avx2_available() -> bool {
+/// Whether the AVX2 + FMA build of the hot loop can run here.
+fn avx2_fma_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

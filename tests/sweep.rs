@@ -1,6 +1,8 @@
 //! The vectorised sweep against the scalar models it stands for: every variant's segment
 //! results and whole-drive fatigue must equal those of `QuarterCar` → `RideEvaluator`,
-//! `BandEvaluator`, `SpringFatigue` run one variant at a time (the reference), bit for bit.
+//! `BandEvaluator`, `SpringFatigue` run one variant at a time (the reference), bit for bit —
+//! except the ride and band measures of the AVX2 + FMA build, whose fused filter arithmetic
+//! rounds differently: those must agree within [`FUSED_REL_TOL`].
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,6 +29,44 @@ fn signal(n: usize, fs: f64, seed: u64) -> Vec<f64> {
             y + bump
         })
         .collect()
+}
+
+/// Relative agreement of the fused build's filter outputs (a_w, VDV, MTVV, crest factor, peak,
+/// band a_w) with the scalar models'. Measured: ≤ 9e-12 on these signals (MTVV at 2 kHz, where
+/// the Wk high pass's poles sit closest to z = 1 and amplify rounding most).
+const FUSED_REL_TOL: f64 = 1e-10;
+
+fn close(got: f64, want: f64) -> bool {
+    (got - want).abs() <= FUSED_REL_TOL * want.abs().max(f64::MIN_POSITIVE)
+}
+
+/// Worst relative difference of the fused build's filter outputs seen by the tests.
+static WORST: std::sync::Mutex<f64> = std::sync::Mutex::new(0.0);
+
+/// `got == want`, with the filter outputs only `close` when `fused`.
+fn assert_variant(got: &SegmentVariant, want: &SegmentVariant, fused: bool, what: &str) {
+    if !fused {
+        assert_eq!(got, want, "{what}");
+        return;
+    }
+    assert_eq!(got.fatigue, want.fatigue, "{what}: fatigue");
+    assert_eq!(got.spring_force_min_n, want.spring_force_min_n, "{what}");
+    assert_eq!(got.spring_force_max_n, want.spring_force_max_n, "{what}");
+    let (g, w) = (&got.ride, &want.ride);
+    assert_eq!(g.duration_s, w.duration_s, "{what}");
+    assert_eq!(g.comfort, w.comfort, "{what}");
+    for (name, g, w) in [
+        ("a_w", g.aw_mps2, w.aw_mps2),
+        ("VDV", g.vdv_mps175, w.vdv_mps175),
+        ("MTVV", g.mtvv_mps2, w.mtvv_mps2),
+        ("crest factor", g.crest_factor, w.crest_factor),
+        ("peak", g.peak_weighted_mps2, w.peak_weighted_mps2),
+        ("band a_w", got.aw_band_mps2, want.aw_band_mps2),
+    ] {
+        assert!(close(g, w), "{what}: {name} {g} vs {w}");
+        let mut worst = WORST.lock().unwrap();
+        *worst = worst.max((g - w).abs() / w.abs().max(f64::MIN_POSITIVE));
+    }
 }
 
 /// The scalar models of one variant over one segment.
@@ -86,6 +126,7 @@ fn compare(
     if portable {
         sweep = sweep.portable();
     }
+    let fused = sweep.fused();
     let mut drive: Vec<(QuarterCar, SpringFatigue)> = cars
         .iter()
         .map(|p| {
@@ -102,7 +143,8 @@ fn compare(
             for residue in [ResidueMode::Half, ResidueMode::Repeat] {
                 let got = sweep.segment(residue);
                 for (i, (g, r)) in got.iter().zip(r).enumerate() {
-                    assert_eq!(*g, r.result(residue), "variant {i}, {residue:?}");
+                    let what = format!("variant {i}, {residue:?}");
+                    assert_variant(g, &r.result(residue), fused, &what);
                 }
             }
             compared += 1;
@@ -149,7 +191,7 @@ fn ten_variants_equal_the_scalar_models_across_segments() {
     let x = signal(40_000, fs, 1);
     let ks: Vec<f64> = (0..10).map(|i| 14.0 + 2.0 * i as f64).collect();
     let cars = variants(&ks, |_| {});
-    // Both builds of the hot loop (AVX2 where the CPU has it, and the portable one).
+    // Both builds of the hot loop (AVX2 + FMA where the CPU has it, and the portable one).
     for portable in [false, true] {
         let n = compare(
             portable,
@@ -162,6 +204,10 @@ fn ten_variants_equal_the_scalar_models_across_segments() {
         );
         assert_eq!(n, 4);
     }
+    eprintln!(
+        "fused build: worst relative difference of the filter outputs {:.1e}",
+        *WORST.lock().unwrap()
+    );
 }
 
 #[test]

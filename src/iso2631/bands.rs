@@ -102,12 +102,81 @@ pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
     table.get(i).map(|v| v / 1000.0)
 }
 
+/// A band-pass section `g·(1 − z⁻²)/(1 + a1·z⁻¹ + a2·z⁻²)` (the bilinear image of a 2nd-order
+/// analog band pass) run without its gain `g`, which the band applies to its power instead:
+/// transposed direct form II with both states negated, `y = x − r1; r1 ← r2 + a1·y;
+/// r2 ← x + a2·y` — 2 multiplies where a general biquad needs 5.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct BandPassSection {
+    pub(crate) a1: f64,
+    pub(crate) a2: f64,
+    r1: f64,
+    r2: f64,
+}
+
+impl BandPassSection {
+    fn new(a: [f64; 2]) -> Self {
+        Self {
+            a1: a[0],
+            a2: a[1],
+            r1: 0.0,
+            r2: 0.0,
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, x: f64) -> f64 {
+        let y = x - self.r1;
+        self.r1 = self.r2 + self.a1 * y;
+        self.r2 = x + self.a2 * y;
+        y
+    }
+}
+
+/// A low-pass section `g·(1 + z⁻¹)²/(1 + a1·z⁻¹ + a2·z⁻²)` run without its gain, transposed
+/// direct form II: `y = x + s1; s1 ← (2x − a1·y) + s2; s2 ← x − a2·y` (2 multiplies).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LowPassSection {
+    pub(crate) a1: f64,
+    pub(crate) a2: f64,
+    s1: f64,
+    s2: f64,
+}
+
+impl LowPassSection {
+    #[inline(always)]
+    fn push(&mut self, x: f64) -> f64 {
+        let y = x + self.s1;
+        self.s1 = x + x - self.a1 * y + self.s2;
+        self.s2 = x - self.a2 * y;
+        y
+    }
+}
+
+/// The anti-alias low pass between two stages: two [`LowPassSection`]s and their joint gain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct AntiAlias {
+    pub(crate) sections: [LowPassSection; 2],
+    pub(crate) gain: f64,
+}
+
+impl AntiAlias {
+    /// Filter one sample; the output without the gain.
+    #[inline(always)]
+    fn push(&mut self, x: f64) -> f64 {
+        let [a, b] = &mut self.sections;
+        b.push(a.push(x))
+    }
+}
+
 /// A 6th-order Butterworth one-third-octave band pass with its square accumulator.
 #[derive(Clone, Debug)]
 pub(crate) struct BandFilter {
     pub(crate) band_number: i32,
     pub(crate) weight: f64,
-    pub(crate) sections: [Biquad; 3],
+    pub(crate) sections: [BandPassSection; 3],
+    /// `(g0·g1·g2)²`: the sections' gains, applied to the sum of squares.
+    pub(crate) gain_sq: f64,
     sum_sq: f64,
 }
 
@@ -133,19 +202,23 @@ impl BandFilter {
                 poles.push((pb - disc) / 2.0);
             }
         }
+        // Each section normalised to unit gain at the (digital) centre.
         let fd_centre = rate_hz * w0sq.sqrt().atan() / std::f64::consts::PI;
-        let mut sections = [Biquad::new([1.0, 0.0, 0.0], [0.0, 0.0]); 3];
+        let mut sections = [BandPassSection::new([0.0, 0.0]); 3];
+        let mut gain = 1.0;
         for (slot, s) in sections.iter_mut().zip(&poles) {
             let z = (Complex::new(1.0, 0.0) + s) / (Complex::new(1.0, 0.0) - s);
             let a = [-2.0 * z.re, z.norm_sqr()];
-            let unit = Biquad::new([1.0, 0.0, -1.0], a);
-            let g = 1.0 / unit.response(fd_centre, rate_hz).norm();
-            *slot = Biquad::new([g, 0.0, -g], a);
+            gain /= Biquad::new([1.0, 0.0, -1.0], a)
+                .response(fd_centre, rate_hz)
+                .norm();
+            *slot = BandPassSection::new(a);
         }
         Self {
             band_number,
             weight,
             sections,
+            gain_sq: gain * gain,
             sum_sq: 0.0,
         }
     }
@@ -163,7 +236,7 @@ impl BandFilter {
 pub(crate) struct Stage {
     rate_hz: f64,
     pub(crate) bands: Vec<BandFilter>,
-    pub(crate) anti_alias: Option<[Biquad; 2]>,
+    pub(crate) anti_alias: Option<AntiAlias>,
     count: u64,
     odd: bool,
 }
@@ -262,15 +335,15 @@ impl BandEvaluator {
             for band in &mut stage.bands {
                 band.push(x);
             }
-            let Some([a, b]) = &mut stage.anti_alias else {
+            let Some(aa) = &mut stage.anti_alias else {
                 return;
             };
-            let y = b.push(a.push(x));
+            let y = aa.push(x);
             stage.odd = !stage.odd;
             if stage.odd {
                 return;
             }
-            x = y;
+            x = aa.gain * y;
         }
     }
 
@@ -284,7 +357,8 @@ impl BandEvaluator {
         self.weighting
     }
 
-    /// Per-input-sample cost in biquad evaluations (bands plus anti-alias filters).
+    /// Per-input-sample cost in second-order sections (bands plus anti-alias filters; each
+    /// costs 2 multiplies and 3–4 adds).
     pub fn biquads_per_sample(&self) -> f64 {
         self.stages
             .iter()
@@ -323,7 +397,7 @@ impl BandEvaluator {
                     rms_mps2: if n == 0 {
                         0.0
                     } else {
-                        (sum_sq(k, i) / n as f64).sqrt()
+                        (sum_sq(k, i) * b.gain_sq / n as f64).sqrt()
                     },
                     weight: b.weight,
                 });
@@ -345,18 +419,77 @@ impl BandEvaluator {
 }
 
 /// 4th-order Butterworth low pass at `AA_CUTOFF_FRACTION·rate` (pole-pair Q = 0.5412, 1.3066).
-fn anti_alias_filter(rate_hz: f64) -> [Biquad; 2] {
+/// Each bilinear section is `(1 + z⁻¹)²/d0` over its denominator, so its gain is `b0 = 1/d0`.
+fn anti_alias_filter(rate_hz: f64) -> AntiAlias {
     let fc = AA_CUTOFF_FRACTION * rate_hz;
     let iw = 1.0 / (2.0 * std::f64::consts::PI * fc);
     let q = |k: f64| 1.0 / (2.0 * (std::f64::consts::PI * (2.0 * k - 1.0) / 8.0).cos());
     let section = |qk: f64| {
-        AnalogSection {
+        let ([b0, b1, b2], [a1, a2]) = AnalogSection {
             num: [1.0, 0.0, 0.0],
             num_prewarp_hz: fc,
             den: [1.0, iw / qk, iw * iw],
             den_prewarp_hz: fc,
         }
         .to_biquad(rate_hz)
+        .coefficients();
+        debug_assert!(b1 == 2.0 * b0 && b2 == b0, "numerator b0·(1 + z⁻¹)²");
+        let s = LowPassSection {
+            a1,
+            a2,
+            s1: 0.0,
+            s2: 0.0,
+        };
+        (s, b0)
     };
-    [section(q(1.0)), section(q(2.0))]
+    let ((s0, g0), (s1, g1)) = (section(q(1.0)), section(q(2.0)));
+    AntiAlias {
+        sections: [s0, s1],
+        gain: g0 * g1,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The gain-free sections times their gains are the general biquads they replace.
+    #[test]
+    fn sections_equal_the_general_biquads() {
+        let bank = BandEvaluator::new(Weighting::Wk, 1000.0).unwrap();
+        let x: Vec<f64> = (0..4000)
+            .map(|i| ((i as f64) * 0.37).sin() + ((i as f64) * 0.011).cos())
+            .collect();
+        for st in &bank.stages {
+            for b in &st.bands {
+                let g = b.gain_sq.sqrt();
+                let mut fast = b.sections;
+                let mut slow = b
+                    .sections
+                    .map(|s| Biquad::new([1.0, 0.0, -1.0], [s.a1, s.a2]));
+                for &xi in &x {
+                    let y_fast = fast.iter_mut().fold(xi, |v, s| s.push(v)) * g;
+                    let y_slow = slow.iter_mut().fold(xi, |v, s| s.push(v)) * g;
+                    assert!((y_fast - y_slow).abs() <= 1e-9 * (1.0 + y_slow.abs()));
+                }
+            }
+            if let Some(aa) = st.anti_alias {
+                let mut fast = aa;
+                let mut slow = aa
+                    .sections
+                    .map(|s| Biquad::new([1.0, 2.0, 1.0], [s.a1, s.a2]));
+                for &xi in &x {
+                    let y_fast = fast.push(xi) * aa.gain;
+                    let y_slow = slow.iter_mut().fold(xi, |v, s| s.push(v)) * aa.gain;
+                    assert!((y_fast - y_slow).abs() <= 1e-9 * (1.0 + y_slow.abs()));
+                }
+                // Unit gain at DC.
+                let dc = aa
+                    .sections
+                    .iter()
+                    .fold(aa.gain, |g, s| g * 4.0 / (1.0 + s.a1 + s.a2));
+                assert!((dc - 1.0).abs() < 1e-12, "AA DC gain {dc}");
+            }
+        }
+    }
 }
