@@ -14,6 +14,10 @@
 //! hand a sample to the variant's counter when it may confirm a reversal — a few percent of the
 //! samples.
 //!
+//! The band bank runs over blocks of [`BAND_BLOCK`] buffered samples, stage by stage, with each
+//! filter's state in registers across the block (the scalar bank runs sample by sample; each
+//! stage sees the same input sequence either way, so the results are the same).
+//!
 //! Two chains run side by side: the **segment** chain (reset by [`Sweep::start_segment`], all
 //! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the
 //! whole-drive damage with the residue carried across segments.
@@ -38,6 +42,9 @@ use crate::rainflow::ResidueMode;
 
 /// Variants per SIMD group.
 pub const LANES: usize = 4;
+/// Samples buffered before the band bank runs over them (its filters' state then stays in
+/// registers across the block instead of a load and store per section and sample).
+const BAND_BLOCK: usize = 256;
 type V = Lanes<LANES>;
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
@@ -127,48 +134,51 @@ struct Poles {
     na2: V,
 }
 
-/// Band-pass section state, as `bands::BandPassSection` (numerator `1 − z⁻²`, states negated).
+/// Band-pass section state, as `bands::BandPassSection` (direct form II, numerator `1 − z⁻²`).
 #[derive(Clone, Copy, Debug, Default)]
 struct BandPass {
-    r1: V,
-    r2: V,
+    w1: V,
+    w2: V,
 }
 
 impl BandPass {
     #[inline(always)]
     fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
-        if FUSED {
-            let y = x - self.r1;
-            self.r1 = c.a1.mul_add(y, self.r2);
-            self.r2 = c.a2.mul_add(y, x);
-            return y;
-        }
-        let y = x - self.r1;
-        self.r1 = self.r2 + c.a1 * y;
-        self.r2 = x + c.a2 * y;
+        let w = if FUSED {
+            c.na1.mul_add(self.w1, c.na2.mul_add(self.w2, x))
+        } else {
+            x - c.a2 * self.w2 - c.a1 * self.w1
+        };
+        let y = w - self.w2;
+        self.w2 = self.w1;
+        self.w1 = w;
         y
     }
 }
 
-/// Low-pass section state, as `bands::LowPassSection` (numerator `(1 + z⁻¹)²`).
+/// Low-pass section state, as `bands::LowPassSection` (direct form II, numerator `(1 + z⁻¹)²`).
 #[derive(Clone, Copy, Debug, Default)]
 struct LowPass {
-    s1: V,
-    s2: V,
+    w1: V,
+    w2: V,
 }
 
 impl LowPass {
     #[inline(always)]
     fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
-        if FUSED {
-            let y = x + self.s1;
-            self.s1 = c.na1.mul_add(y, x + x + self.s2);
-            self.s2 = c.na2.mul_add(y, x);
-            return y;
-        }
-        let y = x + self.s1;
-        self.s1 = x + x - c.a1 * y + self.s2;
-        self.s2 = x - c.a2 * y;
+        let w = if FUSED {
+            c.na1.mul_add(self.w1, c.na2.mul_add(self.w2, x))
+        } else {
+            x - c.a2 * self.w2 - c.a1 * self.w1
+        };
+        // 2·w₁ is exact, so the fused form rounds as the plain one.
+        let y = if FUSED {
+            V::splat(2.0).mul_add(self.w1, w) + self.w2
+        } else {
+            w + 2.0 * self.w1 + self.w2
+        };
+        self.w2 = self.w1;
+        self.w1 = w;
         y
     }
 }
@@ -276,11 +286,12 @@ struct SegmentGroup {
     /// Each stage's anti-alias pair (the last stage's unused).
     anti_alias: Vec<[LowPass; 2]>,
     band_sum: Vec<V>,
+    /// Band-bank input (the sprung-mass acceleration) of the samples not yet run through the
+    /// bank: [`BAND_BLOCK`] at most; reused in place for each stage's decimated input.
+    band_buf: Vec<V>,
     turns: Turns,
     force_min: V,
     force_max: V,
-    /// Input of the next band stage to run.
-    band_x: V,
 }
 
 /// Drive chain of one lane group.
@@ -323,6 +334,8 @@ pub struct Sweep {
     ring_pos: usize,
     band_count: Vec<u64>,
     band_odd: Vec<bool>,
+    /// Samples waiting in every group's `band_buf`.
+    band_pending: usize,
     // drive chain
     drive: Vec<DriveGroup>,
     drive_fatigue: Vec<SpringFatigue>,
@@ -427,7 +440,7 @@ impl Sweep {
                 turns: Turns::new(real_lanes(cars.len(), g)),
                 force_min: V::splat(f64::INFINITY),
                 force_max: V::splat(f64::NEG_INFINITY),
-                band_x: V::default(),
+                band_buf: vec![V::default(); BAND_BLOCK],
             })
             .collect();
         let drive = (0..groups)
@@ -458,6 +471,7 @@ impl Sweep {
             ring_pos: 0,
             band_count: vec![0; n_stages],
             band_odd: vec![false; n_stages],
+            band_pending: 0,
             drive,
             drive_started: false,
             band_on: true,
@@ -518,6 +532,7 @@ impl Sweep {
         self.ring_pos = 0;
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
+        self.band_pending = 0;
     }
 
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
@@ -566,24 +581,6 @@ impl Sweep {
         self.seg_started = true;
         self.seg_count += 1;
         let flush = self.seg_count % SUM_BLOCK == 0;
-        // Which band stages run this sample (shared decimation state), as BandEvaluator::push.
-        let mut depth = 0;
-        let stages = if self.band_on {
-            &self.band_stages[..]
-        } else {
-            &[]
-        };
-        for (k, st) in stages.iter().enumerate() {
-            depth = k + 1;
-            self.band_count[k] += 1;
-            if st.anti_alias.is_none() {
-                break;
-            }
-            self.band_odd[k] = !self.band_odd[k];
-            if self.band_odd[k] {
-                break;
-            }
-        }
         let pos = self.ring_pos;
         let wrap = pos + 1 == self.ring_len;
         self.ring_pos = if wrap { 0 } else { pos + 1 };
@@ -623,24 +620,64 @@ impl Sweep {
             }
             let ms = (r.run_sum * inv_len).max(V::default());
             r.max_ms = r.max_ms.max(ms);
-            s.band_x = accel;
+            s.band_buf[self.band_pending] = accel;
             // Rainflow turning points.
             let slow = s.turns.push(force, self.hysteresis);
             if any(slow) {
                 feed_counters(&mut s.turns, slow, force, &mut self.seg_fatigue, g);
             }
         }
-        // Band method, stage by stage (each stage for every group, then the next stage).
-        for (k, st) in self.band_stages[..depth].iter().enumerate() {
-            let last = k + 1 == depth;
-            for s in &mut self.seg {
-                push_stage::<FUSED>(s, k, st, &self.band_coef, last);
+        if self.band_on {
+            self.band_pending += 1;
+            if self.band_pending == BAND_BLOCK {
+                self.flush_bands();
             }
         }
     }
 
+    /// Runs the buffered samples through the band bank.
+    fn flush_bands(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if self.fused {
+            // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
+            unsafe { self.band_block_avx2_fma() };
+            return;
+        }
+        self.band_block::<false>();
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn band_block_avx2_fma(&mut self) {
+        self.band_block::<true>();
+    }
+
+    /// The band bank over the buffered block, stage by stage (as `BandEvaluator::push`, whose
+    /// stages each see the same input sequence): each stage over every group, its decimated
+    /// output left in the buffer as the next stage's input.
+    #[inline(always)]
+    fn band_block<const FUSED: bool>(&mut self) {
+        let mut n = std::mem::take(&mut self.band_pending);
+        for (k, st) in self.band_stages.iter().enumerate() {
+            if n == 0 {
+                break;
+            }
+            self.band_count[k] += n as u64;
+            let odd = self.band_odd[k];
+            let mut next = (0, odd);
+            for s in &mut self.seg {
+                next = band_stage::<FUSED>(s, k, st, &self.band_coef, n, odd);
+            }
+            if st.anti_alias.is_none() {
+                break;
+            }
+            (n, self.band_odd[k]) = next;
+        }
+    }
+
     /// Results of every variant for the segment so far (residue closed by `residue`).
-    pub fn segment(&self, residue: ResidueMode) -> Vec<SegmentVariant> {
+    pub fn segment(&mut self, residue: ResidueMode) -> Vec<SegmentVariant> {
+        self.flush_bands();
         (0..self.len())
             .map(|i| {
                 let (g, j) = (&self.seg[i / LANES], i % LANES);
@@ -721,39 +758,53 @@ fn feed_counters(
     }
 }
 
-/// One sample of band stage `k` for one lane group (as a stage of `BandEvaluator::push`):
-/// the stage's bands, then its anti-alias low pass, whose output (times its gain) feeds the next
-/// stage unless this is the last stage running for the sample.
+/// Band stage `k` over the `n` samples in one group's buffer (as a stage of
+/// `BandEvaluator::push`): each band's three sections and square sum with the state held in
+/// registers across the block, then the anti-alias low pass, whose every second output (times
+/// its gain) is written back to the buffer's front for the next stage. `odd` is the stage's
+/// decimation phase; returns the next stage's sample count and the new phase.
 #[inline(always)]
-fn push_stage<const FUSED: bool>(
+fn band_stage<const FUSED: bool>(
     s: &mut SegmentGroup,
     k: usize,
     st: &BandStage,
     coef: &[Poles],
-    last: bool,
-) {
-    let x = s.band_x;
+    n: usize,
+    mut odd: bool,
+) -> (usize, bool) {
+    let buf = &mut s.band_buf[..n];
     let range = 3 * st.band_off..3 * (st.band_off + st.bands);
-    let sec = &mut s.band[range.clone()];
-    let coef = &coef[range];
+    let sections = s.band[range.clone()].chunks_exact_mut(3);
     let sums = &mut s.band_sum[st.band_off..st.band_off + st.bands];
-    for ((sec, c), sum) in sec.chunks_exact_mut(3).zip(coef.chunks_exact(3)).zip(sums) {
-        let y = sec[0].push::<FUSED>(&c[0], x);
-        let y = sec[1].push::<FUSED>(&c[1], y);
-        let y = sec[2].push::<FUSED>(&c[2], y);
-        *sum = if FUSED {
-            y.mul_add(y, *sum)
-        } else {
-            *sum + y * y
-        };
+    for ((sec, c), sum) in sections.zip(coef[range].chunks_exact(3)).zip(sums) {
+        let (mut s0, mut s1, mut s2, mut acc) = (sec[0], sec[1], sec[2], *sum);
+        for &x in buf.iter() {
+            let y = s0.push::<FUSED>(&c[0], x);
+            let y = s1.push::<FUSED>(&c[1], y);
+            let y = s2.push::<FUSED>(&c[2], y);
+            acc = if FUSED {
+                y.mul_add(y, acc)
+            } else {
+                acc + y * y
+            };
+        }
+        (sec[0], sec[1], sec[2], *sum) = (s0, s1, s2, acc);
     }
-    if let Some(([p, q], gain)) = &st.anti_alias {
-        let [a, b] = &mut s.anti_alias[k];
-        let y = b.push::<FUSED>(q, a.push::<FUSED>(p, x));
-        if !last {
-            s.band_x = *gain * y;
+    let Some(([p, q], gain)) = &st.anti_alias else {
+        return (0, odd);
+    };
+    let [mut a, mut b] = s.anti_alias[k];
+    let mut m = 0;
+    for i in 0..n {
+        let y = b.push::<FUSED>(q, a.push::<FUSED>(p, buf[i]));
+        odd = !odd;
+        if !odd {
+            buf[m] = *gain * y;
+            m += 1;
         }
     }
+    s.anti_alias[k] = [a, b];
+    (m, odd)
 }
 
 /// Whether the AVX2 + FMA build of the hot loop can run here.

@@ -138,7 +138,7 @@ fn compare(
         .collect();
     let mut refs: Option<Vec<Reference>> = None;
     let mut compared = 0;
-    let mut check = |sweep: &Sweep, refs: &Option<Vec<Reference>>| {
+    let mut check = |sweep: &mut Sweep, refs: &Option<Vec<Reference>>| {
         if let Some(r) = refs {
             for residue in [ResidueMode::Half, ResidueMode::Repeat] {
                 let got = sweep.segment(residue);
@@ -152,7 +152,7 @@ fn compare(
     };
     for (i, &a) in x.iter().enumerate() {
         if starts.contains(&i) {
-            check(&sweep, &refs);
+            check(&mut sweep, &refs);
             sweep.start_segment();
             refs = Some(cars.iter().map(|p| Reference::new(p, fat, w, fs)).collect());
         }
@@ -164,7 +164,7 @@ fn compare(
             f.push(car.push(a).spring_force_n);
         }
     }
-    check(&sweep, &refs);
+    check(&mut sweep, &refs);
     for residue in [ResidueMode::Half, ResidueMode::Repeat] {
         let got = sweep.drive(residue);
         for (i, (g, (_, f))) in got.iter().zip(&drive).enumerate() {

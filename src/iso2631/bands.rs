@@ -103,15 +103,16 @@ pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
 }
 
 /// A band-pass section `g·(1 − z⁻²)/(1 + a1·z⁻¹ + a2·z⁻²)` (the bilinear image of a 2nd-order
-/// analog band pass) run without its gain `g`, which the band applies to its power instead:
-/// transposed direct form II with both states negated, `y = x − r1; r1 ← r2 + a1·y;
-/// r2 ← x + a2·y` — 2 multiplies where a general biquad needs 5.
+/// analog band pass) run without its gain `g`, which the band applies to its power instead.
+/// Direct form II, `w = x − a2·w₂ − a1·w₁; y = w − w₂`: 2 multiplies where a general biquad
+/// needs 5, and the recursion's critical path is a single multiply-add (`a1·w₁`), which lets
+/// a block of samples stream through at the arithmetic's rate ([`crate::sweep`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct BandPassSection {
     pub(crate) a1: f64,
     pub(crate) a2: f64,
-    r1: f64,
-    r2: f64,
+    w1: f64,
+    w2: f64,
 }
 
 impl BandPassSection {
@@ -119,36 +120,38 @@ impl BandPassSection {
         Self {
             a1: a[0],
             a2: a[1],
-            r1: 0.0,
-            r2: 0.0,
+            w1: 0.0,
+            w2: 0.0,
         }
     }
 
     #[inline(always)]
     fn push(&mut self, x: f64) -> f64 {
-        let y = x - self.r1;
-        self.r1 = self.r2 + self.a1 * y;
-        self.r2 = x + self.a2 * y;
+        let w = x - self.a2 * self.w2 - self.a1 * self.w1;
+        let y = w - self.w2;
+        self.w2 = self.w1;
+        self.w1 = w;
         y
     }
 }
 
-/// A low-pass section `g·(1 + z⁻¹)²/(1 + a1·z⁻¹ + a2·z⁻²)` run without its gain, transposed
-/// direct form II: `y = x + s1; s1 ← (2x − a1·y) + s2; s2 ← x − a2·y` (2 multiplies).
+/// A low-pass section `g·(1 + z⁻¹)²/(1 + a1·z⁻¹ + a2·z⁻²)` run without its gain, direct form
+/// II: `w = x − a2·w₂ − a1·w₁; y = (w + 2·w₁) + w₂` (2 multiplies).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct LowPassSection {
     pub(crate) a1: f64,
     pub(crate) a2: f64,
-    s1: f64,
-    s2: f64,
+    w1: f64,
+    w2: f64,
 }
 
 impl LowPassSection {
     #[inline(always)]
     fn push(&mut self, x: f64) -> f64 {
-        let y = x + self.s1;
-        self.s1 = x + x - self.a1 * y + self.s2;
-        self.s2 = x - self.a2 * y;
+        let w = x - self.a2 * self.w2 - self.a1 * self.w1;
+        let y = w + 2.0 * self.w1 + self.w2;
+        self.w2 = self.w1;
+        self.w1 = w;
         y
     }
 }
@@ -437,8 +440,8 @@ fn anti_alias_filter(rate_hz: f64) -> AntiAlias {
         let s = LowPassSection {
             a1,
             a2,
-            s1: 0.0,
-            s2: 0.0,
+            w1: 0.0,
+            w2: 0.0,
         };
         (s, b0)
     };
