@@ -14,7 +14,7 @@
 //! hand a sample to the variant's counter when it may confirm a reversal — a few percent of the
 //! samples.
 //!
-//! The band bank runs over blocks of [`BAND_BLOCK`] buffered samples, stage by stage, with each
+//! The band bank runs over blocks of [`BLOCK`] buffered samples, stage by stage, with each
 //! filter's state in registers across the block (the scalar bank runs sample by sample; each
 //! stage sees the same input sequence either way, so the results are the same).
 //!
@@ -42,9 +42,13 @@ use crate::rainflow::ResidueMode;
 
 /// Variants per SIMD group.
 pub const LANES: usize = 4;
-/// Samples buffered before the band bank runs over them (its filters' state then stays in
-/// registers across the block instead of a load and store per section and sample).
-const BAND_BLOCK: usize = 256;
+/// Samples buffered before the weighting filter, ride accumulators and band bank run over them
+/// (their filters' state then stays in registers across the block instead of a load and store
+/// per section and sample).
+const BLOCK: usize = 256;
+/// Sections of the weighting cascade in the sweep (shorter cascades are padded with identity
+/// sections, `y = 1·x + 0`, which leave the outputs' magnitudes unchanged).
+const WEIGHTING_SECTIONS: usize = 4;
 type V = Lanes<LANES>;
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
@@ -262,7 +266,7 @@ impl Turns {
 /// Running r.m.s. (linear 1 s window) and the 6.1–6.3 accumulators, as [`RideEvaluator`].
 #[derive(Clone, Debug)]
 struct Ride {
-    filter: Vec<Section>,
+    filter: [Section; WEIGHTING_SECTIONS],
     /// Block sums as `iso2631::BlockSum`: total, compensation, block partial.
     sum_sq: V,
     sum_sq_c: V,
@@ -287,8 +291,8 @@ struct SegmentGroup {
     anti_alias: Vec<[LowPass; 2]>,
     band_sum: Vec<V>,
     /// Band-bank input (the sprung-mass acceleration) of the samples not yet run through the
-    /// bank: [`BAND_BLOCK`] at most; reused in place for each stage's decimated input.
-    band_buf: Vec<V>,
+    /// bank: [`BLOCK`] at most; reused in place for each stage's decimated input.
+    block: Vec<V>,
     turns: Turns,
     force_min: V,
     force_max: V,
@@ -318,12 +322,10 @@ pub struct Sweep {
     sample_rate_hz: f64,
     cars: Vec<CarCoef>,
     hysteresis: V,
-    wk: Vec<Coef>,
+    wk: [Coef; WEIGHTING_SECTIONS],
     band_coef: Vec<Poles>,
     band_stages: Vec<BandStage>,
     band_template: BandEvaluator,
-    ring_len: usize,
-    inv_ring_len: f64,
     fatigue_template: SpringFatigue,
     // segment chain
     seg: Vec<SegmentGroup>,
@@ -332,10 +334,12 @@ pub struct Sweep {
     seg_started: bool,
     seg_count: u64,
     ring_pos: usize,
+    /// Segment samples through the weighting filter (the others wait in `block`).
+    ride_count: u64,
     band_count: Vec<u64>,
     band_odd: Vec<bool>,
-    /// Samples waiting in every group's `band_buf`.
-    band_pending: usize,
+    /// Samples waiting in every group's `block`.
+    pending: usize,
     // drive chain
     drive: Vec<DriveGroup>,
     drive_fatigue: Vec<SpringFatigue>,
@@ -387,11 +391,16 @@ impl Sweep {
             g.inv_mr.0[j] = c.inv_motion_ratio;
         }
         let fatigue_template = SpringFatigue::new(fatigue)?;
-        let wk: Vec<Coef> = WeightingFilter::new(weighting, sample_rate_hz)?
-            .sections()
-            .iter()
-            .map(Coef::of)
-            .collect();
+        let mut wk = [Coef::of(&Biquad::new([1.0, 0.0, 0.0], [0.0, 0.0])); WEIGHTING_SECTIONS];
+        let weighting_filter = WeightingFilter::new(weighting, sample_rate_hz)?;
+        let sections = weighting_filter.sections();
+        assert!(
+            sections.len() <= WEIGHTING_SECTIONS,
+            "weighting cascade too long"
+        );
+        for (c, b) in wk.iter_mut().zip(sections) {
+            *c = Coef::of(b);
+        }
         let band_template = BandEvaluator::new(weighting, sample_rate_hz)?;
         let mut band_coef = Vec::new();
         let mut band_stages = Vec::new();
@@ -422,7 +431,7 @@ impl Sweep {
             .map(|g| SegmentGroup {
                 car: Car::default(),
                 ride: Ride {
-                    filter: vec![Section::default(); wk.len()],
+                    filter: [Section::default(); WEIGHTING_SECTIONS],
                     sum_sq: V::default(),
                     sum_sq_c: V::default(),
                     sum_sq_b: V::default(),
@@ -440,7 +449,7 @@ impl Sweep {
                 turns: Turns::new(real_lanes(cars.len(), g)),
                 force_min: V::splat(f64::INFINITY),
                 force_max: V::splat(f64::NEG_INFINITY),
-                band_buf: vec![V::default(); BAND_BLOCK],
+                block: vec![V::default(); BLOCK],
             })
             .collect();
         let drive = (0..groups)
@@ -459,8 +468,6 @@ impl Sweep {
             band_coef,
             band_stages,
             band_template,
-            ring_len,
-            inv_ring_len: 1.0 / ring_len as f64,
             seg: fresh.clone(),
             seg_fresh: fresh,
             seg_fatigue: vec![fatigue_template.clone(); cars.len()],
@@ -469,9 +476,10 @@ impl Sweep {
             seg_started: false,
             seg_count: 0,
             ring_pos: 0,
+            ride_count: 0,
             band_count: vec![0; n_stages],
             band_odd: vec![false; n_stages],
-            band_pending: 0,
+            pending: 0,
             drive,
             drive_started: false,
             band_on: true,
@@ -530,9 +538,10 @@ impl Sweep {
         self.seg_started = false;
         self.seg_count = 0;
         self.ring_pos = 0;
+        self.ride_count = 0;
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
-        self.band_pending = 0;
+        self.pending = 0;
     }
 
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
@@ -580,84 +589,58 @@ impl Sweep {
         let started = self.seg_started;
         self.seg_started = true;
         self.seg_count += 1;
-        let flush = self.seg_count % SUM_BLOCK == 0;
-        let pos = self.ring_pos;
-        let wrap = pos + 1 == self.ring_len;
-        self.ring_pos = if wrap { 0 } else { pos + 1 };
-        let inv_len = self.inv_ring_len;
         for (g, (s, c)) in self.seg.iter_mut().zip(&self.cars).enumerate() {
             let (force, accel) = s.car.push(c, a, started);
             s.force_min = s.force_min.min(force);
             s.force_max = s.force_max.max(force);
-            // Ride: weighting cascade and accumulators.
-            let r = &mut s.ride;
-            let mut y = accel;
-            for (sec, cf) in r.filter.iter_mut().zip(&self.wk) {
-                y = sec.push::<FUSED>(cf, y);
-            }
-            let y2 = y * y;
-            r.sum_sq_b += y2;
-            r.sum_4_b = if FUSED {
-                y2.mul_add(y2, r.sum_4_b)
-            } else {
-                r.sum_4_b + y2 * y2
-            };
-            if flush {
-                V::add_compensated(&mut r.sum_sq, &mut r.sum_sq_c, r.sum_sq_b);
-                V::add_compensated(&mut r.sum_4, &mut r.sum_4_c, r.sum_4_b);
-                r.sum_sq_b = V::default();
-                r.sum_4_b = V::default();
-            }
-            r.peak = r.peak.max(y.abs());
-            let old = std::mem::replace(&mut r.ring[pos], y2);
-            r.run_sum += y2 - old;
-            if wrap {
-                let mut sum = V::default();
-                for &v in &r.ring {
-                    sum += v;
-                }
-                r.run_sum = sum;
-            }
-            let ms = (r.run_sum * inv_len).max(V::default());
-            r.max_ms = r.max_ms.max(ms);
-            s.band_buf[self.band_pending] = accel;
+            s.block[self.pending] = accel;
             // Rainflow turning points.
             let slow = s.turns.push(force, self.hysteresis);
             if any(slow) {
                 feed_counters(&mut s.turns, slow, force, &mut self.seg_fatigue, g);
             }
         }
-        if self.band_on {
-            self.band_pending += 1;
-            if self.band_pending == BAND_BLOCK {
-                self.flush_bands();
-            }
+        self.pending += 1;
+        if self.pending == BLOCK {
+            self.flush_block();
         }
     }
 
-    /// Runs the buffered samples through the band bank.
-    fn flush_bands(&mut self) {
+    /// Runs the buffered samples through the weighting filter, ride accumulators and band bank.
+    fn flush_block(&mut self) {
         #[cfg(target_arch = "x86_64")]
         if self.fused {
             // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
-            unsafe { self.band_block_avx2_fma() };
+            unsafe { self.block_avx2_fma() };
             return;
         }
-        self.band_block::<false>();
+        self.run_block::<false>();
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn band_block_avx2_fma(&mut self) {
-        self.band_block::<true>();
+    unsafe fn block_avx2_fma(&mut self) {
+        self.run_block::<true>();
     }
 
-    /// The band bank over the buffered block, stage by stage (as `BandEvaluator::push`, whose
-    /// stages each see the same input sequence): each stage over every group, its decimated
-    /// output left in the buffer as the next stage's input.
+    /// The buffered block through the ride chain of every group, then through the band bank,
+    /// stage by stage (as `BandEvaluator::push`, whose stages each see the same input
+    /// sequence): each stage over every group, its decimated output left in the buffer as the
+    /// next stage's input.
     #[inline(always)]
-    fn band_block<const FUSED: bool>(&mut self) {
-        let mut n = std::mem::take(&mut self.band_pending);
+    fn run_block<const FUSED: bool>(&mut self) {
+        let mut n = std::mem::take(&mut self.pending);
+        if n == 0 {
+            return;
+        }
+        let (count, pos) = (self.ride_count, self.ring_pos);
+        for s in &mut self.seg {
+            self.ring_pos = ride_block::<FUSED>(&mut s.ride, &self.wk, &s.block[..n], count, pos);
+        }
+        self.ride_count += n as u64;
+        if !self.band_on {
+            return;
+        }
         for (k, st) in self.band_stages.iter().enumerate() {
             if n == 0 {
                 break;
@@ -677,7 +660,7 @@ impl Sweep {
 
     /// Results of every variant for the segment so far (residue closed by `residue`).
     pub fn segment(&mut self, residue: ResidueMode) -> Vec<SegmentVariant> {
-        self.flush_bands();
+        self.flush_block();
         (0..self.len())
             .map(|i| {
                 let (g, j) = (&self.seg[i / LANES], i % LANES);
@@ -758,6 +741,61 @@ fn feed_counters(
     }
 }
 
+/// The weighting cascade and the ride accumulators of one group over a block of its sprung-mass
+/// accelerations (as `RideEvaluator::push` sample by sample), `count` samples and ring position
+/// `pos` before it; returns the ring position after it.
+#[inline(always)]
+fn ride_block<const FUSED: bool>(
+    r: &mut Ride,
+    wk: &[Coef; WEIGHTING_SECTIONS],
+    block: &[V],
+    mut count: u64,
+    mut pos: usize,
+) -> usize {
+    let mut f = r.filter;
+    let (mut sum_sq_b, mut sum_4_b, mut peak) = (r.sum_sq_b, r.sum_4_b, r.peak);
+    let (mut run_sum, mut max_ms) = (r.run_sum, r.max_ms);
+    let inv_len = 1.0 / r.ring.len() as f64;
+    for &x in block {
+        count += 1;
+        let mut y = x;
+        for (sec, c) in f.iter_mut().zip(wk) {
+            y = sec.push::<FUSED>(c, y);
+        }
+        let y2 = y * y;
+        sum_sq_b += y2;
+        sum_4_b = if FUSED {
+            y2.mul_add(y2, sum_4_b)
+        } else {
+            sum_4_b + y2 * y2
+        };
+        if count % SUM_BLOCK == 0 {
+            V::add_compensated(&mut r.sum_sq, &mut r.sum_sq_c, sum_sq_b);
+            V::add_compensated(&mut r.sum_4, &mut r.sum_4_c, sum_4_b);
+            sum_sq_b = V::default();
+            sum_4_b = V::default();
+        }
+        peak = peak.max(y.abs());
+        let old = std::mem::replace(&mut r.ring[pos], y2);
+        run_sum += y2 - old;
+        pos += 1;
+        if pos == r.ring.len() {
+            pos = 0;
+            let mut sum = V::default();
+            for &v in &r.ring {
+                sum += v;
+            }
+            run_sum = sum;
+        }
+        let ms = (run_sum * inv_len).max(V::default());
+        max_ms = max_ms.max(ms);
+    }
+    r.filter = f;
+    (r.sum_sq_b, r.sum_4_b, r.peak) = (sum_sq_b, sum_4_b, peak);
+    (r.run_sum, r.max_ms) = (run_sum, max_ms);
+    pos
+}
+
 /// Band stage `k` over the `n` samples in one group's buffer (as a stage of
 /// `BandEvaluator::push`): each band's three sections and square sum with the state held in
 /// registers across the block, then the anti-alias low pass, whose every second output (times
@@ -772,7 +810,7 @@ fn band_stage<const FUSED: bool>(
     n: usize,
     mut odd: bool,
 ) -> (usize, bool) {
-    let buf = &mut s.band_buf[..n];
+    let buf = &mut s.block[..n];
     let range = 3 * st.band_off..3 * (st.band_off + st.bands);
     let sections = s.band[range.clone()].chunks_exact_mut(3);
     let sums = &mut s.band_sum[st.band_off..st.band_off + st.bands];
