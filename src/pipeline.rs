@@ -203,6 +203,8 @@ pub struct Evaluator {
     sample_rate_hz: f64,
     /// Every variant's segment and whole-drive chains.
     sweep: Sweep,
+    /// A fresh Welch estimator (window and FFT plan made once), cloned for each segment.
+    welch: Welch,
     segmenter: Segmenter,
     open: Option<OpenSegment>,
     t0_s: Option<f64>,
@@ -237,13 +239,13 @@ impl Evaluator {
                 e => PipelineError::Setup(e.to_string()),
             },
         )?;
-        // Build one Welch to validate its parameters before the first segment.
-        Welch::new(sample_rate_hz, cfg.welch_segment_len)
+        let welch = Welch::new(sample_rate_hz, cfg.welch_segment_len)
             .map_err(|e| PipelineError::Setup(format!("analysis.welch_segment_len: {e}")))?;
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,
             sweep,
+            welch,
             segmenter: Segmenter::new(cfg.segment, cfg.segment_s, specs),
             open: None,
             t0_s: None,
@@ -340,8 +342,7 @@ impl Evaluator {
             drops: 0,
             non_finite: 0,
             stats: SignalStats::new(),
-            welch: Welch::new(self.sample_rate_hz, self.cfg.welch_segment_len)
-                .expect("validated in Evaluator::new"),
+            welch: self.welch.clone(),
             envelope: Envelope::new(1000),
         }
     }
