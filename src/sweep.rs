@@ -14,9 +14,12 @@
 //! hand a sample to the variant's counter when it may confirm a reversal — a few percent of the
 //! samples.
 //!
-//! The band bank runs over blocks of [`BLOCK`] buffered samples, stage by stage, with each
-//! filter's state in registers across the block (the scalar bank runs sample by sample; each
-//! stage sees the same input sequence either way, so the results are the same).
+//! Per sample, the lanes run the quarter cars, force extremes and rainflow turning points and
+//! buffer the sprung-mass acceleration; every `BLOCK` (256) samples, and before results are
+//! read, the weighting cascade with the ride accumulators and then the band bank, stage by
+//! stage, run over the buffer with each filter's state in registers (the scalar models run
+//! sample by sample; each filter sees the same input sequence either way, so the results are
+//! the same).
 //!
 //! Two chains run side by side: the **segment** chain (reset by [`Sweep::start_segment`], all
 //! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the

@@ -7,8 +7,10 @@
 //! Each band filter is the IEC 61260 class 6th-order Butterworth band pass: the 3rd-order
 //! Butterworth low-pass prototype (poles `−1`, `−½ ± j√3/2`) through the low-pass → band-pass
 //! transform `s → (s² + Ω0²)/(B·s)`, designed digitally by the bilinear transform with both edges
-//! pre-warped (`Ω = tan(πf/fs)`, `Ω0² = Ω_lo·Ω_hi`, `B = Ω_hi − Ω_lo`): three biquads per band,
-//! each normalised to unit gain at the centre.
+//! pre-warped (`Ω = tan(πf/fs)`, `Ω0² = Ω_lo·Ω_hi`, `B = Ω_hi − Ω_lo`): three second-order
+//! sections per band, each normalised to unit gain at the centre. Their numerators are exactly
+//! `g·(1 − z⁻²)` (and the anti-alias sections' `g·(1 + z⁻¹)²`), so they run without the gain,
+//! which scales the band's power instead (`BandPassSection`).
 //!
 //! **Multirate bank.** The 30 bands form 10 groups of three (one octave each). Stage `k` runs at
 //! `fs/2^k`; each group runs at the lowest stage rate that is still ≥ [`RATE_RATIO`] × its upper
@@ -16,7 +18,7 @@
 //! at [`AA_CUTOFF_FRACTION`]`·r` (pre-warped; ≤ −55 dB over 0.4–0.5·r, where aliases into the
 //! next stage's bands come from, −0.02 dB at their upper edge 0.1·r) precedes decimation by 2.
 //! At 1 kHz the top octave (50–80 Hz) thus runs at 500 Hz: per input sample the bank costs
-//! 13 biquads (5.1 at 10 kHz; tested), independent of signal length. (A ratio of 8 with the
+//! 13 sections (5.1 at 10 kHz; tested), independent of signal length. (A ratio of 8 with the
 //! cutoff at 0.125·r, the first design, cost 22; both agree with the time-domain a_w within the
 //! same +1.5…+1.9 %.)
 //! Bands whose upper edge is ≥ [`BAND_NYQUIST_FRACTION`]`·fs` cannot be represented and are
