@@ -220,8 +220,9 @@ impl Kind {
     }
 }
 
-/// Bytes asked of the file per read.
-const READ_SIZE: usize = 1 << 20;
+/// Read buffer for record headers and small top-level records; chunk bodies are read past it
+/// straight into [`EventReader::record`].
+const READ_BUF: usize = 16 * 1024;
 /// Largest chunk (uncompressed) the reader accepts.
 const MAX_CHUNK: u64 = 1 << 30;
 /// Message record header: channel id u16, sequence u32, log time u64, publish time u64.
@@ -231,22 +232,23 @@ const MESSAGE_HEADER: usize = 2 + 4 + 8 + 8;
 ///
 /// Walks the records by the MCAP framing (not with the crate's `LinearReader`: with
 /// `emit_chunks` it panics on the `!0` length of a chunk the writer had not finished, as a
-/// `kill -9` leaves it), decompresses each chunk whole into one reused buffer, checks its
-/// CRC, and walks the records inside. Samples are decoded by [`decode_sample`].
+/// `kill -9` leaves it), reads each chunk record straight into one reused buffer (records it
+/// does not need, like message indexes, are seeked past), decompresses it whole into another,
+/// checks its CRC, and walks the records inside. Samples are decoded by [`decode_sample`].
 pub struct EventReader {
     path: PathBuf,
-    file: File,
-    /// File bytes read so far: `buf[start..end]` is unread and begins at file offset `offset`.
-    buf: Vec<u8>,
-    start: usize,
-    end: usize,
-    eof: bool,
+    /// Positioned at file offset `offset`, the start of the next top-level record.
+    file: BufReader<File>,
+    offset: u64,
+    /// File length as last seen (re-read when a skipped record seems to run past it).
+    file_len: u64,
+    /// Body of the current top-level record (reused; only `..len` of it is meaningful).
+    record: Vec<u8>,
     /// Records of the current chunk (decompressed), and the offset of the next one.
     chunk: Vec<u8>,
     pos: usize,
     /// File offset of the current chunk record (for errors).
     chunk_offset: u64,
-    offset: u64,
     zstd: Option<zstd::bulk::Decompressor<'static>>,
     /// Schema/channel bookkeeping, with the same checks as `mcap::MessageStream`.
     channels: ChannelAccumulator<'static>,
@@ -520,27 +522,18 @@ impl EventReader {
         }
     }
 
-    /// Make `n` unread bytes available in `buf`; `false` at EOF before that.
-    fn load(&mut self, n: usize) -> io::Result<bool> {
-        while self.end - self.start < n {
-            if self.eof {
+    /// Skip the `len`-byte body of the record whose header was just read, checking that the
+    /// file holds it (as reading it would); `false` if it does not.
+    fn skip_body(&mut self, len: u64) -> io::Result<bool> {
+        let end = self.offset + 9 + len;
+        if end > self.file_len {
+            // The file may have grown since we looked.
+            self.file_len = self.file.get_ref().metadata()?.len();
+            if end > self.file_len {
                 return Ok(false);
             }
-            if self.buf.len() - self.start < n.max(READ_SIZE) {
-                // Move the unread tail to the front; grow to hold `n` (or a full read).
-                self.buf.copy_within(self.start..self.end, 0);
-                self.end -= self.start;
-                self.start = 0;
-                let want = (n + READ_SIZE).max(self.buf.len());
-                self.buf.resize(want, 0);
-            }
-            match self.file.read(&mut self.buf[self.end..]) {
-                Ok(0) => self.eof = true,
-                Ok(k) => self.end += k,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(e),
-            }
         }
+        self.file.seek_relative(len as i64)?;
         Ok(true)
     }
 
@@ -557,7 +550,7 @@ impl EventReader {
             | McapError::DecompressionError(_)
             | McapError::UnsupportedCompression(_)
             | McapError::ChunkTooLarge(_) => {
-                let file_len = self.file.metadata().map(|m| m.len()).unwrap_or(0);
+                let file_len = self.file.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
                 RecordError::Truncated {
                     path: self.path.clone(),
                     valid_end: self.chunk_offset,
@@ -613,42 +606,51 @@ impl Iterator for EventReader {
                     Err(e) => return self.fail(e),
                 }
             }
-            // The next top-level record.
-            let (opcode, len) = match self.load(9) {
-                Ok(true) => {
-                    let h = &self.buf[self.start..self.start + 9];
-                    (
-                        h[0],
-                        u64::from_le_bytes(h[1..].try_into().expect("8 bytes")),
-                    )
-                }
+            // The next top-level record: header, then (for the records we use) the body.
+            let mut head = [0u8; 9];
+            match read_up_to(&mut self.file, &mut head) {
+                Ok(9) => {}
                 // EOF between records: the end (like `skip_end_magic`).
-                Ok(false) if self.start == self.end => {
+                Ok(0) => {
                     self.done = true;
                     continue 'outer;
                 }
-                Ok(false) => return self.fail(McapError::UnexpectedEof),
+                Ok(_) => return self.fail(McapError::UnexpectedEof),
                 Err(e) => return self.io_fail(e),
-            };
+            }
+            let opcode = head[0];
+            let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
             if len > MAX_CHUNK {
                 return self.fail(McapError::RecordTooLarge { opcode, len });
             }
-            let total = 9 + len as usize;
-            match self.load(total) {
-                Ok(true) => {}
-                Ok(false) => return self.fail(McapError::UnexpectedEof),
+            let at = self.offset;
+            if !matches!(opcode, op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                match self.skip_body(len) {
+                    Ok(true) => {}
+                    Ok(false) => return self.fail(McapError::UnexpectedEof),
+                    Err(e) => return self.io_fail(e),
+                }
+                self.offset += 9 + len;
+                // Like `MessageReader` with `skip_end_magic`: stop at data end (or a footer).
+                if matches!(opcode, op::DATA_END | op::FOOTER) {
+                    self.done = true;
+                }
+                continue 'outer;
+            }
+            let len = len as usize;
+            if self.record.len() < len {
+                self.record.resize(len, 0);
+            }
+            match self.file.read_exact(&mut self.record[..len]) {
+                Ok(()) => {}
+                Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
+                    return self.fail(McapError::UnexpectedEof)
+                }
                 Err(e) => return self.io_fail(e),
             }
-            let at = self.offset;
-            let body = &self.buf[self.start + 9..self.start + total];
-            self.start += total;
-            self.offset += total as u64;
+            self.offset += 9 + len as u64;
+            let body = &self.record[..len];
             let step = match opcode {
-                // Like `MessageReader` with `skip_end_magic`: stop at data end (or a footer).
-                op::DATA_END | op::FOOTER => {
-                    self.done = true;
-                    continue 'outer;
-                }
                 op::CHUNK => {
                     self.chunk_offset = at;
                     let r = match mcap::parse_record(opcode, body) {
@@ -685,17 +687,16 @@ impl Iterator for EventReader {
 /// Memory is bounded by one chunk (compressed and decompressed).
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
     let file = open_past_magic(path)?;
+    let file_len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
     Ok(EventReader {
         path: path.to_path_buf(),
-        file,
-        buf: Vec::new(),
-        start: 0,
-        end: 0,
-        eof: false,
+        file: BufReader::with_capacity(READ_BUF, file),
+        offset: 8,
+        file_len,
+        record: Vec::new(),
         chunk: Vec::new(),
         pos: 0,
         chunk_offset: 8,
-        offset: 8,
         zstd: None,
         channels: ChannelAccumulator::default(),
         kinds: Vec::new(),
