@@ -295,16 +295,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             emit(seg, &mut segments);
         }
         progress.set_message(format!("{}", path.display()));
-        for ev in open_file(path, &opts)? {
-            let ev = ev?;
-            if let Some(seg) = eval.push_event(&ev) {
+        open_file(path, &opts)?.for_each_event(|ev| {
+            if let Some(seg) = eval.push_event(ev) {
                 emit(seg, &mut segments);
             }
             total += 1;
             if total % 65_536 == 0 {
                 progress.set_message(format!("{} ({} events)", path.display(), total));
             }
-        }
+        })?;
         progress.inc(1);
     }
     let (last, summary) = eval.finish();

@@ -328,7 +328,7 @@ fn fixed64(b: &[u8], i: &mut usize) -> Option<f64> {
 /// Hand decoder of `springride.AccelSample` (what prost's derive does for the fields the
 /// recorder writes, without allocating). `None` on anything else (unknown field, bad
 /// varint, truncation): the caller then falls back to prost, which is authoritative.
-#[inline]
+#[inline(always)]
 pub fn decode_sample(b: &[u8]) -> Option<Sample> {
     let mut s = Sample {
         seq: 0,
@@ -537,13 +537,19 @@ impl EventReader {
         Ok(true)
     }
 
-    fn io_fail(&mut self, e: io::Error) -> Option<Result<RecordedEvent, RecordError>> {
+    /// Stop for good (nothing is yielded after an error, not even the rest of a chunk).
+    fn stop(&mut self) {
         self.done = true;
+        self.chunk.clear();
+    }
+
+    fn io_fail(&mut self, e: io::Error) -> Option<Result<RecordedEvent, RecordError>> {
+        self.stop();
         Some(Err(RecordError::io(&self.path, e)))
     }
 
     fn fail(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
-        self.done = true;
+        self.stop();
         let err = match e {
             // A chunk that is all there but does not decode: name the chunk.
             McapError::BadChunkCrc { .. }
@@ -567,26 +573,66 @@ impl EventReader {
 impl Iterator for EventReader {
     type Item = Result<RecordedEvent, RecordError>;
 
+    /// Inlined into the caller's loop: the common case, the next record of the current chunk
+    /// being a sample, then costs no call and no copy of the event.
+    #[inline]
     fn next(&mut self) -> Option<Self::Item> {
+        match self.next_sample() {
+            Some(s) => Some(Ok(RecordedEvent::Source(SourceEvent::Sample(s)))),
+            None => self.next_other(),
+        }
+    }
+}
+
+impl EventReader {
+    /// Call `f` on every event, in file order, and return the first error (after which there
+    /// are no events). What iterating does, faster: samples are decoded in a tight loop over
+    /// each chunk and handed to `f` by reference, not moved through `Option<Result<..>>`.
+    pub fn for_each_event(&mut self, mut f: impl FnMut(&RecordedEvent)) -> Result<(), RecordError> {
+        loop {
+            while let Some(s) = self.next_sample() {
+                f(&RecordedEvent::Source(SourceEvent::Sample(s)));
+            }
+            match self.next_other() {
+                Some(Ok(ev)) => f(&ev),
+                Some(Err(e)) => return Err(e),
+                None => return Ok(()),
+            }
+        }
+    }
+
+    /// The next record of the current chunk if it is a decodable sample message.
+    #[inline(always)]
+    fn next_sample(&mut self) -> Option<Sample> {
+        let rest = self.chunk.get(self.pos..)?;
+        let (&[op::MESSAGE], r) = rest.split_first_chunk::<1>()? else {
+            return None;
+        };
+        let (len, r) = r.split_first_chunk::<8>()?;
+        let len = u64::from_le_bytes(*len);
+        if len < MESSAGE_HEADER as u64 || len > r.len() as u64 {
+            return None;
+        }
+        let id = u16::from_le_bytes([r[0], r[1]]) as usize;
+        if self.kinds.get(id) != Some(&Kind::Accel) {
+            return None;
+        }
+        let s = decode_sample(&r[MESSAGE_HEADER..len as usize])?;
+        self.pos += 9 + len as usize;
+        Some(s)
+    }
+
+    /// Everything but the fast path of [`Self::next_sample`]: other records of the chunk, the
+    /// next top-level record, errors and the end.
+    #[inline(never)]
+    fn next_other(&mut self) -> Option<Result<RecordedEvent, RecordError>> {
         'outer: while !self.done {
             // Records inside the current chunk.
             while self.pos < self.chunk.len() {
-                let rest = &self.chunk[self.pos..];
-                // Fast path: a sample message.
-                if let Some((&[op::MESSAGE], r)) = rest.split_first_chunk::<1>() {
-                    if let Some((len, r)) = r.split_first_chunk::<8>() {
-                        let len = u64::from_le_bytes(*len);
-                        if len >= MESSAGE_HEADER as u64 && len <= r.len() as u64 {
-                            let id = u16::from_le_bytes([r[0], r[1]]) as usize;
-                            if self.kinds.get(id) == Some(&Kind::Accel) {
-                                if let Some(s) = decode_sample(&r[MESSAGE_HEADER..len as usize]) {
-                                    self.pos += 9 + len as usize;
-                                    return Some(Ok(RecordedEvent::Source(SourceEvent::Sample(s))));
-                                }
-                            }
-                        }
-                    }
+                if let Some(s) = self.next_sample() {
+                    return Some(Ok(RecordedEvent::Source(SourceEvent::Sample(s))));
                 }
+                let rest = &self.chunk[self.pos..];
                 let Some((&[op], rest)) = rest.split_first_chunk::<1>() else {
                     unreachable!("pos < len")
                 };
@@ -662,7 +708,6 @@ impl Iterator for EventReader {
                     };
                     self.pos = 0;
                     if let Err(e) = r {
-                        self.chunk.clear();
                         return self.fail(e);
                     }
                     continue 'outer;
@@ -765,8 +810,26 @@ mod tests {
             .collect()
     }
 
+    /// The fast reader's items, checked to be the same through `for_each_event` as through
+    /// the iterator.
+    fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
+        let items = comparable(read_events(path).expect("open").collect());
+        let mut each = Vec::new();
+        let end = read_events(path)
+            .expect("open")
+            .for_each_event(|ev| each.push(Ok(ev.clone())));
+        each.extend(end.err().map(Err));
+        assert_eq!(
+            comparable(each),
+            items,
+            "{}: for_each_event",
+            path.display()
+        );
+        items
+    }
+
     fn assert_same_as_reference(path: &Path) -> usize {
-        let fast = comparable(read_events(path).expect("open").collect());
+        let fast = fast_events(path);
         let slow = comparable(reference_events(path));
         assert_eq!(fast.len(), slow.len(), "{}", path.display());
         for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
@@ -899,7 +962,7 @@ mod tests {
                 assert_same_as_reference(&cut);
                 continue;
             }
-            let mut fast = comparable(read_events(&cut).unwrap().collect());
+            let mut fast = fast_events(&cut);
             let mut slow = comparable(reference_events(&cut));
             let err = |v: &mut Vec<Result<RecordedEvent, String>>| {
                 v.last()

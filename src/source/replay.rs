@@ -121,6 +121,28 @@ impl Iterator for EventIter {
     }
 }
 
+impl EventIter {
+    /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
+    /// self` does, faster for MCAP (see [`crate::record::EventReader::for_each_event`]).
+    pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
+        match self {
+            EventIter::Mcap { path, mut reader } => reader
+                .for_each_event(|ev| {
+                    if let RecordedEvent::Source(ev) = ev {
+                        f(ev);
+                    }
+                })
+                .map_err(|e| read_error(&path, &e)),
+            other => {
+                for ev in other {
+                    f(&ev?);
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Open one recorded file as an event iterator. Results stored in an MCAP are skipped (they are
 /// outputs, not inputs).
 pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayError> {
