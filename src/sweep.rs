@@ -141,52 +141,43 @@ struct Poles {
     na2: V,
 }
 
-/// Band-pass section state, as `bands::BandPassSection` (direct form II, numerator `1 − z⁻²`).
+/// State of a gain-free band-bank section, as `bands::GainFreeSection` (direct form II).
 #[derive(Clone, Copy, Debug, Default)]
-struct BandPass {
+struct GainFree {
     w1: V,
     w2: V,
 }
 
-impl BandPass {
+impl GainFree {
+    /// The recursion `w = x − a2·w₂ − a1·w₁`: `(w, w₁, w₂)` with the states before the shift.
     #[inline(always)]
-    fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
+    fn step<const FUSED: bool>(&mut self, c: &Poles, x: V) -> (V, V, V) {
+        let (w1, w2) = (self.w1, self.w2);
         let w = if FUSED {
-            c.na1.mul_add(self.w1, c.na2.mul_add(self.w2, x))
+            c.na1.mul_add(w1, c.na2.mul_add(w2, x))
         } else {
-            x - c.a2 * self.w2 - c.a1 * self.w1
+            x - c.a2 * w2 - c.a1 * w1
         };
-        let y = w - self.w2;
-        self.w2 = self.w1;
-        self.w1 = w;
-        y
+        (self.w1, self.w2) = (w, w1);
+        (w, w1, w2)
     }
-}
 
-/// Low-pass section state, as `bands::LowPassSection` (direct form II, numerator `(1 + z⁻¹)²`).
-#[derive(Clone, Copy, Debug, Default)]
-struct LowPass {
-    w1: V,
-    w2: V,
-}
-
-impl LowPass {
+    /// Band pass (numerator `1 − z⁻²`).
     #[inline(always)]
-    fn push<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
-        let w = if FUSED {
-            c.na1.mul_add(self.w1, c.na2.mul_add(self.w2, x))
+    fn band_pass<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
+        let (w, _, w2) = self.step::<FUSED>(c, x);
+        w - w2
+    }
+
+    /// Low pass (numerator `(1 + z⁻¹)²`); 2·w₁ is exact, so the fused form rounds as the plain.
+    #[inline(always)]
+    fn low_pass<const FUSED: bool>(&mut self, c: &Poles, x: V) -> V {
+        let (w, w1, w2) = self.step::<FUSED>(c, x);
+        if FUSED {
+            V::splat(2.0).mul_add(w1, w) + w2
         } else {
-            x - c.a2 * self.w2 - c.a1 * self.w1
-        };
-        // 2·w₁ is exact, so the fused form rounds as the plain one.
-        let y = if FUSED {
-            V::splat(2.0).mul_add(self.w1, w) + self.w2
-        } else {
-            w + 2.0 * self.w1 + self.w2
-        };
-        self.w2 = self.w1;
-        self.w1 = w;
-        y
+            w + 2.0 * w1 + w2
+        }
     }
 }
 
@@ -289,9 +280,9 @@ struct SegmentGroup {
     car: Car,
     ride: Ride,
     /// Band-pass sections, band by band (three each), stage by stage.
-    band: Vec<BandPass>,
+    band: Vec<GainFree>,
     /// Each stage's anti-alias pair (the last stage's unused).
-    anti_alias: Vec<[LowPass; 2]>,
+    anti_alias: Vec<[GainFree; 2]>,
     band_sum: Vec<V>,
     /// Band-bank input (the sprung-mass acceleration) of the samples not yet run through the
     /// bank: [`BLOCK`] at most; reused in place for each stage's decimated input.
@@ -446,7 +437,7 @@ impl Sweep {
                     run_sum: V::default(),
                     max_ms: V::default(),
                 },
-                band: vec![BandPass::default(); band_coef.len()],
+                band: vec![GainFree::default(); band_coef.len()],
                 anti_alias: vec![Default::default(); band_stages.len()],
                 band_sum: vec![V::default(); n_bands],
                 turns: Turns::new(real_lanes(cars.len(), g)),
@@ -820,9 +811,9 @@ fn band_stage<const FUSED: bool>(
     for ((sec, c), sum) in sections.zip(coef[range].chunks_exact(3)).zip(sums) {
         let (mut s0, mut s1, mut s2, mut acc) = (sec[0], sec[1], sec[2], *sum);
         for &x in buf.iter() {
-            let y = s0.push::<FUSED>(&c[0], x);
-            let y = s1.push::<FUSED>(&c[1], y);
-            let y = s2.push::<FUSED>(&c[2], y);
+            let y = s0.band_pass::<FUSED>(&c[0], x);
+            let y = s1.band_pass::<FUSED>(&c[1], y);
+            let y = s2.band_pass::<FUSED>(&c[2], y);
             acc = if FUSED {
                 y.mul_add(y, acc)
             } else {
@@ -837,7 +828,7 @@ fn band_stage<const FUSED: bool>(
     let [mut a, mut b] = s.anti_alias[k];
     let mut m = 0;
     for i in 0..n {
-        let y = b.push::<FUSED>(q, a.push::<FUSED>(p, buf[i]));
+        let y = b.low_pass::<FUSED>(q, a.low_pass::<FUSED>(p, buf[i]));
         odd = !odd;
         if !odd {
             buf[m] = *gain * y;

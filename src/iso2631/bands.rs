@@ -10,7 +10,7 @@
 //! pre-warped (`Ω = tan(πf/fs)`, `Ω0² = Ω_lo·Ω_hi`, `B = Ω_hi − Ω_lo`): three second-order
 //! sections per band, each normalised to unit gain at the centre. Their numerators are exactly
 //! `g·(1 − z⁻²)` (and the anti-alias sections' `g·(1 + z⁻¹)²`), so they run without the gain,
-//! which scales the band's power instead (`BandPassSection`).
+//! which scales the band's power instead (`GainFreeSection`).
 //!
 //! **Multirate bank.** The 30 bands form 10 groups of three (one octave each). Stage `k` runs at
 //! `fs/2^k`; each group runs at the lowest stage rate that is still ≥ [`RATE_RATIO`] × its upper
@@ -104,20 +104,21 @@ pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
     table.get(i).map(|v| v / 1000.0)
 }
 
-/// A band-pass section `g·(1 − z⁻²)/(1 + a1·z⁻¹ + a2·z⁻²)` (the bilinear image of a 2nd-order
-/// analog band pass) run without its gain `g`, which the band applies to its power instead.
-/// Direct form II, `w = x − a2·w₂ − a1·w₁; y = w − w₂`: 2 multiplies where a general biquad
-/// needs 5, and the recursion's critical path is a single multiply-add (`a1·w₁`), which lets
-/// a block of samples stream through at the arithmetic's rate ([`crate::sweep`]).
+/// A second-order section of the bank, run without its gain `g` (which scales the band's power
+/// or the stage's output instead), in direct form II: the recursion `w = x − a2·w₂ − a1·w₁`
+/// (its critical path a single multiply-add, `a1·w₁`, which lets a block of samples stream
+/// through at the arithmetic's rate in [`crate::sweep`]) and one of two exact numerators:
+/// the band pass `g·(1 − z⁻²)` (the bilinear image of a 2nd-order analog band pass) and the
+/// low pass `g·(1 + z⁻¹)²` — 2 multiplies where a general biquad needs 5.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct BandPassSection {
+pub(crate) struct GainFreeSection {
     pub(crate) a1: f64,
     pub(crate) a2: f64,
     w1: f64,
     w2: f64,
 }
 
-impl BandPassSection {
+impl GainFreeSection {
     fn new(a: [f64; 2]) -> Self {
         Self {
             a1: a[0],
@@ -127,41 +128,36 @@ impl BandPassSection {
         }
     }
 
+    /// The recursion: `(w, w₁, w₂)` with the states before the shift.
     #[inline(always)]
-    fn push(&mut self, x: f64) -> f64 {
-        let w = x - self.a2 * self.w2 - self.a1 * self.w1;
-        let y = w - self.w2;
-        self.w2 = self.w1;
-        self.w1 = w;
-        y
+    fn step(&mut self, x: f64) -> (f64, f64, f64) {
+        let (w1, w2) = (self.w1, self.w2);
+        let w = x - self.a2 * w2 - self.a1 * w1;
+        (self.w1, self.w2) = (w, w1);
+        (w, w1, w2)
+    }
+
+    /// Band pass: `y = w − w₂`.
+    #[inline(always)]
+    fn band_pass(&mut self, x: f64) -> f64 {
+        let (w, _, w2) = self.step(x);
+        w - w2
+    }
+
+    /// Low pass: `y = (w + 2·w₁) + w₂`.
+    #[inline(always)]
+    fn low_pass(&mut self, x: f64) -> f64 {
+        let (w, w1, w2) = self.step(x);
+        w + 2.0 * w1 + w2
     }
 }
 
-/// A low-pass section `g·(1 + z⁻¹)²/(1 + a1·z⁻¹ + a2·z⁻²)` run without its gain, direct form
-/// II: `w = x − a2·w₂ − a1·w₁; y = (w + 2·w₁) + w₂` (2 multiplies).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct LowPassSection {
-    pub(crate) a1: f64,
-    pub(crate) a2: f64,
-    w1: f64,
-    w2: f64,
-}
-
-impl LowPassSection {
-    #[inline(always)]
-    fn push(&mut self, x: f64) -> f64 {
-        let w = x - self.a2 * self.w2 - self.a1 * self.w1;
-        let y = w + 2.0 * self.w1 + self.w2;
-        self.w2 = self.w1;
-        self.w1 = w;
-        y
-    }
-}
-
-/// The anti-alias low pass between two stages: two [`LowPassSection`]s and their joint gain.
+/// The anti-alias low pass between two stages: two low-pass [`GainFreeSection`]s and their joint
+/// gain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct AntiAlias {
-    pub(crate) sections: [LowPassSection; 2],
+    /// Low-pass sections.
+    pub(crate) sections: [GainFreeSection; 2],
     pub(crate) gain: f64,
 }
 
@@ -170,7 +166,7 @@ impl AntiAlias {
     #[inline(always)]
     fn push(&mut self, x: f64) -> f64 {
         let [a, b] = &mut self.sections;
-        b.push(a.push(x))
+        b.low_pass(a.low_pass(x))
     }
 }
 
@@ -179,7 +175,8 @@ impl AntiAlias {
 pub(crate) struct BandFilter {
     pub(crate) band_number: i32,
     pub(crate) weight: f64,
-    pub(crate) sections: [BandPassSection; 3],
+    /// Band-pass sections.
+    pub(crate) sections: [GainFreeSection; 3],
     /// `(g0·g1·g2)²`: the sections' gains, applied to the sum of squares.
     pub(crate) gain_sq: f64,
     sum_sq: f64,
@@ -209,7 +206,7 @@ impl BandFilter {
         }
         // Each section normalised to unit gain at the (digital) centre.
         let fd_centre = rate_hz * w0sq.sqrt().atan() / std::f64::consts::PI;
-        let mut sections = [BandPassSection::new([0.0, 0.0]); 3];
+        let mut sections = [GainFreeSection::new([0.0, 0.0]); 3];
         let mut gain = 1.0;
         for (slot, s) in sections.iter_mut().zip(&poles) {
             let z = (Complex::new(1.0, 0.0) + s) / (Complex::new(1.0, 0.0) - s);
@@ -217,7 +214,7 @@ impl BandFilter {
             gain /= Biquad::new([1.0, 0.0, -1.0], a)
                 .response(fd_centre, rate_hz)
                 .norm();
-            *slot = BandPassSection::new(a);
+            *slot = GainFreeSection::new(a);
         }
         Self {
             band_number,
@@ -231,7 +228,7 @@ impl BandFilter {
     #[inline(always)]
     fn push(&mut self, x: f64) {
         let [s0, s1, s2] = &mut self.sections;
-        let y = s2.push(s1.push(s0.push(x)));
+        let y = s2.band_pass(s1.band_pass(s0.band_pass(x)));
         self.sum_sq += y * y;
     }
 }
@@ -439,13 +436,7 @@ fn anti_alias_filter(rate_hz: f64) -> AntiAlias {
         .to_biquad(rate_hz)
         .coefficients();
         debug_assert!(b1 == 2.0 * b0 && b2 == b0, "numerator b0·(1 + z⁻¹)²");
-        let s = LowPassSection {
-            a1,
-            a2,
-            w1: 0.0,
-            w2: 0.0,
-        };
-        (s, b0)
+        (GainFreeSection::new([a1, a2]), b0)
     };
     let ((s0, g0), (s1, g1)) = (section(q(1.0)), section(q(2.0)));
     AntiAlias {
@@ -473,7 +464,7 @@ mod tests {
                     .sections
                     .map(|s| Biquad::new([1.0, 0.0, -1.0], [s.a1, s.a2]));
                 for &xi in &x {
-                    let y_fast = fast.iter_mut().fold(xi, |v, s| s.push(v)) * g;
+                    let y_fast = fast.iter_mut().fold(xi, |v, s| s.band_pass(v)) * g;
                     let y_slow = slow.iter_mut().fold(xi, |v, s| s.push(v)) * g;
                     assert!((y_fast - y_slow).abs() <= 1e-9 * (1.0 + y_slow.abs()));
                 }
