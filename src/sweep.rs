@@ -25,9 +25,9 @@
 //! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the
 //! whole-drive damage with the residue carried across segments.
 //!
-//! On x86-64 the hot loop is compiled a second time with AVX2 and FMA enabled and chosen at run
-//! time. That build fuses the multiply-adds of the **weighting and band filters and their
-//! square sums** (one rounding instead of two: 5 operations per Wk biquad instead of 9, 3 per
+//! On x86-64 both loops are compiled a second time, with AVX2 (the block loop also with FMA),
+//! and chosen at run time when the CPU has both. That build fuses the multiply-adds of the
+//! **weighting and band filters and their square sums** (one rounding instead of two: 5 operations per Wk biquad instead of 9, 3 per
 //! band-pass section instead of 5), which is where most of the arithmetic is. Their outputs —
 //! a_w, VDV, MTVV, crest factor, band a_w — then differ from the scalar models by rounding
 //! (≤ 1e-10 relative, tested); the quarter car, the spring force and everything that counts
@@ -284,8 +284,8 @@ struct SegmentGroup {
     /// Each stage's anti-alias pair (the last stage's unused).
     anti_alias: Vec<[GainFree; 2]>,
     band_sum: Vec<V>,
-    /// Band-bank input (the sprung-mass acceleration) of the samples not yet run through the
-    /// bank: [`BLOCK`] at most; reused in place for each stage's decimated input.
+    /// Sprung-mass accelerations not yet run through the weighting filter and the band bank:
+    /// [`BLOCK`] at most; reused in place for each band stage's decimated input.
     block: Vec<V>,
     turns: Turns,
     force_min: V,
@@ -545,20 +545,20 @@ impl Sweep {
         #[cfg(target_arch = "x86_64")]
         if self.fused {
             // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
-            unsafe { self.push_avx2_fma(accel_mps2, in_segment) };
+            unsafe { self.push_avx2(accel_mps2, in_segment) };
             return;
         }
-        self.push_lanes::<false>(accel_mps2, in_segment);
+        self.push_lanes(accel_mps2, in_segment);
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn push_avx2_fma(&mut self, a: f64, in_segment: bool) {
-        self.push_lanes::<true>(a, in_segment);
+    #[target_feature(enable = "avx2")]
+    unsafe fn push_avx2(&mut self, a: f64, in_segment: bool) {
+        self.push_lanes(a, in_segment);
     }
 
     #[inline(always)]
-    fn push_lanes<const FUSED: bool>(&mut self, a: f64, in_segment: bool) {
+    fn push_lanes(&mut self, a: f64, in_segment: bool) {
         let started = self.drive_started;
         self.drive_started = true;
         let drive = if self.drive_on {
@@ -574,12 +574,12 @@ impl Sweep {
             }
         }
         if in_segment {
-            self.push_segment::<FUSED>(a);
+            self.push_segment(a);
         }
     }
 
     #[inline(always)]
-    fn push_segment<const FUSED: bool>(&mut self, a: f64) {
+    fn push_segment(&mut self, a: f64) {
         let started = self.seg_started;
         self.seg_started = true;
         self.seg_count += 1;
