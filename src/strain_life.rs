@@ -394,16 +394,21 @@ impl StrainLife {
         (2.0 * s, 2.0 * e)
     }
 
+    /// Purely elastic local response (`σ = S`) to a cycle with maximum `hi` and range `ds`.
+    fn elastic_local(&self, hi: f64, ds: f64) -> Local {
+        Local {
+            sigma_max: hi,
+            sigma_a: ds / 2.0,
+            eps_a: ds / (2.0 * self.m.youngs_modulus_mpa),
+            ln_sigma_a: None,
+        }
+    }
+
     fn local(&self, s_max: f64, s_min: f64) -> Local {
         let ds = (s_max - s_min).abs();
         let hi = s_max.max(s_min);
         match self.local {
-            LocalModel::Elastic => Local {
-                sigma_max: hi,
-                sigma_a: ds / 2.0,
-                eps_a: ds / (2.0 * self.m.youngs_modulus_mpa),
-                ln_sigma_a: None,
-            },
+            LocalModel::Elastic => self.elastic_local(hi, ds),
             LocalModel::Neuber => {
                 // Coffin–Manson and Basquin do not use σ_max; SWT does no damage when
                 // σ_max ≤ 0, i.e. S_max ≤ 0 (Neuber is odd in S).
@@ -506,12 +511,7 @@ impl StrainLife {
         let ds = (nominal_max_mpa - nominal_min_mpa).abs();
         let hi = nominal_max_mpa.max(nominal_min_mpa);
         let l = match self.local {
-            LocalModel::Elastic => Local {
-                sigma_max: hi,
-                sigma_a: ds / 2.0,
-                eps_a: ds / (2.0 * self.m.youngs_modulus_mpa),
-                ln_sigma_a: None,
-            },
+            LocalModel::Elastic => self.elastic_local(hi, ds),
             LocalModel::Neuber => {
                 let (sigma_max, _) = neuber(hi);
                 let (s, e) = neuber(ds / 2.0);
