@@ -49,9 +49,10 @@ pub const LANES: usize = 4;
 /// (their filters' state then stays in registers across the block instead of a load and store
 /// per section and sample).
 const BLOCK: usize = 256;
-/// Sections of the weighting cascade in the sweep (shorter cascades are padded with identity
-/// sections, `y = 1·x + 0`, which leave the outputs' magnitudes unchanged).
-const WEIGHTING_SECTIONS: usize = 4;
+/// Sections of the weighting cascade in the sweep: the longest cascade a [`WeightingFilter`]
+/// has (shorter ones are padded with identity sections, `y = 1·x + 0`, which leave the outputs'
+/// magnitudes unchanged).
+const WEIGHTING_SECTIONS: usize = crate::iso2631::filters::MAX_SECTIONS;
 type V = Lanes<LANES>;
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
@@ -387,12 +388,7 @@ impl Sweep {
         let fatigue_template = SpringFatigue::new(fatigue)?;
         let mut wk = [Coef::of(&Biquad::new([1.0, 0.0, 0.0], [0.0, 0.0])); WEIGHTING_SECTIONS];
         let weighting_filter = WeightingFilter::new(weighting, sample_rate_hz)?;
-        let sections = weighting_filter.sections();
-        assert!(
-            sections.len() <= WEIGHTING_SECTIONS,
-            "weighting cascade too long"
-        );
-        for (c, b) in wk.iter_mut().zip(sections) {
+        for (c, b) in wk.iter_mut().zip(weighting_filter.sections()) {
             *c = Coef::of(b);
         }
         let band_template = BandEvaluator::new(weighting, sample_rate_hz)?;

@@ -244,7 +244,7 @@ impl Weighting {
 }
 
 /// Maximum number of sections of any weighting.
-const MAX_SECTIONS: usize = 4;
+pub(crate) const MAX_SECTIONS: usize = 4;
 
 /// A streaming ISO 2631-1 weighting filter: the Annex A cascade as pre-warped biquads.
 #[derive(Clone, Debug)]
