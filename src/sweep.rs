@@ -329,8 +329,6 @@ pub struct Sweep {
     seg_started: bool,
     seg_count: u64,
     ring_pos: usize,
-    /// Segment samples through the weighting filter (the others wait in `block`).
-    ride_count: u64,
     band_count: Vec<u64>,
     band_odd: Vec<bool>,
     /// Samples waiting in every group's `block`.
@@ -466,7 +464,6 @@ impl Sweep {
             seg_started: false,
             seg_count: 0,
             ring_pos: 0,
-            ride_count: 0,
             band_count: vec![0; n_stages],
             band_odd: vec![false; n_stages],
             pending: 0,
@@ -528,7 +525,6 @@ impl Sweep {
         self.seg_started = false;
         self.seg_count = 0;
         self.ring_pos = 0;
-        self.ride_count = 0;
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
         self.pending = 0;
@@ -623,11 +619,11 @@ impl Sweep {
         if n == 0 {
             return;
         }
-        let (count, pos) = (self.ride_count, self.ring_pos);
+        // The segment samples before this block (`seg_count` already counts the block).
+        let (count, pos) = (self.seg_count - n as u64, self.ring_pos);
         for s in &mut self.seg {
             self.ring_pos = ride_block::<FUSED>(&mut s.ride, &self.wk, &s.block[..n], count, pos);
         }
-        self.ride_count += n as u64;
         if !self.band_on {
             return;
         }
