@@ -8,23 +8,15 @@
 //! * Async shell: [`source`] (serial, SocketCAN, replay, synthetic), [`record`] (MCAP),
 //!   [`pipeline`], [`segment`], [`report`], [`config`], [`commands`] (the CLI's subcommands).
 
-// Pure core.
-pub mod fatigue;
-pub mod iso2631;
-pub mod lanes;
-pub mod network;
-pub mod quarter_car;
-pub mod rainflow;
-pub mod road;
-pub mod stats;
-pub mod strain_life;
-pub mod sweep;
-pub mod welch;
+// Pure core: the `springride-core` crate, re-exported under its old paths.
+pub use springride_core::{
+    envelope, fatigue, iso2631, lanes, named, network, quarter_car, rainflow, road, stats,
+    strain_life, sweep, welch, Named,
+};
 
 // Shell.
 pub mod commands;
 pub mod config;
-pub mod envelope;
 pub mod pipeline;
 pub mod record;
 pub mod report;

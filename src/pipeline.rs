@@ -227,6 +227,25 @@ impl Evaluator {
             .iter()
             .map(|&k| cfg.quarter_car(k))
             .collect();
+        let overdamped: Vec<String> = cars
+            .iter()
+            .filter(|c| c.damping_ratio() > 1.0)
+            .map(|c| {
+                format!(
+                    "{} N/mm (zeta {:.2})",
+                    c.stiffness_n_per_mm,
+                    c.damping_ratio()
+                )
+            })
+            .collect();
+        if !overdamped.is_empty() {
+            tracing::warn!(
+                damping_ns_per_m = cfg.damping_ns_per_m,
+                "quarter car is overdamped (zeta > 1) for {}; the paper's 15,564 N·s/m is \
+                 probably a decimal slip for 1,556.4 N·s/m (zeta ~ 0.29)",
+                overdamped.join(", ")
+            );
+        }
         let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz).map_err(
             |e| match e {
                 SweepError::QuarterCar {

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
+use crate::commands::choice::choice;
 use crate::config::{AnalysisConfig, Config, SegmentMode};
 use crate::fatigue::StressMap;
 use crate::iso2631::Weighting;
@@ -60,19 +61,19 @@ pub struct AnalysisFlags {
     #[arg(long)]
     pub no_preload: bool,
     /// Strain-life model.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<LifeModel>())]
     pub life_model: Option<LifeModel>,
     /// Local stress-strain: Neuber + Ramberg–Osgood, or linear elastic.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<LocalModel>())]
     pub local: Option<LocalModel>,
     /// Rainflow residue: half cycles (ASTM) or closed as a repeated block.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<ResidueMode>())]
     pub residue: Option<ResidueMode>,
     /// Quarter-car discretisation hold: first-order (default) or zero-order.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<Hold>())]
     pub hold: Option<Hold>,
     /// ISO 2631-1 frequency weighting of the sprung-mass acceleration.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<Weighting>())]
     pub weighting: Option<Weighting>,
     /// Segments: `whole` (one per input), `markers`, or a length in seconds.
     #[arg(long, value_name = "whole|markers|SECONDS")]

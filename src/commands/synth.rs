@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 
+use crate::commands::choice::choice;
 use crate::config::SyntheticConfig;
 use crate::record::mcap::write_samples;
 use crate::road::RoadPreset;
@@ -20,7 +21,7 @@ use crate::source::synthetic::SyntheticSamples;
     Example:\n  springride synth --road residential --seconds 60 --seed 1 fixtures/residential.mcap")]
 pub struct Args {
     /// Road preset.
-    #[arg(long, value_enum, default_value = "residential")]
+    #[arg(long, value_parser = choice::<RoadPreset>(), default_value = "residential")]
     pub road: RoadPreset,
     /// Length of the recording, s.
     #[arg(long, default_value_t = 60.0)]

@@ -70,9 +70,7 @@ impl Cycle {
 }
 
 /// How the residue (unclosed reversals) is counted at [`Rainflow::finish`].
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ResidueMode {
     /// ASTM E1049-85 §5.4.4: each remaining range is a half cycle.
@@ -371,3 +369,5 @@ fn count_repeated(residue: &[f64], hysteresis: f64, on_cycle: &mut impl FnMut(Cy
         }
     }
 }
+
+crate::named::named!(ResidueMode { Half => "half", Repeat => "repeat" });

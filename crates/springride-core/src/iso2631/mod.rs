@@ -37,9 +37,7 @@ pub enum Iso2631Error {
 }
 
 /// An ISO 2631-1 frequency weighting (Table A.2).
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Weighting {
     /// Vertical (z) seat acceleration, health/comfort/perception.
@@ -416,3 +414,12 @@ impl RideEvaluator {
         &self.filter
     }
 }
+
+crate::named::named!(Weighting {
+    Wk => "wk",
+    Wd => "wd",
+    Wf => "wf",
+    Wc => "wc",
+    We => "we",
+    Wj => "wj",
+});

@@ -430,14 +430,6 @@ fn fit_restarts(
     for r in 0..config.restarts {
         let init = Mlp::nguyen_widrow(2, config.hidden, rng)?;
         let fit = fit_once(data, split, config, init.params().to_vec())?;
-        tracing::debug!(
-            restart = r,
-            epochs = fit.epochs,
-            best_epoch = fit.best_epoch,
-            val_mse = fit.best_val_mse,
-            train_mse = fit.train_mse,
-            "network restart"
-        );
         let nt = split.train.len() as f64;
         let nv = split.validation.len() as f64;
         let key = |f: &Fit| {

@@ -40,9 +40,7 @@ pub const PAPER_DAMPING_NS_PER_M: f64 = 15_564.0;
 pub const LIKELY_INTENDED_DAMPING_NS_PER_M: f64 = 1_556.4;
 
 /// How the input is held between samples for the exact discretisation.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Hold {
     /// First-order (triangle) hold: input linear between samples. Default.
@@ -223,8 +221,6 @@ pub struct CarCoefficients {
     pub inv_motion_ratio: f64,
 }
 
-static OVERDAMPED_WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
 /// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]).
 ///
 /// Starts at rest at static equilibrium; the first pushed sample is the input at t = 0.
@@ -251,27 +247,14 @@ pub struct QuarterCar {
 impl QuarterCar {
     /// Builds the model and its exact discretisation at `sample_rate_hz` (100 Hz–10 kHz).
     ///
-    /// Logs one `tracing::warn!` per process when ζ > 1 (the paper's damper gives ζ ≈ 2.9).
+    /// An overdamped car (ζ > 1, as the paper's printed damper gives) is accepted: callers read
+    /// [`QuarterCarParams::damping_ratio`] and report it once.
     pub fn new(params: &QuarterCarParams, sample_rate_hz: f64) -> Result<Self, QuarterCarError> {
         params.validate()?;
         check_sample_rate(sample_rate_hz)?;
         let m = params.sprung_mass_kg;
         let c = params.damping_ns_per_m;
         let k = params.stiffness_n_per_m();
-        let zeta = params.damping_ratio();
-        if zeta > 1.0 {
-            if !OVERDAMPED_WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                tracing::warn!(
-                    damping_ratio = zeta,
-                    damping_ns_per_m = c,
-                    stiffness_n_per_mm = params.stiffness_n_per_mm,
-                    "quarter car is overdamped (zeta > 1); the paper's 15,564 N·s/m is probably \
-                     a decimal slip for 1,556.4 N·s/m (zeta ~ 0.29)"
-                );
-            } else {
-                tracing::debug!(damping_ratio = zeta, "quarter car is overdamped");
-            }
-        }
         let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -k / m, -c / m]);
         let b = DVector::from_column_slice(&[0.0, -1.0]);
         let (phi, gp, gc) = discretise(&a, &b, None, 1.0 / sample_rate_hz, params.hold);
@@ -574,6 +557,8 @@ impl QuarterCar2Dof {
         &self.params
     }
 }
+
+crate::named::named!(Hold { Foh => "foh", Zoh => "zoh" });
 
 #[cfg(test)]
 mod tests {

@@ -91,9 +91,7 @@ impl Iso8608Class {
 }
 
 /// The two built-in drives.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RoadPreset {
     /// Smooth road (class A), 30 km/h, 85 mm × 3.7 m half-sine speed bumps every 20–40 s.
@@ -442,3 +440,5 @@ impl Iterator for SyntheticRoad {
         Some(self.next_accel_mps2())
     }
 }
+
+crate::named::named!(RoadPreset { Residential => "residential", Rural => "rural" });

@@ -158,9 +158,7 @@ impl Material {
 }
 
 /// Strain-life (or stress-life) curve.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LifeModel {
     /// Smith–Watson–Topper (paper Eq. 2).
@@ -174,9 +172,7 @@ pub enum LifeModel {
 }
 
 /// Local (notch) stress-strain model.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LocalModel {
     /// Neuber's rule on the Ramberg–Osgood cyclic curve and Masing loop.
@@ -855,6 +851,14 @@ fn solve_reversals(p: f64, a: f64, alpha: f64, b: f64, beta: f64) -> f64 {
     }
     x.exp().max(1.0)
 }
+
+crate::named::named!(LifeModel {
+    Swt => "swt",
+    Morrow => "morrow",
+    CoffinManson => "coffin-manson",
+    Basquin => "basquin",
+});
+crate::named::named!(LocalModel { Neuber => "neuber", Elastic => "elastic" });
 
 #[cfg(test)]
 mod tests {
