@@ -11,13 +11,13 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use springride::config::{AnalysisConfig, SyntheticConfig};
+use springride::evaluate::evaluator::Evaluator;
 use springride::fatigue::SpringFatigue;
 use springride::iso2631::{RideEvaluator, Weighting};
-use springride::pipeline::Evaluator;
 use springride::quarter_car::QuarterCar;
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::source::synthetic::SyntheticSamples;
+use springride::sources::synthetic::SyntheticSamples;
 use springride::stats::SignalStats;
 use springride::sweep::Sweep;
 use springride::Sample;

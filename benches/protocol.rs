@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use springride::source::protocol::{
+use springride::codec::serial::{
     encode_ascii_sample, encode_sample_into, AxisValues, FrameDecoder, LineDecoder,
     DEFAULT_INT16_SCALE_MPS2_PER_LSB,
 };
@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
                 let mut acc = 0.0f64;
                 for chunk in bytes.chunks(4096) {
                     d.push_bytes(black_box(chunk), &mut |x| {
-                        if let springride::source::protocol::Decoded::Sample(s) = x {
+                        if let springride::codec::serial::Decoded::Sample(s) = x {
                             acc += s.az_mps2;
                         }
                     });

@@ -10,8 +10,8 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use springride::record::{read_events, write_samples_with, ChunkCompression, RecordedEvent};
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::recording::{read_events, write_samples_with, ChunkCompression, RecordedEvent};
 use springride::Sample;
 
 const N: u64 = 3_600_000;

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use springride::record::{read_events, write_samples, RecordedEvent, Recorder, RecorderConfig};
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::recording::{read_events, write_samples, RecordedEvent, Recorder, RecorderConfig};
 use springride::Sample;
 
 const N: u64 = 100_000;

@@ -5,7 +5,6 @@
 //! residential road at real-time pace, recorded into `./recordings`, analysed in 60 s segments for
 //! the paper's stiffness sweep 14, 16, …, 32 N/mm.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -14,33 +13,13 @@ use crate::fatigue::{FatigueParams, StressMap};
 use crate::iso2631::Weighting;
 use crate::quarter_car::{Hold, QuarterCarParams};
 use crate::rainflow::ResidueMode;
-use crate::record::mcap::RecorderConfig;
+use crate::recording::writer::RecorderConfig;
 use crate::road::RoadPreset;
-use crate::source::can::CanConfig;
-use crate::source::serial::SerialConfig;
+use crate::sources::can::CanConfig;
+use crate::sources::serial::SerialConfig;
 use crate::strain_life::{LifeModel, LocalModel, Material};
 
-/// A configuration error that names the offending field (dotted path, e.g. `source.serial.baud`).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub struct ConfigError {
-    pub field: String,
-    pub message: String,
-}
-
-impl ConfigError {
-    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
-        ConfigError {
-            field: field.into(),
-            message: message.into(),
-        }
-    }
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "config field `{}`: {}", self.field, self.message)
-    }
-}
+pub use crate::field_error::FieldError as ConfigError;
 
 /// Errors loading a config file: I/O, TOML syntax/type errors (with line and column), or a
 /// semantic [`ConfigError`].

@@ -1,12 +1,16 @@
 //! springride — suspension test-drive DAQ and streaming durability / ride evaluation.
 //!
-//! Layout (data flows one way: source → samples → recorder, segmenter → evaluators → reports):
+//! Layers (see `ARCHITECTURE.md`); a module imports only modules of a lower layer:
 //!
-//! * Pure synchronous core, no tokio: [`quarter_car`], [`iso2631`], [`rainflow`],
-//!   [`strain_life`], [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], and [`sweep`]
-//!   (the chain for all stiffness variants at once, in SIMD [`lanes`]).
-//! * Async shell: [`source`] (serial, SocketCAN, replay, synthetic), [`record`] (MCAP),
-//!   [`pipeline`], [`segment`], [`report`], [`config`], [`commands`] (the CLI's subcommands).
+//! 0. [`event`] (samples, markers, diagnostics, gap detection), [`clock`] (host time),
+//!    [`field_error`] (a config error naming its field), and the pure core
+//!    (`springride-core`: [`quarter_car`], [`iso2631`], [`rainflow`], [`strain_life`],
+//!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], …).
+//! 1. [`codec`] (sans-IO decoders) and [`recording`] (MCAP writer, reader, inspect, recover).
+//! 2. [`sources`] (serial, SocketCAN, replay, synthetic) and [`evaluate`] (segmenter,
+//!    evaluator, reports).
+//! 3. [`config`] (the TOML file, embedding each layer's own config type).
+//! 4. [`commands`] (the CLI's subcommands).
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
@@ -14,14 +18,19 @@ pub use springride_core::{
     strain_life, sweep, welch, Named,
 };
 
-// Shell.
-pub mod commands;
+// Layer 0.
+pub mod clock;
+pub mod event;
+pub mod field_error;
+// Layer 1.
+pub mod codec;
+pub mod recording;
+// Layer 2.
+pub mod evaluate;
+pub mod sources;
+// Layer 3.
 pub mod config;
-pub mod pipeline;
-pub mod record;
-pub mod report;
-pub mod sample;
-pub mod segment;
-pub mod source;
+// Layer 4.
+pub mod commands;
 
-pub use sample::Sample;
+pub use event::Sample;

@@ -11,12 +11,12 @@ use proptest::prelude::*;
 use socketcan::{
     CanAnyFrame, CanDataFrame, CanErrorFrame, CanFdFrame, EmbeddedFrame, ExtendedId, StandardId,
 };
-use springride::source::can::signal::{BitField, ByteOrder, FrameId, SignalDecoder};
-use springride::source::can::{
+use springride::codec::signal::{BitField, ByteOrder, FrameId, SignalDecoder};
+use springride::event::{DiagnosticKind, SourceEvent};
+use springride::sources::can::{
     CanConfig, CanDecoder, CanStats, CounterRef, FrameTime, InlineCounter, InlineSignal, SignalRef,
 };
-use springride::source::candump::{CandumpError, CandumpReader};
-use springride::source::{DiagnosticKind, SourceEvent};
+use springride::sources::candump::{CandumpError, CandumpReader};
 
 const G: f64 = 9.80665;
 

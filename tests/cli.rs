@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use assert_cmd::prelude::*;
-use springride::record::{read_events, RecordedEvent};
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::recording::{read_events, RecordedEvent};
 
 fn springride() -> Command {
     Command::cargo_bin("springride").unwrap()

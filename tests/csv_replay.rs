@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use springride::source::csv::{CsvError, CsvReader};
-use springride::source::{DiagnosticKind, SourceEvent};
+use springride::event::{DiagnosticKind, SourceEvent};
+use springride::sources::csv::{CsvError, CsvReader};
 use springride::Sample;
 
 fn fixture(name: &str) -> PathBuf {

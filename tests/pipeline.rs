@@ -1,13 +1,13 @@
 //! The per-segment evaluation: segment boundaries, whole-drive damage, labels, design answer.
 
 use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
+use springride::evaluate::evaluator::{Evaluator, SegmentReport};
+use springride::event::SourceEvent;
 use springride::fatigue::SpringFatigue;
-use springride::pipeline::{Evaluator, SegmentReport};
 use springride::quarter_car::QuarterCar;
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::source::synthetic::SyntheticSamples;
-use springride::source::SourceEvent;
+use springride::sources::synthetic::SyntheticSamples;
 use springride::Sample;
 
 const FS: f64 = 1000.0;
@@ -39,7 +39,10 @@ fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
 fn evaluate(
     cfg: &AnalysisConfig,
     inputs: &[(&str, &[Sample])],
-) -> (Vec<SegmentReport>, springride::pipeline::DriveSummary) {
+) -> (
+    Vec<SegmentReport>,
+    springride::evaluate::evaluator::DriveSummary,
+) {
     let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
     let mut out = Vec::new();
     for (label, samples) in inputs {
@@ -140,7 +143,7 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
         })
         .collect();
     let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
-    let d = springride::pipeline::design_answer(target, &summary.labels);
+    let d = springride::evaluate::evaluator::design_answer(target, &summary.labels);
     let expect: Vec<f64> = (0..4)
         .filter(|&i| lives[i] >= target)
         .map(|i| c.stiffness_n_per_mm[i])
@@ -175,9 +178,9 @@ fn short_segments_are_flagged_not_evaluated_and_gaps_are_counted() {
     for (i, s) in signal.iter().enumerate() {
         if i == 1234 {
             out.extend(
-                e.push_event(&SourceEvent::Diagnostic(springride::source::Diagnostic {
+                e.push_event(&SourceEvent::Diagnostic(springride::event::Diagnostic {
                     mono_time_ns: 0,
-                    kind: springride::source::DiagnosticKind::Gap {
+                    kind: springride::event::DiagnosticKind::Gap {
                         after_seq: 1233,
                         missing: 3,
                     },

@@ -7,11 +7,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use rand::{Rng, SeedableRng};
-use springride::record::{
+use springride::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use springride::recording::{
     inspect_file, read_events, recover_file, scan_records, RecordError, RecordedEvent, Recorder,
     RecorderConfig, RecorderTask, TaskOptions,
 };
-use springride::source::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
 use springride::Sample;
 
 /// 2026-12-13T00:00:00Z in ns.

@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use springride::record::{
+use springride::clock::{mono_now_ns, wall_now_ns};
+use springride::event::SourceEvent;
+use springride::recording::{
     inspect_file, read_events, recover_file, write_samples, RecordError, RecordedEvent, Recorder,
     RecorderConfig,
 };
-use springride::source::{mono_now_ns, wall_now_ns, SourceEvent};
 use springride::Sample;
 
 const CHILD_ENV: &str = "SPRINGRIDE_RECORD_CRASH_CHILD_DIR";

@@ -1,7 +1,7 @@
 //! config/serial.toml (the documented example daemon config) parses into `SerialConfig`, its
 //! values equal the documented defaults, and validation errors name `source.serial.<field>`.
 
-use springride::source::serial::{SerialConfig, SerialMode};
+use springride::sources::serial::{SerialConfig, SerialMode};
 
 fn example() -> toml::Table {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/serial.toml"))

@@ -3,11 +3,11 @@
 //! arbitrary bytes never panic.
 
 use proptest::prelude::*;
-use springride::source::protocol::{
+use springride::codec::serial::{
     encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues, Decoded,
     FrameDecoder, LineDecoder, CRC16, DEFAULT_INT16_SCALE_MPS2_PER_LSB, MAX_FRAME,
 };
-use springride::source::Marker;
+use springride::event::Marker;
 
 fn hex(s: &str) -> Vec<u8> {
     s.split_whitespace()
@@ -15,10 +15,7 @@ fn hex(s: &str) -> Vec<u8> {
         .collect()
 }
 
-fn decode(
-    bytes: &[u8],
-    chunk: usize,
-) -> (Vec<Decoded>, springride::source::protocol::DecoderStats) {
+fn decode(bytes: &[u8], chunk: usize) -> (Vec<Decoded>, springride::codec::serial::DecoderStats) {
     let mut d = FrameDecoder::new(DEFAULT_INT16_SCALE_MPS2_PER_LSB);
     let mut out = Vec::new();
     for c in bytes.chunks(chunk.max(1)) {

@@ -10,11 +10,11 @@ use std::os::fd::FromRawFd;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use springride::source::protocol::{
+use springride::codec::serial::{
     encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues,
 };
-use springride::source::serial::{run, SerialConfig, SerialMode};
-use springride::source::{Diagnostic, DiagnosticKind, SourceEvent};
+use springride::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use springride::sources::serial::{run, SerialConfig, SerialMode};
 use tokio::sync::mpsc;
 
 /// A pty master (the simulated DAQ) and the path of its slave.
@@ -219,7 +219,7 @@ async fn binary_stream_with_garbage_crc_errors_and_gap() {
     for e in &ev {
         if let SourceEvent::Sample(s) = e {
             let expect = f64::from(az_of(s.seq))
-                * springride::source::protocol::DEFAULT_INT16_SCALE_MPS2_PER_LSB;
+                * springride::codec::serial::DEFAULT_INT16_SCALE_MPS2_PER_LSB;
             assert!((s.az_mps2 - expect).abs() < 1e-12);
             assert_eq!(s.daq_time_us, Some(s.seq * 1000));
             assert!(s.host_time_ns > 0 && s.mono_time_ns > 0);

@@ -1,5 +1,5 @@
 //! SocketCAN tests against a real kernel vcan interface, through springride's own source
-//! (`springride::source::can::run`). They need `vcan0` (or `$SPRINGRIDE_VCAN`) and root for
+//! (`springride::sources::can::run`). They need `vcan0` (or `$SPRINGRIDE_VCAN`) and root for
 //! `ip link set down/up`: run them with `tests/vcan-vm/run` (a throw-away QEMU VM with Debian's
 //! kernel) or `tests/vcan-vm/run --host vcan0` on a host with vcan loaded.
 
@@ -10,9 +10,11 @@ use socketcan::{
     CanDataFrame, CanErrorFrame, CanFdFrame, CanFdSocket, CanFrame, CanSocket, EmbeddedFrame,
     ExtendedId, Socket, StandardId,
 };
-use springride::source::can::signal::ByteOrder;
-use springride::source::can::{run, CanConfig, CounterRef, InlineCounter, InlineSignal, SignalRef};
-use springride::source::{DiagnosticKind, Sample, SourceEvent};
+use springride::codec::signal::ByteOrder;
+use springride::event::{DiagnosticKind, Sample, SourceEvent};
+use springride::sources::can::{
+    run, CanConfig, CounterRef, InlineCounter, InlineSignal, SignalRef,
+};
 use tokio::sync::mpsc;
 
 const G: f64 = 9.80665;
@@ -54,7 +56,7 @@ fn inline(id: u32, extended: bool) -> InlineSignal {
 struct Running {
     rx: mpsc::Receiver<SourceEvent>,
     rt: tokio::runtime::Runtime,
-    task: tokio::task::JoinHandle<Result<(), springride::source::can::CanError>>,
+    task: tokio::task::JoinHandle<Result<(), springride::sources::can::CanError>>,
 }
 
 impl Running {

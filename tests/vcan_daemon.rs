@@ -1,5 +1,5 @@
 //! The daemon end to end on a real vcan: a sender task feeds `springride run` with a CAN
-//! config; the MCAP it writes is read back with `springride::record::read_events`.
+//! config; the MCAP it writes is read back with `springride::recording::read_events`.
 
 mod e2e {
     use std::io::{BufRead, BufReader};
@@ -8,8 +8,8 @@ mod e2e {
     use std::time::{Duration, Instant};
 
     use socketcan::{CanDataFrame, CanFrame, CanSocket, EmbeddedFrame, Socket, StandardId};
-    use springride::record::RecordedEvent;
-    use springride::source::SourceEvent;
+    use springride::event::SourceEvent;
+    use springride::recording::RecordedEvent;
 
     const G: f64 = 9.80665;
 
@@ -117,7 +117,7 @@ resume_margin_bytes = 1048576
         assert!(!mcaps.is_empty(), "no MCAP in {}", out_dir.display());
         let mut samples = Vec::new();
         for p in &mcaps {
-            for ev in springride::record::read_events(p).unwrap() {
+            for ev in springride::recording::read_events(p).unwrap() {
                 if let RecordedEvent::Source(SourceEvent::Sample(s)) = ev.unwrap() {
                     samples.push(s);
                 }

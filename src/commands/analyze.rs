@@ -8,15 +8,15 @@ use anyhow::{bail, Context};
 
 use crate::commands::choice::choice;
 use crate::config::{AnalysisConfig, Config, SegmentMode};
+use crate::evaluate::evaluator::{Evaluator, SegmentReport};
+use crate::evaluate::report;
+use crate::evaluate::segment::read_segments_file;
 use crate::fatigue::StressMap;
 use crate::iso2631::Weighting;
 use crate::network::Model;
-use crate::pipeline::{Evaluator, SegmentReport};
 use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
-use crate::report;
-use crate::segment::read_segments_file;
-use crate::source::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
+use crate::sources::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
 use crate::strain_life::{LifeModel, LocalModel};
 
 /// Output format of `analyze` on stdout.

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::record::{inspect_file, FileReport};
+use crate::recording::{inspect_file, FileReport};
 
 /// Arguments of `springride inspect`.
 #[derive(clap::Args, Debug)]

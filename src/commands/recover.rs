@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::record::recover_file;
+use crate::recording::recover_file;
 
 /// Arguments of `springride recover`.
 #[derive(clap::Args, Debug)]

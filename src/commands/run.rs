@@ -17,11 +17,12 @@ use tokio::sync::mpsc;
 
 use super::analyze::{load_config, load_model, AnalysisFlags};
 use crate::config::{Config, SourceKind};
-use crate::pipeline::Evaluator;
-use crate::record::{RecorderHandle, RecorderTask};
-use crate::report;
-use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
-use crate::source::{self, DiagnosticKind, SourceEvent};
+use crate::evaluate::evaluator::Evaluator;
+use crate::evaluate::report;
+use crate::event::{DiagnosticKind, SourceEvent};
+use crate::recording::{RecorderHandle, RecorderTask};
+use crate::sources;
+use crate::sources::replay::{estimate_sample_rate_hz, ReplayOptions};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
@@ -95,17 +96,17 @@ fn spawn_source(
         match src.kind {
             SourceKind::Serial => {
                 let c = src.serial.context("[source.serial]")?;
-                source::serial::run(c, tx).await?;
+                sources::serial::run(c, tx).await?;
             }
             SourceKind::Can => {
                 let c = src.can.context("[source.can]")?;
-                source::can::run(c, tx).await?;
+                sources::can::run(c, tx).await?;
             }
             SourceKind::Replay => {
                 let r = src.replay.context("[source.replay]")?;
-                source::replay::run(r.files, opts, r.speed, tx).await?;
+                sources::replay::run(r.files, opts, r.speed, tx).await?;
             }
-            SourceKind::Synthetic => source::synthetic::run(src.synthetic, tx).await?,
+            SourceKind::Synthetic => sources::synthetic::run(src.synthetic, tx).await?,
         }
         Ok(())
     })
@@ -120,7 +121,7 @@ fn notify(state: &[NotifyState]) {
 async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> anyhow::Result<()> {
     let fs = model_sample_rate_hz(&cfg)?;
     let specs = match &cfg.analysis.segments_file {
-        Some(p) => Some(crate::segment::read_segments_file(p)?),
+        Some(p) => Some(crate::evaluate::segment::read_segments_file(p)?),
         None => None,
     };
     let model = load_model(&cfg.analysis)?;
@@ -263,12 +264,12 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
 
 /// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
 fn publish(
-    seg: &crate::pipeline::SegmentReport,
+    seg: &crate::evaluate::evaluator::SegmentReport,
     recorder: &RecorderHandle,
     results: &mut ResultsFile,
 ) {
     let json = report::segment_json(seg);
-    recorder.send_result(source::wall_now_ns(), json.clone());
+    recorder.send_result(crate::clock::wall_now_ns(), json.clone());
     results.append(&json);
     let nominal = seg.variants.iter().min_by(|a, b| {
         (a.stiffness_n_per_mm - 20.0)

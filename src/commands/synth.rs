@@ -8,10 +8,10 @@ use anyhow::{bail, Context};
 
 use crate::commands::choice::choice;
 use crate::config::SyntheticConfig;
-use crate::record::mcap::write_samples;
+use crate::recording::writer::write_samples;
 use crate::road::RoadPreset;
-use crate::source::replay::FileKind;
-use crate::source::synthetic::SyntheticSamples;
+use crate::sources::replay::FileKind;
+use crate::sources::synthetic::SyntheticSamples;
 
 /// Arguments of `springride synth`.
 #[derive(clap::Args, Debug)]

@@ -32,9 +32,6 @@
 //! the counter signal when there is one, else estimated from the downtime and the mean frame
 //! period seen so far (source-counted `seq` then skips the estimated number).
 
-pub mod dbc;
-pub mod signal;
-
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -43,14 +40,12 @@ use serde::{Deserialize, Serialize};
 use socketcan::{CanAnyFrame, CanErrorFrame, EmbeddedFrame, ErrorCause, Frame, SocketOptions};
 use tokio::sync::mpsc::Sender;
 
-use crate::config::ConfigError;
-use crate::source::{
-    mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, GapDetector, Marker, SourceEvent,
-};
-use crate::Sample;
+use crate::clock::{mono_now_ns, wall_now_ns};
+use crate::event::{Diagnostic, DiagnosticKind, GapDetector, Marker, Sample, SourceEvent};
+use crate::field_error::FieldError;
 
-use self::dbc::{DbcFile, DbcLoadError};
-use self::signal::{BitField, ByteOrder, FrameId, SignalDecoder, SignalError};
+use crate::codec::dbc::{DbcFile, DbcLoadError};
+use crate::codec::signal::{BitField, ByteOrder, FrameId, SignalDecoder, SignalError};
 
 /// Interval of the link-state check while waiting for frames, ms.
 pub const LINK_CHECK_MS: u64 = 200;
@@ -59,7 +54,7 @@ pub const LINK_CHECK_MS: u64 = 200;
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
     #[error(transparent)]
     Dbc(#[from] DbcLoadError),
     #[error("cannot open CAN interface `{interface}`: {source}")]
@@ -224,10 +219,10 @@ fn field(name: &str) -> String {
     format!("source.can.{name}")
 }
 
-fn check_id(id: u32, extended: bool, name: &str) -> Result<(), ConfigError> {
+fn check_id(id: u32, extended: bool, name: &str) -> Result<(), FieldError> {
     let max = if extended { 0x1FFF_FFFF } else { 0x7FF };
     if id > max {
-        return Err(ConfigError::new(
+        return Err(FieldError::new(
             field(name),
             format!(
                 "CAN ID {id:#X} exceeds the {} maximum {max:#X}",
@@ -258,7 +253,7 @@ impl CanConfig {
 
     /// Check every field (and, with a DBC, that the file defines the named message and
     /// signals); errors name `source.can.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.resolve().map(|_| ()).map_err(|e| match e {
             CanError::Config(c) => c,
             CanError::Dbc(d) => {
@@ -274,26 +269,26 @@ impl CanConfig {
                         }
                     }
                 };
-                ConfigError::new(field(f), d.to_string())
+                FieldError::new(field(f), d.to_string())
             }
-            CanError::Open { .. } => ConfigError::new(field("interface"), e.to_string()),
+            CanError::Open { .. } => FieldError::new(field("interface"), e.to_string()),
         })
     }
 
     /// Validate and build the signal decoders.
     pub fn resolve(&self) -> Result<ResolvedCan, CanError> {
         if self.interface.is_empty() || self.interface.len() > 15 {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("interface"),
                 "interface name must be 1..=15 characters",
             )
             .into());
         }
         if self.backoff_initial_ms == 0 {
-            return Err(ConfigError::new(field("backoff_initial_ms"), "must be > 0").into());
+            return Err(FieldError::new(field("backoff_initial_ms"), "must be > 0").into());
         }
         if self.backoff_max_ms < self.backoff_initial_ms {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("backoff_max_ms"),
                 "must be >= source.can.backoff_initial_ms",
             )
@@ -301,7 +296,7 @@ impl CanConfig {
         }
         if let Some(f) = self.mps2_per_unit {
             if !f.is_finite() || f <= 0.0 {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     field("mps2_per_unit"),
                     format!("must be finite and > 0, got {f}"),
                 )
@@ -309,11 +304,11 @@ impl CanConfig {
             }
         }
         let max_bytes = if self.fd {
-            signal::CANFD_MAX_LEN
+            crate::codec::signal::CANFD_MAX_LEN
         } else {
-            signal::CAN_MAX_LEN
+            crate::codec::signal::CAN_MAX_LEN
         };
-        let sig_err = |name: &str, e: SignalError| ConfigError::new(field(name), e.to_string());
+        let sig_err = |name: &str, e: SignalError| FieldError::new(field(name), e.to_string());
         let (signal, dbc) = match &self.signal {
             SignalRef::Inline(s) => {
                 for (name, set) in [
@@ -321,7 +316,7 @@ impl CanConfig {
                     ("message", self.message.is_some()),
                 ] {
                     if set {
-                        return Err(ConfigError::new(
+                        return Err(FieldError::new(
                             field(name),
                             "only used with a DBC signal name (`signal = \"Name\"`)",
                         )
@@ -346,15 +341,15 @@ impl CanConfig {
             }
             SignalRef::Dbc(name) => {
                 let path = self.dbc_file.as_ref().ok_or_else(|| {
-                    ConfigError::new(field("dbc_file"), "required when `signal` is a DBC name")
+                    FieldError::new(field("dbc_file"), "required when `signal` is a DBC name")
                 })?;
                 let message = self.message.as_deref().ok_or_else(|| {
-                    ConfigError::new(field("message"), "required when `signal` is a DBC name")
+                    FieldError::new(field("message"), "required when `signal` is a DBC name")
                 })?;
                 let dbc = DbcFile::open(path)?;
                 let (dec, size) = dbc.signal(message, name, self.mps2_per_unit)?;
                 if size as usize > max_bytes {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("fd"),
                         format!("DBC message `{message}` is {size} bytes: set fd = true"),
                     )
@@ -372,7 +367,7 @@ impl CanConfig {
             (Some(CounterRef::Dbc(name)), Some((dbc, message))) => {
                 let (id, bf) = dbc.raw_field(message, name)?;
                 if id != signal.frame_id {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("counter"),
                         "counter must be in the signal's message",
                     )
@@ -381,7 +376,7 @@ impl CanConfig {
                 Some(bf)
             }
             (Some(CounterRef::Dbc(_)), None) => {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     field("counter"),
                     "a counter name needs a DBC signal; give an inline table instead",
                 )
@@ -397,7 +392,7 @@ impl CanConfig {
                     extended: self.marker_extended,
                 };
                 if m == signal.frame_id {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("marker_id"),
                         "must differ from the signal's CAN ID",
                     )

@@ -8,7 +8,7 @@ use std::ops::Range;
 
 use plotters::prelude::*;
 
-use crate::pipeline::{DriveSummary, SegmentReport, VariantReport};
+use crate::evaluate::evaluator::{DriveSummary, SegmentReport, VariantReport};
 
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
 

@@ -40,8 +40,8 @@ pub struct AccelSamplePb {
     pub ay_mps2: Option<f64>,
 }
 
-impl From<&crate::Sample> for AccelSamplePb {
-    fn from(s: &crate::Sample) -> Self {
+impl From<&crate::event::Sample> for AccelSamplePb {
+    fn from(s: &crate::event::Sample) -> Self {
         AccelSamplePb {
             seq: s.seq,
             daq_time_us: s.daq_time_us,

@@ -12,8 +12,8 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::mcap::{statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig};
-use crate::source::SourceEvent;
+use super::writer::{statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig};
+use crate::event::SourceEvent;
 
 enum Msg {
     Event(SourceEvent),

@@ -39,9 +39,10 @@ use super::schema::{
     self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     SAMPLE_SCHEMA,
 };
-use crate::config::ConfigError;
-use crate::sample::Sample;
-use crate::source::{mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::clock::{mono_now_ns, wall_now_ns};
+use crate::event::Sample;
+use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::field_error::FieldError;
 
 /// Topic of the raw acceleration channel.
 pub const TOPIC_ACCEL: &str = "/accel/raw";
@@ -79,7 +80,7 @@ pub enum RecordError {
         reason: String,
     },
     #[error("recorder config: {0}")]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
     #[error("recorder thread: {0}")]
     Task(String),
 }
@@ -171,8 +172,8 @@ impl Default for RecorderConfig {
 
 impl RecorderConfig {
     /// Check every field; errors name `recorder.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let err = |f: &str, m: String| Err(ConfigError::new(format!("recorder.{f}"), m));
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let err = |f: &str, m: String| Err(FieldError::new(format!("recorder.{f}"), m));
         if self.output_dir.as_os_str().is_empty() {
             return err("output_dir", "must not be empty".into());
         }

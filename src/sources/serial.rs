@@ -1,5 +1,5 @@
 //! Serial DAQ source (tokio-serial): opens the configured device, decodes the wire protocol
-//! ([`crate::source::protocol`], `docs/protocol.md`), timestamps samples on reception, reports
+//! ([`crate::codec::serial`], `docs/protocol.md`), timestamps samples on reception, reports
 //! gaps, CRC/framing errors (aggregated), disconnects and reconnects, and reopens the device with
 //! exponential backoff when it disappears (USB unplug).
 
@@ -11,14 +11,12 @@ use tokio::io::{AsyncRead, AsyncReadExt};
 use tokio::sync::mpsc;
 use tokio_serial::SerialPortBuilderExt;
 
-use crate::config::ConfigError;
-use crate::source::protocol::{
-    Decoded, FrameDecoder, LineDecoder, TimeGapDetector, WireDecoder,
-    DEFAULT_INT16_SCALE_MPS2_PER_LSB,
+use crate::clock::{mono_now_ns, wall_now_ns};
+use crate::codec::serial::{
+    Decoded, FrameDecoder, LineDecoder, WireDecoder, DEFAULT_INT16_SCALE_MPS2_PER_LSB,
 };
-use crate::source::{
-    mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, GapDetector, SourceEvent,
-};
+use crate::event::{Diagnostic, DiagnosticKind, GapDetector, SourceEvent, TimeGapDetector};
+use crate::field_error::FieldError;
 
 /// Wire mode of the DAQ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -96,39 +94,39 @@ impl SerialConfig {
     }
 
     /// Checks every field; errors name it as `source.serial.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let field = |f: &str| format!("source.serial.{f}");
         if self.device.as_os_str().is_empty() {
-            return Err(ConfigError::new(field("device"), "must not be empty"));
+            return Err(FieldError::new(field("device"), "must not be empty"));
         }
         if !(50..=12_000_000).contains(&self.baud) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("baud"),
                 format!("{} is not in 50..=12000000", self.baud),
             ));
         }
         let s = self.int16_scale_mps2_per_lsb;
         if !(s.is_finite() && s > 0.0 && s <= 1.0) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("int16_scale_mps2_per_lsb"),
                 format!("{s} must be in (0, 1] m/s² per LSB"),
             ));
         }
         let r = self.sample_rate_hz;
         if !(100.0..=10_000.0).contains(&r) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("sample_rate_hz"),
                 format!("{r} Hz is not in 100..=10000 Hz"),
             ));
         }
         if self.reconnect_backoff_min_ms == 0 {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("reconnect_backoff_min_ms"),
                 "must be at least 1 ms",
             ));
         }
         if self.reconnect_backoff_max_ms < self.reconnect_backoff_min_ms {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("reconnect_backoff_max_ms"),
                 format!(
                     "{} ms is below reconnect_backoff_min_ms = {} ms",
@@ -137,7 +135,7 @@ impl SerialConfig {
             ));
         }
         if self.error_report_interval_ms == 0 {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("error_report_interval_ms"),
                 "must be at least 1 ms",
             ));
@@ -160,7 +158,7 @@ impl SerialConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum SerialError {
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
 }
 
 /// Doubling delay between `min` and `max`.
@@ -587,7 +585,7 @@ mod tests {
 
     #[tokio::test]
     async fn reads_from_any_async_reader_and_reports_eof() {
-        use crate::source::protocol::{encode_sample, AxisValues};
+        use crate::codec::serial::{encode_sample, AxisValues};
         let cfg = SerialConfig::new("/dev/null");
         let mut decoder = cfg.decoder();
         let mut session = Session {

@@ -6,7 +6,7 @@ pub mod html;
 use std::fmt::Write as _;
 use std::io::Write;
 
-use crate::pipeline::{DriveSummary, SegmentReport};
+use crate::evaluate::evaluator::{DriveSummary, SegmentReport};
 
 /// One JSON object per segment, one line each (the `--format json` / `results.jsonl` format).
 pub fn segment_json(seg: &SegmentReport) -> String {

@@ -13,8 +13,8 @@ use mcap::records::MessageHeader;
 use mcap::WriteOptions;
 use serde::Serialize;
 
-use super::mcap::RecordError;
 use super::read::{open_messages, scan_records};
+use super::writer::RecordError;
 
 /// What was saved.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -46,7 +46,7 @@ pub fn recover_file(input: &Path, output: &Path) -> Result<RecoverReport, Record
     let out = File::create(output).map_err(|e| RecordError::io(output, e))?;
     let m = |e| RecordError::mcap(output, e);
     let mut w = WriteOptions::new()
-        .compression(Some(super::mcap::ChunkCompression::default().mcap()))
+        .compression(Some(super::writer::ChunkCompression::default().mcap()))
         .compression_threads(0)
         .profile("")
         .library(format!("springride {} recover", env!("CARGO_PKG_VERSION")))

@@ -19,9 +19,9 @@ use std::collections::VecDeque;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use crate::sample::Sample;
-use crate::source::protocol::TimeGapDetector;
-use crate::source::{mono_now_ns, Diagnostic, SourceEvent};
+use crate::clock::mono_now_ns;
+use crate::event::Sample;
+use crate::event::{Diagnostic, SourceEvent, TimeGapDetector};
 
 /// Rows looked ahead to estimate the nominal interval when no sample rate is given.
 const LOOKAHEAD_ROWS: usize = 9;

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use socketcan::dump::{ParseError, Reader};
 
 use super::can::{CanConfig, CanDecoder, CanError, CanStats, FrameTime};
-use super::SourceEvent;
+use crate::event::SourceEvent;
 
 /// Errors of candump replay; each names the file (and line).
 #[derive(Debug, thiserror::Error)]

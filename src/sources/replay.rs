@@ -9,8 +9,9 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use super::{mono_now_ns, wall_now_ns, SourceEvent};
-use crate::record::{read_events, RecordedEvent};
+use crate::clock::{mono_now_ns, wall_now_ns};
+use crate::event::SourceEvent;
+use crate::recording::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
 /// where the format reader knows it).
@@ -78,7 +79,7 @@ impl ReplayOptions {
 pub enum EventIter {
     Mcap {
         path: PathBuf,
-        reader: crate::record::EventReader,
+        reader: crate::recording::EventReader,
     },
     Csv {
         path: PathBuf,
@@ -123,7 +124,7 @@ impl Iterator for EventIter {
 
 impl EventIter {
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
-    /// self` does, faster for MCAP (see [`crate::record::EventReader::for_each_event`]).
+    /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
     pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
         match self {
             EventIter::Mcap { path, mut reader } => reader
@@ -215,9 +216,9 @@ pub async fn run(
     speed: f64,
     tx: mpsc::Sender<SourceEvent>,
 ) -> Result<(), ReplayError> {
-    let opened = SourceEvent::Diagnostic(super::Diagnostic {
+    let opened = SourceEvent::Diagnostic(crate::event::Diagnostic {
         mono_time_ns: mono_now_ns(),
-        kind: super::DiagnosticKind::Connected,
+        kind: crate::event::DiagnosticKind::Connected,
         detail: format!("replaying {} file(s) at speed {speed}", files.len()),
     });
     if tx.send(opened).await.is_err() {

@@ -26,13 +26,13 @@ use serde::Serialize;
 
 use crate::config::AnalysisConfig;
 use crate::envelope::{Bin, Envelope};
+use crate::evaluate::segment::{Decision, SegmentSpec, Segmenter};
+use crate::event::Sample;
+use crate::event::{DiagnosticKind, SourceEvent};
 use crate::fatigue::RangeHistogram;
 use crate::iso2631::Comfort;
 use crate::network::Model;
 use crate::rainflow::ResidueMode;
-use crate::sample::Sample;
-use crate::segment::{Decision, SegmentSpec, Segmenter};
-use crate::source::{DiagnosticKind, SourceEvent};
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError};
 use crate::welch::Welch;

@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use prost::Message as _;
 use serde::Serialize;
 
-use super::mcap::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
 use super::read::{open_messages, scan_records, truncation_error};
 use super::schema::{AccelSamplePb, DiagnosticPb};
-use crate::source::GapDetector;
+use super::writer::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
+use crate::event::GapDetector;
 
 /// One channel of a file.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -153,8 +153,7 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
                     continue;
                 };
                 rep.sample_count += 1;
-                if let Some(crate::source::DiagnosticKind::Gap { missing, .. }) = gaps.check(s.seq)
-                {
+                if let Some(crate::event::DiagnosticKind::Gap { missing, .. }) = gaps.check(s.seq) {
                     rep.seq_gaps += 1;
                     rep.seq_missing += missing;
                 }

@@ -21,8 +21,7 @@
 //! Both decoders are pure, synchronous and incremental with a bounded buffer; they resynchronise
 //! after garbage, count every skipped byte, and never panic on any input.
 
-use crate::sample::Sample;
-use crate::source::{DiagnosticKind, Marker};
+use crate::event::{Marker, Sample};
 
 /// First sync byte of a binary frame.
 pub const SYNC0: u8 = 0xA5;
@@ -729,54 +728,6 @@ impl WireDecoder {
     }
 }
 
-/// Detects gaps in a timestamp series with a known nominal interval: an interval
-/// `dt > 1.5 × nominal` is a gap of `round(dt / nominal) − 1` missing samples.
-/// A timestamp that does not increase resets the detector (device restart / file splice).
-#[derive(Debug, Clone)]
-pub struct TimeGapDetector {
-    nominal_dt_us: f64,
-    last: Option<(u64, u64)>,
-}
-
-impl TimeGapDetector {
-    /// `nominal_dt_us` must be positive and finite (callers validate the sample rate).
-    pub fn new(nominal_dt_us: f64) -> Self {
-        TimeGapDetector {
-            nominal_dt_us,
-            last: None,
-        }
-    }
-
-    /// The nominal interval, µs.
-    pub fn nominal_dt_us(&self) -> f64 {
-        self.nominal_dt_us
-    }
-
-    /// Feeds the next sample's sequence number and time; returns a `Gap` if samples are missing
-    /// before it (`after_seq` is the previous sample's sequence number).
-    pub fn check(&mut self, seq: u64, t_us: u64) -> Option<DiagnosticKind> {
-        let gap = match self.last {
-            Some((last_seq, last_t)) if t_us > last_t => {
-                let dt = (t_us - last_t) as f64;
-                if dt > 1.5 * self.nominal_dt_us {
-                    let missing = ((dt / self.nominal_dt_us).round() as u64)
-                        .saturating_sub(1)
-                        .max(1);
-                    Some(DiagnosticKind::Gap {
-                        after_seq: last_seq,
-                        missing,
-                    })
-                } else {
-                    None
-                }
-            }
-            _ => None,
-        };
-        self.last = Some((seq, t_us));
-        gap
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1043,28 +994,5 @@ mod tests {
         assert_eq!(st.framing_errors, 1);
         assert_eq!(st.samples, 1);
         assert_eq!(st.bytes_skipped, MAX_LINE as u64 + 101);
-    }
-
-    #[test]
-    fn time_gap_detector_counts_missing() {
-        let mut g = TimeGapDetector::new(1000.0);
-        assert_eq!(g.check(0, 0), None);
-        assert_eq!(g.check(1, 1000), None);
-        assert_eq!(g.check(2, 2400), None, "1.4 × nominal is jitter");
-        assert_eq!(
-            g.check(3, 6400),
-            Some(DiagnosticKind::Gap {
-                after_seq: 2,
-                missing: 3
-            })
-        );
-        assert_eq!(g.check(4, 100), None, "backwards resets");
-        assert_eq!(
-            g.check(5, 1700),
-            Some(DiagnosticKind::Gap {
-                after_seq: 4,
-                missing: 1
-            })
-        );
     }
 }

@@ -18,12 +18,12 @@ use mcap::sans_io::LinearReaderOptions;
 use mcap::{McapError, McapResult};
 use prost::Message as _;
 
-use super::mcap::{
+use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
+use super::writer::{
     diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
 };
-use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
-use crate::sample::Sample;
-use crate::source::{Marker, SourceEvent};
+use crate::event::Sample;
+use crate::event::{Marker, SourceEvent};
 
 /// MCAP magic, at both ends of a complete file.
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -761,9 +761,9 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::record::mcap::{diagnostic_to_pb, ChunkCompression, Recorder, RecorderConfig};
-    use crate::record::schema::schema_bytes;
-    use crate::source::{Diagnostic, DiagnosticKind};
+    use crate::event::{Diagnostic, DiagnosticKind};
+    use crate::recording::schema::schema_bytes;
+    use crate::recording::writer::{diagnostic_to_pb, ChunkCompression, Recorder, RecorderConfig};
 
     /// The reader before the fast path: `mcap::io::MessageReader` and prost. The oracle.
     fn reference_events(path: &Path) -> Vec<Result<RecordedEvent, RecordError>> {

@@ -8,10 +8,11 @@ use std::time::Duration;
 
 use tokio::sync::mpsc;
 
-use super::{mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, SourceEvent};
+use crate::clock::{mono_now_ns, wall_now_ns};
 use crate::config::SyntheticConfig;
+use crate::event::Sample;
+use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
 use crate::road::{RoadError, RoadParams, SyntheticRoad};
-use crate::sample::Sample;
 
 /// A synchronous generator of [`Sample`]s (used by `synth` and by the async source).
 pub struct SyntheticSamples {

@@ -1,0 +1,12 @@
+//! Codecs: pure, synchronous (sans-IO) decoders from bytes or frames to [`crate::event`] types.
+//!
+//! Layer rule: a codec imports only [`crate::event`] (and external crates), never a source, the
+//! recorder or the config; sources feed it bytes and frames they read themselves.
+//!
+//! * [`serial`] — the serial DAQ's wire format (binary frames and ASCII lines).
+//! * [`signal`] — CAN signal extraction (bit fields, byte order, scaling).
+//! * [`dbc`] — CAN signals by name from a DBC file.
+
+pub mod dbc;
+pub mod serial;
+pub mod signal;

@@ -1,0 +1,11 @@
+//! Evaluation: the segmenter, the per-segment [`Evaluator`] (input statistics, the stiffness
+//! sweep, the drive summary) and the reports.
+//!
+//! Layer rule: imports only [`crate::event`] and the pure core (`springride-core`), never a
+//! source, the recorder or the config.
+
+pub mod evaluator;
+pub mod report;
+pub mod segment;
+
+pub use self::evaluator::{design_answer, DriveSummary, Evaluator, SegmentReport, VariantReport};

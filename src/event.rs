@@ -1,0 +1,244 @@
+//! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`]
+//! (wrapped in a [`SourceEvent`]) and the gap detectors every source shares.
+//!
+//! Bottom layer: imports nothing else of the crate.
+
+/// One accelerometer reading from the lower control arm.
+///
+/// Times: `daq_time_us` is the DAQ's own clock when the device sends one
+/// (serial binary/ASCII frames carry it; CAN frames usually do not);
+/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception;
+/// `mono_time_ns` is host monotonic time (ns since an arbitrary origin).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Sequence number: from the device where it sends one, else counted by the source.
+    pub seq: u64,
+    /// DAQ timestamp in µs, where the device sends one.
+    pub daq_time_us: Option<u64>,
+    /// Host wall clock at reception, ns since the UNIX epoch.
+    pub host_time_ns: i64,
+    /// Host monotonic clock at reception, ns.
+    pub mono_time_ns: u64,
+    /// Vertical acceleration, m/s².
+    pub az_mps2: f64,
+    /// Longitudinal acceleration, m/s², if the sensor has the axis.
+    pub ax_mps2: Option<f64>,
+    /// Lateral acceleration, m/s², if the sensor has the axis.
+    pub ay_mps2: Option<f64>,
+}
+
+impl Sample {
+    /// A vertical-only sample with the given sequence number and DAQ time.
+    pub fn vertical(seq: u64, daq_time_us: Option<u64>, az_mps2: f64) -> Self {
+        Sample {
+            seq,
+            daq_time_us,
+            host_time_ns: 0,
+            mono_time_ns: 0,
+            az_mps2,
+            ax_mps2: None,
+            ay_mps2: None,
+        }
+    }
+
+    /// Best time of the sample in seconds: DAQ time if present, else host monotonic time.
+    pub fn time_s(&self) -> f64 {
+        match self.daq_time_us {
+            Some(t) => t as f64 * 1e-6,
+            None => self.mono_time_ns as f64 * 1e-9,
+        }
+    }
+}
+
+/// What a source emits: samples, segment markers and diagnostics, in arrival order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceEvent {
+    Sample(Sample),
+    Marker(Marker),
+    Diagnostic(Diagnostic),
+}
+
+/// A road-segment marker (marker frame on serial, marker CAN ID, marker channel in MCAP).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Marker {
+    /// Time of the marker on the same clock as [`Sample::time_s`].
+    pub time_s: f64,
+    /// Free-text label, e.g. `residential`; empty when the device sends none.
+    pub label: String,
+}
+
+/// A counted, timestamped anomaly. Never papered over: gaps, CRC errors, reconnects, drops.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    /// Host monotonic time, ns.
+    pub mono_time_ns: u64,
+    pub kind: DiagnosticKind,
+    /// Human-readable detail (device path, byte offset, ...).
+    pub detail: String,
+}
+
+/// The kinds of diagnostics every source and the recorder can report.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DiagnosticKind {
+    /// Missing sequence numbers (or a timestamp jump): `missing` samples after `after_seq`.
+    Gap { after_seq: u64, missing: u64 },
+    /// A frame whose CRC did not match.
+    CrcError,
+    /// Bytes that did not form a frame (bad sync, bad length, unparsable line).
+    FramingError,
+    /// The device was opened (first open; later opens are `Reconnected`).
+    Connected,
+    /// The device went away (read returned 0 / failed, interface down).
+    Disconnected,
+    /// The device is back after `downtime_ms`.
+    Reconnected { downtime_ms: u64 },
+    /// A CAN error frame, by class (e.g. `bus-off`, `controller`, `protocol`).
+    CanError { class: String },
+    /// Samples dropped because a bounded queue was full.
+    QueueDrop { count: u64 },
+    /// Recording stopped: free disk space below the configured floor.
+    DiskFloor { free_bytes: u64 },
+    /// Anything else worth keeping in the recording.
+    Other,
+}
+
+impl DiagnosticKind {
+    /// Stable short name used in MCAP diagnostics and reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DiagnosticKind::Gap { .. } => "gap",
+            DiagnosticKind::CrcError => "crc_error",
+            DiagnosticKind::FramingError => "framing_error",
+            DiagnosticKind::Connected => "connected",
+            DiagnosticKind::Disconnected => "disconnected",
+            DiagnosticKind::Reconnected { .. } => "reconnected",
+            DiagnosticKind::CanError { .. } => "can_error",
+            DiagnosticKind::QueueDrop { .. } => "queue_drop",
+            DiagnosticKind::DiskFloor { .. } => "disk_floor",
+            DiagnosticKind::Other => "other",
+        }
+    }
+}
+
+/// Tracks sequence numbers and reports gaps; shared by every source so gap logic is one piece.
+#[derive(Debug, Default, Clone)]
+pub struct GapDetector {
+    last_seq: Option<u64>,
+}
+
+impl GapDetector {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Feed the next sequence number; returns `Some(Gap)` if numbers were skipped.
+    /// A sequence number that goes backwards (device restart) resets the detector.
+    pub fn check(&mut self, seq: u64) -> Option<DiagnosticKind> {
+        let gap = match self.last_seq {
+            Some(last) if seq > last + 1 => Some(DiagnosticKind::Gap {
+                after_seq: last,
+                missing: seq - last - 1,
+            }),
+            _ => None,
+        };
+        self.last_seq = Some(seq);
+        gap
+    }
+
+    /// Last sequence number seen.
+    pub fn last_seq(&self) -> Option<u64> {
+        self.last_seq
+    }
+}
+
+/// Detects gaps in a timestamp series with a known nominal interval: an interval
+/// `dt > 1.5 × nominal` is a gap of `round(dt / nominal) − 1` missing samples.
+/// A timestamp that does not increase resets the detector (device restart / file splice).
+#[derive(Debug, Clone)]
+pub struct TimeGapDetector {
+    nominal_dt_us: f64,
+    last: Option<(u64, u64)>,
+}
+
+impl TimeGapDetector {
+    /// `nominal_dt_us` must be positive and finite (callers validate the sample rate).
+    pub fn new(nominal_dt_us: f64) -> Self {
+        TimeGapDetector {
+            nominal_dt_us,
+            last: None,
+        }
+    }
+
+    /// The nominal interval, µs.
+    pub fn nominal_dt_us(&self) -> f64 {
+        self.nominal_dt_us
+    }
+
+    /// Feeds the next sample's sequence number and time; returns a `Gap` if samples are missing
+    /// before it (`after_seq` is the previous sample's sequence number).
+    pub fn check(&mut self, seq: u64, t_us: u64) -> Option<DiagnosticKind> {
+        let gap = match self.last {
+            Some((last_seq, last_t)) if t_us > last_t => {
+                let dt = (t_us - last_t) as f64;
+                if dt > 1.5 * self.nominal_dt_us {
+                    let missing = ((dt / self.nominal_dt_us).round() as u64)
+                        .saturating_sub(1)
+                        .max(1);
+                    Some(DiagnosticKind::Gap {
+                        after_seq: last_seq,
+                        missing,
+                    })
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
+        self.last = Some((seq, t_us));
+        gap
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gap_detector_reports_missing_numbers() {
+        let mut g = GapDetector::new();
+        assert_eq!(g.check(5), None);
+        assert_eq!(g.check(6), None);
+        assert_eq!(
+            g.check(9),
+            Some(DiagnosticKind::Gap {
+                after_seq: 6,
+                missing: 2
+            })
+        );
+        assert_eq!(g.check(2), None, "restart resets");
+        assert_eq!(g.last_seq(), Some(2));
+    }
+
+    #[test]
+    fn time_gap_detector_counts_missing() {
+        let mut g = TimeGapDetector::new(1000.0);
+        assert_eq!(g.check(0, 0), None);
+        assert_eq!(g.check(1, 1000), None);
+        assert_eq!(g.check(2, 2400), None, "1.4 × nominal is jitter");
+        assert_eq!(
+            g.check(3, 6400),
+            Some(DiagnosticKind::Gap {
+                after_seq: 2,
+                missing: 3
+            })
+        );
+        assert_eq!(g.check(4, 100), None, "backwards resets");
+        assert_eq!(
+            g.check(5, 1700),
+            Some(DiagnosticKind::Gap {
+                after_seq: 4,
+                missing: 1
+            })
+        );
+    }
+}
