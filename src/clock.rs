@@ -113,13 +113,3 @@ mod tests {
         assert!(c.wall_ns() > 1_600_000_000_000_000_000, "after 2020");
     }
 }
-
-/// Monotonic time now, ns (transitional: sources get a [`Clock`]).
-pub fn mono_now_ns() -> u64 {
-    SystemClock.mono_ns()
-}
-
-/// Wall-clock time now, ns since the UNIX epoch (transitional: sources get a [`Clock`]).
-pub fn wall_now_ns() -> i64 {
-    SystemClock.wall_ns()
-}

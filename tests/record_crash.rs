@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use springride::clock::{mono_now_ns, wall_now_ns};
+use springride::clock::{Clock, SystemClock};
 use springride::event::SourceEvent;
 use springride::recording::{
     inspect_file, read_events, recover_file, write_samples, RecordError, RecordedEvent, Recorder,
@@ -26,7 +26,7 @@ fn pattern_sample(seq: u64, host_time_ns: i64) -> Sample {
         seq,
         daq_time_us: Some(seq * 1000),
         host_time_ns,
-        mono_time_ns: mono_now_ns(),
+        mono_time_ns: SystemClock.mono_ns(),
         az_mps2: seq as f64 * 0.001 - 2.5,
         ax_mps2: None,
         ay_mps2: Some(0.25),
@@ -54,16 +54,22 @@ fn crash_child_writer() {
             if let Some(wait) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }
-            rec.write_event(&SourceEvent::Sample(pattern_sample(seq, wall_now_ns())))
-                .unwrap();
+            rec.write_event(&SourceEvent::Sample(pattern_sample(
+                seq,
+                SystemClock.wall_ns(),
+            )))
+            .unwrap();
         }
         std::process::exit(2);
     }
     let dir = tempfile::tempdir().unwrap();
     let mut rec = Recorder::create(&child_config(dir.path()), &meta()).unwrap();
     for seq in 0..100 {
-        rec.write_event(&SourceEvent::Sample(pattern_sample(seq, wall_now_ns())))
-            .unwrap();
+        rec.write_event(&SourceEvent::Sample(pattern_sample(
+            seq,
+            SystemClock.wall_ns(),
+        )))
+        .unwrap();
     }
     let files = rec.finish().unwrap();
     assert!(inspect_file(&files[0]).unwrap().complete);
@@ -140,7 +146,7 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(3500));
-    let t_kill_ns = wall_now_ns();
+    let t_kill_ns = SystemClock.wall_ns();
     child.kill().unwrap(); // SIGKILL
     let status = child.wait().unwrap();
     assert!(

@@ -15,6 +15,7 @@ use springride::codec::serial::{
 };
 use springride::event::{Diagnostic, DiagnosticKind, SourceEvent};
 use springride::sources::serial::{run, SerialConfig, SerialMode};
+use springride::sources::SourceContext;
 use tokio::sync::mpsc;
 
 /// A pty master (the simulated DAQ) and the path of its slave.
@@ -195,7 +196,10 @@ async fn binary_stream_with_garbage_crc_errors_and_gap() {
     let pty = open_pty();
     point_link(&link, &pty.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Binary), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Binary),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -258,7 +262,10 @@ async fn ascii_stream_with_garbage_and_time_gap() {
     let pty = open_pty();
     point_link(&link, &pty.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Ascii), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Ascii),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -325,7 +332,10 @@ async fn unplug_and_replug_reports_disconnect_reconnect_and_gap() {
     let first = open_pty();
     point_link(&link, &first.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Binary), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Binary),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -426,7 +436,10 @@ async fn ascii_unplug_replug_continues_numbering_and_reports_time_gap() {
     let first = open_pty();
     point_link(&link, &first.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Ascii), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Ascii),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)

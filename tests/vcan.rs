@@ -15,6 +15,7 @@ use springride::event::{DiagnosticKind, Sample, SourceEvent};
 use springride::sources::can::{
     run, CanConfig, CounterRef, InlineCounter, InlineSignal, SignalRef,
 };
+use springride::sources::SourceContext;
 use tokio::sync::mpsc;
 
 const G: f64 = 9.80665;
@@ -67,7 +68,7 @@ impl Running {
             .build()
             .unwrap();
         let (tx, mut rx) = mpsc::channel(65_536);
-        let task = rt.spawn(run(cfg, tx));
+        let task = rt.spawn(run(cfg, SourceContext::system(tx)));
         let first = rt
             .block_on(async { tokio::time::timeout(Duration::from_secs(10), rx.recv()).await })
             .expect("source did not start within 10 s")

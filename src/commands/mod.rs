@@ -6,6 +6,7 @@ pub mod inspect;
 pub mod predict;
 pub mod recover;
 pub mod run;
+pub mod shared;
 pub mod synth;
 pub mod train;
 pub mod validate;

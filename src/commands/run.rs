@@ -15,14 +15,16 @@ use anyhow::Context;
 use sd_notify::NotifyState;
 use tokio::sync::mpsc;
 
-use super::analyze::{load_config, load_model, AnalysisFlags};
+use super::shared::{load_config, load_model, AnalysisFlags};
+use crate::clock::{Clock, SystemClock};
 use crate::config::{Config, SourceKind};
 use crate::evaluate::evaluator::Evaluator;
 use crate::evaluate::report;
 use crate::event::{DiagnosticKind, SourceEvent};
+use crate::recording::TaskOptions;
 use crate::recording::{RecorderHandle, RecorderTask};
-use crate::sources;
 use crate::sources::replay::{estimate_sample_rate_hz, ReplayOptions};
+use crate::sources::{self, Shutdown, SourceContext};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
@@ -78,35 +80,36 @@ fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
         SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            estimate_sample_rate_hz(&r.files[0], &ReplayOptions::from_config(cfg))?
+            estimate_sample_rate_hz(&r.files[0], &cfg.replay_options())?
         }
         // Live DAQs: the accelerometer's nominal rate.
         SourceKind::Serial | SourceKind::Can => 1000.0,
     })
 }
 
-/// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
-fn spawn_source(
-    cfg: &Config,
-    tx: mpsc::Sender<SourceEvent>,
-) -> tokio::task::JoinHandle<anyhow::Result<()>> {
+/// Spawn the configured source; it sends into `ctx.tx` until the receiver is dropped or
+/// `ctx.shutdown` is requested.
+fn spawn_source(cfg: &Config, ctx: SourceContext) -> tokio::task::JoinHandle<anyhow::Result<()>> {
     let src = cfg.source.clone();
-    let opts = ReplayOptions::from_config(cfg);
+    let opts = ReplayOptions {
+        clock: ctx.clock.clone(),
+        ..cfg.replay_options()
+    };
     tokio::spawn(async move {
         match src.kind {
             SourceKind::Serial => {
                 let c = src.serial.context("[source.serial]")?;
-                sources::serial::run(c, tx).await?;
+                sources::serial::run(c, ctx).await?;
             }
             SourceKind::Can => {
                 let c = src.can.context("[source.can]")?;
-                sources::can::run(c, tx).await?;
+                sources::can::run(c, ctx).await?;
             }
             SourceKind::Replay => {
                 let r = src.replay.context("[source.replay]")?;
-                sources::replay::run(r.files, opts, r.speed, tx).await?;
+                sources::replay::run(r.files, opts, r.speed, ctx).await?;
             }
-            SourceKind::Synthetic => sources::synthetic::run(src.synthetic, tx).await?,
+            SourceKind::Synthetic => sources::synthetic::run(src.synthetic, ctx).await?,
         }
         Ok(())
     })
@@ -145,8 +148,14 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     );
     metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
 
+    let clock = SystemClock::shared();
+    let recorder_opts = TaskOptions {
+        clock: clock.clone(),
+        ..TaskOptions::default()
+    };
     let (recorder, recorder_join) =
-        RecorderTask::spawn(cfg.recorder.clone(), metadata).context("opening the recorder")?;
+        RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
+            .context("opening the recorder")?;
     let results_path = cfg.recorder.output_dir.join(format!(
         "{}_{}_results.jsonl",
         cfg.vehicle.name,
@@ -155,7 +164,11 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     let mut results = ResultsFile::new(&results_path);
 
     let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
-    let mut source_task = spawn_source(&cfg, tx);
+    let shutdown = Shutdown::new();
+    let mut source_task = spawn_source(
+        &cfg,
+        SourceContext::new(tx, shutdown.clone(), clock.clone()),
+    );
     tracing::info!(
         source = ?cfg.source.kind,
         sample_rate_hz = fs,
@@ -202,7 +215,7 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                     SourceEvent::Marker(m) => tracing::info!(label = %m.label, "segment marker"),
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, &recorder, &mut results);
+                    publish(&seg, &recorder, &mut results, clock.as_ref());
                 }
                 if lossless {
                     recorder.send_event_blocking(ev);
@@ -226,13 +239,14 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         }
     }
     notify(&[NotifyState::Stopping]);
+    shutdown.request();
     drop(rx);
     if source_result.is_none() {
         source_task.abort();
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, &recorder, &mut results);
+        publish(&seg, &recorder, &mut results, clock.as_ref());
     }
     let drops = recorder.drops();
     drop(recorder);
@@ -267,9 +281,10 @@ fn publish(
     seg: &crate::evaluate::evaluator::SegmentReport,
     recorder: &RecorderHandle,
     results: &mut ResultsFile,
+    clock: &dyn Clock,
 ) {
     let json = report::segment_json(seg);
-    recorder.send_result(crate::clock::wall_now_ns(), json.clone());
+    recorder.send_result(clock.wall_ns(), json.clone());
     results.append(&json);
     let nominal = seg.variants.iter().min_by(|a, b| {
         (a.stiffness_n_per_mm - 20.0)

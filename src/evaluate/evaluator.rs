@@ -24,7 +24,7 @@
 
 use serde::Serialize;
 
-use crate::config::AnalysisConfig;
+use super::analysis::AnalysisConfig;
 use crate::envelope::{Bin, Envelope};
 use crate::evaluate::segment::{Decision, SegmentSpec, Segmenter};
 use crate::event::Sample;

@@ -4,8 +4,11 @@
 //! Layer rule: imports only [`crate::event`] and the pure core (`springride-core`), never a
 //! source, the recorder or the config.
 
+pub mod analysis;
 pub mod evaluator;
 pub mod report;
 pub mod segment;
 
+pub use self::analysis::AnalysisConfig;
 pub use self::evaluator::{design_answer, DriveSummary, Evaluator, SegmentReport, VariantReport};
+pub use self::segment::SegmentMode;

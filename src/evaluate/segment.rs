@@ -7,7 +7,20 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::config::SegmentMode;
+use serde::{Deserialize, Serialize};
+
+/// How the drive is split into road segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentMode {
+    /// Fixed-duration segments of `segment_s`.
+    #[default]
+    Fixed,
+    /// One segment per input (file or run).
+    Whole,
+    /// A marker event (serial marker frame, CAN marker ID, MCAP marker channel) starts a segment.
+    Markers,
+}
 
 /// One row of a segments file.
 #[derive(Debug, Clone, PartialEq)]

@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::writer::{statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig};
+use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 
 enum Msg {
@@ -35,6 +36,8 @@ pub struct TaskOptions {
     pub free_space_probe: FreeSpaceProbe,
     /// Artificial delay per written event: simulates a slow disk (tests); zero in production.
     pub write_delay: Duration,
+    /// Host time for file names and the recorder's own diagnostics (default: the system clock).
+    pub clock: SharedClock,
 }
 
 impl Default for TaskOptions {
@@ -42,6 +45,7 @@ impl Default for TaskOptions {
         TaskOptions {
             free_space_probe: Arc::new(statvfs_free_bytes),
             write_delay: Duration::ZERO,
+            clock: SystemClock::shared(),
         }
     }
 }
@@ -75,7 +79,7 @@ impl RecorderTask {
         metadata: BTreeMap<String, String>,
         opts: TaskOptions,
     ) -> Result<(RecorderHandle, RecorderJoin), RecordError> {
-        let mut rec = Recorder::create_with_probe(&cfg, &metadata, opts.free_space_probe)?;
+        let mut rec = Recorder::create_with(&cfg, &metadata, opts.free_space_probe, opts.clock)?;
         let (tx, rx) = mpsc::sync_channel::<Msg>(cfg.queue_capacity);
         let shared = Arc::new(Shared {
             drops: AtomicU64::new(0),

@@ -39,7 +39,7 @@ use super::schema::{
     self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     SAMPLE_SCHEMA,
 };
-use crate::clock::{mono_now_ns, wall_now_ns};
+use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
 use crate::field_error::FieldError;
@@ -310,6 +310,8 @@ pub struct Recorder {
     cfg: RecorderConfig,
     metadata: BTreeMap<String, String>,
     probe: FreeSpaceProbe,
+    /// Host time for file names, diagnostics and untimed messages.
+    clock: SharedClock,
     file: Option<OpenFile>,
     next_index: u32,
     files: Vec<PathBuf>,
@@ -353,6 +355,16 @@ impl Recorder {
         metadata: &BTreeMap<String, String>,
         probe: FreeSpaceProbe,
     ) -> Result<Self, RecordError> {
+        Self::create_with(cfg, metadata, probe, SystemClock::shared())
+    }
+
+    /// [`Recorder::create`] with an injected free-space probe and clock.
+    pub fn create_with(
+        cfg: &RecorderConfig,
+        metadata: &BTreeMap<String, String>,
+        probe: FreeSpaceProbe,
+        clock: SharedClock,
+    ) -> Result<Self, RecordError> {
         cfg.validate()?;
         fs::create_dir_all(&cfg.output_dir).map_err(|e| RecordError::io(&cfg.output_dir, e))?;
         let mut md = metadata.clone();
@@ -367,6 +379,7 @@ impl Recorder {
             cfg: cfg.clone(),
             metadata: md,
             probe,
+            clock,
             file: None,
             next_index: 0,
             files: Vec::new(),
@@ -394,7 +407,7 @@ impl Recorder {
         }
         if !rec.stats.disk_floor_active {
             // The first file must open: a bad directory is a configuration error.
-            let f = rec.open_file(clamp_ns(wall_now_ns()))?;
+            let f = rec.open_file(clamp_ns(rec.clock.wall_ns()))?;
             rec.file = Some(f);
         }
         Ok(rec)
@@ -542,7 +555,7 @@ impl Recorder {
             );
             // Record why the recording stops, then close the chunk so it is on disk.
             let d = Diagnostic {
-                mono_time_ns: mono_now_ns(),
+                mono_time_ns: self.clock.mono_ns(),
                 kind: DiagnosticKind::DiskFloor { free_bytes: free },
                 detail: format!(
                     "free {free} B < min_free_bytes {} B in {}: recording paused",
@@ -577,7 +590,7 @@ impl Recorder {
         if self.file.is_none() {
             let start = self
                 .last_log_time
-                .unwrap_or_else(|| clamp_ns(wall_now_ns()));
+                .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()));
             match self.open_file(start) {
                 Ok(f) => self.file = Some(f),
                 Err(e) => {
@@ -588,7 +601,7 @@ impl Recorder {
             }
         }
         let d = Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::Other,
             detail: format!(
                 "recording resumed ({why}, free {free} B): {} samples not written",
@@ -635,7 +648,7 @@ impl Recorder {
         if len >= self.cfg.max_file_bytes {
             let start = self
                 .last_log_time
-                .unwrap_or_else(|| clamp_ns(wall_now_ns()));
+                .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()));
             self.rotate(start);
         }
     }
@@ -714,7 +727,7 @@ impl Recorder {
 
     fn other_log_time(&self) -> u64 {
         self.last_log_time
-            .unwrap_or_else(|| clamp_ns(wall_now_ns()))
+            .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()))
     }
 
     /// Write one event. Never fails on disk trouble: samples not written are counted in
@@ -804,7 +817,7 @@ impl Recorder {
         }
         self.stats.queue_drops += count;
         let d = Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::QueueDrop { count },
             detail: detail.to_string(),
         };
@@ -936,6 +949,7 @@ pub fn write_samples_with(
         cfg,
         metadata: md,
         probe: Arc::new(|_| Ok(u64::MAX)),
+        clock: SystemClock::shared(),
         file: None,
         next_index: 0,
         files: Vec::new(),

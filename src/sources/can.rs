@@ -38,9 +38,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 use socketcan::{CanAnyFrame, CanErrorFrame, EmbeddedFrame, ErrorCause, Frame, SocketOptions};
-use tokio::sync::mpsc::Sender;
 
-use crate::clock::{mono_now_ns, wall_now_ns};
+use super::SourceContext;
+use crate::clock::Clock;
 use crate::event::{Diagnostic, DiagnosticKind, GapDetector, Marker, Sample, SourceEvent};
 use crate::field_error::FieldError;
 
@@ -740,13 +740,13 @@ pub fn interface_is_up(interface: &str) -> Option<bool> {
     Some(flags & libc::IFF_UP as u32 != 0)
 }
 
-fn frame_time(ts: SystemTime) -> FrameTime {
+fn frame_time(ts: SystemTime, clock: &dyn Clock) -> FrameTime {
     let host_time_ns = ts
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
-        .unwrap_or_else(|_| wall_now_ns());
-    let mono_now = mono_now_ns();
-    let age_ns = (wall_now_ns() - host_time_ns).clamp(0, mono_now as i64) as u64;
+        .unwrap_or_else(|_| clock.wall_ns());
+    let mono_now = clock.mono_ns();
+    let age_ns = (clock.wall_ns() - host_time_ns).clamp(0, mono_now as i64) as u64;
     FrameTime {
         host_time_ns,
         mono_time_ns: mono_now - age_ns,
@@ -754,17 +754,18 @@ fn frame_time(ts: SystemTime) -> FrameTime {
     }
 }
 
-fn diag(kind: DiagnosticKind, detail: String) -> SourceEvent {
+fn diag(mono_time_ns: u64, kind: DiagnosticKind, detail: String) -> SourceEvent {
     SourceEvent::Diagnostic(Diagnostic {
-        mono_time_ns: mono_now_ns(),
+        mono_time_ns,
         kind,
         detail,
     })
 }
 
-/// Run the SocketCAN source until `tx` is closed (then `Ok`). Fails only when the config is
-/// invalid or the interface cannot be opened the first time.
-pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError> {
+/// Run the SocketCAN source until the receiver is dropped or a shutdown is requested (then
+/// `Ok`); host times come from `ctx.clock`. Fails only when the config is invalid or the
+/// interface cannot be opened the first time.
+pub async fn run(cfg: CanConfig, ctx: SourceContext) -> Result<(), CanError> {
     let mut decoder = CanDecoder::from_config(&cfg)?;
     let interface = cfg.interface.clone();
     let mut sock = Socket::open(&interface, cfg.fd).map_err(|source| CanError::Open {
@@ -772,8 +773,9 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         source,
     })?;
     tracing::info!(interface, fd = cfg.fd, "CAN source connected");
-    if tx
+    if ctx
         .send(diag(
+            ctx.mono_ns(),
             DiagnosticKind::Connected,
             format!("CAN interface {interface}"),
         ))
@@ -787,12 +789,12 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
     link_check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         let failure = tokio::select! {
-            _ = tx.closed() => return Ok(()),
+            _ = ctx.stopped() => return Ok(()),
             r = sock.read() => match r {
                 Ok((frame, ts)) => {
-                    decoder.decode(&frame, frame_time(ts), &mut out);
+                    decoder.decode(&frame, frame_time(ts, ctx.clock.as_ref()), &mut out);
                     for ev in out.drain(..) {
-                        if tx.send(ev).await.is_err() {
+                        if ctx.send(ev).await.is_err() {
                             return Ok(());
                         }
                     }
@@ -807,10 +809,10 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         };
         let Some(why) = failure else { continue };
         // Disconnected: drop the socket, reopen with backoff once the link is up.
-        let down_at = mono_now_ns();
+        let down_at = ctx.mono_ns();
         tracing::warn!(interface, reason = %why, "CAN source disconnected");
-        if tx
-            .send(diag(DiagnosticKind::Disconnected, why))
+        if ctx
+            .send(diag(ctx.mono_ns(), DiagnosticKind::Disconnected, why))
             .await
             .is_err()
         {
@@ -820,7 +822,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         let mut delay_ms = cfg.backoff_initial_ms;
         sock = loop {
             tokio::select! {
-                _ = tx.closed() => return Ok(()),
+                _ = ctx.stopped() => return Ok(()),
                 _ = tokio::time::sleep(Duration::from_millis(delay_ms)) => {}
             }
             if interface_is_up(&interface) != Some(false) {
@@ -831,7 +833,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
             }
             delay_ms = (delay_ms * 2).min(cfg.backoff_max_ms);
         };
-        let now = mono_now_ns();
+        let now = ctx.mono_ns();
         let downtime_ns = now.saturating_sub(down_at);
         tracing::info!(
             interface,
@@ -839,6 +841,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
             "CAN source reconnected"
         );
         out.push(diag(
+            now,
             DiagnosticKind::Reconnected {
                 downtime_ms: downtime_ns / 1_000_000,
             },
@@ -846,7 +849,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         ));
         decoder.note_downtime(downtime_ns, now, &mut out);
         for ev in out.drain(..) {
-            if tx.send(ev).await.is_err() {
+            if ctx.send(ev).await.is_err() {
                 return Ok(());
             }
         }

@@ -19,7 +19,7 @@ use std::collections::VecDeque;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use crate::clock::mono_now_ns;
+use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
 use crate::event::{Diagnostic, SourceEvent, TimeGapDetector};
 
@@ -104,6 +104,8 @@ pub struct CsvReader {
     gaps: Option<TimeGapDetector>,
     ahead: VecDeque<Result<Row, CsvError>>,
     pending: VecDeque<Result<SourceEvent, CsvError>>,
+    /// Stamps the reader's gap diagnostics with host time.
+    clock: SharedClock,
 }
 
 impl std::fmt::Debug for CsvReader {
@@ -257,6 +259,7 @@ impl CsvReader {
             gaps: sample_rate_hz.map(|r| TimeGapDetector::new(1e6 / r)),
             ahead: VecDeque::new(),
             pending: VecDeque::new(),
+            clock: SystemClock::shared(),
         };
         if !has_header {
             ahead.push_back(reader.parse_row(&first));
@@ -266,6 +269,12 @@ impl CsvReader {
             reader.fill_lookahead();
         }
         Ok(reader)
+    }
+
+    /// Stamps gap diagnostics with `clock` instead of the system clock.
+    pub fn with_clock(mut self, clock: SharedClock) -> Self {
+        self.clock = clock;
+        self
     }
 
     /// Nominal sample interval used for gap detection, s (`None` until known).
@@ -412,7 +421,7 @@ impl Iterator for CsvReader {
         if let Some(kind) = self.gaps.as_mut().and_then(|g| g.check(row.seq, row.t_us)) {
             self.pending.push_back(Ok(sample));
             return Some(Ok(SourceEvent::Diagnostic(Diagnostic {
-                mono_time_ns: mono_now_ns(),
+                mono_time_ns: self.clock.mono_ns(),
                 kind,
                 detail: format!(
                     "{}: time gap before t = {:.6} s",

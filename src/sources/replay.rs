@@ -6,10 +6,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use crate::clock::{mono_now_ns, wall_now_ns};
+use super::SourceContext;
+use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 use crate::recording::{read_events, RecordedEvent};
 
@@ -50,27 +52,34 @@ impl FileKind {
     }
 }
 
+/// `[source.replay]`: recorded files (MCAP, CSV, candump `-l` logs) replayed in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    pub files: Vec<PathBuf>,
+    /// Pace relative to the recording (1 = as recorded; 0 = as fast as possible, every sample).
+    pub speed: f64,
+    /// Sample rate for one-column CSV files.
+    pub sample_rate_hz: Option<f64>,
+}
+
 /// Options for opening replayed files.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// Sample rate for one-column CSV files.
     pub sample_rate_hz: Option<f64>,
     /// CAN signal definition for candump logs.
     pub can: Option<CanConfig>,
+    /// The clock that stamps the readers' own diagnostics (a CSV gap) with host time.
+    pub clock: SharedClock,
 }
 
-impl ReplayOptions {
-    /// The options a config implies: the CSV rate from `[source.replay]`, else `[analysis]`;
-    /// the CAN signal from `[source.can]`. Shared by `run` and `analyze`.
-    pub fn from_config(cfg: &crate::config::Config) -> Self {
+impl Default for ReplayOptions {
+    fn default() -> Self {
         ReplayOptions {
-            sample_rate_hz: cfg
-                .source
-                .replay
-                .as_ref()
-                .and_then(|r| r.sample_rate_hz)
-                .or(cfg.analysis.sample_rate_hz),
-            can: cfg.source.can.clone(),
+            sample_rate_hz: None,
+            can: None,
+            clock: SystemClock::shared(),
         }
     }
 }
@@ -158,7 +167,8 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
         }
         FileKind::Csv => {
             let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_error(path, &e))?;
+                .map_err(|e| read_error(path, &e))?
+                .with_clock(opts.clock.clone());
             Ok(EventIter::Csv { path: p, reader })
         }
         FileKind::Candump => {
@@ -209,19 +219,20 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
 
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
 /// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
-/// numbers are kept. Returns when all files are replayed or the receiver is gone.
+/// numbers are kept (host times from `ctx.clock`). Returns when all files are replayed, the
+/// receiver is gone or a shutdown is requested.
 pub async fn run(
     files: Vec<PathBuf>,
     opts: ReplayOptions,
     speed: f64,
-    tx: mpsc::Sender<SourceEvent>,
+    ctx: SourceContext,
 ) -> Result<(), ReplayError> {
     let opened = SourceEvent::Diagnostic(crate::event::Diagnostic {
-        mono_time_ns: mono_now_ns(),
+        mono_time_ns: ctx.mono_ns(),
         kind: crate::event::DiagnosticKind::Connected,
         detail: format!("replaying {} file(s) at speed {speed}", files.len()),
     });
-    if tx.send(opened).await.is_err() {
+    if ctx.send(opened).await.is_err() {
         return Ok(());
     }
     let start = tokio::time::Instant::now();
@@ -258,13 +269,16 @@ pub async fn run(
                     // pacing costs ~200 wake-ups/s, not one per sample.
                     let due = start + Duration::from_secs_f64((replayed_s / speed).max(0.0));
                     if due > tokio::time::Instant::now() + Duration::from_millis(5) {
-                        tokio::time::sleep_until(due).await;
+                        tokio::select! {
+                            _ = tokio::time::sleep_until(due) => {}
+                            _ = ctx.stopped() => return Ok(()),
+                        }
                     }
                 }
-                s.host_time_ns = wall_now_ns();
-                s.mono_time_ns = mono_now_ns();
+                s.host_time_ns = ctx.wall_ns();
+                s.mono_time_ns = ctx.mono_ns();
             }
-            if tx.send(ev).await.is_err() {
+            if ctx.send(ev).await.is_err() {
                 return Ok(());
             }
         }

@@ -8,10 +8,9 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use tokio::io::{AsyncRead, AsyncReadExt};
-use tokio::sync::mpsc;
 use tokio_serial::SerialPortBuilderExt;
 
-use crate::clock::{mono_now_ns, wall_now_ns};
+use super::{SourceContext, Stopped};
 use crate::codec::serial::{
     Decoded, FrameDecoder, LineDecoder, WireDecoder, DEFAULT_INT16_SCALE_MPS2_PER_LSB,
 };
@@ -211,7 +210,7 @@ impl ErrorTally {
     /// The aggregated diagnostic, if any error was counted since the last one. The detail starts
     /// with `count=<n> total=<m>`; byte offsets count bytes received since the source started
     /// (over all connections).
-    fn take(&mut self, kind: DiagnosticKind, device: &str) -> Option<Diagnostic> {
+    fn take(&mut self, kind: DiagnosticKind, device: &str, mono_ns: u64) -> Option<Diagnostic> {
         if self.count == 0 {
             return None;
         }
@@ -226,7 +225,7 @@ impl ErrorTally {
         self.count = 0;
         self.bytes = 0;
         Some(Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: mono_ns,
             kind,
             detail,
         })
@@ -244,26 +243,12 @@ struct Session {
     framing: ErrorTally,
 }
 
-/// The receiver was dropped: the source ends.
-struct Closed;
-
-async fn send(tx: &mpsc::Sender<SourceEvent>, ev: SourceEvent) -> Result<(), Closed> {
-    tx.send(ev).await.map_err(|_| Closed)
-}
-
-async fn diag(
-    tx: &mpsc::Sender<SourceEvent>,
-    kind: DiagnosticKind,
-    detail: String,
-) -> Result<(), Closed> {
-    send(
-        tx,
-        SourceEvent::Diagnostic(Diagnostic {
-            mono_time_ns: mono_now_ns(),
-            kind,
-            detail,
-        }),
-    )
+async fn diag(ctx: &SourceContext, kind: DiagnosticKind, detail: String) -> Result<(), Stopped> {
+    ctx.send(SourceEvent::Diagnostic(Diagnostic {
+        mono_time_ns: ctx.mono_ns(),
+        kind,
+        detail,
+    }))
     .await
 }
 
@@ -274,8 +259,8 @@ impl Session {
         items: &mut Vec<Decoded>,
         host_time_ns: i64,
         mono_time_ns: u64,
-        tx: &mpsc::Sender<SourceEvent>,
-    ) -> Result<(), Closed> {
+        ctx: &SourceContext,
+    ) -> Result<(), Stopped> {
         for item in items.drain(..) {
             match item {
                 Decoded::Sample(mut s) => {
@@ -290,11 +275,11 @@ impl Session {
                     if let Some(kind) = gap {
                         let detail = format!("{}: before seq {}", self.device, s.seq);
                         tracing::warn!(device = %self.device, ?kind, "sample gap");
-                        diag(tx, kind, detail).await?;
+                        diag(ctx, kind, detail).await?;
                     }
-                    send(tx, SourceEvent::Sample(s)).await?;
+                    ctx.send(SourceEvent::Sample(s)).await?;
                 }
-                Decoded::Marker(m) => send(tx, SourceEvent::Marker(m)).await?,
+                Decoded::Marker(m) => ctx.send(SourceEvent::Marker(m)).await?,
                 Decoded::CrcError { offset } => self.crc.add(offset, 0),
                 Decoded::FramingError {
                     offset,
@@ -306,14 +291,14 @@ impl Session {
         Ok(())
     }
 
-    async fn flush_errors(&mut self, tx: &mpsc::Sender<SourceEvent>) -> Result<(), Closed> {
+    async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped> {
         for (kind, tally) in [
             (DiagnosticKind::CrcError, &mut self.crc),
             (DiagnosticKind::FramingError, &mut self.framing),
         ] {
-            if let Some(d) = tally.take(kind, &self.device) {
+            if let Some(d) = tally.take(kind, &self.device, ctx.mono_ns()) {
                 tracing::warn!(device = %self.device, detail = %d.detail, "{}", d.kind.name());
-                send(tx, SourceEvent::Diagnostic(d)).await?;
+                ctx.send(SourceEvent::Diagnostic(d)).await?;
             }
         }
         Ok(())
@@ -332,7 +317,7 @@ async fn read_connection<R: AsyncRead + Unpin>(
     decoder: &mut WireDecoder,
     session: &mut Session,
     report_every: Duration,
-    tx: &mpsc::Sender<SourceEvent>,
+    ctx: &SourceContext,
 ) -> ConnectionEnd {
     let mut buf = vec![0u8; 4096];
     let mut items = Vec::with_capacity(256);
@@ -342,12 +327,12 @@ async fn read_connection<R: AsyncRead + Unpin>(
         let read = tokio::select! {
             r = port.read(&mut buf) => r,
             _ = tick.tick() => {
-                if session.flush_errors(tx).await.is_err() {
+                if session.flush_errors(ctx).await.is_err() {
                     return ConnectionEnd::Closed;
                 }
                 continue;
             }
-            _ = tx.closed() => return ConnectionEnd::Closed,
+            _ = ctx.stopped() => return ConnectionEnd::Closed,
         };
         let n = match read {
             Ok(0) => return ConnectionEnd::Lost("read returned 0 bytes (EOF)".into()),
@@ -362,9 +347,9 @@ async fn read_connection<R: AsyncRead + Unpin>(
             }
             Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
         };
-        let (host, mono) = (wall_now_ns(), mono_now_ns());
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
         decoder.push_bytes(&buf[..n], &mut |d| items.push(d));
-        if session.forward(&mut items, host, mono, tx).await.is_err() {
+        if session.forward(&mut items, host, mono, ctx).await.is_err() {
             return ConnectionEnd::Closed;
         }
     }
@@ -374,7 +359,8 @@ fn open_port(cfg: &SerialConfig) -> Result<tokio_serial::SerialStream, tokio_ser
     tokio_serial::new(cfg.device.to_string_lossy(), cfg.baud).open_native_async()
 }
 
-/// Runs the serial source until `tx`'s receiver is dropped (then `Ok(())`).
+/// Runs the serial source until the receiver is dropped or a shutdown is requested (then
+/// `Ok(())`); host times come from `ctx.clock`.
 ///
 /// Events: `Connected` after the first open, then samples/markers; `Gap` before a sample that
 /// follows missing sequence numbers (binary) or a time jump > 1.5 / `sample_rate_hz` (ASCII);
@@ -382,7 +368,7 @@ fn open_port(cfg: &SerialConfig) -> Result<tokio_serial::SerialStream, tokio_ser
 /// `count=<n> total=<m> ...`); on EOF or read error `Disconnected`, then reopen attempts with
 /// exponential backoff and `Reconnected { downtime_ms }` when the device is back. Only an invalid
 /// configuration is an error.
-pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(), SerialError> {
+pub async fn run(cfg: SerialConfig, ctx: SourceContext) -> Result<(), SerialError> {
     cfg.validate()?;
     let device = cfg.device.display().to_string();
     let mut decoder = cfg.decoder();
@@ -409,7 +395,7 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
                     tracing::warn!(device = %device, error = %e, attempts = open_failures, retry_in_ms = delay.as_millis() as u64, "cannot open serial device");
                 }
                 tokio::select! {
-                    _ = tx.closed() => return Ok(()),
+                    _ = ctx.stopped() => return Ok(()),
                     _ = tokio::time::sleep(delay) => continue,
                 }
             }
@@ -420,17 +406,17 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
             None => {
                 tracing::info!(device = %device, baud = cfg.baud, mode = ?cfg.mode, "serial device connected");
                 diag(
-                    &tx,
+                    &ctx,
                     DiagnosticKind::Connected,
                     format!("{device} at {} baud", cfg.baud),
                 )
                 .await
             }
             Some(lost) => {
-                let downtime_ms = mono_now_ns().saturating_sub(lost) / 1_000_000;
+                let downtime_ms = ctx.mono_ns().saturating_sub(lost) / 1_000_000;
                 tracing::info!(device = %device, downtime_ms, "serial device reconnected");
                 diag(
-                    &tx,
+                    &ctx,
                     DiagnosticKind::Reconnected { downtime_ms },
                     format!("{device} back after {downtime_ms} ms"),
                 )
@@ -440,24 +426,24 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
         if sent.is_err() {
             return Ok(());
         }
-        let end = read_connection(&mut port, &mut decoder, &mut session, report_every, &tx).await;
+        let end = read_connection(&mut port, &mut decoder, &mut session, report_every, &ctx).await;
         drop(port);
         // A partial frame/line from before the loss can never complete.
         let mut items = Vec::new();
         decoder.finish(&mut |d| items.push(d));
-        let (host, mono) = (wall_now_ns(), mono_now_ns());
-        if session.forward(&mut items, host, mono, &tx).await.is_err()
-            || session.flush_errors(&tx).await.is_err()
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
+        if session.forward(&mut items, host, mono, &ctx).await.is_err()
+            || session.flush_errors(&ctx).await.is_err()
         {
             return Ok(());
         }
         match end {
             ConnectionEnd::Closed => return Ok(()),
             ConnectionEnd::Lost(why) => {
-                lost_at_ns = Some(mono_now_ns());
+                lost_at_ns = Some(ctx.mono_ns());
                 tracing::warn!(device = %device, reason = %why, "serial device lost");
                 if diag(
-                    &tx,
+                    &ctx,
                     DiagnosticKind::Disconnected,
                     format!("{device}: {why}"),
                 )
@@ -474,6 +460,7 @@ pub async fn run(cfg: SerialConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(),
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tokio::sync::mpsc;
 
     #[test]
     fn config_defaults_and_toml() {
@@ -579,7 +566,8 @@ mod tests {
         let mut cfg = SerialConfig::new("/nonexistent/springride-test-device");
         cfg.reconnect_backoff_min_ms = 10;
         drop(rx);
-        let r = tokio::time::timeout(Duration::from_secs(5), run(cfg, tx)).await;
+        let r =
+            tokio::time::timeout(Duration::from_secs(5), run(cfg, SourceContext::system(tx))).await;
         assert!(matches!(r, Ok(Ok(()))), "{r:?}");
     }
 
@@ -610,17 +598,18 @@ mod tests {
         }
         bytes.extend_from_slice(b"junk");
         let (tx, mut rx) = mpsc::channel(64);
+        let ctx = SourceContext::system(tx);
         let mut reader: &[u8] = &bytes;
         let end = read_connection(
             &mut reader,
             &mut decoder,
             &mut session,
             Duration::from_secs(60),
-            &tx,
+            &ctx,
         )
         .await;
         assert!(matches!(end, ConnectionEnd::Lost(_)));
-        drop(tx);
+        drop(ctx);
         let mut evs = Vec::new();
         while let Some(e) = rx.recv().await {
             evs.push(e);

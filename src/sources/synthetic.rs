@@ -6,13 +6,34 @@
 
 use std::time::Duration;
 
-use tokio::sync::mpsc;
+use serde::{Deserialize, Serialize};
 
-use crate::clock::{mono_now_ns, wall_now_ns};
-use crate::config::SyntheticConfig;
+use super::SourceContext;
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
-use crate::road::{RoadError, RoadParams, SyntheticRoad};
+use crate::road::{RoadError, RoadParams, RoadPreset, SyntheticRoad};
+
+/// `[source.synthetic]`: the seeded synthetic road (ISO 8608 profile through a 2-DOF quarter car).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SyntheticConfig {
+    pub road: RoadPreset,
+    pub seed: u64,
+    pub sample_rate_hz: f64,
+    /// Pace relative to real time (1 = real time; 0 = as fast as possible).
+    pub speed: f64,
+}
+
+impl Default for SyntheticConfig {
+    fn default() -> Self {
+        SyntheticConfig {
+            road: RoadPreset::Residential,
+            seed: 1,
+            sample_rate_hz: 1000.0,
+            speed: 1.0,
+        }
+    }
+}
 
 /// A synchronous generator of [`Sample`]s (used by `synth` and by the async source).
 pub struct SyntheticSamples {
@@ -46,15 +67,16 @@ impl SyntheticSamples {
 }
 
 /// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible),
-/// in batches of 10 ms. Returns when the receiver is gone.
-pub async fn run(cfg: SyntheticConfig, tx: mpsc::Sender<SourceEvent>) -> Result<(), RoadError> {
+/// in batches of 10 ms, host times from `ctx.clock`. Returns when the receiver is gone or a
+/// shutdown is requested.
+pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadError> {
     let mut gen = SyntheticSamples::new(&cfg)?;
     let connected = SourceEvent::Diagnostic(Diagnostic {
-        mono_time_ns: mono_now_ns(),
+        mono_time_ns: ctx.mono_ns(),
         kind: DiagnosticKind::Connected,
         detail: format!("synthetic {:?} road, seed {}", cfg.road, cfg.seed),
     });
-    if tx.send(connected).await.is_err() {
+    if ctx.send(connected).await.is_err() {
         return Ok(());
     }
     let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
@@ -64,13 +86,16 @@ pub async fn run(cfg: SyntheticConfig, tx: mpsc::Sender<SourceEvent>) -> Result<
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     loop {
         if cfg.speed > 0.0 {
-            tick.tick().await;
+            tokio::select! {
+                _ = tick.tick() => {}
+                _ = ctx.stopped() => return Ok(()),
+            }
         }
         for _ in 0..batch {
             let mut s = gen.next_sample();
-            s.host_time_ns = wall_now_ns();
-            s.mono_time_ns = mono_now_ns();
-            if tx.send(SourceEvent::Sample(s)).await.is_err() {
+            s.host_time_ns = ctx.wall_ns();
+            s.mono_time_ns = ctx.mono_ns();
+            if ctx.send(SourceEvent::Sample(s)).await.is_err() {
                 return Ok(());
             }
         }
