@@ -6,9 +6,9 @@ import os, re, sys
 
 CORE = {"envelope", "fatigue", "iso2631", "lanes", "named", "network", "quarter_car", "rainflow",
         "road", "stats", "strain_life", "sweep", "welch", "Named", "Sample"}
-BOTTOM = {"event", "clock", "field_error"}
+BOTTOM = {"proto", "event", "clock", "field_error"}
 ALLOWED = {
-    "event": set(), "clock": set(), "field_error": set(),
+    "proto": set(), "event": {"proto"}, "clock": set(), "field_error": set(),
     "codec": {"event"},
     "recording": BOTTOM,
     "sources": BOTTOM | {"codec", "recording"} | CORE,

@@ -1,7 +1,9 @@
 //! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`]
 //! (wrapped in a [`SourceEvent`]) and the gap detectors every source shares.
 //!
-//! Bottom layer: imports nothing else of the crate.
+//! Bottom layer: imports only the generated schema ([`crate::proto`]) for the kinds' names.
+
+use crate::proto::DiagnosticKindName;
 
 /// One accelerometer reading from the lower control arm.
 ///
@@ -103,19 +105,25 @@ pub enum DiagnosticKind {
 }
 
 impl DiagnosticKind {
-    /// Stable short name used in MCAP diagnostics and reports.
+    /// Stable short name used in MCAP diagnostics and reports: the value name of the schema's
+    /// `DiagnosticKindName` (`proto/springride.proto`).
     pub fn name(&self) -> &'static str {
+        self.schema_name().as_str_name()
+    }
+
+    /// The schema's name of this kind.
+    pub fn schema_name(&self) -> DiagnosticKindName {
         match self {
-            DiagnosticKind::Gap { .. } => "gap",
-            DiagnosticKind::CrcError => "crc_error",
-            DiagnosticKind::FramingError => "framing_error",
-            DiagnosticKind::Connected => "connected",
-            DiagnosticKind::Disconnected => "disconnected",
-            DiagnosticKind::Reconnected { .. } => "reconnected",
-            DiagnosticKind::CanError { .. } => "can_error",
-            DiagnosticKind::QueueDrop { .. } => "queue_drop",
-            DiagnosticKind::DiskFloor { .. } => "disk_floor",
-            DiagnosticKind::Other => "other",
+            DiagnosticKind::Gap { .. } => DiagnosticKindName::Gap,
+            DiagnosticKind::CrcError => DiagnosticKindName::CrcError,
+            DiagnosticKind::FramingError => DiagnosticKindName::FramingError,
+            DiagnosticKind::Connected => DiagnosticKindName::Connected,
+            DiagnosticKind::Disconnected => DiagnosticKindName::Disconnected,
+            DiagnosticKind::Reconnected { .. } => DiagnosticKindName::Reconnected,
+            DiagnosticKind::CanError { .. } => DiagnosticKindName::CanError,
+            DiagnosticKind::QueueDrop { .. } => DiagnosticKindName::QueueDrop,
+            DiagnosticKind::DiskFloor { .. } => DiagnosticKindName::DiskFloor,
+            DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }
 }

@@ -2,8 +2,9 @@
 //!
 //! Layers (see `ARCHITECTURE.md`); a module imports only modules of a lower layer:
 //!
-//! 0. [`event`] (samples, markers, diagnostics, gap detection), [`clock`] (host time),
-//!    [`field_error`] (a config error naming its field), and the pure core
+//! 0. [`proto`] (the recording schema's generated code), [`event`] (samples, markers,
+//!    diagnostics, gap detection), [`clock`] (host time), [`field_error`] (a config error
+//!    naming its field), and the pure core
 //!    (`springride-core`: [`quarter_car`], [`iso2631`], [`rainflow`], [`strain_life`],
 //!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], …).
 //! 1. [`codec`] (sans-IO decoders) and [`recording`] (MCAP writer, reader, inspect, recover).
@@ -22,6 +23,7 @@ pub use springride_core::{
 pub mod clock;
 pub mod event;
 pub mod field_error;
+pub mod proto;
 // Layer 1.
 pub mod codec;
 pub mod recording;

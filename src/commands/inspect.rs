@@ -3,8 +3,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
-
 use crate::recording::{inspect_file, FileReport};
 
 /// Arguments of `springride inspect`.
@@ -73,7 +71,7 @@ fn print_text(r: &FileReport) {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut reports = Vec::new();
     for f in &args.files {
-        let r = inspect_file(f).with_context(|| format!("inspecting {}", f.display()))?;
+        let r = inspect_file(f)?;
         if !args.json {
             print_text(&r);
         }

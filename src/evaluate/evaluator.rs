@@ -35,18 +35,17 @@ use crate::network::Model;
 use crate::rainflow::ResidueMode;
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError};
-use crate::welch::Welch;
+use crate::welch::{Welch, WelchError};
 
 /// Errors building the evaluator (bad parameters; names the variant).
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("stiffness variant {stiffness_n_per_mm} N/mm: {message}")]
-    Variant {
-        stiffness_n_per_mm: f64,
-        message: String,
-    },
-    #[error("{0}")]
-    Setup(String),
+    /// A variant's model or the shared fatigue / weighting setup (names the variant).
+    #[error(transparent)]
+    Sweep(#[from] SweepError),
+    /// The input statistics' Welch estimator.
+    #[error("analysis.welch_segment_len: {0}")]
+    Welch(#[source] WelchError),
 }
 
 /// Input-signal statistics of a segment.
@@ -246,20 +245,9 @@ impl Evaluator {
                 overdamped.join(", ")
             );
         }
-        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz).map_err(
-            |e| match e {
-                SweepError::QuarterCar {
-                    stiffness_n_per_mm,
-                    source,
-                } => PipelineError::Variant {
-                    stiffness_n_per_mm,
-                    message: source.to_string(),
-                },
-                e => PipelineError::Setup(e.to_string()),
-            },
-        )?;
-        let welch = Welch::new(sample_rate_hz, cfg.welch_segment_len)
-            .map_err(|e| PipelineError::Setup(format!("analysis.welch_segment_len: {e}")))?;
+        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?;
+        let welch =
+            Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,

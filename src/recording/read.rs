@@ -24,6 +24,7 @@ use super::writer::{
 };
 use crate::event::Sample;
 use crate::event::{Marker, SourceEvent};
+use crate::proto::field::accel_sample;
 
 /// MCAP magic, at both ends of a complete file.
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -325,8 +326,28 @@ fn fixed64(b: &[u8], i: &mut usize) -> Option<f64> {
     Some(f64::from_le_bytes(v))
 }
 
-/// Hand decoder of `springride.AccelSample` (what prost's derive does for the fields the
-/// recorder writes, without allocating). `None` on anything else (unknown field, bad
+/// Wire type of varint fields (protobuf encoding spec, "Message Structure").
+const WIRE_VARINT: u32 = 0;
+/// Wire type of 64-bit fields.
+const WIRE_I64: u32 = 1;
+
+/// A field's one-byte key `field_number << 3 | wire_type`.
+const fn key(field: u32, wire: u32) -> u8 {
+    assert!(field < 16, "a one-byte key needs a field number below 16");
+    ((field << 3) | wire) as u8
+}
+
+// Keys of `springride.AccelSample`, from the field numbers generated from the `.proto`.
+const KEY_SEQ: u8 = key(accel_sample::SEQ, WIRE_VARINT);
+const KEY_DAQ_TIME_US: u8 = key(accel_sample::DAQ_TIME_US, WIRE_VARINT);
+const KEY_HOST_TIME_NS: u8 = key(accel_sample::HOST_TIME_NS, WIRE_VARINT);
+const KEY_MONO_TIME_NS: u8 = key(accel_sample::MONO_TIME_NS, WIRE_VARINT);
+const KEY_AZ_MPS2: u8 = key(accel_sample::AZ_MPS2, WIRE_I64);
+const KEY_AX_MPS2: u8 = key(accel_sample::AX_MPS2, WIRE_I64);
+const KEY_AY_MPS2: u8 = key(accel_sample::AY_MPS2, WIRE_I64);
+
+/// Hand decoder of `springride.AccelSample` (what prost's generated code does for the fields
+/// the recorder writes, without allocating). `None` on anything else (unknown field, bad
 /// varint, truncation): the caller then falls back to prost, which is authoritative.
 #[inline(always)]
 pub fn decode_sample(b: &[u8]) -> Option<Sample> {
@@ -344,13 +365,13 @@ pub fn decode_sample(b: &[u8]) -> Option<Sample> {
         let key = b[i];
         i += 1;
         match key {
-            0x08 => s.seq = varint(b, &mut i)?,
-            0x10 => s.daq_time_us = Some(varint(b, &mut i)?),
-            0x18 => s.host_time_ns = varint(b, &mut i)? as i64,
-            0x20 => s.mono_time_ns = varint(b, &mut i)?,
-            0x29 => s.az_mps2 = fixed64(b, &mut i)?,
-            0x31 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
-            0x39 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
+            KEY_SEQ => s.seq = varint(b, &mut i)?,
+            KEY_DAQ_TIME_US => s.daq_time_us = Some(varint(b, &mut i)?),
+            KEY_HOST_TIME_NS => s.host_time_ns = varint(b, &mut i)? as i64,
+            KEY_MONO_TIME_NS => s.mono_time_ns = varint(b, &mut i)?,
+            KEY_AZ_MPS2 => s.az_mps2 = fixed64(b, &mut i)?,
+            KEY_AX_MPS2 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
+            KEY_AY_MPS2 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
             _ => return None,
         }
     }

@@ -1,18 +1,15 @@
-//! Protobuf wire types of the recording channels and their schema, built in code.
+//! Protobuf wire types of the recording channels and their schema (generated from the `.proto`).
 //!
 //! Why protobuf and not JSON: a sample is ~40 bytes of protobuf vs ~170 bytes of JSON before
 //! compression, encoding is ~2x faster (crate-notes: 1.9 M vs 1.0 M msg/s), `f64` values are
 //! carried as IEEE-754 bit patterns (bit-identical replay, NaN and -0.0 included), and
 //! Foxglove and the Python `mcap-protobuf-support` decoder read it from the schema alone.
 //!
-//! The schema is proto2 (`springride.proto`, package `springride`) so that optional fields
-//! (`daq_time_us`, `ax_mps2`, `ay_mps2`) have explicit presence without proto3 synthetic
-//! oneofs; the always-present fields are `required` so that `0.0`/`-0.0` are always written.
-//! The [`FileDescriptorSet`](prost_types::FileDescriptorSet) is built by hand (no `protoc`)
-//! and mirrors the `prost` derives below field by field (a test decodes with both).
+//! The schema is `proto/springride.proto` (proto2, package `springride`), the single source:
+//! `build.rs` generates the message types ([`crate::proto`]), the field numbers of the reader's
+//! hand decoder and the [`FileDescriptorSet`] stored in every recording.
 
-use prost_types::field_descriptor_proto::{Label, Type};
-use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
+use prost_types::FileDescriptorSet;
 
 /// Full protobuf name of the sample message (MCAP schema name).
 pub const SAMPLE_SCHEMA: &str = "springride.AccelSample";
@@ -21,24 +18,9 @@ pub const DIAGNOSTIC_SCHEMA: &str = "springride.Diagnostic";
 /// Full protobuf name of the marker message.
 pub const MARKER_SCHEMA: &str = "springride.SegmentMarker";
 
-/// One raw accelerometer sample (one MCAP message per sample).
-#[derive(Clone, PartialEq, prost::Message)]
-pub struct AccelSamplePb {
-    #[prost(uint64, required, tag = "1")]
-    pub seq: u64,
-    #[prost(uint64, optional, tag = "2")]
-    pub daq_time_us: Option<u64>,
-    #[prost(int64, required, tag = "3")]
-    pub host_time_ns: i64,
-    #[prost(uint64, required, tag = "4")]
-    pub mono_time_ns: u64,
-    #[prost(double, required, tag = "5")]
-    pub az_mps2: f64,
-    #[prost(double, optional, tag = "6")]
-    pub ax_mps2: Option<f64>,
-    #[prost(double, optional, tag = "7")]
-    pub ay_mps2: Option<f64>,
-}
+pub use crate::proto::{
+    AccelSample as AccelSamplePb, Diagnostic as DiagnosticPb, SegmentMarker as SegmentMarkerPb,
+};
 
 impl From<&crate::event::Sample> for AccelSamplePb {
     fn from(s: &crate::event::Sample) -> Self {
@@ -54,113 +36,22 @@ impl From<&crate::event::Sample> for AccelSamplePb {
     }
 }
 
-/// A diagnostic: kind name, the kind's counts, free-text detail.
-#[derive(Clone, PartialEq, prost::Message)]
-pub struct DiagnosticPb {
-    #[prost(uint64, required, tag = "1")]
-    pub mono_time_ns: u64,
-    #[prost(string, required, tag = "2")]
-    pub kind: String,
-    #[prost(string, required, tag = "3")]
-    pub detail: String,
-    #[prost(uint64, optional, tag = "4")]
-    pub after_seq: Option<u64>,
-    #[prost(uint64, optional, tag = "5")]
-    pub missing: Option<u64>,
-    #[prost(uint64, optional, tag = "6")]
-    pub downtime_ms: Option<u64>,
-    #[prost(string, optional, tag = "7")]
-    pub class: Option<String>,
-    #[prost(uint64, optional, tag = "8")]
-    pub count: Option<u64>,
-    #[prost(uint64, optional, tag = "9")]
-    pub free_bytes: Option<u64>,
-}
-
-/// A road-segment marker.
-#[derive(Clone, PartialEq, prost::Message)]
-pub struct SegmentMarkerPb {
-    #[prost(double, required, tag = "1")]
-    pub time_s: f64,
-    #[prost(string, required, tag = "2")]
-    pub label: String,
-}
-
-fn field(name: &str, number: i32, ty: Type, label: Label) -> FieldDescriptorProto {
-    FieldDescriptorProto {
-        name: Some(name.to_string()),
-        number: Some(number),
-        label: Some(label as i32),
-        r#type: Some(ty as i32),
-        json_name: Some(name.to_string()),
-        ..Default::default()
-    }
-}
-
-fn message(name: &str, fields: Vec<FieldDescriptorProto>) -> DescriptorProto {
-    DescriptorProto {
-        name: Some(name.to_string()),
-        field: fields,
-        ..Default::default()
-    }
-}
-
-/// The `FileDescriptorSet` describing all three messages (one file, `springride.proto`).
+/// The `FileDescriptorSet` describing all messages (one file, `springride.proto`).
 pub fn file_descriptor_set() -> FileDescriptorSet {
-    use Label::{Optional as Opt, Required as Req};
-    let sample = message(
-        "AccelSample",
-        vec![
-            field("seq", 1, Type::Uint64, Req),
-            field("daq_time_us", 2, Type::Uint64, Opt),
-            field("host_time_ns", 3, Type::Int64, Req),
-            field("mono_time_ns", 4, Type::Uint64, Req),
-            field("az_mps2", 5, Type::Double, Req),
-            field("ax_mps2", 6, Type::Double, Opt),
-            field("ay_mps2", 7, Type::Double, Opt),
-        ],
-    );
-    let diagnostic = message(
-        "Diagnostic",
-        vec![
-            field("mono_time_ns", 1, Type::Uint64, Req),
-            field("kind", 2, Type::String, Req),
-            field("detail", 3, Type::String, Req),
-            field("after_seq", 4, Type::Uint64, Opt),
-            field("missing", 5, Type::Uint64, Opt),
-            field("downtime_ms", 6, Type::Uint64, Opt),
-            field("class", 7, Type::String, Opt),
-            field("count", 8, Type::Uint64, Opt),
-            field("free_bytes", 9, Type::Uint64, Opt),
-        ],
-    );
-    let marker = message(
-        "SegmentMarker",
-        vec![
-            field("time_s", 1, Type::Double, Req),
-            field("label", 2, Type::String, Req),
-        ],
-    );
-    FileDescriptorSet {
-        file: vec![FileDescriptorProto {
-            name: Some("springride.proto".to_string()),
-            package: Some("springride".to_string()),
-            message_type: vec![sample, diagnostic, marker],
-            syntax: Some("proto2".to_string()),
-            ..Default::default()
-        }],
-    }
+    prost::Message::decode(crate::proto::FILE_DESCRIPTOR_SET)
+        .expect("build.rs encoded a valid FileDescriptorSet")
 }
 
 /// The serialized descriptor set: the MCAP schema data of every protobuf channel.
 pub fn schema_bytes() -> Vec<u8> {
-    prost::Message::encode_to_vec(&file_descriptor_set())
+    crate::proto::FILE_DESCRIPTOR_SET.to_vec()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use prost::Message;
+    use prost_types::field_descriptor_proto::Type;
 
     /// Decode a message by walking the descriptor (an independent reading of the wire format)
     /// and check every field number/wire type the derive wrote is declared with that type.
@@ -213,5 +104,23 @@ mod tests {
         // The set itself round-trips through prost.
         let set2 = FileDescriptorSet::decode(schema_bytes().as_slice()).expect("set");
         assert_eq!(set2, set);
+    }
+
+    /// The schema names the recorder writes are the generated types' full names.
+    #[test]
+    fn schema_names_are_the_generated_full_names() {
+        use prost::Name;
+        assert_eq!(SAMPLE_SCHEMA, AccelSamplePb::full_name());
+        assert_eq!(DIAGNOSTIC_SCHEMA, DiagnosticPb::full_name());
+        assert_eq!(MARKER_SCHEMA, SegmentMarkerPb::full_name());
+        let set = file_descriptor_set();
+        assert_eq!(set.file.len(), 1);
+        assert_eq!(set.file[0].name(), "springride.proto");
+        assert_eq!(set.file[0].package(), "springride");
+        assert_eq!(set.file[0].syntax(), "proto2");
+        assert!(
+            set.file[0].source_code_info.is_none(),
+            "no comments in recordings"
+        );
     }
 }

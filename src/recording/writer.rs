@@ -879,29 +879,29 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
 
 /// Inverse of [`diagnostic_to_pb`]; `None` for an unknown kind name.
 pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
-    let kind = match pb.kind.as_str() {
-        "gap" => DiagnosticKind::Gap {
+    use crate::proto::DiagnosticKindName as N;
+    let kind = match N::from_str_name(&pb.kind)? {
+        N::Gap => DiagnosticKind::Gap {
             after_seq: pb.after_seq.unwrap_or(0),
             missing: pb.missing.unwrap_or(0),
         },
-        "crc_error" => DiagnosticKind::CrcError,
-        "framing_error" => DiagnosticKind::FramingError,
-        "connected" => DiagnosticKind::Connected,
-        "disconnected" => DiagnosticKind::Disconnected,
-        "reconnected" => DiagnosticKind::Reconnected {
+        N::CrcError => DiagnosticKind::CrcError,
+        N::FramingError => DiagnosticKind::FramingError,
+        N::Connected => DiagnosticKind::Connected,
+        N::Disconnected => DiagnosticKind::Disconnected,
+        N::Reconnected => DiagnosticKind::Reconnected {
             downtime_ms: pb.downtime_ms.unwrap_or(0),
         },
-        "can_error" => DiagnosticKind::CanError {
+        N::CanError => DiagnosticKind::CanError {
             class: pb.class.unwrap_or_default(),
         },
-        "queue_drop" => DiagnosticKind::QueueDrop {
+        N::QueueDrop => DiagnosticKind::QueueDrop {
             count: pb.count.unwrap_or(0),
         },
-        "disk_floor" => DiagnosticKind::DiskFloor {
+        N::DiskFloor => DiagnosticKind::DiskFloor {
             free_bytes: pb.free_bytes.unwrap_or(0),
         },
-        "other" => DiagnosticKind::Other,
-        _ => return None,
+        N::Other => DiagnosticKind::Other,
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,

@@ -10,10 +10,12 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
+use super::candump::CandumpError;
+use super::csv::CsvError;
 use super::SourceContext;
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
-use crate::recording::{read_events, RecordedEvent};
+use crate::recording::{read_events, RecordError, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
 /// where the format reader knows it).
@@ -23,8 +25,19 @@ pub enum ReplayError {
     UnknownType { path: PathBuf },
     #[error("{path}: a candump log needs a `[source.can]` signal definition to decode")]
     NoCanSignal { path: PathBuf },
-    #[error("{path}: {message}")]
-    Read { path: PathBuf, message: String },
+    /// Reading an MCAP recording (the error names the file and byte offset).
+    #[error(transparent)]
+    Mcap(#[from] RecordError),
+    /// Reading a CSV file (the error names the file, line and column).
+    #[error(transparent)]
+    Csv(#[from] CsvError),
+    /// Reading a candump log (the error names the file and line).
+    #[error(transparent)]
+    Candump(#[from] CandumpError),
+    #[error(
+        "{path}: too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+    )]
+    TooFewTimestamps { path: PathBuf },
 }
 
 /// The kinds of file replay understands, by extension.
@@ -100,13 +113,6 @@ pub enum EventIter {
     },
 }
 
-fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
-    ReplayError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 impl Iterator for EventIter {
     type Item = Result<SourceEvent, ReplayError>;
 
@@ -114,19 +120,15 @@ impl Iterator for EventIter {
     fn next(&mut self) -> Option<Self::Item> {
         match self {
             // Results stored in an MCAP are skipped (they are outputs, not inputs).
-            EventIter::Mcap { path, reader } => loop {
+            EventIter::Mcap { reader, .. } => loop {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => return Some(Err(read_error(path, &e))),
+                    Err(e) => return Some(Err(e.into())),
                 }
             },
-            EventIter::Csv { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
-            EventIter::Candump { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
+            EventIter::Csv { reader, .. } => Some(reader.next()?.map_err(ReplayError::from)),
+            EventIter::Candump { reader, .. } => Some(reader.next()?.map_err(ReplayError::from)),
         }
     }
 }
@@ -136,13 +138,13 @@ impl EventIter {
     /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
     pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
         match self {
-            EventIter::Mcap { path, mut reader } => reader
+            EventIter::Mcap { mut reader, .. } => reader
                 .for_each_event(|ev| {
                     if let RecordedEvent::Source(ev) = ev {
                         f(ev);
                     }
                 })
-                .map_err(|e| read_error(&path, &e)),
+                .map_err(ReplayError::from),
             other => {
                 for ev in other {
                     f(&ev?);
@@ -162,12 +164,11 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let p = path.to_path_buf();
     match kind {
         FileKind::Mcap => {
-            let reader = read_events(path).map_err(|e| read_error(path, &e))?;
+            let reader = read_events(path)?;
             Ok(EventIter::Mcap { path: p, reader })
         }
         FileKind::Csv => {
-            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_error(path, &e))?
+            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)?
                 .with_clock(opts.clock.clone());
             Ok(EventIter::Csv { path: p, reader })
         }
@@ -175,8 +176,7 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            let reader =
-                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?;
+            let reader = super::candump::CandumpReader::open(path, can)?;
             Ok(EventIter::Candump { path: p, reader })
         }
     }
@@ -199,11 +199,8 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
         .filter(|d| *d > 0.0)
         .collect();
     if dts.is_empty() {
-        return Err(ReplayError::Read {
+        return Err(ReplayError::TooFewTimestamps {
             path: path.to_path_buf(),
-            message:
-                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-                    .into(),
         });
     }
     dts.sort_by(|a, b| a.total_cmp(b));
