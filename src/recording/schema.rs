@@ -117,7 +117,8 @@ mod tests {
         assert_eq!(set.file.len(), 1);
         assert_eq!(set.file[0].name(), "springride.proto");
         assert_eq!(set.file[0].package(), "springride");
-        assert_eq!(set.file[0].syntax(), "proto2");
+        // protox leaves `syntax` unset for proto2, which descriptor.proto defines as proto2.
+        assert!(matches!(set.file[0].syntax(), "" | "proto2"));
         assert!(
             set.file[0].source_code_info.is_none(),
             "no comments in recordings"
