@@ -17,6 +17,7 @@ pub use springride_core::{
 // Shell.
 pub mod commands;
 pub mod config;
+pub mod model_file;
 pub mod pipeline;
 pub mod record;
 pub mod report;

@@ -344,7 +344,7 @@ fn analyze_with_a_trained_model_adds_the_prediction() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let segs = json_lines(&String::from_utf8(o.stdout).unwrap());
-    let m = springride::network::Model::load(&model).unwrap();
+    let m = springride::model_file::load(&model).unwrap();
     for v in segs[0]["variants"].as_array().unwrap() {
         let fnat = v["natural_frequency_hz"].as_f64().unwrap();
         let life = v["blocks_to_failure"].as_f64().unwrap();

@@ -1,7 +1,6 @@
 //! `springride train` / `springride predict` end to end on fixtures/paper_table2.csv.
 
 use assert_cmd::Command;
-use springride::network::Model;
 use std::path::{Path, PathBuf};
 
 fn fixture() -> PathBuf {
@@ -69,7 +68,7 @@ fn train_writes_model_and_prints_statistics() {
 fn predict_single_and_batch() {
     let dir = tempfile::tempdir().unwrap();
     let (model_path, _) = train_model(dir.path());
-    let model = Model::load(&model_path).unwrap();
+    let model = springride::model_file::load(&model_path).unwrap();
 
     let out = Command::cargo_bin("springride")
         .unwrap()

@@ -7,6 +7,7 @@
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use springride::model_file;
 use springride::network::{
     fit_stats, parse_table, random_split, read_table, repeated_splits, train, Damping, Division,
     EpochOutcome, LeastSquares, LevenbergMarquardt, LifeTransform, LinearRegression, LmConfig,
@@ -563,7 +564,7 @@ fn same_seed_same_model_bit_for_bit() {
             .collect()
     };
     assert_eq!(bits(&a.model), bits(&b.model));
-    assert_eq!(a.model.to_json(), b.model.to_json());
+    assert_eq!(model_file::to_json(&a.model), model_file::to_json(&b.model));
     let c = train(
         &obs,
         &TrainConfig {
@@ -627,14 +628,14 @@ fn model_json_round_trip_and_errors() {
     let rep = train(&obs, &TrainConfig::default()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.json");
-    rep.model.save(&path).unwrap();
+    model_file::save(&rep.model, &path).unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(v["format"], "springride-ann/1");
     assert_eq!(v["hidden"], 2);
     assert_eq!(v["life_transform"], "log10");
     assert!(v["training"]["network"]["test"]["r2"].is_number());
-    let back = Model::load(&path).unwrap();
+    let back = model_file::load(&path).unwrap();
     assert_eq!(back.hidden(), 2);
     assert_eq!(back.training().unwrap().split, rep.record.split);
     // serde_json without `float_roundtrip` may parse a float 1 ULP off: compare closely.
@@ -650,12 +651,15 @@ fn model_json_round_trip_and_errors() {
     assert!(err.to_string().contains("life_blocks"), "{err}");
 
     let wrong = text.replace("springride-ann/1", "springride-ann/9");
-    let err = Model::from_json(&wrong).unwrap_err();
-    assert!(matches!(err, NetworkError::Format { .. }), "{err}");
+    let err = model_file::from_json(&wrong).unwrap_err();
+    assert!(
+        matches!(err.model_error(), Some(NetworkError::Format { .. })),
+        "{err}"
+    );
     let short = text.replacen("\"b1\": [", "\"b1\": [0.5, ", 1);
-    let err = Model::from_json(&short).unwrap_err();
+    let err = model_file::from_json(&short).unwrap_err();
     assert!(err.to_string().contains("weights.b1"), "{err}");
-    let err = Model::load(dir.path().join("missing.json")).unwrap_err();
+    let err = model_file::load(dir.path().join("missing.json")).unwrap_err();
     assert!(err.to_string().contains("missing.json"), "{err}");
 }
 

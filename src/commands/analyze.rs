@@ -241,7 +241,9 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
 pub fn load_model(cfg: &AnalysisConfig) -> anyhow::Result<Option<Model>> {
     cfg.model
         .as_ref()
-        .map(|p| Model::load(p).with_context(|| format!("loading model {}", p.display())))
+        .map(|p| {
+            crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))
+        })
         .transpose()
 }
 

@@ -28,7 +28,7 @@ pub struct Args {
 
 /// Run `springride predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = Model::load(&args.model)
+    let model = crate::model_file::load(&args.model)
         .with_context(|| format!("loading model {}", args.model.display()))?;
     match (args.csv, args.natural_frequency_hz, args.life_blocks) {
         (Some(path), _, _) => batch(&model, &path),

@@ -64,9 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.lm.damping = Damping::Marquardt;
     }
     let report = train(&table.observations, &config).context("training the network")?;
-    report
-        .model
-        .save(&args.out)
+    crate::model_file::save(&report.model, &args.out)
         .with_context(|| format!("writing model {}", args.out.display()))?;
     let repeats = if args.repeats > 0 {
         Some(

@@ -124,7 +124,9 @@ impl<const N: usize> Lanes<N> {
         Self(out)
     }
 
-    /// Compensated `sum += x` per lane, as `iso2631::add_compensated` (TwoSum).
+    /// Kahan–Babuška (Neumaier) compensated `sum += x` per lane: `c` collects the exact
+    /// rounding error of each `sum + x`, computed branch-free by Knuth's TwoSum (the same value
+    /// Neumaier's branch on `|sum| ≥ |x|` gives, and it vectorises).
     #[inline(always)]
     pub fn add_compensated(sum: &mut Self, c: &mut Self, x: Self) {
         let t = *sum + x;
@@ -241,13 +243,20 @@ mod tests {
     }
 
     #[test]
-    fn compensated_sum_matches_scalar_neumaier() {
+    fn compensated_sum_matches_neumaier() {
+        // Neumaier's branching form, written out here as the reference.
         let xs = [1e16, 1.0, -1e16, 3.0, 1e-3, -2.5e15, 7.0];
         let (mut s, mut c) = (Lanes::<4>::default(), Lanes::<4>::default());
         let (mut ss, mut cs) = (0.0f64, 0.0f64);
         for &x in &xs {
             Lanes::add_compensated(&mut s, &mut c, Lanes::splat(x));
-            crate::iso2631::add_compensated(&mut ss, &mut cs, x);
+            let t = ss + x;
+            cs += if ss.abs() >= x.abs() {
+                (ss - t) + x
+            } else {
+                (x - t) + ss
+            };
+            ss = t;
         }
         assert_eq!(s.0[0], ss);
         assert_eq!(c.0[2], cs);

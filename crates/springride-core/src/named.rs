@@ -41,18 +41,16 @@ mod tests {
     /// The names are serde's names, so a config file and a flag take the same word.
     #[test]
     fn names_round_trip_and_match_serde() {
+        use serde::de::{value::Error, value::StrDeserializer, Deserialize};
+        fn serde_name(name: &str) -> StrDeserializer<'_, Error> {
+            StrDeserializer::new(name)
+        }
         for &h in Hold::ALL {
             assert_eq!(Hold::from_name(h.name()), Some(h));
-            assert_eq!(
-                serde_json::to_string(&h).unwrap(),
-                format!("\"{}\"", h.name())
-            );
+            assert_eq!(Hold::deserialize(serde_name(h.name())), Ok(h));
         }
         for &m in LifeModel::ALL {
-            assert_eq!(
-                serde_json::to_string(&m).unwrap(),
-                format!("\"{}\"", m.name())
-            );
+            assert_eq!(LifeModel::deserialize(serde_name(m.name())), Ok(m));
         }
         assert_eq!(Hold::from_name("nope"), None);
     }

@@ -22,6 +22,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::lanes::Lanes;
+
 /// Standard gravity, m/s² (ISO 80000-3).
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
 
@@ -221,26 +223,113 @@ pub struct CarCoefficients {
     pub inv_motion_ratio: f64,
 }
 
-/// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]).
+/// The discretised 1-DOF model in `N` lanes, one variant per lane (lanes left at their default
+/// are all zero and output 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct CarLanes<const N: usize> {
+    p00: Lanes<N>,
+    p01: Lanes<N>,
+    p10: Lanes<N>,
+    p11: Lanes<N>,
+    gp0: Lanes<N>,
+    gp1: Lanes<N>,
+    gc0: Lanes<N>,
+    gc1: Lanes<N>,
+    neg_k_over_m: Lanes<N>,
+    c_over_m: Lanes<N>,
+    k: Lanes<N>,
+    preload: Lanes<N>,
+    inv_mr: Lanes<N>,
+}
+
+impl<const N: usize> CarLanes<N> {
+    /// Lane `j` runs the model `c`.
+    pub(crate) fn set_lane(&mut self, j: usize, c: &CarCoefficients) {
+        self.p00.0[j] = c.phi[0][0];
+        self.p01.0[j] = c.phi[0][1];
+        self.p10.0[j] = c.phi[1][0];
+        self.p11.0[j] = c.phi[1][1];
+        self.gp0.0[j] = c.g_prev[0];
+        self.gp1.0[j] = c.g_prev[1];
+        self.gc0.0[j] = c.g_cur[0];
+        self.gc1.0[j] = c.g_cur[1];
+        self.neg_k_over_m.0[j] = -c.k_over_m;
+        self.c_over_m.0[j] = c.c_over_m;
+        self.k.0[j] = c.k_n_per_m;
+        self.preload.0[j] = c.preload_n;
+        self.inv_mr.0[j] = c.inv_motion_ratio;
+    }
+
+    /// The model of lane `j`.
+    fn lane(&self, j: usize) -> CarCoefficients {
+        CarCoefficients {
+            phi: [
+                [self.p00.0[j], self.p01.0[j]],
+                [self.p10.0[j], self.p11.0[j]],
+            ],
+            g_prev: [self.gp0.0[j], self.gp1.0[j]],
+            g_cur: [self.gc0.0[j], self.gc1.0[j]],
+            k_over_m: -self.neg_k_over_m.0[j],
+            c_over_m: self.c_over_m.0[j],
+            k_n_per_m: self.k.0[j],
+            preload_n: self.preload.0[j],
+            inv_motion_ratio: self.inv_mr.0[j],
+        }
+    }
+}
+
+/// The outputs of [`CarState::push`] per lane (see [`QuarterCarOutput`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CarLaneOutput<const N: usize> {
+    pub(crate) deflection_m: Lanes<N>,
+    pub(crate) spring_force_n: Lanes<N>,
+    pub(crate) sprung_accel_mps2: Lanes<N>,
+}
+
+/// State `(z, ż)` and the previous input of the 1-DOF model in `N` lanes: the one
+/// implementation behind [`QuarterCar`] (width 1) and the sweep's variants.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct CarState<const N: usize> {
+    z_m: Lanes<N>,
+    v_mps: Lanes<N>,
+    u_prev: Lanes<N>,
+}
+
+impl<const N: usize> CarState<N> {
+    /// One sample of the measured acceleration `a_u_mps2` (the same in every lane); `started`:
+    /// a sample came before (the first one is the input at t = 0, the state stays at rest).
+    #[inline(always)]
+    pub(crate) fn push(
+        &mut self,
+        c: &CarLanes<N>,
+        a_u_mps2: f64,
+        started: bool,
+    ) -> CarLaneOutput<N> {
+        let u = Lanes::splat(a_u_mps2) * c.inv_mr;
+        if started {
+            let (z, v, up) = (self.z_m, self.v_mps, self.u_prev);
+            self.z_m = c.p00 * z + c.p01 * v + c.gp0 * up + c.gc0 * u;
+            self.v_mps = c.p10 * z + c.p11 * v + c.gp1 * up + c.gc1 * u;
+        }
+        self.u_prev = u;
+        let deflection_m = -self.z_m;
+        CarLaneOutput {
+            deflection_m,
+            spring_force_n: c.k * deflection_m + c.preload,
+            sprung_accel_mps2: c.neg_k_over_m * self.z_m - c.c_over_m * self.v_mps,
+        }
+    }
+}
+
+/// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]): [`CarState`] at width 1.
 ///
 /// Starts at rest at static equilibrium; the first pushed sample is the input at t = 0.
 #[derive(Clone, Debug)]
 pub struct QuarterCar {
     params: QuarterCarParams,
     sample_rate_hz: f64,
-    // x[k+1] = phi x[k] + g_prev u[k] + g_cur u[k+1]
-    phi: [[f64; 2]; 2],
-    g_prev: [f64; 2],
-    g_cur: [f64; 2],
-    k_over_m: f64,
-    c_over_m: f64,
-    k_n_per_m: f64,
-    preload_n: f64,
-    inv_motion_ratio: f64,
-    // state
-    z_m: f64,
-    v_mps: f64,
-    u_prev: f64,
+    coef: CarLanes<1>,
+    state: CarState<1>,
     started: bool,
 }
 
@@ -262,24 +351,29 @@ impl QuarterCar {
         if all.clone().any(|v| !v.is_finite()) {
             return Err(QuarterCarError::Discretisation { model: "1-DOF" });
         }
+        let mut coef = CarLanes::default();
+        coef.set_lane(
+            0,
+            &CarCoefficients {
+                phi: [[phi[(0, 0)], phi[(0, 1)]], [phi[(1, 0)], phi[(1, 1)]]],
+                g_prev: [gp[0], gp[1]],
+                g_cur: [gc[0], gc[1]],
+                k_over_m: k / m,
+                c_over_m: c / m,
+                k_n_per_m: k,
+                preload_n: if params.include_preload {
+                    m * STANDARD_GRAVITY_MPS2
+                } else {
+                    0.0
+                },
+                inv_motion_ratio: 1.0 / params.motion_ratio,
+            },
+        );
         Ok(QuarterCar {
             params: params.clone(),
             sample_rate_hz,
-            phi: [[phi[(0, 0)], phi[(0, 1)]], [phi[(1, 0)], phi[(1, 1)]]],
-            g_prev: [gp[0], gp[1]],
-            g_cur: [gc[0], gc[1]],
-            k_over_m: k / m,
-            c_over_m: c / m,
-            k_n_per_m: k,
-            preload_n: if params.include_preload {
-                m * STANDARD_GRAVITY_MPS2
-            } else {
-                0.0
-            },
-            inv_motion_ratio: 1.0 / params.motion_ratio,
-            z_m: 0.0,
-            v_mps: 0.0,
-            u_prev: 0.0,
+            coef,
+            state: CarState::default(),
             started: false,
         })
     }
@@ -288,45 +382,23 @@ impl QuarterCar {
     /// and returns the outputs at that sample's instant.
     #[inline]
     pub fn push(&mut self, a_u_mps2: f64) -> QuarterCarOutput {
-        let u = a_u_mps2 * self.inv_motion_ratio;
-        if self.started {
-            let (z, v) = (self.z_m, self.v_mps);
-            let up = self.u_prev;
-            self.z_m =
-                self.phi[0][0] * z + self.phi[0][1] * v + self.g_prev[0] * up + self.g_cur[0] * u;
-            self.v_mps =
-                self.phi[1][0] * z + self.phi[1][1] * v + self.g_prev[1] * up + self.g_cur[1] * u;
-        } else {
-            self.started = true;
-        }
-        self.u_prev = u;
-        let deflection_m = -self.z_m;
+        let started = std::mem::replace(&mut self.started, true);
+        let o = self.state.push(&self.coef, a_u_mps2, started);
         QuarterCarOutput {
-            deflection_m,
-            spring_force_n: self.k_n_per_m * deflection_m + self.preload_n,
-            sprung_accel_mps2: -self.k_over_m * self.z_m - self.c_over_m * self.v_mps,
+            deflection_m: o.deflection_m.0[0],
+            spring_force_n: o.spring_force_n.0[0],
+            sprung_accel_mps2: o.sprung_accel_mps2.0[0],
         }
     }
 
     /// The discretised model (what [`QuarterCar::push`] computes with).
     pub fn coefficients(&self) -> CarCoefficients {
-        CarCoefficients {
-            phi: self.phi,
-            g_prev: self.g_prev,
-            g_cur: self.g_cur,
-            k_over_m: self.k_over_m,
-            c_over_m: self.c_over_m,
-            k_n_per_m: self.k_n_per_m,
-            preload_n: self.preload_n,
-            inv_motion_ratio: self.inv_motion_ratio,
-        }
+        self.coef.lane(0)
     }
 
     /// Back to rest at static equilibrium; the next sample is t = 0 again.
     pub fn reset(&mut self) {
-        self.z_m = 0.0;
-        self.v_mps = 0.0;
-        self.u_prev = 0.0;
+        self.state = CarState::default();
         self.started = false;
     }
 
@@ -342,7 +414,7 @@ impl QuarterCar {
 
     /// Relative displacement `z = x_s − x_u` (m) and velocity `ż` (m/s) at the last sample.
     pub fn state(&self) -> (f64, f64) {
-        (self.z_m, self.v_mps)
+        (self.state.z_m.0[0], self.state.v_mps.0[0])
     }
 }
 

@@ -23,7 +23,7 @@
 //! `N_f = ∞`. No endurance limit is applied (the curves are pure power laws).
 
 use crate::rainflow::Cycle;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use thiserror::Error;
 
 /// Errors from material or model parameters.
@@ -220,14 +220,8 @@ impl StrainLife {
         let inv_n = 1.0 / m.cyclic_hardening_exp;
         let ln_k_pow = inv_n * m.cyclic_strength_coeff_mpa.ln();
         let ln_e = m.youngs_modulus_mpa.ln();
-        let neuber_seed = (local == LocalModel::Neuber).then(|| {
-            let key = [
-                m.youngs_modulus_mpa.to_bits(),
-                m.cyclic_strength_coeff_mpa.to_bits(),
-                m.cyclic_hardening_exp.to_bits(),
-            ];
-            cached_table(0, key, || neuber_seed_table(ln_e, ln_k_pow, 1.0 + inv_n))
-        });
+        let neuber_seed = (local == LocalModel::Neuber)
+            .then(|| Arc::new(neuber_seed_table(ln_e, ln_k_pow, 1.0 + inv_n)));
         let (sf, b, ef, c, e) = (
             m.fatigue_strength_coeff_mpa,
             m.fatigue_strength_exp,
@@ -305,30 +299,36 @@ impl StrainLife {
     /// `(σ, ε, ln σ)` of Neuber on the cyclic curve for finite `s > 0`.
     #[inline]
     fn neuber_abs(&self, s: f64) -> (f64, f64, f64) {
-        if let Some(u0) = self.neuber_seed.as_ref().and_then(|t| t.seed(s)) {
-            let p = 1.0 + self.inv_n;
-            let sigma0 = u0.exp();
-            let a = sigma0 * sigma0 * self.inv_e;
-            let q = (p * u0 - self.ln_k_pow).exp();
-            let sum = a + q;
-            let inv_sum = 1.0 / sum;
-            let h = ln_1p_small(sum * self.m.youngs_modulus_mpa / (s * s) - 1.0);
-            let d1 = (2.0 * a + p * q) * inv_sum;
-            let d2 = (4.0 * a + p * p * q) * inv_sum - d1 * d1;
-            let du = halley_step(h, d1, d2);
-            // Halley leaves ≤ K·|du|³ with K = |h‴|/(6h′) + (h″/2h′)² < 600 (h′ ≥ 2, h″ and
-            // h‴ are the 2nd/3rd cumulants of {2, 1 + 1/n'}): < 2e-17 for |du| ≤ 3e-7.
-            if du.abs() <= 3e-7 {
-                let sigma = sigma0 * (1.0 + du * (1.0 + 0.5 * du));
-                let eps = s * s / (self.m.youngs_modulus_mpa * sigma);
-                return (sigma, eps, u0 + du);
-            }
-            #[cfg(test)]
-            tests::REJECTED_SEEDS.with(|n| n.set(n.get() + 1));
+        if let Some(r) = self.neuber_seeded(s) {
+            return r;
         }
         let u = self.neuber_u_full(s);
         let sigma = u.exp();
         (sigma, s * s / (self.m.youngs_modulus_mpa * sigma), u)
+    }
+
+    /// The table-seeded Halley solve of [`StrainLife::neuber_abs`]; `None` when `s` is outside
+    /// the table or the step is rejected (the caller then falls back to the full solve).
+    #[inline]
+    fn neuber_seeded(&self, s: f64) -> Option<(f64, f64, f64)> {
+        let u0 = self.neuber_seed.as_ref()?.seed(s)?;
+        let p = 1.0 + self.inv_n;
+        let sigma0 = u0.exp();
+        let a = sigma0 * sigma0 * self.inv_e;
+        let q = (p * u0 - self.ln_k_pow).exp();
+        let sum = a + q;
+        let inv_sum = 1.0 / sum;
+        let h = ln_1p_small(sum * self.m.youngs_modulus_mpa / (s * s) - 1.0);
+        let d1 = (2.0 * a + p * q) * inv_sum;
+        let d2 = (4.0 * a + p * p * q) * inv_sum - d1 * d1;
+        let du = halley_step(h, d1, d2);
+        // Halley leaves ≤ K·|du|³ with K = |h‴|/(6h′) + (h″/2h′)² < 600 (h′ ≥ 2, h″ and
+        // h‴ are the 2nd/3rd cumulants of {2, 1 + 1/n'}): < 2e-17 for |du| ≤ 3e-7.
+        (du.abs() <= 3e-7).then(|| {
+            let sigma = sigma0 * (1.0 + du * (1.0 + 0.5 * du));
+            let eps = s * s / (self.m.youngs_modulus_mpa * sigma);
+            (sigma, eps, u0 + du)
+        })
     }
 
     /// Reference Neuber cyclic solve (the algorithm before the seed tables), for `S ≠ 0` finite.
@@ -575,9 +575,7 @@ struct TwoTermCurve {
 
 impl TwoTermCurve {
     fn new(a: f64, alpha: f64, b: f64, beta: f64) -> Self {
-        let table = cached_table(2, [alpha.to_bits(), beta.to_bits(), 0], || {
-            two_term_seed_table(alpha, beta)
-        });
+        let table = Arc::new(two_term_seed_table(alpha, beta));
         let ln_a = a.ln();
         let mut c = Self {
             a,
@@ -632,30 +630,36 @@ impl TwoTermCurve {
         if p >= a + self.b {
             return 1.0;
         }
-        if let Some(y0) = self.table.seed(p * inv_k) {
-            let x0 = ln_lambda + y0;
-            let ta = (ln_a + self.alpha * x0).exp();
-            let tb = (self.ln_b + self.beta * x0).exp();
-            // Independent of the step: off the critical path.
-            let r0 = x0.exp();
-            let sum = ta + tb;
-            let inv_sum = 1.0 / sum;
-            let g = ln_1p_small(sum / p - 1.0);
-            let d1 = (self.alpha * ta + self.beta * tb) * inv_sum;
-            let d2 =
-                (self.alpha * self.alpha * ta + self.beta * self.beta * tb) * inv_sum - d1 * d1;
-            let dx = halley_step(g, d1, d2);
-            // Halley leaves ≤ K·|dx|³, K = |g‴|/(6|g′|) + (g″/2g′)² ≲ 3 (|g′| ≥ |α|, g″ and
-            // g‴ the cumulants of {α, β}): < 2e-16 for |dx| ≤ 4e-6.
-            if dx.abs() <= 4e-6 {
-                // e^{x0+dx} (series error dx⁴/24 < 1e-22).
-                let r = r0 * (1.0 + dx * (1.0 + dx * (0.5 + dx * (1.0 / 6.0))));
-                return r.max(1.0);
-            }
-            #[cfg(test)]
-            tests::REJECTED_SEEDS.with(|n| n.set(n.get() + 1));
+        if let Some(r) = self.seeded(p, ln_a, ln_lambda, inv_k) {
+            return r;
         }
         solve_reversals(p, a, self.alpha, self.b, self.beta)
+    }
+}
+
+impl TwoTermCurve {
+    /// The table-seeded Halley solve of [`TwoTermCurve::solve`] for `0 < p < A + B`; `None`
+    /// when `P/K` is outside the table or the step is rejected (the caller then falls back to
+    /// [`solve_reversals`]).
+    #[inline]
+    fn seeded(&self, p: f64, ln_a: f64, ln_lambda: f64, inv_k: f64) -> Option<f64> {
+        let y0 = self.table.seed(p * inv_k)?;
+        let x0 = ln_lambda + y0;
+        let ta = (ln_a + self.alpha * x0).exp();
+        let tb = (self.ln_b + self.beta * x0).exp();
+        // Independent of the step: off the critical path.
+        let r0 = x0.exp();
+        let sum = ta + tb;
+        let inv_sum = 1.0 / sum;
+        let g = ln_1p_small(sum / p - 1.0);
+        let d1 = (self.alpha * ta + self.beta * tb) * inv_sum;
+        let d2 = (self.alpha * self.alpha * ta + self.beta * self.beta * tb) * inv_sum - d1 * d1;
+        let dx = halley_step(g, d1, d2);
+        // Halley leaves ≤ K·|dx|³, K = |g‴|/(6|g′|) + (g″/2g′)² ≲ 3 (|g′| ≥ |α|, g″ and
+        // g‴ the cumulants of {α, β}): < 2e-16 for |dx| ≤ 4e-6.
+        // e^{x0+dx} (series error dx⁴/24 < 1e-22).
+        (dx.abs() <= 4e-6)
+            .then(|| (r0 * (1.0 + dx * (1.0 + dx * (0.5 + dx * (1.0 / 6.0))))).max(1.0))
     }
 }
 
@@ -797,30 +801,6 @@ fn two_term_seed_table(alpha: f64, beta: f64) -> SeedTable {
     })
 }
 
-/// Seed tables shared by every evaluator with the same parameters (bounded cache).
-fn cached_table(kind: u8, key: [u64; 3], build: impl FnOnce() -> SeedTable) -> Arc<SeedTable> {
-    type Cache = Vec<(u8, [u64; 3], Arc<SeedTable>)>;
-    static CACHE: Mutex<Cache> = Mutex::new(Vec::new());
-    let find = |c: &Cache| {
-        c.iter()
-            .find(|(k, kk, _)| *k == kind && *kk == key)
-            .map(|(_, _, t)| Arc::clone(t))
-    };
-    if let Some(t) = find(&CACHE.lock().unwrap_or_else(|e| e.into_inner())) {
-        return t;
-    }
-    let t = Arc::new(build());
-    let mut c = CACHE.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(t) = find(&c) {
-        return t;
-    }
-    if c.len() >= 16 {
-        c.remove(0);
-    }
-    c.push((kind, key, Arc::clone(&t)));
-    t
-}
-
 /// Reversals `2N ≥ 1` solving `P = A·(2N)^α + B·(2N)^β` (`A, B > 0`, `α, β < 0`).
 ///
 /// Newton on `g(x) = ln(A e^{αx} + B e^{βx}) − ln P`, `x = ln 2N`: `g` is convex and
@@ -863,12 +843,6 @@ crate::named::named!(LocalModel { Neuber => "neuber", Elastic => "elastic" });
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::cell::Cell;
-
-    thread_local! {
-        /// Seeds inside a table that the Halley step rejected (full-solve fallbacks).
-        pub(super) static REJECTED_SEEDS: Cell<u64> = const { Cell::new(0) };
-    }
 
     const LIVES: [LifeModel; 4] = [
         LifeModel::Swt,
@@ -932,7 +906,6 @@ mod tests {
             }
         }
         eprintln!("neuber_cyclic: max relative deviation {worst:e}");
-        assert_eq!(REJECTED_SEEDS.with(Cell::get), 0);
     }
 
     #[test]
@@ -993,7 +966,47 @@ mod tests {
             }
         }
         eprintln!("cycles_to_failure: max relative deviation {worst:e}");
-        assert_eq!(REJECTED_SEEDS.with(Cell::get), 0);
+    }
+
+    /// Inside the tables the seeded Halley step is always accepted: the full solves are only a
+    /// fallback outside them.
+    #[test]
+    fn seeds_inside_the_tables_are_accepted() {
+        let mut state = 3;
+        for m in materials() {
+            let sl = StrainLife::new(&m, LifeModel::Swt, LocalModel::Neuber).unwrap();
+            for _ in 0..50_000 {
+                // |S| log-uniform over the table, 2⁻⁶ … 2²² MPa.
+                let s = 2f64.powf(-6.0 + 28.0 * uniform(&mut state));
+                assert!(sl.neuber_seeded(s).is_some(), "S = {s} MPa: seed rejected");
+            }
+            for life in [LifeModel::Swt, LifeModel::Morrow, LifeModel::CoffinManson] {
+                let sl = StrainLife::new(&m, life, LocalModel::Elastic).unwrap();
+                let c = sl.curve();
+                let (mut inside, mut total) = (0, 0);
+                for _ in 0..50_000 {
+                    // A scaled 0.1 … 2 (Morrow's mean-stress coefficient), P log-uniform over
+                    // 1e-12 … 1 of A + B (lives 1 … ∞).
+                    let a = c.a * (0.1 + 1.9 * uniform(&mut state));
+                    let p = (a + c.b) * 10f64.powf(-12.0 * uniform(&mut state));
+                    let ln_a = a.ln();
+                    let (ln_lambda, inv_k) = c.scale(ln_a);
+                    total += 1;
+                    if c.table.seed(p * inv_k).is_none() {
+                        continue;
+                    }
+                    inside += 1;
+                    let r = c.seeded(p, ln_a, ln_lambda, inv_k);
+                    assert!(r.is_some(), "{life:?}: P = {p}, A = {a}: seed rejected");
+                    let full = solve_reversals(p, a, c.alpha, c.b, c.beta);
+                    assert!(rel_diff(r.unwrap(), full) < 1e-12);
+                }
+                assert!(
+                    inside > total / 2,
+                    "{life:?}: {inside} of {total} inside the table"
+                );
+            }
+        }
     }
 
     #[test]

@@ -26,6 +26,7 @@
 
 use super::filters::{AnalogSection, Biquad};
 use super::{Iso2631Error, Weighting, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ};
+use crate::lanes::Lanes;
 use nalgebra::Complex;
 
 /// Band numbers of the evaluator: 0.1 Hz (n = −10) … 80 Hz (n = 19).
@@ -104,82 +105,89 @@ pub fn band_weight(w: Weighting, nominal_centre_hz: f64) -> Option<f64> {
     table.get(i).map(|v| v / 1000.0)
 }
 
+/// The denominator `[a1, a2]` of a gain-free second-order section of the bank in `N` lanes
+/// (`na1 = −a1`, `na2 = −a2` for the fused form).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Poles<const N: usize> {
+    a1: Lanes<N>,
+    a2: Lanes<N>,
+    na1: Lanes<N>,
+    na2: Lanes<N>,
+}
+
+impl<const N: usize> Poles<N> {
+    fn splat([a1, a2]: [f64; 2]) -> Self {
+        Self {
+            a1: Lanes::splat(a1),
+            a2: Lanes::splat(a2),
+            na1: Lanes::splat(-a1),
+            na2: Lanes::splat(-a2),
+        }
+    }
+}
+
 /// A second-order section of the bank, run without its gain `g` (which scales the band's power
 /// or the stage's output instead), in direct form II: the recursion `w = x − a2·w₂ − a1·w₁`
 /// (its critical path a single multiply-add, `a1·w₁`, which lets a block of samples stream
-/// through at the arithmetic's rate in [`crate::sweep`]) and one of two exact numerators:
-/// the band pass `g·(1 − z⁻²)` (the bilinear image of a 2nd-order analog band pass) and the
-/// low pass `g·(1 + z⁻¹)²` — 2 multiplies where a general biquad needs 5.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct GainFreeSection {
-    pub(crate) a1: f64,
-    pub(crate) a2: f64,
-    w1: f64,
-    w2: f64,
+/// through at the arithmetic's rate) and one of two exact numerators: the band pass
+/// `g·(1 − z⁻²)` (the bilinear image of a 2nd-order analog band pass) and the low pass
+/// `g·(1 + z⁻¹)²` — 2 multiplies where a general biquad needs 5. State of `N` lanes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct GainFree<const N: usize> {
+    w1: Lanes<N>,
+    w2: Lanes<N>,
 }
 
-impl GainFreeSection {
-    fn new(a: [f64; 2]) -> Self {
-        Self {
-            a1: a[0],
-            a2: a[1],
-            w1: 0.0,
-            w2: 0.0,
-        }
-    }
-
-    /// The recursion: `(w, w₁, w₂)` with the states before the shift.
+impl<const N: usize> GainFree<N> {
+    /// The recursion: `(w, w₁, w₂)` with the states before the shift (`FUSED`: multiply-adds).
     #[inline(always)]
-    fn step(&mut self, x: f64) -> (f64, f64, f64) {
+    fn step<const FUSED: bool>(&mut self, c: &Poles<N>, x: Lanes<N>) -> [Lanes<N>; 3] {
         let (w1, w2) = (self.w1, self.w2);
-        let w = x - self.a2 * w2 - self.a1 * w1;
+        let w = if FUSED {
+            c.na1.mul_add(w1, c.na2.mul_add(w2, x))
+        } else {
+            x - c.a2 * w2 - c.a1 * w1
+        };
         (self.w1, self.w2) = (w, w1);
-        (w, w1, w2)
+        [w, w1, w2]
     }
 
     /// Band pass: `y = w − w₂`.
     #[inline(always)]
-    fn band_pass(&mut self, x: f64) -> f64 {
-        let (w, _, w2) = self.step(x);
+    pub(crate) fn band_pass<const FUSED: bool>(&mut self, c: &Poles<N>, x: Lanes<N>) -> Lanes<N> {
+        let [w, _, w2] = self.step::<FUSED>(c, x);
         w - w2
     }
 
-    /// Low pass: `y = (w + 2·w₁) + w₂`.
+    /// Low pass: `y = (w + 2·w₁) + w₂`; 2·w₁ is exact, so the fused form rounds as the plain.
     #[inline(always)]
-    fn low_pass(&mut self, x: f64) -> f64 {
-        let (w, w1, w2) = self.step(x);
-        w + 2.0 * w1 + w2
+    pub(crate) fn low_pass<const FUSED: bool>(&mut self, c: &Poles<N>, x: Lanes<N>) -> Lanes<N> {
+        let [w, w1, w2] = self.step::<FUSED>(c, x);
+        if FUSED {
+            Lanes::splat(2.0).mul_add(w1, w) + w2
+        } else {
+            w + 2.0 * w1 + w2
+        }
     }
 }
 
-/// The anti-alias low pass between two stages: two low-pass [`GainFreeSection`]s and their joint
-/// gain.
+/// The anti-alias low pass between two stages: two low-pass sections and their joint gain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct AntiAlias {
-    /// Low-pass sections.
-    pub(crate) sections: [GainFreeSection; 2],
+    /// Low-pass section denominators `[a1, a2]`.
+    pub(crate) poles: [[f64; 2]; 2],
     pub(crate) gain: f64,
 }
 
-impl AntiAlias {
-    /// Filter one sample; the output without the gain.
-    #[inline(always)]
-    fn push(&mut self, x: f64) -> f64 {
-        let [a, b] = &mut self.sections;
-        b.low_pass(a.low_pass(x))
-    }
-}
-
-/// A 6th-order Butterworth one-third-octave band pass with its square accumulator.
+/// A 6th-order Butterworth one-third-octave band pass: three band-pass sections.
 #[derive(Clone, Debug)]
 pub(crate) struct BandFilter {
     pub(crate) band_number: i32,
     pub(crate) weight: f64,
-    /// Band-pass sections.
-    pub(crate) sections: [GainFreeSection; 3],
+    /// Band-pass section denominators `[a1, a2]`.
+    pub(crate) poles: [[f64; 2]; 3],
     /// `(g0·g1·g2)²`: the sections' gains, applied to the sum of squares.
     pub(crate) gain_sq: f64,
-    sum_sq: f64,
 }
 
 impl BandFilter {
@@ -206,7 +214,7 @@ impl BandFilter {
         }
         // Each section normalised to unit gain at the (digital) centre.
         let fd_centre = rate_hz * w0sq.sqrt().atan() / std::f64::consts::PI;
-        let mut sections = [GainFreeSection::new([0.0, 0.0]); 3];
+        let mut sections = [[0.0; 2]; 3];
         let mut gain = 1.0;
         for (slot, s) in sections.iter_mut().zip(&poles) {
             let z = (Complex::new(1.0, 0.0) + s) / (Complex::new(1.0, 0.0) - s);
@@ -214,22 +222,14 @@ impl BandFilter {
             gain /= Biquad::new([1.0, 0.0, -1.0], a)
                 .response(fd_centre, rate_hz)
                 .norm();
-            *slot = GainFreeSection::new(a);
+            *slot = a;
         }
         Self {
             band_number,
             weight,
-            sections,
+            poles: sections,
             gain_sq: gain * gain,
-            sum_sq: 0.0,
         }
-    }
-
-    #[inline(always)]
-    fn push(&mut self, x: f64) {
-        let [s0, s1, s2] = &mut self.sections;
-        let y = s2.band_pass(s1.band_pass(s0.band_pass(x)));
-        self.sum_sq += y * y;
     }
 }
 
@@ -239,8 +239,132 @@ pub(crate) struct Stage {
     rate_hz: f64,
     pub(crate) bands: Vec<BandFilter>,
     pub(crate) anti_alias: Option<AntiAlias>,
-    count: u64,
-    odd: bool,
+}
+
+/// The bank's layout (its [`Stage`]s) and coefficients in `N` lanes.
+#[derive(Clone, Debug)]
+pub(crate) struct BankCoef<const N: usize> {
+    /// Band-pass sections, band by band (three each), stage by stage.
+    sections: Vec<Poles<N>>,
+    /// Per stage: its bands (count, first band) and anti-alias poles and joint gain.
+    stages: Vec<StageCoef<N>>,
+}
+
+#[derive(Clone, Debug)]
+struct StageCoef<const N: usize> {
+    bands: usize,
+    band_off: usize,
+    anti_alias: Option<([Poles<N>; 2], Lanes<N>)>,
+}
+
+impl<const N: usize> BankCoef<N> {
+    fn of(stages: &[Stage]) -> Self {
+        let mut sections = Vec::new();
+        let mut out = Vec::new();
+        let mut band_off = 0;
+        for st in stages {
+            for b in &st.bands {
+                sections.extend(b.poles.iter().map(|&p| Poles::splat(p)));
+            }
+            out.push(StageCoef {
+                bands: st.bands.len(),
+                band_off,
+                anti_alias: st.anti_alias.map(|aa| {
+                    let [p, q] = aa.poles;
+                    ([Poles::splat(p), Poles::splat(q)], Lanes::splat(aa.gain))
+                }),
+            });
+            band_off += st.bands.len();
+        }
+        Self {
+            sections,
+            stages: out,
+        }
+    }
+
+    /// Number of stages.
+    pub(crate) fn stages(&self) -> usize {
+        self.stages.len()
+    }
+
+    /// Whether stage `k` feeds another.
+    pub(crate) fn has_next(&self, k: usize) -> bool {
+        self.stages[k].anti_alias.is_some()
+    }
+}
+
+/// The bank's filter state and band square sums in `N` lanes (one signal per lane): the one
+/// implementation behind [`BandEvaluator`] (width 1) and the sweep's band method.
+#[derive(Clone, Debug)]
+pub(crate) struct BankState<const N: usize> {
+    sections: Vec<GainFree<N>>,
+    anti_alias: Vec<[GainFree<N>; 2]>,
+    band_sum: Vec<Lanes<N>>,
+}
+
+impl<const N: usize> BankState<N> {
+    /// Zero state for the bank `coef`.
+    pub(crate) fn new(coef: &BankCoef<N>) -> Self {
+        let n_bands = coef.stages.iter().map(|s| s.bands).sum();
+        Self {
+            sections: vec![GainFree::default(); coef.sections.len()],
+            anti_alias: vec![Default::default(); coef.stages.len()],
+            band_sum: vec![Lanes::default(); n_bands],
+        }
+    }
+
+    /// Square sum (without the gain) of stage `k`'s band `i`, lane `j`.
+    pub(crate) fn band_sum(&self, coef: &BankCoef<N>, k: usize, i: usize, j: usize) -> f64 {
+        self.band_sum[coef.stages[k].band_off + i].0[j]
+    }
+
+    /// Stage `k` over the `buf.len()` samples in `buf`: each band's three sections and square
+    /// sum with the state held in registers across the block, then the anti-alias low pass,
+    /// whose every second output (times its gain) is written back to the buffer's front for the
+    /// next stage. `odd` is the stage's decimation phase; returns the next stage's sample count
+    /// and the new phase.
+    #[inline(always)]
+    pub(crate) fn run_stage<const FUSED: bool>(
+        &mut self,
+        coef: &BankCoef<N>,
+        k: usize,
+        buf: &mut [Lanes<N>],
+        mut odd: bool,
+    ) -> (usize, bool) {
+        let st = &coef.stages[k];
+        let range = 3 * st.band_off..3 * (st.band_off + st.bands);
+        let sections = self.sections[range.clone()].chunks_exact_mut(3);
+        let sums = &mut self.band_sum[st.band_off..st.band_off + st.bands];
+        for ((sec, c), sum) in sections.zip(coef.sections[range].chunks_exact(3)).zip(sums) {
+            let (mut s0, mut s1, mut s2, mut acc) = (sec[0], sec[1], sec[2], *sum);
+            for &x in buf.iter() {
+                let y = s0.band_pass::<FUSED>(&c[0], x);
+                let y = s1.band_pass::<FUSED>(&c[1], y);
+                let y = s2.band_pass::<FUSED>(&c[2], y);
+                acc = if FUSED {
+                    y.mul_add(y, acc)
+                } else {
+                    acc + y * y
+                };
+            }
+            (sec[0], sec[1], sec[2], *sum) = (s0, s1, s2, acc);
+        }
+        let Some(([p, q], gain)) = &st.anti_alias else {
+            return (0, odd);
+        };
+        let [mut a, mut b] = self.anti_alias[k];
+        let mut m = 0;
+        for i in 0..buf.len() {
+            let y = b.low_pass::<FUSED>(q, a.low_pass::<FUSED>(p, buf[i]));
+            odd = !odd;
+            if !odd {
+                buf[m] = *gain * y;
+                m += 1;
+            }
+        }
+        self.anti_alias[k] = [a, b];
+        (m, odd)
+    }
 }
 
 /// One band of a [`BandSummary`].
@@ -267,11 +391,17 @@ pub struct BandSummary {
     pub bands: Vec<Band>,
 }
 
-/// Streaming one-third-octave analyser for the band method (multirate, see the module docs).
+/// Streaming one-third-octave analyser for the band method (multirate, see the module docs);
+/// [`BankState`] at width 1, the portable build (the sweep's lanes compute the same).
 #[derive(Clone, Debug)]
 pub struct BandEvaluator {
     weighting: Weighting,
     pub(crate) stages: Vec<Stage>,
+    coef: BankCoef<1>,
+    state: BankState<1>,
+    /// Samples seen per stage and each stage's decimation phase.
+    count: Vec<u64>,
+    odd: Vec<bool>,
     skipped: u64,
 }
 
@@ -306,8 +436,6 @@ impl BandEvaluator {
                     rate_hz,
                     bands: Vec::new(),
                     anti_alias,
-                    count: 0,
-                    odd: false,
                 }
             })
             .collect();
@@ -317,11 +445,21 @@ impl BandEvaluator {
             let rate = stages[k].rate_hz;
             stages[k].bands.push(BandFilter::new(n, weight, rate));
         }
+        let coef = BankCoef::of(&stages);
         Ok(Self {
             weighting: w,
+            state: BankState::new(&coef),
+            coef,
             stages,
+            count: vec![0; n_stages],
+            odd: vec![false; n_stages],
             skipped: 0,
         })
+    }
+
+    /// The bank's coefficients in `N` lanes.
+    pub(crate) fn lanes<const N: usize>(&self) -> BankCoef<N> {
+        BankCoef::of(&self.stages)
     }
 
     /// Add one unweighted acceleration sample (m/s²); non-finite samples are counted and skipped.
@@ -331,21 +469,16 @@ impl BandEvaluator {
             self.skipped += 1;
             return;
         }
-        let mut x = accel_mps2;
-        for stage in &mut self.stages {
-            stage.count += 1;
-            for band in &mut stage.bands {
-                band.push(x);
+        let mut buf = [Lanes([accel_mps2])];
+        let mut n = 1;
+        for k in 0..self.coef.stages() {
+            self.count[k] += n as u64;
+            (n, self.odd[k]) =
+                self.state
+                    .run_stage::<false>(&self.coef, k, &mut buf[..n], self.odd[k]);
+            if n == 0 {
+                break;
             }
-            let Some(aa) = &mut stage.anti_alias else {
-                return;
-            };
-            let y = aa.push(x);
-            stage.odd = !stage.odd;
-            if stage.odd {
-                return;
-            }
-            x = aa.gain * y;
         }
     }
 
@@ -375,8 +508,8 @@ impl BandEvaluator {
     /// Band r.m.s. values and `a_w` so far (readable at any time).
     pub fn summary(&self) -> BandSummary {
         self.summary_from(
-            |k, i| self.stages[k].bands[i].sum_sq,
-            |k| self.stages[k].count,
+            |k, i| self.state.band_sum(&self.coef, k, i, 0),
+            |k| self.count[k],
         )
     }
 
@@ -436,11 +569,11 @@ fn anti_alias_filter(rate_hz: f64) -> AntiAlias {
         .to_biquad(rate_hz)
         .coefficients();
         debug_assert!(b1 == 2.0 * b0 && b2 == b0, "numerator b0·(1 + z⁻¹)²");
-        (GainFreeSection::new([a1, a2]), b0)
+        ([a1, a2], b0)
     };
     let ((s0, g0), (s1, g1)) = (section(q(1.0)), section(q(2.0)));
     AntiAlias {
-        sections: [s0, s1],
+        poles: [s0, s1],
         gain: g0 * g1,
     }
 }
@@ -459,31 +592,34 @@ mod tests {
         for st in &bank.stages {
             for b in &st.bands {
                 let g = b.gain_sq.sqrt();
-                let mut fast = b.sections;
-                let mut slow = b
-                    .sections
-                    .map(|s| Biquad::new([1.0, 0.0, -1.0], [s.a1, s.a2]));
+                let c = b.poles.map(Poles::<1>::splat);
+                let mut fast = [GainFree::<1>::default(); 3];
+                let mut slow = b.poles.map(|a| Biquad::new([1.0, 0.0, -1.0], a));
                 for &xi in &x {
-                    let y_fast = fast.iter_mut().fold(xi, |v, s| s.band_pass(v)) * g;
+                    let mut y = Lanes([xi]);
+                    for (s, c) in fast.iter_mut().zip(&c) {
+                        y = s.band_pass::<false>(c, y);
+                    }
+                    let y_fast = y.0[0] * g;
                     let y_slow = slow.iter_mut().fold(xi, |v, s| s.push(v)) * g;
                     assert!((y_fast - y_slow).abs() <= 1e-9 * (1.0 + y_slow.abs()));
                 }
             }
             if let Some(aa) = st.anti_alias {
-                let mut fast = aa;
-                let mut slow = aa
-                    .sections
-                    .map(|s| Biquad::new([1.0, 2.0, 1.0], [s.a1, s.a2]));
+                let c = aa.poles.map(Poles::<1>::splat);
+                let mut fast = [GainFree::<1>::default(); 2];
+                let mut slow = aa.poles.map(|a| Biquad::new([1.0, 2.0, 1.0], a));
                 for &xi in &x {
-                    let y_fast = fast.push(xi) * aa.gain;
+                    let y = fast[0].low_pass::<false>(&c[0], Lanes([xi]));
+                    let y_fast = fast[1].low_pass::<false>(&c[1], y).0[0] * aa.gain;
                     let y_slow = slow.iter_mut().fold(xi, |v, s| s.push(v)) * aa.gain;
                     assert!((y_fast - y_slow).abs() <= 1e-9 * (1.0 + y_slow.abs()));
                 }
                 // Unit gain at DC.
                 let dc = aa
-                    .sections
+                    .poles
                     .iter()
-                    .fold(aa.gain, |g, s| g * 4.0 / (1.0 + s.a1 + s.a2));
+                    .fold(aa.gain, |g, [a1, a2]| g * 4.0 / (1.0 + a1 + a2));
                 assert!((dc - 1.0).abs() < 1e-12, "AA DC gain {dc}");
             }
         }

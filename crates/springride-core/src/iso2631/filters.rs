@@ -30,65 +30,120 @@
 
 use nalgebra::Complex;
 
+use crate::lanes::Lanes;
+
 use super::{Iso2631Error, Weighting, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ};
 
 /// Pre-warp frequencies are capped at this fraction of the sample rate (see the module docs).
 pub const PREWARP_CAP_FRACTION: f64 = 0.4;
 
-/// One second-order section, transposed direct form II:
+/// A biquad's coefficients in `N` lanes (`na1 = −a1`, `na2 = −a2` for the fused form). Width 1
+/// is [`Biquad`]; the sweep ([`crate::sweep`]) runs one variant per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct BiquadCoef<const N: usize> {
+    b0: Lanes<N>,
+    b1: Lanes<N>,
+    b2: Lanes<N>,
+    a1: Lanes<N>,
+    a2: Lanes<N>,
+    na1: Lanes<N>,
+    na2: Lanes<N>,
+}
+
+impl<const N: usize> BiquadCoef<N> {
+    /// Normalised coefficients (`a0 = 1`) in every lane.
+    pub(crate) fn splat(b: [f64; 3], a: [f64; 2]) -> Self {
+        Self {
+            b0: Lanes::splat(b[0]),
+            b1: Lanes::splat(b[1]),
+            b2: Lanes::splat(b[2]),
+            a1: Lanes::splat(a[0]),
+            a2: Lanes::splat(a[1]),
+            na1: Lanes::splat(-a[0]),
+            na2: Lanes::splat(-a[1]),
+        }
+    }
+
+    /// The identity section `y = 1·x` (pads shorter cascades; leaves magnitudes unchanged).
+    pub(crate) fn identity() -> Self {
+        Self::splat([1.0, 0.0, 0.0], [0.0, 0.0])
+    }
+}
+
+/// Transposed direct form II state of a biquad in `N` lanes:
 /// `y = b0·x + s1; s1 = b1·x − a1·y + s2; s2 = b2·x − a2·y`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct BiquadState<const N: usize> {
+    s1: Lanes<N>,
+    s2: Lanes<N>,
+}
+
+impl<const N: usize> BiquadState<N> {
+    /// Filter one sample per lane. `FUSED`: with multiply-adds (one rounding each; only in code
+    /// compiled with the `fma` target feature, see [`crate::sweep`]).
+    #[inline(always)]
+    pub(crate) fn push<const FUSED: bool>(&mut self, c: &BiquadCoef<N>, x: Lanes<N>) -> Lanes<N> {
+        if FUSED {
+            let y = c.b0.mul_add(x, self.s1);
+            self.s1 = c.na1.mul_add(y, c.b1.mul_add(x, self.s2));
+            self.s2 = c.na2.mul_add(y, c.b2 * x);
+            return y;
+        }
+        let y = c.b0 * x + self.s1;
+        self.s1 = c.b1 * x - c.a1 * y + self.s2;
+        self.s2 = c.b2 * x - c.a2 * y;
+        y
+    }
+}
+
+/// One second-order section, transposed direct form II:
+/// `y = b0·x + s1; s1 = b1·x − a1·y + s2; s2 = b2·x − a2·y` (the lane code at width 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Biquad {
-    b0: f64,
-    b1: f64,
-    b2: f64,
-    a1: f64,
-    a2: f64,
-    s1: f64,
-    s2: f64,
+    coef: BiquadCoef<1>,
+    state: BiquadState<1>,
 }
 
 impl Biquad {
     /// A section from normalised coefficients (`a0 = 1`), zero state.
     pub fn new(b: [f64; 3], a: [f64; 2]) -> Self {
         Self {
-            b0: b[0],
-            b1: b[1],
-            b2: b[2],
-            a1: a[0],
-            a2: a[1],
-            s1: 0.0,
-            s2: 0.0,
+            coef: BiquadCoef::splat(b, a),
+            state: BiquadState::default(),
         }
     }
 
     /// Filter one sample.
     #[inline(always)]
     pub fn push(&mut self, x: f64) -> f64 {
-        let y = self.b0 * x + self.s1;
-        self.s1 = self.b1 * x - self.a1 * y + self.s2;
-        self.s2 = self.b2 * x - self.a2 * y;
-        y
+        self.state.push::<false>(&self.coef, Lanes([x])).0[0]
     }
 
     /// Normalised coefficients `([b0, b1, b2], [a1, a2])`.
     pub fn coefficients(&self) -> ([f64; 3], [f64; 2]) {
-        ([self.b0, self.b1, self.b2], [self.a1, self.a2])
+        let c = &self.coef;
+        ([c.b0.0[0], c.b1.0[0], c.b2.0[0]], [c.a1.0[0], c.a2.0[0]])
+    }
+
+    /// The coefficients in `N` lanes.
+    pub(crate) fn lanes<const N: usize>(&self) -> BiquadCoef<N> {
+        let (b, a) = self.coefficients();
+        BiquadCoef::splat(b, a)
     }
 
     /// Zero the state.
     pub fn reset(&mut self) {
-        self.s1 = 0.0;
-        self.s2 = 0.0;
+        self.state = BiquadState::default();
     }
 
     /// Complex response `H(e^{jω})` at `ω = 2πf/fs`.
     pub fn response(&self, f_hz: f64, sample_rate_hz: f64) -> Complex<f64> {
+        let ([b0, b1, b2], [a1, a2]) = self.coefficients();
         let w = 2.0 * std::f64::consts::PI * f_hz / sample_rate_hz;
         let z1 = Complex::from_polar(1.0, -w);
         let z2 = z1 * z1;
-        let num = self.b0 + z1 * self.b1 + z2 * self.b2;
-        let den = Complex::new(1.0, 0.0) + z1 * self.a1 + z2 * self.a2;
+        let num = b0 + z1 * b1 + z2 * b2;
+        let den = Complex::new(1.0, 0.0) + z1 * a1 + z2 * a2;
         num / den
     }
 }
@@ -246,6 +301,12 @@ impl Weighting {
 /// Maximum number of sections of any weighting.
 pub(crate) const MAX_SECTIONS: usize = 4;
 
+/// A weighting cascade's coefficients in `N` lanes, padded to [`MAX_SECTIONS`] with identity
+/// sections (`y = 1·x + 0`, which leave the outputs' magnitudes unchanged).
+pub(crate) type Cascade<const N: usize> = [BiquadCoef<N>; MAX_SECTIONS];
+/// The state of a [`Cascade`].
+pub(crate) type CascadeState<const N: usize> = [BiquadState<N>; MAX_SECTIONS];
+
 /// A streaming ISO 2631-1 weighting filter: the Annex A cascade as pre-warped biquads.
 #[derive(Clone, Debug)]
 pub struct WeightingFilter {
@@ -285,6 +346,15 @@ impl WeightingFilter {
     /// The cascade's sections, input first.
     pub fn sections(&self) -> &[Biquad] {
         &self.sections[..self.len]
+    }
+
+    /// The cascade's coefficients in `N` lanes, padded with identity sections.
+    pub(crate) fn cascade<const N: usize>(&self) -> Cascade<N> {
+        let mut c = [BiquadCoef::identity(); MAX_SECTIONS];
+        for (c, b) in c.iter_mut().zip(self.sections()) {
+            *c = b.lanes();
+        }
+        c
     }
 
     /// Digital magnitude `|H(e^{j·2πf/fs})|`.

@@ -18,6 +18,9 @@ pub mod filters;
 pub use bands::{band_weight, Band, BandEvaluator, BandSummary, BAND_NUMBERS};
 pub use filters::{AnnexAParameters, Biquad, WeightingFilter, PREWARP_CAP_FRACTION};
 
+use crate::lanes::Lanes;
+use filters::{Cascade, CascadeState};
+
 /// Lowest supported sample rate.
 pub const MIN_SAMPLE_RATE_HZ: f64 = 100.0;
 /// Highest supported sample rate.
@@ -123,21 +126,21 @@ pub enum RunningIntegration {
     Exponential,
 }
 
-/// Running r.m.s. state.
+/// Running r.m.s. state in `N` lanes.
 #[derive(Clone, Debug)]
-enum Running {
+enum Running<const N: usize> {
     /// Ring of squared samples with a running sum, re-summed exactly at every wrap to stop drift.
     Linear {
-        ring: Vec<f64>,
+        ring: Vec<Lanes<N>>,
         pos: usize,
-        sum: f64,
+        sum: Lanes<N>,
         inv_len: f64,
     },
     /// `m ← m·d + (1−d)·y²` with `d = e^{−Δt/τ}`.
-    Exponential { mean_sq: f64, decay: f64 },
+    Exponential { mean_sq: Lanes<N>, decay: f64 },
 }
 
-impl Running {
+impl<const N: usize> Running<N> {
     fn new(
         mode: RunningIntegration,
         sample_rate_hz: f64,
@@ -151,13 +154,13 @@ impl Running {
         }
         Ok(match mode {
             RunningIntegration::Linear => Running::Linear {
-                ring: vec![0.0; n as usize],
+                ring: vec![Lanes::default(); n as usize],
                 pos: 0,
-                sum: 0.0,
+                sum: Lanes::default(),
                 inv_len: 1.0 / n,
             },
             RunningIntegration::Exponential => Running::Exponential {
-                mean_sq: 0.0,
+                mean_sq: Lanes::default(),
                 decay: (-1.0 / (sample_rate_hz * tau_s)).exp(),
             },
         })
@@ -166,46 +169,211 @@ impl Running {
     fn clear(&mut self) {
         match self {
             Running::Linear { ring, pos, sum, .. } => {
-                ring.iter_mut().for_each(|v| *v = 0.0);
+                ring.iter_mut().for_each(|v| *v = Lanes::default());
                 *pos = 0;
-                *sum = 0.0;
+                *sum = Lanes::default();
             }
-            Running::Exponential { mean_sq, .. } => *mean_sq = 0.0,
+            Running::Exponential { mean_sq, .. } => *mean_sq = Lanes::default(),
         }
     }
 
-    fn mean_square(&self) -> f64 {
+    fn mean_square(&self) -> Lanes<N> {
         match self {
-            Running::Linear { sum, inv_len, .. } => (*sum * *inv_len).max(0.0),
+            Running::Linear { sum, inv_len, .. } => (*sum * *inv_len).max(Lanes::default()),
             Running::Exponential { mean_sq, .. } => *mean_sq,
         }
     }
+}
 
-    /// Add one squared sample, return the current mean square.
-    #[inline]
-    fn push(&mut self, y2: f64) -> f64 {
-        match self {
+/// A long sum in `N` lanes: plain additions into a block partial, which is added to a
+/// compensated total ([`Lanes::add_compensated`], Kahan–Babuška–Neumaier by TwoSum) every
+/// [`SUM_BLOCK`] samples — error of one block of plain additions, not of the whole signal, at
+/// the cost of one add per sample.
+#[derive(Clone, Copy, Debug, Default)]
+struct BlockSum<const N: usize> {
+    total: Lanes<N>,
+    c: Lanes<N>,
+    block: Lanes<N>,
+}
+
+impl<const N: usize> BlockSum<N> {
+    /// The sum so far.
+    fn value(&self) -> Lanes<N> {
+        self.total + self.c + self.block
+    }
+}
+
+/// Samples per block of a [`BlockSum`].
+const SUM_BLOCK: u64 = 1024;
+
+/// The weighting cascade and the accumulators of 6.1–6.3 in `N` lanes (one signal per lane):
+/// the one implementation behind [`RideEvaluator`] (width 1) and the sweep's ride measures.
+#[derive(Clone, Debug)]
+pub(crate) struct RideLanes<const N: usize> {
+    filter: CascadeState<N>,
+    sum_sq: BlockSum<N>,
+    sum_4: BlockSum<N>,
+    peak: Lanes<N>,
+    max_ms: Lanes<N>,
+    running: Running<N>,
+    count: u64,
+}
+
+impl<const N: usize> RideLanes<N> {
+    /// Zero state and accumulators, running r.m.s. `mode` over `integration_time_s`.
+    pub(crate) fn new(
+        sample_rate_hz: f64,
+        mode: RunningIntegration,
+        integration_time_s: f64,
+    ) -> Result<Self, Iso2631Error> {
+        Ok(Self {
+            filter: Default::default(),
+            sum_sq: BlockSum::default(),
+            sum_4: BlockSum::default(),
+            peak: Lanes::default(),
+            max_ms: Lanes::default(),
+            running: Running::new(mode, sample_rate_hz, integration_time_s)?,
+            count: 0,
+        })
+    }
+
+    /// Runs a block of unweighted samples (one per lane each) through the cascade `wk` and the
+    /// accumulators. The state lives in locals (registers) across the block. `FUSED`: with
+    /// multiply-adds in the filter and the fourth-power sum (see [`crate::sweep`]).
+    #[inline(always)]
+    pub(crate) fn push_block<const FUSED: bool>(&mut self, wk: &Cascade<N>, block: &[Lanes<N>]) {
+        let Self {
+            filter,
+            sum_sq,
+            sum_4,
+            peak,
+            max_ms,
+            running,
+            count,
+        } = self;
+        match running {
             Running::Linear {
                 ring,
                 pos,
                 sum,
                 inv_len,
             } => {
-                let old = std::mem::replace(&mut ring[*pos], y2);
-                *sum += y2 - old;
-                *pos += 1;
-                if *pos == ring.len() {
-                    *pos = 0;
-                    *sum = ring.iter().sum();
-                }
-                (*sum * *inv_len).max(0.0)
+                let (mut p, mut run_sum, inv_len) = (*pos, *sum, *inv_len);
+                let zero = Lanes::default();
+                accumulate::<N, FUSED>(
+                    (filter, sum_sq, sum_4, peak, max_ms, count),
+                    wk,
+                    block,
+                    |y2| {
+                        let old = std::mem::replace(&mut ring[p], y2);
+                        run_sum += y2 - old;
+                        p += 1;
+                        if p == ring.len() {
+                            p = 0;
+                            let mut s = Lanes::default();
+                            for &v in ring.iter() {
+                                s += v;
+                            }
+                            run_sum = s;
+                        }
+                        (run_sum * inv_len).max(zero)
+                    },
+                );
+                (*pos, *sum) = (p, run_sum);
             }
             Running::Exponential { mean_sq, decay } => {
-                *mean_sq = *mean_sq * *decay + (1.0 - *decay) * y2;
-                *mean_sq
+                let (mut m, d) = (*mean_sq, *decay);
+                accumulate::<N, FUSED>(
+                    (filter, sum_sq, sum_4, peak, max_ms, count),
+                    wk,
+                    block,
+                    |y2| {
+                        m = m * d + (1.0 - d) * y2;
+                        m
+                    },
+                );
+                *mean_sq = m;
             }
         }
     }
+
+    /// Clears every accumulator and the running window, keeps the filter state.
+    pub(crate) fn reset_measures(&mut self) {
+        self.running.clear();
+        self.sum_sq = BlockSum::default();
+        self.sum_4 = BlockSum::default();
+        self.peak = Lanes::default();
+        self.max_ms = Lanes::default();
+        self.count = 0;
+    }
+
+    /// Samples evaluated.
+    pub(crate) fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The measures of lane `j` at `fs`.
+    pub(crate) fn summary(&self, fs: f64, j: usize) -> RideSummary {
+        ride_summary(
+            fs,
+            self.count,
+            self.sum_sq.value().0[j],
+            self.sum_4.value().0[j],
+            self.peak.0[j],
+            self.max_ms.0[j],
+        )
+    }
+
+    /// Current running mean square of lane `j`.
+    fn running_mean_square(&self, j: usize) -> f64 {
+        self.running.mean_square().0[j]
+    }
+}
+
+/// The per-sample body of [`RideLanes::push_block`]: cascade, `Σy²`, `Σy⁴` (flushed every
+/// [`SUM_BLOCK`] samples), peak `|y|`, and `running(y²)` → running mean square and its maximum.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn accumulate<const N: usize, const FUSED: bool>(
+    (filter, sum_sq, sum_4, peak, max_ms, count): (
+        &mut CascadeState<N>,
+        &mut BlockSum<N>,
+        &mut BlockSum<N>,
+        &mut Lanes<N>,
+        &mut Lanes<N>,
+        &mut u64,
+    ),
+    wk: &Cascade<N>,
+    block: &[Lanes<N>],
+    mut running: impl FnMut(Lanes<N>) -> Lanes<N>,
+) {
+    let mut f = *filter;
+    let (mut sum_sq_b, mut sum_4_b, mut pk, mut mx, mut n) =
+        (sum_sq.block, sum_4.block, *peak, *max_ms, *count);
+    for &x in block {
+        n += 1;
+        let mut y = x;
+        for (sec, c) in f.iter_mut().zip(wk) {
+            y = sec.push::<FUSED>(c, y);
+        }
+        let y2 = y * y;
+        sum_sq_b += y2;
+        sum_4_b = if FUSED {
+            y2.mul_add(y2, sum_4_b)
+        } else {
+            sum_4_b + y2 * y2
+        };
+        if n % SUM_BLOCK == 0 {
+            Lanes::add_compensated(&mut sum_sq.total, &mut sum_sq.c, sum_sq_b);
+            Lanes::add_compensated(&mut sum_4.total, &mut sum_4.c, sum_4_b);
+            sum_sq_b = Lanes::default();
+            sum_4_b = Lanes::default();
+        }
+        pk = pk.max(y.abs());
+        mx = mx.max(running(y2));
+    }
+    *filter = f;
+    (sum_sq.block, sum_4.block, *peak, *max_ms, *count) = (sum_sq_b, sum_4_b, pk, mx, n);
 }
 
 /// Ride-comfort measures of one segment.
@@ -255,59 +423,15 @@ pub(crate) fn ride_summary(
     }
 }
 
-/// Weighting filter plus the accumulators of 6.1–6.3 for one segment.
+/// Weighting filter plus the accumulators of 6.1–6.3 for one segment ([`RideLanes`] at
+/// width 1, the portable build: the sweep's lanes compute the same).
 #[derive(Clone, Debug)]
 pub struct RideEvaluator {
-    filter: WeightingFilter,
-    running: Running,
-    sum_sq: BlockSum,
-    sum_4: BlockSum,
-    peak: f64,
-    max_running_ms: f64,
-    count: u64,
+    weighting: Weighting,
+    sample_rate_hz: f64,
+    wk: Cascade<1>,
+    ride: RideLanes<1>,
     skipped: u64,
-}
-
-/// Kahan–Babuška (Neumaier) compensated addition: `c` collects the exact rounding error of
-/// each `sum + x`, computed branch-free by Knuth's TwoSum (the same value Neumaier's
-/// branch on `|sum| ≥ |x|` gives, and it vectorises).
-#[inline(always)]
-pub(crate) fn add_compensated(sum: &mut f64, c: &mut f64, x: f64) {
-    let t = *sum + x;
-    let bp = t - *sum;
-    *c += (*sum - (t - bp)) + (x - bp);
-    *sum = t;
-}
-
-/// Samples per block of [`BlockSum`].
-pub(crate) const SUM_BLOCK: u64 = 1024;
-
-/// A long sum: plain additions into a block partial, which is added to a compensated total
-/// ([`add_compensated`]) every [`SUM_BLOCK`] samples — error of one block of plain additions,
-/// not of the whole signal, at the cost of one add per sample.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct BlockSum {
-    total: f64,
-    c: f64,
-    block: f64,
-}
-
-impl BlockSum {
-    #[inline(always)]
-    fn push(&mut self, x: f64) {
-        self.block += x;
-    }
-
-    #[inline(always)]
-    fn flush(&mut self) {
-        add_compensated(&mut self.total, &mut self.c, self.block);
-        self.block = 0.0;
-    }
-
-    /// The sum so far.
-    pub(crate) fn value(&self) -> f64 {
-        self.total + self.c + self.block
-    }
 }
 
 impl RideEvaluator {
@@ -329,15 +453,11 @@ impl RideEvaluator {
         integration_time_s: f64,
     ) -> Result<Self, Iso2631Error> {
         let filter = WeightingFilter::new(w, sample_rate_hz)?;
-        let running = Running::new(mode, sample_rate_hz, integration_time_s)?;
         Ok(Self {
-            filter,
-            running,
-            sum_sq: BlockSum::default(),
-            sum_4: BlockSum::default(),
-            peak: 0.0,
-            max_running_ms: 0.0,
-            count: 0,
+            weighting: w,
+            sample_rate_hz,
+            wk: filter.cascade(),
+            ride: RideLanes::new(sample_rate_hz, mode, integration_time_s)?,
             skipped: 0,
         })
     }
@@ -350,18 +470,8 @@ impl RideEvaluator {
             self.skipped += 1;
             return;
         }
-        let y = self.filter.push(accel_mps2);
-        let y2 = y * y;
-        self.sum_sq.push(y2);
-        self.sum_4.push(y2 * y2);
-        self.peak = self.peak.max(y.abs());
-        let ms = self.running.push(y2);
-        self.max_running_ms = self.max_running_ms.max(ms);
-        self.count += 1;
-        if self.count % SUM_BLOCK == 0 {
-            self.sum_sq.flush();
-            self.sum_4.flush();
-        }
+        self.ride
+            .push_block::<false>(&self.wk, &[Lanes([accel_mps2])]);
     }
 
     /// Number of non-finite input samples skipped.
@@ -373,35 +483,23 @@ impl RideEvaluator {
     /// accumulator and the running-r.m.s. window (the signal counts as zero before this point,
     /// as in eq. 2) but keeps the weighting filter's state, so no filter transient is re-introduced.
     pub fn reset_measures(&mut self) {
-        self.running.clear();
-        self.sum_sq = BlockSum::default();
-        self.sum_4 = BlockSum::default();
-        self.peak = 0.0;
-        self.max_running_ms = 0.0;
-        self.count = 0;
+        self.ride.reset_measures();
         self.skipped = 0;
     }
 
     /// Current running r.m.s. `a_w(t0)` (6.3.1, eq. 2) at the latest sample.
     pub fn running_rms_mps2(&self) -> f64 {
-        self.running.mean_square().sqrt()
+        self.ride.running_mean_square(0).sqrt()
     }
 
     /// Number of samples evaluated.
     pub fn samples(&self) -> u64 {
-        self.count
+        self.ride.count()
     }
 
     /// The measures so far (readable at any time).
     pub fn summary(&self) -> RideSummary {
-        ride_summary(
-            self.filter.sample_rate_hz(),
-            self.count,
-            self.sum_sq.value(),
-            self.sum_4.value(),
-            self.peak,
-            self.max_running_ms,
-        )
+        self.ride.summary(self.sample_rate_hz, 0)
     }
 
     /// Final measures of the segment.
@@ -409,9 +507,9 @@ impl RideEvaluator {
         self.summary()
     }
 
-    /// The weighting filter (state included).
-    pub fn filter(&self) -> &WeightingFilter {
-        &self.filter
+    /// The weighting applied.
+    pub fn weighting(&self) -> Weighting {
+        self.weighting
     }
 }
 

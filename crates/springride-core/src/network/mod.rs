@@ -13,7 +13,8 @@
 //! * [`regression`] — the multiple-linear-regression baseline.
 //! * [`table`] — reading the paper-shaped table or the CSV that `analyze` writes.
 //! * [`train`] — training with restarts and early stopping, repeated-split summaries.
-//! * [`model`] — the saved model (`springride-ann/1` JSON) and prediction.
+//! * [`model`] — the trained model (saved by the shell as `springride-ann/1` JSON) and
+//!   prediction.
 //!
 //! All of it is pure synchronous code (no tokio), deterministic for a given seed.
 
@@ -71,16 +72,7 @@ pub enum NetworkError {
         /// The header as read.
         header: String,
     },
-    /// The model file is not valid JSON of the expected shape.
-    #[error("{path}: not a springride-ann model: {source}")]
-    Json {
-        /// The model file.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: serde_json::Error,
-    },
-    /// The model file declares another format.
+    /// The model declares another format.
     #[error(
         "unsupported model format `{found}` (expected `{}`)",
         model::MODEL_FORMAT

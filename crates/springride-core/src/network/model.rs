@@ -1,5 +1,6 @@
-//! The trained model: scaling ranges, weights, life transform and training statistics, saved as
-//! versioned JSON (`"format": "springride-ann/1"`), and a_w prediction.
+//! The trained model: scaling ranges, weights, life transform and training statistics (serde
+//! derives for the shell's versioned JSON file, `"format": "springride-ann/1"`; checked by
+//! [`Model::validate`]), and a_w prediction.
 //!
 //! Prediction: x = (f_n, L(N)) with L = log10 (default) or identity; each input scaled to
 //! [−1, 1] by x′ = 2(x − min)/(max − min) − 1 (MATLAB `mapminmax`); y′ = W2·tanh(W1·x′ + b1) + b2;
@@ -15,7 +16,6 @@ use super::mlp::Mlp;
 use super::train::TrainingRecord;
 use super::NetworkError;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 /// The `format` value of the model JSON.
 pub const MODEL_FORMAT: &str = "springride-ann/1";
@@ -149,59 +149,9 @@ impl Model {
         Ok(m)
     }
 
-    /// Reads and validates a model JSON file.
-    pub fn load(path: impl AsRef<Path>) -> Result<Model, NetworkError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| NetworkError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_json(&text).map_err(|e| match e {
-            NetworkError::Json { source, .. } => NetworkError::Json {
-                path: path.to_path_buf(),
-                source,
-            },
-            other => other,
-        })
-    }
-
-    /// Parses and validates model JSON text.
-    pub fn from_json(text: &str) -> Result<Model, NetworkError> {
-        #[derive(Deserialize)]
-        struct Header {
-            format: String,
-        }
-        let json_err = |source| NetworkError::Json {
-            path: "<model json>".into(),
-            source,
-        };
-        let header: Header = serde_json::from_str(text).map_err(json_err)?;
-        if header.format != MODEL_FORMAT {
-            return Err(NetworkError::Format {
-                found: header.format,
-            });
-        }
-        let m: Model = serde_json::from_str(text).map_err(json_err)?;
-        m.validate()?;
-        Ok(m)
-    }
-
-    /// Pretty JSON text of the model.
-    pub fn to_json(&self) -> String {
-        // Serialising plain structs of finite f64 and strings cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_default()
-    }
-
-    /// Writes the model JSON file.
-    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), NetworkError> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_json() + "\n").map_err(|source| NetworkError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
-    }
-
-    fn validate(&self) -> Result<(), NetworkError> {
+    /// Checks a model built by deserialisation (the file format lives in the shell): the
+    /// `format` value ([`MODEL_FORMAT`]), layer sizes, finite weights and finite ranges.
+    pub fn validate(&self) -> Result<(), NetworkError> {
         let bad =
             |field: &'static str, reason: String| Err(NetworkError::InvalidModel { field, reason });
         if self.format != MODEL_FORMAT {
