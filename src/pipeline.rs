@@ -251,6 +251,7 @@ impl Evaluator {
                 SweepError::QuarterCar {
                     stiffness_n_per_mm,
                     source,
+                    ..
                 } => PipelineError::Variant {
                     stiffness_n_per_mm,
                     message: source.to_string(),

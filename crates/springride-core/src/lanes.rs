@@ -156,6 +156,16 @@ pub fn and<const N: usize>(a: Mask<N>, b: Mask<N>) -> Mask<N> {
     m
 }
 
+/// Lane-wise `a && !b`.
+#[inline(always)]
+pub fn and_not<const N: usize>(a: Mask<N>, b: Mask<N>) -> Mask<N> {
+    let mut m = a;
+    for (m, b) in m.iter_mut().zip(b) {
+        *m &= !b;
+    }
+    m
+}
+
 /// Whether any lane is set.
 #[inline(always)]
 pub fn any<const N: usize>(m: Mask<N>) -> bool {

@@ -192,6 +192,12 @@ impl QuarterCarParams {
         (self.stiffness_n_per_m() / self.sprung_mass_kg).sqrt() / (2.0 * std::f64::consts::PI)
     }
 
+    /// Static sag `m·g/k`, m: the spring's compression under the sprung mass at rest (Hooke's
+    /// law at the static load; g = [`STANDARD_GRAVITY_MPS2`]).
+    pub fn static_sag_m(&self) -> f64 {
+        self.sprung_mass_kg * STANDARD_GRAVITY_MPS2 / self.stiffness_n_per_m()
+    }
+
     /// Damping ratio `ζ = c / (2√(k m))`.
     pub fn damping_ratio(&self) -> f64 {
         self.damping_ns_per_m / (2.0 * (self.stiffness_n_per_m() * self.sprung_mass_kg).sqrt())

@@ -43,7 +43,7 @@ use crate::iso2631::{
     BandEvaluator, Iso2631Error, RideLanes, RideSummary, RunningIntegration, Weighting,
     WeightingFilter, RUNNING_RMS_INTEGRATION_S,
 };
-use crate::lanes::{and, any, lane, or, Lanes, Mask};
+use crate::lanes::{and, and_not, any, lane, or, Lanes, Mask};
 use crate::quarter_car::{CarLanes, CarState, QuarterCar, QuarterCarError, QuarterCarParams};
 use crate::rainflow::ResidueMode;
 
@@ -54,20 +54,29 @@ pub const LANES: usize = 4;
 /// per section and sample).
 const BLOCK: usize = 256;
 type V = Lanes<LANES>;
+/// Samples per block of plain additions in the deflection square sum (then added to a
+/// compensated total, as the ride sums).
+const SUM_BLOCK: u64 = 1024;
+
+/// Default travel limit of [`Sweep::with_travel_limit_mm`], mm: the wheel's compression travel
+/// from the spring's free length to the bump stop. 250 mm is a chosen passenger-car value that
+/// the paper's softest spring (14 N/mm, 350 kg: sag 245 mm) just clears at rest.
+pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 250.0;
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
-    #[error("stiffness variant {stiffness_n_per_mm} N/mm: {source}")]
+    #[error("variant {stiffness_n_per_mm} N/mm, {damping_ns_per_m} N·s/m: {source}")]
     QuarterCar {
         stiffness_n_per_mm: f64,
+        damping_ns_per_m: f64,
         source: QuarterCarError,
     },
     #[error(transparent)]
     Fatigue(#[from] FatigueError),
     #[error(transparent)]
     Iso2631(#[from] Iso2631Error),
-    #[error("a sweep needs at least one stiffness variant")]
+    #[error("a sweep needs at least one variant")]
     Empty,
 }
 
@@ -80,6 +89,40 @@ pub struct SegmentVariant {
     pub fatigue: FatigueSummary,
     pub spring_force_min_n: f64,
     pub spring_force_max_n: f64,
+    pub travel: Travel,
+}
+
+/// Suspension travel of one variant over a segment.
+///
+/// * `static_sag_m = m·g/k`: the spring's compression under the sprung mass at rest (Hooke's
+///   law at the static load `m·g`, g = [`crate::quarter_car::STANDARD_GRAVITY_MPS2`]).
+/// * `deflection_*`: the dynamic spring deflection from static equilibrium, compression
+///   positive (`−z`, [`crate::quarter_car::QuarterCarOutput::deflection_m`]), its minimum,
+///   maximum and r.m.s. `√(Σd²/N)` over the segment's samples. For a harmonic input its
+///   amplitude is the relative-displacement transmissibility of the base-excited 1-DOF model,
+///   `|Z/Y| = r²/√((1 − r²)² + (2ζr)²)`, `r = f/f_n` (Rao, *Mechanical Vibrations*, 5th ed.,
+///   §3.6.2, relative motion; tested).
+/// * `bump_stop_contacts`: with the travel limit `L` (compression travel of the wheel from the
+///   spring's free length to the bump stop, [`Sweep::with_travel_limit_mm`]), the spring is in
+///   contact at a sample whose deflection exceeds `L − sag`; a contact is counted at each
+///   sample that is in contact while the one before it (or the segment start, which is at rest)
+///   was not — entries into contact, not samples in contact. A car whose sag exceeds `L` sits
+///   on the bump stop at rest: one contact from the segment's first sample.
+///
+/// An empty segment gives minimum +∞, maximum −∞ and r.m.s. 0 (as the force extremes). All of
+/// it in memory bounded independently of the segment's length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Travel {
+    /// Static sag `m·g/k`, m.
+    pub static_sag_m: f64,
+    /// Minimum dynamic deflection (largest extension below static equilibrium when < 0), m.
+    pub deflection_min_m: f64,
+    /// Maximum dynamic deflection (largest compression beyond static equilibrium), m.
+    pub deflection_max_m: f64,
+    /// R.m.s. dynamic deflection, m.
+    pub deflection_rms_m: f64,
+    /// Entries into bump-stop contact (see the type's docs).
+    pub bump_stop_contacts: u64,
 }
 
 /// Pending rainflow excursion per lane: direction (+1, −1, 0 = not yet established) and extreme.
@@ -127,6 +170,15 @@ struct SegmentGroup {
     turns: Turns,
     force_min: V,
     force_max: V,
+    /// Deflection extremes and square sum (block sum: total, compensation, block partial).
+    defl_min: V,
+    defl_max: V,
+    defl_sq: V,
+    defl_sq_c: V,
+    defl_sq_b: V,
+    /// Lanes in bump-stop contact at the last sample, and the entries counted so far.
+    in_contact: Mask<LANES>,
+    contacts: V,
 }
 
 /// Drive chain of one lane group.
@@ -142,6 +194,10 @@ pub struct Sweep {
     params: Vec<QuarterCarParams>,
     sample_rate_hz: f64,
     cars: Vec<CarLanes<LANES>>,
+    /// Per group: `L − sag` per lane, the deflection beyond which a lane is in contact (+∞ in
+    /// padding lanes).
+    contact_threshold: Vec<V>,
+    travel_limit_m: f64,
     hysteresis: V,
     wk: Cascade<LANES>,
     bank: BankCoef<LANES>,
@@ -152,6 +208,7 @@ pub struct Sweep {
     seg_fresh: Vec<SegmentGroup>,
     seg_fatigue: Vec<SpringFatigue>,
     seg_started: bool,
+    seg_count: u64,
     band_count: Vec<u64>,
     band_odd: Vec<bool>,
     /// Samples waiting in every group's `block`.
@@ -186,6 +243,7 @@ impl Sweep {
             let m =
                 QuarterCar::new(p, sample_rate_hz).map_err(|source| SweepError::QuarterCar {
                     stiffness_n_per_mm: p.stiffness_n_per_mm,
+                    damping_ns_per_m: p.damping_ns_per_m,
                     source,
                 })?;
             coefs[i / LANES].set_lane(i % LANES, &m.coefficients());
@@ -208,6 +266,13 @@ impl Sweep {
                 force_min: V::splat(f64::INFINITY),
                 force_max: V::splat(f64::NEG_INFINITY),
                 block: vec![V::default(); BLOCK],
+                defl_min: V::splat(f64::INFINITY),
+                defl_max: V::splat(f64::NEG_INFINITY),
+                defl_sq: V::default(),
+                defl_sq_c: V::default(),
+                defl_sq_b: V::default(),
+                in_contact: [0; LANES],
+                contacts: V::default(),
             })
             .collect();
         let drive = (0..groups)
@@ -221,6 +286,8 @@ impl Sweep {
             params: cars.to_vec(),
             sample_rate_hz,
             cars: coefs,
+            contact_threshold: Vec::new(),
+            travel_limit_m: 0.0,
             hysteresis: V::splat(fatigue.hysteresis_n),
             wk,
             bank,
@@ -231,6 +298,7 @@ impl Sweep {
             drive_fatigue: vec![fatigue_template.clone(); cars.len()],
             fatigue_template,
             seg_started: false,
+            seg_count: 0,
             band_count: vec![0; n_stages],
             band_odd: vec![false; n_stages],
             pending: 0,
@@ -239,7 +307,29 @@ impl Sweep {
             band_on: true,
             drive_on: true,
             fused: avx2_fma_available(),
-        })
+        }
+        .with_travel_limit_mm(DEFAULT_TRAVEL_LIMIT_MM))
+    }
+
+    /// Sets the travel limit `L` (mm, [`Travel`]) for the bump-stop contacts; takes effect from
+    /// the next sample (set it before the first).
+    pub fn with_travel_limit_mm(mut self, travel_limit_mm: f64) -> Self {
+        self.travel_limit_m = travel_limit_mm * 1e-3;
+        self.contact_threshold = (0..self.cars.len())
+            .map(|g| {
+                let mut t = V::splat(f64::INFINITY);
+                for (j, p) in self.params.iter().skip(g * LANES).take(LANES).enumerate() {
+                    t.0[j] = self.travel_limit_m - p.static_sag_m();
+                }
+                t
+            })
+            .collect();
+        self
+    }
+
+    /// The travel limit, m.
+    pub fn travel_limit_m(&self) -> f64 {
+        self.travel_limit_m
     }
 
     /// Leaves out the band method (its `aw_band_mps2` stays 0) and/or the drive chain (its
@@ -290,6 +380,7 @@ impl Sweep {
             f.clone_from(&self.fatigue_template);
         }
         self.seg_started = false;
+        self.seg_count = 0;
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
         self.pending = 0;
@@ -339,12 +430,32 @@ impl Sweep {
     fn push_segment(&mut self, a: f64) {
         let started = self.seg_started;
         self.seg_started = true;
-        for (g, (s, c)) in self.seg.iter_mut().zip(&self.cars).enumerate() {
+        self.seg_count += 1;
+        let flush = self.seg_count % SUM_BLOCK == 0;
+        let groups = self
+            .seg
+            .iter_mut()
+            .zip(&self.cars)
+            .zip(&self.contact_threshold);
+        for (g, ((s, c), threshold)) in groups.enumerate() {
             let out = s.car.push(c, a, started);
             let force = out.spring_force_n;
             s.force_min = s.force_min.min(force);
             s.force_max = s.force_max.max(force);
             s.block[self.pending] = out.sprung_accel_mps2;
+            // Travel.
+            let d = out.deflection_m;
+            s.defl_min = s.defl_min.min(d);
+            s.defl_max = s.defl_max.max(d);
+            s.defl_sq_b += d * d;
+            if flush {
+                V::add_compensated(&mut s.defl_sq, &mut s.defl_sq_c, s.defl_sq_b);
+                s.defl_sq_b = V::default();
+            }
+            let over = d.gt(*threshold);
+            let entered = and_not(over, s.in_contact);
+            s.contacts += V::select(entered, V::splat(1.0), V::default());
+            s.in_contact = over;
             // Rainflow turning points.
             let slow = s.turns.push(force, self.hysteresis);
             if any(slow) {
@@ -425,6 +536,18 @@ impl Sweep {
                     fatigue: summary_of(&self.seg_fatigue[i], &g.turns, j, residue),
                     spring_force_min_n: g.force_min.0[j],
                     spring_force_max_n: g.force_max.0[j],
+                    travel: Travel {
+                        static_sag_m: self.params[i].static_sag_m(),
+                        deflection_min_m: g.defl_min.0[j],
+                        deflection_max_m: g.defl_max.0[j],
+                        deflection_rms_m: if self.seg_count == 0 {
+                            0.0
+                        } else {
+                            let sum = g.defl_sq.0[j] + g.defl_sq_c.0[j] + g.defl_sq_b.0[j];
+                            (sum / self.seg_count as f64).sqrt()
+                        },
+                        bump_stop_contacts: g.contacts.0[j] as u64,
+                    },
                 }
             })
             .collect()
