@@ -327,7 +327,7 @@ impl<const N: usize> CarState<N> {
     }
 }
 
-/// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]): [`CarState`] at width 1.
+/// Streaming 1-DOF base-excited quarter car (see [`QuarterCarParams`]): `CarState` at width 1.
 ///
 /// Starts at rest at static equilibrium; the first pushed sample is the input at t = 0.
 #[derive(Clone, Debug)]

@@ -392,7 +392,7 @@ pub struct BandSummary {
 }
 
 /// Streaming one-third-octave analyser for the band method (multirate, see the module docs);
-/// [`BankState`] at width 1, the portable build (the sweep's lanes compute the same).
+/// `BankState` at width 1, the portable build (the sweep's lanes compute the same).
 #[derive(Clone, Debug)]
 pub struct BandEvaluator {
     weighting: Weighting,

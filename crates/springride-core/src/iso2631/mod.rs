@@ -423,7 +423,7 @@ pub(crate) fn ride_summary(
     }
 }
 
-/// Weighting filter plus the accumulators of 6.1–6.3 for one segment ([`RideLanes`] at
+/// Weighting filter plus the accumulators of 6.1–6.3 for one segment (`RideLanes` at
 /// width 1, the portable build: the sweep's lanes compute the same).
 #[derive(Clone, Debug)]
 pub struct RideEvaluator {
