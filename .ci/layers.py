@@ -10,10 +10,11 @@ BOTTOM = {"proto", "event", "clock", "field_error"}
 ALLOWED = {
     "proto": set(), "event": {"proto"}, "clock": set(), "field_error": set(),
     "codec": {"event"},
+    "model_file": CORE,
     "recording": BOTTOM,
     "sources": BOTTOM | {"codec", "recording"} | CORE,
     "evaluate": BOTTOM | CORE,
-    "config": BOTTOM | {"codec", "recording", "sources", "evaluate"} | CORE,
+    "config": BOTTOM | {"codec", "model_file", "recording", "sources", "evaluate"} | CORE,
     "commands": None,  # anything
 }
 USE = re.compile(r"\bcrate::(\{[^;]*?\}|[A-Za-z_][A-Za-z0-9_]*)", re.S)

@@ -26,6 +26,7 @@ pub mod field_error;
 pub mod proto;
 // Layer 1.
 pub mod codec;
+pub mod model_file;
 pub mod recording;
 // Layer 2.
 pub mod evaluate;
