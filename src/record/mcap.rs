@@ -25,16 +25,17 @@
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufWriter};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions};
+use mcap::Compression;
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
+use super::live_file::{FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
     self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     SAMPLE_SCHEMA,
@@ -117,6 +118,14 @@ impl ChunkCompression {
         match self {
             ChunkCompression::Lz4 => Compression::Lz4,
             ChunkCompression::Zstd => Compression::Zstd,
+        }
+    }
+
+    /// The live writer's setting.
+    pub(crate) fn live(self) -> LiveCompression {
+        match self {
+            ChunkCompression::Lz4 => LiveCompression::Lz4 { level: 0 },
+            ChunkCompression::Zstd => LiveCompression::Zstd { level: 3 },
         }
     }
 }
@@ -283,7 +292,19 @@ pub struct RecorderStats {
     pub current_file: Option<PathBuf>,
 }
 
-type McapWriter = mcap::Writer<BufWriter<File>>;
+/// Wraps each new recording file before the recorder writes to it (tests inject write errors
+/// here; production uses the file itself).
+pub type SinkWrapper = Arc<dyn Fn(File) -> Box<dyn FileSink> + Send + Sync>;
+
+/// The production [`SinkWrapper`]: the file itself.
+pub fn plain_sink() -> SinkWrapper {
+    Arc::new(|f: File| Box::new(f) as Box<dyn FileSink>)
+}
+
+type McapWriter = LiveMcapWriter<Box<dyn FileSink>>;
+
+/// Longest wait between two attempts after a write error.
+const MAX_BACKOFF: Duration = Duration::from_secs(30);
 
 struct Channels {
     accel: u16,
@@ -294,8 +315,6 @@ struct Channels {
 
 struct OpenFile {
     writer: McapWriter,
-    /// A dup of the file descriptor, for `fdatasync` and `fstat`.
-    sync_handle: File,
     path: PathBuf,
     ch: Channels,
     start_log_time: Option<u64>,
@@ -309,7 +328,13 @@ pub struct Recorder {
     cfg: RecorderConfig,
     metadata: BTreeMap<String, String>,
     probe: FreeSpaceProbe,
+    wrap_sink: SinkWrapper,
     file: Option<OpenFile>,
+    /// After a write error: no writing before this instant (samples are counted as lost).
+    retry_at: Option<Instant>,
+    backoff: Duration,
+    /// Samples lost since the last write error (reported when writing works again).
+    lost_since_error: u64,
     next_index: u32,
     files: Vec<PathBuf>,
     flush_every: Duration,
@@ -352,6 +377,17 @@ impl Recorder {
         metadata: &BTreeMap<String, String>,
         probe: FreeSpaceProbe,
     ) -> Result<Self, RecordError> {
+        Self::create_with_io(cfg, metadata, probe, plain_sink())
+    }
+
+    /// [`Recorder::create_with_probe`] with every file wrapped by `wrap_sink` (tests inject
+    /// write errors, e.g. a disk that fills).
+    pub fn create_with_io(
+        cfg: &RecorderConfig,
+        metadata: &BTreeMap<String, String>,
+        probe: FreeSpaceProbe,
+        wrap_sink: SinkWrapper,
+    ) -> Result<Self, RecordError> {
         cfg.validate()?;
         fs::create_dir_all(&cfg.output_dir).map_err(|e| RecordError::io(&cfg.output_dir, e))?;
         let mut md = metadata.clone();
@@ -366,7 +402,11 @@ impl Recorder {
             cfg: cfg.clone(),
             metadata: md,
             probe,
+            wrap_sink,
             file: None,
+            retry_at: None,
+            backoff: Duration::ZERO,
+            lost_since_error: 0,
             next_index: 0,
             files: Vec::new(),
             last_flush: now,
@@ -414,76 +454,67 @@ impl Recorder {
     fn open_file(&mut self, start_ns: u64) -> Result<OpenFile, RecordError> {
         let (path, file) = loop {
             let name = file_name(&self.cfg.vehicle, start_ns, self.next_index);
-            self.next_index += 1;
             let path = self.cfg.output_dir.join(name);
             match OpenOptions::new().write(true).create_new(true).open(&path) {
                 Ok(f) => break (path, f),
-                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => self.next_index += 1,
                 Err(e) => return Err(RecordError::io(&path, e)),
             }
         };
-        self.init_file(path, file)
+        match self.init_file(path.clone(), file) {
+            Ok(f) => {
+                self.next_index += 1;
+                Ok(f)
+            }
+            Err(e) => {
+                // No empty or headless files left behind (a full disk retries later with
+                // the same name).
+                let _ = fs::remove_file(&path);
+                Err(e)
+            }
+        }
     }
 
-    /// Header, metadata, schemas and channels on a freshly created file.
+    /// Header, metadata, schemas and channels on a freshly created file, written at once with
+    /// a trailer: an empty recording is already a valid MCAP file.
     fn init_file(&mut self, path: PathBuf, file: File) -> Result<OpenFile, RecordError> {
-        let sync_handle = file.try_clone().map_err(|e| RecordError::io(&path, e))?;
-        let opts = WriteOptions::new()
-            .compression(Some(self.cfg.compression.mcap()))
-            .compression_threads(0)
-            .chunk_size(Some(self.cfg.chunk_size_bytes))
-            .profile("")
-            .library(format!("springride {}", env!("CARGO_PKG_VERSION")));
-        let m = |e| RecordError::mcap(&path, e);
-        let mut writer = opts
-            .create(BufWriter::with_capacity(64 * 1024, file))
-            .map_err(m)?;
-        writer
-            .write_metadata(&Metadata {
-                name: METADATA_NAME.to_string(),
-                metadata: self.metadata.clone(),
-            })
-            .map_err(m)?;
+        let library = format!("springride {}", env!("CARGO_PKG_VERSION"));
+        let io_err = |e| RecordError::io(&path, e);
+        let mut writer = LiveMcapWriter::create(
+            (self.wrap_sink)(file),
+            &library,
+            self.cfg.compression.live(),
+            true,
+        )
+        .map_err(io_err)?;
+        writer.write_metadata(&Metadata {
+            name: METADATA_NAME.to_string(),
+            metadata: self.metadata.clone(),
+        });
         let pb = schema::schema_bytes();
         let none = BTreeMap::new();
-        let s_sample = writer
-            .add_schema(SAMPLE_SCHEMA, "protobuf", &pb)
-            .map_err(m)?;
-        let s_diag = writer
-            .add_schema(DIAGNOSTIC_SCHEMA, "protobuf", &pb)
-            .map_err(m)?;
-        let s_marker = writer
-            .add_schema(MARKER_SCHEMA, "protobuf", &pb)
-            .map_err(m)?;
-        let s_result = writer
-            .add_schema(
-                RESULT_SCHEMA,
-                "jsonschema",
-                br#"{"type":"object","title":"springride per-segment result"}"#,
-            )
-            .map_err(m)?;
+        let s_sample = writer.add_schema(SAMPLE_SCHEMA, "protobuf", &pb);
+        let s_diag = writer.add_schema(DIAGNOSTIC_SCHEMA, "protobuf", &pb);
+        let s_marker = writer.add_schema(MARKER_SCHEMA, "protobuf", &pb);
+        let s_result = writer.add_schema(
+            RESULT_SCHEMA,
+            "jsonschema",
+            br#"{"type":"object","title":"springride per-segment result"}"#,
+        );
         let ch = Channels {
-            accel: writer
-                .add_channel(s_sample, TOPIC_ACCEL, "protobuf", &none)
-                .map_err(m)?,
-            diagnostics: writer
-                .add_channel(s_diag, TOPIC_DIAGNOSTICS, "protobuf", &none)
-                .map_err(m)?,
-            markers: writer
-                .add_channel(s_marker, TOPIC_MARKERS, "protobuf", &none)
-                .map_err(m)?,
-            results: writer
-                .add_channel(s_result, TOPIC_RESULTS, "json", &none)
-                .map_err(m)?,
+            accel: writer.add_channel(s_sample, TOPIC_ACCEL, "protobuf", &none),
+            diagnostics: writer.add_channel(s_diag, TOPIC_DIAGNOSTICS, "protobuf", &none),
+            markers: writer.add_channel(s_marker, TOPIC_MARKERS, "protobuf", &none),
+            results: writer.add_channel(s_result, TOPIC_RESULTS, "json", &none),
         };
         // Make the header, metadata and channels durable at once: an empty file is still valid.
-        writer.flush().map_err(m)?;
+        writer.flush().map_err(|e| io_err(e.source))?;
+        writer.sink_mut().sync_data().map_err(io_err)?;
         tracing::info!(path = %path.display(), "recording to new file");
         self.files.push(path.clone());
         self.stats.files_opened += 1;
         Ok(OpenFile {
             writer,
-            sync_handle,
             path,
             ch,
             start_log_time: None,
@@ -493,34 +524,65 @@ impl Recorder {
         })
     }
 
-    /// Finalise a file: summary, indexes, footer, then `fsync`.
-    fn close_file(f: OpenFile) -> Result<PathBuf, RecordError> {
-        let OpenFile {
-            mut writer,
-            sync_handle,
-            path,
-            ..
-        } = f;
-        writer.finish().map_err(|e| RecordError::mcap(&path, e))?;
-        let mut buf = writer.into_inner();
-        io::Write::flush(&mut buf).map_err(|e| RecordError::io(&path, e))?;
-        sync_handle
-            .sync_all()
-            .map_err(|e| RecordError::io(&path, e))?;
-        tracing::info!(path = %path.display(), "recording file finalised");
-        Ok(path)
+    /// Finalise a file: the last chunk, summary with offsets, footer, then `fsync`. On a
+    /// write error the file keeps its last live trailer (valid, never closed) and the messages
+    /// of the last chunk are counted as lost.
+    fn close_file(&mut self, mut f: OpenFile) -> Result<PathBuf, RecordError> {
+        match f.writer.finish() {
+            Ok(_) => {
+                tracing::info!(path = %f.path.display(), "recording file finalised");
+                Ok(f.path)
+            }
+            Err(e) => {
+                let msg = e.source.to_string();
+                self.count_lost(&f.ch, &e);
+                self.stats.write_errors += 1;
+                tracing::error!(
+                    path = %f.path.display(),
+                    error = %msg,
+                    valid_up_to_byte = f.writer.file_len(),
+                    "recording file NOT finalised: last chunk lost; the file is readable up to its last complete chunk"
+                );
+                Err(RecordError::io(&f.path, e.source))
+            }
+        }
     }
 
-    /// A write failed: log, count, drop the file as it is (readable up to its last flush);
-    /// a new file is opened at the next free-space check.
-    fn abandon_file(&mut self, err: RecordError) {
+    /// Move the messages of a chunk that could not be written from "written" to "not written".
+    fn count_lost(&mut self, ch: &Channels, e: &FlushError) {
+        let samples = e.lost.on(ch.accel);
+        let others = e.lost.total() - samples;
+        let st = &mut self.stats;
+        st.samples_written = st.samples_written.saturating_sub(samples);
+        st.samples_not_written += samples;
+        st.markers_written = st.markers_written.saturating_sub(e.lost.on(ch.markers));
+        st.diagnostics_written = st
+            .diagnostics_written
+            .saturating_sub(e.lost.on(ch.diagnostics));
+        st.results_written = st.results_written.saturating_sub(e.lost.on(ch.results));
+        st.events_not_written += others;
+        self.lost_since_error += samples;
+    }
+
+    /// A write failed (full disk, I/O error): count the chunk as lost, keep the file (put
+    /// back to its last complete chunk) and try again after a growing pause, on the same
+    /// file — no new files are created while writing fails.
+    fn write_failed(&mut self, e: FlushError) {
+        let Some(f) = self.file.take() else { return };
+        self.count_lost(&f.ch, &e);
         self.stats.write_errors += 1;
-        tracing::error!(error = %err, "recording write failed; file abandoned, will retry");
-        if let Some(f) = self.file.take() {
-            // `into_inner` skips the summary (it would fail the same way); the file keeps
-            // every chunk up to the last successful flush.
-            drop(f.writer.into_inner());
-        }
+        self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
+        self.retry_at = Some(Instant::now() + self.backoff);
+        tracing::error!(
+            path = %f.path.display(),
+            error = %e.source,
+            samples_lost = e.lost.on(f.ch.accel),
+            file_valid_up_to_byte = f.writer.file_len(),
+            repaired = e.repaired,
+            retry_in_s = self.backoff.as_secs_f64(),
+            "recording write failed: samples lost; the file stays valid up to its last complete chunk"
+        );
+        self.file = Some(f);
     }
 
     fn check_disk(&mut self) {
@@ -574,14 +636,22 @@ impl Recorder {
 
     fn resume(&mut self, free: u64, why: &str) {
         if self.file.is_none() {
+            if self.retry_at.is_some_and(|t| Instant::now() < t) {
+                return;
+            }
             let start = self
                 .last_log_time
                 .unwrap_or_else(|| clamp_ns(wall_now_ns()));
             match self.open_file(start) {
-                Ok(f) => self.file = Some(f),
+                Ok(f) => {
+                    self.file = Some(f);
+                    self.retry_at = None;
+                }
                 Err(e) => {
                     self.stats.write_errors += 1;
-                    tracing::error!(error = %e, "cannot open a new recording file");
+                    self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
+                    self.retry_at = Some(Instant::now() + self.backoff);
+                    tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open a new recording file");
                     return;
                 }
             }
@@ -598,28 +668,57 @@ impl Recorder {
         self.paused_samples = 0;
     }
 
+    /// After a write error, once the pause is over: write again (on the same file), with a
+    /// diagnostic that says how many samples were lost.
+    fn retry_after_error(&mut self) {
+        if self.file.is_none() || self.retry_at.is_none_or(|t| Instant::now() < t) {
+            return;
+        }
+        self.retry_at = None;
+        let lost = self.lost_since_error + self.paused_samples;
+        tracing::warn!(
+            samples_lost = lost,
+            "retrying the recording file after a write error"
+        );
+        let d = Diagnostic {
+            mono_time_ns: mono_now_ns(),
+            kind: DiagnosticKind::Other,
+            detail: format!("recording write failed: {lost} samples lost before this point"),
+        };
+        self.write_diagnostic_now(&d);
+        // Written with the next chunk; if that fails too, the pause doubles.
+        self.lost_since_error = 0;
+        self.paused_samples = 0;
+    }
+
     fn writable(&self) -> bool {
-        self.file.is_some() && !self.stats.disk_floor_active
+        self.file.is_some() && !self.stats.disk_floor_active && self.retry_at.is_none()
     }
 
     fn flush_now(&mut self, force_sync: bool) {
         self.last_flush = Instant::now();
         let Some(f) = self.file.as_mut() else { return };
-        if let Err(e) = f.writer.flush() {
-            let e = RecordError::mcap(&f.path, e);
-            self.abandon_file(e);
-            return;
+        match f.writer.flush() {
+            Ok(_) => {}
+            Err(e) => {
+                self.write_failed(e);
+                return;
+            }
         }
         f.dirty = false;
         self.stats.flushes += 1;
+        if self.retry_at.is_none() && self.lost_since_error == 0 {
+            self.backoff = Duration::ZERO;
+        }
         if force_sync || self.last_flush.duration_since(self.last_sync) >= self.sync_every {
             self.last_sync = self.last_flush;
-            if let Err(e) = f.sync_handle.sync_data() {
-                let e = RecordError::io(&f.path, e);
-                self.abandon_file(e);
-                return;
+            if let Err(e) = f.writer.sink_mut().sync_data() {
+                // The data is in the page cache; count the error, keep going.
+                self.stats.write_errors += 1;
+                tracing::error!(path = %f.path.display(), error = %e, "fdatasync failed");
+            } else {
+                self.stats.syncs += 1;
             }
-            self.stats.syncs += 1;
         }
         self.check_size();
     }
@@ -627,11 +726,8 @@ impl Recorder {
     fn check_size(&mut self) {
         let Some(f) = self.file.as_mut() else { return };
         f.since_size_check = 0;
-        let len = match f.sync_handle.metadata() {
-            Ok(m) => m.len(),
-            Err(_) => return,
-        };
-        if len >= self.cfg.max_file_bytes {
+        let len = f.writer.file_len();
+        if len >= self.cfg.max_file_bytes && self.retry_at.is_none() {
             let start = self
                 .last_log_time
                 .unwrap_or_else(|| clamp_ns(wall_now_ns()));
@@ -641,8 +737,7 @@ impl Recorder {
 
     fn rotate(&mut self, start_ns: u64) {
         if let Some(f) = self.file.take() {
-            if let Err(e) = Self::close_file(f) {
-                self.stats.write_errors += 1;
+            if let Err(e) = self.close_file(f) {
                 tracing::error!(error = %e, "finalising recording file failed");
             }
         }
@@ -650,18 +745,22 @@ impl Recorder {
             Ok(f) => self.file = Some(f),
             Err(e) => {
                 self.stats.write_errors += 1;
-                tracing::error!(error = %e, "cannot open the next recording file; will retry");
+                self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
+                self.retry_at = Some(Instant::now() + self.backoff);
+                tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open the next recording file; will retry");
             }
         }
     }
 
     /// Timer duty, also run at every `write_*`: free-space check and flush every
-    /// `flush_interval_s` (with `fdatasync` every `sync_interval_s`), size rotation.
+    /// `flush_interval_s` (with `fdatasync` every `sync_interval_s`), size rotation, retry
+    /// after a write error.
     pub fn tick(&mut self) -> Result<(), RecordError> {
         let now = Instant::now();
         if now.duration_since(self.last_disk_check) >= self.flush_every {
             self.check_disk();
         }
+        self.retry_after_error();
         if now.duration_since(self.last_flush) >= self.flush_every {
             if self.file.as_ref().is_some_and(|f| f.dirty) {
                 self.flush_now(false);
@@ -687,6 +786,9 @@ impl Recorder {
     }
 
     fn put(&mut self, channel: fn(&Channels) -> u16, log_time: u64, publish_time: u64) -> bool {
+        if self.retry_at.is_some() {
+            return false;
+        }
         let Some(f) = self.file.as_mut() else {
             return false;
         };
@@ -696,16 +798,15 @@ impl Recorder {
             log_time,
             publish_time,
         };
-        if let Err(e) = f.writer.write_to_known_channel(&header, &self.buf) {
-            let e = RecordError::mcap(&f.path, e);
-            self.abandon_file(e);
-            return false;
-        }
+        f.writer.write_message(&header, &self.buf);
         f.sequence = f.sequence.wrapping_add(1);
         f.dirty = true;
         f.start_log_time.get_or_insert(log_time);
         f.since_size_check += 1;
-        if f.since_size_check >= 256 {
+        if f.writer.open_chunk_bytes() as u64 >= self.cfg.chunk_size_bytes {
+            // A full chunk goes to disk at once (with a trailer, like any flush).
+            self.flush_now(false);
+        } else if f.since_size_check >= 256 {
             self.check_size();
         }
         true
@@ -829,12 +930,32 @@ impl Recorder {
     }
 
     /// Finalise the open file (summary, indexes, `fsync`) and return every file written.
-    pub fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
+    pub fn finish(self) -> Result<Vec<PathBuf>, RecordError> {
+        let (files, _, err) = self.finish_with_stats();
+        match err {
+            Some(e) => Err(e),
+            None => Ok(files),
+        }
+    }
+
+    /// [`Recorder::finish`] that always returns the files and the final counters (with any
+    /// error finalising the last file): what the daemon needs to say whether data was lost.
+    pub fn finish_with_stats(mut self) -> (Vec<PathBuf>, RecorderStats, Option<RecordError>) {
+        let mut err = None;
         if let Some(f) = self.file.take() {
-            Self::close_file(f)?;
+            if let Err(e) = self.close_file(f) {
+                err = Some(e);
+            }
+        }
+        if self.paused_samples > 0 || self.lost_since_error > 0 {
+            tracing::warn!(
+                not_written = self.stats.samples_not_written,
+                "recorder stopped while writing was paused or failing"
+            );
         }
         tracing::info!(stats = ?self.stats, "recorder finished");
-        Ok(std::mem::take(&mut self.files))
+        let stats = self.stats();
+        (std::mem::take(&mut self.files), stats, err)
     }
 }
 
@@ -935,7 +1056,11 @@ pub fn write_samples_with(
         cfg,
         metadata: md,
         probe: Arc::new(|_| Ok(u64::MAX)),
+        wrap_sink: plain_sink(),
         file: None,
+        retry_at: None,
+        backoff: Duration::ZERO,
+        lost_since_error: 0,
         next_index: 0,
         files: Vec::new(),
         last_flush: Instant::now(),
@@ -958,9 +1083,15 @@ pub fn write_samples_with(
             )));
         }
     }
-    let n = rec.stats.samples_written;
     if let Some(f) = rec.file.take() {
-        Recorder::close_file(f)?;
+        rec.close_file(f)?;
     }
-    Ok(n)
+    if rec.stats.write_errors > 0 {
+        return Err(RecordError::Task(format!(
+            "{}: write failed after {} samples",
+            path.display(),
+            rec.stats.samples_written
+        )));
+    }
+    Ok(rec.stats.samples_written)
 }

@@ -2,6 +2,7 @@
 //! reader ([`read_events`]), and the logic behind `inspect` and `recover`.
 
 pub mod inspect;
+pub mod live_file;
 pub mod mcap;
 pub mod read;
 pub mod recover;
@@ -10,10 +11,11 @@ pub mod task;
 
 pub use self::inspect::{inspect_file, ChannelReport, FileReport};
 pub use self::mcap::{
-    file_name, statvfs_free_bytes, write_samples, write_samples_with, ChunkCompression,
+    file_name, plain_sink, statvfs_free_bytes, SinkWrapper, write_samples, write_samples_with, ChunkCompression,
     FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats, TOPIC_ACCEL,
     TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
 };
+pub use self::live_file::{FileSink, LiveMcapWriter, TrailerKind};
 pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
 pub use self::recover::{recover_file, RecoverReport};
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};
