@@ -98,8 +98,13 @@ pub struct SegmentReport {
     pub gaps: u64,
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
-    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`.
+    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`,
+    /// `truncated`, `corrupt_chunk`.
     pub quality: Vec<String>,
+    /// What could not be read inside the segment (truncation, skipped chunks), with byte
+    /// offsets and the log-time range lost.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub damage: Vec<String>,
     /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
     pub evaluated: bool,
     pub input: InputStats,
@@ -190,6 +195,12 @@ struct OpenSegment {
     drops: u64,
     /// Non-finite input samples skipped.
     non_finite: u64,
+    /// The input file ends early inside this segment.
+    truncated: bool,
+    /// Corrupt chunks of the input skipped inside this segment.
+    corrupt_chunks: u64,
+    /// What the reader could not read, in words with byte offsets.
+    damage: Vec<String>,
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
@@ -212,6 +223,8 @@ pub struct Evaluator {
     samples: u64,
     labels: Vec<LabelAcc>,
     model: Option<Model>,
+    /// Input damage reported while no segment was open (flags the next one).
+    pending_damage: Vec<DiagnosticKind>,
 }
 
 impl Evaluator {
@@ -272,6 +285,7 @@ impl Evaluator {
             samples: 0,
             labels: Vec::new(),
             model,
+            pending_damage: Vec::new(),
         })
     }
 
@@ -298,7 +312,17 @@ impl Evaluator {
                 None
             }
             SourceEvent::Diagnostic(d) => {
+                if self.open.is_none()
+                    && matches!(
+                        d.kind,
+                        DiagnosticKind::Truncated { .. } | DiagnosticKind::CorruptChunk { .. }
+                    )
+                {
+                    // Input damage before a segment opened: it belongs to the next segment.
+                    self.pending_damage.push(d.kind.clone());
+                }
                 if let Some(open) = self.open.as_mut() {
+                    Self::note_damage(open, &d.kind);
                     match &d.kind {
                         DiagnosticKind::Gap { missing, .. } => {
                             open.gaps += 1;
@@ -315,6 +339,27 @@ impl Evaluator {
         }
     }
 
+    /// Flag input damage (a truncated file, a skipped chunk) on a segment.
+    fn note_damage(open: &mut OpenSegment, kind: &DiagnosticKind) {
+        match kind {
+            DiagnosticKind::Truncated { valid_end, .. } => {
+                open.damage.push(format!("truncated at byte {valid_end}"));
+                open.truncated = true;
+            }
+            DiagnosticKind::CorruptChunk {
+                offset,
+                start_ns,
+                end_ns,
+            } => {
+                open.damage.push(format!(
+                    "corrupt chunk at byte {offset} skipped: log time {start_ns}..={end_ns} ns lost"
+                ));
+                open.corrupt_chunks += 1;
+            }
+            _ => {}
+        }
+    }
+
     /// Feed one sample (the hot path).
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
         let t = s.time_s();
@@ -324,7 +369,11 @@ impl Evaluator {
             Decision::Continue => {}
             Decision::Start { label } => {
                 closed = self.close_segment();
-                self.open = Some(self.new_segment(label, t - t0));
+                let mut open = self.new_segment(label, t - t0);
+                for kind in self.pending_damage.drain(..) {
+                    Self::note_damage(&mut open, &kind);
+                }
+                self.open = Some(open);
                 self.sweep.start_segment();
             }
             Decision::Outside => closed = self.close_segment(),
@@ -360,6 +409,9 @@ impl Evaluator {
             crc_errors: 0,
             drops: 0,
             non_finite: 0,
+            truncated: false,
+            corrupt_chunks: 0,
+            damage: Vec::new(),
             stats: SignalStats::new(),
             welch: self.welch.clone(),
             envelope: Envelope::new(1000),
@@ -386,6 +438,12 @@ impl Evaluator {
         }
         if open.non_finite > 0 {
             quality.push("non_finite_samples".to_string());
+        }
+        if open.truncated {
+            quality.push("truncated".to_string());
+        }
+        if open.corrupt_chunks > 0 {
+            quality.push("corrupt_chunk".to_string());
         }
         let evaluated = duration_s >= self.cfg.min_segment_s;
         if !evaluated {
@@ -451,6 +509,7 @@ impl Evaluator {
             gaps: open.gaps,
             missing_samples: open.missing,
             quality,
+            damage: open.damage,
             evaluated,
             input,
             variants,

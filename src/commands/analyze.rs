@@ -221,6 +221,10 @@ pub struct Args {
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
     #[arg(long)]
     pub html: bool,
+    /// Fail on a damaged MCAP input (truncated, a chunk failing its CRC) instead of
+    /// evaluating what can be read and flagging the segments `truncated` / `corrupt_chunk`.
+    #[arg(long)]
+    pub strict: bool,
     #[command(flatten)]
     pub flags: AnalysisFlags,
 }
@@ -255,7 +259,8 @@ pub fn input_label(path: &Path) -> String {
 /// Run `springride analyze`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
-    let opts = ReplayOptions::from_config(&cfg);
+    let mut opts = ReplayOptions::from_config(&cfg);
+    opts.strict = args.strict;
     // The models' rate: the configured one, else measured from each input's timestamps.
     let rate_of = |path: &Path| match opts.sample_rate_hz {
         Some(fs) => Ok(fs),

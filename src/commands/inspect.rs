@@ -20,16 +20,32 @@ pub struct Args {
 
 fn print_text(r: &FileReport) {
     println!("{}", r.path.display());
-    if r.complete {
-        println!("  status: complete ({} bytes)", r.file_len);
-    } else {
-        println!(
-            "  status: TRUNCATED: readable up to byte {} of {}",
-            r.valid_end, r.file_len
-        );
-        if let Some(e) = &r.read_error {
-            println!("  read stopped: {e}");
+    match r.status.as_str() {
+        "complete" => println!("  status: complete ({} bytes)", r.file_len),
+        "not_closed" => println!(
+            "  status: NOT CLOSED: the recorder stopped without finalising (killed or power \
+             loss); valid and readable up to its last flush ({} bytes); `springride recover` \
+             writes a finalised copy",
+            r.file_len
+        ),
+        "damaged" => println!(
+            "  status: DAMAGED: {} part(s) could not be read (listed below); readable up to byte {} of {}",
+            r.damage.len(),
+            r.valid_end,
+            r.file_len
+        ),
+        _ => {
+            println!(
+                "  status: TRUNCATED: readable up to byte {} of {}",
+                r.valid_end, r.file_len
+            );
         }
+    }
+    for d in &r.damage {
+        println!("  lost: {d}");
+    }
+    if let Some(e) = &r.read_error {
+        println!("  read stopped: {e}");
     }
     println!("  channels:");
     for c in &r.channels {

@@ -9,28 +9,37 @@ use crate::record::recover_file;
 /// Arguments of `springride recover`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The (possibly truncated) input recording.
+    /// The (possibly truncated or damaged) input recording.
     pub input: PathBuf,
-    /// The file to write (must differ from the input).
+    /// The file to write (must differ from the input; not overwritten without --force).
     pub output: PathBuf,
+    /// Replace OUTPUT if it exists.
+    #[arg(long)]
+    pub force: bool,
 }
 
-/// Run `springride recover`.
+/// Run `springride recover`. Exits non-zero when anything of the input could not be saved.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let r = recover_file(&args.input, &args.output).with_context(|| {
+    let r = recover_file(&args.input, &args.output, args.force).with_context(|| {
         format!(
             "recovering {} into {}",
             args.input.display(),
             args.output.display()
         )
     })?;
-    if r.input_was_complete {
+    if r.input_was_closed && !r.lost_anything() {
         println!(
-            "{} was complete ({} bytes); copied",
+            "{} was complete and closed ({} bytes); copied",
             r.input.display(),
             r.input_len
         );
-    } else {
+    } else if r.input_was_complete && !r.lost_anything() {
+        println!(
+            "{} was never closed (valid up to its last flush, {} bytes); every message copied",
+            r.input.display(),
+            r.input_len
+        );
+    } else if !r.input_was_complete {
         println!(
             "{}: input ended at byte {} of {} (last complete record)",
             r.input.display(),
@@ -38,11 +47,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r.input_len
         );
     }
+    for d in &r.lost {
+        println!("could not save: {d}");
+    }
+    if let Some(e) = &r.read_error {
+        println!("could not save: the rest after a read error: {e}");
+    }
     println!(
         "saved {} messages and {} metadata records to {}",
         r.messages_saved,
         r.metadata_records,
         r.output.display()
     );
+    if r.lost_anything() {
+        anyhow::bail!(
+            "{}: {} damaged part(s) of the input could not be saved (listed above); {} messages saved",
+            r.input.display(),
+            r.lost.len() + usize::from(r.read_error.is_some()),
+            r.messages_saved
+        );
+    }
     Ok(())
 }

@@ -235,12 +235,21 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
     let drops = recorder.drops();
     drop(recorder);
-    let files = recorder_join
-        .finish()
-        .await
-        .context("finalising the recording")?;
-    for f in &files {
-        tracing::info!(file = %f.display(), "recording finalised");
+    let (files, stats, finish_err) = recorder_join.finish_with_stats().await;
+    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
+    if lost == 0 && finish_err.is_none() {
+        for f in &files {
+            tracing::info!(file = %f.display(), "recording finalised");
+        }
+    } else {
+        tracing::error!(
+            samples_not_written = stats.samples_not_written,
+            events_not_written = stats.events_not_written,
+            queue_drops = stats.queue_drops,
+            write_errors = stats.write_errors,
+            files = ?files,
+            "recording INCOMPLETE: data was lost (every file stays readable up to its last complete chunk)"
+        );
     }
     tracing::info!(
         samples,
@@ -249,16 +258,60 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         "springride stopped"
     );
     let summary_path = results_path.with_extension("summary.json");
-    if let Err(e) = std::fs::write(
+    let summary_ok = match write_atomically(
         &summary_path,
-        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+        serde_json::to_string_pretty(&summary)
+            .unwrap_or_default()
+            .as_bytes(),
     ) {
-        tracing::error!("writing {}: {e}", summary_path.display());
-    }
+        Ok(()) => true,
+        Err(e) => {
+            tracing::error!("writing {}: {e}", summary_path.display());
+            false
+        }
+    };
     match source_result {
-        Some(Err(e)) => Err(e.context("source failed")),
-        _ => Ok(()),
+        Some(Err(e)) => return Err(e.context("source failed")),
+        Some(Ok(())) | None => {}
     }
+    if let Some(e) = finish_err {
+        return Err(anyhow::Error::new(e).context("finalising the recording"));
+    }
+    if stats.samples_not_written > 0 || stats.events_not_written > 0 || stats.write_errors > 0 {
+        anyhow::bail!(
+            "recording incomplete: {} samples and {} other events were not written ({} write errors); see the log",
+            stats.samples_not_written,
+            stats.events_not_written,
+            stats.write_errors
+        );
+    }
+    if results.lost > 0 || !summary_ok {
+        anyhow::bail!(
+            "{} result lines could not be written to {}{}",
+            results.lost,
+            results.path.display(),
+            if summary_ok { "" } else { "; the summary file was not written" }
+        );
+    }
+    Ok(())
+}
+
+/// Write `bytes` to `path` whole or not at all: a temporary file in the same directory,
+/// `fsync`, then `rename` over `path`. A failure leaves no partial file.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let r = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
 }
 
 /// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
@@ -302,31 +355,43 @@ async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
     }
 }
 
-/// The per-run JSON Lines results file; I/O errors are logged, never fatal to recording.
+/// The per-run JSON Lines results file; I/O errors are logged and counted, never fatal to
+/// recording. Lines are written whole: a line that fails (a full disk) is cut off again, so
+/// the file never ends in half a line.
 struct ResultsFile {
     path: PathBuf,
-    failed: bool,
+    /// Lines not written.
+    lost: u64,
 }
 
 impl ResultsFile {
     fn new(path: &Path) -> Self {
         ResultsFile {
             path: path.to_path_buf(),
-            failed: false,
+            lost: 0,
         }
     }
 
     fn append(&mut self, line: &str) {
+        let mut buf = Vec::with_capacity(line.len() + 1);
+        buf.extend_from_slice(line.as_bytes());
+        buf.push(b'\n');
         let r = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&self.path)
-            .and_then(|mut f| writeln!(f, "{line}"));
+            .and_then(|mut f| {
+                let len = f.metadata()?.len();
+                f.write_all(&buf).inspect_err(|_| {
+                    // Take back a partial line.
+                    let _ = f.set_len(len);
+                })
+            });
         if let Err(e) = r {
-            if !self.failed {
+            if self.lost == 0 {
                 tracing::error!("writing results to {}: {e}", self.path.display());
-                self.failed = true;
             }
+            self.lost += 1;
         }
     }
 }

@@ -7,7 +7,8 @@ use prost::Message as _;
 use serde::Serialize;
 
 use super::mcap::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
-use super::read::{open_messages, scan_records, truncation_error};
+use super::live_file::TrailerKind;
+use super::read::{open_messages_skipping, scan_damage, scan_records, truncation_error, ReadDamage};
 use super::schema::{AccelSamplePb, DiagnosticPb};
 use crate::source::GapDetector;
 
@@ -27,8 +28,16 @@ pub struct ChannelReport {
 pub struct FileReport {
     pub path: PathBuf,
     pub file_len: u64,
-    /// Footer and closing magic present (the file was finalised).
+    /// Footer and closing magic present (every byte up to the footer is framed; see
+    /// `closed` and `damage` for whether the recording was finalised and fully readable).
     pub complete: bool,
+    /// Finalised by the recorder (final summary with offsets). `complete && !closed`: a
+    /// recording that was never closed (killed, power loss), valid up to its last flush.
+    pub closed: bool,
+    /// `complete`, `not_closed`, `truncated` or `damaged` (a chunk could not be read).
+    pub status: String,
+    /// What could not be read: truncation, skipped chunks with their lost log-time ranges.
+    pub damage: Vec<ReadDamage>,
     /// Byte offset where the readable part ends (= `file_len` when complete).
     pub valid_end: u64,
     /// Why reading stopped early, for a truncated file.
@@ -75,13 +84,40 @@ fn hist_median(h: &BTreeMap<i64, u64>) -> Option<i64> {
 /// Read the whole file once (bounded memory: the dt histogram holds distinct µs intervals).
 pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
     let scan = scan_records(path)?;
-    let mut reader = open_messages(path)?;
+    let damage = scan_damage(path)?;
+    let mut reader = open_messages_skipping(path, &damage)?;
+    let closed = scan.complete
+        && scan
+            .footer
+            .is_some_and(|f| TrailerKind::of_footer(&f) == TrailerKind::Final);
+    let status = if damage
+        .iter()
+        .any(|d| matches!(d, ReadDamage::CorruptChunk { .. }))
+    {
+        "damaged"
+    } else if !scan.complete || !damage.is_empty() {
+        "truncated"
+    } else if !closed {
+        "not_closed"
+    } else {
+        "complete"
+    };
+    let valid_end = damage
+        .iter()
+        .find_map(|d| match d {
+            ReadDamage::Truncated { valid_end, .. } => Some(*valid_end),
+            _ => None,
+        })
+        .unwrap_or(scan.valid_end);
     let mut channels: BTreeMap<u16, ChannelReport> = BTreeMap::new();
     let mut rep = FileReport {
         path: path.to_path_buf(),
         file_len: scan.file_len,
         complete: scan.complete,
-        valid_end: scan.valid_end,
+        closed,
+        status: status.to_string(),
+        damage: damage.clone(),
+        valid_end,
         read_error: None,
         channels: Vec::new(),
         messages: 0,

@@ -975,6 +975,22 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         DiagnosticKind::CanError { class } => pb.class = Some(class.clone()),
         DiagnosticKind::QueueDrop { count } => pb.count = Some(*count),
         DiagnosticKind::DiskFloor { free_bytes } => pb.free_bytes = Some(*free_bytes),
+        DiagnosticKind::Truncated {
+            valid_end,
+            file_len,
+        } => {
+            pb.byte_offset = Some(*valid_end);
+            pb.file_len = Some(*file_len);
+        }
+        DiagnosticKind::CorruptChunk {
+            offset,
+            start_ns,
+            end_ns,
+        } => {
+            pb.byte_offset = Some(*offset);
+            pb.start_ns = Some(*start_ns);
+            pb.end_ns = Some(*end_ns);
+        }
         DiagnosticKind::CrcError
         | DiagnosticKind::FramingError
         | DiagnosticKind::Connected
@@ -1006,6 +1022,15 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         },
         "disk_floor" => DiagnosticKind::DiskFloor {
             free_bytes: pb.free_bytes.unwrap_or(0),
+        },
+        "truncated" => DiagnosticKind::Truncated {
+            valid_end: pb.byte_offset.unwrap_or(0),
+            file_len: pb.file_len.unwrap_or(0),
+        },
+        "corrupt_chunk" => DiagnosticKind::CorruptChunk {
+            offset: pb.byte_offset.unwrap_or(0),
+            start_ns: pb.start_ns.unwrap_or(0),
+            end_ns: pb.end_ns.unwrap_or(0),
         },
         "other" => DiagnosticKind::Other,
         _ => return None,

@@ -16,6 +16,8 @@ pub use self::mcap::{
     TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
 };
 pub use self::live_file::{FileSink, LiveMcapWriter, TrailerKind};
-pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
+pub use self::read::{
+    read_events, scan_damage, scan_records, EventReader, ReadDamage, RecordedEvent, ScanInfo,
+};
 pub use self::recover::{recover_file, RecoverReport};
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};

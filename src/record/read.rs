@@ -23,7 +23,7 @@ use super::mcap::{
 };
 use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
 use crate::sample::Sample;
-use crate::source::{Marker, SourceEvent};
+use crate::source::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
 
 /// MCAP magic, at both ends of a complete file.
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -53,6 +53,8 @@ pub struct ScanInfo {
     pub stop_reason: Option<String>,
     /// Top-level metadata records, in file order.
     pub metadata: Vec<Metadata>,
+    /// The footer, when the file has one.
+    pub footer: Option<mcap::records::Footer>,
 }
 
 fn valid_opcode(op: u8) -> bool {
@@ -127,6 +129,17 @@ pub fn scan_records(path: &Path) -> Result<ScanInfo, RecordError> {
         info.valid_end = end;
         pos = end;
         if op == OP_FOOTER {
+            if len == 20 {
+                let mut b = [0u8; 20];
+                r.seek_relative(-20).map_err(io_err)?;
+                r.read_exact(&mut b).map_err(io_err)?;
+                let u = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+                info.footer = Some(mcap::records::Footer {
+                    summary_start: u(0),
+                    summary_offset_start: u(8),
+                    summary_crc: u32::from_le_bytes(b[16..20].try_into().expect("4 bytes")),
+                });
+            }
             if file_len - pos >= 8 {
                 r.read_exact(&mut magic).map_err(io_err)?;
                 if &magic == MCAP_MAGIC {
@@ -154,6 +167,89 @@ fn open_past_magic(path: &Path) -> Result<File, RecordError> {
         });
     }
     Ok(file)
+}
+
+/// Read a whole file with the event reader (not strict) and return what it could not read.
+pub fn scan_damage(path: &Path) -> Result<Vec<ReadDamage>, RecordError> {
+    let mut r = read_events(path)?;
+    r.for_each_event(|_| {})?;
+    Ok(r.damage().to_vec())
+}
+
+/// A reader over a file that leaves out damaged byte ranges (whole chunk records, or the
+/// unreadable bytes before the next chunk) and ends where a truncated file stops being
+/// readable: what is left is a well-framed MCAP stream for `mcap::io::MessageReader`.
+pub struct SkipDamage<R> {
+    inner: R,
+    pos: u64,
+    /// Sorted, disjoint `[start, end)` ranges to leave out.
+    skips: Vec<(u64, u64)>,
+    end: u64,
+}
+
+impl<R: Read + Seek> SkipDamage<R> {
+    /// Leave out what `damage` names.
+    pub fn new(inner: R, damage: &[ReadDamage]) -> Self {
+        let mut skips = Vec::new();
+        let mut end = u64::MAX;
+        for d in damage {
+            match d {
+                ReadDamage::CorruptChunk { offset, len, .. } => {
+                    skips.push((*offset, offset + len))
+                }
+                ReadDamage::Truncated { valid_end, .. } => end = end.min(*valid_end),
+            }
+        }
+        skips.sort_unstable();
+        SkipDamage {
+            inner,
+            pos: 0,
+            skips,
+            end,
+        }
+    }
+}
+
+impl<R: Read + Seek> Read for SkipDamage<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        loop {
+            if self.pos >= self.end || buf.is_empty() {
+                return Ok(0);
+            }
+            if let Some(&(s, e)) = self.skips.first() {
+                if self.pos >= s {
+                    self.skips.remove(0);
+                    if e > self.pos {
+                        self.pos = e;
+                        self.inner.seek(SeekFrom::Start(e))?;
+                    }
+                    continue;
+                }
+            }
+            let limit = self
+                .skips
+                .first()
+                .map_or(self.end, |&(s, _)| s.min(self.end));
+            let n = (limit - self.pos).min(buf.len() as u64) as usize;
+            let got = self.inner.read(&mut buf[..n])?;
+            self.pos += got as u64;
+            return Ok(got);
+        }
+    }
+}
+
+/// A linear message reader over the readable part of a file (see [`SkipDamage`]).
+pub fn open_messages_skipping(
+    path: &Path,
+    damage: &[ReadDamage],
+) -> Result<mcap::io::MessageReader<BufReader<SkipDamage<File>>>, RecordError> {
+    let mut file = open_past_magic(path)?;
+    file.seek(SeekFrom::Start(0))
+        .map_err(|e| RecordError::io(path, e))?;
+    Ok(mcap::io::MessageReader::new_with_options(
+        BufReader::with_capacity(256 * 1024, SkipDamage::new(file, damage)),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    ))
 }
 
 /// Open a linear message reader that tolerates a missing summary / end magic.
@@ -256,6 +352,64 @@ pub struct EventReader {
     kinds: Vec<Kind>,
     skipped: u64,
     done: bool,
+    /// Damage is an error (the first one ends the reading) instead of a diagnostic event.
+    strict: bool,
+    /// What could not be read so far.
+    damage: Vec<ReadDamage>,
+    /// A diagnostic event about damage, to yield next.
+    queued: Option<RecordedEvent>,
+    /// Log time range of the chunk being read (from its header).
+    chunk_times: (u64, u64),
+    /// Length of the current chunk record, header included.
+    record_len: u64,
+    /// Last message end time of a good chunk (for the range lost in unreadable bytes).
+    last_good_end_ns: u64,
+}
+
+/// Something a reader could not read in a file.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ReadDamage {
+    /// The file ends inside a record (or without a footer): readable up to `valid_end`.
+    Truncated {
+        valid_end: u64,
+        file_len: u64,
+        reason: String,
+    },
+    /// A chunk (or unreadable bytes) at `offset`, `len` bytes long, skipped; its messages,
+    /// log time `start_ns..=end_ns`, are lost.
+    CorruptChunk {
+        offset: u64,
+        len: u64,
+        start_ns: u64,
+        end_ns: u64,
+        reason: String,
+    },
+}
+
+impl std::fmt::Display for ReadDamage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReadDamage::Truncated {
+                valid_end,
+                file_len,
+                reason,
+            } => write!(
+                f,
+                "truncated: readable up to byte {valid_end} of {file_len} ({reason})"
+            ),
+            ReadDamage::CorruptChunk {
+                offset,
+                len,
+                start_ns,
+                end_ns,
+                reason,
+            } => write!(
+                f,
+                "{len} bytes at byte {offset} skipped ({reason}): messages with log time {start_ns}..={end_ns} ns lost"
+            ),
+        }
+    }
 }
 
 /// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
@@ -471,6 +625,115 @@ impl EventReader {
         self.skipped
     }
 
+    /// What could not be read so far (truncation, skipped chunks), in file order.
+    pub fn damage(&self) -> &[ReadDamage] {
+        &self.damage
+    }
+
+    /// Make any damage an error that ends the reading (`--strict`), as it was before
+    /// damaged files were read past.
+    pub fn strict(mut self, strict: bool) -> Self {
+        self.strict = strict;
+        self
+    }
+
+    /// Record damage: warn, keep it, and queue a diagnostic event for the evaluator.
+    fn damaged(&mut self, d: ReadDamage) {
+        tracing::warn!(file = %self.path.display(), "{d}");
+        let kind = match &d {
+            ReadDamage::Truncated {
+                valid_end,
+                file_len,
+                ..
+            } => DiagnosticKind::Truncated {
+                valid_end: *valid_end,
+                file_len: *file_len,
+            },
+            ReadDamage::CorruptChunk {
+                offset,
+                start_ns,
+                end_ns,
+                ..
+            } => DiagnosticKind::CorruptChunk {
+                offset: *offset,
+                start_ns: *start_ns,
+                end_ns: *end_ns,
+            },
+        };
+        self.queued = Some(RecordedEvent::Source(SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: 0,
+            kind,
+            detail: format!("{}: {d}", self.path.display()),
+        })));
+        self.damage.push(d);
+    }
+
+    /// A chunk that is all there but does not decode: skip it (or, strict, fail).
+    fn bad_chunk(&mut self, e: McapError, len: u64) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        self.chunk.clear();
+        self.pos = 0;
+        let (start_ns, end_ns) = self.chunk_times;
+        let d = ReadDamage::CorruptChunk {
+            offset: self.chunk_offset,
+            len,
+            start_ns,
+            end_ns,
+            reason: format!("chunk at byte {}: {e}", self.chunk_offset),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
+    /// The file ends early (or the framing is broken past repair): stop, reporting where.
+    fn truncated(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        self.stop();
+        let file_len = self.file.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+        let d = ReadDamage::Truncated {
+            valid_end: self.offset,
+            file_len,
+            reason: e.to_string(),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
+    /// Bytes at `self.offset` do not frame a record (a damaged record header): look for the
+    /// next chunk (or the data end) and go on from there, reporting the bytes in between.
+    fn resync(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        let from = self.offset;
+        let found = match find_next_record(self.file.get_mut(), from + 1) {
+            Ok(f) => f,
+            Err(io) => return self.io_fail(io),
+        };
+        let Some((at, next_start_ns)) = found else {
+            return self.truncated(e);
+        };
+        if let Err(io) = self.file.seek(SeekFrom::Start(at)) {
+            return self.io_fail(io);
+        }
+        self.offset = at;
+        self.chunk.clear();
+        self.pos = 0;
+        let d = ReadDamage::CorruptChunk {
+            offset: from,
+            len: at - from,
+            start_ns: self.last_good_end_ns,
+            end_ns: next_start_ns.unwrap_or(u64::MAX),
+            reason: format!("unreadable record at byte {from}: {e}"),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
     /// A schema, channel or message record (top level or inside a chunk).
     #[inline(always)]
     fn record(
@@ -626,6 +889,9 @@ impl EventReader {
     /// next top-level record, errors and the end.
     #[inline(never)]
     fn next_other(&mut self) -> Option<Result<RecordedEvent, RecordError>> {
+        if let Some(ev) = self.queued.take() {
+            return Some(Ok(ev));
+        }
         'outer: while !self.done {
             // Records inside the current chunk.
             while self.pos < self.chunk.len() {
@@ -637,11 +903,13 @@ impl EventReader {
                     unreachable!("pos < len")
                 };
                 let Some((len, rest)) = rest.split_first_chunk::<8>() else {
-                    return self.fail(McapError::UnexpectedEoc);
+                    let n = self.record_len;
+                    return self.bad_chunk(McapError::UnexpectedEoc, n);
                 };
                 let len = u64::from_le_bytes(*len);
                 if len > rest.len() as u64 {
-                    return self.fail(McapError::UnexpectedEoc);
+                    let n = self.record_len;
+                    return self.bad_chunk(McapError::UnexpectedEoc, n);
                 }
                 let body = &rest[..len as usize];
                 self.pos += 9 + len as usize;
@@ -649,31 +917,43 @@ impl EventReader {
                     Ok(Step::Event(ev)) => return Some(Ok(ev)),
                     Ok(Step::Skipped) => self.skipped += 1,
                     Ok(Step::Nothing) => {}
-                    Err(e) => return self.fail(e),
+                    Err(e) => {
+                        let n = self.record_len;
+                        return self.bad_chunk(e, n);
+                    }
                 }
+            }
+            if !self.chunk.is_empty() {
+                self.last_good_end_ns = self.chunk_times.1;
+                self.chunk.clear();
+                self.pos = 0;
             }
             // The next top-level record: header, then (for the records we use) the body.
             let mut head = [0u8; 9];
             match read_up_to(&mut self.file, &mut head) {
                 Ok(9) => {}
-                // EOF between records: the end (like `skip_end_magic`).
-                Ok(0) => {
-                    self.done = true;
-                    continue 'outer;
-                }
-                Ok(_) => return self.fail(McapError::UnexpectedEof),
+                // EOF between records, before the data end: every record is there, but the
+                // file was cut (a recording that was never closed).
+                Ok(0) => return self.truncated(McapError::UnexpectedEof),
+                Ok(_) => return self.truncated(McapError::UnexpectedEof),
                 Err(e) => return self.io_fail(e),
             }
             let opcode = head[0];
             let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+            if !valid_opcode(opcode) || opcode == op::HEADER {
+                return self.resync(McapError::UnexpectedEoc);
+            }
             if len > MAX_CHUNK {
-                return self.fail(McapError::RecordTooLarge { opcode, len });
+                return self.resync(McapError::RecordTooLarge { opcode, len });
             }
             let at = self.offset;
             if !matches!(opcode, op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE) {
                 match self.skip_body(len) {
                     Ok(true) => {}
-                    Ok(false) => return self.fail(McapError::UnexpectedEof),
+                    Ok(false) => {
+                        // Past the end: a cut file, or a damaged length followed by more.
+                        return self.resync(McapError::UnexpectedEof);
+                    }
                     Err(e) => return self.io_fail(e),
                 }
                 self.offset += 9 + len;
@@ -687,10 +967,22 @@ impl EventReader {
             if self.record.len() < len {
                 self.record.resize(len, 0);
             }
+            if self.offset + 9 + len as u64 > self.file_len {
+                self.file_len = match self.file.get_ref().metadata() {
+                    Ok(m) => m.len(),
+                    Err(e) => return self.io_fail(e),
+                };
+                if self.offset + 9 + len as u64 > self.file_len {
+                    if let Err(e) = self.file.seek(SeekFrom::Start(self.offset)) {
+                        return self.io_fail(e);
+                    }
+                    return self.resync(McapError::UnexpectedEof);
+                }
+            }
             match self.file.read_exact(&mut self.record[..len]) {
                 Ok(()) => {}
                 Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
-                    return self.fail(McapError::UnexpectedEof)
+                    return self.truncated(McapError::UnexpectedEof)
                 }
                 Err(e) => return self.io_fail(e),
             }
@@ -699,16 +991,22 @@ impl EventReader {
             let step = match opcode {
                 op::CHUNK => {
                     self.chunk_offset = at;
+                    self.record_len = 9 + len as u64;
                     let r = match mcap::parse_record(opcode, body) {
                         Ok(Record::Chunk { header, data }) => {
+                            self.chunk_times = (header.message_start_time, header.message_end_time);
                             load_chunk(&header, &data, &mut self.chunk, &mut self.zstd)
                         }
                         Ok(_) => Ok(()),
-                        Err(e) => Err(e),
+                        Err(e) => {
+                            self.chunk_times = chunk_times_of(body);
+                            Err(e)
+                        }
                     };
                     self.pos = 0;
                     if let Err(e) = r {
-                        return self.fail(e);
+                        let n = self.record_len;
+                        return self.bad_chunk(e, n);
                     }
                     continue 'outer;
                 }
@@ -721,7 +1019,7 @@ impl EventReader {
                 Err(e) => return self.fail(e),
             }
         }
-        None
+        self.queued.take().map(Ok)
     }
 }
 
@@ -747,7 +1045,83 @@ pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
         kinds: Vec::new(),
         skipped: 0,
         done: false,
+        strict: false,
+        damage: Vec::new(),
+        queued: None,
+        chunk_times: (0, 0),
+        last_good_end_ns: 0,
+        record_len: 0,
     })
+}
+
+/// Message start and end time of a chunk record body whose header may be damaged.
+fn chunk_times_of(body: &[u8]) -> (u64, u64) {
+    let u = |i: usize| {
+        body.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .unwrap_or(0)
+    };
+    (u(0), u(8))
+}
+
+/// From byte `from`, the offset of the next plausible chunk record (opcode, a length that
+/// fits the file, a known compression and a compressed size that matches the length) or the
+/// data end, and that chunk's message start time. Reads in 64 KiB windows.
+fn find_next_record(file: &mut File, from: u64) -> io::Result<Option<(u64, Option<u64>)>> {
+    const WIN: usize = 64 * 1024;
+    const HEAD: usize = 9 + 8 + 8 + 8 + 4 + 4 + 4 + 8; // a chunk header with "zstd"
+    let file_len = file.metadata()?.len();
+    let mut buf = vec![0u8; WIN + HEAD];
+    let mut base = from;
+    while base < file_len {
+        file.seek(SeekFrom::Start(base))?;
+        let n = read_up_to(file, &mut buf)?;
+        let b = &buf[..n];
+        let scan_to = if n == buf.len() { WIN } else { n };
+        for i in 0..scan_to {
+            let at = base + i as u64;
+            let Some(h) = b.get(i..) else { break };
+            let u64_at = |k: usize| {
+                h.get(k..k + 8)
+                    .map(|x| u64::from_le_bytes(x.try_into().expect("8 bytes")))
+            };
+            match h[0] {
+                op::CHUNK => {
+                    let Some(len) = u64_at(1) else { continue };
+                    if len < 40 || len > MAX_CHUNK || at + 9 + len > file_len {
+                        continue;
+                    }
+                    let Some(c) = h
+                        .get(9 + 28..9 + 32)
+                        .map(|x| u32::from_le_bytes(x.try_into().expect("4 bytes")) as usize)
+                    else {
+                        continue;
+                    };
+                    let name_ok = match h.get(9 + 32..9 + 32 + c) {
+                        Some(name) => matches!(name, b"" | b"lz4" | b"zstd"),
+                        None => false,
+                    };
+                    if !name_ok {
+                        continue;
+                    }
+                    if u64_at(9 + 32 + c) == Some(len - 40 - c as u64) {
+                        return Ok(Some((at, u64_at(9))));
+                    }
+                }
+                op::DATA_END => {
+                    if u64_at(1) == Some(4)
+                        && h.get(13)
+                            .is_some_and(|&o| matches!(o, 0x02..=0x0E) && o != op::CHUNK)
+                    {
+                        return Ok(Some((at, None)));
+                    }
+                }
+                _ => {}
+            }
+        }
+        base += WIN as u64;
+    }
+    Ok(None)
 }
 
 #[cfg(test)]

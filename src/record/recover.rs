@@ -1,11 +1,14 @@
 //! `springride recover`: rewrite a truncated recording as a complete, indexed MCAP file.
 //!
-//! Every message the linear reader can get out of the input (all complete chunks) is copied
-//! with its channel, schema, sequence and times; top-level metadata records are copied too.
-//! The crate has no recover function (crate-notes), hence this.
+//! Every message that can be read is copied with its channel, schema, sequence and times:
+//! the event reader first finds what cannot be read (a cut end, chunks failing their CRC or
+//! decompression, unreadable bytes), then the crate's linear reader copies the rest
+//! ([`super::read::SkipDamage`]). Top-level metadata records are copied too. What could not be
+//! saved is reported ([`RecoverReport::lost`]). The crate has no recover function
+//! (crate-notes), hence this.
 
 use std::collections::HashMap;
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
@@ -14,7 +17,8 @@ use mcap::WriteOptions;
 use serde::Serialize;
 
 use super::mcap::RecordError;
-use super::read::{open_messages, scan_records};
+use super::live_file::TrailerKind;
+use super::read::{open_messages_skipping, scan_damage, scan_records, ReadDamage};
 
 /// What was saved.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -27,12 +31,28 @@ pub struct RecoverReport {
     /// Byte offset of the input where the readable part ended.
     pub input_valid_end: u64,
     pub input_was_complete: bool,
+    /// The input was finalised by the recorder (not only valid up to its last flush).
+    pub input_was_closed: bool,
+    /// What could not be saved (empty: every message of the input is in the output).
+    pub lost: Vec<ReadDamage>,
     /// The read error that ended the copy, if any.
     pub read_error: Option<String>,
 }
 
-/// Copy every readable message of `input` into a new, finalised `output`.
-pub fn recover_file(input: &Path, output: &Path) -> Result<RecoverReport, RecordError> {
+impl RecoverReport {
+    /// Something of the input is not in the output.
+    pub fn lost_anything(&self) -> bool {
+        !self.lost.is_empty() || self.read_error.is_some()
+    }
+}
+
+/// Copy every readable message of `input` into a new, finalised `output`. An existing
+/// `output` is an error unless `force`.
+pub fn recover_file(
+    input: &Path,
+    output: &Path,
+    force: bool,
+) -> Result<RecoverReport, RecordError> {
     if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) {
         if a == b {
             return Err(RecordError::Task(format!(
@@ -42,8 +62,23 @@ pub fn recover_file(input: &Path, output: &Path) -> Result<RecoverReport, Record
         }
     }
     let scan = scan_records(input)?;
-    let reader = open_messages(input)?;
-    let out = File::create(output).map_err(|e| RecordError::io(output, e))?;
+    let damage = scan_damage(input)?;
+    let reader = open_messages_skipping(input, &damage)?;
+    let out = if force {
+        File::create(output)
+    } else {
+        OpenOptions::new().write(true).create_new(true).open(output)
+    }
+    .map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            RecordError::Task(format!(
+                "{} exists; not overwritten (give --force to replace it)",
+                output.display()
+            ))
+        } else {
+            RecordError::io(output, e)
+        }
+    })?;
     let m = |e| RecordError::mcap(output, e);
     let mut w = WriteOptions::new()
         .compression(Some(super::mcap::ChunkCompression::default().mcap()))
@@ -108,6 +143,11 @@ pub fn recover_file(input: &Path, output: &Path) -> Result<RecoverReport, Record
         input_len: scan.file_len,
         input_valid_end: scan.valid_end,
         input_was_complete: scan.complete,
+        input_was_closed: scan.complete
+            && scan
+                .footer
+                .is_some_and(|f| TrailerKind::of_footer(&f) == TrailerKind::Final),
+        lost: damage,
         read_error,
     })
 }

@@ -75,6 +75,16 @@ pub struct DiagnosticPb {
     pub count: Option<u64>,
     #[prost(uint64, optional, tag = "9")]
     pub free_bytes: Option<u64>,
+    /// `truncated`: readable end; `corrupt_chunk`: the chunk's offset.
+    #[prost(uint64, optional, tag = "10")]
+    pub byte_offset: Option<u64>,
+    /// `truncated`: the file length; `corrupt_chunk`: first and last log time lost.
+    #[prost(uint64, optional, tag = "11")]
+    pub file_len: Option<u64>,
+    #[prost(uint64, optional, tag = "12")]
+    pub start_ns: Option<u64>,
+    #[prost(uint64, optional, tag = "13")]
+    pub end_ns: Option<u64>,
 }
 
 /// A road-segment marker.
@@ -132,6 +142,10 @@ pub fn file_descriptor_set() -> FileDescriptorSet {
             field("class", 7, Type::String, Opt),
             field("count", 8, Type::Uint64, Opt),
             field("free_bytes", 9, Type::Uint64, Opt),
+            field("byte_offset", 10, Type::Uint64, Opt),
+            field("file_len", 11, Type::Uint64, Opt),
+            field("start_ns", 12, Type::Uint64, Opt),
+            field("end_ns", 13, Type::Uint64, Opt),
         ],
     );
     let marker = message(

@@ -12,8 +12,13 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::mcap::{statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig};
+use super::mcap::{
+    plain_sink, statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig,
+    RecorderStats, SinkWrapper,
+};
 use crate::source::SourceEvent;
+
+type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
 enum Msg {
     Event(SourceEvent),
@@ -35,6 +40,8 @@ pub struct TaskOptions {
     pub free_space_probe: FreeSpaceProbe,
     /// Artificial delay per written event: simulates a slow disk (tests); zero in production.
     pub write_delay: Duration,
+    /// Wraps every recording file (tests inject write errors); the file itself by default.
+    pub wrap_sink: SinkWrapper,
 }
 
 impl Default for TaskOptions {
@@ -42,6 +49,7 @@ impl Default for TaskOptions {
         TaskOptions {
             free_space_probe: Arc::new(statvfs_free_bytes),
             write_delay: Duration::ZERO,
+            wrap_sink: plain_sink(),
         }
     }
 }
@@ -56,7 +64,7 @@ pub struct RecorderHandle {
 /// Owner of the writer thread; [`RecorderJoin::finish`] closes the queue and finalises the file.
 pub struct RecorderJoin {
     shared: Arc<Shared>,
-    done: tokio::sync::oneshot::Receiver<Result<Vec<PathBuf>, RecordError>>,
+    done: tokio::sync::oneshot::Receiver<FinishResult>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -75,7 +83,8 @@ impl RecorderTask {
         metadata: BTreeMap<String, String>,
         opts: TaskOptions,
     ) -> Result<(RecorderHandle, RecorderJoin), RecordError> {
-        let mut rec = Recorder::create_with_probe(&cfg, &metadata, opts.free_space_probe)?;
+        let mut rec =
+            Recorder::create_with_io(&cfg, &metadata, opts.free_space_probe, opts.wrap_sink)?;
         let (tx, rx) = mpsc::sync_channel::<Msg>(cfg.queue_capacity);
         let shared = Arc::new(Shared {
             drops: AtomicU64::new(0),
@@ -137,7 +146,7 @@ impl RecorderTask {
                 if drops > reported {
                     let _ = rec.note_queue_drops(drops - reported, "recorder queue full");
                 }
-                let _ = done_tx.send(rec.finish());
+                let _ = done_tx.send(rec.finish_with_stats());
             })
             .map_err(|e| RecordError::Task(format!("cannot start the writer thread: {e}")))?;
         Ok((
@@ -195,11 +204,28 @@ impl RecorderHandle {
 impl RecorderJoin {
     /// Close the queue (later sends are counted as drops), write what was queued, finalise
     /// the open file and return every file written.
-    pub async fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
+    pub async fn finish(self) -> Result<Vec<PathBuf>, RecordError> {
+        let (files, _, err) = self.finish_with_stats().await;
+        match err {
+            Some(e) => Err(e),
+            None => Ok(files),
+        }
+    }
+
+    /// [`RecorderJoin::finish`] that also returns the final counters, and the files even when
+    /// finalising the last one failed (the daemon reports the loss and exits non-zero).
+    pub async fn finish_with_stats(mut self) -> FinishResult {
         self.shared.closed.store(true, Ordering::Release);
-        let res = (&mut self.done)
-            .await
-            .map_err(|_| RecordError::Task("writer thread ended without a result".into()))?;
+        let res = match (&mut self.done).await {
+            Ok(r) => r,
+            Err(_) => (
+                Vec::new(),
+                RecorderStats::default(),
+                Some(RecordError::Task(
+                    "writer thread ended without a result".into(),
+                )),
+            ),
+        };
         if let Some(t) = self.thread.take() {
             // The thread has sent its result; joining is immediate.
             let _ = tokio::task::spawn_blocking(move || t.join()).await;

@@ -63,6 +63,15 @@ pub enum DiagnosticKind {
     QueueDrop { count: u64 },
     /// Recording stopped: free disk space below the configured floor.
     DiskFloor { free_bytes: u64 },
+    /// A replayed file ends early: readable up to byte `valid_end` of `file_len`.
+    Truncated { valid_end: u64, file_len: u64 },
+    /// A chunk of a replayed file (at byte `offset`) failed its CRC or did not decompress:
+    /// its messages, log time `start_ns..=end_ns` (0 when unknown), are lost.
+    CorruptChunk {
+        offset: u64,
+        start_ns: u64,
+        end_ns: u64,
+    },
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -80,6 +89,8 @@ impl DiagnosticKind {
             DiagnosticKind::CanError { .. } => "can_error",
             DiagnosticKind::QueueDrop { .. } => "queue_drop",
             DiagnosticKind::DiskFloor { .. } => "disk_floor",
+            DiagnosticKind::Truncated { .. } => "truncated",
+            DiagnosticKind::CorruptChunk { .. } => "corrupt_chunk",
             DiagnosticKind::Other => "other",
         }
     }

@@ -56,6 +56,9 @@ pub struct ReplayOptions {
     pub sample_rate_hz: Option<f64>,
     /// CAN signal definition for candump logs.
     pub can: Option<CanConfig>,
+    /// Damaged input (a truncated MCAP, a chunk that fails its CRC) is an error instead of a
+    /// warning with the readable part evaluated (`--strict`).
+    pub strict: bool,
 }
 
 impl ReplayOptions {
@@ -70,6 +73,7 @@ impl ReplayOptions {
                 .and_then(|r| r.sample_rate_hz)
                 .or(cfg.analysis.sample_rate_hz),
             can: cfg.source.can.clone(),
+            strict: false,
         }
     }
 }
@@ -97,6 +101,18 @@ fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
     }
 }
 
+/// An MCAP read error, with the way out: `recover` (or reading without `--strict`).
+fn mcap_read_error(path: &Path, e: &crate::record::RecordError) -> ReplayError {
+    ReplayError::Read {
+        path: path.to_path_buf(),
+        message: format!(
+            "{e}; `springride recover {} FIXED.mcap` saves every readable message (without \
+             --strict, analyze evaluates the readable part and flags it)",
+            path.display()
+        ),
+    }
+}
+
 impl Iterator for EventIter {
     type Item = Result<SourceEvent, ReplayError>;
 
@@ -108,7 +124,7 @@ impl Iterator for EventIter {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => return Some(Err(read_error(path, &e))),
+                    Err(e) => return Some(Err(mcap_read_error(path, &e))),
                 }
             },
             EventIter::Csv { path, reader } => {
@@ -132,7 +148,7 @@ impl EventIter {
                         f(ev);
                     }
                 })
-                .map_err(|e| read_error(&path, &e)),
+                .map_err(|e| mcap_read_error(&path, &e)),
             other => {
                 for ev in other {
                     f(&ev?);
@@ -152,7 +168,9 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let p = path.to_path_buf();
     match kind {
         FileKind::Mcap => {
-            let reader = read_events(path).map_err(|e| read_error(path, &e))?;
+            let reader = read_events(path)
+                .map_err(|e| read_error(path, &e))?
+                .strict(opts.strict);
             Ok(EventIter::Mcap { path: p, reader })
         }
         FileKind::Csv => {
