@@ -940,7 +940,7 @@ impl EventReader {
             }
             let opcode = head[0];
             let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
-            if !valid_opcode(opcode) || opcode == op::HEADER {
+            if !valid_opcode(opcode) {
                 return self.resync(McapError::UnexpectedEoc);
             }
             if len > MAX_CHUNK {
@@ -1186,15 +1186,34 @@ mod tests {
 
     /// The fast reader's items, checked to be the same through `for_each_event` as through
     /// the iterator.
+    /// Strict, as the reference stops at the first damage; a file cut exactly between two
+    /// records is an error for the fast reader only (the reference ends there quietly), so
+    /// that error is left out of the comparison.
     fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
-        let items = comparable(read_events(path).expect("open").collect());
+        let mut items = comparable(read_events(path).expect("open").strict(true).collect());
+        let at_boundary = |items: &[Result<RecordedEvent, String>]| {
+            items.last().is_some_and(|l| {
+                l.as_ref().is_err_and(|e| {
+                    let len = std::fs::metadata(path).unwrap().len();
+                    e == &format!("truncated at {len} of {len}")
+                })
+            })
+        };
+        if at_boundary(&items) {
+            items.pop();
+        }
         let mut each = Vec::new();
         let end = read_events(path)
             .expect("open")
+            .strict(true)
             .for_each_event(|ev| each.push(Ok(ev.clone())));
         each.extend(end.err().map(Err));
+        let mut each = comparable(each);
+        if at_boundary(&each) {
+            each.pop();
+        }
         assert_eq!(
-            comparable(each),
+            each,
             items,
             "{}: for_each_event",
             path.display()
@@ -1426,7 +1445,7 @@ mod tests {
             .0;
         bytes[first_chunk + 200] ^= 0x55;
         std::fs::write(&path, &bytes).unwrap();
-        let items: Vec<_> = read_events(&path).unwrap().collect();
+        let items: Vec<_> = read_events(&path).unwrap().strict(true).collect();
         assert!(items[..items.len() - 1].iter().all(Result::is_ok));
         match items.last().unwrap() {
             Err(RecordError::Truncated {
@@ -1440,6 +1459,56 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    /// Not strict: the corrupt chunk is skipped with a `corrupt_chunk` diagnostic naming its
+    /// offset, and every other sample is read (the file was written with 4 KiB chunks).
+    #[test]
+    fn corrupt_chunk_is_skipped_and_reading_goes_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path(), ChunkCompression::default());
+        let good: Vec<u64> = read_events(&path)
+            .unwrap()
+            .filter_map(|e| match e.unwrap() {
+                RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s.seq),
+                _ => None,
+            })
+            .collect();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let mut chunks = Vec::new();
+        let mut p = 8;
+        while p + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[p + 1..p + 9].try_into().unwrap()) as usize;
+            if bytes[p] == op::CHUNK {
+                chunks.push((p, len));
+            }
+            if bytes[p] == op::DATA_END {
+                break;
+            }
+            p += 9 + len;
+        }
+        let (at, len) = chunks[2];
+        bytes[at + 9 + len - 20] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut r = read_events(&path).unwrap();
+        let mut seqs = Vec::new();
+        let mut diags = Vec::new();
+        for e in r.by_ref() {
+            match e.unwrap() {
+                RecordedEvent::Source(SourceEvent::Sample(s)) => seqs.push(s.seq),
+                RecordedEvent::Source(SourceEvent::Diagnostic(d)) => diags.push(d.kind),
+                _ => {}
+            }
+        }
+        let lost: Vec<u64> = good.iter().copied().filter(|s| !seqs.contains(s)).collect();
+        assert!(!lost.is_empty() && lost.len() < 200, "{} lost", lost.len());
+        // The lost samples are one contiguous run: exactly that chunk's.
+        assert_eq!(lost.last().unwrap() - lost[0] + 1, lost.len() as u64);
+        assert!(
+            diags.iter().any(|k| matches!(k, DiagnosticKind::CorruptChunk { offset, .. } if *offset == at as u64)),
+            "{diags:?}"
+        );
+        assert_eq!(r.damage().len(), 1, "{:?}", r.damage());
     }
 
     fn bits(s: &Sample) -> (u64, Option<u64>, i64, u64, u64, Option<u64>, Option<u64>) {
