@@ -16,9 +16,9 @@ use mcap::records::MessageHeader;
 use mcap::WriteOptions;
 use serde::Serialize;
 
-use super::mcap::RecordError;
 use super::live_file::TrailerKind;
 use super::read::{open_messages_skipping, scan_damage, scan_records, ReadDamage};
+use super::writer::RecordError;
 
 /// What was saved.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -81,7 +81,7 @@ pub fn recover_file(
     })?;
     let m = |e| RecordError::mcap(output, e);
     let mut w = WriteOptions::new()
-        .compression(Some(super::mcap::ChunkCompression::default().mcap()))
+        .compression(Some(super::writer::ChunkCompression::default().mcap()))
         .compression_threads(0)
         .profile("")
         .library(format!("springride {} recover", env!("CARGO_PKG_VERSION")))

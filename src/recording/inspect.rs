@@ -6,11 +6,13 @@ use std::path::{Path, PathBuf};
 use prost::Message as _;
 use serde::Serialize;
 
-use super::mcap::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
 use super::live_file::TrailerKind;
-use super::read::{open_messages_skipping, scan_damage, scan_records, truncation_error, ReadDamage};
+use super::read::{
+    open_messages_skipping, scan_damage, scan_records, truncation_error, ReadDamage,
+};
 use super::schema::{AccelSamplePb, DiagnosticPb};
-use crate::source::GapDetector;
+use super::writer::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
+use crate::event::GapDetector;
 
 /// One channel of a file.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -189,8 +191,7 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
                     continue;
                 };
                 rep.sample_count += 1;
-                if let Some(crate::source::DiagnosticKind::Gap { missing, .. }) = gaps.check(s.seq)
-                {
+                if let Some(crate::event::DiagnosticKind::Gap { missing, .. }) = gaps.check(s.seq) {
                     rep.seq_gaps += 1;
                     rep.seq_missing += missing;
                 }

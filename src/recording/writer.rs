@@ -40,9 +40,10 @@ use super::schema::{
     self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     SAMPLE_SCHEMA,
 };
-use crate::config::ConfigError;
-use crate::sample::Sample;
-use crate::source::{mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::clock::{SharedClock, SystemClock};
+use crate::event::Sample;
+use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::field_error::FieldError;
 
 /// Topic of the raw acceleration channel.
 pub const TOPIC_ACCEL: &str = "/accel/raw";
@@ -80,7 +81,7 @@ pub enum RecordError {
         reason: String,
     },
     #[error("recorder config: {0}")]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
     #[error("recorder thread: {0}")]
     Task(String),
 }
@@ -180,8 +181,8 @@ impl Default for RecorderConfig {
 
 impl RecorderConfig {
     /// Check every field; errors name `recorder.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let err = |f: &str, m: String| Err(ConfigError::new(format!("recorder.{f}"), m));
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let err = |f: &str, m: String| Err(FieldError::new(format!("recorder.{f}"), m));
         if self.output_dir.as_os_str().is_empty() {
             return err("output_dir", "must not be empty".into());
         }
@@ -328,6 +329,8 @@ pub struct Recorder {
     cfg: RecorderConfig,
     metadata: BTreeMap<String, String>,
     probe: FreeSpaceProbe,
+    /// Host time for file names, diagnostics and untimed messages.
+    clock: SharedClock,
     wrap_sink: SinkWrapper,
     file: Option<OpenFile>,
     /// After a write error: no writing before this instant (samples are counted as lost).
@@ -377,15 +380,26 @@ impl Recorder {
         metadata: &BTreeMap<String, String>,
         probe: FreeSpaceProbe,
     ) -> Result<Self, RecordError> {
-        Self::create_with_io(cfg, metadata, probe, plain_sink())
+        Self::create_with_io(cfg, metadata, probe, SystemClock::shared(), plain_sink())
     }
 
-    /// [`Recorder::create_with_probe`] with every file wrapped by `wrap_sink` (tests inject
-    /// write errors, e.g. a disk that fills).
+    /// [`Recorder::create`] with an injected free-space probe and clock.
+    pub fn create_with(
+        cfg: &RecorderConfig,
+        metadata: &BTreeMap<String, String>,
+        probe: FreeSpaceProbe,
+        clock: SharedClock,
+    ) -> Result<Self, RecordError> {
+        Self::create_with_io(cfg, metadata, probe, clock, plain_sink())
+    }
+
+    /// [`Recorder::create_with`] with every file wrapped by `wrap_sink` (tests inject write
+    /// errors, e.g. a disk that fills).
     pub fn create_with_io(
         cfg: &RecorderConfig,
         metadata: &BTreeMap<String, String>,
         probe: FreeSpaceProbe,
+        clock: SharedClock,
         wrap_sink: SinkWrapper,
     ) -> Result<Self, RecordError> {
         cfg.validate()?;
@@ -403,6 +417,7 @@ impl Recorder {
             metadata: md,
             probe,
             wrap_sink,
+            clock,
             file: None,
             retry_at: None,
             backoff: Duration::ZERO,
@@ -433,7 +448,7 @@ impl Recorder {
         }
         if !rec.stats.disk_floor_active {
             // The first file must open: a bad directory is a configuration error.
-            let f = rec.open_file(clamp_ns(wall_now_ns()))?;
+            let f = rec.open_file(clamp_ns(rec.clock.wall_ns()))?;
             rec.file = Some(f);
         }
         Ok(rec)
@@ -603,7 +618,7 @@ impl Recorder {
             );
             // Record why the recording stops, then close the chunk so it is on disk.
             let d = Diagnostic {
-                mono_time_ns: mono_now_ns(),
+                mono_time_ns: self.clock.mono_ns(),
                 kind: DiagnosticKind::DiskFloor { free_bytes: free },
                 detail: format!(
                     "free {free} B < min_free_bytes {} B in {}: recording paused",
@@ -641,7 +656,7 @@ impl Recorder {
             }
             let start = self
                 .last_log_time
-                .unwrap_or_else(|| clamp_ns(wall_now_ns()));
+                .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()));
             match self.open_file(start) {
                 Ok(f) => {
                     self.file = Some(f);
@@ -657,7 +672,7 @@ impl Recorder {
             }
         }
         let d = Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::Other,
             detail: format!(
                 "recording resumed ({why}, free {free} B): {} samples not written",
@@ -681,7 +696,7 @@ impl Recorder {
             "retrying the recording file after a write error"
         );
         let d = Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::Other,
             detail: format!("recording write failed: {lost} samples lost before this point"),
         };
@@ -730,7 +745,7 @@ impl Recorder {
         if len >= self.cfg.max_file_bytes && self.retry_at.is_none() {
             let start = self
                 .last_log_time
-                .unwrap_or_else(|| clamp_ns(wall_now_ns()));
+                .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()));
             self.rotate(start);
         }
     }
@@ -814,7 +829,7 @@ impl Recorder {
 
     fn other_log_time(&self) -> u64 {
         self.last_log_time
-            .unwrap_or_else(|| clamp_ns(wall_now_ns()))
+            .unwrap_or_else(|| clamp_ns(self.clock.wall_ns()))
     }
 
     /// Write one event. Never fails on disk trouble: samples not written are counted in
@@ -904,7 +919,7 @@ impl Recorder {
         }
         self.stats.queue_drops += count;
         let d = Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::QueueDrop { count },
             detail: detail.to_string(),
         };
@@ -1082,6 +1097,7 @@ pub fn write_samples_with(
         metadata: md,
         probe: Arc::new(|_| Ok(u64::MAX)),
         wrap_sink: plain_sink(),
+        clock: SystemClock::shared(),
         file: None,
         retry_at: None,
         backoff: Duration::ZERO,

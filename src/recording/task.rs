@@ -12,11 +12,12 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::mcap::{
+use super::writer::{
     plain_sink, statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig,
     RecorderStats, SinkWrapper,
 };
-use crate::source::SourceEvent;
+use crate::clock::{SharedClock, SystemClock};
+use crate::event::SourceEvent;
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
@@ -40,6 +41,8 @@ pub struct TaskOptions {
     pub free_space_probe: FreeSpaceProbe,
     /// Artificial delay per written event: simulates a slow disk (tests); zero in production.
     pub write_delay: Duration,
+    /// Host time for file names and the recorder's own diagnostics (default: the system clock).
+    pub clock: SharedClock,
     /// Wraps every recording file (tests inject write errors); the file itself by default.
     pub wrap_sink: SinkWrapper,
 }
@@ -49,6 +52,7 @@ impl Default for TaskOptions {
         TaskOptions {
             free_space_probe: Arc::new(statvfs_free_bytes),
             write_delay: Duration::ZERO,
+            clock: SystemClock::shared(),
             wrap_sink: plain_sink(),
         }
     }
@@ -83,8 +87,13 @@ impl RecorderTask {
         metadata: BTreeMap<String, String>,
         opts: TaskOptions,
     ) -> Result<(RecorderHandle, RecorderJoin), RecordError> {
-        let mut rec =
-            Recorder::create_with_io(&cfg, &metadata, opts.free_space_probe, opts.wrap_sink)?;
+        let mut rec = Recorder::create_with_io(
+            &cfg,
+            &metadata,
+            opts.free_space_probe,
+            opts.clock,
+            opts.wrap_sink,
+        )?;
         let (tx, rx) = mpsc::sync_channel::<Msg>(cfg.queue_capacity);
         let shared = Arc::new(Shared {
             drops: AtomicU64::new(0),

@@ -32,25 +32,20 @@
 //! the counter signal when there is one, else estimated from the downtime and the mean frame
 //! period seen so far (source-counted `seq` then skips the estimated number).
 
-pub mod dbc;
-pub mod signal;
-
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 use socketcan::{CanAnyFrame, CanErrorFrame, EmbeddedFrame, ErrorCause, Frame, SocketOptions};
-use tokio::sync::mpsc::Sender;
 
-use crate::config::ConfigError;
-use crate::source::{
-    mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, GapDetector, Marker, SourceEvent,
-};
-use crate::Sample;
+use super::SourceContext;
+use crate::clock::Clock;
+use crate::event::{Diagnostic, DiagnosticKind, GapDetector, Marker, Sample, SourceEvent};
+use crate::field_error::FieldError;
 
-use self::dbc::{DbcFile, DbcLoadError};
-use self::signal::{BitField, ByteOrder, FrameId, SignalDecoder, SignalError};
+use crate::codec::dbc::{DbcFile, DbcLoadError};
+use crate::codec::signal::{BitField, ByteOrder, FrameId, SignalDecoder, SignalError};
 
 /// Interval of the link-state check while waiting for frames, ms.
 pub const LINK_CHECK_MS: u64 = 200;
@@ -59,7 +54,7 @@ pub const LINK_CHECK_MS: u64 = 200;
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
     #[error(transparent)]
     Dbc(#[from] DbcLoadError),
     #[error("cannot open CAN interface `{interface}`: {source}")]
@@ -224,10 +219,10 @@ fn field(name: &str) -> String {
     format!("source.can.{name}")
 }
 
-fn check_id(id: u32, extended: bool, name: &str) -> Result<(), ConfigError> {
+fn check_id(id: u32, extended: bool, name: &str) -> Result<(), FieldError> {
     let max = if extended { 0x1FFF_FFFF } else { 0x7FF };
     if id > max {
-        return Err(ConfigError::new(
+        return Err(FieldError::new(
             field(name),
             format!(
                 "CAN ID {id:#X} exceeds the {} maximum {max:#X}",
@@ -258,7 +253,7 @@ impl CanConfig {
 
     /// Check every field (and, with a DBC, that the file defines the named message and
     /// signals); errors name `source.can.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.resolve().map(|_| ()).map_err(|e| match e {
             CanError::Config(c) => c,
             CanError::Dbc(d) => {
@@ -274,26 +269,26 @@ impl CanConfig {
                         }
                     }
                 };
-                ConfigError::new(field(f), d.to_string())
+                FieldError::new(field(f), d.to_string())
             }
-            CanError::Open { .. } => ConfigError::new(field("interface"), e.to_string()),
+            CanError::Open { .. } => FieldError::new(field("interface"), e.to_string()),
         })
     }
 
     /// Validate and build the signal decoders.
     pub fn resolve(&self) -> Result<ResolvedCan, CanError> {
         if self.interface.is_empty() || self.interface.len() > 15 {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("interface"),
                 "interface name must be 1..=15 characters",
             )
             .into());
         }
         if self.backoff_initial_ms == 0 {
-            return Err(ConfigError::new(field("backoff_initial_ms"), "must be > 0").into());
+            return Err(FieldError::new(field("backoff_initial_ms"), "must be > 0").into());
         }
         if self.backoff_max_ms < self.backoff_initial_ms {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 field("backoff_max_ms"),
                 "must be >= source.can.backoff_initial_ms",
             )
@@ -301,7 +296,7 @@ impl CanConfig {
         }
         if let Some(f) = self.mps2_per_unit {
             if !f.is_finite() || f <= 0.0 {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     field("mps2_per_unit"),
                     format!("must be finite and > 0, got {f}"),
                 )
@@ -309,11 +304,11 @@ impl CanConfig {
             }
         }
         let max_bytes = if self.fd {
-            signal::CANFD_MAX_LEN
+            crate::codec::signal::CANFD_MAX_LEN
         } else {
-            signal::CAN_MAX_LEN
+            crate::codec::signal::CAN_MAX_LEN
         };
-        let sig_err = |name: &str, e: SignalError| ConfigError::new(field(name), e.to_string());
+        let sig_err = |name: &str, e: SignalError| FieldError::new(field(name), e.to_string());
         let (signal, dbc) = match &self.signal {
             SignalRef::Inline(s) => {
                 for (name, set) in [
@@ -321,7 +316,7 @@ impl CanConfig {
                     ("message", self.message.is_some()),
                 ] {
                     if set {
-                        return Err(ConfigError::new(
+                        return Err(FieldError::new(
                             field(name),
                             "only used with a DBC signal name (`signal = \"Name\"`)",
                         )
@@ -346,15 +341,15 @@ impl CanConfig {
             }
             SignalRef::Dbc(name) => {
                 let path = self.dbc_file.as_ref().ok_or_else(|| {
-                    ConfigError::new(field("dbc_file"), "required when `signal` is a DBC name")
+                    FieldError::new(field("dbc_file"), "required when `signal` is a DBC name")
                 })?;
                 let message = self.message.as_deref().ok_or_else(|| {
-                    ConfigError::new(field("message"), "required when `signal` is a DBC name")
+                    FieldError::new(field("message"), "required when `signal` is a DBC name")
                 })?;
                 let dbc = DbcFile::open(path)?;
                 let (dec, size) = dbc.signal(message, name, self.mps2_per_unit)?;
                 if size as usize > max_bytes {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("fd"),
                         format!("DBC message `{message}` is {size} bytes: set fd = true"),
                     )
@@ -372,7 +367,7 @@ impl CanConfig {
             (Some(CounterRef::Dbc(name)), Some((dbc, message))) => {
                 let (id, bf) = dbc.raw_field(message, name)?;
                 if id != signal.frame_id {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("counter"),
                         "counter must be in the signal's message",
                     )
@@ -381,7 +376,7 @@ impl CanConfig {
                 Some(bf)
             }
             (Some(CounterRef::Dbc(_)), None) => {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     field("counter"),
                     "a counter name needs a DBC signal; give an inline table instead",
                 )
@@ -397,7 +392,7 @@ impl CanConfig {
                     extended: self.marker_extended,
                 };
                 if m == signal.frame_id {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         field("marker_id"),
                         "must differ from the signal's CAN ID",
                     )
@@ -745,13 +740,13 @@ pub fn interface_is_up(interface: &str) -> Option<bool> {
     Some(flags & libc::IFF_UP as u32 != 0)
 }
 
-fn frame_time(ts: SystemTime) -> FrameTime {
+fn frame_time(ts: SystemTime, clock: &dyn Clock) -> FrameTime {
     let host_time_ns = ts
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
-        .unwrap_or_else(|_| wall_now_ns());
-    let mono_now = mono_now_ns();
-    let age_ns = (wall_now_ns() - host_time_ns).clamp(0, mono_now as i64) as u64;
+        .unwrap_or_else(|_| clock.wall_ns());
+    let mono_now = clock.mono_ns();
+    let age_ns = (clock.wall_ns() - host_time_ns).clamp(0, mono_now as i64) as u64;
     FrameTime {
         host_time_ns,
         mono_time_ns: mono_now - age_ns,
@@ -759,17 +754,18 @@ fn frame_time(ts: SystemTime) -> FrameTime {
     }
 }
 
-fn diag(kind: DiagnosticKind, detail: String) -> SourceEvent {
+fn diag(mono_time_ns: u64, kind: DiagnosticKind, detail: String) -> SourceEvent {
     SourceEvent::Diagnostic(Diagnostic {
-        mono_time_ns: mono_now_ns(),
+        mono_time_ns,
         kind,
         detail,
     })
 }
 
-/// Run the SocketCAN source until `tx` is closed (then `Ok`). Fails only when the config is
-/// invalid or the interface cannot be opened the first time.
-pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError> {
+/// Run the SocketCAN source until the receiver is dropped or a shutdown is requested (then
+/// `Ok`); host times come from `ctx.clock`. Fails only when the config is invalid or the
+/// interface cannot be opened the first time.
+pub async fn run(cfg: CanConfig, ctx: SourceContext) -> Result<(), CanError> {
     let mut decoder = CanDecoder::from_config(&cfg)?;
     let interface = cfg.interface.clone();
     let mut sock = Socket::open(&interface, cfg.fd).map_err(|source| CanError::Open {
@@ -777,8 +773,9 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         source,
     })?;
     tracing::info!(interface, fd = cfg.fd, "CAN source connected");
-    if tx
+    if ctx
         .send(diag(
+            ctx.mono_ns(),
             DiagnosticKind::Connected,
             format!("CAN interface {interface}"),
         ))
@@ -792,12 +789,12 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
     link_check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         let failure = tokio::select! {
-            _ = tx.closed() => return Ok(()),
+            _ = ctx.stopped() => return Ok(()),
             r = sock.read() => match r {
                 Ok((frame, ts)) => {
-                    decoder.decode(&frame, frame_time(ts), &mut out);
+                    decoder.decode(&frame, frame_time(ts, ctx.clock.as_ref()), &mut out);
                     for ev in out.drain(..) {
-                        if tx.send(ev).await.is_err() {
+                        if ctx.send(ev).await.is_err() {
                             return Ok(());
                         }
                     }
@@ -812,10 +809,10 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         };
         let Some(why) = failure else { continue };
         // Disconnected: drop the socket, reopen with backoff once the link is up.
-        let down_at = mono_now_ns();
+        let down_at = ctx.mono_ns();
         tracing::warn!(interface, reason = %why, "CAN source disconnected");
-        if tx
-            .send(diag(DiagnosticKind::Disconnected, why))
+        if ctx
+            .send(diag(ctx.mono_ns(), DiagnosticKind::Disconnected, why))
             .await
             .is_err()
         {
@@ -825,7 +822,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         let mut delay_ms = cfg.backoff_initial_ms;
         sock = loop {
             tokio::select! {
-                _ = tx.closed() => return Ok(()),
+                _ = ctx.stopped() => return Ok(()),
                 _ = tokio::time::sleep(Duration::from_millis(delay_ms)) => {}
             }
             if interface_is_up(&interface) != Some(false) {
@@ -836,7 +833,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
             }
             delay_ms = (delay_ms * 2).min(cfg.backoff_max_ms);
         };
-        let now = mono_now_ns();
+        let now = ctx.mono_ns();
         let downtime_ns = now.saturating_sub(down_at);
         tracing::info!(
             interface,
@@ -844,6 +841,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
             "CAN source reconnected"
         );
         out.push(diag(
+            now,
             DiagnosticKind::Reconnected {
                 downtime_ms: downtime_ns / 1_000_000,
             },
@@ -851,7 +849,7 @@ pub async fn run(cfg: CanConfig, tx: Sender<SourceEvent>) -> Result<(), CanError
         ));
         decoder.note_downtime(downtime_ns, now, &mut out);
         for ev in out.drain(..) {
-            if tx.send(ev).await.is_err() {
+            if ctx.send(ev).await.is_err() {
                 return Ok(());
             }
         }
