@@ -1,12 +1,12 @@
 // Read a springride MCAP file with @mcap/core, the TypeScript library Foxglove uses.
 //
-// usage: node check_mcap.mjs indexed|stream FILE
+// usage: node check_mcap.mjs indexed|stream FILE...
 //
 // indexed: McapIndexedReader.Initialize (footer, summary, chunk indexes, message indexes),
 //          then readMessages() in log-time order.
 // stream:  McapStreamReader fed the whole file in 64 KiB pieces (as a download would be).
 //
-// Prints one JSON line: {"ok", "error", "messages", "accel", "accel_seq_first",
+// Prints one JSON line per file: {"file", "ok", "error", "messages", "accel", "accel_seq_first",
 // "accel_seq_last", "accel_seq_consecutive", "has_footer"}. The accel `seq` is protobuf field 1
 // (a varint), read by hand so no schema compiler is needed. Exit 0 whether or not the reader
 // failed: the Rust test decides what is expected.
@@ -26,10 +26,16 @@ function seqOf(data) {
   return null;
 }
 
-const [mode, path] = process.argv.slice(2);
-const bytes = new Uint8Array(await readFile(path));
+const [mode, ...paths] = process.argv.slice(2);
 const decompressHandlers = await loadDecompressHandlers();
+for (const path of paths) {
+  await checkFile(path);
+}
+
+async function checkFile(path) {
+const bytes = new Uint8Array(await readFile(path));
 const out = {
+  file: path,
   ok: false,
   error: null,
   messages: 0,
@@ -87,3 +93,4 @@ try {
   out.error = String(e && e.message ? e.message : e);
 }
 console.log(JSON.stringify(out));
+}
