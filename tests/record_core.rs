@@ -559,7 +559,7 @@ fn inspect_reports_rate_gaps_and_truncation_offset() {
     let full = std::fs::read(&files[0]).unwrap();
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &full[..full.len() / 2]).unwrap();
-    let items: Vec<_> = read_events(&cut).unwrap().collect();
+    let items: Vec<_> = read_events(&cut).unwrap().strict(true).collect();
     let last = items.last().unwrap();
     let valid_end = match last {
         Err(RecordError::Truncated {
@@ -577,20 +577,20 @@ fn inspect_reports_rate_gaps_and_truncation_offset() {
     assert!(n_cut > 100, "{n_cut} events readable");
     let exact = dir.path().join("exact.mcap");
     std::fs::write(&exact, &full[..valid_end as usize]).unwrap();
-    let n_exact = read_events(&exact).unwrap().filter(|i| i.is_ok()).count();
+    let n_exact = read_events(&exact).unwrap().strict(true).filter(|i| i.is_ok()).count();
     assert_eq!(n_exact, n_cut);
     let ri = inspect_file(&cut).unwrap();
     assert!(!ri.complete);
     assert_eq!(ri.valid_end, valid_end);
     // Recover: a complete file with the same events.
     let out = dir.path().join("recovered.mcap");
-    let rep = recover_file(&cut, &out).unwrap();
+    let rep = recover_file(&cut, &out, false).unwrap();
     assert_eq!(rep.messages_saved as usize, n_cut);
     assert_eq!(rep.input_valid_end, valid_end);
     assert!(scan_records(&out).unwrap().complete);
     let counts = summary_counts(&out);
     assert_eq!(counts.values().sum::<u64>() as usize, n_cut);
-    let orig: Vec<_> = read_events(&cut).unwrap().filter_map(Result::ok).collect();
+    let orig: Vec<_> = read_events(&cut).unwrap().strict(true).filter_map(Result::ok).collect();
     assert_eq!(all_events(&out), orig);
     assert_eq!(inspect_file(&out).unwrap().metadata, r.metadata);
 }

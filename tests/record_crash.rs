@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use springride::clock::{Clock, SystemClock};
 use springride::event::SourceEvent;
 use springride::recording::{
-    inspect_file, read_events, recover_file, write_samples, RecordError, RecordedEvent, Recorder,
+    inspect_file, read_events, recover_file, write_samples, RecordedEvent, Recorder,
     RecorderConfig,
 };
 use springride::Sample;
@@ -166,12 +166,11 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
         "{name}"
     );
 
-    let items: Vec<_> = read_events(file).unwrap().collect();
-    assert!(
-        matches!(items.last(), Some(Err(RecordError::Truncated { .. }))),
-        "a killed file ends in a truncation error: {:?}",
-        items.last()
-    );
+    // A killed recording is a valid MCAP file up to its last flush: no error, no damage.
+    let mut reader = read_events(file).unwrap();
+    let items: Vec<_> = reader.by_ref().collect();
+    assert!(items.iter().all(Result::is_ok), "{:?}", items.last());
+    assert!(reader.damage().is_empty(), "{:?}", reader.damage());
     let samples: Vec<Sample> = items
         .iter()
         .filter_map(|i| match i {
@@ -193,26 +192,24 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
     assert!(samples.len() >= 1500, "{} samples", samples.len());
     let n = samples.len();
 
-    // inspect: truncated, with the offset; via the CLI too.
+    // inspect: valid but never closed; via the CLI too.
     let rep = inspect_file(file).unwrap();
-    assert!(!rep.complete);
+    assert!(rep.complete && !rep.closed, "{rep:?}");
+    assert_eq!(rep.status, "not_closed");
     assert_eq!(rep.sample_count as usize, n);
-    assert!(rep.valid_end <= rep.file_len);
+    assert_eq!(rep.valid_end, rep.file_len);
     let out = springride().arg("inspect").arg(file).output().unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("TRUNCATED"), "{text}");
-    assert!(
-        text.contains(&format!("readable up to byte {}", rep.valid_end)),
-        "{text}"
-    );
+    assert!(text.contains("NOT CLOSED"), "{text}");
+    assert!(!text.contains("status: complete"), "{text}");
     let out = springride()
         .args(["inspect", "--json"])
         .arg(file)
         .output()
         .unwrap();
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(json[0]["complete"], false);
+    assert_eq!(json[0]["closed"], false);
     assert_eq!(json[0]["sample_count"], n as u64);
 
     // recover: complete file, same samples; mcap::Summary agrees.
@@ -230,10 +227,7 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
     );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains(&format!("saved {n} messages")), "{text}");
-    assert!(
-        text.contains(&format!("ended at byte {}", rep.valid_end)),
-        "{text}"
-    );
+    assert!(text.contains("never closed"), "{text}");
     let bytes = std::fs::read(&fixed).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
     let total: u64 = summary.stats.unwrap().channel_message_counts.values().sum();
@@ -244,15 +238,16 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
         "rear-right"
     );
 
-    // The official Python reader: the recovered file (indexed) and the truncated one (linear).
+    // The official Python reader: the recovered file and the killed one, both with the
+    // default (seeking) reader.
     python_check(&fixed, n, false);
-    python_check(file, n, true);
+    python_check(file, n, false);
 
     // The library call on the same input gives the same numbers.
     let again = dir.path().join("again.mcap");
-    let r = recover_file(file, &again).unwrap();
+    let r = recover_file(file, &again, false).unwrap();
     assert_eq!(r.messages_saved as usize, n);
-    assert!(!r.input_was_complete);
+    assert!(r.input_was_complete && !r.input_was_closed && !r.lost_anything());
 }
 
 #[test]
