@@ -577,7 +577,11 @@ fn inspect_reports_rate_gaps_and_truncation_offset() {
     assert!(n_cut > 100, "{n_cut} events readable");
     let exact = dir.path().join("exact.mcap");
     std::fs::write(&exact, &full[..valid_end as usize]).unwrap();
-    let n_exact = read_events(&exact).unwrap().strict(true).filter(|i| i.is_ok()).count();
+    let n_exact = read_events(&exact)
+        .unwrap()
+        .strict(true)
+        .filter(|i| i.is_ok())
+        .count();
     assert_eq!(n_exact, n_cut);
     let ri = inspect_file(&cut).unwrap();
     assert!(!ri.complete);
@@ -590,7 +594,11 @@ fn inspect_reports_rate_gaps_and_truncation_offset() {
     assert!(scan_records(&out).unwrap().complete);
     let counts = summary_counts(&out);
     assert_eq!(counts.values().sum::<u64>() as usize, n_cut);
-    let orig: Vec<_> = read_events(&cut).unwrap().strict(true).filter_map(Result::ok).collect();
+    let orig: Vec<_> = read_events(&cut)
+        .unwrap()
+        .strict(true)
+        .filter_map(Result::ok)
+        .collect();
     assert_eq!(all_events(&out), orig);
     assert_eq!(inspect_file(&out).unwrap().metadata, r.metadata);
 }
@@ -608,9 +616,24 @@ fn garbage_is_an_error_not_a_panic() {
     std::fs::write(&p, &bytes).unwrap();
     let s = scan_records(&p).unwrap();
     assert_eq!((s.valid_end, s.complete), (8, false));
-    let items: Vec<_> = read_events(&p).unwrap().collect();
+    let items: Vec<_> = read_events(&p).unwrap().strict(true).collect();
     assert!(
         items.iter().all(|i| i.is_err()) && items.len() == 1,
         "{items:?}"
+    );
+    // Not strict: nothing readable, and the reader says where it stopped.
+    let mut r = read_events(&p).unwrap();
+    assert_eq!(
+        r.by_ref().filter(|i| i.is_ok()).count(),
+        1,
+        "one diagnostic event"
+    );
+    assert!(
+        matches!(
+            r.damage(),
+            [springride::recording::ReadDamage::Truncated { valid_end: 8, .. }]
+        ),
+        "{:?}",
+        r.damage()
     );
 }

@@ -9,8 +9,7 @@ use std::time::{Duration, Instant};
 use springride::clock::{Clock, SystemClock};
 use springride::event::SourceEvent;
 use springride::recording::{
-    inspect_file, read_events, recover_file, write_samples, RecordedEvent, Recorder,
-    RecorderConfig,
+    inspect_file, read_events, recover_file, write_samples, RecordedEvent, Recorder, RecorderConfig,
 };
 use springride::Sample;
 

@@ -281,7 +281,11 @@ fn kill_minus_nine_of_the_daemon_at_several_moments() {
         let n = seqs.len();
         // Start-up takes a few hundred ms; the last second may be unflushed.
         let at_least = (*wait_ms as usize).saturating_sub(1000 + 700);
-        assert!(n >= at_least, "{}: {n} samples after {wait_ms} ms", file.display());
+        assert!(
+            n >= at_least,
+            "{}: {n} samples after {wait_ms} ms",
+            file.display()
+        );
         assert_reader(&py[i], "default", n);
         assert_reader(&py[i], "nonseeking", n);
         assert_node(&idx[i], n);
@@ -339,13 +343,33 @@ fn files_cut_at_every_chunk_boundary_and_at_random_offsets() {
                 .arg(p)
                 .output()
                 .unwrap();
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             let seg: Value = serde_json::from_slice(&out.stdout).unwrap();
             assert_eq!(seg["samples"], expected as u64);
-            assert!(seg["quality"].as_array().unwrap().contains(&"truncated".into()), "{seg}");
-            assert!(seg["damage"][0].as_str().unwrap().contains(&format!("byte {at}")));
+            assert!(
+                seg["quality"]
+                    .as_array()
+                    .unwrap()
+                    .contains(&"truncated".into()),
+                "{seg}"
+            );
+            assert!(seg["damage"][0]
+                .as_str()
+                .unwrap()
+                .contains(&format!("byte {at}")));
             let strict = springride()
-                .args(["analyze", "--strict", "--format", "json", "--segment", "whole"])
+                .args([
+                    "analyze",
+                    "--strict",
+                    "--format",
+                    "json",
+                    "--segment",
+                    "whole",
+                ])
                 .arg(p)
                 .output()
                 .unwrap();
@@ -415,11 +439,19 @@ fn flipped_byte_in_each_chunk_in_turn() {
         assert!(text.contains(&format!("at byte {at} skipped")), "{text}");
 
         let out = dir.path().join(format!("fixed{i}.mcap"));
-        let rc = springride().arg("recover").arg(&p).arg(&out).output().unwrap();
+        let rc = springride()
+            .arg("recover")
+            .arg(&p)
+            .arg(&out)
+            .output()
+            .unwrap();
         assert!(!rc.status.success(), "recover lost a chunk and must say so");
         let stdout = String::from_utf8_lossy(&rc.stdout);
         assert!(stdout.contains("could not save"), "{stdout}");
-        assert!(stdout.contains(&format!("saved {} messages", 3000 - in_chunk)), "{stdout}");
+        assert!(
+            stdout.contains(&format!("saved {} messages", 3000 - in_chunk)),
+            "{stdout}"
+        );
         recovered.push(out);
         expected_counts.push(3000 - in_chunk);
 
@@ -432,7 +464,13 @@ fn flipped_byte_in_each_chunk_in_turn() {
             assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
             let seg: Value = serde_json::from_slice(&a.stdout).unwrap();
             assert_eq!(seg["samples"], (3000 - in_chunk) as u64);
-            assert!(seg["quality"].as_array().unwrap().contains(&"corrupt_chunk".into()), "{seg}");
+            assert!(
+                seg["quality"]
+                    .as_array()
+                    .unwrap()
+                    .contains(&"corrupt_chunk".into()),
+                "{seg}"
+            );
             let s = springride()
                 .args(["analyze", "--strict", "--segment", "whole"])
                 .arg(&p)
@@ -459,7 +497,12 @@ fn recover_refuses_to_overwrite_without_force() {
     let path = recording(&dir.path().join("rec"), 500, 16 * 1024);
     let out = dir.path().join("existing.mcap");
     std::fs::write(&out, b"keep me").unwrap();
-    let r = springride().arg("recover").arg(&path).arg(&out).output().unwrap();
+    let r = springride()
+        .arg("recover")
+        .arg(&path)
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(!r.status.success());
     assert!(String::from_utf8_lossy(&r.stderr).contains("--force"));
     assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
@@ -488,7 +531,8 @@ impl FileSink for QuotaSink {
         let end = offset + bytes.len() as u64;
         if end > limit {
             let fits = limit.saturating_sub(offset) as usize;
-            self.file.write_all_at(offset, &bytes[..fits.min(bytes.len())])?;
+            self.file
+                .write_all_at(offset, &bytes[..fits.min(bytes.len())])?;
             self.failures.fetch_add(1, Ordering::SeqCst);
             return Err(io::Error::from_raw_os_error(libc::ENOSPC));
         }
@@ -564,7 +608,11 @@ fn full_disk_keeps_the_file_valid_and_counts_the_loss() {
     write(&mut rec, 2000);
     let (files, st, err) = rec.finish_with_stats();
     assert!(err.is_none(), "{err:?}");
-    assert_eq!(files.len(), 1, "no new files while the disk was full: {files:?}");
+    assert_eq!(
+        files.len(),
+        1,
+        "no new files while the disk was full: {files:?}"
+    );
     assert_eq!(
         std::fs::read_dir(&rec_dir).unwrap().count(),
         1,
@@ -636,7 +684,10 @@ fn daemon_on_a_full_tmpfs() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "data was lost: exit non-zero\n{stderr}");
+    assert!(
+        !out.status.success(),
+        "data was lost: exit non-zero\n{stderr}"
+    );
     assert!(stderr.contains("not written"), "{stderr}");
     assert!(!stderr.contains("recording finalised"), "{stderr}");
     let names: Vec<PathBuf> = std::fs::read_dir(&mnt)
@@ -648,7 +699,10 @@ fn daemon_on_a_full_tmpfs() {
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
     assert_eq!(mcaps.len(), 1, "{names:?}");
-    assert!(!names.iter().any(|p| p.to_string_lossy().ends_with(".tmp")), "{names:?}");
+    assert!(
+        !names.iter().any(|p| p.to_string_lossy().ends_with(".tmp")),
+        "{names:?}"
+    );
     let (seqs, damage) = read_ours(mcaps[0]);
     assert!(!seqs.is_empty());
     assert!(damage.is_empty(), "{damage:?}");
@@ -670,4 +724,35 @@ fn daemon_on_a_full_tmpfs() {
                 .expect("a summary is whole or absent");
         }
     }
+}
+
+/// `message_indexes = false` (16 B per sample smaller): the Python readers and `@mcap/core`'s
+/// stream reader read every sample, `@mcap/core`'s indexed reader (Foxglove) cannot — the
+/// trade-off the README states, and the reason the default keeps them.
+#[test]
+fn without_message_indexes_only_the_indexed_typescript_reader_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = RecorderConfig {
+        message_indexes: false,
+        ..cfg(&dir.path().join("rec"), 16 * 1024)
+    };
+    let mut rec = Recorder::create(&c, &BTreeMap::new()).unwrap();
+    for i in 0..3000 {
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+    }
+    let files = rec.finish().unwrap();
+    assert_eq!(read_ours(&files[0]).0.len(), 3000);
+    let py = python_read(&files);
+    assert_reader(&py[0], "default", 3000);
+    assert_reader(&py[0], "nonseeking", 3000);
+    assert_node(&node_read("stream", &files)[0], 3000);
+    let idx = &node_read("indexed", &files)[0];
+    assert_eq!(idx["ok"], false, "{idx}");
+    assert!(
+        idx["error"]
+            .as_str()
+            .unwrap()
+            .contains("without message indexes"),
+        "{idx}"
+    );
 }

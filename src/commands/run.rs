@@ -305,7 +305,11 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
             "{} result lines could not be written to {}{}",
             results.lost,
             results.path.display(),
-            if summary_ok { "" } else { "; the summary file was not written" }
+            if summary_ok {
+                ""
+            } else {
+                "; the summary file was not written"
+            }
         );
     }
     Ok(())

@@ -328,10 +328,12 @@ impl<S: FileSink> LiveMcapWriter<S> {
         c.records.push(op::MESSAGE);
         c.records
             .extend_from_slice(&(22 + data.len() as u64).to_le_bytes());
-        c.records.extend_from_slice(&header.channel_id.to_le_bytes());
+        c.records
+            .extend_from_slice(&header.channel_id.to_le_bytes());
         c.records.extend_from_slice(&header.sequence.to_le_bytes());
         c.records.extend_from_slice(&header.log_time.to_le_bytes());
-        c.records.extend_from_slice(&header.publish_time.to_le_bytes());
+        c.records
+            .extend_from_slice(&header.publish_time.to_le_bytes());
         c.records.extend_from_slice(data);
         if c.has_messages() {
             c.start = c.start.min(header.log_time);

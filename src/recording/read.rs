@@ -194,9 +194,7 @@ impl<R: Read + Seek> SkipDamage<R> {
         let mut end = u64::MAX;
         for d in damage {
             match d {
-                ReadDamage::CorruptChunk { offset, len, .. } => {
-                    skips.push((*offset, offset + len))
-                }
+                ReadDamage::CorruptChunk { offset, len, .. } => skips.push((*offset, offset + len)),
                 ReadDamage::Truncated { valid_end, .. } => end = end.min(*valid_end),
             }
         }
@@ -1212,12 +1210,7 @@ mod tests {
         if at_boundary(&each) {
             each.pop();
         }
-        assert_eq!(
-            each,
-            items,
-            "{}: for_each_event",
-            path.display()
-        );
+        assert_eq!(each, items, "{}: for_each_event", path.display());
         items
     }
 
@@ -1505,7 +1498,9 @@ mod tests {
         // The lost samples are one contiguous run: exactly that chunk's.
         assert_eq!(lost.last().unwrap() - lost[0] + 1, lost.len() as u64);
         assert!(
-            diags.iter().any(|k| matches!(k, DiagnosticKind::CorruptChunk { offset, .. } if *offset == at as u64)),
+            diags.iter().any(
+                |k| matches!(k, DiagnosticKind::CorruptChunk { offset, .. } if *offset == at as u64)
+            ),
             "{diags:?}"
         );
         assert_eq!(r.damage().len(), 1, "{:?}", r.damage());

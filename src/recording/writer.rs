@@ -153,6 +153,11 @@ pub struct RecorderConfig {
     pub chunk_size_bytes: u64,
     /// Chunk compression: `lz4` (default; reads ~2.5x faster) or `zstd` (~20% smaller files).
     pub compression: ChunkCompression,
+    /// Write a message index after each chunk (16 B per message, uncompressed). `false`
+    /// saves about 16 B per sample, but `@mcap/core`'s `McapIndexedReader` (Foxglove) then
+    /// cannot read the messages (it needs them); the Python reader, `@mcap/core`'s stream
+    /// reader and springride itself do not.
+    pub message_indexes: bool,
     /// Stop writing when the free space of `output_dir` falls below this.
     pub min_free_bytes: u64,
     /// Resume only when free space is back above `min_free_bytes + resume_margin_bytes`.
@@ -172,6 +177,7 @@ impl Default for RecorderConfig {
             max_file_duration_s: 3600.0,
             chunk_size_bytes: 4 << 20,
             compression: ChunkCompression::default(),
+            message_indexes: true,
             min_free_bytes: 256 << 20,
             resume_margin_bytes: 64 << 20,
             queue_capacity: 65_536,
@@ -499,7 +505,7 @@ impl Recorder {
             (self.wrap_sink)(file),
             &library,
             self.cfg.compression.live(),
-            true,
+            self.cfg.message_indexes,
         )
         .map_err(io_err)?;
         writer.write_metadata(&Metadata {
