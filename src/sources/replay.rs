@@ -25,9 +25,18 @@ pub enum ReplayError {
     UnknownType { path: PathBuf },
     #[error("{path}: a candump log needs a `[source.can]` signal definition to decode")]
     NoCanSignal { path: PathBuf },
-    /// Reading an MCAP recording (the error names the file and byte offset).
-    #[error(transparent)]
-    Mcap(#[from] RecordError),
+    /// Reading an MCAP recording (the error names the file and byte offset), with the way
+    /// out: `recover`, or reading without `--strict`.
+    #[error(
+        "{source}; `springride recover {} FIXED.mcap` saves every readable message (without \
+         --strict, analyze evaluates the readable part and flags it)",
+        path.display()
+    )]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: RecordError,
+    },
     /// Reading a CSV file (the error names the file, line and column).
     #[error(transparent)]
     Csv(#[from] CsvError),
@@ -85,6 +94,9 @@ pub struct ReplayOptions {
     pub can: Option<CanConfig>,
     /// The clock that stamps the readers' own diagnostics (a CSV gap) with host time.
     pub clock: SharedClock,
+    /// Damaged input (a truncated MCAP, a chunk that fails its CRC) is an error instead of a
+    /// warning with the readable part evaluated (`--strict`).
+    pub strict: bool,
 }
 
 impl Default for ReplayOptions {
@@ -93,6 +105,7 @@ impl Default for ReplayOptions {
             sample_rate_hz: None,
             can: None,
             clock: SystemClock::shared(),
+            strict: false,
         }
     }
 }
@@ -120,11 +133,16 @@ impl Iterator for EventIter {
     fn next(&mut self) -> Option<Self::Item> {
         match self {
             // Results stored in an MCAP are skipped (they are outputs, not inputs).
-            EventIter::Mcap { reader, .. } => loop {
+            EventIter::Mcap { path, reader } => loop {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => return Some(Err(e.into())),
+                    Err(e) => {
+                        return Some(Err(ReplayError::Mcap {
+                            path: path.clone(),
+                            source: e,
+                        }))
+                    }
                 }
             },
             EventIter::Csv { reader, .. } => Some(reader.next()?.map_err(ReplayError::from)),
@@ -138,13 +156,16 @@ impl EventIter {
     /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
     pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
         match self {
-            EventIter::Mcap { mut reader, .. } => reader
+            EventIter::Mcap { path, mut reader } => reader
                 .for_each_event(|ev| {
                     if let RecordedEvent::Source(ev) = ev {
                         f(ev);
                     }
                 })
-                .map_err(ReplayError::from),
+                .map_err(|source| ReplayError::Mcap {
+                    path: path.clone(),
+                    source,
+                }),
             other => {
                 for ev in other {
                     f(&ev?);
@@ -164,7 +185,12 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let p = path.to_path_buf();
     match kind {
         FileKind::Mcap => {
-            let reader = read_events(path)?;
+            let reader = read_events(path)
+                .map_err(|source| ReplayError::Mcap {
+                    path: p.clone(),
+                    source,
+                })?
+                .strict(opts.strict);
             Ok(EventIter::Mcap { path: p, reader })
         }
         FileKind::Csv => {
