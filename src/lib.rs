@@ -17,6 +17,8 @@ pub use springride_core::{
 // Shell.
 pub mod commands;
 pub mod config;
+pub mod design;
+pub mod export;
 pub mod pipeline;
 pub mod record;
 pub mod report;

@@ -63,6 +63,7 @@ pub struct InputStats {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VariantReport {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub damping_ratio: f64,
     pub aw_mps2: f64,
@@ -411,6 +412,7 @@ impl Evaluator {
                     .map(|m| m.predict_aw(natural_frequency_hz, fat.blocks_to_failure));
                 variants.push(VariantReport {
                     stiffness_n_per_mm: params.stiffness_n_per_mm,
+                    damping_ns_per_m: params.damping_ns_per_m,
                     natural_frequency_hz,
                     damping_ratio: params.damping_ratio(),
                     aw_mps2: r.ride.aw_mps2,

@@ -1,0 +1,219 @@
+//! The design answer as a decision: which (spring, damper) variant to build, the ride–life
+//! trade-off per road label (Pareto front), and why every other variant was rejected.
+//!
+//! A variant is **feasible** when
+//! 1. its fatigue life reaches the target on every road label (`blocks_to_failure ≥ target`,
+//!    a block being all segments of the label), and
+//! 2. it stays within the suspension travel: the static sag `m·g/k` (spring compressed by the
+//!    corner's weight, at the wheel) plus the largest dynamic compression measured over the drive
+//!    (when travel data exists) does not exceed the travel limit (the stroke from the spring's
+//!    free length to bump-stop contact), and the drive had no bump-stop contact.
+//!
+//! Among feasible variants the **chosen** one has the lowest ride a_w, taken as the mean of the
+//! labels' a_w (ties: the earlier variant in sweep order). A variant is on a label's **Pareto
+//! front** when no other variant has both a lower-or-equal a_w and a higher-or-equal life with
+//! at least one strictly better (ISO 2631-1 a_w lower is better; life higher is better).
+
+use serde::Serialize;
+
+use crate::quarter_car::STANDARD_GRAVITY_MPS2;
+
+/// What the decision needs to know about one variant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
+    pub sprung_mass_kg: f64,
+    /// Per road label (same order as `labels`): a_w, m/s².
+    pub aw_mps2: Vec<f64>,
+    /// Per road label: blocks to failure.
+    pub blocks_to_failure: Vec<f64>,
+    /// Largest dynamic spring compression over the drive, mm (positive = towards the bump
+    /// stop), when the evaluation measured travel; `None` = only the static check applies.
+    pub max_compression_mm: Option<f64>,
+    /// Bump-stop contacts over the drive, when measured.
+    pub bump_stop_contacts: Option<u64>,
+}
+
+/// Static sag of the spring under the corner's weight, `m·g/k`, mm (k in N/mm).
+pub fn static_sag_mm(sprung_mass_kg: f64, stiffness_n_per_mm: f64) -> f64 {
+    sprung_mass_kg * STANDARD_GRAVITY_MPS2 / stiffness_n_per_mm
+}
+
+impl Candidate {
+    /// Static sag `m·g/k`, mm.
+    pub fn static_sag_mm(&self) -> f64 {
+        static_sag_mm(self.sprung_mass_kg, self.stiffness_n_per_mm)
+    }
+
+    /// Travel used from the free length: sag plus the measured dynamic compression (≥ 0), mm.
+    pub fn travel_used_mm(&self) -> f64 {
+        self.static_sag_mm() + self.max_compression_mm.unwrap_or(0.0).max(0.0)
+    }
+
+    fn mean_aw_mps2(&self) -> f64 {
+        self.aw_mps2.iter().sum::<f64>() / self.aw_mps2.len().max(1) as f64
+    }
+}
+
+/// Why a variant was not chosen (one variant can have several).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum Rejection {
+    /// Life below the target on this label.
+    LifeBelowTarget {
+        label: String,
+        blocks_to_failure: f64,
+        life_target_blocks: f64,
+    },
+    /// Static sag (plus dynamic compression where measured) beyond the travel limit.
+    BeyondTravel {
+        static_sag_mm: f64,
+        travel_used_mm: f64,
+        travel_limit_mm: f64,
+    },
+    /// The drive hit the bump stop.
+    BumpStopContacts { contacts: u64 },
+    /// Feasible, but another feasible variant rides better.
+    WorseRide {
+        mean_aw_mps2: f64,
+        chosen_mean_aw_mps2: f64,
+    },
+}
+
+/// One variant's verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
+    pub static_sag_mm: f64,
+    pub travel_used_mm: f64,
+    pub mean_aw_mps2: f64,
+    pub feasible: bool,
+    pub chosen: bool,
+    /// Empty for the chosen variant.
+    pub rejected_because: Vec<Rejection>,
+}
+
+/// A label's Pareto front (a_w against life), as variant indices in sweep order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParetoFront {
+    pub label: String,
+    pub variants: Vec<usize>,
+}
+
+/// The design decision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Decision {
+    pub life_target_blocks: f64,
+    pub travel_limit_mm: f64,
+    /// Index (sweep order) of the chosen variant; `None` when no variant is feasible.
+    pub chosen: Option<usize>,
+    pub chosen_stiffness_n_per_mm: Option<f64>,
+    pub chosen_damping_ns_per_m: Option<f64>,
+    pub chosen_mean_aw_mps2: Option<f64>,
+    pub verdicts: Vec<Verdict>,
+    pub pareto: Vec<ParetoFront>,
+}
+
+/// Indices of the variants on the (a_w ↓, life ↑) Pareto front of one label.
+pub fn pareto_front(aw_mps2: &[f64], blocks_to_failure: &[f64]) -> Vec<usize> {
+    let n = aw_mps2.len();
+    (0..n)
+        .filter(|&i| {
+            !(0..n).any(|j| {
+                j != i
+                    && aw_mps2[j] <= aw_mps2[i]
+                    && blocks_to_failure[j] >= blocks_to_failure[i]
+                    && (aw_mps2[j] < aw_mps2[i] || blocks_to_failure[j] > blocks_to_failure[i])
+            })
+        })
+        .collect()
+}
+
+/// Decide among `candidates` (sweep order) for road `labels`.
+pub fn decide(
+    labels: &[String],
+    candidates: &[Candidate],
+    life_target_blocks: f64,
+    travel_limit_mm: f64,
+) -> Decision {
+    let mut verdicts: Vec<Verdict> = candidates
+        .iter()
+        .map(|c| {
+            let mut why = Vec::new();
+            for (l, &b) in labels.iter().zip(&c.blocks_to_failure) {
+                // NaN life (nothing evaluated) is not ≥ the target: rejected.
+                if !(b >= life_target_blocks) {
+                    why.push(Rejection::LifeBelowTarget {
+                        label: l.clone(),
+                        blocks_to_failure: b,
+                        life_target_blocks,
+                    });
+                }
+            }
+            let used = c.travel_used_mm();
+            if used > travel_limit_mm {
+                why.push(Rejection::BeyondTravel {
+                    static_sag_mm: c.static_sag_mm(),
+                    travel_used_mm: used,
+                    travel_limit_mm,
+                });
+            }
+            if let Some(n) = c.bump_stop_contacts.filter(|&n| n > 0) {
+                why.push(Rejection::BumpStopContacts { contacts: n });
+            }
+            Verdict {
+                stiffness_n_per_mm: c.stiffness_n_per_mm,
+                damping_ns_per_m: c.damping_ns_per_m,
+                static_sag_mm: c.static_sag_mm(),
+                travel_used_mm: used,
+                mean_aw_mps2: c.mean_aw_mps2(),
+                feasible: why.is_empty(),
+                chosen: false,
+                rejected_because: why,
+            }
+        })
+        .collect();
+    let mut chosen: Option<usize> = None;
+    for (i, v) in verdicts.iter().enumerate() {
+        if v.feasible && chosen.is_none_or(|c| v.mean_aw_mps2 < verdicts[c].mean_aw_mps2) {
+            chosen = Some(i);
+        }
+    }
+    if let Some(c) = chosen {
+        let best = verdicts[c].mean_aw_mps2;
+        for (i, v) in verdicts.iter_mut().enumerate() {
+            if i == c {
+                v.chosen = true;
+            } else if v.feasible {
+                v.rejected_because.push(Rejection::WorseRide {
+                    mean_aw_mps2: v.mean_aw_mps2,
+                    chosen_mean_aw_mps2: best,
+                });
+            }
+        }
+    }
+    let pareto = labels
+        .iter()
+        .enumerate()
+        .map(|(li, l)| {
+            let aw: Vec<f64> = candidates.iter().map(|c| c.aw_mps2[li]).collect();
+            let life: Vec<f64> = candidates.iter().map(|c| c.blocks_to_failure[li]).collect();
+            ParetoFront {
+                label: l.clone(),
+                variants: pareto_front(&aw, &life),
+            }
+        })
+        .collect();
+    Decision {
+        life_target_blocks,
+        travel_limit_mm,
+        chosen,
+        chosen_stiffness_n_per_mm: chosen.map(|c| candidates[c].stiffness_n_per_mm),
+        chosen_damping_ns_per_m: chosen.map(|c| candidates[c].damping_ns_per_m),
+        chosen_mean_aw_mps2: chosen.map(|c| verdicts[c].mean_aw_mps2),
+        verdicts,
+        pareto,
+    }
+}
