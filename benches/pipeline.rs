@@ -52,7 +52,7 @@ fn bench(c: &mut Criterion) {
                     .take(variants)
                     .map(|&k| {
                         (
-                            QuarterCar::new(&cfg.quarter_car(k), FS).unwrap(),
+                            QuarterCar::new(&cfg.quarter_car(k, cfg.damping_ns_per_m[0]), FS).unwrap(),
                             RideEvaluator::new(Weighting::Wk, FS).unwrap(),
                             SpringFatigue::new(&cfg.fatigue()).unwrap(),
                         )
@@ -85,7 +85,7 @@ fn bench(c: &mut Criterion) {
             .stiffness_n_per_mm
             .iter()
             .take(variants)
-            .map(|&k| cfg.quarter_car(k))
+            .map(|&k| cfg.quarter_car(k, cfg.damping_ns_per_m[0]))
             .collect();
         let sweep = Sweep::new(&cars, &cfg.fatigue(), Weighting::Wk, FS)
             .unwrap()

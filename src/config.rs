@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::iso2631::Weighting;
-use crate::quarter_car::{Hold, QuarterCarParams};
+use crate::quarter_car::{Hold, QuarterCarParams, LIKELY_INTENDED_DAMPING_NS_PER_M};
 use crate::rainflow::ResidueMode;
 use crate::record::mcap::RecorderConfig;
 use crate::road::RoadPreset;
@@ -170,7 +170,16 @@ pub struct AnalysisConfig {
     /// The stiffness sweep, N/mm.
     pub stiffness_n_per_mm: Vec<f64>,
     pub sprung_mass_kg: f64,
-    pub damping_ns_per_m: f64,
+    /// The damper sweep, N·s/m: one number or a list (the variants are the grid stiffness ×
+    /// damper, damper-major). Default 1,556.4 N·s/m, the correction of the paper's printed
+    /// 15,564 (a decimal slip: ζ ≈ 2.9 at 20 N/mm; 1,556.4 gives ζ ≈ 0.29 and the paper's
+    /// Table 2 trends).
+    #[serde(deserialize_with = "one_or_many")]
+    pub damping_ns_per_m: Vec<f64>,
+    /// Suspension travel at the wheel from the spring's free length to bump-stop contact, mm:
+    /// a variant whose static sag m·g/k exceeds it is implausible and infeasible. Default 200 mm
+    /// (a passenger-car corner: ~100–170 mm static sag plus ~70–100 mm jounce travel).
+    pub travel_limit_mm: f64,
     /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / motion_ratio).
     pub motion_ratio: f64,
     /// Include the static preload m·g in the spring force.
@@ -204,7 +213,8 @@ impl Default for AnalysisConfig {
             segments_file: None,
             stiffness_n_per_mm: (0..10).map(|i| 14.0 + 2.0 * i as f64).collect(),
             sprung_mass_kg: qc.sprung_mass_kg,
-            damping_ns_per_m: qc.damping_ns_per_m,
+            damping_ns_per_m: vec![LIKELY_INTENDED_DAMPING_NS_PER_M],
+            travel_limit_mm: DEFAULT_TRAVEL_LIMIT_MM,
             motion_ratio: qc.motion_ratio,
             preload: qc.include_preload,
             hold: qc.hold,
@@ -222,12 +232,42 @@ impl Default for AnalysisConfig {
     }
 }
 
+/// Default [`AnalysisConfig::travel_limit_mm`], mm.
+pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
+
+/// Accept `damping_ns_per_m = 1556.4` as well as `[1000, 1556.4]`.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(f64),
+        Many(Vec<f64>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(v) => vec![v],
+        OneOrMany::Many(v) => v,
+    })
+}
+
 impl AnalysisConfig {
-    /// Quarter-car parameters of one stiffness variant.
-    pub fn quarter_car(&self, stiffness_n_per_mm: f64) -> QuarterCarParams {
+    /// The variants: the grid damper × stiffness, damper-major (all stiffnesses of the first
+    /// damper, then of the second, …), each with its own quarter-car parameters.
+    pub fn variants(&self) -> Vec<QuarterCarParams> {
+        self.damping_ns_per_m
+            .iter()
+            .flat_map(|&c| {
+                self.stiffness_n_per_mm
+                    .iter()
+                    .map(move |&k| self.quarter_car(k, c))
+            })
+            .collect()
+    }
+
+    /// Quarter-car parameters of one (stiffness, damper) variant.
+    pub fn quarter_car(&self, stiffness_n_per_mm: f64, damping_ns_per_m: f64) -> QuarterCarParams {
         QuarterCarParams {
             sprung_mass_kg: self.sprung_mass_kg,
-            damping_ns_per_m: self.damping_ns_per_m,
+            damping_ns_per_m,
             stiffness_n_per_mm,
             motion_ratio: self.motion_ratio,
             include_preload: self.preload,
@@ -269,9 +309,25 @@ impl AnalysisConfig {
                 format!("must be ≥ 0 s, got {}", self.min_segment_s),
             ));
         }
+        if !(self.travel_limit_mm.is_finite() && self.travel_limit_mm > 0.0) {
+            return Err(f(
+                "travel_limit_mm",
+                format!("must be > 0 mm, got {}", self.travel_limit_mm),
+            ));
+        }
+        if self.damping_ns_per_m.is_empty() {
+            return Err(f("damping_ns_per_m", "needs at least one damper".into()));
+        }
+        for (i, &c) in self.damping_ns_per_m.iter().enumerate() {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(f(
+                    &format!("damping_ns_per_m[{i}]"),
+                    format!("must be ≥ 0, got {c}"),
+                ));
+            }
+        }
         for (name, v, min_ok) in [
             ("sprung_mass_kg", self.sprung_mass_kg, false),
-            ("damping_ns_per_m", self.damping_ns_per_m, true),
             ("motion_ratio", self.motion_ratio, false),
         ] {
             let ok = v.is_finite() && (v > 0.0 || (min_ok && v == 0.0));
@@ -288,14 +344,8 @@ impl AnalysisConfig {
                 "needs at least one stiffness".into(),
             ));
         }
-        if self.stiffness_n_per_mm.len() > 64 {
-            return Err(f(
-                "stiffness_n_per_mm",
-                format!("at most 64 variants, got {}", self.stiffness_n_per_mm.len()),
-            ));
-        }
         for (i, &k) in self.stiffness_n_per_mm.iter().enumerate() {
-            self.quarter_car(k)
+            self.quarter_car(k, self.damping_ns_per_m[0])
                 .validate()
                 .map_err(|e| f(&format!("stiffness_n_per_mm[{i}]"), e.to_string()))?;
         }
@@ -441,6 +491,36 @@ mod tests {
         assert_eq!(cfg.source.kind, SourceKind::Synthetic);
         assert_eq!(cfg.analysis.stiffness_n_per_mm.len(), 10);
         assert_eq!(cfg.analysis.stiffness_n_per_mm[9], 32.0);
+        assert_eq!(cfg.analysis.damping_ns_per_m, vec![1556.4]);
+    }
+
+    #[test]
+    fn damper_is_one_number_or_a_list_and_the_grid_is_damper_major() {
+        let one = Config::from_toml("[analysis]\ndamping_ns_per_m = 15564.0\n", Path::new("x.toml"))
+            .unwrap();
+        assert_eq!(one.analysis.damping_ns_per_m, vec![15564.0]);
+        let cfg = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = [1000, 2000]\nstiffness_n_per_mm = [14, 20, 32]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let v = cfg.analysis.variants();
+        let kc: Vec<(f64, f64)> = v
+            .iter()
+            .map(|p| (p.stiffness_n_per_mm, p.damping_ns_per_m))
+            .collect();
+        assert_eq!(
+            kc,
+            [(14., 1000.), (20., 1000.), (32., 1000.), (14., 2000.), (20., 2000.), (32., 2000.)]
+        );
+        let e = Config::from_toml("[analysis]\ndamping_ns_per_m = [1000, -1]\n", Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("analysis.damping_ns_per_m[1]"), "{e}");
+        let e = Config::from_toml("[analysis]\ntravel_limit_mm = 0\n", Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("analysis.travel_limit_mm"), "{e}");
     }
 
     #[test]

@@ -20,6 +20,7 @@ pub mod config;
 pub mod design;
 pub mod export;
 pub mod pipeline;
+pub mod plausibility;
 pub mod record;
 pub mod report;
 pub mod sample;

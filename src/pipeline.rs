@@ -25,6 +25,9 @@
 use serde::Serialize;
 
 use crate::config::AnalysisConfig;
+use crate::design::{self, decide, Candidate};
+use crate::plausibility::Warning;
+use crate::quarter_car::QuarterCarParams;
 use crate::envelope::{Bin, Envelope};
 use crate::fatigue::RangeHistogram;
 use crate::iso2631::Comfort;
@@ -122,6 +125,7 @@ pub struct SegmentPlots {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriveVariant {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub cycles: f64,
     pub damage: f64,
@@ -132,6 +136,7 @@ pub struct DriveVariant {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LabelVariant {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub aw_mps2: f64,
     pub damage: f64,
@@ -147,17 +152,6 @@ pub struct LabelSummary {
     pub variants: Vec<LabelVariant>,
 }
 
-/// The design answer: which springs meet the life target on every label, and the softest ride.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DesignAnswer {
-    pub life_target_blocks: f64,
-    /// Stiffnesses meeting the target on every road label.
-    pub meeting_target_n_per_mm: Vec<f64>,
-    /// Among them, the one with the lowest a_w (mean over labels); `None` if none meets it.
-    pub best_n_per_mm: Option<f64>,
-    pub best_aw_mps2: Option<f64>,
-}
-
 /// Whole-drive summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriveSummary {
@@ -165,7 +159,10 @@ pub struct DriveSummary {
     pub segments: u64,
     pub drive: Vec<DriveVariant>,
     pub labels: Vec<LabelSummary>,
-    pub design: Option<DesignAnswer>,
+    /// Implausible settings (once per run, naming the variants).
+    pub warnings: Vec<Warning>,
+    /// The design decision, when a life target is set.
+    pub design: Option<design::Decision>,
 }
 
 /// Accumulators of one label for Table 2.
@@ -213,6 +210,7 @@ pub struct Evaluator {
     samples: u64,
     labels: Vec<LabelAcc>,
     model: Option<Model>,
+    warnings: Vec<Warning>,
 }
 
 impl Evaluator {
@@ -223,29 +221,10 @@ impl Evaluator {
         specs: Option<Vec<SegmentSpec>>,
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
-        let cars: Vec<_> = cfg
-            .stiffness_n_per_mm
-            .iter()
-            .map(|&k| cfg.quarter_car(k))
-            .collect();
-        let overdamped: Vec<String> = cars
-            .iter()
-            .filter(|c| c.damping_ratio() > 1.0)
-            .map(|c| {
-                format!(
-                    "{} N/mm (zeta {:.2})",
-                    c.stiffness_n_per_mm,
-                    c.damping_ratio()
-                )
-            })
-            .collect();
-        if !overdamped.is_empty() {
-            tracing::warn!(
-                damping_ns_per_m = cfg.damping_ns_per_m,
-                "quarter car is overdamped (zeta > 1) for {}; the paper's 15,564 N·s/m is \
-                 probably a decimal slip for 1,556.4 N·s/m (zeta ~ 0.29)",
-                overdamped.join(", ")
-            );
+        let cars = cfg.variants();
+        let warnings = crate::plausibility::check(&cars, sample_rate_hz, cfg.travel_limit_mm);
+        for w in &warnings {
+            tracing::warn!(kind = w.kind, "{}", w.message);
         }
         let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz).map_err(
             |e| match e {
@@ -273,7 +252,18 @@ impl Evaluator {
             samples: 0,
             labels: Vec::new(),
             model,
+            warnings,
         })
+    }
+
+    /// The implausible-car warnings of the configured variants.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
+
+    /// The variants' parameters, in sweep order (damper-major grid).
+    pub fn variants(&self) -> &[QuarterCarParams] {
+        self.sweep.params()
     }
 
     /// The sample rate the models were discretised at.
@@ -500,6 +490,7 @@ impl Evaluator {
             .zip(self.sweep.drive(residue))
             .map(|(p, f)| DriveVariant {
                 stiffness_n_per_mm: p.stiffness_n_per_mm,
+                damping_ns_per_m: p.damping_ns_per_m,
                 natural_frequency_hz: p.natural_frequency_hz(),
                 cycles: f.cycles,
                 damage: f.damage,
@@ -520,6 +511,7 @@ impl Evaluator {
                     .enumerate()
                     .map(|(i, p)| LabelVariant {
                         stiffness_n_per_mm: p.stiffness_n_per_mm,
+                        damping_ns_per_m: p.damping_ns_per_m,
                         natural_frequency_hz: p.natural_frequency_hz(),
                         aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
                         damage: acc.damage[i],
@@ -528,15 +520,20 @@ impl Evaluator {
                     .collect(),
             })
             .collect();
-        let design = self
-            .cfg
-            .life_target_blocks
-            .map(|target| design_answer(target, &labels));
+        let design = self.cfg.life_target_blocks.map(|target| {
+            design_decision(
+                target,
+                self.cfg.travel_limit_mm,
+                self.sweep.params(),
+                &labels,
+            )
+        });
         DriveSummary {
             samples: self.samples,
             segments: self.next_index,
             drive,
             labels,
+            warnings: self.warnings.clone(),
             design,
         }
     }
@@ -551,29 +548,31 @@ pub fn blocks(damage: f64) -> f64 {
     }
 }
 
-/// Which variants reach `target` blocks on every label; among them the lowest mean a_w.
-pub fn design_answer(target: f64, labels: &[LabelSummary]) -> DesignAnswer {
-    let n = labels.first().map_or(0, |l| l.variants.len());
-    let mut meeting = Vec::new();
-    let mut best: Option<(f64, f64)> = None;
-    for i in 0..n {
-        if labels
-            .iter()
-            .all(|l| l.variants[i].blocks_to_failure >= target)
-        {
-            let k = labels[0].variants[i].stiffness_n_per_mm;
-            let aw =
-                labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / labels.len() as f64;
-            meeting.push(k);
-            if best.is_none_or(|(_, b)| aw < b) {
-                best = Some((k, aw));
-            }
-        }
-    }
-    DesignAnswer {
-        life_target_blocks: target,
-        meeting_target_n_per_mm: meeting,
-        best_n_per_mm: best.map(|b| b.0),
-        best_aw_mps2: best.map(|b| b.1),
-    }
+/// The design decision ([`crate::design`]) over the label table: life on every label, static
+/// sag within `travel_limit_mm` (dynamic travel joins the check where the evaluation measures
+/// it: `Candidate::max_compression_mm`, `bump_stop_contacts`), lowest mean a_w.
+pub fn design_decision(
+    life_target_blocks: f64,
+    travel_limit_mm: f64,
+    params: &[QuarterCarParams],
+    labels: &[LabelSummary],
+) -> design::Decision {
+    let names: Vec<String> = labels.iter().map(|l| l.label.clone()).collect();
+    let candidates: Vec<Candidate> = params
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Candidate {
+            stiffness_n_per_mm: p.stiffness_n_per_mm,
+            damping_ns_per_m: p.damping_ns_per_m,
+            sprung_mass_kg: p.sprung_mass_kg,
+            aw_mps2: labels.iter().map(|l| l.variants[i].aw_mps2).collect(),
+            blocks_to_failure: labels
+                .iter()
+                .map(|l| l.variants[i].blocks_to_failure)
+                .collect(),
+            max_compression_mm: None,
+            bump_stop_contacts: None,
+        })
+        .collect();
+    decide(&names, &candidates, life_target_blocks, travel_limit_mm)
 }

@@ -79,7 +79,7 @@ fn whole_drive_damage_equals_the_unsplit_signal() {
     let (_, whole) = evaluate(&cfg(SegmentMode::Whole, 7.0), &[("road", &signal)]);
     // Independent reference: one quarter car and one fatigue chain over the whole signal.
     for (i, &k) in c.stiffness_n_per_mm.iter().enumerate() {
-        let mut car = QuarterCar::new(&c.quarter_car(k), FS).unwrap();
+        let mut car = QuarterCar::new(&c.quarter_car(k, c.damping_ns_per_m[0]), FS).unwrap();
         let mut fat = SpringFatigue::new(&c.fatigue()).unwrap();
         for s in &signal {
             fat.push(car.push(s.az_mps2).spring_force_n);
@@ -140,18 +140,20 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
         })
         .collect();
     let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
-    let d = springride::pipeline::design_answer(target, &summary.labels);
-    let expect: Vec<f64> = (0..4)
-        .filter(|&i| lives[i] >= target)
-        .map(|i| c.stiffness_n_per_mm[i])
+    let limit = c.travel_limit_mm;
+    let params = c.variants();
+    let d = springride::pipeline::design_decision(target, limit, &params, &summary.labels);
+    // Feasible: life on every label and static sag m·g/k within the travel (14 N/mm sags 245 mm).
+    let feasible: Vec<usize> = (0..4)
+        .filter(|&i| lives[i] >= target && c.sprung_mass_kg * 9.80665 / c.stiffness_n_per_mm[i] <= limit)
         .collect();
-    assert_eq!(d.meeting_target_n_per_mm, expect);
-    let best = expect
+    let got: Vec<usize> = (0..4).filter(|&i| d.verdicts[i].feasible).collect();
+    assert_eq!(got, feasible);
+    let best = feasible
         .iter()
-        .map(|&k| {
-            let i = c.stiffness_n_per_mm.iter().position(|&x| x == k).unwrap();
+        .map(|&i| {
             (
-                k,
+                i,
                 summary
                     .labels
                     .iter()
@@ -161,7 +163,8 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
             )
         })
         .min_by(|a, b| a.1.total_cmp(&b.1));
-    assert_eq!(d.best_n_per_mm, best.map(|b| b.0));
+    assert_eq!(d.chosen, best.map(|b| b.0));
+    assert!(!d.verdicts[0].feasible, "14 N/mm sits beyond the 200 mm travel");
 }
 
 #[test]

@@ -36,12 +36,16 @@ pub struct AnalysisFlags {
     /// Sprung (corner) mass, kg [paper: 350].
     #[arg(long, value_name = "KG")]
     pub mass_kg: Option<f64>,
-    /// Damper coefficient, N·s/m [paper: 15564; 1556.4 is the likely intended value].
-    #[arg(long, value_name = "NS_PER_M")]
-    pub damping_ns_per_m: Option<f64>,
-    /// Spring stiffness sweep: a list `14,16,20` or a range `14:32:2` (N/mm).
+    /// Damper sweep, N·s/m: one value, a list `1000,1556.4` or a range `1000:3000:500`
+    /// [default: 1556.4, the correction of the paper's printed 15564 (a decimal slip)].
+    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
+    pub damping_ns_per_m: Option<StiffnessList>,
+    /// Spring stiffness sweep: a list `14,16,20` or a range `14:32:2` (N/mm) [default: 14:32:2].
     #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
     pub stiffness_n_per_mm: Option<StiffnessList>,
+    /// Suspension travel from the spring's free length to the bump stop, mm [default: 200].
+    #[arg(long, value_name = "MM")]
+    pub travel_limit_mm: Option<f64>,
     /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / ratio).
     #[arg(long)]
     pub motion_ratio: Option<f64>,
@@ -89,11 +93,11 @@ pub struct AnalysisFlags {
     pub model: Option<PathBuf>,
 }
 
-/// A parsed stiffness sweep.
+/// A parsed sweep of values (stiffnesses or dampers).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StiffnessList(pub Vec<f64>);
 
-/// Parse `14,16,20` or `14:32:2` (inclusive range).
+/// Parse `14,16,20` or `14:32:2` (inclusive range); a single number is a one-value list.
 pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
     let num = |t: &str| {
         t.trim()
@@ -110,8 +114,8 @@ pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
             return Err(format!("range {s:?} needs STEP > 0 and TO ≥ FROM"));
         }
         let n = ((to - from) / step + 1e-9).floor() as usize + 1;
-        if n > 64 {
-            return Err(format!("range {s:?} gives {n} variants; at most 64"));
+        if n > 10_000 {
+            return Err(format!("range {s:?} gives {n} values; at most 10000"));
         }
         Ok(StiffnessList(
             (0..n).map(|i| from + step * i as f64).collect(),
@@ -130,8 +134,11 @@ impl AnalysisFlags {
         if let Some(v) = self.mass_kg {
             a.sprung_mass_kg = v;
         }
-        if let Some(v) = self.damping_ns_per_m {
-            a.damping_ns_per_m = v;
+        if let Some(v) = &self.damping_ns_per_m {
+            a.damping_ns_per_m = v.0.clone();
+        }
+        if let Some(v) = self.travel_limit_mm {
+            a.travel_limit_mm = v;
         }
         if let Some(v) = &self.stiffness_n_per_mm {
             a.stiffness_n_per_mm = v.0.clone();
@@ -215,7 +222,8 @@ pub struct Args {
     /// What to print on stdout.
     #[arg(long, value_enum, default_value = "table")]
     pub format: Format,
-    /// Write results.jsonl, table2.csv and segments.csv (and report.html with --html) here.
+    /// Write results.jsonl, summary.json, table2.csv and segments.csv (and report.html with
+    /// --html) here.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
@@ -336,6 +344,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report::write_jsonl(&mut jsonl, &segments)?;
         write("results.jsonl", String::from_utf8(jsonl)?)?;
         write("table2.csv", report::table2_csv(&summary))?;
+        write("summary.json", report::summary_json(&summary))?;
         write("segments.csv", report::segments_csv(&segments))?;
         if args.html {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();

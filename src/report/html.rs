@@ -45,18 +45,7 @@ pub fn render(segments: &[SegmentReport], summary: &DriveSummary, settings_toml:
     html.push_str(&figure(plot_table2(summary, true)));
     html.push_str(&table2_html(summary));
     if let Some(d) = &summary.design {
-        let _ = writeln!(
-            html,
-            "<p><b>Design answer</b> for a life target of {:.3e} blocks on every road label: {}</p>",
-            d.life_target_blocks,
-            match (d.best_n_per_mm, d.best_aw_mps2) {
-                (Some(k), Some(aw)) => format!(
-                    "variants meeting it: {:?} N/mm; best ride {k} N/mm (mean a_w {aw:.4} m/s²)",
-                    d.meeting_target_n_per_mm
-                ),
-                _ => "no stiffness variant meets it".to_string(),
-            }
-        );
+        let _ = writeln!(html, "<pre>{}</pre>", escape(&super::decision_text(d)));
     }
 
     for s in segments {

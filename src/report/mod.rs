@@ -2,6 +2,7 @@
 //! row per segment and variant), a readable terminal summary, and an HTML report ([`html`]).
 
 pub mod html;
+pub mod svg;
 
 use std::fmt::Write as _;
 use std::io::Write;
@@ -13,6 +14,12 @@ pub fn segment_json(seg: &SegmentReport) -> String {
     serde_json::to_string(seg).expect("segment reports serialise")
 }
 
+/// The drive summary as one JSON document (`summary.json`): whole-drive damage, the label
+/// table, the implausible-car warnings and the design decision.
+pub fn summary_json(summary: &DriveSummary) -> String {
+    serde_json::to_string_pretty(summary).expect("summaries serialise")
+}
+
 /// Write the JSON Lines of all segments.
 pub fn write_jsonl(mut w: impl Write, segments: &[SegmentReport]) -> std::io::Result<()> {
     for s in segments {
@@ -21,10 +28,11 @@ pub fn write_jsonl(mut w: impl Write, segments: &[SegmentReport]) -> std::io::Re
     Ok(())
 }
 
-/// The paper's Table 2 shape: one row per stiffness variant, f_n first, then per road label
-/// its a_w (m/s²) and fatigue life (blocks to failure).
+/// The paper's Table 2 shape: one row per variant (damper-major, so each damper's rows form
+/// its own Table 2), f_n first, then per road label its a_w (m/s²) and fatigue life (blocks to
+/// failure).
 pub fn table2_csv(summary: &DriveSummary) -> String {
-    let mut out = String::from("natural_frequency_hz,stiffness_n_per_mm");
+    let mut out = String::from("natural_frequency_hz,stiffness_n_per_mm,damping_ns_per_m");
     for l in &summary.labels {
         let _ = write!(
             out,
@@ -38,8 +46,8 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
         let v0 = &summary.labels[0].variants[i];
         let _ = write!(
             out,
-            "{:.4},{}",
-            v0.natural_frequency_hz, v0.stiffness_n_per_mm
+            "{:.4},{},{}",
+            v0.natural_frequency_hz, v0.stiffness_n_per_mm, v0.damping_ns_per_m
         );
         for l in &summary.labels {
             let v = &l.variants[i];
@@ -53,7 +61,7 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
 /// One row per segment and variant (long format; `springride train` reads it too).
 pub fn segments_csv(segments: &[SegmentReport]) -> String {
     let mut out = String::from(
-        "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,natural_frequency_hz,\
+        "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,damping_ns_per_m,natural_frequency_hz,\
          damping_ratio,aw_mps2,aw_band_mps2,vdv_mps175,mtvv_mps2,crest_factor,comfort,\
          spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure\n",
     );
@@ -61,7 +69,7 @@ pub fn segments_csv(segments: &[SegmentReport]) -> String {
         for v in &s.variants {
             let _ = writeln!(
                 out,
-                "{},{},{:.3},{:.3},{},{},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.3},{:.3},{},{:.6e},{:.6e}",
+                "{},{},{:.3},{:.3},{},{},{},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.3},{:.3},{},{:.6e},{:.6e}",
                 s.segment,
                 csv_field(&s.label),
                 s.start_s,
@@ -69,6 +77,7 @@ pub fn segments_csv(segments: &[SegmentReport]) -> String {
                 s.samples,
                 s.gaps,
                 v.stiffness_n_per_mm,
+                v.damping_ns_per_m,
                 v.natural_frequency_hz,
                 v.damping_ratio,
                 v.aw_mps2,
@@ -135,8 +144,9 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
         }
         let _ = writeln!(
             out,
-            "  {:>6} {:>6} {:>5} {:>8} {:>8} {:>8} {:>8} {:>22} {:>9} {:>9} {:>8} {:>10} {:>10}",
+            "  {:>6} {:>7} {:>6} {:>5} {:>8} {:>8} {:>8} {:>8} {:>22} {:>9} {:>9} {:>8} {:>10} {:>10}",
             "k N/mm",
+            "c N·s/m",
             "fn Hz",
             "zeta",
             "aw m/s²",
@@ -153,8 +163,9 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
         for v in &s.variants {
             let _ = writeln!(
                 out,
-                "  {:>6.1} {:>6.3} {:>5.2} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>22} {:>9.0} {:>9.0} {:>8.1} {:>10.3e} {:>10.3e}",
+                "  {:>6.1} {:>7.1} {:>6.3} {:>5.2} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>22} {:>9.0} {:>9.0} {:>8.1} {:>10.3e} {:>10.3e}",
                 v.stiffness_n_per_mm,
+                v.damping_ns_per_m,
                 v.natural_frequency_hz,
                 v.damping_ratio,
                 v.aw_mps2,
@@ -171,26 +182,32 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
         }
     }
     if !summary.labels.is_empty() {
-        let _ = writeln!(
-            out,
-            "\nTable 2 (per road label; a block = all segments of the label)"
-        );
-        let mut head = format!("  {:>6} {:>6}", "k N/mm", "fn Hz");
-        for l in &summary.labels {
-            let _ = write!(head, " {:>12} {:>12}", format!("{} aw", l.label), "blocks");
-        }
-        let _ = writeln!(out, "{head}");
-        for i in 0..summary.labels[0].variants.len() {
-            let v0 = &summary.labels[0].variants[i];
-            let mut row = format!(
-                "  {:>6.1} {:>6.3}",
-                v0.stiffness_n_per_mm, v0.natural_frequency_hz
+        let n = summary.labels[0].variants.len();
+        let mut i = 0;
+        while i < n {
+            let c = summary.labels[0].variants[i].damping_ns_per_m;
+            let _ = writeln!(
+                out,
+                "\nTable 2, damper {c} N·s/m (per road label; a block = all segments of the label)"
             );
+            let mut head = format!("  {:>6} {:>6}", "k N/mm", "fn Hz");
             for l in &summary.labels {
-                let v = &l.variants[i];
-                let _ = write!(row, " {:>12.4} {:>12.3e}", v.aw_mps2, v.blocks_to_failure);
+                let _ = write!(head, " {:>12} {:>12}", format!("{} aw", l.label), "blocks");
             }
-            let _ = writeln!(out, "{row}");
+            let _ = writeln!(out, "{head}");
+            while i < n && summary.labels[0].variants[i].damping_ns_per_m == c {
+                let v0 = &summary.labels[0].variants[i];
+                let mut row = format!(
+                    "  {:>6.1} {:>6.3}",
+                    v0.stiffness_n_per_mm, v0.natural_frequency_hz
+                );
+                for l in &summary.labels {
+                    let v = &l.variants[i];
+                    let _ = write!(row, " {:>12.4} {:>12.3e}", v.aw_mps2, v.blocks_to_failure);
+                }
+                let _ = writeln!(out, "{row}");
+                i += 1;
+            }
         }
     }
     let _ = writeln!(
@@ -200,8 +217,9 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
     for d in &summary.drive {
         let _ = writeln!(
             out,
-            "  k {:>5.1} N/mm  fn {:.3} Hz  cycles {:>9.1}  damage {:.3e}  drives to failure {:.3e}",
+            "  k {:>5.1} N/mm  c {:>7.1} N·s/m  fn {:.3} Hz  cycles {:>9.1}  damage {:.3e}  drives to failure {:.3e}",
             d.stiffness_n_per_mm,
+            d.damping_ns_per_m,
             d.natural_frequency_hz,
             d.cycles,
             d.damage,
@@ -209,27 +227,89 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
         );
     }
     if let Some(d) = &summary.design {
+        out.push_str(&decision_text(d));
+    }
+    if !summary.warnings.is_empty() {
+        let _ = writeln!(out, "\nWarnings (implausible cars):");
+        for w in &summary.warnings {
+            let _ = writeln!(out, "  {}: {}", w.kind, w.message);
+        }
+    }
+    out
+}
+
+/// The design decision in words: the chosen variant, the Pareto fronts, and why each other
+/// variant was rejected.
+pub fn decision_text(d: &crate::design::Decision) -> String {
+    use crate::design::Rejection;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\nDesign decision: life ≥ {:.3e} blocks on every road label, travel ≤ {} mm, then the lowest mean a_w",
+        d.life_target_blocks, d.travel_limit_mm
+    );
+    match (d.chosen_stiffness_n_per_mm, d.chosen_damping_ns_per_m, d.chosen_mean_aw_mps2) {
+        (Some(k), Some(c), Some(aw)) => {
+            let _ = writeln!(
+                out,
+                "  chosen: {k} N/mm with {c} N·s/m (mean a_w {aw:.4} m/s²)"
+            );
+        }
+        _ => {
+            let _ = writeln!(out, "  no variant meets every constraint");
+        }
+    }
+    for f in &d.pareto {
+        let names: Vec<String> = f
+            .variants
+            .iter()
+            .map(|&i| {
+                let v = &d.verdicts[i];
+                format!("{}/{}", v.stiffness_n_per_mm, v.damping_ns_per_m)
+            })
+            .collect();
         let _ = writeln!(
             out,
-            "\nDesign answer for a life target of {:.3e} blocks on every road label:",
-            d.life_target_blocks
+            "  Pareto front (a_w vs life) on {}: {} (k N/mm / c N·s/m)",
+            f.label,
+            names.join(", ")
         );
-        if d.meeting_target_n_per_mm.is_empty() {
-            let _ = writeln!(out, "  no stiffness variant meets the target");
-        } else {
-            let ks: Vec<String> = d
-                .meeting_target_n_per_mm
-                .iter()
-                .map(|k| format!("{k}"))
-                .collect();
-            let _ = writeln!(out, "  meeting it: {} N/mm", ks.join(", "));
-            if let (Some(k), Some(aw)) = (d.best_n_per_mm, d.best_aw_mps2) {
-                let _ = writeln!(
-                    out,
-                    "  best ride among them: {k} N/mm (mean a_w {aw:.4} m/s²)"
-                );
-            }
-        }
+    }
+    for v in d.verdicts.iter().filter(|v| !v.chosen) {
+        let why: Vec<String> = v
+            .rejected_because
+            .iter()
+            .map(|r| match r {
+                Rejection::LifeBelowTarget {
+                    label,
+                    blocks_to_failure,
+                    ..
+                } => format!("life {blocks_to_failure:.3e} blocks on {label}"),
+                Rejection::BeyondTravel {
+                    static_sag_mm,
+                    travel_used_mm,
+                    travel_limit_mm,
+                } => format!(
+                    "travel {travel_used_mm:.1} mm (static sag {static_sag_mm:.1} mm) > {travel_limit_mm} mm"
+                ),
+                Rejection::BumpStopContacts { contacts } => {
+                    format!("{contacts} bump-stop contacts")
+                }
+                Rejection::WorseRide {
+                    mean_aw_mps2,
+                    chosen_mean_aw_mps2,
+                } => format!(
+                    "feasible, mean a_w {mean_aw_mps2:.4} > {chosen_mean_aw_mps2:.4} m/s²"
+                ),
+            })
+            .collect();
+        let _ = writeln!(
+            out,
+            "  rejected {} N/mm / {} N·s/m: {}",
+            v.stiffness_n_per_mm,
+            v.damping_ns_per_m,
+            why.join("; ")
+        );
     }
     out
 }
