@@ -18,6 +18,7 @@ pub use springride_core::{
 pub mod commands;
 pub mod config;
 pub mod design;
+pub mod detail;
 pub mod export;
 pub mod pipeline;
 pub mod plausibility;

@@ -348,14 +348,80 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         write("segments.csv", report::segments_csv(&segments))?;
         if args.html {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();
-            write(
-                "report.html",
-                report::html::render(&segments, &summary, &settings),
-            )?;
+            let variant = detail_variant(&summary, &cfg.analysis);
+            let (inputs, detail) = second_pass(&args.inputs, &opts, &cfg.analysis, fs, variant)?;
+            let html = report::html::render(&report::html::Report {
+                segments: &segments,
+                summary: &summary,
+                cfg: &cfg.analysis,
+                sample_rate_hz: fs,
+                inputs: &inputs,
+                detail: detail.as_ref(),
+                settings_toml: &settings,
+            });
+            write("report.html", html)?;
         }
         eprintln!("reports written to {}", dir.display());
     }
     Ok(())
+}
+
+/// The variant the report details: the decision's choice, else the one closest to the paper's
+/// nominal 20 N/mm with the first damper.
+fn detail_variant(summary: &crate::pipeline::DriveSummary, cfg: &AnalysisConfig) -> usize {
+    summary
+        .design
+        .as_ref()
+        .and_then(|d| d.chosen)
+        .unwrap_or_else(|| {
+            (0..cfg.stiffness_n_per_mm.len())
+                .min_by(|&a, &b| {
+                    (cfg.stiffness_n_per_mm[a] - 20.0)
+                        .abs()
+                        .total_cmp(&(cfg.stiffness_n_per_mm[b] - 20.0).abs())
+                })
+                .unwrap_or(0)
+        })
+}
+
+/// The report's second pass over the inputs: file facts (samples, duration, SHA-256) and the
+/// drive detail of one variant (rainflow matrix, running r.m.s.).
+fn second_pass(
+    inputs: &[PathBuf],
+    opts: &ReplayOptions,
+    cfg: &AnalysisConfig,
+    fs: f64,
+    variant: usize,
+) -> anyhow::Result<(Vec<report::html::InputInfo>, Option<crate::detail::DriveDetail>)> {
+    use sha2::Digest;
+    let mut pass = crate::detail::DetailPass::new(cfg, variant, fs).map_err(anyhow::Error::msg)?;
+    let mut infos = Vec::new();
+    for path in inputs {
+        let mut hasher = sha2::Sha256::new();
+        let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        std::io::copy(&mut f, &mut hasher).with_context(|| format!("reading {}", path.display()))?;
+        let sha256: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        let (mut n, mut t0, mut t1) = (0u64, f64::NAN, f64::NAN);
+        open_file(path, opts)?.for_each_event(|ev| {
+            if let crate::source::SourceEvent::Sample(s) = ev {
+                let t = s.time_s();
+                if n == 0 {
+                    t0 = t;
+                }
+                t1 = t;
+                n += 1;
+                pass.push(s.az_mps2);
+            }
+        })?;
+        infos.push(report::html::InputInfo {
+            path: path.display().to_string(),
+            samples: n,
+            duration_s: if n > 0 { t1 - t0 + 1.0 / fs } else { 0.0 },
+            sample_rate_hz: fs,
+            sha256,
+        });
+    }
+    Ok((infos, Some(pass.finish())))
 }
 
 fn progress_bar(files: usize) -> indicatif::ProgressBar {
