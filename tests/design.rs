@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use springride::design::{decide, pareto_front, static_sag_mm, Candidate, Rejection};
+use springride::evaluate::design::{decide, pareto_front, static_sag_mm, Candidate, Rejection};
 
 const G: f64 = 9.80665;
 

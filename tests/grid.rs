@@ -2,11 +2,11 @@
 //! those values, exactly (segments, labels, whole drive), and the grid is damper-major.
 
 use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
-use springride::pipeline::{DriveSummary, Evaluator, SegmentReport};
+use springride::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::source::synthetic::SyntheticSamples;
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::sources::synthetic::SyntheticSamples;
 use springride::Sample;
 
 const FS: f64 = 1000.0;

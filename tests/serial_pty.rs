@@ -10,11 +10,12 @@ use std::os::fd::FromRawFd;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use springride::source::protocol::{
+use springride::codec::serial::{
     encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues,
 };
-use springride::source::serial::{run, SerialConfig, SerialMode};
-use springride::source::{Diagnostic, DiagnosticKind, SourceEvent};
+use springride::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use springride::sources::serial::{run, SerialConfig, SerialMode};
+use springride::sources::SourceContext;
 use tokio::sync::mpsc;
 
 /// A pty master (the simulated DAQ) and the path of its slave.
@@ -195,7 +196,10 @@ async fn binary_stream_with_garbage_crc_errors_and_gap() {
     let pty = open_pty();
     point_link(&link, &pty.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Binary), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Binary),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -219,7 +223,7 @@ async fn binary_stream_with_garbage_crc_errors_and_gap() {
     for e in &ev {
         if let SourceEvent::Sample(s) = e {
             let expect = f64::from(az_of(s.seq))
-                * springride::source::protocol::DEFAULT_INT16_SCALE_MPS2_PER_LSB;
+                * springride::codec::serial::DEFAULT_INT16_SCALE_MPS2_PER_LSB;
             assert!((s.az_mps2 - expect).abs() < 1e-12);
             assert_eq!(s.daq_time_us, Some(s.seq * 1000));
             assert!(s.host_time_ns > 0 && s.mono_time_ns > 0);
@@ -258,7 +262,10 @@ async fn ascii_stream_with_garbage_and_time_gap() {
     let pty = open_pty();
     point_link(&link, &pty.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Ascii), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Ascii),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -325,7 +332,10 @@ async fn unplug_and_replug_reports_disconnect_reconnect_and_gap() {
     let first = open_pty();
     point_link(&link, &first.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Binary), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Binary),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)
@@ -426,7 +436,10 @@ async fn ascii_unplug_replug_continues_numbering_and_reports_time_gap() {
     let first = open_pty();
     point_link(&link, &first.slave);
     let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(test_config(&link, SerialMode::Ascii), tx));
+    let src = tokio::spawn(run(
+        test_config(&link, SerialMode::Ascii),
+        SourceContext::system(tx),
+    ));
     let mut ev = Vec::new();
     recv_until(&mut rx, &mut ev, |e| {
         is_kind(e, |k| *k == DiagnosticKind::Connected)

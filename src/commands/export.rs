@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use crate::commands::analyze::{input_label, load_config, AnalysisFlags};
+use super::analyze::input_label;
+use super::shared::{load_config, AnalysisFlags};
 use crate::export::mdf4::{Mdf4Export, SegmentRow};
 use crate::export::CsvExport;
-use crate::pipeline::{Evaluator, SegmentReport};
-use crate::segment::read_segments_file;
-use crate::source::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
-use crate::source::SourceEvent;
+use crate::evaluate::evaluator::{Evaluator, SegmentReport};
+use crate::evaluate::segment::read_segments_file;
+use crate::sources::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
+use crate::event::SourceEvent;
 
 /// Output formats of `export`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -76,7 +77,7 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
         ),
     }
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
-    let opts = ReplayOptions::from_config(&cfg);
+    let opts = cfg.replay_options();
     let n = match args.to {
         Target::Csv => export_csv(&args.inputs, &opts, &out)?,
         Target::Mdf4 => {

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 use mdf4_rs::{DataType, DecodedValue, MdfWriter};
 
-use crate::sample::Sample;
+use crate::event::Sample;
 
 /// Errors writing an MDF4 file; they name the file.
 #[derive(Debug, thiserror::Error)]

@@ -6,7 +6,7 @@ pub mod mdf4;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::sample::Sample;
+use crate::event::Sample;
 
 /// Errors writing the CSV export; they name the file.
 #[derive(Debug, thiserror::Error)]

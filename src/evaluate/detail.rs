@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::config::AnalysisConfig;
+use super::analysis::AnalysisConfig;
 use crate::iso2631::RideEvaluator;
 use crate::quarter_car::{QuarterCar, QuarterCarParams};
 use crate::rainflow::{Cycle, Rainflow, ResidueMode};

@@ -7,7 +7,7 @@ pub mod svg;
 use std::fmt::Write as _;
 use std::io::Write;
 
-use crate::pipeline::{DriveSummary, SegmentReport};
+use crate::evaluate::evaluator::{DriveSummary, SegmentReport};
 
 /// One JSON object per segment, one line each (the `--format json` / `results.jsonl` format).
 pub fn segment_json(seg: &SegmentReport) -> String {
@@ -240,8 +240,8 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
 
 /// The design decision in words: the chosen variant, the Pareto fronts, and why each other
 /// variant was rejected.
-pub fn decision_text(d: &crate::design::Decision) -> String {
-    use crate::design::Rejection;
+pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
+    use crate::evaluate::design::Rejection;
     let mut out = String::new();
     let _ = writeln!(
         out,

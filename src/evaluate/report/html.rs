@@ -13,13 +13,13 @@
 use std::fmt::Write as _;
 
 use super::svg::{color, escape, Axis, Chart, Marker};
-use crate::config::AnalysisConfig;
-use crate::detail::DriveDetail;
+use crate::evaluate::analysis::AnalysisConfig;
+use crate::evaluate::detail::DriveDetail;
+use crate::evaluate::evaluator::{DriveSummary, LabelVariant, SegmentReport};
 use crate::iso2631::{Comfort, WeightingFilter};
-use crate::pipeline::{DriveSummary, SegmentReport};
 
 /// The paper's Table 2 (Fig. 6/7 points): `natural_frequency_hz,road,aw_mps2,blocks_to_failure`.
-const PAPER_TABLE2: &str = include_str!("../../fixtures/paper_table2.csv");
+const PAPER_TABLE2: &str = include_str!("../../../fixtures/paper_table2.csv");
 /// ISO 2631-1 weighting runs to 80 Hz.
 const PSD_MAX_HZ: f64 = 80.0;
 const PSD_MIN_HZ: f64 = 0.5;
@@ -238,7 +238,7 @@ fn warnings_html(h: &mut String, r: &Report) {
     }
 }
 
-fn verdict_table(h: &mut String, d: &crate::design::Decision) {
+fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
     h.push_str(&super::decision_text(d).lines().filter(|l| l.contains("Pareto")).map(|l| format!("<p>{}</p>\n", escape(l.trim()))).collect::<String>());
     h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>static sag mm</th><th>mean a_w m/s²</th><th class=\"l\">verdict</th></tr>\n");
     let text = super::decision_text(d);
@@ -377,7 +377,7 @@ fn table2(r: &Report, life: bool, paper: bool) -> Option<String> {
     let l0 = s.labels.first()?;
     let nk = r.cfg.stiffness_n_per_mm.len();
     let nc = dampers(r.cfg).len();
-    let val = |v: &crate::pipeline::LabelVariant| if life { v.blocks_to_failure } else { v.aw_mps2 };
+    let val = |v: &LabelVariant| if life { v.blocks_to_failure } else { v.aw_mps2 };
     let mut ys: Vec<f64> = s.labels.iter().flat_map(|l| l.variants.iter().map(val)).filter(|y| y.is_finite()).collect();
     let pp = if paper { paper_points() } else { Vec::new() };
     let pp: Vec<_> = pp.into_iter().filter(|p| s.labels.iter().any(|l| l.label == p.1)).collect();
@@ -450,7 +450,7 @@ fn table2_html(s: &DriveSummary) -> String {
 
 fn travel(r: &Report) -> Option<String> {
     let limit = r.cfg.travel_limit_mm;
-    let sag = |k: f64| crate::design::static_sag_mm(r.cfg.sprung_mass_kg, k);
+    let sag = |k: f64| crate::evaluate::design::static_sag_mm(r.cfg.sprung_mass_kg, k);
     let ks = &r.cfg.stiffness_n_per_mm;
     let kmin = ks.iter().copied().fold(f64::INFINITY, f64::min);
     let kmax = ks.iter().copied().fold(0.0, f64::max);

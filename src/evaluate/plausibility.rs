@@ -10,7 +10,7 @@
 
 use serde::Serialize;
 
-use crate::design::static_sag_mm;
+use super::design::static_sag_mm;
 use crate::quarter_car::QuarterCarParams;
 
 /// A (stiffness, damper) variant, as named in warnings.

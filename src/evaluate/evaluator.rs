@@ -24,18 +24,18 @@
 
 use serde::Serialize;
 
-use crate::config::AnalysisConfig;
-use crate::design::{self, decide, Candidate};
-use crate::plausibility::Warning;
+use super::analysis::AnalysisConfig;
+use super::design::{self, decide, Candidate};
+use super::plausibility::Warning;
 use crate::quarter_car::QuarterCarParams;
 use crate::envelope::{Bin, Envelope};
+use crate::evaluate::segment::{Decision, SegmentSpec, Segmenter};
+use crate::event::Sample;
+use crate::event::{DiagnosticKind, SourceEvent};
 use crate::fatigue::RangeHistogram;
 use crate::iso2631::Comfort;
 use crate::network::Model;
 use crate::rainflow::ResidueMode;
-use crate::sample::Sample;
-use crate::segment::{Decision, SegmentSpec, Segmenter};
-use crate::source::{DiagnosticKind, SourceEvent};
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError};
 use crate::welch::Welch;
@@ -222,7 +222,7 @@ impl Evaluator {
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
         let cars = cfg.variants();
-        let warnings = crate::plausibility::check(&cars, sample_rate_hz, cfg.travel_limit_mm);
+        let warnings = super::plausibility::check(&cars, sample_rate_hz, cfg.travel_limit_mm);
         for w in &warnings {
             tracing::warn!(kind = w.kind, "{}", w.message);
         }

@@ -1,0 +1,240 @@
+//! `[analysis]`: the settings of the per-segment evaluation and its stiffness sweep (embedded
+//! in [`crate::config::Config`], validated here).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::segment::SegmentMode;
+use crate::fatigue::{FatigueParams, StressMap};
+use crate::field_error::FieldError;
+use crate::iso2631::Weighting;
+use crate::quarter_car::{Hold, QuarterCarParams, LIKELY_INTENDED_DAMPING_NS_PER_M};
+use crate::rainflow::ResidueMode;
+use crate::strain_life::{LifeModel, LocalModel, Material};
+
+/// `[analysis]`: the per-segment evaluation and its stiffness sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AnalysisConfig {
+    /// Sample rate for the models; `None` = measured from the data's timestamps.
+    pub sample_rate_hz: Option<f64>,
+    pub segment: SegmentMode,
+    /// Segment length for `segment = "fixed"`, s.
+    pub segment_s: f64,
+    /// Segments shorter than this are reported as too short, not evaluated, s.
+    pub min_segment_s: f64,
+    /// Optional segments file (CSV `start_s,end_s,label`, seconds from the start of the input).
+    pub segments_file: Option<PathBuf>,
+    /// The stiffness sweep, N/mm.
+    pub stiffness_n_per_mm: Vec<f64>,
+    pub sprung_mass_kg: f64,
+    /// The damper sweep, N·s/m: one number or a list (the variants are the grid stiffness ×
+    /// damper, damper-major). Default 1,556.4 N·s/m, the correction of the paper's printed
+    /// 15,564 (a decimal slip: ζ ≈ 2.9 at 20 N/mm; 1,556.4 gives ζ ≈ 0.29 and the paper's
+    /// Table 2 trends).
+    #[serde(deserialize_with = "one_or_many")]
+    pub damping_ns_per_m: Vec<f64>,
+    /// Suspension travel at the wheel from the spring's free length to bump-stop contact, mm:
+    /// a variant whose static sag m·g/k exceeds it is implausible and infeasible. Default 200 mm
+    /// (a passenger-car corner: ~100–170 mm static sag plus ~70–100 mm jounce travel).
+    pub travel_limit_mm: f64,
+    /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / motion_ratio).
+    pub motion_ratio: f64,
+    /// Include the static preload m·g in the spring force.
+    pub preload: bool,
+    pub hold: Hold,
+    pub weighting: Weighting,
+    pub life_model: LifeModel,
+    pub local: LocalModel,
+    pub residue: ResidueMode,
+    pub stress: StressMap,
+    pub material: Material,
+    /// Rainflow hysteresis gate on the spring force, N.
+    pub hysteresis_n: f64,
+    /// Welch PSD segment length of the input statistics (samples, power of two).
+    pub welch_segment_len: usize,
+    /// Design target: fatigue life in blocks that every road label must reach.
+    pub life_target_blocks: Option<f64>,
+    /// A trained network (`springride train`) to predict a_w from f_n and life.
+    pub model: Option<PathBuf>,
+}
+
+impl Default for AnalysisConfig {
+    fn default() -> Self {
+        let qc = QuarterCarParams::default();
+        let fp = FatigueParams::default();
+        AnalysisConfig {
+            sample_rate_hz: None,
+            segment: SegmentMode::Fixed,
+            segment_s: 60.0,
+            min_segment_s: 5.0,
+            segments_file: None,
+            stiffness_n_per_mm: (0..10).map(|i| 14.0 + 2.0 * i as f64).collect(),
+            sprung_mass_kg: qc.sprung_mass_kg,
+            damping_ns_per_m: vec![LIKELY_INTENDED_DAMPING_NS_PER_M],
+            travel_limit_mm: DEFAULT_TRAVEL_LIMIT_MM,
+            motion_ratio: qc.motion_ratio,
+            preload: qc.include_preload,
+            hold: qc.hold,
+            weighting: Weighting::Wk,
+            life_model: fp.life_model,
+            local: fp.local_model,
+            residue: ResidueMode::Half,
+            stress: fp.stress_map,
+            material: fp.material,
+            hysteresis_n: fp.hysteresis_n,
+            welch_segment_len: 8192,
+            life_target_blocks: None,
+            model: None,
+        }
+    }
+}
+
+/// Default [`AnalysisConfig::travel_limit_mm`], mm.
+pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
+
+/// Accept `damping_ns_per_m = 1556.4` as well as `[1000, 1556.4]`.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(f64),
+        Many(Vec<f64>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(v) => vec![v],
+        OneOrMany::Many(v) => v,
+    })
+}
+
+impl AnalysisConfig {
+    /// The variants: the grid damper × stiffness, damper-major (all stiffnesses of the first
+    /// damper, then of the second, …), each with its own quarter-car parameters.
+    pub fn variants(&self) -> Vec<QuarterCarParams> {
+        self.damping_ns_per_m
+            .iter()
+            .flat_map(|&c| {
+                self.stiffness_n_per_mm
+                    .iter()
+                    .map(move |&k| self.quarter_car(k, c))
+            })
+            .collect()
+    }
+
+    /// Quarter-car parameters of one (stiffness, damper) variant.
+    pub fn quarter_car(&self, stiffness_n_per_mm: f64, damping_ns_per_m: f64) -> QuarterCarParams {
+        QuarterCarParams {
+            sprung_mass_kg: self.sprung_mass_kg,
+            damping_ns_per_m,
+            stiffness_n_per_mm,
+            motion_ratio: self.motion_ratio,
+            include_preload: self.preload,
+            hold: self.hold,
+        }
+    }
+
+    /// Fatigue-chain parameters (shared by every variant).
+    pub fn fatigue(&self) -> FatigueParams {
+        FatigueParams {
+            stress_map: self.stress.clone(),
+            material: self.material.clone(),
+            life_model: self.life_model,
+            local_model: self.local,
+            hysteresis_n: self.hysteresis_n,
+        }
+    }
+
+    /// Check every field once; the error names it as `analysis.<field>`.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let f = |name: &str, msg: String| FieldError::new(format!("analysis.{name}"), msg);
+        if let Some(fs) = self.sample_rate_hz {
+            if !(100.0..=10_000.0).contains(&fs) {
+                return Err(f(
+                    "sample_rate_hz",
+                    format!("must be 100–10000 Hz, got {fs}"),
+                ));
+            }
+        }
+        if !(self.segment_s.is_finite() && self.segment_s > 0.0) {
+            return Err(f(
+                "segment_s",
+                format!("must be > 0 s, got {}", self.segment_s),
+            ));
+        }
+        if !(self.min_segment_s.is_finite() && self.min_segment_s >= 0.0) {
+            return Err(f(
+                "min_segment_s",
+                format!("must be ≥ 0 s, got {}", self.min_segment_s),
+            ));
+        }
+        if !(self.travel_limit_mm.is_finite() && self.travel_limit_mm > 0.0) {
+            return Err(f(
+                "travel_limit_mm",
+                format!("must be > 0 mm, got {}", self.travel_limit_mm),
+            ));
+        }
+        if self.damping_ns_per_m.is_empty() {
+            return Err(f("damping_ns_per_m", "needs at least one damper".into()));
+        }
+        for (i, &c) in self.damping_ns_per_m.iter().enumerate() {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(f(
+                    &format!("damping_ns_per_m[{i}]"),
+                    format!("must be ≥ 0, got {c}"),
+                ));
+            }
+        }
+        for (name, v, min_ok) in [
+            ("sprung_mass_kg", self.sprung_mass_kg, false),
+            ("motion_ratio", self.motion_ratio, false),
+        ] {
+            let ok = v.is_finite() && (v > 0.0 || (min_ok && v == 0.0));
+            if !ok {
+                return Err(f(
+                    name,
+                    format!("must be {} 0, got {v}", if min_ok { "≥" } else { ">" }),
+                ));
+            }
+        }
+        if self.stiffness_n_per_mm.is_empty() {
+            return Err(f(
+                "stiffness_n_per_mm",
+                "needs at least one stiffness".into(),
+            ));
+        }
+        for (i, &k) in self.stiffness_n_per_mm.iter().enumerate() {
+            self.quarter_car(k, self.damping_ns_per_m[0])
+                .validate()
+                .map_err(|e| f(&format!("stiffness_n_per_mm[{i}]"), e.to_string()))?;
+        }
+        self.fatigue()
+            .stress_map
+            .validate()
+            .map_err(|e| f("stress", e.to_string()))?;
+        self.material
+            .validate()
+            .map_err(|e| f("material", e.to_string()))?;
+        if !(self.hysteresis_n.is_finite() && self.hysteresis_n >= 0.0) {
+            return Err(f(
+                "hysteresis_n",
+                format!("must be ≥ 0 N, got {}", self.hysteresis_n),
+            ));
+        }
+        if !self.welch_segment_len.is_power_of_two() || self.welch_segment_len < 64 {
+            return Err(f(
+                "welch_segment_len",
+                format!(
+                    "must be a power of two ≥ 64, got {}",
+                    self.welch_segment_len
+                ),
+            ));
+        }
+        if let Some(t) = self.life_target_blocks {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(f("life_target_blocks", format!("must be > 0, got {t}")));
+            }
+        }
+        Ok(())
+    }
+}
