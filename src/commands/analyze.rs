@@ -25,10 +25,16 @@ pub enum Format {
 
 /// Arguments of `springride analyze`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  \
-    springride analyze fixtures/residential.mcap fixtures/rural.mcap --segment whole --life-target-blocks 1e5\n  \
-    springride analyze drive.mcap --segments segments.csv --format json > results.jsonl\n  \
-    springride analyze accel.csv --sample-rate-hz 1000 --stiffness-n-per-mm 14:32:2 --out report --html")]
+#[command(after_long_help = "Examples (one command per line):
+  springride analyze fixtures/residential.mcap fixtures/rural.mcap --segment whole --life-target-blocks 1e4
+  springride analyze fixtures/residential.mcap --stiffness-n-per-mm 14:32:2 --damping-ns-per-m 1000,1556.4,3000
+  springride analyze fixtures/residential.mcap --damping-ns-per-m 15564
+  springride analyze drive.mcap --segments segments.csv --format json > results.jsonl
+  springride analyze accel.csv --sample-rate-hz 1000 --out report --html
+
+Defaults: 60 s fixed segments (shorter than 5 s: not evaluated); sample rate measured from the
+timestamps (accepted 100-10000 Hz); springs 14:32:2 N/mm; damper 1556.4 N·s/m (the paper prints
+15564, a decimal slip); 350 kg; travel limit 200 mm; no life target (then no decision).")]
 pub struct Args {
     /// Recorded files: springride MCAP, CSV (`time_s,accel_mps2` or one column), candump `-l` logs.
     /// Each file's segments are labelled with its file stem unless markers/segments say otherwise.

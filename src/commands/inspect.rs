@@ -9,6 +9,9 @@ use crate::recording::{inspect_file, FileReport};
 
 /// Arguments of `springride inspect`.
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = "Examples (one command per line):
+  springride inspect fixtures/residential.mcap
+  springride inspect --json recordings/*.mcap > inspect.json")]
 pub struct Args {
     /// MCAP files to inspect.
     #[arg(required = true)]

@@ -11,6 +11,9 @@ use std::path::PathBuf;
 
 /// Arguments of `springride predict`.
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = "Examples (one command per line):
+  springride predict --model model.json --natural-frequency-hz 1.2 --life-blocks 1e5
+  springride predict --model model.json --csv fixtures/paper_table2.csv")]
 pub struct Args {
     /// Model JSON written by `springride train`.
     #[arg(long)]

@@ -8,6 +8,9 @@ use crate::recording::recover_file;
 
 /// Arguments of `springride recover`.
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = "Examples (one command per line):
+  springride recover recordings/car_20261215T031100Z_000.mcap recovered.mcap
+  springride inspect recovered.mcap")]
 pub struct Args {
     /// The (possibly truncated) input recording.
     pub input: PathBuf,

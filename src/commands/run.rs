@@ -28,10 +28,13 @@ use crate::sources::{self, Shutdown, SourceContext};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  \
-    springride run                                   # synthetic road, real time, ./recordings\n  \
-    springride run --config /etc/springride/serial.toml\n  \
-    springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec")]
+#[command(after_long_help = "Examples (one command per line):
+  springride run
+  springride run --config /etc/springride/serial.toml
+  springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec
+
+With no config: the synthetic residential road at real-time pace, recorded into ./recordings,
+analysed in 60 s segments.")]
 pub struct Args {
     /// Config file (TOML; see config/*.toml). Without it: the embedded synthetic default.
     #[arg(long, value_name = "FILE")]

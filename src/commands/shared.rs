@@ -63,10 +63,12 @@ pub struct AnalysisFlags {
     /// ISO 2631-1 frequency weighting of the sprung-mass acceleration.
     #[arg(long, value_parser = choice::<Weighting>())]
     pub weighting: Option<Weighting>,
-    /// Segments: `whole` (one per input), `markers`, or a length in seconds.
+    /// Segments: `whole` (one per input), `markers`, or a length in seconds [default: 60 s
+    /// fixed segments; shorter than 5 s are not evaluated].
     #[arg(long, value_name = "whole|markers|SECONDS")]
     pub segment: Option<String>,
-    /// Sample rate, Hz (needed for one-column CSV; otherwise measured from the timestamps).
+    /// Sample rate, Hz, 100–10000 (needed for one-column CSV) [default: measured from the
+    /// timestamps].
     #[arg(long, value_name = "HZ")]
     pub sample_rate_hz: Option<f64>,
     /// Design target: fatigue life in blocks every road label must reach.

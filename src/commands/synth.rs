@@ -15,10 +15,13 @@ use crate::sources::synthetic::SyntheticSamples;
 
 /// Arguments of `springride synth`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Presets:\n  \
-    residential  smooth road (ISO 8608) at low speed, half-sine speed bumps every 20–40 s\n  \
-    rural        rougher road at higher speed, no bumps\n\
-    Example:\n  springride synth --road residential --seconds 60 --seed 1 fixtures/residential.mcap")]
+#[command(after_long_help = "Presets:
+  residential  smooth road (ISO 8608) at low speed, half-sine speed bumps every 20-40 s
+  rural        rougher road at higher speed, no bumps
+
+Examples (one command per line):
+  springride synth --road residential --seconds 60 --seed 1 fixtures/residential.mcap
+  springride synth --road rural --seconds 600 --seed 2 rural.csv")]
 pub struct Args {
     /// Road preset.
     #[arg(long, value_parser = choice::<RoadPreset>(), default_value = "residential")]

@@ -11,6 +11,10 @@ use std::path::PathBuf;
 
 /// Arguments of `springride train`.
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = "Examples (one command per line):
+  springride train fixtures/paper_table2.csv --out model.json
+  springride analyze fixtures/residential.mcap fixtures/rural.mcap --out report
+  springride train report/segments.csv --out model.json --seed 1")]
 pub struct Args {
     /// Table CSV: the paper shape (`natural_frequency_hz,road,aw_mps2,blocks_to_failure`, e.g.
     /// fixtures/paper_table2.csv) or the long CSV `analyze` writes (with `label`).

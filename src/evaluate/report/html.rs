@@ -614,15 +614,16 @@ fn histograms(r: &Report) -> Option<String> {
     let mut c = Chart::new(
         "Stress-range histograms (rainflow, all segments)",
         Axis::linear_from(0.0, (last + 1) as f64 * w, "nominal stress range (MPa)"),
-        Axis::log(0.5, cmax, "cycles per bin (log)"),
+        Axis::log(0.1, cmax, "cycles per bin (log)"),
     )
     .with_height(variant_legend_height(nv));
     for (i, v) in sums.iter().enumerate() {
         let d = &r.summary.drive[i];
-        // Step outline, bins with no cycles drop to the axis floor.
+        // Step outline up to this variant's last counted bin; empty bins drop to the floor.
+        let mine = v.iter().rposition(|&c| c > 0.0).unwrap_or(0);
         let mut pts = Vec::new();
-        for (b, &n) in v.iter().enumerate().take(last + 1) {
-            let y = if n > 0.0 { n } else { 0.5 };
+        for (b, &n) in v.iter().enumerate().take(mine + 1) {
+            let y = if n > 0.0 { n } else { 0.1 };
             pts.push((b as f64 * w, y));
             pts.push(((b + 1) as f64 * w, y));
         }
@@ -661,7 +662,7 @@ fn psd(r: &Report) -> Option<String> {
         Axis::log(PSD_MIN_HZ, PSD_MAX_HZ, "frequency (Hz, log)"),
         Axis::log(vals.iter().copied().fold(f64::INFINITY, f64::min), vals.iter().copied().fold(0.0, f64::max), "PSD ((m/s²)²/Hz, log)"),
     )
-    .with_y2(Axis::log(0.01, 1.0, "weighting |W(f)| (log)"))
+    .with_y2(Axis::log(0.01, 2.0, "weighting |W(f)| (log)"))
     .with_height(variant_legend_height(series.len() + 1));
     for (i, (l, p)) in series.iter().enumerate() {
         c.line(Some(&format!("PSD {l}")), color(i), p, false);
