@@ -52,7 +52,8 @@ fn bench(c: &mut Criterion) {
                     .take(variants)
                     .map(|&k| {
                         (
-                            QuarterCar::new(&cfg.quarter_car(k, cfg.damping_ns_per_m[0]), FS).unwrap(),
+                            QuarterCar::new(&cfg.quarter_car(k, cfg.damping_ns_per_m[0]), FS)
+                                .unwrap(),
                             RideEvaluator::new(Weighting::Wk, FS).unwrap(),
                             SpringFatigue::new(&cfg.fatigue()).unwrap(),
                         )

@@ -217,8 +217,11 @@ mod tests {
 
     #[test]
     fn damper_is_one_number_or_a_list_and_the_grid_is_damper_major() {
-        let one = Config::from_toml("[analysis]\ndamping_ns_per_m = 15564.0\n", Path::new("x.toml"))
-            .unwrap();
+        let one = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = 15564.0\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
         assert_eq!(one.analysis.damping_ns_per_m, vec![15564.0]);
         let cfg = Config::from_toml(
             "[analysis]\ndamping_ns_per_m = [1000, 2000]\nstiffness_n_per_mm = [14, 20, 32]\n",
@@ -232,11 +235,21 @@ mod tests {
             .collect();
         assert_eq!(
             kc,
-            [(14., 1000.), (20., 1000.), (32., 1000.), (14., 2000.), (20., 2000.), (32., 2000.)]
+            [
+                (14., 1000.),
+                (20., 1000.),
+                (32., 1000.),
+                (14., 2000.),
+                (20., 2000.),
+                (32., 2000.)
+            ]
         );
-        let e = Config::from_toml("[analysis]\ndamping_ns_per_m = [1000, -1]\n", Path::new("x.toml"))
-            .unwrap_err()
-            .to_string();
+        let e = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = [1000, -1]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("analysis.damping_ns_per_m[1]"), "{e}");
         let e = Config::from_toml("[analysis]\ntravel_limit_mm = 0\n", Path::new("x.toml"))
             .unwrap_err()

@@ -110,8 +110,8 @@ fn decision_and_fronts_equal_a_brute_force() {
                 }
             }
             assert_eq!(got_low, low, "case {case} variant {i}");
-            let used = static_sag_mm(350.0, c.stiffness_n_per_mm)
-                + c.max_compression_mm.unwrap_or(0.0);
+            let used =
+                static_sag_mm(350.0, c.stiffness_n_per_mm) + c.max_compression_mm.unwrap_or(0.0);
             assert_eq!(travel, used > limit);
             assert_eq!(contacts, c.bump_stop_contacts.unwrap_or(0) > 0);
             assert_eq!(worse, feasible[i] && brute != Some(i));
@@ -120,12 +120,19 @@ fn decision_and_fronts_equal_a_brute_force() {
         for (li, front) in d.pareto.iter().enumerate() {
             let aw: Vec<f64> = cands.iter().map(|c| c.aw_mps2[li]).collect();
             let life: Vec<f64> = cands.iter().map(|c| c.blocks_to_failure[li]).collect();
-            assert_eq!(front.variants, brute_front(&aw, &life), "case {case} label {li}");
+            assert_eq!(
+                front.variants,
+                brute_front(&aw, &life),
+                "case {case} label {li}"
+            );
             assert!(!front.variants.is_empty());
         }
     }
     // The random cases exercise both outcomes.
-    assert!(chosen_some > 50 && chosen_none > 50, "{chosen_some} / {chosen_none}");
+    assert!(
+        chosen_some > 50 && chosen_none > 50,
+        "{chosen_some} / {chosen_none}"
+    );
 }
 
 #[test]
@@ -171,6 +178,9 @@ fn the_paper_shaped_sweep_rejects_soft_springs_for_travel_and_stiff_for_life() {
     // (which is why the travel constraint decides).
     assert_eq!(d.pareto[0].variants, vec![0]);
     // A real trade-off (lower a_w, shorter life): every variant on the front.
-    assert_eq!(pareto_front(&[0.3, 0.4, 0.5], &[1.0, 2.0, 3.0]), vec![0, 1, 2]);
+    assert_eq!(
+        pareto_front(&[0.3, 0.4, 0.5], &[1.0, 2.0, 3.0]),
+        vec![0, 1, 2]
+    );
     assert_eq!(pareto_front(&[0.3, 0.4, 0.5], &[3.0, 2.0, 1.0]), vec![0]);
 }

@@ -3,9 +3,9 @@
 
 use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
 use springride::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
+use springride::event::SourceEvent;
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::event::SourceEvent;
 use springride::sources::synthetic::SyntheticSamples;
 use springride::Sample;
 
@@ -19,10 +19,15 @@ fn road(preset: RoadPreset, seconds: f64, seed: u64) -> Vec<Sample> {
         speed: 0.0,
     })
     .unwrap();
-    (0..(seconds * FS) as usize).map(|_| g.next_sample()).collect()
+    (0..(seconds * FS) as usize)
+        .map(|_| g.next_sample())
+        .collect()
 }
 
-fn evaluate(cfg: &AnalysisConfig, inputs: &[(&str, &[Sample])]) -> (Vec<SegmentReport>, DriveSummary) {
+fn evaluate(
+    cfg: &AnalysisConfig,
+    inputs: &[(&str, &[Sample])],
+) -> (Vec<SegmentReport>, DriveSummary) {
     let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
     let mut out = Vec::new();
     for (label, samples) in inputs {
@@ -78,7 +83,11 @@ fn every_grid_variant_equals_its_single_variant_run_exactly() {
             }
             assert_eq!(grid_sum.drive[i], sum.drive[0], "drive k {k} c {c}");
             for (gl, sl) in grid_sum.labels.iter().zip(&sum.labels) {
-                assert_eq!(gl.variants[i], sl.variants[0], "label {} k {k} c {c}", gl.label);
+                assert_eq!(
+                    gl.variants[i], sl.variants[0],
+                    "label {} k {k} c {c}",
+                    gl.label
+                );
             }
         }
     }
@@ -94,5 +103,8 @@ fn every_grid_variant_equals_its_single_variant_run_exactly() {
         .collect();
     assert_eq!(over.len(), 1);
     assert_eq!(over[0].variants.len(), 4);
-    assert!(over[0].variants.iter().all(|v| v.damping_ns_per_m == 15_564.0));
+    assert!(over[0]
+        .variants
+        .iter()
+        .all(|v| v.damping_ns_per_m == 15_564.0));
 }

@@ -24,7 +24,10 @@ fn every_subcommand_has_unwrapped_examples() {
         let h = help(sub);
         let examples: Vec<&str> = h
             .lines()
-            .filter(|l| l.starts_with(&format!("  springride {sub} ")) || *l == format!("  springride {sub}"))
+            .filter(|l| {
+                l.starts_with(&format!("  springride {sub} "))
+                    || *l == format!("  springride {sub}")
+            })
             .collect();
         assert!(!examples.is_empty(), "{sub}: no example line\n{h}");
         // A wrapped example would continue on a line starting with an option or an argument.
@@ -44,6 +47,9 @@ fn every_subcommand_has_unwrapped_examples() {
         "  springride analyze fixtures/residential.mcap fixtures/rural.mcap --segment whole --life-target-blocks 1e4\n"
     ));
     for default in ["60 s fixed segments", "100-10000 Hz", "1556.4", "200 mm"] {
-        assert!(a.contains(default), "analyze --help does not show {default:?}");
+        assert!(
+            a.contains(default),
+            "analyze --help does not show {default:?}"
+        );
     }
 }

@@ -145,10 +145,13 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
     let limit = c.travel_limit_mm;
     let params = c.variants();
-    let d = springride::evaluate::evaluator::design_decision(target, limit, &params, &summary.labels);
+    let d =
+        springride::evaluate::evaluator::design_decision(target, limit, &params, &summary.labels);
     // Feasible: life on every label and static sag m·g/k within the travel (14 N/mm sags 245 mm).
     let feasible: Vec<usize> = (0..4)
-        .filter(|&i| lives[i] >= target && c.sprung_mass_kg * 9.80665 / c.stiffness_n_per_mm[i] <= limit)
+        .filter(|&i| {
+            lives[i] >= target && c.sprung_mass_kg * 9.80665 / c.stiffness_n_per_mm[i] <= limit
+        })
         .collect();
     let got: Vec<usize> = (0..4).filter(|&i| d.verdicts[i].feasible).collect();
     assert_eq!(got, feasible);
@@ -167,7 +170,10 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
         })
         .min_by(|a, b| a.1.total_cmp(&b.1));
     assert_eq!(d.chosen, best.map(|b| b.0));
-    assert!(!d.verdicts[0].feasible, "14 N/mm sits beyond the 200 mm travel");
+    assert!(
+        !d.verdicts[0].feasible,
+        "14 N/mm sits beyond the 200 mm travel"
+    );
 }
 
 #[test]

@@ -15,7 +15,9 @@ fn springride() -> Command {
 }
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
 }
 
 #[test]
@@ -36,7 +38,11 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
     let text = std::fs::read_to_string(&html).unwrap();
     // Self-contained: no script, no external resource.
     assert!(!text.contains("<script"), "the report has a script");
-    assert!(!text.contains("http://") || text.matches("http://").count() == text.matches("xmlns=\"http://www.w3.org/2000/svg\"").count());
+    assert!(
+        !text.contains("http://")
+            || text.matches("http://").count()
+                == text.matches("xmlns=\"http://www.w3.org/2000/svg\"").count()
+    );
     assert!(text.contains("residential.mcap") && text.contains("SHA-256"));
 
     let artefacts = std::env::var_os("SPRINGRIDE_ARTEFACTS")
@@ -70,7 +76,10 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
         assert_eq!(f["present"], true, "{id}");
         assert!(f["drawn_marks"].as_u64().unwrap() > 0, "{id}: {f}");
     }
-    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000, "no screenshot");
+    assert!(
+        std::fs::metadata(&shot).unwrap().len() > 10_000,
+        "no screenshot"
+    );
 }
 
 #[test]
@@ -109,6 +118,9 @@ fn detail_matrix_counts_the_drive_cycles_of_its_variant() {
         assert_eq!(cells, d.matrix.cycles);
         assert!(d.mtvv_mps2 > 0.0);
         let rmax = d.running_rms.iter().map(|r| r.1).fold(0.0, f64::max);
-        assert_eq!(rmax, d.mtvv_mps2, "the kept running r.m.s. keeps its maximum");
+        assert_eq!(
+            rmax, d.mtvv_mps2,
+            "the kept running r.m.s. keeps its maximum"
+        );
     }
 }

@@ -175,7 +175,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The variant the report details: the decision's choice, else the one closest to the paper's
 /// nominal 20 N/mm with the first damper.
-fn detail_variant(summary: &crate::evaluate::evaluator::DriveSummary, cfg: &crate::evaluate::analysis::AnalysisConfig) -> usize {
+fn detail_variant(
+    summary: &crate::evaluate::evaluator::DriveSummary,
+    cfg: &crate::evaluate::analysis::AnalysisConfig,
+) -> usize {
     summary
         .design
         .as_ref()
@@ -199,15 +202,25 @@ fn second_pass(
     cfg: &crate::evaluate::analysis::AnalysisConfig,
     fs: f64,
     variant: usize,
-) -> anyhow::Result<(Vec<report::html::InputInfo>, Option<crate::evaluate::detail::DriveDetail>)> {
+) -> anyhow::Result<(
+    Vec<report::html::InputInfo>,
+    Option<crate::evaluate::detail::DriveDetail>,
+)> {
     use sha2::Digest;
-    let mut pass = crate::evaluate::detail::DetailPass::new(cfg, variant, fs).map_err(anyhow::Error::msg)?;
+    let mut pass =
+        crate::evaluate::detail::DetailPass::new(cfg, variant, fs).map_err(anyhow::Error::msg)?;
     let mut infos = Vec::new();
     for path in inputs {
         let mut hasher = sha2::Sha256::new();
-        let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        std::io::copy(&mut f, &mut hasher).with_context(|| format!("reading {}", path.display()))?;
-        let sha256: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        let mut f =
+            std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        std::io::copy(&mut f, &mut hasher)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let sha256: String = hasher
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
         let (mut n, mut t0, mut t1) = (0u64, f64::NAN, f64::NAN);
         open_file(path, opts)?.for_each_event(|ev| {
             if let crate::event::SourceEvent::Sample(s) = ev {

@@ -7,12 +7,12 @@ use anyhow::{bail, Context};
 
 use super::analyze::input_label;
 use super::shared::{load_config, AnalysisFlags};
-use crate::export::mdf4::{Mdf4Export, SegmentRow};
-use crate::export::CsvExport;
 use crate::evaluate::evaluator::{Evaluator, SegmentReport};
 use crate::evaluate::segment::read_segments_file;
-use crate::sources::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
 use crate::event::SourceEvent;
+use crate::export::mdf4::{Mdf4Export, SegmentRow};
+use crate::export::CsvExport;
+use crate::sources::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
 
 /// Output formats of `export`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -73,7 +73,11 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
             "{}: --to {:?} writes `{}` files",
             out.display(),
             args.to,
-            if args.to == Target::Mdf4 { ".mf4" } else { ".csv" }
+            if args.to == Target::Mdf4 {
+                ".mf4"
+            } else {
+                ".csv"
+            }
         ),
     }
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
@@ -81,7 +85,11 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
     let n = match args.to {
         Target::Csv => export_csv(&args.inputs, &opts, &out)?,
         Target::Mdf4 => {
-            let specs = match args.segments.as_ref().or(cfg.analysis.segments_file.as_ref()) {
+            let specs = match args
+                .segments
+                .as_ref()
+                .or(cfg.analysis.segments_file.as_ref())
+            {
                 Some(p) => Some(read_segments_file(p)?),
                 None => None,
             };

@@ -6,11 +6,13 @@ use crate::config::Config;
 
 /// Arguments of `springride validate`.
 #[derive(clap::Args, Debug)]
-#[command(after_long_help = "Exit status 0 when the file is valid; otherwise the error names the field.
+#[command(
+    after_long_help = "Exit status 0 when the file is valid; otherwise the error names the field.
 
 Examples (one command per line):
   springride validate --config config/serial.toml
-  ExecStartPre=/usr/bin/springride validate --config /etc/springride/springride.toml")]
+  ExecStartPre=/usr/bin/springride validate --config /etc/springride/springride.toml"
+)]
 pub struct Args {
     /// The config file to check.
     #[arg(long, value_name = "FILE")]

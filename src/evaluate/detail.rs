@@ -76,11 +76,7 @@ fn add_cycle(cells: &mut BTreeMap<(i64, i64), f64>, cycles: &mut f64, k: f64, c:
 
 impl DetailPass {
     /// The pass for variant `variant` of `cfg.variants()` at `sample_rate_hz`.
-    pub fn new(
-        cfg: &AnalysisConfig,
-        variant: usize,
-        sample_rate_hz: f64,
-    ) -> Result<Self, String> {
+    pub fn new(cfg: &AnalysisConfig, variant: usize, sample_rate_hz: f64) -> Result<Self, String> {
         let params = cfg
             .variants()
             .get(variant)

@@ -48,7 +48,10 @@ fn id(p: &QuarterCarParams) -> VariantId {
 }
 
 fn names(v: &[VariantId]) -> String {
-    v.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")
+    v.iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The warnings for `variants` at `sample_rate_hz` with `travel_limit_mm` (empty = plausible).
@@ -144,7 +147,11 @@ mod tests {
         assert_eq!(w[0].variants, [id(&v[1])]);
         assert_eq!(w[1].variants, [id(&v[2])]);
         assert_eq!(w[2].variants, [id(&v[0])]);
-        assert!(w[0].message.contains("20 N/mm / 15564 N·s/m"), "{}", w[0].message);
+        assert!(
+            w[0].message.contains("20 N/mm / 15564 N·s/m"),
+            "{}",
+            w[0].message
+        );
         assert!(check(&[car(20.0, 1556.4)], 1000.0, 200.0).is_empty());
     }
 }

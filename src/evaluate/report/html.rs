@@ -131,7 +131,12 @@ pub fn render(r: &Report) -> String {
     fig(&mut h, "fig-tradeoff", tradeoff(r), "Ride against durability per road label and damper. \
         Dashed vertical: the life target. Shaded: ISO 2631-1 Annex C comfort categories (lower bounds \
         0.315, 0.5, 0.8, 1.25, 2 m/s²). Ring: the chosen variant. Better is up-right for life, down for ride.");
-    fig(&mut h, "fig-comfort-legend", comfort_legend(), "ISO 2631-1 Annex C reactions used for the bands.");
+    fig(
+        &mut h,
+        "fig-comfort-legend",
+        comfort_legend(),
+        "ISO 2631-1 Annex C reactions used for the bands.",
+    );
 
     h.push_str("<h2>Table 2: ride and life against natural frequency</h2>\n");
     let paper = paper_settings(r);
@@ -140,18 +145,43 @@ pub fn render(r: &Report) -> String {
     } else {
         " (The paper's points are overlaid only with the paper's settings: 350 kg, motion ratio 1, labels residential/rural.)"
     };
-    fig(&mut h, "fig-table2-aw", table2(r, false, paper), &format!("a_w per label and damper.{note}"));
-    fig(&mut h, "fig-table2-life", table2(r, true, paper), &format!("Blocks to failure per label and damper; dashed: the life target.{note}"));
+    fig(
+        &mut h,
+        "fig-table2-aw",
+        table2(r, false, paper),
+        &format!("a_w per label and damper.{note}"),
+    );
+    fig(
+        &mut h,
+        "fig-table2-life",
+        table2(r, true, paper),
+        &format!("Blocks to failure per label and damper; dashed: the life target.{note}"),
+    );
     h.push_str(&table2_html(s));
 
     h.push_str("<h2>Suspension travel</h2>\n");
-    fig(&mut h, "fig-travel", travel(r), "Static sag m·g/k per variant against the travel limit \
-        (free length to bump stop). Variants above the line sit on the bump stop at rest.");
+    fig(
+        &mut h,
+        "fig-travel",
+        travel(r),
+        "Static sag m·g/k per variant against the travel limit \
+        (free length to bump stop). Variants above the line sit on the bump stop at rest.",
+    );
 
     h.push_str("<h2>Damage</h2>\n");
-    fig(&mut h, "fig-damage-segments", damage_segments(r), "Miner damage of each segment (an independent block) per variant.");
-    fig(&mut h, "fig-damage-cumulative", damage_cumulative(r), "Cumulative damage over the drive per variant \
-        (segments in drive order; x = end of the segment on the concatenated evaluated time).");
+    fig(
+        &mut h,
+        "fig-damage-segments",
+        damage_segments(r),
+        "Miner damage of each segment (an independent block) per variant.",
+    );
+    fig(
+        &mut h,
+        "fig-damage-cumulative",
+        damage_cumulative(r),
+        "Cumulative damage over the drive per variant \
+        (segments in drive order; x = end of the segment on the concatenated evaluated time).",
+    );
     whole_drive_table(&mut h, s);
 
     h.push_str("<h2>Rainflow</h2>\n");
@@ -164,7 +194,12 @@ pub fn render(r: &Report) -> String {
         None => "No drive detail (no variant evaluated).".into(),
     };
     fig(&mut h, "fig-rainflow-matrix", matrix(r), &caption);
-    fig(&mut h, "fig-stress-histograms", histograms(r), "Stress-range histograms (all segments summed) of every variant.");
+    fig(
+        &mut h,
+        "fig-stress-histograms",
+        histograms(r),
+        "Stress-range histograms (all segments summed) of every variant.",
+    );
 
     h.push_str("<h2>Input and ride over time</h2>\n");
     fig(&mut h, "fig-psd", psd(r), "Welch PSD of the measured lower-arm acceleration per road label \
@@ -213,17 +248,31 @@ fn dampers(cfg: &AnalysisConfig) -> &[f64] {
     &cfg.damping_ns_per_m
 }
 
-const MARKERS: [Marker; 4] = [Marker::Circle, Marker::Square, Marker::Diamond, Marker::Cross];
+const MARKERS: [Marker; 4] = [
+    Marker::Circle,
+    Marker::Square,
+    Marker::Diamond,
+    Marker::Cross,
+];
 
 fn warnings_html(h: &mut String, r: &Report) {
-    let flagged: Vec<&SegmentReport> = r.segments.iter().filter(|s| !s.quality.is_empty()).collect();
+    let flagged: Vec<&SegmentReport> = r
+        .segments
+        .iter()
+        .filter(|s| !s.quality.is_empty())
+        .collect();
     if r.summary.warnings.is_empty() && flagged.is_empty() {
         h.push_str("<p class=\"ok\">No warnings: every variant is a plausible car and no segment has a quality flag.</p>\n");
         return;
     }
     h.push_str("<h2>Warnings</h2>\n");
     for w in &r.summary.warnings {
-        let _ = writeln!(h, "<div class=\"warn\"><b>{}</b>: {}</div>", escape(w.kind), escape(&w.message));
+        let _ = writeln!(
+            h,
+            "<div class=\"warn\"><b>{}</b>: {}</div>",
+            escape(w.kind),
+            escape(&w.message)
+        );
     }
     for s in flagged {
         let _ = writeln!(
@@ -239,14 +288,23 @@ fn warnings_html(h: &mut String, r: &Report) {
 }
 
 fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
-    h.push_str(&super::decision_text(d).lines().filter(|l| l.contains("Pareto")).map(|l| format!("<p>{}</p>\n", escape(l.trim()))).collect::<String>());
+    h.push_str(
+        &super::decision_text(d)
+            .lines()
+            .filter(|l| l.contains("Pareto"))
+            .map(|l| format!("<p>{}</p>\n", escape(l.trim())))
+            .collect::<String>(),
+    );
     h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>static sag mm</th><th>mean a_w m/s²</th><th class=\"l\">verdict</th></tr>\n");
     let text = super::decision_text(d);
     for v in &d.verdicts {
         let why = if v.chosen {
             "<b>chosen</b>".to_string()
         } else {
-            let key = format!("rejected {} N/mm / {} N·s/m: ", v.stiffness_n_per_mm, v.damping_ns_per_m);
+            let key = format!(
+                "rejected {} N/mm / {} N·s/m: ",
+                v.stiffness_n_per_mm, v.damping_ns_per_m
+            );
             text.lines()
                 .find_map(|l| l.trim().strip_prefix(&key).map(escape))
                 .unwrap_or_default()
@@ -272,8 +330,16 @@ fn tradeoff(r: &Report) -> Option<String> {
         return None;
     }
     let target = s.design.as_ref().map(|d| d.life_target_blocks);
-    let bmin = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).min(target.unwrap_or(f64::INFINITY));
-    let bmax = pts.iter().map(|p| p.0).fold(0.0, f64::max).max(target.unwrap_or(0.0));
+    let bmin = pts
+        .iter()
+        .map(|p| p.0)
+        .fold(f64::INFINITY, f64::min)
+        .min(target.unwrap_or(f64::INFINITY));
+    let bmax = pts
+        .iter()
+        .map(|p| p.0)
+        .fold(0.0, f64::max)
+        .max(target.unwrap_or(0.0));
     let amax = pts.iter().map(|p| p.1).fold(0.0, f64::max);
     let n_legend = s.labels.len() * dampers(r.cfg).len() + 2;
     let mut c = Chart::new(
@@ -301,7 +367,10 @@ fn tradeoff(r: &Report) -> Option<String> {
     for (li, l) in s.labels.iter().enumerate() {
         for (ci, &cd) in dampers(r.cfg).iter().enumerate() {
             let vs = &l.variants[ci * nk..(ci + 1) * nk];
-            let line: Vec<(f64, f64)> = vs.iter().map(|v| (v.blocks_to_failure, v.aw_mps2)).collect();
+            let line: Vec<(f64, f64)> = vs
+                .iter()
+                .map(|v| (v.blocks_to_failure, v.aw_mps2))
+                .collect();
             let col = color(li * nc + ci);
             c.line(None, col, &line, ci > 0);
             let p: Vec<(f64, f64, String)> = vs
@@ -310,19 +379,37 @@ fn tradeoff(r: &Report) -> Option<String> {
                     (
                         v.blocks_to_failure,
                         v.aw_mps2,
-                        format!("{}: {} — a_w {:.3}, life {:.3e}", l.label, variant_name(v.stiffness_n_per_mm, cd), v.aw_mps2, v.blocks_to_failure),
+                        format!(
+                            "{}: {} — a_w {:.3}, life {:.3e}",
+                            l.label,
+                            variant_name(v.stiffness_n_per_mm, cd),
+                            v.aw_mps2,
+                            v.blocks_to_failure
+                        ),
                     )
                 })
                 .collect();
-            c.points(Some(&format!("{} · {cd} N·s/m", l.label)), col, MARKERS[ci % 4], &p);
+            c.points(
+                Some(&format!("{} · {cd} N·s/m", l.label)),
+                col,
+                MARKERS[ci % 4],
+                &p,
+            );
         }
     }
     if let Some(i) = s.design.as_ref().and_then(|d| d.chosen) {
         for l in &s.labels {
             let v = &l.variants[i];
-            c.highlight(v.blocks_to_failure, v.aw_mps2, &format!("chosen {} N/mm", v.stiffness_n_per_mm));
+            c.highlight(
+                v.blocks_to_failure,
+                v.aw_mps2,
+                &format!("chosen {} N/mm", v.stiffness_n_per_mm),
+            );
         }
-        c.legend("chosen variant", "<circle cx=\"9\" cy=\"0\" r=\"7\" fill=\"none\" stroke=\"#000\" stroke-width=\"2\"/>");
+        c.legend(
+            "chosen variant",
+            "<circle cx=\"9\" cy=\"0\" r=\"7\" fill=\"none\" stroke=\"#000\" stroke-width=\"2\"/>",
+        );
     }
     Some(c.finish())
 }
@@ -341,10 +428,18 @@ fn comfort_legend() -> Option<String> {
         (1.25, 2.0, Comfort::VeryUncomfortable),
         (2.0, 2.5, Comfort::ExtremelyUncomfortable),
     ];
-    let fills = ["#a5d6a7", "#c5e1a5", "#fff59d", "#ffcc80", "#ffab91", "#ef9a9a"];
+    let fills = [
+        "#a5d6a7", "#c5e1a5", "#fff59d", "#ffcc80", "#ffab91", "#ef9a9a",
+    ];
     for (i, (lo, hi, cat)) in cats.iter().enumerate() {
         c.rect(*lo, *hi, 0.0, 1.0, fills[i], cat.label());
-        c.legend(cat.label(), &format!("<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\"/>", fills[i]));
+        c.legend(
+            cat.label(),
+            &format!(
+                "<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\"/>",
+                fills[i]
+            ),
+        );
     }
     Some(c.with_height(200.0).finish())
 }
@@ -353,7 +448,10 @@ fn comfort_legend() -> Option<String> {
 fn paper_settings(r: &Report) -> bool {
     r.cfg.sprung_mass_kg == 350.0
         && r.cfg.motion_ratio == 1.0
-        && r.summary.labels.iter().any(|l| l.label == "residential" || l.label == "rural")
+        && r.summary
+            .labels
+            .iter()
+            .any(|l| l.label == "residential" || l.label == "rural")
 }
 
 fn paper_points() -> Vec<(f64, String, f64, f64)> {
@@ -378,23 +476,49 @@ fn table2(r: &Report, life: bool, paper: bool) -> Option<String> {
     let nk = r.cfg.stiffness_n_per_mm.len();
     let nc = dampers(r.cfg).len();
     let val = |v: &LabelVariant| if life { v.blocks_to_failure } else { v.aw_mps2 };
-    let mut ys: Vec<f64> = s.labels.iter().flat_map(|l| l.variants.iter().map(val)).filter(|y| y.is_finite()).collect();
+    let mut ys: Vec<f64> = s
+        .labels
+        .iter()
+        .flat_map(|l| l.variants.iter().map(val))
+        .filter(|y| y.is_finite())
+        .collect();
     let pp = if paper { paper_points() } else { Vec::new() };
-    let pp: Vec<_> = pp.into_iter().filter(|p| s.labels.iter().any(|l| l.label == p.1)).collect();
+    let pp: Vec<_> = pp
+        .into_iter()
+        .filter(|p| s.labels.iter().any(|l| l.label == p.1))
+        .collect();
     ys.extend(pp.iter().map(|p| if life { p.3 } else { p.2 }));
-    let fmin = l0.variants.iter().map(|v| v.natural_frequency_hz).fold(f64::INFINITY, f64::min).min(if pp.is_empty() { f64::INFINITY } else { 0.92 });
-    let fmax = l0.variants.iter().map(|v| v.natural_frequency_hz).fold(0.0, f64::max).max(if pp.is_empty() { 0.0 } else { 1.45 });
+    let fmin = l0
+        .variants
+        .iter()
+        .map(|v| v.natural_frequency_hz)
+        .fold(f64::INFINITY, f64::min)
+        .min(if pp.is_empty() { f64::INFINITY } else { 0.92 });
+    let fmax = l0
+        .variants
+        .iter()
+        .map(|v| v.natural_frequency_hz)
+        .fold(0.0, f64::max)
+        .max(if pp.is_empty() { 0.0 } else { 1.45 });
     let ymin = ys.iter().copied().fold(f64::INFINITY, f64::min);
     let ymax = ys.iter().copied().fold(0.0, f64::max);
     let target = s.design.as_ref().map(|d| d.life_target_blocks);
     let yaxis = if life {
-        Axis::log(ymin.min(target.unwrap_or(f64::INFINITY)), ymax.max(target.unwrap_or(0.0)), "blocks to failure (log)")
+        Axis::log(
+            ymin.min(target.unwrap_or(f64::INFINITY)),
+            ymax.max(target.unwrap_or(0.0)),
+            "blocks to failure (log)",
+        )
     } else {
         Axis::linear_from(0.0, ymax * 1.1, "a_w (m/s²)")
     };
     let n_legend = s.labels.len() * (nc + usize::from(!pp.is_empty()));
     let mut c = Chart::new(
-        if life { "Spring life against natural frequency" } else { "Ride a_w against natural frequency" },
+        if life {
+            "Spring life against natural frequency"
+        } else {
+            "Ride a_w against natural frequency"
+        },
         Axis::linear(fmin, fmax, "natural frequency f_n (Hz)"),
         yaxis,
     )
@@ -408,21 +532,51 @@ fn table2(r: &Report, life: bool, paper: bool) -> Option<String> {
         for (ci, &cd) in dampers(r.cfg).iter().enumerate() {
             let vs = &l.variants[ci * nk..(ci + 1) * nk];
             let col = color(li * nc + ci);
-            let line: Vec<(f64, f64)> = vs.iter().map(|v| (v.natural_frequency_hz, val(v))).collect();
+            let line: Vec<(f64, f64)> = vs
+                .iter()
+                .map(|v| (v.natural_frequency_hz, val(v)))
+                .collect();
             c.line(None, col, &line, ci > 0);
             let p: Vec<(f64, f64, String)> = vs
                 .iter()
-                .map(|v| (v.natural_frequency_hz, val(v), format!("{}: {} — {:.4e}", l.label, variant_name(v.stiffness_n_per_mm, cd), val(v))))
+                .map(|v| {
+                    (
+                        v.natural_frequency_hz,
+                        val(v),
+                        format!(
+                            "{}: {} — {:.4e}",
+                            l.label,
+                            variant_name(v.stiffness_n_per_mm, cd),
+                            val(v)
+                        ),
+                    )
+                })
                 .collect();
-            c.points(Some(&format!("{} · {cd} N·s/m", l.label)), col, MARKERS[ci % 4], &p);
+            c.points(
+                Some(&format!("{} · {cd} N·s/m", l.label)),
+                col,
+                MARKERS[ci % 4],
+                &p,
+            );
         }
         let mine: Vec<(f64, f64, String)> = pp
             .iter()
             .filter(|p| p.1 == l.label)
-            .map(|p| (p.0, if life { p.3 } else { p.2 }, format!("paper {}: f_n {} Hz", p.1, p.0)))
+            .map(|p| {
+                (
+                    p.0,
+                    if life { p.3 } else { p.2 },
+                    format!("paper {}: f_n {} Hz", p.1, p.0),
+                )
+            })
             .collect();
         if !mine.is_empty() {
-            c.points(Some(&format!("paper · {}", l.label)), color(li * nc), Marker::Cross, &mine);
+            c.points(
+                Some(&format!("paper · {}", l.label)),
+                color(li * nc),
+                Marker::Cross,
+                &mine,
+            );
         }
     }
     Some(c.finish())
@@ -431,16 +585,28 @@ fn table2(r: &Report, life: bool, paper: bool) -> Option<String> {
 fn table2_html(s: &DriveSummary) -> String {
     let mut t = String::from("<table><tr><th>f_n Hz</th><th>k N/mm</th><th>c N·s/m</th>");
     for l in &s.labels {
-        let _ = write!(t, "<th>{0} a_w m/s²</th><th>{0} blocks</th>", escape(&l.label));
+        let _ = write!(
+            t,
+            "<th>{0} a_w m/s²</th><th>{0} blocks</th>",
+            escape(&l.label)
+        );
     }
     t.push_str("</tr>\n");
     let n = s.labels.first().map_or(0, |l| l.variants.len());
     for i in 0..n {
         let v0 = &s.labels[0].variants[i];
-        let _ = write!(t, "<tr><td>{:.3}</td><td>{}</td><td>{}</td>", v0.natural_frequency_hz, v0.stiffness_n_per_mm, v0.damping_ns_per_m);
+        let _ = write!(
+            t,
+            "<tr><td>{:.3}</td><td>{}</td><td>{}</td>",
+            v0.natural_frequency_hz, v0.stiffness_n_per_mm, v0.damping_ns_per_m
+        );
         for l in &s.labels {
             let v = &l.variants[i];
-            let _ = write!(t, "<td>{:.4}</td><td>{:.3e}</td>", v.aw_mps2, v.blocks_to_failure);
+            let _ = write!(
+                t,
+                "<td>{:.4}</td><td>{:.3e}</td>",
+                v.aw_mps2, v.blocks_to_failure
+            );
         }
         t.push_str("</tr>\n");
     }
@@ -461,10 +627,18 @@ fn travel(r: &Report) -> Option<String> {
         Axis::linear_from(0.0, smax * 1.1, "travel from free length (mm)"),
     );
     c.hline(limit, "#b00020", &format!("travel limit {limit} mm"));
-    let p: Vec<(f64, f64, String)> = ks.iter().map(|&k| (k, sag(k), format!("{k} N/mm: sag {:.1} mm", sag(k)))).collect();
+    let p: Vec<(f64, f64, String)> = ks
+        .iter()
+        .map(|&k| (k, sag(k), format!("{k} N/mm: sag {:.1} mm", sag(k))))
+        .collect();
     let line: Vec<(f64, f64)> = p.iter().map(|p| (p.0, p.1)).collect();
     c.line(None, color(0), &line, false);
-    c.points(Some("static sag (any damper)"), color(0), Marker::Circle, &p);
+    c.points(
+        Some("static sag (any damper)"),
+        color(0),
+        Marker::Circle,
+        &p,
+    );
     Some(c.finish())
 }
 
@@ -488,25 +662,54 @@ fn variant_legend_height(n: usize) -> f64 {
 fn damage_segments(r: &Report) -> Option<String> {
     let segs = evaluated(r);
     let nv = r.summary.drive.len();
-    let ds: Vec<f64> = segs.iter().flat_map(|(s, _)| s.variants.iter().map(|v| v.damage)).filter(|d| *d > 0.0 && d.is_finite()).collect();
+    let ds: Vec<f64> = segs
+        .iter()
+        .flat_map(|(s, _)| s.variants.iter().map(|v| v.damage))
+        .filter(|d| *d > 0.0 && d.is_finite())
+        .collect();
     if ds.is_empty() {
         return None;
     }
     let mut c = Chart::new(
         "Damage per segment and variant",
-        Axis::linear(segs[0].0.segment as f64, segs[segs.len() - 1].0.segment as f64, "segment"),
-        Axis::log(ds.iter().copied().fold(f64::INFINITY, f64::min), ds.iter().copied().fold(0.0, f64::max), "damage per segment (log)"),
+        Axis::linear(
+            segs[0].0.segment as f64,
+            segs[segs.len() - 1].0.segment as f64,
+            "segment",
+        ),
+        Axis::log(
+            ds.iter().copied().fold(f64::INFINITY, f64::min),
+            ds.iter().copied().fold(0.0, f64::max),
+            "damage per segment (log)",
+        ),
     )
     .with_height(variant_legend_height(nv));
     for i in 0..nv {
         let d = &r.summary.drive[i];
         let p: Vec<(f64, f64, String)> = segs
             .iter()
-            .map(|(s, _)| (s.segment as f64, s.variants[i].damage, format!("segment {} [{}] {}: {:.3e}", s.segment, s.label, variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m), s.variants[i].damage)))
+            .map(|(s, _)| {
+                (
+                    s.segment as f64,
+                    s.variants[i].damage,
+                    format!(
+                        "segment {} [{}] {}: {:.3e}",
+                        s.segment,
+                        s.label,
+                        variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m),
+                        s.variants[i].damage
+                    ),
+                )
+            })
             .collect();
         let line: Vec<(f64, f64)> = p.iter().map(|p| (p.0, p.1)).collect();
         c.line(None, color(i), &line, false);
-        c.points(Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)), color(i), MARKERS[(i / 10) % 4], &p);
+        c.points(
+            Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
+            color(i),
+            MARKERS[(i / 10) % 4],
+            &p,
+        );
     }
     Some(c.finish())
 }
@@ -520,13 +723,20 @@ fn damage_cumulative(r: &Report) -> Option<String> {
     let cum: Vec<Vec<(f64, f64)>> = (0..nv)
         .map(|i| {
             let mut acc = 0.0;
-            segs.iter().map(|(s, t)| {
-                acc += s.variants[i].damage;
-                (*t, acc)
-            }).collect()
+            segs.iter()
+                .map(|(s, t)| {
+                    acc += s.variants[i].damage;
+                    (*t, acc)
+                })
+                .collect()
         })
         .collect();
-    let all: Vec<f64> = cum.iter().flatten().map(|p| p.1).filter(|d| *d > 0.0).collect();
+    let all: Vec<f64> = cum
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .filter(|d| *d > 0.0)
+        .collect();
     if all.is_empty() {
         return None;
     }
@@ -534,14 +744,23 @@ fn damage_cumulative(r: &Report) -> Option<String> {
     let mut c = Chart::new(
         "Cumulative damage over the drive",
         Axis::linear_from(0.0, tmax, "evaluated drive time (s)"),
-        Axis::log(all.iter().copied().fold(f64::INFINITY, f64::min), all.iter().copied().fold(0.0, f64::max), "cumulative damage (log)"),
+        Axis::log(
+            all.iter().copied().fold(f64::INFINITY, f64::min),
+            all.iter().copied().fold(0.0, f64::max),
+            "cumulative damage (log)",
+        ),
     )
     .with_height(variant_legend_height(nv));
     for (i, pts) in cum.iter().enumerate() {
         let d = &r.summary.drive[i];
         let mut line = vec![(0.0, f64::NAN)];
         line.extend(pts.iter().copied());
-        c.line(Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)), color(i), pts, i >= 10);
+        c.line(
+            Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
+            color(i),
+            pts,
+            i >= 10,
+        );
     }
     Some(c.finish())
 }
@@ -565,12 +784,27 @@ fn matrix(r: &Report) -> Option<String> {
         return None;
     }
     let (wr, wm) = (m.range_bin_mpa, m.mean_bin_mpa);
-    let rmax = m.cells.iter().map(|c| (c.0 .0 + 1) as f64 * wr).fold(0.0, f64::max);
-    let mmin = m.cells.iter().map(|c| c.0 .1 as f64 * wm).fold(f64::INFINITY, f64::min);
-    let mmax = m.cells.iter().map(|c| (c.0 .1 + 1) as f64 * wm).fold(f64::NEG_INFINITY, f64::max);
+    let rmax = m
+        .cells
+        .iter()
+        .map(|c| (c.0 .0 + 1) as f64 * wr)
+        .fold(0.0, f64::max);
+    let mmin = m
+        .cells
+        .iter()
+        .map(|c| c.0 .1 as f64 * wm)
+        .fold(f64::INFINITY, f64::min);
+    let mmax = m
+        .cells
+        .iter()
+        .map(|c| (c.0 .1 + 1) as f64 * wm)
+        .fold(f64::NEG_INFINITY, f64::max);
     let cmax = m.cells.iter().map(|c| c.1).fold(0.0, f64::max);
     let mut c = Chart::new(
-        &format!("Rainflow range–mean matrix, {}", variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
+        &format!(
+            "Rainflow range–mean matrix, {}",
+            variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)
+        ),
         Axis::linear(mmin, mmax, "mean stress (MPa)"),
         Axis::linear_from(0.0, rmax, "stress range (MPa)"),
     );
@@ -584,10 +818,27 @@ fn matrix(r: &Report) -> Option<String> {
     };
     for ((i, j), n) in &m.cells {
         let (r0, m0) = (*i as f64 * wr, *j as f64 * wm);
-        c.rect(m0, m0 + wm, r0, r0 + wr, &shade(*n), &format!("range {r0}–{} MPa, mean {m0}–{} MPa: {n} cycles", r0 + wr, m0 + wm));
+        c.rect(
+            m0,
+            m0 + wm,
+            r0,
+            r0 + wr,
+            &shade(*n),
+            &format!(
+                "range {r0}–{} MPa, mean {m0}–{} MPa: {n} cycles",
+                r0 + wr,
+                m0 + wm
+            ),
+        );
     }
     for (label, n) in [("0.5 cycle", 0.5), ("max", cmax)] {
-        c.legend(&format!("{label} ({n})"), &format!("<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\" stroke=\"#888\"/>", shade(n)));
+        c.legend(
+            &format!("{label} ({n})"),
+            &format!(
+                "<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\" stroke=\"#888\"/>",
+                shade(n)
+            ),
+        );
     }
     Some(c.finish())
 }
@@ -602,14 +853,20 @@ fn histograms(r: &Report) -> Option<String> {
         .map(|i| {
             let mut acc = vec![0.0; nb];
             for (s, _) in &segs {
-                for (a, c) in acc.iter_mut().zip(&s.variants[i].stress_range_histogram.counts) {
+                for (a, c) in acc
+                    .iter_mut()
+                    .zip(&s.variants[i].stress_range_histogram.counts)
+                {
                     *a += c;
                 }
             }
             acc
         })
         .collect();
-    let last = sums.iter().filter_map(|v| v.iter().rposition(|&c| c > 0.0)).max()?;
+    let last = sums
+        .iter()
+        .filter_map(|v| v.iter().rposition(|&c| c > 0.0))
+        .max()?;
     let cmax = sums.iter().flatten().copied().fold(0.0, f64::max);
     let mut c = Chart::new(
         "Stress-range histograms (rainflow, all segments)",
@@ -627,14 +884,23 @@ fn histograms(r: &Report) -> Option<String> {
             pts.push((b as f64 * w, y));
             pts.push(((b + 1) as f64 * w, y));
         }
-        c.line(Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)), color(i), &pts, i >= 10);
+        c.line(
+            Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
+            color(i),
+            &pts,
+            i >= 10,
+        );
     }
     Some(c.finish())
 }
 
 fn psd(r: &Report) -> Option<String> {
     let mut per_label: Vec<(String, Vec<(f64, f64)>, usize)> = Vec::new();
-    for s in r.segments.iter().filter(|s| s.evaluated && !s.plots.psd.is_empty()) {
+    for s in r
+        .segments
+        .iter()
+        .filter(|s| s.evaluated && !s.plots.psd.is_empty())
+    {
         match per_label.iter_mut().find(|l| l.0 == s.label) {
             Some(l) if l.1.len() == s.plots.psd.len() => {
                 for (a, b) in l.1.iter_mut().zip(&s.plots.psd) {
@@ -649,18 +915,31 @@ fn psd(r: &Report) -> Option<String> {
     let series: Vec<(String, Vec<(f64, f64)>)> = per_label
         .into_iter()
         .map(|(l, p, n)| {
-            (l, p.into_iter().filter(|(f, v)| *f >= PSD_MIN_HZ && *f <= PSD_MAX_HZ && *v > 0.0).map(|(f, v)| (f, v / n as f64)).collect())
+            (
+                l,
+                p.into_iter()
+                    .filter(|(f, v)| *f >= PSD_MIN_HZ && *f <= PSD_MAX_HZ && *v > 0.0)
+                    .map(|(f, v)| (f, v / n as f64))
+                    .collect(),
+            )
         })
         .filter(|s: &(String, Vec<(f64, f64)>)| s.1.len() >= 2)
         .collect();
     if series.is_empty() {
         return None;
     }
-    let vals: Vec<f64> = series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).collect();
+    let vals: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1))
+        .collect();
     let mut c = Chart::new(
         "Input PSD (lower-arm acceleration) and the ISO 2631-1 weighting",
         Axis::log(PSD_MIN_HZ, PSD_MAX_HZ, "frequency (Hz, log)"),
-        Axis::log(vals.iter().copied().fold(f64::INFINITY, f64::min), vals.iter().copied().fold(0.0, f64::max), "PSD ((m/s²)²/Hz, log)"),
+        Axis::log(
+            vals.iter().copied().fold(f64::INFINITY, f64::min),
+            vals.iter().copied().fold(0.0, f64::max),
+            "PSD ((m/s²)²/Hz, log)",
+        ),
     )
     .with_y2(Axis::log(0.01, 2.0, "weighting |W(f)| (log)"))
     .with_height(variant_legend_height(series.len() + 1));
@@ -674,7 +953,13 @@ fn psd(r: &Report) -> Option<String> {
                 (f, w.magnitude(f))
             })
             .collect();
-        c.line_on(Some(&format!("|W| ({:?})", r.cfg.weighting)), "#000", &pts, true, true);
+        c.line_on(
+            Some(&format!("|W| ({:?})", r.cfg.weighting)),
+            "#000",
+            &pts,
+            true,
+            true,
+        );
     }
     Some(c.finish())
 }
@@ -689,17 +974,32 @@ fn running(r: &Report) -> Option<String> {
     let pts: Vec<(f64, f64)> = d
         .running_rms
         .chunks(step)
-        .map(|ch| ch.iter().copied().fold((ch[0].0, 0.0f64), |a, b| (a.0, a.1.max(b.1))))
+        .map(|ch| {
+            ch.iter()
+                .copied()
+                .fold((ch[0].0, 0.0f64), |a, b| (a.0, a.1.max(b.1)))
+        })
         .collect();
     let tmax = pts[pts.len() - 1].0;
     let mut c = Chart::new(
-        &format!("Running r.m.s. (1 s), {}", variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
+        &format!(
+            "Running r.m.s. (1 s), {}",
+            variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)
+        ),
         Axis::linear_from(0.0, tmax, "drive time (s)"),
         Axis::linear_from(0.0, d.mtvv_mps2 * 1.15, "running r.m.s. a_w(t) (m/s²)"),
     );
     c.line(Some("running r.m.s."), color(0), &pts, false);
-    c.hline(d.mtvv_mps2, "#b00020", &format!("MTVV {:.3} m/s²", d.mtvv_mps2));
-    c.highlight(d.mtvv_time_s, d.mtvv_mps2, &format!("MTVV at {:.1} s", d.mtvv_time_s));
+    c.hline(
+        d.mtvv_mps2,
+        "#b00020",
+        &format!("MTVV {:.3} m/s²", d.mtvv_mps2),
+    );
+    c.highlight(
+        d.mtvv_time_s,
+        d.mtvv_mps2,
+        &format!("MTVV at {:.1} s", d.mtvv_time_s),
+    );
     Some(c.finish())
 }
 

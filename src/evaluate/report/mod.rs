@@ -248,7 +248,11 @@ pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
         "\nDesign decision: life ≥ {:.3e} blocks on every road label, travel ≤ {} mm, then the lowest mean a_w",
         d.life_target_blocks, d.travel_limit_mm
     );
-    match (d.chosen_stiffness_n_per_mm, d.chosen_damping_ns_per_m, d.chosen_mean_aw_mps2) {
+    match (
+        d.chosen_stiffness_n_per_mm,
+        d.chosen_damping_ns_per_m,
+        d.chosen_mean_aw_mps2,
+    ) {
         (Some(k), Some(c), Some(aw)) => {
             let _ = writeln!(
                 out,

@@ -88,7 +88,10 @@ impl Axis {
     /// Tick values and their labels.
     pub fn ticks(&self) -> Vec<(f64, String)> {
         if self.log {
-            let (lo, hi) = (self.min.log10().round() as i32, self.max.log10().round() as i32);
+            let (lo, hi) = (
+                self.min.log10().round() as i32,
+                self.max.log10().round() as i32,
+            );
             let step = ((hi - lo) as f64 / 8.0).ceil().max(1.0) as i32;
             (lo..=hi)
                 .step_by(step as usize)
@@ -136,7 +139,8 @@ fn trim_number(v: f64, step: f64) -> String {
     let decimals = if step >= 1.0 {
         0
     } else {
-        (-step.log10().floor()) as usize + usize::from((step * 10f64.powf(-step.log10().floor())) % 1.0 != 0.0)
+        (-step.log10().floor()) as usize
+            + usize::from((step * 10f64.powf(-step.log10().floor())) % 1.0 != 0.0)
     };
     let s = format!("{v:.decimals$}");
     if s == "-0" {
@@ -327,8 +331,13 @@ impl Chart {
 
     /// A vertical reference line across the plot area, labelled at its top.
     pub fn vline(&mut self, x: f64, color: &str, text: &str) {
-        if !self.visible(x, self.y.min.max(if self.y.log { self.y.min } else { self.y.min }), false)
-            && !(x.is_finite() && (0.0..=1.0).contains(&self.x.frac(x)))
+        if !self.visible(
+            x,
+            self.y
+                .min
+                .max(if self.y.log { self.y.min } else { self.y.min }),
+            false,
+        ) && !(x.is_finite() && (0.0..=1.0).contains(&self.x.frac(x)))
         {
             return;
         }
