@@ -159,9 +159,13 @@ fn analyze_writes_reports_that_parse() {
         n_svg += 1;
         rest = &rest[j..];
     }
-    // 2 Table-2 figures + 2 segments × (time, PSD, histogram).
-    assert_eq!(n_svg, 8, "{html}");
-    assert!(html.contains("Design answer"));
+    // One SVG per figure of the report, each with data.
+    assert_eq!(
+        n_svg,
+        springride::evaluate::report::html::FIGURES.len(),
+        "{html}"
+    );
+    assert!(html.contains("Design decision"));
 }
 
 #[test]
