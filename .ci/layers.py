@@ -11,6 +11,7 @@ ALLOWED = {
     "proto": set(), "event": {"proto"}, "clock": set(), "field_error": set(),
     "codec": {"event"},
     "model_file": CORE,
+    "export": {"event"},
     "recording": BOTTOM,
     "sources": BOTTOM | {"codec", "recording"} | CORE,
     "evaluate": BOTTOM | CORE,

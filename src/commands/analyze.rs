@@ -25,10 +25,16 @@ pub enum Format {
 
 /// Arguments of `springride analyze`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  \
-    springride analyze fixtures/residential.mcap fixtures/rural.mcap --segment whole --life-target-blocks 1e5\n  \
-    springride analyze drive.mcap --segments segments.csv --format json > results.jsonl\n  \
-    springride analyze accel.csv --sample-rate-hz 1000 --stiffness-n-per-mm 14:32:2 --out report --html")]
+#[command(after_long_help = "Examples (one command per line):
+  springride analyze fixtures/residential.mcap fixtures/rural.mcap --segment whole --life-target-blocks 1e4
+  springride analyze fixtures/residential.mcap --stiffness-n-per-mm 14:32:2 --damping-ns-per-m 1000,1556.4,3000
+  springride analyze fixtures/residential.mcap --damping-ns-per-m 15564
+  springride analyze drive.mcap --segments segments.csv --format json > results.jsonl
+  springride analyze accel.csv --sample-rate-hz 1000 --out report --html
+
+Defaults: 60 s fixed segments (shorter than 5 s: not evaluated); sample rate measured from the
+timestamps (accepted 100-10000 Hz); springs 14:32:2 N/mm; damper 1556.4 N·s/m (the paper prints
+15564, a decimal slip); 350 kg; travel limit 200 mm; no life target (then no decision).")]
 pub struct Args {
     /// Recorded files: springride MCAP, CSV (`time_s,accel_mps2` or one column), candump `-l` logs.
     /// Each file's segments are labelled with its file stem unless markers/segments say otherwise.
@@ -43,7 +49,8 @@ pub struct Args {
     /// What to print on stdout.
     #[arg(long, value_enum, default_value = "table")]
     pub format: Format,
-    /// Write results.jsonl, table2.csv and segments.csv (and report.html with --html) here.
+    /// Write results.jsonl, summary.json, table2.csv and segments.csv (and report.html with
+    /// --html) here.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
@@ -149,17 +156,97 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report::write_jsonl(&mut jsonl, &segments)?;
         write("results.jsonl", String::from_utf8(jsonl)?)?;
         write("table2.csv", report::table2_csv(&summary))?;
+        write("summary.json", report::summary_json(&summary))?;
         write("segments.csv", report::segments_csv(&segments))?;
         if args.html {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();
-            write(
-                "report.html",
-                report::html::render(&segments, &summary, &settings),
-            )?;
+            let variant = detail_variant(&summary, &cfg.analysis);
+            let (inputs, detail) = second_pass(&args.inputs, &opts, &cfg.analysis, fs, variant)?;
+            let html = report::html::render(&report::html::Report {
+                segments: &segments,
+                summary: &summary,
+                cfg: &cfg.analysis,
+                sample_rate_hz: fs,
+                inputs: &inputs,
+                detail: detail.as_ref(),
+                settings_toml: &settings,
+            });
+            write("report.html", html)?;
         }
         eprintln!("reports written to {}", dir.display());
     }
     Ok(())
+}
+
+/// The variant the report details: the decision's choice, else the one closest to the paper's
+/// nominal 20 N/mm with the first damper.
+fn detail_variant(
+    summary: &crate::evaluate::evaluator::DriveSummary,
+    cfg: &crate::evaluate::analysis::AnalysisConfig,
+) -> usize {
+    summary
+        .design
+        .as_ref()
+        .and_then(|d| d.chosen)
+        .unwrap_or_else(|| {
+            (0..cfg.stiffness_n_per_mm.len())
+                .min_by(|&a, &b| {
+                    (cfg.stiffness_n_per_mm[a] - 20.0)
+                        .abs()
+                        .total_cmp(&(cfg.stiffness_n_per_mm[b] - 20.0).abs())
+                })
+                .unwrap_or(0)
+        })
+}
+
+/// The report's second pass over the inputs: file facts (samples, duration, SHA-256) and the
+/// drive detail of one variant (rainflow matrix, running r.m.s.).
+fn second_pass(
+    inputs: &[PathBuf],
+    opts: &crate::sources::replay::ReplayOptions,
+    cfg: &crate::evaluate::analysis::AnalysisConfig,
+    fs: f64,
+    variant: usize,
+) -> anyhow::Result<(
+    Vec<report::html::InputInfo>,
+    Option<crate::evaluate::detail::DriveDetail>,
+)> {
+    use sha2::Digest;
+    let mut pass =
+        crate::evaluate::detail::DetailPass::new(cfg, variant, fs).map_err(anyhow::Error::msg)?;
+    let mut infos = Vec::new();
+    for path in inputs {
+        let mut hasher = sha2::Sha256::new();
+        let mut f =
+            std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        std::io::copy(&mut f, &mut hasher)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let sha256: String = hasher
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        let (mut n, mut t0, mut t1) = (0u64, f64::NAN, f64::NAN);
+        open_file(path, opts)?.for_each_event(|ev| {
+            if let crate::event::SourceEvent::Sample(s) = ev {
+                let t = s.time_s();
+                if n == 0 {
+                    t0 = t;
+                }
+                t1 = t;
+                n += 1;
+                pass.push(s.az_mps2);
+            }
+        })?;
+        infos.push(report::html::InputInfo {
+            path: path.display().to_string(),
+            samples: n,
+            duration_s: if n > 0 { t1 - t0 + 1.0 / fs } else { 0.0 },
+            sample_rate_hz: fs,
+            sha256,
+        });
+    }
+    Ok((infos, Some(pass.finish())))
 }
 
 fn progress_bar(files: usize) -> indicatif::ProgressBar {
