@@ -65,6 +65,8 @@ pub struct Config {
     pub source: SourceConfig,
     pub recorder: RecorderConfig,
     pub analysis: AnalysisConfig,
+    /// `[live]`: the Foxglove live view (off by default) and the metrics interval.
+    pub live: crate::live::LiveConfig,
 }
 
 /// Who and where: written into every recording's metadata and its file names.
@@ -419,6 +421,7 @@ impl Config {
             }
         }
         self.recorder.validate()?;
+        self.live.validate()?;
         self.analysis.validate()
     }
 }

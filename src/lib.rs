@@ -6,7 +6,8 @@
 //!   [`strain_life`], [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], and [`sweep`]
 //!   (the chain for all stiffness variants at once, in SIMD [`lanes`]).
 //! * Async shell: [`source`] (serial, SocketCAN, replay, synthetic), [`record`] (MCAP),
-//!   [`pipeline`], [`segment`], [`report`], [`config`], [`commands`] (the CLI's subcommands).
+//!   [`pipeline`], [`segment`], [`report`], [`live`] (the Foxglove live view), [`config`],
+//!   [`commands`] (the CLI's subcommands).
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
@@ -17,6 +18,7 @@ pub use springride_core::{
 // Shell.
 pub mod commands;
 pub mod config;
+pub mod live;
 pub mod pipeline;
 pub mod record;
 pub mod report;

@@ -167,6 +167,36 @@ pub struct DriveSummary {
     pub design: Option<DesignAnswer>,
 }
 
+/// Running values of one variant (see [`Evaluator::snapshot`]); field names are those of the
+/// `/live/metrics` JSON Schema (`docs/foxglove/live-metrics.schema.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunningVariant {
+    pub stiffness_n_per_mm: f64,
+    pub natural_frequency_hz: f64,
+    /// Running a_w of the open segment ([`Sweep::running_aw_mps2`]), m/s²; `None` outside one.
+    pub segment_aw_mps2: Option<f64>,
+    /// Whole drive so far, residue closed as at the drive's end ([`Sweep::drive`]).
+    pub drive_cycles: f64,
+    pub drive_damage: f64,
+    /// `1 / drive_damage` (∞, JSON null, while nothing is damaged).
+    pub drive_blocks_to_failure: f64,
+}
+
+/// The evaluator's running state: what a live view shows between segment results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunningSnapshot {
+    /// Samples evaluated so far.
+    pub samples: u64,
+    /// Segments closed so far.
+    pub segments_closed: u64,
+    /// Index and label of the open segment, if one is open.
+    pub segment: Option<u64>,
+    pub segment_label: Option<String>,
+    /// Samples in the open segment so far.
+    pub segment_samples: u64,
+    pub variants: Vec<RunningVariant>,
+}
+
 /// Accumulators of one label for Table 2.
 #[derive(Debug, Clone)]
 struct LabelAcc {
@@ -487,6 +517,37 @@ impl Evaluator {
         let last = self.close_segment();
         let summary = self.summary_with(self.cfg.residue);
         (last, summary)
+    }
+
+    /// The running values so far, read without changing any state (the continuous chains'
+    /// counters are cloned, the segment's buffered samples are not flushed), so the results
+    /// of a run with snapshots are those of one without. Cost: one clone of each variant's
+    /// rainflow counter — meant for a few snapshots a second, not per sample.
+    pub fn snapshot(&self) -> RunningSnapshot {
+        let aw = self.open.as_ref().map(|_| self.sweep.running_aw_mps2());
+        let variants = self
+            .sweep
+            .params()
+            .iter()
+            .zip(self.sweep.drive(self.cfg.residue))
+            .enumerate()
+            .map(|(i, (p, f))| RunningVariant {
+                stiffness_n_per_mm: p.stiffness_n_per_mm,
+                natural_frequency_hz: p.natural_frequency_hz(),
+                segment_aw_mps2: aw.as_ref().map(|a| a[i]),
+                drive_cycles: f.cycles,
+                drive_damage: f.damage,
+                drive_blocks_to_failure: f.blocks_to_failure,
+            })
+            .collect();
+        RunningSnapshot {
+            samples: self.samples,
+            segments_closed: self.next_index,
+            segment: self.open.as_ref().map(|_| self.next_index),
+            segment_label: self.open.as_ref().map(|o| o.label.clone()),
+            segment_samples: self.open.as_ref().map_or(0, |o| o.samples),
+            variants,
+        }
     }
 
     /// The drive summary so far (the continuous chains are cloned, not consumed).

@@ -1,10 +1,16 @@
 //! The one sample type every source yields and every consumer takes.
 
+/// Default data-time origin of files with no clock of their own — `synth` recordings
+/// (`--start`) and replayed CSV files: 2026-01-01T00:00:00Z, in ns since the Unix epoch. Fixed
+/// so that files stay reproducible; non-zero so that Foxglove places them on a real date.
+pub const DEFAULT_START_NS: i64 = 1_767_225_600_000_000_000;
+
 /// One accelerometer reading from the lower control arm.
 ///
 /// Times: `daq_time_us` is the DAQ's own clock when the device sends one
 /// (serial binary/ASCII frames carry it; CAN frames usually do not);
-/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception;
+/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception — the sample's *data time*,
+/// its MCAP `log_time` (`synth`: start epoch + sample time; replays keep the recording's);
 /// `mono_time_ns` is host monotonic time (ns since an arbitrary origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {

@@ -200,16 +200,29 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
             _ => {}
         }
     }
-    // Round trip synthetic → MCAP → replay → MCAP: the same samples, bit for bit (host times
-    // are restamped by the replay; sequence numbers, DAQ times and values are kept).
+    // Round trip synthetic → MCAP → replay → MCAP: the same samples, bit for bit, with their
+    // data time (host_time_ns, the MCAP log_time) kept; only the monotonic time is the replay's.
     let original = mcap_samples(&input);
     assert_eq!(recorded.len(), 25_000, "every replayed sample recorded");
     assert_eq!(original.len(), recorded.len());
     for (a, b) in original.iter().zip(&recorded) {
         assert_eq!(
-            (a.seq, a.daq_time_us, a.az_mps2.to_bits()),
-            (b.seq, b.daq_time_us, b.az_mps2.to_bits())
+            (a.seq, a.daq_time_us, a.host_time_ns, a.az_mps2.to_bits()),
+            (b.seq, b.daq_time_us, b.host_time_ns, b.az_mps2.to_bits())
         );
+    }
+    // Results carry data time: each at its segment's last sample (10 s, 20 s, 25 s in).
+    let result_times: Vec<i64> = read_events(&files[0])
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            RecordedEvent::Result { time_ns, .. } => Some(time_ns),
+            _ => None,
+        })
+        .collect();
+    let start = springride::sample::DEFAULT_START_NS;
+    assert_eq!(result_times.len(), 3);
+    for (t, want_s) in result_times.iter().zip([10.0, 20.0, 24.999]) {
+        assert_eq!(*t, start + (want_s * 1e9_f64).round() as i64, "{result_times:?}");
     }
     let o = springride()
         .args(["analyze", "--config"])
@@ -298,6 +311,52 @@ fn validate_names_the_bad_field() {
     }
 }
 
+/// `synth` stamps each sample with data time: `--start` (default 2026-01-01T00:00:00Z) plus
+/// its sample time, as `host_time_ns` and as the MCAP `log_time` (read with the `mcap` crate).
+#[test]
+fn synth_files_carry_data_time_from_the_start_option() {
+    let dir = tempfile::tempdir().unwrap();
+    let default = synth(dir.path(), "rural", 2, 7);
+    let custom = dir.path().join("custom.mcap");
+    springride()
+        .args(["synth", "--road", "rural", "--seconds", "2", "--seed", "7"])
+        .args(["--start", "2030-05-01T12:00:00.5+02:00"])
+        .arg(&custom)
+        .assert()
+        .success();
+    // 2030-05-01T10:00:00.5Z
+    let custom_start: i64 = 1_903_860_000_500_000_000;
+    for (path, start) in [
+        (&default, springride::sample::DEFAULT_START_NS),
+        (&custom, custom_start),
+    ] {
+        let bytes = std::fs::read(path).unwrap();
+        let mut n = 0i64;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            assert_eq!(m.channel.topic, "/accel/raw");
+            assert_eq!(m.log_time as i64, start + n * 1_000_000, "sample {n}");
+            n += 1;
+        }
+        assert_eq!(n, 2000);
+        let s = mcap_samples(path);
+        assert!(s
+            .iter()
+            .all(|s| s.host_time_ns == start + s.seq as i64 * 1_000_000));
+    }
+    assert_eq!(
+        springride::sample::DEFAULT_START_NS,
+        1_767_225_600_000_000_000,
+        "2026-01-01T00:00:00Z"
+    );
+    let o = springride()
+        .args(["synth", "--start", "yesterday", "x.mcap"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--start"));
+}
+
 #[test]
 fn bundled_fixtures_are_what_their_documented_commands_make() {
     let dir = tempfile::tempdir().unwrap();
@@ -307,7 +366,9 @@ fn bundled_fixtures_are_what_their_documented_commands_make() {
         let (a, b) = (mcap_samples(&fresh), mcap_samples(&bundled));
         assert_eq!(a.len(), 60_000);
         assert!(
-            a.iter().zip(&b).all(|(x, y)| x.az_mps2.to_bits() == y.az_mps2.to_bits() && x.seq == y.seq),
+            a.iter().zip(&b).all(|(x, y)| x.az_mps2.to_bits() == y.az_mps2.to_bits()
+                && x.seq == y.seq
+                && x.host_time_ns == y.host_time_ns),
             "fixtures/{road}.mcap differs from `springride synth --road {road} --seconds 60 --seed {seed}`"
         );
         assert_eq!(a.len(), b.len());

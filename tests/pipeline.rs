@@ -197,3 +197,77 @@ fn short_segments_are_flagged_not_evaluated_and_gaps_are_counted() {
     assert!(out[2].quality.contains(&"too_short".to_string()));
     assert!(out[2].variants.is_empty());
 }
+
+/// The live view's running values ([`Evaluator::snapshot`]): taken often, they leave every
+/// result bit for bit as without them; the running a_w is the ISO 2631-1 a_w of the segment's
+/// samples through the weighting filter so far (all but the < 256 buffered), checked against
+/// an independent scalar chain (quarter car → `RideEvaluator`); the drive values are those of
+/// one unsplit quarter car + fatigue chain over the signal so far.
+#[test]
+fn running_snapshots_leave_results_unchanged_and_match_scalar_references() {
+    use springride::iso2631::RideEvaluator;
+    let signal = road(RoadPreset::Residential, 25.0, 4);
+    let c = cfg(SegmentMode::Fixed, 10.0);
+    let (plain, plain_summary) = evaluate(&c, &[("road", &signal)]);
+
+    let mut e = Evaluator::new(&c, FS, None, None).unwrap();
+    e.begin_input("road");
+    let mut segs = Vec::new();
+    let probe_at = 15_000; // 5 s into segment 1: 5001 samples in it, 5001 % 256 = 137 buffered
+    let mut probe = None;
+    for (i, s) in signal.iter().enumerate() {
+        segs.extend(e.push_event(&SourceEvent::Sample(*s)));
+        if i % 137 == 0 {
+            let snap = e.snapshot();
+            assert_eq!(snap.samples, i as u64 + 1);
+        }
+        if i == probe_at {
+            probe = Some(e.snapshot());
+        }
+    }
+    let (last, summary) = e.finish();
+    segs.extend(last);
+    assert_eq!(segs, plain, "segment results with snapshots");
+    assert_eq!(summary, plain_summary, "drive summary with snapshots");
+
+    let snap = probe.unwrap();
+    assert_eq!(snap.segment, Some(1));
+    assert_eq!(snap.segments_closed, 1);
+    assert_eq!(snap.segment_label.as_deref(), Some("road"));
+    let in_segment = snap.segment_samples as usize;
+    assert_eq!(in_segment, probe_at + 1 - 10_000);
+    let filtered = in_segment - in_segment % 256;
+    for (i, &k) in c.stiffness_n_per_mm.iter().enumerate() {
+        let v = &snap.variants[i];
+        assert_eq!(v.stiffness_n_per_mm, k);
+        // Segment 1 starts from rest at sample 10 000.
+        let mut car = QuarterCar::new(&c.quarter_car(k), FS).unwrap();
+        let mut ride = RideEvaluator::new(c.weighting, FS).unwrap();
+        for s in &signal[10_000..10_000 + filtered] {
+            ride.push(car.push(s.az_mps2).sprung_accel_mps2);
+        }
+        let want = ride.summary().aw_mps2;
+        let got = v.segment_aw_mps2.unwrap();
+        assert!(want > 0.0);
+        assert!(
+            (got - want).abs() <= 1e-10 * want,
+            "k={k}: running a_w {got} vs scalar {want}"
+        );
+        // Whole drive up to the probe: one continuous chain.
+        let mut car = QuarterCar::new(&c.quarter_car(k), FS).unwrap();
+        let mut fat = SpringFatigue::new(&c.fatigue()).unwrap();
+        for s in &signal[..=probe_at] {
+            fat.push(car.push(s.az_mps2).spring_force_n);
+        }
+        let reference = fat.finish(ResidueMode::Half);
+        assert!(reference.damage > 0.0);
+        assert_eq!(v.drive_cycles, reference.cycles, "k={k}");
+        assert!(
+            (v.drive_damage - reference.damage).abs() <= 1e-9 * reference.damage,
+            "k={k}: drive damage {} vs {}",
+            v.drive_damage,
+            reference.damage
+        );
+        assert_eq!(v.drive_blocks_to_failure, 1.0 / v.drive_damage);
+    }
+}

@@ -614,3 +614,122 @@ fn garbage_is_an_error_not_a_panic() {
         "{items:?}"
     );
 }
+
+/// Data time on every channel: markers and diagnostics that arrive before the first sample are
+/// written, in order and before it, at the first sample's log time (never the wall clock, which
+/// would put them days away from a replayed drive); diagnostics also go to `/log` as
+/// `foxglove.Log`, markers to `/events` as `foxglove.Event`; `/results` declares its complete
+/// JSON Schema.
+#[test]
+fn early_events_carry_the_first_samples_data_time_and_foxglove_channels_are_written() {
+    use foxglove::messages::{log::Level, Event, Log};
+    use prost::Message as _;
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::create(&cfg(dir.path()), &meta()).unwrap();
+    let connected = Diagnostic {
+        mono_time_ns: 1,
+        kind: DiagnosticKind::Connected,
+        detail: "replaying 1 file(s)".into(),
+    };
+    let gap = Diagnostic {
+        mono_time_ns: 2,
+        kind: DiagnosticKind::Gap {
+            after_seq: 4,
+            missing: 2,
+        },
+        detail: "seq jump".into(),
+    };
+    let marker = Marker {
+        time_s: 0.0,
+        label: "residential".into(),
+    };
+    rec.write_event(&SourceEvent::Diagnostic(connected.clone()))
+        .unwrap();
+    rec.write_event(&SourceEvent::Marker(marker.clone())).unwrap();
+    for seq in 0..5 {
+        rec.write_event(&SourceEvent::Sample(sample(seq))).unwrap();
+    }
+    rec.write_event(&SourceEvent::Diagnostic(gap.clone()))
+        .unwrap();
+    let files = rec.finish().unwrap();
+
+    // Event order through springride's reader is unchanged: diagnostic, marker, samples, gap.
+    let back = all_events(&files[0]);
+    assert_eq!(back.len(), 8);
+    assert_eq!(
+        back[0],
+        RecordedEvent::Source(SourceEvent::Diagnostic(connected))
+    );
+    assert_eq!(back[1], RecordedEvent::Source(SourceEvent::Marker(marker)));
+
+    let bytes = std::fs::read(&files[0]).unwrap();
+    let mut seen = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        seen.push((m.channel.topic.clone(), m.log_time, m.data.to_vec()));
+    }
+    let t0 = sample(0).host_time_ns as u64;
+    let t4 = sample(4).host_time_ns as u64;
+    let topics: Vec<&str> = seen.iter().map(|(t, _, _)| t.as_str()).collect();
+    assert_eq!(
+        topics,
+        [
+            "/diagnostics",
+            "/log",
+            "/markers",
+            "/events",
+            "/accel/raw",
+            "/accel/raw",
+            "/accel/raw",
+            "/accel/raw",
+            "/accel/raw",
+            "/diagnostics",
+            "/log"
+        ]
+    );
+    let times: Vec<u64> = seen.iter().map(|(_, t, _)| *t).collect();
+    assert!(times[..5].iter().all(|&t| t == t0), "{times:?}");
+    assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+    assert_eq!(times[10], t4);
+
+    let log = Log::decode(seen[10].2.as_slice()).unwrap();
+    assert_eq!(log.level, Level::Warning as i32);
+    assert_eq!(log.message, "gap: seq jump (2 samples missing after seq 4)");
+    let ts = log.timestamp.unwrap();
+    assert_eq!(
+        ts.sec() as u64 * 1_000_000_000 + ts.nsec() as u64,
+        t4,
+        "Log timestamp is the data time"
+    );
+    let first = Log::decode(seen[1].2.as_slice()).unwrap();
+    assert_eq!(first.level, Level::Info as i32);
+    assert_eq!(first.message, "connected: replaying 1 file(s)");
+    let ev = Event::decode(seen[3].2.as_slice()).unwrap();
+    assert_eq!(ev.start_time, ev.end_time);
+    assert!(ev
+        .metadata
+        .iter()
+        .any(|kv| kv.key == "label" && kv.value == "residential"));
+
+    // Schemas: foxglove.Log / foxglove.Event by name, /results with a complete JSON Schema.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let schema_of = |topic: &str| {
+        summary
+            .channels
+            .values()
+            .find(|c| c.topic == topic)
+            .and_then(|c| c.schema.clone())
+            .unwrap()
+    };
+    assert_eq!(schema_of("/log").name, "foxglove.Log");
+    assert_eq!(schema_of("/events").name, "foxglove.Event");
+    let results: serde_json::Value = serde_json::from_slice(&schema_of("/results").data).unwrap();
+    let props = results["properties"].as_object().unwrap();
+    assert!(props.contains_key("variants") && props.contains_key("segment"));
+    assert_eq!(results["additionalProperties"], false);
+    let variant = &props["variants"]["items"]["properties"];
+    assert!(variant["aw_mps2"]["description"]
+        .as_str()
+        .unwrap()
+        .contains("m/s²"));
+}

@@ -5,6 +5,11 @@
 //! systemd integration (`Type=notify`): `READY=1` once the source reports its input open,
 //! `WATCHDOG=1` pings only while samples flow, `STOPPING=1` on SIGTERM/SIGINT, after which the
 //! open segment is evaluated and the MCAP file finalised with its summary and indexes.
+//!
+//! With `--live ADDR` (or `[live] bind`), a Foxglove WebSocket server ([`crate::live`]) shows
+//! the drive as it is recorded; it stops with the daemon. Running per-variant metrics
+//! ([`Evaluator::snapshot`]) go to `/live/metrics` in the recording (and live) every
+//! `[live] metrics_interval_s` of data time.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -17,7 +22,8 @@ use tokio::sync::mpsc;
 
 use super::analyze::{load_config, load_model, AnalysisFlags};
 use crate::config::{Config, SourceKind};
-use crate::pipeline::Evaluator;
+use crate::live::LiveServer;
+use crate::pipeline::{Evaluator, RunningSnapshot};
 use crate::record::{RecorderHandle, RecorderTask};
 use crate::report;
 use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
@@ -28,7 +34,8 @@ use crate::source::{self, DiagnosticKind, SourceEvent};
 #[command(after_help = "Examples:\n  \
     springride run                                   # synthetic road, real time, ./recordings\n  \
     springride run --config /etc/springride/serial.toml\n  \
-    springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec")]
+    springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec\n  \
+    springride run --live 127.0.0.1:8765             # and watch it in Foxglove (ws://127.0.0.1:8765)")]
 pub struct Args {
     /// Config file (TOML; see config/*.toml). Without it: the embedded synthetic default.
     #[arg(long, value_name = "FILE")]
@@ -39,6 +46,9 @@ pub struct Args {
     /// Stop after this many seconds (default: until SIGTERM/SIGINT or the source ends).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
+    /// Serve a Foxglove live view on IP:PORT (overrides `[live] bind`; port 0 = any free port).
+    #[arg(long, value_name = "IP:PORT")]
+    pub live: Option<String>,
     #[command(flatten)]
     pub flags: AnalysisFlags,
 }
@@ -48,6 +58,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = load_config(args.config.as_deref(), &args.flags)?;
     if let Some(dir) = &args.output_dir {
         cfg.recorder.output_dir = dir.clone();
+    }
+    if let Some(addr) = &args.live {
+        cfg.live.bind = Some(addr.clone());
+        cfg.live.validate().context("--live")?;
     }
     // One name for the vehicle: `[vehicle] name` names the recording files.
     cfg.recorder.vehicle = cfg.vehicle.name.clone();
@@ -153,6 +167,20 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     ));
     let mut results = ResultsFile::new(&results_path);
 
+    let mut live = match &cfg.live.bind {
+        Some(_) => {
+            let l = LiveServer::start(&cfg.live).context("starting the live view")?;
+            tracing::info!(
+                addr = %l.local_addr(),
+                "live view: open ws://{} in Foxglove",
+                l.local_addr()
+            );
+            Some(l)
+        }
+        None => None,
+    };
+    let mut clock = DataClock::new(cfg.live.metrics_interval_s);
+
     let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
     let mut source_task = spawn_source(&cfg, tx);
     tracing::info!(
@@ -185,9 +213,13 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
             ev = rx.recv() => {
                 let Some(ev) = ev else { break };
                 match &ev {
-                    SourceEvent::Sample(_) => {
+                    SourceEvent::Sample(s) => {
                         samples += 1;
                         samples_since_ping += 1;
+                        clock.sample(s.host_time_ns);
+                        if let Some(l) = live.as_mut() {
+                            l.sample(s);
+                        }
                     }
                     SourceEvent::Diagnostic(d) => {
                         if matches!(d.kind, DiagnosticKind::Connected) && !ready {
@@ -197,11 +229,28 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                         } else {
                             tracing::warn!(kind = d.kind.name(), "{}", d.detail);
                         }
+                        if let Some(l) = &live {
+                            l.diagnostic(d, clock.now_ns());
+                        }
                     }
-                    SourceEvent::Marker(m) => tracing::info!(label = %m.label, "segment marker"),
+                    SourceEvent::Marker(m) => {
+                        tracing::info!(label = %m.label, "segment marker");
+                        if let Some(l) = &live {
+                            l.marker(m, clock.now_ns());
+                        }
+                    }
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, &recorder, &mut results);
+                    publish(&seg, clock.now_ns(), &recorder, live.as_ref(), &mut results);
+                }
+                if clock.metrics_due() {
+                    let snap = eval.snapshot();
+                    let json = metrics_json(&snap, &clock, &recorder, live.as_ref());
+                    let t = clock.now_ns();
+                    recorder.send_metrics(t as i64, json.clone());
+                    if let Some(l) = &live {
+                        l.metrics(&json, t);
+                    }
                 }
                 if lossless {
                     recorder.send_event_blocking(ev);
@@ -231,7 +280,11 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, &recorder, &mut results);
+        publish(&seg, clock.now_ns(), &recorder, live.as_ref(), &mut results);
+    }
+    let live_drops = live.as_ref().map_or(0, |l| l.drops());
+    if let Some(l) = live.take() {
+        l.stop();
     }
     let drops = recorder.drops();
     drop(recorder);
@@ -245,6 +298,7 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     tracing::info!(
         samples,
         queue_drops = drops,
+        live_queue_drops = live_drops,
         segments = summary.segments,
         "springride stopped"
     );
@@ -261,14 +315,20 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
 }
 
-/// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
+/// Send a segment's results (at data time `time_ns`) to the MCAP results channel, the live
+/// view and the JSON Lines file, and log it.
 fn publish(
     seg: &crate::pipeline::SegmentReport,
+    time_ns: u64,
     recorder: &RecorderHandle,
+    live: Option<&LiveServer>,
     results: &mut ResultsFile,
 ) {
     let json = report::segment_json(seg);
-    recorder.send_result(source::wall_now_ns(), json.clone());
+    recorder.send_result(time_ns as i64, json.clone());
+    if let Some(l) = live {
+        l.result(&json, time_ns);
+    }
     results.append(&json);
     let nominal = seg.variants.iter().min_by(|a, b| {
         (a.stiffness_n_per_mm - 20.0)
@@ -293,6 +353,82 @@ fn publish(
             "segment not evaluated"
         ),
     }
+}
+
+/// The run's data clock: the latest sample's data time (`host_time_ns`, ns since the Unix
+/// epoch), which stamps diagnostics, markers, results and metrics; and the metrics schedule.
+struct DataClock {
+    first_ns: Option<i64>,
+    last_ns: Option<i64>,
+    interval_ns: i64,
+    next_metrics_ns: Option<i64>,
+}
+
+impl DataClock {
+    fn new(interval_s: f64) -> Self {
+        DataClock {
+            first_ns: None,
+            last_ns: None,
+            interval_ns: (interval_s * 1e9).round().max(1.0) as i64,
+            next_metrics_ns: None,
+        }
+    }
+
+    fn sample(&mut self, host_time_ns: i64) {
+        self.first_ns.get_or_insert(host_time_ns);
+        self.last_ns = Some(host_time_ns);
+    }
+
+    /// Data time now: the latest sample's, the wall clock before the first.
+    fn now_ns(&self) -> u64 {
+        self.last_ns.unwrap_or_else(source::wall_now_ns).max(0) as u64
+    }
+
+    /// Data time since the first sample, s.
+    fn elapsed_s(&self) -> f64 {
+        match (self.first_ns, self.last_ns) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+            _ => 0.0,
+        }
+    }
+
+    /// True once per `interval` of data time (first at the first sample + interval).
+    fn metrics_due(&mut self) -> bool {
+        let Some(t) = self.last_ns else { return false };
+        let next = *self
+            .next_metrics_ns
+            .get_or_insert(t.saturating_add(self.interval_ns));
+        if t < next {
+            return false;
+        }
+        // Next slot after `t` (a data-time jump does not produce a burst of snapshots).
+        self.next_metrics_ns = Some(next + ((t - next) / self.interval_ns + 1) * self.interval_ns);
+        true
+    }
+}
+
+/// One `/live/metrics` message (`docs/foxglove/live-metrics.schema.json`).
+fn metrics_json(
+    snap: &RunningSnapshot,
+    clock: &DataClock,
+    recorder: &RecorderHandle,
+    live: Option<&LiveServer>,
+) -> String {
+    #[derive(serde::Serialize)]
+    struct Metrics<'a> {
+        time_s: f64,
+        #[serde(flatten)]
+        snapshot: &'a RunningSnapshot,
+        live_queue_drops: u64,
+        recorder_queue_drops: u64,
+    }
+    serde_json::to_string(&Metrics {
+        time_s: clock.elapsed_s(),
+        snapshot: snap,
+        live_queue_drops: live.map_or(0, |l| l.drops()),
+        recorder_queue_drops: recorder.drops(),
+    })
+    .expect("metrics serialise")
 }
 
 async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {

@@ -32,9 +32,28 @@ pub struct Args {
     /// Sample rate, Hz.
     #[arg(long, default_value_t = 1000.0)]
     pub sample_rate_hz: f64,
+    /// Data time of the first sample (RFC 3339, UTC): each sample's `host_time_ns` and MCAP
+    /// `log_time` is this plus its sample time, so Foxglove places the file on a real date.
+    #[arg(long, value_name = "RFC3339", default_value = "2026-01-01T00:00:00Z", value_parser = parse_start_ns)]
+    pub start: i64,
     /// Output file: `.mcap` (springride recording) or `.csv` (`time_s,accel_mps2`).
     #[arg(value_name = "OUT")]
     pub out: PathBuf,
+}
+
+/// `--start`: an RFC 3339 time → ns since the Unix epoch (after 1970, before 2262).
+fn parse_start_ns(text: &str) -> Result<i64, String> {
+    let t = chrono::DateTime::parse_from_rfc3339(text)
+        .map_err(|e| format!("expected RFC 3339 such as 2026-01-01T00:00:00Z: {e}"))?;
+    match t.timestamp_nanos_opt() {
+        Some(ns) if ns > 0 => Ok(ns),
+        _ => Err("must be after 1970-01-01 and before 2262".into()),
+    }
+}
+
+fn format_start(ns: i64) -> String {
+    chrono::DateTime::from_timestamp_nanos(ns)
+        .to_rfc3339_opts(chrono::SecondsFormat::AutoSi, true)
 }
 
 /// Run `springride synth`.
@@ -50,7 +69,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut gen = SyntheticSamples::new(&cfg).context("--road/--sample-rate-hz")?;
     let n = (args.seconds * args.sample_rate_hz).round() as u64;
-    let samples = (0..n).map(move |_| gen.next_sample());
+    let start_ns = args.start;
+    let samples = (0..n).map(move |_| {
+        let mut s = gen.next_sample();
+        let offset_ns = s.daq_time_us.unwrap_or(0).saturating_mul(1000);
+        s.host_time_ns = start_ns.saturating_add(i64::try_from(offset_ns).unwrap_or(i64::MAX));
+        s
+    });
     match FileKind::of(&args.out) {
         Some(FileKind::Mcap) => {
             let mut meta = BTreeMap::new();
@@ -65,11 +90,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             meta.insert(
                 "command".into(),
                 format!(
-                    "springride synth --road {} --seconds {} --seed {} --sample-rate-hz {} {}",
+                    "springride synth --road {} --seconds {} --seed {} --sample-rate-hz {} --start {} {}",
                     format!("{:?}", args.road).to_lowercase(),
                     args.seconds,
                     args.seed,
                     args.sample_rate_hz,
+                    format_start(args.start),
                     args.out.display()
                 ),
             );

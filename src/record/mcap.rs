@@ -10,10 +10,18 @@
 //! | [`TOPIC_DIAGNOSTICS`] | protobuf | `springride.Diagnostic` | diagnostic      |
 //! | [`TOPIC_MARKERS`] | protobuf | `springride.SegmentMarker`  | segment marker  |
 //! | [`TOPIC_RESULTS`] | json   | `springride.SegmentResult` (jsonschema) | result |
+//! | [`TOPIC_LOG`]  | protobuf | `foxglove.Log` (well-known)    | diagnostic      |
+//! | [`TOPIC_EVENTS`] | protobuf | `foxglove.Event` (well-known) | segment marker |
+//! | [`TOPIC_METRICS`] | json  | `springride.LiveMetrics` (jsonschema) | metrics snapshot |
 //!
-//! Sample `log_time` = host wall clock (ns), `publish_time` = DAQ time (ns) when the device
-//! sends one, else the host time. Markers and diagnostics carry the log time of the latest
-//! sample (wall clock before the first sample), results the time the caller gives.
+//! Times (Foxglove's timeline is `log_time`): a sample's `log_time` is its data time,
+//! `host_time_ns` — the host wall clock at reception for live sources, the synthetic start
+//! epoch plus the sample time for `synth`, the recording's own data time for replays — and
+//! `publish_time` the DAQ time (ns) when the device sends one, else the same. Markers and
+//! diagnostics carry the log time of the latest sample; those that arrive before the first
+//! sample are held (up to 2 s, 256 events) and written, in order, at the first sample's time,
+//! so `log_time` never goes back (held longer, they are written at the wall clock). Results
+//! and metrics carry the data time the caller gives.
 //!
 //! Crash safety: the crate closes a chunk only when it exceeds the chunk size or on
 //! `flush()`, so [`Recorder::tick`] flushes every `flush_interval_s` (closing the chunk and
@@ -53,6 +61,16 @@ pub const TOPIC_MARKERS: &str = "/markers";
 pub const TOPIC_RESULTS: &str = "/results";
 /// Schema name of the results channel.
 pub const RESULT_SCHEMA: &str = "springride.SegmentResult";
+/// Topic of the diagnostics as Foxglove `foxglove.Log` (the Log panel).
+pub const TOPIC_LOG: &str = "/log";
+/// Topic of the segment markers as Foxglove `foxglove.Event`.
+pub const TOPIC_EVENTS: &str = "/events";
+/// Topic of the running per-variant metrics (JSON, `springride.LiveMetrics`).
+pub const TOPIC_METRICS: &str = "/live/metrics";
+/// Events held before the first sample, at most (see the module doc).
+const EARLY_MAX_EVENTS: usize = 256;
+/// How long events are held before the first sample, at most.
+const EARLY_MAX_AGE: Duration = Duration::from_secs(2);
 /// Name of the metadata record repeated at the start of every file.
 pub const METADATA_NAME: &str = "springride";
 
@@ -290,6 +308,9 @@ struct Channels {
     diagnostics: u16,
     markers: u16,
     results: u16,
+    log: u16,
+    events: u16,
+    metrics: u16,
 }
 
 struct OpenFile {
@@ -322,6 +343,8 @@ pub struct Recorder {
     paused_samples: u64,
     buf: Vec<u8>,
     stats: RecorderStats,
+    /// Markers and diagnostics that arrived before the first sample (see the module doc).
+    early: Vec<(Instant, SourceEvent)>,
 }
 
 fn clamp_ns(t: i64) -> u64 {
@@ -376,6 +399,7 @@ impl Recorder {
             paused_samples: 0,
             buf: Vec::with_capacity(128),
             stats: RecorderStats::default(),
+            early: Vec::new(),
         };
         match (rec.probe)(&rec.cfg.output_dir) {
             Ok(free) if free < rec.cfg.min_free_bytes => {
@@ -459,7 +483,20 @@ impl Recorder {
             .add_schema(
                 RESULT_SCHEMA,
                 "jsonschema",
-                br#"{"type":"object","title":"springride per-segment result"}"#,
+                schema::RESULT_JSON_SCHEMA.as_bytes(),
+            )
+            .map_err(m)?;
+        let (log_name, log_pb) = schema::foxglove_schema::<foxglove::messages::Log>();
+        let s_log = writer.add_schema(&log_name, "protobuf", &log_pb).map_err(m)?;
+        let (event_name, event_pb) = schema::foxglove_schema::<foxglove::messages::Event>();
+        let s_event = writer
+            .add_schema(&event_name, "protobuf", &event_pb)
+            .map_err(m)?;
+        let s_metrics = writer
+            .add_schema(
+                schema::METRICS_SCHEMA,
+                "jsonschema",
+                schema::METRICS_JSON_SCHEMA.as_bytes(),
             )
             .map_err(m)?;
         let ch = Channels {
@@ -474,6 +511,15 @@ impl Recorder {
                 .map_err(m)?,
             results: writer
                 .add_channel(s_result, TOPIC_RESULTS, "json", &none)
+                .map_err(m)?,
+            log: writer
+                .add_channel(s_log, TOPIC_LOG, "protobuf", &none)
+                .map_err(m)?,
+            events: writer
+                .add_channel(s_event, TOPIC_EVENTS, "protobuf", &none)
+                .map_err(m)?,
+            metrics: writer
+                .add_channel(s_metrics, TOPIC_METRICS, "json", &none)
                 .map_err(m)?,
         };
         // Make the header, metadata and channels durable at once: an empty file is still valid.
@@ -659,6 +705,13 @@ impl Recorder {
     /// `flush_interval_s` (with `fdatasync` every `sync_interval_s`), size rotation.
     pub fn tick(&mut self) -> Result<(), RecordError> {
         let now = Instant::now();
+        if self
+            .early
+            .first()
+            .is_some_and(|(t, _)| now.duration_since(*t) >= EARLY_MAX_AGE)
+        {
+            self.write_early();
+        }
         if now.duration_since(self.last_disk_check) >= self.flush_every {
             self.check_disk();
         }
@@ -719,6 +772,26 @@ impl Recorder {
     /// Write one event. Never fails on disk trouble: samples not written are counted in
     /// [`RecorderStats::samples_not_written`].
     pub fn write_event(&mut self, ev: &SourceEvent) -> Result<(), RecordError> {
+        if !matches!(ev, SourceEvent::Sample(_))
+            && self.last_log_time.is_none()
+            && self.early.len() < EARLY_MAX_EVENTS
+        {
+            self.early.push((Instant::now(), ev.clone()));
+            return Ok(());
+        }
+        self.write_now(ev);
+        Ok(())
+    }
+
+    /// Write the held early events at the latest sample's log time (the wall clock when there
+    /// is none yet), in arrival order.
+    fn write_early(&mut self) {
+        for (_, ev) in std::mem::take(&mut self.early) {
+            self.write_now(&ev);
+        }
+    }
+
+    fn write_now(&mut self, ev: &SourceEvent) {
         match ev {
             SourceEvent::Sample(s) => self.write_sample(s),
             SourceEvent::Marker(m) => self.write_marker(m),
@@ -730,13 +803,15 @@ impl Recorder {
                 }
             }
         }
-        Ok(())
     }
 
     fn write_sample(&mut self, s: &Sample) {
         let log_time = clamp_ns(s.host_time_ns);
         self.before_write(log_time);
         self.last_log_time = Some(log_time);
+        if !self.early.is_empty() {
+            self.write_early();
+        }
         if !self.writable() {
             self.stats.samples_not_written += 1;
             self.paused_samples += 1;
@@ -776,6 +851,9 @@ impl Recorder {
         } else {
             self.stats.events_not_written += 1;
         }
+        self.buf.clear();
+        let _ = foxglove::Encode::encode(&schema::marker_event(m, t), &mut self.buf);
+        self.put(|c| c.events, t, t);
     }
 
     /// Write a diagnostic without timer duty (used inside the duty itself). Writes even in
@@ -791,6 +869,9 @@ impl Recorder {
         let ok = self.put(|c| c.diagnostics, t, t);
         if ok {
             self.stats.diagnostics_written += 1;
+            self.buf.clear();
+            let _ = foxglove::Encode::encode(&schema::diagnostic_log(d, t), &mut self.buf);
+            self.put(|c| c.log, t, t);
         }
         ok
     }
@@ -810,7 +891,8 @@ impl Recorder {
         self.write_event(&SourceEvent::Diagnostic(d))
     }
 
-    /// Write one per-segment result (JSON text) at `time_ns` (wall clock, ns).
+    /// Write one per-segment result (JSON text) at `time_ns` (data time, ns since the Unix
+    /// epoch: the segment's last sample).
     pub fn write_result(&mut self, time_ns: i64, json: &str) -> Result<(), RecordError> {
         let t = clamp_ns(time_ns);
         self.before_write(t);
@@ -828,8 +910,26 @@ impl Recorder {
         Ok(())
     }
 
+    /// Write one running-metrics snapshot (JSON text, `springride.LiveMetrics`) at `time_ns`
+    /// (data time, ns since the Unix epoch).
+    pub fn write_metrics(&mut self, time_ns: i64, json: &str) -> Result<(), RecordError> {
+        let t = clamp_ns(time_ns);
+        self.before_write(t);
+        if !self.writable() {
+            self.stats.events_not_written += 1;
+            return Ok(());
+        }
+        self.buf.clear();
+        self.buf.extend_from_slice(json.as_bytes());
+        if !self.put(|c| c.metrics, t, t) {
+            self.stats.events_not_written += 1;
+        }
+        Ok(())
+    }
+
     /// Finalise the open file (summary, indexes, `fsync`) and return every file written.
     pub fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
+        self.write_early();
         if let Some(f) = self.file.take() {
             Self::close_file(f)?;
         }
@@ -945,6 +1045,7 @@ pub fn write_samples_with(
         paused_samples: 0,
         buf: Vec::with_capacity(128),
         stats: RecorderStats::default(),
+        early: Vec::new(),
     };
     let opened = rec.init_file(path.to_path_buf(), file)?;
     rec.file = Some(opened);

@@ -12,7 +12,7 @@ pub use self::inspect::{inspect_file, ChannelReport, FileReport};
 pub use self::mcap::{
     file_name, statvfs_free_bytes, write_samples, write_samples_with, ChunkCompression,
     FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats, TOPIC_ACCEL,
-    TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+    TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
 pub use self::recover::{recover_file, RecoverReport};

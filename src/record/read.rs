@@ -19,7 +19,8 @@ use mcap::{McapError, McapResult};
 use prost::Message as _;
 
 use super::mcap::{
-    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
 use crate::sample::Sample;
@@ -205,6 +206,9 @@ enum Kind {
     Diagnostic,
     Marker,
     Result,
+    /// Channels derived from the events for Foxglove (`/log`, `/events`, `/live/metrics`):
+    /// not events, not counted as skipped.
+    Derived,
     Unknown,
 }
 
@@ -215,6 +219,7 @@ impl Kind {
             TOPIC_DIAGNOSTICS => Kind::Diagnostic,
             TOPIC_MARKERS => Kind::Marker,
             TOPIC_RESULTS => Kind::Result,
+            TOPIC_LOG | TOPIC_EVENTS | TOPIC_METRICS => Kind::Derived,
             _ => Kind::Unknown,
         }
     }
@@ -280,7 +285,7 @@ fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent>
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
-        Kind::Unknown | Kind::Undefined => None,
+        Kind::Derived | Kind::Unknown | Kind::Undefined => None,
     }
 }
 
@@ -493,6 +498,7 @@ impl EventReader {
                 }
                 Ok(match decode_event(kind, log_time, data) {
                     Some(ev) => Step::Event(ev),
+                    None if kind == Kind::Derived => Step::Nothing,
                     None => {
                         if kind != Kind::Unknown {
                             tracing::debug!(channel = id, "skipped undecodable message");

@@ -157,6 +157,87 @@ pub fn schema_bytes() -> Vec<u8> {
     prost::Message::encode_to_vec(&file_descriptor_set())
 }
 
+/// JSON Schema of the `/results` messages (`springride.SegmentResult`, draft-07): every
+/// property typed, units in the descriptions. Shipped as `docs/foxglove/segment-result.schema.json`.
+pub const RESULT_JSON_SCHEMA: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/docs/foxglove/segment-result.schema.json"
+));
+/// Schema name of the running-metrics channel.
+pub const METRICS_SCHEMA: &str = "springride.LiveMetrics";
+/// JSON Schema of the `/live/metrics` messages (`docs/foxglove/live-metrics.schema.json`).
+pub const METRICS_JSON_SCHEMA: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/docs/foxglove/live-metrics.schema.json"
+));
+
+/// A Unix-epoch time in ns as a Foxglove `Timestamp`.
+pub fn foxglove_timestamp(time_ns: u64) -> foxglove::messages::Timestamp {
+    let sec = u32::try_from(time_ns / 1_000_000_000).unwrap_or(u32::MAX);
+    foxglove::messages::Timestamp::new(sec, (time_ns % 1_000_000_000) as u32)
+}
+
+/// A diagnostic as a Foxglove well-known `foxglove.Log` (shown by the Log panel): the kind
+/// decides the level (`connected`/`other` info; gaps, CRC/framing errors, reconnects and drops
+/// warnings; disconnects, CAN errors and the disk floor errors), the message is
+/// `kind: detail` with the kind's counts.
+pub fn diagnostic_log(d: &crate::source::Diagnostic, time_ns: u64) -> foxglove::messages::Log {
+    use crate::source::DiagnosticKind as K;
+    use foxglove::messages::log::Level;
+    let (level, counts) = match &d.kind {
+        K::Connected | K::Other => (Level::Info, String::new()),
+        K::Gap { after_seq, missing } => (
+            Level::Warning,
+            format!(" ({missing} samples missing after seq {after_seq})"),
+        ),
+        K::CrcError | K::FramingError => (Level::Warning, String::new()),
+        K::Reconnected { downtime_ms } => (Level::Warning, format!(" (down {downtime_ms} ms)")),
+        K::QueueDrop { count } => (Level::Warning, format!(" ({count} events dropped)")),
+        K::Disconnected => (Level::Error, String::new()),
+        K::CanError { class } => (Level::Error, format!(" ({class})")),
+        K::DiskFloor { free_bytes } => (Level::Error, format!(" ({free_bytes} bytes free)")),
+    };
+    foxglove::messages::Log {
+        timestamp: Some(foxglove_timestamp(time_ns)),
+        level: level as i32,
+        message: format!("{}: {}{counts}", d.kind.name(), d.detail),
+        name: "springride".to_string(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+/// A segment marker as a Foxglove well-known `foxglove.Event` (an instant: start = end), with
+/// the label and the marker's own time in the metadata.
+pub fn marker_event(m: &crate::source::Marker, time_ns: u64) -> foxglove::messages::Event {
+    use foxglove::messages::KeyValuePair;
+    let t = Some(foxglove_timestamp(time_ns));
+    foxglove::messages::Event {
+        start_time: t,
+        end_time: t,
+        metadata: vec![
+            KeyValuePair {
+                key: "kind".into(),
+                value: "segment_marker".into(),
+            },
+            KeyValuePair {
+                key: "label".into(),
+                value: m.label.clone(),
+            },
+            KeyValuePair {
+                key: "time_s".into(),
+                value: format!("{:?}", m.time_s),
+            },
+        ],
+    }
+}
+
+/// Name and serialized `FileDescriptorSet` of a Foxglove well-known protobuf schema.
+pub fn foxglove_schema<T: foxglove::Encode>() -> (String, Vec<u8>) {
+    let s = T::get_schema().expect("well-known schemas have a schema");
+    (s.name, s.data.into_owned())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,6 +18,7 @@ use crate::source::SourceEvent;
 enum Msg {
     Event(SourceEvent),
     Result { time_ns: i64, json: String },
+    Metrics { time_ns: i64, json: String },
 }
 
 struct Shared {
@@ -111,6 +112,9 @@ impl RecorderTask {
                         Some(Msg::Result { time_ns, json }) => {
                             let _ = rec.write_result(time_ns, &json);
                         }
+                        Some(Msg::Metrics { time_ns, json }) => {
+                            let _ = rec.write_metrics(time_ns, &json);
+                        }
                         None => {
                             let _ = rec.tick();
                         }
@@ -130,6 +134,9 @@ impl RecorderTask {
                         }
                         Msg::Result { time_ns, json } => {
                             let _ = rec.write_result(time_ns, &json);
+                        }
+                        Msg::Metrics { time_ns, json } => {
+                            let _ = rec.write_metrics(time_ns, &json);
                         }
                     }
                 }
@@ -184,6 +191,11 @@ impl RecorderHandle {
     /// Queue a per-segment result (JSON text) logged at `time_ns`.
     pub fn send_result(&self, time_ns: i64, json: String) {
         self.offer(Msg::Result { time_ns, json });
+    }
+
+    /// Queue a running-metrics snapshot (JSON text) logged at `time_ns` (data time).
+    pub fn send_metrics(&self, time_ns: i64, json: String) {
+        self.offer(Msg::Metrics { time_ns, json });
     }
 
     /// Events dropped so far because the queue was full (or closed).

@@ -9,7 +9,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use super::{mono_now_ns, wall_now_ns, SourceEvent};
+use super::{mono_now_ns, SourceEvent};
 use crate::record::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
@@ -207,8 +207,11 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
 }
 
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
-/// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
-/// numbers are kept. Returns when all files are replayed or the receiver is gone.
+/// the receiver so no event is dropped). Each sample keeps the recording's data time
+/// (`host_time_ns`, hence its `log_time` when re-recorded) at any speed — a file with no clock
+/// of its own (`host_time_ns` 0: CSV) gets [`crate::sample::DEFAULT_START_NS`] + its sample
+/// time; the host monotonic time is restamped to now (the replay's own pace). DAQ times and
+/// sequence numbers are kept. Returns when all files are replayed or the receiver is gone.
 pub async fn run(
     files: Vec<PathBuf>,
     opts: ReplayOptions,
@@ -260,7 +263,10 @@ pub async fn run(
                         tokio::time::sleep_until(due).await;
                     }
                 }
-                s.host_time_ns = wall_now_ns();
+                if s.host_time_ns <= 0 {
+                    s.host_time_ns =
+                        crate::sample::DEFAULT_START_NS + (t * 1e9).round() as i64;
+                }
                 s.mono_time_ns = mono_now_ns();
             }
             if tx.send(ev).await.is_err() {

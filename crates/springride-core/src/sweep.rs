@@ -674,6 +674,25 @@ impl Sweep {
             .collect()
     }
 
+    /// Running a_w (ISO 2631-1 6.1, `sqrt(Σa_w² / n)`, m/s²) of every variant over the current
+    /// segment's samples already run through the weighting filter — all but the last
+    /// (< 256) buffered ones. A read-only snapshot for a live view: nothing is flushed, so the
+    /// segment's results stay exactly those of an undisturbed run. 0 before any sample.
+    pub fn running_aw_mps2(&self) -> Vec<f64> {
+        let count = self.seg_count - self.pending as u64;
+        (0..self.len())
+            .map(|i| {
+                let (r, j) = (&self.seg[i / LANES].ride, i % LANES);
+                let sum_sq = r.sum_sq.0[j] + r.sum_sq_c.0[j] + r.sum_sq_b.0[j];
+                if count == 0 {
+                    0.0
+                } else {
+                    (sum_sq / count as f64).max(0.0).sqrt()
+                }
+            })
+            .collect()
+    }
+
     /// Whole-drive fatigue of every variant so far (residue closed by `residue`).
     pub fn drive(&self, residue: ResidueMode) -> Vec<FatigueSummary> {
         (0..self.len())

@@ -1,0 +1,495 @@
+//! Live view: a Foxglove WebSocket server inside the daemon (Foxglove SDK, crate `foxglove`;
+//! subprotocol `foxglove.sdk.v1`), so the engineer in the passenger seat watches the drive in
+//! the Foxglove app (`Open connection → Foxglove WebSocket → ws://HOST:PORT`).
+//!
+//! Channels — the recording's topics and schemas, so one layout serves live and recorded data:
+//!
+//! | topic             | encoding | schema                                   |
+//! |-------------------|----------|------------------------------------------|
+//! | `/accel/raw`      | protobuf | `springride.AccelSample` (every `accel_decimation`-th sample) |
+//! | `/diagnostics`    | protobuf | `springride.Diagnostic`                  |
+//! | `/log`            | protobuf | `foxglove.Log` (the Log panel)           |
+//! | `/markers`        | protobuf | `springride.SegmentMarker`               |
+//! | `/events`         | protobuf | `foxglove.Event`                         |
+//! | `/results`        | json     | `springride.SegmentResult` (jsonschema), as each segment closes |
+//! | `/live/metrics`   | json     | `springride.LiveMetrics` (jsonschema), every `metrics_interval_s` |
+//!
+//! Every message's log time is its data time (ns since the Unix epoch), as in the recording.
+//!
+//! Isolation: the daemon only `try_send`s into a bounded queue ([`LiveConfig::queue_capacity`]
+//! events; a full queue drops the event and counts it, [`LiveServer::drops`]); one thread
+//! (`springride-live`, its own single-threaded tokio runtime) encodes, publishes and runs the
+//! server. Each client has the SDK's bounded backlog ([`LiveConfig::client_backlog`]
+//! messages), which drops the oldest messages for a slow or stalled client. So neither a slow
+//! client nor the server can block acquisition or recording, and memory stays bounded.
+//! Nothing is encoded for a channel no client subscribes to.
+//!
+//! The last [`LOG_REPLAY`] `/log` messages are kept and sent to each new `/log` subscriber,
+//! so an engineer who connects mid-drive sees in the Log panel what happened before (the
+//! source's `connected`, earlier gaps or CRC errors).
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use foxglove::{PartialMetadata, RawChannel, Schema};
+use prost::Message as _;
+use serde::{Deserialize, Serialize};
+use tokio::sync::{mpsc, oneshot};
+
+use crate::config::ConfigError;
+use crate::record::mcap::{
+    diagnostic_to_pb, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+};
+use crate::record::schema::{
+    self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, METRICS_JSON_SCHEMA,
+    METRICS_SCHEMA, RESULT_JSON_SCHEMA, SAMPLE_SCHEMA,
+};
+use crate::sample::Sample;
+use crate::source::{Diagnostic, Marker};
+
+/// `/log` messages kept for new subscribers.
+pub const LOG_REPLAY: usize = 100;
+
+/// `[live]`: the live view (off unless `bind` is set) and the running-metrics interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LiveConfig {
+    /// `IP:PORT` to serve on, e.g. `127.0.0.1:8765` (port 0: any free port). None: no server.
+    pub bind: Option<String>,
+    /// Publish every n-th sample on `/accel/raw` (1 = full rate; e.g. 10 for a remote viewer).
+    pub accel_decimation: u32,
+    /// Events queued between the daemon and the live thread; beyond, dropped and counted.
+    pub queue_capacity: usize,
+    /// Messages buffered per client; a client that falls behind loses the oldest.
+    pub client_backlog: usize,
+    /// Data-time interval of the `/live/metrics` snapshots (live and recorded), s.
+    pub metrics_interval_s: f64,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        LiveConfig {
+            bind: None,
+            accel_decimation: 1,
+            queue_capacity: 8192,
+            client_backlog: 2048,
+            metrics_interval_s: 0.5,
+        }
+    }
+}
+
+impl LiveConfig {
+    /// Check every field; errors name it.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(b) = &self.bind {
+            parse_bind(b)?;
+        }
+        if self.accel_decimation == 0 {
+            return Err(ConfigError::new(
+                "live.accel_decimation",
+                "must be ≥ 1 (1 = every sample)".to_string(),
+            ));
+        }
+        if self.queue_capacity == 0 || self.client_backlog == 0 {
+            return Err(ConfigError::new(
+                if self.queue_capacity == 0 {
+                    "live.queue_capacity"
+                } else {
+                    "live.client_backlog"
+                },
+                "must be ≥ 1".to_string(),
+            ));
+        }
+        if !(self.metrics_interval_s.is_finite()
+            && (0.01..=1.0).contains(&self.metrics_interval_s))
+        {
+            return Err(ConfigError::new(
+                "live.metrics_interval_s",
+                format!(
+                    "must be 0.01–1 s (metrics at least once a second), got {}",
+                    self.metrics_interval_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn parse_bind(b: &str) -> Result<SocketAddr, ConfigError> {
+    b.parse::<SocketAddr>().map_err(|e| {
+        ConfigError::new(
+            "live.bind",
+            format!("expected IP:PORT such as 127.0.0.1:8765, got {b:?} ({e})"),
+        )
+    })
+}
+
+/// Errors starting the live server.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("live view on {bind}: {message}")]
+    Start { bind: String, message: String },
+}
+
+enum LiveMsg {
+    Sample(Sample),
+    Diagnostic(Diagnostic, u64),
+    Marker(Marker, u64),
+    Result(String, u64),
+    Metrics(String, u64),
+}
+
+/// The daemon's side of the live view: cheap, non-blocking publishing calls.
+pub struct LiveServer {
+    tx: mpsc::Sender<LiveMsg>,
+    drops: Arc<AtomicU64>,
+    addr: SocketAddr,
+    decimation: u32,
+    phase: u32,
+    stop: Option<oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl LiveServer {
+    /// Start the server thread and bind `cfg.bind` (which must be set). Returns once the
+    /// socket listens, so a bad address is an error here, not later.
+    pub fn start(cfg: &LiveConfig) -> Result<LiveServer, LiveError> {
+        cfg.validate()?;
+        let bind_text = cfg.bind.clone().unwrap_or_default();
+        let bind = parse_bind(&bind_text)?;
+        let start_err = |message: String| LiveError::Start {
+            bind: bind_text.clone(),
+            message,
+        };
+        let (tx, rx) = mpsc::channel(cfg.queue_capacity);
+        let (stop_tx, stop_rx) = oneshot::channel();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let backlog = cfg.client_backlog;
+        let thread = std::thread::Builder::new()
+            .name("springride-live".into())
+            .spawn(move || {
+                let rt = match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(rt) => rt,
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(format!("tokio runtime: {e}")));
+                        return;
+                    }
+                };
+                rt.block_on(serve(bind, backlog, rx, stop_rx, ready_tx));
+            })
+            .map_err(|e| start_err(format!("cannot start the thread: {e}")))?;
+        let port = match ready_rx.recv() {
+            Ok(Ok(port)) => port,
+            Ok(Err(message)) => return Err(start_err(message)),
+            Err(_) => return Err(start_err("server thread ended".into())),
+        };
+        Ok(LiveServer {
+            tx,
+            drops: Arc::new(AtomicU64::new(0)),
+            addr: SocketAddr::new(bind.ip(), port),
+            decimation: cfg.accel_decimation.max(1),
+            phase: 0,
+            stop: Some(stop_tx),
+            thread: Some(thread),
+        })
+    }
+
+    /// The address the server listens on (the actual port when bound to port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Events dropped so far because the live queue was full.
+    pub fn drops(&self) -> u64 {
+        self.drops.load(Ordering::Relaxed)
+    }
+
+    fn offer(&self, m: LiveMsg) {
+        if self.tx.try_send(m).is_err() {
+            self.drops.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// A sample (every `accel_decimation`-th is published; its log time is `host_time_ns`).
+    pub fn sample(&mut self, s: &Sample) {
+        let publish = self.phase == 0;
+        self.phase += 1;
+        if self.phase == self.decimation {
+            self.phase = 0;
+        }
+        if publish {
+            self.offer(LiveMsg::Sample(*s));
+        }
+    }
+
+    /// A diagnostic at data time `time_ns` (on `/diagnostics` and `/log`).
+    pub fn diagnostic(&self, d: &Diagnostic, time_ns: u64) {
+        self.offer(LiveMsg::Diagnostic(d.clone(), time_ns));
+    }
+
+    /// A segment marker at data time `time_ns` (on `/markers` and `/events`).
+    pub fn marker(&self, m: &Marker, time_ns: u64) {
+        self.offer(LiveMsg::Marker(m.clone(), time_ns));
+    }
+
+    /// A segment's result (JSON, `springride.SegmentResult`) at data time `time_ns`.
+    pub fn result(&self, json: &str, time_ns: u64) {
+        self.offer(LiveMsg::Result(json.to_string(), time_ns));
+    }
+
+    /// A running-metrics snapshot (JSON, `springride.LiveMetrics`) at data time `time_ns`.
+    pub fn metrics(&self, json: &str, time_ns: u64) {
+        self.offer(LiveMsg::Metrics(json.to_string(), time_ns));
+    }
+
+    /// Publish what is queued, close every client connection and stop the server (the SDK's
+    /// server outlives its handle otherwise). Waits at most ~3 s.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for LiveServer {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// The server's channels.
+struct Channels {
+    accel: Arc<RawChannel>,
+    diagnostics: Arc<RawChannel>,
+    log: Arc<RawChannel>,
+    markers: Arc<RawChannel>,
+    events: Arc<RawChannel>,
+    results: Arc<RawChannel>,
+    metrics: Arc<RawChannel>,
+}
+
+impl Channels {
+    fn new(ctx: &Arc<foxglove::Context>) -> Result<Self, foxglove::FoxgloveError> {
+        let pb = schema::schema_bytes();
+        let proto = |topic: &str, name: &str, data: Vec<u8>| {
+            ctx.channel_builder(topic)
+                .message_encoding("protobuf")
+                .schema(Schema::new(name, "protobuf", data))
+                .build_raw()
+        };
+        let json = |topic: &str, name: &str, schema: &'static str| {
+            ctx.channel_builder(topic)
+                .message_encoding("json")
+                .schema(Schema::new(name, "jsonschema", schema.as_bytes()))
+                .build_raw()
+        };
+        let (log_name, log_pb) = schema::foxglove_schema::<foxglove::messages::Log>();
+        let (event_name, event_pb) = schema::foxglove_schema::<foxglove::messages::Event>();
+        Ok(Channels {
+            accel: proto(TOPIC_ACCEL, SAMPLE_SCHEMA, pb.clone())?,
+            diagnostics: proto(TOPIC_DIAGNOSTICS, DIAGNOSTIC_SCHEMA, pb.clone())?,
+            log: proto(TOPIC_LOG, &log_name, log_pb)?,
+            markers: proto(TOPIC_MARKERS, MARKER_SCHEMA, pb)?,
+            events: proto(TOPIC_EVENTS, &event_name, event_pb)?,
+            results: json(TOPIC_RESULTS, RESULT_SCHEMA, RESULT_JSON_SCHEMA)?,
+            metrics: json(TOPIC_METRICS, METRICS_SCHEMA, METRICS_JSON_SCHEMA)?,
+        })
+    }
+
+    /// Encode (into `buf`) and publish one event, only for channels someone subscribes to;
+    /// `/log` messages are also kept in `kept` (the last [`LOG_REPLAY`]).
+    fn publish(&self, m: LiveMsg, buf: &mut Vec<u8>, kept: &mut VecDeque<(Vec<u8>, u64)>) {
+        let at = PartialMetadata::with_log_time;
+        match m {
+            LiveMsg::Sample(s) => {
+                if self.accel.has_sinks() {
+                    buf.clear();
+                    let _ = AccelSamplePb::from(&s).encode(buf);
+                    self.accel.log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
+                }
+            }
+            LiveMsg::Diagnostic(d, t) => {
+                if self.diagnostics.has_sinks() {
+                    buf.clear();
+                    let _ = diagnostic_to_pb(&d).encode(buf);
+                    self.diagnostics.log_with_meta(buf, at(t));
+                }
+                buf.clear();
+                let _ = foxglove::Encode::encode(&schema::diagnostic_log(&d, t), buf);
+                self.log.log_with_meta(buf, at(t));
+                if kept.len() == LOG_REPLAY {
+                    kept.pop_front();
+                }
+                kept.push_back((buf.clone(), t));
+            }
+            LiveMsg::Marker(m, t) => {
+                if self.markers.has_sinks() {
+                    buf.clear();
+                    let pb = SegmentMarkerPb {
+                        time_s: m.time_s,
+                        label: m.label.clone(),
+                    };
+                    let _ = pb.encode(buf);
+                    self.markers.log_with_meta(buf, at(t));
+                }
+                if self.events.has_sinks() {
+                    buf.clear();
+                    let _ = foxglove::Encode::encode(&schema::marker_event(&m, t), buf);
+                    self.events.log_with_meta(buf, at(t));
+                }
+            }
+            LiveMsg::Result(json, t) => self.results.log_with_meta(json.as_bytes(), at(t)),
+            LiveMsg::Metrics(json, t) => self.metrics.log_with_meta(json.as_bytes(), at(t)),
+        }
+    }
+}
+
+/// Tells the live thread which sink just subscribed to `/log` (to replay the kept messages).
+struct LogSubscribers(mpsc::UnboundedSender<foxglove::SinkId>);
+
+impl foxglove::websocket::ServerListener for LogSubscribers {
+    fn on_subscribe(
+        &self,
+        client: foxglove::websocket::Client,
+        channel: foxglove::websocket::ChannelView,
+    ) {
+        if channel.topic() == TOPIC_LOG {
+            if let Some(sink) = client.sink_id() {
+                let _ = self.0.send(sink);
+            }
+        }
+    }
+}
+
+/// The live thread: start the server, then publish queued events until told to stop.
+async fn serve(
+    bind: SocketAddr,
+    backlog: usize,
+    mut rx: mpsc::Receiver<LiveMsg>,
+    mut stop: oneshot::Receiver<()>,
+    ready: std::sync::mpsc::Sender<Result<u16, String>>,
+) {
+    let ctx = foxglove::Context::new();
+    let channels = match Channels::new(&ctx) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = ready.send(Err(format!("channels: {e}")));
+            return;
+        }
+    };
+    let (sub_tx, mut sub_rx) = mpsc::unbounded_channel();
+    let started = foxglove::WebSocketServer::new()
+        .listener(Arc::new(LogSubscribers(sub_tx)))
+        .name(format!("springride {}", env!("CARGO_PKG_VERSION")))
+        .bind(bind.ip().to_string(), bind.port())
+        .context(&ctx)
+        .message_backlog_size(backlog)
+        .start()
+        .await;
+    let handle = match started {
+        Ok(h) => h,
+        Err(e) => {
+            let _ = ready.send(Err(e.to_string()));
+            return;
+        }
+    };
+    let _ = ready.send(Ok(handle.port()));
+    let mut batch = Vec::with_capacity(256);
+    let mut buf = Vec::with_capacity(256);
+    let mut kept = VecDeque::with_capacity(LOG_REPLAY);
+    loop {
+        tokio::select! {
+            // Events first: what was queued before the stop is still published.
+            biased;
+            n = rx.recv_many(&mut batch, 256) => {
+                if n == 0 {
+                    break;
+                }
+                for m in batch.drain(..) {
+                    channels.publish(m, &mut buf, &mut kept);
+                }
+            }
+            Some(sink) = sub_rx.recv() => {
+                for (msg, t) in &kept {
+                    channels
+                        .log
+                        .log_with_meta_to_sink(msg, PartialMetadata::with_log_time(*t), Some(sink));
+                }
+            }
+            _ = &mut stop => break,
+        }
+    }
+    // Let the client tasks send what was published, then close the connections.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let shutdown = handle.stop();
+    if tokio::time::timeout(Duration::from_secs(3), shutdown.wait())
+        .await
+        .is_err()
+    {
+        tracing::warn!("live view: server did not stop within 3 s");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_errors_name_the_field() {
+        let mut c = LiveConfig {
+            bind: Some("localhost".into()),
+            ..LiveConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "live.bind");
+        c.bind = Some("127.0.0.1:0".into());
+        assert!(c.validate().is_ok());
+        c.accel_decimation = 0;
+        assert_eq!(c.validate().unwrap_err().field, "live.accel_decimation");
+        c.accel_decimation = 1;
+        c.metrics_interval_s = 2.0;
+        assert_eq!(c.validate().unwrap_err().field, "live.metrics_interval_s");
+    }
+
+    #[test]
+    fn decimation_publishes_every_nth_sample_and_a_full_queue_counts_drops() {
+        let (tx, mut rx) = mpsc::channel(4);
+        let mut live = LiveServer {
+            tx,
+            drops: Arc::new(AtomicU64::new(0)),
+            addr: "127.0.0.1:1".parse().unwrap(),
+            decimation: 3,
+            phase: 0,
+            stop: None,
+            thread: None,
+        };
+        for i in 0..9 {
+            live.sample(&Sample::vertical(i, None, 0.0));
+        }
+        let mut seqs = Vec::new();
+        while let Ok(LiveMsg::Sample(s)) = rx.try_recv() {
+            seqs.push(s.seq);
+        }
+        assert_eq!(seqs, vec![0, 3, 6]);
+        // Nobody drains: 4 fit, the next 2 are dropped and counted.
+        for _ in 0..6 {
+            live.metrics("{}", 1);
+        }
+        assert_eq!(live.drops(), 2);
+    }
+}
