@@ -17,7 +17,9 @@
 //! Every message's log time is its data time (ns since the Unix epoch), as in the recording.
 //!
 //! Isolation: the daemon only `try_send`s into a bounded queue ([`LiveConfig::queue_capacity`]
-//! events; a full queue drops the event and counts it, [`LiveServer::drops`]); one thread
+//! messages — samples travel in batches, flushed whenever the daemon has drained its source
+//! queue, so the live thread wakes once per source burst, not per sample; a full queue drops
+//! the message and counts its events, [`LiveServer::drops`]); one thread
 //! (`springride-live`, its own single-threaded tokio runtime) encodes, publishes and runs the
 //! server. Each client has the SDK's bounded backlog ([`LiveConfig::client_backlog`]
 //! messages), which drops the oldest messages for a slow or stalled client. So neither a slow
@@ -137,8 +139,11 @@ pub enum LiveError {
     Start { bind: String, message: String },
 }
 
+/// Samples batched before they cross to the live thread, at most.
+const SAMPLE_BATCH: usize = 64;
+
 enum LiveMsg {
-    Sample(Sample),
+    Samples(Vec<Sample>),
     Diagnostic(Diagnostic, u64),
     Marker(Marker, u64),
     Result(String, u64),
@@ -152,6 +157,7 @@ pub struct LiveServer {
     addr: SocketAddr,
     decimation: u32,
     phase: u32,
+    batch: Vec<Sample>,
     stop: Option<oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -198,6 +204,7 @@ impl LiveServer {
             addr: SocketAddr::new(bind.ip(), port),
             decimation: cfg.accel_decimation.max(1),
             phase: 0,
+            batch: Vec::with_capacity(SAMPLE_BATCH),
             stop: Some(stop_tx),
             thread: Some(thread),
         })
@@ -214,12 +221,17 @@ impl LiveServer {
     }
 
     fn offer(&self, m: LiveMsg) {
+        let events = match &m {
+            LiveMsg::Samples(b) => b.len() as u64,
+            _ => 1,
+        };
         if self.tx.try_send(m).is_err() {
-            self.drops.fetch_add(1, Ordering::Relaxed);
+            self.drops.fetch_add(events, Ordering::Relaxed);
         }
     }
 
     /// A sample (every `accel_decimation`-th is published; its log time is `host_time_ns`).
+    /// Batched: call [`LiveServer::flush`] when no more samples are waiting.
     pub fn sample(&mut self, s: &Sample) {
         let publish = self.phase == 0;
         self.phase += 1;
@@ -227,27 +239,42 @@ impl LiveServer {
             self.phase = 0;
         }
         if publish {
-            self.offer(LiveMsg::Sample(*s));
+            self.batch.push(*s);
+            if self.batch.len() == SAMPLE_BATCH {
+                self.flush();
+            }
+        }
+    }
+
+    /// Hand the batched samples to the live thread.
+    pub fn flush(&mut self) {
+        if !self.batch.is_empty() {
+            let b = std::mem::replace(&mut self.batch, Vec::with_capacity(SAMPLE_BATCH));
+            self.offer(LiveMsg::Samples(b));
         }
     }
 
     /// A diagnostic at data time `time_ns` (on `/diagnostics` and `/log`).
-    pub fn diagnostic(&self, d: &Diagnostic, time_ns: u64) {
+    pub fn diagnostic(&mut self, d: &Diagnostic, time_ns: u64) {
+        self.flush();
         self.offer(LiveMsg::Diagnostic(d.clone(), time_ns));
     }
 
     /// A segment marker at data time `time_ns` (on `/markers` and `/events`).
-    pub fn marker(&self, m: &Marker, time_ns: u64) {
+    pub fn marker(&mut self, m: &Marker, time_ns: u64) {
+        self.flush();
         self.offer(LiveMsg::Marker(m.clone(), time_ns));
     }
 
     /// A segment's result (JSON, `springride.SegmentResult`) at data time `time_ns`.
-    pub fn result(&self, json: &str, time_ns: u64) {
+    pub fn result(&mut self, json: &str, time_ns: u64) {
+        self.flush();
         self.offer(LiveMsg::Result(json.to_string(), time_ns));
     }
 
     /// A running-metrics snapshot (JSON, `springride.LiveMetrics`) at data time `time_ns`.
-    pub fn metrics(&self, json: &str, time_ns: u64) {
+    pub fn metrics(&mut self, json: &str, time_ns: u64) {
+        self.flush();
         self.offer(LiveMsg::Metrics(json.to_string(), time_ns));
     }
 
@@ -258,6 +285,7 @@ impl LiveServer {
     }
 
     fn shutdown(&mut self) {
+        self.flush();
         if let Some(s) = self.stop.take() {
             let _ = s.send(());
         }
@@ -317,11 +345,13 @@ impl Channels {
     fn publish(&self, m: LiveMsg, buf: &mut Vec<u8>, kept: &mut VecDeque<(Vec<u8>, u64)>) {
         let at = PartialMetadata::with_log_time;
         match m {
-            LiveMsg::Sample(s) => {
+            LiveMsg::Samples(batch) => {
                 if self.accel.has_sinks() {
-                    buf.clear();
-                    let _ = AccelSamplePb::from(&s).encode(buf);
-                    self.accel.log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
+                    for s in &batch {
+                        buf.clear();
+                        let _ = AccelSamplePb::from(s).encode(buf);
+                        self.accel.log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
+                    }
                 }
             }
             LiveMsg::Diagnostic(d, t) => {
@@ -475,21 +505,38 @@ mod tests {
             addr: "127.0.0.1:1".parse().unwrap(),
             decimation: 3,
             phase: 0,
+            batch: Vec::new(),
             stop: None,
             thread: None,
         };
         for i in 0..9 {
             live.sample(&Sample::vertical(i, None, 0.0));
         }
-        let mut seqs = Vec::new();
-        while let Ok(LiveMsg::Sample(s)) = rx.try_recv() {
-            seqs.push(s.seq);
-        }
+        assert!(rx.try_recv().is_err(), "batched until flushed");
+        live.flush();
+        let Ok(LiveMsg::Samples(batch)) = rx.try_recv() else {
+            panic!("one batch")
+        };
+        let seqs: Vec<u64> = batch.iter().map(|s| s.seq).collect();
         assert_eq!(seqs, vec![0, 3, 6]);
-        // Nobody drains: 4 fit, the next 2 are dropped and counted.
+        // A full batch goes on its own.
+        for i in 0..(3 * SAMPLE_BATCH as u64) {
+            live.sample(&Sample::vertical(i, None, 0.0));
+        }
+        let Ok(LiveMsg::Samples(batch)) = rx.try_recv() else {
+            panic!("a full batch")
+        };
+        assert_eq!(batch.len(), SAMPLE_BATCH);
+        // Nobody drains: 4 messages fit, the next 2 are dropped and counted.
         for _ in 0..6 {
             live.metrics("{}", 1);
         }
         assert_eq!(live.drops(), 2);
+        // A dropped batch counts its samples.
+        for i in 0..5 {
+            live.sample(&Sample::vertical(i, None, 0.0));
+        }
+        live.flush();
+        assert_eq!(live.drops(), 2 + 2);
     }
 }

@@ -229,27 +229,33 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                         } else {
                             tracing::warn!(kind = d.kind.name(), "{}", d.detail);
                         }
-                        if let Some(l) = &live {
+                        if let Some(l) = live.as_mut() {
                             l.diagnostic(d, clock.now_ns());
                         }
                     }
                     SourceEvent::Marker(m) => {
                         tracing::info!(label = %m.label, "segment marker");
-                        if let Some(l) = &live {
+                        if let Some(l) = live.as_mut() {
                             l.marker(m, clock.now_ns());
                         }
                     }
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, clock.now_ns(), &recorder, live.as_ref(), &mut results);
+                    publish(&seg, clock.now_ns(), &recorder, live.as_mut(), &mut results);
                 }
                 if clock.metrics_due() {
                     let snap = eval.snapshot();
                     let json = metrics_json(&snap, &clock, &recorder, live.as_ref());
                     let t = clock.now_ns();
                     recorder.send_metrics(t as i64, json.clone());
-                    if let Some(l) = &live {
+                    if let Some(l) = live.as_mut() {
                         l.metrics(&json, t);
+                    }
+                }
+                if rx.is_empty() {
+                    // The source's burst is handled: hand the batched samples to the live view.
+                    if let Some(l) = live.as_mut() {
+                        l.flush();
                     }
                 }
                 if lossless {
@@ -280,7 +286,7 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, clock.now_ns(), &recorder, live.as_ref(), &mut results);
+        publish(&seg, clock.now_ns(), &recorder, live.as_mut(), &mut results);
     }
     let live_drops = live.as_ref().map_or(0, |l| l.drops());
     if let Some(l) = live.take() {
@@ -321,7 +327,7 @@ fn publish(
     seg: &crate::pipeline::SegmentReport,
     time_ns: u64,
     recorder: &RecorderHandle,
-    live: Option<&LiveServer>,
+    live: Option<&mut LiveServer>,
     results: &mut ResultsFile,
 ) {
     let json = report::segment_json(seg);

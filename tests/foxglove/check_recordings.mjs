@@ -68,6 +68,7 @@ for (const path of files) {
   let prev = 0n;
   let messages = 0;
   let firstSample = null;
+  const early = [];
   forEachMessage(path, (topic, m, decoded, ch) => {
     messages++;
     counts[topic] = (counts[topic] ?? 0) + 1;
@@ -80,8 +81,13 @@ for (const path of files) {
       const want = expectTime(decoded);
       check(m.logTime === want, `${path}: seq ${decoded.seq}: log_time ${m.logTime} != data time ${want}`);
       firstSample ??= m.logTime;
-    } else {
-      check(firstSample !== null, `${path}: ${topic} message before the first sample`);
+    } else if (firstSample === null) {
+      early.push([topic, m.logTime]);
+    }
+    if (firstSample !== null && early.length > 0) {
+      // Events before the first sample are written at its data time (module doc of the recorder).
+      for (const [t, lt] of early) check(lt === firstSample, `${path}: ${t} before the first sample at ${lt}, not its time ${firstSample}`);
+      early.length = 0;
     }
     if (topic === "/log") check(ch.schema === "foxglove.Log" && typeof decoded.message === "string", `${path}: /log ${JSON.stringify(decoded)}`);
     if (topic === "/events") check(ch.schema === "foxglove.Event" && decoded.metadata?.length >= 1, `${path}: /events ${JSON.stringify(decoded)}`);

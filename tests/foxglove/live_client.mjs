@@ -43,19 +43,23 @@ async function freePort() {
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
-function connect(url) {
+/** Open a socket and its FoxgloveClient; `setup(client, ws)` registers the handlers at once
+ * (the server's first messages can arrive in the same read as the handshake). */
+function connect(url, setup) {
   return new Promise((resolve, reject) => {
     const ws = new WebSocket(url, [SUBPROTOCOL]);
     ws.binaryType = "arraybuffer";
-    ws.once("open", () => resolve(ws));
+    const client = new FoxgloveClient({ ws });
+    setup(client, ws);
+    ws.once("open", () => resolve({ ws, client }));
     ws.once("error", reject);
   });
 }
 
-async function connectWithRetry(url, deadlineMs) {
+async function connectWithRetry(url, deadlineMs, setup) {
   for (;;) {
     try {
-      return await connect(url);
+      return await connect(url, setup);
     } catch (e) {
       if (Date.now() > deadlineMs) throw e;
       await sleep(100);
@@ -81,18 +85,25 @@ const daemon = spawn(
 );
 let stderr = "";
 daemon.stderr.on("data", (d) => (stderr += d));
+process.on("exit", () => {
+  if (daemon.exitCode === null && daemon.signalCode === null) daemon.kill("SIGKILL");
+});
 const exited = new Promise((resolve) => daemon.on("exit", (code, signal) => resolve({ code, signal })));
 const startMs = Date.now();
 
 // --- client A: subscribes to everything and reads it all
-const wsA = await connectWithRetry(url, startMs + 15000);
-check(wsA.protocol === SUBPROTOCOL, `negotiated subprotocol ${wsA.protocol}`);
-const clientA = new FoxgloveClient({ ws: wsA });
 const channels = new Map(); // subscription id -> {topic, decode, validate}
 const got = Object.fromEntries(Object.keys(EXPECTED).map((t) => [t, []]));
 let closedA = false;
+const { ws: wsA } = await connectWithRetry(url, startMs + 15000, setupA);
+check(wsA.protocol === SUBPROTOCOL, `negotiated subprotocol ${wsA.protocol}`);
+
+function setupA(clientA) {
 clientA.on("close", () => (closedA = true));
-clientA.on("error", (e) => fail(`client error: ${e}`));
+clientA.on("error", (e) => {
+  if (clientA.opened) fail(`client error: ${e}`);
+});
+clientA.on("open", () => (clientA.opened = true));
 clientA.on("advertise", (advertised) => {
   for (const ch of advertised) {
     const want = EXPECTED[ch.topic];
@@ -122,14 +133,15 @@ clientA.on("message", ({ subscriptionId, timestamp, data }) => {
   }
   got[ch.topic].push({ atMs: Date.now(), timestamp: BigInt(timestamp), msg });
 });
+}
 
 // --- client B: subscribes to everything, then stops reading (a stalled client)
-const wsB = await connectWithRetry(url, startMs + 15000);
-const clientB = new FoxgloveClient({ ws: wsB });
-clientB.on("error", () => {});
-clientB.on("advertise", (advertised) => {
-  for (const ch of advertised) clientB.subscribe(ch.id);
-  setTimeout(() => wsB._socket.pause(), 200);
+await connectWithRetry(url, startMs + 15000, (clientB, wsB) => {
+  clientB.on("error", () => {});
+  clientB.on("advertise", (advertised) => {
+    for (const ch of advertised) clientB.subscribe(ch.id);
+    setTimeout(() => wsB._socket.pause(), 200);
+  });
 });
 
 const { code, signal } = await Promise.race([
