@@ -472,3 +472,34 @@ impl ResultsFile {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::DataClock;
+
+    /// Metrics every interval of data time: the first one interval after the first sample,
+    /// one per slot however the samples fall, and no burst after a jump in data time.
+    #[test]
+    fn metrics_are_due_once_per_interval_of_data_time() {
+        let mut c = DataClock::new(0.5);
+        assert!(!c.metrics_due(), "nothing before the first sample");
+        let t0 = 1_767_225_600_000_000_000i64;
+        let mut due = Vec::new();
+        for ms in 0..2_000i64 {
+            c.sample(t0 + ms * 1_000_000);
+            if c.metrics_due() {
+                due.push(ms);
+            }
+        }
+        assert_eq!(due, vec![500, 1000, 1500]);
+        assert_eq!(c.now_ns(), (t0 + 1_999_000_000) as u64);
+        assert!((c.elapsed_s() - 1.999).abs() < 1e-12);
+        // A 10 s gap: one snapshot, then every 0.5 s again from there.
+        c.sample(t0 + 12_000_000_000);
+        assert!(c.metrics_due());
+        c.sample(t0 + 12_100_000_000);
+        assert!(!c.metrics_due());
+        c.sample(t0 + 12_500_000_000);
+        assert!(c.metrics_due());
+    }
+}

@@ -9,14 +9,26 @@ import wsproto from "@foxglove/ws-protocol";
 const { FoxgloveClient } = wsproto;
 const [port, mode] = process.argv.slice(2);
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-let ws;
+let n = 0;
 for (let i = 0; ; i++) {
   try {
-    ws = await new Promise((resolve, reject) => {
-      const w = new WebSocket(`ws://127.0.0.1:${port}`, ["foxglove.sdk.v1"]);
-      w.binaryType = "arraybuffer";
-      w.once("open", () => resolve(w));
-      w.once("error", reject);
+    await new Promise((resolve, reject) => {
+      const ws = new WebSocket(`ws://127.0.0.1:${port}`, ["foxglove.sdk.v1"]);
+      ws.binaryType = "arraybuffer";
+      // Handlers first: the server's first messages can come with the handshake.
+      const client = new FoxgloveClient({ ws });
+      client.on("error", () => {});
+      client.on("advertise", (chs) => {
+        for (const ch of chs) client.subscribe(ch.id);
+        if (mode === "stall") setTimeout(() => ws._socket.pause(), 200);
+      });
+      client.on("message", () => n++);
+      client.on("close", () => {
+        console.log(`bench client (${mode}): ${n} messages`);
+        process.exit(0);
+      });
+      ws.once("open", resolve);
+      ws.once("error", reject);
     });
     break;
   } catch (e) {
@@ -24,15 +36,3 @@ for (let i = 0; ; i++) {
     await sleep(100);
   }
 }
-const client = new FoxgloveClient({ ws });
-let n = 0;
-client.on("error", () => {});
-client.on("advertise", (chs) => {
-  for (const ch of chs) client.subscribe(ch.id);
-  if (mode === "stall") setTimeout(() => ws._socket.pause(), 200);
-});
-client.on("message", () => n++);
-client.on("close", () => {
-  console.log(`bench client (${mode}): ${n} messages`);
-  process.exit(0);
-});
