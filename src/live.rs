@@ -106,8 +106,7 @@ impl LiveConfig {
                 "must be ≥ 1".to_string(),
             ));
         }
-        if !(self.metrics_interval_s.is_finite()
-            && (0.01..=1.0).contains(&self.metrics_interval_s))
+        if !(self.metrics_interval_s.is_finite() && (0.01..=1.0).contains(&self.metrics_interval_s))
         {
             return Err(ConfigError::new(
                 "live.metrics_interval_s",
@@ -350,7 +349,8 @@ impl Channels {
                     for s in &batch {
                         buf.clear();
                         let _ = AccelSamplePb::from(s).encode(buf);
-                        self.accel.log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
+                        self.accel
+                            .log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
                     }
                 }
             }

@@ -222,7 +222,11 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
     let start = springride::sample::DEFAULT_START_NS;
     assert_eq!(result_times.len(), 3);
     for (t, want_s) in result_times.iter().zip([10.0, 20.0, 24.999]) {
-        assert_eq!(*t, start + (want_s * 1e9_f64).round() as i64, "{result_times:?}");
+        assert_eq!(
+            *t,
+            start + (want_s * 1e9_f64).round() as i64,
+            "{result_times:?}"
+        );
     }
     let o = springride()
         .args(["analyze", "--config"])

@@ -645,7 +645,8 @@ fn early_events_carry_the_first_samples_data_time_and_foxglove_channels_are_writ
     };
     rec.write_event(&SourceEvent::Diagnostic(connected.clone()))
         .unwrap();
-    rec.write_event(&SourceEvent::Marker(marker.clone())).unwrap();
+    rec.write_event(&SourceEvent::Marker(marker.clone()))
+        .unwrap();
     for seq in 0..5 {
         rec.write_event(&SourceEvent::Sample(sample(seq))).unwrap();
     }

@@ -52,8 +52,7 @@ fn parse_start_ns(text: &str) -> Result<i64, String> {
 }
 
 fn format_start(ns: i64) -> String {
-    chrono::DateTime::from_timestamp_nanos(ns)
-        .to_rfc3339_opts(chrono::SecondsFormat::AutoSi, true)
+    chrono::DateTime::from_timestamp_nanos(ns).to_rfc3339_opts(chrono::SecondsFormat::AutoSi, true)
 }
 
 /// Run `springride synth`.

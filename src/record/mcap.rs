@@ -487,7 +487,9 @@ impl Recorder {
             )
             .map_err(m)?;
         let (log_name, log_pb) = schema::foxglove_schema::<foxglove::messages::Log>();
-        let s_log = writer.add_schema(&log_name, "protobuf", &log_pb).map_err(m)?;
+        let s_log = writer
+            .add_schema(&log_name, "protobuf", &log_pb)
+            .map_err(m)?;
         let (event_name, event_pb) = schema::foxglove_schema::<foxglove::messages::Event>();
         let s_event = writer
             .add_schema(&event_name, "protobuf", &event_pb)

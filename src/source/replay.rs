@@ -264,8 +264,7 @@ pub async fn run(
                     }
                 }
                 if s.host_time_ns <= 0 {
-                    s.host_time_ns =
-                        crate::sample::DEFAULT_START_NS + (t * 1e9).round() as i64;
+                    s.host_time_ns = crate::sample::DEFAULT_START_NS + (t * 1e9).round() as i64;
                 }
                 s.mono_time_ns = mono_now_ns();
             }
