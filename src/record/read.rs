@@ -836,7 +836,26 @@ mod tests {
 
     fn assert_same_as_reference(path: &Path) -> usize {
         let fast = fast_events(path);
-        let slow = comparable(reference_events(path));
+        let mut slow = comparable(reference_events(path));
+        // A cut that leaves only a record's opcode and length (no byte of its body): the fast
+        // reader reports the truncation, the `mcap` crate's reader stops there without an
+        // error. Every event is the same; the fast reader is the stricter.
+        if fast.len() == slow.len() + 1 && slow.last().is_none_or(|e| e.is_ok()) {
+            if let Some(Err(e)) = fast.last() {
+                let at: u64 = e
+                    .strip_prefix("truncated at ")
+                    .and_then(|r| r.split(' ').next())
+                    .and_then(|n| n.parse().ok())
+                    .expect("a truncation error");
+                let len = std::fs::metadata(path).unwrap().len();
+                assert!(
+                    len - at <= 9,
+                    "{}: events differ beyond a bare record header (cut at {len}, valid to {at})",
+                    path.display()
+                );
+                slow.push(fast.last().unwrap().clone());
+            }
+        }
         assert_eq!(fast.len(), slow.len(), "{}", path.display());
         for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
             assert_eq!(a, b, "{} item {i}", path.display());
