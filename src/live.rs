@@ -41,17 +41,16 @@ use prost::Message as _;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, oneshot};
 
-use crate::config::ConfigError;
-use crate::record::mcap::{
-    diagnostic_to_pb, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
-    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
-};
-use crate::record::schema::{
+use crate::event::{Diagnostic, Marker, Sample};
+use crate::field_error::FieldError as ConfigError;
+use crate::recording::schema::{
     self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, METRICS_JSON_SCHEMA,
     METRICS_SCHEMA, RESULT_JSON_SCHEMA, SAMPLE_SCHEMA,
 };
-use crate::sample::Sample;
-use crate::source::{Diagnostic, Marker};
+use crate::recording::writer::{
+    diagnostic_to_pb, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+};
 
 /// `/log` messages kept for new subscribers.
 pub const LOG_REPLAY: usize = 100;

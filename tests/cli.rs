@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use assert_cmd::prelude::*;
-use springride::record::{read_events, RecordedEvent};
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::recording::{read_events, RecordedEvent};
 
 fn springride() -> Command {
     Command::cargo_bin("springride").unwrap()
@@ -219,7 +219,7 @@ fn run_on_a_replayed_file_records_the_same_results_as_analyze() {
             _ => None,
         })
         .collect();
-    let start = springride::sample::DEFAULT_START_NS;
+    let start = springride::event::DEFAULT_START_NS;
     assert_eq!(result_times.len(), 3);
     for (t, want_s) in result_times.iter().zip([10.0, 20.0, 24.999]) {
         assert_eq!(
@@ -331,7 +331,7 @@ fn synth_files_carry_data_time_from_the_start_option() {
     // 2030-05-01T10:00:00.5Z
     let custom_start: i64 = 1_903_860_000_500_000_000;
     for (path, start) in [
-        (&default, springride::sample::DEFAULT_START_NS),
+        (&default, springride::event::DEFAULT_START_NS),
         (&custom, custom_start),
     ] {
         let bytes = std::fs::read(path).unwrap();
@@ -349,7 +349,7 @@ fn synth_files_carry_data_time_from_the_start_option() {
             .all(|s| s.host_time_ns == start + s.seq as i64 * 1_000_000));
     }
     assert_eq!(
-        springride::sample::DEFAULT_START_NS,
+        springride::event::DEFAULT_START_NS,
         1_767_225_600_000_000_000,
         "2026-01-01T00:00:00Z"
     );

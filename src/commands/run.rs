@@ -20,14 +20,17 @@ use anyhow::Context;
 use sd_notify::NotifyState;
 use tokio::sync::mpsc;
 
-use super::analyze::{load_config, load_model, AnalysisFlags};
+use super::shared::{load_config, load_model, AnalysisFlags};
+use crate::clock::{SharedClock, SystemClock};
 use crate::config::{Config, SourceKind};
+use crate::evaluate::evaluator::{Evaluator, RunningSnapshot};
+use crate::evaluate::report;
+use crate::event::{DiagnosticKind, SourceEvent};
 use crate::live::LiveServer;
-use crate::pipeline::{Evaluator, RunningSnapshot};
-use crate::record::{RecorderHandle, RecorderTask};
-use crate::report;
-use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
-use crate::source::{self, DiagnosticKind, SourceEvent};
+use crate::recording::TaskOptions;
+use crate::recording::{RecorderHandle, RecorderTask};
+use crate::sources::replay::{estimate_sample_rate_hz, ReplayOptions};
+use crate::sources::{self, Shutdown, SourceContext};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
@@ -91,35 +94,36 @@ fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
         SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            estimate_sample_rate_hz(&r.files[0], &ReplayOptions::from_config(cfg))?
+            estimate_sample_rate_hz(&r.files[0], &cfg.replay_options())?
         }
         // Live DAQs: the accelerometer's nominal rate.
         SourceKind::Serial | SourceKind::Can => 1000.0,
     })
 }
 
-/// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
-fn spawn_source(
-    cfg: &Config,
-    tx: mpsc::Sender<SourceEvent>,
-) -> tokio::task::JoinHandle<anyhow::Result<()>> {
+/// Spawn the configured source; it sends into `ctx.tx` until the receiver is dropped or
+/// `ctx.shutdown` is requested.
+fn spawn_source(cfg: &Config, ctx: SourceContext) -> tokio::task::JoinHandle<anyhow::Result<()>> {
     let src = cfg.source.clone();
-    let opts = ReplayOptions::from_config(cfg);
+    let opts = ReplayOptions {
+        clock: ctx.clock.clone(),
+        ..cfg.replay_options()
+    };
     tokio::spawn(async move {
         match src.kind {
             SourceKind::Serial => {
                 let c = src.serial.context("[source.serial]")?;
-                source::serial::run(c, tx).await?;
+                sources::serial::run(c, ctx).await?;
             }
             SourceKind::Can => {
                 let c = src.can.context("[source.can]")?;
-                source::can::run(c, tx).await?;
+                sources::can::run(c, ctx).await?;
             }
             SourceKind::Replay => {
                 let r = src.replay.context("[source.replay]")?;
-                source::replay::run(r.files, opts, r.speed, tx).await?;
+                sources::replay::run(r.files, opts, r.speed, ctx).await?;
             }
-            SourceKind::Synthetic => source::synthetic::run(src.synthetic, tx).await?,
+            SourceKind::Synthetic => sources::synthetic::run(src.synthetic, ctx).await?,
         }
         Ok(())
     })
@@ -134,7 +138,7 @@ fn notify(state: &[NotifyState]) {
 async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> anyhow::Result<()> {
     let fs = model_sample_rate_hz(&cfg)?;
     let specs = match &cfg.analysis.segments_file {
-        Some(p) => Some(crate::segment::read_segments_file(p)?),
+        Some(p) => Some(crate::evaluate::segment::read_segments_file(p)?),
         None => None,
     };
     let model = load_model(&cfg.analysis)?;
@@ -158,8 +162,14 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     );
     metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
 
+    let clock = SystemClock::shared();
+    let recorder_opts = TaskOptions {
+        clock: clock.clone(),
+        ..TaskOptions::default()
+    };
     let (recorder, recorder_join) =
-        RecorderTask::spawn(cfg.recorder.clone(), metadata).context("opening the recorder")?;
+        RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
+            .context("opening the recorder")?;
     let results_path = cfg.recorder.output_dir.join(format!(
         "{}_{}_results.jsonl",
         cfg.vehicle.name,
@@ -179,10 +189,14 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         }
         None => None,
     };
-    let mut clock = DataClock::new(cfg.live.metrics_interval_s);
+    let mut data_clock = DataClock::new(cfg.live.metrics_interval_s, clock.clone());
 
     let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
-    let mut source_task = spawn_source(&cfg, tx);
+    let shutdown = Shutdown::new();
+    let mut source_task = spawn_source(
+        &cfg,
+        SourceContext::new(tx, shutdown.clone(), clock.clone()),
+    );
     tracing::info!(
         source = ?cfg.source.kind,
         sample_rate_hz = fs,
@@ -216,7 +230,7 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                     SourceEvent::Sample(s) => {
                         samples += 1;
                         samples_since_ping += 1;
-                        clock.sample(s.host_time_ns);
+                        data_clock.sample(s.host_time_ns);
                         if let Some(l) = live.as_mut() {
                             l.sample(s);
                         }
@@ -230,23 +244,23 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                             tracing::warn!(kind = d.kind.name(), "{}", d.detail);
                         }
                         if let Some(l) = live.as_mut() {
-                            l.diagnostic(d, clock.now_ns());
+                            l.diagnostic(d, data_clock.now_ns());
                         }
                     }
                     SourceEvent::Marker(m) => {
                         tracing::info!(label = %m.label, "segment marker");
                         if let Some(l) = live.as_mut() {
-                            l.marker(m, clock.now_ns());
+                            l.marker(m, data_clock.now_ns());
                         }
                     }
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, clock.now_ns(), &recorder, live.as_mut(), &mut results);
+                    publish(&seg, data_clock.now_ns(), &recorder, live.as_mut(), &mut results);
                 }
-                if clock.metrics_due() {
+                if data_clock.metrics_due() {
                     let snap = eval.snapshot();
-                    let json = metrics_json(&snap, &clock, &recorder, live.as_ref());
-                    let t = clock.now_ns();
+                    let json = metrics_json(&snap, &data_clock, &recorder, live.as_ref());
+                    let t = data_clock.now_ns();
                     recorder.send_metrics(t as i64, json.clone());
                     if let Some(l) = live.as_mut() {
                         l.metrics(&json, t);
@@ -280,13 +294,20 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         }
     }
     notify(&[NotifyState::Stopping]);
+    shutdown.request();
     drop(rx);
     if source_result.is_none() {
         source_task.abort();
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, clock.now_ns(), &recorder, live.as_mut(), &mut results);
+        publish(
+            &seg,
+            data_clock.now_ns(),
+            &recorder,
+            live.as_mut(),
+            &mut results,
+        );
     }
     let live_drops = live.as_ref().map_or(0, |l| l.drops());
     if let Some(l) = live.take() {
@@ -324,7 +345,7 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
 /// Send a segment's results (at data time `time_ns`) to the MCAP results channel, the live
 /// view and the JSON Lines file, and log it.
 fn publish(
-    seg: &crate::pipeline::SegmentReport,
+    seg: &crate::evaluate::evaluator::SegmentReport,
     time_ns: u64,
     recorder: &RecorderHandle,
     live: Option<&mut LiveServer>,
@@ -364,6 +385,8 @@ fn publish(
 /// The run's data clock: the latest sample's data time (`host_time_ns`, ns since the Unix
 /// epoch), which stamps diagnostics, markers, results and metrics; and the metrics schedule.
 struct DataClock {
+    /// Host clock, for the time before the first sample.
+    host: SharedClock,
     first_ns: Option<i64>,
     last_ns: Option<i64>,
     interval_ns: i64,
@@ -371,8 +394,9 @@ struct DataClock {
 }
 
 impl DataClock {
-    fn new(interval_s: f64) -> Self {
+    fn new(interval_s: f64, host: SharedClock) -> Self {
         DataClock {
+            host,
             first_ns: None,
             last_ns: None,
             interval_ns: (interval_s * 1e9).round().max(1.0) as i64,
@@ -387,7 +411,7 @@ impl DataClock {
 
     /// Data time now: the latest sample's, the wall clock before the first.
     fn now_ns(&self) -> u64 {
-        self.last_ns.unwrap_or_else(source::wall_now_ns).max(0) as u64
+        self.last_ns.unwrap_or_else(|| self.host.wall_ns()).max(0) as u64
     }
 
     /// Data time since the first sample, s.
@@ -481,7 +505,7 @@ mod tests {
     /// one per slot however the samples fall, and no burst after a jump in data time.
     #[test]
     fn metrics_are_due_once_per_interval_of_data_time() {
-        let mut c = DataClock::new(0.5);
+        let mut c = DataClock::new(0.5, crate::clock::SystemClock::shared());
         assert!(!c.metrics_due(), "nothing before the first sample");
         let t0 = 1_767_225_600_000_000_000i64;
         let mut due = Vec::new();

@@ -40,8 +40,8 @@ pub struct AccelSamplePb {
     pub ay_mps2: Option<f64>,
 }
 
-impl From<&crate::Sample> for AccelSamplePb {
-    fn from(s: &crate::Sample) -> Self {
+impl From<&crate::event::Sample> for AccelSamplePb {
+    fn from(s: &crate::event::Sample) -> Self {
         AccelSamplePb {
             seq: s.seq,
             daq_time_us: s.daq_time_us,
@@ -181,8 +181,8 @@ pub fn foxglove_timestamp(time_ns: u64) -> foxglove::messages::Timestamp {
 /// decides the level (`connected`/`other` info; gaps, CRC/framing errors, reconnects and drops
 /// warnings; disconnects, CAN errors and the disk floor errors), the message is
 /// `kind: detail` with the kind's counts.
-pub fn diagnostic_log(d: &crate::source::Diagnostic, time_ns: u64) -> foxglove::messages::Log {
-    use crate::source::DiagnosticKind as K;
+pub fn diagnostic_log(d: &crate::event::Diagnostic, time_ns: u64) -> foxglove::messages::Log {
+    use crate::event::DiagnosticKind as K;
     use foxglove::messages::log::Level;
     let (level, counts) = match &d.kind {
         K::Connected | K::Other => (Level::Info, String::new()),
@@ -209,7 +209,7 @@ pub fn diagnostic_log(d: &crate::source::Diagnostic, time_ns: u64) -> foxglove::
 
 /// A segment marker as a Foxglove well-known `foxglove.Event` (an instant: start = end), with
 /// the label and the marker's own time in the metadata.
-pub fn marker_event(m: &crate::source::Marker, time_ns: u64) -> foxglove::messages::Event {
+pub fn marker_event(m: &crate::event::Marker, time_ns: u64) -> foxglove::messages::Event {
     use foxglove::messages::KeyValuePair;
     let t = Some(foxglove_timestamp(time_ns));
     foxglove::messages::Event {
