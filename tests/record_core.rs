@@ -585,11 +585,18 @@ fn inspect_reports_rate_gaps_and_truncation_offset() {
     // Recover: a complete file with the same events.
     let out = dir.path().join("recovered.mcap");
     let rep = recover_file(&cut, &out).unwrap();
-    assert_eq!(rep.messages_saved as usize, n_cut);
     assert_eq!(rep.input_valid_end, valid_end);
     assert!(scan_records(&out).unwrap().complete);
+    // Every message saved: the events, and the Foxglove twins of diagnostics and markers
+    // (`/log`, `/events`), which are messages but not events.
     let counts = summary_counts(&out);
-    assert_eq!(counts.values().sum::<u64>() as usize, n_cut);
+    let twins: u64 = ["/log", "/events", "/live/metrics"]
+        .iter()
+        .map(|t| counts.get(*t).copied().unwrap_or(0))
+        .sum();
+    assert!(twins > 0, "{counts:?}");
+    assert_eq!(rep.messages_saved, counts.values().sum::<u64>());
+    assert_eq!((rep.messages_saved - twins) as usize, n_cut);
     let orig: Vec<_> = read_events(&cut).unwrap().filter_map(Result::ok).collect();
     assert_eq!(all_events(&out), orig);
     assert_eq!(inspect_file(&out).unwrap().metadata, r.metadata);
