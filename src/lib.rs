@@ -8,8 +8,8 @@
 //!    (`springride-core`: [`quarter_car`], [`iso2631`], [`rainflow`], [`strain_life`],
 //!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], …).
 //! 1. [`codec`] (sans-IO decoders) and [`recording`] (MCAP writer, reader, inspect, recover).
-//! 2. [`sources`] (serial, SocketCAN, replay, synthetic) and [`evaluate`] (segmenter,
-//!    evaluator, reports).
+//! 2. [`sources`] (serial, SocketCAN, replay, synthetic), [`evaluate`] (segmenter,
+//!    evaluator, reports) and [`live`] (the Foxglove live view).
 //! 3. [`config`] (the TOML file, embedding each layer's own config type).
 //! 4. [`commands`] (the CLI's subcommands).
 
@@ -31,6 +31,7 @@ pub mod model_file;
 pub mod recording;
 // Layer 2.
 pub mod evaluate;
+pub mod live;
 pub mod sources;
 // Layer 3.
 pub mod config;

@@ -20,7 +20,8 @@ use prost::Message as _;
 
 use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
 use super::writer::{
-    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
@@ -300,6 +301,9 @@ enum Kind {
     Diagnostic,
     Marker,
     Result,
+    /// Channels derived from the events for Foxglove (`/log`, `/events`, `/live/metrics`):
+    /// not events, not counted as skipped.
+    Derived,
     Unknown,
 }
 
@@ -310,6 +314,7 @@ impl Kind {
             TOPIC_DIAGNOSTICS => Kind::Diagnostic,
             TOPIC_MARKERS => Kind::Marker,
             TOPIC_RESULTS => Kind::Result,
+            TOPIC_LOG | TOPIC_EVENTS | TOPIC_METRICS => Kind::Derived,
             _ => Kind::Unknown,
         }
     }
@@ -433,7 +438,7 @@ fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent>
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
-        Kind::Unknown | Kind::Undefined => None,
+        Kind::Derived | Kind::Unknown | Kind::Undefined => None,
     }
 }
 
@@ -775,6 +780,7 @@ impl EventReader {
                 }
                 Ok(match decode_event(kind, log_time, data) {
                     Some(ev) => Step::Event(ev),
+                    None if kind == Kind::Derived => Step::Nothing,
                     None => {
                         if kind != Kind::Unknown {
                             tracing::debug!(channel = id, "skipped undecodable message");
@@ -1237,7 +1243,26 @@ mod tests {
 
     fn assert_same_as_reference(path: &Path) -> usize {
         let fast = fast_events(path);
-        let slow = comparable(reference_events(path));
+        let mut slow = comparable(reference_events(path));
+        // A cut that leaves only a record's opcode and length (no byte of its body): the fast
+        // reader reports the truncation, the `mcap` crate's reader stops there without an
+        // error. Every event is the same; the fast reader is the stricter.
+        if fast.len() == slow.len() + 1 && slow.last().is_none_or(|e| e.is_ok()) {
+            if let Some(Err(e)) = fast.last() {
+                let at: u64 = e
+                    .strip_prefix("truncated at ")
+                    .and_then(|r| r.split(' ').next())
+                    .and_then(|n| n.parse().ok())
+                    .expect("a truncation error");
+                let len = std::fs::metadata(path).unwrap().len();
+                assert!(
+                    len - at <= 9,
+                    "{}: events differ beyond a bare record header (cut at {len}, valid to {at})",
+                    path.display()
+                );
+                slow.push(fast.last().unwrap().clone());
+            }
+        }
         assert_eq!(fast.len(), slow.len(), "{}", path.display());
         for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
             assert_eq!(a, b, "{} item {i}", path.display());

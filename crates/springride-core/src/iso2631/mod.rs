@@ -220,6 +220,12 @@ pub(crate) struct RideLanes<const N: usize> {
 }
 
 impl<const N: usize> RideLanes<N> {
+    /// Σa_w² so far of every lane (compensated total plus the open block): a read-only view
+    /// for running values.
+    pub(crate) fn sum_sq(&self) -> Lanes<N> {
+        self.sum_sq.value()
+    }
+
     /// Zero state and accumulators, running r.m.s. `mode` over `integration_time_s`.
     pub(crate) fn new(
         sample_rate_hz: f64,
