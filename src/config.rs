@@ -160,6 +160,13 @@ pub enum SegmentMode {
 pub struct AnalysisConfig {
     /// Sample rate for the models; `None` = measured from the data's timestamps.
     pub sample_rate_hz: Option<f64>,
+    /// Sensor range: an input sample with |a| above this is not a measurement (beyond the full
+    /// scale of the accelerometer) and is skipped like a non-finite one, counted and flagged
+    /// (`out_of_range_samples`), m/s². Default 500 m/s² ≈ 51 g: lower-arm accelerations on
+    /// public roads peak at some 20–30 g on potholes and kerbs, and the usual wheel-side sensors
+    /// are ±50 g parts; raise it for a ±100 g or ±200 g sensor. At most 1e5 m/s², so the sums
+    /// of squares and fourth powers (a_w, VDV, kurtosis) cannot overflow.
+    pub max_abs_accel_mps2: f64,
     pub segment: SegmentMode,
     /// Segment length for `segment = "fixed"`, s.
     pub segment_s: f64,
@@ -198,6 +205,7 @@ impl Default for AnalysisConfig {
         let fp = FatigueParams::default();
         AnalysisConfig {
             sample_rate_hz: None,
+            max_abs_accel_mps2: 500.0,
             segment: SegmentMode::Fixed,
             segment_s: 60.0,
             min_segment_s: 5.0,
@@ -256,6 +264,13 @@ impl AnalysisConfig {
                     format!("must be 100–10000 Hz, got {fs}"),
                 ));
             }
+        }
+        let a_max = self.max_abs_accel_mps2;
+        if !(a_max.is_finite() && a_max > 0.0 && a_max <= 1e5) {
+            return Err(f(
+                "max_abs_accel_mps2",
+                format!("must be in (0, 1e5] m/s², got {a_max}"),
+            ));
         }
         if !(self.segment_s.is_finite() && self.segment_s > 0.0) {
             return Err(f(

@@ -41,6 +41,9 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Run(_)) {
+        quiet_broken_pipe();
+    }
     init_logging(&cli.log);
     let result = match cli.command {
         Command::Run(a) => commands::run::run(a),
@@ -58,6 +61,16 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// A closed stdout (`springride inspect FILE | head -1`) ends a one-shot command quietly, as
+/// for any Unix filter: the default SIGPIPE action (Rust ignores it, so `println!` would panic
+/// on EPIPE). Not for `run`: the daemon must not die on a peer's broken socket.
+fn quiet_broken_pipe() {
+    // SAFETY: resetting a signal disposition to its default, before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

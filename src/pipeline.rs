@@ -8,7 +8,10 @@
 //! results ([`crate::quarter_car::QuarterCar`], [`crate::iso2631::RideEvaluator`],
 //! [`crate::iso2631::BandEvaluator`], [`crate::fatigue::SpringFatigue`]) bit for bit. The input
 //! itself feeds [`SignalStats`] and [`Welch`]. Memory is bounded: nothing stores the signal.
-//! Non-finite input samples are skipped and flag the segment (`non_finite_samples`).
+//! Non-finite input samples are skipped and flag the segment (`non_finite_samples`), and so are
+//! samples beyond the sensor range `max_abs_accel_mps2` (`out_of_range_samples`): a 1e160 spike
+//! would otherwise overflow the sums of squares (a_w = 0, rms ∞). Bad rows of a replayed text
+//! file (`BadRow` diagnostics) flag it `bad_rows`.
 //!
 //! **Segments are independent blocks.** At each segment start the per-segment models start from
 //! rest (quarter car at static equilibrium, empty rainflow residue), exactly as if the segment
@@ -84,6 +87,10 @@ pub struct VariantReport {
     /// predicted − measured a_w.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub predicted_minus_measured_mps2: Option<f64>,
+    /// With a model: (f_n, blocks_to_failure) lies outside the model's training range, so the
+    /// prediction is an extrapolation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extrapolated: Option<bool>,
 }
 
 /// One road segment's results.
@@ -98,8 +105,15 @@ pub struct SegmentReport {
     pub gaps: u64,
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
-    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`.
+    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`,
+    /// `out_of_range_samples`, `bad_rows`.
     pub quality: Vec<String>,
+    /// Samples skipped for being beyond `max_abs_accel_mps2` (omitted from JSON when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub out_of_range_samples: u64,
+    /// Bad rows / lines of a replayed text file skipped in the segment (omitted when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub bad_rows: u64,
     /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
     pub evaluated: bool,
     pub input: InputStats,
@@ -107,6 +121,10 @@ pub struct SegmentReport {
     /// Bounded plot data for the HTML report (not part of the JSON interface).
     #[serde(skip)]
     pub plots: SegmentPlots,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Plot data of a segment: a min/max envelope of the input and its Welch PSD.
@@ -190,6 +208,10 @@ struct OpenSegment {
     drops: u64,
     /// Non-finite input samples skipped.
     non_finite: u64,
+    /// Samples beyond the sensor range skipped.
+    out_of_range: u64,
+    /// Bad text rows skipped.
+    bad_rows: u64,
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
@@ -212,6 +234,10 @@ pub struct Evaluator {
     samples: u64,
     labels: Vec<LabelAcc>,
     model: Option<Model>,
+    /// Bad rows seen while no segment was open; they flag the next segment.
+    pending_bad_rows: u64,
+    /// The first extrapolated prediction was logged.
+    extrapolation_warned: bool,
 }
 
 impl Evaluator {
@@ -222,6 +248,12 @@ impl Evaluator {
         specs: Option<Vec<SegmentSpec>>,
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
+        // Checked here, once, so the error names the rate and not a stiffness variant.
+        if !(100.0..=10_000.0).contains(&sample_rate_hz) {
+            return Err(PipelineError::Setup(format!(
+                "sample rate {sample_rate_hz} Hz: springride evaluates 100–10000 Hz"
+            )));
+        }
         let cars: Vec<_> = cfg
             .stiffness_n_per_mm
             .iter()
@@ -272,6 +304,8 @@ impl Evaluator {
             samples: 0,
             labels: Vec::new(),
             model,
+            pending_bad_rows: 0,
+            extrapolation_warned: false,
         })
     }
 
@@ -298,6 +332,13 @@ impl Evaluator {
                 None
             }
             SourceEvent::Diagnostic(d) => {
+                if d.kind == DiagnosticKind::BadRow {
+                    match self.open.as_mut() {
+                        Some(open) => open.bad_rows += 1,
+                        None => self.pending_bad_rows += 1,
+                    }
+                    return None;
+                }
                 if let Some(open) = self.open.as_mut() {
                     match &d.kind {
                         DiagnosticKind::Gap { missing, .. } => {
@@ -339,18 +380,24 @@ impl Evaluator {
                 open.non_finite += 1;
                 return closed;
             }
+            if a.abs() > self.cfg.max_abs_accel_mps2 {
+                open.out_of_range += 1;
+                return closed;
+            }
             open.stats.push(a);
             open.welch.push(a);
             open.envelope.push(t - t0, a);
             self.sweep.push(a, true);
-        } else if a.is_finite() {
+        } else if a.is_finite() && a.abs() <= self.cfg.max_abs_accel_mps2 {
             self.sweep.push(a, false);
         }
         closed
     }
 
-    fn new_segment(&self, label: String, start_s: f64) -> OpenSegment {
+    fn new_segment(&mut self, label: String, start_s: f64) -> OpenSegment {
         OpenSegment {
+            out_of_range: 0,
+            bad_rows: std::mem::take(&mut self.pending_bad_rows),
             label,
             start_s,
             last_s: start_s,
@@ -387,6 +434,12 @@ impl Evaluator {
         if open.non_finite > 0 {
             quality.push("non_finite_samples".to_string());
         }
+        if open.out_of_range > 0 {
+            quality.push("out_of_range_samples".to_string());
+        }
+        if open.bad_rows > 0 {
+            quality.push("bad_rows".to_string());
+        }
         let evaluated = duration_s >= self.cfg.min_segment_s;
         if !evaluated {
             quality.push("too_short".to_string());
@@ -409,6 +462,21 @@ impl Evaluator {
                     .model
                     .as_ref()
                     .map(|m| m.predict_aw(natural_frequency_hz, fat.blocks_to_failure));
+                let extrapolated = self.model.as_ref().map(|m| {
+                    m.extrapolation(natural_frequency_hz, fat.blocks_to_failure)
+                        .any()
+                });
+                if extrapolated == Some(true) && !self.extrapolation_warned {
+                    self.extrapolation_warned = true;
+                    tracing::warn!(
+                        segment = index,
+                        stiffness_n_per_mm = params.stiffness_n_per_mm,
+                        natural_frequency_hz,
+                        blocks_to_failure = fat.blocks_to_failure,
+                        "predicted a_w is an extrapolation: input outside the model's training \
+                         range (this and later ones are marked `extrapolated: true`)"
+                    );
+                }
                 variants.push(VariantReport {
                     stiffness_n_per_mm: params.stiffness_n_per_mm,
                     natural_frequency_hz,
@@ -427,6 +495,7 @@ impl Evaluator {
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
+                    extrapolated,
                 });
             }
             self.add_to_label(&open.label, duration_s, &variants);
@@ -451,6 +520,8 @@ impl Evaluator {
             gaps: open.gaps,
             missing_samples: open.missing,
             quality,
+            out_of_range_samples: open.out_of_range,
+            bad_rows: open.bad_rows,
             evaluated,
             input,
             variants,

@@ -1,7 +1,7 @@
 //! `springride analyze`: evaluate recordings per road segment and stiffness variant, as fast as
 //! the machine allows, and write the reports.
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
@@ -16,7 +16,7 @@ use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
 use crate::report;
 use crate::segment::read_segments_file;
-use crate::source::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
+use crate::source::replay::{open_file, resolve_sample_rate_hz, ReplayOptions};
 use crate::strain_life::{LifeModel, LocalModel};
 
 /// Output format of `analyze` on stdout.
@@ -78,9 +78,16 @@ pub struct AnalysisFlags {
     /// Segments: `whole` (one per input), `markers`, or a length in seconds.
     #[arg(long, value_name = "whole|markers|SECONDS")]
     pub segment: Option<String>,
-    /// Sample rate, Hz (needed for one-column CSV; otherwise measured from the timestamps).
+    /// Sample rate, Hz (needed for one-column CSV; otherwise measured from the timestamps, and
+    /// a given rate more than 1 % off the time stamps' is an error).
     #[arg(long, value_name = "HZ")]
     pub sample_rate_hz: Option<f64>,
+    /// Evaluate at --sample-rate-hz even when the file's time stamps say otherwise (a warning).
+    #[arg(long, requires = "sample_rate_hz")]
+    pub force_sample_rate: bool,
+    /// A bad CSV row or candump line is an error (default: counted, skipped, flagged `bad_rows`).
+    #[arg(long)]
+    pub strict: bool,
     /// Design target: fatigue life in blocks every road label must reach.
     #[arg(long, value_name = "BLOCKS")]
     pub life_target_blocks: Option<f64>,
@@ -239,10 +246,22 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
 
 /// Load the configured network, if any.
 pub fn load_model(cfg: &AnalysisConfig) -> anyhow::Result<Option<Model>> {
-    cfg.model
-        .as_ref()
-        .map(|p| Model::load(p).with_context(|| format!("loading model {}", p.display())))
-        .transpose()
+    cfg.model.as_deref().map(load_model_file).transpose()
+}
+
+/// Load a model file; warns when it predates the stored training range.
+pub fn load_model_file(p: &Path) -> anyhow::Result<Model> {
+    let m = Model::load(p).with_context(|| format!("loading model {}", p.display()))?;
+    if m.training_range().is_none() {
+        let msg = format!(
+            "model {}: no training range stored (written by an older springride); \
+             extrapolation is judged from its input scaling ranges — retrain to store it",
+            p.display()
+        );
+        eprintln!("warning: {msg}");
+        tracing::warn!("{msg}");
+    }
+    Ok(m)
 }
 
 /// The label of an input: its file stem.
@@ -252,15 +271,79 @@ pub fn input_label(path: &Path) -> String {
         .unwrap_or_else(|| "input".into())
 }
 
+/// Where the per-segment results go as each segment ends (nothing is held, except for the
+/// HTML report, which plots every segment).
+struct Sink {
+    format: Format,
+    stdout: std::io::BufWriter<std::io::Stdout>,
+    jsonl: Option<std::io::BufWriter<std::fs::File>>,
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    /// Kept for the HTML report only.
+    held: Option<Vec<SegmentReport>>,
+    text: String,
+}
+
+impl Sink {
+    fn new(args: &Args, dir: Option<&Path>) -> anyhow::Result<Sink> {
+        let create = |name: &str| -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+            let p = dir.map(|d| d.join(name)).unwrap_or_else(|| PathBuf::from(name));
+            let f = std::fs::File::create(&p).with_context(|| format!("writing {}", p.display()))?;
+            Ok(std::io::BufWriter::new(f))
+        };
+        let (jsonl, csv) = match dir {
+            Some(_) => {
+                let mut csv = create("segments.csv")?;
+                csv.write_all(report::SEGMENTS_CSV_HEADER.as_bytes())?;
+                (Some(create("results.jsonl")?), Some(csv))
+            }
+            None => (None, None),
+        };
+        Ok(Sink {
+            format: args.format,
+            stdout: std::io::BufWriter::new(std::io::stdout()),
+            jsonl,
+            csv,
+            held: args.html.then(Vec::new),
+            text: String::new(),
+        })
+    }
+
+    fn emit(&mut self, seg: SegmentReport) -> anyhow::Result<()> {
+        let json = (self.format == Format::Json || self.jsonl.is_some())
+            .then(|| report::segment_json(&seg));
+        match self.format {
+            Format::Json => writeln!(self.stdout, "{}", json.as_deref().unwrap_or_default())?,
+            Format::Table => {
+                self.text.clear();
+                report::push_segment_table(&mut self.text, &seg);
+                self.stdout.write_all(self.text.as_bytes())?;
+            }
+            Format::Csv => {}
+        }
+        if let (Some(w), Some(j)) = (self.jsonl.as_mut(), json.as_deref()) {
+            writeln!(w, "{j}")?;
+        }
+        if let Some(w) = self.csv.as_mut() {
+            self.text.clear();
+            report::push_segment_csv_rows(&mut self.text, &seg);
+            w.write_all(self.text.as_bytes())?;
+        }
+        if let Some(held) = self.held.as_mut() {
+            held.push(seg);
+        }
+        Ok(())
+    }
+}
+
 /// Run `springride analyze`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
-    let opts = ReplayOptions::from_config(&cfg);
-    // The models' rate: the configured one, else measured from each input's timestamps.
-    let rate_of = |path: &Path| match opts.sample_rate_hz {
-        Some(fs) => Ok(fs),
-        None => estimate_sample_rate_hz(path, &opts),
-    };
+    let mut opts = ReplayOptions::from_config(&cfg);
+    opts.strict = args.flags.strict;
+    let given_rate = opts.sample_rate_hz;
+    let force = args.flags.force_sample_rate;
+    // The models' rate: the file's time stamps', or the given one if they agree.
+    let rate_of = |path: &Path| resolve_sample_rate_hz(path, &opts, given_rate, force);
     let specs = match args
         .segments
         .as_ref()
@@ -272,15 +355,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fs = rate_of(&args.inputs[0])?;
     let model = load_model(&cfg.analysis)?;
     let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let dir = (args.out.is_some() || args.html)
+        .then(|| args.out.clone().unwrap_or_else(|| PathBuf::from(".")));
+    if let Some(dir) = &dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating output directory {}", dir.display()))?;
+    }
+    let mut sink = Sink::new(&args, dir.as_deref())?;
     let progress = progress_bar(args.inputs.len());
-    let mut segments: Vec<SegmentReport> = Vec::new();
-    let emit = |seg: SegmentReport, segments: &mut Vec<SegmentReport>| {
-        if args.format == Format::Json {
-            println!("{}", report::segment_json(&seg));
-        }
-        segments.push(seg);
-    };
     let mut total: u64 = 0;
+    let mut failed: Option<anyhow::Error> = None;
     let started = std::time::Instant::now();
     for (i, path) in args.inputs.iter().enumerate() {
         if i > 0 {
@@ -293,23 +377,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         if let Some(seg) = eval.begin_input(&input_label(path)) {
-            emit(seg, &mut segments);
+            sink.emit(seg)?;
         }
         progress.set_message(format!("{}", path.display()));
-        open_file(path, &opts)?.for_each_event(|ev| {
+        let bad = open_file(path, &opts)?.for_each_event(|ev| {
             if let Some(seg) = eval.push_event(ev) {
-                emit(seg, &mut segments);
+                if failed.is_none() {
+                    if let Err(e) = sink.emit(seg) {
+                        failed = Some(e);
+                    }
+                }
             }
             total += 1;
             if total % 65_536 == 0 {
                 progress.set_message(format!("{} ({} events)", path.display(), total));
             }
         })?;
+        if let Some(e) = failed.take() {
+            return Err(e);
+        }
+        if let Some(msg) = bad.summary(path) {
+            progress.suspend(|| tracing::warn!("{msg}"));
+        }
         progress.inc(1);
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        emit(seg, &mut segments);
+        sink.emit(seg)?;
     }
     progress.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
@@ -320,28 +414,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "analysis done"
     );
     match args.format {
-        Format::Table => print!("{}", report::summary_table(&segments, &summary)),
-        Format::Csv => print!("{}", report::table2_csv(&summary)),
+        Format::Table => sink
+            .stdout
+            .write_all(report::summary_tail(&summary).as_bytes())?,
+        Format::Csv => sink
+            .stdout
+            .write_all(report::table2_csv(&summary).as_bytes())?,
         Format::Json => {}
     }
-    if args.out.is_some() || args.html {
-        let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
-        std::fs::create_dir_all(&dir)
-            .with_context(|| format!("creating output directory {}", dir.display()))?;
+    sink.stdout.flush()?;
+    if let Some(dir) = &dir {
+        for w in [sink.jsonl.as_mut(), sink.csv.as_mut()].into_iter().flatten() {
+            w.flush()
+                .with_context(|| format!("writing into {}", dir.display()))?;
+        }
         let write = |name: &str, text: String| -> anyhow::Result<()> {
             let p = dir.join(name);
             std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
         };
-        let mut jsonl = Vec::new();
-        report::write_jsonl(&mut jsonl, &segments)?;
-        write("results.jsonl", String::from_utf8(jsonl)?)?;
         write("table2.csv", report::table2_csv(&summary))?;
-        write("segments.csv", report::segments_csv(&segments))?;
-        if args.html {
+        if let Some(segments) = &sink.held {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();
             write(
                 "report.html",
-                report::html::render(&segments, &summary, &settings),
+                report::html::render(segments, &summary, &settings),
             )?;
         }
         eprintln!("reports written to {}", dir.display());

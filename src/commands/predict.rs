@@ -4,9 +4,14 @@
 //! `natural_frequency_hz` and `blocks_to_failure` (or `life_blocks`), and writes it to stdout with
 //! `aw_predicted_mps2` appended (and `aw_error_mps2` = aw_mps2 − predicted, paper Eq. 8, when the
 //! input has `aw_mps2`). Rows with a bad field are skipped with a warning naming line and field.
+//!
+//! An input outside the model's training range (stored in the model at training) is an
+//! extrapolation: a warning on stderr, `"extrapolated": true` with `--json`, and the batch
+//! column `extrapolated`.
 
 use crate::network::Model;
 use anyhow::{bail, Context};
+
 use std::path::PathBuf;
 
 /// Arguments of `springride predict`.
@@ -24,19 +29,81 @@ pub struct Args {
     /// Batch mode: CSV with `natural_frequency_hz` and `blocks_to_failure` (or `life_blocks`).
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Single mode: print a JSON object (`aw_predicted_mps2`, `extrapolated`) instead of the
+    /// number.
+    #[arg(long, conflicts_with = "csv")]
+    pub json: bool,
+}
+
+/// A warning naming which inputs lie outside the training range, if any.
+fn extrapolation_warning(model: &Model, f: f64, n: f64) -> Option<String> {
+    let x = model.extrapolation(f, n);
+    if !x.any() {
+        return None;
+    }
+    let mut parts = Vec::new();
+    if let Some(t) = model.training_range() {
+        if x.natural_frequency {
+            parts.push(format!(
+                "f_n {f} Hz outside the training range {}..{} Hz",
+                t.natural_frequency_hz.min, t.natural_frequency_hz.max
+            ));
+        }
+        if x.life {
+            parts.push(format!(
+                "life {n:e} blocks outside the training range {:e}..{:e}",
+                t.blocks_to_failure.min, t.blocks_to_failure.max
+            ));
+        }
+    } else {
+        let r = model.input_ranges();
+        if x.natural_frequency {
+            parts.push(format!(
+                "f_n {f} Hz outside the scaling range {}..{} Hz",
+                r[0].min, r[0].max
+            ));
+        }
+        if x.life {
+            parts.push(format!(
+                "life {n:e} blocks outside the scaling range {}..{} of {}",
+                r[1].min,
+                r[1].max,
+                model.life_transform().describe()
+            ));
+        }
+    }
+    Some(format!(
+        "extrapolation: {} — the network was not trained there",
+        parts.join("; ")
+    ))
 }
 
 /// Run `springride predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = Model::load(&args.model)
-        .with_context(|| format!("loading model {}", args.model.display()))?;
+    let model = crate::commands::analyze::load_model_file(&args.model)?;
     match (args.csv, args.natural_frequency_hz, args.life_blocks) {
         (Some(path), _, _) => batch(&model, &path),
         (None, Some(f), Some(n)) => {
             let aw = model
                 .try_predict_aw(f, n)
                 .context("--natural-frequency-hz / --life-blocks")?;
-            println!("{aw:.6}");
+            let warning = extrapolation_warning(&model, f, n);
+            if let Some(w) = &warning {
+                eprintln!("warning: {w}");
+            }
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::json!({
+                        "natural_frequency_hz": f,
+                        "life_blocks": n,
+                        "aw_predicted_mps2": aw,
+                        "extrapolated": warning.is_some(),
+                    })
+                );
+            } else {
+                println!("{aw:.6}");
+            }
             Ok(())
         }
         _ => bail!("give --natural-frequency-hz and --life-blocks, or --csv FILE"),
@@ -70,12 +137,14 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
     let mut out = csv::Writer::from_writer(std::io::stdout().lock());
     let mut head: Vec<&str> = header.iter().collect();
     head.push("aw_predicted_mps2");
+    head.push("extrapolated");
     if aw_col.is_some() {
         head.push("aw_error_mps2");
     }
     out.write_record(&head)?;
     let mut skipped = 0usize;
     let mut written = 0usize;
+    let mut extrapolated_rows = 0usize;
     for (i, rec) in rdr.records().enumerate() {
         let fallback = i as u64 + 2;
         let rec = match rec {
@@ -100,9 +169,10 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
                 life_col,
                 header.get(life_col).unwrap_or("blocks_to_failure"),
             )?;
-            model.try_predict_aw(f, n).map_err(|e| e.to_string())
+            let aw = model.try_predict_aw(f, n).map_err(|e| e.to_string())?;
+            Ok((aw, extrapolation_warning(model, f, n)))
         });
-        let aw = match pred {
+        let (aw, extrapolated) = match pred {
             Ok(aw) => aw,
             Err(reason) => {
                 tracing::warn!(file = %path.display(), line, "row skipped: {reason}");
@@ -114,6 +184,13 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
         let mut row: Vec<String> = rec.iter().map(str::to_string).collect();
         row.resize(header.len(), String::new());
         row.push(format!("{aw:.6}"));
+        if let Some(w) = &extrapolated {
+            extrapolated_rows += 1;
+            if extrapolated_rows <= 5 {
+                eprintln!("{}: line {line}: warning: {w}", path.display());
+            }
+        }
+        row.push(extrapolated.is_some().to_string());
         if let Some(c) = aw_col {
             row.push(match rec.get(c).and_then(|s| s.parse::<f64>().ok()) {
                 Some(t) => format!("{:.6}", t - aw),
@@ -124,6 +201,13 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
         written += 1;
     }
     out.flush()?;
+    if extrapolated_rows > 0 {
+        eprintln!(
+            "{}: warning: {extrapolated_rows} of {written} predictions are extrapolations \
+             (column `extrapolated`)",
+            path.display()
+        );
+    }
     if skipped > 0 {
         eprintln!(
             "{}: {written} rows predicted, {skipped} skipped",

@@ -20,7 +20,7 @@ use crate::config::{Config, SourceKind};
 use crate::pipeline::Evaluator;
 use crate::record::{RecorderHandle, RecorderTask};
 use crate::report;
-use crate::source::replay::{estimate_sample_rate_hz, ReplayOptions};
+use crate::source::replay::{resolve_sample_rate_hz, ReplayOptions, RATE_TOLERANCE};
 use crate::source::{self, DiagnosticKind, SourceEvent};
 
 /// Arguments of `springride run`.
@@ -65,23 +65,56 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("starting the tokio runtime")?;
-    rt.block_on(daemon(cfg, config_text, args.duration))
+    rt.block_on(daemon(
+        cfg,
+        config_text,
+        args.duration,
+        args.flags.force_sample_rate,
+    ))
 }
 
-/// The sample rate the evaluator is built for.
-fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
-    if let Some(fs) = cfg.analysis.sample_rate_hz {
-        return Ok(fs);
-    }
-    Ok(match cfg.source.kind {
-        SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
+/// The sample rate the evaluator is built for: the source's (configured for live DAQs and the
+/// synthetic road, measured for replayed files). A given `analysis.sample_rate_hz` /
+/// `--sample-rate-hz` must agree with it within 1 % unless `force`.
+pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
+    let given = cfg.analysis.sample_rate_hz;
+    let (source_fs, what) = match cfg.source.kind {
+        SourceKind::Synthetic => (
+            cfg.source.synthetic.sample_rate_hz,
+            "source.synthetic.sample_rate_hz",
+        ),
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            estimate_sample_rate_hz(&r.files[0], &ReplayOptions::from_config(cfg))?
+            let opts = ReplayOptions::from_config(cfg);
+            let given = r.sample_rate_hz.or(given);
+            return Ok(resolve_sample_rate_hz(&r.files[0], &opts, given, force)?);
         }
-        // Live DAQs: the accelerometer's nominal rate.
-        SourceKind::Serial | SourceKind::Can => 1000.0,
-    })
+        SourceKind::Serial => (
+            cfg.source
+                .serial
+                .as_ref()
+                .context("[source.serial]")?
+                .sample_rate_hz,
+            "source.serial.sample_rate_hz",
+        ),
+        SourceKind::Can => (
+            cfg.source.can.as_ref().context("[source.can]")?.sample_rate_hz,
+            "source.can.sample_rate_hz",
+        ),
+    };
+    match given {
+        Some(g) if (g - source_fs).abs() > RATE_TOLERANCE * source_fs => {
+            let msg = format!(
+                "the given sample rate {g} Hz (--sample-rate-hz / analysis.sample_rate_hz) \
+                 contradicts {what} = {source_fs} Hz"
+            );
+            anyhow::ensure!(force, "{msg}; add --force-sample-rate to evaluate at {g} Hz");
+            tracing::warn!("{msg}; evaluating at {g} Hz as forced");
+            Ok(g)
+        }
+        Some(g) => Ok(g),
+        None => Ok(source_fs),
+    }
 }
 
 /// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
@@ -117,14 +150,55 @@ fn notify(state: &[NotifyState]) {
     }
 }
 
-async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> anyhow::Result<()> {
-    let fs = model_sample_rate_hz(&cfg)?;
+/// What `run` checks and builds before its source starts (shared with `validate`, so a
+/// config that validates starts): every replayed file opens and its header parses, the sample
+/// rate is known and consistent, the segments file and the model load, the evaluator builds.
+/// Returns the evaluator and warnings (a serial device that is not there yet).
+pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluator, Vec<String>)> {
+    let mut warnings = Vec::new();
+    match cfg.source.kind {
+        SourceKind::Replay => {
+            let r = cfg.source.replay.as_ref().context("[source.replay]")?;
+            let opts = ReplayOptions::from_config(cfg);
+            for f in &r.files {
+                source::replay::open_file(f, &opts)
+                    .with_context(|| format!("source.replay.files: {}", f.display()))?;
+            }
+        }
+        SourceKind::Serial => {
+            let s = cfg.source.serial.as_ref().context("[source.serial]")?;
+            if !s.device.exists() {
+                warnings.push(format!(
+                    "source.serial.device {} does not exist (yet): the daemon will wait for it",
+                    s.device.display()
+                ));
+            }
+        }
+        SourceKind::Can | SourceKind::Synthetic => {}
+    }
+    let fs = model_sample_rate_hz(cfg, force_sample_rate)?;
     let specs = match &cfg.analysis.segments_file {
-        Some(p) => Some(crate::segment::read_segments_file(p)?),
+        Some(p) => Some(
+            crate::segment::read_segments_file(p).context("analysis.segments_file")?,
+        ),
         None => None,
     };
-    let model = load_model(&cfg.analysis)?;
-    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let model = load_model(&cfg.analysis).context("analysis.model")?;
+    let eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    Ok((eval, warnings))
+}
+
+async fn daemon(
+    cfg: Config,
+    config_text: String,
+    duration_s: Option<f64>,
+    force_sample_rate: bool,
+) -> anyhow::Result<()> {
+    let (mut eval, warnings) = startup(&cfg, force_sample_rate)?;
+    for w in warnings {
+        tracing::warn!("{w}");
+    }
+    let fs = eval.sample_rate_hz();
     eval.begin_input(&cfg.vehicle.name);
 
     let mut metadata = BTreeMap::new();

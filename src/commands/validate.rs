@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
+
 use crate::config::Config;
 
 /// Arguments of `springride validate`.
@@ -16,9 +18,16 @@ pub struct Args {
     pub config: PathBuf,
 }
 
-/// Run `springride validate`.
+/// Run `springride validate`: the config parses and validates, and everything `run` checks at
+/// start-up holds (the files it names exist and parse; see [`crate::commands::run::startup`]).
+/// A missing serial device is a warning (it may be plugged in later).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(&args.config)?;
+    let (_, warnings) = crate::commands::run::startup(&cfg, false)
+        .with_context(|| format!("{}: `run` would stop at start-up", args.config.display()))?;
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", args.config.display());
+    }
     println!(
         "{}: valid ({:?} source, {} stiffness variants, recording into {})",
         args.config.display(),

@@ -50,14 +50,24 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
     out
 }
 
+/// The header line of [`segments_csv`].
+pub const SEGMENTS_CSV_HEADER: &str =
+    "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,natural_frequency_hz,\
+     damping_ratio,aw_mps2,aw_band_mps2,vdv_mps175,mtvv_mps2,crest_factor,comfort,\
+     spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure\n";
+
 /// One row per segment and variant (long format; `springride train` reads it too).
 pub fn segments_csv(segments: &[SegmentReport]) -> String {
-    let mut out = String::from(
-        "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,natural_frequency_hz,\
-         damping_ratio,aw_mps2,aw_band_mps2,vdv_mps175,mtvv_mps2,crest_factor,comfort,\
-         spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure\n",
-    );
+    let mut out = String::from(SEGMENTS_CSV_HEADER);
     for s in segments {
+        push_segment_csv_rows(&mut out, s);
+    }
+    out
+}
+
+/// Append the [`segments_csv`] rows of one segment (for streaming them out).
+pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
+    {
         for v in &s.variants {
             let _ = writeln!(
                 out,
@@ -85,7 +95,6 @@ pub fn segments_csv(segments: &[SegmentReport]) -> String {
             );
         }
     }
-    out
 }
 
 fn csv_field(s: &str) -> String {
@@ -96,15 +105,20 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-/// The readable summary printed by `analyze` by default.
+/// The readable summary printed by `analyze` by default: the segments, then
+/// [`summary_tail`].
 pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> String {
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "{} samples, {} segments",
-        summary.samples, summary.segments
-    );
     for s in segments {
+        push_segment_table(&mut out, s);
+    }
+    out.push_str(&summary_tail(summary));
+    out
+}
+
+/// The table block of one segment (printed as each segment ends).
+pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
+    {
         let _ = writeln!(
             out,
             "\nsegment {} [{}] {:.1}–{:.1} s, {} samples, {} gaps{}  input: rms {:.3} m/s², kurtosis {:.2}, crest {:.2}, PSD peak {}",
@@ -131,7 +145,7 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
                 out,
                 "  not evaluated: shorter than the minimum segment length"
             );
-            continue;
+            return;
         }
         let _ = writeln!(
             out,
@@ -170,6 +184,16 @@ pub fn summary_table(segments: &[SegmentReport], summary: &DriveSummary) -> Stri
             );
         }
     }
+}
+
+/// The end of the summary table: counts, Table 2, the whole drive, the design answer.
+pub fn summary_tail(summary: &DriveSummary) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\n{} samples, {} segments",
+        summary.samples, summary.segments
+    );
     if !summary.labels.is_empty() {
         let _ = writeln!(
             out,

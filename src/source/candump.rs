@@ -43,6 +43,13 @@ pub enum CandumpError {
     },
 }
 
+impl CandumpError {
+    /// A bad line (counted and skipped), as opposed to a log that cannot be read at all.
+    pub fn is_row_error(&self) -> bool {
+        matches!(self, CandumpError::Parse { .. })
+    }
+}
+
 /// Replays a candump log through a [`CanDecoder`].
 pub struct CandumpReader {
     path: PathBuf,

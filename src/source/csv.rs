@@ -11,12 +11,23 @@
 //!   replay pacer fills them).
 //! * Gaps: an interval `dt > 1.5 × nominal` gives a `Gap` diagnostic before the sample. The nominal
 //!   interval is `1 / sample_rate_hz` if given, else the median of the first 8 intervals.
-//! * Bad rows (unparsable or non-finite number, missing field, time not increasing) are yielded
-//!   as `Err(CsvError)` naming file, line and column, and skipped; iteration continues.
-//! * Memory is bounded: at most 9 rows are looked ahead.
+//! * Lines end with `\n` (a `\r` before it is dropped); fields are split at `,` and trimmed of
+//!   spaces and tabs; there is no quoting (the files are numbers). Empty lines and lines whose
+//!   first non-blank byte is `#` are skipped without counting as rows.
+//! * Bad rows (unparsable or non-finite number, wrong field count, time not increasing, a last
+//!   line cut without its line end that does not parse, a line over 1 MiB) are yielded as
+//!   `Err(CsvError)` naming file, line and column ([`CsvError::is_row_error`]), and skipped;
+//!   iteration continues. A last line without a line end that parses in full is a row (files
+//!   written by hand often lack the final newline). An I/O error ends the iteration.
+//! * Speed: the file is read in 1 MiB blocks, lines and fields are found in place and numbers
+//!   parsed by `fast-float2` (the Eisel–Lemire algorithm; it accepts exactly what
+//!   `str::parse::<f64>` accepts and gives the same bits — `tests/csv_fast_parse.rs` checks it);
+//!   nothing is allocated per line.
+//! * Memory is bounded: one 1 MiB block, and at most 9 rows looked ahead.
 
 use std::collections::VecDeque;
 use std::fs::File;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use crate::sample::Sample;
@@ -25,6 +36,10 @@ use crate::source::{mono_now_ns, Diagnostic, SourceEvent};
 
 /// Rows looked ahead to estimate the nominal interval when no sample rate is given.
 const LOOKAHEAD_ROWS: usize = 9;
+/// Read block size; also the longest line accepted.
+const BLOCK_BYTES: usize = 1 << 20;
+/// Most columns a layout has (time, ax, ay, az).
+const MAX_COLUMNS: usize = 4;
 
 /// Errors of the CSV reader; each names the file and, for data, the line and column.
 #[derive(Debug, thiserror::Error)]
@@ -35,12 +50,12 @@ pub enum CsvError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: line {line}: cannot read CSV: {source}")]
+    #[error("{path}: line {line}: read error: {source}")]
     Read {
         path: PathBuf,
         line: u64,
         #[source]
-        source: csv::Error,
+        source: std::io::Error,
     },
     #[error("{path}: line {line}: header: {message}")]
     Header {
@@ -65,12 +80,220 @@ pub enum CsvError {
         expected: usize,
         found: usize,
     },
+    #[error("{path}: line {line}: truncated last line (no line end): {detail}")]
+    TruncatedLastLine {
+        path: PathBuf,
+        line: u64,
+        detail: String,
+    },
+    #[error("{path}: line {line}: longer than {max} bytes")]
+    LineTooLong { path: PathBuf, line: u64, max: usize },
     #[error("{path}: no time column: a sample rate is required")]
     MissingSampleRate { path: PathBuf },
     #[error("{path}: sample rate {rate_hz} Hz is not in 100..=10000 Hz")]
     BadSampleRate { path: PathBuf, rate_hz: f64 },
     #[error("{path}: empty file")]
     Empty { path: PathBuf },
+}
+
+impl CsvError {
+    /// A bad data row (counted and skipped), as opposed to a file that cannot be read at all.
+    pub fn is_row_error(&self) -> bool {
+        matches!(
+            self,
+            CsvError::Field { .. }
+                | CsvError::FieldCount { .. }
+                | CsvError::TruncatedLastLine { .. }
+                | CsvError::LineTooLong { .. }
+        )
+    }
+
+    /// The 1-based line of a row error.
+    pub fn line(&self) -> Option<u64> {
+        match self {
+            CsvError::Field { line, .. }
+            | CsvError::FieldCount { line, .. }
+            | CsvError::TruncatedLastLine { line, .. }
+            | CsvError::LineTooLong { line, .. }
+            | CsvError::Read { line, .. }
+            | CsvError::Header { line, .. } => Some(*line),
+            _ => None,
+        }
+    }
+}
+
+/// Parse one trimmed field as `str::parse::<f64>` would (same accepted syntax, same bits).
+#[inline]
+pub fn parse_f64(field: &[u8]) -> Option<f64> {
+    fast_float2::parse::<f64, _>(field).ok()
+}
+
+/// Trim spaces and tabs (and a stray `\r`) at both ends.
+#[inline]
+fn trim(mut b: &[u8]) -> &[u8] {
+    while let [first, rest @ ..] = b {
+        if matches!(first, b' ' | b'\t' | b'\r') {
+            b = rest;
+        } else {
+            break;
+        }
+    }
+    while let [rest @ .., last] = b {
+        if matches!(last, b' ' | b'\t' | b'\r') {
+            b = rest;
+        } else {
+            break;
+        }
+    }
+    b
+}
+
+/// A line to skip without counting it as a row: blank, or a `#` comment.
+#[inline]
+fn is_blank_or_comment(line: &[u8]) -> bool {
+    match trim(line).first() {
+        None => true,
+        Some(b) => *b == b'#',
+    }
+}
+
+/// Split `line` at commas into trimmed fields; returns the number of fields (which may exceed
+/// `MAX_COLUMNS`: only the first ones are stored).
+#[inline]
+fn split_fields<'a>(line: &'a [u8], out: &mut [&'a [u8]; MAX_COLUMNS]) -> usize {
+    let mut n = 0;
+    let mut rest = line;
+    loop {
+        let (field, next) = match memchr::memchr(b',', rest) {
+            Some(i) => (&rest[..i], Some(&rest[i + 1..])),
+            None => (rest, None),
+        };
+        if n < MAX_COLUMNS {
+            out[n] = trim(field);
+        }
+        n += 1;
+        match next {
+            Some(r) => rest = r,
+            None => return n,
+        }
+    }
+}
+
+/// One line of the file, as a byte range of the block buffer.
+#[derive(Debug, Clone, Copy)]
+struct LineRef {
+    /// 1-based line number.
+    line: u64,
+    start: usize,
+    end: usize,
+    /// Ended by `\n` (false for a last line cut short).
+    terminated: bool,
+    /// Longer than the block: its bytes were dropped.
+    too_long: bool,
+}
+
+/// Block-buffered line splitter over a file.
+struct Lines {
+    file: File,
+    buf: Vec<u8>,
+    start: usize,
+    end: usize,
+    eof: bool,
+    line: u64,
+    /// Dropping the rest of an over-long line.
+    skipping: bool,
+}
+
+impl Lines {
+    fn new(file: File) -> Self {
+        Lines {
+            file,
+            buf: vec![0; BLOCK_BYTES],
+            start: 0,
+            end: 0,
+            eof: false,
+            line: 0,
+            skipping: false,
+        }
+    }
+
+    fn bytes(&self, l: &LineRef) -> &[u8] {
+        &self.buf[l.start..l.end]
+    }
+
+    fn next_line(&mut self) -> std::io::Result<Option<LineRef>> {
+        loop {
+            if let Some(i) = memchr::memchr(b'\n', &self.buf[self.start..self.end]) {
+                let start = self.start;
+                let mut end = start + i;
+                self.start = end + 1;
+                if self.skipping {
+                    self.skipping = false;
+                    continue;
+                }
+                if end > start && self.buf[end - 1] == b'\r' {
+                    end -= 1;
+                }
+                self.line += 1;
+                return Ok(Some(LineRef {
+                    line: self.line,
+                    start,
+                    end,
+                    terminated: true,
+                    too_long: false,
+                }));
+            }
+            if self.eof {
+                if self.start < self.end && !self.skipping {
+                    let start = self.start;
+                    self.start = self.end;
+                    self.line += 1;
+                    return Ok(Some(LineRef {
+                        line: self.line,
+                        start,
+                        end: self.end,
+                        terminated: false,
+                        too_long: false,
+                    }));
+                }
+                self.start = self.end;
+                return Ok(None);
+            }
+            if self.skipping {
+                self.start = 0;
+                self.end = 0;
+            } else if self.start == 0 && self.end == self.buf.len() {
+                // A whole block without a line end: report it, drop the rest of the line.
+                self.skipping = true;
+                self.start = 0;
+                self.end = 0;
+                self.line += 1;
+                return Ok(Some(LineRef {
+                    line: self.line,
+                    start: 0,
+                    end: 0,
+                    terminated: true,
+                    too_long: true,
+                }));
+            } else {
+                self.buf.copy_within(self.start..self.end, 0);
+                self.end -= self.start;
+                self.start = 0;
+            }
+            let n = loop {
+                match self.file.read(&mut self.buf[self.end..]) {
+                    Ok(n) => break n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) => return Err(e),
+                }
+            };
+            if n == 0 {
+                self.eof = true;
+            } else {
+                self.end += n;
+            }
+        }
+    }
 }
 
 /// Column layout of the file (0-based field indices).
@@ -93,48 +316,51 @@ struct Row {
     ay: Option<f64>,
 }
 
-/// Synchronous CSV replay reader; see the module docs for the accepted layouts.
-pub struct CsvReader {
+/// Row parsing state: layout, rate, row counter, last time.
+#[derive(Debug)]
+struct RowParser {
     path: PathBuf,
-    records: csv::StringRecordsIntoIter<File>,
     cols: Columns,
     rate_hz: Option<f64>,
     next_row: u64,
     last_t_us: Option<u64>,
+}
+
+/// Synchronous CSV replay reader; see the module docs for the accepted layouts.
+pub struct CsvReader {
+    lines: Lines,
+    parser: RowParser,
     gaps: Option<TimeGapDetector>,
     ahead: VecDeque<Result<Row, CsvError>>,
     pending: VecDeque<Result<SourceEvent, CsvError>>,
+    done: bool,
 }
 
 impl std::fmt::Debug for CsvReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CsvReader")
-            .field("path", &self.path)
-            .field("cols", &self.cols)
-            .field("rate_hz", &self.rate_hz)
-            .field("next_row", &self.next_row)
+            .field("path", &self.parser.path)
+            .field("cols", &self.parser.cols)
+            .field("rate_hz", &self.parser.rate_hz)
+            .field("next_row", &self.parser.next_row)
             .finish_non_exhaustive()
     }
 }
 
-fn is_number(s: &str) -> bool {
-    s.trim().parse::<f64>().is_ok()
-}
-
-fn header_columns(path: &Path, line: u64, rec: &csv::StringRecord) -> Result<Columns, CsvError> {
+fn header_columns(path: &Path, line: u64, names: &[String]) -> Result<Columns, CsvError> {
     let mut cols = Columns {
         time: None,
         az: usize::MAX,
         ax: None,
         ay: None,
-        count: rec.len(),
+        count: names.len(),
     };
     let header_err = |message: String| CsvError::Header {
         path: path.to_path_buf(),
         line,
         message,
     };
-    for (i, name) in rec.iter().enumerate() {
+    for (i, name) in names.iter().enumerate() {
         let slot = match name.trim().to_ascii_lowercase().as_str() {
             "time_s" | "t_s" | "time" => &mut cols.time,
             "ax_mps2" | "ax" => &mut cols.ax,
@@ -218,50 +444,60 @@ impl CsvReader {
             path: path.clone(),
             source,
         })?;
-        let mut records = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .comment(Some(b'#'))
-            .trim(csv::Trim::All)
-            .from_reader(file)
-            .into_records();
-        let mut ahead = VecDeque::new();
+        let mut lines = Lines::new(file);
         let first = loop {
-            match records.next() {
-                None => return Err(CsvError::Empty { path }),
-                Some(Err(source)) => {
-                    let line = source.position().map_or(0, |p| p.line());
+            let l = match lines.next_line() {
+                Ok(Some(l)) => l,
+                Ok(None) => return Err(CsvError::Empty { path }),
+                Err(source) => {
+                    let line = lines.line + 1;
                     return Err(CsvError::Read { path, line, source });
                 }
-                Some(Ok(rec)) if rec.iter().all(|f| f.is_empty()) => continue,
-                Some(Ok(rec)) => break rec,
+            };
+            if l.too_long {
+                return Err(CsvError::Header {
+                    path,
+                    line: l.line,
+                    message: format!("first line longer than {BLOCK_BYTES} bytes"),
+                });
+            }
+            if !is_blank_or_comment(lines.bytes(&l)) {
+                break l;
             }
         };
-        let line = first.position().map_or(1, |p| p.line());
-        let has_header = first.iter().any(|f| !is_number(f));
+        let bytes = lines.bytes(&first);
+        let names: Vec<String> = bytes
+            .split(|b| *b == b',')
+            .map(|f| String::from_utf8_lossy(trim(f)).into_owned())
+            .collect();
+        let has_header = bytes.split(|b| *b == b',').any(|f| parse_f64(trim(f)).is_none());
         let cols = if has_header {
-            header_columns(&path, line, &first)?
+            header_columns(&path, first.line, &names)?
         } else {
-            positional_columns(&path, line, first.len())?
+            positional_columns(&path, first.line, names.len())?
         };
         if cols.time.is_none() && sample_rate_hz.is_none() {
             return Err(CsvError::MissingSampleRate { path });
         }
-        let mut reader = CsvReader {
+        let mut parser = RowParser {
             path,
-            records,
             cols,
             rate_hz: sample_rate_hz,
             next_row: 0,
             last_t_us: None,
-            gaps: sample_rate_hz.map(|r| TimeGapDetector::new(1e6 / r)),
-            ahead: VecDeque::new(),
-            pending: VecDeque::new(),
         };
+        let mut ahead = VecDeque::new();
         if !has_header {
-            ahead.push_back(reader.parse_row(&first));
+            ahead.push_back(parser.parse(lines.bytes(&first), &first));
         }
-        reader.ahead = ahead;
+        let mut reader = CsvReader {
+            lines,
+            parser,
+            gaps: sample_rate_hz.map(|r| TimeGapDetector::new(1e6 / r)),
+            ahead,
+            pending: VecDeque::new(),
+            done: false,
+        };
         if reader.gaps.is_none() {
             reader.fill_lookahead();
         }
@@ -271,6 +507,11 @@ impl CsvReader {
     /// Nominal sample interval used for gap detection, s (`None` until known).
     pub fn nominal_dt_s(&self) -> Option<f64> {
         self.gaps.as_ref().map(|g| g.nominal_dt_us() * 1e-6)
+    }
+
+    /// Rows read so far (good and bad; blank and comment lines are not rows).
+    pub fn rows(&self) -> u64 {
+        self.parser.next_row
     }
 
     fn fill_lookahead(&mut self) {
@@ -296,49 +537,86 @@ impl CsvReader {
         }
     }
 
+    #[inline]
     fn next_row_result(&mut self) -> Option<Result<Row, CsvError>> {
+        if self.done {
+            return None;
+        }
         loop {
-            match self.records.next()? {
+            let l = match self.lines.next_line() {
+                Ok(Some(l)) => l,
+                Ok(None) => {
+                    self.done = true;
+                    return None;
+                }
                 Err(source) => {
-                    let line = source.position().map_or(0, |p| p.line());
+                    self.done = true;
                     return Some(Err(CsvError::Read {
-                        path: self.path.clone(),
-                        line,
+                        path: self.parser.path.clone(),
+                        line: self.lines.line + 1,
                         source,
                     }));
                 }
-                Ok(rec) if rec.iter().all(|f| f.is_empty()) => continue,
-                Ok(rec) => return Some(self.parse_row(&rec)),
+            };
+            if l.too_long {
+                self.parser.next_row += 1;
+                return Some(Err(CsvError::LineTooLong {
+                    path: self.parser.path.clone(),
+                    line: l.line,
+                    max: BLOCK_BYTES,
+                }));
             }
+            let bytes = self.lines.bytes(&l);
+            if is_blank_or_comment(bytes) {
+                continue;
+            }
+            return Some(self.parser.parse(bytes, &l));
+        }
+    }
+}
+
+impl RowParser {
+    #[inline]
+    fn parse(&mut self, bytes: &[u8], l: &LineRef) -> Result<Row, CsvError> {
+        let r = self.parse_fields(bytes, l.line);
+        match r {
+            Err(e) if !l.terminated => Err(CsvError::TruncatedLastLine {
+                path: self.path.clone(),
+                line: l.line,
+                detail: e.to_string(),
+            }),
+            r => r,
         }
     }
 
-    fn parse_row(&mut self, rec: &csv::StringRecord) -> Result<Row, CsvError> {
+    #[inline]
+    fn parse_fields(&mut self, bytes: &[u8], line: u64) -> Result<Row, CsvError> {
         let seq = self.next_row;
         self.next_row += 1;
-        let line = rec.position().map_or(0, |p| p.line());
-        if rec.len() != self.cols.count {
+        let mut fields: [&[u8]; MAX_COLUMNS] = [&[]; MAX_COLUMNS];
+        let n = split_fields(bytes, &mut fields);
+        if n != self.cols.count {
             return Err(CsvError::FieldCount {
                 path: self.path.clone(),
                 line,
                 expected: self.cols.count,
-                found: rec.len(),
+                found: n,
             });
         }
+        let path = &self.path;
+        let err = |idx: usize, name: &'static str, message: &'static str| CsvError::Field {
+            path: path.clone(),
+            line,
+            column: idx + 1,
+            name,
+            value: String::from_utf8_lossy(fields[idx]).into_owned(),
+            message,
+        };
         let field = |idx: usize, name: &'static str| -> Result<f64, CsvError> {
-            let raw = rec.get(idx).unwrap_or("");
-            let err = |message| CsvError::Field {
-                path: self.path.clone(),
-                line,
-                column: idx + 1,
-                name,
-                value: raw.to_string(),
-                message,
-            };
-            match raw.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                Ok(_) => Err(err("not finite")),
-                Err(_) => Err(err("not a number")),
+            match parse_f64(fields[idx]) {
+                Some(v) if v.is_finite() => Ok(v),
+                Some(_) => Err(err(idx, name, "not finite")),
+                None => Err(err(idx, name, "not a number")),
             }
         };
         let t_us = match self.cols.time {
@@ -346,25 +624,11 @@ impl CsvReader {
                 let t = field(i, "time_s")?;
                 let t_us = (t * 1e6).round();
                 if t_us < 0.0 || t_us >= u64::MAX as f64 {
-                    return Err(CsvError::Field {
-                        path: self.path.clone(),
-                        line,
-                        column: i + 1,
-                        name: "time_s",
-                        value: rec.get(i).unwrap_or("").to_string(),
-                        message: "negative or out of range",
-                    });
+                    return Err(err(i, "time_s", "negative or out of range"));
                 }
                 let t_us = t_us as u64;
                 if self.last_t_us.is_some_and(|last| t_us <= last) {
-                    return Err(CsvError::Field {
-                        path: self.path.clone(),
-                        line,
-                        column: i + 1,
-                        name: "time_s",
-                        value: rec.get(i).unwrap_or("").to_string(),
-                        message: "time does not increase",
-                    });
+                    return Err(err(i, "time_s", "time does not increase"));
                 }
                 t_us
             }
@@ -388,6 +652,7 @@ impl CsvReader {
 impl Iterator for CsvReader {
     type Item = Result<SourceEvent, CsvError>;
 
+    #[inline]
     fn next(&mut self) -> Option<Self::Item> {
         if let Some(ev) = self.pending.pop_front() {
             return Some(ev);
@@ -416,7 +681,7 @@ impl Iterator for CsvReader {
                 kind,
                 detail: format!(
                     "{}: time gap before t = {:.6} s",
-                    self.path.display(),
+                    self.parser.path.display(),
                     row.t_us as f64 * 1e-6
                 ),
             })));

@@ -63,6 +63,8 @@ pub enum DiagnosticKind {
     QueueDrop { count: u64 },
     /// Recording stopped: free disk space below the configured floor.
     DiskFloor { free_bytes: u64 },
+    /// A replayed text row (CSV) or line (candump) that did not parse: counted and skipped.
+    BadRow,
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -80,6 +82,7 @@ impl DiagnosticKind {
             DiagnosticKind::CanError { .. } => "can_error",
             DiagnosticKind::QueueDrop { .. } => "queue_drop",
             DiagnosticKind::DiskFloor { .. } => "disk_floor",
+            DiagnosticKind::BadRow => "bad_row",
             DiagnosticKind::Other => "other",
         }
     }

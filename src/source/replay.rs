@@ -9,7 +9,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use super::{mono_now_ns, wall_now_ns, SourceEvent};
+use super::{mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, SourceEvent};
 use crate::record::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
@@ -56,6 +56,8 @@ pub struct ReplayOptions {
     pub sample_rate_hz: Option<f64>,
     /// CAN signal definition for candump logs.
     pub can: Option<CanConfig>,
+    /// A bad CSV row or candump line is an error instead of being counted and skipped.
+    pub strict: bool,
 }
 
 impl ReplayOptions {
@@ -70,24 +72,66 @@ impl ReplayOptions {
                 .and_then(|r| r.sample_rate_hz)
                 .or(cfg.analysis.sample_rate_hz),
             can: cfg.source.can.clone(),
+            strict: false,
         }
     }
 }
 
-/// The events of one recorded file (statically dispatched: `analyze` pulls millions of them).
-pub enum EventIter {
-    Mcap {
-        path: PathBuf,
-        reader: crate::record::EventReader,
-    },
-    Csv {
-        path: PathBuf,
-        reader: super::csv::CsvReader,
-    },
-    Candump {
-        path: PathBuf,
-        reader: super::candump::CandumpReader,
-    },
+/// How many bad rows are described one by one (the rest are only counted).
+pub const BAD_ROWS_DESCRIBED: usize = 5;
+
+/// The bad rows / lines of one text input: the total, and the first few with line and reason.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BadRows {
+    pub count: u64,
+    /// Up to [`BAD_ROWS_DESCRIBED`] messages, each naming the file, line and reason.
+    pub first: Vec<String>,
+}
+
+impl BadRows {
+    fn note(&mut self, message: String) {
+        self.count += 1;
+        if self.first.len() < BAD_ROWS_DESCRIBED {
+            self.first.push(message);
+        }
+    }
+
+    /// One warning line: the total and the first few.
+    pub fn summary(&self, path: &Path) -> Option<String> {
+        (self.count > 0).then(|| {
+            let more = self.count - self.first.len() as u64;
+            format!(
+                "{}: {} bad row(s) skipped{}: {}{}",
+                path.display(),
+                self.count,
+                if self.count > 1 { ", first" } else { "" },
+                self.first.join("; "),
+                if more > 0 {
+                    format!("; and {more} more")
+                } else {
+                    String::new()
+                }
+            )
+        })
+    }
+}
+
+/// The format reader behind an [`EventIter`] (statically dispatched: `analyze` pulls millions
+/// of events).
+enum Inner {
+    Mcap(crate::record::EventReader),
+    Csv(super::csv::CsvReader),
+    Candump(super::candump::CandumpReader),
+}
+
+/// The events of one recorded file. A bad CSV row or candump line becomes a
+/// [`DiagnosticKind::BadRow`] event (counted in [`EventIter::bad_rows`]) unless the options are
+/// strict, when it is an error.
+pub struct EventIter {
+    path: PathBuf,
+    inner: Inner,
+    strict: bool,
+    bad_rows: BadRows,
 }
 
 fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
@@ -97,26 +141,54 @@ fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
     }
 }
 
+impl EventIter {
+    /// The bad rows seen so far.
+    pub fn bad_rows(&self) -> &BadRows {
+        &self.bad_rows
+    }
+
+    /// A row error: counted and turned into a diagnostic, or (strict) an error.
+    fn bad_row(&mut self, message: String) -> Result<SourceEvent, ReplayError> {
+        if self.strict {
+            return Err(ReplayError::Read {
+                path: self.path.clone(),
+                message: format!("{message} (--strict: bad rows are errors)"),
+            });
+        }
+        let ev = SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: mono_now_ns(),
+            kind: DiagnosticKind::BadRow,
+            detail: message.clone(),
+        });
+        self.bad_rows.note(message);
+        Ok(ev)
+    }
+}
+
 impl Iterator for EventIter {
     type Item = Result<SourceEvent, ReplayError>;
 
     #[inline]
     fn next(&mut self) -> Option<Self::Item> {
-        match self {
+        match &mut self.inner {
             // Results stored in an MCAP are skipped (they are outputs, not inputs).
-            EventIter::Mcap { path, reader } => loop {
+            Inner::Mcap(reader) => loop {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => return Some(Err(read_error(path, &e))),
+                    Err(e) => return Some(Err(read_error(&self.path, &e))),
                 }
             },
-            EventIter::Csv { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
-            EventIter::Candump { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
+            Inner::Csv(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
+            Inner::Candump(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
         }
     }
 }
@@ -124,22 +196,23 @@ impl Iterator for EventIter {
 impl EventIter {
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
     /// self` does, faster for MCAP (see [`crate::record::EventReader::for_each_event`]).
-    pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
-        match self {
-            EventIter::Mcap { path, mut reader } => reader
+    /// Returns the bad rows that were skipped.
+    pub fn for_each_event(mut self, mut f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+        if let Inner::Mcap(reader) = &mut self.inner {
+            let path = &self.path;
+            reader
                 .for_each_event(|ev| {
                     if let RecordedEvent::Source(ev) = ev {
                         f(ev);
                     }
                 })
-                .map_err(|e| read_error(&path, &e)),
-            other => {
-                for ev in other {
-                    f(&ev?);
-                }
-                Ok(())
-            }
+                .map_err(|e| read_error(path, &e))?;
+            return Ok(BadRows::default());
         }
+        for ev in self.by_ref() {
+            f(&ev?);
+        }
+        Ok(self.bad_rows)
     }
 }
 
@@ -149,26 +222,27 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let kind = FileKind::of(path).ok_or_else(|| ReplayError::UnknownType {
         path: path.to_path_buf(),
     })?;
-    let p = path.to_path_buf();
-    match kind {
-        FileKind::Mcap => {
-            let reader = read_events(path).map_err(|e| read_error(path, &e))?;
-            Ok(EventIter::Mcap { path: p, reader })
-        }
-        FileKind::Csv => {
-            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_error(path, &e))?;
-            Ok(EventIter::Csv { path: p, reader })
-        }
+    let inner = match kind {
+        FileKind::Mcap => Inner::Mcap(read_events(path).map_err(|e| read_error(path, &e))?),
+        FileKind::Csv => Inner::Csv(
+            super::csv::CsvReader::open(path, opts.sample_rate_hz)
+                .map_err(|e| read_error(path, &e))?,
+        ),
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            let reader =
-                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?;
-            Ok(EventIter::Candump { path: p, reader })
+            Inner::Candump(
+                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?,
+            )
         }
-    }
+    };
+    Ok(EventIter {
+        path: path.to_path_buf(),
+        inner,
+        strict: opts.strict,
+        bad_rows: BadRows::default(),
+    })
 }
 
 /// Estimate the sample rate of a file from the median interval of its first samples' times.
@@ -196,7 +270,26 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
         });
     }
     dts.sort_by(|a, b| a.total_cmp(b));
-    let fs = 1.0 / dts[dts.len() / 2];
+    let dt = dts[dts.len() / 2];
+    let fs = 1.0 / dt;
+    if !(100.0..=10_000.0).contains(&fs) {
+        let hint = if (100.0..=10_000.0).contains(&(fs * 1e3)) {
+            "; the time column looks like milliseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e6)) {
+            "; the time column looks like microseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e-3)) {
+            "; the time column looks like kiloseconds or a wrong scale: give time_s in seconds"
+        } else {
+            ""
+        };
+        return Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "the time stamps give a sample rate of {fs} Hz (median interval {dt} s), \
+                 outside the 100–10000 Hz springride evaluates{hint}"
+            ),
+        });
+    }
     // Snap to an integer rate when the clock is that close (DAQ µs timestamps are quantised).
     let snapped = fs.round();
     Ok(if (fs - snapped).abs() / snapped < 1e-3 {
@@ -204,6 +297,52 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
     } else {
         fs
     })
+}
+
+/// Largest relative difference between a given sample rate and a file's time stamps.
+pub const RATE_TOLERANCE: f64 = 0.01;
+
+/// The sample rate to evaluate `path` at: the file's (from its time stamps), or `given` (the
+/// option / config), which must agree with the file within [`RATE_TOLERANCE`] unless `force`
+/// (then a warning). A one-column CSV has no time stamps: `given` is its rate.
+pub fn resolve_sample_rate_hz(
+    path: &Path,
+    opts: &ReplayOptions,
+    given: Option<f64>,
+    force: bool,
+) -> Result<f64, ReplayError> {
+    let measured = estimate_sample_rate_hz(path, opts);
+    let Some(given) = given else {
+        return measured;
+    };
+    let measured = match measured {
+        Ok(m) => m,
+        Err(e) if force => {
+            tracing::warn!("{e}; evaluating at the forced {given} Hz");
+            return Ok(given);
+        }
+        Err(e) => return Err(e),
+    };
+    let diff = (given - measured).abs() / measured;
+    if diff <= RATE_TOLERANCE {
+        return Ok(given);
+    }
+    let message = format!(
+        "the given sample rate {given} Hz (--sample-rate-hz / sample_rate_hz) contradicts the \
+         file's time stamps, {measured} Hz ({:.1} % apart)",
+        diff * 100.0
+    );
+    if force {
+        tracing::warn!(file = %path.display(), "{message}; evaluating at {given} Hz as forced");
+        Ok(given)
+    } else {
+        Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "{message}; leave the rate out to use the file's, or add --force-sample-rate"
+            ),
+        })
+    }
 }
 
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
@@ -231,17 +370,20 @@ pub async fn run(
         let p = path.clone();
         let o = opts.clone();
         let reader = tokio::task::spawn_blocking(move || {
-            let it = match open_file(&p, &o) {
+            let mut it = match open_file(&p, &o) {
                 Ok(it) => it,
                 Err(e) => {
                     let _ = btx.blocking_send(Err(e));
                     return;
                 }
             };
-            for ev in it {
+            for ev in it.by_ref() {
                 if btx.blocking_send(ev).is_err() {
                     return;
                 }
+            }
+            if let Some(s) = it.bad_rows().summary(&p) {
+                tracing::warn!("{s}");
             }
         });
         let mut t_first: Option<f64> = None;

@@ -111,6 +111,14 @@ pub struct CanConfig {
     /// Longest reopen delay, ms.
     #[serde(default = "default_backoff_max_ms")]
     pub backoff_max_ms: u64,
+    /// The accelerometer's sample rate (frames of the signal per second), Hz: the rate the
+    /// models are discretised at in `run` (100–10000; default 1000).
+    #[serde(default = "default_can_rate_hz")]
+    pub sample_rate_hz: f64,
+}
+
+fn default_can_rate_hz() -> f64 {
+    1000.0
 }
 
 fn default_interface() -> String {
@@ -253,6 +261,7 @@ impl CanConfig {
             marker_extended: false,
             backoff_initial_ms: default_backoff_initial_ms(),
             backoff_max_ms: default_backoff_max_ms(),
+            sample_rate_hz: default_can_rate_hz(),
         }
     }
 
@@ -286,6 +295,13 @@ impl CanConfig {
             return Err(ConfigError::new(
                 field("interface"),
                 "interface name must be 1..=15 characters",
+            )
+            .into());
+        }
+        if !(100.0..=10_000.0).contains(&self.sample_rate_hz) {
+            return Err(ConfigError::new(
+                field("sample_rate_hz"),
+                format!("must be 100–10000 Hz, got {}", self.sample_rate_hz),
             )
             .into());
         }

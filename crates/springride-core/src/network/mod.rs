@@ -29,7 +29,7 @@ pub mod train;
 pub use lm::{Damping, EpochOutcome, LeastSquares, LevenbergMarquardt, LmConfig, LmStop};
 pub use metrics::{fit_stats, FitStats};
 pub use mlp::Mlp;
-pub use model::{LifeTransform, Model, Range, MODEL_FORMAT};
+pub use model::{Extrapolation, LifeTransform, Model, Range, TrainingRange, MODEL_FORMAT};
 pub use regression::LinearRegression;
 pub use split::{random_split, Division, Split};
 pub use table::{parse_table, read_table, Observation, SkippedRow, Table, TableFormat};

@@ -94,6 +94,28 @@ impl Range {
     }
 }
 
+/// The inputs a model was trained on (raw units), stored at training so that predictions
+/// outside them can be flagged as extrapolations.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainingRange {
+    pub natural_frequency_hz: Range,
+    pub blocks_to_failure: Range,
+}
+
+/// Which inputs of a prediction lie outside the training range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Extrapolation {
+    pub natural_frequency: bool,
+    pub life: bool,
+}
+
+impl Extrapolation {
+    /// Either input outside its training range.
+    pub fn any(self) -> bool {
+        self.natural_frequency || self.life
+    }
+}
+
 /// Network weights as stored in JSON: `w1[j][k]` (hidden j, input k: 0 = f_n, 1 = L(N)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
@@ -120,6 +142,9 @@ pub struct Model {
     weights: Weights,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     training: Option<TrainingRecord>,
+    /// Training input ranges; absent in model files written before it was stored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    training_range: Option<TrainingRange>,
 }
 
 impl Model {
@@ -144,9 +169,41 @@ impl Model {
                 b2: mlp.b2(),
             },
             training,
+            training_range: None,
         };
         m.validate()?;
         Ok(m)
+    }
+
+    /// The same model with its training input ranges stored.
+    pub fn with_training_range(mut self, range: TrainingRange) -> Self {
+        self.training_range = Some(range);
+        self
+    }
+
+    /// The training input ranges, when the model file stores them.
+    pub fn training_range(&self) -> Option<TrainingRange> {
+        self.training_range
+    }
+
+    /// Which inputs lie outside the training range: the stored [`TrainingRange`], else (an
+    /// older model file) the input scaling ranges, which `train` sets to the training data's
+    /// span of f_n and L(N).
+    pub fn extrapolation(&self, natural_frequency_hz: f64, life_blocks: f64) -> Extrapolation {
+        let inside = |r: &Range, x: f64| x >= r.min && x <= r.max;
+        match &self.training_range {
+            Some(t) => Extrapolation {
+                natural_frequency: !inside(&t.natural_frequency_hz, natural_frequency_hz),
+                life: !inside(&t.blocks_to_failure, life_blocks),
+            },
+            None => Extrapolation {
+                natural_frequency: !inside(&self.input_ranges[0], natural_frequency_hz),
+                life: !inside(
+                    &self.input_ranges[1],
+                    self.life_transform.apply(life_blocks),
+                ),
+            },
+        }
     }
 
     /// Reads and validates a model JSON file.

@@ -24,7 +24,7 @@
 use super::lm::{Damping, EpochOutcome, LeastSquares, LevenbergMarquardt, LmConfig, LmStop};
 use super::metrics::{fit_stats, FitStats};
 use super::mlp::{self, Mlp};
-use super::model::{LifeTransform, Model, Range};
+use super::model::{LifeTransform, Model, Range, TrainingRange};
 use super::regression::LinearRegression;
 use super::split::{random_split, Division, Split};
 use super::table::Observation;
@@ -532,7 +532,13 @@ pub fn train(
         data.input_ranges,
         data.target_range,
         Some(record.clone()),
-    )?;
+    )?
+    .with_training_range(TrainingRange {
+        natural_frequency_hz: Range::of(observations.iter().map(|o| o.natural_frequency_hz))
+            .unwrap_or(data.input_ranges[0]),
+        blocks_to_failure: Range::of(observations.iter().map(|o| o.blocks_to_failure))
+            .unwrap_or(Range { min: 0.0, max: 0.0 }),
+    });
     Ok(TrainReport { model, record })
 }
 
