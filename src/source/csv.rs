@@ -151,6 +151,10 @@ fn trim(mut b: &[u8]) -> &[u8] {
 /// A line to skip without counting it as a row: blank, or a `#` comment.
 #[inline]
 fn is_blank_or_comment(line: &[u8]) -> bool {
+    // Fast path: a data row starts with a digit or sign.
+    if line.first().is_some_and(|b| b.is_ascii_digit() || *b == b'-') {
+        return false;
+    }
     match trim(line).first() {
         None => true,
         Some(b) => *b == b'#',
@@ -158,25 +162,25 @@ fn is_blank_or_comment(line: &[u8]) -> bool {
 }
 
 /// Split `line` at commas into trimmed fields; returns the number of fields (which may exceed
-/// `MAX_COLUMNS`: only the first ones are stored).
+/// `MAX_COLUMNS`: only the first ones are stored). A plain byte loop: fields are a few bytes,
+/// shorter than a `memchr` call pays off for.
 #[inline]
 fn split_fields<'a>(line: &'a [u8], out: &mut [&'a [u8]; MAX_COLUMNS]) -> usize {
     let mut n = 0;
-    let mut rest = line;
-    loop {
-        let (field, next) = match memchr::memchr(b',', rest) {
-            Some(i) => (&rest[..i], Some(&rest[i + 1..])),
-            None => (rest, None),
-        };
-        if n < MAX_COLUMNS {
-            out[n] = trim(field);
-        }
-        n += 1;
-        match next {
-            Some(r) => rest = r,
-            None => return n,
+    let mut start = 0;
+    for (i, &b) in line.iter().enumerate() {
+        if b == b',' {
+            if n < MAX_COLUMNS {
+                out[n] = trim(&line[start..i]);
+            }
+            n += 1;
+            start = i + 1;
         }
     }
+    if n < MAX_COLUMNS {
+        out[n] = trim(&line[start..]);
+    }
+    n + 1
 }
 
 /// One line of the file, as a byte range of the block buffer.

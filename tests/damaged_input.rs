@@ -1,0 +1,480 @@
+//! Damaged and self-contradicting input through the `springride` binary (issue 13, input side):
+//! bad rows are counted, not fatal; implausible samples are skipped; a given sample rate that
+//! the time stamps contradict is an error naming both; extrapolated predictions are marked;
+//! `validate` checks what `run` checks; `analyze` memory stays bounded with many segments; a
+//! closed stdout ends a command quietly.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use assert_cmd::prelude::*;
+
+fn springride() -> Command {
+    Command::cargo_bin("springride").unwrap()
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run(args: &[&str]) -> Output {
+    springride()
+        .args(args)
+        .env("SPRINGRIDE_LOG", "warn")
+        .output()
+        .unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// JSON Lines of `analyze --format json`.
+fn jsonl(out: &Output) -> Vec<serde_json::Value> {
+    text(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A deterministic 1 kHz road-like signal (sum of sines, a few m/s²).
+fn accel(i: usize) -> f64 {
+    let t = i as f64 * 1e-3;
+    3.0 * (2.0 * std::f64::consts::PI * 1.3 * t).sin()
+        + 1.5 * (2.0 * std::f64::consts::PI * 11.0 * t + 0.4).sin()
+        + 0.4 * (2.0 * std::f64::consts::PI * 47.0 * t).cos()
+}
+
+/// `rows` rows of `time_s,accel_mps2`, time = i·`dt_unit` (1e-3 for seconds); `edit(i)` may
+/// replace a row's text (`Some("")` drops it).
+fn write_csv(
+    path: &Path,
+    rows: usize,
+    dt_unit: f64,
+    edit: impl Fn(usize) -> Option<String>,
+) -> PathBuf {
+    let mut s = String::from("time_s,accel_mps2\n");
+    for i in 0..rows {
+        match edit(i) {
+            Some(line) if line.is_empty() => {}
+            Some(line) => {
+                s.push_str(&line);
+                s.push('\n');
+            }
+            None => s.push_str(&format!("{},{}\n", i as f64 * dt_unit, accel(i))),
+        }
+    }
+    std::fs::write(path, s).unwrap();
+    path.to_path_buf()
+}
+
+#[test]
+fn one_bad_cell_in_10000_rows_is_counted_and_skipped_and_strict_refuses() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = write_csv(&dir.path().join("bad.csv"), 10_000, 1e-3, |i| match i {
+        1234 => Some("1.234,abc".into()),
+        5000 => Some(format!("5.0,{}", f64::NAN)),
+        _ => None,
+    });
+    let out = run(&[
+        "analyze",
+        bad.to_str().unwrap(),
+        "--segment",
+        "whole",
+        "--format",
+        "json",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let segs = jsonl(&out);
+    assert_eq!(segs.len(), 1);
+    let s = &segs[0];
+    assert_eq!(s["samples"], 9_998);
+    assert_eq!(s["bad_rows"], 2);
+    let q: Vec<&str> = s["quality"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert!(q.contains(&"bad_rows"), "{q:?}");
+    assert!(s["evaluated"].as_bool().unwrap());
+    assert!(s["variants"][0]["aw_mps2"].as_f64().unwrap() > 0.0);
+    let err = text(&out.stderr);
+    // Line numbers count the header: data row i is on line i + 2.
+    assert!(
+        err.contains("2 bad row(s)")
+            && err.contains("line 1236")
+            && err.contains("\"abc\"")
+            && err.contains("line 5002")
+            && err.contains("not finite"),
+        "{err}"
+    );
+
+    let strict = run(&[
+        "analyze",
+        bad.to_str().unwrap(),
+        "--segment",
+        "whole",
+        "--strict",
+    ]);
+    assert!(!strict.status.success());
+    let err = text(&strict.stderr);
+    assert!(
+        err.contains("line 1236") && err.contains("--strict"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bundled_candump_fixture_replays_through_the_cli() {
+    // The log has a junk line (`12X#0102`, line 12): it used to stop the whole file.
+    let log = root().join("fixtures/can/accel_fl.log");
+    let cfg = root().join("config/can.toml");
+    let out = run(&[
+        "analyze",
+        log.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let segs = jsonl(&out);
+    assert_eq!(segs.len(), 1);
+    assert_eq!(segs[0]["bad_rows"], 1);
+    // 12 frames of ID 0x123, one of them too short for the signal (a malformed frame).
+    assert_eq!(segs[0]["samples"], 10);
+    assert!(text(&out.stderr).contains("line 12"), "{}", text(&out.stderr));
+    let strict = run(&[
+        "analyze",
+        log.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--strict",
+    ]);
+    assert!(!strict.status.success());
+    assert!(text(&strict.stderr).contains("line 12"));
+}
+
+/// a_w etc. of the one segment of `analyze --segment whole --format json`.
+fn whole(path: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "analyze",
+        path.to_str().unwrap(),
+        "--segment",
+        "whole",
+        "--format",
+        "json",
+        "--stiffness-n-per-mm",
+        "14,24",
+    ];
+    args.extend_from_slice(extra);
+    let out = run(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    jsonl(&out).remove(0)
+}
+
+#[test]
+fn a_single_huge_sample_is_skipped_not_an_overflow() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 8_000;
+    let clean = write_csv(&dir.path().join("clean.csv"), n, 1e-3, |i| {
+        (i == 4321).then(String::new)
+    });
+    let reference = whole(&clean, &[]);
+    for spike in ["1e160", "1e300", "-1e300", "600"] {
+        let spiked = write_csv(&dir.path().join("spiked.csv"), n, 1e-3, |i| {
+            (i == 4321).then(|| format!("{},{spike}", i as f64 * 1e-3))
+        });
+        let s = whole(&spiked, &[]);
+        assert_eq!(s["out_of_range_samples"], 1, "{spike}");
+        assert!(s["quality"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|q| q == "out_of_range_samples"));
+        // Skipping the sample is the same as the row not being there: bit for bit.
+        for k in 0..2 {
+            let aw = s["variants"][k]["aw_mps2"].as_f64().unwrap();
+            assert!(aw.is_finite() && aw > 0.1, "{spike}: a_w {aw}");
+            assert_eq!(aw, reference["variants"][k]["aw_mps2"].as_f64().unwrap());
+            assert_eq!(
+                s["variants"][k]["damage"],
+                reference["variants"][k]["damage"]
+            );
+        }
+        let rms = s["input"]["rms_mps2"].as_f64().unwrap();
+        assert_eq!(rms, reference["input"]["rms_mps2"].as_f64().unwrap());
+        assert!(s["input"]["kurtosis"].as_f64().unwrap().is_finite());
+    }
+    // A wider sensor range keeps the 600 m/s² sample.
+    let cfg = dir.path().join("wide.toml");
+    std::fs::write(&cfg, "[analysis]\nmax_abs_accel_mps2 = 2000.0\n").unwrap();
+    let spiked = write_csv(&dir.path().join("spiked.csv"), n, 1e-3, |i| {
+        (i == 4321).then(|| format!("{},600", i as f64 * 1e-3))
+    });
+    let s = whole(&spiked, &["--config", cfg.to_str().unwrap()]);
+    assert!(s.get("out_of_range_samples").is_none());
+    assert!(s["input"]["rms_mps2"].as_f64().unwrap() > reference["input"]["rms_mps2"].as_f64().unwrap());
+}
+
+#[test]
+fn a_given_rate_that_contradicts_the_time_stamps_is_an_error_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = write_csv(&dir.path().join("khz.csv"), 6_000, 1e-3, |_| None);
+    let p = f.to_str().unwrap();
+    let out = run(&["analyze", p, "--sample-rate-hz", "500"]);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("500 Hz") && err.contains("1000 Hz") && err.contains("--force-sample-rate"),
+        "{err}"
+    );
+    // Within 1 %: accepted; forced: accepted with a warning.
+    assert!(run(&["analyze", p, "--sample-rate-hz", "1005"]).status.success());
+    let forced = run(&[
+        "analyze",
+        p,
+        "--sample-rate-hz",
+        "500",
+        "--force-sample-rate",
+    ]);
+    assert!(forced.status.success(), "{}", text(&forced.stderr));
+    assert!(text(&forced.stderr).contains("forced"));
+
+    // Milliseconds in the time column: a hint, not a stiffness-variant error.
+    let ms = write_csv(&dir.path().join("ms.csv"), 6_000, 1.0, |_| None);
+    let out = run(&["analyze", ms.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("milliseconds") && err.contains("ms.csv") && !err.contains("stiffness"),
+        "{err}"
+    );
+}
+
+#[test]
+fn live_sources_use_their_configured_rate() {
+    use springride::commands::run::model_sample_rate_hz;
+    let dir = tempfile::tempdir().unwrap();
+    let serial = dir.path().join("serial.toml");
+    std::fs::write(
+        &serial,
+        "[source]\nkind = \"serial\"\n[source.serial]\ndevice = \"/dev/ttyACM9\"\nsample_rate_hz = 500.0\n",
+    )
+    .unwrap();
+    let cfg = springride::config::Config::load(&serial).unwrap();
+    assert_eq!(model_sample_rate_hz(&cfg, false).unwrap(), 500.0);
+    let mut contradicting = cfg.clone();
+    contradicting.analysis.sample_rate_hz = Some(1000.0);
+    let e = model_sample_rate_hz(&contradicting, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("500") && e.contains("1000"), "{e}");
+    assert_eq!(model_sample_rate_hz(&contradicting, true).unwrap(), 1000.0);
+
+    let can_text = std::fs::read_to_string(root().join("config/can.toml"))
+        .unwrap()
+        .replace("fd = false", "fd = false\nsample_rate_hz = 2000.0");
+    let can = springride::config::Config::from_toml(&can_text, Path::new("can.toml")).unwrap();
+    assert_eq!(model_sample_rate_hz(&can, false).unwrap(), 2000.0);
+}
+
+fn train_model(dir: &Path) -> PathBuf {
+    let model = dir.join("model.json");
+    let out = springride()
+        .arg("train")
+        .arg(root().join("fixtures/paper_table2.csv"))
+        .arg("--out")
+        .arg(&model)
+        .args(["--seed", "3", "--restarts", "2", "--repeats", "1"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    model
+}
+
+#[test]
+fn predictions_outside_the_training_range_are_marked() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = train_model(dir.path());
+    let m = model.to_str().unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    // Table 2 spans f_n 0.92..1.81 Hz (approximately) and lives 4.92e2..8.33e8 blocks.
+    let tr = &v["training_range"];
+    assert!(tr["blocks_to_failure"]["min"].as_f64().unwrap() == 4.92e2, "{tr}");
+    assert!(tr["blocks_to_failure"]["max"].as_f64().unwrap() == 8.33e8, "{tr}");
+    let predict = |f: &str, n: &str, model: &str| {
+        run(&[
+            "predict",
+            "--model",
+            model,
+            "--natural-frequency-hz",
+            f,
+            "--life-blocks",
+            n,
+            "--json",
+        ])
+    };
+    let out = predict("5", "1e30", m);
+    assert!(out.status.success());
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["extrapolated"], true);
+    let err = text(&out.stderr);
+    assert!(err.contains("extrapolation") && err.contains("f_n 5 Hz") && err.contains("life"), "{err}");
+    let inside = predict("1.2", "1e5", m);
+    let j: serde_json::Value = serde_json::from_slice(&inside.stdout).unwrap();
+    assert_eq!(j["extrapolated"], false);
+    assert!(!text(&inside.stderr).contains("extrapolation"));
+
+    // An older model file without the range loads with a warning and is still checked.
+    let mut old = v.clone();
+    old.as_object_mut().unwrap().remove("training_range");
+    let old_path = dir.path().join("old.json");
+    std::fs::write(&old_path, old.to_string()).unwrap();
+    let out = predict("5", "1e30", old_path.to_str().unwrap());
+    assert!(out.status.success());
+    assert!(text(&out.stderr).contains("no training range"));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["extrapolated"], true);
+
+    // analyze --model marks each variant; a very stiff spring (f_n ≈ 3.3 Hz) is outside.
+    let out = run(&[
+        "analyze",
+        root().join("fixtures/rural.mcap").to_str().unwrap(),
+        "--segment",
+        "whole",
+        "--format",
+        "json",
+        "--model",
+        m,
+        "--stiffness-n-per-mm",
+        "20,150",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = jsonl(&out).remove(0);
+    assert_eq!(s["variants"][1]["extrapolated"], true);
+    assert!(s["variants"][0]["extrapolated"].is_boolean());
+    assert!(text(&out.stderr).contains("extrapolation"));
+}
+
+#[test]
+fn validate_checks_what_run_checks_at_start_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let good_csv = write_csv(&d.join("ok.csv"), 2_000, 1e-3, |_| None);
+    let validate = |toml: &str| {
+        let p = d.join("cfg.toml");
+        std::fs::write(&p, toml).unwrap();
+        run(&["validate", "--config", p.to_str().unwrap()])
+    };
+    let replay = |files: &str, analysis: &str| {
+        format!("[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{files}]\n[analysis]\n{analysis}")
+    };
+    let ok = validate(&replay(&format!("{:?}", good_csv), ""));
+    assert!(ok.status.success(), "{}", text(&ok.stderr));
+    for (what, toml, needle) in [
+        (
+            "missing replay file",
+            replay(&format!("{:?}, \"/nonexistent/x.csv\"", good_csv), ""),
+            "/nonexistent/x.csv",
+        ),
+        (
+            "missing model",
+            replay(&format!("{:?}", good_csv), "model = \"/nonexistent/m.json\"\n"),
+            "m.json",
+        ),
+        (
+            "missing segments file",
+            replay(
+                &format!("{:?}", good_csv),
+                "segments_file = \"/nonexistent/seg.csv\"\n",
+            ),
+            "seg.csv",
+        ),
+        (
+            "contradicting rate",
+            replay(&format!("{:?}", good_csv), "sample_rate_hz = 500.0\n"),
+            "500 Hz",
+        ),
+    ] {
+        let out = validate(&toml);
+        assert!(!out.status.success(), "{what}: validate passed");
+        let err = text(&out.stderr);
+        assert!(err.contains(needle), "{what}: {err}");
+    }
+    let serial =
+        "[source]\nkind = \"serial\"\n[source.serial]\ndevice = \"/dev/ttyNOPE42\"\n".to_string();
+    let out = validate(&serial);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("/dev/ttyNOPE42"));
+}
+
+/// Peak RSS (KiB) of a child, from `wait4`'s rusage.
+fn peak_rss_kib(mut cmd: Command) -> (i32, i64) {
+    let child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: waiting for our own child; rusage is a plain struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
+    assert_eq!(r, pid);
+    std::mem::forget(child);
+    (status, ru.ru_maxrss)
+}
+
+#[test]
+fn analyze_memory_is_bounded_with_6000_segments() {
+    // Every 10 ms segment evaluated (min_segment_s = 0): 6,000 × 10 variant results, which
+    // took 210 MB when analyze held them all.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("min0.toml");
+    std::fs::write(&cfg, "[analysis]\nmin_segment_s = 0.0\n").unwrap();
+    for format in ["json", "table"] {
+        let mut cmd = springride();
+        cmd.arg("analyze")
+            .arg(root().join("fixtures/residential.mcap"))
+            .args(["--segment", "0.01", "--format", format, "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(dir.path());
+        let (status, rss) = peak_rss_kib(cmd);
+        assert_eq!(status, 0);
+        assert!(rss < 50 * 1024, "{format}: peak RSS {rss} KiB");
+        let jsonl = std::fs::read_to_string(dir.path().join("results.jsonl")).unwrap();
+        assert_eq!(jsonl.lines().count(), 6_000);
+        let csv = std::fs::read_to_string(dir.path().join("segments.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 6_000 * 10);
+    }
+}
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    for args in [
+        vec!["inspect", "fixtures/rural.mcap", "fixtures/residential.mcap"],
+        vec!["analyze", "fixtures/rural.mcap", "--segment", "1", "--format", "json"],
+    ] {
+        let mut child = springride()
+            .current_dir(root())
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = text(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(
+            out.status.success() || out.status.signal() == Some(libc::SIGPIPE),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+    }
+}
