@@ -163,7 +163,11 @@ pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<Fi
         .map_err(|e| RecordError::io(path, e))?;
     Ok(mcap::io::MessageReader::new_with_options(
         BufReader::with_capacity(256 * 1024, file),
-        LinearReaderOptions::default().with_skip_end_magic(true),
+        // A chunk's (de)compressed length is input: without a limit a flipped length field
+        // makes the mcap crate allocate it (30 GB seen by tests/fuzz_parsers.rs) and abort.
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(MAX_CHUNK as usize),
     ))
 }
 

@@ -1,0 +1,367 @@
+//! Structured fuzzing of every parser that takes outside bytes: the serial binary and ASCII
+//! decoders, CSV, candump, DBC, the config, the MCAP reader (and `inspect`). Inputs are valid
+//! seeds (fixtures, encoder output) put through random mutations — byte flips, insertions,
+//! deletions, truncations, duplicated ranges, splices of two seeds — plus raw random bytes.
+//! Every input must give a result or an error: no panic, bounded buffers, every byte counted.
+//!
+//! Runs under `cargo test` with a small budget (a few seconds); `.ci/run` sets
+//! `SPRINGRIDE_FUZZ_SCALE=10` for a bounded longer run (about a minute), and a long campaign is
+//! `SPRINGRIDE_FUZZ_SCALE=1000 cargo test --release --test fuzz_parsers` (see fuzz/README.md). Failing inputs found by proptest are kept in
+//! `tests/fuzz_parsers.proptest-regressions`; inputs worth keeping as files go into
+//! `fuzz/corpus/<target>/`, which [`corpus_regressions`] replays on every run.
+//!
+//! Why not cargo-fuzz / cargo-afl: both need a nightly compiler (sanitizer coverage) or a
+//! separately installed tool; CI builds with the stable toolchain only, so the fuzzer here is
+//! structured (proptest) rather than coverage-guided.
+
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
+use springride::source::protocol::{
+    encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues,
+    FrameDecoder, LineDecoder,
+};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Cases per target: its default times `SPRINGRIDE_FUZZ_SCALE` (default 1).
+fn cases(default: u32) -> u32 {
+    let scale: u32 = std::env::var("SPRINGRIDE_FUZZ_SCALE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    default.saturating_mul(scale.max(1))
+}
+
+/// One mutation of a byte string.
+#[derive(Debug, Clone)]
+enum Op {
+    Flip(usize, u8),
+    Insert(usize, Vec<u8>),
+    Delete(usize, usize),
+    Truncate(usize),
+    Duplicate(usize, usize),
+    SetByte(usize, u8),
+}
+
+fn op() -> impl Strategy<Value = Op> {
+    let pos = any::<usize>();
+    prop_oneof![
+        (pos.clone(), 1u8..=255).prop_map(|(p, b)| Op::Flip(p, b)),
+        (pos.clone(), proptest::collection::vec(any::<u8>(), 1..16))
+            .prop_map(|(p, v)| Op::Insert(p, v)),
+        (pos.clone(), 1usize..64).prop_map(|(p, n)| Op::Delete(p, n)),
+        pos.clone().prop_map(Op::Truncate),
+        (pos.clone(), 1usize..256).prop_map(|(p, n)| Op::Duplicate(p, n)),
+        (
+            pos,
+            prop_oneof![
+                Just(0u8),
+                Just(0xff),
+                Just(b'\n'),
+                Just(b','),
+                Just(b'#'),
+                Just(b'"'),
+                Just(b'='),
+                Just(b'['),
+                Just(0x80)
+            ]
+        )
+            .prop_map(|(p, b)| Op::SetByte(p, b)),
+    ]
+}
+
+fn mutate(seed: &[u8], ops: &[Op]) -> Vec<u8> {
+    let mut v = seed.to_vec();
+    for op in ops {
+        let n = v.len();
+        let at = |p: usize| if n == 0 { 0 } else { p % (n + 1) };
+        match op {
+            Op::Flip(p, b) if n > 0 => v[p % n] ^= b,
+            Op::SetByte(p, b) if n > 0 => v[p % n] = *b,
+            Op::Insert(p, bytes) => {
+                let i = at(*p);
+                v.splice(i..i, bytes.iter().copied());
+            }
+            Op::Delete(p, len) if n > 0 => {
+                let i = p % n;
+                v.drain(i..(i + len).min(n));
+            }
+            Op::Truncate(p) => v.truncate(at(*p)),
+            Op::Duplicate(p, len) if n > 0 => {
+                let i = p % n;
+                let chunk: Vec<u8> = v[i..(i + len).min(n)].to_vec();
+                v.splice(i..i, chunk);
+            }
+            _ => {}
+        }
+    }
+    v
+}
+
+/// An input: one of the seeds mutated, two seeds spliced, or raw bytes.
+fn input(seeds: Vec<Vec<u8>>) -> impl Strategy<Value = Vec<u8>> {
+    let n = seeds.len();
+    let s1 = seeds.clone();
+    let s2 = seeds;
+    prop_oneof![
+        6 => (0..n, proptest::collection::vec(op(), 0..8))
+            .prop_map(move |(i, ops)| mutate(&s1[i], &ops)),
+        2 => (0..n, 0..n, any::<usize>(), any::<usize>()).prop_map(move |(a, b, p, q)| {
+            let (a, b) = (&s2[a], &s2[b]);
+            let mut v = a[..p % (a.len() + 1)].to_vec();
+            v.extend_from_slice(&b[q % (b.len() + 1)..]);
+            v
+        }),
+        1 => proptest::collection::vec(any::<u8>(), 0..512),
+    ]
+}
+
+fn read(p: &str) -> Vec<u8> {
+    std::fs::read(root().join(p)).unwrap()
+}
+
+// ---- targets (also used by the corpus replay) -------------------------------------------------
+
+fn serial_binary(bytes: &[u8]) {
+    let mut d = FrameDecoder::new(0.01);
+    let mut n = 0u64;
+    // Fed in uneven pieces, as a serial port delivers them.
+    for piece in bytes.chunks(7) {
+        d.push_bytes(piece, &mut |_| n += 1);
+        assert!(
+            d.buffered() <= 4 * springride::source::protocol::MAX_FRAME,
+            "buffer grew to {}",
+            d.buffered()
+        );
+    }
+    d.finish(&mut |_| n += 1);
+    let s = d.stats();
+    assert_eq!(s.bytes_in, bytes.len() as u64);
+    assert!(s.bytes_skipped <= s.bytes_in);
+    assert!(s.samples + s.markers <= n);
+}
+
+fn serial_ascii(bytes: &[u8]) {
+    let mut d = LineDecoder::new();
+    let mut n = 0u64;
+    for piece in bytes.chunks(5) {
+        d.push_bytes(piece, &mut |_| n += 1);
+    }
+    d.finish(&mut |_| n += 1);
+    let s = d.stats();
+    assert_eq!(s.bytes_in, bytes.len() as u64);
+    assert!(s.bytes_skipped <= s.bytes_in);
+}
+
+fn with_file<R>(name: &str, bytes: &[u8], f: impl FnOnce(&Path) -> R) -> R {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join(name);
+    std::fs::write(&p, bytes).unwrap();
+    f(&p)
+}
+
+fn csv(bytes: &[u8]) {
+    for rate in [None, Some(1000.0)] {
+        with_file("in.csv", bytes, |p| {
+            if let Ok(r) = springride::source::csv::CsvReader::open(p, rate) {
+                let mut items = 0usize;
+                for ev in r {
+                    if let Err(e) = &ev {
+                        // Every row error names its line.
+                        assert!(!e.is_row_error() || e.line().is_some());
+                    }
+                    items += 1;
+                    assert!(items <= 2 * bytes.len() + 2, "more events than bytes");
+                }
+            }
+        });
+    }
+}
+
+fn can_config() -> springride::source::can::CanConfig {
+    let text = std::fs::read_to_string(root().join("config/can.toml")).unwrap();
+    let cfg = springride::config::Config::from_toml(&text, Path::new("can.toml")).unwrap();
+    cfg.source.can.unwrap()
+}
+
+fn candump(bytes: &[u8]) {
+    let cfg = can_config();
+    with_file("in.log", bytes, |p| {
+        if let Ok(r) = springride::source::candump::CandumpReader::open(p, &cfg) {
+            let mut items = 0usize;
+            for _ in r {
+                items += 1;
+                assert!(items <= 200 * bytes.len() + 2, "more events than bytes");
+            }
+        }
+    });
+}
+
+fn dbc(bytes: &[u8]) {
+    let text = String::from_utf8_lossy(bytes);
+    let _ = springride::source::can::dbc::DbcFile::parse(Path::new("fuzz.dbc"), &text);
+}
+
+fn config(bytes: &[u8]) {
+    let text = String::from_utf8_lossy(bytes);
+    if let Ok(cfg) = springride::config::Config::from_toml(&text, Path::new("fuzz.toml")) {
+        // A config that loads is valid: validating it again cannot fail.
+        cfg.validate().expect("a loaded config validates");
+    }
+}
+
+fn mcap(bytes: &[u8]) {
+    with_file("in.mcap", bytes, |p| {
+        if let Ok(mut r) = springride::record::read_events(p) {
+            let mut n = 0usize;
+            for _ in r.by_ref() {
+                n += 1;
+                assert!(n <= bytes.len() + 1, "more events than bytes");
+            }
+        }
+        let _ = springride::record::inspect_file(p);
+    });
+}
+
+// ---- seeds -------------------------------------------------------------------------------------
+
+fn binary_seeds() -> Vec<Vec<u8>> {
+    let mut a = Vec::new();
+    for i in 0..6u32 {
+        a.extend(encode_sample(
+            i,
+            u64::from(i) * 1000,
+            AxisValues::I16 {
+                ax: Some(3),
+                ay: None,
+                az: -981 + i as i16,
+            },
+        ));
+    }
+    a.extend(encode_marker(7000, "rural"));
+    let mut b = Vec::new();
+    for i in 0..4u32 {
+        b.extend(encode_sample(
+            i,
+            u64::from(i) * 1000,
+            AxisValues::F32 {
+                ax: Some(0.5),
+                ay: Some(-0.5),
+                az: 9.81,
+            },
+        ));
+    }
+    vec![a, b]
+}
+
+fn ascii_seeds() -> Vec<Vec<u8>> {
+    let mut a = String::new();
+    for i in 0..6u64 {
+        a.push_str(&encode_ascii_sample(i * 1000, Some(0.1), Some(0.2), 9.8));
+    }
+    a.push_str(&encode_ascii_marker(6000, "residential"));
+    vec![a.into_bytes(), b"# comment\n\n0,1.0\n".to_vec()]
+}
+
+fn csv_seeds() -> Vec<Vec<u8>> {
+    [
+        "bad_rows.csv",
+        "header_gap.csv",
+        "no_header.csv",
+        "single_column.csv",
+        "three_axis.csv",
+    ]
+    .iter()
+    .map(|f| read(&format!("fixtures/csv/{f}")))
+    .collect()
+}
+
+fn config_seeds() -> Vec<Vec<u8>> {
+    ["can", "replay", "serial", "synthetic"]
+        .iter()
+        .map(|f| read(&format!("config/{f}.toml")))
+        .collect()
+}
+
+/// A small MCAP written by the recorder (2 s of the synthetic road).
+fn mcap_seeds() -> Vec<Vec<u8>> {
+    use assert_cmd::prelude::*;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("s.mcap");
+    std::process::Command::cargo_bin("springride")
+        .unwrap()
+        .args(["synth", "--road", "rural", "--seconds", "0.3", "--seed", "4"])
+        .arg(&p)
+        .assert()
+        .success();
+    vec![std::fs::read(p).unwrap()]
+}
+
+macro_rules! fuzz_target {
+    ($name:ident, $seeds:expr, $target:ident, $default:expr) => {
+        #[test]
+        fn $name() {
+            let seeds = $seeds;
+            let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+                cases: cases($default),
+                failure_persistence: Some(Box::new(
+                    proptest::test_runner::FileFailurePersistence::SourceParallel(
+                        "proptest-regressions",
+                    ),
+                )),
+                ..ProptestConfig::default()
+            });
+            for s in &seeds {
+                $target(s);
+            }
+            let result = runner.run(&input(seeds), |bytes| {
+                $target(&bytes);
+                Ok(())
+            });
+            if let Err(e) = result {
+                panic!("{}: {e}", stringify!($target));
+            }
+        }
+    };
+}
+
+fuzz_target!(fuzz_serial_binary, binary_seeds(), serial_binary, 2000);
+fuzz_target!(fuzz_serial_ascii, ascii_seeds(), serial_ascii, 2000);
+fuzz_target!(fuzz_csv, csv_seeds(), csv, 400);
+fuzz_target!(fuzz_candump, vec![read("fixtures/can/accel_fl.log")], candump, 400);
+fuzz_target!(fuzz_dbc, vec![read("fixtures/can/accel.dbc")], dbc, 400);
+fuzz_target!(fuzz_config, config_seeds(), config, 400);
+fuzz_target!(fuzz_mcap, mcap_seeds(), mcap, 150);
+
+/// Every file kept in `fuzz/corpus/<target>/` goes through its target again.
+#[test]
+fn corpus_regressions() {
+    let dir = root().join("fuzz/corpus");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let target_dir = entry.unwrap().path();
+        let target = target_dir.file_name().unwrap().to_string_lossy().into_owned();
+        let f: fn(&[u8]) = match target.as_str() {
+            "serial_binary" => serial_binary,
+            "serial_ascii" => serial_ascii,
+            "csv" => csv,
+            "candump" => candump,
+            "dbc" => dbc,
+            "config" => config,
+            "mcap" => mcap,
+            other => panic!("fuzz/corpus/{other}: unknown target"),
+        };
+        for file in std::fs::read_dir(&target_dir).unwrap() {
+            let p = file.unwrap().path();
+            if p.extension().is_some_and(|e| e == "md") {
+                continue;
+            }
+            f(&std::fs::read(&p).unwrap());
+            n += 1;
+        }
+    }
+    assert!(n > 0, "no corpus files under {}", dir.display());
+}
