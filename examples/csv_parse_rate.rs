@@ -3,8 +3,8 @@
 //! `cargo run --release --example csv_parse_rate -- FILE.csv` (e.g. the one-hour file of
 //! `springride synth --road rural --seconds 3600 --seed 9 /tmp/hour.csv`).
 
-use springride::source::csv::CsvReader;
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::sources::csv::CsvReader;
 
 fn main() {
     let Some(path) = std::env::args().nth(1) else {

@@ -7,8 +7,8 @@
 use std::path::Path;
 
 use proptest::prelude::*;
-use springride::source::csv::{parse_f64, CsvError, CsvReader};
-use springride::source::SourceEvent;
+use springride::event::SourceEvent;
+use springride::sources::csv::{parse_f64, CsvError, CsvReader};
 
 /// What a reader yields, reduced to comparable facts.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,18 +82,29 @@ fn reference(bytes: &[u8], rate: Option<f64>) -> Result<Vec<Item>, String> {
             .collect();
         let find = |alts: &[&str]| names.iter().position(|n| alts.contains(&n.as_str()));
         let known = [
-            "time_s", "t_s", "time", "ax_mps2", "ax", "ay_mps2", "ay", "accel_mps2", "az_mps2",
-            "az", "accel",
+            "time_s",
+            "t_s",
+            "time",
+            "ax_mps2",
+            "ax",
+            "ay_mps2",
+            "ay",
+            "accel_mps2",
+            "az_mps2",
+            "az",
+            "accel",
         ];
         if names.iter().any(|n| !known.contains(&n.as_str())) {
             return Err("header".into());
         }
-        let slot = |n: &str| known.iter().position(|k| *k == n).map(|i| match i {
-            0..=2 => 0,
-            3 | 4 => 1,
-            5 | 6 => 2,
-            _ => 3,
-        });
+        let slot = |n: &str| {
+            known.iter().position(|k| *k == n).map(|i| match i {
+                0..=2 => 0,
+                3 | 4 => 1,
+                5 | 6 => 2,
+                _ => 3,
+            })
+        };
         let mut seen = [0; 4];
         for n in &names {
             if let Some(s) = slot(n) {
@@ -307,7 +318,10 @@ fn long_random_file_equals_reference_across_block_boundaries() {
     let got = fast(&p, None).unwrap();
     assert_eq!(got, reference(text.as_bytes(), None).unwrap());
     assert!(got.iter().filter(|i| matches!(i, Item::Bad(_))).count() > 100);
-    assert!(matches!(got.last(), Some(Item::Sample(_, 99_999_500_000, _, _, _))));
+    assert!(matches!(
+        got.last(),
+        Some(Item::Sample(_, 99_999_500_000, _, _, _))
+    ));
 }
 
 #[test]
@@ -328,7 +342,10 @@ fn truncated_last_line_is_a_counted_bad_row() {
     assert_eq!(errs.len(), 1);
     assert!(errs[0].is_row_error());
     let msg = errs[0].to_string();
-    assert!(msg.contains("line 4") && msg.contains("truncated last line"), "{msg}");
+    assert!(
+        msg.contains("line 4") && msg.contains("truncated last line"),
+        "{msg}"
+    );
 
     // A line over the 1 MiB block is one bad row; reading goes on after it.
     let long = dir.path().join("long.csv");

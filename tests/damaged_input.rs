@@ -144,7 +144,11 @@ fn bundled_candump_fixture_replays_through_the_cli() {
     assert_eq!(segs[0]["bad_rows"], 1);
     // 12 frames of ID 0x123, one of them too short for the signal (a malformed frame).
     assert_eq!(segs[0]["samples"], 10);
-    assert!(text(&out.stderr).contains("line 12"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("line 12"),
+        "{}",
+        text(&out.stderr)
+    );
     let strict = run(&[
         "analyze",
         log.to_str().unwrap(),
@@ -215,7 +219,9 @@ fn a_single_huge_sample_is_skipped_not_an_overflow() {
     });
     let s = whole(&spiked, &["--config", cfg.to_str().unwrap()]);
     assert!(s.get("out_of_range_samples").is_none());
-    assert!(s["input"]["rms_mps2"].as_f64().unwrap() > reference["input"]["rms_mps2"].as_f64().unwrap());
+    assert!(
+        s["input"]["rms_mps2"].as_f64().unwrap() > reference["input"]["rms_mps2"].as_f64().unwrap()
+    );
 }
 
 #[test]
@@ -231,7 +237,9 @@ fn a_given_rate_that_contradicts_the_time_stamps_is_an_error_naming_both() {
         "{err}"
     );
     // Within 1 %: accepted; forced: accepted with a warning.
-    assert!(run(&["analyze", p, "--sample-rate-hz", "1005"]).status.success());
+    assert!(run(&["analyze", p, "--sample-rate-hz", "1005"])
+        .status
+        .success());
     let forced = run(&[
         "analyze",
         p,
@@ -303,8 +311,14 @@ fn predictions_outside_the_training_range_are_marked() {
         serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
     // Table 2 spans f_n 0.92..1.81 Hz (approximately) and lives 4.92e2..8.33e8 blocks.
     let tr = &v["training_range"];
-    assert!(tr["blocks_to_failure"]["min"].as_f64().unwrap() == 4.92e2, "{tr}");
-    assert!(tr["blocks_to_failure"]["max"].as_f64().unwrap() == 8.33e8, "{tr}");
+    assert!(
+        tr["blocks_to_failure"]["min"].as_f64().unwrap() == 4.92e2,
+        "{tr}"
+    );
+    assert!(
+        tr["blocks_to_failure"]["max"].as_f64().unwrap() == 8.33e8,
+        "{tr}"
+    );
     let predict = |f: &str, n: &str, model: &str| {
         run(&[
             "predict",
@@ -322,7 +336,10 @@ fn predictions_outside_the_training_range_are_marked() {
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["extrapolated"], true);
     let err = text(&out.stderr);
-    assert!(err.contains("extrapolation") && err.contains("f_n 5 Hz") && err.contains("life"), "{err}");
+    assert!(
+        err.contains("extrapolation") && err.contains("f_n 5 Hz") && err.contains("life"),
+        "{err}"
+    );
     let inside = predict("1.2", "1e5", m);
     let j: serde_json::Value = serde_json::from_slice(&inside.stdout).unwrap();
     assert_eq!(j["extrapolated"], false);
@@ -382,7 +399,10 @@ fn validate_checks_what_run_checks_at_start_up() {
         ),
         (
             "missing model",
-            replay(&format!("{:?}", good_csv), "model = \"/nonexistent/m.json\"\n"),
+            replay(
+                &format!("{:?}", good_csv),
+                "model = \"/nonexistent/m.json\"\n",
+            ),
             "m.json",
         ),
         (
@@ -411,21 +431,25 @@ fn validate_checks_what_run_checks_at_start_up() {
     assert!(text(&out.stderr).contains("/dev/ttyNOPE42"));
 }
 
-/// Peak RSS (KiB) of a child, from `wait4`'s rusage.
-fn peak_rss_kib(mut cmd: Command) -> (i32, i64) {
-    let child = cmd
+/// Exit status and peak RSS (KiB) of `springride ARGS`, as GNU time reports it. Measured
+/// through `/usr/bin/time` (installed by .ci/run) rather than this process's `wait4`: a child
+/// forked from the big test process starts with the parent's resident pages counted.
+fn peak_rss_kib(args: &[&std::ffi::OsStr]) -> (bool, i64) {
+    let bin = assert_cmd::cargo::cargo_bin("springride");
+    let out = Command::new("/usr/bin/time")
+        .arg("-v")
+        .arg(bin)
+        .args(args)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: waiting for our own child; rusage is a plain struct we own.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
-    assert_eq!(r, pid);
-    std::mem::forget(child);
-    (status, ru.ru_maxrss)
+        .output()
+        .expect("/usr/bin/time (Debian package `time`)");
+    let err = text(&out.stderr);
+    let rss = err
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("Maximum resident set size (kbytes):"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no RSS in {err}"));
+    (out.status.success(), rss)
 }
 
 #[test]
@@ -435,16 +459,22 @@ fn analyze_memory_is_bounded_with_6000_segments() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("min0.toml");
     std::fs::write(&cfg, "[analysis]\nmin_segment_s = 0.0\n").unwrap();
+    let input = root().join("fixtures/residential.mcap");
     for format in ["json", "table"] {
-        let mut cmd = springride();
-        cmd.arg("analyze")
-            .arg(root().join("fixtures/residential.mcap"))
-            .args(["--segment", "0.01", "--format", format, "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(dir.path());
-        let (status, rss) = peak_rss_kib(cmd);
-        assert_eq!(status, 0);
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "analyze".as_ref(),
+            input.as_os_str(),
+            "--segment".as_ref(),
+            "0.01".as_ref(),
+            "--format".as_ref(),
+            format.as_ref(),
+            "--config".as_ref(),
+            cfg.as_os_str(),
+            "--out".as_ref(),
+            dir.path().as_os_str(),
+        ];
+        let (ok, rss) = peak_rss_kib(&args);
+        assert!(ok);
         assert!(rss < 50 * 1024, "{format}: peak RSS {rss} KiB");
         let jsonl = std::fs::read_to_string(dir.path().join("results.jsonl")).unwrap();
         assert_eq!(jsonl.lines().count(), 6_000);
@@ -457,8 +487,19 @@ fn analyze_memory_is_bounded_with_6000_segments() {
 fn a_closed_stdout_ends_the_command_quietly() {
     use std::os::unix::process::ExitStatusExt;
     for args in [
-        vec!["inspect", "fixtures/rural.mcap", "fixtures/residential.mcap"],
-        vec!["analyze", "fixtures/rural.mcap", "--segment", "1", "--format", "json"],
+        vec![
+            "inspect",
+            "fixtures/rural.mcap",
+            "fixtures/residential.mcap",
+        ],
+        vec![
+            "analyze",
+            "fixtures/rural.mcap",
+            "--segment",
+            "1",
+            "--format",
+            "json",
+        ],
     ] {
         let mut child = springride()
             .current_dir(root())

@@ -17,7 +17,7 @@
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
-use springride::source::protocol::{
+use springride::codec::serial::{
     encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues,
     FrameDecoder, LineDecoder,
 };
@@ -132,7 +132,7 @@ fn serial_binary(bytes: &[u8]) {
     for piece in bytes.chunks(7) {
         d.push_bytes(piece, &mut |_| n += 1);
         assert!(
-            d.buffered() <= 4 * springride::source::protocol::MAX_FRAME,
+            d.buffered() <= 4 * springride::codec::serial::MAX_FRAME,
             "buffer grew to {}",
             d.buffered()
         );
@@ -166,7 +166,7 @@ fn with_file<R>(name: &str, bytes: &[u8], f: impl FnOnce(&Path) -> R) -> R {
 fn csv(bytes: &[u8]) {
     for rate in [None, Some(1000.0)] {
         with_file("in.csv", bytes, |p| {
-            if let Ok(r) = springride::source::csv::CsvReader::open(p, rate) {
+            if let Ok(r) = springride::sources::csv::CsvReader::open(p, rate) {
                 let mut items = 0usize;
                 for ev in r {
                     if let Err(e) = &ev {
@@ -181,7 +181,7 @@ fn csv(bytes: &[u8]) {
     }
 }
 
-fn can_config() -> springride::source::can::CanConfig {
+fn can_config() -> springride::sources::can::CanConfig {
     let text = std::fs::read_to_string(root().join("config/can.toml")).unwrap();
     let cfg = springride::config::Config::from_toml(&text, Path::new("can.toml")).unwrap();
     cfg.source.can.unwrap()
@@ -190,7 +190,7 @@ fn can_config() -> springride::source::can::CanConfig {
 fn candump(bytes: &[u8]) {
     let cfg = can_config();
     with_file("in.log", bytes, |p| {
-        if let Ok(r) = springride::source::candump::CandumpReader::open(p, &cfg) {
+        if let Ok(r) = springride::sources::candump::CandumpReader::open(p, &cfg) {
             let mut items = 0usize;
             for _ in r {
                 items += 1;
@@ -202,7 +202,7 @@ fn candump(bytes: &[u8]) {
 
 fn dbc(bytes: &[u8]) {
     let text = String::from_utf8_lossy(bytes);
-    let _ = springride::source::can::dbc::DbcFile::parse(Path::new("fuzz.dbc"), &text);
+    let _ = springride::codec::dbc::DbcFile::parse(Path::new("fuzz.dbc"), &text);
 }
 
 fn config(bytes: &[u8]) {
@@ -215,14 +215,14 @@ fn config(bytes: &[u8]) {
 
 fn mcap(bytes: &[u8]) {
     with_file("in.mcap", bytes, |p| {
-        if let Ok(mut r) = springride::record::read_events(p) {
+        if let Ok(mut r) = springride::recording::read_events(p) {
             let mut n = 0usize;
             for _ in r.by_ref() {
                 n += 1;
                 assert!(n <= bytes.len() + 1, "more events than bytes");
             }
         }
-        let _ = springride::record::inspect_file(p);
+        let _ = springride::recording::inspect_file(p);
     });
 }
 
@@ -293,7 +293,15 @@ fn mcap_seeds() -> Vec<Vec<u8>> {
     let p = dir.path().join("s.mcap");
     std::process::Command::cargo_bin("springride")
         .unwrap()
-        .args(["synth", "--road", "rural", "--seconds", "0.3", "--seed", "4"])
+        .args([
+            "synth",
+            "--road",
+            "rural",
+            "--seconds",
+            "0.3",
+            "--seed",
+            "4",
+        ])
         .arg(&p)
         .assert()
         .success();
@@ -331,7 +339,12 @@ macro_rules! fuzz_target {
 fuzz_target!(fuzz_serial_binary, binary_seeds(), serial_binary, 2000);
 fuzz_target!(fuzz_serial_ascii, ascii_seeds(), serial_ascii, 2000);
 fuzz_target!(fuzz_csv, csv_seeds(), csv, 400);
-fuzz_target!(fuzz_candump, vec![read("fixtures/can/accel_fl.log")], candump, 400);
+fuzz_target!(
+    fuzz_candump,
+    vec![read("fixtures/can/accel_fl.log")],
+    candump,
+    400
+);
 fuzz_target!(fuzz_dbc, vec![read("fixtures/can/accel.dbc")], dbc, 400);
 fuzz_target!(fuzz_config, config_seeds(), config, 400);
 fuzz_target!(fuzz_mcap, mcap_seeds(), mcap, 150);
@@ -343,7 +356,11 @@ fn corpus_regressions() {
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let target_dir = entry.unwrap().path();
-        let target = target_dir.file_name().unwrap().to_string_lossy().into_owned();
+        let target = target_dir
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
         let f: fn(&[u8]) = match target.as_str() {
             "serial_binary" => serial_binary,
             "serial_ascii" => serial_ascii,

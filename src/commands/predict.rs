@@ -80,7 +80,7 @@ fn extrapolation_warning(model: &Model, f: f64, n: f64) -> Option<String> {
 
 /// Run `springride predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = crate::commands::analyze::load_model_file(&args.model)?;
+    let model = crate::commands::shared::load_model_file(&args.model)?;
     match (args.csv, args.natural_frequency_hz, args.life_blocks) {
         (Some(path), _, _) => batch(&model, &path),
         (None, Some(f), Some(n)) => {

@@ -15,13 +15,16 @@ use anyhow::Context;
 use sd_notify::NotifyState;
 use tokio::sync::mpsc;
 
-use super::analyze::{load_config, load_model, AnalysisFlags};
+use super::shared::{load_config, load_model, AnalysisFlags};
+use crate::clock::{Clock, SystemClock};
 use crate::config::{Config, SourceKind};
-use crate::pipeline::Evaluator;
-use crate::record::{RecorderHandle, RecorderTask};
-use crate::report;
-use crate::source::replay::{resolve_sample_rate_hz, ReplayOptions, RATE_TOLERANCE};
-use crate::source::{self, DiagnosticKind, SourceEvent};
+use crate::evaluate::evaluator::Evaluator;
+use crate::evaluate::report;
+use crate::event::{DiagnosticKind, SourceEvent};
+use crate::recording::TaskOptions;
+use crate::recording::{RecorderHandle, RecorderTask};
+use crate::sources::replay::{resolve_sample_rate_hz, ReplayOptions, RATE_TOLERANCE};
+use crate::sources::{self, Shutdown, SourceContext};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
@@ -85,7 +88,7 @@ pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
         ),
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            let opts = ReplayOptions::from_config(cfg);
+            let opts = cfg.replay_options();
             let given = r.sample_rate_hz.or(given);
             return Ok(resolve_sample_rate_hz(&r.files[0], &opts, given, force)?);
         }
@@ -98,7 +101,11 @@ pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
             "source.serial.sample_rate_hz",
         ),
         SourceKind::Can => (
-            cfg.source.can.as_ref().context("[source.can]")?.sample_rate_hz,
+            cfg.source
+                .can
+                .as_ref()
+                .context("[source.can]")?
+                .sample_rate_hz,
             "source.can.sample_rate_hz",
         ),
     };
@@ -108,7 +115,10 @@ pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
                 "the given sample rate {g} Hz (--sample-rate-hz / analysis.sample_rate_hz) \
                  contradicts {what} = {source_fs} Hz"
             );
-            anyhow::ensure!(force, "{msg}; add --force-sample-rate to evaluate at {g} Hz");
+            anyhow::ensure!(
+                force,
+                "{msg}; add --force-sample-rate to evaluate at {g} Hz"
+            );
             tracing::warn!("{msg}; evaluating at {g} Hz as forced");
             Ok(g)
         }
@@ -117,28 +127,29 @@ pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
     }
 }
 
-/// Spawn the configured source; it sends into `tx` until `tx`'s receiver is dropped.
-fn spawn_source(
-    cfg: &Config,
-    tx: mpsc::Sender<SourceEvent>,
-) -> tokio::task::JoinHandle<anyhow::Result<()>> {
+/// Spawn the configured source; it sends into `ctx.tx` until the receiver is dropped or
+/// `ctx.shutdown` is requested.
+fn spawn_source(cfg: &Config, ctx: SourceContext) -> tokio::task::JoinHandle<anyhow::Result<()>> {
     let src = cfg.source.clone();
-    let opts = ReplayOptions::from_config(cfg);
+    let opts = ReplayOptions {
+        clock: ctx.clock.clone(),
+        ..cfg.replay_options()
+    };
     tokio::spawn(async move {
         match src.kind {
             SourceKind::Serial => {
                 let c = src.serial.context("[source.serial]")?;
-                source::serial::run(c, tx).await?;
+                sources::serial::run(c, ctx).await?;
             }
             SourceKind::Can => {
                 let c = src.can.context("[source.can]")?;
-                source::can::run(c, tx).await?;
+                sources::can::run(c, ctx).await?;
             }
             SourceKind::Replay => {
                 let r = src.replay.context("[source.replay]")?;
-                source::replay::run(r.files, opts, r.speed, tx).await?;
+                sources::replay::run(r.files, opts, r.speed, ctx).await?;
             }
-            SourceKind::Synthetic => source::synthetic::run(src.synthetic, tx).await?,
+            SourceKind::Synthetic => sources::synthetic::run(src.synthetic, ctx).await?,
         }
         Ok(())
     })
@@ -159,9 +170,9 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
     match cfg.source.kind {
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            let opts = ReplayOptions::from_config(cfg);
+            let opts = cfg.replay_options();
             for f in &r.files {
-                source::replay::open_file(f, &opts)
+                sources::replay::open_file(f, &opts)
                     .with_context(|| format!("source.replay.files: {}", f.display()))?;
             }
         }
@@ -179,7 +190,7 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
     let fs = model_sample_rate_hz(cfg, force_sample_rate)?;
     let specs = match &cfg.analysis.segments_file {
         Some(p) => Some(
-            crate::segment::read_segments_file(p).context("analysis.segments_file")?,
+            crate::evaluate::segment::read_segments_file(p).context("analysis.segments_file")?,
         ),
         None => None,
     };
@@ -218,8 +229,14 @@ async fn daemon(
     );
     metadata.insert("sample_rate_hz".to_string(), format!("{fs}"));
 
+    let clock = SystemClock::shared();
+    let recorder_opts = TaskOptions {
+        clock: clock.clone(),
+        ..TaskOptions::default()
+    };
     let (recorder, recorder_join) =
-        RecorderTask::spawn(cfg.recorder.clone(), metadata).context("opening the recorder")?;
+        RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
+            .context("opening the recorder")?;
     let results_path = cfg.recorder.output_dir.join(format!(
         "{}_{}_results.jsonl",
         cfg.vehicle.name,
@@ -228,7 +245,11 @@ async fn daemon(
     let mut results = ResultsFile::new(&results_path);
 
     let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
-    let mut source_task = spawn_source(&cfg, tx);
+    let shutdown = Shutdown::new();
+    let mut source_task = spawn_source(
+        &cfg,
+        SourceContext::new(tx, shutdown.clone(), clock.clone()),
+    );
     tracing::info!(
         source = ?cfg.source.kind,
         sample_rate_hz = fs,
@@ -275,7 +296,7 @@ async fn daemon(
                     SourceEvent::Marker(m) => tracing::info!(label = %m.label, "segment marker"),
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, &recorder, &mut results);
+                    publish(&seg, &recorder, &mut results, clock.as_ref());
                 }
                 if lossless {
                     recorder.send_event_blocking(ev);
@@ -299,13 +320,14 @@ async fn daemon(
         }
     }
     notify(&[NotifyState::Stopping]);
+    shutdown.request();
     drop(rx);
     if source_result.is_none() {
         source_task.abort();
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, &recorder, &mut results);
+        publish(&seg, &recorder, &mut results, clock.as_ref());
     }
     let drops = recorder.drops();
     drop(recorder);
@@ -337,12 +359,13 @@ async fn daemon(
 
 /// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
 fn publish(
-    seg: &crate::pipeline::SegmentReport,
+    seg: &crate::evaluate::evaluator::SegmentReport,
     recorder: &RecorderHandle,
     results: &mut ResultsFile,
+    clock: &dyn Clock,
 ) {
     let json = report::segment_json(seg);
-    recorder.send_result(source::wall_now_ns(), json.clone());
+    recorder.send_result(clock.wall_ns(), json.clone());
     results.append(&json);
     let nominal = seg.variants.iter().min_by(|a, b| {
         (a.stiffness_n_per_mm - 20.0)

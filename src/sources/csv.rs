@@ -30,9 +30,9 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use crate::sample::Sample;
-use crate::source::protocol::TimeGapDetector;
-use crate::source::{mono_now_ns, Diagnostic, SourceEvent};
+use crate::clock::{SharedClock, SystemClock};
+use crate::event::Sample;
+use crate::event::{Diagnostic, SourceEvent, TimeGapDetector};
 
 /// Rows looked ahead to estimate the nominal interval when no sample rate is given.
 const LOOKAHEAD_ROWS: usize = 9;
@@ -87,7 +87,11 @@ pub enum CsvError {
         detail: String,
     },
     #[error("{path}: line {line}: longer than {max} bytes")]
-    LineTooLong { path: PathBuf, line: u64, max: usize },
+    LineTooLong {
+        path: PathBuf,
+        line: u64,
+        max: usize,
+    },
     #[error("{path}: no time column: a sample rate is required")]
     MissingSampleRate { path: PathBuf },
     #[error("{path}: sample rate {rate_hz} Hz is not in 100..=10000 Hz")]
@@ -152,7 +156,10 @@ fn trim(mut b: &[u8]) -> &[u8] {
 #[inline]
 fn is_blank_or_comment(line: &[u8]) -> bool {
     // Fast path: a data row starts with a digit or sign.
-    if line.first().is_some_and(|b| b.is_ascii_digit() || *b == b'-') {
+    if line
+        .first()
+        .is_some_and(|b| b.is_ascii_digit() || *b == b'-')
+    {
         return false;
     }
     match trim(line).first() {
@@ -338,6 +345,8 @@ pub struct CsvReader {
     ahead: VecDeque<Result<Row, CsvError>>,
     pending: VecDeque<Result<SourceEvent, CsvError>>,
     done: bool,
+    /// Stamps the reader's gap diagnostics with host time.
+    clock: SharedClock,
 }
 
 impl std::fmt::Debug for CsvReader {
@@ -474,7 +483,9 @@ impl CsvReader {
             .split(|b| *b == b',')
             .map(|f| String::from_utf8_lossy(trim(f)).into_owned())
             .collect();
-        let has_header = bytes.split(|b| *b == b',').any(|f| parse_f64(trim(f)).is_none());
+        let has_header = bytes
+            .split(|b| *b == b',')
+            .any(|f| parse_f64(trim(f)).is_none());
         let cols = if has_header {
             header_columns(&path, first.line, &names)?
         } else {
@@ -501,11 +512,18 @@ impl CsvReader {
             ahead,
             pending: VecDeque::new(),
             done: false,
+            clock: SystemClock::shared(),
         };
         if reader.gaps.is_none() {
             reader.fill_lookahead();
         }
         Ok(reader)
+    }
+
+    /// Stamps gap diagnostics with `clock` instead of the system clock.
+    pub fn with_clock(mut self, clock: SharedClock) -> Self {
+        self.clock = clock;
+        self
     }
 
     /// Nominal sample interval used for gap detection, s (`None` until known).
@@ -681,7 +699,7 @@ impl Iterator for CsvReader {
         if let Some(kind) = self.gaps.as_mut().and_then(|g| g.check(row.seq, row.t_us)) {
             self.pending.push_back(Ok(sample));
             return Some(Ok(SourceEvent::Diagnostic(Diagnostic {
-                mono_time_ns: mono_now_ns(),
+                mono_time_ns: self.clock.mono_ns(),
                 kind,
                 detail: format!(
                     "{}: time gap before t = {:.6} s",

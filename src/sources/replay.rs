@@ -6,11 +6,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use super::{mono_now_ns, wall_now_ns, Diagnostic, DiagnosticKind, SourceEvent};
-use crate::record::{read_events, RecordedEvent};
+use super::SourceContext;
+use crate::clock::{SharedClock, SystemClock};
+use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use crate::recording::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
 /// where the format reader knows it).
@@ -49,29 +52,36 @@ impl FileKind {
     }
 }
 
+/// `[source.replay]`: recorded files (MCAP, CSV, candump `-l` logs) replayed in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    pub files: Vec<PathBuf>,
+    /// Pace relative to the recording (1 = as recorded; 0 = as fast as possible, every sample).
+    pub speed: f64,
+    /// Sample rate for one-column CSV files.
+    pub sample_rate_hz: Option<f64>,
+}
+
 /// Options for opening replayed files.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// Sample rate for one-column CSV files.
     pub sample_rate_hz: Option<f64>,
     /// CAN signal definition for candump logs.
     pub can: Option<CanConfig>,
+    /// The clock that stamps the readers' own diagnostics (a CSV gap) with host time.
+    pub clock: SharedClock,
     /// A bad CSV row or candump line is an error instead of being counted and skipped.
     pub strict: bool,
 }
 
-impl ReplayOptions {
-    /// The options a config implies: the CSV rate from `[source.replay]`, else `[analysis]`;
-    /// the CAN signal from `[source.can]`. Shared by `run` and `analyze`.
-    pub fn from_config(cfg: &crate::config::Config) -> Self {
+impl Default for ReplayOptions {
+    fn default() -> Self {
         ReplayOptions {
-            sample_rate_hz: cfg
-                .source
-                .replay
-                .as_ref()
-                .and_then(|r| r.sample_rate_hz)
-                .or(cfg.analysis.sample_rate_hz),
-            can: cfg.source.can.clone(),
+            sample_rate_hz: None,
+            can: None,
+            clock: SystemClock::shared(),
             strict: false,
         }
     }
@@ -119,7 +129,7 @@ impl BadRows {
 /// The format reader behind an [`EventIter`] (statically dispatched: `analyze` pulls millions
 /// of events).
 enum Inner {
-    Mcap(crate::record::EventReader),
+    Mcap(crate::recording::EventReader),
     Csv(super::csv::CsvReader),
     Candump(super::candump::CandumpReader),
 }
@@ -132,6 +142,7 @@ pub struct EventIter {
     inner: Inner,
     strict: bool,
     bad_rows: BadRows,
+    clock: SharedClock,
 }
 
 fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
@@ -156,7 +167,7 @@ impl EventIter {
             });
         }
         let ev = SourceEvent::Diagnostic(Diagnostic {
-            mono_time_ns: mono_now_ns(),
+            mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::BadRow,
             detail: message.clone(),
         });
@@ -195,9 +206,12 @@ impl Iterator for EventIter {
 
 impl EventIter {
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
-    /// self` does, faster for MCAP (see [`crate::record::EventReader::for_each_event`]).
+    /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
     /// Returns the bad rows that were skipped.
-    pub fn for_each_event(mut self, mut f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+    pub fn for_each_event(
+        mut self,
+        mut f: impl FnMut(&SourceEvent),
+    ) -> Result<BadRows, ReplayError> {
         if let Inner::Mcap(reader) = &mut self.inner {
             let path = &self.path;
             reader
@@ -226,7 +240,8 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
         FileKind::Mcap => Inner::Mcap(read_events(path).map_err(|e| read_error(path, &e))?),
         FileKind::Csv => Inner::Csv(
             super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_error(path, &e))?,
+                .map_err(|e| read_error(path, &e))?
+                .with_clock(opts.clock.clone()),
         ),
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
@@ -242,6 +257,7 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
         inner,
         strict: opts.strict,
         bad_rows: BadRows::default(),
+        clock: opts.clock.clone(),
     })
 }
 
@@ -347,19 +363,20 @@ pub fn resolve_sample_rate_hz(
 
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
 /// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
-/// numbers are kept. Returns when all files are replayed or the receiver is gone.
+/// numbers are kept (host times from `ctx.clock`). Returns when all files are replayed, the
+/// receiver is gone or a shutdown is requested.
 pub async fn run(
     files: Vec<PathBuf>,
     opts: ReplayOptions,
     speed: f64,
-    tx: mpsc::Sender<SourceEvent>,
+    ctx: SourceContext,
 ) -> Result<(), ReplayError> {
-    let opened = SourceEvent::Diagnostic(super::Diagnostic {
-        mono_time_ns: mono_now_ns(),
-        kind: super::DiagnosticKind::Connected,
+    let opened = SourceEvent::Diagnostic(crate::event::Diagnostic {
+        mono_time_ns: ctx.mono_ns(),
+        kind: crate::event::DiagnosticKind::Connected,
         detail: format!("replaying {} file(s) at speed {speed}", files.len()),
     });
-    if tx.send(opened).await.is_err() {
+    if ctx.send(opened).await.is_err() {
         return Ok(());
     }
     let start = tokio::time::Instant::now();
@@ -399,13 +416,16 @@ pub async fn run(
                     // pacing costs ~200 wake-ups/s, not one per sample.
                     let due = start + Duration::from_secs_f64((replayed_s / speed).max(0.0));
                     if due > tokio::time::Instant::now() + Duration::from_millis(5) {
-                        tokio::time::sleep_until(due).await;
+                        tokio::select! {
+                            _ = tokio::time::sleep_until(due) => {}
+                            _ = ctx.stopped() => return Ok(()),
+                        }
                     }
                 }
-                s.host_time_ns = wall_now_ns();
-                s.mono_time_ns = mono_now_ns();
+                s.host_time_ns = ctx.wall_ns();
+                s.mono_time_ns = ctx.mono_ns();
             }
-            if tx.send(ev).await.is_err() {
+            if ctx.send(ev).await.is_err() {
                 return Ok(());
             }
         }
