@@ -190,7 +190,7 @@ impl Model {
     /// older model file) the input scaling ranges, which `train` sets to the training data's
     /// span of f_n and L(N).
     pub fn extrapolation(&self, natural_frequency_hz: f64, life_blocks: f64) -> Extrapolation {
-        let inside = |r: &Range, x: f64| x >= r.min && x <= r.max;
+        let inside = |r: &Range, x: f64| (r.min..=r.max).contains(&x);
         match &self.training_range {
             Some(t) => Extrapolation {
                 natural_frequency: !inside(&t.natural_frequency_hz, natural_frequency_hz),
