@@ -109,7 +109,9 @@ fn predict_single_and_batch() {
     );
     let mut rdr = csv::Reader::from_reader(out.stdout.as_slice());
     let header = rdr.headers().unwrap().clone();
-    assert_eq!(header.iter().next_back(), Some("aw_error_mps2"));
+    assert_eq!(header.get(5), Some("aw_error_mps2"));
+    // Last: whether the input lies outside the training range (Table 2 itself: never).
+    assert_eq!(header.iter().next_back(), Some("extrapolated"));
     assert!(header.iter().any(|h| h == "aw_predicted_mps2"));
     let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), 20);
@@ -121,6 +123,7 @@ fn predict_single_and_batch() {
         let err: f64 = r[5].parse().unwrap();
         assert!((pred - model.predict_aw(f, n)).abs() < 1e-6);
         assert!((err - (aw - pred)).abs() < 2e-6);
+        assert_eq!(&r[6], "false");
     }
 
     // A bad row is skipped and named.

@@ -137,10 +137,10 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
     let mut out = csv::Writer::from_writer(std::io::stdout().lock());
     let mut head: Vec<&str> = header.iter().collect();
     head.push("aw_predicted_mps2");
-    head.push("extrapolated");
     if aw_col.is_some() {
         head.push("aw_error_mps2");
     }
+    head.push("extrapolated");
     out.write_record(&head)?;
     let mut skipped = 0usize;
     let mut written = 0usize;
@@ -190,13 +190,13 @@ fn batch(model: &Model, path: &std::path::Path) -> anyhow::Result<()> {
                 eprintln!("{}: line {line}: warning: {w}", path.display());
             }
         }
-        row.push(extrapolated.is_some().to_string());
         if let Some(c) = aw_col {
             row.push(match rec.get(c).and_then(|s| s.parse::<f64>().ok()) {
                 Some(t) => format!("{:.6}", t - aw),
                 None => String::new(),
             });
         }
+        row.push(extrapolated.is_some().to_string());
         out.write_record(&row)?;
         written += 1;
     }
