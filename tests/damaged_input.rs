@@ -283,7 +283,8 @@ fn live_sources_use_their_configured_rate() {
 
     let can_text = std::fs::read_to_string(root().join("config/can.toml"))
         .unwrap()
-        .replace("fd = false", "fd = false\nsample_rate_hz = 2000.0");
+        .replace("sample_rate_hz = 1000.0", "sample_rate_hz = 2000.0");
+    assert!(can_text.contains("sample_rate_hz = 2000.0"));
     let can = springride::config::Config::from_toml(&can_text, Path::new("can.toml")).unwrap();
     assert_eq!(model_sample_rate_hz(&can, false).unwrap(), 2000.0);
 }
