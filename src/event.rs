@@ -115,6 +115,8 @@ pub enum DiagnosticKind {
         start_ns: u64,
         end_ns: u64,
     },
+    /// A replayed text row (CSV) or line (candump) that did not parse: counted and skipped.
+    BadRow,
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -140,6 +142,7 @@ impl DiagnosticKind {
             DiagnosticKind::DiskFloor { .. } => DiagnosticKindName::DiskFloor,
             DiagnosticKind::Truncated { .. } => DiagnosticKindName::Truncated,
             DiagnosticKind::CorruptChunk { .. } => DiagnosticKindName::CorruptChunk,
+            DiagnosticKind::BadRow => DiagnosticKindName::BadRow,
             DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }

@@ -68,9 +68,15 @@ pub struct AnalysisFlags {
     #[arg(long, value_name = "whole|markers|SECONDS")]
     pub segment: Option<String>,
     /// Sample rate, Hz, 100–10000 (needed for one-column CSV) [default: measured from the
-    /// timestamps].
+    /// timestamps; a given rate more than 1 % off the time stamps' is an error].
     #[arg(long, value_name = "HZ")]
     pub sample_rate_hz: Option<f64>,
+    /// Evaluate at --sample-rate-hz even when the file's time stamps say otherwise (a warning).
+    #[arg(long, requires = "sample_rate_hz")]
+    pub force_sample_rate: bool,
+    /// A bad CSV row or candump line is an error (default: counted, skipped, flagged `bad_rows`).
+    #[arg(long)]
+    pub strict: bool,
     /// Design target: fatigue life in blocks every road label must reach.
     #[arg(long, value_name = "BLOCKS")]
     pub life_target_blocks: Option<f64>,
@@ -202,12 +208,22 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
 
 /// Load the configured network, if any.
 pub fn load_model(cfg: &AnalysisConfig) -> anyhow::Result<Option<Model>> {
-    cfg.model
-        .as_ref()
-        .map(|p| {
-            crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))
-        })
-        .transpose()
+    cfg.model.as_deref().map(load_model_file).transpose()
+}
+
+/// Load a model file; warns when it predates the stored training range.
+pub fn load_model_file(p: &Path) -> anyhow::Result<Model> {
+    let m = crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))?;
+    if m.training_range().is_none() {
+        let msg = format!(
+            "model {}: no training range stored (written by an older springride); \
+             extrapolation is judged from its input scaling ranges — retrain to store it",
+            p.display()
+        );
+        eprintln!("warning: {msg}");
+        tracing::warn!("{msg}");
+    }
+    Ok(m)
 }
 
 #[cfg(test)]

@@ -1106,6 +1106,7 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         | DiagnosticKind::FramingError
         | DiagnosticKind::Connected
         | DiagnosticKind::Disconnected
+        | DiagnosticKind::BadRow
         | DiagnosticKind::Other => {}
     }
     pb
@@ -1145,6 +1146,7 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
             end_ns: pb.end_ns.unwrap_or(0),
         },
         N::Other => DiagnosticKind::Other,
+        N::BadRow => DiagnosticKind::BadRow,
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,

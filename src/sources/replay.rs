@@ -10,12 +10,10 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::can::CanConfig;
-use super::candump::CandumpError;
-use super::csv::CsvError;
 use super::SourceContext;
 use crate::clock::{SharedClock, SystemClock};
-use crate::event::SourceEvent;
-use crate::recording::{read_events, RecordError, RecordedEvent};
+use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use crate::recording::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
 /// where the format reader knows it).
@@ -25,6 +23,8 @@ pub enum ReplayError {
     UnknownType { path: PathBuf },
     #[error("{path}: a candump log needs a `[source.can]` signal definition to decode")]
     NoCanSignal { path: PathBuf },
+    #[error("{path}: {message}")]
+    Read { path: PathBuf, message: String },
     /// Reading an MCAP recording (the error names the file and byte offset), with the way
     /// out: `recover`, or reading without `--strict`.
     #[error(
@@ -35,18 +35,8 @@ pub enum ReplayError {
     Mcap {
         path: PathBuf,
         #[source]
-        source: RecordError,
+        source: crate::recording::RecordError,
     },
-    /// Reading a CSV file (the error names the file, line and column).
-    #[error(transparent)]
-    Csv(#[from] CsvError),
-    /// Reading a candump log (the error names the file and line).
-    #[error(transparent)]
-    Candump(#[from] CandumpError),
-    #[error(
-        "{path}: too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-    )]
-    TooFewTimestamps { path: PathBuf },
 }
 
 /// The kinds of file replay understands, by extension.
@@ -94,8 +84,7 @@ pub struct ReplayOptions {
     pub can: Option<CanConfig>,
     /// The clock that stamps the readers' own diagnostics (a CSV gap) with host time.
     pub clock: SharedClock,
-    /// Damaged input (a truncated MCAP, a chunk that fails its CRC) is an error instead of a
-    /// warning with the readable part evaluated (`--strict`).
+    /// A bad CSV row or candump line is an error instead of being counted and skipped.
     pub strict: bool,
 }
 
@@ -110,20 +99,93 @@ impl Default for ReplayOptions {
     }
 }
 
-/// The events of one recorded file (statically dispatched: `analyze` pulls millions of them).
-pub enum EventIter {
-    Mcap {
-        path: PathBuf,
-        reader: crate::recording::EventReader,
-    },
-    Csv {
-        path: PathBuf,
-        reader: super::csv::CsvReader,
-    },
-    Candump {
-        path: PathBuf,
-        reader: super::candump::CandumpReader,
-    },
+/// How many bad rows are described one by one (the rest are only counted).
+pub const BAD_ROWS_DESCRIBED: usize = 5;
+
+/// The bad rows / lines of one text input: the total, and the first few with line and reason.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BadRows {
+    pub count: u64,
+    /// Up to [`BAD_ROWS_DESCRIBED`] messages, each naming the file, line and reason.
+    pub first: Vec<String>,
+}
+
+impl BadRows {
+    fn note(&mut self, message: String) {
+        self.count += 1;
+        if self.first.len() < BAD_ROWS_DESCRIBED {
+            self.first.push(message);
+        }
+    }
+
+    /// One warning line: the total and the first few.
+    pub fn summary(&self, path: &Path) -> Option<String> {
+        (self.count > 0).then(|| {
+            let more = self.count - self.first.len() as u64;
+            format!(
+                "{}: {} bad row(s) skipped{}: {}{}",
+                path.display(),
+                self.count,
+                if self.count > 1 { ", first" } else { "" },
+                self.first.join("; "),
+                if more > 0 {
+                    format!("; and {more} more")
+                } else {
+                    String::new()
+                }
+            )
+        })
+    }
+}
+
+/// The format reader behind an [`EventIter`] (statically dispatched: `analyze` pulls millions
+/// of events).
+enum Inner {
+    Mcap(crate::recording::EventReader),
+    Csv(super::csv::CsvReader),
+    Candump(super::candump::CandumpReader),
+}
+
+/// The events of one recorded file. A bad CSV row or candump line becomes a
+/// [`DiagnosticKind::BadRow`] event (counted in [`EventIter::bad_rows`]) unless the options are
+/// strict, when it is an error.
+pub struct EventIter {
+    path: PathBuf,
+    inner: Inner,
+    strict: bool,
+    bad_rows: BadRows,
+    clock: SharedClock,
+}
+
+fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
+    ReplayError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+impl EventIter {
+    /// The bad rows seen so far.
+    pub fn bad_rows(&self) -> &BadRows {
+        &self.bad_rows
+    }
+
+    /// A row error: counted and turned into a diagnostic, or (strict) an error.
+    fn bad_row(&mut self, message: String) -> Result<SourceEvent, ReplayError> {
+        if self.strict {
+            return Err(ReplayError::Read {
+                path: self.path.clone(),
+                message: format!("{message} (--strict: bad rows are errors)"),
+            });
+        }
+        let ev = SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: self.clock.mono_ns(),
+            kind: DiagnosticKind::BadRow,
+            detail: message.clone(),
+        });
+        self.bad_rows.note(message);
+        Ok(ev)
+    }
 }
 
 impl Iterator for EventIter {
@@ -131,22 +193,30 @@ impl Iterator for EventIter {
 
     #[inline]
     fn next(&mut self) -> Option<Self::Item> {
-        match self {
+        match &mut self.inner {
             // Results stored in an MCAP are skipped (they are outputs, not inputs).
-            EventIter::Mcap { path, reader } => loop {
+            Inner::Mcap(reader) => loop {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => {
+                    Err(source) => {
                         return Some(Err(ReplayError::Mcap {
-                            path: path.clone(),
-                            source: e,
+                            path: self.path.clone(),
+                            source,
                         }))
                     }
                 }
             },
-            EventIter::Csv { reader, .. } => Some(reader.next()?.map_err(ReplayError::from)),
-            EventIter::Candump { reader, .. } => Some(reader.next()?.map_err(ReplayError::from)),
+            Inner::Csv(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
+            Inner::Candump(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
         }
     }
 }
@@ -154,25 +224,29 @@ impl Iterator for EventIter {
 impl EventIter {
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
     /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
-    pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
-        match self {
-            EventIter::Mcap { path, mut reader } => reader
+    /// Returns the bad rows that were skipped.
+    pub fn for_each_event(
+        mut self,
+        mut f: impl FnMut(&SourceEvent),
+    ) -> Result<BadRows, ReplayError> {
+        if let Inner::Mcap(reader) = &mut self.inner {
+            let path = &self.path;
+            reader
                 .for_each_event(|ev| {
                     if let RecordedEvent::Source(ev) = ev {
                         f(ev);
                     }
                 })
                 .map_err(|source| ReplayError::Mcap {
-                    path: path.clone(),
+                    path: path.to_path_buf(),
                     source,
-                }),
-            other => {
-                for ev in other {
-                    f(&ev?);
-                }
-                Ok(())
-            }
+                })?;
+            return Ok(BadRows::default());
         }
+        for ev in self.by_ref() {
+            f(&ev?);
+        }
+        Ok(self.bad_rows)
     }
 }
 
@@ -182,30 +256,36 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let kind = FileKind::of(path).ok_or_else(|| ReplayError::UnknownType {
         path: path.to_path_buf(),
     })?;
-    let p = path.to_path_buf();
-    match kind {
-        FileKind::Mcap => {
-            let reader = read_events(path)
+    let inner = match kind {
+        FileKind::Mcap => Inner::Mcap(
+            read_events(path)
                 .map_err(|source| ReplayError::Mcap {
-                    path: p.clone(),
+                    path: path.to_path_buf(),
                     source,
                 })?
-                .strict(opts.strict);
-            Ok(EventIter::Mcap { path: p, reader })
-        }
-        FileKind::Csv => {
-            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)?
-                .with_clock(opts.clock.clone());
-            Ok(EventIter::Csv { path: p, reader })
-        }
+                .strict(opts.strict),
+        ),
+        FileKind::Csv => Inner::Csv(
+            super::csv::CsvReader::open(path, opts.sample_rate_hz)
+                .map_err(|e| read_error(path, &e))?
+                .with_clock(opts.clock.clone()),
+        ),
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            let reader = super::candump::CandumpReader::open(path, can)?;
-            Ok(EventIter::Candump { path: p, reader })
+            Inner::Candump(
+                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?,
+            )
         }
-    }
+    };
+    Ok(EventIter {
+        path: path.to_path_buf(),
+        inner,
+        strict: opts.strict,
+        bad_rows: BadRows::default(),
+        clock: opts.clock.clone(),
+    })
 }
 
 /// Estimate the sample rate of a file from the median interval of its first samples' times.
@@ -225,12 +305,34 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
         .filter(|d| *d > 0.0)
         .collect();
     if dts.is_empty() {
-        return Err(ReplayError::TooFewTimestamps {
+        return Err(ReplayError::Read {
             path: path.to_path_buf(),
+            message:
+                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+                    .into(),
         });
     }
     dts.sort_by(|a, b| a.total_cmp(b));
-    let fs = 1.0 / dts[dts.len() / 2];
+    let dt = dts[dts.len() / 2];
+    let fs = 1.0 / dt;
+    if !(100.0..=10_000.0).contains(&fs) {
+        let hint = if (100.0..=10_000.0).contains(&(fs * 1e3)) {
+            "; the time column looks like milliseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e6)) {
+            "; the time column looks like microseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e-3)) {
+            "; the time column looks like kiloseconds or a wrong scale: give time_s in seconds"
+        } else {
+            ""
+        };
+        return Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "the time stamps give a sample rate of {fs} Hz (median interval {dt} s), \
+                 outside the 100–10000 Hz springride evaluates{hint}"
+            ),
+        });
+    }
     // Snap to an integer rate when the clock is that close (DAQ µs timestamps are quantised).
     let snapped = fs.round();
     Ok(if (fs - snapped).abs() / snapped < 1e-3 {
@@ -240,12 +342,55 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
     })
 }
 
+/// Largest relative difference between a given sample rate and a file's time stamps.
+pub const RATE_TOLERANCE: f64 = 0.01;
+
+/// The sample rate to evaluate `path` at: the file's (from its time stamps), or `given` (the
+/// option / config), which must agree with the file within [`RATE_TOLERANCE`] unless `force`
+/// (then a warning). A one-column CSV has no time stamps: `given` is its rate.
+pub fn resolve_sample_rate_hz(
+    path: &Path,
+    opts: &ReplayOptions,
+    given: Option<f64>,
+    force: bool,
+) -> Result<f64, ReplayError> {
+    let measured = estimate_sample_rate_hz(path, opts);
+    let Some(given) = given else {
+        return measured;
+    };
+    let measured = match measured {
+        Ok(m) => m,
+        Err(e) if force => {
+            tracing::warn!("{e}; evaluating at the forced {given} Hz");
+            return Ok(given);
+        }
+        Err(e) => return Err(e),
+    };
+    let diff = (given - measured).abs() / measured;
+    if diff <= RATE_TOLERANCE {
+        return Ok(given);
+    }
+    let message = format!(
+        "the given sample rate {given} Hz (--sample-rate-hz / sample_rate_hz) contradicts the \
+         file's time stamps, {measured} Hz ({:.1} % apart)",
+        diff * 100.0
+    );
+    if force {
+        tracing::warn!(file = %path.display(), "{message}; evaluating at {given} Hz as forced");
+        Ok(given)
+    } else {
+        Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "{message}; leave the rate out to use the file's, or add --force-sample-rate"
+            ),
+        })
+    }
+}
+
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
-/// the receiver so no event is dropped). Each sample keeps the recording's data time
-/// (`host_time_ns`, hence its `log_time` when re-recorded) at any speed — a file with no clock
-/// of its own (`host_time_ns` 0: CSV) gets [`crate::event::DEFAULT_START_NS`] + its sample
-/// time; the host monotonic time is restamped to now from `ctx`'s clock (the replay's own
-/// pace). DAQ times and sequence numbers are kept. Returns when all files are replayed, the
+/// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
+/// numbers are kept (host times from `ctx.clock`). Returns when all files are replayed, the
 /// receiver is gone or a shutdown is requested.
 pub async fn run(
     files: Vec<PathBuf>,
@@ -269,17 +414,20 @@ pub async fn run(
         let p = path.clone();
         let o = opts.clone();
         let reader = tokio::task::spawn_blocking(move || {
-            let it = match open_file(&p, &o) {
+            let mut it = match open_file(&p, &o) {
                 Ok(it) => it,
                 Err(e) => {
                     let _ = btx.blocking_send(Err(e));
                     return;
                 }
             };
-            for ev in it {
+            for ev in it.by_ref() {
                 if btx.blocking_send(ev).is_err() {
                     return;
                 }
+            }
+            if let Some(s) = it.bad_rows().summary(&p) {
+                tracing::warn!("{s}");
             }
         });
         let mut t_first: Option<f64> = None;
@@ -301,9 +449,7 @@ pub async fn run(
                         }
                     }
                 }
-                if s.host_time_ns <= 0 {
-                    s.host_time_ns = crate::event::DEFAULT_START_NS + (t * 1e9).round() as i64;
-                }
+                s.host_time_ns = ctx.wall_ns();
                 s.mono_time_ns = ctx.mono_ns();
             }
             if ctx.send(ev).await.is_err() {
