@@ -33,6 +33,7 @@
 //! period seen so far (source-counted `seq` then skips the estimated number).
 
 pub mod dbc;
+pub mod dbc_syntax;
 pub mod signal;
 
 use std::collections::BTreeMap;
