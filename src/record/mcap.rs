@@ -858,6 +858,7 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         | DiagnosticKind::FramingError
         | DiagnosticKind::Connected
         | DiagnosticKind::Disconnected
+        | DiagnosticKind::OutOfRange
         | DiagnosticKind::Other => {}
     }
     pb
@@ -886,6 +887,7 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         "disk_floor" => DiagnosticKind::DiskFloor {
             free_bytes: pb.free_bytes.unwrap_or(0),
         },
+        "out_of_range" => DiagnosticKind::OutOfRange,
         "other" => DiagnosticKind::Other,
         _ => return None,
     };

@@ -63,6 +63,9 @@ pub enum DiagnosticKind {
     QueueDrop { count: u64 },
     /// Recording stopped: free disk space below the configured floor.
     DiskFloor { free_bytes: u64 },
+    /// A decoded value outside its declared range (CAN: the DBC `[min|max]`); the sample is
+    /// recorded.
+    OutOfRange,
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -80,6 +83,7 @@ impl DiagnosticKind {
             DiagnosticKind::CanError { .. } => "can_error",
             DiagnosticKind::QueueDrop { .. } => "queue_drop",
             DiagnosticKind::DiskFloor { .. } => "disk_floor",
+            DiagnosticKind::OutOfRange => "out_of_range",
             DiagnosticKind::Other => "other",
         }
     }

@@ -12,7 +12,14 @@
 //! [`DiagnosticKind::CanError`].
 //!
 //! Classic CAN and CAN FD (`fd = true` opens a `CAN_RAW_FD_FRAMES` socket, which receives both);
-//! standard (11-bit) and extended (29-bit) identifiers.
+//! standard (11-bit) and extended (29-bit) identifiers. With `j1939_pgn = true` a 29-bit ID
+//! matches by its J1939 parameter group number (see [`j1939_pgn_mask`]).
+//!
+//! DBC signals ([`dbc`]) may be multiplexed: a frame whose multiplexer selects other signals
+//! is counted in [`CanStats::other_mux`] and is neither a sample nor a gap. Float signals
+//! (`SIG_VALTYPE_`) are read as IEEE 754 numbers. A physical value outside the DBC `[min|max]`
+//! is recorded and reported as a [`DiagnosticKind::OutOfRange`] diagnostic (counted in
+//! [`CanStats::out_of_range`]); a NaN or infinite float is a malformed frame.
 //!
 //! Times: receive timestamps are the kernel's `SO_TIMESTAMPNS` (wall clock at reception),
 //! mapped to the monotonic clock by the current wall − monotonic offset.
@@ -36,6 +43,8 @@ pub mod dbc;
 pub mod dbc_syntax;
 pub mod signal;
 
+pub use self::dbc_syntax::DbcEncoding;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -51,7 +60,7 @@ use crate::source::{
 use crate::Sample;
 
 use self::dbc::{DbcFile, DbcLoadError};
-use self::signal::{BitField, ByteOrder, FrameId, SignalDecoder, SignalError};
+use self::signal::{BitField, ByteOrder, FrameId, MuxCondition, SignalDecoder, SignalError};
 
 /// Interval of the link-state check while waiting for frames, ms.
 pub const LINK_CHECK_MS: u64 = 200;
@@ -96,6 +105,13 @@ pub struct CanConfig {
     /// DBC message name holding `signal` (and `counter`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub message: Option<String>,
+    /// Text encoding of `dbc_file`: `cp1252` (default, as cantools), `latin1` or `utf-8`.
+    #[serde(default)]
+    pub dbc_encoding: DbcEncoding,
+    /// Match the signal's 29-bit ID by J1939 PGN: priority and source address (and, for a
+    /// PDU1 PGN, the destination address) are ignored.
+    #[serde(default)]
+    pub j1939_pgn: bool,
     /// Physical signal unit → m/s² (9.80665 for g). Default: 1 for inline signals, from the
     /// DBC unit string (`g`, `mg`, `m/s^2`) for DBC signals.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -249,6 +265,8 @@ impl CanConfig {
             counter: None,
             dbc_file: None,
             message: None,
+            dbc_encoding: DbcEncoding::default(),
+            j1939_pgn: false,
             mps2_per_unit: None,
             marker_id: None,
             marker_extended: false,
@@ -265,9 +283,12 @@ impl CanConfig {
             CanError::Dbc(d) => {
                 let f = match &d {
                     DbcLoadError::Io { .. } | DbcLoadError::Parse { .. } => "dbc_file",
-                    DbcLoadError::NoMessage { .. } => "message",
+                    DbcLoadError::Encoding { .. } => "dbc_encoding",
+                    DbcLoadError::NoMessage { .. } | DbcLoadError::Message { .. } => "message",
                     DbcLoadError::UnknownUnit { .. } => "mps2_per_unit",
-                    DbcLoadError::NoSignal { signal, .. } | DbcLoadError::Signal { signal, .. } => {
+                    DbcLoadError::NoSignal { signal, .. }
+                    | DbcLoadError::Signal { signal, .. }
+                    | DbcLoadError::Unsupported { signal, .. } => {
                         if matches!(&self.counter, Some(CounterRef::Dbc(c)) if c == signal) {
                             "counter"
                         } else {
@@ -315,7 +336,7 @@ impl CanConfig {
             signal::CAN_MAX_LEN
         };
         let sig_err = |name: &str, e: SignalError| ConfigError::new(field(name), e.to_string());
-        let (signal, dbc) = match &self.signal {
+        let (signal, selector, dbc) = match &self.signal {
             SignalRef::Inline(s) => {
                 for (name, set) in [
                     ("dbc_file", self.dbc_file.is_some()),
@@ -343,7 +364,7 @@ impl CanConfig {
                     self.mps2_per_unit.unwrap_or(1.0),
                 )
                 .map_err(|e| sig_err("signal", e))?;
-                (dec, None)
+                (dec, Vec::new(), None)
             }
             SignalRef::Dbc(name) => {
                 let path = self.dbc_file.as_ref().ok_or_else(|| {
@@ -352,18 +373,35 @@ impl CanConfig {
                 let message = self.message.as_deref().ok_or_else(|| {
                     ConfigError::new(field("message"), "required when `signal` is a DBC name")
                 })?;
-                let dbc = DbcFile::open(path)?;
-                let (dec, size) = dbc.signal(message, name, self.mps2_per_unit)?;
-                if size as usize > max_bytes {
+                let dbc = DbcFile::open(path, self.dbc_encoding)?;
+                let s = dbc.signal(message, name, self.mps2_per_unit)?;
+                if s.size as usize > max_bytes {
                     return Err(ConfigError::new(
                         field("fd"),
-                        format!("DBC message `{message}` is {size} bytes: set fd = true"),
+                        format!("DBC message `{message}` is {} bytes: set fd = true", s.size),
                     )
                     .into());
                 }
-                (dec, Some((dbc, message)))
+                if s.fd_format && !self.fd {
+                    return Err(ConfigError::new(
+                        field("fd"),
+                        format!("DBC message `{message}` is a CAN FD frame (VFrameFormat): set fd = true"),
+                    )
+                    .into());
+                }
+                (s.decoder, s.selector, Some((dbc, message)))
             }
         };
+        if self.j1939_pgn && !signal.frame_id.extended {
+            return Err(ConfigError::new(
+                field("j1939_pgn"),
+                format!(
+                    "J1939 PGN matching needs a 29-bit ID; the signal's ID {} is standard",
+                    signal.frame_id
+                ),
+            )
+            .into());
+        }
         let counter = match (&self.counter, &dbc) {
             (None, _) => None,
             (Some(CounterRef::Inline(c)), _) => Some(
@@ -371,11 +409,34 @@ impl CanConfig {
                     .map_err(|e| sig_err("counter", e))?,
             ),
             (Some(CounterRef::Dbc(name)), Some((dbc, message))) => {
-                let (id, bf) = dbc.raw_field(message, name)?;
+                let (id, bf, counter_selector) = dbc.raw_field(message, name)?;
                 if id != signal.frame_id {
                     return Err(ConfigError::new(
                         field("counter"),
                         "counter must be in the signal's message",
+                    )
+                    .into());
+                }
+                if counter_selector != selector {
+                    let sel = |c: &[MuxCondition]| {
+                        if c.is_empty() {
+                            "every frame".to_owned()
+                        } else {
+                            c.iter()
+                                .map(|m| format!("{} in {:?}", m.multiplexer, m.ranges))
+                                .collect::<Vec<_>>()
+                                .join(" and ")
+                        }
+                    };
+                    return Err(ConfigError::new(
+                        field("counter"),
+                        format!(
+                            "DBC message `{message}`: counter `{name}` is in {} but the signal in {}: \
+                             a counter step could not be told from a frame of another multiplexer value \
+                             (drop the counter: the source then counts the signal's frames)",
+                            sel(&counter_selector),
+                            sel(&selector)
+                        ),
                     )
                     .into());
                 }
@@ -397,7 +458,7 @@ impl CanConfig {
                     id,
                     extended: self.marker_extended,
                 };
-                if m == signal.frame_id {
+                if m == signal.frame_id || (self.j1939_pgn && j1939_match(signal.frame_id, m)) {
                     return Err(ConfigError::new(
                         field("marker_id"),
                         "must differ from the signal's CAN ID",
@@ -409,18 +470,51 @@ impl CanConfig {
         };
         Ok(ResolvedCan {
             signal,
+            selector,
+            j1939_pgn: self.j1939_pgn,
             counter,
             marker,
         })
     }
 }
 
+/// Bits of a 29-bit ID that make up its J1939 parameter group number (SAE J1939-21 §5.1.2,
+/// ID = priority(3) | EDP | DP | PF(8) | PS(8) | SA(8)): EDP, DP and PF, plus PS when PF ≥ 240
+/// (PDU2: PS is the group extension). For PDU1 (PF < 240) PS is a destination address and not
+/// part of the PGN. Priority and source address are never part of it.
+pub fn j1939_pgn_mask(id: u32) -> u32 {
+    let pf = (id >> 16) & 0xFF;
+    if pf >= 240 {
+        0x03FF_FF00
+    } else {
+        0x03FF_0000
+    }
+}
+
+/// Do two extended IDs carry the same J1939 PGN?
+pub fn j1939_match(want: FrameId, got: FrameId) -> bool {
+    want.extended
+        && got.extended
+        && (want.id & j1939_pgn_mask(want.id)) == (got.id & j1939_pgn_mask(want.id))
+}
+
 /// The decoders a validated [`CanConfig`] resolves to.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResolvedCan {
     pub signal: SignalDecoder,
+    /// Multiplexer conditions selecting the signal (DBC); empty for a plain signal.
+    pub selector: Vec<MuxCondition>,
+    /// Match the signal's frame by J1939 PGN rather than by exact ID.
+    pub j1939_pgn: bool,
     pub counter: Option<BitField>,
     pub marker: Option<FrameId>,
+}
+
+impl ResolvedCan {
+    /// Is a frame with `id` the signal's message?
+    pub fn is_signal_frame(&self, id: FrameId) -> bool {
+        id == self.signal.frame_id || (self.j1939_pgn && j1939_match(self.signal.frame_id, id))
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -434,8 +528,14 @@ pub struct CanStats {
     pub frames: u64,
     pub samples: u64,
     pub markers: u64,
-    /// Signal or marker frames too short for the signal (wrong DLC), skipped.
+    /// Signal or marker frames too short for the signal (wrong DLC), or whose float signal is
+    /// NaN or infinite: skipped.
     pub malformed: u64,
+    /// Frames of the signal's message whose multiplexer selects other signals: skipped, not a
+    /// gap.
+    pub other_mux: u64,
+    /// Samples whose physical value is outside the DBC `[min|max]` (recorded, and reported).
+    pub out_of_range: u64,
     /// Data frames with other IDs, and remote frames.
     pub ignored: u64,
     pub error_frames: u64,
@@ -543,7 +643,7 @@ impl CanDecoder {
                 return;
             }
         };
-        if id == self.cfg.signal.frame_id {
+        if self.cfg.is_signal_frame(id) {
             self.signal_frame(id, data, t, out);
         } else if Some(id) == self.cfg.marker {
             self.stats.markers += 1;
@@ -579,9 +679,26 @@ impl CanDecoder {
     }
 
     fn signal_frame(&mut self, id: FrameId, data: &[u8], t: FrameTime, out: &mut Vec<SourceEvent>) {
-        let value = self.cfg.signal.decode(data);
+        let mut selected = Some(true);
+        for c in &self.cfg.selector {
+            match c.selects(data) {
+                Some(true) => {}
+                other => {
+                    selected = other;
+                    break;
+                }
+            }
+        }
+        if selected == Some(false) {
+            self.stats.other_mux += 1;
+            return;
+        }
+        let value = match selected {
+            Some(_) => self.cfg.signal.physical(data),
+            None => None,
+        };
         let counter = self.cfg.counter.map(|c| (c, c.extract_bits(data)));
-        let (az, counter_raw) = match (value, counter) {
+        let (phys, counter_raw) = match (value, counter) {
             (Some(v), None) => (v, None),
             (Some(v), Some((_, Some(raw)))) => (v, Some(raw)),
             _ => {
@@ -591,7 +708,15 @@ impl CanDecoder {
                     .signal
                     .field()
                     .min_len()
-                    .max(self.cfg.counter.map_or(0, |c| c.min_len()));
+                    .max(self.cfg.counter.map_or(0, |c| c.min_len()))
+                    .max(
+                        self.cfg
+                            .selector
+                            .iter()
+                            .map(|c| c.field.min_len())
+                            .max()
+                            .unwrap_or(0),
+                    );
                 out.push(SourceEvent::Diagnostic(Diagnostic {
                     mono_time_ns: t.mono_time_ns,
                     kind: DiagnosticKind::FramingError,
@@ -603,6 +728,16 @@ impl CanDecoder {
                 return;
             }
         };
+        if !phys.is_finite() {
+            self.stats.malformed += 1;
+            out.push(SourceEvent::Diagnostic(Diagnostic {
+                mono_time_ns: t.mono_time_ns,
+                kind: DiagnosticKind::FramingError,
+                detail: format!("CAN frame {id}: the float signal is {phys}, skipped"),
+            }));
+            return;
+        }
+        let az = self.cfg.signal.to_si(phys);
         let seq = match (counter_raw, self.cfg.counter) {
             (Some(raw), Some(c)) => {
                 let seq = match self.counter_last_raw {
@@ -624,6 +759,17 @@ impl CanDecoder {
         self.next_seq = seq.saturating_add(1);
         if let Some(DiagnosticKind::Gap { after_seq, missing }) = self.gaps.check(seq) {
             self.push_gap(after_seq, missing, t.mono_time_ns, "counter signal", out);
+        }
+        if self.cfg.signal.out_of_range(phys) {
+            self.stats.out_of_range += 1;
+            let (min, max) = self.cfg.signal.range().unwrap_or_default();
+            out.push(SourceEvent::Diagnostic(Diagnostic {
+                mono_time_ns: t.mono_time_ns,
+                kind: DiagnosticKind::OutOfRange,
+                detail: format!(
+                    "CAN frame {id}, seq {seq}: signal value {phys} outside the DBC range [{min}|{max}] (recorded)"
+                ),
+            }));
         }
         self.first_mono_ns.get_or_insert(t.mono_time_ns);
         self.last_mono_ns = t.mono_time_ns;

@@ -14,7 +14,12 @@
 //!   integer over linear bits `l(start_bit) .. l(start_bit) + length`.
 //!
 //! Physical value (DBC `SG_` definition): `phys = raw · factor + offset`, `raw` two's-complement
-//! sign-extended from `length` bits when the signal is signed (`-`).
+//! sign-extended from `length` bits when the signal is signed (`-`), or — for float signals
+//! (`SIG_VALTYPE_ … : 1;` / `: 2;`) — the field's 32 or 64 bits read as an IEEE 754 binary32 /
+//! binary64 number (in the same bit order as an integer of that byte order), as cantools does.
+//!
+//! Multiplexing: a [`MuxCondition`] holds a multiplexer's bit field and the raw values that
+//! select a signal; a signal is in a frame only when every condition of its chain holds.
 
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +49,27 @@ pub enum SignalError {
     Factor { field: &'static str, value: f64 },
     #[error("signal offset must be finite, got {value}")]
     Offset { value: f64 },
+    #[error("a {value_type:?} signal must be {need} bits long, not {length}")]
+    FloatLength {
+        value_type: ValueType,
+        need: u32,
+        length: u32,
+    },
+    #[error("signal range [{min}|{max}] is not an interval of finite numbers")]
+    Range { min: f64, max: f64 },
+}
+
+/// How a signal's raw bits are read (DBC `SIG_VALTYPE_`: 0, 1, 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueType {
+    /// Two's-complement or unsigned integer (the `+`/`-` of the `SG_`).
+    #[default]
+    Integer,
+    /// IEEE 754 binary32 (32 bits).
+    Float32,
+    /// IEEE 754 binary64 (64 bits).
+    Float64,
 }
 
 /// Largest CAN FD payload, bytes.
@@ -182,15 +208,41 @@ impl std::fmt::Display for FrameId {
     }
 }
 
+/// A multiplexer condition: the signal is present only when the multiplexer's raw value (bit
+/// field `field`) lies in one of `ranges` (inclusive). A negative raw value (signed
+/// multiplexer) selects nothing: DBC multiplexer values are non-negative.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MuxCondition {
+    /// The multiplexer signal's name, for messages.
+    pub multiplexer: String,
+    pub field: BitField,
+    pub ranges: Vec<(u64, u64)>,
+}
+
+impl MuxCondition {
+    /// Does `data` select the signal? `None` when `data` is too short for the multiplexer.
+    pub fn selects(&self, data: &[u8]) -> Option<bool> {
+        let bits = self.field.extract_bits(data)?;
+        let len = self.field.length();
+        if self.field.signed() && len < 64 && bits >> (len - 1) & 1 == 1 {
+            return Some(false);
+        }
+        Some(self.ranges.iter().any(|&(lo, hi)| (lo..=hi).contains(&bits)))
+    }
+}
+
 /// A physical signal: bit field plus `phys = raw · scale + offset`, converted to SI by
-/// `si_per_unit` (e.g. 9.80665 for a signal in g, to get m/s²).
+/// `si_per_unit` (e.g. 9.80665 for a signal in g, to get m/s²). `range` is the DBC `[min|max]`
+/// (physical units), `None` for `[0|0]` (no range, as cantools reads it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SignalDecoder {
     pub frame_id: FrameId,
     field: BitField,
+    value_type: ValueType,
     scale: f64,
     offset: f64,
     si_per_unit: f64,
+    range: Option<(f64, f64)>,
 }
 
 impl SignalDecoder {
@@ -219,20 +271,81 @@ impl SignalDecoder {
         Ok(SignalDecoder {
             frame_id,
             field,
+            value_type: ValueType::Integer,
             scale,
             offset,
             si_per_unit,
+            range: None,
         })
+    }
+
+    /// Read the raw bits as `value_type` (a float needs a 32- or 64-bit field).
+    pub fn with_value_type(mut self, value_type: ValueType) -> Result<Self, SignalError> {
+        let need = match value_type {
+            ValueType::Integer => None,
+            ValueType::Float32 => Some(32),
+            ValueType::Float64 => Some(64),
+        };
+        if let Some(need) = need {
+            if self.field.length() != need {
+                return Err(SignalError::FloatLength {
+                    value_type,
+                    need,
+                    length: self.field.length(),
+                });
+            }
+        }
+        self.value_type = value_type;
+        Ok(self)
+    }
+
+    /// Count physical values outside `[min, max]` (see [`Self::out_of_range`]).
+    pub fn with_range(mut self, min: f64, max: f64) -> Result<Self, SignalError> {
+        if !(min.is_finite() && max.is_finite() && min <= max) {
+            return Err(SignalError::Range { min, max });
+        }
+        self.range = Some((min, max));
+        Ok(self)
     }
 
     pub fn field(&self) -> &BitField {
         &self.field
     }
+    pub fn value_type(&self) -> ValueType {
+        self.value_type
+    }
+    pub fn range(&self) -> Option<(f64, f64)> {
+        self.range
+    }
 
-    /// `(raw · scale + offset) · si_per_unit`, or `None` when the payload is too short.
+    /// `raw · scale + offset` in the signal's own unit, or `None` when the payload is too
+    /// short.
+    pub fn physical(&self, data: &[u8]) -> Option<f64> {
+        let raw = match self.value_type {
+            ValueType::Integer => self.field.extract_f64(data)?,
+            ValueType::Float32 => f64::from(f32::from_bits(self.field.extract_bits(data)? as u32)),
+            ValueType::Float64 => f64::from_bits(self.field.extract_bits(data)?),
+        };
+        Some(raw * self.scale + self.offset)
+    }
+
+    /// `physical · si_per_unit`, or `None` when the payload is too short.
     pub fn decode(&self, data: &[u8]) -> Option<f64> {
-        let raw = self.field.extract_f64(data)?;
-        Some((raw * self.scale + self.offset) * self.si_per_unit)
+        Some(self.to_si(self.physical(data)?))
+    }
+
+    /// A physical value in SI units.
+    pub fn to_si(&self, physical: f64) -> f64 {
+        physical * self.si_per_unit
+    }
+
+    /// Is the physical value outside the DBC range? With cantools' tolerance (its encoder's
+    /// range check): below `min − |scale|·1e-6` or above `max + |scale|·1e-6`.
+    pub fn out_of_range(&self, physical: f64) -> bool {
+        self.range.is_some_and(|(min, max)| {
+            let tol = self.scale.abs() * 1e-6;
+            physical < min - tol || physical > max + tol
+        })
     }
 }
 
