@@ -584,3 +584,83 @@ fn candump_missing_file_names_it() {
         .unwrap();
     assert!(e.to_string().contains("nope.log"), "{e}");
 }
+
+#[test]
+fn float_signals_both_byte_orders_hand_vectors() {
+    use springride::source::can::signal::ValueType;
+    let id = FrameId {
+        id: 1,
+        extended: false,
+    };
+    // float32 9.81 = 0x411CF5C3: Intel at bit 0 is the LE bytes; Motorola "7|32@0" the BE bytes.
+    let le = BitField::new(0, 32, ByteOrder::LittleEndian, true, 8).unwrap();
+    let be = BitField::new(7, 32, ByteOrder::BigEndian, true, 8).unwrap();
+    for (field, bytes) in [(le, 9.81f32.to_le_bytes()), (be, 9.81f32.to_be_bytes())] {
+        let d = SignalDecoder::new(id, field, 2.0, 1.0, 1.0)
+            .unwrap()
+            .with_value_type(ValueType::Float32)
+            .unwrap();
+        let mut data = [0u8; 8];
+        data[..4].copy_from_slice(&bytes);
+        assert_eq!(d.decode(&data), Some(f64::from(9.81f32) * 2.0 + 1.0));
+    }
+    // float64 across a whole classic payload, Motorola.
+    let be64 = BitField::new(7, 64, ByteOrder::BigEndian, false, 8).unwrap();
+    let d = SignalDecoder::new(id, be64, 1.0, 0.0, 1.0)
+        .unwrap()
+        .with_value_type(ValueType::Float64)
+        .unwrap();
+    assert_eq!(d.decode(&(-123.456f64).to_be_bytes()), Some(-123.456));
+    // A float needs exactly 32 / 64 bits.
+    let f16 = BitField::new(0, 16, ByteOrder::LittleEndian, false, 8).unwrap();
+    assert!(SignalDecoder::new(id, f16, 1.0, 0.0, 1.0)
+        .unwrap()
+        .with_value_type(ValueType::Float32)
+        .is_err());
+}
+
+#[test]
+fn nan_float_is_malformed_and_out_of_range_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f.dbc");
+    std::fs::write(
+        &path,
+        "BO_ 291 F: 8 A\n SG_ V : 0|32@1- (1,0) [-10|10] \"m/s^2\" A\nSIG_VALTYPE_ 291 V : 1;\n",
+    )
+    .unwrap();
+    let mut cfg = dbc_config("F", "V", None, false);
+    cfg.dbc_file = Some(path);
+    let mut dec = CanDecoder::from_config(&cfg).unwrap();
+    let id = StandardId::new(0x123).unwrap();
+    let mut out = Vec::new();
+    for v in [1.5f32, f32::NAN, 20.0, f32::INFINITY, -10.0] {
+        let mut data = [0u8; 8];
+        data[..4].copy_from_slice(&v.to_le_bytes());
+        dec.decode(
+            &CanAnyFrame::Normal(CanDataFrame::new(id, &data).unwrap()),
+            t(0),
+            &mut out,
+        );
+    }
+    assert_eq!(samples(&out), vec![(0, 1.5), (1, 20.0), (2, -10.0)]);
+    let st = dec.stats();
+    assert_eq!((st.malformed, st.out_of_range), (2, 1));
+    assert!(out.iter().any(|e| matches!(e,
+        SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::OutOfRange && d.detail.contains("20"))));
+}
+
+#[test]
+fn j1939_pgn_mask_pdu1_and_pdu2() {
+    use springride::source::can::{j1939_match, j1939_pgn_mask};
+    let ext = |id| FrameId { id, extended: true };
+    // PDU2 (PF 0xFF >= 240): PS is part of the PGN; priority and SA are not.
+    assert_eq!(j1939_pgn_mask(0x18FF_1234), 0x03FF_FF00);
+    assert!(j1939_match(ext(0x18FF_1234), ext(0x0CFF_12FE)));
+    assert!(!j1939_match(ext(0x18FF_1234), ext(0x18FF_1334)));
+    // PDU1 (PF 0xEF < 240): PS is the destination address, not part of the PGN.
+    assert_eq!(j1939_pgn_mask(0x18EF_2031), 0x03FF_0000);
+    assert!(j1939_match(ext(0x18EF_2031), ext(0x14EF_FF00)));
+    // Data page differs: another PGN.
+    assert!(!j1939_match(ext(0x18EF_2031), ext(0x19EF_2031)));
+    assert!(!j1939_match(ext(0x18FF_1234), FrameId { id: 0x7FF, extended: false }));
+}

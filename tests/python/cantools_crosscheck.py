@@ -11,7 +11,8 @@ including values that select other signals or none, a share of values outside th
 what cantools reads (OUT_DIR/expected.json):
 
   cases["Message.Signal"] = {values: [...], bits: [f64 bit patterns of the values],
-                             out_of_range: n, is_float, frame_id, extended, fd, unit, dbc}
+                             out_of_range: n, message_frames: frames of the message,
+                             is_float, frame_id, extended, fd, unit, dbc}
 
 `out_of_range` counts decoded values outside [min|max] by cantools' own tolerance (the one its
 strict encoder uses: |scale| * 1e-6). `j1939` cases decode the same log with a database loaded
@@ -155,7 +156,7 @@ def main():
             "dbc": dbc, "message": msg.name, "signal": sig.name,
             "frame_id": msg.frame_id, "extended": msg.is_extended_frame, "fd": msg.is_fd,
             "is_float": sig.is_float, "unit": sig.unit or "", "values": [], "bits": [],
-            "out_of_range": 0,
+            "out_of_range": 0, "message_frames": 0,
         })
 
     for dbc, db in dbs.items():
@@ -168,6 +169,8 @@ def main():
             if msg is None:
                 continue
             decoded = msg.decode(data, decode_choices=False, scaling=True)
+            for sig in msg.signals:
+                case(f"{msg.name}.{sig.name}", dbc, msg, sig)["message_frames"] += 1
             for name, value in decoded.items():
                 sig = msg.get_signal_by_name(name)
                 c = case(f"{msg.name}.{name}", dbc, msg, sig)
@@ -183,6 +186,7 @@ def main():
             if ext and (fid & J1939_MASK) == (jmsg.frame_id & J1939_MASK):
                 assert j1939_db.get_message_by_frame_id(fid).name == "ExtAccel"
                 value = jmsg.decode(data, decode_choices=False)[sig.name]
+                c["message_frames"] += 1
                 c["values"].append(value)
                 c["bits"].append(struct.unpack("<Q", struct.pack("<d", float(value)))[0])
                 c["out_of_range"] += int(out_of_range(sig, value))
