@@ -276,6 +276,81 @@ fn can_fd_frames_with_64_byte_payload() {
     src.stop();
 }
 
+#[test]
+#[ignore = "needs a vcan interface: run tests/vcan-vm/run"]
+fn multiplexed_dbc_signal_only_from_its_multiplexer_value() {
+    // AccelMux (0x300): Channel M; AccelZ m1 and Counter m1; AccelX m2.
+    let mut src = Running::start(dbc_cfg("AccelMux", "AccelZ", Some("Counter"), false));
+    let tx = sender();
+    let raws: [i16; 4] = [100, -2000, 32767, -32768];
+    for (i, r) in raws.iter().enumerate() {
+        let v = r.to_le_bytes();
+        // Channel 1 carries AccelZ and its counter (40, 41, ...).
+        let z = [1, v[0], v[1], 40 + i as u8, 0, 0, 0, 0];
+        // Channel 2 carries AccelX at the same bits, channel 3 nothing: neither is a sample,
+        // neither is a gap in the counter.
+        let x = [2, 0x55, 0x55, 0xEE, 0, 0, 0, 0];
+        let none = [3, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF];
+        for p in [z, x, none] {
+            let f = CanDataFrame::new(std_id(0x300), &p).unwrap();
+            tx.write_frame(&CanFrame::Data(f)).unwrap();
+        }
+    }
+    // The extended frame with the same ID number is another message: not a sample.
+    let ext = CanDataFrame::new(ExtendedId::new(0x300).unwrap(), &[1, 0x10, 0, 99]).unwrap();
+    tx.write_frame(&CanFrame::Data(ext)).unwrap();
+    let ev = src.collect_until(Duration::from_secs(5), |e| n_samples(e) >= raws.len());
+    // Give stray frames time to arrive (they must not become samples).
+    let more = src.collect_until(Duration::from_millis(300), |_| false);
+    let s = samples(&ev);
+    assert_eq!(s.len(), raws.len(), "{ev:?}");
+    assert_eq!(n_samples(&more), 0, "{more:?}");
+    for (i, (smp, r)) in s.iter().zip(raws).enumerate() {
+        assert_eq!(smp.seq, 40 + i as u64);
+        assert_close(smp.az_mps2, f64::from(r) * 0.001 * G);
+    }
+    assert!(
+        !ev.iter().chain(&more).any(|e| matches!(e, SourceEvent::Diagnostic(d) if matches!(d.kind, DiagnosticKind::Gap { .. }))),
+        "other multiplexer values are not gaps"
+    );
+    src.stop();
+}
+
+#[test]
+#[ignore = "needs a vcan interface: run tests/vcan-vm/run"]
+fn float_dbc_signals_both_byte_orders_on_extended_id() {
+    // AccelFloat (extended 0x300): AccelZ float32 Motorola at bit 7 (bytes 0..4 big endian),
+    // AccelY float32 Intel at bit 32 (bytes 4..8), scale 0.5, offset 0.25, in g.
+    let values = [9.81f32, -0.125, 1234.5, -7.0e-3];
+    for (signal, decode) in [
+        ("AccelZ", (|v: f32| f64::from(v)) as fn(f32) -> f64),
+        ("AccelY", |v: f32| (f64::from(v) * 0.5 + 0.25) * G),
+    ] {
+        let mut src = Running::start(dbc_cfg("AccelFloat", signal, None, false));
+        let tx = sender();
+        for v in values {
+            let mut p = [0u8; 8];
+            p[..4].copy_from_slice(&v.to_be_bytes());
+            p[4..].copy_from_slice(&v.to_le_bytes());
+            let f = CanDataFrame::new(ExtendedId::new(0x300).unwrap(), &p).unwrap();
+            tx.write_frame(&CanFrame::Data(f)).unwrap();
+        }
+        let ev = src.collect_until(Duration::from_secs(5), |e| n_samples(e) >= values.len());
+        let s = samples(&ev);
+        assert_eq!(s.len(), values.len(), "{signal}: {ev:?}");
+        for (smp, v) in s.iter().zip(values) {
+            assert_eq!(smp.az_mps2, decode(v), "{signal}");
+        }
+        // 1234.5 m/s² is outside AccelZ's [-100|100]; (1234.5·0.5+0.25) g outside AccelY's.
+        let oor = ev
+            .iter()
+            .filter(|e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::OutOfRange))
+            .count();
+        assert_eq!(oor, 1, "{signal}");
+        src.stop();
+    }
+}
+
 /// Inline signal (16-bit signed, 1 mg) with a 16-bit counter in bytes 2..4: wide enough that
 /// a 500 ms outage at 1 kHz does not wrap it.
 fn counter_cfg() -> CanConfig {
