@@ -138,7 +138,10 @@ fn assert_matches(key: &str, case: &Value, got: &Replayed) {
     }
     let oor = case["out_of_range"].as_u64().unwrap();
     assert_eq!(got.stats.out_of_range, oor, "{key}: out-of-range count");
-    assert_eq!(got.out_of_range_diags, oor, "{key}: out-of-range diagnostics");
+    assert_eq!(
+        got.out_of_range_diags, oor,
+        "{key}: out-of-range diagnostics"
+    );
     // Frames of the message that select other signals: skipped, neither samples nor gaps.
     let frames = case["message_frames"].as_u64().unwrap();
     assert_eq!(
@@ -183,9 +186,15 @@ fn every_signal_decodes_as_cantools_decodes_it() {
         "FdAccel.AccelFDBE",
         "Querlenker.AccelZ",
     ] {
-        assert!(!cases[key]["values"].as_array().unwrap().is_empty(), "{key}");
+        assert!(
+            !cases[key]["values"].as_array().unwrap().is_empty(),
+            "{key}"
+        );
     }
-    let oor: u64 = cases.values().map(|c| c["out_of_range"].as_u64().unwrap()).sum();
+    let oor: u64 = cases
+        .values()
+        .map(|c| c["out_of_range"].as_u64().unwrap())
+        .sum();
     assert!(oor >= 20, "out-of-range values exercised: {oor}");
 }
 
@@ -204,6 +213,24 @@ fn j1939_pgn_matching_takes_other_priorities_and_source_addresses() {
         .validate()
         .unwrap_err();
     assert_eq!(e.field, "source.can.j1939_pgn");
+    // Two messages of one PGN from two source addresses: PGN matching would mix them.
+    let dir = tempfile::tempdir().unwrap();
+    let two = dir.path().join("two.dbc");
+    std::fs::write(
+        &two,
+        "BO_ 2566853172 FromSa34: 8 A\n SG_ Z : 0|16@1- (1,0) [0|0] \"g\" A\n\
+         BO_ 2566853374 FromSaFe: 8 A\n SG_ Z : 0|16@1- (1,0) [0|0] \"g\" A\n",
+    )
+    .unwrap();
+    let mut cfg = config(exact, true);
+    cfg.dbc_file = Some(two);
+    cfg.message = Some("FromSa34".into());
+    cfg.signal = SignalRef::Dbc("Z".into());
+    let e = cfg.validate().unwrap_err();
+    assert_eq!(e.field, "source.can.j1939_pgn");
+    assert!(e.to_string().contains("`FromSaFe`"), "{e}");
+    cfg.j1939_pgn = false;
+    cfg.validate().unwrap();
 }
 
 #[test]
@@ -252,7 +279,10 @@ fn id_above_0x7ff_without_extended_flag_is_refused_like_cantools() {
     let e = config(&case, false).validate().unwrap_err();
     assert_eq!(e.field, "source.can.message");
     let s = e.to_string();
-    assert!(s.contains("`NoFlag29Bit`") && s.contains("0x18EFF231"), "{s}");
+    assert!(
+        s.contains("`NoFlag29Bit`") && s.contains("0x18EFF231"),
+        "{s}"
+    );
     assert!(s.contains("2565861937"), "suggests the flagged ID: {s}");
 }
 
@@ -305,7 +335,9 @@ resume_margin_bytes = 1048576
 sample_rate_hz = 1000.0
 "#,
                 log = log.display().to_string(),
-                dbc = dbc_path(case["dbc"].as_str().unwrap()).display().to_string(),
+                dbc = dbc_path(case["dbc"].as_str().unwrap())
+                    .display()
+                    .to_string(),
                 message = case["message"],
                 signal = case["signal"],
                 out = out.display().to_string(),
@@ -353,8 +385,15 @@ sample_rate_hz = 1000.0
         // Both signals are in g: m/s² = value · 9.80665 (one more rounding).
         for ((_, g), w) in values.iter().zip(&want) {
             let w = w * 9.80665;
-            assert!((g - w).abs() <= 1e-12 * w.abs().max(1.0), "{key}: {g} vs {w}");
+            assert!(
+                (g - w).abs() <= 1e-12 * w.abs().max(1.0),
+                "{key}: {g} vs {w}"
+            );
         }
-        assert_eq!(oor, case["out_of_range"].as_u64().unwrap(), "{key}: out of range");
+        assert_eq!(
+            oor,
+            case["out_of_range"].as_u64().unwrap(),
+            "{key}: out of range"
+        );
     }
 }

@@ -662,5 +662,11 @@ fn j1939_pgn_mask_pdu1_and_pdu2() {
     assert!(j1939_match(ext(0x18EF_2031), ext(0x14EF_FF00)));
     // Data page differs: another PGN.
     assert!(!j1939_match(ext(0x18EF_2031), ext(0x19EF_2031)));
-    assert!(!j1939_match(ext(0x18FF_1234), FrameId { id: 0x7FF, extended: false }));
+    assert!(!j1939_match(
+        ext(0x18FF_1234),
+        FrameId {
+            id: 0x7FF,
+            extended: false
+        }
+    ));
 }

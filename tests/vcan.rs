@@ -344,7 +344,9 @@ fn float_dbc_signals_both_byte_orders_on_extended_id() {
         // 1234.5 m/s² is outside AccelZ's [-100|100]; (1234.5·0.5+0.25) g outside AccelY's.
         let oor = ev
             .iter()
-            .filter(|e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::OutOfRange))
+            .filter(
+                |e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::OutOfRange),
+            )
             .count();
         assert_eq!(oor, 1, "{signal}");
         src.stop();

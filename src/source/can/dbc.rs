@@ -221,7 +221,8 @@ impl DbcFile {
             .filter(|m| {
                 m.name == name
                     || self.long_name(
-                        self.db.message_attribute(m.raw_id, "SystemMessageLongSymbol"),
+                        self.db
+                            .message_attribute(m.raw_id, "SystemMessageLongSymbol"),
                         &m.name,
                     ) == name
             })
@@ -373,7 +374,11 @@ impl DbcFile {
         m: &'a MessageDef,
         sig: &SignalDef,
     ) -> Result<Option<(&'a SignalDef, Vec<(u64, u64)>)>, DbcLoadError> {
-        let muxers: Vec<&SignalDef> = m.signals.iter().filter(|s| s.mux.is_multiplexer()).collect();
+        let muxers: Vec<&SignalDef> = m
+            .signals
+            .iter()
+            .filter(|s| s.mux.is_multiplexer())
+            .collect();
         let entries: Vec<_> = self
             .db
             .mux_values
@@ -381,7 +386,10 @@ impl DbcFile {
             .filter(|e| e.raw_id == m.raw_id && e.signal == sig.name)
             .collect();
         let refuse = |why: String| Err(self.unsupported(m, &sig.name, why));
-        if let Some(e) = entries.iter().find(|e| e.multiplexer != entries[0].multiplexer) {
+        if let Some(e) = entries
+            .iter()
+            .find(|e| e.multiplexer != entries[0].multiplexer)
+        {
             return refuse(format!(
                 "SG_MUL_VAL_ puts it under two multiplexers, `{}` and `{}`",
                 entries[0].multiplexer, e.multiplexer
@@ -399,7 +407,9 @@ impl DbcFile {
         };
         let extra: Vec<(u64, u64)> = entries.iter().flat_map(|e| e.ranges.clone()).collect();
         match muxers[..] {
-            [] => refuse(format!("it has indicator m{n} but the message has no multiplexer (M) signal")),
+            [] => refuse(format!(
+                "it has indicator m{n} but the message has no multiplexer (M) signal"
+            )),
             [only] if std::ptr::eq(only, sig) => refuse(format!(
                 "it is marked m{n}M but no other multiplexer selects it"
             )),
@@ -439,11 +449,7 @@ impl DbcFile {
     }
 
     /// The chain of multiplexer conditions selecting `sig`, innermost first.
-    fn selector(
-        &self,
-        m: &MessageDef,
-        sig: &SignalDef,
-    ) -> Result<Vec<MuxCondition>, DbcLoadError> {
+    fn selector(&self, m: &MessageDef, sig: &SignalDef) -> Result<Vec<MuxCondition>, DbcLoadError> {
         let mut chain = Vec::new();
         let mut seen = HashSet::new();
         let mut cur = sig;
@@ -452,10 +458,15 @@ impl DbcFile {
                 return Err(self.unsupported(
                     m,
                     &sig.name,
-                    format!("its multiplexers select each other in a cycle (at `{}`)", mux.name),
+                    format!(
+                        "its multiplexers select each other in a cycle (at `{}`)",
+                        mux.name
+                    ),
                 ));
             }
-            if self.value_type(m, mux)? != ValueType::Integer || mux.scale != 1.0 || mux.offset != 0.0
+            if self.value_type(m, mux)? != ValueType::Integer
+                || mux.scale != 1.0
+                || mux.offset != 0.0
             {
                 return Err(self.unsupported(
                     m,
@@ -534,7 +545,22 @@ impl DbcFile {
                 "a float signal cannot be a sequence counter".into(),
             ));
         }
-        Ok((self.frame_id(m)?, self.bit_field(m, sig)?, self.selector(m, sig)?))
+        Ok((
+            self.frame_id(m)?,
+            self.bit_field(m, sig)?,
+            self.selector(m, sig)?,
+        ))
+    }
+
+    /// Names and frame IDs of the messages other than `message` (those with a valid ID).
+    pub fn other_frame_ids(&self, message: &str) -> Vec<(String, FrameId)> {
+        let this = self.message_named(message).ok();
+        self.db
+            .messages
+            .iter()
+            .filter(|m| !this.is_some_and(|t| std::ptr::eq(t, *m)))
+            .filter_map(|m| Some((m.name.clone(), frame_id_of_raw(m.raw_id).ok()?)))
+            .collect()
     }
 
     /// Byte order, start bit, length and unit of `message.signal` as parsed (for tests and
@@ -594,12 +620,7 @@ mod tests {
     fn refusals_name_message_and_signal() {
         let cases = [
             // Several multiplexers, no SG_MUL_VAL_ for Z.
-            (
-                format!("{MUX}BO_ 1 N: 8 A\n"),
-                "M",
-                "Z",
-                "no signal named",
-            ),
+            (format!("{MUX}BO_ 1 N: 8 A\n"), "M", "Z", "no signal named"),
             (
                 MUX.replace("SG_MUL_VAL_ 2147483905 X S0 0-0;\n", ""),
                 "M",
@@ -669,10 +690,12 @@ mod tests {
 
     #[test]
     fn simple_multiplexing_adds_sg_mul_val_ranges_and_fd_format() {
-        let f = dbc("BO_ 1536 Fd: 64 A\n SG_ Mux M : 0|8@1+ (1,0) [0|0] \"\" A\n \
+        let f = dbc(
+            "BO_ 1536 Fd: 64 A\n SG_ Mux M : 0|8@1+ (1,0) [0|0] \"\" A\n \
              SG_ V m1 : 8|16@1- (1,0) [0|0] \"g\" A\n\
              BA_DEF_ BO_ \"VFrameFormat\" INT 0 15;\nBA_DEF_DEF_ \"VFrameFormat\" 0;\n\
-             BA_ \"VFrameFormat\" BO_ 1536 14;\nSG_MUL_VAL_ 1536 V Mux 4-6;\n");
+             BA_ \"VFrameFormat\" BO_ 1536 14;\nSG_MUL_VAL_ 1536 V Mux 4-6;\n",
+        );
         let v = f.signal("Fd", "V", None).unwrap();
         assert!(v.fd_format);
         assert_eq!(v.size, 64);

@@ -437,7 +437,9 @@ const STATEMENT_ONLY: &[&str] = &[
 
 /// Keywords that end a message's signal list or a node list.
 fn is_keyword(s: &str) -> bool {
-    matches!(s, "BO_" | "SG_" | "BU_" | "EV_") || SKIPPED.contains(&s) || STATEMENT_ONLY.contains(&s)
+    matches!(s, "BO_" | "SG_" | "BU_" | "EV_")
+        || SKIPPED.contains(&s)
+        || STATEMENT_ONLY.contains(&s)
 }
 
 struct Parser<'a> {
@@ -470,7 +472,10 @@ impl Parser<'_> {
                 self.pos += 1;
                 Ok(t.clone())
             }
-            None => Err((self.end_offset(), format!("expected {what}, got end of file"))),
+            None => Err((
+                self.end_offset(),
+                format!("expected {what}, got end of file"),
+            )),
         }
     }
 
@@ -502,7 +507,12 @@ impl Parser<'_> {
             .parse::<u64>()
             .ok()
             .and_then(|v| T::try_from(v).ok())
-            .ok_or_else(|| (t.offset, format!("{what} `{}` is not a valid integer", t.text)))
+            .ok_or_else(|| {
+                (
+                    t.offset,
+                    format!("{what} `{}` is not a valid integer", t.text),
+                )
+            })
     }
 
     fn float(&mut self, what: &str) -> PResult<f64> {
@@ -519,7 +529,10 @@ impl Parser<'_> {
     fn file(&mut self) -> PResult<()> {
         while let Some(t) = self.peek().cloned() {
             if t.kind != Kind::Word {
-                return Err((t.offset, format!("expected a statement keyword, got `{}`", t.text)));
+                return Err((
+                    t.offset,
+                    format!("expected a statement keyword, got `{}`", t.text),
+                ));
             }
             self.pos += 1;
             match t.text.as_str() {
@@ -577,7 +590,13 @@ impl Parser<'_> {
                     let name = self.expect(Kind::Str, "attribute name")?.text;
                     let value = self.attr_value()?;
                     self.punct(';')?;
-                    match self.db.definitions.iter_mut().rev().find(|d| d.name == name) {
+                    match self
+                        .db
+                        .definitions
+                        .iter_mut()
+                        .rev()
+                        .find(|d| d.name == name)
+                    {
                         Some(d) => d.default = Some(value),
                         None => self.db.definitions.push(AttrDefinition {
                             name,
@@ -737,7 +756,12 @@ impl Parser<'_> {
                 .1
                 .trim_start_matches('-')
                 .parse::<u64>()
-                .map_err(|_| (hi_tok.0, format!("bad multiplexer range end `{}`", hi_tok.1)))?;
+                .map_err(|_| {
+                    (
+                        hi_tok.0,
+                        format!("bad multiplexer range end `{}`", hi_tok.1),
+                    )
+                })?;
             if hi < lo {
                 return Err((hi_tok.0, format!("multiplexer range {lo}-{hi} is empty")));
             }
@@ -768,7 +792,10 @@ impl Parser<'_> {
                 let n = self.expect(Kind::Number, "range end")?;
                 Ok((n.offset, n.text))
             }
-            _ => Err((t.offset, format!("expected `-` and the range end, got `{}`", t.text))),
+            _ => Err((
+                t.offset,
+                format!("expected `-` and the range end, got `{}`", t.text),
+            )),
         }
     }
 
@@ -777,7 +804,10 @@ impl Parser<'_> {
         match t.kind {
             Kind::Number => Ok(AttrValue::Number(t.text)),
             Kind::Str => Ok(AttrValue::Str(t.text)),
-            _ => Err((t.offset, format!("expected an attribute value, got `{}`", t.text))),
+            _ => Err((
+                t.offset,
+                format!("expected an attribute value, got `{}`", t.text),
+            )),
         }
     }
 
@@ -794,9 +824,7 @@ impl Parser<'_> {
                     }
                     "BU_" => AttrTarget::Node(self.expect(Kind::Word, "node name")?.text),
                     "EV_" => AttrTarget::EnvVar(self.expect(Kind::Word, "variable name")?.text),
-                    other => {
-                        return Err((w.offset, format!("unknown attribute target `{other}`")))
-                    }
+                    other => return Err((w.offset, format!("unknown attribute target `{other}`"))),
                 }
             }
             _ => AttrTarget::Network,
@@ -812,10 +840,9 @@ impl Parser<'_> {
     }
 
     fn attribute_definition(&mut self) -> PResult<()> {
-        if self
-            .peek()
-            .is_some_and(|t| t.kind == Kind::Word && matches!(t.text.as_str(), "BO_" | "SG_" | "BU_" | "EV_"))
-        {
+        if self.peek().is_some_and(|t| {
+            t.kind == Kind::Word && matches!(t.text.as_str(), "BO_" | "SG_" | "BU_" | "EV_")
+        }) {
             self.pos += 1;
         }
         let name = self.expect(Kind::Str, "attribute name")?.text;
@@ -883,9 +910,14 @@ mod tests {
     #[test]
     fn cp1252_decodes_the_high_range_like_python() {
         // Python: bytes(range(0x80, 0xA0)).decode('cp1252', errors='replace')
-        let s = DbcEncoding::Cp1252.decode(&[0x80, 0x81, 0x96, 0xB2, 0xFC, 0x9F]).unwrap();
+        let s = DbcEncoding::Cp1252
+            .decode(&[0x80, 0x81, 0x96, 0xB2, 0xFC, 0x9F])
+            .unwrap();
         assert_eq!(s, "€\u{FFFD}–²üŸ");
-        assert_eq!(DbcEncoding::Latin1.decode(&[0x80, 0xB2]).unwrap(), "\u{80}²");
+        assert_eq!(
+            DbcEncoding::Latin1.decode(&[0x80, 0xB2]).unwrap(),
+            "\u{80}²"
+        );
         assert_eq!(DbcEncoding::Utf8.decode(b"ab\xB2c"), Err(2));
     }
 
@@ -915,7 +947,10 @@ mod tests {
         assert_eq!((x.start_bit, x.length), (23, 16));
         assert_eq!(x.byte_order, ByteOrder::BigEndian);
         assert!(x.signed);
-        assert_eq!((x.scale, x.offset, x.min, x.max), (0.01, -0.5, -100.0, 100.0));
+        assert_eq!(
+            (x.scale, x.offset, x.min, x.max),
+            (0.01, -0.5, -100.0, 100.0)
+        );
         assert_eq!(x.unit, "m/s\"2");
         assert_eq!(x.receivers, ["A", "B"]);
         assert_eq!(x.line, 10);

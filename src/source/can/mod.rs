@@ -402,6 +402,22 @@ impl CanConfig {
             )
             .into());
         }
+        if let (true, Some((dbc, message))) = (self.j1939_pgn, &dbc) {
+            if let Some((other, id)) = dbc
+                .other_frame_ids(message)
+                .into_iter()
+                .find(|(_, id)| j1939_match(signal.frame_id, *id))
+            {
+                return Err(ConfigError::new(
+                    field("j1939_pgn"),
+                    format!(
+                        "DBC message `{other}` ({id}) has the same J1939 PGN as `{message}`: \
+                         its frames would be decoded as `{message}`"
+                    ),
+                )
+                .into());
+            }
+        }
         let counter = match (&self.counter, &dbc) {
             (None, _) => None,
             (Some(CounterRef::Inline(c)), _) => Some(

@@ -227,7 +227,11 @@ impl MuxCondition {
         if self.field.signed() && len < 64 && bits >> (len - 1) & 1 == 1 {
             return Some(false);
         }
-        Some(self.ranges.iter().any(|&(lo, hi)| (lo..=hi).contains(&bits)))
+        Some(
+            self.ranges
+                .iter()
+                .any(|&(lo, hi)| (lo..=hi).contains(&bits)),
+        )
     }
 }
 
