@@ -395,6 +395,10 @@ impl Config {
                         "needs at least one file",
                     ));
                 }
+                // The signal definition that decodes candump logs.
+                if let Some(can) = &self.source.can {
+                    can.validate()?;
+                }
                 if !(r.speed.is_finite() && r.speed >= 0.0) {
                     return Err(ConfigError::new(
                         "source.replay.speed",

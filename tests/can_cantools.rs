@@ -397,3 +397,45 @@ sample_rate_hz = 1000.0
         );
     }
 }
+
+/// `springride validate` refuses, naming the message and signal (and the config field).
+#[test]
+fn validate_cli_refuses_naming_message_and_signal() {
+    let dir = tempfile::tempdir().unwrap();
+    for (kind, dbc, message, signal, extra, want) in [
+        ("can", "bad_std_id.dbc", "NoFlag29Bit", "AccelZ", "", ["source.can.message", "`NoFlag29Bit`"]),
+        ("replay", "crosscheck.dbc", "MuxSimple", "AccelB", "counter = \"Counter\"", ["source.can.counter", "`Counter`"]),
+    ] {
+        let cfg = dir.path().join(format!("{kind}.toml"));
+        std::fs::write(
+            &cfg,
+            format!(
+                "[source]\nkind = {kind:?}\n[source.replay]\nfiles = [\"x.log\"]\n\
+                 [source.can]\ndbc_file = {:?}\nmessage = {message:?}\nsignal = {signal:?}\n{extra}\n",
+                dbc_path(dbc).display().to_string()
+            ),
+        )
+        .unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_springride"))
+            .args(["validate", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{kind}: accepted");
+        for w in want {
+            assert!(err.contains(w), "{kind}: {err}");
+        }
+        // Without the refused part, the same file is valid.
+        if kind == "replay" {
+            let text = std::fs::read_to_string(&cfg).unwrap().replace("counter = \"Counter\"", "");
+            std::fs::write(&cfg, text).unwrap();
+            let ok = Command::new(env!("CARGO_BIN_EXE_springride"))
+                .args(["validate", "--config"])
+                .arg(&cfg)
+                .output()
+                .unwrap();
+            assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+        }
+    }
+}
