@@ -16,12 +16,12 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use serde_json::Value;
-use springride::record::{read_events, RecordedEvent};
-use springride::source::can::dbc::DbcFile;
-use springride::source::can::signal::ByteOrder;
-use springride::source::can::{CanConfig, CounterRef, DbcEncoding, InlineSignal, SignalRef};
-use springride::source::candump::CandumpReader;
-use springride::source::{DiagnosticKind, SourceEvent};
+use springride::codec::dbc::DbcFile;
+use springride::codec::signal::ByteOrder;
+use springride::event::{DiagnosticKind, SourceEvent};
+use springride::recording::{read_events, RecordedEvent};
+use springride::sources::can::{CanConfig, CounterRef, DbcEncoding, InlineSignal, SignalRef};
+use springride::sources::candump::CandumpReader;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -82,7 +82,7 @@ struct Replayed {
     seqs: Vec<u64>,
     out_of_range_diags: u64,
     gaps: u64,
-    stats: springride::source::can::CanStats,
+    stats: springride::sources::can::CanStats,
 }
 
 fn replay(log: &Path, cfg: &CanConfig) -> Replayed {

@@ -11,12 +11,12 @@ use proptest::prelude::*;
 use socketcan::{
     CanAnyFrame, CanDataFrame, CanErrorFrame, CanFdFrame, EmbeddedFrame, ExtendedId, StandardId,
 };
-use springride::source::can::signal::{BitField, ByteOrder, FrameId, SignalDecoder};
-use springride::source::can::{
+use springride::codec::signal::{BitField, ByteOrder, FrameId, SignalDecoder};
+use springride::event::{DiagnosticKind, SourceEvent};
+use springride::sources::can::{
     CanConfig, CanDecoder, CanStats, CounterRef, FrameTime, InlineCounter, InlineSignal, SignalRef,
 };
-use springride::source::candump::{CandumpError, CandumpReader};
-use springride::source::{DiagnosticKind, SourceEvent};
+use springride::sources::candump::{CandumpError, CandumpReader};
 
 const G: f64 = 9.80665;
 
@@ -587,7 +587,7 @@ fn candump_missing_file_names_it() {
 
 #[test]
 fn float_signals_both_byte_orders_hand_vectors() {
-    use springride::source::can::signal::ValueType;
+    use springride::codec::signal::ValueType;
     let id = FrameId {
         id: 1,
         extended: false,
@@ -651,7 +651,7 @@ fn nan_float_is_malformed_and_out_of_range_is_reported() {
 
 #[test]
 fn j1939_pgn_mask_pdu1_and_pdu2() {
-    use springride::source::can::{j1939_match, j1939_pgn_mask};
+    use springride::sources::can::{j1939_match, j1939_pgn_mask};
     let ext = |id| FrameId { id, extended: true };
     // PDU2 (PF 0xFF >= 240): PS is part of the PGN; priority and SA are not.
     assert_eq!(j1939_pgn_mask(0x18FF_1234), 0x03FF_FF00);

@@ -1,19 +1,54 @@
-//! Sources: everything that yields [`SourceEvent`]s — live DAQs (serial, SocketCAN),
-//! replayed files (MCAP, CSV, candump) and the synthetic road.
+//! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`]
+//! (wrapped in a [`SourceEvent`]) and the gap detectors every source shares.
 //!
-//! Live sources are async tasks that send events into a bounded channel; replay readers are
-//! plain synchronous iterators (so `analyze` runs at full speed without tokio), wrapped by an
-//! async pacer for `run`.
+//! Bottom layer: imports nothing else of the crate.
 
-pub mod can;
-pub mod candump;
-pub mod csv;
-pub mod protocol;
-pub mod replay;
-pub mod serial;
-pub mod synthetic;
+/// One accelerometer reading from the lower control arm.
+///
+/// Times: `daq_time_us` is the DAQ's own clock when the device sends one
+/// (serial binary/ASCII frames carry it; CAN frames usually do not);
+/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception;
+/// `mono_time_ns` is host monotonic time (ns since an arbitrary origin).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Sequence number: from the device where it sends one, else counted by the source.
+    pub seq: u64,
+    /// DAQ timestamp in µs, where the device sends one.
+    pub daq_time_us: Option<u64>,
+    /// Host wall clock at reception, ns since the UNIX epoch.
+    pub host_time_ns: i64,
+    /// Host monotonic clock at reception, ns.
+    pub mono_time_ns: u64,
+    /// Vertical acceleration, m/s².
+    pub az_mps2: f64,
+    /// Longitudinal acceleration, m/s², if the sensor has the axis.
+    pub ax_mps2: Option<f64>,
+    /// Lateral acceleration, m/s², if the sensor has the axis.
+    pub ay_mps2: Option<f64>,
+}
 
-pub use crate::sample::Sample;
+impl Sample {
+    /// A vertical-only sample with the given sequence number and DAQ time.
+    pub fn vertical(seq: u64, daq_time_us: Option<u64>, az_mps2: f64) -> Self {
+        Sample {
+            seq,
+            daq_time_us,
+            host_time_ns: 0,
+            mono_time_ns: 0,
+            az_mps2,
+            ax_mps2: None,
+            ay_mps2: None,
+        }
+    }
+
+    /// Best time of the sample in seconds: DAQ time if present, else host monotonic time.
+    pub fn time_s(&self) -> f64 {
+        match self.daq_time_us {
+            Some(t) => t as f64 * 1e-6,
+            None => self.mono_time_ns as f64 * 1e-9,
+        }
+    }
+}
 
 /// What a source emits: samples, segment markers and diagnostics, in arrival order.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,23 +155,52 @@ impl GapDetector {
     }
 }
 
-/// Monotonic time now, ns (CLOCK_MONOTONIC).
-pub fn mono_now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+/// Detects gaps in a timestamp series with a known nominal interval: an interval
+/// `dt > 1.5 × nominal` is a gap of `round(dt / nominal) − 1` missing samples.
+/// A timestamp that does not increase resets the detector (device restart / file splice).
+#[derive(Debug, Clone)]
+pub struct TimeGapDetector {
+    nominal_dt_us: f64,
+    last: Option<(u64, u64)>,
 }
 
-/// Wall-clock time now, ns since the UNIX epoch.
-pub fn wall_now_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0)
+impl TimeGapDetector {
+    /// `nominal_dt_us` must be positive and finite (callers validate the sample rate).
+    pub fn new(nominal_dt_us: f64) -> Self {
+        TimeGapDetector {
+            nominal_dt_us,
+            last: None,
+        }
+    }
+
+    /// The nominal interval, µs.
+    pub fn nominal_dt_us(&self) -> f64 {
+        self.nominal_dt_us
+    }
+
+    /// Feeds the next sample's sequence number and time; returns a `Gap` if samples are missing
+    /// before it (`after_seq` is the previous sample's sequence number).
+    pub fn check(&mut self, seq: u64, t_us: u64) -> Option<DiagnosticKind> {
+        let gap = match self.last {
+            Some((last_seq, last_t)) if t_us > last_t => {
+                let dt = (t_us - last_t) as f64;
+                if dt > 1.5 * self.nominal_dt_us {
+                    let missing = ((dt / self.nominal_dt_us).round() as u64)
+                        .saturating_sub(1)
+                        .max(1);
+                    Some(DiagnosticKind::Gap {
+                        after_seq: last_seq,
+                        missing,
+                    })
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
+        self.last = Some((seq, t_us));
+        gap
+    }
 }
 
 #[cfg(test)]
@@ -157,5 +221,28 @@ mod tests {
         );
         assert_eq!(g.check(2), None, "restart resets");
         assert_eq!(g.last_seq(), Some(2));
+    }
+
+    #[test]
+    fn time_gap_detector_counts_missing() {
+        let mut g = TimeGapDetector::new(1000.0);
+        assert_eq!(g.check(0, 0), None);
+        assert_eq!(g.check(1, 1000), None);
+        assert_eq!(g.check(2, 2400), None, "1.4 × nominal is jitter");
+        assert_eq!(
+            g.check(3, 6400),
+            Some(DiagnosticKind::Gap {
+                after_seq: 2,
+                missing: 3
+            })
+        );
+        assert_eq!(g.check(4, 100), None, "backwards resets");
+        assert_eq!(
+            g.check(5, 1700),
+            Some(DiagnosticKind::Gap {
+                after_seq: 4,
+                missing: 1
+            })
+        );
     }
 }
