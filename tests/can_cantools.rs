@@ -403,8 +403,22 @@ sample_rate_hz = 1000.0
 fn validate_cli_refuses_naming_message_and_signal() {
     let dir = tempfile::tempdir().unwrap();
     for (kind, dbc, message, signal, extra, want) in [
-        ("can", "bad_std_id.dbc", "NoFlag29Bit", "AccelZ", "", ["source.can.message", "`NoFlag29Bit`"]),
-        ("replay", "crosscheck.dbc", "MuxSimple", "AccelB", "counter = \"Counter\"", ["source.can.counter", "`Counter`"]),
+        (
+            "can",
+            "bad_std_id.dbc",
+            "NoFlag29Bit",
+            "AccelZ",
+            "",
+            ["source.can.message", "`NoFlag29Bit`"],
+        ),
+        (
+            "replay",
+            "crosscheck.dbc",
+            "MuxSimple",
+            "AccelB",
+            "counter = \"Counter\"",
+            ["source.can.counter", "`Counter`"],
+        ),
     ] {
         let cfg = dir.path().join(format!("{kind}.toml"));
         std::fs::write(
@@ -428,14 +442,20 @@ fn validate_cli_refuses_naming_message_and_signal() {
         }
         // Without the refused part, the same file is valid.
         if kind == "replay" {
-            let text = std::fs::read_to_string(&cfg).unwrap().replace("counter = \"Counter\"", "");
+            let text = std::fs::read_to_string(&cfg)
+                .unwrap()
+                .replace("counter = \"Counter\"", "");
             std::fs::write(&cfg, text).unwrap();
             let ok = Command::new(env!("CARGO_BIN_EXE_springride"))
                 .args(["validate", "--config"])
                 .arg(&cfg)
                 .output()
                 .unwrap();
-            assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+            assert!(
+                ok.status.success(),
+                "{}",
+                String::from_utf8_lossy(&ok.stderr)
+            );
         }
     }
 }
