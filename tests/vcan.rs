@@ -326,7 +326,7 @@ fn float_dbc_signals_both_byte_orders_on_extended_id() {
     // AccelY float32 Intel at bit 32 (bytes 4..8), scale 0.5, offset 0.25, in g.
     let values = [9.81f32, -0.125, 1234.5, -7.0e-3];
     for (signal, decode) in [
-        ("AccelZ", (|v: f32| f64::from(v)) as fn(f32) -> f64),
+        ("AccelZ", f64::from as fn(f32) -> f64),
         ("AccelY", |v: f32| (f64::from(v) * 0.5 + 0.25) * G),
     ] {
         let mut src = Running::start(dbc_cfg("AccelFloat", signal, None, false));
