@@ -97,6 +97,9 @@ pub struct DbcSignal {
     pub fd_format: bool,
 }
 
+/// The multiplexer selecting a signal and the raw values that select it.
+type MuxParent<'a> = Option<(&'a SignalDef, Vec<(u64, u64)>)>;
+
 /// A parsed DBC file.
 pub struct DbcFile {
     path: PathBuf,
@@ -373,7 +376,7 @@ impl DbcFile {
         &'a self,
         m: &'a MessageDef,
         sig: &SignalDef,
-    ) -> Result<Option<(&'a SignalDef, Vec<(u64, u64)>)>, DbcLoadError> {
+    ) -> Result<MuxParent<'a>, DbcLoadError> {
         let muxers: Vec<&SignalDef> = m
             .signals
             .iter()
