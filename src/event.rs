@@ -117,6 +117,9 @@ pub enum DiagnosticKind {
     },
     /// A replayed text row (CSV) or line (candump) that did not parse: counted and skipped.
     BadRow,
+    /// A decoded value outside its declared range (CAN: the DBC `[min|max]`); the sample is
+    /// recorded.
+    OutOfRange,
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -143,6 +146,7 @@ impl DiagnosticKind {
             DiagnosticKind::Truncated { .. } => DiagnosticKindName::Truncated,
             DiagnosticKind::CorruptChunk { .. } => DiagnosticKindName::CorruptChunk,
             DiagnosticKind::BadRow => DiagnosticKindName::BadRow,
+            DiagnosticKind::OutOfRange => DiagnosticKindName::OutOfRange,
             DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }

@@ -5,8 +5,10 @@
 //!
 //! * [`serial`] — the serial DAQ's wire format (binary frames and ASCII lines).
 //! * [`signal`] — CAN signal extraction (bit fields, byte order, scaling).
-//! * [`dbc`] — CAN signals by name from a DBC file.
+//! * [`dbc`] — CAN signals by name from a DBC file (cantools' semantics).
+//! * [`dbc_syntax`] — DBC text: encodings, tokenizer, the statements springride reads.
 
 pub mod dbc;
+pub mod dbc_syntax;
 pub mod serial;
 pub mod signal;

@@ -80,7 +80,9 @@ pub fn diagnostic_log(d: &crate::event::Diagnostic, time_ns: u64) -> foxglove::m
             Level::Warning,
             format!(" ({missing} samples missing after seq {after_seq})"),
         ),
-        K::CrcError | K::FramingError | K::BadRow => (Level::Warning, String::new()),
+        K::CrcError | K::FramingError | K::BadRow | K::OutOfRange => {
+            (Level::Warning, String::new())
+        }
         K::Reconnected { downtime_ms } => (Level::Warning, format!(" (down {downtime_ms} ms)")),
         K::QueueDrop { count } => (Level::Warning, format!(" ({count} events dropped)")),
         K::Disconnected => (Level::Error, String::new()),

@@ -1107,6 +1107,7 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         | DiagnosticKind::Connected
         | DiagnosticKind::Disconnected
         | DiagnosticKind::BadRow
+        | DiagnosticKind::OutOfRange
         | DiagnosticKind::Other => {}
     }
     pb
@@ -1147,6 +1148,7 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         },
         N::Other => DiagnosticKind::Other,
         N::BadRow => DiagnosticKind::BadRow,
+        N::OutOfRange => DiagnosticKind::OutOfRange,
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,
