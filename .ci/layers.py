@@ -15,7 +15,8 @@ ALLOWED = {
     "recording": BOTTOM,
     "sources": BOTTOM | {"codec", "recording"} | CORE,
     "evaluate": BOTTOM | CORE,
-    "config": BOTTOM | {"codec", "model_file", "recording", "sources", "evaluate"} | CORE,
+    "live": BOTTOM | {"recording"} | CORE,
+    "config": BOTTOM | {"codec", "model_file", "export", "recording", "sources", "evaluate", "live"} | CORE,
     "commands": None,  # anything
 }
 USE = re.compile(r"\bcrate::(\{[^;]*?\}|[A-Za-z_][A-Za-z0-9_]*)", re.S)

@@ -345,7 +345,13 @@ sample_rate_hz = 1000.0
         )
         .unwrap();
         let run = Command::new(env!("CARGO_BIN_EXE_springride"))
-            .args(["run", "--config"])
+            .args([
+                "run",
+                "--sample-rate-hz",
+                "1000",
+                "--force-sample-rate",
+                "--config",
+            ])
             .arg(&cfg_path)
             .output()
             .unwrap();
@@ -424,9 +430,11 @@ fn validate_cli_refuses_naming_message_and_signal() {
         std::fs::write(
             &cfg,
             format!(
-                "[source]\nkind = {kind:?}\n[source.replay]\nfiles = [\"x.log\"]\n\
-                 [source.can]\ndbc_file = {:?}\nmessage = {message:?}\nsignal = {signal:?}\n{extra}\n",
-                dbc_path(dbc).display().to_string()
+                "[source]\nkind = {kind:?}\n[source.replay]\nfiles = [{log:?}]\n\
+                 [source.can]\ndbc_file = {:?}\nmessage = {message:?}\nsignal = {signal:?}\n{extra}\n\
+                 [analysis]\nsample_rate_hz = 1000.0\n",
+                dbc_path(dbc).display().to_string(),
+                log = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/can/accel_fl.log"),
             ),
         )
         .unwrap();

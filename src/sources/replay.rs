@@ -360,11 +360,11 @@ pub fn resolve_sample_rate_hz(
     };
     let measured = match measured {
         Ok(m) => m,
-        Err(e) if force => {
-            tracing::warn!("{e}; evaluating at the forced {given} Hz");
+        // Too few time stamps to measure: nothing contradicts the given rate.
+        Err(e) => {
+            tracing::warn!("{e}; evaluating at the given {given} Hz");
             return Ok(given);
         }
-        Err(e) => return Err(e),
     };
     let diff = (given - measured).abs() / measured;
     if diff <= RATE_TOLERANCE {
@@ -389,8 +389,11 @@ pub fn resolve_sample_rate_hz(
 }
 
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
-/// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
-/// numbers are kept (host times from `ctx.clock`). Returns when all files are replayed, the
+/// the receiver so no event is dropped). Each sample keeps the recording's data time
+/// (`host_time_ns`, hence its `log_time` when re-recorded) at any speed — a file with no clock
+/// of its own (`host_time_ns` 0: CSV) gets [`crate::event::DEFAULT_START_NS`] + its sample
+/// time; the host monotonic time is restamped to now from `ctx`'s clock (the replay's own
+/// pace). DAQ times and sequence numbers are kept. Returns when all files are replayed, the
 /// receiver is gone or a shutdown is requested.
 pub async fn run(
     files: Vec<PathBuf>,
@@ -449,7 +452,9 @@ pub async fn run(
                         }
                     }
                 }
-                s.host_time_ns = ctx.wall_ns();
+                if s.host_time_ns <= 0 {
+                    s.host_time_ns = crate::event::DEFAULT_START_NS + (t * 1e9).round() as i64;
+                }
                 s.mono_time_ns = ctx.mono_ns();
             }
             if ctx.send(ev).await.is_err() {
