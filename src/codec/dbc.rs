@@ -1,7 +1,7 @@
 //! Resolving signals by name from a DBC file: [`dbc_syntax`](super::dbc_syntax) reads the
 //! file; this module applies cantools' semantics (the reference springride is tested against)
 //! and refuses, naming the message and signal, what it could not decode faithfully. Decoding
-//! is done by [`SignalDecoder`](super::signal::SignalDecoder), the same extractor as for
+//! is done by [`super::signal::SignalDecoder`], the same extractor as for
 //! inline signals.
 //!
 //! * **Identifiers**: bit 31 (0x80000000) of the `BO_` ID marks a 29-bit extended ID (the

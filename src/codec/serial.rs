@@ -484,7 +484,7 @@ impl FrameDecoder {
 /// surrounding spaces and a trailing `\r` allowed). Anything else is one framing error covering
 /// the line; a line longer than [`MAX_LINE`] is skipped up to its newline. Garbage therefore
 /// costs at most the line it lands in. ASCII lines carry no sequence number: samples are numbered
-/// 0, 1, 2, ... in arrival order (gaps are found from `t_us`, see [`TimeGapDetector`]).
+/// 0, 1, 2, ... in arrival order (gaps are found from `t_us`, see [`crate::event::TimeGapDetector`]).
 #[derive(Debug, Clone)]
 pub struct LineDecoder {
     line: Vec<u8>,

@@ -435,9 +435,8 @@ async fn daemon(
             false
         }
     };
-    match source_result {
-        Some(Err(e)) => return Err(e.context("source failed")),
-        Some(Ok(())) | None => {}
+    if let Some(Err(e)) = source_result {
+        return Err(e.context("source failed"));
     }
     if let Some(e) = finish_err {
         return Err(anyhow::Error::new(e).context("finalising the recording"));

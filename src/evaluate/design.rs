@@ -144,7 +144,7 @@ pub fn decide(
             let mut why = Vec::new();
             for (l, &b) in labels.iter().zip(&c.blocks_to_failure) {
                 // NaN life (nothing evaluated) is not ≥ the target: rejected.
-                if !(b >= life_target_blocks) {
+                if b.partial_cmp(&life_target_blocks).is_none_or(|o| o.is_lt()) {
                     why.push(Rejection::LifeBelowTarget {
                         label: l.clone(),
                         blocks_to_failure: b,

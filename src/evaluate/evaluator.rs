@@ -727,7 +727,7 @@ pub fn blocks(damage: f64) -> f64 {
     }
 }
 
-/// The design decision ([`crate::design`]) over the label table: life on every label, static
+/// The design decision ([`crate::evaluate::design`]) over the label table: life on every label, static
 /// sag within `travel_limit_mm` (dynamic travel joins the check where the evaluation measures
 /// it: `Candidate::max_compression_mm`, `bump_stop_contacts`), lowest mean a_w.
 pub fn design_decision(

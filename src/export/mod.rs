@@ -58,7 +58,7 @@ impl CsvExport {
     pub fn push(&mut self, s: &Sample) -> Result<(), CsvExportError> {
         let t = s.time_s();
         if let Some(prev_s) = self.prev_s {
-            if !(t > prev_s) {
+            if t.partial_cmp(&prev_s) != Some(std::cmp::Ordering::Greater) {
                 return Err(CsvExportError::TimeNotIncreasing {
                     path: self.path.clone(),
                     seq: s.seq,

@@ -1117,7 +1117,7 @@ fn find_next_record(file: &mut File, from: u64) -> io::Result<Option<(u64, Optio
             match h[0] {
                 op::CHUNK => {
                     let Some(len) = u64_at(1) else { continue };
-                    if len < 40 || len > MAX_CHUNK || at + 9 + len > file_len {
+                    if !(40..=MAX_CHUNK).contains(&len) || at + 9 + len > file_len {
                         continue;
                     }
                     let Some(c) = h
@@ -1137,13 +1137,12 @@ fn find_next_record(file: &mut File, from: u64) -> io::Result<Option<(u64, Optio
                         return Ok(Some((at, u64_at(9))));
                     }
                 }
-                op::DATA_END => {
+                op::DATA_END
                     if u64_at(1) == Some(4)
                         && h.get(13)
-                            .is_some_and(|&o| matches!(o, 0x02..=0x0E) && o != op::CHUNK)
-                    {
-                        return Ok(Some((at, None)));
-                    }
+                            .is_some_and(|&o| matches!(o, 0x02..=0x0E) && o != op::CHUNK) =>
+                {
+                    return Ok(Some((at, None)));
                 }
                 _ => {}
             }

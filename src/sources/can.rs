@@ -3,7 +3,7 @@
 //! The vertical acceleration is one signal of one CAN frame, defined either inline in the config
 //! (`[source.can.signal]`: id, start bit, length, byte order, sign, scale, offset) or by name
 //! from a DBC file (`dbc_file`, `message`, `signal = "Name"`). Both go through the same
-//! extractor, [`signal::BitField`] (DBC bit numbering, Intel and Motorola). One frame with the
+//! extractor, [`crate::codec::signal::BitField`] (DBC bit numbering, Intel and Motorola). One frame with the
 //! signal's ID gives one [`Sample`]. An optional counter signal in the same frame gives the
 //! sequence number (unwrapped modulo `2^length`, gaps reported by [`GapDetector`]); without one
 //! the source counts frames. An optional marker ID turns frames into [`SourceEvent::Marker`]s

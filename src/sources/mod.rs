@@ -1,4 +1,4 @@
-//! Sources: everything that yields [`SourceEvent`](crate::event::SourceEvent)s — live DAQs
+//! Sources: everything that yields [`crate::event::SourceEvent`]s — live DAQs
 //! (serial, SocketCAN), replayed files (MCAP, CSV, candump) and the synthetic road.
 //!
 //! Layer rule: a source imports [`crate::event`], [`crate::clock`], [`crate::codec`] and

@@ -32,7 +32,7 @@ pub const MIN_SAMPLE_RATE_HZ: f64 = 100.0;
 /// Highest accepted sample rate, Hz.
 pub const MAX_SAMPLE_RATE_HZ: f64 = 10_000.0;
 
-/// Damper value of the paper (Sec. 2.2, after its ref. [12]), N·s/m.
+/// Damper value of the paper (Sec. 2.2, after its ref. \[12\]), N·s/m.
 ///
 /// With m = 350 kg and k = 20 N/mm it gives ζ = c / (2√(km)) ≈ 2.94, a heavily overdamped
 /// suspension; [`LIKELY_INTENDED_DAMPING_NS_PER_M`] (ζ ≈ 0.29) is the probable intended value

@@ -894,8 +894,11 @@ fn histograms(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
+/// One label's averaged PSD: label, (frequency Hz, PSD) points, segments averaged.
+type LabelPsd = (String, Vec<(f64, f64)>, usize);
+
 fn psd(r: &Report) -> Option<String> {
-    let mut per_label: Vec<(String, Vec<(f64, f64)>, usize)> = Vec::new();
+    let mut per_label: Vec<LabelPsd> = Vec::new();
     for s in r
         .segments
         .iter()

@@ -331,14 +331,8 @@ impl Chart {
 
     /// A vertical reference line across the plot area, labelled at its top.
     pub fn vline(&mut self, x: f64, color: &str, text: &str) {
-        if !self.visible(
-            x,
-            self.y
-                .min
-                .max(if self.y.log { self.y.min } else { self.y.min }),
-            false,
-        ) && !(x.is_finite() && (0.0..=1.0).contains(&self.x.frac(x)))
-        {
+        let inside = x.is_finite() && (0.0..=1.0).contains(&self.x.frac(x));
+        if !(self.visible(x, self.y.min, false) || inside) {
             return;
         }
         let px = self.px(x);
@@ -374,7 +368,7 @@ impl Chart {
     pub fn hband(&mut self, y0: f64, y1: f64, fill: &str, text: &str) {
         let lo = y0.max(self.y.min);
         let hi = y1.min(self.y.max);
-        if !(hi > lo) {
+        if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
             return;
         }
         let (top, bot) = (self.py(hi), self.py(lo));

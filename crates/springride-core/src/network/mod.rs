@@ -12,7 +12,7 @@
 //! * [`metrics`] — R², squared Pearson r, MSE, error range (paper Eq. 8).
 //! * [`regression`] — the multiple-linear-regression baseline.
 //! * [`table`] — reading the paper-shaped table or the CSV that `analyze` writes.
-//! * [`train`] — training with restarts and early stopping, repeated-split summaries.
+//! * [`mod@train`] — training with restarts and early stopping, repeated-split summaries.
 //! * [`model`] — the trained model (saved by the shell as `springride-ann/1` JSON) and
 //!   prediction.
 //!

@@ -279,7 +279,7 @@ impl Model {
         &self.weights
     }
 
-    /// Training statistics, when the model came from [`super::train`].
+    /// Training statistics, when the model came from [`super::train()`].
     pub fn training(&self) -> Option<&TrainingRecord> {
         self.training.as_ref()
     }

@@ -1,5 +1,5 @@
 //! Multiple linear regression baseline: y = c0 + Σ cₖ·xₖ by least squares (the comparison the
-//! paper cites, ref. [24]), fitted on the same training split and inputs as the network.
+//! paper cites, ref. \[24\]), fitted on the same training split and inputs as the network.
 
 use super::NetworkError;
 use nalgebra::{DMatrix, DVector};
