@@ -20,7 +20,7 @@ fn random_case(rng: &mut ChaCha8Rng, n: usize, labels: usize) -> Vec<Candidate> 
             blocks_to_failure: (0..labels)
                 .map(|_| match rng.random_range(0..10) {
                     0 => f64::INFINITY,
-                    k => 10f64.powi(k as i32),
+                    k => 10f64.powi(k),
                 })
                 .collect(),
             max_compression_mm: rng.random_bool(0.5).then(|| rng.random_range(0..80) as f64),

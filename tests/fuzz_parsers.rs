@@ -49,12 +49,11 @@ enum Op {
 fn op() -> impl Strategy<Value = Op> {
     let pos = any::<usize>();
     prop_oneof![
-        (pos.clone(), 1u8..=255).prop_map(|(p, b)| Op::Flip(p, b)),
-        (pos.clone(), proptest::collection::vec(any::<u8>(), 1..16))
-            .prop_map(|(p, v)| Op::Insert(p, v)),
-        (pos.clone(), 1usize..64).prop_map(|(p, n)| Op::Delete(p, n)),
-        pos.clone().prop_map(Op::Truncate),
-        (pos.clone(), 1usize..256).prop_map(|(p, n)| Op::Duplicate(p, n)),
+        (pos, 1u8..=255).prop_map(|(p, b)| Op::Flip(p, b)),
+        (pos, proptest::collection::vec(any::<u8>(), 1..16)).prop_map(|(p, v)| Op::Insert(p, v)),
+        (pos, 1usize..64).prop_map(|(p, n)| Op::Delete(p, n)),
+        pos.prop_map(Op::Truncate),
+        (pos, 1usize..256).prop_map(|(p, n)| Op::Duplicate(p, n)),
         (
             pos,
             prop_oneof![
