@@ -637,7 +637,7 @@ fn full_disk_keeps_the_file_valid_and_counts_the_loss() {
     assert_eq!(inspect_file(&files[0]).unwrap().status, "complete");
 }
 
-/// The daemon on a 2 MiB tmpfs with the free-space floor at 0, when mounting is allowed
+/// The daemon on an 8 MiB tmpfs with the free-space floor at 0, when mounting is allowed
 /// (root): it keeps running and evaluating until the end, leaves one valid recording (no churn
 /// of empty files), whole JSON lines, no half-written summary, and exits non-zero saying
 /// samples were not written.
@@ -647,7 +647,7 @@ fn daemon_on_a_full_tmpfs() {
     let mnt = dir.path().join("mnt");
     std::fs::create_dir(&mnt).unwrap();
     let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
+        .args(["-t", "tmpfs", "-o", "size=8m", "tmpfs"])
         .arg(&mnt)
         .stderr(Stdio::null())
         .status()
