@@ -1006,18 +1006,8 @@ impl Recorder {
     /// Write one per-segment result (JSON text) at `time_ns` (data time, ns since the Unix
     /// epoch: the segment's last sample).
     pub fn write_result(&mut self, time_ns: i64, json: &str) -> Result<(), RecordError> {
-        let t = clamp_ns(time_ns);
-        self.before_write(t);
-        if !self.writable() {
-            self.stats.events_not_written += 1;
-            return Ok(());
-        }
-        self.buf.clear();
-        self.buf.extend_from_slice(json.as_bytes());
-        if self.put(|c| c.results, t, t) {
+        if self.write_json(|c| c.results, time_ns, json) {
             self.stats.results_written += 1;
-        } else {
-            self.stats.events_not_written += 1;
         }
         Ok(())
     }
@@ -1025,18 +1015,26 @@ impl Recorder {
     /// Write one running-metrics snapshot (JSON text, `springride.LiveMetrics`) at `time_ns`
     /// (data time, ns since the Unix epoch).
     pub fn write_metrics(&mut self, time_ns: i64, json: &str) -> Result<(), RecordError> {
+        self.write_json(|c| c.metrics, time_ns, json);
+        Ok(())
+    }
+
+    /// One JSON message on `channel` at `time_ns`; a message that cannot be written is counted
+    /// in `events_not_written`. True when written.
+    fn write_json(&mut self, channel: fn(&Channels) -> u16, time_ns: i64, json: &str) -> bool {
         let t = clamp_ns(time_ns);
         self.before_write(t);
         if !self.writable() {
             self.stats.events_not_written += 1;
-            return Ok(());
+            return false;
         }
         self.buf.clear();
         self.buf.extend_from_slice(json.as_bytes());
-        if !self.put(|c| c.metrics, t, t) {
+        let written = self.put(channel, t, t);
+        if !written {
             self.stats.events_not_written += 1;
         }
-        Ok(())
+        written
     }
 
     /// Finalise the open file (summary, indexes, `fsync`) and return every file written.
