@@ -6,11 +6,18 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Condvar, Mutex};
+
 use super::shared::{load_config, load_model, AnalysisFlags};
-use crate::evaluate::evaluator::{Evaluator, SegmentReport};
+use crate::evaluate::analysis::AnalysisConfig;
+use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
 use crate::evaluate::report;
-use crate::evaluate::segment::read_segments_file;
-use crate::sources::replay::{open_file, resolve_sample_rate_hz};
+use crate::evaluate::segment::{read_segments_file, SegmentSpec};
+use crate::network::Model;
+use crate::sources::replay::{
+    open_file, resolve_sample_rate_hz, ReplayError, ReplayOptions,
+};
 
 /// Output format of `analyze` on stdout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -56,6 +63,10 @@ pub struct Args {
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
     #[arg(long)]
     pub html: bool,
+    /// Inputs evaluated in parallel [default: the available cores]; `--jobs 1` evaluates them
+    /// one after another. The output (order and every byte) does not depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub jobs: Option<u32>,
     #[command(flatten)]
     pub flags: AnalysisFlags,
 }
@@ -153,7 +164,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let fs = rate_of(&args.inputs[0])?;
     let model = load_model(&cfg.analysis)?;
-    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let mut eval = Evaluator::new(&cfg.analysis, fs, specs.clone(), model.clone())?;
     let dir = (args.out.is_some() || args.html)
         .then(|| args.out.clone().unwrap_or_else(|| PathBuf::from(".")));
     if let Some(dir) = &dir {
@@ -162,43 +173,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mut sink = Sink::new(&args, dir.as_deref())?;
     let progress = progress_bar(args.inputs.len());
-    let mut total: u64 = 0;
-    let mut failed: Option<anyhow::Error> = None;
     let started = std::time::Instant::now();
-    for (i, path) in args.inputs.iter().enumerate() {
-        if i > 0 {
-            let file_fs = rate_of(path)?;
-            if (file_fs - fs).abs() > 1e-6 * fs {
-                bail!(
-                    "{}: sample rate {file_fs} Hz differs from the first input's {fs} Hz; analyse them separately",
-                    path.display()
-                );
-            }
-        }
-        if let Some(seg) = eval.begin_input(&input_label(path)) {
-            sink.emit(seg)?;
-        }
-        progress.set_message(format!("{}", path.display()));
-        let bad = open_file(path, &opts)?.for_each_event(|ev| {
-            if let Some(seg) = eval.push_event(ev) {
-                if failed.is_none() {
-                    if let Err(e) = sink.emit(seg) {
-                        failed = Some(e);
-                    }
-                }
-            }
-            total += 1;
-            if total % 65_536 == 0 {
-                progress.set_message(format!("{} ({} events)", path.display(), total));
-            }
-        })?;
-        if let Some(e) = failed.take() {
-            return Err(e);
-        }
-        if let Some(msg) = bad.summary(path) {
-            progress.suspend(|| tracing::warn!("{msg}"));
-        }
-        progress.inc(1);
+    let jobs = args.jobs.map_or_else(default_jobs, |j| j as usize);
+    let run = Run {
+        inputs: &args.inputs,
+        opts: &opts,
+        cfg: &cfg.analysis,
+        fs,
+        rate_of: &rate_of,
+        progress: &progress,
+    };
+    if jobs > 1 && args.inputs.len() > 1 {
+        run.parallel(jobs, &specs, &model, args.html, &mut eval, &mut sink)?;
+    } else {
+        run.sequential(&mut eval, &mut sink)?;
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
@@ -325,6 +313,258 @@ fn second_pass(
         });
     }
     Ok((infos, Some(pass.finish())))
+}
+
+/// `--jobs` default: the cores this process may use.
+fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// What every input's evaluation shares.
+struct Run<'a> {
+    inputs: &'a [PathBuf],
+    opts: &'a ReplayOptions,
+    cfg: &'a AnalysisConfig,
+    /// The first input's sample rate (the models').
+    fs: f64,
+    rate_of: &'a (dyn Fn(&Path) -> Result<f64, ReplayError> + Sync),
+    progress: &'a indicatif::ProgressBar,
+}
+
+/// One input evaluated alone ([`Evaluator::for_one_input`]), in the order the sequential run
+/// produces and checks things.
+struct Outcome {
+    /// The sample-rate check (before the previous input's last segment is emitted).
+    rate: anyhow::Result<()>,
+    /// The segments closed while reading.
+    reports: Vec<SegmentReport>,
+    /// The segment open at the end (emitted when the next input passes its rate check).
+    last: Option<SegmentReport>,
+    /// The rest, or the reading error after `reports`.
+    read: anyhow::Result<(InputTail, Option<String>)>,
+}
+
+impl Run<'_> {
+    /// The sample rate of input `i > 0` agrees with the first input's.
+    fn check_rate(&self, i: usize) -> anyhow::Result<()> {
+        let path = &self.inputs[i];
+        if i > 0 {
+            let file_fs = (self.rate_of)(path)?;
+            if (file_fs - self.fs).abs() > 1e-6 * self.fs {
+                bail!(
+                    "{}: sample rate {file_fs} Hz differs from the first input's {} Hz; analyse them separately",
+                    path.display(),
+                    self.fs
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// `--jobs 1`: the inputs one after another through the run's evaluator, each segment
+    /// emitted as it closes.
+    fn sequential(&self, eval: &mut Evaluator, sink: &mut Sink) -> anyhow::Result<()> {
+        let mut total: u64 = 0;
+        let mut failed: Option<anyhow::Error> = None;
+        for (i, path) in self.inputs.iter().enumerate() {
+            self.check_rate(i)?;
+            if let Some(seg) = eval.begin_input(&input_label(path)) {
+                sink.emit(seg)?;
+            }
+            self.progress.set_message(format!("{}", path.display()));
+            let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                if let Some(seg) = eval.push_event(ev) {
+                    if failed.is_none() {
+                        if let Err(e) = sink.emit(seg) {
+                            failed = Some(e);
+                        }
+                    }
+                }
+                total += 1;
+                if total % 65_536 == 0 {
+                    self.progress
+                        .set_message(format!("{} ({} events)", path.display(), total));
+                }
+            })?;
+            if let Some(e) = failed.take() {
+                return Err(e);
+            }
+            if let Some(msg) = bad.summary(path) {
+                self.progress.suspend(|| tracing::warn!("{msg}"));
+            }
+            self.progress.inc(1);
+        }
+        Ok(())
+    }
+
+    /// Input `i` alone (a worker of [`Run::parallel`]); `stop` cuts the work short.
+    fn evaluate_one(
+        &self,
+        i: usize,
+        specs: &Option<Vec<SegmentSpec>>,
+        model: &Option<Model>,
+        keep_plots: bool,
+        events: &AtomicU64,
+        stop: &AtomicBool,
+    ) -> Outcome {
+        let path = &self.inputs[i];
+        let mut reports = Vec::new();
+        let mut last = None;
+        let rate = self.check_rate(i);
+        if rate.is_err() {
+            return Outcome {
+                rate,
+                reports,
+                last,
+                read: Ok(Default::default()),
+            };
+        }
+        let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
+            let mut eval = Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
+            eval.begin_input(&input_label(path));
+            let mut keep = |mut seg: SegmentReport| {
+                if !keep_plots {
+                    seg.plots = Default::default();
+                }
+                seg
+            };
+            let mut n: u64 = 0;
+            let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                n += 1;
+                if n % 65_536 == 0 {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let total = events.fetch_add(65_536, Ordering::Relaxed) + 65_536;
+                    self.progress
+                        .set_message(format!("{} ({} events)", path.display(), total));
+                }
+                if let Some(seg) = eval.push_event(ev) {
+                    reports.push(keep(seg));
+                }
+            })?;
+            let (closed, tail) = eval.finish_input();
+            last = closed.map(&mut keep);
+            Ok((tail, bad.summary(path)))
+        };
+        let read = read();
+        Outcome {
+            rate,
+            reports,
+            last,
+            read,
+        }
+    }
+
+    /// `--jobs N`: the inputs evaluated alone on `jobs` threads, merged in input order into
+    /// the run's evaluator ([`Evaluator::absorb_input`]: segment numbers, labels, pending input
+    /// damage and the whole-drive chain, the state that crosses inputs), so every output byte
+    /// is that of [`Run::sequential`]. An input's segments are emitted when it and all before
+    /// it are done. At most `jobs + 1` inputs are in flight or waiting to be merged, each
+    /// holding its drive-chain samples (8 bytes a sample).
+    fn parallel(
+        &self,
+        jobs: usize,
+        specs: &Option<Vec<SegmentSpec>>,
+        model: &Option<Model>,
+        keep_plots: bool,
+        eval: &mut Evaluator,
+        sink: &mut Sink,
+    ) -> anyhow::Result<()> {
+        let n = self.inputs.len();
+        let window = jobs + 1;
+        // (next input to start, inputs merged)
+        let gate = (Mutex::new((0usize, 0usize)), Condvar::new());
+        let stop = AtomicBool::new(false);
+        let events = AtomicU64::new(0);
+        let (tx, rx) = mpsc::channel::<(usize, Outcome)>();
+        std::thread::scope(|scope| {
+            for _ in 0..jobs.min(n) {
+                let tx = tx.clone();
+                let (gate, stop, events) = (&gate, &stop, &events);
+                scope.spawn(move || loop {
+                    let i = {
+                        let mut g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+                        while !stop.load(Ordering::Relaxed) && g.0 < n && g.0 >= g.1 + window {
+                            g = gate.1.wait(g).unwrap_or_else(|e| e.into_inner());
+                        }
+                        if stop.load(Ordering::Relaxed) || g.0 >= n {
+                            return;
+                        }
+                        g.0 += 1;
+                        g.0 - 1
+                    };
+                    let out = self.evaluate_one(i, specs, model, keep_plots, events, stop);
+                    if tx.send((i, out)).is_err() {
+                        return;
+                    }
+                });
+            }
+            drop(tx);
+            let merged = self.merge(n, &rx, &gate, eval, sink);
+            stop.store(true, Ordering::Relaxed);
+            gate.1.notify_all();
+            merged
+        })
+    }
+
+    /// The workers' outcomes in input order into `eval` and `sink`.
+    fn merge(
+        &self,
+        n: usize,
+        rx: &mpsc::Receiver<(usize, Outcome)>,
+        gate: &(Mutex<(usize, usize)>, Condvar),
+        eval: &mut Evaluator,
+        sink: &mut Sink,
+    ) -> anyhow::Result<()> {
+        let mut waiting = std::collections::BTreeMap::new();
+        let mut held_last: Option<SegmentReport> = None;
+        let mut next = 0;
+        while next < n {
+            let Some(out) = waiting.remove(&next) else {
+                let (i, out) = rx.recv().context("an analysis thread stopped")?;
+                waiting.insert(i, out);
+                continue;
+            };
+            let Outcome {
+                rate,
+                mut reports,
+                last,
+                read,
+            } = out;
+            rate?;
+            if let Some(seg) = held_last.take() {
+                sink.emit(seg)?;
+            }
+            let (tail, msg, failed) = match read {
+                Ok((tail, msg)) => (Some(tail), msg, None),
+                Err(e) => (None, None, Some(e)),
+            };
+            let closed = reports.len();
+            reports.extend(last);
+            eval.absorb_input(&mut reports, tail);
+            let mut reports = reports.into_iter();
+            for seg in reports.by_ref().take(closed) {
+                sink.emit(seg)?;
+            }
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            held_last = reports.next();
+            if let Some(msg) = msg {
+                self.progress.suspend(|| tracing::warn!("{msg}"));
+            }
+            self.progress.inc(1);
+            next += 1;
+            let mut g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+            g.1 = next;
+            gate.1.notify_all();
+        }
+        if let Some(seg) = held_last {
+            sink.emit(seg)?;
+        }
+        Ok(())
+    }
 }
 
 fn progress_bar(files: usize) -> indicatif::ProgressBar {

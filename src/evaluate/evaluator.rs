@@ -281,6 +281,49 @@ pub struct Evaluator {
     pending_bad_rows: u64,
     /// The first extrapolated prediction was logged.
     extrapolation_warned: bool,
+    /// For [`Evaluator::for_one_input`]: the drive chain is off and its input is kept here
+    /// (the samples [`Sweep::push`] took, in order) for [`Evaluator::absorb_input`].
+    drive_tape: Option<Vec<f64>>,
+}
+
+/// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
+/// state that crosses inputs, merged in input order by [`Evaluator::absorb_input`].
+#[derive(Debug, Clone, Default)]
+pub struct InputTail {
+    /// The samples the whole-drive chain takes (finite, within the sensor range), in order.
+    pub drive_accel_mps2: Vec<f64>,
+    /// Samples seen (as [`DriveSummary::samples`]).
+    pub samples: u64,
+    /// Input damage and bad rows seen after the input's last segment closed: they flag the
+    /// next segment, which may be in a later input.
+    pending_damage: Vec<DiagnosticKind>,
+    pending_bad_rows: u64,
+}
+
+/// The quality flags in the order [`SegmentReport::quality`] lists them.
+const QUALITY_ORDER: [&str; 9] = [
+    "gaps",
+    "crc_errors",
+    "queue_drops",
+    "non_finite_samples",
+    "truncated",
+    "corrupt_chunk",
+    "out_of_range_samples",
+    "bad_rows",
+    "too_short",
+];
+
+/// Sets quality flag `name` (if not set yet) at its place in [`QUALITY_ORDER`].
+fn set_flag(quality: &mut Vec<String>, name: &str) {
+    if quality.iter().any(|q| q == name) {
+        return;
+    }
+    let rank = |q: &str| QUALITY_ORDER.iter().position(|o| *o == q);
+    let at = quality
+        .iter()
+        .position(|q| rank(q) > rank(name))
+        .unwrap_or(quality.len());
+    quality.insert(at, name.to_string());
 }
 
 impl Evaluator {
@@ -291,13 +334,40 @@ impl Evaluator {
         specs: Option<Vec<SegmentSpec>>,
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
+        Self::build(cfg, sample_rate_hz, specs, model, true)
+    }
+
+    /// An evaluator for one input of several evaluated in parallel: as [`Evaluator::new`]
+    /// (without logging the plausibility warnings again), but the whole-drive chain, the one
+    /// state that crosses inputs, is left to [`Evaluator::absorb_input`] of the run's
+    /// evaluator, which takes this input's [`InputTail`] in input order. Its segments are
+    /// numbered from 0 (renumbered there).
+    pub fn for_one_input(
+        cfg: &AnalysisConfig,
+        sample_rate_hz: f64,
+        specs: Option<Vec<SegmentSpec>>,
+        model: Option<Model>,
+    ) -> Result<Self, PipelineError> {
+        let mut e = Self::build(cfg, sample_rate_hz, specs, model, false)?;
+        e.sweep = e.sweep.with_parts(true, false);
+        e.drive_tape = Some(Vec::new());
+        Ok(e)
+    }
+
+    fn build(
+        cfg: &AnalysisConfig,
+        sample_rate_hz: f64,
+        specs: Option<Vec<SegmentSpec>>,
+        model: Option<Model>,
+        log_warnings: bool,
+    ) -> Result<Self, PipelineError> {
         // Checked here, once, so the error names the rate and not a stiffness variant.
         if !(100.0..=10_000.0).contains(&sample_rate_hz) {
             return Err(PipelineError::SampleRate { sample_rate_hz });
         }
         let cars = cfg.variants();
         let warnings = super::plausibility::check(&cars, sample_rate_hz, cfg.travel_limit_mm);
-        for w in &warnings {
+        for w in warnings.iter().filter(|_| log_warnings) {
             tracing::warn!(kind = w.kind, "{}", w.message);
         }
         let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?;
@@ -319,7 +389,70 @@ impl Evaluator {
             warnings,
             pending_bad_rows: 0,
             extrapolation_warned: false,
+            drive_tape: None,
         })
+    }
+
+    /// End of an input evaluated by a [`Evaluator::for_one_input`] evaluator: closes the open
+    /// segment and returns it with what the run's evaluator needs from this input.
+    pub fn finish_input(mut self) -> (Option<SegmentReport>, InputTail) {
+        let last = self.close_segment();
+        let tail = InputTail {
+            drive_accel_mps2: self.drive_tape.take().unwrap_or_default(),
+            samples: self.samples,
+            pending_damage: std::mem::take(&mut self.pending_damage),
+            pending_bad_rows: std::mem::take(&mut self.pending_bad_rows),
+        };
+        (last, tail)
+    }
+
+    /// Takes the next input's results, evaluated alone by a [`Evaluator::for_one_input`]
+    /// evaluator (`reports` in their order, then `tail`), as if this evaluator had evaluated
+    /// the input itself after the inputs it took before: the segments are renumbered, input
+    /// damage and bad rows left pending by earlier inputs flag the first segment, the labels'
+    /// sums take the segments in order and the drive chain runs over the input's samples, so
+    /// every result is bit for bit that of [`Evaluator::begin_input`] + [`Evaluator::push_event`]
+    /// over the same inputs. Call it without an open segment (only `absorb_input` fed this
+    /// evaluator). `tail` is `None` for an input whose reading failed after `reports`.
+    pub fn absorb_input(
+        &mut self,
+        reports: &mut [SegmentReport],
+        tail: Option<InputTail>,
+    ) {
+        debug_assert!(self.open.is_none());
+        for (k, seg) in reports.iter_mut().enumerate() {
+            if k == 0 {
+                for kind in self.pending_damage.drain(..) {
+                    if let Some((text, flag)) = damage_text(&kind) {
+                        seg.damage.insert(0, text);
+                        set_flag(&mut seg.quality, flag);
+                    }
+                }
+                let bad = std::mem::take(&mut self.pending_bad_rows);
+                if bad > 0 {
+                    seg.bad_rows += bad;
+                    set_flag(&mut seg.quality, "bad_rows");
+                }
+            }
+            seg.segment = self.next_index;
+            self.next_index += 1;
+            if seg.evaluated {
+                // As `close_segment` computes it.
+                let duration_s = seg.samples as f64 * (1.0 / self.sample_rate_hz);
+                self.add_to_label(&seg.label, duration_s, &seg.variants);
+            }
+        }
+        let Some(tail) = tail else { return };
+        if !reports.is_empty() {
+            self.pending_damage.clear();
+            self.pending_bad_rows = 0;
+        }
+        self.pending_damage.extend(tail.pending_damage);
+        self.pending_bad_rows += tail.pending_bad_rows;
+        self.samples += tail.samples;
+        for a in tail.drive_accel_mps2 {
+            self.sweep.push(a, false);
+        }
     }
 
     /// The implausible-car warnings of the configured variants.
@@ -391,21 +524,12 @@ impl Evaluator {
 
     /// Flag input damage (a truncated file, a skipped chunk) on a segment.
     fn note_damage(open: &mut OpenSegment, kind: &DiagnosticKind) {
+        if let Some((text, _)) = damage_text(kind) {
+            open.damage.push(text);
+        }
         match kind {
-            DiagnosticKind::Truncated { valid_end, .. } => {
-                open.damage.push(format!("truncated at byte {valid_end}"));
-                open.truncated = true;
-            }
-            DiagnosticKind::CorruptChunk {
-                offset,
-                start_ns,
-                end_ns,
-            } => {
-                open.damage.push(format!(
-                    "corrupt chunk at byte {offset} skipped: log time {start_ns}..={end_ns} ns lost"
-                ));
-                open.corrupt_chunks += 1;
-            }
+            DiagnosticKind::Truncated { .. } => open.truncated = true,
+            DiagnosticKind::CorruptChunk { .. } => open.corrupt_chunks += 1,
             _ => {}
         }
     }
@@ -448,6 +572,11 @@ impl Evaluator {
             self.sweep.push(a, true);
         } else if a.is_finite() && a.abs() <= self.cfg.max_abs_accel_mps2 {
             self.sweep.push(a, false);
+        } else {
+            return closed;
+        }
+        if let Some(tape) = self.drive_tape.as_mut() {
+            tape.push(a);
         }
         closed
     }
@@ -715,6 +844,26 @@ impl Evaluator {
             warnings: self.warnings.clone(),
             design,
         }
+    }
+}
+
+/// A segment's words for input damage (with byte offsets) and the quality flag it sets.
+fn damage_text(kind: &DiagnosticKind) -> Option<(String, &'static str)> {
+    match kind {
+        DiagnosticKind::Truncated { valid_end, .. } => {
+            Some((format!("truncated at byte {valid_end}"), "truncated"))
+        }
+        DiagnosticKind::CorruptChunk {
+            offset,
+            start_ns,
+            end_ns,
+        } => Some((
+            format!(
+                "corrupt chunk at byte {offset} skipped: log time {start_ns}..={end_ns} ns lost"
+            ),
+            "corrupt_chunk",
+        )),
+        _ => None,
     }
 }
 
