@@ -181,7 +181,8 @@ fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
         .as_array()
         .unwrap()
         .contains(&serde_json::json!("bad_rows")));
-    // A cut recording between whole inputs: its damage flags within and across inputs.
+    // A recording cut inside its first chunk (no sample readable): its truncation arrives
+    // with no segment open and flags the next input's first segment.
     let mcaps = [
         fixture("rural.mcap"),
         cut.clone(),
@@ -189,8 +190,22 @@ fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
         cut,
         fixture("residential.mcap"),
     ];
-    assert_jobs_independent(&mcaps, &["--segment", "whole"]);
-    assert_jobs_independent(&mcaps, &["--segments", &segs_arg]);
+    let rate = ["--sample-rate-hz", "1000"];
+    assert_jobs_independent(&mcaps, &[&["--segment", "whole"][..], &rate].concat());
+    assert_jobs_independent(&mcaps, &[&["--segments", &segs_arg][..], &rate].concat());
+    let mut args: Vec<&str> = mcaps.iter().map(|p| p.to_str().unwrap()).collect();
+    args.extend(["--segment", "whole", "--format", "json", "--sample-rate-hz", "1000"]);
+    let out = analyze(&args, 4, None);
+    let segs_json: Vec<serde_json::Value> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let flagged: Vec<bool> = segs_json
+        .iter()
+        .map(|s| s["quality"].as_array().unwrap().contains(&serde_json::json!("truncated")))
+        .collect();
+    assert_eq!(flagged, [false, true, true], "the inputs after each cut one are flagged");
 }
 
 #[test]
@@ -202,4 +217,84 @@ fn jobs_zero_is_rejected() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs"));
+}
+
+/// Per (stiffness, damping): every segment's variant object and the summary's drive and label
+/// entries of one `analyze --out` run.
+fn variants_by_car(
+    inputs: &[PathBuf],
+    k: &str,
+    c: &str,
+) -> std::collections::BTreeMap<(String, String), Vec<serde_json::Value>> {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut args: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
+    args.extend(
+        [
+            "--segment",
+            "10",
+            "--stiffness-n-per-mm",
+            k,
+            "--damping-ns-per-m",
+            c,
+            "--format",
+            "csv",
+        ]
+        .map(String::from),
+    );
+    analyze(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        1,
+        Some(tmp.path()),
+    );
+    let key = |v: &serde_json::Value| {
+        (
+            v["stiffness_n_per_mm"].to_string(),
+            v["damping_ns_per_m"].to_string(),
+        )
+    };
+    let mut by: std::collections::BTreeMap<_, Vec<serde_json::Value>> = Default::default();
+    let results = std::fs::read_to_string(tmp.path().join("results.jsonl")).unwrap();
+    for line in results.lines() {
+        let seg: serde_json::Value = serde_json::from_str(line).unwrap();
+        for v in seg["variants"].as_array().unwrap() {
+            by.entry(key(v)).or_default().push(v.clone());
+        }
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("summary.json")).unwrap())
+            .unwrap();
+    let drive = summary["drive"].as_array().expect("summary.json has `drive`");
+    for v in drive {
+        by.entry(key(v)).or_default().push(v.clone());
+    }
+    for label in summary["labels"].as_array().expect("summary.json has `labels`") {
+        for v in label["variants"].as_array().unwrap() {
+            by.entry(key(v)).or_default().push(v.clone());
+        }
+    }
+    by
+}
+
+#[test]
+fn a_200_variant_grid_equals_the_runs_it_contains() {
+    let inputs = [fixture("residential.mcap"), fixture("rural.mcap")];
+    let grid = variants_by_car(&inputs, "13:32:1", "1000:2800:200");
+    assert_eq!(grid.len(), 200, "20 stiffnesses × 10 dampers in one pass");
+    let mut checked = 0;
+    // Every damper's 20-spring row, a 10-variant run and a single variant.
+    let mut runs: Vec<(String, String)> = (0..10)
+        .map(|i| ("13:32:1".to_string(), (1000 + 200 * i).to_string()))
+        .collect();
+    runs.push(("14:32:2".into(), "1800".into()));
+    runs.push(("27".into(), "2600".into()));
+    for (k, c) in &runs {
+        let part = variants_by_car(&inputs, k, c);
+        assert!(!part.is_empty());
+        for (car, values) in &part {
+            let g = grid.get(car).unwrap_or_else(|| panic!("{car:?} missing from the grid"));
+            assert_eq!(g, values, "variant {car:?}: grid vs --stiffness {k} --damping {c}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 200 + 10 + 1);
 }
