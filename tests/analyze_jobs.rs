@@ -12,7 +12,9 @@ fn bin() -> Command {
 }
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
 }
 
 /// A 1 kHz CSV of `seconds` with a deterministic road-like signal and `bad` malformed rows
@@ -39,7 +41,10 @@ fn write_csv(path: &Path, seconds: usize, bad: &[usize]) {
 /// Runs `analyze` with `args` and `--jobs jobs`, its `--out` into `out`; returns stdout.
 fn analyze(args: &[&str], jobs: u32, out: Option<&Path>) -> Vec<u8> {
     let mut c = bin();
-    c.arg("analyze").args(args).arg("--jobs").arg(jobs.to_string());
+    c.arg("analyze")
+        .args(args)
+        .arg("--jobs")
+        .arg(jobs.to_string());
     if let Some(out) = out {
         c.arg("--out").arg(out);
     }
@@ -86,7 +91,11 @@ fn assert_jobs_independent(inputs: &[PathBuf], extra: &[&str]) {
                 one == many,
                 "{format} stdout differs between --jobs 1 and --jobs {jobs} for {base:?}"
             );
-            assert_eq!(files_of(&one_dir), files_of(&dir), "--out files, --jobs {jobs}");
+            assert_eq!(
+                files_of(&one_dir),
+                files_of(&dir),
+                "--out files, --jobs {jobs}"
+            );
         }
     }
 }
@@ -153,7 +162,12 @@ fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
     let res = std::fs::read(fixture("residential.mcap")).unwrap();
     let cut = tmp.path().join("cut.mcap");
     std::fs::write(&cut, &res[..res.len() * 2 / 3]).unwrap();
-    let inputs = [late_bad.clone(), clean.clone(), late_bad.clone(), clean.clone()];
+    let inputs = [
+        late_bad.clone(),
+        clean.clone(),
+        late_bad.clone(),
+        clean.clone(),
+    ];
     let segs_arg = segs.display().to_string();
     assert_jobs_independent(&inputs, &["--segments", &segs_arg]);
     // The bad rows of the first input flag the second input's segment (sequential rule).
@@ -194,7 +208,14 @@ fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
     assert_jobs_independent(&mcaps, &[&["--segment", "whole"][..], &rate].concat());
     assert_jobs_independent(&mcaps, &[&["--segments", &segs_arg][..], &rate].concat());
     let mut args: Vec<&str> = mcaps.iter().map(|p| p.to_str().unwrap()).collect();
-    args.extend(["--segment", "whole", "--format", "json", "--sample-rate-hz", "1000"]);
+    args.extend([
+        "--segment",
+        "whole",
+        "--format",
+        "json",
+        "--sample-rate-hz",
+        "1000",
+    ]);
     let out = analyze(&args, 4, None);
     let segs_json: Vec<serde_json::Value> = String::from_utf8(out)
         .unwrap()
@@ -203,9 +224,18 @@ fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
         .collect();
     let flagged: Vec<bool> = segs_json
         .iter()
-        .map(|s| s["quality"].as_array().unwrap().contains(&serde_json::json!("truncated")))
+        .map(|s| {
+            s["quality"]
+                .as_array()
+                .unwrap()
+                .contains(&serde_json::json!("truncated"))
+        })
         .collect();
-    assert_eq!(flagged, [false, true, true], "the inputs after each cut one are flagged");
+    assert_eq!(
+        flagged,
+        [false, true, true],
+        "the inputs after each cut one are flagged"
+    );
 }
 
 #[test]
@@ -263,11 +293,16 @@ fn variants_by_car(
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(tmp.path().join("summary.json")).unwrap())
             .unwrap();
-    let drive = summary["drive"].as_array().expect("summary.json has `drive`");
+    let drive = summary["drive"]
+        .as_array()
+        .expect("summary.json has `drive`");
     for v in drive {
         by.entry(key(v)).or_default().push(v.clone());
     }
-    for label in summary["labels"].as_array().expect("summary.json has `labels`") {
+    for label in summary["labels"]
+        .as_array()
+        .expect("summary.json has `labels`")
+    {
         for v in label["variants"].as_array().unwrap() {
             by.entry(key(v)).or_default().push(v.clone());
         }
@@ -291,8 +326,13 @@ fn a_200_variant_grid_equals_the_runs_it_contains() {
         let part = variants_by_car(&inputs, k, c);
         assert!(!part.is_empty());
         for (car, values) in &part {
-            let g = grid.get(car).unwrap_or_else(|| panic!("{car:?} missing from the grid"));
-            assert_eq!(g, values, "variant {car:?}: grid vs --stiffness {k} --damping {c}");
+            let g = grid
+                .get(car)
+                .unwrap_or_else(|| panic!("{car:?} missing from the grid"));
+            assert_eq!(
+                g, values,
+                "variant {car:?}: grid vs --stiffness {k} --damping {c}"
+            );
             checked += 1;
         }
     }

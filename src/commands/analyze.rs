@@ -15,9 +15,7 @@ use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
 use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
 use crate::network::Model;
-use crate::sources::replay::{
-    open_file, resolve_sample_rate_hz, ReplayError, ReplayOptions,
-};
+use crate::sources::replay::{open_file, resolve_sample_rate_hz, ReplayError, ReplayOptions};
 
 /// Output format of `analyze` on stdout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -420,7 +418,8 @@ impl Run<'_> {
             };
         }
         let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
-            let mut eval = Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
+            let mut eval =
+                Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
             eval.begin_input(&input_label(path));
             let mut keep = |mut seg: SegmentReport| {
                 if !keep_plots {

@@ -414,11 +414,7 @@ impl Evaluator {
     /// every result is bit for bit that of [`Evaluator::begin_input`] + [`Evaluator::push_event`]
     /// over the same inputs. Call it without an open segment (only `absorb_input` fed this
     /// evaluator). `tail` is `None` for an input whose reading failed after `reports`.
-    pub fn absorb_input(
-        &mut self,
-        reports: &mut [SegmentReport],
-        tail: Option<InputTail>,
-    ) {
+    pub fn absorb_input(&mut self, reports: &mut [SegmentReport], tail: Option<InputTail>) {
         debug_assert!(self.open.is_none());
         for (k, seg) in reports.iter_mut().enumerate() {
             if k == 0 {
