@@ -338,3 +338,17 @@ fn a_200_variant_grid_equals_the_runs_it_contains() {
     }
     assert_eq!(checked, 200 + 10 + 1);
 }
+
+#[test]
+fn one_input_read_on_its_own_thread_gives_the_same_bytes() {
+    // With one input and --jobs > 1 the file is read and decoded on a second thread.
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("one.csv");
+    write_csv(&csv, 40, &[5, 12_345, 30_000]);
+    let res = std::fs::read(fixture("rural.mcap")).unwrap();
+    let cut = tmp.path().join("cut.mcap");
+    std::fs::write(&cut, &res[..res.len() - 1000]).unwrap();
+    for input in [fixture("residential.mcap"), csv, cut] {
+        assert_jobs_independent(&[input], &["--segment", "10"]);
+    }
+}

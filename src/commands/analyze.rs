@@ -14,6 +14,7 @@ use crate::evaluate::analysis::AnalysisConfig;
 use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
 use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
+use crate::event::SourceEvent;
 use crate::network::Model;
 use crate::sources::replay::{open_file, resolve_sample_rate_hz, ReplayError, ReplayOptions};
 
@@ -36,10 +37,12 @@ pub enum Format {
   springride analyze fixtures/residential.mcap --damping-ns-per-m 15564
   springride analyze drive.mcap --segments segments.csv --format json > results.jsonl
   springride analyze accel.csv --sample-rate-hz 1000 --out report --html
+  springride analyze drives/*.mcap --jobs 2 --format csv --out fleet
 
 Defaults: 60 s fixed segments (shorter than 5 s: not evaluated); sample rate measured from the
 timestamps (accepted 100-10000 Hz); springs 14:32:2 N/mm; damper 1556.4 N·s/m (the paper prints
-15564, a decimal slip); 350 kg; travel limit 200 mm; no life target (then no decision).")]
+15564, a decimal slip); 350 kg; travel limit 200 mm; no life target (then no decision).
+Several inputs run in parallel on all cores (--jobs), with output identical to --jobs 1.")]
 pub struct Args {
     /// Recorded files: springride MCAP, CSV (`time_s,accel_mps2` or one column), candump `-l` logs.
     /// Each file's segments are labelled with its file stem unless markers/segments say otherwise.
@@ -184,7 +187,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if jobs > 1 && args.inputs.len() > 1 {
         run.parallel(jobs, &specs, &model, args.html, &mut eval, &mut sink)?;
     } else {
-        run.sequential(&mut eval, &mut sink)?;
+        // One input and a second core: reading and decoding on their own thread.
+        run.sequential(&mut eval, &mut sink, jobs > 1)?;
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
@@ -359,9 +363,15 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// `--jobs 1`: the inputs one after another through the run's evaluator, each segment
-    /// emitted as it closes.
-    fn sequential(&self, eval: &mut Evaluator, sink: &mut Sink) -> anyhow::Result<()> {
+    /// `--jobs 1` (or one input): the inputs one after another through the run's evaluator,
+    /// each segment emitted as it closes; `pipelined`: each input read and decoded on a
+    /// thread of its own ([`Run::read_pipelined`]).
+    fn sequential(
+        &self,
+        eval: &mut Evaluator,
+        sink: &mut Sink,
+        pipelined: bool,
+    ) -> anyhow::Result<()> {
         let mut total: u64 = 0;
         let mut failed: Option<anyhow::Error> = None;
         for (i, path) in self.inputs.iter().enumerate() {
@@ -370,7 +380,7 @@ impl Run<'_> {
                 sink.emit(seg)?;
             }
             self.progress.set_message(format!("{}", path.display()));
-            let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+            let each = |ev: &SourceEvent| {
                 if let Some(seg) = eval.push_event(ev) {
                     if failed.is_none() {
                         if let Err(e) = sink.emit(seg) {
@@ -383,7 +393,12 @@ impl Run<'_> {
                     self.progress
                         .set_message(format!("{} ({} events)", path.display(), total));
                 }
-            })?;
+            };
+            let bad = if pipelined {
+                self.read_pipelined(path, each)?
+            } else {
+                open_file(path, self.opts)?.for_each_event(each)?
+            };
             if let Some(e) = failed.take() {
                 return Err(e);
             }
@@ -393,6 +408,45 @@ impl Run<'_> {
             self.progress.inc(1);
         }
         Ok(())
+    }
+
+    /// The events of `path`, in order, to `f` — as `open_file(path)?.for_each_event(f)` —
+    /// read and decoded on a second thread, handed over in batches.
+    fn read_pipelined(
+        &self,
+        path: &Path,
+        mut f: impl FnMut(&SourceEvent),
+    ) -> Result<crate::sources::replay::BadRows, ReplayError> {
+        const BATCH: usize = 4096;
+        std::thread::scope(|scope| {
+            let (full_tx, full_rx) = mpsc::sync_channel::<Vec<SourceEvent>>(4);
+            let (empty_tx, empty_rx) = mpsc::channel::<Vec<SourceEvent>>();
+            let reader = scope.spawn(move || {
+                let mut batch = Vec::with_capacity(BATCH);
+                let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                    batch.push(ev.clone());
+                    if batch.len() == BATCH {
+                        let next = empty_rx
+                            .try_recv()
+                            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
+                        // The receiver lives until this thread ends.
+                        let _ = full_tx.send(std::mem::replace(&mut batch, next));
+                    }
+                });
+                if !batch.is_empty() {
+                    let _ = full_tx.send(batch);
+                }
+                bad
+            });
+            for mut batch in full_rx {
+                batch.iter().for_each(&mut f);
+                batch.clear();
+                let _ = empty_tx.send(batch);
+            }
+            reader
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
     }
 
     /// Input `i` alone (a worker of [`Run::parallel`]); `stop` cuts the work short.
