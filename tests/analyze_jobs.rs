@@ -352,3 +352,33 @@ fn one_input_read_on_its_own_thread_gives_the_same_bytes() {
         assert_jobs_independent(&[input], &["--segment", "10"]);
     }
 }
+
+#[test]
+fn an_input_with_another_rate_stops_both_ways_with_the_same_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let slow = tmp.path().join("slow.csv");
+    let mut s = String::from("time_s,accel_mps2\n");
+    for i in 0..20_000 {
+        s.push_str(&format!(
+            "{:.3},{:.3}\n",
+            i as f64 / 500.0,
+            (i % 37) as f64 * 0.1
+        ));
+    }
+    std::fs::write(&slow, s).unwrap();
+    let run = |jobs: &str| {
+        bin()
+            .arg("analyze")
+            .arg(fixture("residential.mcap"))
+            .arg(fixture("rural.mcap"))
+            .arg(&slow)
+            .args(["--segment", "10", "--format", "json", "--jobs", jobs])
+            .output()
+            .unwrap()
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert!(!one.status.success() && !two.status.success());
+    assert_eq!(one.stdout, two.stdout);
+    assert!(!one.stdout.is_empty());
+    assert!(String::from_utf8_lossy(&two.stderr).contains("differs from the first input"));
+}

@@ -555,7 +555,12 @@ impl Run<'_> {
             }
             drop(tx);
             let merged = self.merge(n, &rx, &gate, eval, sink);
-            stop.store(true, Ordering::Relaxed);
+            {
+                // Under the lock, so that no worker misses the wake-up between its check and
+                // its wait.
+                let _g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+                stop.store(true, Ordering::Relaxed);
+            }
             gate.1.notify_all();
             merged
         })
