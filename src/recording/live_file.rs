@@ -360,9 +360,12 @@ impl<S: FileSink> LiveMcapWriter<S> {
         match self.compression {
             LiveCompression::None => self.scratch.extend_from_slice(src),
             LiveCompression::Lz4 { level } => {
+                // No xxHash checksums in the frame: the chunk's CRC32 covers the same bytes
+                // (and readers that find a content checksum in an older file verify it).
                 let mut enc = lz4::EncoderBuilder::new()
                     .level(level)
                     .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
+                    .checksum(lz4::ContentChecksum::NoChecksum)
                     .build(std::mem::take(&mut self.scratch))?;
                 io::Write::write_all(&mut enc, src)?;
                 let (out, r) = enc.finish();

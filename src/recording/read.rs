@@ -539,58 +539,38 @@ pub fn decode_sample(b: &[u8]) -> Option<Sample> {
     Some(s)
 }
 
-/// Decode one LZ4 frame of `size` bytes into `out` straight from liblz4 (the `lz4` crate's
-/// `Decoder` copies through its own buffer). The frame's xxHash content checksum is skipped:
-/// the chunk CRC32 covers the same bytes, cheaper.
+/// Decode the one LZ4 frame (LZ4 frame format, `lz4_Frame_format.md`) that is a chunk's
+/// compressed data into `out`, expecting `size` bytes, through the `lz4` crate's documented
+/// streaming [`lz4::Decoder`]. Bytes after the frame's end mark, a frame cut short and output
+/// beyond `size` are all errors: a chunk holds exactly one frame. A content or block checksum
+/// in the frame is verified; springride's writer leaves them out (the chunk CRC32 covers the
+/// same bytes), so its own files decode without the xxHash pass.
 fn lz4_frame_decompress(src: &[u8], size: usize, out: &mut Vec<u8>) -> McapResult<()> {
-    use lz4::liblz4::{
-        LZ4FDecompressOptions, LZ4FDecompressionContext, LZ4F_createDecompressionContext,
-        LZ4F_decompress, LZ4F_freeDecompressionContext, LZ4F_getErrorName, LZ4F_isError,
-        LZ4F_VERSION,
-    };
-    let err = |code: usize| {
-        // SAFETY: liblz4 returns a static NUL-terminated string for any code.
-        let name = unsafe { std::ffi::CStr::from_ptr(LZ4F_getErrorName(code)) };
-        McapError::DecompressionError(format!("lz4: {}", name.to_string_lossy()))
+    let lz4_err = |e: std::io::Error| McapError::DecompressionError(format!("lz4: {e}"));
+    let incomplete = || {
+        McapError::DecompressionError(format!(
+            "lz4: frame incomplete or longer than the chunk's {size} bytes"
+        ))
     };
     out.clear();
-    out.reserve(size);
-    // `reserved[0]` is `skipChecksums` in the bundled liblz4 1.10 `LZ4F_decompressOptions_t`.
-    let opts = LZ4FDecompressOptions {
-        stable_dst: 1,
-        reserved: [1, 0, 0],
-    };
-    let mut ctx = LZ4FDecompressionContext(std::ptr::null_mut());
-    // SAFETY: the context is created, used on valid in/out slices, and freed in this block.
-    let (code, written, read) = unsafe {
-        let code = LZ4F_createDecompressionContext(&mut ctx, LZ4F_VERSION);
-        if LZ4F_isError(code) != 0 {
-            return Err(err(code));
-        }
-        let (mut dn, mut sn) = (size, src.len());
-        let code = LZ4F_decompress(
-            ctx,
-            out.spare_capacity_mut().as_mut_ptr().cast::<u8>(),
-            &mut dn,
-            src.as_ptr(),
-            &mut sn,
-            &opts,
-        );
-        LZ4F_freeDecompressionContext(ctx);
-        (code, dn, sn)
-    };
-    // SAFETY: pure function of the code.
-    if unsafe { LZ4F_isError(code) } != 0 {
-        return Err(err(code));
+    out.reserve(size + 1);
+    let mut rest = src;
+    let mut dec = lz4::Decoder::new(&mut rest).map_err(lz4_err)?;
+    // One byte more than expected tells "longer than the chunk" from "exactly `size`".
+    (&mut dec)
+        .take(size as u64 + 1)
+        .read_to_end(out)
+        .map_err(lz4_err)?;
+    let (rest, complete) = dec.finish();
+    // The decoder may read past the frame's end into its buffer, so also check that the chunk
+    // ends where the frame does: the end mark (a zero block size), then the content checksum
+    // when the frame descriptor's FLG byte has bit 2 set (frame format §"Frame descriptor").
+    let tail = if src.get(4).is_some_and(|flg| flg & 0x04 != 0) { 8 } else { 4 };
+    let ends_with_end_mark = src.len() >= 7 + tail
+        && src[src.len() - tail..src.len() - tail + 4] == [0, 0, 0, 0];
+    if out.len() > size || complete.is_err() || !rest.is_empty() || !ends_with_end_mark {
+        return Err(incomplete());
     }
-    // `code` = 0 once the frame is complete; more input expected otherwise.
-    if code != 0 || read != src.len() {
-        return Err(McapError::DecompressionError(format!(
-            "lz4: frame incomplete or longer than the chunk's {size} bytes"
-        )));
-    }
-    // SAFETY: liblz4 wrote `written` <= `size` <= capacity bytes.
-    unsafe { out.set_len(written) };
     Ok(())
 }
 
@@ -1411,6 +1391,62 @@ mod tests {
                 "cut at {n}"
             );
         }
+    }
+
+    /// One LZ4 frame of `data` as the `lz4` crate writes it, with or without the xxHash
+    /// content checksum.
+    fn lz4_frame(data: &[u8], checksum: bool) -> Vec<u8> {
+        let mut enc = lz4::EncoderBuilder::new()
+            .checksum(if checksum {
+                lz4::ContentChecksum::ChecksumEnabled
+            } else {
+                lz4::ContentChecksum::NoChecksum
+            })
+            .build(Vec::new())
+            .unwrap();
+        std::io::Write::write_all(&mut enc, data).unwrap();
+        let (frame, r) = enc.finish();
+        r.unwrap();
+        frame
+    }
+
+    #[test]
+    fn lz4_chunk_is_exactly_one_whole_frame() {
+        // Linked blocks: 300 kB of varied bytes span several 64 KiB blocks.
+        let data: Vec<u8> = (0..300_000u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8 ^ (i / 7) as u8)
+            .collect();
+        let mut out = Vec::new();
+        for checksum in [true, false] {
+            let frame = lz4_frame(&data, checksum);
+            lz4_frame_decompress(&frame, data.len(), &mut out).unwrap();
+            assert!(out == data, "checksum {checksum}");
+            let msg = |r: McapResult<()>| match r {
+                Err(McapError::DecompressionError(m)) => m,
+                other => panic!("{other:?}"),
+            };
+            // Cut short anywhere: an error, never a short chunk.
+            for cut in [4, 7, 100, frame.len() / 2, frame.len() - 1] {
+                let r = lz4_frame_decompress(&frame[..cut], data.len(), &mut out);
+                let m = msg(r);
+                assert!(m.starts_with("lz4: "), "cut {cut}: {m}");
+            }
+            // Bytes after the end mark.
+            let mut longer = frame.clone();
+            longer.extend_from_slice(&[0, 1, 2]);
+            let r = lz4_frame_decompress(&longer, data.len(), &mut out);
+            let m = msg(r);
+            assert!(m.contains("frame incomplete or longer than the chunk"), "{m}");
+            // More output than the header's size.
+            let r = lz4_frame_decompress(&frame, data.len() - 1, &mut out);
+            let m = msg(r);
+            assert!(m.contains("longer than the chunk's 299999 bytes"), "{m}");
+        }
+        // A flipped byte in the content is caught by the frame's content checksum.
+        let mut bad = lz4_frame(&data, true);
+        let n = bad.len();
+        bad[n - 2] ^= 0x40;
+        assert!(lz4_frame_decompress(&bad, data.len(), &mut out).is_err());
     }
 
     #[test]
