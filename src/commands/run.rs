@@ -190,7 +190,7 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
             let opts = cfg.replay_options();
             for f in &r.files {
                 sources::replay::open_file(f, &opts)
-                    .with_context(|| format!("source.replay.files: {}", f.display()))?;
+                    .context("source.replay.files")?;
             }
         }
         SourceKind::Serial => {

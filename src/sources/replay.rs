@@ -23,8 +23,47 @@ pub enum ReplayError {
     UnknownType { path: PathBuf },
     #[error("{path}: a candump log needs a `[source.can]` signal definition to decode")]
     NoCanSignal { path: PathBuf },
-    #[error("{path}: {message}")]
-    Read { path: PathBuf, message: String },
+    /// Opening or reading a CSV file (names the file, and the line where there is one).
+    #[error(transparent)]
+    Csv(#[from] super::csv::CsvError),
+    /// Opening or reading a candump log (names the file, and the line where there is one).
+    #[error(transparent)]
+    Candump(#[from] super::candump::CandumpError),
+    /// A bad CSV row or candump line with `--strict` (the source names the file and line).
+    #[error("{source} (--strict: bad rows are errors)")]
+    StrictBadRow {
+        #[source]
+        source: RowError,
+    },
+    #[error(
+        "{path}: too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+    )]
+    TooFewTimestamps { path: PathBuf },
+    /// The median interval of the file's first time stamps gives a rate springride does not
+    /// evaluate; `hint` names a likely wrong unit.
+    #[error(
+        "{path}: the time stamps give a sample rate of {rate_hz} Hz (median interval \
+         {interval_s} s), outside the 100–10000 Hz springride evaluates{hint}"
+    )]
+    RateOutOfRange {
+        path: PathBuf,
+        rate_hz: f64,
+        interval_s: f64,
+        hint: &'static str,
+    },
+    /// A given sample rate that the file's time stamps contradict (without
+    /// `--force-sample-rate`).
+    #[error(
+        "{path}: the given sample rate {given_hz} Hz (--sample-rate-hz / sample_rate_hz) \
+         contradicts the file's time stamps, {measured_hz} Hz ({apart_percent:.1} % apart); \
+         leave the rate out to use the file's, or add --force-sample-rate"
+    )]
+    RateContradiction {
+        path: PathBuf,
+        given_hz: f64,
+        measured_hz: f64,
+        apart_percent: f64,
+    },
     /// Reading an MCAP recording (the error names the file and byte offset), with the way
     /// out: `recover`, or reading without `--strict`.
     #[error(
@@ -37,6 +76,15 @@ pub enum ReplayError {
         #[source]
         source: crate::recording::RecordError,
     },
+}
+
+/// A bad CSV row or candump line (the reader's own typed error).
+#[derive(Debug, thiserror::Error)]
+pub enum RowError {
+    #[error(transparent)]
+    Csv(super::csv::CsvError),
+    #[error(transparent)]
+    Candump(super::candump::CandumpError),
 }
 
 /// The kinds of file replay understands, by extension.
@@ -157,13 +205,6 @@ pub struct EventIter {
     clock: SharedClock,
 }
 
-fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
-    ReplayError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 impl EventIter {
     /// The bad rows seen so far.
     pub fn bad_rows(&self) -> &BadRows {
@@ -171,13 +212,11 @@ impl EventIter {
     }
 
     /// A row error: counted and turned into a diagnostic, or (strict) an error.
-    fn bad_row(&mut self, message: String) -> Result<SourceEvent, ReplayError> {
+    fn bad_row(&mut self, e: RowError) -> Result<SourceEvent, ReplayError> {
         if self.strict {
-            return Err(ReplayError::Read {
-                path: self.path.clone(),
-                message: format!("{message} (--strict: bad rows are errors)"),
-            });
+            return Err(ReplayError::StrictBadRow { source: e });
         }
+        let message = e.to_string();
         let ev = SourceEvent::Diagnostic(Diagnostic {
             mono_time_ns: self.clock.mono_ns(),
             kind: DiagnosticKind::BadRow,
@@ -209,13 +248,13 @@ impl Iterator for EventIter {
             },
             Inner::Csv(reader) => match reader.next()? {
                 Ok(ev) => Some(Ok(ev)),
-                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
-                Err(e) => Some(Err(read_error(&self.path, &e))),
+                Err(e) if e.is_row_error() => Some(self.bad_row(RowError::Csv(e))),
+                Err(e) => Some(Err(e.into())),
             },
             Inner::Candump(reader) => match reader.next()? {
                 Ok(ev) => Some(Ok(ev)),
-                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
-                Err(e) => Some(Err(read_error(&self.path, &e))),
+                Err(e) if e.is_row_error() => Some(self.bad_row(RowError::Candump(e))),
+                Err(e) => Some(Err(e.into())),
             },
         }
     }
@@ -267,7 +306,7 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
         ),
         FileKind::Csv => Inner::Csv(
             super::csv::CsvReader::open(path, opts.sample_rate_hz)
-                .map_err(|e| read_error(path, &e))?
+?
                 .with_clock(opts.clock.clone()),
         ),
         FileKind::Candump => {
@@ -275,7 +314,7 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
                 path: path.to_path_buf(),
             })?;
             Inner::Candump(
-                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?,
+                super::candump::CandumpReader::open(path, can)?,
             )
         }
     };
@@ -305,11 +344,8 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
         .filter(|d| *d > 0.0)
         .collect();
     if dts.is_empty() {
-        return Err(ReplayError::Read {
+        return Err(ReplayError::TooFewTimestamps {
             path: path.to_path_buf(),
-            message:
-                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-                    .into(),
         });
     }
     dts.sort_by(|a, b| a.total_cmp(b));
@@ -325,12 +361,11 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
         } else {
             ""
         };
-        return Err(ReplayError::Read {
+        return Err(ReplayError::RateOutOfRange {
             path: path.to_path_buf(),
-            message: format!(
-                "the time stamps give a sample rate of {fs} Hz (median interval {dt} s), \
-                 outside the 100–10000 Hz springride evaluates{hint}"
-            ),
+            rate_hz: fs,
+            interval_s: dt,
+            hint,
         });
     }
     // Snap to an integer rate when the clock is that close (DAQ µs timestamps are quantised).
@@ -370,20 +405,21 @@ pub fn resolve_sample_rate_hz(
     if diff <= RATE_TOLERANCE {
         return Ok(given);
     }
-    let message = format!(
-        "the given sample rate {given} Hz (--sample-rate-hz / sample_rate_hz) contradicts the \
-         file's time stamps, {measured} Hz ({:.1} % apart)",
-        diff * 100.0
-    );
     if force {
-        tracing::warn!(file = %path.display(), "{message}; evaluating at {given} Hz as forced");
+        tracing::warn!(
+            file = %path.display(),
+            "the given sample rate {given} Hz (--sample-rate-hz / sample_rate_hz) contradicts \
+             the file's time stamps, {measured} Hz ({:.1} % apart); evaluating at {given} Hz \
+             as forced",
+            diff * 100.0
+        );
         Ok(given)
     } else {
-        Err(ReplayError::Read {
+        Err(ReplayError::RateContradiction {
             path: path.to_path_buf(),
-            message: format!(
-                "{message}; leave the rate out to use the file's, or add --force-sample-rate"
-            ),
+            given_hz: given,
+            measured_hz: measured,
+            apart_percent: diff * 100.0,
         })
     }
 }
