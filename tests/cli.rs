@@ -2,15 +2,13 @@
 //! file agrees with analyze; the synthetic daemon records; config errors name the field.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use assert_cmd::prelude::*;
 use springride::event::SourceEvent;
 use springride::recording::{read_events, RecordedEvent};
 
-fn springride() -> Command {
-    Command::cargo_bin("springride").unwrap()
-}
+mod common;
+use common::springride;
 
 fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     let out = dir.join(format!("{road}.mcap"));

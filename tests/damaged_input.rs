@@ -7,15 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use assert_cmd::prelude::*;
-
-fn springride() -> Command {
-    Command::cargo_bin("springride").unwrap()
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{jsonl, repo, springride, text};
 
 fn run(args: &[&str]) -> Output {
     springride()
@@ -25,18 +18,7 @@ fn run(args: &[&str]) -> Output {
         .unwrap()
 }
 
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
 /// JSON Lines of `analyze --format json`.
-fn jsonl(out: &Output) -> Vec<serde_json::Value> {
-    text(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
 /// A deterministic 1 kHz road-like signal (sum of sines, a few m/s²).
 fn accel(i: usize) -> f64 {
     let t = i as f64 * 1e-3;
@@ -85,7 +67,7 @@ fn one_bad_cell_in_10000_rows_is_counted_and_skipped_and_strict_refuses() {
         "json",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let segs = jsonl(&out);
+    let segs = jsonl(&out.stdout);
     assert_eq!(segs.len(), 1);
     let s = &segs[0];
     assert_eq!(s["samples"], 9_998);
@@ -123,13 +105,24 @@ fn one_bad_cell_in_10000_rows_is_counted_and_skipped_and_strict_refuses() {
         err.contains("line 1236") && err.contains("--strict"),
         "{err}"
     );
+    // The error names the file once (the typed error reaches the CLI edge, not its text).
+    let line = error_line(&err);
+    assert_eq!(line.matches("bad.csv").count(), 1, "{line}");
+}
+
+/// The `error: ` line the CLI prints last.
+fn error_line(stderr: &str) -> &str {
+    stderr
+        .lines()
+        .rfind(|l| l.starts_with("error: "))
+        .unwrap_or_else(|| panic!("no error line in {stderr}"))
 }
 
 #[test]
 fn bundled_candump_fixture_replays_through_the_cli() {
     // The log has a junk line (`12X#0102`, line 12): it used to stop the whole file.
-    let log = root().join("fixtures/can/accel_fl.log");
-    let cfg = root().join("config/can.toml");
+    let log = repo("fixtures/can/accel_fl.log");
+    let cfg = repo("config/can.toml");
     let out = run(&[
         "analyze",
         log.to_str().unwrap(),
@@ -139,7 +132,7 @@ fn bundled_candump_fixture_replays_through_the_cli() {
         "json",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let segs = jsonl(&out);
+    let segs = jsonl(&out.stdout);
     assert_eq!(segs.len(), 1);
     assert_eq!(segs[0]["bad_rows"], 1);
     // 12 frames of ID 0x123, one of them too short for the signal (a malformed frame).
@@ -157,7 +150,13 @@ fn bundled_candump_fixture_replays_through_the_cli() {
         "--strict",
     ]);
     assert!(!strict.status.success());
-    assert!(text(&strict.stderr).contains("line 12"));
+    let err = text(&strict.stderr);
+    let line = error_line(&err);
+    assert!(
+        line.contains("line 12") && line.contains("--strict"),
+        "{line}"
+    );
+    assert_eq!(line.matches("accel_fl.log").count(), 1, "{line}");
 }
 
 /// a_w etc. of the one segment of `analyze --segment whole --format json`.
@@ -175,7 +174,7 @@ fn whole(path: &Path, extra: &[&str]) -> serde_json::Value {
     args.extend_from_slice(extra);
     let out = run(&args);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    jsonl(&out).remove(0)
+    jsonl(&out.stdout).remove(0)
 }
 
 #[test]
@@ -281,7 +280,7 @@ fn live_sources_use_their_configured_rate() {
     assert!(e.contains("500") && e.contains("1000"), "{e}");
     assert_eq!(model_sample_rate_hz(&contradicting, true).unwrap(), 1000.0);
 
-    let can_text = std::fs::read_to_string(root().join("config/can.toml"))
+    let can_text = std::fs::read_to_string(repo("config/can.toml"))
         .unwrap()
         .replace("sample_rate_hz = 1000.0", "sample_rate_hz = 2000.0");
     assert!(can_text.contains("sample_rate_hz = 2000.0"));
@@ -293,7 +292,7 @@ fn train_model(dir: &Path) -> PathBuf {
     let model = dir.join("model.json");
     let out = springride()
         .arg("train")
-        .arg(root().join("fixtures/paper_table2.csv"))
+        .arg(repo("fixtures/paper_table2.csv"))
         .arg("--out")
         .arg(&model)
         .args(["--seed", "3", "--restarts", "2", "--repeats", "1"])
@@ -360,7 +359,7 @@ fn predictions_outside_the_training_range_are_marked() {
     // analyze --model marks each variant; a very stiff spring (f_n ≈ 3.3 Hz) is outside.
     let out = run(&[
         "analyze",
-        root().join("fixtures/rural.mcap").to_str().unwrap(),
+        repo("fixtures/rural.mcap").to_str().unwrap(),
         "--segment",
         "whole",
         "--format",
@@ -371,7 +370,7 @@ fn predictions_outside_the_training_range_are_marked() {
         "20,150",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let s = jsonl(&out).remove(0);
+    let s = jsonl(&out.stdout).remove(0);
     assert_eq!(s["variants"][1]["extrapolated"], true);
     assert!(s["variants"][0]["extrapolated"].is_boolean());
     assert!(text(&out.stderr).contains("extrapolation"));
@@ -460,7 +459,7 @@ fn analyze_memory_is_bounded_with_6000_segments() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("min0.toml");
     std::fs::write(&cfg, "[analysis]\nmin_segment_s = 0.0\n").unwrap();
-    let input = root().join("fixtures/residential.mcap");
+    let input = repo("fixtures/residential.mcap");
     for format in ["json", "table"] {
         let args: Vec<&std::ffi::OsStr> = vec![
             "analyze".as_ref(),
@@ -503,7 +502,7 @@ fn a_closed_stdout_ends_the_command_quietly() {
         ],
     ] {
         let mut child = springride()
-            .current_dir(root())
+            .current_dir(repo("."))
             .args(&args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

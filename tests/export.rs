@@ -7,9 +7,8 @@ use std::process::Command;
 
 use assert_cmd::prelude::*;
 
-fn springride() -> Command {
-    Command::cargo_bin("springride").unwrap()
-}
+mod common;
+use common::{output_ok, springride};
 
 fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     let out = dir.join(format!("{road}.mcap"));
@@ -23,17 +22,12 @@ fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
 }
 
 fn analyze_json(inputs: &[&Path], extra: &[&str]) -> Vec<serde_json::Value> {
-    let out = springride()
-        .arg("analyze")
-        .args(inputs)
-        .args(["--format", "json"])
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = output_ok(
+        springride()
+            .arg("analyze")
+            .args(inputs)
+            .args(["--format", "json"])
+            .args(extra),
     );
     String::from_utf8(out.stdout)
         .unwrap()

@@ -1,45 +1,13 @@
 //! Spring × damper grids: every (k, c) variant of a grid run equals a single-variant run with
 //! those values, exactly (segments, labels, whole drive), and the grid is damper-major.
 
-use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
-use springride::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
-use springride::event::SourceEvent;
+use springride::config::{AnalysisConfig, SegmentMode};
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::sources::synthetic::SyntheticSamples;
 use springride::Sample;
 
-const FS: f64 = 1000.0;
-
-fn road(preset: RoadPreset, seconds: f64, seed: u64) -> Vec<Sample> {
-    let mut g = SyntheticSamples::new(&SyntheticConfig {
-        road: preset,
-        seed,
-        sample_rate_hz: FS,
-        speed: 0.0,
-    })
-    .unwrap();
-    (0..(seconds * FS) as usize)
-        .map(|_| g.next_sample())
-        .collect()
-}
-
-fn evaluate(
-    cfg: &AnalysisConfig,
-    inputs: &[(&str, &[Sample])],
-) -> (Vec<SegmentReport>, DriveSummary) {
-    let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
-    let mut out = Vec::new();
-    for (label, samples) in inputs {
-        out.extend(e.begin_input(label));
-        for s in samples.iter() {
-            out.extend(e.push_event(&SourceEvent::Sample(*s)));
-        }
-    }
-    let (last, summary) = e.finish();
-    out.extend(last);
-    (out, summary)
-}
+mod common;
+use common::{evaluate, road};
 
 #[test]
 fn every_grid_variant_equals_its_single_variant_run_exactly() {

@@ -1,29 +1,15 @@
 //! The per-segment evaluation: segment boundaries, whole-drive damage, labels, design answer.
 
-use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
+use springride::config::{AnalysisConfig, SegmentMode};
 use springride::evaluate::evaluator::{Evaluator, SegmentReport};
 use springride::event::SourceEvent;
 use springride::fatigue::SpringFatigue;
 use springride::quarter_car::QuarterCar;
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
-use springride::sources::synthetic::SyntheticSamples;
-use springride::Sample;
 
-const FS: f64 = 1000.0;
-
-fn road(preset: RoadPreset, seconds: f64, seed: u64) -> Vec<Sample> {
-    let mut g = SyntheticSamples::new(&SyntheticConfig {
-        road: preset,
-        seed,
-        sample_rate_hz: FS,
-        speed: 0.0,
-    })
-    .unwrap();
-    (0..(seconds * FS) as usize)
-        .map(|_| g.next_sample())
-        .collect()
-}
+mod common;
+use common::{evaluate, road, FS};
 
 fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
     AnalysisConfig {
@@ -34,26 +20,6 @@ fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
         residue: ResidueMode::Half,
         ..AnalysisConfig::default()
     }
-}
-
-fn evaluate(
-    cfg: &AnalysisConfig,
-    inputs: &[(&str, &[Sample])],
-) -> (
-    Vec<SegmentReport>,
-    springride::evaluate::evaluator::DriveSummary,
-) {
-    let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
-    let mut out = Vec::new();
-    for (label, samples) in inputs {
-        out.extend(e.begin_input(label));
-        for s in samples.iter() {
-            out.extend(e.push_event(&SourceEvent::Sample(*s)));
-        }
-    }
-    let (last, summary) = e.finish();
-    out.extend(last);
-    (out, summary)
 }
 
 #[test]

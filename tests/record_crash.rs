@@ -13,6 +13,9 @@ use springride::recording::{
 };
 use springride::Sample;
 
+mod common;
+use common::{output_ok, springride};
+
 const CHILD_ENV: &str = "SPRINGRIDE_RECORD_CRASH_CHILD_DIR";
 
 fn meta() -> BTreeMap<String, String> {
@@ -125,10 +128,6 @@ fn python_check(file: &Path, expected: usize, truncated: bool) {
     );
 }
 
-fn springride() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_springride"))
-}
-
 #[test]
 fn kill_minus_nine_loses_at_most_one_flush_interval() {
     let dir = tempfile::tempdir().unwrap();
@@ -213,17 +212,7 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
 
     // recover: complete file, same samples; mcap::Summary agrees.
     let fixed = dir.path().join("fixed.mcap");
-    let out = springride()
-        .arg("recover")
-        .arg(file)
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = output_ok(springride().arg("recover").arg(file).arg(&fixed));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains(&format!("saved {n} messages")), "{text}");
     assert!(text.contains("never closed"), "{text}");

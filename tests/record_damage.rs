@@ -27,6 +27,9 @@ use springride::recording::{
 };
 use springride::Sample;
 
+mod common;
+use common::{output_ok, repo, springride};
+
 /// 2026-12-13T00:00:00Z in ns.
 const T0_NS: i64 = 1_797_120_000 * 1_000_000_000;
 
@@ -52,14 +55,6 @@ fn cfg(dir: &Path, chunk_size_bytes: u64) -> RecorderConfig {
         flush_interval_s: 60.0,
         ..RecorderConfig::default()
     }
-}
-
-fn springride() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_springride"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }
 
 /// The Python readers on `files` (see tests/python/read_mcap.py), one JSON object per file.
@@ -290,15 +285,10 @@ fn kill_minus_nine_of_the_daemon_at_several_moments() {
         assert_reader(&py[i], "nonseeking", n);
         assert_node(&idx[i], n);
         assert_node(&st[i], n);
-        let out = springride()
-            .args(["analyze", "--format", "json", "--segment", "whole"])
-            .arg(file)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = output_ok(
+            springride()
+                .args(["analyze", "--format", "json", "--segment", "whole"])
+                .arg(file),
         );
         let seg: Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(seg["samples"], n as u64, "{seg}");
@@ -338,15 +328,10 @@ fn files_cut_at_every_chunk_boundary_and_at_random_offsets() {
         assert_eq!(py[i]["nonseeking"]["accel"], expected as u64, "{}", py[i]);
         assert_eq!(st[i]["accel"], expected as u64, "{}", st[i]);
         if i % 4 == 1 {
-            let out = springride()
-                .args(["analyze", "--format", "json", "--segment", "whole"])
-                .arg(p)
-                .output()
-                .unwrap();
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
+            let out = output_ok(
+                springride()
+                    .args(["analyze", "--format", "json", "--segment", "whole"])
+                    .arg(p),
             );
             let seg: Value = serde_json::from_slice(&out.stdout).unwrap();
             assert_eq!(seg["samples"], expected as u64);
