@@ -1,7 +1,9 @@
 //! `springride train` / `springride predict` end to end on fixtures/paper_table2.csv.
 
-use assert_cmd::Command;
 use std::path::{Path, PathBuf};
+
+mod common;
+use common::{output_ok, springride};
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/paper_table2.csv")
@@ -9,8 +11,7 @@ fn fixture() -> PathBuf {
 
 fn train_model(dir: &Path) -> (PathBuf, String) {
     let model = dir.join("model.json");
-    let out = Command::cargo_bin("springride")
-        .unwrap()
+    let out = springride()
         .args(["train"])
         .arg(fixture())
         .arg("--out")
@@ -70,18 +71,12 @@ fn predict_single_and_batch() {
     let (model_path, _) = train_model(dir.path());
     let model = springride::model_file::load(&model_path).unwrap();
 
-    let out = Command::cargo_bin("springride")
-        .unwrap()
-        .arg("predict")
-        .arg("--model")
-        .arg(&model_path)
-        .args(["--natural-frequency-hz", "1.2", "--life-blocks", "1e4"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = output_ok(
+        springride()
+            .arg("predict")
+            .arg("--model")
+            .arg(&model_path)
+            .args(["--natural-frequency-hz", "1.2", "--life-blocks", "1e4"]),
     );
     let printed: f64 = String::from_utf8(out.stdout)
         .unwrap()
@@ -92,19 +87,13 @@ fn predict_single_and_batch() {
     assert!(printed > 0.2 && printed < 0.9, "a_w {printed}");
 
     // Batch over the fixture itself: 20 rows, predicted and error columns.
-    let out = Command::cargo_bin("springride")
-        .unwrap()
-        .arg("predict")
-        .arg("--model")
-        .arg(&model_path)
-        .arg("--csv")
-        .arg(fixture())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = output_ok(
+        springride()
+            .arg("predict")
+            .arg("--model")
+            .arg(&model_path)
+            .arg("--csv")
+            .arg(fixture()),
     );
     let mut rdr = csv::Reader::from_reader(out.stdout.as_slice());
     let header = rdr.headers().unwrap().clone();
@@ -132,8 +121,7 @@ fn predict_single_and_batch() {
         "natural_frequency_hz,life_blocks\n1.2,1e4\n1.3,oops\n",
     )
     .unwrap();
-    let out = Command::cargo_bin("springride")
-        .unwrap()
+    let out = springride()
         .arg("predict")
         .arg("--model")
         .arg(&model_path)
@@ -155,8 +143,7 @@ fn predict_single_and_batch() {
 fn predict_errors_name_the_field_or_file() {
     let dir = tempfile::tempdir().unwrap();
     let (model_path, _) = train_model(dir.path());
-    let out = Command::cargo_bin("springride")
-        .unwrap()
+    let out = springride()
         .arg("predict")
         .arg("--model")
         .arg(&model_path)
@@ -166,8 +153,7 @@ fn predict_errors_name_the_field_or_file() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("life_blocks"));
 
-    let out = Command::cargo_bin("springride")
-        .unwrap()
+    let out = springride()
         .arg("predict")
         .arg("--model")
         .arg(dir.path().join("nope.json"))
@@ -179,8 +165,7 @@ fn predict_errors_name_the_field_or_file() {
 
     let bad_table = dir.path().join("t.csv");
     std::fs::write(&bad_table, "natural_frequency_hz,road,aw_mps2\n1,r,0.5\n").unwrap();
-    let out = Command::cargo_bin("springride")
-        .unwrap()
+    let out = springride()
         .arg("train")
         .arg(&bad_table)
         .arg("--out")

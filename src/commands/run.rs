@@ -189,8 +189,7 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
             let opts = cfg.replay_options();
             for f in &r.files {
-                sources::replay::open_file(f, &opts)
-                    .context("source.replay.files")?;
+                sources::replay::open_file(f, &opts).context("source.replay.files")?;
             }
         }
         SourceKind::Serial => {

@@ -565,9 +565,13 @@ fn lz4_frame_decompress(src: &[u8], size: usize, out: &mut Vec<u8>) -> McapResul
     // The decoder may read past the frame's end into its buffer, so also check that the chunk
     // ends where the frame does: the end mark (a zero block size), then the content checksum
     // when the frame descriptor's FLG byte has bit 2 set (frame format §"Frame descriptor").
-    let tail = if src.get(4).is_some_and(|flg| flg & 0x04 != 0) { 8 } else { 4 };
-    let ends_with_end_mark = src.len() >= 7 + tail
-        && src[src.len() - tail..src.len() - tail + 4] == [0, 0, 0, 0];
+    let tail = if src.get(4).is_some_and(|flg| flg & 0x04 != 0) {
+        8
+    } else {
+        4
+    };
+    let ends_with_end_mark =
+        src.len() >= 7 + tail && src[src.len() - tail..src.len() - tail + 4] == [0, 0, 0, 0];
     if out.len() > size || complete.is_err() || !rest.is_empty() || !ends_with_end_mark {
         return Err(incomplete());
     }
@@ -1436,7 +1440,10 @@ mod tests {
             longer.extend_from_slice(&[0, 1, 2]);
             let r = lz4_frame_decompress(&longer, data.len(), &mut out);
             let m = msg(r);
-            assert!(m.contains("frame incomplete or longer than the chunk"), "{m}");
+            assert!(
+                m.contains("frame incomplete or longer than the chunk"),
+                "{m}"
+            );
             // More output than the header's size.
             let r = lz4_frame_decompress(&frame, data.len() - 1, &mut out);
             let m = msg(r);

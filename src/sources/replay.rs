@@ -305,17 +305,13 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
                 .strict(opts.strict),
         ),
         FileKind::Csv => Inner::Csv(
-            super::csv::CsvReader::open(path, opts.sample_rate_hz)
-?
-                .with_clock(opts.clock.clone()),
+            super::csv::CsvReader::open(path, opts.sample_rate_hz)?.with_clock(opts.clock.clone()),
         ),
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            Inner::Candump(
-                super::candump::CandumpReader::open(path, can)?,
-            )
+            Inner::Candump(super::candump::CandumpReader::open(path, can)?)
         }
     };
     Ok(EventIter {
