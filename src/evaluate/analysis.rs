@@ -43,8 +43,11 @@ pub struct AnalysisConfig {
     #[serde(deserialize_with = "one_or_many")]
     pub damping_ns_per_m: Vec<f64>,
     /// Suspension travel at the wheel from the spring's free length to bump-stop contact, mm:
-    /// a variant whose static sag m·g/k exceeds it is implausible and infeasible. Default 200 mm
-    /// (a passenger-car corner: ~100–170 mm static sag plus ~70–100 mm jounce travel).
+    /// a variant whose static sag m·g/k exceeds it is implausible; a variant whose sag plus
+    /// largest dynamic compression exceeds it, or that touches the bump stop in any segment
+    /// (`bump_stop_contacts`), is infeasible in the design decision. Default
+    /// [`DEFAULT_TRAVEL_LIMIT_MM`] = 200 mm (a passenger-car corner: ~100–170 mm static sag
+    /// plus ~70–100 mm jounce travel).
     pub travel_limit_mm: f64,
     /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / motion_ratio).
     pub motion_ratio: f64,
@@ -99,8 +102,8 @@ impl Default for AnalysisConfig {
     }
 }
 
-/// Default [`AnalysisConfig::travel_limit_mm`], mm.
-pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
+/// Default [`AnalysisConfig::travel_limit_mm`], mm: the core sweep's one default (200 mm).
+pub use crate::sweep::DEFAULT_TRAVEL_LIMIT_MM;
 
 /// Accept `damping_ns_per_m = 1556.4` as well as `[1000, 1556.4]`.
 fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {

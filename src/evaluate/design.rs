@@ -5,9 +5,10 @@
 //! 1. its fatigue life reaches the target on every road label (`blocks_to_failure ≥ target`,
 //!    a block being all segments of the label), and
 //! 2. it stays within the suspension travel: the static sag `m·g/k` (spring compressed by the
-//!    corner's weight, at the wheel) plus the largest dynamic compression measured over the drive
-//!    (when travel data exists) does not exceed the travel limit (the stroke from the spring's
-//!    free length to bump-stop contact), and the drive had no bump-stop contact.
+//!    corner's weight, at the wheel) plus the largest dynamic compression measured over the
+//!    evaluated segments (when travel data exists) does not exceed the travel limit (the stroke
+//!    from the spring's free length to bump-stop contact), and no segment had a bump-stop
+//!    contact (sag + deflection beyond the limit: one of them is enough to reject).
 //!
 //! Among feasible variants the **chosen** one has the lowest ride a_w, taken as the mean of the
 //! labels' a_w (ties: the earlier variant in sweep order). A variant is on a label's **Pareto
@@ -28,7 +29,7 @@ pub struct Candidate {
     pub aw_mps2: Vec<f64>,
     /// Per road label: blocks to failure.
     pub blocks_to_failure: Vec<f64>,
-    /// Largest dynamic spring compression over the drive, mm (positive = towards the bump
+    /// Largest dynamic spring compression over the evaluated segments, mm (positive = towards the bump
     /// stop), when the evaluation measured travel; `None` = only the static check applies.
     pub max_compression_mm: Option<f64>,
     /// Bump-stop contacts over the drive, when measured.
@@ -87,7 +88,12 @@ pub struct Verdict {
     pub stiffness_n_per_mm: f64,
     pub damping_ns_per_m: f64,
     pub static_sag_mm: f64,
+    /// The candidate's largest dynamic compression, mm (compression positive), when measured.
+    pub max_compression_mm: Option<f64>,
+    /// Static sag plus the dynamic compression (≥ 0), mm.
     pub travel_used_mm: f64,
+    /// Bump-stop contacts over the evaluated segments, when measured.
+    pub bump_stop_contacts: Option<u64>,
     pub mean_aw_mps2: f64,
     pub feasible: bool,
     pub chosen: bool,
@@ -167,7 +173,9 @@ pub fn decide(
                 stiffness_n_per_mm: c.stiffness_n_per_mm,
                 damping_ns_per_m: c.damping_ns_per_m,
                 static_sag_mm: c.static_sag_mm(),
+                max_compression_mm: c.max_compression_mm,
                 travel_used_mm: used,
+                bump_stop_contacts: c.bump_stop_contacts,
                 mean_aw_mps2: c.mean_aw_mps2(),
                 feasible: why.is_empty(),
                 chosen: false,

@@ -82,6 +82,22 @@ pub struct VariantReport {
     pub comfort: Comfort,
     pub spring_force_min_n: f64,
     pub spring_force_max_n: f64,
+    /// Static sag `m·g/k` of the spring under the sprung mass, mm: the travel used at rest,
+    /// from the spring's free length ([`crate::evaluate::design::static_sag_mm`]).
+    pub static_sag_mm: f64,
+    /// Smallest dynamic spring deflection from static equilibrium in the segment, mm.
+    /// **Sign: compression positive** (towards the bump stop) for all `deflection_*` fields, so
+    /// a negative minimum is the largest extension (rebound) below the static position.
+    pub deflection_min_mm: f64,
+    /// Largest dynamic deflection (compression beyond static equilibrium), mm; the travel used
+    /// from the free length is `static_sag_mm + deflection_max_mm`.
+    pub deflection_max_mm: f64,
+    /// R.m.s. dynamic deflection `√(Σd²/N)` over the segment's samples, mm.
+    pub deflection_rms_mm: f64,
+    /// Entries into bump-stop contact in the segment: samples where `static_sag_mm +
+    /// deflection` exceeds `travel_limit_mm` whose predecessor (or the segment start, at rest)
+    /// did not ([`crate::sweep::Travel`]); a car whose sag alone exceeds the limit counts one.
+    pub bump_stop_contacts: u64,
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
@@ -165,6 +181,12 @@ pub struct LabelVariant {
     pub aw_mps2: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
+    /// Extremes of the dynamic deflection over the label's segments, mm, compression positive
+    /// (the segments' [`VariantReport::deflection_min_mm`] / `deflection_max_mm`).
+    pub deflection_min_mm: f64,
+    pub deflection_max_mm: f64,
+    /// Bump-stop contacts summed over the label's segments.
+    pub bump_stop_contacts: u64,
 }
 
 /// One road label's aggregate over its evaluated segments.
@@ -227,6 +249,9 @@ struct LabelAcc {
     duration_s: f64,
     aw2_t: Vec<f64>,
     damage: Vec<f64>,
+    defl_min_mm: Vec<f64>,
+    defl_max_mm: Vec<f64>,
+    contacts: Vec<u64>,
 }
 
 /// The open segment.
@@ -300,7 +325,8 @@ impl Evaluator {
         for w in &warnings {
             tracing::warn!(kind = w.kind, "{}", w.message);
         }
-        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?;
+        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?
+            .with_travel_limit_mm(cfg.travel_limit_mm);
         let welch =
             Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
         Ok(Evaluator {
@@ -557,6 +583,14 @@ impl Evaluator {
                     comfort: r.ride.comfort,
                     spring_force_min_n: r.spring_force_min_n,
                     spring_force_max_n: r.spring_force_max_n,
+                    static_sag_mm: design::static_sag_mm(
+                        params.sprung_mass_kg,
+                        params.stiffness_n_per_mm,
+                    ),
+                    deflection_min_mm: r.travel.deflection_min_m * 1e3,
+                    deflection_max_mm: r.travel.deflection_max_m * 1e3,
+                    deflection_rms_mm: r.travel.deflection_rms_m * 1e3,
+                    bump_stop_contacts: r.travel.bump_stop_contacts,
                     cycles: fat.cycles,
                     damage: fat.damage,
                     blocks_to_failure: fat.blocks_to_failure,
@@ -609,6 +643,9 @@ impl Evaluator {
                     duration_s: 0.0,
                     aw2_t: vec![0.0; n],
                     damage: vec![0.0; n],
+                    defl_min_mm: vec![f64::INFINITY; n],
+                    defl_max_mm: vec![f64::NEG_INFINITY; n],
+                    contacts: vec![0; n],
                 });
                 self.labels.last_mut().expect("just pushed")
             }
@@ -618,6 +655,9 @@ impl Evaluator {
         for (i, v) in variants.iter().enumerate() {
             acc.aw2_t[i] += v.aw_mps2 * v.aw_mps2 * duration_s;
             acc.damage[i] += v.damage;
+            acc.defl_min_mm[i] = acc.defl_min_mm[i].min(v.deflection_min_mm);
+            acc.defl_max_mm[i] = acc.defl_max_mm[i].max(v.deflection_max_mm);
+            acc.contacts[i] += v.bump_stop_contacts;
         }
     }
 
@@ -695,6 +735,9 @@ impl Evaluator {
                         aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
                         damage: acc.damage[i],
                         blocks_to_failure: blocks(acc.damage[i]),
+                        deflection_min_mm: acc.defl_min_mm[i],
+                        deflection_max_mm: acc.defl_max_mm[i],
+                        bump_stop_contacts: acc.contacts[i],
                     })
                     .collect(),
             })
@@ -727,9 +770,11 @@ pub fn blocks(damage: f64) -> f64 {
     }
 }
 
-/// The design decision ([`crate::evaluate::design`]) over the label table: life on every label, static
-/// sag within `travel_limit_mm` (dynamic travel joins the check where the evaluation measures
-/// it: `Candidate::max_compression_mm`, `bump_stop_contacts`), lowest mean a_w.
+/// The design decision ([`crate::evaluate::design`]) over the label table: life on every
+/// label; travel within `travel_limit_mm` — static sag plus the largest dynamic compression of
+/// any label (`Candidate::max_compression_mm`, the labels' `deflection_max_mm`), and no
+/// bump-stop contact on any label (`bump_stop_contacts`, summed over the labels); then the
+/// lowest mean a_w. Without labels (nothing evaluated) only the static sag is checked.
 pub fn design_decision(
     life_target_blocks: f64,
     travel_limit_mm: f64,
@@ -749,8 +794,14 @@ pub fn design_decision(
                 .iter()
                 .map(|l| l.variants[i].blocks_to_failure)
                 .collect(),
-            max_compression_mm: None,
-            bump_stop_contacts: None,
+            max_compression_mm: labels
+                .iter()
+                .map(|l| l.variants[i].deflection_max_mm)
+                .reduce(f64::max),
+            bump_stop_contacts: labels
+                .iter()
+                .map(|l| l.variants[i].bump_stop_contacts)
+                .reduce(|a, b| a + b),
         })
         .collect();
     decide(&names, &candidates, life_target_blocks, travel_limit_mm)

@@ -59,9 +59,11 @@ type V = Lanes<LANES>;
 const SUM_BLOCK: u64 = 1024;
 
 /// Default travel limit of [`Sweep::with_travel_limit_mm`], mm: the wheel's compression travel
-/// from the spring's free length to the bump stop. 250 mm is a chosen passenger-car value that
-/// the paper's softest spring (14 N/mm, 350 kg: sag 245 mm) just clears at rest.
-pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 250.0;
+/// from the spring's free length to the bump stop. 200 mm is a chosen passenger-car value (a
+/// corner's ~100–170 mm static sag plus ~70–100 mm jounce travel); the shell's
+/// `analysis.travel_limit_mm` defaults to this same constant. The paper's softest springs
+/// (14 and 16 N/mm under 350 kg: sag 245 and 215 mm) sit on the bump stop at rest with it.
+pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
 #[derive(Debug, thiserror::Error)]

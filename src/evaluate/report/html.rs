@@ -4,7 +4,7 @@
 //! Contents: the design decision and the ride–life trade-off (a_w against blocks to failure per
 //! road label, the life-target line, ISO 2631-1 Annex C comfort bands, the chosen variant
 //! ringed); Table 2 as figures per damper, with the paper's points overlaid when the settings
-//! are the paper's; travel (static sag) against the limit; damage per segment and cumulative
+//! are the paper's; travel (static sag and the dynamic deflection range) against the limit; damage per segment and cumulative
 //! damage over the drive per variant; the rainflow range–mean matrix of the chosen variant;
 //! stress-range histograms of every variant; the input PSD (log–log to 80 Hz) with the Wk
 //! weighting; the running r.m.s. against time with the MTVV; every warning and quality flag;
@@ -59,7 +59,7 @@ pub const FIGURES: [&str; 11] = [
     "fig-stress-histograms",
     "fig-psd",
     "fig-running-rms",
-    "fig-comfort-legend",
+    "fig-comfort-bands",
 ];
 
 const CSS: &str = "body{font-family:sans-serif;max-width:900px;margin:1.5em auto;color:#222;font-size:15px;line-height:1.4}\
@@ -133,9 +133,14 @@ pub fn render(r: &Report) -> String {
         0.315, 0.5, 0.8, 1.25, 2 m/s²). Ring: the chosen variant. Better is up-right for life, down for ride.");
     fig(
         &mut h,
-        "fig-comfort-legend",
-        comfort_legend(),
-        "ISO 2631-1 Annex C reactions used for the bands.",
+        "fig-comfort-bands",
+        comfort_bands(r),
+        "ISO 2631-1:1997 Annex C: likely reactions to the weighted r.m.s. a_w (m/s²), with the \
+         standard's overlapping ranges: < 0.315 not uncomfortable, 0.315–0.63 a little, 0.5–1 fairly, \
+         0.8–1.6 uncomfortable, 1.25–2.5 very, > 2 extremely uncomfortable. Bottom rows: this drive's \
+         a_w of every variant per road label (ring: the chosen variant). The JSON's comfort field and \
+         the trade-off shading give an a_w in an overlap the harsher reaction (a category starts at its \
+         lower bound).",
     );
 
     h.push_str("<h2>Table 2: ride and life against natural frequency</h2>\n");
@@ -164,8 +169,11 @@ pub fn render(r: &Report) -> String {
         &mut h,
         "fig-travel",
         travel(r),
-        "Static sag m·g/k per variant against the travel limit \
-        (free length to bump stop). Variants above the line sit on the bump stop at rest.",
+        "Spring travel from its free length per variant: the bar spans static sag + the smallest to \
+        static sag + the largest dynamic deflection over all evaluated segments (compression \
+        positive); diamond: the static sag m·g/k; dashed: the travel limit (bump stop). Crosses: \
+        variants that touched the bump stop (contacts in the tooltip); a variant whose sag is above \
+        the line sits on the bump stop at rest.",
     );
 
     h.push_str("<h2>Damage</h2>\n");
@@ -295,7 +303,7 @@ fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
             .map(|l| format!("<p>{}</p>\n", escape(l.trim())))
             .collect::<String>(),
     );
-    h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>static sag mm</th><th>mean a_w m/s²</th><th class=\"l\">verdict</th></tr>\n");
+    h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>static sag mm</th><th>max compression mm</th><th>travel used mm</th><th>bump-stop contacts</th><th>mean a_w m/s²</th><th class=\"l\">verdict</th></tr>\n");
     let text = super::decision_text(d);
     for v in &d.verdicts {
         let why = if v.chosen {
@@ -311,8 +319,14 @@ fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
         };
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{:.1}</td><td>{:.4}</td><td class=\"l\">{why}</td></tr>",
-            v.stiffness_n_per_mm, v.damping_ns_per_m, v.static_sag_mm, v.mean_aw_mps2
+            "<tr><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td><td>{:.1}</td><td>{}</td><td>{:.4}</td><td class=\"l\">{why}</td></tr>",
+            v.stiffness_n_per_mm,
+            v.damping_ns_per_m,
+            v.static_sag_mm,
+            v.max_compression_mm.map_or("–".into(), |x| format!("{x:.1}")),
+            v.travel_used_mm,
+            v.bump_stop_contacts.map_or("–".into(), |n| n.to_string()),
+            v.mean_aw_mps2
         );
     }
     h.push_str("</table>\n");
@@ -414,34 +428,102 @@ fn tradeoff(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-fn comfort_legend() -> Option<String> {
+/// ISO 2631-1:1997 Annex C: the reactions and their (overlapping) a_w ranges, m/s² (`None` =
+/// open-ended).
+const ANNEX_C: [(Comfort, f64, Option<f64>, &str); 6] = [
+    (Comfort::NotUncomfortable, 0.0, Some(0.315), "< 0.315"),
+    (Comfort::ALittleUncomfortable, 0.315, Some(0.63), "0.315–0.63"),
+    (Comfort::FairlyUncomfortable, 0.5, Some(1.0), "0.5–1"),
+    (Comfort::Uncomfortable, 0.8, Some(1.6), "0.8–1.6"),
+    (Comfort::VeryUncomfortable, 1.25, Some(2.5), "1.25–2.5"),
+    (Comfort::ExtremelyUncomfortable, 2.0, None, "> 2"),
+];
+
+/// The Annex C ranges as one bar per reaction on an a_w axis (overlapping as in the standard),
+/// with this drive's a_w of every variant per road label in rows below them.
+fn comfort_bands(r: &Report) -> Option<String> {
+    const ROW_PX: f64 = 30.0;
+    let labels = &r.summary.labels;
+    let aw_max = labels
+        .iter()
+        .flat_map(|l| l.variants.iter().map(|v| v.aw_mps2))
+        .filter(|a| a.is_finite())
+        .fold(0.0, f64::max);
+    let xmax = (aw_max * 1.1).max(3.0);
+    let nl = labels.len();
+    let rows = nl + ANNEX_C.len();
     let mut c = Chart::new(
-        "ISO 2631-1 Annex C comfort categories (a_w, m/s²)",
-        Axis::linear_from(0.0, 2.5, "a_w (m/s²)"),
-        Axis::linear_from(0.0, 1.0, ""),
-    );
-    let cats = [
-        (0.0, 0.315, Comfort::NotUncomfortable),
-        (0.315, 0.5, Comfort::ALittleUncomfortable),
-        (0.5, 0.8, Comfort::FairlyUncomfortable),
-        (0.8, 1.25, Comfort::Uncomfortable),
-        (1.25, 2.0, Comfort::VeryUncomfortable),
-        (2.0, 2.5, Comfort::ExtremelyUncomfortable),
-    ];
+        "ISO 2631-1 Annex C comfort reactions against a_w",
+        Axis::linear_from(0.0, xmax, "frequency-weighted r.m.s. a_w (m/s²)"),
+        Axis::rows(rows, "reaction / road label"),
+    )
+    .with_height((ROW_PX * rows as f64 + 82.0).max(variant_legend_height(nl + 1)));
     let fills = [
         "#a5d6a7", "#c5e1a5", "#fff59d", "#ffcc80", "#ffab91", "#ef9a9a",
     ];
-    for (i, (lo, hi, cat)) in cats.iter().enumerate() {
-        c.rect(*lo, *hi, 0.0, 1.0, fills[i], cat.label());
-        c.legend(
-            cat.label(),
-            &format!(
-                "<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\"/>",
-                fills[i]
-            ),
+    let plot_px = c.px(xmax) - c.px(0.0);
+    c.mark_class("comfort-band");
+    for (i, (cat, lo, hi, range)) in ANNEX_C.iter().enumerate() {
+        let row = (nl + i) as f64;
+        let hi_x = hi.unwrap_or(xmax);
+        c.rect(
+            *lo,
+            hi_x,
+            row - 0.35,
+            row + 0.35,
+            fills[i],
+            &format!("ISO 2631-1 Annex C: {} ({range} m/s²)", cat.label()),
         );
+        // The row's name beside its bar: right of it where it fits, else left of it.
+        let text = format!("{} ({range} m/s²)", cat.label());
+        let need_px = 6.8 * text.chars().count() as f64 + 8.0;
+        let right_px = plot_px * (1.0 - hi_x / xmax);
+        if hi.is_some() && right_px >= need_px {
+            c.text(hi_x + 6.0 * xmax / plot_px, row, "start", &text);
+        } else {
+            c.text(lo - 6.0 * xmax / plot_px, row, "end", &text);
+        }
     }
-    Some(c.with_height(200.0).finish())
+    let chosen = r.summary.design.as_ref().and_then(|d| d.chosen);
+    c.mark_class("comfort-aw");
+    for (li, l) in labels.iter().enumerate() {
+        let row = li as f64;
+        let pts: Vec<(f64, f64, String)> = l
+            .variants
+            .iter()
+            .map(|v| {
+                (
+                    v.aw_mps2,
+                    row,
+                    format!(
+                        "{}: {} — a_w {:.3} m/s², {}",
+                        l.label,
+                        variant_name(v.stiffness_n_per_mm, v.damping_ns_per_m),
+                        v.aw_mps2,
+                        Comfort::from_aw(v.aw_mps2).label()
+                    ),
+                )
+            })
+            .collect();
+        c.points(
+            Some(&format!("{}: a_w per variant", l.label)),
+            color(li),
+            Marker::Circle,
+            &pts,
+        );
+        let max_here = l
+            .variants
+            .iter()
+            .map(|v| v.aw_mps2)
+            .filter(|a| a.is_finite())
+            .fold(0.0, f64::max);
+        c.text(max_here + 12.0 * xmax / plot_px, row, "start", &l.label);
+        if let Some(v) = chosen.and_then(|i| l.variants.get(i)) {
+            c.highlight(v.aw_mps2, row, "");
+        }
+    }
+    c.mark_class("");
+    Some(c.finish())
 }
 
 /// The paper's settings: 350 kg, motion ratio 1, and the paper's road labels.
@@ -614,31 +696,159 @@ fn table2_html(s: &DriveSummary) -> String {
     t
 }
 
+/// Travel of one variant over the drive's evaluated segments (all labels).
+struct VariantTravel {
+    stiffness_n_per_mm: f64,
+    damping_ns_per_m: f64,
+    static_sag_mm: f64,
+    /// Smallest and largest dynamic deflection (compression positive), mm; `None` when no
+    /// segment was evaluated.
+    deflection_mm: Option<(f64, f64)>,
+    bump_stop_contacts: u64,
+}
+
+fn variant_travel(r: &Report) -> Vec<VariantTravel> {
+    let labels = &r.summary.labels;
+    r.summary
+        .drive
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let lo = labels
+                .iter()
+                .map(|l| l.variants[i].deflection_min_mm)
+                .reduce(f64::min);
+            let hi = labels
+                .iter()
+                .map(|l| l.variants[i].deflection_max_mm)
+                .reduce(f64::max);
+            VariantTravel {
+                stiffness_n_per_mm: d.stiffness_n_per_mm,
+                damping_ns_per_m: d.damping_ns_per_m,
+                static_sag_mm: crate::evaluate::design::static_sag_mm(
+                    r.cfg.sprung_mass_kg,
+                    d.stiffness_n_per_mm,
+                ),
+                deflection_mm: lo.zip(hi).filter(|(a, b)| a.is_finite() && b.is_finite()),
+                bump_stop_contacts: labels.iter().map(|l| l.variants[i].bump_stop_contacts).sum(),
+            }
+        })
+        .collect()
+}
+
+/// Per variant: static sag, and sag + the deflection range over the drive, against the limit.
 fn travel(r: &Report) -> Option<String> {
     let limit = r.cfg.travel_limit_mm;
-    let sag = |k: f64| crate::evaluate::design::static_sag_mm(r.cfg.sprung_mass_kg, k);
-    let ks = &r.cfg.stiffness_n_per_mm;
-    let kmin = ks.iter().copied().fold(f64::INFINITY, f64::min);
-    let kmax = ks.iter().copied().fold(0.0, f64::max);
-    let smax = ks.iter().map(|&k| sag(k)).fold(limit, f64::max);
-    let mut c = Chart::new(
-        "Static sag m·g/k against the travel limit",
-        Axis::linear(kmin, kmax, "spring rate k (N/mm)"),
-        Axis::linear_from(0.0, smax * 1.1, "travel from free length (mm)"),
-    );
-    c.hline(limit, "#b00020", &format!("travel limit {limit} mm"));
-    let p: Vec<(f64, f64, String)> = ks
+    let vt = variant_travel(r);
+    if vt.is_empty() {
+        return None;
+    }
+    let cs = dampers(r.cfg);
+    let nc = cs.len().max(1);
+    let mut ks: Vec<f64> = vt.iter().map(|v| v.stiffness_n_per_mm).collect();
+    ks.sort_by(f64::total_cmp);
+    ks.dedup();
+    let gap = ks
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(f64::INFINITY, f64::min);
+    let gap = if gap.is_finite() && gap > 0.0 {
+        gap
+    } else {
+        ks[0].abs().max(1.0) * 0.2
+    };
+    let bar = gap * 0.7 / nc as f64;
+    let x_of = |v: &VariantTravel| {
+        let ci = cs
+            .iter()
+            .position(|&c| c == v.damping_ns_per_m)
+            .unwrap_or(0);
+        v.stiffness_n_per_mm + (ci as f64 - (nc as f64 - 1.0) / 2.0) * bar
+    };
+    let top = vt
         .iter()
-        .map(|&k| (k, sag(k), format!("{k} N/mm: sag {:.1} mm", sag(k))))
+        .map(|v| v.static_sag_mm + v.deflection_mm.map_or(0.0, |d| d.1.max(0.0)))
+        .fold(limit, f64::max);
+    let mut c = Chart::new(
+        "Spring travel (static sag + dynamic deflection) against the travel limit",
+        Axis::linear(ks[0] - gap / 2.0, ks[ks.len() - 1] + gap / 2.0, "spring rate k (N/mm)"),
+        Axis::linear_from(0.0, top * 1.08, "travel from the spring's free length (mm)"),
+    )
+    .with_height(variant_legend_height(nc + 3));
+    c.hline(limit, "#b00020", &format!("travel limit {limit} mm"));
+    c.mark_class("travel-range");
+    for (ci, &cd) in cs.iter().enumerate() {
+        let mut any = false;
+        for v in vt.iter().filter(|v| v.damping_ns_per_m == cd) {
+            let Some((lo, hi)) = v.deflection_mm else {
+                continue;
+            };
+            any = true;
+            let x = x_of(v);
+            c.rect(
+                x - bar * 0.45,
+                x + bar * 0.45,
+                v.static_sag_mm + lo,
+                v.static_sag_mm + hi,
+                color(ci),
+                &format!(
+                    "{}: sag {:.1} mm, deflection {:.1} … {:.1} mm → travel {:.1} … {:.1} mm of {limit} mm, {} bump-stop contacts",
+                    variant_name(v.stiffness_n_per_mm, cd),
+                    v.static_sag_mm,
+                    lo,
+                    hi,
+                    v.static_sag_mm + lo,
+                    v.static_sag_mm + hi,
+                    v.bump_stop_contacts
+                ),
+            );
+        }
+        if any {
+            c.legend(
+                &format!("sag + deflection · {cd} N·s/m"),
+                &format!(
+                    "<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\"/>",
+                    color(ci)
+                ),
+            );
+        }
+    }
+    c.mark_class("travel-sag");
+    let sag: Vec<(f64, f64, String)> = vt
+        .iter()
+        .map(|v| {
+            (
+                x_of(v),
+                v.static_sag_mm,
+                format!(
+                    "{}: static sag m·g/k {:.1} mm",
+                    variant_name(v.stiffness_n_per_mm, v.damping_ns_per_m),
+                    v.static_sag_mm
+                ),
+            )
+        })
         .collect();
-    let line: Vec<(f64, f64)> = p.iter().map(|p| (p.0, p.1)).collect();
-    c.line(None, color(0), &line, false);
-    c.points(
-        Some("static sag (any damper)"),
-        color(0),
-        Marker::Circle,
-        &p,
-    );
+    c.points(Some("static sag m·g/k"), "#000", Marker::Diamond, &sag);
+    c.mark_class("travel-contact");
+    let hit: Vec<(f64, f64, String)> = vt
+        .iter()
+        .filter(|v| v.bump_stop_contacts > 0)
+        .map(|v| {
+            (
+                x_of(v),
+                v.static_sag_mm + v.deflection_mm.map_or(0.0, |d| d.1.max(0.0)),
+                format!(
+                    "{}: {} bump-stop contacts",
+                    variant_name(v.stiffness_n_per_mm, v.damping_ns_per_m),
+                    v.bump_stop_contacts
+                ),
+            )
+        })
+        .collect();
+    if !hit.is_empty() {
+        c.points(Some("bump-stop contact"), "#b00020", Marker::Cross, &hit);
+    }
+    c.mark_class("");
     Some(c.finish())
 }
 

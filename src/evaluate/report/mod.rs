@@ -62,9 +62,11 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
 pub const SEGMENTS_CSV_HEADER: &str =
     "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,damping_ns_per_m,natural_frequency_hz,\
      damping_ratio,aw_mps2,aw_band_mps2,vdv_mps175,mtvv_mps2,crest_factor,comfort,\
-     spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure\n";
+     spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure,\
+     static_sag_mm,deflection_min_mm,deflection_max_mm,deflection_rms_mm,bump_stop_contacts\n";
 
-/// One row per segment and variant (long format; `springride train` reads it too).
+/// One row per segment and variant (long format; `springride train` reads it too, by column
+/// name). The travel columns are the JSON's: mm, deflections compression positive.
 pub fn segments_csv(segments: &[SegmentReport]) -> String {
     let mut out = String::from(SEGMENTS_CSV_HEADER);
     for s in segments {
@@ -79,7 +81,7 @@ pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
         for v in &s.variants {
             let _ = writeln!(
                 out,
-                "{},{},{:.3},{:.3},{},{},{},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.3},{:.3},{},{:.6e},{:.6e}",
+                "{},{},{:.3},{:.3},{},{},{},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.3},{:.3},{},{:.6e},{:.6e},{:.3},{:.3},{:.3},{:.3},{}",
                 s.segment,
                 csv_field(&s.label),
                 s.start_s,
@@ -100,7 +102,12 @@ pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
                 v.spring_force_max_n,
                 v.cycles,
                 v.damage,
-                v.blocks_to_failure
+                v.blocks_to_failure,
+                v.static_sag_mm,
+                v.deflection_min_mm,
+                v.deflection_max_mm,
+                v.deflection_rms_mm,
+                v.bump_stop_contacts
             );
         }
     }
@@ -158,7 +165,7 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
         }
         let _ = writeln!(
             out,
-            "  {:>6} {:>7} {:>6} {:>5} {:>8} {:>8} {:>8} {:>8} {:>22} {:>9} {:>9} {:>8} {:>10} {:>10}",
+            "  {:>6} {:>7} {:>6} {:>5} {:>8} {:>8} {:>8} {:>8} {:>22} {:>9} {:>9} {:>8} {:>10} {:>10} {:>7} {:>7} {:>7} {:>5}",
             "k N/mm",
             "c N·s/m",
             "fn Hz",
@@ -172,12 +179,16 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
             "F max N",
             "cycles",
             "damage",
-            "blocks"
+            "blocks",
+            "sag mm",
+            "dmin mm",
+            "dmax mm",
+            "stops"
         );
         for v in &s.variants {
             let _ = writeln!(
                 out,
-                "  {:>6.1} {:>7.1} {:>6.3} {:>5.2} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>22} {:>9.0} {:>9.0} {:>8.1} {:>10.3e} {:>10.3e}",
+                "  {:>6.1} {:>7.1} {:>6.3} {:>5.2} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>22} {:>9.0} {:>9.0} {:>8.1} {:>10.3e} {:>10.3e} {:>7.1} {:>7.1} {:>7.1} {:>5}",
                 v.stiffness_n_per_mm,
                 v.damping_ns_per_m,
                 v.natural_frequency_hz,
@@ -191,7 +202,11 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
                 v.spring_force_max_n,
                 v.cycles,
                 v.damage,
-                v.blocks_to_failure
+                v.blocks_to_failure,
+                v.static_sag_mm,
+                v.deflection_min_mm,
+                v.deflection_max_mm,
+                v.bump_stop_contacts
             );
         }
     }

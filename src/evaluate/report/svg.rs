@@ -33,6 +33,8 @@ pub struct Axis {
     pub max: f64,
     pub log: bool,
     pub title: String,
+    /// Draw no ticks (an axis of rows labelled inside the plot, e.g. categories).
+    pub no_ticks: bool,
 }
 
 impl Axis {
@@ -49,6 +51,19 @@ impl Axis {
             max: hi + pad,
             log: false,
             title: title.into(),
+            no_ticks: false,
+        }
+    }
+
+    /// Rows `0 … n − 1` (each row `i` spans `[i − 0.5, i + 0.5]`), without ticks: the rows are
+    /// labelled inside the plot area ([`Chart::text`]).
+    pub fn rows(n: usize, title: &str) -> Axis {
+        Axis {
+            min: -0.5,
+            max: n as f64 - 0.5,
+            log: false,
+            title: title.into(),
+            no_ticks: true,
         }
     }
 
@@ -72,6 +87,7 @@ impl Axis {
             max: 10f64.powf(hi),
             log: true,
             title: title.into(),
+            no_ticks: false,
         }
     }
 
@@ -87,7 +103,9 @@ impl Axis {
 
     /// Tick values and their labels.
     pub fn ticks(&self) -> Vec<(f64, String)> {
-        if self.log {
+        if self.no_ticks {
+            Vec::new()
+        } else if self.log {
             let (lo, hi) = (
                 self.min.log10().round() as i32,
                 self.max.log10().round() as i32,
@@ -170,6 +188,8 @@ pub struct Chart {
     legend: Vec<(String, String)>,
     title: String,
     height: f64,
+    /// Class added to the data marks drawn from now on ([`Chart::mark_class`]).
+    class: String,
 }
 
 impl Chart {
@@ -182,6 +202,7 @@ impl Chart {
             legend: Vec::new(),
             title: title.into(),
             height: HEIGHT,
+            class: "data".into(),
         }
     }
 
@@ -234,6 +255,27 @@ impl Chart {
             && (-1e-9..=1.0 + 1e-9).contains(&ya.frac(y))
     }
 
+    /// Tag the data marks drawn from now on with `class` besides `data` (so a test can find a
+    /// figure's series); `""` = `data` only.
+    pub fn mark_class(&mut self, class: &str) {
+        self.class = if class.is_empty() {
+            "data".into()
+        } else {
+            format!("data {class}")
+        };
+    }
+
+    /// A text in data coordinates (`anchor`: `start`, `middle` or `end`), vertically centred.
+    pub fn text(&mut self, x: f64, y: f64, anchor: &str, text: &str) {
+        let _ = writeln!(
+            self.body,
+            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"{FONT_PX}\" text-anchor=\"{anchor}\" fill=\"#222\">{}</text>",
+            self.px(x),
+            self.py(y) + FONT_PX * 0.35,
+            escape(text)
+        );
+    }
+
     /// Add a legend entry (drawn outside the plot area).
     pub fn legend(&mut self, label: &str, swatch: &str) {
         self.legend.push((label.into(), swatch.into()));
@@ -277,7 +319,8 @@ impl Chart {
         if !d.is_empty() {
             let _ = writeln!(
                 self.body,
-                "<path class=\"data\" d=\"{d}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"1.6\"{dash}/>"
+                "<path class=\"{}\" d=\"{d}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"1.6\"{dash}/>",
+                self.class
             );
         }
         if let Some(l) = label {
@@ -303,7 +346,8 @@ impl Chart {
             let (cx, cy) = (self.px(*x), self.py(*y));
             let _ = writeln!(
                 self.body,
-                "<g class=\"data\">{}<title>{}</title></g>",
+                "<g class=\"{}\">{}<title>{}</title></g>",
+                self.class,
                 marker_svg(marker, cx, cy, color, 4.5),
                 escape(tip)
             );
@@ -398,7 +442,8 @@ impl Chart {
         }
         let _ = writeln!(
             self.body,
-            "<rect class=\"data\" x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{fill}\"><title>{}</title></rect>",
+            "<rect class=\"{}\" x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{fill}\"><title>{}</title></rect>",
+            self.class,
             a.min(b),
             c.min(d),
             (b - a).abs().max(0.5),
