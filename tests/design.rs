@@ -23,7 +23,8 @@ fn random_case(rng: &mut ChaCha8Rng, n: usize, labels: usize) -> Vec<Candidate> 
                     k => 10f64.powi(k),
                 })
                 .collect(),
-            max_compression_mm: rng.random_bool(0.5).then(|| rng.random_range(0..80) as f64),
+            // Negative: the spring never compressed beyond its static position.
+            max_compression_mm: rng.random_bool(0.5).then(|| rng.random_range(-10..80) as f64),
             bump_stop_contacts: rng.random_bool(0.5).then(|| rng.random_range(0..3)),
         })
         .collect()
@@ -110,9 +111,13 @@ fn decision_and_fronts_equal_a_brute_force() {
                 }
             }
             assert_eq!(got_low, low, "case {case} variant {i}");
-            let used =
-                static_sag_mm(350.0, c.stiffness_n_per_mm) + c.max_compression_mm.unwrap_or(0.0);
+            let used = static_sag_mm(350.0, c.stiffness_n_per_mm)
+                + c.max_compression_mm.unwrap_or(0.0).max(0.0);
             assert_eq!(travel, used > limit);
+            // The verdict carries the travel it was judged on.
+            assert_eq!(v.travel_used_mm, used);
+            assert_eq!(v.max_compression_mm, c.max_compression_mm);
+            assert_eq!(v.bump_stop_contacts, c.bump_stop_contacts);
             assert_eq!(contacts, c.bump_stop_contacts.unwrap_or(0) > 0);
             assert_eq!(worse, feasible[i] && brute != Some(i));
             assert_eq!(v.rejected_because.is_empty(), brute == Some(i));

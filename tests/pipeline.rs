@@ -1,6 +1,7 @@
 //! The per-segment evaluation: segment boundaries, whole-drive damage, labels, design answer.
 
 use springride::config::{AnalysisConfig, SegmentMode, SyntheticConfig};
+use springride::evaluate::design::Rejection;
 use springride::evaluate::evaluator::{Evaluator, SegmentReport};
 use springride::event::SourceEvent;
 use springride::fatigue::SpringFatigue;
@@ -112,6 +113,8 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     let rur = road(RoadPreset::Rural, 20.0, 2);
     let mut c = cfg(SegmentMode::Fixed, 10.0);
     c.stiffness_n_per_mm = vec![14.0, 20.0, 26.0, 32.0];
+    // A limit that the dynamic travel decides for some variants (20 N/mm sags 171.6 mm).
+    c.travel_limit_mm = 190.0;
     let (segs, summary) = evaluate(&c, &[("residential", &res), ("rural", &rur)]);
     assert_eq!(segs.len(), 4);
     assert_eq!(summary.labels.len(), 2);
@@ -130,6 +133,20 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
                 .map(|s| s.variants[i].aw_mps2.powi(2) * s.samples as f64 / FS)
                 .sum();
             assert!((v.aw_mps2 - (aw2 / t).sqrt()).abs() < 1e-12);
+            // Travel: extremes and contact sums over the label's segments.
+            let lo = mine
+                .iter()
+                .map(|s| s.variants[i].deflection_min_mm)
+                .fold(f64::INFINITY, f64::min);
+            let hi = mine
+                .iter()
+                .map(|s| s.variants[i].deflection_max_mm)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let n: u64 = mine.iter().map(|s| s.variants[i].bump_stop_contacts).sum();
+            assert_eq!(
+                (v.deflection_min_mm, v.deflection_max_mm, v.bump_stop_contacts),
+                (lo, hi, n)
+            );
         }
     }
     // Brute force over the label table for a target between the extremes.
@@ -147,14 +164,63 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     let params = c.variants();
     let d =
         springride::evaluate::evaluator::design_decision(target, limit, &params, &summary.labels);
-    // Feasible: life on every label and static sag m·g/k within the travel (14 N/mm sags 245 mm).
+    // Feasible, by brute force over the segments: life on every label; static sag m·g/k plus
+    // the largest compression of any segment within the travel (14 N/mm sags 245 mm); no
+    // bump-stop contact in any segment.
+    let max_compression: Vec<f64> = (0..4)
+        .map(|i| {
+            segs.iter()
+                .map(|s| s.variants[i].deflection_max_mm)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let contacts: Vec<u64> = (0..4)
+        .map(|i| segs.iter().map(|s| s.variants[i].bump_stop_contacts).sum())
+        .collect();
+    let sag = |i: usize| c.sprung_mass_kg * 9.80665 / c.stiffness_n_per_mm[i];
     let feasible: Vec<usize> = (0..4)
         .filter(|&i| {
-            lives[i] >= target && c.sprung_mass_kg * 9.80665 / c.stiffness_n_per_mm[i] <= limit
+            lives[i] >= target && sag(i) + max_compression[i].max(0.0) <= limit && contacts[i] == 0
         })
         .collect();
     let got: Vec<usize> = (0..4).filter(|&i| d.verdicts[i].feasible).collect();
     assert_eq!(got, feasible);
+    for i in 0..4 {
+        let v = &d.verdicts[i];
+        assert_eq!(v.max_compression_mm, Some(max_compression[i]));
+        assert_eq!(v.bump_stop_contacts, Some(contacts[i]));
+        assert_eq!(v.travel_used_mm, sag(i) + max_compression[i].max(0.0));
+        let travel = v
+            .rejected_because
+            .iter()
+            .any(|r| matches!(r, Rejection::BeyondTravel { .. }));
+        let stop = v
+            .rejected_because
+            .iter()
+            .any(|r| matches!(r, Rejection::BumpStopContacts { contacts: n } if *n == contacts[i]));
+        assert_eq!(travel, v.travel_used_mm > limit, "variant {i}");
+        assert_eq!(stop, contacts[i] > 0, "variant {i}");
+    }
+    // The case exercises the dynamic check: a variant whose static sag fits but whose travel
+    // in motion does not (or that touched the stop).
+    assert!(
+        (0..4).any(|i| sag(i) <= limit && (sag(i) + max_compression[i] > limit || contacts[i] > 0)),
+        "{max_compression:?} {contacts:?}"
+    );
+    // Pareto front per label by brute force: no other variant at least as good in both
+    // (a_w lower-or-equal, life higher-or-equal) and better in one.
+    for (li, l) in summary.labels.iter().enumerate() {
+        let front: Vec<usize> = (0..4)
+            .filter(|&i| {
+                let (a, b) = (l.variants[i].aw_mps2, l.variants[i].blocks_to_failure);
+                !(0..4).any(|j| {
+                    let (aj, bj) = (l.variants[j].aw_mps2, l.variants[j].blocks_to_failure);
+                    aj <= a && bj >= b && (aj < a || bj > b)
+                })
+            })
+            .collect();
+        assert_eq!(d.pareto[li].variants, front, "{}", l.label);
+    }
     let best = feasible
         .iter()
         .map(|&i| {
@@ -172,7 +238,7 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     assert_eq!(d.chosen, best.map(|b| b.0));
     assert!(
         !d.verdicts[0].feasible,
-        "14 N/mm sits beyond the 200 mm travel"
+        "14 N/mm sits beyond the 190 mm travel"
     );
 }
 

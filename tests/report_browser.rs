@@ -76,6 +76,27 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
         assert_eq!(f["present"], true, "{id}");
         assert!(f["drawn_marks"].as_u64().unwrap() > 0, "{id}: {f}");
     }
+    // 10 springs × 2 dampers, 2 road labels: the travel figure draws every variant's
+    // deflection range and static sag (and the variants that touched the stop); the Annex C
+    // figure its six overlapping ranges and every variant's a_w on each label.
+    let classes = |id: &str, class: &str| {
+        result["figures"][id]["classes"][class]
+            .as_u64()
+            .unwrap_or(0)
+    };
+    assert_eq!(classes("fig-travel", "travel-range"), 20, "{result}");
+    assert_eq!(classes("fig-travel", "travel-sag"), 20, "{result}");
+    assert!(classes("fig-travel", "travel-contact") > 0, "{result}");
+    assert_eq!(classes("fig-comfort-bands", "comfort-band"), 6, "{result}");
+    assert_eq!(classes("fig-comfort-bands", "comfort-aw"), 40, "{result}");
+    // The travel bars' tooltips carry the JSON's numbers: every variant's sag.
+    for k in [14.0, 32.0] {
+        let sag = 350.0 * 9.80665 / k;
+        assert!(
+            text.contains(&format!("{k} N/mm / 1556.4 N·s/m: sag {sag:.1} mm")),
+            "no travel tooltip for {k} N/mm"
+        );
+    }
     assert!(
         std::fs::metadata(&shot).unwrap().len() > 10_000,
         "no screenshot"

@@ -46,6 +46,12 @@ fn variants_json(cfg: &AnalysisConfig, x: &[f64]) -> Vec<serde_json::Value> {
     v["variants"].as_array().unwrap().clone()
 }
 
+/// Equal up to serde_json's parsing: without its `float_roundtrip` feature it may read a
+/// shortest-round-trip decimal one ulp off, so "the same number" through JSON is ≤ 1 ulp.
+fn same(got: f64, want: f64) -> bool {
+    got == want || (got - want).abs() <= f64::EPSILON * want.abs()
+}
+
 fn num(v: &serde_json::Value, field: &str) -> f64 {
     v[field]
         .as_f64()
@@ -94,8 +100,9 @@ fn reference(p: &QuarterCarParams, x: &[f64], travel_limit_mm: f64) -> Reference
 }
 
 fn assert_reference(v: &serde_json::Value, want: &Reference, what: &str) {
-    assert_eq!(num(v, "deflection_min_mm"), want.min_mm, "{what}: {v}");
-    assert_eq!(num(v, "deflection_max_mm"), want.max_mm, "{what}: {v}");
+    let (lo, hi) = (num(v, "deflection_min_mm"), num(v, "deflection_max_mm"));
+    assert!(same(lo, want.min_mm), "{what}: min {lo} vs {}", want.min_mm);
+    assert!(same(hi, want.max_mm), "{what}: max {hi} vs {}", want.max_mm);
     let rms = num(v, "deflection_rms_mm");
     assert!(
         (rms - want.rms_mm).abs() <= 1e-12 * want.rms_mm,
@@ -140,10 +147,10 @@ fn json_travel_of_a_harmonic_input_matches_the_closed_form() {
             assert_eq!(num(v, "stiffness_n_per_mm"), p.stiffness_n_per_mm);
             assert_eq!(num(v, "damping_ns_per_m"), p.damping_ns_per_m);
             // m·g/k, k in N/mm → mm.
-            assert_eq!(
+            assert!(same(
                 num(v, "static_sag_mm"),
                 p.sprung_mass_kg * G / p.stiffness_n_per_mm
-            );
+            ));
             let wn = (k / p.sprung_mass_kg).sqrt();
             let zeta = p.damping_ns_per_m / (2.0 * (k * p.sprung_mass_kg).sqrt());
             let r = w / wn;
@@ -181,7 +188,7 @@ fn bump_stop_contacts_count_the_overshoot_peaks_of_a_step() {
     let a = 3.0;
     let x = vec![a; 40_000];
     for (k_n_per_mm, zeta) in [(20.0, 0.05), (26.0, 0.08), (14.0, 0.03)] {
-        let m = 350.0;
+        let m: f64 = 350.0;
         let k = k_n_per_mm * 1e3;
         let c = 2.0 * zeta * (k * m).sqrt();
         let wn = (k / m).sqrt();
@@ -264,7 +271,7 @@ fn the_travel_limit_of_flag_and_config_reaches_the_json() {
         assert_eq!(variants.len(), ks.len());
         for (v, p) in variants.iter().zip(&params) {
             let what = format!("limit {limit_mm} mm, {} N/mm", p.stiffness_n_per_mm);
-            assert_eq!(num(v, "static_sag_mm"), 350.0 * G / p.stiffness_n_per_mm);
+            assert!(same(num(v, "static_sag_mm"), 350.0 * G / p.stiffness_n_per_mm));
             assert_reference(v, &reference(p, &x, limit_mm), &what);
         }
         // 14 N/mm sags 245 mm: on the bump stop from the first sample.

@@ -4,7 +4,8 @@
 //
 // Checks: the page loads with no console error and no uncaught exception; every FIGURE_ID is a
 // <figure> with an inline <svg> whose data marks (elements with class `data`) number > 0 and are
-// drawn (non-zero bounding box); every text in an SVG is at least 11 px; no legend (class
+// drawn (non-zero bounding box) — their other classes (a figure's series) are counted in
+// `classes`, drawn marks only; every text in an SVG is at least 11 px; no legend (class
 // `legend`) overlaps its plot area (class `plot-area`). Prints a JSON summary on stdout and
 // writes a full-page screenshot. Exit 0 when every check passes, 1 otherwise (reasons on stderr).
 import { chromium } from "playwright-core";
@@ -49,11 +50,18 @@ try {
         const b = m.getBBox();
         return b.width > 0 || b.height > 0;
       });
+      const classes = {};
+      for (const m of drawn) {
+        for (const c of m.classList) {
+          if (c !== "data") classes[c] = (classes[c] || 0) + 1;
+        }
+      }
       out.figures[id] = {
         present: true,
         svg: !!svg,
         data_marks: marks.length,
         drawn_marks: drawn.length,
+        classes,
         caption: (fig.querySelector("figcaption") || {}).textContent || "",
       };
     }
