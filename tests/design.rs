@@ -24,7 +24,9 @@ fn random_case(rng: &mut ChaCha8Rng, n: usize, labels: usize) -> Vec<Candidate> 
                 })
                 .collect(),
             // Negative: the spring never compressed beyond its static position.
-            max_compression_mm: rng.random_bool(0.5).then(|| rng.random_range(-10..80) as f64),
+            max_compression_mm: rng
+                .random_bool(0.5)
+                .then(|| rng.random_range(-10..80) as f64),
             bump_stop_contacts: rng.random_bool(0.5).then(|| rng.random_range(0..3)),
         })
         .collect()

@@ -144,7 +144,11 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
                 .fold(f64::NEG_INFINITY, f64::max);
             let n: u64 = mine.iter().map(|s| s.variants[i].bump_stop_contacts).sum();
             assert_eq!(
-                (v.deflection_min_mm, v.deflection_max_mm, v.bump_stop_contacts),
+                (
+                    v.deflection_min_mm,
+                    v.deflection_max_mm,
+                    v.bump_stop_contacts
+                ),
                 (lo, hi, n)
             );
         }

@@ -154,14 +154,20 @@ fn json_travel_of_a_harmonic_input_matches_the_closed_form() {
             let wn = (k / p.sprung_mass_kg).sqrt();
             let zeta = p.damping_ns_per_m / (2.0 * (k * p.sprung_mass_kg).sqrt());
             let r = w / wn;
-            let z_mm =
-                1e3 * amp / (w * w) * r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt();
+            let z_mm = 1e3 * amp / (w * w) * r * r
+                / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt();
             let rms_mm =
                 z_mm / 2f64.sqrt() * ((hold_s + 0.375 * ramp_s) / (hold_s + ramp_s)).sqrt();
             let what = format!("f {f_hz} Hz, k {k}, zeta {zeta:.3}: {v} vs amplitude {z_mm} mm");
             // Sampling and the first-order hold: ≤ 3e-5 (see tests/sweep.rs).
-            assert!((num(v, "deflection_max_mm") / z_mm - 1.0).abs() < 2e-4, "{what}");
-            assert!((-num(v, "deflection_min_mm") / z_mm - 1.0).abs() < 2e-4, "{what}");
+            assert!(
+                (num(v, "deflection_max_mm") / z_mm - 1.0).abs() < 2e-4,
+                "{what}"
+            );
+            assert!(
+                (-num(v, "deflection_min_mm") / z_mm - 1.0).abs() < 2e-4,
+                "{what}"
+            );
             let rel = (num(v, "deflection_rms_mm") / rms_mm - 1.0).abs();
             assert!(rel < 2e-3, "{what}: r.m.s. {rms_mm}, off by {rel:e}");
             // In contact at some time exactly when sag + amplitude passes the default 200 mm
@@ -193,7 +199,9 @@ fn bump_stop_contacts_count_the_overshoot_peaks_of_a_step() {
         let c = 2.0 * zeta * (k * m).sqrt();
         let wn = (k / m).sqrt();
         let d_inf_mm = m * a / k * 1e3;
-        let eps = |j: u64| (-((2 * j + 1) as f64) * std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp();
+        let eps = |j: u64| {
+            (-((2 * j + 1) as f64) * std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp()
+        };
         for want_contacts in [1u64, 4, 7] {
             // The stop midway (in log) between the last peak that reaches it and the next one.
             let e = (eps(want_contacts - 1) * eps(want_contacts)).sqrt();
@@ -206,12 +214,21 @@ fn bump_stop_contacts_count_the_overshoot_peaks_of_a_step() {
             let got = variants_json(&cfg, &x);
             let v = &got[0];
             let what = format!("k {k_n_per_mm} N/mm, zeta {zeta}, limit {limit_mm:.3} mm");
-            assert_eq!(v["bump_stop_contacts"].as_u64(), Some(want_contacts), "{what}");
+            assert_eq!(
+                v["bump_stop_contacts"].as_u64(),
+                Some(want_contacts),
+                "{what}"
+            );
             let peak = d_inf_mm * (1.0 + eps(0));
-            assert!((num(v, "deflection_max_mm") / peak - 1.0).abs() < 1e-4, "{what}: {v}");
+            assert!(
+                (num(v, "deflection_max_mm") / peak - 1.0).abs() < 1e-4,
+                "{what}: {v}"
+            );
             assert_eq!(num(v, "deflection_min_mm"), 0.0, "{what}");
             assert!((num(&got[0], "damping_ratio") - zeta).abs() < 1e-12);
-            assert!((num(&got[0], "natural_frequency_hz") - wn / std::f64::consts::TAU).abs() < 1e-12);
+            assert!(
+                (num(&got[0], "natural_frequency_hz") - wn / std::f64::consts::TAU).abs() < 1e-12
+            );
             // And the brute force over the scalar car gives the same numbers.
             assert_reference(v, &reference(&cfg.variants()[0], &x, limit_mm), &what);
         }
@@ -264,14 +281,21 @@ fn the_travel_limit_of_flag_and_config_reaches_the_json() {
             cmd.arg("--config").arg(&cfg_file);
         }
         let out = cmd.output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let text = String::from_utf8(out.stdout).unwrap();
         let seg: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
         let variants = seg["variants"].as_array().unwrap();
         assert_eq!(variants.len(), ks.len());
         for (v, p) in variants.iter().zip(&params) {
             let what = format!("limit {limit_mm} mm, {} N/mm", p.stiffness_n_per_mm);
-            assert!(same(num(v, "static_sag_mm"), 350.0 * G / p.stiffness_n_per_mm));
+            assert!(same(
+                num(v, "static_sag_mm"),
+                350.0 * G / p.stiffness_n_per_mm
+            ));
             assert_reference(v, &reference(p, &x, limit_mm), &what);
         }
         // 14 N/mm sags 245 mm: on the bump stop from the first sample.
@@ -286,7 +310,13 @@ fn the_travel_limit_of_flag_and_config_reaches_the_json() {
     // The three limits give different counts, so a limit that did not reach the sweep (or the
     // core's own default standing in for it) would fail the brute force above; and 250 mm
     // would count differently from the default.
-    assert!(counts[0] != counts[1] && counts[1] != counts[2] && counts[0] != counts[2], "{counts:?}");
-    let at_250: Vec<u64> = params.iter().map(|p| reference(p, &x, 250.0).contacts).collect();
+    assert!(
+        counts[0] != counts[1] && counts[1] != counts[2] && counts[0] != counts[2],
+        "{counts:?}"
+    );
+    let at_250: Vec<u64> = params
+        .iter()
+        .map(|p| reference(p, &x, 250.0).contacts)
+        .collect();
     assert_ne!(at_250, counts[0]);
 }

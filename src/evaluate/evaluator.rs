@@ -4,7 +4,9 @@
 //! For every stiffness variant the measured lower-arm acceleration drives a quarter car; its
 //! sprung-mass acceleration feeds the ISO 2631-1 measures (time-domain a_w, VDV, MTVV, and the
 //! one-third-octave band method of the paper's Eq. 1) and its spring force the rainflow /
-//! strain-life fatigue chain — all variants at once in [`Sweep`], which gives the scalar models'
+//! strain-life fatigue chain, and its spring deflection the suspension travel (static sag, the
+//! deflection's extremes and r.m.s., bump-stop contacts for `travel_limit_mm`) — all variants
+//! at once in [`Sweep`], which gives the scalar models'
 //! results ([`crate::quarter_car::QuarterCar`], [`crate::iso2631::RideEvaluator`],
 //! [`crate::iso2631::BandEvaluator`], [`crate::fatigue::SpringFatigue`]) bit for bit. The input
 //! itself feeds [`SignalStats`] and [`Welch`]. Memory is bounded: nothing stores the signal.

@@ -432,7 +432,12 @@ fn tradeoff(r: &Report) -> Option<String> {
 /// open-ended).
 const ANNEX_C: [(Comfort, f64, Option<f64>, &str); 6] = [
     (Comfort::NotUncomfortable, 0.0, Some(0.315), "< 0.315"),
-    (Comfort::ALittleUncomfortable, 0.315, Some(0.63), "0.315–0.63"),
+    (
+        Comfort::ALittleUncomfortable,
+        0.315,
+        Some(0.63),
+        "0.315–0.63",
+    ),
     (Comfort::FairlyUncomfortable, 0.5, Some(1.0), "0.5–1"),
     (Comfort::Uncomfortable, 0.8, Some(1.6), "0.8–1.6"),
     (Comfort::VeryUncomfortable, 1.25, Some(2.5), "1.25–2.5"),
@@ -465,7 +470,8 @@ fn comfort_bands(r: &Report) -> Option<String> {
     c.mark_class("comfort-band");
     for (i, (cat, lo, hi, range)) in ANNEX_C.iter().enumerate() {
         let row = (nl + i) as f64;
-        let hi_x = hi.unwrap_or(xmax);
+        // Open-ended: to the plot's right edge (the axis pads 5 %).
+        let hi_x = hi.unwrap_or(xmax * 1.05);
         c.rect(
             *lo,
             hi_x,
@@ -730,7 +736,10 @@ fn variant_travel(r: &Report) -> Vec<VariantTravel> {
                     d.stiffness_n_per_mm,
                 ),
                 deflection_mm: lo.zip(hi).filter(|(a, b)| a.is_finite() && b.is_finite()),
-                bump_stop_contacts: labels.iter().map(|l| l.variants[i].bump_stop_contacts).sum(),
+                bump_stop_contacts: labels
+                    .iter()
+                    .map(|l| l.variants[i].bump_stop_contacts)
+                    .sum(),
             }
         })
         .collect()
@@ -771,7 +780,11 @@ fn travel(r: &Report) -> Option<String> {
         .fold(limit, f64::max);
     let mut c = Chart::new(
         "Spring travel (static sag + dynamic deflection) against the travel limit",
-        Axis::linear(ks[0] - gap / 2.0, ks[ks.len() - 1] + gap / 2.0, "spring rate k (N/mm)"),
+        Axis::linear(
+            ks[0] - gap / 2.0,
+            ks[ks.len() - 1] + gap / 2.0,
+            "spring rate k (N/mm)",
+        ),
         Axis::linear_from(0.0, top * 1.08, "travel from the spring's free length (mm)"),
     )
     .with_height(variant_legend_height(nc + 3));
