@@ -59,6 +59,9 @@ pub struct Args {
     pub flags: AnalysisFlags,
 }
 
+/// Events taken from the source queue at once, at most.
+const BURST_MAX: usize = 512;
+
 /// Run `springride run`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = load_config(args.config.as_deref(), &args.flags)?;
@@ -306,10 +309,14 @@ async fn daemon(
     let mut samples: u64 = 0;
     let mut source_result: Option<anyhow::Result<()>> = None;
 
+    // Events are taken in bursts (a DAQ read, the synthetic source's 10 ms tick): one pass of
+    // the select per burst, not per sample.
+    let mut burst: Vec<SourceEvent> = Vec::with_capacity(BURST_MAX);
     loop {
         tokio::select! {
-            ev = rx.recv() => {
-                let Some(ev) = ev else { break };
+            n = rx.recv_many(&mut burst, BURST_MAX) => {
+                if n == 0 { break }
+                for ev in burst.drain(..) {
                 match &ev {
                     SourceEvent::Sample(s) => {
                         samples += 1;
@@ -350,16 +357,17 @@ async fn daemon(
                         l.metrics(&json, t);
                     }
                 }
+                if lossless {
+                    recorder.send_event_blocking(ev);
+                } else {
+                    recorder.send_event(ev);
+                }
+                }
                 if rx.is_empty() {
                     // The source's burst is handled: hand the batched samples to the live view.
                     if let Some(l) = live.as_mut() {
                         l.flush();
                     }
-                }
-                if lossless {
-                    recorder.send_event_blocking(ev);
-                } else {
-                    recorder.send_event(ev);
                 }
             }
             _ = watchdog_tick.tick(), if watchdog.is_some() => {

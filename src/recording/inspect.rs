@@ -195,7 +195,15 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
                     rep.seq_gaps += 1;
                     rep.seq_missing += missing;
                 }
-                let t_ns: i128 = match s.daq_time_us {
+                // Lean samples carry their DAQ time as the publish time.
+                let daq_us = match s.daq_time_us {
+                    Some(us) => Some(us),
+                    None if s.daq_time_in_publish_time == Some(true) => {
+                        Some(msg.publish_time / 1000)
+                    }
+                    None => None,
+                };
+                let t_ns: i128 = match daq_us {
                     Some(us) => us as i128 * 1000,
                     None => s.mono_time_ns as i128,
                 };

@@ -17,6 +17,11 @@
 //! readers, and a failed write is repaired by writing the previous trailer back
 //! ([`LiveMcapWriter::flush`]).
 //!
+//! Memory stays flat however long the file gets: the chunk index records (one per flush, ~90 B
+//! each: ~320 kB for an hour at one flush a second) are written once, as they are made, to an
+//! unnamed temporary file next to the recording ([`spill_file_in`]) and copied from it into
+//! every trailer in 64 KiB pieces, instead of being kept (and re-serialised) in memory.
+//!
 //! The live trailer has no Summary Offset section (`summary_offset_start = 0`); the trailer
 //! written by [`LiveMcapWriter::finish`] has one. That is how `inspect` tells a recording that
 //! was never closed from a finalised one ([`TrailerKind`]).
@@ -28,6 +33,8 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, Cursor};
+use std::os::unix::fs::FileExt;
+use std::path::Path;
 
 use binrw::BinWrite;
 use mcap::records::{
@@ -72,6 +79,59 @@ impl<T: FileSink + ?Sized> FileSink for Box<T> {
         (**self).sync_data()
     }
 }
+
+/// An unnamed temporary file in `dir` (`O_TMPFILE`; on a filesystem without it, a named file
+/// removed at once): where a [`LiveMcapWriter`] keeps its chunk index records. It disappears
+/// with the writer, and with the process after a crash (the trailer on disk has them all).
+pub fn spill_file_in(dir: &Path) -> io::Result<File> {
+    use std::os::unix::ffi::OsStrExt;
+    use std::os::unix::io::FromRawFd;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes())
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
+    // SAFETY: a valid NUL-terminated path; the returned descriptor is owned by the File.
+    let fd = unsafe {
+        libc::open(
+            c.as_ptr(),
+            libc::O_TMPFILE | libc::O_RDWR | libc::O_CLOEXEC,
+            0o600,
+        )
+    };
+    if fd >= 0 {
+        return Ok(unsafe { File::from_raw_fd(fd) });
+    }
+    for n in 0u32.. {
+        let path = dir.join(format!(
+            ".springride-chunk-index-{}-{n}.tmp",
+            std::process::id()
+        ));
+        match std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(f) => {
+                std::fs::remove_file(&path)?;
+                return Ok(f);
+            }
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists && n < 1000 => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    unreachable!("the loop returns")
+}
+
+/// The chunk index records written so far (serialised, in file order) in a spill file, with
+/// their CRC32 state: everything the next trailer needs of them, in constant memory.
+struct ChunkIndexSpill {
+    file: File,
+    /// Bytes of committed records (later bytes are a record whose chunk is being written).
+    len: u64,
+    crc: crc32fast::Hasher,
+}
+
+/// Bytes copied per read from the spill file.
+const SPILL_COPY: usize = 64 * 1024;
 
 /// Chunk compression as the MCAP spec names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -194,11 +254,11 @@ pub struct LiveMcapWriter<S: FileSink> {
     data_end: u64,
     /// CRC32 of the data section so far.
     data_crc: crc32fast::Hasher,
-    /// The trailer currently on disk after `data_end` (for repairs).
-    trailer: Vec<u8>,
+    /// Length of the trailer currently on disk after `data_end`.
+    trailer_len: u64,
     schemas: Vec<(SchemaHeader, Vec<u8>)>,
     channels: Vec<Channel>,
-    chunk_indexes: Vec<ChunkIndex>,
+    chunk_indexes: ChunkIndexSpill,
     metadata_indexes: Vec<MetadataIndex>,
     stats: Statistics,
     chunk: OpenChunk,
@@ -210,13 +270,16 @@ pub struct LiveMcapWriter<S: FileSink> {
 }
 
 impl<S: FileSink> LiveMcapWriter<S> {
-    /// Start a file: magic, header, and an (empty) trailer, written at once.
+    /// Start a file: magic, header, and an (empty) trailer, written at once. `spill` holds the
+    /// chunk index records (an empty scratch file, e.g. [`spill_file_in`]).
     pub fn create(
         mut sink: S,
+        spill: File,
         library: &str,
         compression: LiveCompression,
         emit_message_indexes: bool,
     ) -> io::Result<Self> {
+        spill.set_len(0)?;
         let mut head = MAGIC.to_vec();
         put_record(
             &mut head,
@@ -232,10 +295,14 @@ impl<S: FileSink> LiveMcapWriter<S> {
             zstd: None,
             data_end: 0,
             data_crc: crc32fast::Hasher::new(),
-            trailer: Vec::new(),
+            trailer_len: 0,
             schemas: Vec::new(),
             channels: Vec::new(),
-            chunk_indexes: Vec::new(),
+            chunk_indexes: ChunkIndexSpill {
+                file: spill,
+                len: 0,
+                crc: crc32fast::Hasher::new(),
+            },
             metadata_indexes: Vec::new(),
             stats: Statistics::default(),
             chunk: OpenChunk::default(),
@@ -253,7 +320,43 @@ impl<S: FileSink> LiveMcapWriter<S> {
 
     /// Bytes of the file as the last successful write left it (data + trailer).
     pub fn file_len(&self) -> u64 {
-        self.data_end + self.trailer.len() as u64
+        self.data_end + self.trailer_len
+    }
+
+    /// Bytes of memory the writer holds (buffer capacities, schemas, channels, indexes): bounded
+    /// by the largest chunk and the schemas, whatever the number of chunks written.
+    pub fn memory_bytes(&self) -> usize {
+        let index: usize = self
+            .chunk
+            .index
+            .values()
+            .map(|v| v.capacity() * std::mem::size_of::<MessageIndexEntry>())
+            .sum();
+        self.pending_top.capacity()
+            + self.chunk.records.capacity()
+            + index
+            + self.scratch.capacity()
+            + self
+                .schemas
+                .iter()
+                .map(|(h, d)| h.name.len() + h.encoding.len() + d.capacity())
+                .sum::<usize>()
+            + self
+                .channels
+                .iter()
+                .map(|c| c.topic.len() + c.message_encoding.len() + 64)
+                .sum::<usize>()
+            + self
+                .metadata_indexes
+                .iter()
+                .map(|m| m.name.capacity() + 16)
+                .sum::<usize>()
+            + self.stats.channel_message_counts.len() * 16
+    }
+
+    /// Chunk index records written so far (in the spill file).
+    pub fn chunk_index_bytes(&self) -> u64 {
+        self.chunk_indexes.len
     }
 
     /// Uncompressed bytes in the open chunk.
@@ -426,9 +529,19 @@ impl<S: FileSink> LiveMcapWriter<S> {
         Ok((out, index))
     }
 
-    /// DataEnd, summary and footer for a data section ending at `data_end` with CRC `crc`.
-    fn trailer_bytes(&self, data_end: u64, crc: u32, kind: TrailerKind) -> Vec<u8> {
-        let mut t = Vec::with_capacity(256 + 100 * self.chunk_indexes.len());
+    /// DataEnd, summary and footer for a data section ending at `data_end` with CRC `crc`, in
+    /// two parts around the chunk index records (the first `ci_len` bytes of the spill file,
+    /// with CRC state `ci_crc`): `head` (Data End, schemas, channels, statistics) and `tail`
+    /// (metadata indexes, summary offsets, footer, magic).
+    fn trailer_parts(
+        &self,
+        data_end: u64,
+        crc: u32,
+        ci_len: u64,
+        ci_crc: &crc32fast::Hasher,
+        kind: TrailerKind,
+    ) -> (Vec<u8>, Vec<u8>) {
+        let mut t = Vec::with_capacity(256);
         put_record(
             &mut t,
             op::DATA_END,
@@ -458,23 +571,31 @@ impl<S: FileSink> LiveMcapWriter<S> {
         group(&mut t, op::STATISTICS, &mut |t| {
             put_record(t, op::STATISTICS, &self.stats)
         });
-        group(&mut t, op::CHUNK_INDEX, &mut |t| {
-            for ci in &self.chunk_indexes {
-                put_record(t, op::CHUNK_INDEX, ci);
-            }
-        });
-        group(&mut t, op::METADATA_INDEX, &mut |t| {
-            for mi in &self.metadata_indexes {
-                put_record(t, op::METADATA_INDEX, mi);
-            }
-        });
+        let head_len = t.len() as u64;
+        if ci_len > 0 {
+            groups.push((op::CHUNK_INDEX, data_end + head_len, ci_len));
+        }
+        // Offsets in the tail are file offsets past the chunk index records.
+        let tail_at = data_end + head_len + ci_len;
+        let mut u = Vec::with_capacity(256);
+        let start = u.len();
+        for mi in &self.metadata_indexes {
+            put_record(&mut u, op::METADATA_INDEX, mi);
+        }
+        if u.len() > start {
+            groups.push((
+                op::METADATA_INDEX,
+                tail_at + start as u64,
+                (u.len() - start) as u64,
+            ));
+        }
         let summary_offset_start = match kind {
             TrailerKind::Live => 0,
             TrailerKind::Final => {
-                let s = data_end + t.len() as u64;
+                let s = tail_at + u.len() as u64;
                 for (group_opcode, group_start, group_length) in groups {
                     put_record(
-                        &mut t,
+                        &mut u,
                         op::SUMMARY_OFFSET,
                         &SummaryOffset {
                             group_opcode,
@@ -486,23 +607,68 @@ impl<S: FileSink> LiveMcapWriter<S> {
                 s
             }
         };
+        u.push(op::FOOTER);
+        u.extend_from_slice(&20u64.to_le_bytes());
+        u.extend_from_slice(&summary_start.to_le_bytes());
+        u.extend_from_slice(&summary_offset_start.to_le_bytes());
+        // The summary CRC runs from the summary start through the footer's offsets (spec):
+        // head (after Data End), the chunk index records, the tail so far.
         let summary_from = (summary_start - data_end) as usize;
-        t.push(op::FOOTER);
-        t.extend_from_slice(&20u64.to_le_bytes());
-        t.extend_from_slice(&summary_start.to_le_bytes());
-        t.extend_from_slice(&summary_offset_start.to_le_bytes());
-        let summary_crc = crc32fast::hash(&t[summary_from..]);
-        t.extend_from_slice(&summary_crc.to_le_bytes());
-        t.extend_from_slice(MAGIC);
-        t
+        let mut h = crc32fast::Hasher::new();
+        h.update(&t[summary_from..]);
+        h.combine(ci_crc);
+        h.update(&u);
+        u.extend_from_slice(&h.finalize().to_le_bytes());
+        u.extend_from_slice(MAGIC);
+        (t, u)
+    }
+
+    /// Write `prefix` (top-level records and a chunk) at `self.data_end`, then a trailer of
+    /// `kind` for a data section ending at `data_end` with CRC `crc`, holding the first
+    /// `ci_len` bytes of chunk index records. Truncates the file if it got shorter. Returns the
+    /// trailer's length. `prefix` comes back as it was given.
+    fn write_with_trailer(
+        &mut self,
+        prefix: &mut Vec<u8>,
+        data_end: u64,
+        crc: u32,
+        ci_len: u64,
+        ci_crc: &crc32fast::Hasher,
+        kind: TrailerKind,
+    ) -> io::Result<u64> {
+        let (head, tail) = self.trailer_parts(data_end, crc, ci_len, ci_crc, kind);
+        let old_len = self.file_len();
+        let prefix_len = prefix.len();
+        prefix.extend_from_slice(&head);
+        let r = self.sink.write_all_at(self.data_end, prefix);
+        prefix.truncate(prefix_len);
+        r?;
+        let mut at = data_end + head.len() as u64;
+        let mut buf = vec![0u8; SPILL_COPY.min(ci_len as usize)];
+        let mut from = 0u64;
+        while from < ci_len {
+            let n = SPILL_COPY.min((ci_len - from) as usize);
+            self.chunk_indexes.file.read_exact_at(&mut buf[..n], from)?;
+            self.sink.write_all_at(at, &buf[..n])?;
+            from += n as u64;
+            at += n as u64;
+        }
+        self.sink.write_all_at(at, &tail)?;
+        let len = at + tail.len() as u64;
+        if len < old_len {
+            self.sink.set_len(len)?;
+        }
+        Ok(len - data_end)
     }
 
     /// Write pending top-level records and the open chunk (if it holds messages) with a fresh
-    /// trailer of `kind`, in one positional write over the old trailer.
+    /// trailer of `kind` over the old trailer: the chunk, Data End and the summary up to the
+    /// statistics in one positional write, then the chunk index records, then the rest.
     fn write_pending(&mut self, kind: TrailerKind) -> io::Result<()> {
         let mut data = std::mem::take(&mut self.pending_top);
+        let top_len = data.len();
         let chunk_at = self.data_end + data.len() as u64;
-        let mut index = None;
+        let mut record = None;
         if !self.chunk.records.is_empty() {
             let (bytes, ci) = match self.chunk_bytes(chunk_at) {
                 Ok(x) => x,
@@ -512,7 +678,9 @@ impl<S: FileSink> LiveMcapWriter<S> {
                 }
             };
             data.extend_from_slice(&bytes);
-            index = Some(ci);
+            let mut r = Vec::with_capacity(128);
+            put_record(&mut r, op::CHUNK_INDEX, &ci);
+            record = Some(r);
         }
         let new_end = self.data_end + data.len() as u64;
         let mut crc = self.data_crc.clone();
@@ -521,33 +689,40 @@ impl<S: FileSink> LiveMcapWriter<S> {
         let counts = self.chunk.counts.clone();
         let (start, end) = (self.chunk.start, self.chunk.end);
         let old_stats = self.stats.clone();
-        if let Some(ci) = &index {
-            self.chunk_indexes.push(ci.clone());
+        let mut ci_len = self.chunk_indexes.len;
+        let mut ci_crc = self.chunk_indexes.crc.clone();
+        let mut r = Ok(());
+        if let Some(rec) = &record {
             self.note_chunk_stats(&counts, start, end);
+            // Past the committed records: a failure leaves those as they were.
+            r = FileExt::write_all_at(&self.chunk_indexes.file, rec, ci_len);
+            ci_len += rec.len() as u64;
+            ci_crc.update(rec);
         }
-        let trailer = self.trailer_bytes(new_end, crc.clone().finalize(), kind);
-        let old_len = self.file_len();
-        data.extend_from_slice(&trailer);
-        let r = self.sink.write_all_at(self.data_end, &data).and_then(|()| {
-            let len = new_end + trailer.len() as u64;
-            if len < old_len {
-                self.sink.set_len(len)
-            } else {
-                Ok(())
-            }
+        let r = r.and_then(|()| {
+            self.write_with_trailer(
+                &mut data,
+                new_end,
+                crc.clone().finalize(),
+                ci_len,
+                &ci_crc,
+                kind,
+            )
         });
-        if let Err(e) = r {
-            if index.is_some() {
-                self.chunk_indexes.pop();
+        let trailer_len = match r {
+            Ok(n) => n,
+            Err(e) => {
+                self.stats = old_stats;
+                data.truncate(top_len);
+                self.pending_top = data;
+                return Err(e);
             }
-            self.stats = old_stats;
-            data.truncate((chunk_at - self.data_end) as usize);
-            self.pending_top = data;
-            return Err(e);
-        }
+        };
         self.data_end = new_end;
         self.data_crc = crc;
-        self.trailer = trailer;
+        self.trailer_len = trailer_len;
+        self.chunk_indexes.len = ci_len;
+        self.chunk_indexes.crc = ci_crc;
         self.chunk.records.clear();
         self.chunk.index.clear();
         self.chunk.counts = ChunkCounts::default();
@@ -572,13 +747,26 @@ impl<S: FileSink> LiveMcapWriter<S> {
         }
     }
 
-    /// Put the previous trailer back after a failed write and cut the file after it.
+    /// Put the previous (live) trailer back after a failed write and cut the file after it.
     fn repair(&mut self) -> bool {
-        let ok = self
-            .sink
-            .write_all_at(self.data_end, &self.trailer)
-            .and_then(|()| self.sink.set_len(self.file_len()));
-        ok.is_ok()
+        let crc = self.data_crc.clone().finalize();
+        let ci_crc = self.chunk_indexes.crc.clone();
+        let (end, ci_len) = (self.data_end, self.chunk_indexes.len);
+        // The file may be longer than the last good state now: cut to what the trailer needs.
+        let r = self
+            .write_with_trailer(
+                &mut Vec::new(),
+                end,
+                crc,
+                ci_len,
+                &ci_crc,
+                TrailerKind::Live,
+            )
+            .and_then(|len| {
+                self.trailer_len = len;
+                self.sink.set_len(self.file_len())
+            });
+        r.is_ok()
     }
 
     /// Write the open chunk (and pending top-level records) with a live trailer. On error the
@@ -629,6 +817,113 @@ impl<S: FileSink> LiveMcapWriter<S> {
                     repaired,
                 })
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mcap::records::Metadata;
+
+    /// The summary CRC of a file as the MCAP spec defines it (from the summary start through
+    /// the footer's offsets), computed here independently of the writer, and the footer's.
+    fn summary_crcs(bytes: &[u8]) -> (u32, u32) {
+        let footer = &bytes[bytes.len() - 8 - 29..bytes.len() - 8];
+        assert_eq!(footer[0], op::FOOTER);
+        let summary_start = u64::from_le_bytes(footer[9..17].try_into().unwrap()) as usize;
+        let stored = u32::from_le_bytes(footer[25..29].try_into().unwrap());
+        let crc_end = bytes.len() - 8 - 4;
+        (crc32fast::hash(&bytes[summary_start..crc_end]), stored)
+    }
+
+    /// Thousands of flushes: the writer's memory stays where it was after 100 chunks (the
+    /// chunk index records go to the spill file), and the live file is valid at the end — every
+    /// chunk in its summary, the summary CRC right, every message readable; likewise finalised.
+    #[test]
+    fn memory_does_not_grow_with_the_number_of_chunks() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        let file = File::options()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .unwrap();
+        let spill = spill_file_in(dir.path()).unwrap();
+        let mut w = LiveMcapWriter::create(
+            file,
+            spill,
+            "test",
+            LiveCompression::Zstd { level: 3 },
+            true,
+        )
+        .unwrap();
+        w.write_metadata(&Metadata {
+            name: "m".into(),
+            metadata: BTreeMap::new(),
+        });
+        let sid = w.add_schema("s", "jsonschema", b"{}");
+        let ch = w.add_channel(sid, "/t", "json", &BTreeMap::new());
+        const CHUNKS: u64 = 3000;
+        let mut after_100 = 0;
+        for chunk in 0..CHUNKS {
+            for i in 0..10u64 {
+                let t = 1_000_000 + chunk * 10 + i;
+                let header = MessageHeader {
+                    channel_id: ch,
+                    sequence: 0,
+                    log_time: t,
+                    publish_time: t,
+                };
+                w.write_message(&header, format!("{{\"t\":{t}}}").as_bytes());
+            }
+            assert_eq!(w.flush().unwrap().total(), 10);
+            if chunk == 99 {
+                after_100 = w.memory_bytes();
+            }
+        }
+        assert!(
+            w.chunk_index_bytes() > CHUNKS * 60,
+            "{}",
+            w.chunk_index_bytes()
+        );
+        assert!(
+            w.memory_bytes() <= after_100 + 1024,
+            "memory grew from {after_100} to {} B over {CHUNKS} chunks",
+            w.memory_bytes()
+        );
+        assert!(w.memory_bytes() < 16 * 1024, "{}", w.memory_bytes());
+        for kind in [TrailerKind::Live, TrailerKind::Final] {
+            if kind == TrailerKind::Final {
+                w.finish().unwrap();
+            }
+            let bytes = std::fs::read(&path).unwrap();
+            assert_eq!(bytes.len() as u64, w.file_len());
+            let (computed, stored) = summary_crcs(&bytes);
+            assert_eq!(computed, stored, "{kind:?}");
+            let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+            assert_eq!(summary.chunk_indexes.len() as u64, CHUNKS, "{kind:?}");
+            let stats = summary.stats.clone().expect("statistics");
+            assert_eq!(stats.message_count, CHUNKS * 10);
+            let mut n = 0u64;
+            for m in mcap::MessageStream::new(&bytes).unwrap() {
+                let m = m.unwrap();
+                assert_eq!(m.log_time, 1_000_000 + n);
+                n += 1;
+            }
+            assert_eq!(n, CHUNKS * 10);
+            // Through the index: the last chunk's messages where its chunk index says.
+            let last = summary.chunk_indexes.last().unwrap();
+            let msgs: Vec<_> = summary
+                .stream_chunk(&bytes, last)
+                .unwrap()
+                .map(|m| m.unwrap().log_time)
+                .collect();
+            assert_eq!(msgs.first(), Some(&(1_000_000 + (CHUNKS - 1) * 10)));
+            let footer = mcap::read::footer(&bytes).unwrap();
+            assert_eq!(TrailerKind::of_footer(&footer), kind);
         }
     }
 }

@@ -10,7 +10,7 @@ pub mod task;
 pub mod writer;
 
 pub use self::inspect::{inspect_file, ChannelReport, FileReport};
-pub use self::live_file::{FileSink, LiveMcapWriter, TrailerKind};
+pub use self::live_file::{spill_file_in, FileSink, LiveMcapWriter, TrailerKind};
 pub use self::read::{
     read_events, scan_damage, scan_records, EventReader, ReadDamage, RecordedEvent, ScanInfo,
 };

@@ -421,10 +421,16 @@ impl std::fmt::Display for ReadDamage {
 }
 
 /// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
-fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent> {
+fn decode_event(
+    kind: Kind,
+    log_time: u64,
+    publish_time: u64,
+    data: &[u8],
+) -> Option<RecordedEvent> {
     match kind {
         Kind::Accel => {
-            let s = decode_sample(data).or_else(|| decode_sample_prost(data))?;
+            let s = decode_sample_in(data, log_time, publish_time)
+                .or_else(|| decode_sample_prost_in(data, log_time, publish_time))?;
             Some(RecordedEvent::Source(SourceEvent::Sample(s)))
         }
         Kind::Diagnostic => {
@@ -446,17 +452,32 @@ fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent>
     }
 }
 
+#[cfg(test)]
 fn decode_sample_prost(data: &[u8]) -> Option<Sample> {
+    decode_sample_prost_in(data, 0, 0)
+}
+
+/// prost's decoding of a sample, its times completed from the message header
+/// ([`super::schema::sample_from_lean`]).
+fn decode_sample_prost_in(data: &[u8], log_time: u64, publish_time: u64) -> Option<Sample> {
     let pb = AccelSamplePb::decode(data).ok()?;
-    Some(Sample {
+    let mut s = Sample {
         seq: pb.seq,
         daq_time_us: pb.daq_time_us,
-        host_time_ns: pb.host_time_ns,
+        host_time_ns: pb.host_time_ns.unwrap_or(0),
         mono_time_ns: pb.mono_time_ns,
         az_mps2: pb.az_mps2,
         ax_mps2: pb.ax_mps2,
         ay_mps2: pb.ay_mps2,
-    })
+    };
+    super::schema::sample_from_lean(
+        &mut s,
+        pb.host_time_ns.is_none(),
+        pb.daq_time_in_publish_time == Some(true),
+        log_time,
+        publish_time,
+    );
+    Some(s)
 }
 
 #[inline(always)]
@@ -506,16 +527,26 @@ const KEY_MONO_TIME_NS: u8 = key(accel_sample::MONO_TIME_NS, WIRE_VARINT);
 const KEY_AZ_MPS2: u8 = key(accel_sample::AZ_MPS2, WIRE_I64);
 const KEY_AX_MPS2: u8 = key(accel_sample::AX_MPS2, WIRE_I64);
 const KEY_AY_MPS2: u8 = key(accel_sample::AY_MPS2, WIRE_I64);
+const KEY_DAQ_IN_PUBLISH: u8 = key(accel_sample::DAQ_TIME_IN_PUBLISH_TIME, WIRE_VARINT);
 
 /// Hand decoder of `springride.AccelSample` (what prost's generated code does for the fields
 /// the recorder writes, without allocating). `None` on anything else (unknown field, bad
 /// varint, truncation): the caller then falls back to prost, which is authoritative.
-#[inline(always)]
 pub fn decode_sample(b: &[u8]) -> Option<Sample> {
+    decode_sample_in(b, 0, 0)
+}
+
+/// [`decode_sample`] of a message with header times `log_time` and `publish_time`, which
+/// complete a lean sample: an absent `host_time_ns` is the log time, `daq_time_in_publish_time`
+/// puts the DAQ time at `publish_time / 1000` ([`super::schema::lean_sample_pb`]).
+#[inline(always)]
+pub fn decode_sample_in(b: &[u8], log_time: u64, publish_time: u64) -> Option<Sample> {
+    let mut daq_in_publish_time = false;
     let mut s = Sample {
         seq: 0,
         daq_time_us: None,
-        host_time_ns: 0,
+        // Absent (lean recordings): the log time.
+        host_time_ns: log_time.min(i64::MAX as u64) as i64,
         mono_time_ns: 0,
         az_mps2: 0.0,
         ax_mps2: None,
@@ -533,8 +564,12 @@ pub fn decode_sample(b: &[u8]) -> Option<Sample> {
             KEY_AZ_MPS2 => s.az_mps2 = fixed64(b, &mut i)?,
             KEY_AX_MPS2 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
             KEY_AY_MPS2 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
+            KEY_DAQ_IN_PUBLISH => daq_in_publish_time = varint(b, &mut i)? != 0,
             _ => return None,
         }
+    }
+    if daq_in_publish_time && s.daq_time_us.is_none() {
+        s.daq_time_us = Some(publish_time / 1000);
     }
     Some(s)
 }
@@ -782,7 +817,8 @@ impl EventReader {
                     let seq = u32::from_le_bytes(h[2..6].try_into().expect("4 bytes"));
                     return Err(McapError::UnknownChannel(seq, id));
                 }
-                Ok(match decode_event(kind, log_time, data) {
+                let publish_time = u64::from_le_bytes(h[14..22].try_into().expect("8 bytes"));
+                Ok(match decode_event(kind, log_time, publish_time, data) {
                     Some(ev) => Step::Event(ev),
                     None if kind == Kind::Derived => Step::Nothing,
                     None => {
@@ -909,7 +945,9 @@ impl EventReader {
         if self.kinds.get(id) != Some(&Kind::Accel) {
             return None;
         }
-        let s = decode_sample(&r[MESSAGE_HEADER..len as usize])?;
+        let log_time = u64::from_le_bytes(r[6..14].try_into().expect("8 bytes"));
+        let publish_time = u64::from_le_bytes(r[14..22].try_into().expect("8 bytes"));
+        let s = decode_sample_in(&r[MESSAGE_HEADER..len as usize], log_time, publish_time)?;
         self.pos += 9 + len as usize;
         Some(s)
     }
@@ -1178,9 +1216,11 @@ mod tests {
                         .entry(msg.channel.id)
                         .or_insert_with(|| Kind::of_topic(&msg.channel.topic));
                     let ev = match kind {
-                        Kind::Accel => decode_sample_prost(&msg.data)
-                            .map(|s| RecordedEvent::Source(SourceEvent::Sample(s))),
-                        k => decode_event(k, msg.log_time, &msg.data),
+                        Kind::Accel => {
+                            decode_sample_prost_in(&msg.data, msg.log_time, msg.publish_time)
+                                .map(|s| RecordedEvent::Source(SourceEvent::Sample(s)))
+                        }
+                        k => decode_event(k, msg.log_time, msg.publish_time, &msg.data),
                     };
                     out.extend(ev.map(Ok));
                 }

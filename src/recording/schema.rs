@@ -23,16 +23,69 @@ pub use crate::proto::{
 };
 
 impl From<&crate::event::Sample> for AccelSamplePb {
+    /// Every field in the payload (live view, full recordings).
     fn from(s: &crate::event::Sample) -> Self {
         AccelSamplePb {
             seq: s.seq,
             daq_time_us: s.daq_time_us,
-            host_time_ns: s.host_time_ns,
+            host_time_ns: Some(s.host_time_ns),
             mono_time_ns: s.mono_time_ns,
             az_mps2: s.az_mps2,
             ax_mps2: s.ax_mps2,
             ay_mps2: s.ay_mps2,
+            daq_time_in_publish_time: None,
         }
+    }
+}
+
+/// The MCAP `log_time` of a sample: its host time (ns), clamped at 0.
+pub fn sample_log_time(s: &crate::event::Sample) -> u64 {
+    s.host_time_ns.max(0) as u64
+}
+
+/// The MCAP `publish_time` of a sample: its DAQ time in ns when it has one (and it fits), else
+/// the log time.
+pub fn sample_publish_time(s: &crate::event::Sample) -> u64 {
+    s.daq_time_us
+        .map(|us| us.saturating_mul(1000))
+        .unwrap_or_else(|| sample_log_time(s))
+}
+
+/// A sample without what the MCAP message header already carries (lean recordings): no
+/// `host_time_ns` when it is the log time, and the DAQ time as the publish time
+/// (`daq_time_in_publish_time`) when `daq_time_us * 1000` fits in a u64. [`sample_from_lean`]
+/// restores the sample exactly.
+pub fn lean_sample_pb(s: &crate::event::Sample) -> AccelSamplePb {
+    let daq_in_header = s
+        .daq_time_us
+        .is_some_and(|us| us.checked_mul(1000).is_some());
+    AccelSamplePb {
+        seq: s.seq,
+        daq_time_us: if daq_in_header { None } else { s.daq_time_us },
+        host_time_ns: (s.host_time_ns < 0).then_some(s.host_time_ns),
+        mono_time_ns: s.mono_time_ns,
+        az_mps2: s.az_mps2,
+        ax_mps2: s.ax_mps2,
+        ay_mps2: s.ay_mps2,
+        daq_time_in_publish_time: daq_in_header.then_some(true),
+    }
+}
+
+/// Fill in a decoded sample's times from its message header: an absent `host_time_ns` is the
+/// `log_time`; `daq_time_in_publish_time` means the DAQ time is `publish_time / 1000`. Samples of
+/// full recordings (every older file) carry their times and are left as they are.
+pub fn sample_from_lean(
+    s: &mut crate::event::Sample,
+    host_time_absent: bool,
+    daq_in_publish_time: bool,
+    log_time: u64,
+    publish_time: u64,
+) {
+    if host_time_absent {
+        s.host_time_ns = log_time.min(i64::MAX as u64) as i64;
+    }
+    if daq_in_publish_time && s.daq_time_us.is_none() {
+        s.daq_time_us = Some(publish_time / 1000);
     }
 }
 
@@ -160,11 +213,12 @@ mod tests {
         let pb = AccelSamplePb {
             seq: 7,
             daq_time_us: Some(1000),
-            host_time_ns: -5,
+            host_time_ns: Some(-5),
             mono_time_ns: 9,
             az_mps2: -0.0,
             ax_mps2: Some(1.5),
             ay_mps2: None,
+            daq_time_in_publish_time: None,
         };
         let bytes = pb.encode_to_vec();
         // Walk tags: each key is a varint (field << 3 | wire type).

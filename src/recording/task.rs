@@ -4,11 +4,15 @@
 //! Memory is bounded by `queue_capacity` events (a std `sync_channel`); a full queue drops the
 //! event, counts it, and the writer records a `QueueDrop` diagnostic with the count before its
 //! next write. The producer never blocks, so a slow disk cannot stall a live source.
+//!
+//! The writer thread drains the queue, then sleeps [`DRAIN_PERIOD`] (less with a shorter
+//! flush interval) instead of blocking on it: a send never wakes it, so at 1 kHz it wakes
+//! ~20 times a second, not once per sample (wake-ups dominated the daemon's CPU time).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{self, SyncSender, TryRecvError, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -18,6 +22,9 @@ use super::writer::{
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
+
+/// How long the writer thread sleeps when its queue is empty, at most.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(50);
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
@@ -102,17 +109,18 @@ impl RecorderTask {
         });
         let (done_tx, done_rx) = tokio::sync::oneshot::channel();
         let sh = shared.clone();
-        let poll = Duration::from_secs_f64((cfg.flush_interval_s / 4.0).clamp(0.001, 0.25));
+        let poll = Duration::from_secs_f64((cfg.flush_interval_s / 4.0).clamp(0.001, 0.25))
+            .min(DRAIN_PERIOD);
         let delay = opts.write_delay;
         let thread = std::thread::Builder::new()
             .name("springride-recorder".into())
             .spawn(move || {
                 let mut reported = 0u64;
                 loop {
-                    let msg = match rx.recv_timeout(poll) {
+                    let msg = match rx.try_recv() {
                         Ok(m) => Some(m),
-                        Err(RecvTimeoutError::Timeout) => None,
-                        Err(RecvTimeoutError::Disconnected) => break,
+                        Err(TryRecvError::Empty) => None,
+                        Err(TryRecvError::Disconnected) => break,
                     };
                     let drops = sh.drops.load(Ordering::Relaxed);
                     if drops > reported {
@@ -140,8 +148,12 @@ impl RecorderTask {
                     if !delay.is_zero() && got {
                         std::thread::sleep(delay);
                     }
-                    if !got && sh.closed.load(Ordering::Acquire) {
-                        break;
+                    if !got {
+                        if sh.closed.load(Ordering::Acquire) {
+                            break;
+                        }
+                        // Empty queue: sleep instead of blocking on it (see the module doc).
+                        std::thread::sleep(poll);
                     }
                 }
                 // Drain what was queued before close, then finalise.

@@ -43,7 +43,7 @@ use mcap::Compression;
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
-use super::live_file::{FileSink, FlushError, LiveCompression, LiveMcapWriter};
+use super::live_file::{spill_file_in, FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
     self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     SAMPLE_SCHEMA,
@@ -169,8 +169,16 @@ pub struct RecorderConfig {
     pub max_file_duration_s: f64,
     /// Uncompressed chunk size target.
     pub chunk_size_bytes: u64,
-    /// Chunk compression: `lz4` (default; reads ~2.5x faster) or `zstd` (~20% smaller files).
+    /// Chunk compression: `zstd` (default for recordings: ~30 % smaller than lz4) or `lz4`
+    /// (reads ~2.5x faster; `synth` files use it).
     pub compression: ChunkCompression,
+    /// Lean samples: leave out of each `/accel/raw` payload what the MCAP message header
+    /// already carries — `host_time_ns` (= `log_time`) and the DAQ time (= `publish_time`, with
+    /// `daq_time_in_publish_time`) — and write MCAP `sequence` 0 ("not set"; the payload has
+    /// the sample's own `seq`). Saves ~11 B per sample with zstd; springride restores the
+    /// times exactly, schema-only readers (Foxglove, Python) see them in the message header.
+    /// `false` writes every field in the payload, as older versions did.
+    pub lean_samples: bool,
     /// Write a message index after each chunk (16 B per message, uncompressed). `false`
     /// saves about 16 B per sample, but `@mcap/core`'s `McapIndexedReader` (Foxglove) then
     /// cannot read the messages (it needs them); the Python reader, `@mcap/core`'s stream
@@ -194,7 +202,8 @@ impl Default for RecorderConfig {
             max_file_bytes: 1 << 30,
             max_file_duration_s: 3600.0,
             chunk_size_bytes: 4 << 20,
-            compression: ChunkCompression::default(),
+            compression: ChunkCompression::Zstd,
+            lean_samples: true,
             message_indexes: true,
             min_free_bytes: 256 << 20,
             resume_margin_bytes: 64 << 20,
@@ -525,8 +534,14 @@ impl Recorder {
     fn init_file(&mut self, path: PathBuf, file: File) -> Result<OpenFile, RecordError> {
         let library = format!("springride {}", env!("CARGO_PKG_VERSION"));
         let io_err = |e| RecordError::io(&path, e);
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let spill = spill_file_in(&dir).map_err(|e| RecordError::io(&dir, e))?;
         let mut writer = LiveMcapWriter::create(
             (self.wrap_sink)(file),
+            spill,
             &library,
             self.cfg.compression.live(),
             self.cfg.message_indexes,
@@ -858,7 +873,8 @@ impl Recorder {
         };
         let header = MessageHeader {
             channel_id: channel(&f.ch),
-            sequence: f.sequence,
+            // 0 = not set (MCAP spec), in lean recordings: a counter costs ~3 B per sample.
+            sequence: if self.cfg.lean_samples { 0 } else { f.sequence },
             log_time,
             publish_time,
         };
@@ -929,11 +945,12 @@ impl Recorder {
             self.paused_samples += 1;
             return;
         }
-        let publish_time = s
-            .daq_time_us
-            .map(|us| us.saturating_mul(1000))
-            .unwrap_or(log_time);
-        let pb = AccelSamplePb::from(s);
+        let publish_time = schema::sample_publish_time(s);
+        let pb = if self.cfg.lean_samples {
+            schema::lean_sample_pb(s)
+        } else {
+            AccelSamplePb::from(s)
+        };
         self.buf.clear();
         // Encoding into a Vec cannot fail (it grows).
         let _ = pb.encode(&mut self.buf);
@@ -1183,6 +1200,7 @@ pub fn write_samples_with(
         max_file_bytes: u64::MAX,
         max_file_duration_s: f64::MAX,
         compression,
+        lean_samples: false,
         ..RecorderConfig::default()
     };
     let mut md = metadata.clone();

@@ -66,9 +66,15 @@ impl SyntheticSamples {
     }
 }
 
-/// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible),
-/// in batches of 10 ms, host times from `ctx.clock`. Returns when the receiver is gone or a
-/// shutdown is requested.
+/// Samples generated per wake-up of the paced source: 50 ms of data (a DAQ delivers bursts
+/// too); one timer wake-up per burst instead of one per sample keeps the daemon's CPU low.
+pub const BURST_S: f64 = 0.05;
+
+/// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible).
+/// Paced, it wakes every [`BURST_S`] × `speed` and sends the samples due by then, each stamped
+/// with its own due time on the host clocks (start + n / (rate × speed)), as a DAQ that stamps
+/// its samples would; as fast as possible, in batches of 10 ms of data stamped when sent.
+/// Returns when the receiver is gone or a shutdown is requested.
 pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadError> {
     let mut gen = SyntheticSamples::new(&cfg)?;
     let connected = SourceEvent::Diagnostic(Diagnostic {
@@ -79,22 +85,39 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
     if ctx.send(connected).await.is_err() {
         return Ok(());
     }
-    let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
-    let batch_period =
-        Duration::from_secs_f64(batch as f64 / cfg.sample_rate_hz / cfg.speed.max(1e-9));
-    let mut tick = tokio::time::interval(batch_period);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    loop {
-        if cfg.speed > 0.0 {
-            tokio::select! {
-                _ = tick.tick() => {}
-                _ = ctx.stopped() => return Ok(()),
+    if cfg.speed <= 0.0 {
+        let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
+        loop {
+            for _ in 0..batch {
+                let mut s = gen.next_sample();
+                s.host_time_ns = ctx.wall_ns();
+                s.mono_time_ns = ctx.mono_ns();
+                if ctx.send(SourceEvent::Sample(s)).await.is_err() {
+                    return Ok(());
+                }
             }
         }
-        for _ in 0..batch {
+    }
+    // Host-time spacing of the samples, ns.
+    let step_ns = 1e9 / (cfg.sample_rate_hz * cfg.speed);
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(BURST_S / cfg.speed));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let (wall0, mono0) = (ctx.wall_ns(), ctx.mono_ns());
+    let mut sent: u64 = 0;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = ctx.stopped() => return Ok(()),
+        }
+        // Every sample due by now (a late wake-up catches up, none is skipped).
+        let elapsed_ns = ctx.mono_ns().saturating_sub(mono0);
+        let due = (elapsed_ns as f64 / step_ns).floor() as u64 + 1;
+        while sent < due {
             let mut s = gen.next_sample();
-            s.host_time_ns = ctx.wall_ns();
-            s.mono_time_ns = ctx.mono_ns();
+            let offset_ns = (sent as f64 * step_ns).round() as u64;
+            s.host_time_ns = wall0.saturating_add(offset_ns as i64);
+            s.mono_time_ns = mono0 + offset_ns;
+            sent += 1;
             if ctx.send(SourceEvent::Sample(s)).await.is_err() {
                 return Ok(());
             }

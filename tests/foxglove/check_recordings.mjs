@@ -33,11 +33,27 @@ async function indexedCount(path) {
   return n;
 }
 
+/**
+ * A sample's host and DAQ times: from the payload, or — lean recordings (recorder.lean_samples)
+ * leave out what the message header carries — host_time_ns = log_time and, with
+ * daq_time_in_publish_time, daq_time_us = publish_time / 1000.
+ */
+function sampleTimesOf(m, decoded) {
+  const host = decoded.host_time_ns !== undefined ? BigInt(decoded.host_time_ns) : m.logTime;
+  let daq = decoded.daq_time_us !== undefined ? BigInt(decoded.daq_time_us) : undefined;
+  if (decoded.daq_time_in_publish_time) {
+    check(daq === undefined, `seq ${decoded.seq}: daq_time_us and daq_time_in_publish_time both set`);
+    check(m.publishTime % 1000n === 0n, `seq ${decoded.seq}: publish_time ${m.publishTime} is not whole µs`);
+    daq = m.publishTime / 1000n;
+  }
+  return { host, daq };
+}
+
 /** seq -> host_time_ns of the samples of a file. */
 function sampleTimes(path) {
   const map = new Map();
   forEachMessage(path, (topic, m, decoded) => {
-    if (topic === "/accel/raw") map.set(decoded.seq, decoded.host_time_ns);
+    if (topic === "/accel/raw") map.set(decoded.seq, sampleTimesOf(m, decoded).host);
   });
   return map;
 }
@@ -49,15 +65,15 @@ let expectTime;
 if (kind === "synth") {
   const start = BigInt(args[0]);
   check(start > 0n, "synth start must be non-zero");
-  expectTime = (s) => start + BigInt(s.daq_time_us) * 1000n;
+  expectTime = (s, t) => start + t.daq * 1000n;
 } else if (kind === "replay") {
   const original = sampleTimes(args.join(":"));
   check(original.size > 0, "original has no samples");
   expectTime = (s) => BigInt(original.get(s.seq) ?? -1);
 } else if (kind === "live") {
   const [from, to] = args.map(BigInt);
-  expectTime = (s) => {
-    const t = BigInt(s.host_time_ns);
+  expectTime = (s, times) => {
+    const t = times.host;
     check(t >= from && t <= to, `live sample time ${t} outside the run [${from}, ${to}]`);
     return t;
   };
@@ -77,8 +93,9 @@ for (const path of files) {
     prev = m.logTime;
     if (topic === "/accel/raw") {
       check(ch.schema === "springride.AccelSample", `${path}: sample schema ${ch.schema}`);
-      check(m.logTime === BigInt(decoded.host_time_ns), `${path}: seq ${decoded.seq}: log_time ${m.logTime} != host_time_ns ${decoded.host_time_ns}`);
-      const want = expectTime(decoded);
+      const times = sampleTimesOf(m, decoded);
+      check(m.logTime === times.host, `${path}: seq ${decoded.seq}: log_time ${m.logTime} != host_time_ns ${times.host}`);
+      const want = expectTime(decoded, times);
       check(m.logTime === want, `${path}: seq ${decoded.seq}: log_time ${m.logTime} != data time ${want}`);
       firstSample ??= m.logTime;
     } else if (firstSample === null) {

@@ -4,8 +4,9 @@
 usage: check_mcap.py FILE EXPECTED_COUNT [--truncated]
 
 Checks: EXPECTED_COUNT messages on /accel/raw decode (mcap-protobuf-support, schema from the
-file), seq numbers are consecutive, and az_mps2 == seq * 0.001 - 2.5 exactly (the test
-pattern, exact in IEEE double arithmetic in both languages). With --truncated the file is read
+file), seq numbers are consecutive, az_mps2 == seq * 0.001 - 2.5 exactly (the test
+pattern, exact in IEEE double arithmetic in both languages) and the DAQ time is seq * 1000 us
+(in the payload, or in lean recordings the MCAP publish_time; the host time is the log_time). With --truncated the file is read
 with NonSeekingReader(log_time_order=False), which tolerates a missing summary; the reader's
 final error is expected and reported.
 """
@@ -42,9 +43,22 @@ def main():
                 if pb.az_mps2 != want:
                     print(f"seq {pb.seq}: az {pb.az_mps2!r} != {want!r}", file=sys.stderr)
                     return 1
-                if message.log_time != pb.host_time_ns:
+                # Lean recordings leave the host time out (it is the log time) and carry the
+                # DAQ time as the publish time; full ones carry both in the payload.
+                if pb.HasField("host_time_ns") and message.log_time != pb.host_time_ns:
                     print(f"seq {pb.seq}: log_time {message.log_time} != host {pb.host_time_ns}",
                           file=sys.stderr)
+                    return 1
+                if pb.daq_time_in_publish_time:
+                    daq_us = message.publish_time // 1000
+                    if pb.HasField("daq_time_us") or message.publish_time % 1000:
+                        print(f"seq {pb.seq}: lean sample with daq_time_us or a publish time "
+                              f"{message.publish_time} not in whole us", file=sys.stderr)
+                        return 1
+                else:
+                    daq_us = pb.daq_time_us
+                if daq_us != pb.seq * 1000:
+                    print(f"seq {pb.seq}: DAQ time {daq_us} us != seq * 1000", file=sys.stderr)
                     return 1
                 last_seq = pb.seq
                 count += 1
