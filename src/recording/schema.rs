@@ -258,6 +258,72 @@ mod tests {
         assert_eq!(set2, set);
     }
 
+    /// Lean samples come back bit for bit from payload + header (hand decoder and prost), at
+    /// the edges: negative host time (kept in the payload), no DAQ time, a DAQ time too large
+    /// for ns (kept in the payload); and they are smaller than full ones.
+    #[test]
+    fn lean_samples_round_trip_through_the_message_header() {
+        use crate::event::Sample;
+        let base = Sample {
+            seq: 41,
+            daq_time_us: Some(41_000),
+            host_time_ns: 1_797_120_000_123_456_789,
+            mono_time_ns: 5_000_000_007,
+            az_mps2: -0.0,
+            ax_mps2: None,
+            ay_mps2: Some(0.25),
+        };
+        let cases = [
+            base.clone(),
+            Sample {
+                host_time_ns: -7,
+                ..base.clone()
+            },
+            Sample {
+                host_time_ns: 0,
+                daq_time_us: None,
+                ..base.clone()
+            },
+            Sample {
+                daq_time_us: Some(u64::MAX),
+                ..base.clone()
+            },
+            Sample {
+                daq_time_us: Some(u64::MAX / 1000),
+                ..base.clone()
+            },
+        ];
+        for s in cases {
+            let (log, publish) = (sample_log_time(&s), sample_publish_time(&s));
+            let lean = lean_sample_pb(&s).encode_to_vec();
+            let full = AccelSamplePb::from(&s).encode_to_vec();
+            assert!(lean.len() < full.len(), "{s:?}");
+            let hand = crate::recording::read::decode_sample_in(&lean, log, publish).unwrap();
+            assert_eq!(format!("{hand:?}"), format!("{s:?}"));
+            let pb = AccelSamplePb::decode(lean.as_slice()).unwrap();
+            let mut back = Sample {
+                seq: pb.seq,
+                daq_time_us: pb.daq_time_us,
+                host_time_ns: pb.host_time_ns.unwrap_or(0),
+                mono_time_ns: pb.mono_time_ns,
+                az_mps2: pb.az_mps2,
+                ax_mps2: pb.ax_mps2,
+                ay_mps2: pb.ay_mps2,
+            };
+            sample_from_lean(
+                &mut back,
+                pb.host_time_ns.is_none(),
+                pb.daq_time_in_publish_time == Some(true),
+                log,
+                publish,
+            );
+            assert_eq!(format!("{back:?}"), format!("{s:?}"));
+            // A full payload (every older file) decodes the same whatever the header says.
+            let old = crate::recording::read::decode_sample_in(&full, 1, 2).unwrap();
+            assert_eq!(format!("{old:?}"), format!("{s:?}"));
+        }
+    }
+
     /// The schema names the recorder writes are the generated types' full names.
     #[test]
     fn schema_names_are_the_generated_full_names() {

@@ -7,7 +7,7 @@
 //!
 //! The writer thread drains the queue, then sleeps [`DRAIN_PERIOD`] (less with a shorter
 //! flush interval) instead of blocking on it: a send never wakes it, so at 1 kHz it wakes
-//! ~20 times a second, not once per sample (wake-ups dominated the daemon's CPU time).
+//! ~10 times a second, not once per sample (wake-ups dominated the daemon's CPU time).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -24,7 +24,7 @@ use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 
 /// How long the writer thread sleeps when its queue is empty, at most.
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(50);
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(100);
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 

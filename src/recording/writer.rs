@@ -2,7 +2,8 @@
 //!
 //! Layout of every file (MCAP spec <https://mcap.dev/spec>, written with the `mcap` crate):
 //! one metadata record `springride` (the caller's map plus `vehicle` and `software_version`),
-//! then compressed chunks ([`ChunkCompression`], lz4 by default) holding four channels:
+//! then compressed chunks ([`ChunkCompression`]: zstd by default for recordings, lz4 for `synth`)
+//! holding these channels:
 //!
 //! | topic          | encoding | schema                         | one message per |
 //! |----------------|----------|--------------------------------|-----------------|
@@ -17,7 +18,9 @@
 //! Times (Foxglove's timeline is `log_time`): a sample's `log_time` is its data time,
 //! `host_time_ns` — the host wall clock at reception for live sources, the synthetic start
 //! epoch plus the sample time for `synth`, the recording's own data time for replays — and
-//! `publish_time` the DAQ time (ns) when the device sends one, else the same. Markers and
+//! `publish_time` the DAQ time (ns) when the device sends one, else the same. Lean recordings
+//! ([`RecorderConfig::lean_samples`], the default) do not repeat these two in the payload
+//! ([`schema::lean_sample_pb`]) and write MCAP `sequence` 0. Markers and
 //! diagnostics carry the log time of the latest sample; those that arrive before the first
 //! sample are held (up to 2 s, 256 events) and written, in order, at the first sample's time,
 //! so `log_time` never goes back (held longer, they are written at the wall clock). Results
@@ -119,7 +122,9 @@ impl RecordError {
     }
 }
 
-/// Compression of the MCAP chunks.
+/// Compression of the MCAP chunks. `Lz4` is the type's default (`synth` files, the analyze
+/// benchmark input); [`RecorderConfig`] defaults to `Zstd` (live recordings: size matters more
+/// than replay speed there, README "File size").
 ///
 /// One hour at 1 kHz (`benches/read_file.rs`): lz4 ~44 B/sample on disk, zstd ~36 B/sample
 /// (16 of them the uncompressed message index); zstd decompression alone takes ~150 ms per

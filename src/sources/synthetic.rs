@@ -66,15 +66,17 @@ impl SyntheticSamples {
     }
 }
 
-/// Samples generated per wake-up of the paced source: 50 ms of data (a DAQ delivers bursts
-/// too); one timer wake-up per burst instead of one per sample keeps the daemon's CPU low.
+/// Samples generated per wake-up of the paced source: 50 ms of data, as a USB/serial DAQ
+/// delivers bursts; one timer wake-up per burst instead of one per sample keeps the daemon's
+/// CPU low.
 pub const BURST_S: f64 = 0.05;
 
 /// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible).
-/// Paced, it wakes every [`BURST_S`] × `speed` and sends the samples due by then, each stamped
-/// with its own due time on the host clocks (start + n / (rate × speed)), as a DAQ that stamps
-/// its samples would; as fast as possible, in batches of 10 ms of data stamped when sent.
-/// Returns when the receiver is gone or a shutdown is requested.
+/// Paced, it wakes every [`BURST_S`] / `speed` and sends the samples due by then (a late
+/// wake-up catches up, none is skipped). Host times are stamped at reception, as the serial
+/// source does: one wall and monotonic clock reading per burst for all its samples (the DAQ
+/// time, from the sample index, is each sample's own). As fast as possible: batches of 10 ms of
+/// data, stamped when sent. Returns when the receiver is gone or a shutdown is requested.
 pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadError> {
     let mut gen = SyntheticSamples::new(&cfg)?;
     let connected = SourceEvent::Diagnostic(Diagnostic {
@@ -102,21 +104,19 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
     let step_ns = 1e9 / (cfg.sample_rate_hz * cfg.speed);
     let mut tick = tokio::time::interval(Duration::from_secs_f64(BURST_S / cfg.speed));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let (wall0, mono0) = (ctx.wall_ns(), ctx.mono_ns());
+    let mono0 = ctx.mono_ns();
     let mut sent: u64 = 0;
     loop {
         tokio::select! {
             _ = tick.tick() => {}
             _ = ctx.stopped() => return Ok(()),
         }
-        // Every sample due by now (a late wake-up catches up, none is skipped).
-        let elapsed_ns = ctx.mono_ns().saturating_sub(mono0);
-        let due = (elapsed_ns as f64 / step_ns).floor() as u64 + 1;
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
+        let due = (mono.saturating_sub(mono0) as f64 / step_ns).floor() as u64 + 1;
         while sent < due {
             let mut s = gen.next_sample();
-            let offset_ns = (sent as f64 * step_ns).round() as u64;
-            s.host_time_ns = wall0.saturating_add(offset_ns as i64);
-            s.mono_time_ns = mono0 + offset_ns;
+            s.host_time_ns = host;
+            s.mono_time_ns = mono;
             sent += 1;
             if ctx.send(SourceEvent::Sample(s)).await.is_err() {
                 return Ok(());
