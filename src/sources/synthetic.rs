@@ -66,9 +66,17 @@ impl SyntheticSamples {
     }
 }
 
-/// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible),
-/// in batches of 10 ms, host times from `ctx.clock`. Returns when the receiver is gone or a
-/// shutdown is requested.
+/// Samples generated per wake-up of the paced source: 50 ms of data, as a USB/serial DAQ
+/// delivers bursts; one timer wake-up per burst instead of one per sample keeps the daemon's
+/// CPU low.
+pub const BURST_S: f64 = 0.05;
+
+/// Run the synthetic source into `tx` at `cfg.speed` × real time (0 = as fast as possible).
+/// Paced, it wakes every [`BURST_S`] / `speed` and sends the samples due by then (a late
+/// wake-up catches up, none is skipped). Host times are stamped at reception, as the serial
+/// source does: one wall and monotonic clock reading per burst for all its samples (the DAQ
+/// time, from the sample index, is each sample's own). As fast as possible: batches of 10 ms of
+/// data, stamped when sent. Returns when the receiver is gone or a shutdown is requested.
 pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadError> {
     let mut gen = SyntheticSamples::new(&cfg)?;
     let connected = SourceEvent::Diagnostic(Diagnostic {
@@ -79,22 +87,37 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
     if ctx.send(connected).await.is_err() {
         return Ok(());
     }
-    let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
-    let batch_period =
-        Duration::from_secs_f64(batch as f64 / cfg.sample_rate_hz / cfg.speed.max(1e-9));
-    let mut tick = tokio::time::interval(batch_period);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    loop {
-        if cfg.speed > 0.0 {
-            tokio::select! {
-                _ = tick.tick() => {}
-                _ = ctx.stopped() => return Ok(()),
+    if cfg.speed <= 0.0 {
+        let batch = ((cfg.sample_rate_hz * 0.01).round() as usize).max(1);
+        loop {
+            for _ in 0..batch {
+                let mut s = gen.next_sample();
+                s.host_time_ns = ctx.wall_ns();
+                s.mono_time_ns = ctx.mono_ns();
+                if ctx.send(SourceEvent::Sample(s)).await.is_err() {
+                    return Ok(());
+                }
             }
         }
-        for _ in 0..batch {
+    }
+    // Host-time spacing of the samples, ns.
+    let step_ns = 1e9 / (cfg.sample_rate_hz * cfg.speed);
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(BURST_S / cfg.speed));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mono0 = ctx.mono_ns();
+    let mut sent: u64 = 0;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = ctx.stopped() => return Ok(()),
+        }
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
+        let due = (mono.saturating_sub(mono0) as f64 / step_ns).floor() as u64 + 1;
+        while sent < due {
             let mut s = gen.next_sample();
-            s.host_time_ns = ctx.wall_ns();
-            s.mono_time_ns = ctx.mono_ns();
+            s.host_time_ns = host;
+            s.mono_time_ns = mono;
+            sent += 1;
             if ctx.send(SourceEvent::Sample(s)).await.is_err() {
                 return Ok(());
             }
