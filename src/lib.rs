@@ -25,3 +25,6 @@ pub mod segment;
 pub mod source;
 
 pub use sample::Sample;
+
+/// The springride version (the CLI's `--version`, the Python package's `__version__`).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

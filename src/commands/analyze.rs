@@ -11,12 +11,17 @@ use crate::config::{AnalysisConfig, Config, SegmentMode};
 use crate::fatigue::StressMap;
 use crate::iso2631::Weighting;
 use crate::network::Model;
-use crate::pipeline::{Evaluator, SegmentReport};
+use crate::pipeline::{DriveSummary, Evaluator, SegmentReport};
+use crate::record::RecordedEvent;
 use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
 use crate::report;
-use crate::segment::read_segments_file;
-use crate::source::replay::{estimate_sample_rate_hz, open_file, ReplayOptions};
+use crate::segment::{read_segments_file, SegmentSpec};
+use crate::source::replay::{
+    estimate_sample_rate_hz, open_file, sample_rate_from_times, EventIter, ReplayError,
+    ReplayOptions, SAMPLES_FOR_RATE,
+};
+use crate::source::SourceEvent;
 use crate::strain_life::{LifeModel, LocalModel};
 
 /// Output format of `analyze` on stdout.
@@ -28,6 +33,9 @@ pub enum Format {
     Json,
     /// The paper's Table 2 as CSV.
     Csv,
+    /// Nothing on stdout; `results.parquet` (the long table: one row per segment × variant,
+    /// columns named as the JSON fields, flattened) into `--out`.
+    Parquet,
 }
 
 /// Engineering options shared by `analyze` and `run`; each overrides `[analysis]` in the config.
@@ -215,7 +223,8 @@ pub struct Args {
     /// What to print on stdout.
     #[arg(long, value_enum, default_value = "table")]
     pub format: Format,
-    /// Write results.jsonl, table2.csv and segments.csv (and report.html with --html) here.
+    /// Write results.jsonl, table2.csv and segments.csv (and report.html with --html,
+    /// results.parquet with --format parquet) here.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
@@ -254,6 +263,9 @@ pub fn input_label(path: &Path) -> String {
 
 /// Run `springride analyze`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.format == Format::Parquet && args.out.is_none() {
+        bail!("--format parquet writes DIR/results.parquet: give --out DIR");
+    }
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
     let opts = ReplayOptions::from_config(&cfg);
     // The models' rate: the configured one, else measured from each input's timestamps.
@@ -322,7 +334,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.format {
         Format::Table => print!("{}", report::summary_table(&segments, &summary)),
         Format::Csv => print!("{}", report::table2_csv(&summary)),
-        Format::Json => {}
+        Format::Json | Format::Parquet => {}
     }
     if args.out.is_some() || args.html {
         let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
@@ -337,6 +349,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         write("results.jsonl", String::from_utf8(jsonl)?)?;
         write("table2.csv", report::table2_csv(&summary))?;
         write("segments.csv", report::segments_csv(&segments))?;
+        if args.format == Format::Parquet {
+            let p = dir.join("results.parquet");
+            let file = std::fs::File::create(&p)
+                .with_context(|| format!("creating {}", p.display()))?;
+            let batch = report::table::segments_batch(&segments)?;
+            report::table::write_parquet(std::io::BufWriter::new(file), &batch)
+                .with_context(|| format!("writing {}", p.display()))?;
+        }
         if args.html {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();
             write(
@@ -347,6 +367,86 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("reports written to {}", dir.display());
     }
     Ok(())
+}
+
+/// One input analysed on its own, as `springride analyze INPUT` analyses it.
+#[derive(Debug)]
+pub struct Analysis {
+    pub segments: Vec<SegmentReport>,
+    pub summary: DriveSummary,
+    /// The models' rate: configured, or measured from the first samples.
+    pub sample_rate_hz: f64,
+    /// The MCAP's top-level metadata records (name, key → value), in file order.
+    pub metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
+}
+
+/// Analyse one input read once front to back (a stream: the Python package's `analyze`), with
+/// the results `springride analyze` gives for it as its only input. Without a configured rate
+/// the first events are kept while the rate is measured from their first 2048 samples, as
+/// [`estimate_sample_rate_hz`] measures it from a file.
+pub fn analyze_events(
+    cfg: &Config,
+    specs: Option<Vec<SegmentSpec>>,
+    label: &str,
+    mut events: EventIter,
+) -> anyhow::Result<Analysis> {
+    let opts = ReplayOptions::from_config(cfg);
+    let mut head = Vec::new();
+    let fs = match opts.sample_rate_hz {
+        Some(fs) => fs,
+        None => {
+            let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
+            while times.len() < SAMPLES_FOR_RATE {
+                let Some(ev) = events.next() else { break };
+                let ev = ev?;
+                if let SourceEvent::Sample(s) = &ev {
+                    times.push(s.time_s());
+                }
+                head.push(ev);
+            }
+            sample_rate_from_times(&times).ok_or_else(|| ReplayError::Read {
+                path: events.path().to_path_buf(),
+                message:
+                    "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+                        .into(),
+            })?
+        }
+    };
+    let model = load_model(&cfg.analysis)?;
+    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let mut segments = Vec::new();
+    segments.extend(eval.begin_input(label));
+    for ev in &head {
+        segments.extend(eval.push_event(ev));
+    }
+    let mut metadata = Vec::new();
+    match events {
+        EventIter::Mcap { path, mut reader } => {
+            let r = reader.for_each_event(|ev| {
+                if let RecordedEvent::Source(ev) = ev {
+                    segments.extend(eval.push_event(ev));
+                }
+            });
+            r.map_err(|e| ReplayError::Read {
+                path,
+                message: e.to_string(),
+            })?;
+            metadata = reader
+                .metadata()
+                .iter()
+                .map(|m| (m.name.clone(), m.metadata.clone()))
+                .collect();
+        }
+        other => other.for_each_event(|ev| segments.extend(eval.push_event(ev)))?,
+    }
+    let (last, summary) = eval.finish();
+    segments.extend(last);
+    Ok(Analysis {
+        segments,
+        summary,
+        sample_rate_hz: fs,
+        metadata,
+    })
 }
 
 fn progress_bar(files: usize) -> indicatif::ProgressBar {

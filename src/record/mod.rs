@@ -14,6 +14,9 @@ pub use self::mcap::{
     FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats, TOPIC_ACCEL,
     TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
 };
-pub use self::read::{read_events, scan_records, EventReader, RecordedEvent, ScanInfo};
+pub use self::read::{
+    read_events, read_events_from, read_events_from_seekable, scan_records, EventReader,
+    RecordedEvent, ScanInfo,
+};
 pub use self::recover::{recover_file, RecoverReport};
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};

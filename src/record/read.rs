@@ -238,7 +238,7 @@ const MESSAGE_HEADER: usize = 2 + 4 + 8 + 8;
 pub struct EventReader {
     path: PathBuf,
     /// Positioned at file offset `offset`, the start of the next top-level record.
-    file: BufReader<File>,
+    file: BufReader<Input>,
     offset: u64,
     /// File length as last seen (re-read when a skipped record seems to run past it).
     file_len: u64,
@@ -256,6 +256,59 @@ pub struct EventReader {
     kinds: Vec<Kind>,
     skipped: u64,
     done: bool,
+    /// Top-level metadata records read so far, in file order.
+    metadata: Vec<Metadata>,
+}
+
+/// What an [`EventReader`] reads: a file (its length re-read when a record seems to run past
+/// it, as a file being recorded grows), a seekable stream of fixed length, or a plain stream
+/// (skipped records are read and dropped; a record running past its end is a truncation).
+enum Input {
+    File(File),
+    Seekable {
+        inner: Box<dyn ReadSeek + Send>,
+        len: u64,
+    },
+    Stream(Box<dyn Read + Send>),
+}
+
+/// `Read + Seek`, as one trait object.
+trait ReadSeek: Read + Seek {}
+impl<T: Read + Seek> ReadSeek for T {}
+
+impl Read for Input {
+    #[inline]
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        match self {
+            Input::File(f) => f.read(buf),
+            Input::Seekable { inner, .. } => inner.read(buf),
+            Input::Stream(r) => r.read(buf),
+        }
+    }
+}
+
+impl Seek for Input {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        match self {
+            Input::File(f) => f.seek(pos),
+            Input::Seekable { inner, .. } => inner.seek(pos),
+            Input::Stream(_) => Err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "the stream cannot seek",
+            )),
+        }
+    }
+}
+
+impl Input {
+    /// The length of the input, if it has one (a file's as of now).
+    fn len(&self) -> Option<u64> {
+        match self {
+            Input::File(f) => f.metadata().ok().map(|m| m.len()),
+            Input::Seekable { len, .. } => Some(*len),
+            Input::Stream(_) => None,
+        }
+    }
 }
 
 /// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
@@ -526,15 +579,27 @@ impl EventReader {
     /// file holds it (as reading it would); `false` if it does not.
     fn skip_body(&mut self, len: u64) -> io::Result<bool> {
         let end = self.offset + 9 + len;
+        if let Input::Stream(_) = self.file.get_ref() {
+            // No seeking: read the body and drop it.
+            let n = io::copy(&mut (&mut self.file).take(len), &mut io::sink())?;
+            return Ok(n == len);
+        }
         if end > self.file_len {
             // The file may have grown since we looked.
-            self.file_len = self.file.get_ref().metadata()?.len();
+            if let Input::File(f) = self.file.get_ref() {
+                self.file_len = f.metadata()?.len();
+            }
             if end > self.file_len {
                 return Ok(false);
             }
         }
         self.file.seek_relative(len as i64)?;
         Ok(true)
+    }
+
+    /// Top-level metadata records read so far (all of them once the reader is at the end).
+    pub fn metadata(&self) -> &[Metadata] {
+        &self.metadata
     }
 
     /// Stop for good (nothing is yielded after an error, not even the rest of a chunk).
@@ -556,7 +621,7 @@ impl EventReader {
             | McapError::DecompressionError(_)
             | McapError::UnsupportedCompression(_)
             | McapError::ChunkTooLarge(_) => {
-                let file_len = self.file.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+                let file_len = self.file.get_ref().len().unwrap_or(self.offset);
                 RecordError::Truncated {
                     path: self.path.clone(),
                     valid_end: self.chunk_offset,
@@ -564,7 +629,17 @@ impl EventReader {
                     reason: format!("chunk at byte {}: {e}", self.chunk_offset),
                 }
             }
-            e => truncation_error(&self.path, e.to_string()),
+            e if matches!(self.file.get_ref(), Input::File(_)) => {
+                truncation_error(&self.path, e.to_string())
+            }
+            // A stream cannot be walked again: the last complete record ends where the
+            // failed one starts (`offset` only moves past complete records).
+            e => RecordError::Truncated {
+                path: self.path.clone(),
+                valid_end: self.offset,
+                file_len: self.file.get_ref().len().unwrap_or(self.offset),
+                reason: e.to_string(),
+            },
         };
         Some(Err(err))
     }
@@ -670,7 +745,10 @@ impl EventReader {
                 return self.fail(McapError::RecordTooLarge { opcode, len });
             }
             let at = self.offset;
-            if !matches!(opcode, op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            if !matches!(
+                opcode,
+                op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE | OP_METADATA
+            ) {
                 match self.skip_body(len) {
                     Ok(true) => {}
                     Ok(false) => return self.fail(McapError::UnexpectedEof),
@@ -712,6 +790,13 @@ impl EventReader {
                     }
                     continue 'outer;
                 }
+                // Kept for the caller (an unparsable one is skipped, as before).
+                OP_METADATA => {
+                    if let Ok(Record::Metadata(m)) = mcap::parse_record(opcode, body) {
+                        self.metadata.push(m);
+                    }
+                    Ok(Step::Nothing)
+                }
                 _ => Self::record(&mut self.channels, &mut self.kinds, opcode, body),
             };
             match step {
@@ -733,10 +818,61 @@ impl EventReader {
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
     let file = open_past_magic(path)?;
     let file_len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
-    Ok(EventReader {
-        path: path.to_path_buf(),
-        file: BufReader::with_capacity(READ_BUF, file),
-        offset: 8,
+    Ok(EventReader::new(path.to_path_buf(), Input::File(file), file_len))
+}
+
+/// [`read_events`] on any byte stream, read once front to back (an object-store response, a
+/// pipe): records the reader does not need are read and dropped. `name` stands for the
+/// stream in errors; a truncation's `file_len` is the number of bytes read.
+pub fn read_events_from(
+    reader: impl Read + Send + 'static,
+    name: impl Into<PathBuf>,
+) -> Result<EventReader, RecordError> {
+    let name = name.into();
+    let mut input = Input::Stream(Box::new(reader));
+    check_magic(&mut input, &name)?;
+    Ok(EventReader::new(name, input, u64::MAX))
+}
+
+/// [`read_events`] on a seekable stream of fixed length (in-memory bytes, a ranged object
+/// reader): records the reader does not need are seeked past, and a record that claims to run
+/// past the end is found without reading it. Reads from the stream's current position.
+pub fn read_events_from_seekable(
+    mut reader: impl Read + Seek + Send + 'static,
+    name: impl Into<PathBuf>,
+) -> Result<EventReader, RecordError> {
+    let name = name.into();
+    let io_err = |e| RecordError::io(&name, e);
+    let start = reader.stream_position().map_err(io_err)?;
+    let end = reader.seek(SeekFrom::End(0)).map_err(io_err)?;
+    reader.seek(SeekFrom::Start(start)).map_err(io_err)?;
+    let len = end.saturating_sub(start);
+    let mut input = Input::Seekable {
+        inner: Box::new(reader),
+        len,
+    };
+    check_magic(&mut input, &name)?;
+    Ok(EventReader::new(name, input, len))
+}
+
+fn check_magic(input: &mut Input, name: &Path) -> Result<(), RecordError> {
+    let mut magic = [0u8; 8];
+    let n = read_up_to(input, &mut magic).map_err(|e| RecordError::io(name, e))?;
+    if n < 8 || &magic != MCAP_MAGIC {
+        return Err(RecordError::NotMcap {
+            path: name.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+impl EventReader {
+    /// A reader positioned just past the magic of `input` (`file_len` bytes long, if known).
+    fn new(path: PathBuf, input: Input, file_len: u64) -> EventReader {
+        EventReader {
+            path,
+            file: BufReader::with_capacity(READ_BUF, input),
+            offset: 8,
         file_len,
         record: Vec::new(),
         chunk: Vec::new(),
@@ -744,10 +880,12 @@ pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
         chunk_offset: 8,
         zstd: None,
         channels: ChannelAccumulator::default(),
-        kinds: Vec::new(),
-        skipped: 0,
-        done: false,
-    })
+            kinds: Vec::new(),
+            skipped: 0,
+            done: false,
+            metadata: Vec::new(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,7 +1,9 @@
 //! Reports: JSON Lines (one object per segment), CSV tables (the paper's Table 2 shape, and one
-//! row per segment and variant), a readable terminal summary, and an HTML report ([`html`]).
+//! row per segment and variant), a readable terminal summary, an HTML report ([`html`]), and
+//! the long table as Arrow / Parquet ([`table`]).
 
 pub mod html;
+pub mod table;
 
 use std::fmt::Write as _;
 use std::io::Write;

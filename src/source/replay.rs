@@ -122,6 +122,15 @@ impl Iterator for EventIter {
 }
 
 impl EventIter {
+    /// The file (or stream name) the events come from.
+    pub fn path(&self) -> &Path {
+        match self {
+            EventIter::Mcap { path, .. }
+            | EventIter::Csv { path, .. }
+            | EventIter::Candump { path, .. } => path,
+        }
+    }
+
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
     /// self` does, faster for MCAP (see [`crate::record::EventReader::for_each_event`]).
     pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
@@ -171,35 +180,43 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     }
 }
 
+/// How many samples from the start of a file [`estimate_sample_rate_hz`] looks at.
+pub const SAMPLES_FOR_RATE: usize = 2048;
+
 /// Estimate the sample rate of a file from the median interval of its first samples' times.
 pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64, ReplayError> {
-    let mut times = Vec::with_capacity(2048);
+    let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
     for ev in open_file(path, opts)? {
         if let SourceEvent::Sample(s) = ev? {
             times.push(s.time_s());
-            if times.len() == 2048 {
+            if times.len() == SAMPLES_FOR_RATE {
                 break;
             }
         }
     }
+    sample_rate_from_times(&times).ok_or_else(|| ReplayError::Read {
+        path: path.to_path_buf(),
+        message: "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+            .into(),
+    })
+}
+
+/// The sample rate from the median positive interval of sample times (s), snapped to an
+/// integer rate within 0.1 %; `None` without two distinct times.
+pub fn sample_rate_from_times(times: &[f64]) -> Option<f64> {
     let mut dts: Vec<f64> = times
         .windows(2)
         .map(|w| w[1] - w[0])
         .filter(|d| *d > 0.0)
         .collect();
     if dts.is_empty() {
-        return Err(ReplayError::Read {
-            path: path.to_path_buf(),
-            message:
-                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-                    .into(),
-        });
+        return None;
     }
     dts.sort_by(|a, b| a.total_cmp(b));
     let fs = 1.0 / dts[dts.len() / 2];
     // Snap to an integer rate when the clock is that close (DAQ µs timestamps are quantised).
     let snapped = fs.round();
-    Ok(if (fs - snapped).abs() / snapped < 1e-3 {
+    Some(if (fs - snapped).abs() / snapped < 1e-3 {
         snapped
     } else {
         fs

@@ -1,0 +1,378 @@
+"""Fleet re-analysis: ``analyze`` over every recording under a prefix, one task per file, on Ray
+Data (or Dask, or serially), results as Parquet partitioned by design, vehicle and date.
+
+    python -m springride.fleet INPUT OUTPUT [--endpoint-url URL] [--config F] [analysis flags]
+
+INPUT and OUTPUT are ``s3://bucket/prefix`` (``--endpoint-url`` for S3-compatible stores;
+credentials as boto3 finds them) or local folders. Every ``.mcap`` under INPUT (recursively)
+is one task: the object is streamed into :func:`springride.analyze` (no temporary file), and
+its long table, with ``design_id``, ``springride_version``, ``input``, ``input_identity``
+(the ETag, or size and mtime for a local file) and ``input_size_bytes`` on every row, is
+written to
+
+    OUTPUT/design=<id>/vehicle=<vehicle>/date=<YYYY-MM-DD>/<stem>-<key hash>-<identity hash>.parquet
+
+``design`` is :func:`springride.design_id` of the analysis settings; ``vehicle`` and ``date``
+come from the recording's metadata (``vehicle``; ``date`` or ``start_time``, else the
+recorder's file-name stamp ``_YYYYMMDDTHHMMSSZ_``), ``unknown`` where it has none. A rerun with
+the same design skips every input whose output for its identity exists (a changed input is
+recomputed and its old output removed). A failing file is reported (and listed in
+``OUTPUT/design=<id>/_runs/<time>.json``); the others go on. Exit status: 0, or 2 when some
+file failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import json
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any, Iterable, Optional
+
+try:
+    import tomllib
+except ImportError:  # Python < 3.11
+    import tomli as tomllib
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+import springride
+
+RECORDING_SUFFIXES = (".mcap",)
+STAMP = re.compile(r"_(\d{4})(\d{2})(\d{2})T\d{6}Z(?:_|\.|$)")
+ISO_DATE = re.compile(r"^(\d{4})-(\d{2})-(\d{2})")
+
+
+# ---------------------------------------------------------------- stores
+
+
+@dataclass(frozen=True)
+class Location:
+    """A place in a store: ``s3`` (bucket + key prefix) or ``file`` (a folder)."""
+
+    scheme: str
+    bucket: str
+    prefix: str
+
+    @staticmethod
+    def parse(url: str) -> "Location":
+        if url.startswith("s3://"):
+            rest = url[5:]
+            bucket, _, prefix = rest.partition("/")
+            if not bucket:
+                raise ValueError(f"{url}: no bucket")
+            return Location("s3", bucket, prefix.strip("/"))
+        if "://" in url and not url.startswith("file://"):
+            raise ValueError(f"{url}: only s3:// URLs and local folders are supported")
+        path = url[7:] if url.startswith("file://") else url
+        return Location("file", "", str(Path(path).resolve()))
+
+    def join(self, *parts: str) -> "Location":
+        prefix = "/".join(p.strip("/") for p in (self.prefix, *parts) if p)
+        if self.scheme == "file":
+            prefix = "/" + prefix.lstrip("/")
+        return Location(self.scheme, self.bucket, prefix)
+
+    def url(self) -> str:
+        return f"s3://{self.bucket}/{self.prefix}" if self.scheme == "s3" else self.prefix
+
+
+_clients: dict = {}
+
+
+def s3_client(endpoint_url: Optional[str]):
+    """A boto3 S3 client (one per process and endpoint), with standard retries."""
+    key = endpoint_url or ""
+    if key not in _clients:
+        import boto3
+        from botocore.config import Config
+
+        _clients[key] = boto3.client(
+            "s3",
+            endpoint_url=endpoint_url,
+            config=Config(retries={"max_attempts": 5, "mode": "standard"}),
+        )
+    return _clients[key]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One listed object: its key (or path), size, and identity (ETag, or size:mtime_ns)."""
+
+    key: str
+    size: int
+    identity: str
+
+
+def list_entries(loc: Location, endpoint_url: Optional[str], suffixes=None) -> list[Entry]:
+    """Every object under ``loc`` (recursively) whose name ends in one of ``suffixes``."""
+    out = []
+    if loc.scheme == "s3":
+        s3 = s3_client(endpoint_url)
+        prefix = loc.prefix + "/" if loc.prefix else ""
+        for page in s3.get_paginator("list_objects_v2").paginate(Bucket=loc.bucket, Prefix=prefix):
+            for o in page.get("Contents", []):
+                if suffixes is None or o["Key"].lower().endswith(suffixes):
+                    out.append(Entry(o["Key"], o["Size"], o["ETag"].strip('"')))
+    else:
+        root = Path(loc.prefix)
+        if root.is_dir():
+            for p in sorted(root.rglob("*")):
+                if p.is_file() and (suffixes is None or p.name.lower().endswith(suffixes)):
+                    st = p.stat()
+                    out.append(Entry(str(p), st.st_size, f"{st.st_size}:{st.st_mtime_ns}"))
+    return sorted(out, key=lambda e: e.key)
+
+
+def open_stream(loc: Location, key: str, endpoint_url: Optional[str]):
+    """A binary stream of one object (an S3 GET response body is read as it arrives)."""
+    if loc.scheme == "s3":
+        return s3_client(endpoint_url).get_object(Bucket=loc.bucket, Key=key)["Body"]
+    return open(key, "rb")
+
+
+def put_bytes(loc: Location, key: str, data: bytes, endpoint_url: Optional[str]) -> None:
+    if loc.scheme == "s3":
+        s3_client(endpoint_url).put_object(Bucket=loc.bucket, Key=key, Body=data)
+    else:
+        p = Path(key)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
+        tmp.write_bytes(data)
+        os.replace(tmp, p)
+
+
+def delete(loc: Location, key: str, endpoint_url: Optional[str]) -> None:
+    if loc.scheme == "s3":
+        s3_client(endpoint_url).delete_object(Bucket=loc.bucket, Key=key)
+    else:
+        Path(key).unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------- tasks
+
+
+def _h(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _part(value: Optional[str]) -> str:
+    """A partition value safe in a path (``unknown`` when missing)."""
+    if not value:
+        return "unknown"
+    return re.sub(r"[^A-Za-z0-9._-]", "_", value)[:64]
+
+
+def date_of(metadata: dict, name: str) -> Optional[str]:
+    """The recording's date: metadata ``date`` / ``start_time``, else the recorder's file-name
+    stamp (``vehicle_YYYYMMDDTHHMMSSZ_000.mcap``)."""
+    for k in ("date", "start_time", "started_at"):
+        m = ISO_DATE.match(metadata.get(k, ""))
+        if m:
+            return "-".join(m.groups())
+    m = STAMP.search(PurePosixPath(name).name)
+    return "-".join(m.groups()) if m else None
+
+
+def output_name(key: str, identity: str) -> str:
+    """``<stem>-<key hash>-<identity hash>.parquet``: the key hash finds an input's earlier
+    output, the identity hash tells whether it is current."""
+    stem = _part(PurePosixPath(key).stem)
+    return f"{stem}-{_h(key)}-{_h(identity)}.parquet"
+
+
+def process_one(task: dict) -> dict:
+    """Analyse one recording and write its Parquet; never raises (a failure is returned)."""
+    t0 = time.perf_counter()
+    inp = Location(**task["input"])
+    out = Location(**task["output"])
+    endpoint = task.get("endpoint_url")
+    status = {"input": task["key"], "ok": False, "rows": 0, "output": "", "error": "",
+              "seconds": 0.0, "samples": 0, "recorded_s": 0.0}
+    try:
+        stream = open_stream(inp, task["key"], endpoint)
+        try:
+            table = springride.analyze(
+                stream, task["settings"], label=PurePosixPath(task["key"]).stem
+            )
+        finally:
+            stream.close()
+        md = springride.recording_metadata(table)
+        vehicle, date = _part(md.get("vehicle")), _part(date_of(md, task["key"]))
+        n = table.num_rows
+        extra = {
+            "design_id": pa.array([task["design"]] * n, pa.string()),
+            "springride_version": pa.array([springride.__version__] * n, pa.string()),
+            "input": pa.array([inp.join(task["rel"]).url() if inp.scheme == "s3" else task["key"]] * n, pa.string()),
+            "input_identity": pa.array([task["identity"]] * n, pa.string()),
+            "input_size_bytes": pa.array([task["size"]] * n, pa.int64()),
+        }
+        for name, col in extra.items():
+            table = table.append_column(name, col)
+        sink = io.BytesIO()
+        pq.write_table(table, sink, compression="snappy")
+        key = out.join(f"design={task['design']}", f"vehicle={vehicle}", f"date={date}",
+                       output_name(task["key"], task["identity"])).prefix
+        put_bytes(out, key, sink.getvalue(), endpoint)
+        for stale in task.get("stale", []):
+            delete(out, stale, endpoint)
+        samples = table.column("samples").to_pylist() if n else []
+        segs = table.column("segment").to_pylist() if n else []
+        status.update(ok=True, rows=n, output=key,
+                      samples=int(sum(dict(zip(segs, samples)).values())))
+        fs = float((table.schema.metadata or {}).get(b"sample_rate_hz", b"0") or 0)
+        if fs > 0:
+            status["recorded_s"] = status["samples"] / fs
+    except Exception as e:  # one file's failure is reported, the run goes on
+        status["error"] = f"{type(e).__name__}: {e}"
+    status["seconds"] = time.perf_counter() - t0
+    return status
+
+
+@dataclass
+class Plan:
+    design: str
+    settings: str
+    tasks: list
+    skipped: list
+
+
+def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
+         config: Any = None, analysis_args: Iterable[str] = (), **overrides: Any) -> Plan:
+    """List the inputs and the outputs already there; one task per input not yet done."""
+    inp, out = Location.parse(input_url), Location.parse(output_url)
+    args = list(analysis_args) + springride.overrides_to_args(overrides)
+    cfg_path, cfg_json = springride._config_args(config)
+    settings = springride._native.settings(cfg_path, cfg_json, args)
+    design = hashlib.sha256(settings.encode()).hexdigest()[:16]
+    # The workers get the effective settings themselves (no config file needed on them).
+    effective = tomllib.loads(settings)
+    done: dict[str, list[str]] = {}
+    design_loc = out.join(f"design={design}")
+    for e in list_entries(design_loc, endpoint_url, (".parquet",)):
+        name = PurePosixPath(e.key).name
+        parts = name[: -len(".parquet")].rsplit("-", 2)
+        if len(parts) == 3:
+            done.setdefault(parts[1], []).append(e.key)
+    tasks, skipped = [], []
+    for e in list_entries(inp, endpoint_url, RECORDING_SUFFIXES):
+        keyhash, idhash = _h(e.key), _h(e.identity)
+        existing = done.get(keyhash, [])
+        if any(PurePosixPath(k).name.endswith(f"-{keyhash}-{idhash}.parquet") for k in existing):
+            skipped.append(e.key)
+            continue
+        rel = e.key[len(inp.prefix):].lstrip("/") if e.key.startswith(inp.prefix) else e.key
+        tasks.append({
+            "input": inp.__dict__, "output": out.__dict__, "endpoint_url": endpoint_url,
+            "key": e.key, "rel": rel, "size": e.size, "identity": e.identity,
+            "design": design, "settings": effective, "stale": existing,
+        })
+    put_bytes(out, design_loc.join("_settings.toml").prefix, settings.encode(), endpoint_url)
+    return Plan(design, settings, tasks, skipped)
+
+
+# ---------------------------------------------------------------- engines
+
+
+def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None) -> list:
+    """One Ray Data task per file (each block holds one task)."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
+                 log_to_driver=False, ignore_reinit_error=True)
+    if not tasks:
+        return []
+    ctx = ray.data.DataContext.get_current()
+    ctx.enable_progress_bars = False
+    ds = ray.data.from_items([{"task": json.dumps(t)} for t in tasks],
+                             override_num_blocks=len(tasks))
+    ds = ds.map(lambda row: process_one(json.loads(row["task"])), num_cpus=1)
+    return ds.take_all()
+
+
+def run_dask(tasks: list, client=None) -> list:
+    """The same task function on a Dask cluster (a ``LocalCluster`` when none is given)."""
+    from dask.distributed import Client, LocalCluster
+
+    own = client is None
+    if own:
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        return client.gather(client.map(process_one, tasks, pure=False))
+    finally:
+        if own:
+            client.close()
+            cluster.close()
+
+
+def run_serial(tasks: list) -> list:
+    """All tasks one after the other in this process (one core: the baseline)."""
+    return [process_one(t) for t in tasks]
+
+
+def main(argv: Optional[list] = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="springride-fleet",
+        description="Re-analyse every recording under INPUT, one task per file, into "
+                    "Parquet under OUTPUT (partitioned by design, vehicle and date). "
+                    "Other options are the analysis flags of `springride analyze` "
+                    "(e.g. --segment whole --stiffness-n-per-mm 14:32:2).",
+    )
+    p.add_argument("input", metavar="INPUT", help="s3://bucket/prefix or a local folder")
+    p.add_argument("output", metavar="OUTPUT", help="s3://bucket/prefix or a local folder")
+    p.add_argument("--endpoint-url", help="S3-compatible endpoint (e.g. http://127.0.0.1:9000)")
+    p.add_argument("--config", help="TOML config (its [analysis] table)")
+    p.add_argument("--engine", choices=["ray", "dask", "serial"], default="ray")
+    p.add_argument("--num-cpus", type=int, help="Ray: CPUs of a local cluster")
+    p.add_argument("--ray-address", help="Ray: address of an existing cluster")
+    p.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    args, analysis_args = p.parse_known_args(argv)
+    try:
+        pl = plan(args.input, args.output, args.endpoint_url, args.config, analysis_args)
+    except Exception as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    t0 = time.perf_counter()
+    if args.engine == "ray":
+        results = run_ray(pl.tasks, args.num_cpus, args.ray_address)
+    elif args.engine == "dask":
+        results = run_dask(pl.tasks)
+    else:
+        results = run_serial(pl.tasks)
+    wall = time.perf_counter() - t0
+    failed = [r for r in results if not r["ok"]]
+    recorded = sum(r["recorded_s"] for r in results if r["ok"])
+    summary = {
+        "design": pl.design, "engine": args.engine, "inputs": len(pl.tasks) + len(pl.skipped),
+        "analysed": len(results) - len(failed), "skipped": len(pl.skipped),
+        "failed": [{"input": r["input"], "error": r["error"]} for r in failed],
+        "rows": sum(r["rows"] for r in results), "wall_s": wall,
+        "recorded_s": recorded, "realtime_factor": recorded / wall if wall > 0 else 0.0,
+    }
+    out = Location.parse(args.output)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    put_bytes(out, out.join(f"design={pl.design}", "_runs", f"{stamp}.json").prefix,
+              json.dumps({**summary, "results": results}, indent=1).encode(), args.endpoint_url)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"design {pl.design}: {summary['analysed']} analysed, {summary['skipped']} "
+              f"skipped (done), {len(failed)} failed, {summary['rows']} rows, "
+              f"{wall:.1f} s ({summary['realtime_factor']:.0f}x real time)")
+        for f in failed:
+            print(f"  FAILED {f['input']}: {f['error']}", file=sys.stderr)
+    return 2 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+//! `springride._native`: the Rust side of the `springride` Python package. Each call parses
+//! its settings exactly as the CLI does (config file or `[analysis]` dict, then the CLI's own
+//! flag parser for the overrides), releases the GIL and runs the library's `analyze` chain.
+//! Results cross as an Arrow IPC stream of the long table (see `springride::report::table`).
+
+use std::io::{self, Cursor, Read};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Parser;
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::pybacked::PyBackedBytes;
+use pyo3::types::PyBytes;
+
+use springride::commands::analyze::{analyze_events, input_label, AnalysisFlags};
+use springride::config::{AnalysisConfig, Config};
+use springride::record::{inspect_file, read_events_from, read_events_from_seekable};
+use springride::report::table::{ipc_stream, segments_batch};
+use springride::segment::read_segments_file;
+use springride::source::replay::{open_file, EventIter, ReplayOptions};
+
+create_exception!(
+    _native,
+    SpringrideError,
+    PyException,
+    "An analysis or input error, with the CLI's message (it names the field, file or byte)."
+);
+
+/// The CLI's analysis flags, parsed by clap exactly as `springride analyze` parses them.
+#[derive(Parser)]
+#[command(name = "springride.analyze", no_binary_name = true)]
+struct Overrides {
+    #[command(flatten)]
+    flags: AnalysisFlags,
+}
+
+fn err(e: anyhow::Error) -> PyErr {
+    SpringrideError::new_err(format!("{e:#}"))
+}
+
+/// The config: a TOML file, or the keys of `[analysis]` as JSON (from a dict), then the
+/// overrides as CLI arguments; validated once, as `analyze` validates it.
+fn build_config(
+    config_path: Option<PathBuf>,
+    analysis_json: Option<String>,
+    args: Vec<String>,
+) -> anyhow::Result<Config> {
+    let mut cfg = match (config_path, analysis_json) {
+        (Some(p), _) => Config::load(&p)?,
+        (None, Some(j)) => {
+            let analysis: AnalysisConfig = serde_json::from_str(&j)
+                .context("config dict (the keys of the [analysis] table)")?;
+            Config {
+                analysis,
+                ..Config::default()
+            }
+        }
+        (None, None) => Config::default(),
+    };
+    let o = Overrides::try_parse_from(&args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
+    o.flags.apply(&mut cfg.analysis)?;
+    cfg.validate()
+        .context("after applying the overrides")?;
+    Ok(cfg)
+}
+
+/// A Python binary file-like object as a `Read`: each read takes the GIL for one `read(n)`.
+struct PyReader(Py<PyAny>);
+
+impl Read for PyReader {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        Python::attach(|py| {
+            let data = self
+                .0
+                .bind(py)
+                .call_method1("read", (buf.len(),))
+                .map_err(io::Error::other)?;
+            let bytes = data.cast::<PyBytes>().map_err(|_| {
+                io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    "read() of the file-like object did not return bytes",
+                )
+            })?;
+            let b = bytes.as_bytes();
+            if b.len() > buf.len() {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    "read(n) of the file-like object returned more than n bytes",
+                ));
+            }
+            buf[..b.len()].copy_from_slice(b);
+            Ok(b.len())
+        })
+    }
+}
+
+/// Where the recording comes from.
+enum Source {
+    Path(PathBuf),
+    Bytes(PyBackedBytes),
+    Stream(Py<PyAny>),
+}
+
+fn source_of(obj: &Bound<'_, PyAny>) -> PyResult<Source> {
+    if let Ok(b) = obj.extract::<PyBackedBytes>() {
+        return Ok(Source::Bytes(b));
+    }
+    if obj.hasattr("read")? {
+        return Ok(Source::Stream(obj.clone().unbind()));
+    }
+    match obj.extract::<PathBuf>() {
+        Ok(p) => Ok(Source::Path(p)),
+        Err(_) => Err(pyo3::exceptions::PyTypeError::new_err(
+            "source must be a path, bytes, or a binary file-like object with read()",
+        )),
+    }
+}
+
+/// The events of a source; streams and bytes are MCAP (checked by its magic).
+fn open_source(source: Source, name: &str, opts: &ReplayOptions) -> anyhow::Result<EventIter> {
+    let path = PathBuf::from(name);
+    Ok(match source {
+        Source::Path(p) => open_file(&p, opts)?,
+        Source::Bytes(b) => EventIter::Mcap {
+            reader: read_events_from_seekable(Cursor::new(b), &path)?,
+            path,
+        },
+        Source::Stream(obj) => EventIter::Mcap {
+            reader: read_events_from(PyReader(obj), &path)?,
+            path,
+        },
+    })
+}
+
+/// Analyse one recording; returns the long table as an Arrow IPC stream, the label used, the
+/// sample rate and the MCAP metadata records.
+#[pyfunction]
+#[pyo3(signature = (source, config_path=None, analysis_json=None, args=Vec::new(), label=None, segments=None))]
+#[allow(clippy::type_complexity)]
+fn analyze(
+    py: Python<'_>,
+    source: &Bound<'_, PyAny>,
+    config_path: Option<PathBuf>,
+    analysis_json: Option<String>,
+    args: Vec<String>,
+    label: Option<String>,
+    segments: Option<PathBuf>,
+) -> PyResult<(
+    Py<PyBytes>,
+    String,
+    f64,
+    Vec<(String, std::collections::BTreeMap<String, String>)>,
+)> {
+    let src = source_of(source)?;
+    let label = match (&label, &src) {
+        (Some(l), _) => l.clone(),
+        (None, Source::Path(p)) => input_label(p),
+        (None, _) => "input".to_string(),
+    };
+    let name = match &src {
+        Source::Path(p) => p.display().to_string(),
+        _ => format!("<{label}>"),
+    };
+    let result = py.detach(move || -> anyhow::Result<_> {
+        let cfg = build_config(config_path, analysis_json, args)?;
+        let specs = match segments.as_ref().or(cfg.analysis.segments_file.as_ref()) {
+            Some(p) => Some(read_segments_file(p)?),
+            None => None,
+        };
+        let opts = ReplayOptions::from_config(&cfg);
+        let events = open_source(src, &name, &opts)?;
+        let a = analyze_events(&cfg, specs, &label, events)?;
+        let ipc = ipc_stream(&segments_batch(&a.segments)?)?;
+        Ok((ipc, label, a.sample_rate_hz, a.metadata))
+    });
+    let (ipc, label, fs, metadata) = result.map_err(err)?;
+    Ok((PyBytes::new(py, &ipc).unbind(), label, fs, metadata))
+}
+
+/// The effective `[analysis]` settings (config, then overrides) as TOML text: what a run with
+/// them computes (the fleet pipeline hashes it into the design id).
+#[pyfunction]
+#[pyo3(signature = (config_path=None, analysis_json=None, args=Vec::new()))]
+fn settings(
+    py: Python<'_>,
+    config_path: Option<PathBuf>,
+    analysis_json: Option<String>,
+    args: Vec<String>,
+) -> PyResult<String> {
+    py.detach(move || {
+        let cfg = build_config(config_path, analysis_json, args)?;
+        toml::to_string(&cfg.analysis).context("serialising the settings")
+    })
+    .map_err(err)
+}
+
+/// `springride inspect --json` of one MCAP file, as JSON text.
+#[pyfunction]
+fn inspect(py: Python<'_>, path: PathBuf) -> PyResult<String> {
+    py.detach(move || -> anyhow::Result<String> {
+        let r = inspect_file(Path::new(&path))
+            .with_context(|| format!("inspecting {}", path.display()))?;
+        Ok(serde_json::to_string(&r)?)
+    })
+    .map_err(err)
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", springride::VERSION)?;
+    m.add("SpringrideError", m.py().get_type::<SpringrideError>())?;
+    m.add_function(wrap_pyfunction!(analyze, m)?)?;
+    m.add_function(wrap_pyfunction!(settings, m)?)?;
+    m.add_function(wrap_pyfunction!(inspect, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,168 @@
+"""The fleet pipeline end to end: recordings in an S3-compatible store (moto on loopback), Ray
+local with 2 CPUs, Parquet written back to the store and compared with the CLI; a rerun skips
+everything done; the same task function under Dask's LocalCluster."""
+
+import io
+import math
+from pathlib import PurePosixPath
+
+import boto3
+import duckdb
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+import springride
+from springride import fleet
+from conftest import FIXTURES, assert_table_matches_cli, cli_json, copy_as
+
+FLAGS = ["--segment", "20", "--stiffness-n-per-mm", "14,20,26,32"]
+EXTRA = ["design_id", "springride_version", "input", "input_identity", "input_size_bytes"]
+
+
+def fleet_layout():
+    """Eight copies of the two fixtures: vehicle folders, recorder-style names (dated)."""
+    out = {}
+    for i in range(8):
+        name = ["residential", "rural"][i % 2]
+        key = f"raw/car-{i // 2}/{name}_2026010{1 + i // 4}T0800{i:02d}Z_000.mcap"
+        out[key] = FIXTURES / f"{name}.mcap"
+    return out
+
+
+@pytest.fixture(scope="module")
+def cli_reference(tmp_path_factory):
+    """The CLI's JSON per input, run on a local copy named as the key (the label is the
+    file stem)."""
+    d = tmp_path_factory.mktemp("ref")
+    return {key: cli_json(copy_as(src, d / PurePosixPath(key).name), *FLAGS)
+            for key, src in fleet_layout().items()}
+
+
+def read_outputs_s3(s3, bucket, prefix):
+    objs = s3.list_objects_v2(Bucket=bucket, Prefix=prefix).get("Contents", [])
+    tables = {}
+    for o in objs:
+        if o["Key"].endswith(".parquet"):
+            body = s3.get_object(Bucket=bucket, Key=o["Key"])["Body"].read()
+            tables[o["Key"]] = pq.read_table(io.BytesIO(body))
+    return tables, {o["Key"]: o["ETag"] for o in objs}
+
+
+def check_outputs(tables, cli_reference, design):
+    by_input = {}
+    for key, t in tables.items():
+        parts = dict(p.split("=", 1) for p in PurePosixPath(key).parts if "=" in p)
+        assert parts["design"] == design
+        src = t.column("input")[0].as_py()
+        rel = src.split("/", 3)[3] if src.startswith("s3://") else src
+        by_input[rel] = t
+        assert parts["vehicle"] == "synthetic"  # the fixtures' metadata
+        stamp = PurePosixPath(rel).name.split("_")[1]
+        assert parts["date"] == f"{stamp[:4]}-{stamp[4:6]}-{stamp[6:8]}"
+        assert set(t.column("design_id").to_pylist()) == {design}
+        assert set(t.column("springride_version").to_pylist()) == {springride.__version__}
+        assert len(set(t.column("input_identity").to_pylist())) == 1
+    assert sorted(by_input) == sorted(cli_reference)
+    for rel, t in by_input.items():
+        assert_table_matches_cli(t.drop_columns(EXTRA), cli_reference[rel])
+    return by_input
+
+
+def test_ray_pipeline_on_s3_then_rerun_skips(moto_server, cli_reference, tmp_path, capsys):
+    s3 = boto3.client("s3", endpoint_url=moto_server)
+    s3.create_bucket(Bucket="fleet")
+    for key, src in fleet_layout().items():
+        s3.upload_file(str(src), "fleet", key)
+    broken = FIXTURES.joinpath("rural.mcap").read_bytes()[:100_000]
+    s3.put_object(Bucket="fleet", Key="raw/car-9/broken.mcap", Body=broken)
+    s3.put_object(Bucket="fleet", Key="raw/notes.txt", Body=b"not a recording")
+    argv = ["s3://fleet/raw", "s3://fleet/results", "--endpoint-url", moto_server,
+            "--num-cpus", "2", "--json", *FLAGS]
+    assert fleet.main(argv) == 2  # the broken file failed, the others ran
+    import json
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    design = springride.design_id(segment=20, stiffness_n_per_mm=[14, 20, 26, 32])
+    assert summary["design"] == design
+    assert summary["analysed"] == 8 and summary["skipped"] == 0
+    assert [f["input"] for f in summary["failed"]] == ["raw/car-9/broken.mcap"]
+    assert "readable up to byte" in summary["failed"][0]["error"]
+    tables, etags = read_outputs_s3(s3, "fleet", "results/")
+    by_input = check_outputs(tables, cli_reference, design)
+    assert any(k.endswith("_settings.toml") for k in etags)
+    assert any("/_runs/" in k for k in etags)
+
+    # rerun: nothing recomputed, nothing rewritten
+    assert fleet.main(argv) == 2
+    again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert again["analysed"] == 0 and again["skipped"] == 8
+    _, etags2 = read_outputs_s3(s3, "fleet", "results/")
+    for k, e in etags.items():
+        if k.endswith(".parquet"):
+            assert etags2[k] == e
+
+    # a changed input (new content, new ETag) is recomputed and its old output replaced
+    changed = "raw/car-0/residential_20260101T080000Z_000.mcap"
+    s3.upload_file(str(FIXTURES / "rural.mcap"), "fleet", changed)
+    assert fleet.main(argv) == 2
+    third = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert third["analysed"] == 1 and third["skipped"] == 7
+    tables3, _ = read_outputs_s3(s3, "fleet", "results/")
+    assert len(tables3) == 8  # still one output per input
+    ref = dict(cli_reference)
+    ref[changed] = cli_json(copy_as(FIXTURES / "rural.mcap", tmp_path / PurePosixPath(changed).name),
+                            *FLAGS)
+    check_outputs(tables3, ref, design)
+    cli_reference = ref
+
+    # Table 2 of the fleet with DuckDB (the README's query) over the store's Parquet
+    local = tmp_path / "results"
+    for key, t in tables3.items():
+        p = local / key
+        p.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(t, p)
+    q = f"""
+        SELECT label, stiffness_n_per_mm,
+               sqrt(sum(aw_mps2 * aw_mps2 * samples) / sum(samples)) AS aw_mps2,
+               1 / sum(damage) AS blocks_to_failure
+        FROM read_parquet('{local}/**/*.parquet', hive_partitioning = true)
+        WHERE design = '{design}' AND evaluated
+        GROUP BY label, stiffness_n_per_mm ORDER BY label, stiffness_n_per_mm"""
+    got = duckdb.connect().execute(q).fetchall()
+    # reference: the same aggregation of the CLI's JSON in Python (sample-weighted a_w², Miner)
+    acc = {}
+    for rel, segs in cli_reference.items():
+        for s in segs:
+            for v in s["variants"]:
+                a = acc.setdefault((s["label"], v["stiffness_n_per_mm"]), [0.0, 0, 0.0])
+                a[0] += v["aw_mps2"] ** 2 * s["samples"]
+                a[1] += s["samples"]
+                a[2] += v["damage"]
+    want = [(k[0], k[1], math.sqrt(a[0] / a[1]), 1 / a[2]) for k, a in sorted(acc.items())]
+    labels = {r[0] for r in got}
+    assert len(got) == len(want) == len(labels) * 4
+    for g, w in zip(got, want):
+        assert g[:2] == w[:2]
+        assert g[2] == pytest.approx(w[2], rel=1e-12)
+        assert g[3] == pytest.approx(w[3], rel=1e-12)
+
+
+def test_dask_local_cluster_runs_the_same_tasks(tmp_path, cli_reference):
+    src = tmp_path / "in"
+    for key, f in list(fleet_layout().items())[:4]:
+        copy_as(f, src / key)
+    out = tmp_path / "out"
+    pl = fleet.plan(str(src), str(out), analysis_args=FLAGS)
+    assert len(pl.tasks) == 4
+    results = fleet.run_dask(pl.tasks)
+    assert all(r["ok"] for r in results), results
+    tables = {str(p.relative_to(out)): pq.read_table(p) for p in out.rglob("*.parquet")}
+    assert len(tables) == 4
+    for key, t in tables.items():
+        rel = str(PurePosixPath(t.column("input")[0].as_py()).relative_to(src))
+        assert_table_matches_cli(t.drop_columns(EXTRA), cli_reference[rel])
+        ident = t.column("input_identity")[0].as_py()
+        size = (src / rel).stat().st_size
+        assert ident.startswith(f"{size}:") and t.column("input_size_bytes")[0].as_py() == size
+    # the local-folder rerun skips them all
+    assert fleet.plan(str(src), str(out), analysis_args=FLAGS).tasks == []

@@ -1,0 +1,152 @@
+"""The Python package against the CLI: same numbers bit for bit, whatever the source form."""
+
+import io
+import json
+import threading
+
+import pyarrow.parquet as pq
+import pytest
+
+import springride
+from conftest import FIXTURES, assert_table_matches_cli, cli, cli_json, copy_as
+
+SETTINGS = [
+    ({}, []),
+    ({"segment": "whole"}, ["--segment", "whole"]),
+    ({"segment": 10, "stiffness_n_per_mm": [14, 20.5, 32]},
+     ["--segment", "10", "--stiffness-n-per-mm", "14,20.5,32"]),
+    ({"damping_ns_per_m": 1556.4, "residue": "repeat", "life_target_blocks": 1e5,
+      "preload": False},
+     ["--damping-ns-per-m", "1556.4", "--residue", "repeat", "--life-target-blocks", "1e5",
+      "--no-preload"]),
+]
+
+
+def test_version_is_the_cli_version():
+    assert cli("--version").stdout.split() == ["springride", springride.__version__]
+
+
+@pytest.mark.parametrize("overrides,flags", SETTINGS)
+@pytest.mark.parametrize("name", ["residential.mcap", "rural.mcap"])
+def test_analyze_equals_cli_json(name, overrides, flags):
+    path = FIXTURES / name
+    table = springride.analyze(path, **overrides)
+    assert_table_matches_cli(table, cli_json(path, *flags))
+
+
+def test_path_bytes_and_file_like_agree(fixture_files):
+    for path in fixture_files:
+        by_path = springride.analyze(str(path), segment=10)
+        data = path.read_bytes()
+        by_bytes = springride.analyze(data, label=path.stem, segment=10)
+        with open(path, "rb") as f:  # a real file: label from its name
+            by_file = springride.analyze(f, segment=10)
+        # a non-seekable stream read in small pieces (as an object-store body is)
+        class Trickle(io.RawIOBase):
+            def __init__(self, b):
+                self.b, self.pos = b, 0
+            def readable(self):
+                return True
+            def read(self, n=-1):
+                n = min(n if n >= 0 else len(self.b), 4093)
+                out = self.b[self.pos:self.pos + n]
+                self.pos += len(out)
+                return out
+        by_stream = springride.analyze(Trickle(data), label=path.stem, segment=10)
+        assert by_path.num_rows > 0
+        for t in (by_bytes, by_file, by_stream):
+            assert t.equals(by_path), path
+            assert t.schema.metadata[b"label"] == path.stem.encode()
+
+
+def test_recording_metadata_is_returned(fixture_files):
+    t = springride.analyze(fixture_files[1], segment="whole")
+    md = springride.recording_metadata(t)
+    assert md["road"] == "rural" and md["vehicle"] == "synthetic"
+    assert t.schema.metadata[b"sample_rate_hz"] == b"1000.0"
+
+
+def test_config_file_dict_and_overrides_agree(tmp_path, fixture_files):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[analysis]\nsegment = "fixed"\nsegment_s = 20.0\n'
+                   'stiffness_n_per_mm = [16.0, 24.0]\ndamping_ns_per_m = 1556.4\n')
+    path = fixture_files[0]
+    ref = cli_json(path, "--config", cfg)
+    by_file = springride.analyze(path, cfg)
+    by_dict = springride.analyze(path, {"segment": "fixed", "segment_s": 20,
+                                        "stiffness_n_per_mm": [16, 24],
+                                        "damping_ns_per_m": 1556.4})
+    by_kw = springride.analyze(path, segment=20, stiffness_n_per_mm=[16, 24],
+                               damping_ns_per_m=1556.4)
+    assert_table_matches_cli(by_file, ref)
+    assert by_dict.equals(by_file) and by_kw.equals(by_file)
+    assert springride.design_id(cfg) == springride.design_id(
+        segment=20, stiffness_n_per_mm=[16, 24], damping_ns_per_m=1556.4)
+    assert springride.design_id(cfg) != springride.design_id(segment=20)
+
+
+def test_csv_path_equals_cli(tmp_path):
+    src = FIXTURES / "csv/three_axis.csv"
+    table = springride.analyze(src, segment="whole")
+    assert_table_matches_cli(table, cli_json(src, "--segment", "whole"))
+
+
+def test_errors_name_the_problem(tmp_path, fixture_files):
+    with pytest.raises(springride.SpringrideError, match="not an MCAP"):
+        springride.analyze(b"hello world, not a recording")
+    with pytest.raises(springride.SpringrideError, match="stiffness"):
+        springride.analyze(fixture_files[0], stiffness_n_per_mm="14:x:2")
+    with pytest.raises(springride.SpringrideError, match="unknown field"):
+        springride.analyze(fixture_files[0], {"no_such_key": 1})
+    data = fixture_files[0].read_bytes()
+    with pytest.raises(springride.SpringrideError, match="readable up to byte"):
+        springride.analyze(data[: len(data) // 2])
+    with pytest.raises(springride.SpringrideError, match="readable up to byte"):
+        springride.analyze(io.BytesIO(data[: len(data) // 2]))
+
+
+def test_inspect_equals_cli(fixture_files):
+    for path in fixture_files:
+        ref = json.loads(cli("inspect", "--json", path).stdout)[0]
+        assert springride.inspect(path) == ref
+        from_bytes = springride.inspect(path.read_bytes())
+        assert {k: v for k, v in from_bytes.items() if k != "path"} == {
+            k: v for k, v in ref.items() if k != "path"}
+
+
+def test_threads_analyze_concurrently_with_the_same_results(fixture_files):
+    """The GIL is released while Rust runs: threads can run analyses side by side (and get
+    the single-threaded results)."""
+    ref = {p: springride.analyze(p, segment=10) for p in fixture_files}
+    out = {}
+    threads = [threading.Thread(target=lambda p=p: out.__setitem__(p, springride.analyze(p, segment=10)))
+               for p in fixture_files]
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+    assert all(out[p].equals(ref[p]) for p in fixture_files)
+
+
+def test_cli_parquet_is_the_same_table(tmp_path, fixture_files):
+    import duckdb
+    import polars as pl
+
+    path = copy_as(fixture_files[0], tmp_path / "in" / "residential.mcap")
+    out = tmp_path / "out"
+    cli("analyze", path, "--segment", "10", "--format", "parquet", "--out", out)
+    t = pq.read_table(out / "results.parquet")
+    py = springride.analyze(path, segment=10)
+    assert t.equals(py.replace_schema_metadata(None)), (t.schema, py.schema)
+    assert_table_matches_cli(t, cli_json(path, "--segment", "10"))
+    # readable by DuckDB and Polars, same numbers
+    con = duckdb.connect()
+    rows = con.execute(
+        f"SELECT segment, stiffness_n_per_mm, aw_mps2, blocks_to_failure FROM "
+        f"read_parquet('{out / 'results.parquet'}') ORDER BY segment, stiffness_n_per_mm"
+    ).fetchall()
+    ref = sorted(zip(*(py.column(c).to_pylist() for c in
+                       ("segment", "stiffness_n_per_mm", "aw_mps2", "blocks_to_failure"))))
+    assert rows == ref
+    df = pl.read_parquet(out / "results.parquet")
+    assert df.height == py.num_rows and df["damage"].to_list() == py.column("damage").to_pylist()
+    with pytest.raises(AssertionError):  # parquet needs --out
+        cli("analyze", path, "--format", "parquet")
