@@ -14,12 +14,13 @@ use pyo3::prelude::*;
 use pyo3::pybacked::PyBackedBytes;
 use pyo3::types::PyBytes;
 
-use springride::commands::analyze::{analyze_events, input_label, AnalysisFlags};
+use springride::commands::analyze::{analyze_events, input_label};
+use springride::commands::shared::AnalysisFlags;
 use springride::config::{AnalysisConfig, Config};
-use springride::record::{inspect_file, read_events_from, read_events_from_seekable};
-use springride::report::table::{ipc_stream, segments_batch};
-use springride::segment::read_segments_file;
-use springride::source::replay::{open_file, EventIter, ReplayOptions};
+use springride::evaluate::report::table::{ipc_stream, segments_batch};
+use springride::evaluate::segment::read_segments_file;
+use springride::recording::{inspect_file, read_events_from, read_events_from_seekable};
+use springride::sources::replay::{open_file, EventIter, ReplayOptions};
 
 create_exception!(
     _native,
@@ -169,7 +170,7 @@ fn analyze(
             Some(p) => Some(read_segments_file(p)?),
             None => None,
         };
-        let opts = ReplayOptions::from_config(&cfg);
+        let opts = cfg.replay_options();
         let events = open_source(src, &name, &opts)?;
         let a = analyze_events(&cfg, specs, &label, events)?;
         let ipc = ipc_stream(&segments_batch(&a.segments)?)?;

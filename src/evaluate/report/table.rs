@@ -21,8 +21,8 @@ use arrow_schema::{ArrowError, Field, Schema};
 use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::Value;
 
-use crate::pipeline::SegmentReport;
-use crate::report::segment_json;
+use super::segment_json;
+use crate::evaluate::evaluator::SegmentReport;
 
 /// Errors writing the table.
 #[derive(Debug, thiserror::Error)]
