@@ -158,6 +158,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         write("results.jsonl", String::from_utf8(jsonl)?)?;
         write("table2.csv", report::table2_csv(&summary))?;
         write("segments.csv", report::segments_csv(&segments))?;
+        #[cfg(not(feature = "parquet"))]
+        if args.format == Format::Parquet {
+            bail!("this springride was built without the `parquet` feature");
+        }
+        #[cfg(feature = "parquet")]
         if args.format == Format::Parquet {
             let p = dir.join("results.parquet");
             let file = std::fs::File::create(&p)

@@ -1148,6 +1148,57 @@ mod tests {
         }
     }
 
+    /// Events of `bytes` through the stream readers: a plain `Read` (dribbled in small reads)
+    /// and a `Read + Seek` (in memory).
+    fn stream_events(bytes: &[u8]) -> [Vec<Result<RecordedEvent, String>>; 2] {
+        /// A reader that returns at most 7 bytes per call, as a network stream may.
+        struct Dribble(std::io::Cursor<Vec<u8>>);
+        impl Read for Dribble {
+            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+                let n = buf.len().min(7);
+                self.0.read(&mut buf[..n])
+            }
+        }
+        let plain = read_events_from(Dribble(std::io::Cursor::new(bytes.to_vec())), "s.mcap");
+        let seek = read_events_from_seekable(std::io::Cursor::new(bytes.to_vec()), "s.mcap");
+        [plain, seek].map(|r| match r {
+            Ok(r) => comparable(r.collect()),
+            Err(e) => comparable(vec![Err(e)]),
+        })
+    }
+
+    #[test]
+    fn stream_readers_give_the_file_readers_events_and_truncation_offsets() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path(), ChunkCompression::Zstd);
+        let bytes = std::fs::read(&path).unwrap();
+        let file_md = {
+            let mut r = read_events(&path).unwrap();
+            r.by_ref().for_each(drop);
+            r.metadata().to_vec()
+        };
+        assert!(file_md.iter().any(|m| m.name == "springride"), "metadata kept");
+        for n in [bytes.len(), bytes.len() - 1, bytes.len() * 2 / 3, bytes.len() / 3, 9] {
+            let cut = dir.path().join("cut.mcap");
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            let want = comparable(read_events(&cut).unwrap().collect());
+            let [plain, seek] = stream_events(&bytes[..n]);
+            assert_eq!(seek, want, "seekable, cut at {n}");
+            // A plain stream does not know the length: a truncation names the bytes read.
+            let same_but_len = |a: &[Result<RecordedEvent, String>]| -> Vec<Result<RecordedEvent, String>> {
+                a.iter()
+                    .map(|e| e.clone().map_err(|m| m.split(" of ").next().unwrap_or("").to_string()))
+                    .collect()
+            };
+            assert_eq!(same_but_len(&plain), same_but_len(&want), "stream, cut at {n}");
+        }
+        let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
+        r.by_ref().for_each(drop);
+        assert_eq!(r.metadata(), &file_md[..]);
+        let e = read_events_from(&b"not an mcap file"[..], "x.mcap").err().unwrap();
+        assert!(matches!(e, RecordError::NotMcap { .. }), "{e}");
+    }
+
     #[test]
     fn fast_reader_matches_message_reader_on_every_chunk_layout() {
         let dir = tempfile::tempdir().unwrap();

@@ -29,6 +29,7 @@ use crate::evaluate::evaluator::SegmentReport;
 pub enum TableError {
     #[error("building the Arrow table: {0}")]
     Arrow(#[from] ArrowError),
+    #[cfg(feature = "parquet")]
     #[error("writing Parquet: {0}")]
     Parquet(#[from] parquet::errors::ParquetError),
 }
@@ -270,6 +271,7 @@ fn column_array(values: &[Option<&Value>]) -> ArrayRef {
 }
 
 /// Write `batch` as one Parquet file (Snappy-compressed pages).
+#[cfg(feature = "parquet")]
 pub fn write_parquet(w: impl Write + Send, batch: &RecordBatch) -> Result<(), TableError> {
     let props = parquet::file::properties::WriterProperties::builder()
         .set_compression(parquet::basic::Compression::SNAPPY)
