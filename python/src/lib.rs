@@ -62,8 +62,7 @@ fn build_config(
     };
     let o = Overrides::try_parse_from(&args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
     o.flags.apply(&mut cfg.analysis)?;
-    cfg.validate()
-        .context("after applying the overrides")?;
+    cfg.validate().context("after applying the overrides")?;
     Ok(cfg)
 }
 

@@ -165,8 +165,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         #[cfg(feature = "parquet")]
         if args.format == Format::Parquet {
             let p = dir.join("results.parquet");
-            let file = std::fs::File::create(&p)
-                .with_context(|| format!("creating {}", p.display()))?;
+            let file =
+                std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?;
             let batch = report::table::segments_batch(&segments)?;
             report::table::write_parquet(std::io::BufWriter::new(file), &batch)
                 .with_context(|| format!("writing {}", p.display()))?;

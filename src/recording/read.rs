@@ -818,7 +818,11 @@ impl EventReader {
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
     let file = open_past_magic(path)?;
     let file_len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
-    Ok(EventReader::new(path.to_path_buf(), Input::File(file), file_len))
+    Ok(EventReader::new(
+        path.to_path_buf(),
+        Input::File(file),
+        file_len,
+    ))
 }
 
 /// [`read_events`] on any byte stream, read once front to back (an object-store response, a
@@ -873,13 +877,13 @@ impl EventReader {
             path,
             file: BufReader::with_capacity(READ_BUF, input),
             offset: 8,
-        file_len,
-        record: Vec::new(),
-        chunk: Vec::new(),
-        pos: 0,
-        chunk_offset: 8,
-        zstd: None,
-        channels: ChannelAccumulator::default(),
+            file_len,
+            record: Vec::new(),
+            chunk: Vec::new(),
+            pos: 0,
+            chunk_offset: 8,
+            zstd: None,
+            channels: ChannelAccumulator::default(),
             kinds: Vec::new(),
             skipped: 0,
             done: false,
@@ -1177,25 +1181,44 @@ mod tests {
             r.by_ref().for_each(drop);
             r.metadata().to_vec()
         };
-        assert!(file_md.iter().any(|m| m.name == "springride"), "metadata kept");
-        for n in [bytes.len(), bytes.len() - 1, bytes.len() * 2 / 3, bytes.len() / 3, 9] {
+        assert!(
+            file_md.iter().any(|m| m.name == "springride"),
+            "metadata kept"
+        );
+        for n in [
+            bytes.len(),
+            bytes.len() - 1,
+            bytes.len() * 2 / 3,
+            bytes.len() / 3,
+            9,
+        ] {
             let cut = dir.path().join("cut.mcap");
             std::fs::write(&cut, &bytes[..n]).unwrap();
             let want = comparable(read_events(&cut).unwrap().collect());
             let [plain, seek] = stream_events(&bytes[..n]);
             assert_eq!(seek, want, "seekable, cut at {n}");
             // A plain stream does not know the length: a truncation names the bytes read.
-            let same_but_len = |a: &[Result<RecordedEvent, String>]| -> Vec<Result<RecordedEvent, String>> {
-                a.iter()
-                    .map(|e| e.clone().map_err(|m| m.split(" of ").next().unwrap_or("").to_string()))
-                    .collect()
-            };
-            assert_eq!(same_but_len(&plain), same_but_len(&want), "stream, cut at {n}");
+            let same_but_len =
+                |a: &[Result<RecordedEvent, String>]| -> Vec<Result<RecordedEvent, String>> {
+                    a.iter()
+                        .map(|e| {
+                            e.clone()
+                                .map_err(|m| m.split(" of ").next().unwrap_or("").to_string())
+                        })
+                        .collect()
+                };
+            assert_eq!(
+                same_but_len(&plain),
+                same_but_len(&want),
+                "stream, cut at {n}"
+            );
         }
         let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
         r.by_ref().for_each(drop);
         assert_eq!(r.metadata(), &file_md[..]);
-        let e = read_events_from(&b"not an mcap file"[..], "x.mcap").err().unwrap();
+        let e = read_events_from(&b"not an mcap file"[..], "x.mcap")
+            .err()
+            .unwrap();
         assert!(matches!(e, RecordError::NotMcap { .. }), "{e}");
     }
 

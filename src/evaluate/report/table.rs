@@ -215,23 +215,33 @@ fn column_array(values: &[Option<&Value>]) -> ArrayRef {
     }
     if all(Value::is_u64) {
         let mut b = UInt64Builder::new();
-        values.iter().for_each(|v| b.append_option(v.and_then(|v| v.as_u64())));
+        values
+            .iter()
+            .for_each(|v| b.append_option(v.and_then(|v| v.as_u64())));
         Arc::new(b.finish())
     } else if all(Value::is_i64) {
         let mut b = Int64Builder::new();
-        values.iter().for_each(|v| b.append_option(v.and_then(|v| v.as_i64())));
+        values
+            .iter()
+            .for_each(|v| b.append_option(v.and_then(|v| v.as_i64())));
         Arc::new(b.finish())
     } else if all(Value::is_number) {
         let mut b = Float64Builder::new();
-        values.iter().for_each(|v| b.append_option(v.and_then(|v| v.as_f64())));
+        values
+            .iter()
+            .for_each(|v| b.append_option(v.and_then(|v| v.as_f64())));
         Arc::new(b.finish())
     } else if all(Value::is_boolean) {
         let mut b = BooleanBuilder::new();
-        values.iter().for_each(|v| b.append_option(v.and_then(|v| v.as_bool())));
+        values
+            .iter()
+            .for_each(|v| b.append_option(v.and_then(|v| v.as_bool())));
         Arc::new(b.finish())
     } else if all(Value::is_string) {
         let mut b = StringBuilder::new();
-        values.iter().for_each(|v| b.append_option(v.and_then(|v| v.as_str())));
+        values
+            .iter()
+            .for_each(|v| b.append_option(v.and_then(|v| v.as_str())));
         Arc::new(b.finish())
     } else if all(|v| v.as_array().is_some_and(|a| a.iter().all(Value::is_string))) {
         let mut b = ListBuilder::new(StringBuilder::new());
@@ -300,8 +310,8 @@ mod tests {
 
     #[test]
     fn keys_keep_the_text_order_and_nesting() {
-        let k: Keys = serde_json::from_str(r#"{"b":1,"a":{"z":1,"y":[1,2]},"c":[{"q":1,"p":2}]}"#)
-            .unwrap();
+        let k: Keys =
+            serde_json::from_str(r#"{"b":1,"a":{"z":1,"y":[1,2]},"c":[{"q":1,"p":2}]}"#).unwrap();
         let names = |k: &Keys| -> Vec<String> { k.keys.iter().map(|(n, _)| n.clone()).collect() };
         assert_eq!(names(&k), ["b", "a", "c"]);
         assert!(k.keys[1].1.object && !k.keys[2].1.object);
