@@ -10,7 +10,6 @@
 //! arrays of numbers or strings → List of Float64 or Utf8, deeper objects → their JSON text.
 //! A segment that was not evaluated (too short) gives one row with null variant columns.
 
-use std::io::Write;
 use std::sync::Arc;
 
 use arrow_array::builder::{
@@ -282,7 +281,7 @@ fn column_array(values: &[Option<&Value>]) -> ArrayRef {
 
 /// Write `batch` as one Parquet file (Snappy-compressed pages).
 #[cfg(feature = "parquet")]
-pub fn write_parquet(w: impl Write + Send, batch: &RecordBatch) -> Result<(), TableError> {
+pub fn write_parquet(w: impl std::io::Write + Send, batch: &RecordBatch) -> Result<(), TableError> {
     let props = parquet::file::properties::WriterProperties::builder()
         .set_compression(parquet::basic::Compression::SNAPPY)
         .build();
