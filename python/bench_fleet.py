@@ -1,7 +1,7 @@
 """Fleet pipeline throughput on this machine: N one-hour recordings in a loopback S3 store
 (moto), the pipeline serially in one process (one core) and on Ray local with all CPUs.
 
-    python python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64] [--serial-files 16]
+    python -P python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64] [--serial-files 16]
 
 Prints files/s, recorded hours per wall second and the real-time factor per core, including
 the reads from the store (the moto server runs in this process and takes CPU too). Not a test:
