@@ -43,6 +43,8 @@ pub struct Config {
     pub source: SourceConfig,
     pub recorder: RecorderConfig,
     pub analysis: AnalysisConfig,
+    /// `[live]`: the Foxglove live view (off by default) and the metrics interval.
+    pub live: crate::live::LiveConfig,
 }
 
 /// Who and where: written into every recording's metadata and its file names.
@@ -166,6 +168,10 @@ impl Config {
                         "needs at least one file",
                     ));
                 }
+                // The signal definition that decodes candump logs.
+                if let Some(can) = &self.source.can {
+                    can.validate()?;
+                }
                 if !(r.speed.is_finite() && r.speed >= 0.0) {
                     return Err(ConfigError::new(
                         "source.replay.speed",
@@ -190,6 +196,7 @@ impl Config {
             }
         }
         self.recorder.validate()?;
+        self.live.validate()?;
         self.analysis.validate()
     }
 }
@@ -212,6 +219,49 @@ mod tests {
         assert_eq!(cfg.source.kind, SourceKind::Synthetic);
         assert_eq!(cfg.analysis.stiffness_n_per_mm.len(), 10);
         assert_eq!(cfg.analysis.stiffness_n_per_mm[9], 32.0);
+        assert_eq!(cfg.analysis.damping_ns_per_m, vec![1556.4]);
+    }
+
+    #[test]
+    fn damper_is_one_number_or_a_list_and_the_grid_is_damper_major() {
+        let one = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = 15564.0\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert_eq!(one.analysis.damping_ns_per_m, vec![15564.0]);
+        let cfg = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = [1000, 2000]\nstiffness_n_per_mm = [14, 20, 32]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let v = cfg.analysis.variants();
+        let kc: Vec<(f64, f64)> = v
+            .iter()
+            .map(|p| (p.stiffness_n_per_mm, p.damping_ns_per_m))
+            .collect();
+        assert_eq!(
+            kc,
+            [
+                (14., 1000.),
+                (20., 1000.),
+                (32., 1000.),
+                (14., 2000.),
+                (20., 2000.),
+                (32., 2000.)
+            ]
+        );
+        let e = Config::from_toml(
+            "[analysis]\ndamping_ns_per_m = [1000, -1]\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("analysis.damping_ns_per_m[1]"), "{e}");
+        let e = Config::from_toml("[analysis]\ntravel_limit_mm = 0\n", Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("analysis.travel_limit_mm"), "{e}");
     }
 
     #[test]

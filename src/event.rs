@@ -1,13 +1,21 @@
 //! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`]
 //! (wrapped in a [`SourceEvent`]) and the gap detectors every source shares.
 //!
-//! Bottom layer: imports nothing else of the crate.
+//! Bottom layer: imports only the generated schema ([`crate::proto`]) for the kinds' names.
+
+use crate::proto::DiagnosticKindName;
+
+/// Default data-time origin of files with no clock of their own — `synth` recordings
+/// (`--start`) and replayed CSV files: 2026-01-01T00:00:00Z, in ns since the Unix epoch. Fixed
+/// so that files stay reproducible; non-zero so that Foxglove places them on a real date.
+pub const DEFAULT_START_NS: i64 = 1_767_225_600_000_000_000;
 
 /// One accelerometer reading from the lower control arm.
 ///
 /// Times: `daq_time_us` is the DAQ's own clock when the device sends one
 /// (serial binary/ASCII frames carry it; CAN frames usually do not);
-/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception;
+/// `host_time_ns` is host wall-clock (UNIX epoch, ns) at reception — the sample's *data time*,
+/// its MCAP `log_time` (`synth`: start epoch + sample time; replays keep the recording's);
 /// `mono_time_ns` is host monotonic time (ns since an arbitrary origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -98,24 +106,48 @@ pub enum DiagnosticKind {
     QueueDrop { count: u64 },
     /// Recording stopped: free disk space below the configured floor.
     DiskFloor { free_bytes: u64 },
+    /// A replayed file ends early: readable up to byte `valid_end` of `file_len`.
+    Truncated { valid_end: u64, file_len: u64 },
+    /// A chunk of a replayed file (at byte `offset`) failed its CRC or did not decompress:
+    /// its messages, log time `start_ns..=end_ns` (0 when unknown), are lost.
+    CorruptChunk {
+        offset: u64,
+        start_ns: u64,
+        end_ns: u64,
+    },
+    /// A replayed text row (CSV) or line (candump) that did not parse: counted and skipped.
+    BadRow,
+    /// A decoded value outside its declared range (CAN: the DBC `[min|max]`); the sample is
+    /// recorded.
+    OutOfRange,
     /// Anything else worth keeping in the recording.
     Other,
 }
 
 impl DiagnosticKind {
-    /// Stable short name used in MCAP diagnostics and reports.
+    /// Stable short name used in MCAP diagnostics and reports: the value name of the schema's
+    /// `DiagnosticKindName` (`proto/springride.proto`).
     pub fn name(&self) -> &'static str {
+        self.schema_name().as_str_name()
+    }
+
+    /// The schema's name of this kind.
+    pub fn schema_name(&self) -> DiagnosticKindName {
         match self {
-            DiagnosticKind::Gap { .. } => "gap",
-            DiagnosticKind::CrcError => "crc_error",
-            DiagnosticKind::FramingError => "framing_error",
-            DiagnosticKind::Connected => "connected",
-            DiagnosticKind::Disconnected => "disconnected",
-            DiagnosticKind::Reconnected { .. } => "reconnected",
-            DiagnosticKind::CanError { .. } => "can_error",
-            DiagnosticKind::QueueDrop { .. } => "queue_drop",
-            DiagnosticKind::DiskFloor { .. } => "disk_floor",
-            DiagnosticKind::Other => "other",
+            DiagnosticKind::Gap { .. } => DiagnosticKindName::Gap,
+            DiagnosticKind::CrcError => DiagnosticKindName::CrcError,
+            DiagnosticKind::FramingError => DiagnosticKindName::FramingError,
+            DiagnosticKind::Connected => DiagnosticKindName::Connected,
+            DiagnosticKind::Disconnected => DiagnosticKindName::Disconnected,
+            DiagnosticKind::Reconnected { .. } => DiagnosticKindName::Reconnected,
+            DiagnosticKind::CanError { .. } => DiagnosticKindName::CanError,
+            DiagnosticKind::QueueDrop { .. } => DiagnosticKindName::QueueDrop,
+            DiagnosticKind::DiskFloor { .. } => DiagnosticKindName::DiskFloor,
+            DiagnosticKind::Truncated { .. } => DiagnosticKindName::Truncated,
+            DiagnosticKind::CorruptChunk { .. } => DiagnosticKindName::CorruptChunk,
+            DiagnosticKind::BadRow => DiagnosticKindName::BadRow,
+            DiagnosticKind::OutOfRange => DiagnosticKindName::OutOfRange,
+            DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }
 }

@@ -2,13 +2,14 @@
 //!
 //! Layers (see `ARCHITECTURE.md`); a module imports only modules of a lower layer:
 //!
-//! 0. [`event`] (samples, markers, diagnostics, gap detection), [`clock`] (host time),
-//!    [`field_error`] (a config error naming its field), and the pure core
+//! 0. [`proto`] (the recording schema's generated code), [`event`] (samples, markers,
+//!    diagnostics, gap detection), [`clock`] (host time), [`field_error`] (a config error
+//!    naming its field), and the pure core
 //!    (`springride-core`: [`quarter_car`], [`iso2631`], [`rainflow`], [`strain_life`],
 //!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], …).
 //! 1. [`codec`] (sans-IO decoders) and [`recording`] (MCAP writer, reader, inspect, recover).
-//! 2. [`sources`] (serial, SocketCAN, replay, synthetic) and [`evaluate`] (segmenter,
-//!    evaluator, reports).
+//! 2. [`sources`] (serial, SocketCAN, replay, synthetic), [`evaluate`] (segmenter,
+//!    evaluator, reports) and [`live`] (the Foxglove live view).
 //! 3. [`config`] (the TOML file, embedding each layer's own config type).
 //! 4. [`commands`] (the CLI's subcommands).
 
@@ -22,11 +23,15 @@ pub use springride_core::{
 pub mod clock;
 pub mod event;
 pub mod field_error;
+pub mod proto;
 // Layer 1.
 pub mod codec;
+pub mod export;
+pub mod model_file;
 pub mod recording;
 // Layer 2.
 pub mod evaluate;
+pub mod live;
 pub mod sources;
 // Layer 3.
 pub mod config;

@@ -29,6 +29,8 @@ enum Command {
     Synth(commands::synth::Args),
     /// Show channels, counts, time range, sample rate and gaps of MCAP files (truncated too).
     Inspect(commands::inspect::Args),
+    /// Write recordings as ASAM MDF4 (raw + per-segment results) or as the CSV `analyze` reads.
+    Export(commands::export::Args),
     /// Rewrite a truncated MCAP file as a valid one.
     Recover(commands::recover::Args),
     /// Check a config file and exit (for systemd ExecStartPre).
@@ -41,12 +43,16 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Run(_)) {
+        quiet_broken_pipe();
+    }
     init_logging(&cli.log);
     let result = match cli.command {
         Command::Run(a) => commands::run::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Synth(a) => commands::synth::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
+        Command::Export(a) => commands::export::run(a),
         Command::Recover(a) => commands::recover::run(a),
         Command::Validate(a) => commands::validate::run(a),
         Command::Train(a) => commands::train::run(a),
@@ -55,9 +61,19 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", commands::error_report(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// A closed stdout (`springride inspect FILE | head -1`) ends a one-shot command quietly, as
+/// for any Unix filter: the default SIGPIPE action (Rust ignores it, so `println!` would panic
+/// on EPIPE). Not for `run`: the daemon must not die on a peer's broken socket.
+fn quiet_broken_pipe() {
+    // SAFETY: resetting a signal disposition to its default, before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
@@ -72,7 +88,12 @@ fn init_logging(filter: &str) {
     match journald {
         Some(layer) => registry.with(layer).init(),
         None => registry
-            .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+            .with(
+                tracing_subscriber::fmt::layer()
+                    .with_writer(std::io::stderr)
+                    // No colour codes when stderr is a file or a pipe.
+                    .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
+            )
             .init(),
     }
 }

@@ -42,12 +42,13 @@ fn err(e: anyhow::Error) -> PyErr {
 }
 
 /// The config: a TOML file, or the keys of `[analysis]` as JSON (from a dict), then the
-/// overrides as CLI arguments; validated once, as `analyze` validates it.
+/// overrides as CLI arguments; validated once, as `analyze` validates it. Also the flags that
+/// are not settings (`--strict`, `--force-sample-rate`).
 fn build_config(
     config_path: Option<PathBuf>,
     analysis_json: Option<String>,
     args: Vec<String>,
-) -> anyhow::Result<Config> {
+) -> anyhow::Result<(Config, AnalysisFlags)> {
     let mut cfg = match (config_path, analysis_json) {
         (Some(p), _) => Config::load(&p)?,
         (None, Some(j)) => {
@@ -63,7 +64,7 @@ fn build_config(
     let o = Overrides::try_parse_from(&args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
     o.flags.apply(&mut cfg.analysis)?;
     cfg.validate().context("after applying the overrides")?;
-    Ok(cfg)
+    Ok((cfg, o.flags))
 }
 
 /// A Python binary file-like object as a `Read`: each read takes the GIL for one `read(n)`.
@@ -123,14 +124,14 @@ fn open_source(source: Source, name: &str, opts: &ReplayOptions) -> anyhow::Resu
     let path = PathBuf::from(name);
     Ok(match source {
         Source::Path(p) => open_file(&p, opts)?,
-        Source::Bytes(b) => EventIter::Mcap {
-            reader: read_events_from_seekable(Cursor::new(b), &path)?,
-            path,
-        },
-        Source::Stream(obj) => EventIter::Mcap {
-            reader: read_events_from(PyReader(obj), &path)?,
-            path,
-        },
+        Source::Bytes(b) => {
+            let reader = read_events_from_seekable(Cursor::new(b), &path)?;
+            EventIter::from_mcap(path, reader, opts)
+        }
+        Source::Stream(obj) => {
+            let reader = read_events_from(PyReader(obj), &path)?;
+            EventIter::from_mcap(path, reader, opts)
+        }
     })
 }
 
@@ -164,14 +165,15 @@ fn analyze(
         _ => format!("<{label}>"),
     };
     let result = py.detach(move || -> anyhow::Result<_> {
-        let cfg = build_config(config_path, analysis_json, args)?;
+        let (cfg, flags) = build_config(config_path, analysis_json, args)?;
         let specs = match segments.as_ref().or(cfg.analysis.segments_file.as_ref()) {
             Some(p) => Some(read_segments_file(p)?),
             None => None,
         };
-        let opts = cfg.replay_options();
+        let mut opts = cfg.replay_options();
+        opts.strict = flags.strict;
         let events = open_source(src, &name, &opts)?;
-        let a = analyze_events(&cfg, specs, &label, events)?;
+        let a = analyze_events(&cfg, specs, &label, events, flags.force_sample_rate)?;
         let ipc = ipc_stream(&segments_batch(&a.segments)?)?;
         Ok((ipc, label, a.sample_rate_hz, a.metadata))
     });
@@ -190,7 +192,7 @@ fn settings(
     args: Vec<String>,
 ) -> PyResult<String> {
     py.detach(move || {
-        let cfg = build_config(config_path, analysis_json, args)?;
+        let (cfg, _) = build_config(config_path, analysis_json, args)?;
         toml::to_string(&cfg.analysis).context("serialising the settings")
     })
     .map_err(err)

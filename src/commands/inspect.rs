@@ -3,12 +3,13 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
-
 use crate::recording::{inspect_file, FileReport};
 
 /// Arguments of `springride inspect`.
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = "Examples (one command per line):
+  springride inspect fixtures/residential.mcap
+  springride inspect --json recordings/*.mcap > inspect.json")]
 pub struct Args {
     /// MCAP files to inspect.
     #[arg(required = true)]
@@ -20,16 +21,32 @@ pub struct Args {
 
 fn print_text(r: &FileReport) {
     println!("{}", r.path.display());
-    if r.complete {
-        println!("  status: complete ({} bytes)", r.file_len);
-    } else {
-        println!(
-            "  status: TRUNCATED: readable up to byte {} of {}",
-            r.valid_end, r.file_len
-        );
-        if let Some(e) = &r.read_error {
-            println!("  read stopped: {e}");
+    match r.status.as_str() {
+        "complete" => println!("  status: complete ({} bytes)", r.file_len),
+        "not_closed" => println!(
+            "  status: NOT CLOSED: the recorder stopped without finalising (killed or power \
+             loss); valid and readable up to its last flush ({} bytes); `springride recover` \
+             writes a finalised copy",
+            r.file_len
+        ),
+        "damaged" => println!(
+            "  status: DAMAGED: {} part(s) could not be read (listed below); readable up to byte {} of {}",
+            r.damage.len(),
+            r.valid_end,
+            r.file_len
+        ),
+        _ => {
+            println!(
+                "  status: TRUNCATED: readable up to byte {} of {}",
+                r.valid_end, r.file_len
+            );
         }
+    }
+    for d in &r.damage {
+        println!("  lost: {d}");
+    }
+    if let Some(e) = &r.read_error {
+        println!("  read stopped: {e}");
     }
     println!("  channels:");
     for c in &r.channels {
@@ -73,7 +90,7 @@ fn print_text(r: &FileReport) {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut reports = Vec::new();
     for f in &args.files {
-        let r = inspect_file(f).with_context(|| format!("inspecting {}", f.display()))?;
+        let r = inspect_file(f)?;
         if !args.json {
             print_text(&r);
         }

@@ -5,6 +5,11 @@
 //! systemd integration (`Type=notify`): `READY=1` once the source reports its input open,
 //! `WATCHDOG=1` pings only while samples flow, `STOPPING=1` on SIGTERM/SIGINT, after which the
 //! open segment is evaluated and the MCAP file finalised with its summary and indexes.
+//!
+//! With `--live ADDR` (or `[live] bind`), a Foxglove WebSocket server ([`crate::live`]) shows
+//! the drive as it is recorded; it stops with the daemon. Running per-variant metrics
+//! ([`Evaluator::snapshot`]) go to `/live/metrics` in the recording (and live) every
+//! `[live] metrics_interval_s` of data time.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -16,22 +21,27 @@ use sd_notify::NotifyState;
 use tokio::sync::mpsc;
 
 use super::shared::{load_config, load_model, AnalysisFlags};
-use crate::clock::{Clock, SystemClock};
+use crate::clock::{SharedClock, SystemClock};
 use crate::config::{Config, SourceKind};
-use crate::evaluate::evaluator::Evaluator;
+use crate::evaluate::evaluator::{Evaluator, RunningSnapshot};
 use crate::evaluate::report;
 use crate::event::{DiagnosticKind, SourceEvent};
+use crate::live::LiveServer;
 use crate::recording::TaskOptions;
 use crate::recording::{RecorderHandle, RecorderTask};
-use crate::sources::replay::{estimate_sample_rate_hz, ReplayOptions};
+use crate::sources::replay::{resolve_sample_rate_hz, ReplayOptions, RATE_TOLERANCE};
 use crate::sources::{self, Shutdown, SourceContext};
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  \
-    springride run                                   # synthetic road, real time, ./recordings\n  \
-    springride run --config /etc/springride/serial.toml\n  \
-    springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec")]
+#[command(after_long_help = "Examples (one command per line):
+  springride run
+  springride run --config /etc/springride/serial.toml
+  springride run --config config/replay.toml --duration 60 --output-dir /tmp/rec
+  springride run --live 127.0.0.1:8765
+
+With no config: the synthetic residential road at real-time pace, recorded into ./recordings,
+analysed in 60 s segments. With --live, watch it in Foxglove: ws://127.0.0.1:8765.")]
 pub struct Args {
     /// Config file (TOML; see config/*.toml). Without it: the embedded synthetic default.
     #[arg(long, value_name = "FILE")]
@@ -42,6 +52,9 @@ pub struct Args {
     /// Stop after this many seconds (default: until SIGTERM/SIGINT or the source ends).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
+    /// Serve a Foxglove live view on IP:PORT (overrides `[live] bind`; port 0 = any free port).
+    #[arg(long, value_name = "IP:PORT")]
+    pub live: Option<String>,
     #[command(flatten)]
     pub flags: AnalysisFlags,
 }
@@ -51,6 +64,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = load_config(args.config.as_deref(), &args.flags)?;
     if let Some(dir) = &args.output_dir {
         cfg.recorder.output_dir = dir.clone();
+    }
+    if let Some(addr) = &args.live {
+        cfg.live.bind = Some(addr.clone());
+        cfg.live.validate().context("--live")?;
     }
     // One name for the vehicle: `[vehicle] name` names the recording files.
     cfg.recorder.vehicle = cfg.vehicle.name.clone();
@@ -68,23 +85,63 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("starting the tokio runtime")?;
-    rt.block_on(daemon(cfg, config_text, args.duration))
+    rt.block_on(daemon(
+        cfg,
+        config_text,
+        args.duration,
+        args.flags.force_sample_rate,
+    ))
 }
 
-/// The sample rate the evaluator is built for.
-fn model_sample_rate_hz(cfg: &Config) -> anyhow::Result<f64> {
-    if let Some(fs) = cfg.analysis.sample_rate_hz {
-        return Ok(fs);
-    }
-    Ok(match cfg.source.kind {
-        SourceKind::Synthetic => cfg.source.synthetic.sample_rate_hz,
+/// The sample rate the evaluator is built for: the source's (configured for live DAQs and the
+/// synthetic road, measured for replayed files). A given `analysis.sample_rate_hz` /
+/// `--sample-rate-hz` must agree with it within 1 % unless `force`.
+pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
+    let given = cfg.analysis.sample_rate_hz;
+    let (source_fs, what) = match cfg.source.kind {
+        SourceKind::Synthetic => (
+            cfg.source.synthetic.sample_rate_hz,
+            "source.synthetic.sample_rate_hz",
+        ),
         SourceKind::Replay => {
             let r = cfg.source.replay.as_ref().context("[source.replay]")?;
-            estimate_sample_rate_hz(&r.files[0], &cfg.replay_options())?
+            let opts = cfg.replay_options();
+            let given = r.sample_rate_hz.or(given);
+            return Ok(resolve_sample_rate_hz(&r.files[0], &opts, given, force)?);
         }
-        // Live DAQs: the accelerometer's nominal rate.
-        SourceKind::Serial | SourceKind::Can => 1000.0,
-    })
+        SourceKind::Serial => (
+            cfg.source
+                .serial
+                .as_ref()
+                .context("[source.serial]")?
+                .sample_rate_hz,
+            "source.serial.sample_rate_hz",
+        ),
+        SourceKind::Can => (
+            cfg.source
+                .can
+                .as_ref()
+                .context("[source.can]")?
+                .sample_rate_hz,
+            "source.can.sample_rate_hz",
+        ),
+    };
+    match given {
+        Some(g) if (g - source_fs).abs() > RATE_TOLERANCE * source_fs => {
+            let msg = format!(
+                "the given sample rate {g} Hz (--sample-rate-hz / analysis.sample_rate_hz) \
+                 contradicts {what} = {source_fs} Hz"
+            );
+            anyhow::ensure!(
+                force,
+                "{msg}; add --force-sample-rate to evaluate at {g} Hz"
+            );
+            tracing::warn!("{msg}; evaluating at {g} Hz as forced");
+            Ok(g)
+        }
+        Some(g) => Ok(g),
+        None => Ok(source_fs),
+    }
 }
 
 /// Spawn the configured source; it sends into `ctx.tx` until the receiver is dropped or
@@ -121,14 +178,55 @@ fn notify(state: &[NotifyState]) {
     }
 }
 
-async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> anyhow::Result<()> {
-    let fs = model_sample_rate_hz(&cfg)?;
+/// What `run` checks and builds before its source starts (shared with `validate`, so a
+/// config that validates starts): every replayed file opens and its header parses, the sample
+/// rate is known and consistent, the segments file and the model load, the evaluator builds.
+/// Returns the evaluator and warnings (a serial device that is not there yet).
+pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluator, Vec<String>)> {
+    let mut warnings = Vec::new();
+    match cfg.source.kind {
+        SourceKind::Replay => {
+            let r = cfg.source.replay.as_ref().context("[source.replay]")?;
+            let opts = cfg.replay_options();
+            for f in &r.files {
+                sources::replay::open_file(f, &opts)
+                    .with_context(|| format!("source.replay.files: {}", f.display()))?;
+            }
+        }
+        SourceKind::Serial => {
+            let s = cfg.source.serial.as_ref().context("[source.serial]")?;
+            if !s.device.exists() {
+                warnings.push(format!(
+                    "source.serial.device {} does not exist (yet): the daemon will wait for it",
+                    s.device.display()
+                ));
+            }
+        }
+        SourceKind::Can | SourceKind::Synthetic => {}
+    }
+    let fs = model_sample_rate_hz(cfg, force_sample_rate)?;
     let specs = match &cfg.analysis.segments_file {
-        Some(p) => Some(crate::evaluate::segment::read_segments_file(p)?),
+        Some(p) => Some(
+            crate::evaluate::segment::read_segments_file(p).context("analysis.segments_file")?,
+        ),
         None => None,
     };
-    let model = load_model(&cfg.analysis)?;
-    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let model = load_model(&cfg.analysis).context("analysis.model")?;
+    let eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    Ok((eval, warnings))
+}
+
+async fn daemon(
+    cfg: Config,
+    config_text: String,
+    duration_s: Option<f64>,
+    force_sample_rate: bool,
+) -> anyhow::Result<()> {
+    let (mut eval, warnings) = startup(&cfg, force_sample_rate)?;
+    for w in warnings {
+        tracing::warn!("{w}");
+    }
+    let fs = eval.sample_rate_hz();
     eval.begin_input(&cfg.vehicle.name);
 
     let mut metadata = BTreeMap::new();
@@ -162,6 +260,20 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     ));
     let mut results = ResultsFile::new(&results_path);
+
+    let mut live = match &cfg.live.bind {
+        Some(_) => {
+            let l = LiveServer::start(&cfg.live).context("starting the live view")?;
+            tracing::info!(
+                addr = %l.local_addr(),
+                "live view: open ws://{} in Foxglove",
+                l.local_addr()
+            );
+            Some(l)
+        }
+        None => None,
+    };
+    let mut data_clock = DataClock::new(cfg.live.metrics_interval_s, clock.clone());
 
     let (tx, mut rx) = mpsc::channel::<SourceEvent>(4096);
     let shutdown = Shutdown::new();
@@ -199,9 +311,13 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
             ev = rx.recv() => {
                 let Some(ev) = ev else { break };
                 match &ev {
-                    SourceEvent::Sample(_) => {
+                    SourceEvent::Sample(s) => {
                         samples += 1;
                         samples_since_ping += 1;
+                        data_clock.sample(s.host_time_ns);
+                        if let Some(l) = live.as_mut() {
+                            l.sample(s);
+                        }
                     }
                     SourceEvent::Diagnostic(d) => {
                         if matches!(d.kind, DiagnosticKind::Connected) && !ready {
@@ -211,11 +327,34 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
                         } else {
                             tracing::warn!(kind = d.kind.name(), "{}", d.detail);
                         }
+                        if let Some(l) = live.as_mut() {
+                            l.diagnostic(d, data_clock.now_ns());
+                        }
                     }
-                    SourceEvent::Marker(m) => tracing::info!(label = %m.label, "segment marker"),
+                    SourceEvent::Marker(m) => {
+                        tracing::info!(label = %m.label, "segment marker");
+                        if let Some(l) = live.as_mut() {
+                            l.marker(m, data_clock.now_ns());
+                        }
+                    }
                 }
                 if let Some(seg) = eval.push_event(&ev) {
-                    publish(&seg, &recorder, &mut results, clock.as_ref());
+                    publish(&seg, data_clock.now_ns(), &recorder, live.as_mut(), &mut results);
+                }
+                if data_clock.metrics_due() {
+                    let snap = eval.snapshot();
+                    let json = metrics_json(&snap, &data_clock, &recorder, live.as_ref());
+                    let t = data_clock.now_ns();
+                    recorder.send_metrics(t as i64, json.clone());
+                    if let Some(l) = live.as_mut() {
+                        l.metrics(&json, t);
+                    }
+                }
+                if rx.is_empty() {
+                    // The source's burst is handled: hand the batched samples to the live view.
+                    if let Some(l) = live.as_mut() {
+                        l.flush();
+                    }
                 }
                 if lossless {
                     recorder.send_event_blocking(ev);
@@ -246,45 +385,117 @@ async fn daemon(cfg: Config, config_text: String, duration_s: Option<f64>) -> an
     }
     let (last, summary) = eval.finish();
     if let Some(seg) = last {
-        publish(&seg, &recorder, &mut results, clock.as_ref());
+        publish(
+            &seg,
+            data_clock.now_ns(),
+            &recorder,
+            live.as_mut(),
+            &mut results,
+        );
+    }
+    let live_drops = live.as_ref().map_or(0, |l| l.drops());
+    if let Some(l) = live.take() {
+        l.stop();
     }
     let drops = recorder.drops();
     drop(recorder);
-    let files = recorder_join
-        .finish()
-        .await
-        .context("finalising the recording")?;
-    for f in &files {
-        tracing::info!(file = %f.display(), "recording finalised");
+    let (files, stats, finish_err) = recorder_join.finish_with_stats().await;
+    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
+    if lost == 0 && finish_err.is_none() {
+        for f in &files {
+            tracing::info!(file = %f.display(), "recording finalised");
+        }
+    } else {
+        tracing::error!(
+            samples_not_written = stats.samples_not_written,
+            events_not_written = stats.events_not_written,
+            queue_drops = stats.queue_drops,
+            write_errors = stats.write_errors,
+            files = ?files,
+            "recording INCOMPLETE: data was lost (every file stays readable up to its last complete chunk)"
+        );
     }
     tracing::info!(
         samples,
         queue_drops = drops,
+        live_queue_drops = live_drops,
         segments = summary.segments,
         "springride stopped"
     );
     let summary_path = results_path.with_extension("summary.json");
-    if let Err(e) = std::fs::write(
+    let summary_ok = match write_atomically(
         &summary_path,
-        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+        serde_json::to_string_pretty(&summary)
+            .unwrap_or_default()
+            .as_bytes(),
     ) {
-        tracing::error!("writing {}: {e}", summary_path.display());
+        Ok(()) => true,
+        Err(e) => {
+            tracing::error!("writing {}: {e}", summary_path.display());
+            false
+        }
+    };
+    if let Some(Err(e)) = source_result {
+        return Err(e.context("source failed"));
     }
-    match source_result {
-        Some(Err(e)) => Err(e.context("source failed")),
-        _ => Ok(()),
+    if let Some(e) = finish_err {
+        return Err(anyhow::Error::new(e).context("finalising the recording"));
     }
+    if stats.samples_not_written > 0 || stats.events_not_written > 0 || stats.write_errors > 0 {
+        anyhow::bail!(
+            "recording incomplete: {} samples and {} other events were not written ({} write errors); see the log",
+            stats.samples_not_written,
+            stats.events_not_written,
+            stats.write_errors
+        );
+    }
+    if results.lost > 0 || !summary_ok {
+        anyhow::bail!(
+            "{} result lines could not be written to {}{}",
+            results.lost,
+            results.path.display(),
+            if summary_ok {
+                ""
+            } else {
+                "; the summary file was not written"
+            }
+        );
+    }
+    Ok(())
 }
 
-/// Send a segment's results to the MCAP results channel and the JSON Lines file, and log it.
+/// Write `bytes` to `path` whole or not at all: a temporary file in the same directory,
+/// `fsync`, then `rename` over `path`. A failure leaves no partial file.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let r = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}
+
+/// Send a segment's results (at data time `time_ns`) to the MCAP results channel, the live
+/// view and the JSON Lines file, and log it.
 fn publish(
     seg: &crate::evaluate::evaluator::SegmentReport,
+    time_ns: u64,
     recorder: &RecorderHandle,
+    live: Option<&mut LiveServer>,
     results: &mut ResultsFile,
-    clock: &dyn Clock,
 ) {
     let json = report::segment_json(seg);
-    recorder.send_result(clock.wall_ns(), json.clone());
+    recorder.send_result(time_ns as i64, json.clone());
+    if let Some(l) = live {
+        l.result(&json, time_ns);
+    }
     results.append(&json);
     let nominal = seg.variants.iter().min_by(|a, b| {
         (a.stiffness_n_per_mm - 20.0)
@@ -311,6 +522,85 @@ fn publish(
     }
 }
 
+/// The run's data clock: the latest sample's data time (`host_time_ns`, ns since the Unix
+/// epoch), which stamps diagnostics, markers, results and metrics; and the metrics schedule.
+struct DataClock {
+    /// Host clock, for the time before the first sample.
+    host: SharedClock,
+    first_ns: Option<i64>,
+    last_ns: Option<i64>,
+    interval_ns: i64,
+    next_metrics_ns: Option<i64>,
+}
+
+impl DataClock {
+    fn new(interval_s: f64, host: SharedClock) -> Self {
+        DataClock {
+            host,
+            first_ns: None,
+            last_ns: None,
+            interval_ns: (interval_s * 1e9).round().max(1.0) as i64,
+            next_metrics_ns: None,
+        }
+    }
+
+    fn sample(&mut self, host_time_ns: i64) {
+        self.first_ns.get_or_insert(host_time_ns);
+        self.last_ns = Some(host_time_ns);
+    }
+
+    /// Data time now: the latest sample's, the wall clock before the first.
+    fn now_ns(&self) -> u64 {
+        self.last_ns.unwrap_or_else(|| self.host.wall_ns()).max(0) as u64
+    }
+
+    /// Data time since the first sample, s.
+    fn elapsed_s(&self) -> f64 {
+        match (self.first_ns, self.last_ns) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+            _ => 0.0,
+        }
+    }
+
+    /// True once per `interval` of data time (first at the first sample + interval).
+    fn metrics_due(&mut self) -> bool {
+        let Some(t) = self.last_ns else { return false };
+        let next = *self
+            .next_metrics_ns
+            .get_or_insert(t.saturating_add(self.interval_ns));
+        if t < next {
+            return false;
+        }
+        // Next slot after `t` (a data-time jump does not produce a burst of snapshots).
+        self.next_metrics_ns = Some(next + ((t - next) / self.interval_ns + 1) * self.interval_ns);
+        true
+    }
+}
+
+/// One `/live/metrics` message (`docs/foxglove/live-metrics.schema.json`).
+fn metrics_json(
+    snap: &RunningSnapshot,
+    clock: &DataClock,
+    recorder: &RecorderHandle,
+    live: Option<&LiveServer>,
+) -> String {
+    #[derive(serde::Serialize)]
+    struct Metrics<'a> {
+        time_s: f64,
+        #[serde(flatten)]
+        snapshot: &'a RunningSnapshot,
+        live_queue_drops: u64,
+        recorder_queue_drops: u64,
+    }
+    serde_json::to_string(&Metrics {
+        time_s: clock.elapsed_s(),
+        snapshot: snap,
+        live_queue_drops: live.map_or(0, |l| l.drops()),
+        recorder_queue_drops: recorder.drops(),
+    })
+    .expect("metrics serialise")
+}
+
 async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
     match deadline {
         Some(d) => tokio::time::sleep_until(d).await,
@@ -318,31 +608,74 @@ async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
     }
 }
 
-/// The per-run JSON Lines results file; I/O errors are logged, never fatal to recording.
+/// The per-run JSON Lines results file; I/O errors are logged and counted, never fatal to
+/// recording. Lines are written whole: a line that fails (a full disk) is cut off again, so
+/// the file never ends in half a line.
 struct ResultsFile {
     path: PathBuf,
-    failed: bool,
+    /// Lines not written.
+    lost: u64,
 }
 
 impl ResultsFile {
     fn new(path: &Path) -> Self {
         ResultsFile {
             path: path.to_path_buf(),
-            failed: false,
+            lost: 0,
         }
     }
 
     fn append(&mut self, line: &str) {
+        let mut buf = Vec::with_capacity(line.len() + 1);
+        buf.extend_from_slice(line.as_bytes());
+        buf.push(b'\n');
         let r = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&self.path)
-            .and_then(|mut f| writeln!(f, "{line}"));
+            .and_then(|mut f| {
+                let len = f.metadata()?.len();
+                f.write_all(&buf).inspect_err(|_| {
+                    // Take back a partial line.
+                    let _ = f.set_len(len);
+                })
+            });
         if let Err(e) = r {
-            if !self.failed {
+            if self.lost == 0 {
                 tracing::error!("writing results to {}: {e}", self.path.display());
-                self.failed = true;
+            }
+            self.lost += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DataClock;
+
+    /// Metrics every interval of data time: the first one interval after the first sample,
+    /// one per slot however the samples fall, and no burst after a jump in data time.
+    #[test]
+    fn metrics_are_due_once_per_interval_of_data_time() {
+        let mut c = DataClock::new(0.5, crate::clock::SystemClock::shared());
+        assert!(!c.metrics_due(), "nothing before the first sample");
+        let t0 = 1_767_225_600_000_000_000i64;
+        let mut due = Vec::new();
+        for ms in 0..2_000i64 {
+            c.sample(t0 + ms * 1_000_000);
+            if c.metrics_due() {
+                due.push(ms);
             }
         }
+        assert_eq!(due, vec![500, 1000, 1500]);
+        assert_eq!(c.now_ns(), (t0 + 1_999_000_000) as u64);
+        assert!((c.elapsed_s() - 1.999).abs() < 1e-12);
+        // A 10 s gap: one snapshot, then every 0.5 s again from there.
+        c.sample(t0 + 12_000_000_000);
+        assert!(c.metrics_due());
+        c.sample(t0 + 12_100_000_000);
+        assert!(!c.metrics_due());
+        c.sample(t0 + 12_500_000_000);
+        assert!(c.metrics_due());
     }
 }

@@ -20,12 +20,16 @@ pub struct AnalysisFlags {
     /// Sprung (corner) mass, kg [paper: 350].
     #[arg(long, value_name = "KG")]
     pub mass_kg: Option<f64>,
-    /// Damper coefficient, N·s/m [paper: 15564; 1556.4 is the likely intended value].
-    #[arg(long, value_name = "NS_PER_M")]
-    pub damping_ns_per_m: Option<f64>,
-    /// Spring stiffness sweep: a list `14,16,20` or a range `14:32:2` (N/mm).
+    /// Damper sweep, N·s/m: one value, a list `1000,1556.4` or a range `1000:3000:500`
+    /// [default: 1556.4, the correction of the paper's printed 15564 (a decimal slip)].
+    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
+    pub damping_ns_per_m: Option<StiffnessList>,
+    /// Spring stiffness sweep: a list `14,16,20` or a range `14:32:2` (N/mm) [default: 14:32:2].
     #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
     pub stiffness_n_per_mm: Option<StiffnessList>,
+    /// Suspension travel from the spring's free length to the bump stop, mm [default: 200].
+    #[arg(long, value_name = "MM")]
+    pub travel_limit_mm: Option<f64>,
     /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / ratio).
     #[arg(long)]
     pub motion_ratio: Option<f64>,
@@ -59,12 +63,20 @@ pub struct AnalysisFlags {
     /// ISO 2631-1 frequency weighting of the sprung-mass acceleration.
     #[arg(long, value_parser = choice::<Weighting>())]
     pub weighting: Option<Weighting>,
-    /// Segments: `whole` (one per input), `markers`, or a length in seconds.
+    /// Segments: `whole` (one per input), `markers`, or a length in seconds [default: 60 s
+    /// fixed segments; shorter than 5 s are not evaluated].
     #[arg(long, value_name = "whole|markers|SECONDS")]
     pub segment: Option<String>,
-    /// Sample rate, Hz (needed for one-column CSV; otherwise measured from the timestamps).
+    /// Sample rate, Hz, 100–10000 (needed for one-column CSV) [default: measured from the
+    /// timestamps; a given rate more than 1 % off the time stamps' is an error].
     #[arg(long, value_name = "HZ")]
     pub sample_rate_hz: Option<f64>,
+    /// Evaluate at --sample-rate-hz even when the file's time stamps say otherwise (a warning).
+    #[arg(long, requires = "sample_rate_hz")]
+    pub force_sample_rate: bool,
+    /// A bad CSV row or candump line is an error (default: counted, skipped, flagged `bad_rows`).
+    #[arg(long)]
+    pub strict: bool,
     /// Design target: fatigue life in blocks every road label must reach.
     #[arg(long, value_name = "BLOCKS")]
     pub life_target_blocks: Option<f64>,
@@ -73,7 +85,7 @@ pub struct AnalysisFlags {
     pub model: Option<PathBuf>,
 }
 
-/// A parsed stiffness sweep.
+/// A parsed sweep of values (stiffnesses or dampers).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StiffnessList(pub Vec<f64>);
 
@@ -94,8 +106,8 @@ pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
             return Err(format!("range {s:?} needs STEP > 0 and TO ≥ FROM"));
         }
         let n = ((to - from) / step + 1e-9).floor() as usize + 1;
-        if n > 64 {
-            return Err(format!("range {s:?} gives {n} variants; at most 64"));
+        if n > 10_000 {
+            return Err(format!("range {s:?} gives {n} values; at most 10000"));
         }
         Ok(StiffnessList(
             (0..n).map(|i| from + step * i as f64).collect(),
@@ -114,8 +126,11 @@ impl AnalysisFlags {
         if let Some(v) = self.mass_kg {
             a.sprung_mass_kg = v;
         }
-        if let Some(v) = self.damping_ns_per_m {
-            a.damping_ns_per_m = v;
+        if let Some(v) = &self.damping_ns_per_m {
+            a.damping_ns_per_m = v.0.clone();
+        }
+        if let Some(v) = self.travel_limit_mm {
+            a.travel_limit_mm = v;
         }
         if let Some(v) = &self.stiffness_n_per_mm {
             a.stiffness_n_per_mm = v.0.clone();
@@ -193,10 +208,22 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
 
 /// Load the configured network, if any.
 pub fn load_model(cfg: &AnalysisConfig) -> anyhow::Result<Option<Model>> {
-    cfg.model
-        .as_ref()
-        .map(|p| Model::load(p).with_context(|| format!("loading model {}", p.display())))
-        .transpose()
+    cfg.model.as_deref().map(load_model_file).transpose()
+}
+
+/// Load a model file; warns when it predates the stored training range.
+pub fn load_model_file(p: &Path) -> anyhow::Result<Model> {
+    let m = crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))?;
+    if m.training_range().is_none() {
+        let msg = format!(
+            "model {}: no training range stored (written by an older springride); \
+             extrapolation is judged from its input scaling ranges — retrain to store it",
+            p.display()
+        );
+        eprintln!("warning: {msg}");
+        tracing::warn!("{msg}");
+    }
+    Ok(m)
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use super::segment::SegmentMode;
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::field_error::FieldError;
 use crate::iso2631::Weighting;
-use crate::quarter_car::{Hold, QuarterCarParams};
+use crate::quarter_car::{Hold, QuarterCarParams, LIKELY_INTENDED_DAMPING_NS_PER_M};
 use crate::rainflow::ResidueMode;
 use crate::strain_life::{LifeModel, LocalModel, Material};
 
@@ -19,6 +19,13 @@ use crate::strain_life::{LifeModel, LocalModel, Material};
 pub struct AnalysisConfig {
     /// Sample rate for the models; `None` = measured from the data's timestamps.
     pub sample_rate_hz: Option<f64>,
+    /// Sensor range: an input sample with |a| above this is not a measurement (beyond the full
+    /// scale of the accelerometer) and is skipped like a non-finite one, counted and flagged
+    /// (`out_of_range_samples`), m/s². Default 500 m/s² ≈ 51 g: lower-arm accelerations on
+    /// public roads peak at some 20–30 g on potholes and kerbs, and the usual wheel-side sensors
+    /// are ±50 g parts; raise it for a ±100 g or ±200 g sensor. At most 1e5 m/s², so the sums
+    /// of squares and fourth powers (a_w, VDV, kurtosis) cannot overflow.
+    pub max_abs_accel_mps2: f64,
     pub segment: SegmentMode,
     /// Segment length for `segment = "fixed"`, s.
     pub segment_s: f64,
@@ -29,7 +36,16 @@ pub struct AnalysisConfig {
     /// The stiffness sweep, N/mm.
     pub stiffness_n_per_mm: Vec<f64>,
     pub sprung_mass_kg: f64,
-    pub damping_ns_per_m: f64,
+    /// The damper sweep, N·s/m: one number or a list (the variants are the grid stiffness ×
+    /// damper, damper-major). Default 1,556.4 N·s/m, the correction of the paper's printed
+    /// 15,564 (a decimal slip: ζ ≈ 2.9 at 20 N/mm; 1,556.4 gives ζ ≈ 0.29 and the paper's
+    /// Table 2 trends).
+    #[serde(deserialize_with = "one_or_many")]
+    pub damping_ns_per_m: Vec<f64>,
+    /// Suspension travel at the wheel from the spring's free length to bump-stop contact, mm:
+    /// a variant whose static sag m·g/k exceeds it is implausible and infeasible. Default 200 mm
+    /// (a passenger-car corner: ~100–170 mm static sag plus ~70–100 mm jounce travel).
+    pub travel_limit_mm: f64,
     /// Accelerometer-to-wheel motion ratio (a_wheel = a_measured / motion_ratio).
     pub motion_ratio: f64,
     /// Include the static preload m·g in the spring force.
@@ -57,13 +73,15 @@ impl Default for AnalysisConfig {
         let fp = FatigueParams::default();
         AnalysisConfig {
             sample_rate_hz: None,
+            max_abs_accel_mps2: 500.0,
             segment: SegmentMode::Fixed,
             segment_s: 60.0,
             min_segment_s: 5.0,
             segments_file: None,
             stiffness_n_per_mm: (0..10).map(|i| 14.0 + 2.0 * i as f64).collect(),
             sprung_mass_kg: qc.sprung_mass_kg,
-            damping_ns_per_m: qc.damping_ns_per_m,
+            damping_ns_per_m: vec![LIKELY_INTENDED_DAMPING_NS_PER_M],
+            travel_limit_mm: DEFAULT_TRAVEL_LIMIT_MM,
             motion_ratio: qc.motion_ratio,
             preload: qc.include_preload,
             hold: qc.hold,
@@ -81,12 +99,42 @@ impl Default for AnalysisConfig {
     }
 }
 
+/// Default [`AnalysisConfig::travel_limit_mm`], mm.
+pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
+
+/// Accept `damping_ns_per_m = 1556.4` as well as `[1000, 1556.4]`.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(f64),
+        Many(Vec<f64>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(v) => vec![v],
+        OneOrMany::Many(v) => v,
+    })
+}
+
 impl AnalysisConfig {
-    /// Quarter-car parameters of one stiffness variant.
-    pub fn quarter_car(&self, stiffness_n_per_mm: f64) -> QuarterCarParams {
+    /// The variants: the grid damper × stiffness, damper-major (all stiffnesses of the first
+    /// damper, then of the second, …), each with its own quarter-car parameters.
+    pub fn variants(&self) -> Vec<QuarterCarParams> {
+        self.damping_ns_per_m
+            .iter()
+            .flat_map(|&c| {
+                self.stiffness_n_per_mm
+                    .iter()
+                    .map(move |&k| self.quarter_car(k, c))
+            })
+            .collect()
+    }
+
+    /// Quarter-car parameters of one (stiffness, damper) variant.
+    pub fn quarter_car(&self, stiffness_n_per_mm: f64, damping_ns_per_m: f64) -> QuarterCarParams {
         QuarterCarParams {
             sprung_mass_kg: self.sprung_mass_kg,
-            damping_ns_per_m: self.damping_ns_per_m,
+            damping_ns_per_m,
             stiffness_n_per_mm,
             motion_ratio: self.motion_ratio,
             include_preload: self.preload,
@@ -116,6 +164,13 @@ impl AnalysisConfig {
                 ));
             }
         }
+        let a_max = self.max_abs_accel_mps2;
+        if !(a_max.is_finite() && a_max > 0.0 && a_max <= 1e5) {
+            return Err(f(
+                "max_abs_accel_mps2",
+                format!("must be in (0, 1e5] m/s², got {a_max}"),
+            ));
+        }
         if !(self.segment_s.is_finite() && self.segment_s > 0.0) {
             return Err(f(
                 "segment_s",
@@ -128,9 +183,25 @@ impl AnalysisConfig {
                 format!("must be ≥ 0 s, got {}", self.min_segment_s),
             ));
         }
+        if !(self.travel_limit_mm.is_finite() && self.travel_limit_mm > 0.0) {
+            return Err(f(
+                "travel_limit_mm",
+                format!("must be > 0 mm, got {}", self.travel_limit_mm),
+            ));
+        }
+        if self.damping_ns_per_m.is_empty() {
+            return Err(f("damping_ns_per_m", "needs at least one damper".into()));
+        }
+        for (i, &c) in self.damping_ns_per_m.iter().enumerate() {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(f(
+                    &format!("damping_ns_per_m[{i}]"),
+                    format!("must be ≥ 0, got {c}"),
+                ));
+            }
+        }
         for (name, v, min_ok) in [
             ("sprung_mass_kg", self.sprung_mass_kg, false),
-            ("damping_ns_per_m", self.damping_ns_per_m, true),
             ("motion_ratio", self.motion_ratio, false),
         ] {
             let ok = v.is_finite() && (v > 0.0 || (min_ok && v == 0.0));
@@ -147,14 +218,8 @@ impl AnalysisConfig {
                 "needs at least one stiffness".into(),
             ));
         }
-        if self.stiffness_n_per_mm.len() > 64 {
-            return Err(f(
-                "stiffness_n_per_mm",
-                format!("at most 64 variants, got {}", self.stiffness_n_per_mm.len()),
-            ));
-        }
         for (i, &k) in self.stiffness_n_per_mm.iter().enumerate() {
-            self.quarter_car(k)
+            self.quarter_car(k, self.damping_ns_per_m[0])
                 .validate()
                 .map_err(|e| f(&format!("stiffness_n_per_mm[{i}]"), e.to_string()))?;
         }

@@ -8,7 +8,10 @@
 //! results ([`crate::quarter_car::QuarterCar`], [`crate::iso2631::RideEvaluator`],
 //! [`crate::iso2631::BandEvaluator`], [`crate::fatigue::SpringFatigue`]) bit for bit. The input
 //! itself feeds [`SignalStats`] and [`Welch`]. Memory is bounded: nothing stores the signal.
-//! Non-finite input samples are skipped and flag the segment (`non_finite_samples`).
+//! Non-finite input samples are skipped and flag the segment (`non_finite_samples`), and so are
+//! samples beyond the sensor range `max_abs_accel_mps2` (`out_of_range_samples`): a 1e160 spike
+//! would otherwise overflow the sums of squares (a_w = 0, rms ∞). Bad rows of a replayed text
+//! file (`BadRow` diagnostics) flag it `bad_rows`.
 //!
 //! **Segments are independent blocks.** At each segment start the per-segment models start from
 //! rest (quarter car at static equilibrium, empty rainflow residue), exactly as if the segment
@@ -25,6 +28,8 @@
 use serde::Serialize;
 
 use super::analysis::AnalysisConfig;
+use super::design::{self, decide, Candidate};
+use super::plausibility::Warning;
 use crate::envelope::{Bin, Envelope};
 use crate::evaluate::segment::{Decision, SegmentSpec, Segmenter};
 use crate::event::Sample;
@@ -32,21 +37,24 @@ use crate::event::{DiagnosticKind, SourceEvent};
 use crate::fatigue::RangeHistogram;
 use crate::iso2631::Comfort;
 use crate::network::Model;
+use crate::quarter_car::QuarterCarParams;
 use crate::rainflow::ResidueMode;
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError};
-use crate::welch::Welch;
+use crate::welch::{Welch, WelchError};
 
 /// Errors building the evaluator (bad parameters; names the variant).
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("stiffness variant {stiffness_n_per_mm} N/mm: {message}")]
-    Variant {
-        stiffness_n_per_mm: f64,
-        message: String,
-    },
-    #[error("{0}")]
-    Setup(String),
+    /// A variant's model or the shared fatigue / weighting setup (names the variant).
+    #[error(transparent)]
+    Sweep(#[from] SweepError),
+    /// The input statistics' Welch estimator.
+    #[error("analysis.welch_segment_len: {0}")]
+    Welch(#[source] WelchError),
+    /// A sample rate outside what the models are discretised for.
+    #[error("sample rate {sample_rate_hz} Hz: springride evaluates 100–10000 Hz")]
+    SampleRate { sample_rate_hz: f64 },
 }
 
 /// Input-signal statistics of a segment.
@@ -63,6 +71,7 @@ pub struct InputStats {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VariantReport {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub damping_ratio: f64,
     pub aw_mps2: f64,
@@ -84,6 +93,10 @@ pub struct VariantReport {
     /// predicted − measured a_w.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub predicted_minus_measured_mps2: Option<f64>,
+    /// With a model: (f_n, blocks_to_failure) lies outside the model's training range, so the
+    /// prediction is an extrapolation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extrapolated: Option<bool>,
 }
 
 /// One road segment's results.
@@ -98,8 +111,19 @@ pub struct SegmentReport {
     pub gaps: u64,
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
-    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`.
+    /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`,
+    /// `truncated`, `corrupt_chunk`, `out_of_range_samples`, `bad_rows`.
     pub quality: Vec<String>,
+    /// What could not be read inside the segment (truncation, skipped chunks), with byte
+    /// offsets and the log-time range lost.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub damage: Vec<String>,
+    /// Samples skipped for being beyond `max_abs_accel_mps2` (omitted from JSON when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub out_of_range_samples: u64,
+    /// Bad rows / lines of a replayed text file skipped in the segment (omitted when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub bad_rows: u64,
     /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
     pub evaluated: bool,
     pub input: InputStats,
@@ -107,6 +131,10 @@ pub struct SegmentReport {
     /// Bounded plot data for the HTML report (not part of the JSON interface).
     #[serde(skip)]
     pub plots: SegmentPlots,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Plot data of a segment: a min/max envelope of the input and its Welch PSD.
@@ -121,6 +149,7 @@ pub struct SegmentPlots {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriveVariant {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub cycles: f64,
     pub damage: f64,
@@ -131,6 +160,7 @@ pub struct DriveVariant {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LabelVariant {
     pub stiffness_n_per_mm: f64,
+    pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
     pub aw_mps2: f64,
     pub damage: f64,
@@ -146,17 +176,6 @@ pub struct LabelSummary {
     pub variants: Vec<LabelVariant>,
 }
 
-/// The design answer: which springs meet the life target on every label, and the softest ride.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DesignAnswer {
-    pub life_target_blocks: f64,
-    /// Stiffnesses meeting the target on every road label.
-    pub meeting_target_n_per_mm: Vec<f64>,
-    /// Among them, the one with the lowest a_w (mean over labels); `None` if none meets it.
-    pub best_n_per_mm: Option<f64>,
-    pub best_aw_mps2: Option<f64>,
-}
-
 /// Whole-drive summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriveSummary {
@@ -164,7 +183,40 @@ pub struct DriveSummary {
     pub segments: u64,
     pub drive: Vec<DriveVariant>,
     pub labels: Vec<LabelSummary>,
-    pub design: Option<DesignAnswer>,
+    /// Implausible settings (once per run, naming the variants).
+    pub warnings: Vec<Warning>,
+    /// The design decision, when a life target is set.
+    pub design: Option<design::Decision>,
+}
+
+/// Running values of one variant (see [`Evaluator::snapshot`]); field names are those of the
+/// `/live/metrics` JSON Schema (`docs/foxglove/live-metrics.schema.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunningVariant {
+    pub stiffness_n_per_mm: f64,
+    pub natural_frequency_hz: f64,
+    /// Running a_w of the open segment ([`Sweep::running_aw_mps2`]), m/s²; `None` outside one.
+    pub segment_aw_mps2: Option<f64>,
+    /// Whole drive so far, residue closed as at the drive's end ([`Sweep::drive`]).
+    pub drive_cycles: f64,
+    pub drive_damage: f64,
+    /// `1 / drive_damage` (∞, JSON null, while nothing is damaged).
+    pub drive_blocks_to_failure: f64,
+}
+
+/// The evaluator's running state: what a live view shows between segment results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunningSnapshot {
+    /// Samples evaluated so far.
+    pub samples: u64,
+    /// Segments closed so far.
+    pub segments_closed: u64,
+    /// Index and label of the open segment, if one is open.
+    pub segment: Option<u64>,
+    pub segment_label: Option<String>,
+    /// Samples in the open segment so far.
+    pub segment_samples: u64,
+    pub variants: Vec<RunningVariant>,
 }
 
 /// Accumulators of one label for Table 2.
@@ -190,6 +242,16 @@ struct OpenSegment {
     drops: u64,
     /// Non-finite input samples skipped.
     non_finite: u64,
+    /// The input file ends early inside this segment.
+    truncated: bool,
+    /// Corrupt chunks of the input skipped inside this segment.
+    corrupt_chunks: u64,
+    /// What the reader could not read, in words with byte offsets.
+    damage: Vec<String>,
+    /// Samples beyond the sensor range skipped.
+    out_of_range: u64,
+    /// Bad text rows skipped.
+    bad_rows: u64,
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
@@ -212,6 +274,13 @@ pub struct Evaluator {
     samples: u64,
     labels: Vec<LabelAcc>,
     model: Option<Model>,
+    /// Input damage reported while no segment was open (flags the next one).
+    pending_damage: Vec<DiagnosticKind>,
+    warnings: Vec<Warning>,
+    /// Bad rows seen while no segment was open; they flag the next segment.
+    pending_bad_rows: u64,
+    /// The first extrapolated prediction was logged.
+    extrapolation_warned: bool,
 }
 
 impl Evaluator {
@@ -222,44 +291,18 @@ impl Evaluator {
         specs: Option<Vec<SegmentSpec>>,
         model: Option<Model>,
     ) -> Result<Self, PipelineError> {
-        let cars: Vec<_> = cfg
-            .stiffness_n_per_mm
-            .iter()
-            .map(|&k| cfg.quarter_car(k))
-            .collect();
-        let overdamped: Vec<String> = cars
-            .iter()
-            .filter(|c| c.damping_ratio() > 1.0)
-            .map(|c| {
-                format!(
-                    "{} N/mm (zeta {:.2})",
-                    c.stiffness_n_per_mm,
-                    c.damping_ratio()
-                )
-            })
-            .collect();
-        if !overdamped.is_empty() {
-            tracing::warn!(
-                damping_ns_per_m = cfg.damping_ns_per_m,
-                "quarter car is overdamped (zeta > 1) for {}; the paper's 15,564 N·s/m is \
-                 probably a decimal slip for 1,556.4 N·s/m (zeta ~ 0.29)",
-                overdamped.join(", ")
-            );
+        // Checked here, once, so the error names the rate and not a stiffness variant.
+        if !(100.0..=10_000.0).contains(&sample_rate_hz) {
+            return Err(PipelineError::SampleRate { sample_rate_hz });
         }
-        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz).map_err(
-            |e| match e {
-                SweepError::QuarterCar {
-                    stiffness_n_per_mm,
-                    source,
-                } => PipelineError::Variant {
-                    stiffness_n_per_mm,
-                    message: source.to_string(),
-                },
-                e => PipelineError::Setup(e.to_string()),
-            },
-        )?;
-        let welch = Welch::new(sample_rate_hz, cfg.welch_segment_len)
-            .map_err(|e| PipelineError::Setup(format!("analysis.welch_segment_len: {e}")))?;
+        let cars = cfg.variants();
+        let warnings = super::plausibility::check(&cars, sample_rate_hz, cfg.travel_limit_mm);
+        for w in &warnings {
+            tracing::warn!(kind = w.kind, "{}", w.message);
+        }
+        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?;
+        let welch =
+            Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,
@@ -272,7 +315,21 @@ impl Evaluator {
             samples: 0,
             labels: Vec::new(),
             model,
+            pending_damage: Vec::new(),
+            warnings,
+            pending_bad_rows: 0,
+            extrapolation_warned: false,
         })
+    }
+
+    /// The implausible-car warnings of the configured variants.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
+
+    /// The variants' parameters, in sweep order (damper-major grid).
+    pub fn variants(&self) -> &[QuarterCarParams] {
+        self.sweep.params()
     }
 
     /// The sample rate the models were discretised at.
@@ -298,7 +355,24 @@ impl Evaluator {
                 None
             }
             SourceEvent::Diagnostic(d) => {
+                if d.kind == DiagnosticKind::BadRow {
+                    match self.open.as_mut() {
+                        Some(open) => open.bad_rows += 1,
+                        None => self.pending_bad_rows += 1,
+                    }
+                    return None;
+                }
+                if self.open.is_none()
+                    && matches!(
+                        d.kind,
+                        DiagnosticKind::Truncated { .. } | DiagnosticKind::CorruptChunk { .. }
+                    )
+                {
+                    // Input damage before a segment opened: it belongs to the next segment.
+                    self.pending_damage.push(d.kind.clone());
+                }
                 if let Some(open) = self.open.as_mut() {
+                    Self::note_damage(open, &d.kind);
                     match &d.kind {
                         DiagnosticKind::Gap { missing, .. } => {
                             open.gaps += 1;
@@ -315,6 +389,27 @@ impl Evaluator {
         }
     }
 
+    /// Flag input damage (a truncated file, a skipped chunk) on a segment.
+    fn note_damage(open: &mut OpenSegment, kind: &DiagnosticKind) {
+        match kind {
+            DiagnosticKind::Truncated { valid_end, .. } => {
+                open.damage.push(format!("truncated at byte {valid_end}"));
+                open.truncated = true;
+            }
+            DiagnosticKind::CorruptChunk {
+                offset,
+                start_ns,
+                end_ns,
+            } => {
+                open.damage.push(format!(
+                    "corrupt chunk at byte {offset} skipped: log time {start_ns}..={end_ns} ns lost"
+                ));
+                open.corrupt_chunks += 1;
+            }
+            _ => {}
+        }
+    }
+
     /// Feed one sample (the hot path).
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
         let t = s.time_s();
@@ -324,7 +419,11 @@ impl Evaluator {
             Decision::Continue => {}
             Decision::Start { label } => {
                 closed = self.close_segment();
-                self.open = Some(self.new_segment(label, t - t0));
+                let mut open = self.new_segment(label, t - t0);
+                for kind in self.pending_damage.drain(..) {
+                    Self::note_damage(&mut open, &kind);
+                }
+                self.open = Some(open);
                 self.sweep.start_segment();
             }
             Decision::Outside => closed = self.close_segment(),
@@ -339,18 +438,24 @@ impl Evaluator {
                 open.non_finite += 1;
                 return closed;
             }
+            if a.abs() > self.cfg.max_abs_accel_mps2 {
+                open.out_of_range += 1;
+                return closed;
+            }
             open.stats.push(a);
             open.welch.push(a);
             open.envelope.push(t - t0, a);
             self.sweep.push(a, true);
-        } else if a.is_finite() {
+        } else if a.is_finite() && a.abs() <= self.cfg.max_abs_accel_mps2 {
             self.sweep.push(a, false);
         }
         closed
     }
 
-    fn new_segment(&self, label: String, start_s: f64) -> OpenSegment {
+    fn new_segment(&mut self, label: String, start_s: f64) -> OpenSegment {
         OpenSegment {
+            out_of_range: 0,
+            bad_rows: std::mem::take(&mut self.pending_bad_rows),
             label,
             start_s,
             last_s: start_s,
@@ -360,6 +465,9 @@ impl Evaluator {
             crc_errors: 0,
             drops: 0,
             non_finite: 0,
+            truncated: false,
+            corrupt_chunks: 0,
+            damage: Vec::new(),
             stats: SignalStats::new(),
             welch: self.welch.clone(),
             envelope: Envelope::new(1000),
@@ -387,6 +495,18 @@ impl Evaluator {
         if open.non_finite > 0 {
             quality.push("non_finite_samples".to_string());
         }
+        if open.truncated {
+            quality.push("truncated".to_string());
+        }
+        if open.corrupt_chunks > 0 {
+            quality.push("corrupt_chunk".to_string());
+        }
+        if open.out_of_range > 0 {
+            quality.push("out_of_range_samples".to_string());
+        }
+        if open.bad_rows > 0 {
+            quality.push("bad_rows".to_string());
+        }
         let evaluated = duration_s >= self.cfg.min_segment_s;
         if !evaluated {
             quality.push("too_short".to_string());
@@ -409,8 +529,24 @@ impl Evaluator {
                     .model
                     .as_ref()
                     .map(|m| m.predict_aw(natural_frequency_hz, fat.blocks_to_failure));
+                let extrapolated = self.model.as_ref().map(|m| {
+                    m.extrapolation(natural_frequency_hz, fat.blocks_to_failure)
+                        .any()
+                });
+                if extrapolated == Some(true) && !self.extrapolation_warned {
+                    self.extrapolation_warned = true;
+                    tracing::warn!(
+                        segment = index,
+                        stiffness_n_per_mm = params.stiffness_n_per_mm,
+                        natural_frequency_hz,
+                        blocks_to_failure = fat.blocks_to_failure,
+                        "predicted a_w is an extrapolation: input outside the model's training \
+                         range (this and later ones are marked `extrapolated: true`)"
+                    );
+                }
                 variants.push(VariantReport {
                     stiffness_n_per_mm: params.stiffness_n_per_mm,
+                    damping_ns_per_m: params.damping_ns_per_m,
                     natural_frequency_hz,
                     damping_ratio: params.damping_ratio(),
                     aw_mps2: r.ride.aw_mps2,
@@ -427,6 +563,7 @@ impl Evaluator {
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
+                    extrapolated,
                 });
             }
             self.add_to_label(&open.label, duration_s, &variants);
@@ -451,6 +588,9 @@ impl Evaluator {
             gaps: open.gaps,
             missing_samples: open.missing,
             quality,
+            damage: open.damage,
+            out_of_range_samples: open.out_of_range,
+            bad_rows: open.bad_rows,
             evaluated,
             input,
             variants,
@@ -489,6 +629,37 @@ impl Evaluator {
         (last, summary)
     }
 
+    /// The running values so far, read without changing any state (the continuous chains'
+    /// counters are cloned, the segment's buffered samples are not flushed), so the results
+    /// of a run with snapshots are those of one without. Cost: one clone of each variant's
+    /// rainflow counter — meant for a few snapshots a second, not per sample.
+    pub fn snapshot(&self) -> RunningSnapshot {
+        let aw = self.open.as_ref().map(|_| self.sweep.running_aw_mps2());
+        let variants = self
+            .sweep
+            .params()
+            .iter()
+            .zip(self.sweep.drive(self.cfg.residue))
+            .enumerate()
+            .map(|(i, (p, f))| RunningVariant {
+                stiffness_n_per_mm: p.stiffness_n_per_mm,
+                natural_frequency_hz: p.natural_frequency_hz(),
+                segment_aw_mps2: aw.as_ref().map(|a| a[i]),
+                drive_cycles: f.cycles,
+                drive_damage: f.damage,
+                drive_blocks_to_failure: f.blocks_to_failure,
+            })
+            .collect();
+        RunningSnapshot {
+            samples: self.samples,
+            segments_closed: self.next_index,
+            segment: self.open.as_ref().map(|_| self.next_index),
+            segment_label: self.open.as_ref().map(|o| o.label.clone()),
+            segment_samples: self.open.as_ref().map_or(0, |o| o.samples),
+            variants,
+        }
+    }
+
     /// The drive summary so far (the continuous chains are cloned, not consumed).
     pub fn summary_with(&self, residue: ResidueMode) -> DriveSummary {
         let drive: Vec<DriveVariant> = self
@@ -498,6 +669,7 @@ impl Evaluator {
             .zip(self.sweep.drive(residue))
             .map(|(p, f)| DriveVariant {
                 stiffness_n_per_mm: p.stiffness_n_per_mm,
+                damping_ns_per_m: p.damping_ns_per_m,
                 natural_frequency_hz: p.natural_frequency_hz(),
                 cycles: f.cycles,
                 damage: f.damage,
@@ -518,6 +690,7 @@ impl Evaluator {
                     .enumerate()
                     .map(|(i, p)| LabelVariant {
                         stiffness_n_per_mm: p.stiffness_n_per_mm,
+                        damping_ns_per_m: p.damping_ns_per_m,
                         natural_frequency_hz: p.natural_frequency_hz(),
                         aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
                         damage: acc.damage[i],
@@ -526,15 +699,20 @@ impl Evaluator {
                     .collect(),
             })
             .collect();
-        let design = self
-            .cfg
-            .life_target_blocks
-            .map(|target| design_answer(target, &labels));
+        let design = self.cfg.life_target_blocks.map(|target| {
+            design_decision(
+                target,
+                self.cfg.travel_limit_mm,
+                self.sweep.params(),
+                &labels,
+            )
+        });
         DriveSummary {
             samples: self.samples,
             segments: self.next_index,
             drive,
             labels,
+            warnings: self.warnings.clone(),
             design,
         }
     }
@@ -549,29 +727,31 @@ pub fn blocks(damage: f64) -> f64 {
     }
 }
 
-/// Which variants reach `target` blocks on every label; among them the lowest mean a_w.
-pub fn design_answer(target: f64, labels: &[LabelSummary]) -> DesignAnswer {
-    let n = labels.first().map_or(0, |l| l.variants.len());
-    let mut meeting = Vec::new();
-    let mut best: Option<(f64, f64)> = None;
-    for i in 0..n {
-        if labels
-            .iter()
-            .all(|l| l.variants[i].blocks_to_failure >= target)
-        {
-            let k = labels[0].variants[i].stiffness_n_per_mm;
-            let aw =
-                labels.iter().map(|l| l.variants[i].aw_mps2).sum::<f64>() / labels.len() as f64;
-            meeting.push(k);
-            if best.is_none_or(|(_, b)| aw < b) {
-                best = Some((k, aw));
-            }
-        }
-    }
-    DesignAnswer {
-        life_target_blocks: target,
-        meeting_target_n_per_mm: meeting,
-        best_n_per_mm: best.map(|b| b.0),
-        best_aw_mps2: best.map(|b| b.1),
-    }
+/// The design decision ([`crate::evaluate::design`]) over the label table: life on every label, static
+/// sag within `travel_limit_mm` (dynamic travel joins the check where the evaluation measures
+/// it: `Candidate::max_compression_mm`, `bump_stop_contacts`), lowest mean a_w.
+pub fn design_decision(
+    life_target_blocks: f64,
+    travel_limit_mm: f64,
+    params: &[QuarterCarParams],
+    labels: &[LabelSummary],
+) -> design::Decision {
+    let names: Vec<String> = labels.iter().map(|l| l.label.clone()).collect();
+    let candidates: Vec<Candidate> = params
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Candidate {
+            stiffness_n_per_mm: p.stiffness_n_per_mm,
+            damping_ns_per_m: p.damping_ns_per_m,
+            sprung_mass_kg: p.sprung_mass_kg,
+            aw_mps2: labels.iter().map(|l| l.variants[i].aw_mps2).collect(),
+            blocks_to_failure: labels
+                .iter()
+                .map(|l| l.variants[i].blocks_to_failure)
+                .collect(),
+            max_compression_mm: None,
+            bump_stop_contacts: None,
+        })
+        .collect();
+    decide(&names, &candidates, life_target_blocks, travel_limit_mm)
 }

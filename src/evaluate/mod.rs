@@ -5,10 +5,13 @@
 //! source, the recorder or the config.
 
 pub mod analysis;
+pub mod design;
+pub mod detail;
 pub mod evaluator;
+pub mod plausibility;
 pub mod report;
 pub mod segment;
 
 pub use self::analysis::AnalysisConfig;
-pub use self::evaluator::{design_answer, DriveSummary, Evaluator, SegmentReport, VariantReport};
+pub use self::evaluator::{design_decision, DriveSummary, Evaluator, SegmentReport, VariantReport};
 pub use self::segment::SegmentMode;

@@ -20,10 +20,12 @@ use prost::Message as _;
 
 use super::schema::{AccelSamplePb, DiagnosticPb, SegmentMarkerPb};
 use super::writer::{
-    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_MARKERS, TOPIC_RESULTS,
+    diagnostic_from_pb, RecordError, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use crate::event::Sample;
-use crate::event::{Marker, SourceEvent};
+use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::proto::field::accel_sample;
 
 /// MCAP magic, at both ends of a complete file.
 pub const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -53,6 +55,8 @@ pub struct ScanInfo {
     pub stop_reason: Option<String>,
     /// Top-level metadata records, in file order.
     pub metadata: Vec<Metadata>,
+    /// The footer, when the file has one.
+    pub footer: Option<mcap::records::Footer>,
 }
 
 fn valid_opcode(op: u8) -> bool {
@@ -127,6 +131,17 @@ pub fn scan_records(path: &Path) -> Result<ScanInfo, RecordError> {
         info.valid_end = end;
         pos = end;
         if op == OP_FOOTER {
+            if len == 20 {
+                let mut b = [0u8; 20];
+                r.seek_relative(-20).map_err(io_err)?;
+                r.read_exact(&mut b).map_err(io_err)?;
+                let u = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+                info.footer = Some(mcap::records::Footer {
+                    summary_start: u(0),
+                    summary_offset_start: u(8),
+                    summary_crc: u32::from_le_bytes(b[16..20].try_into().expect("4 bytes")),
+                });
+            }
             if file_len - pos >= 8 {
                 r.read_exact(&mut magic).map_err(io_err)?;
                 if &magic == MCAP_MAGIC {
@@ -156,6 +171,87 @@ fn open_past_magic(path: &Path) -> Result<File, RecordError> {
     Ok(file)
 }
 
+/// Read a whole file with the event reader (not strict) and return what it could not read.
+pub fn scan_damage(path: &Path) -> Result<Vec<ReadDamage>, RecordError> {
+    let mut r = read_events(path)?;
+    r.for_each_event(|_| {})?;
+    Ok(r.damage().to_vec())
+}
+
+/// A reader over a file that leaves out damaged byte ranges (whole chunk records, or the
+/// unreadable bytes before the next chunk) and ends where a truncated file stops being
+/// readable: what is left is a well-framed MCAP stream for `mcap::io::MessageReader`.
+pub struct SkipDamage<R> {
+    inner: R,
+    pos: u64,
+    /// Sorted, disjoint `[start, end)` ranges to leave out.
+    skips: Vec<(u64, u64)>,
+    end: u64,
+}
+
+impl<R: Read + Seek> SkipDamage<R> {
+    /// Leave out what `damage` names.
+    pub fn new(inner: R, damage: &[ReadDamage]) -> Self {
+        let mut skips = Vec::new();
+        let mut end = u64::MAX;
+        for d in damage {
+            match d {
+                ReadDamage::CorruptChunk { offset, len, .. } => skips.push((*offset, offset + len)),
+                ReadDamage::Truncated { valid_end, .. } => end = end.min(*valid_end),
+            }
+        }
+        skips.sort_unstable();
+        SkipDamage {
+            inner,
+            pos: 0,
+            skips,
+            end,
+        }
+    }
+}
+
+impl<R: Read + Seek> Read for SkipDamage<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        loop {
+            if self.pos >= self.end || buf.is_empty() {
+                return Ok(0);
+            }
+            if let Some(&(s, e)) = self.skips.first() {
+                if self.pos >= s {
+                    self.skips.remove(0);
+                    if e > self.pos {
+                        self.pos = e;
+                        self.inner.seek(SeekFrom::Start(e))?;
+                    }
+                    continue;
+                }
+            }
+            let limit = self
+                .skips
+                .first()
+                .map_or(self.end, |&(s, _)| s.min(self.end));
+            let n = (limit - self.pos).min(buf.len() as u64) as usize;
+            let got = self.inner.read(&mut buf[..n])?;
+            self.pos += got as u64;
+            return Ok(got);
+        }
+    }
+}
+
+/// A linear message reader over the readable part of a file (see [`SkipDamage`]).
+pub fn open_messages_skipping(
+    path: &Path,
+    damage: &[ReadDamage],
+) -> Result<mcap::io::MessageReader<BufReader<SkipDamage<File>>>, RecordError> {
+    let mut file = open_past_magic(path)?;
+    file.seek(SeekFrom::Start(0))
+        .map_err(|e| RecordError::io(path, e))?;
+    Ok(mcap::io::MessageReader::new_with_options(
+        BufReader::with_capacity(256 * 1024, SkipDamage::new(file, damage)),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    ))
+}
+
 /// Open a linear message reader that tolerates a missing summary / end magic.
 pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, RecordError> {
     let mut file = open_past_magic(path)?;
@@ -163,7 +259,11 @@ pub fn open_messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<Fi
         .map_err(|e| RecordError::io(path, e))?;
     Ok(mcap::io::MessageReader::new_with_options(
         BufReader::with_capacity(256 * 1024, file),
-        LinearReaderOptions::default().with_skip_end_magic(true),
+        // A chunk's (de)compressed length is input: without a limit a flipped length field
+        // makes the mcap crate allocate it (30 GB seen by tests/fuzz_parsers.rs) and abort.
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(MAX_CHUNK as usize),
     ))
 }
 
@@ -205,6 +305,9 @@ enum Kind {
     Diagnostic,
     Marker,
     Result,
+    /// Channels derived from the events for Foxglove (`/log`, `/events`, `/live/metrics`):
+    /// not events, not counted as skipped.
+    Derived,
     Unknown,
 }
 
@@ -215,6 +318,7 @@ impl Kind {
             TOPIC_DIAGNOSTICS => Kind::Diagnostic,
             TOPIC_MARKERS => Kind::Marker,
             TOPIC_RESULTS => Kind::Result,
+            TOPIC_LOG | TOPIC_EVENTS | TOPIC_METRICS => Kind::Derived,
             _ => Kind::Unknown,
         }
     }
@@ -256,13 +360,26 @@ pub struct EventReader {
     kinds: Vec<Kind>,
     skipped: u64,
     done: bool,
+    /// Damage is an error (the first one ends the reading) instead of a diagnostic event.
+    strict: bool,
+    /// What could not be read so far.
+    damage: Vec<ReadDamage>,
+    /// A diagnostic event about damage, to yield next.
+    queued: Option<RecordedEvent>,
+    /// Log time range of the chunk being read (from its header).
+    chunk_times: (u64, u64),
+    /// Length of the current chunk record, header included.
+    record_len: u64,
+    /// Last message end time of a good chunk (for the range lost in unreadable bytes).
+    last_good_end_ns: u64,
     /// Top-level metadata records read so far, in file order.
     metadata: Vec<Metadata>,
 }
 
 /// What an [`EventReader`] reads: a file (its length re-read when a record seems to run past
 /// it, as a file being recorded grows), a seekable stream of fixed length, or a plain stream
-/// (skipped records are read and dropped; a record running past its end is a truncation).
+/// read once front to back (skipped records are read and dropped; damage past which the
+/// reader would have to search ends the reading as a truncation).
 enum Input {
     File(File),
     Seekable {
@@ -301,12 +418,62 @@ impl Seek for Input {
 }
 
 impl Input {
-    /// The length of the input, if it has one (a file's as of now).
-    fn len(&self) -> Option<u64> {
-        match self {
-            Input::File(f) => f.metadata().ok().map(|m| m.len()),
+    /// The length of the input as of now (a file's is re-read: it may be growing), if known.
+    fn len(&self) -> io::Result<Option<u64>> {
+        Ok(match self {
+            Input::File(f) => Some(f.metadata()?.len()),
             Input::Seekable { len, .. } => Some(*len),
             Input::Stream(_) => None,
+        })
+    }
+
+    fn is_stream(&self) -> bool {
+        matches!(self, Input::Stream(_))
+    }
+}
+
+/// Something a reader could not read in a file.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ReadDamage {
+    /// The file ends inside a record (or without a footer): readable up to `valid_end`.
+    Truncated {
+        valid_end: u64,
+        file_len: u64,
+        reason: String,
+    },
+    /// A chunk (or unreadable bytes) at `offset`, `len` bytes long, skipped; its messages,
+    /// log time `start_ns..=end_ns`, are lost.
+    CorruptChunk {
+        offset: u64,
+        len: u64,
+        start_ns: u64,
+        end_ns: u64,
+        reason: String,
+    },
+}
+
+impl std::fmt::Display for ReadDamage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReadDamage::Truncated {
+                valid_end,
+                file_len,
+                reason,
+            } => write!(
+                f,
+                "truncated: readable up to byte {valid_end} of {file_len} ({reason})"
+            ),
+            ReadDamage::CorruptChunk {
+                offset,
+                len,
+                start_ns,
+                end_ns,
+                reason,
+            } => write!(
+                f,
+                "{len} bytes at byte {offset} skipped ({reason}): messages with log time {start_ns}..={end_ns} ns lost"
+            ),
         }
     }
 }
@@ -333,7 +500,7 @@ fn decode_event(kind: Kind, log_time: u64, data: &[u8]) -> Option<RecordedEvent>
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
-        Kind::Unknown | Kind::Undefined => None,
+        Kind::Derived | Kind::Unknown | Kind::Undefined => None,
     }
 }
 
@@ -378,8 +545,28 @@ fn fixed64(b: &[u8], i: &mut usize) -> Option<f64> {
     Some(f64::from_le_bytes(v))
 }
 
-/// Hand decoder of `springride.AccelSample` (what prost's derive does for the fields the
-/// recorder writes, without allocating). `None` on anything else (unknown field, bad
+/// Wire type of varint fields (protobuf encoding spec, "Message Structure").
+const WIRE_VARINT: u32 = 0;
+/// Wire type of 64-bit fields.
+const WIRE_I64: u32 = 1;
+
+/// A field's one-byte key `field_number << 3 | wire_type`.
+const fn key(field: u32, wire: u32) -> u8 {
+    assert!(field < 16, "a one-byte key needs a field number below 16");
+    ((field << 3) | wire) as u8
+}
+
+// Keys of `springride.AccelSample`, from the field numbers generated from the `.proto`.
+const KEY_SEQ: u8 = key(accel_sample::SEQ, WIRE_VARINT);
+const KEY_DAQ_TIME_US: u8 = key(accel_sample::DAQ_TIME_US, WIRE_VARINT);
+const KEY_HOST_TIME_NS: u8 = key(accel_sample::HOST_TIME_NS, WIRE_VARINT);
+const KEY_MONO_TIME_NS: u8 = key(accel_sample::MONO_TIME_NS, WIRE_VARINT);
+const KEY_AZ_MPS2: u8 = key(accel_sample::AZ_MPS2, WIRE_I64);
+const KEY_AX_MPS2: u8 = key(accel_sample::AX_MPS2, WIRE_I64);
+const KEY_AY_MPS2: u8 = key(accel_sample::AY_MPS2, WIRE_I64);
+
+/// Hand decoder of `springride.AccelSample` (what prost's generated code does for the fields
+/// the recorder writes, without allocating). `None` on anything else (unknown field, bad
 /// varint, truncation): the caller then falls back to prost, which is authoritative.
 #[inline(always)]
 pub fn decode_sample(b: &[u8]) -> Option<Sample> {
@@ -397,13 +584,13 @@ pub fn decode_sample(b: &[u8]) -> Option<Sample> {
         let key = b[i];
         i += 1;
         match key {
-            0x08 => s.seq = varint(b, &mut i)?,
-            0x10 => s.daq_time_us = Some(varint(b, &mut i)?),
-            0x18 => s.host_time_ns = varint(b, &mut i)? as i64,
-            0x20 => s.mono_time_ns = varint(b, &mut i)?,
-            0x29 => s.az_mps2 = fixed64(b, &mut i)?,
-            0x31 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
-            0x39 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
+            KEY_SEQ => s.seq = varint(b, &mut i)?,
+            KEY_DAQ_TIME_US => s.daq_time_us = Some(varint(b, &mut i)?),
+            KEY_HOST_TIME_NS => s.host_time_ns = varint(b, &mut i)? as i64,
+            KEY_MONO_TIME_NS => s.mono_time_ns = varint(b, &mut i)?,
+            KEY_AZ_MPS2 => s.az_mps2 = fixed64(b, &mut i)?,
+            KEY_AX_MPS2 => s.ax_mps2 = Some(fixed64(b, &mut i)?),
+            KEY_AY_MPS2 => s.ay_mps2 = Some(fixed64(b, &mut i)?),
             _ => return None,
         }
     }
@@ -524,6 +711,124 @@ impl EventReader {
         self.skipped
     }
 
+    /// What could not be read so far (truncation, skipped chunks), in file order.
+    pub fn damage(&self) -> &[ReadDamage] {
+        &self.damage
+    }
+
+    /// Make any damage an error that ends the reading (`--strict`), as it was before
+    /// damaged files were read past.
+    pub fn strict(mut self, strict: bool) -> Self {
+        self.strict = strict;
+        self
+    }
+
+    /// Record damage: warn, keep it, and queue a diagnostic event for the evaluator.
+    fn damaged(&mut self, d: ReadDamage) {
+        tracing::warn!(file = %self.path.display(), "{d}");
+        let kind = match &d {
+            ReadDamage::Truncated {
+                valid_end,
+                file_len,
+                ..
+            } => DiagnosticKind::Truncated {
+                valid_end: *valid_end,
+                file_len: *file_len,
+            },
+            ReadDamage::CorruptChunk {
+                offset,
+                start_ns,
+                end_ns,
+                ..
+            } => DiagnosticKind::CorruptChunk {
+                offset: *offset,
+                start_ns: *start_ns,
+                end_ns: *end_ns,
+            },
+        };
+        self.queued = Some(RecordedEvent::Source(SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: 0,
+            kind,
+            detail: format!("{}: {d}", self.path.display()),
+        })));
+        self.damage.push(d);
+    }
+
+    /// A chunk that is all there but does not decode: skip it (or, strict, fail).
+    fn bad_chunk(&mut self, e: McapError, len: u64) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        self.chunk.clear();
+        self.pos = 0;
+        let (start_ns, end_ns) = self.chunk_times;
+        let d = ReadDamage::CorruptChunk {
+            offset: self.chunk_offset,
+            len,
+            start_ns,
+            end_ns,
+            reason: format!("chunk at byte {}: {e}", self.chunk_offset),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
+    /// The file ends early (or the framing is broken past repair): stop, reporting where.
+    fn truncated(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        self.stop();
+        // A plain stream's length is unknown: the bytes read up to the cut.
+        let file_len = self.input_len().unwrap_or(self.offset);
+        let d = ReadDamage::Truncated {
+            valid_end: self.offset,
+            file_len,
+            reason: e.to_string(),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
+    /// Bytes at `self.offset` do not frame a record (a damaged record header): look for the
+    /// next chunk (or the data end) and go on from there, reporting the bytes in between.
+    fn resync(&mut self, e: McapError) -> Option<Result<RecordedEvent, RecordError>> {
+        if self.strict {
+            return self.fail(e);
+        }
+        if self.file.get_ref().is_stream() {
+            // No way back to search for the next chunk: the rest is lost, as after a cut.
+            return self.truncated(e);
+        }
+        let from = self.offset;
+        let len = match self.file.get_ref().len() {
+            Ok(len) => len.unwrap_or(0),
+            Err(io) => return self.io_fail(io),
+        };
+        let found = match find_next_record(self.file.get_mut(), len, from + 1) {
+            Ok(f) => f,
+            Err(io) => return self.io_fail(io),
+        };
+        let Some((at, next_start_ns)) = found else {
+            return self.truncated(e);
+        };
+        if let Err(io) = self.file.seek(SeekFrom::Start(at)) {
+            return self.io_fail(io);
+        }
+        self.offset = at;
+        self.chunk.clear();
+        self.pos = 0;
+        let d = ReadDamage::CorruptChunk {
+            offset: from,
+            len: at - from,
+            start_ns: self.last_good_end_ns,
+            end_ns: next_start_ns.unwrap_or(u64::MAX),
+            reason: format!("unreadable record at byte {from}: {e}"),
+        };
+        self.damaged(d);
+        self.queued.take().map(Ok)
+    }
+
     /// A schema, channel or message record (top level or inside a chunk).
     #[inline(always)]
     fn record(
@@ -546,6 +851,7 @@ impl EventReader {
                 }
                 Ok(match decode_event(kind, log_time, data) {
                     Some(ev) => Step::Event(ev),
+                    None if kind == Kind::Derived => Step::Nothing,
                     None => {
                         if kind != Kind::Unknown {
                             tracing::debug!(channel = id, "skipped undecodable message");
@@ -578,23 +884,26 @@ impl EventReader {
     /// Skip the `len`-byte body of the record whose header was just read, checking that the
     /// file holds it (as reading it would); `false` if it does not.
     fn skip_body(&mut self, len: u64) -> io::Result<bool> {
-        let end = self.offset + 9 + len;
-        if let Input::Stream(_) = self.file.get_ref() {
+        if self.file.get_ref().is_stream() {
             // No seeking: read the body and drop it.
             let n = io::copy(&mut (&mut self.file).take(len), &mut io::sink())?;
             return Ok(n == len);
         }
+        let end = self.offset + 9 + len;
         if end > self.file_len {
             // The file may have grown since we looked.
-            if let Input::File(f) = self.file.get_ref() {
-                self.file_len = f.metadata()?.len();
-            }
+            self.file_len = self.file.get_ref().len()?.unwrap_or(u64::MAX);
             if end > self.file_len {
                 return Ok(false);
             }
         }
         self.file.seek_relative(len as i64)?;
         Ok(true)
+    }
+
+    /// The input's length as of now (`None` for a plain stream, or if it cannot be had).
+    fn input_len(&self) -> Option<u64> {
+        self.file.get_ref().len().ok().flatten()
     }
 
     /// Top-level metadata records read so far (all of them once the reader is at the end).
@@ -621,7 +930,7 @@ impl EventReader {
             | McapError::DecompressionError(_)
             | McapError::UnsupportedCompression(_)
             | McapError::ChunkTooLarge(_) => {
-                let file_len = self.file.get_ref().len().unwrap_or(self.offset);
+                let file_len = self.input_len().unwrap_or(self.offset);
                 RecordError::Truncated {
                     path: self.path.clone(),
                     valid_end: self.chunk_offset,
@@ -637,7 +946,7 @@ impl EventReader {
             e => RecordError::Truncated {
                 path: self.path.clone(),
                 valid_end: self.offset,
-                file_len: self.file.get_ref().len().unwrap_or(self.offset),
+                file_len: self.input_len().unwrap_or(self.offset),
                 reason: e.to_string(),
             },
         };
@@ -701,6 +1010,9 @@ impl EventReader {
     /// next top-level record, errors and the end.
     #[inline(never)]
     fn next_other(&mut self) -> Option<Result<RecordedEvent, RecordError>> {
+        if let Some(ev) = self.queued.take() {
+            return Some(Ok(ev));
+        }
         'outer: while !self.done {
             // Records inside the current chunk.
             while self.pos < self.chunk.len() {
@@ -712,11 +1024,13 @@ impl EventReader {
                     unreachable!("pos < len")
                 };
                 let Some((len, rest)) = rest.split_first_chunk::<8>() else {
-                    return self.fail(McapError::UnexpectedEoc);
+                    let n = self.record_len;
+                    return self.bad_chunk(McapError::UnexpectedEoc, n);
                 };
                 let len = u64::from_le_bytes(*len);
                 if len > rest.len() as u64 {
-                    return self.fail(McapError::UnexpectedEoc);
+                    let n = self.record_len;
+                    return self.bad_chunk(McapError::UnexpectedEoc, n);
                 }
                 let body = &rest[..len as usize];
                 self.pos += 9 + len as usize;
@@ -724,25 +1038,34 @@ impl EventReader {
                     Ok(Step::Event(ev)) => return Some(Ok(ev)),
                     Ok(Step::Skipped) => self.skipped += 1,
                     Ok(Step::Nothing) => {}
-                    Err(e) => return self.fail(e),
+                    Err(e) => {
+                        let n = self.record_len;
+                        return self.bad_chunk(e, n);
+                    }
                 }
+            }
+            if !self.chunk.is_empty() {
+                self.last_good_end_ns = self.chunk_times.1;
+                self.chunk.clear();
+                self.pos = 0;
             }
             // The next top-level record: header, then (for the records we use) the body.
             let mut head = [0u8; 9];
             match read_up_to(&mut self.file, &mut head) {
                 Ok(9) => {}
-                // EOF between records: the end (like `skip_end_magic`).
-                Ok(0) => {
-                    self.done = true;
-                    continue 'outer;
-                }
-                Ok(_) => return self.fail(McapError::UnexpectedEof),
+                // EOF between records, before the data end: every record is there, but the
+                // file was cut (a recording that was never closed).
+                Ok(0) => return self.truncated(McapError::UnexpectedEof),
+                Ok(_) => return self.truncated(McapError::UnexpectedEof),
                 Err(e) => return self.io_fail(e),
             }
             let opcode = head[0];
             let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+            if !valid_opcode(opcode) {
+                return self.resync(McapError::UnexpectedEoc);
+            }
             if len > MAX_CHUNK {
-                return self.fail(McapError::RecordTooLarge { opcode, len });
+                return self.resync(McapError::RecordTooLarge { opcode, len });
             }
             let at = self.offset;
             if !matches!(
@@ -751,7 +1074,10 @@ impl EventReader {
             ) {
                 match self.skip_body(len) {
                     Ok(true) => {}
-                    Ok(false) => return self.fail(McapError::UnexpectedEof),
+                    Ok(false) => {
+                        // Past the end: a cut file, or a damaged length followed by more.
+                        return self.resync(McapError::UnexpectedEof);
+                    }
                     Err(e) => return self.io_fail(e),
                 }
                 self.offset += 9 + len;
@@ -765,10 +1091,22 @@ impl EventReader {
             if self.record.len() < len {
                 self.record.resize(len, 0);
             }
+            if self.offset + 9 + len as u64 > self.file_len {
+                self.file_len = match self.file.get_ref().len() {
+                    Ok(len) => len.unwrap_or(u64::MAX),
+                    Err(e) => return self.io_fail(e),
+                };
+                if self.offset + 9 + len as u64 > self.file_len {
+                    if let Err(e) = self.file.seek(SeekFrom::Start(self.offset)) {
+                        return self.io_fail(e);
+                    }
+                    return self.resync(McapError::UnexpectedEof);
+                }
+            }
             match self.file.read_exact(&mut self.record[..len]) {
                 Ok(()) => {}
                 Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
-                    return self.fail(McapError::UnexpectedEof)
+                    return self.truncated(McapError::UnexpectedEof)
                 }
                 Err(e) => return self.io_fail(e),
             }
@@ -777,20 +1115,26 @@ impl EventReader {
             let step = match opcode {
                 op::CHUNK => {
                     self.chunk_offset = at;
+                    self.record_len = 9 + len as u64;
                     let r = match mcap::parse_record(opcode, body) {
                         Ok(Record::Chunk { header, data }) => {
+                            self.chunk_times = (header.message_start_time, header.message_end_time);
                             load_chunk(&header, &data, &mut self.chunk, &mut self.zstd)
                         }
                         Ok(_) => Ok(()),
-                        Err(e) => Err(e),
+                        Err(e) => {
+                            self.chunk_times = chunk_times_of(body);
+                            Err(e)
+                        }
                     };
                     self.pos = 0;
                     if let Err(e) = r {
-                        return self.fail(e);
+                        let n = self.record_len;
+                        return self.bad_chunk(e, n);
                     }
                     continue 'outer;
                 }
-                // Kept for the caller (an unparsable one is skipped, as before).
+                // Kept for the caller (an unparsable one is skipped, as `scan_records` does).
                 OP_METADATA => {
                     if let Ok(Record::Metadata(m)) = mcap::parse_record(opcode, body) {
                         self.metadata.push(m);
@@ -806,7 +1150,7 @@ impl EventReader {
                 Err(e) => return self.fail(e),
             }
         }
-        None
+        self.queued.take().map(Ok)
     }
 }
 
@@ -826,8 +1170,10 @@ pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
 }
 
 /// [`read_events`] on any byte stream, read once front to back (an object-store response, a
-/// pipe): records the reader does not need are read and dropped. `name` stands for the
-/// stream in errors; a truncation's `file_len` is the number of bytes read.
+/// pipe): records the reader does not need are read and dropped. A damaged record header
+/// ends the reading as a truncation (a file is searched for the next chunk; a stream cannot
+/// go back). `name` stands for the stream in errors; a truncation's `file_len` is the number
+/// of bytes read up to the cut.
 pub fn read_events_from(
     reader: impl Read + Send + 'static,
     name: impl Into<PathBuf>,
@@ -839,8 +1185,8 @@ pub fn read_events_from(
 }
 
 /// [`read_events`] on a seekable stream of fixed length (in-memory bytes, a ranged object
-/// reader): records the reader does not need are seeked past, and a record that claims to run
-/// past the end is found without reading it. Reads from the stream's current position.
+/// reader): as a file, records the reader does not need are seeked past and damage is read
+/// past. Reads from the stream's current position.
 pub fn read_events_from_seekable(
     mut reader: impl Read + Seek + Send + 'static,
     name: impl Into<PathBuf>,
@@ -852,11 +1198,33 @@ pub fn read_events_from_seekable(
     reader.seek(SeekFrom::Start(start)).map_err(io_err)?;
     let len = end.saturating_sub(start);
     let mut input = Input::Seekable {
-        inner: Box::new(reader),
+        inner: Box::new(SeekFrom0 { inner: reader, start }),
         len,
     };
     check_magic(&mut input, &name)?;
     Ok(EventReader::new(name, input, len))
+}
+
+/// A seekable stream whose offsets count from `start` (where the recording begins).
+struct SeekFrom0<R> {
+    inner: R,
+    start: u64,
+}
+
+impl<R: Read> Read for SeekFrom0<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.inner.read(buf)
+    }
+}
+
+impl<R: Seek> Seek for SeekFrom0<R> {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        let pos = match pos {
+            SeekFrom::Start(n) => SeekFrom::Start(n + self.start),
+            other => other,
+        };
+        Ok(self.inner.seek(pos)?.saturating_sub(self.start))
+    }
 }
 
 fn check_magic(input: &mut Input, name: &Path) -> Result<(), RecordError> {
@@ -878,18 +1246,96 @@ impl EventReader {
             file: BufReader::with_capacity(READ_BUF, input),
             offset: 8,
             file_len,
-            record: Vec::new(),
-            chunk: Vec::new(),
-            pos: 0,
-            chunk_offset: 8,
-            zstd: None,
-            channels: ChannelAccumulator::default(),
-            kinds: Vec::new(),
-            skipped: 0,
-            done: false,
+        record: Vec::new(),
+        chunk: Vec::new(),
+        pos: 0,
+        chunk_offset: 8,
+        zstd: None,
+        channels: ChannelAccumulator::default(),
+        kinds: Vec::new(),
+        skipped: 0,
+        done: false,
+        strict: false,
+        damage: Vec::new(),
+        queued: None,
+            chunk_times: (0, 0),
+            last_good_end_ns: 0,
+            record_len: 0,
             metadata: Vec::new(),
         }
     }
+}
+
+/// Message start and end time of a chunk record body whose header may be damaged.
+fn chunk_times_of(body: &[u8]) -> (u64, u64) {
+    let u = |i: usize| {
+        body.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .unwrap_or(0)
+    };
+    (u(0), u(8))
+}
+
+/// From byte `from`, the offset of the next plausible chunk record (opcode, a length that
+/// fits the file, a known compression and a compressed size that matches the length) or the
+/// data end, and that chunk's message start time. Reads in 64 KiB windows.
+fn find_next_record(
+    file: &mut (impl Read + Seek),
+    file_len: u64,
+    from: u64,
+) -> io::Result<Option<(u64, Option<u64>)>> {
+    const WIN: usize = 64 * 1024;
+    const HEAD: usize = 9 + 8 + 8 + 8 + 4 + 4 + 4 + 8; // a chunk header with "zstd"
+    let mut buf = vec![0u8; WIN + HEAD];
+    let mut base = from;
+    while base < file_len {
+        file.seek(SeekFrom::Start(base))?;
+        let n = read_up_to(file, &mut buf)?;
+        let b = &buf[..n];
+        let scan_to = if n == buf.len() { WIN } else { n };
+        for i in 0..scan_to {
+            let at = base + i as u64;
+            let Some(h) = b.get(i..) else { break };
+            let u64_at = |k: usize| {
+                h.get(k..k + 8)
+                    .map(|x| u64::from_le_bytes(x.try_into().expect("8 bytes")))
+            };
+            match h[0] {
+                op::CHUNK => {
+                    let Some(len) = u64_at(1) else { continue };
+                    if !(40..=MAX_CHUNK).contains(&len) || at + 9 + len > file_len {
+                        continue;
+                    }
+                    let Some(c) = h
+                        .get(9 + 28..9 + 32)
+                        .map(|x| u32::from_le_bytes(x.try_into().expect("4 bytes")) as usize)
+                    else {
+                        continue;
+                    };
+                    let name_ok = match h.get(9 + 32..9 + 32 + c) {
+                        Some(name) => matches!(name, b"" | b"lz4" | b"zstd"),
+                        None => false,
+                    };
+                    if !name_ok {
+                        continue;
+                    }
+                    if u64_at(9 + 32 + c) == Some(len - 40 - c as u64) {
+                        return Ok(Some((at, u64_at(9))));
+                    }
+                }
+                op::DATA_END
+                    if u64_at(1) == Some(4)
+                        && h.get(13)
+                            .is_some_and(|&o| matches!(o, 0x02..=0x0E) && o != op::CHUNK) =>
+                {
+                    return Ok(Some((at, None)));
+                }
+                _ => {}
+            }
+        }
+        base += WIN as u64;
+    }
+    Ok(None)
 }
 
 #[cfg(test)]
@@ -954,25 +1400,58 @@ mod tests {
 
     /// The fast reader's items, checked to be the same through `for_each_event` as through
     /// the iterator.
+    /// Strict, as the reference stops at the first damage; a file cut exactly between two
+    /// records is an error for the fast reader only (the reference ends there quietly), so
+    /// that error is left out of the comparison.
     fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
-        let items = comparable(read_events(path).expect("open").collect());
+        let mut items = comparable(read_events(path).expect("open").strict(true).collect());
+        let at_boundary = |items: &[Result<RecordedEvent, String>]| {
+            items.last().is_some_and(|l| {
+                l.as_ref().is_err_and(|e| {
+                    let len = std::fs::metadata(path).unwrap().len();
+                    e == &format!("truncated at {len} of {len}")
+                })
+            })
+        };
+        if at_boundary(&items) {
+            items.pop();
+        }
         let mut each = Vec::new();
         let end = read_events(path)
             .expect("open")
+            .strict(true)
             .for_each_event(|ev| each.push(Ok(ev.clone())));
         each.extend(end.err().map(Err));
-        assert_eq!(
-            comparable(each),
-            items,
-            "{}: for_each_event",
-            path.display()
-        );
+        let mut each = comparable(each);
+        if at_boundary(&each) {
+            each.pop();
+        }
+        assert_eq!(each, items, "{}: for_each_event", path.display());
         items
     }
 
     fn assert_same_as_reference(path: &Path) -> usize {
         let fast = fast_events(path);
-        let slow = comparable(reference_events(path));
+        let mut slow = comparable(reference_events(path));
+        // A cut that leaves only a record's opcode and length (no byte of its body): the fast
+        // reader reports the truncation, the `mcap` crate's reader stops there without an
+        // error. Every event is the same; the fast reader is the stricter.
+        if fast.len() == slow.len() + 1 && slow.last().is_none_or(|e| e.is_ok()) {
+            if let Some(Err(e)) = fast.last() {
+                let at: u64 = e
+                    .strip_prefix("truncated at ")
+                    .and_then(|r| r.split(' ').next())
+                    .and_then(|n| n.parse().ok())
+                    .expect("a truncation error");
+                let len = std::fs::metadata(path).unwrap().len();
+                assert!(
+                    len - at <= 9,
+                    "{}: events differ beyond a bare record header (cut at {len}, valid to {at})",
+                    path.display()
+                );
+                slow.push(fast.last().unwrap().clone());
+            }
+        }
         assert_eq!(fast.len(), slow.len(), "{}", path.display());
         for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
             assert_eq!(a, b, "{} item {i}", path.display());
@@ -1093,6 +1572,120 @@ mod tests {
     /// Cut the file at many places. Both readers report the same offset; the fast reader
     /// yields exactly the messages of complete chunks (the reference may also yield leading
     /// records of a cut chunk when they can be decoded, e.g. of an uncompressed chunk).
+    /// The items of `bytes` (named `name`) through the stream readers: a plain `Read` that
+    /// returns at most 7 bytes per call (as a network body may), and a `Read + Seek` that
+    /// starts after a prefix it must not count.
+    fn stream_items(
+        bytes: &[u8],
+        name: &Path,
+        strict: bool,
+    ) -> [Vec<Result<RecordedEvent, String>>; 2] {
+        struct Dribble(std::io::Cursor<Vec<u8>>);
+        impl Read for Dribble {
+            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+                let n = buf.len().min(7);
+                self.0.read(&mut buf[..n])
+            }
+        }
+        let plain = read_events_from(Dribble(std::io::Cursor::new(bytes.to_vec())), name);
+        let mut prefixed = b"junk".to_vec();
+        prefixed.extend_from_slice(bytes);
+        let mut cursor = std::io::Cursor::new(prefixed);
+        cursor.set_position(4);
+        let seek = read_events_from_seekable(cursor, name);
+        [plain, seek].map(|r| match r {
+            Ok(r) => comparable(r.strict(strict).collect()),
+            Err(e) => comparable(vec![Err(e)]),
+        })
+    }
+
+    /// Items with what only a length-knowing reader can say (a truncation's file length)
+    /// left out.
+    fn without_len(items: &[Result<RecordedEvent, String>]) -> Vec<Result<RecordedEvent, String>> {
+        items
+            .iter()
+            .map(|i| match i {
+                Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d))) => {
+                    let mut d = d.clone();
+                    if let DiagnosticKind::Truncated { file_len, .. } = &mut d.kind {
+                        *file_len = 0;
+                        d.detail = d.detail.split(" of ").next().unwrap_or("").to_string();
+                    }
+                    Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d)))
+                }
+                Ok(e) => Ok(e.clone()),
+                Err(m) => Err(m.split(" of ").next().unwrap_or("").to_string()),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stream_readers_give_the_file_readers_items() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path(), ChunkCompression::Zstd);
+        let bytes = std::fs::read(&path).unwrap();
+        let file_md = {
+            let mut r = read_events(&path).unwrap();
+            r.by_ref().for_each(drop);
+            r.metadata().to_vec()
+        };
+        assert!(file_md.iter().any(|m| m.name == "springride"), "metadata kept");
+        let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
+        r.by_ref().for_each(drop);
+        assert_eq!(r.metadata(), &file_md[..]);
+        let cut = dir.path().join("cut.mcap");
+        // Cut anywhere: the same events, damage and errors (a plain stream cannot know the
+        // length it was cut from).
+        let cuts = (9..bytes.len()).step_by(bytes.len() / 23).chain([bytes.len() - 1, bytes.len()]);
+        for n in cuts {
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            for strict in [false, true] {
+                let want = comparable(read_events(&cut).unwrap().strict(strict).collect());
+                let [plain, seek] = stream_items(&bytes[..n], &cut, strict);
+                assert_eq!(seek, want, "seekable, cut at {n}, strict {strict}");
+                assert_eq!(
+                    without_len(&plain),
+                    without_len(&want),
+                    "plain, cut at {n}, strict {strict}"
+                );
+            }
+        }
+        // A flipped byte: the seekable stream reads past it as the file reader does; so does
+        // a plain stream unless the reader had to search for the next record (it cannot go
+        // back), when it ends there as at a cut, with the same events up to it.
+        for at in (8..bytes.len()).step_by(bytes.len() / 17) {
+            let mut bad = bytes.clone();
+            bad[at] ^= 0x5a;
+            std::fs::write(&cut, &bad).unwrap();
+            let mut file = read_events(&cut).unwrap();
+            let want = comparable(file.by_ref().collect());
+            let [plain, seek] = stream_items(&bad, &cut, false);
+            assert_eq!(seek, want, "seekable, byte {at} flipped");
+            let resynced = file.damage().iter().any(|d| {
+                matches!(d, ReadDamage::CorruptChunk { reason, .. } if reason.starts_with("unreadable record"))
+            });
+            if !resynced {
+                assert_eq!(plain, want, "plain, byte {at} flipped");
+                continue;
+            }
+            let samples = |items: &[Result<RecordedEvent, String>]| -> Vec<RecordedEvent> {
+                items
+                    .iter()
+                    .filter_map(|i| match i {
+                        Ok(e @ RecordedEvent::Source(SourceEvent::Sample(_))) => Some(e.clone()),
+                        _ => None,
+                    })
+                    .collect()
+            };
+            let (p, w) = (samples(&plain), samples(&want));
+            assert!(p.len() < w.len() && w[..p.len()] == p[..], "plain, byte {at} flipped");
+        }
+        let e = read_events_from(&b"not an mcap file"[..], "x.mcap")
+            .err()
+            .unwrap();
+        assert!(matches!(e, RecordError::NotMcap { .. }), "{e}");
+    }
+
     fn check_truncations(path: &Path, dir: &Path, step: usize, exact: bool) {
         let full = std::fs::read(path).unwrap();
         let cut = dir.join("cut.mcap");
@@ -1152,76 +1745,6 @@ mod tests {
         }
     }
 
-    /// Events of `bytes` through the stream readers: a plain `Read` (dribbled in small reads)
-    /// and a `Read + Seek` (in memory).
-    fn stream_events(bytes: &[u8]) -> [Vec<Result<RecordedEvent, String>>; 2] {
-        /// A reader that returns at most 7 bytes per call, as a network stream may.
-        struct Dribble(std::io::Cursor<Vec<u8>>);
-        impl Read for Dribble {
-            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-                let n = buf.len().min(7);
-                self.0.read(&mut buf[..n])
-            }
-        }
-        let plain = read_events_from(Dribble(std::io::Cursor::new(bytes.to_vec())), "s.mcap");
-        let seek = read_events_from_seekable(std::io::Cursor::new(bytes.to_vec()), "s.mcap");
-        [plain, seek].map(|r| match r {
-            Ok(r) => comparable(r.collect()),
-            Err(e) => comparable(vec![Err(e)]),
-        })
-    }
-
-    #[test]
-    fn stream_readers_give_the_file_readers_events_and_truncation_offsets() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = recorder_file(dir.path(), ChunkCompression::Zstd);
-        let bytes = std::fs::read(&path).unwrap();
-        let file_md = {
-            let mut r = read_events(&path).unwrap();
-            r.by_ref().for_each(drop);
-            r.metadata().to_vec()
-        };
-        assert!(
-            file_md.iter().any(|m| m.name == "springride"),
-            "metadata kept"
-        );
-        for n in [
-            bytes.len(),
-            bytes.len() - 1,
-            bytes.len() * 2 / 3,
-            bytes.len() / 3,
-            9,
-        ] {
-            let cut = dir.path().join("cut.mcap");
-            std::fs::write(&cut, &bytes[..n]).unwrap();
-            let want = comparable(read_events(&cut).unwrap().collect());
-            let [plain, seek] = stream_events(&bytes[..n]);
-            assert_eq!(seek, want, "seekable, cut at {n}");
-            // A plain stream does not know the length: a truncation names the bytes read.
-            let same_but_len =
-                |a: &[Result<RecordedEvent, String>]| -> Vec<Result<RecordedEvent, String>> {
-                    a.iter()
-                        .map(|e| {
-                            e.clone()
-                                .map_err(|m| m.split(" of ").next().unwrap_or("").to_string())
-                        })
-                        .collect()
-                };
-            assert_eq!(
-                same_but_len(&plain),
-                same_but_len(&want),
-                "stream, cut at {n}"
-            );
-        }
-        let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
-        r.by_ref().for_each(drop);
-        assert_eq!(r.metadata(), &file_md[..]);
-        let e = read_events_from(&b"not an mcap file"[..], "x.mcap")
-            .err()
-            .unwrap();
-        assert!(matches!(e, RecordError::NotMcap { .. }), "{e}");
-    }
-
     #[test]
     fn fast_reader_matches_message_reader_on_every_chunk_layout() {
         let dir = tempfile::tempdir().unwrap();
@@ -1264,7 +1787,7 @@ mod tests {
             .0;
         bytes[first_chunk + 200] ^= 0x55;
         std::fs::write(&path, &bytes).unwrap();
-        let items: Vec<_> = read_events(&path).unwrap().collect();
+        let items: Vec<_> = read_events(&path).unwrap().strict(true).collect();
         assert!(items[..items.len() - 1].iter().all(Result::is_ok));
         match items.last().unwrap() {
             Err(RecordError::Truncated {
@@ -1278,6 +1801,58 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    /// Not strict: the corrupt chunk is skipped with a `corrupt_chunk` diagnostic naming its
+    /// offset, and every other sample is read (the file was written with 4 KiB chunks).
+    #[test]
+    fn corrupt_chunk_is_skipped_and_reading_goes_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path(), ChunkCompression::default());
+        let good: Vec<u64> = read_events(&path)
+            .unwrap()
+            .filter_map(|e| match e.unwrap() {
+                RecordedEvent::Source(SourceEvent::Sample(s)) => Some(s.seq),
+                _ => None,
+            })
+            .collect();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let mut chunks = Vec::new();
+        let mut p = 8;
+        while p + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[p + 1..p + 9].try_into().unwrap()) as usize;
+            if bytes[p] == op::CHUNK {
+                chunks.push((p, len));
+            }
+            if bytes[p] == op::DATA_END {
+                break;
+            }
+            p += 9 + len;
+        }
+        let (at, len) = chunks[2];
+        bytes[at + 9 + len - 20] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut r = read_events(&path).unwrap();
+        let mut seqs = Vec::new();
+        let mut diags = Vec::new();
+        for e in r.by_ref() {
+            match e.unwrap() {
+                RecordedEvent::Source(SourceEvent::Sample(s)) => seqs.push(s.seq),
+                RecordedEvent::Source(SourceEvent::Diagnostic(d)) => diags.push(d.kind),
+                _ => {}
+            }
+        }
+        let lost: Vec<u64> = good.iter().copied().filter(|s| !seqs.contains(s)).collect();
+        assert!(!lost.is_empty() && lost.len() < 200, "{} lost", lost.len());
+        // The lost samples are one contiguous run: exactly that chunk's.
+        assert_eq!(lost.last().unwrap() - lost[0] + 1, lost.len() as u64);
+        assert!(
+            diags.iter().any(
+                |k| matches!(k, DiagnosticKind::CorruptChunk { offset, .. } if *offset == at as u64)
+            ),
+            "{diags:?}"
+        );
+        assert_eq!(r.damage().len(), 1, "{:?}", r.damage());
     }
 
     fn bits(s: &Sample) -> (u64, Option<u64>, i64, u64, u64, Option<u64>, Option<u64>) {

@@ -12,7 +12,7 @@ use tokio::sync::mpsc;
 use super::can::CanConfig;
 use super::SourceContext;
 use crate::clock::{SharedClock, SystemClock};
-use crate::event::SourceEvent;
+use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
 use crate::recording::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
@@ -25,6 +25,18 @@ pub enum ReplayError {
     NoCanSignal { path: PathBuf },
     #[error("{path}: {message}")]
     Read { path: PathBuf, message: String },
+    /// Reading an MCAP recording (the error names the file and byte offset), with the way
+    /// out: `recover`, or reading without `--strict`.
+    #[error(
+        "{source}; `springride recover {} FIXED.mcap` saves every readable message (without \
+         --strict, analyze evaluates the readable part and flags it)",
+        path.display()
+    )]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: crate::recording::RecordError,
+    },
 }
 
 /// The kinds of file replay understands, by extension.
@@ -72,6 +84,8 @@ pub struct ReplayOptions {
     pub can: Option<CanConfig>,
     /// The clock that stamps the readers' own diagnostics (a CSV gap) with host time.
     pub clock: SharedClock,
+    /// A bad CSV row or candump line is an error instead of being counted and skipped.
+    pub strict: bool,
 }
 
 impl Default for ReplayOptions {
@@ -80,24 +94,67 @@ impl Default for ReplayOptions {
             sample_rate_hz: None,
             can: None,
             clock: SystemClock::shared(),
+            strict: false,
         }
     }
 }
 
-/// The events of one recorded file (statically dispatched: `analyze` pulls millions of them).
-pub enum EventIter {
-    Mcap {
-        path: PathBuf,
-        reader: crate::recording::EventReader,
-    },
-    Csv {
-        path: PathBuf,
-        reader: super::csv::CsvReader,
-    },
-    Candump {
-        path: PathBuf,
-        reader: super::candump::CandumpReader,
-    },
+/// How many bad rows are described one by one (the rest are only counted).
+pub const BAD_ROWS_DESCRIBED: usize = 5;
+
+/// The bad rows / lines of one text input: the total, and the first few with line and reason.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BadRows {
+    pub count: u64,
+    /// Up to [`BAD_ROWS_DESCRIBED`] messages, each naming the file, line and reason.
+    pub first: Vec<String>,
+}
+
+impl BadRows {
+    fn note(&mut self, message: String) {
+        self.count += 1;
+        if self.first.len() < BAD_ROWS_DESCRIBED {
+            self.first.push(message);
+        }
+    }
+
+    /// One warning line: the total and the first few.
+    pub fn summary(&self, path: &Path) -> Option<String> {
+        (self.count > 0).then(|| {
+            let more = self.count - self.first.len() as u64;
+            format!(
+                "{}: {} bad row(s) skipped{}: {}{}",
+                path.display(),
+                self.count,
+                if self.count > 1 { ", first" } else { "" },
+                self.first.join("; "),
+                if more > 0 {
+                    format!("; and {more} more")
+                } else {
+                    String::new()
+                }
+            )
+        })
+    }
+}
+
+/// The format reader behind an [`EventIter`] (statically dispatched: `analyze` pulls millions
+/// of events).
+enum Inner {
+    Mcap(crate::recording::EventReader),
+    Csv(super::csv::CsvReader),
+    Candump(super::candump::CandumpReader),
+}
+
+/// The events of one recorded file. A bad CSV row or candump line becomes a
+/// [`DiagnosticKind::BadRow`] event (counted in [`EventIter::bad_rows`]) unless the options are
+/// strict, when it is an error.
+pub struct EventIter {
+    path: PathBuf,
+    inner: Inner,
+    strict: bool,
+    bad_rows: BadRows,
+    clock: SharedClock,
 }
 
 fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
@@ -107,58 +164,122 @@ fn read_error(path: &Path, e: &dyn std::fmt::Display) -> ReplayError {
     }
 }
 
+impl EventIter {
+    /// The events of an MCAP recording read by `reader` (a file, or any byte stream: see
+    /// [`crate::recording::read_events_from`]); `path` names it in errors.
+    pub fn from_mcap(
+        path: impl Into<PathBuf>,
+        reader: crate::recording::EventReader,
+        opts: &ReplayOptions,
+    ) -> EventIter {
+        EventIter {
+            path: path.into(),
+            inner: Inner::Mcap(reader.strict(opts.strict)),
+            strict: opts.strict,
+            bad_rows: BadRows::default(),
+            clock: opts.clock.clone(),
+        }
+    }
+
+    /// The file (or stream name) the events come from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// An MCAP's top-level metadata records read so far (all of them at the end); none for
+    /// other formats.
+    pub fn mcap_metadata(&self) -> &[mcap::records::Metadata] {
+        match &self.inner {
+            Inner::Mcap(r) => r.metadata(),
+            _ => &[],
+        }
+    }
+
+    /// The bad rows seen so far.
+    pub fn bad_rows(&self) -> &BadRows {
+        &self.bad_rows
+    }
+
+    /// A row error: counted and turned into a diagnostic, or (strict) an error.
+    fn bad_row(&mut self, message: String) -> Result<SourceEvent, ReplayError> {
+        if self.strict {
+            return Err(ReplayError::Read {
+                path: self.path.clone(),
+                message: format!("{message} (--strict: bad rows are errors)"),
+            });
+        }
+        let ev = SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: self.clock.mono_ns(),
+            kind: DiagnosticKind::BadRow,
+            detail: message.clone(),
+        });
+        self.bad_rows.note(message);
+        Ok(ev)
+    }
+}
+
 impl Iterator for EventIter {
     type Item = Result<SourceEvent, ReplayError>;
 
     #[inline]
     fn next(&mut self) -> Option<Self::Item> {
-        match self {
+        match &mut self.inner {
             // Results stored in an MCAP are skipped (they are outputs, not inputs).
-            EventIter::Mcap { path, reader } => loop {
+            Inner::Mcap(reader) => loop {
                 match reader.next()? {
                     Ok(RecordedEvent::Source(ev)) => return Some(Ok(ev)),
                     Ok(RecordedEvent::Result { .. }) => continue,
-                    Err(e) => return Some(Err(read_error(path, &e))),
+                    Err(source) => {
+                        return Some(Err(ReplayError::Mcap {
+                            path: self.path.clone(),
+                            source,
+                        }))
+                    }
                 }
             },
-            EventIter::Csv { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
-            EventIter::Candump { path, reader } => {
-                Some(reader.next()?.map_err(|e| read_error(path, &e)))
-            }
+            Inner::Csv(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
+            Inner::Candump(reader) => match reader.next()? {
+                Ok(ev) => Some(Ok(ev)),
+                Err(e) if e.is_row_error() => Some(self.bad_row(e.to_string())),
+                Err(e) => Some(Err(read_error(&self.path, &e))),
+            },
         }
     }
 }
 
 impl EventIter {
-    /// The file (or stream name) the events come from.
-    pub fn path(&self) -> &Path {
-        match self {
-            EventIter::Mcap { path, .. }
-            | EventIter::Csv { path, .. }
-            | EventIter::Candump { path, .. } => path,
-        }
-    }
-
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
     /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
-    pub fn for_each_event(self, mut f: impl FnMut(&SourceEvent)) -> Result<(), ReplayError> {
-        match self {
-            EventIter::Mcap { path, mut reader } => reader
+    /// Returns the bad rows that were skipped.
+    pub fn for_each_event(mut self, f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+        self.drain(f)
+    }
+
+    /// [`Self::for_each_event`] without consuming the iterator (its metadata and bad rows stay
+    /// readable afterwards).
+    pub fn drain(&mut self, mut f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+        if let Inner::Mcap(reader) = &mut self.inner {
+            let path = &self.path;
+            reader
                 .for_each_event(|ev| {
                     if let RecordedEvent::Source(ev) = ev {
                         f(ev);
                     }
                 })
-                .map_err(|e| read_error(&path, &e)),
-            other => {
-                for ev in other {
-                    f(&ev?);
-                }
-                Ok(())
-            }
+                .map_err(|source| ReplayError::Mcap {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+            return Ok(BadRows::default());
         }
+        for ev in self.by_ref() {
+            f(&ev?);
+        }
+        Ok(self.bad_rows.clone())
     }
 }
 
@@ -168,31 +289,37 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     let kind = FileKind::of(path).ok_or_else(|| ReplayError::UnknownType {
         path: path.to_path_buf(),
     })?;
-    let p = path.to_path_buf();
-    match kind {
-        FileKind::Mcap => {
-            let reader = read_events(path).map_err(|e| read_error(path, &e))?;
-            Ok(EventIter::Mcap { path: p, reader })
-        }
-        FileKind::Csv => {
-            let reader = super::csv::CsvReader::open(path, opts.sample_rate_hz)
+    let inner = match kind {
+        FileKind::Mcap => Inner::Mcap(
+            read_events(path)
+                .map_err(|source| ReplayError::Mcap {
+                    path: path.to_path_buf(),
+                    source,
+                })?
+                .strict(opts.strict),
+        ),
+        FileKind::Csv => Inner::Csv(
+            super::csv::CsvReader::open(path, opts.sample_rate_hz)
                 .map_err(|e| read_error(path, &e))?
-                .with_clock(opts.clock.clone());
-            Ok(EventIter::Csv { path: p, reader })
-        }
+                .with_clock(opts.clock.clone()),
+        ),
         FileKind::Candump => {
             let can = opts.can.as_ref().ok_or_else(|| ReplayError::NoCanSignal {
                 path: path.to_path_buf(),
             })?;
-            let reader =
-                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?;
-            Ok(EventIter::Candump { path: p, reader })
+            Inner::Candump(
+                super::candump::CandumpReader::open(path, can).map_err(|e| read_error(path, &e))?,
+            )
         }
-    }
+    };
+    Ok(EventIter {
+        path: path.to_path_buf(),
+        inner,
+        strict: opts.strict,
+        bad_rows: BadRows::default(),
+        clock: opts.clock.clone(),
+    })
 }
-
-/// How many samples from the start of a file [`estimate_sample_rate_hz`] looks at.
-pub const SAMPLES_FOR_RATE: usize = 2048;
 
 /// Estimate the sample rate of a file from the median interval of its first samples' times.
 pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64, ReplayError> {
@@ -205,38 +332,121 @@ pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64,
             }
         }
     }
-    sample_rate_from_times(&times).ok_or_else(|| ReplayError::Read {
-        path: path.to_path_buf(),
-        message: "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
-            .into(),
-    })
+    sample_rate_from_times(path, &times)
 }
 
-/// The sample rate from the median positive interval of sample times (s), snapped to an
-/// integer rate within 0.1 %; `None` without two distinct times.
-pub fn sample_rate_from_times(times: &[f64]) -> Option<f64> {
+/// How many samples from the start of a file [`estimate_sample_rate_hz`] looks at.
+pub const SAMPLES_FOR_RATE: usize = 2048;
+
+/// The sample rate from the median positive interval of the first samples' times (s) of
+/// `path`, snapped to an integer rate within 0.1 %; an error without two distinct times or
+/// outside 100–10000 Hz.
+pub fn sample_rate_from_times(path: &Path, times: &[f64]) -> Result<f64, ReplayError> {
     let mut dts: Vec<f64> = times
         .windows(2)
         .map(|w| w[1] - w[0])
         .filter(|d| *d > 0.0)
         .collect();
     if dts.is_empty() {
-        return None;
+        return Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message:
+                "too few timestamped samples to measure the sample rate (give --sample-rate-hz)"
+                    .into(),
+        });
     }
     dts.sort_by(|a, b| a.total_cmp(b));
-    let fs = 1.0 / dts[dts.len() / 2];
+    let dt = dts[dts.len() / 2];
+    let fs = 1.0 / dt;
+    if !(100.0..=10_000.0).contains(&fs) {
+        let hint = if (100.0..=10_000.0).contains(&(fs * 1e3)) {
+            "; the time column looks like milliseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e6)) {
+            "; the time column looks like microseconds: give time_s in seconds"
+        } else if (100.0..=10_000.0).contains(&(fs * 1e-3)) {
+            "; the time column looks like kiloseconds or a wrong scale: give time_s in seconds"
+        } else {
+            ""
+        };
+        return Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "the time stamps give a sample rate of {fs} Hz (median interval {dt} s), \
+                 outside the 100–10000 Hz springride evaluates{hint}"
+            ),
+        });
+    }
     // Snap to an integer rate when the clock is that close (DAQ µs timestamps are quantised).
     let snapped = fs.round();
-    Some(if (fs - snapped).abs() / snapped < 1e-3 {
+    Ok(if (fs - snapped).abs() / snapped < 1e-3 {
         snapped
     } else {
         fs
     })
 }
 
+/// Largest relative difference between a given sample rate and a file's time stamps.
+pub const RATE_TOLERANCE: f64 = 0.01;
+
+/// The sample rate to evaluate `path` at: the file's (from its time stamps), or `given` (the
+/// option / config), which must agree with the file within [`RATE_TOLERANCE`] unless `force`
+/// (then a warning). A one-column CSV has no time stamps: `given` is its rate.
+pub fn resolve_sample_rate_hz(
+    path: &Path,
+    opts: &ReplayOptions,
+    given: Option<f64>,
+    force: bool,
+) -> Result<f64, ReplayError> {
+    reconcile_sample_rate_hz(path, estimate_sample_rate_hz(path, opts), given, force)
+}
+
+/// [`resolve_sample_rate_hz`] with the rate already `measured` from the file's time stamps
+/// (a stream read once: the caller measured it from the first events it holds).
+pub fn reconcile_sample_rate_hz(
+    path: &Path,
+    measured: Result<f64, ReplayError>,
+    given: Option<f64>,
+    force: bool,
+) -> Result<f64, ReplayError> {
+    let Some(given) = given else {
+        return measured;
+    };
+    let measured = match measured {
+        Ok(m) => m,
+        // Too few time stamps to measure: nothing contradicts the given rate.
+        Err(e) => {
+            tracing::warn!("{e}; evaluating at the given {given} Hz");
+            return Ok(given);
+        }
+    };
+    let diff = (given - measured).abs() / measured;
+    if diff <= RATE_TOLERANCE {
+        return Ok(given);
+    }
+    let message = format!(
+        "the given sample rate {given} Hz (--sample-rate-hz / sample_rate_hz) contradicts the \
+         file's time stamps, {measured} Hz ({:.1} % apart)",
+        diff * 100.0
+    );
+    if force {
+        tracing::warn!(file = %path.display(), "{message}; evaluating at {given} Hz as forced");
+        Ok(given)
+    } else {
+        Err(ReplayError::Read {
+            path: path.to_path_buf(),
+            message: format!(
+                "{message}; leave the rate out to use the file's, or add --force-sample-rate"
+            ),
+        })
+    }
+}
+
 /// Replay files into `tx`, at `speed` × recorded pace (0 = as fast as possible, waiting for
-/// the receiver so no event is dropped). Host times are restamped to now; DAQ times and sequence
-/// numbers are kept (host times from `ctx.clock`). Returns when all files are replayed, the
+/// the receiver so no event is dropped). Each sample keeps the recording's data time
+/// (`host_time_ns`, hence its `log_time` when re-recorded) at any speed — a file with no clock
+/// of its own (`host_time_ns` 0: CSV) gets [`crate::event::DEFAULT_START_NS`] + its sample
+/// time; the host monotonic time is restamped to now from `ctx`'s clock (the replay's own
+/// pace). DAQ times and sequence numbers are kept. Returns when all files are replayed, the
 /// receiver is gone or a shutdown is requested.
 pub async fn run(
     files: Vec<PathBuf>,
@@ -260,17 +470,20 @@ pub async fn run(
         let p = path.clone();
         let o = opts.clone();
         let reader = tokio::task::spawn_blocking(move || {
-            let it = match open_file(&p, &o) {
+            let mut it = match open_file(&p, &o) {
                 Ok(it) => it,
                 Err(e) => {
                     let _ = btx.blocking_send(Err(e));
                     return;
                 }
             };
-            for ev in it {
+            for ev in it.by_ref() {
                 if btx.blocking_send(ev).is_err() {
                     return;
                 }
+            }
+            if let Some(s) = it.bad_rows().summary(&p) {
+                tracing::warn!("{s}");
             }
         });
         let mut t_first: Option<f64> = None;
@@ -292,7 +505,9 @@ pub async fn run(
                         }
                     }
                 }
-                s.host_time_ns = ctx.wall_ns();
+                if s.host_time_ns <= 0 {
+                    s.host_time_ns = crate::event::DEFAULT_START_NS + (t * 1e9).round() as i64;
+                }
                 s.mono_time_ns = ctx.mono_ns();
             }
             if ctx.send(ev).await.is_err() {

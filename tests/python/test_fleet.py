@@ -74,8 +74,7 @@ def test_ray_pipeline_on_s3_then_rerun_skips(moto_server, cli_reference, tmp_pat
     s3.create_bucket(Bucket="fleet")
     for key, src in fleet_layout().items():
         s3.upload_file(str(src), "fleet", key)
-    broken = FIXTURES.joinpath("rural.mcap").read_bytes()[:100_000]
-    s3.put_object(Bucket="fleet", Key="raw/car-9/broken.mcap", Body=broken)
+    s3.put_object(Bucket="fleet", Key="raw/car-9/broken.mcap", Body=b"not an MCAP recording")
     s3.put_object(Bucket="fleet", Key="raw/notes.txt", Body=b"not a recording")
     argv = ["s3://fleet/raw", "s3://fleet/results", "--endpoint-url", moto_server,
             "--num-cpus", "2", "--json", *FLAGS]
@@ -86,7 +85,7 @@ def test_ray_pipeline_on_s3_then_rerun_skips(moto_server, cli_reference, tmp_pat
     assert summary["design"] == design
     assert summary["analysed"] == 8 and summary["skipped"] == 0
     assert [f["input"] for f in summary["failed"]] == ["raw/car-9/broken.mcap"]
-    assert "readable up to byte" in summary["failed"][0]["error"]
+    assert "not an MCAP file" in summary["failed"][0]["error"]
     tables, etags = read_outputs_s3(s3, "fleet", "results/")
     by_input = check_outputs(tables, cli_reference, design)
     assert any(k.endswith("_settings.toml") for k in etags)

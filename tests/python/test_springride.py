@@ -99,10 +99,25 @@ def test_errors_name_the_problem(tmp_path, fixture_files):
     with pytest.raises(springride.SpringrideError, match="unknown field"):
         springride.analyze(fixture_files[0], {"no_such_key": 1})
     data = fixture_files[0].read_bytes()
+    # --strict: damage is an error that says where the readable part ends
     with pytest.raises(springride.SpringrideError, match="readable up to byte"):
-        springride.analyze(data[: len(data) // 2])
+        springride.analyze(data[: len(data) // 2], strict=True)
     with pytest.raises(springride.SpringrideError, match="readable up to byte"):
-        springride.analyze(io.BytesIO(data[: len(data) // 2]))
+        springride.analyze(io.BytesIO(data[: len(data) // 2]), strict=True)
+
+
+def test_damaged_input_is_read_past_as_the_cli_does(tmp_path, fixture_files):
+    """Without --strict a cut recording is evaluated up to the cut and its last segment is
+    flagged, from a path, bytes and a stream alike (the CLI's numbers)."""
+    data = fixture_files[0].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    ref = cli_json(cut, "--segment", "10")
+    assert any("truncated" in s["quality"] for s in ref)
+    by_path = springride.analyze(cut, segment=10)
+    assert_table_matches_cli(by_path, ref)
+    by_bytes = springride.analyze(cut.read_bytes(), label="cut", segment=10)
+    assert by_bytes.select(by_path.column_names).equals(by_path)
 
 
 def test_inspect_equals_cli(fixture_files):

@@ -12,8 +12,9 @@
 //! * [`metrics`] — R², squared Pearson r, MSE, error range (paper Eq. 8).
 //! * [`regression`] — the multiple-linear-regression baseline.
 //! * [`table`] — reading the paper-shaped table or the CSV that `analyze` writes.
-//! * [`train`] — training with restarts and early stopping, repeated-split summaries.
-//! * [`model`] — the saved model (`springride-ann/1` JSON) and prediction.
+//! * [`mod@train`] — training with restarts and early stopping, repeated-split summaries.
+//! * [`model`] — the trained model (saved by the shell as `springride-ann/1` JSON) and
+//!   prediction.
 //!
 //! All of it is pure synchronous code (no tokio), deterministic for a given seed.
 
@@ -29,7 +30,7 @@ pub mod train;
 pub use lm::{Damping, EpochOutcome, LeastSquares, LevenbergMarquardt, LmConfig, LmStop};
 pub use metrics::{fit_stats, FitStats};
 pub use mlp::Mlp;
-pub use model::{LifeTransform, Model, Range, MODEL_FORMAT};
+pub use model::{Extrapolation, LifeTransform, Model, Range, TrainingRange, MODEL_FORMAT};
 pub use regression::LinearRegression;
 pub use split::{random_split, Division, Split};
 pub use table::{parse_table, read_table, Observation, SkippedRow, Table, TableFormat};
@@ -71,16 +72,7 @@ pub enum NetworkError {
         /// The header as read.
         header: String,
     },
-    /// The model file is not valid JSON of the expected shape.
-    #[error("{path}: not a springride-ann model: {source}")]
-    Json {
-        /// The model file.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: serde_json::Error,
-    },
-    /// The model file declares another format.
+    /// The model declares another format.
     #[error(
         "unsupported model format `{found}` (expected `{}`)",
         model::MODEL_FORMAT

@@ -1,5 +1,6 @@
-//! The trained model: scaling ranges, weights, life transform and training statistics, saved as
-//! versioned JSON (`"format": "springride-ann/1"`), and a_w prediction.
+//! The trained model: scaling ranges, weights, life transform and training statistics (serde
+//! derives for the shell's versioned JSON file, `"format": "springride-ann/1"`; checked by
+//! [`Model::validate`]), and a_w prediction.
 //!
 //! Prediction: x = (f_n, L(N)) with L = log10 (default) or identity; each input scaled to
 //! [−1, 1] by x′ = 2(x − min)/(max − min) − 1 (MATLAB `mapminmax`); y′ = W2·tanh(W1·x′ + b1) + b2;
@@ -15,7 +16,6 @@ use super::mlp::Mlp;
 use super::train::TrainingRecord;
 use super::NetworkError;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 /// The `format` value of the model JSON.
 pub const MODEL_FORMAT: &str = "springride-ann/1";
@@ -94,6 +94,28 @@ impl Range {
     }
 }
 
+/// The inputs a model was trained on (raw units), stored at training so that predictions
+/// outside them can be flagged as extrapolations.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainingRange {
+    pub natural_frequency_hz: Range,
+    pub blocks_to_failure: Range,
+}
+
+/// Which inputs of a prediction lie outside the training range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Extrapolation {
+    pub natural_frequency: bool,
+    pub life: bool,
+}
+
+impl Extrapolation {
+    /// Either input outside its training range.
+    pub fn any(self) -> bool {
+        self.natural_frequency || self.life
+    }
+}
+
 /// Network weights as stored in JSON: `w1[j][k]` (hidden j, input k: 0 = f_n, 1 = L(N)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
@@ -120,6 +142,9 @@ pub struct Model {
     weights: Weights,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     training: Option<TrainingRecord>,
+    /// Training input ranges; absent in model files written before it was stored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    training_range: Option<TrainingRange>,
 }
 
 impl Model {
@@ -144,64 +169,46 @@ impl Model {
                 b2: mlp.b2(),
             },
             training,
+            training_range: None,
         };
         m.validate()?;
         Ok(m)
     }
 
-    /// Reads and validates a model JSON file.
-    pub fn load(path: impl AsRef<Path>) -> Result<Model, NetworkError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| NetworkError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_json(&text).map_err(|e| match e {
-            NetworkError::Json { source, .. } => NetworkError::Json {
-                path: path.to_path_buf(),
-                source,
+    /// The same model with its training input ranges stored.
+    pub fn with_training_range(mut self, range: TrainingRange) -> Self {
+        self.training_range = Some(range);
+        self
+    }
+
+    /// The training input ranges, when the model file stores them.
+    pub fn training_range(&self) -> Option<TrainingRange> {
+        self.training_range
+    }
+
+    /// Which inputs lie outside the training range: the stored [`TrainingRange`], else (an
+    /// older model file) the input scaling ranges, which `train` sets to the training data's
+    /// span of f_n and L(N).
+    pub fn extrapolation(&self, natural_frequency_hz: f64, life_blocks: f64) -> Extrapolation {
+        let inside = |r: &Range, x: f64| (r.min..=r.max).contains(&x);
+        match &self.training_range {
+            Some(t) => Extrapolation {
+                natural_frequency: !inside(&t.natural_frequency_hz, natural_frequency_hz),
+                life: !inside(&t.blocks_to_failure, life_blocks),
             },
-            other => other,
-        })
-    }
-
-    /// Parses and validates model JSON text.
-    pub fn from_json(text: &str) -> Result<Model, NetworkError> {
-        #[derive(Deserialize)]
-        struct Header {
-            format: String,
+            None => Extrapolation {
+                natural_frequency: !inside(&self.input_ranges[0], natural_frequency_hz),
+                life: !inside(
+                    &self.input_ranges[1],
+                    self.life_transform.apply(life_blocks),
+                ),
+            },
         }
-        let json_err = |source| NetworkError::Json {
-            path: "<model json>".into(),
-            source,
-        };
-        let header: Header = serde_json::from_str(text).map_err(json_err)?;
-        if header.format != MODEL_FORMAT {
-            return Err(NetworkError::Format {
-                found: header.format,
-            });
-        }
-        let m: Model = serde_json::from_str(text).map_err(json_err)?;
-        m.validate()?;
-        Ok(m)
     }
 
-    /// Pretty JSON text of the model.
-    pub fn to_json(&self) -> String {
-        // Serialising plain structs of finite f64 and strings cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_default()
-    }
-
-    /// Writes the model JSON file.
-    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), NetworkError> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_json() + "\n").map_err(|source| NetworkError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
-    }
-
-    fn validate(&self) -> Result<(), NetworkError> {
+    /// Checks a model built by deserialisation (the file format lives in the shell): the
+    /// `format` value ([`MODEL_FORMAT`]), layer sizes, finite weights and finite ranges.
+    pub fn validate(&self) -> Result<(), NetworkError> {
         let bad =
             |field: &'static str, reason: String| Err(NetworkError::InvalidModel { field, reason });
         if self.format != MODEL_FORMAT {
@@ -272,7 +279,7 @@ impl Model {
         &self.weights
     }
 
-    /// Training statistics, when the model came from [`super::train`].
+    /// Training statistics, when the model came from [`super::train()`].
     pub fn training(&self) -> Option<&TrainingRecord> {
         self.training.as_ref()
     }
