@@ -200,7 +200,10 @@ def process_one(task: dict) -> dict:
         stream = open_stream(inp, task["key"], endpoint)
         try:
             table = springride.analyze(
-                stream, task["settings"], label=PurePosixPath(task["key"]).stem
+                stream, task["settings"], label=PurePosixPath(task["key"]).stem,
+                strict=task.get("strict") or None,
+                **({"sample_rate_hz": task["settings"].get("sample_rate_hz"),
+                    "force_sample_rate": True} if task.get("force_sample_rate") else {}),
             )
         finally:
             stream.close()
@@ -273,6 +276,8 @@ def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
             "input": inp.__dict__, "output": out.__dict__, "endpoint_url": endpoint_url,
             "key": e.key, "rel": rel, "size": e.size, "identity": e.identity,
             "design": design, "settings": effective, "stale": existing,
+            # the flags that are not settings (they do not change the design's numbers)
+            "strict": "--strict" in args, "force_sample_rate": "--force-sample-rate" in args,
         })
     put_bytes(out, design_loc.join("_settings.toml").prefix, settings.encode(), endpoint_url)
     return Plan(design, settings, tasks, skipped)

@@ -94,7 +94,8 @@ def same_value(a, b) -> bool:
 def assert_table_matches_cli(table, segments):
     """`table` (pyarrow) equals the CLI's JSON segments field by field, exactly."""
     names, rows = flatten_reference(segments)
-    assert table.column_names[: len(names)] == names
+    # every JSON field is a column, in the JSON's order, and there is no other column
+    assert table.column_names == names, (set(names) ^ set(table.column_names))
     assert table.num_rows == len(rows)
     got = table.select(names).to_pylist()
     for i, (g, want) in enumerate(zip(got, rows)):
