@@ -13,8 +13,8 @@ use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
 use crate::event::SourceEvent;
 use crate::sources::replay::{
-    open_file, reconcile_sample_rate_hz, resolve_sample_rate_hz, sample_rate_from_times,
-    EventIter, SAMPLES_FOR_RATE,
+    open_file, reconcile_sample_rate_hz, resolve_sample_rate_hz, sample_rate_from_times, EventIter,
+    SAMPLES_FOR_RATE,
 };
 
 /// Output format of `analyze` on stdout.

@@ -12,7 +12,8 @@ pub mod writer;
 pub use self::inspect::{inspect_file, ChannelReport, FileReport};
 pub use self::live_file::{FileSink, LiveMcapWriter, TrailerKind};
 pub use self::read::{
-    read_events, read_events_from, read_events_from_seekable, scan_damage, scan_records, EventReader, ReadDamage, RecordedEvent, ScanInfo,
+    read_events, read_events_from, read_events_from_seekable, scan_damage, scan_records,
+    EventReader, ReadDamage, RecordedEvent, ScanInfo,
 };
 pub use self::recover::{recover_file, RecoverReport};
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};

@@ -1198,7 +1198,10 @@ pub fn read_events_from_seekable(
     reader.seek(SeekFrom::Start(start)).map_err(io_err)?;
     let len = end.saturating_sub(start);
     let mut input = Input::Seekable {
-        inner: Box::new(SeekFrom0 { inner: reader, start }),
+        inner: Box::new(SeekFrom0 {
+            inner: reader,
+            start,
+        }),
         len,
     };
     check_magic(&mut input, &name)?;
@@ -1246,18 +1249,18 @@ impl EventReader {
             file: BufReader::with_capacity(READ_BUF, input),
             offset: 8,
             file_len,
-        record: Vec::new(),
-        chunk: Vec::new(),
-        pos: 0,
-        chunk_offset: 8,
-        zstd: None,
-        channels: ChannelAccumulator::default(),
-        kinds: Vec::new(),
-        skipped: 0,
-        done: false,
-        strict: false,
-        damage: Vec::new(),
-        queued: None,
+            record: Vec::new(),
+            chunk: Vec::new(),
+            pos: 0,
+            chunk_offset: 8,
+            zstd: None,
+            channels: ChannelAccumulator::default(),
+            kinds: Vec::new(),
+            skipped: 0,
+            done: false,
+            strict: false,
+            damage: Vec::new(),
+            queued: None,
             chunk_times: (0, 0),
             last_good_end_ns: 0,
             record_len: 0,
@@ -1629,14 +1632,19 @@ mod tests {
             r.by_ref().for_each(drop);
             r.metadata().to_vec()
         };
-        assert!(file_md.iter().any(|m| m.name == "springride"), "metadata kept");
+        assert!(
+            file_md.iter().any(|m| m.name == "springride"),
+            "metadata kept"
+        );
         let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
         r.by_ref().for_each(drop);
         assert_eq!(r.metadata(), &file_md[..]);
         let cut = dir.path().join("cut.mcap");
         // Cut anywhere: the same events, damage and errors (a plain stream cannot know the
         // length it was cut from).
-        let cuts = (9..bytes.len()).step_by(bytes.len() / 23).chain([bytes.len() - 1, bytes.len()]);
+        let cuts = (9..bytes.len())
+            .step_by(bytes.len() / 23)
+            .chain([bytes.len() - 1, bytes.len()]);
         for n in cuts {
             std::fs::write(&cut, &bytes[..n]).unwrap();
             for strict in [false, true] {
@@ -1678,7 +1686,10 @@ mod tests {
                     .collect()
             };
             let (p, w) = (samples(&plain), samples(&want));
-            assert!(p.len() < w.len() && w[..p.len()] == p[..], "plain, byte {at} flipped");
+            assert!(
+                p.len() < w.len() && w[..p.len()] == p[..],
+                "plain, byte {at} flipped"
+            );
         }
         let e = read_events_from(&b"not an mcap file"[..], "x.mcap")
             .err()
