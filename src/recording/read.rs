@@ -1660,7 +1660,12 @@ mod tests {
         }
         // A flipped byte: the seekable stream reads past it as the file reader does; so does
         // a plain stream unless the reader had to search for the next record (it cannot go
-        // back), when it ends there as at a cut, with the same events up to it.
+        // back), when it ends there as at a cut, with the same events up to it. (A damaged
+        // schema or channel record stops every reader; only a file can name its valid end by
+        // walking it again, so there the events before the error are compared.)
+        let ok_prefix = |items: &[Result<RecordedEvent, String>]| -> Vec<RecordedEvent> {
+            items.iter().map_while(|i| i.clone().ok()).collect()
+        };
         for at in (8..bytes.len()).step_by(bytes.len() / 17) {
             let mut bad = bytes.clone();
             bad[at] ^= 0x5a;
@@ -1668,11 +1673,24 @@ mod tests {
             let mut file = read_events(&cut).unwrap();
             let want = comparable(file.by_ref().collect());
             let [plain, seek] = stream_items(&bad, &cut, false);
-            assert_eq!(seek, want, "seekable, byte {at} flipped");
+            let stopped = want.iter().any(|i| i.is_err());
+            if stopped {
+                assert_eq!(
+                    ok_prefix(&seek),
+                    ok_prefix(&want),
+                    "seekable, byte {at} flipped"
+                );
+                assert!(
+                    seek.last().is_some_and(|l| l.is_err()),
+                    "seekable, byte {at}"
+                );
+            } else {
+                assert_eq!(seek, want, "seekable, byte {at} flipped");
+            }
             let resynced = file.damage().iter().any(|d| {
                 matches!(d, ReadDamage::CorruptChunk { reason, .. } if reason.starts_with("unreadable record"))
             });
-            if !resynced {
+            if !resynced && !stopped {
                 assert_eq!(plain, want, "plain, byte {at} flipped");
                 continue;
             }
@@ -1687,7 +1705,7 @@ mod tests {
             };
             let (p, w) = (samples(&plain), samples(&want));
             assert!(
-                p.len() < w.len() && w[..p.len()] == p[..],
+                p.len() <= w.len() && w[..p.len()] == p[..],
                 "plain, byte {at} flipped"
             );
         }
