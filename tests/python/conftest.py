@@ -57,6 +57,9 @@ def flatten_reference(segments: list) -> tuple[list, list]:
         cols_of(s, "variants", seg_cols)
         for v in s["variants"]:
             cols_of(v, None, var_cols)
+    # a segment field named as a variant field is prefixed `segment_`
+    rename = {c: f"segment_{c}" for c in seg_cols if c in var_cols}
+    seg_cols = [rename.get(c, c) for c in seg_cols]
     rows = []
     for s in segments:
         base = {}
@@ -66,7 +69,7 @@ def flatten_reference(segments: list) -> tuple[list, list]:
             if isinstance(v, dict):
                 base.update({f"{k}_{k2}": v2 for k2, v2 in v.items()})
             else:
-                base[k] = v
+                base[rename.get(k, k)] = v
         for v in s["variants"] or [None]:
             row = dict(base)
             if v is not None:

@@ -109,7 +109,9 @@ def test_errors_name_the_problem(tmp_path, fixture_files):
 def test_damaged_input_is_read_past_as_the_cli_does(tmp_path, fixture_files):
     """Without --strict a cut recording is evaluated up to the cut and its last segment is
     flagged, from a path, bytes and a stream alike (the CLI's numbers)."""
-    data = fixture_files[0].read_bytes()
+    full = tmp_path / "full.mcap"  # a recorder file with many chunks (synth writes one)
+    cli("synth", "--road", "rural", "--seconds", "120", "--seed", "3", full)
+    data = full.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 2 // 3])
     ref = cli_json(cut, "--segment", "10")

@@ -1,6 +1,7 @@
 //! The long results table: one row per segment × stiffness variant, as Arrow columns named as
 //! the JSON fields of `analyze --format json`, flattened (`input.rms_mps2` → `input_rms_mps2`,
-//! a variant's fields without prefix). Written as Parquet (`--format parquet`) and handed to
+//! a variant's fields without prefix; a segment field named as a variant field gets the prefix
+//! `segment_`). Written as Parquet (`--format parquet`) and handed to
 //! Python as an Arrow IPC stream (the `springride` Python package).
 //!
 //! Values are taken from the same serialisation as the JSON (`serde_json::to_value` of the
@@ -154,11 +155,14 @@ pub fn segments_batch(segments: &[SegmentReport]) -> Result<RecordBatch, TableEr
         var_keys = std::mem::take(&mut seg_keys.keys[pos].1);
         var_keys.object = true;
     }
-    let seg_cols = column_paths(&seg_keys, "variants");
-    let mut var_cols = column_paths(&var_keys, "");
-    for (name, _) in &mut var_cols {
-        if seg_cols.iter().any(|(n, _)| n == name) {
-            *name = format!("variant_{name}");
+    let mut seg_cols = column_paths(&seg_keys, "variants");
+    let var_cols = column_paths(&var_keys, "");
+    // A segment field named as a variant field (`damage`: the read damage of a damaged file,
+    // beside each variant's Miner damage) is `segment_<name>`, so a variant's columns are
+    // named the same in every file.
+    for (name, _) in &mut seg_cols {
+        if var_cols.iter().any(|(n, _)| n == name) {
+            *name = format!("segment_{name}");
         }
     }
     let mut columns: Vec<Column> = seg_cols
