@@ -39,3 +39,6 @@ pub mod config;
 pub mod commands;
 
 pub use event::Sample;
+
+/// The springride version (the CLI's `--version`, the Python package's `__version__`).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -11,12 +11,16 @@ use std::sync::{mpsc, Condvar, Mutex};
 
 use super::shared::{load_config, load_model, AnalysisFlags};
 use crate::evaluate::analysis::AnalysisConfig;
-use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
+use crate::config::Config;
+use crate::evaluate::evaluator::{DriveSummary, Evaluator, InputTail, SegmentReport};
 use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
 use crate::event::SourceEvent;
 use crate::network::Model;
-use crate::sources::replay::{open_file, resolve_sample_rate_hz, ReplayError, ReplayOptions};
+use crate::sources::replay::{
+    open_file, reconcile_sample_rate_hz, resolve_sample_rate_hz, sample_rate_from_times, EventIter,
+    ReplayError, ReplayOptions, SAMPLES_FOR_RATE,
+};
 
 /// Output format of `analyze` on stdout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -27,6 +31,9 @@ pub enum Format {
     Json,
     /// The paper's Table 2 as CSV.
     Csv,
+    /// Nothing on stdout; `results.parquet` (the long table: one row per segment × variant,
+    /// columns named as the JSON fields, flattened) into `--out`.
+    Parquet,
 }
 
 /// Arguments of `springride analyze`.
@@ -58,7 +65,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "table")]
     pub format: Format,
     /// Write results.jsonl, summary.json, table2.csv and segments.csv (and report.html with
-    /// --html) here.
+    /// --html, results.parquet with --format parquet) here.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Also write a self-contained HTML report with SVG plots into --out (default `.`).
@@ -86,7 +93,7 @@ struct Sink {
     stdout: std::io::BufWriter<std::io::Stdout>,
     jsonl: Option<std::io::BufWriter<std::fs::File>>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
-    /// Kept for the HTML report only.
+    /// Kept for the HTML report and the Parquet table only.
     held: Option<Vec<SegmentReport>>,
     text: String,
 }
@@ -114,7 +121,7 @@ impl Sink {
             stdout: std::io::BufWriter::new(std::io::stdout()),
             jsonl,
             csv,
-            held: args.html.then(Vec::new),
+            held: (args.html || args.format == Format::Parquet).then(Vec::new),
             text: String::new(),
         })
     }
@@ -129,7 +136,7 @@ impl Sink {
                 report::push_segment_table(&mut self.text, &seg);
                 self.stdout.write_all(self.text.as_bytes())?;
             }
-            Format::Csv => {}
+            Format::Csv | Format::Parquet => {}
         }
         if let (Some(w), Some(j)) = (self.jsonl.as_mut(), json.as_deref()) {
             writeln!(w, "{j}")?;
@@ -148,6 +155,9 @@ impl Sink {
 
 /// Run `springride analyze`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.format == Format::Parquet && args.out.is_none() {
+        bail!("--format parquet writes DIR/results.parquet: give --out DIR");
+    }
     let cfg = load_config(args.config.as_deref(), &args.flags)?;
     let mut opts = cfg.replay_options();
     opts.strict = args.flags.strict;
@@ -209,7 +219,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Format::Csv => sink
             .stdout
             .write_all(report::table2_csv(&summary).as_bytes())?,
-        Format::Json => {}
+        Format::Json | Format::Parquet => {}
     }
     sink.stdout.flush()?;
     if let Some(dir) = &dir {
@@ -226,6 +236,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         write("table2.csv", report::table2_csv(&summary))?;
         write("summary.json", report::summary_json(&summary))?;
+        if args.format == Format::Parquet {
+            write_parquet(dir, sink.held.as_deref().unwrap_or_default())?;
+        }
         if let (true, Some(segments)) = (args.html, &sink.held) {
             let settings = toml::to_string(&cfg.analysis).unwrap_or_default();
             let variant = detail_variant(&summary, &cfg.analysis);
@@ -623,6 +636,109 @@ impl Run<'_> {
         }
         Ok(())
     }
+}
+
+/// `DIR/results.parquet`: the long table of `segments` (see [`report::table`]).
+#[cfg(feature = "parquet")]
+fn write_parquet(dir: &Path, segments: &[SegmentReport]) -> anyhow::Result<()> {
+    let p = dir.join("results.parquet");
+    let file = std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?;
+    let batch = report::table::segments_batch(segments)?;
+    report::table::write_parquet(std::io::BufWriter::new(file), &batch)
+        .with_context(|| format!("writing {}", p.display()))
+}
+
+#[cfg(not(feature = "parquet"))]
+fn write_parquet(_dir: &Path, _segments: &[SegmentReport]) -> anyhow::Result<()> {
+    bail!("this springride was built without the `parquet` feature (--format parquet)")
+}
+
+/// One input analysed on its own, as `springride analyze INPUT` analyses it.
+#[derive(Debug)]
+pub struct Analysis {
+    pub segments: Vec<SegmentReport>,
+    pub summary: DriveSummary,
+    /// The models' rate: the time stamps', or the given one where they agree.
+    pub sample_rate_hz: f64,
+    /// The MCAP's top-level metadata records (name, key → value), in file order.
+    pub metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
+}
+
+/// Analyse one input read once front to back (a stream: the Python package's `analyze`), with
+/// the results `springride analyze INPUT` gives for it. The rate is checked as `analyze`
+/// checks it ([`resolve_sample_rate_hz`]): measured from the first
+/// [`SAMPLES_FOR_RATE`] samples' times, which are held meanwhile (the CLI reads the file
+/// twice; a stream cannot be). `force_sample_rate` is the CLI's `--force-sample-rate`.
+pub fn analyze_events(
+    cfg: &Config,
+    specs: Option<Vec<SegmentSpec>>,
+    label: &str,
+    mut events: EventIter,
+    force_sample_rate: bool,
+) -> anyhow::Result<Analysis> {
+    let given = cfg.replay_options().sample_rate_hz;
+    let mut head = Vec::new();
+    let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
+    let mut head_error = None;
+    while times.len() < SAMPLES_FOR_RATE {
+        match events.next() {
+            None => break,
+            Some(Ok(ev)) => {
+                if let SourceEvent::Sample(s) = &ev {
+                    times.push(s.time_s());
+                }
+                head.push(ev);
+            }
+            Some(Err(e)) => {
+                head_error = Some(e);
+                break;
+            }
+        }
+    }
+    let path = events.path().to_path_buf();
+    // The CLI's measuring pass stops at the same error: without a given rate that is the
+    // error; with one, a warning (as `reconcile_sample_rate_hz` gives), and its second pass
+    // meets the error again.
+    let fs = match (head_error.as_ref(), given) {
+        (Some(_), None) => return Err(head_error.take().expect("matched Some").into()),
+        (Some(e), Some(given)) => {
+            tracing::warn!("{e}; evaluating at the given {given} Hz");
+            given
+        }
+        (None, _) => reconcile_sample_rate_hz(
+            &path,
+            sample_rate_from_times(&path, &times),
+            given,
+            force_sample_rate,
+        )?,
+    };
+    let model = load_model(&cfg.analysis)?;
+    let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    let mut segments = Vec::new();
+    segments.extend(eval.begin_input(label));
+    for ev in &head {
+        segments.extend(eval.push_event(ev));
+    }
+    if let Some(e) = head_error {
+        return Err(e.into());
+    }
+    let bad = events.drain(|ev| segments.extend(eval.push_event(ev)))?;
+    if let Some(msg) = bad.summary(&path) {
+        tracing::warn!("{msg}");
+    }
+    let (last, summary) = eval.finish();
+    segments.extend(last);
+    let metadata = events
+        .mcap_metadata()
+        .iter()
+        .map(|m| (m.name.clone(), m.metadata.clone()))
+        .collect();
+    Ok(Analysis {
+        segments,
+        summary,
+        sample_rate_hz: fs,
+        metadata,
+    })
 }
 
 fn progress_bar(files: usize) -> indicatif::ProgressBar {

@@ -342,7 +342,7 @@ const MESSAGE_HEADER: usize = 2 + 4 + 8 + 8;
 pub struct EventReader {
     path: PathBuf,
     /// Positioned at file offset `offset`, the start of the next top-level record.
-    file: BufReader<File>,
+    file: BufReader<Input>,
     offset: u64,
     /// File length as last seen (re-read when a skipped record seems to run past it).
     file_len: u64,
@@ -372,6 +372,64 @@ pub struct EventReader {
     record_len: u64,
     /// Last message end time of a good chunk (for the range lost in unreadable bytes).
     last_good_end_ns: u64,
+    /// Top-level metadata records read so far, in file order.
+    metadata: Vec<Metadata>,
+}
+
+/// What an [`EventReader`] reads: a file (its length re-read when a record seems to run past
+/// it, as a file being recorded grows), a seekable stream of fixed length, or a plain stream
+/// read once front to back (skipped records are read and dropped; damage past which the
+/// reader would have to search ends the reading as a truncation).
+enum Input {
+    File(File),
+    Seekable {
+        inner: Box<dyn ReadSeek + Send>,
+        len: u64,
+    },
+    Stream(Box<dyn Read + Send>),
+}
+
+/// `Read + Seek`, as one trait object.
+trait ReadSeek: Read + Seek {}
+impl<T: Read + Seek> ReadSeek for T {}
+
+impl Read for Input {
+    #[inline]
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        match self {
+            Input::File(f) => f.read(buf),
+            Input::Seekable { inner, .. } => inner.read(buf),
+            Input::Stream(r) => r.read(buf),
+        }
+    }
+}
+
+impl Seek for Input {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        match self {
+            Input::File(f) => f.seek(pos),
+            Input::Seekable { inner, .. } => inner.seek(pos),
+            Input::Stream(_) => Err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "the stream cannot seek",
+            )),
+        }
+    }
+}
+
+impl Input {
+    /// The length of the input as of now (a file's is re-read: it may be growing), if known.
+    fn len(&self) -> io::Result<Option<u64>> {
+        Ok(match self {
+            Input::File(f) => Some(f.metadata()?.len()),
+            Input::Seekable { len, .. } => Some(*len),
+            Input::Stream(_) => None,
+        })
+    }
+
+    fn is_stream(&self) -> bool {
+        matches!(self, Input::Stream(_))
+    }
 }
 
 /// Something a reader could not read in a file.
@@ -740,7 +798,8 @@ impl EventReader {
             return self.fail(e);
         }
         self.stop();
-        let file_len = self.file.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+        // A plain stream's length is unknown: the bytes read up to the cut.
+        let file_len = self.input_len().unwrap_or(self.offset);
         let d = ReadDamage::Truncated {
             valid_end: self.offset,
             file_len,
@@ -756,8 +815,16 @@ impl EventReader {
         if self.strict {
             return self.fail(e);
         }
+        if self.file.get_ref().is_stream() {
+            // No way back to search for the next chunk: the rest is lost, as after a cut.
+            return self.truncated(e);
+        }
         let from = self.offset;
-        let found = match find_next_record(self.file.get_mut(), from + 1) {
+        let len = match self.file.get_ref().len() {
+            Ok(len) => len.unwrap_or(0),
+            Err(io) => return self.io_fail(io),
+        };
+        let found = match find_next_record(self.file.get_mut(), len, from + 1) {
             Ok(f) => f,
             Err(io) => return self.io_fail(io),
         };
@@ -837,16 +904,31 @@ impl EventReader {
     /// Skip the `len`-byte body of the record whose header was just read, checking that the
     /// file holds it (as reading it would); `false` if it does not.
     fn skip_body(&mut self, len: u64) -> io::Result<bool> {
+        if self.file.get_ref().is_stream() {
+            // No seeking: read the body and drop it.
+            let n = io::copy(&mut (&mut self.file).take(len), &mut io::sink())?;
+            return Ok(n == len);
+        }
         let end = self.offset + 9 + len;
         if end > self.file_len {
             // The file may have grown since we looked.
-            self.file_len = self.file.get_ref().metadata()?.len();
+            self.file_len = self.file.get_ref().len()?.unwrap_or(u64::MAX);
             if end > self.file_len {
                 return Ok(false);
             }
         }
         self.file.seek_relative(len as i64)?;
         Ok(true)
+    }
+
+    /// The input's length as of now (`None` for a plain stream, or if it cannot be had).
+    fn input_len(&self) -> Option<u64> {
+        self.file.get_ref().len().ok().flatten()
+    }
+
+    /// Top-level metadata records read so far (all of them once the reader is at the end).
+    pub fn metadata(&self) -> &[Metadata] {
+        &self.metadata
     }
 
     /// Stop for good (nothing is yielded after an error, not even the rest of a chunk).
@@ -868,7 +950,7 @@ impl EventReader {
             | McapError::DecompressionError(_)
             | McapError::UnsupportedCompression(_)
             | McapError::ChunkTooLarge(_) => {
-                let file_len = self.file.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+                let file_len = self.input_len().unwrap_or(self.offset);
                 RecordError::Truncated {
                     path: self.path.clone(),
                     valid_end: self.chunk_offset,
@@ -876,7 +958,17 @@ impl EventReader {
                     reason: format!("chunk at byte {}: {e}", self.chunk_offset),
                 }
             }
-            e => truncation_error(&self.path, e.to_string()),
+            e if matches!(self.file.get_ref(), Input::File(_)) => {
+                truncation_error(&self.path, e.to_string())
+            }
+            // A stream cannot be walked again: the last complete record ends where the
+            // failed one starts (`offset` only moves past complete records).
+            e => RecordError::Truncated {
+                path: self.path.clone(),
+                valid_end: self.offset,
+                file_len: self.input_len().unwrap_or(self.offset),
+                reason: e.to_string(),
+            },
         };
         Some(Err(err))
     }
@@ -998,7 +1090,10 @@ impl EventReader {
                 return self.resync(McapError::RecordTooLarge { opcode, len });
             }
             let at = self.offset;
-            if !matches!(opcode, op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            if !matches!(
+                opcode,
+                op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE | OP_METADATA
+            ) {
                 match self.skip_body(len) {
                     Ok(true) => {}
                     Ok(false) => {
@@ -1019,8 +1114,8 @@ impl EventReader {
                 self.record.resize(len, 0);
             }
             if self.offset + 9 + len as u64 > self.file_len {
-                self.file_len = match self.file.get_ref().metadata() {
-                    Ok(m) => m.len(),
+                self.file_len = match self.file.get_ref().len() {
+                    Ok(len) => len.unwrap_or(u64::MAX),
                     Err(e) => return self.io_fail(e),
                 };
                 if self.offset + 9 + len as u64 > self.file_len {
@@ -1061,6 +1156,13 @@ impl EventReader {
                     }
                     continue 'outer;
                 }
+                // Kept for the caller (an unparsable one is skipped, as `scan_records` does).
+                OP_METADATA => {
+                    if let Ok(Record::Metadata(m)) = mcap::parse_record(opcode, body) {
+                        self.metadata.push(m);
+                    }
+                    Ok(Step::Nothing)
+                }
                 _ => Self::record(&mut self.channels, &mut self.kinds, opcode, body),
             };
             match step {
@@ -1082,27 +1184,111 @@ impl EventReader {
 pub fn read_events(path: &Path) -> Result<EventReader, RecordError> {
     let file = open_past_magic(path)?;
     let file_len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
-    Ok(EventReader {
-        path: path.to_path_buf(),
-        file: BufReader::with_capacity(READ_BUF, file),
-        offset: 8,
+    Ok(EventReader::new(
+        path.to_path_buf(),
+        Input::File(file),
         file_len,
-        record: Vec::new(),
-        chunk: Vec::new(),
-        pos: 0,
-        chunk_offset: 8,
-        zstd: None,
-        channels: ChannelAccumulator::default(),
-        kinds: Vec::new(),
-        skipped: 0,
-        done: false,
-        strict: false,
-        damage: Vec::new(),
-        queued: None,
-        chunk_times: (0, 0),
-        last_good_end_ns: 0,
-        record_len: 0,
-    })
+    ))
+}
+
+/// [`read_events`] on any byte stream, read once front to back (an object-store response, a
+/// pipe): records the reader does not need are read and dropped. A damaged record header
+/// ends the reading as a truncation (a file is searched for the next chunk; a stream cannot
+/// go back). `name` stands for the stream in errors; a truncation's `file_len` is the number
+/// of bytes read up to the cut.
+pub fn read_events_from(
+    reader: impl Read + Send + 'static,
+    name: impl Into<PathBuf>,
+) -> Result<EventReader, RecordError> {
+    let name = name.into();
+    let mut input = Input::Stream(Box::new(reader));
+    check_magic(&mut input, &name)?;
+    Ok(EventReader::new(name, input, u64::MAX))
+}
+
+/// [`read_events`] on a seekable stream of fixed length (in-memory bytes, a ranged object
+/// reader): as a file, records the reader does not need are seeked past and damage is read
+/// past. Reads from the stream's current position.
+pub fn read_events_from_seekable(
+    mut reader: impl Read + Seek + Send + 'static,
+    name: impl Into<PathBuf>,
+) -> Result<EventReader, RecordError> {
+    let name = name.into();
+    let io_err = |e| RecordError::io(&name, e);
+    let start = reader.stream_position().map_err(io_err)?;
+    let end = reader.seek(SeekFrom::End(0)).map_err(io_err)?;
+    reader.seek(SeekFrom::Start(start)).map_err(io_err)?;
+    let len = end.saturating_sub(start);
+    let mut input = Input::Seekable {
+        inner: Box::new(SeekFrom0 {
+            inner: reader,
+            start,
+        }),
+        len,
+    };
+    check_magic(&mut input, &name)?;
+    Ok(EventReader::new(name, input, len))
+}
+
+/// A seekable stream whose offsets count from `start` (where the recording begins).
+struct SeekFrom0<R> {
+    inner: R,
+    start: u64,
+}
+
+impl<R: Read> Read for SeekFrom0<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.inner.read(buf)
+    }
+}
+
+impl<R: Seek> Seek for SeekFrom0<R> {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        let pos = match pos {
+            SeekFrom::Start(n) => SeekFrom::Start(n + self.start),
+            other => other,
+        };
+        Ok(self.inner.seek(pos)?.saturating_sub(self.start))
+    }
+}
+
+fn check_magic(input: &mut Input, name: &Path) -> Result<(), RecordError> {
+    let mut magic = [0u8; 8];
+    let n = read_up_to(input, &mut magic).map_err(|e| RecordError::io(name, e))?;
+    if n < 8 || &magic != MCAP_MAGIC {
+        return Err(RecordError::NotMcap {
+            path: name.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+impl EventReader {
+    /// A reader positioned just past the magic of `input` (`file_len` bytes long, if known).
+    fn new(path: PathBuf, input: Input, file_len: u64) -> EventReader {
+        EventReader {
+            path,
+            file: BufReader::with_capacity(READ_BUF, input),
+            offset: 8,
+            file_len,
+            record: Vec::new(),
+            chunk: Vec::new(),
+            pos: 0,
+            chunk_offset: 8,
+            zstd: None,
+            channels: ChannelAccumulator::default(),
+            kinds: Vec::new(),
+            skipped: 0,
+            done: false,
+            strict: false,
+            damage: Vec::new(),
+            queued: None,
+            chunk_times: (0, 0),
+            last_good_end_ns: 0,
+            record_len: 0,
+            metadata: Vec::new(),
+        }
+    }
 }
 
 /// Message start and end time of a chunk record body whose header may be damaged.
@@ -1118,10 +1304,13 @@ fn chunk_times_of(body: &[u8]) -> (u64, u64) {
 /// From byte `from`, the offset of the next plausible chunk record (opcode, a length that
 /// fits the file, a known compression and a compressed size that matches the length) or the
 /// data end, and that chunk's message start time. Reads in 64 KiB windows.
-fn find_next_record(file: &mut File, from: u64) -> io::Result<Option<(u64, Option<u64>)>> {
+fn find_next_record(
+    file: &mut (impl Read + Seek),
+    file_len: u64,
+    from: u64,
+) -> io::Result<Option<(u64, Option<u64>)>> {
     const WIN: usize = 64 * 1024;
     const HEAD: usize = 9 + 8 + 8 + 8 + 4 + 4 + 4 + 8; // a chunk header with "zstd"
-    let file_len = file.metadata()?.len();
     let mut buf = vec![0u8; WIN + HEAD];
     let mut base = from;
     while base < file_len {
@@ -1410,6 +1599,146 @@ mod tests {
     /// Cut the file at many places. Both readers report the same offset; the fast reader
     /// yields exactly the messages of complete chunks (the reference may also yield leading
     /// records of a cut chunk when they can be decoded, e.g. of an uncompressed chunk).
+    /// The items of `bytes` (named `name`) through the stream readers: a plain `Read` that
+    /// returns at most 7 bytes per call (as a network body may), and a `Read + Seek` that
+    /// starts after a prefix it must not count.
+    fn stream_items(
+        bytes: &[u8],
+        name: &Path,
+        strict: bool,
+    ) -> [Vec<Result<RecordedEvent, String>>; 2] {
+        struct Dribble(std::io::Cursor<Vec<u8>>);
+        impl Read for Dribble {
+            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+                let n = buf.len().min(7);
+                self.0.read(&mut buf[..n])
+            }
+        }
+        let plain = read_events_from(Dribble(std::io::Cursor::new(bytes.to_vec())), name);
+        let mut prefixed = b"junk".to_vec();
+        prefixed.extend_from_slice(bytes);
+        let mut cursor = std::io::Cursor::new(prefixed);
+        cursor.set_position(4);
+        let seek = read_events_from_seekable(cursor, name);
+        [plain, seek].map(|r| match r {
+            Ok(r) => comparable(r.strict(strict).collect()),
+            Err(e) => comparable(vec![Err(e)]),
+        })
+    }
+
+    /// Items with what only a length-knowing reader can say (a truncation's file length)
+    /// left out.
+    fn without_len(items: &[Result<RecordedEvent, String>]) -> Vec<Result<RecordedEvent, String>> {
+        items
+            .iter()
+            .map(|i| match i {
+                Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d))) => {
+                    let mut d = d.clone();
+                    if let DiagnosticKind::Truncated { file_len, .. } = &mut d.kind {
+                        *file_len = 0;
+                        d.detail = d.detail.split(" of ").next().unwrap_or("").to_string();
+                    }
+                    Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d)))
+                }
+                Ok(e) => Ok(e.clone()),
+                Err(m) => Err(m.split(" of ").next().unwrap_or("").to_string()),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stream_readers_give_the_file_readers_items() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = recorder_file(dir.path(), ChunkCompression::Zstd);
+        let bytes = std::fs::read(&path).unwrap();
+        let file_md = {
+            let mut r = read_events(&path).unwrap();
+            r.by_ref().for_each(drop);
+            r.metadata().to_vec()
+        };
+        assert!(
+            file_md.iter().any(|m| m.name == "springride"),
+            "metadata kept"
+        );
+        let mut r = read_events_from(std::io::Cursor::new(bytes.clone()), "s.mcap").unwrap();
+        r.by_ref().for_each(drop);
+        assert_eq!(r.metadata(), &file_md[..]);
+        let cut = dir.path().join("cut.mcap");
+        // Cut anywhere: the same events, damage and errors (a plain stream cannot know the
+        // length it was cut from).
+        let cuts = (9..bytes.len())
+            .step_by(bytes.len() / 23)
+            .chain([bytes.len() - 1, bytes.len()]);
+        for n in cuts {
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            for strict in [false, true] {
+                let want = comparable(read_events(&cut).unwrap().strict(strict).collect());
+                let [plain, seek] = stream_items(&bytes[..n], &cut, strict);
+                assert_eq!(seek, want, "seekable, cut at {n}, strict {strict}");
+                assert_eq!(
+                    without_len(&plain),
+                    without_len(&want),
+                    "plain, cut at {n}, strict {strict}"
+                );
+            }
+        }
+        // A flipped byte: the seekable stream reads past it as the file reader does; so does
+        // a plain stream unless the reader had to search for the next record (it cannot go
+        // back), when it ends there as at a cut, with the same events up to it. (A damaged
+        // schema or channel record stops every reader; only a file can name its valid end by
+        // walking it again, so there the events before the error are compared.)
+        let ok_prefix = |items: &[Result<RecordedEvent, String>]| -> Vec<RecordedEvent> {
+            items.iter().map_while(|i| i.clone().ok()).collect()
+        };
+        for at in (8..bytes.len()).step_by(bytes.len() / 17) {
+            let mut bad = bytes.clone();
+            bad[at] ^= 0x5a;
+            std::fs::write(&cut, &bad).unwrap();
+            let mut file = read_events(&cut).unwrap();
+            let want = comparable(file.by_ref().collect());
+            let [plain, seek] = stream_items(&bad, &cut, false);
+            let stopped = want.iter().any(|i| i.is_err());
+            if stopped {
+                assert_eq!(
+                    ok_prefix(&seek),
+                    ok_prefix(&want),
+                    "seekable, byte {at} flipped"
+                );
+                assert!(
+                    seek.last().is_some_and(|l| l.is_err()),
+                    "seekable, byte {at}"
+                );
+            } else {
+                assert_eq!(seek, want, "seekable, byte {at} flipped");
+            }
+            let resynced = file.damage().iter().any(|d| {
+                matches!(d, ReadDamage::CorruptChunk { reason, .. } if reason.starts_with("unreadable record"))
+            });
+            if !resynced && !stopped {
+                assert_eq!(plain, want, "plain, byte {at} flipped");
+                continue;
+            }
+            let samples = |items: &[Result<RecordedEvent, String>]| -> Vec<RecordedEvent> {
+                items
+                    .iter()
+                    .filter_map(|i| match i {
+                        Ok(e @ RecordedEvent::Source(SourceEvent::Sample(_))) => Some(e.clone()),
+                        _ => None,
+                    })
+                    .collect()
+            };
+            let (p, w) = (samples(&plain), samples(&want));
+            assert!(
+                p.len() <= w.len() && w[..p.len()] == p[..],
+                "plain, byte {at} flipped"
+            );
+        }
+        let e = read_events_from(&b"not an mcap file"[..], "x.mcap")
+            .err()
+            .unwrap();
+        assert!(matches!(e, RecordError::NotMcap { .. }), "{e}");
+    }
+
     fn check_truncations(path: &Path, dir: &Path, step: usize, exact: bool) {
         let full = std::fs::read(path).unwrap();
         let cut = dir.join("cut.mcap");

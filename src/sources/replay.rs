@@ -206,6 +206,36 @@ pub struct EventIter {
 }
 
 impl EventIter {
+    /// The events of an MCAP recording read by `reader` (a file, or any byte stream: see
+    /// [`crate::recording::read_events_from`]); `path` names it in errors.
+    pub fn from_mcap(
+        path: impl Into<PathBuf>,
+        reader: crate::recording::EventReader,
+        opts: &ReplayOptions,
+    ) -> EventIter {
+        EventIter {
+            path: path.into(),
+            inner: Inner::Mcap(reader.strict(opts.strict)),
+            strict: opts.strict,
+            bad_rows: BadRows::default(),
+            clock: opts.clock.clone(),
+        }
+    }
+
+    /// The file (or stream name) the events come from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// An MCAP's top-level metadata records read so far (all of them at the end); none for
+    /// other formats.
+    pub fn mcap_metadata(&self) -> &[mcap::records::Metadata] {
+        match &self.inner {
+            Inner::Mcap(r) => r.metadata(),
+            _ => &[],
+        }
+    }
+
     /// The bad rows seen so far.
     pub fn bad_rows(&self) -> &BadRows {
         &self.bad_rows
@@ -264,10 +294,13 @@ impl EventIter {
     /// Call `f` on every event, in file order, stopping at the first error: what `for ev in
     /// self` does, faster for MCAP (see [`crate::recording::EventReader::for_each_event`]).
     /// Returns the bad rows that were skipped.
-    pub fn for_each_event(
-        mut self,
-        mut f: impl FnMut(&SourceEvent),
-    ) -> Result<BadRows, ReplayError> {
+    pub fn for_each_event(mut self, f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+        self.drain(f)
+    }
+
+    /// [`Self::for_each_event`] without consuming the iterator (its metadata and bad rows stay
+    /// readable afterwards).
+    pub fn drain(&mut self, mut f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
         if let Inner::Mcap(reader) = &mut self.inner {
             let path = &self.path;
             reader
@@ -285,7 +318,7 @@ impl EventIter {
         for ev in self.by_ref() {
             f(&ev?);
         }
-        Ok(self.bad_rows)
+        Ok(self.bad_rows.clone())
     }
 }
 
@@ -325,15 +358,25 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
 
 /// Estimate the sample rate of a file from the median interval of its first samples' times.
 pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64, ReplayError> {
-    let mut times = Vec::with_capacity(2048);
+    let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
     for ev in open_file(path, opts)? {
         if let SourceEvent::Sample(s) = ev? {
             times.push(s.time_s());
-            if times.len() == 2048 {
+            if times.len() == SAMPLES_FOR_RATE {
                 break;
             }
         }
     }
+    sample_rate_from_times(path, &times)
+}
+
+/// How many samples from the start of a file [`estimate_sample_rate_hz`] looks at.
+pub const SAMPLES_FOR_RATE: usize = 2048;
+
+/// The sample rate from the median positive interval of the first samples' times (s) of
+/// `path`, snapped to an integer rate within 0.1 %; an error without two distinct times or
+/// outside 100–10000 Hz.
+pub fn sample_rate_from_times(path: &Path, times: &[f64]) -> Result<f64, ReplayError> {
     let mut dts: Vec<f64> = times
         .windows(2)
         .map(|w| w[1] - w[0])
@@ -385,7 +428,17 @@ pub fn resolve_sample_rate_hz(
     given: Option<f64>,
     force: bool,
 ) -> Result<f64, ReplayError> {
-    let measured = estimate_sample_rate_hz(path, opts);
+    reconcile_sample_rate_hz(path, estimate_sample_rate_hz(path, opts), given, force)
+}
+
+/// [`resolve_sample_rate_hz`] with the rate already `measured` from the file's time stamps
+/// (a stream read once: the caller measured it from the first events it holds).
+pub fn reconcile_sample_rate_hz(
+    path: &Path,
+    measured: Result<f64, ReplayError>,
+    given: Option<f64>,
+    force: bool,
+) -> Result<f64, ReplayError> {
     let Some(given) = given else {
         return measured;
     };

@@ -1,8 +1,10 @@
 //! Reports: JSON Lines (one object per segment), CSV tables (the paper's Table 2 shape, and one
-//! row per segment and variant), a readable terminal summary, and an HTML report ([`html`]).
+//! row per segment and variant), a readable terminal summary, an HTML report ([`html`]), and
+//! the long table as Arrow / Parquet ([`table`]).
 
 pub mod html;
 pub mod svg;
+pub mod table;
 
 use std::fmt::Write as _;
 use std::io::Write;
