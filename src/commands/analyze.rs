@@ -10,8 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Condvar, Mutex};
 
 use super::shared::{load_config, load_model, AnalysisFlags};
-use crate::evaluate::analysis::AnalysisConfig;
 use crate::config::Config;
+use crate::evaluate::analysis::AnalysisConfig;
 use crate::evaluate::evaluator::{DriveSummary, Evaluator, InputTail, SegmentReport};
 use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
