@@ -274,23 +274,23 @@ mod tests {
             ay_mps2: Some(0.25),
         };
         let cases = [
-            base.clone(),
+            base,
             Sample {
                 host_time_ns: -7,
-                ..base.clone()
+                ..base
             },
             Sample {
                 host_time_ns: 0,
                 daq_time_us: None,
-                ..base.clone()
+                ..base
             },
             Sample {
                 daq_time_us: Some(u64::MAX),
-                ..base.clone()
+                ..base
             },
             Sample {
                 daq_time_us: Some(u64::MAX / 1000),
-                ..base.clone()
+                ..base
             },
         ];
         for s in cases {
