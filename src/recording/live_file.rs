@@ -783,17 +783,21 @@ impl<S: FileSink> LiveMcapWriter<S> {
         let counts = self.chunk.counts.clone();
         match self.write_pending(TrailerKind::Live) {
             Ok(()) => Ok(counts),
-            Err(source) => {
-                let lost = std::mem::take(&mut self.chunk.counts);
-                self.chunk.records.clear();
-                self.chunk.index.clear();
-                let repaired = self.repair();
-                Err(FlushError {
-                    source,
-                    lost,
-                    repaired,
-                })
-            }
+            Err(source) => Err(self.drop_open_chunk(source)),
+        }
+    }
+
+    /// After a failed write: drop the open chunk (its counts are what was lost) and put the
+    /// last live trailer back ([`Self::repair`]).
+    fn drop_open_chunk(&mut self, source: std::io::Error) -> FlushError {
+        let lost = std::mem::take(&mut self.chunk.counts);
+        self.chunk.records.clear();
+        self.chunk.index.clear();
+        let repaired = self.repair();
+        FlushError {
+            source,
+            lost,
+            repaired,
         }
     }
 
@@ -809,17 +813,7 @@ impl<S: FileSink> LiveMcapWriter<S> {
                 self.finished = true;
                 Ok(counts)
             }
-            Err(source) => {
-                let lost = std::mem::take(&mut self.chunk.counts);
-                self.chunk.records.clear();
-                self.chunk.index.clear();
-                let repaired = self.repair();
-                Err(FlushError {
-                    source,
-                    lost,
-                    repaired,
-                })
-            }
+            Err(source) => Err(self.drop_open_chunk(source)),
         }
     }
 }

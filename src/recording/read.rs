@@ -517,7 +517,11 @@ fn decode_sample_prost(data: &[u8]) -> Option<Sample> {
 
 /// prost's decoding of a sample, its times completed from the message header
 /// ([`super::schema::sample_from_lean`]).
-fn decode_sample_prost_in(data: &[u8], log_time: u64, publish_time: u64) -> Option<Sample> {
+pub(super) fn decode_sample_prost_in(
+    data: &[u8],
+    log_time: u64,
+    publish_time: u64,
+) -> Option<Sample> {
     let pb = AccelSamplePb::decode(data).ok()?;
     let mut s = Sample {
         seq: pb.seq,

@@ -300,23 +300,7 @@ mod tests {
             assert!(lean.len() < full.len(), "{s:?}");
             let hand = crate::recording::read::decode_sample_in(&lean, log, publish).unwrap();
             assert_eq!(format!("{hand:?}"), format!("{s:?}"));
-            let pb = AccelSamplePb::decode(lean.as_slice()).unwrap();
-            let mut back = Sample {
-                seq: pb.seq,
-                daq_time_us: pb.daq_time_us,
-                host_time_ns: pb.host_time_ns.unwrap_or(0),
-                mono_time_ns: pb.mono_time_ns,
-                az_mps2: pb.az_mps2,
-                ax_mps2: pb.ax_mps2,
-                ay_mps2: pb.ay_mps2,
-            };
-            sample_from_lean(
-                &mut back,
-                pb.host_time_ns.is_none(),
-                pb.daq_time_in_publish_time == Some(true),
-                log,
-                publish,
-            );
+            let back = crate::recording::read::decode_sample_prost_in(&lean, log, publish).unwrap();
             assert_eq!(format!("{back:?}"), format!("{s:?}"));
             // A full payload (every older file) decodes the same whatever the header says.
             let old = crate::recording::read::decode_sample_in(&full, 1, 2).unwrap();
