@@ -445,16 +445,27 @@ async fn daemon(
     if let Some(Err(e)) = source_result {
         return Err(e.context("source failed"));
     }
-    if let Some(e) = finish_err {
-        return Err(anyhow::Error::new(e).context("finalising the recording"));
-    }
-    if stats.samples_not_written > 0 || stats.events_not_written > 0 || stats.write_errors > 0 {
-        anyhow::bail!(
-            "recording incomplete: {} samples and {} other events were not written ({} write errors); see the log",
+    // One error that says both what was lost and, if it also failed, why the last file could
+    // not be finalised: which of the two shows up first depends on when the disk filled.
+    // Events dropped because the recorder's queue was full never reached the file either.
+    let incomplete = (lost > 0 || stats.write_errors > 0).then(|| {
+        format!(
+            "recording incomplete: {} samples and {} other events were not written ({} write errors, {} dropped with the recorder's queue full); see the log",
             stats.samples_not_written,
             stats.events_not_written,
-            stats.write_errors
-        );
+            stats.write_errors,
+            stats.queue_drops
+        )
+    });
+    if let Some(e) = finish_err {
+        let what = match &incomplete {
+            Some(lost) => format!("{lost}; finalising the recording"),
+            None => "finalising the recording".to_string(),
+        };
+        return Err(anyhow::Error::new(e).context(what));
+    }
+    if let Some(lost) = incomplete {
+        anyhow::bail!(lost);
     }
     if results.lost > 0 || !summary_ok {
         anyhow::bail!(
