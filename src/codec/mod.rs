@@ -7,8 +7,14 @@
 //! * [`signal`] — CAN signal extraction (bit fields, byte order, scaling).
 //! * [`dbc`] — CAN signals by name from a DBC file (cantools' semantics).
 //! * [`dbc_syntax`] — DBC text: encodings, tokenizer, the statements springride reads.
+//! * [`csv`] — CSV sample files (`time_s,accel_mps2`, …): rows, gaps, counted bad rows.
+//! * [`candump`] — candump `-l` log lines to timestamped CAN frames, counted bad lines.
+//! * [`lines`] — the block-buffered line splitter the text decoders share.
 
+pub mod candump;
+pub mod csv;
 pub mod dbc;
 pub mod dbc_syntax;
+pub mod lines;
 pub mod serial;
 pub mod signal;

@@ -1,22 +1,23 @@
-//! candump `-l` log replay: a synchronous iterator of [`SourceEvent`]s.
+//! candump `-l` log replay: the file I/O around [`crate::codec::candump::CandumpDecoder`]
+//! (which parses the lines), decoding the frames with the same [`CanDecoder`] as the live
+//! source, as a synchronous iterator of [`SourceEvent`]s.
 //!
-//! Lines (`(1735270496.916858) can0 123#0011...`, FD `123##1...`, error frames
-//! `20000004#...`) are parsed by `socketcan::dump::Reader` and decoded by the same
-//! [`CanDecoder`] as the live source. `daq_time_us` is the log timestamp (µs since the epoch,
-//! as candump writes it), `host_time_ns` the same instant in ns, `mono_time_ns` the time since
-//! the log's first line.
+//! `daq_time_us` is the log timestamp (µs since the epoch, as candump writes it),
+//! `host_time_ns` the same instant in ns, `mono_time_ns` the time since the log's first record.
 //!
 //! A line that does not parse is yielded as `Err(CandumpError::Parse { path, line, .. })` and
 //! iteration continues with the next line (count and skip); an I/O error ends the iteration.
 
 use std::collections::VecDeque;
 use std::fs::File;
-use std::io::BufReader;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use socketcan::dump::{ParseError, Reader};
+use socketcan::dump::ParseError;
 
 use super::can::{CanConfig, CanDecoder, CanError, CanStats, FrameTime};
+pub use crate::codec::candump::CandumpByteCounts;
+use crate::codec::candump::{CandumpDecoder, CandumpStep};
 use crate::event::SourceEvent;
 
 /// Errors of candump replay; each names the file (and line).
@@ -53,13 +54,12 @@ impl CandumpError {
 /// Replays a candump log through a [`CanDecoder`].
 pub struct CandumpReader {
     path: PathBuf,
-    reader: Reader<BufReader<File>>,
+    file: File,
+    lines: CandumpDecoder,
     decoder: CanDecoder,
-    line: u64,
     first_t_us: Option<u64>,
     pending: VecDeque<SourceEvent>,
     scratch: Vec<SourceEvent>,
-    malformed_lines: u64,
     done: bool,
 }
 
@@ -78,19 +78,18 @@ impl CandumpReader {
     /// Open `path` with an already built decoder.
     pub fn with_decoder(path: impl AsRef<Path>, decoder: CanDecoder) -> Result<Self, CandumpError> {
         let path = path.as_ref().to_owned();
-        let reader = Reader::from_file(&path).map_err(|source| CandumpError::Open {
+        let file = File::open(&path).map_err(|source| CandumpError::Open {
             path: path.clone(),
             source,
         })?;
         Ok(CandumpReader {
             path,
-            reader,
+            file,
+            lines: CandumpDecoder::new(),
             decoder,
-            line: 0,
             first_t_us: None,
             pending: VecDeque::new(),
             scratch: Vec::new(),
-            malformed_lines: 0,
             done: false,
         })
     }
@@ -102,7 +101,35 @@ impl CandumpReader {
 
     /// Lines that did not parse.
     pub fn malformed_lines(&self) -> u64 {
-        self.malformed_lines
+        self.lines.bad_lines()
+    }
+
+    /// The log's bytes read so far, by what they were.
+    pub fn byte_counts(&self) -> CandumpByteCounts {
+        self.lines.byte_counts()
+    }
+
+    /// Reads the next block into the line decoder (or tells it the file ended).
+    fn fill(&mut self) -> Result<(), CandumpError> {
+        let n = loop {
+            match self.file.read(self.lines.space()) {
+                Ok(n) => break n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(CandumpError::Io {
+                        path: self.path.clone(),
+                        line: self.lines.lines() + 1,
+                        source,
+                    })
+                }
+            }
+        };
+        if n == 0 {
+            self.lines.finish();
+        } else {
+            self.lines.commit(n);
+        }
+        Ok(())
     }
 }
 
@@ -117,28 +144,25 @@ impl Iterator for CandumpReader {
             if self.done {
                 return None;
             }
-            self.line += 1;
-            let rec = match self.reader.next_record() {
-                Ok(Some(rec)) => rec,
-                Ok(None) => {
-                    self.done = true;
-                    return None;
-                }
-                Err(ParseError::Io(source)) => {
-                    self.done = true;
-                    return Some(Err(CandumpError::Io {
-                        path: self.path.clone(),
-                        line: self.line,
-                        source,
-                    }));
-                }
-                Err(source) => {
-                    self.malformed_lines += 1;
+            let rec = match self.lines.poll() {
+                CandumpStep::Record(rec) => rec,
+                CandumpStep::BadLine(e) => {
                     return Some(Err(CandumpError::Parse {
                         path: self.path.clone(),
-                        line: self.line,
-                        source,
-                    }));
+                        line: e.line,
+                        source: e.source,
+                    }))
+                }
+                CandumpStep::NeedData => {
+                    if let Err(e) = self.fill() {
+                        self.done = true;
+                        return Some(Err(e));
+                    }
+                    continue;
+                }
+                CandumpStep::End => {
+                    self.done = true;
+                    return None;
                 }
             };
             let first = *self.first_t_us.get_or_insert(rec.t_us);
