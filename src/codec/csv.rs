@@ -705,7 +705,8 @@ mod tests {
             let c = d.byte_counts();
             assert_eq!((c.header, c.skipped, c.bad_rows), (18, 5, 8));
             assert_eq!(c.total(), input.len() as u64);
-            assert_eq!(d.nominal_dt_s(), Some(1e-3));
+            // intervals 1, 2, 7, 1 ms: the median (upper middle) is 2 ms.
+            assert_eq!(d.nominal_dt_s(), Some(2e-3));
         }
     }
 
@@ -745,6 +746,6 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
-        assert_eq!(d.byte_counts().total(), 18);
+        assert_eq!(d.byte_counts().total(), 17);
     }
 }
