@@ -299,8 +299,67 @@ impl RowParser {
         }
     }
 
+    /// The fast path: the row is exactly `number,number,…` (no blanks, the layout's field
+    /// count), every number finite and the time valid. `None` sends the row to
+    /// [`RowParser::parse_fields`], which finds the same verdict the general way (and names the
+    /// error). Same values: `fast_float2::parse` is `parse_partial` consuming the whole field,
+    /// and a field here is exactly the bytes the partial parse consumed before the `,` or the
+    /// line end.
+    #[inline]
+    fn parse_fast(&mut self, bytes: &[u8]) -> Option<Sample> {
+        let count = self.cols.count;
+        let mut v = [0.0f64; MAX_COLUMNS];
+        let mut pos = 0;
+        for (k, slot) in v.iter_mut().enumerate().take(count) {
+            let (x, n) = fast_float2::parse_partial::<f64, _>(&bytes[pos..]).ok()?;
+            if !x.is_finite() {
+                return None;
+            }
+            *slot = x;
+            pos += n;
+            if k + 1 < count {
+                if bytes.get(pos) != Some(&b',') {
+                    return None;
+                }
+                pos += 1;
+            }
+        }
+        if pos != bytes.len() {
+            return None;
+        }
+        let seq = self.next_row;
+        let t_us = match self.cols.time {
+            Some(i) => {
+                let t_us = (v[i] * 1e6).round();
+                if t_us < 0.0 || t_us >= u64::MAX as f64 {
+                    return None;
+                }
+                let t_us = t_us as u64;
+                if self.last_t_us.is_some_and(|last| t_us <= last) {
+                    return None;
+                }
+                t_us
+            }
+            None => (seq as f64 * 1e6 / self.rate_hz.unwrap_or(1000.0)).round() as u64,
+        };
+        self.next_row += 1;
+        self.last_t_us = Some(t_us);
+        Some(Sample {
+            seq,
+            daq_time_us: Some(t_us),
+            host_time_ns: 0,
+            mono_time_ns: 0,
+            az_mps2: v[self.cols.az],
+            ax_mps2: self.cols.ax.map(|i| v[i]),
+            ay_mps2: self.cols.ay.map(|i| v[i]),
+        })
+    }
+
     #[inline]
     fn parse_fields(&mut self, bytes: &[u8], l: &Line) -> Result<Sample, CsvDecodeError> {
+        if let Some(s) = self.parse_fast(bytes) {
+            return Ok(s);
+        }
         let (line, offset) = (l.number, l.offset);
         let seq = self.next_row;
         self.next_row += 1;
