@@ -2,12 +2,15 @@
 //! one written here — `str::lines`-style splitting, `trim`, `str::parse::<f64>` per field — on
 //! random and adversarial files: the same samples bit for bit, the same bad rows on the same
 //! lines. Also: a truncated last line is a counted bad row, a complete one without a line end
-//! is a row.
+//! is a row. The sans-IO decoder (`codec::csv::CsvDecoder`) fed in arbitrary pieces — numbers
+//! split between pushes, CRLF, exponents, `inf`/`nan`, over-long lines — gives the same rows
+//! and accounts for every byte.
 
 use std::path::Path;
 
 use proptest::prelude::*;
 use springride::event::SourceEvent;
+use springride::codec::csv::{CsvDecodeError, CsvDecoder, CsvItem, CsvStep};
 use springride::sources::csv::{parse_f64, CsvError, CsvReader};
 
 /// What a reader yields, reduced to comparable facts.
@@ -357,4 +360,108 @@ fn truncated_last_line_is_a_counted_bad_row() {
     assert_eq!(items.len(), 3);
     assert_eq!(items[1], Item::Bad(3));
     assert!(matches!(items[2], Item::Sample(2, 2000, _, _, _)));
+}
+
+/// The decoder alone, `text` pushed in pieces of the given sizes (cycled); also checks that
+/// every byte is counted.
+fn decoder_items(text: &[u8], rate: Option<f64>, pieces: &[usize]) -> Result<Vec<Item>, String> {
+    let mut d = CsvDecoder::new(rate).map_err(|e| format!("fatal {e}"))?;
+    let mut out = Vec::new();
+    let (mut fed, mut k) = (0, 0);
+    loop {
+        let step = d.poll().map_err(|e| match e {
+            CsvDecodeError::Empty => "empty".to_string(),
+            CsvDecodeError::Header { .. } => "header".to_string(),
+            CsvDecodeError::MissingSampleRate => "rate".to_string(),
+            other => format!("other {other}"),
+        })?;
+        match step {
+            CsvStep::Item(CsvItem::Sample(s)) => out.push(Item::Sample(
+                s.seq,
+                s.daq_time_us.unwrap(),
+                s.az_mps2.to_bits(),
+                s.ax_mps2.map(f64::to_bits),
+                s.ay_mps2.map(f64::to_bits),
+            )),
+            CsvStep::Item(CsvItem::Gap { .. }) => {}
+            CsvStep::Item(CsvItem::BadRow(e)) => {
+                assert!(e.is_row_error());
+                let line = match e {
+                    CsvDecodeError::Field { line, .. }
+                    | CsvDecodeError::FieldCount { line, .. }
+                    | CsvDecodeError::TruncatedLastLine { line, .. }
+                    | CsvDecodeError::LineTooLong { line, .. } => line,
+                    other => panic!("{other}"),
+                };
+                out.push(Item::Bad(line));
+            }
+            CsvStep::NeedData if fed == text.len() => d.finish(),
+            CsvStep::NeedData => {
+                let n = pieces[k % pieces.len()].max(1);
+                k += 1;
+                fed += d.push(&text[fed..(fed + n).min(text.len())]);
+            }
+            CsvStep::End => break,
+        }
+    }
+    assert_eq!(d.byte_counts().total(), text.len() as u64, "bytes unaccounted");
+    Ok(out)
+}
+
+/// A row whose numbers stress the parser: exponents, signs, long mantissas, `inf`/`nan`,
+/// blanks around fields, CRLF.
+fn tricky_row() -> impl Strategy<Value = String> {
+    (
+        0u64..50_000,
+        number_text(),
+        prop_oneof![Just(""), Just(" "), Just("\t")],
+        prop_oneof![Just(""), Just("\r")],
+    )
+        .prop_map(|(t, v, pad, cr)| format!("{t}e-3,{pad}{v}{pad}{cr}"))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    /// The decoder fed in random pieces (numbers cut between pushes) equals the reference.
+    #[test]
+    fn decoder_in_pieces_equals_reference(
+        lines in proptest::collection::vec(prop_oneof![3 => tricky_row(), 2 => line()], 0..40),
+        final_newline in any::<bool>(),
+        pieces in proptest::collection::vec(1usize..40, 1..6),
+    ) {
+        let mut text = String::from("time_s,accel_mps2\n");
+        text.push_str(&lines.join("\n"));
+        if final_newline && !lines.is_empty() {
+            text.push('\n');
+        }
+        let want = reference(text.as_bytes(), None);
+        prop_assert_eq!(decoder_items(text.as_bytes(), None, &pieces), want, "file {:?}", text);
+    }
+}
+
+#[test]
+fn decoder_over_long_line_and_block_boundaries() {
+    // Rows straddling the 1 MiB buffer, an over-long line (one bad row, numbering kept), then
+    // more rows, pushed in odd pieces.
+    let mut text = String::from("time_s,accel_mps2\n");
+    let mut t = 0u64;
+    while text.len() < (1 << 20) + 300 {
+        t += 1;
+        text.push_str(&format!("{},{:?}\r\n", t as f64 / 1e3, (t as f64).sqrt() * -1e-7));
+    }
+    text.push_str(&"1".repeat((1 << 20) + 5));
+    text.push('\n');
+    for k in 1..50u64 {
+        text.push_str(&format!("{},{}E+2\n", (t + k) as f64 / 1e3, k));
+    }
+    let want = reference(text.as_bytes(), None).unwrap();
+    assert!(want.contains(&Item::Bad(t + 2)));
+    for pieces in [&[4096][..], &[7, 65_536, 3], &[1 << 20]] {
+        assert_eq!(
+            decoder_items(text.as_bytes(), None, pieces).unwrap(),
+            want,
+            "{pieces:?}"
+        );
+    }
 }
