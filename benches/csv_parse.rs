@@ -18,8 +18,8 @@ use springride::road::{RoadParams, RoadPreset, SyntheticRoad};
 /// One hour at 1 kHz, as `synth` writes it (`{:?}` = shortest string that parses back).
 fn hour_csv() -> Vec<u8> {
     const RATE_HZ: f64 = 1000.0;
-    let mut road = SyntheticRoad::new(&RoadParams::preset(RoadPreset::Residential), RATE_HZ, 1)
-        .expect("road");
+    let mut road =
+        SyntheticRoad::new(&RoadParams::preset(RoadPreset::Residential), RATE_HZ, 1).expect("road");
     let mut s = String::with_capacity(120 << 20);
     s.push_str("time_s,accel_mps2\n");
     for i in 0..3_600_000u64 {

@@ -30,7 +30,11 @@ fn near_line() -> impl Strategy<Value = String> {
         "\\([+0-9]{0,11}\\.[+0-9]{5,7}\\)",
         "[(]?[0-9.]{0,8}[)]?",
     ];
-    let iface = prop_oneof![Just("can0".to_string()), Just(String::new()), "[a-z0-9]{1,6}"];
+    let iface = prop_oneof![
+        Just("can0".to_string()),
+        Just(String::new()),
+        "[a-z0-9]{1,6}"
+    ];
     let id = prop_oneof![
         "[0-7][0-9A-Fa-f]{2}",
         "[0-9A-F]{3}",

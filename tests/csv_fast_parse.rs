@@ -9,8 +9,8 @@
 use std::path::Path;
 
 use proptest::prelude::*;
-use springride::event::SourceEvent;
 use springride::codec::csv::{CsvDecodeError, CsvDecoder, CsvItem, CsvStep};
+use springride::event::SourceEvent;
 use springride::sources::csv::{parse_f64, CsvError, CsvReader};
 
 /// What a reader yields, reduced to comparable facts.
@@ -404,7 +404,11 @@ fn decoder_items(text: &[u8], rate: Option<f64>, pieces: &[usize]) -> Result<Vec
             CsvStep::End => break,
         }
     }
-    assert_eq!(d.byte_counts().total(), text.len() as u64, "bytes unaccounted");
+    assert_eq!(
+        d.byte_counts().total(),
+        text.len() as u64,
+        "bytes unaccounted"
+    );
     Ok(out)
 }
 
@@ -448,7 +452,11 @@ fn decoder_over_long_line_and_block_boundaries() {
     let mut t = 0u64;
     while text.len() < (1 << 20) + 300 {
         t += 1;
-        text.push_str(&format!("{},{:?}\r\n", t as f64 / 1e3, (t as f64).sqrt() * -1e-7));
+        text.push_str(&format!(
+            "{},{:?}\r\n",
+            t as f64 / 1e3,
+            (t as f64).sqrt() * -1e-7
+        ));
     }
     text.push_str(&"1".repeat((1 << 20) + 5));
     text.push('\n');

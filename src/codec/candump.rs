@@ -329,7 +329,12 @@ mod tests {
                 .frame,
             CanAnyFrame::Error(_)
         ));
-        for bad in ["", "(1.00000) can0 123#00", "(1.000000) can0 800#00", "(1.000000) can0 123#0"] {
+        for bad in [
+            "",
+            "(1.00000) can0 123#00",
+            "(1.000000) can0 800#00",
+            "(1.000000) can0 123#0",
+        ] {
             assert!(parse_line(bad).is_err(), "{bad}");
         }
     }
@@ -351,7 +356,10 @@ mod tests {
                 CandumpStep::End => break,
             }
         }
-        assert_eq!(got, ["1 1000000", "bad 2 23", "bad 3 24", "bad 4 27", "5 2000000"]);
+        assert_eq!(
+            got,
+            ["1 1000000", "bad 2 23", "bad 3 24", "bad 4 27", "5 2000000"]
+        );
         assert_eq!(d.bad_lines(), 3);
         let c = d.byte_counts();
         assert_eq!(c.records, 23 + 22);

@@ -262,7 +262,10 @@ pub enum CsvItem {
     Sample(Sample),
     /// A time gap before the next sample (whose time is `t_us`): the reader makes it a
     /// diagnostic.
-    Gap { kind: DiagnosticKind, t_us: u64 },
+    Gap {
+        kind: DiagnosticKind,
+        t_us: u64,
+    },
     /// A bad row, counted and skipped.
     BadRow(CsvDecodeError),
 }
@@ -737,7 +740,8 @@ mod tests {
 
     #[test]
     fn rows_gaps_bad_rows_and_every_byte_counted() {
-        let input = b"# c\ntime_s,accel_mps2\n0.000,1\n0.001,2\n\n0.002,x\n0.003,3\n0.010,4\n0.011,5";
+        let input =
+            b"# c\ntime_s,accel_mps2\n0.000,1\n0.001,2\n\n0.002,x\n0.003,3\n0.010,4\n0.011,5";
         for chunk in [1, 5, 1000] {
             let (items, d) = decode(input, None, chunk);
             let kinds: Vec<String> = items
@@ -799,7 +803,13 @@ mod tests {
     fn truncated_last_line_names_its_cause() {
         let (items, d) = decode(b"t_s,az\n0,1\n0.001,", None, 4);
         match &items[1] {
-            CsvItem::BadRow(e @ CsvDecodeError::TruncatedLastLine { line: 3, offset: 11, cause }) => {
+            CsvItem::BadRow(
+                e @ CsvDecodeError::TruncatedLastLine {
+                    line: 3,
+                    offset: 11,
+                    cause,
+                },
+            ) => {
                 assert!(matches!(**cause, CsvDecodeError::Field { column: 2, .. }));
                 assert!(e.is_row_error());
             }

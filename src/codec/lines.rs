@@ -282,7 +282,12 @@ mod tests {
             let (out, lb) = split(b"abc\nabcdefghij\nx\nabcd", 4, chunk);
             assert_eq!(
                 out,
-                ["1 0 \"abc\" true", "long 2 4", "3 15 \"x\" true", "long 4 17"],
+                [
+                    "1 0 \"abc\" true",
+                    "long 2 4",
+                    "3 15 \"x\" true",
+                    "long 4 17"
+                ],
                 "chunk {chunk}"
             );
             assert_eq!(lb.bytes_dropped(), 11 + 4);

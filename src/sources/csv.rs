@@ -12,8 +12,8 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-pub use crate::codec::csv::{parse_f64, CsvByteCounts, BLOCK_BYTES};
 use crate::clock::{SharedClock, SystemClock};
+pub use crate::codec::csv::{parse_f64, CsvByteCounts, BLOCK_BYTES};
 use crate::codec::csv::{CsvDecodeError, CsvDecoder, CsvItem, CsvStep};
 use crate::event::{Diagnostic, SourceEvent};
 
@@ -142,7 +142,9 @@ impl CsvError {
                 let detail = CsvError::at(&path, *cause).to_string();
                 CsvError::TruncatedLastLine { path, line, detail }
             }
-            CsvDecodeError::LineTooLong { line, max, .. } => CsvError::LineTooLong { path, line, max },
+            CsvDecodeError::LineTooLong { line, max, .. } => {
+                CsvError::LineTooLong { path, line, max }
+            }
             CsvDecodeError::MissingSampleRate => CsvError::MissingSampleRate { path },
             CsvDecodeError::BadSampleRate { rate_hz } => CsvError::BadSampleRate { path, rate_hz },
             CsvDecodeError::Empty => CsvError::Empty { path },
