@@ -7,7 +7,7 @@
 //! — the line trimmed of Unicode white space, fields split at single spaces, exactly six
 //! fractional timestamp digits, the ID's width (3 or 8 hex digits) picking standard or
 //! extended, a fourth field being the direction and further fields ignored — and gives its
-//! [`ParseError`]s; `tests/can_decode.rs` checks it against that reader on random lines.
+//! [`ParseError`]s; `tests/candump_parse.rs` checks it against that reader on random lines.
 //!
 //! Every line is a record or a bad line (an empty line, too, as in socketcan); decoding goes on
 //! after a bad line. Unlike socketcan's reader, a line that is not UTF-8 or longer than
@@ -59,7 +59,7 @@ fn from_hex(s: &str) -> Option<Vec<u8>> {
         return None;
     }
     b.chunks_exact(2)
-        .map(|p| Some(nibble(p[0])? << 4 | nibble(p[1])?))
+        .map(|p| Some((nibble(p[0])? << 4) | nibble(p[1])?))
         .collect()
 }
 
