@@ -526,8 +526,9 @@ impl Run<'_> {
     /// the run's evaluator ([`Evaluator::absorb_input`]: segment numbers, labels, pending input
     /// damage and the whole-drive chain, the state that crosses inputs), so every output byte
     /// is that of [`Run::sequential`]. An input's segments are emitted when it and all before
-    /// it are done. At most `jobs + 1` inputs are in flight or waiting to be merged, each
-    /// holding its drive-chain samples (8 bytes a sample).
+    /// it are done. At most `2 × jobs` inputs are in flight or waiting to be merged, each
+    /// holding its drive-chain samples (8 bytes a sample): with `jobs + 1`, inputs of equal
+    /// length finishing together left a worker idle while the first was merged.
     fn parallel(
         &self,
         jobs: usize,
@@ -538,7 +539,7 @@ impl Run<'_> {
         sink: &mut Sink,
     ) -> anyhow::Result<()> {
         let n = self.inputs.len();
-        let window = jobs + 1;
+        let window = 2 * jobs;
         // (next input to start, inputs merged)
         let gate = (Mutex::new((0usize, 0usize)), Condvar::new());
         let stop = AtomicBool::new(false);

@@ -474,9 +474,7 @@ impl Evaluator {
         self.pending_damage.extend(tail.pending_damage);
         self.pending_bad_rows += tail.pending_bad_rows;
         self.samples += tail.samples;
-        for a in tail.drive_accel_mps2 {
-            self.sweep.push(a, false);
-        }
+        self.sweep.push_drive(&tail.drive_accel_mps2);
     }
 
     /// The implausible-car warnings of the configured variants.

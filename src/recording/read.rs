@@ -354,6 +354,8 @@ pub struct EventReader {
     /// File offset of the current chunk record (for errors).
     chunk_offset: u64,
     zstd: Option<zstd::bulk::Decompressor<'static>>,
+    /// The LZ4 frame context, reused from chunk to chunk.
+    lz4: Option<Lz4Dctx>,
     /// Schema/channel bookkeeping, with the same checks as `mcap::MessageStream`.
     channels: ChannelAccumulator<'static>,
     /// Channel id -> kind.
@@ -636,13 +638,54 @@ pub fn decode_sample_in(b: &[u8], log_time: u64, publish_time: u64) -> Option<Sa
     Some(s)
 }
 
-/// Decode the one LZ4 frame (LZ4 frame format, `lz4_Frame_format.md`) that is a chunk's
-/// compressed data into `out`, expecting `size` bytes, through the `lz4` crate's documented
-/// streaming [`lz4::Decoder`]. Bytes after the frame's end mark, a frame cut short and output
-/// beyond `size` are all errors: a chunk holds exactly one frame. A content or block checksum
-/// in the frame is verified; springride's writer leaves them out (the chunk CRC32 covers the
-/// same bytes), so its own files decode without the xxHash pass.
+/// An LZ4 frame decompression context (`LZ4F_dctx` of liblz4's frame API, through `lz4-sys`),
+/// reused from chunk to chunk so that its block buffers are allocated once.
+struct Lz4Dctx(lz4::liblz4::LZ4FDecompressionContext);
+
+impl Lz4Dctx {
+    fn new() -> std::io::Result<Self> {
+        let mut ctx = lz4::liblz4::LZ4FDecompressionContext(std::ptr::null_mut());
+        // SAFETY: FFI call with a valid out-pointer; the context is freed in `drop`.
+        lz4::liblz4::check_error(unsafe {
+            lz4::liblz4::LZ4F_createDecompressionContext(&mut ctx, lz4::liblz4::LZ4F_VERSION)
+        })?;
+        Ok(Lz4Dctx(ctx))
+    }
+}
+
+impl Drop for Lz4Dctx {
+    fn drop(&mut self) {
+        // SAFETY: the context was created by `LZ4F_createDecompressionContext`, freed once.
+        unsafe { lz4::liblz4::LZ4F_freeDecompressionContext(self.0) };
+    }
+}
+
+impl std::fmt::Debug for Lz4Dctx {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Lz4Dctx")
+    }
+}
+
+/// [`lz4_frame_decompress_in`] with a fresh context.
+#[cfg(test)]
 fn lz4_frame_decompress(src: &[u8], size: usize, out: &mut Vec<u8>) -> McapResult<()> {
+    lz4_frame_decompress_in(&mut None, src, size, out)
+}
+
+/// Decode the one LZ4 frame (LZ4 frame format, `lz4_Frame_format.md`) that is a chunk's
+/// compressed data into `out`, expecting `size` bytes, through liblz4's frame API
+/// (`LZ4F_decompress`) straight into `out` (no intermediate buffer, no zero-filling).
+/// Bytes after the frame's end mark, a frame cut short and output beyond `size` are all
+/// errors: a chunk holds exactly one frame. A content or block checksum in the frame is
+/// verified; springride's writer leaves them out (the chunk CRC32 covers the same bytes), so
+/// its own files decode without the xxHash pass. `ctx` is created on first use and dropped
+/// after an error (a context is only reusable after a frame it decoded completely).
+fn lz4_frame_decompress_in(
+    ctx: &mut Option<Lz4Dctx>,
+    src: &[u8],
+    size: usize,
+    out: &mut Vec<u8>,
+) -> McapResult<()> {
     let lz4_err = |e: std::io::Error| McapError::DecompressionError(format!("lz4: {e}"));
     let incomplete = || {
         McapError::DecompressionError(format!(
@@ -650,26 +693,53 @@ fn lz4_frame_decompress(src: &[u8], size: usize, out: &mut Vec<u8>) -> McapResul
         ))
     };
     out.clear();
-    out.reserve(size + 1);
-    let mut rest = src;
-    let mut dec = lz4::Decoder::new(&mut rest).map_err(lz4_err)?;
     // One byte more than expected tells "longer than the chunk" from "exactly `size`".
-    (&mut dec)
-        .take(size as u64 + 1)
-        .read_to_end(out)
-        .map_err(lz4_err)?;
-    let (rest, complete) = dec.finish();
-    // The decoder may read past the frame's end into its buffer, so also check that the chunk
-    // ends where the frame does: the end mark (a zero block size), then the content checksum
-    // when the frame descriptor's FLG byte has bit 2 set (frame format §"Frame descriptor").
-    let tail = if src.get(4).is_some_and(|flg| flg & 0x04 != 0) {
-        8
-    } else {
-        4
+    let cap = size + 1;
+    out.reserve(cap);
+    if ctx.is_none() {
+        *ctx = Some(Lz4Dctx::new().map_err(lz4_err)?);
+    }
+    let dctx = ctx.as_ref().expect("just created").0;
+    let (mut src_pos, mut dst_pos) = (0usize, 0usize);
+    let complete = loop {
+        let mut src_size = src.len() - src_pos;
+        let mut dst_size = cap - dst_pos;
+        // SAFETY: `dst` has `cap - dst_pos` writable bytes from `dst_pos` (reserved above),
+        // `src` has `src.len() - src_pos` readable bytes from `src_pos`; liblz4 writes at most
+        // `dst_size` and reads at most `src_size` bytes and reports the counts done.
+        let r = unsafe {
+            lz4::liblz4::LZ4F_decompress(
+                dctx,
+                out.as_mut_ptr().add(dst_pos),
+                &mut dst_size,
+                src.as_ptr().add(src_pos),
+                &mut src_size,
+                std::ptr::null(),
+            )
+        };
+        let r = match lz4::liblz4::check_error(r) {
+            Ok(r) => r,
+            Err(e) => {
+                *ctx = None;
+                return Err(lz4_err(e));
+            }
+        };
+        src_pos += src_size;
+        dst_pos += dst_size;
+        if r == 0 {
+            break true;
+        }
+        if src_size == 0 && dst_size == 0 {
+            break false;
+        }
     };
-    let ends_with_end_mark =
-        src.len() >= 7 + tail && src[src.len() - tail..src.len() - tail + 4] == [0, 0, 0, 0];
-    if out.len() > size || complete.is_err() || !rest.is_empty() || !ends_with_end_mark {
+    // SAFETY: liblz4 initialised the first `dst_pos <= cap` bytes.
+    unsafe { out.set_len(dst_pos) };
+    if !complete {
+        *ctx = None;
+        return Err(incomplete());
+    }
+    if out.len() > size || src_pos != src.len() {
         return Err(incomplete());
     }
     Ok(())
@@ -681,6 +751,7 @@ fn load_chunk(
     data: &[u8],
     out: &mut Vec<u8>,
     zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+    lz4: &mut Option<Lz4Dctx>,
 ) -> McapResult<()> {
     let size = header.uncompressed_size;
     if size > MAX_CHUNK {
@@ -699,7 +770,7 @@ fn load_chunk(
             d.decompress_to_buffer(data, out)
                 .map_err(|e| McapError::DecompressionError(e.to_string()))?;
         }
-        "lz4" => lz4_frame_decompress(data, size, out)?,
+        "lz4" => lz4_frame_decompress_in(lz4, data, size, out)?,
         other => return Err(McapError::UnsupportedCompression(other.to_string())),
     }
     if out.len() != size {
@@ -1145,7 +1216,7 @@ impl EventReader {
                     let r = match mcap::parse_record(opcode, body) {
                         Ok(Record::Chunk { header, data }) => {
                             self.chunk_times = (header.message_start_time, header.message_end_time);
-                            load_chunk(&header, &data, &mut self.chunk, &mut self.zstd)
+                            load_chunk(&header, &data, &mut self.chunk, &mut self.zstd, &mut self.lz4)
                         }
                         Ok(_) => Ok(()),
                         Err(e) => {
@@ -1280,6 +1351,7 @@ impl EventReader {
             pos: 0,
             chunk_offset: 8,
             zstd: None,
+            lz4: None,
             channels: ChannelAccumulator::default(),
             kinds: Vec::new(),
             skipped: 0,

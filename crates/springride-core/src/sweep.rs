@@ -15,12 +15,13 @@
 //! hand a sample to the variant's counter when it may confirm a reversal — a few percent of the
 //! samples.
 //!
-//! Per sample, the lanes run the quarter cars, force extremes and rainflow turning points and
-//! buffer the sprung-mass acceleration; every `BLOCK` (256) samples, and before results are
-//! read, the weighting cascade with the ride accumulators and then the band bank, stage by
-//! stage, run over the buffer with each filter's state in registers (the scalar types run the
-//! same code one sample at a time; each filter sees the same input sequence either way, so the
-//! results are the same).
+//! The input samples are buffered; every `BLOCK` (256) samples, and before results are read,
+//! each lane group runs the buffer through its quarter cars, force extremes and rainflow
+//! turning points (leaving the sprung-mass accelerations in a second buffer), then the
+//! weighting cascade with the ride accumulators and then the band bank, stage by stage, run
+//! over that buffer — each with its state in registers for the whole block instead of a load
+//! and store per sample (the scalar types run the same code one sample at a time; each model
+//! sees the same input sequence either way, so the results are the same).
 //!
 //! Two chains run side by side: the **segment** chain (reset by [`Sweep::start_segment`], all
 //! measures) and the continuous **drive** chain (quarter car + fatigue, never reset) for the
@@ -213,9 +214,14 @@ pub struct Sweep {
     seg_count: u64,
     band_count: Vec<u64>,
     band_odd: Vec<bool>,
-    /// Samples waiting in every group's `block`.
+    /// Input samples of the segment chain not yet run ([`BLOCK`] at most): the first
+    /// `pending` of `seg_in`.
+    seg_in: Vec<f64>,
     pending: usize,
     // drive chain
+    /// Input samples of the drive chain not yet run: the first `drive_pending` of `drive_in`.
+    drive_in: Vec<f64>,
+    drive_pending: usize,
     drive: Vec<DriveGroup>,
     drive_fatigue: Vec<SpringFatigue>,
     drive_started: bool,
@@ -303,7 +309,10 @@ impl Sweep {
             seg_count: 0,
             band_count: vec![0; n_stages],
             band_odd: vec![false; n_stages],
+            seg_in: vec![0.0; BLOCK],
             pending: 0,
+            drive_in: vec![0.0; BLOCK],
+            drive_pending: 0,
             drive,
             drive_started: false,
             band_on: true,
@@ -390,88 +399,115 @@ impl Sweep {
 
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
     /// `in_segment`, to the segment chain. Non-finite samples must be filtered by the caller.
+    ///
+    /// The sample is buffered; every [`BLOCK`] samples (and before results are read) each lane
+    /// group runs the buffered samples in one loop with its state in registers (the same
+    /// per-sample operations in the same order per variant as one call per sample).
     #[inline]
     pub fn push(&mut self, accel_mps2: f64, in_segment: bool) {
-        #[cfg(target_arch = "x86_64")]
-        if self.fused {
-            // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
-            unsafe { self.push_avx2(accel_mps2, in_segment) };
+        if self.drive_on {
+            self.drive_in[self.drive_pending] = accel_mps2;
+            self.drive_pending += 1;
+            if self.drive_pending == BLOCK {
+                self.flush_drive();
+            }
+        }
+        if in_segment {
+            self.seg_in[self.pending] = accel_mps2;
+            self.pending += 1;
+            self.seg_count += 1;
+            if self.pending == BLOCK {
+                self.flush_block();
+            }
+        }
+    }
+
+    /// Feeds finite samples (m/s²) to the drive chain only, in order: as `push(a, false)` for
+    /// each, without buffering them.
+    pub fn push_drive(&mut self, accel_mps2: &[f64]) {
+        if !self.drive_on {
             return;
         }
-        self.push_lanes(accel_mps2, in_segment);
+        self.flush_drive();
+        run_drive(
+            &mut self.drive,
+            &mut self.drive_fatigue,
+            &mut self.drive_started,
+            &self.cars,
+            self.hysteresis,
+            self.fused,
+            accel_mps2,
+        );
+    }
+
+    /// Runs the drive chain's buffered samples.
+    fn flush_drive(&mut self) {
+        let n = std::mem::take(&mut self.drive_pending);
+        run_drive(
+            &mut self.drive,
+            &mut self.drive_fatigue,
+            &mut self.drive_started,
+            &self.cars,
+            self.hysteresis,
+            self.fused,
+            &self.drive_in[..n],
+        );
+    }
+
+    /// Runs the segment chain's buffered samples through the quarter cars, force and travel
+    /// extremes and rainflow turning points, leaving the sprung-mass accelerations in each
+    /// group's `block`.
+    fn run_seg_cars(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if self.fused {
+            // SAFETY: AVX2 support was detected at run time in `Sweep::new`.
+            unsafe { self.seg_cars_avx2() };
+            return;
+        }
+        self.seg_cars();
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn push_avx2(&mut self, a: f64, in_segment: bool) {
-        self.push_lanes(a, in_segment);
+    unsafe fn seg_cars_avx2(&mut self) {
+        self.seg_cars();
     }
 
     #[inline(always)]
-    fn push_lanes(&mut self, a: f64, in_segment: bool) {
-        let started = self.drive_started;
-        self.drive_started = true;
-        let drive = if self.drive_on {
-            &mut self.drive[..]
-        } else {
-            &mut []
-        };
-        for (g, (d, c)) in drive.iter_mut().zip(&self.cars).enumerate() {
-            let force = d.car.push(c, a, started).spring_force_n;
-            let slow = d.turns.push(force, self.hysteresis);
-            if any(slow) {
-                feed_counters(&mut d.turns, slow, force, &mut self.drive_fatigue, g);
-            }
+    fn seg_cars(&mut self) {
+        let n = self.pending;
+        if n == 0 {
+            return;
         }
-        if in_segment {
-            self.push_segment(a);
-        }
-    }
-
-    #[inline(always)]
-    fn push_segment(&mut self, a: f64) {
         let started = self.seg_started;
         self.seg_started = true;
-        self.seg_count += 1;
-        let flush = self.seg_count % SUM_BLOCK == 0;
+        // Samples of the segment before the first buffered one.
+        let before = self.seg_count - n as u64;
+        let input = &self.seg_in[..n];
         let groups = self
             .seg
             .iter_mut()
             .zip(&self.cars)
             .zip(&self.contact_threshold);
         for (g, ((s, c), threshold)) in groups.enumerate() {
-            let out = s.car.push(c, a, started);
-            let force = out.spring_force_n;
-            s.force_min = s.force_min.min(force);
-            s.force_max = s.force_max.max(force);
-            s.block[self.pending] = out.sprung_accel_mps2;
-            // Travel.
-            let d = out.deflection_m;
-            s.defl_min = s.defl_min.min(d);
-            s.defl_max = s.defl_max.max(d);
-            s.defl_sq_b += d * d;
-            if flush {
-                V::add_compensated(&mut s.defl_sq, &mut s.defl_sq_c, s.defl_sq_b);
-                s.defl_sq_b = V::default();
-            }
-            let over = d.gt(*threshold);
-            let entered = and_not(over, s.in_contact);
-            s.contacts += V::select(entered, V::splat(1.0), V::default());
-            s.in_contact = over;
-            // Rainflow turning points.
-            let slow = s.turns.push(force, self.hysteresis);
-            if any(slow) {
-                feed_counters(&mut s.turns, slow, force, &mut self.seg_fatigue, g);
-            }
-        }
-        self.pending += 1;
-        if self.pending == BLOCK {
-            self.flush_block();
+            seg_group(
+                s,
+                c,
+                *threshold,
+                self.hysteresis,
+                input,
+                started,
+                before,
+                &mut self.seg_fatigue,
+                g,
+            );
         }
     }
 
-    /// Runs the buffered samples through the weighting filter, ride accumulators and band bank.
+    /// Runs the buffered samples through the quarter cars, then the weighting filter, ride
+    /// accumulators and band bank.
     fn flush_block(&mut self) {
+        self.run_seg_cars();
         #[cfg(target_arch = "x86_64")]
         if self.fused {
             // SAFETY: AVX2 and FMA support were detected at run time in `Sweep::new`.
@@ -576,13 +612,154 @@ impl Sweep {
 
     /// Whole-drive fatigue of every variant so far (residue closed by `residue`).
     pub fn drive(&self, residue: ResidueMode) -> Vec<FatigueSummary> {
-        (0..self.len())
-            .map(|i| {
-                let g = &self.drive[i / LANES];
-                summary_of(&self.drive_fatigue[i], &g.turns, i % LANES, residue)
-            })
-            .collect()
+        if self.drive_pending > 0 {
+            // The buffered samples run on a copy of the drive chain (this is a read).
+            let (mut drive, mut fatigue) = (self.drive.clone(), self.drive_fatigue.clone());
+            run_drive(
+                &mut drive,
+                &mut fatigue,
+                &mut self.drive_started.clone(),
+                &self.cars,
+                self.hysteresis,
+                self.fused,
+                &self.drive_in[..self.drive_pending],
+            );
+            return drive_summaries(&drive, &fatigue, residue);
+        }
+        drive_summaries(&self.drive, &self.drive_fatigue, residue)
     }
+}
+
+/// Whole-drive fatigue of every variant from the drive chain's state.
+fn drive_summaries(
+    drive: &[DriveGroup],
+    fatigue: &[SpringFatigue],
+    residue: ResidueMode,
+) -> Vec<FatigueSummary> {
+    fatigue
+        .iter()
+        .enumerate()
+        .map(|(i, f)| summary_of(f, &drive[i / LANES].turns, i % LANES, residue))
+        .collect()
+}
+
+/// `samples` through the drive chain (quarter car, rainflow turning points) of every group,
+/// group by group; `started`: a sample came before.
+fn run_drive(
+    drive: &mut [DriveGroup],
+    fatigue: &mut [SpringFatigue],
+    started: &mut bool,
+    cars: &[CarLanes<LANES>],
+    hysteresis: V,
+    fused: bool,
+    samples: &[f64],
+) {
+    if samples.is_empty() {
+        return;
+    }
+    let was = std::mem::replace(started, true);
+    #[cfg(target_arch = "x86_64")]
+    if fused {
+        // SAFETY: AVX2 support was detected at run time in `Sweep::new` (`fused`).
+        unsafe { drive_avx2(drive, fatigue, was, cars, hysteresis, samples) };
+        return;
+    }
+    let _ = fused;
+    drive_lanes(drive, fatigue, was, cars, hysteresis, samples);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn drive_avx2(
+    drive: &mut [DriveGroup],
+    fatigue: &mut [SpringFatigue],
+    started: bool,
+    cars: &[CarLanes<LANES>],
+    hysteresis: V,
+    samples: &[f64],
+) {
+    drive_lanes(drive, fatigue, started, cars, hysteresis, samples);
+}
+
+#[inline(always)]
+fn drive_lanes(
+    drive: &mut [DriveGroup],
+    fatigue: &mut [SpringFatigue],
+    started: bool,
+    cars: &[CarLanes<LANES>],
+    hysteresis: V,
+    samples: &[f64],
+) {
+    for (g, (d, c)) in drive.iter_mut().zip(cars).enumerate() {
+        // The state in locals for the loop (not re-read and written per sample).
+        let (mut car, mut turns) = (d.car, d.turns);
+        for (i, &a) in samples.iter().enumerate() {
+            let force = car.push(c, a, started || i > 0).spring_force_n;
+            let slow = turns.push(force, hysteresis);
+            if any(slow) {
+                turns = feed_counters(turns, slow, force, fatigue, g);
+            }
+        }
+        (d.car, d.turns) = (car, turns);
+    }
+}
+
+/// The segment chain of one lane group over `input` (the segment's samples after its first
+/// `before`; `started`: a sample of the segment came before): quarter car, force extremes,
+/// sprung-mass acceleration into `s.block`, travel, rainflow turning points.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn seg_group(
+    s: &mut SegmentGroup,
+    c: &CarLanes<LANES>,
+    threshold: V,
+    hysteresis: V,
+    input: &[f64],
+    started: bool,
+    before: u64,
+    counters: &mut [SpringFatigue],
+    g: usize,
+) {
+    // The state in locals for the loop (not re-read and written per sample).
+    let mut car = s.car;
+    let mut turns = s.turns;
+    let (mut force_min, mut force_max) = (s.force_min, s.force_max);
+    let (mut defl_min, mut defl_max) = (s.defl_min, s.defl_max);
+    let (mut sq, mut sq_c, mut sq_b) = (s.defl_sq, s.defl_sq_c, s.defl_sq_b);
+    let (mut in_contact, mut contacts) = (s.in_contact, s.contacts);
+    let mut count = before;
+    for (i, (&a, out_accel)) in input.iter().zip(s.block.iter_mut()).enumerate() {
+        let out = car.push(c, a, started || i > 0);
+        count += 1;
+        let force = out.spring_force_n;
+        force_min = force_min.min(force);
+        force_max = force_max.max(force);
+        *out_accel = out.sprung_accel_mps2;
+        // Travel.
+        let d = out.deflection_m;
+        defl_min = defl_min.min(d);
+        defl_max = defl_max.max(d);
+        sq_b += d * d;
+        if count % SUM_BLOCK == 0 {
+            V::add_compensated(&mut sq, &mut sq_c, sq_b);
+            sq_b = V::default();
+        }
+        let over = d.gt(threshold);
+        let entered = and_not(over, in_contact);
+        contacts += V::select(entered, V::splat(1.0), V::default());
+        in_contact = over;
+        // Rainflow turning points.
+        let slow = turns.push(force, hysteresis);
+        if any(slow) {
+            turns = feed_counters(turns, slow, force, counters, g);
+        }
+    }
+    s.car = car;
+    s.turns = turns;
+    (s.force_min, s.force_max) = (force_min, force_max);
+    (s.defl_min, s.defl_max) = (defl_min, defl_max);
+    (s.defl_sq, s.defl_sq_c, s.defl_sq_b) = (sq, sq_c, sq_b);
+    (s.in_contact, s.contacts) = (in_contact, contacts);
 }
 
 /// Lanes of group `g` that hold a variant.
@@ -604,12 +781,12 @@ fn summary_of(f: &SpringFatigue, t: &Turns, j: usize, residue: ResidueMode) -> F
 #[cold]
 #[inline(never)]
 fn feed_counters(
-    t: &mut Turns,
+    mut t: Turns,
     slow: Mask<LANES>,
     force: V,
     counters: &mut [SpringFatigue],
     group: usize,
-) {
+) -> Turns {
     for j in 0..LANES {
         let Some(f) = counters.get_mut(group * LANES + j) else {
             break;
@@ -625,6 +802,7 @@ fn feed_counters(
         t.dir.0[j] = dir;
         t.ext.0[j] = ext;
     }
+    t
 }
 
 /// Whether the AVX2 + FMA build of the hot loop can run here.
