@@ -463,6 +463,7 @@ impl Run<'_> {
     }
 
     /// Input `i` alone (a worker of [`Run::parallel`]); `stop` cuts the work short.
+    #[allow(clippy::too_many_arguments)]
     fn evaluate_one(
         &self,
         i: usize,
@@ -471,6 +472,7 @@ impl Run<'_> {
         keep_plots: bool,
         events: &AtomicU64,
         stop: &AtomicBool,
+        tapes: &Mutex<Vec<Vec<f64>>>,
     ) -> Outcome {
         let path = &self.inputs[i];
         let mut reports = Vec::new();
@@ -487,6 +489,10 @@ impl Run<'_> {
         let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
             let mut eval =
                 Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
+            let tape = tapes.lock().unwrap_or_else(|e| e.into_inner()).pop();
+            if let Some(tape) = tape {
+                eval.reuse_drive_tape(tape);
+            }
             eval.begin_input(&input_label(path));
             let mut keep = |mut seg: SegmentReport| {
                 if !keep_plots {
@@ -544,11 +550,13 @@ impl Run<'_> {
         let gate = (Mutex::new((0usize, 0usize)), Condvar::new());
         let stop = AtomicBool::new(false);
         let events = AtomicU64::new(0);
+        // Drive-chain buffers of merged inputs, for the next ones.
+        let tapes = Mutex::new(Vec::new());
         let (tx, rx) = mpsc::channel::<(usize, Outcome)>();
         std::thread::scope(|scope| {
             for _ in 0..jobs.min(n) {
                 let tx = tx.clone();
-                let (gate, stop, events) = (&gate, &stop, &events);
+                let (gate, stop, events, tapes) = (&gate, &stop, &events, &tapes);
                 scope.spawn(move || loop {
                     let i = {
                         let mut g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
@@ -561,14 +569,15 @@ impl Run<'_> {
                         g.0 += 1;
                         g.0 - 1
                     };
-                    let out = self.evaluate_one(i, specs, model, keep_plots, events, stop);
+                    let out =
+                        self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes);
                     if tx.send((i, out)).is_err() {
                         return;
                     }
                 });
             }
             drop(tx);
-            let merged = self.merge(n, &rx, &gate, eval, sink);
+            let merged = self.merge(n, &rx, &gate, &tapes, eval, sink);
             {
                 // Under the lock, so that no worker misses the wake-up between its check and
                 // its wait.
@@ -586,6 +595,7 @@ impl Run<'_> {
         n: usize,
         rx: &mpsc::Receiver<(usize, Outcome)>,
         gate: &(Mutex<(usize, usize)>, Condvar),
+        tapes: &Mutex<Vec<Vec<f64>>>,
         eval: &mut Evaluator,
         sink: &mut Sink,
     ) -> anyhow::Result<()> {
@@ -614,7 +624,9 @@ impl Run<'_> {
             };
             let closed = reports.len();
             reports.extend(last);
-            eval.absorb_input(&mut reports, tail);
+            if let Some(tape) = eval.absorb_input(&mut reports, tail) {
+                tapes.lock().unwrap_or_else(|e| e.into_inner()).push(tape);
+            }
             let mut reports = reports.into_iter();
             for seg in reports.by_ref().take(closed) {
                 sink.emit(seg)?;

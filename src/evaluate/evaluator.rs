@@ -381,6 +381,16 @@ impl Evaluator {
         Ok(e)
     }
 
+    /// For a [`Evaluator::for_one_input`] evaluator: keep the drive chain's input in `tape`
+    /// (emptied first), a buffer an earlier input's [`Evaluator::absorb_input`] returned, so
+    /// its pages are not allocated (and zeroed by the kernel) again for every input.
+    pub fn reuse_drive_tape(&mut self, mut tape: Vec<f64>) {
+        if let Some(t) = self.drive_tape.as_mut() {
+            tape.clear();
+            *t = tape;
+        }
+    }
+
     fn build(
         cfg: &AnalysisConfig,
         sample_rate_hz: f64,
@@ -442,7 +452,13 @@ impl Evaluator {
     /// every result is bit for bit that of [`Evaluator::begin_input`] + [`Evaluator::push_event`]
     /// over the same inputs. Call it without an open segment (only `absorb_input` fed this
     /// evaluator). `tail` is `None` for an input whose reading failed after `reports`.
-    pub fn absorb_input(&mut self, reports: &mut [SegmentReport], tail: Option<InputTail>) {
+    ///
+    /// Returns the tail's drive-chain buffer, emptied, for [`Evaluator::reuse_drive_tape`].
+    pub fn absorb_input(
+        &mut self,
+        reports: &mut [SegmentReport],
+        tail: Option<InputTail>,
+    ) -> Option<Vec<f64>> {
         debug_assert!(self.open.is_none());
         for (k, seg) in reports.iter_mut().enumerate() {
             if k == 0 {
@@ -466,7 +482,7 @@ impl Evaluator {
                 self.add_to_label(&seg.label, duration_s, &seg.variants);
             }
         }
-        let Some(tail) = tail else { return };
+        let Some(tail) = tail else { return None };
         if !reports.is_empty() {
             self.pending_damage.clear();
             self.pending_bad_rows = 0;
@@ -475,6 +491,9 @@ impl Evaluator {
         self.pending_bad_rows += tail.pending_bad_rows;
         self.samples += tail.samples;
         self.sweep.push_drive(&tail.drive_accel_mps2);
+        let mut tape = tail.drive_accel_mps2;
+        tape.clear();
+        Some(tape)
     }
 
     /// The implausible-car warnings of the configured variants.
