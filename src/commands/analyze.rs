@@ -569,8 +569,7 @@ impl Run<'_> {
                         g.0 += 1;
                         g.0 - 1
                     };
-                    let out =
-                        self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes);
+                    let out = self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes);
                     if tx.send((i, out)).is_err() {
                         return;
                     }

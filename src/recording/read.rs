@@ -1216,7 +1216,13 @@ impl EventReader {
                     let r = match mcap::parse_record(opcode, body) {
                         Ok(Record::Chunk { header, data }) => {
                             self.chunk_times = (header.message_start_time, header.message_end_time);
-                            load_chunk(&header, &data, &mut self.chunk, &mut self.zstd, &mut self.lz4)
+                            load_chunk(
+                                &header,
+                                &data,
+                                &mut self.chunk,
+                                &mut self.zstd,
+                                &mut self.lz4,
+                            )
                         }
                         Ok(_) => Ok(()),
                         Err(e) => {
