@@ -615,10 +615,11 @@ impl Sweep {
         if self.drive_pending > 0 {
             // The buffered samples run on a copy of the drive chain (this is a read).
             let (mut drive, mut fatigue) = (self.drive.clone(), self.drive_fatigue.clone());
+            let mut started = self.drive_started;
             run_drive(
                 &mut drive,
                 &mut fatigue,
-                &mut self.drive_started.clone(),
+                &mut started,
                 &self.cars,
                 self.hysteresis,
                 self.fused,
