@@ -17,11 +17,13 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 use springride::codec::dbc::DbcFile;
-use springride::codec::signal::ByteOrder;
 use springride::event::{DiagnosticKind, SourceEvent};
 use springride::recording::{read_events, RecordedEvent};
-use springride::sources::can::{CanConfig, CounterRef, DbcEncoding, InlineSignal, SignalRef};
+use springride::sources::can::{CanConfig, CounterRef, DbcEncoding, SignalRef};
 use springride::sources::candump::CandumpReader;
+
+mod common;
+use common::dbc_can_config;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -55,22 +57,11 @@ fn reference() -> &'static (PathBuf, Value) {
 }
 
 fn config(case: &Value, j1939: bool) -> CanConfig {
-    let mut cfg = CanConfig::inline(
-        "vcan0",
-        InlineSignal {
-            id: 0,
-            extended: false,
-            start_bit: 0,
-            length: 1,
-            byte_order: ByteOrder::LittleEndian,
-            signed: false,
-            scale: 1.0,
-            offset: 0.0,
-        },
+    let mut cfg = dbc_can_config(
+        dbc_path(case["dbc"].as_str().unwrap()),
+        case["message"].as_str().unwrap(),
+        case["signal"].as_str().unwrap(),
     );
-    cfg.signal = SignalRef::Dbc(case["signal"].as_str().unwrap().to_owned());
-    cfg.dbc_file = Some(dbc_path(case["dbc"].as_str().unwrap()));
-    cfg.message = Some(case["message"].as_str().unwrap().to_owned());
     cfg.fd = case["fd"].as_bool().unwrap();
     cfg.mps2_per_unit = Some(1.0); // compare in the DBC's own unit
     cfg.j1939_pgn = j1939;

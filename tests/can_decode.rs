@@ -18,6 +18,9 @@ use springride::sources::can::{
 };
 use springride::sources::candump::{CandumpError, CandumpReader};
 
+mod common;
+use common::dbc_can_config;
+
 const G: f64 = 9.80665;
 
 fn fixture(name: &str) -> std::path::PathBuf {
@@ -160,23 +163,8 @@ fn t(ms: u64) -> FrameTime {
 }
 
 fn dbc_config(message: &str, signal: &str, counter: Option<&str>, fd: bool) -> CanConfig {
-    let mut cfg = CanConfig::inline(
-        "vcan0",
-        InlineSignal {
-            id: 0,
-            extended: false,
-            start_bit: 0,
-            length: 1,
-            byte_order: ByteOrder::LittleEndian,
-            signed: false,
-            scale: 1.0,
-            offset: 0.0,
-        },
-    );
-    cfg.signal = SignalRef::Dbc(signal.to_owned());
+    let mut cfg = dbc_can_config(fixture("accel.dbc"), message, signal);
     cfg.counter = counter.map(|c| CounterRef::Dbc(c.to_owned()));
-    cfg.dbc_file = Some(fixture("accel.dbc"));
-    cfg.message = Some(message.to_owned());
     cfg.fd = fd;
     cfg
 }

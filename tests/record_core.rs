@@ -14,17 +14,11 @@ use springride::recording::{
 };
 use springride::Sample;
 
-/// 2026-12-13T00:00:00Z in ns.
-const T0_NS: i64 = 1_797_120_000 * 1_000_000_000;
+mod common;
+use common::{recorder_config, sample_1khz, T0_NS};
 
 fn cfg(dir: &Path) -> RecorderConfig {
-    RecorderConfig {
-        output_dir: dir.to_path_buf(),
-        vehicle: "testcar".into(),
-        min_free_bytes: 0,
-        resume_margin_bytes: 0,
-        ..RecorderConfig::default()
-    }
+    recorder_config(dir, "testcar")
 }
 
 fn meta() -> BTreeMap<String, String> {
@@ -40,16 +34,9 @@ fn meta() -> BTreeMap<String, String> {
     ])
 }
 
+/// The test pattern az = seq · 0.001 − 2.5 m/s² (exact in f64).
 fn sample(seq: u64) -> Sample {
-    Sample {
-        seq,
-        daq_time_us: Some(seq * 1000),
-        host_time_ns: T0_NS + seq as i64 * 1_000_000,
-        mono_time_ns: 5_000_000_000 + seq * 1_000_000,
-        az_mps2: seq as f64 * 0.001 - 2.5,
-        ax_mps2: None,
-        ay_mps2: None,
-    }
+    sample_1khz(seq, seq as f64 * 0.001 - 2.5)
 }
 
 fn samples_of(path: &Path) -> Vec<Sample> {

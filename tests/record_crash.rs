@@ -14,7 +14,7 @@ use springride::recording::{
 use springride::Sample;
 
 mod common;
-use common::{output_ok, springride};
+use common::{ensure_python_mcap, output_ok, recorder_config, repo, springride};
 
 const CHILD_ENV: &str = "SPRINGRIDE_RECORD_CRASH_CHILD_DIR";
 
@@ -35,13 +35,9 @@ fn pattern_sample(seq: u64, host_time_ns: i64) -> Sample {
     }
 }
 
+/// The production recorder settings (flush every 1.0 s), without the free-space guard.
 fn child_config(dir: &Path) -> RecorderConfig {
-    RecorderConfig {
-        output_dir: dir.to_path_buf(),
-        vehicle: "crashcar".into(),
-        min_free_bytes: 0,
-        ..RecorderConfig::default() // flush 1.0 s, the production default
-    }
+    recorder_config(dir, "crashcar")
 }
 
 /// In the child (env var set): record paced 1 kHz samples until SIGKILL (exits after 20 s if
@@ -78,35 +74,9 @@ fn crash_child_writer() {
     assert_eq!(inspect_file(&files[0]).unwrap().sample_count, 100);
 }
 
-/// Make sure the Python reader is importable: on a fresh machine, install it (the packages in
-/// tests/python/requirements.txt) so `cargo test` alone sets up what it needs.
-fn ensure_python_mcap() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let ok = Command::new("python3")
-            .args(["-c", "import mcap, mcap_protobuf"])
-            .status()
-            .is_ok_and(|s| s.success());
-        if !ok {
-            let req = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/requirements.txt");
-            let _ = Command::new("python3")
-                .args([
-                    "-m",
-                    "pip",
-                    "install",
-                    "--quiet",
-                    "--disable-pip-version-check",
-                    "-r",
-                ])
-                .arg(req)
-                .status();
-        }
-    });
-}
-
 fn python_check(file: &Path, expected: usize, truncated: bool) {
     ensure_python_mcap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_mcap.py");
+    let script = repo("tests/python/check_mcap.py");
     let mut cmd = Command::new("python3");
     cmd.arg(&script).arg(file).arg(expected.to_string());
     if truncated {

@@ -28,50 +28,25 @@ use springride::recording::{
 use springride::Sample;
 
 mod common;
-use common::{output_ok, repo, springride};
-
-/// 2026-12-13T00:00:00Z in ns.
-const T0_NS: i64 = 1_797_120_000 * 1_000_000_000;
+use common::{
+    ensure_python_mcap, output_ok, recorder_config, repo, sample_1khz, springride, T0_NS,
+};
 
 fn sample(seq: u64) -> Sample {
-    Sample {
-        seq,
-        daq_time_us: Some(seq * 1000),
-        host_time_ns: T0_NS + seq as i64 * 1_000_000,
-        mono_time_ns: 5_000_000_000 + seq * 1_000_000,
-        az_mps2: (seq as f64 * 0.37).sin() * 3.0,
-        ax_mps2: None,
-        ay_mps2: None,
-    }
+    sample_1khz(seq, (seq as f64 * 0.37).sin() * 3.0)
 }
 
 fn cfg(dir: &Path, chunk_size_bytes: u64) -> RecorderConfig {
     RecorderConfig {
-        output_dir: dir.to_path_buf(),
-        vehicle: "dmg".into(),
-        min_free_bytes: 0,
-        resume_margin_bytes: 0,
         chunk_size_bytes,
         flush_interval_s: 60.0,
-        ..RecorderConfig::default()
+        ..recorder_config(dir, "dmg")
     }
 }
 
 /// The Python readers on `files` (see tests/python/read_mcap.py), one JSON object per file.
 fn python_read(files: &[PathBuf]) -> Vec<Value> {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let ok = Command::new("python3")
-            .args(["-c", "import mcap, mcap_protobuf"])
-            .status()
-            .is_ok_and(|s| s.success());
-        if !ok {
-            let _ = Command::new("python3")
-                .args(["-m", "pip", "install", "--quiet", "-r"])
-                .arg(repo("tests/python/requirements.txt"))
-                .status();
-        }
-    });
+    ensure_python_mcap();
     let out = Command::new("python3")
         .arg(repo("tests/python/read_mcap.py"))
         .args(files)

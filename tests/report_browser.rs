@@ -4,21 +4,14 @@
 //! in $SPRINGRIDE_ARTEFACTS (default target/ci-artefacts), not committed.
 //! Also: the report's rainflow matrix counts exactly the whole drive's cycles of its variant.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 use assert_cmd::prelude::*;
 use springride::evaluate::report::html::FIGURES;
 
-fn springride() -> Command {
-    Command::cargo_bin("springride").unwrap()
-}
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
+mod common;
+use common::{repo, springride};
 
 #[test]
 fn report_loads_in_chromium_with_every_figure_drawn() {
@@ -26,8 +19,8 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
     let out = dir.path().join("report");
     springride()
         .arg("analyze")
-        .arg(fixture("residential.mcap"))
-        .arg(fixture("rural.mcap"))
+        .arg(repo("fixtures/residential.mcap"))
+        .arg(repo("fixtures/rural.mcap"))
         .args(["--segment", "20", "--life-target-blocks", "1e4"])
         .args(["--damping-ns-per-m", "1556.4,3000", "--out"])
         .arg(&out)
@@ -47,11 +40,11 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
 
     let artefacts = std::env::var_os("SPRINGRIDE_ARTEFACTS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target/ci-artefacts"));
+        .unwrap_or_else(|| repo("target/ci-artefacts"));
     std::fs::create_dir_all(&artefacts).unwrap();
     let shot = artefacts.join("report.png");
     let _ = std::fs::remove_file(&shot);
-    let browser = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser");
+    let browser = repo("tests/browser");
     assert!(
         browser.join("node_modules/playwright-core").exists(),
         "playwright-core missing: run `npm ci` in tests/browser (as .ci/run does)"
@@ -121,7 +114,7 @@ fn detail_matrix_counts_the_drive_cycles_of_its_variant() {
         .collect();
     for f in ["residential.mcap", "rural.mcap"] {
         eval.begin_input(f);
-        open_file(&fixture(f), &opts)
+        open_file(&repo(&format!("fixtures/{f}")), &opts)
             .unwrap()
             .for_each_event(|ev| {
                 eval.push_event(ev);

@@ -4,43 +4,28 @@
 //! of its step response) and against a brute force over the scalar quarter car's deflections;
 //! and the travel limit of `--travel-limit-mm` / `analysis.travel_limit_mm` reaching the count.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-use assert_cmd::prelude::*;
 use springride::config::{AnalysisConfig, SegmentMode};
-use springride::evaluate::evaluator::Evaluator;
 use springride::evaluate::report::segment_json;
 use springride::event::SourceEvent;
 use springride::quarter_car::{QuarterCar, QuarterCarParams};
 use springride::recording::{read_events, RecordedEvent};
 use springride::Sample;
 
-const FS: f64 = 1000.0;
+mod common;
+use common::{evaluate, jsonl, output_ok, repo, springride, FS};
+
 const G: f64 = 9.80665;
-
-fn springride() -> Command {
-    Command::cargo_bin("springride").unwrap()
-}
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
 
 /// Evaluates `x` (m/s² at [`FS`]) as one whole segment; returns each variant's JSON object
 /// (as written by `--format json`).
 fn variants_json(cfg: &AnalysisConfig, x: &[f64]) -> Vec<serde_json::Value> {
-    let mut e = Evaluator::new(cfg, FS, None, None).unwrap();
-    let mut segs = Vec::new();
-    segs.extend(e.begin_input("road"));
-    for (i, &a) in x.iter().enumerate() {
-        let s = Sample::vertical(i as u64, Some(i as u64 * 1000), a);
-        segs.extend(e.push_event(&SourceEvent::Sample(s)));
-    }
-    let (last, _) = e.finish();
-    segs.extend(last);
+    let samples: Vec<Sample> = (0..)
+        .zip(x)
+        .map(|(i, &a)| Sample::vertical(i, Some(i * 1000), a))
+        .collect();
+    let (segs, _) = evaluate(cfg, &[("road", &samples)]);
     assert_eq!(segs.len(), 1);
     let v: serde_json::Value = serde_json::from_str(&segment_json(&segs[0])).unwrap();
     v["variants"].as_array().unwrap().clone()
@@ -251,7 +236,7 @@ fn mcap_samples(path: &Path) -> Vec<f64> {
 /// over the scalar car on the fixture's samples.
 #[test]
 fn the_travel_limit_of_flag_and_config_reaches_the_json() {
-    let rural = fixture("rural.mcap");
+    let rural = repo("fixtures/rural.mcap");
     let x = mcap_samples(&rural);
     let ks = ["14", "18", "20", "32"];
     let dir = tempfile::tempdir().unwrap();
@@ -280,15 +265,8 @@ fn the_travel_limit_of_flag_and_config_reaches_the_json() {
         if config {
             cmd.arg("--config").arg(&cfg_file);
         }
-        let out = cmd.output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = String::from_utf8(out.stdout).unwrap();
-        let seg: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
-        let variants = seg["variants"].as_array().unwrap();
+        let segs = jsonl(&output_ok(&mut cmd).stdout);
+        let variants = segs[0]["variants"].as_array().unwrap();
         assert_eq!(variants.len(), ks.len());
         for (v, p) in variants.iter().zip(&params) {
             let what = format!("limit {limit_mm} mm, {} N/mm", p.stiffness_n_per_mm);

@@ -1,15 +1,19 @@
 //! Setup helpers shared by the test binaries (`mod common;` in each): the CLI binary, repository
-//! paths, running a command that must succeed, JSON Lines output, and evaluating synthetic
-//! roads in process. Each binary uses a different subset.
+//! paths, running a command that must succeed, JSON Lines output, evaluating synthetic roads in
+//! process, recorder settings and samples for the recording tests, the Python `mcap` reader,
+//! and a CAN config reading a DBC signal. Each binary uses a different subset.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use springride::codec::signal::ByteOrder;
 use springride::config::{AnalysisConfig, SyntheticConfig};
 use springride::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
 use springride::event::SourceEvent;
+use springride::recording::RecorderConfig;
 use springride::road::RoadPreset;
+use springride::sources::can::{CanConfig, InlineSignal, SignalRef};
 use springride::sources::synthetic::SyntheticSamples;
 use springride::Sample;
 
@@ -79,4 +83,76 @@ pub fn evaluate(
     let (last, summary) = e.finish();
     out.extend(last);
     (out, summary)
+}
+
+/// 2026-12-13T00:00:00Z in ns: the host time of the recording tests' first sample.
+pub const T0_NS: i64 = 1_797_120_000 * 1_000_000_000;
+
+/// Sample `seq` of a 1 kHz recording starting at [`T0_NS`] (monotonic clock at 5 s), vertical
+/// acceleration `az_mps2` only.
+pub fn sample_1khz(seq: u64, az_mps2: f64) -> Sample {
+    Sample {
+        seq,
+        daq_time_us: Some(seq * 1000),
+        host_time_ns: T0_NS + seq as i64 * 1_000_000,
+        mono_time_ns: 5_000_000_000 + seq * 1_000_000,
+        az_mps2,
+        ax_mps2: None,
+        ay_mps2: None,
+    }
+}
+
+/// Recorder settings writing `vehicle`'s files into `dir` with the free-space guard off
+/// (`min_free_bytes` and `resume_margin_bytes` 0, so a full test disk never pauses it); every
+/// other field at its production default.
+pub fn recorder_config(dir: &Path, vehicle: &str) -> RecorderConfig {
+    RecorderConfig {
+        output_dir: dir.to_path_buf(),
+        vehicle: vehicle.into(),
+        min_free_bytes: 0,
+        resume_margin_bytes: 0,
+        ..RecorderConfig::default()
+    }
+}
+
+/// Make sure the official Python reader is importable (`import mcap, mcap_protobuf`): on a
+/// fresh machine, install tests/python/requirements.txt once per test binary, so that `cargo
+/// test` alone sets up what it needs.
+pub fn ensure_python_mcap() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let ok = Command::new("python3")
+            .args(["-c", "import mcap, mcap_protobuf"])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            let _ = Command::new("python3")
+                .args(["-m", "pip", "install", "--quiet"])
+                .args(["--disable-pip-version-check", "-r"])
+                .arg(repo("tests/python/requirements.txt"))
+                .status();
+        }
+    });
+}
+
+/// A CAN config (interface `vcan0`) reading `signal` of `message` in the DBC file `dbc`: classic
+/// frames, no counter, no J1939 matching, the unit from the DBC; callers set what they test.
+pub fn dbc_can_config(dbc: PathBuf, message: &str, signal: &str) -> CanConfig {
+    // `inline` gives every other field its default; its signal is replaced by the DBC's.
+    let placeholder = InlineSignal {
+        id: 0,
+        extended: false,
+        start_bit: 0,
+        length: 1,
+        byte_order: ByteOrder::LittleEndian,
+        signed: false,
+        scale: 1.0,
+        offset: 0.0,
+    };
+    CanConfig {
+        signal: SignalRef::Dbc(signal.to_owned()),
+        dbc_file: Some(dbc),
+        message: Some(message.to_owned()),
+        ..CanConfig::inline("vcan0", placeholder)
+    }
 }
