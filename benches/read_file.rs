@@ -11,6 +11,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use springride::event::SourceEvent;
+use springride::recording::live_file::{lz4_frame, Lz4Checksums};
 use springride::recording::{read_events, write_samples_with, ChunkCompression, RecordedEvent};
 use springride::Sample;
 
@@ -145,18 +146,11 @@ fn codecs(path: &Path, n: u64) {
         let comp: Vec<Vec<u8>> = chunks
             .iter()
             .map(|c| {
-                let mut e = lz4::EncoderBuilder::new()
-                    .level(level)
-                    .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
-                    .checksum(if checksum {
-                        lz4::ContentChecksum::ChecksumEnabled
-                    } else {
-                        lz4::ContentChecksum::NoChecksum
-                    })
-                    .build(Vec::new())
-                    .unwrap();
-                std::io::Write::write_all(&mut e, c).unwrap();
-                e.finish().0
+                let checksums = Lz4Checksums {
+                    block: false,
+                    content: checksum,
+                };
+                lz4_frame(c, level, checksums, Vec::new()).unwrap()
             })
             .collect();
         let size: usize = comp.iter().map(Vec::len).sum();

@@ -154,6 +154,44 @@ impl LiveCompression {
     }
 }
 
+/// The optional xxHash-32 checksums of an LZ4 frame (LZ4 frame format, `lz4_Frame_format.md`:
+/// the FLG byte's B.Checksum and C.Checksum bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Lz4Checksums {
+    /// A checksum after every block's data.
+    pub block: bool,
+    /// A checksum of the whole decoded content after the end mark.
+    pub content: bool,
+}
+
+/// `src` as one LZ4 frame (liblz4 through the `lz4` crate's [`lz4::Encoder`]) at `level`
+/// (0 = liblz4's default, fast) with `checksums`, written into `out` after its existing bytes
+/// (pass a cleared buffer to reuse its allocation). The recorder's chunks are such frames
+/// without checksums.
+pub fn lz4_frame(
+    src: &[u8],
+    level: u32,
+    checksums: Lz4Checksums,
+    out: Vec<u8>,
+) -> io::Result<Vec<u8>> {
+    let mut enc = lz4::EncoderBuilder::new()
+        .level(level)
+        .block_checksum(if checksums.block {
+            lz4::liblz4::BlockChecksum::BlockChecksumEnabled
+        } else {
+            lz4::liblz4::BlockChecksum::NoBlockChecksum
+        })
+        .checksum(if checksums.content {
+            lz4::ContentChecksum::ChecksumEnabled
+        } else {
+            lz4::ContentChecksum::NoChecksum
+        })
+        .build(out)?;
+    io::Write::write_all(&mut enc, src)?;
+    let (out, r) = enc.finish();
+    r.map(|()| out)
+}
+
 /// Which trailer a file ends with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrailerKind {
@@ -465,15 +503,8 @@ impl<S: FileSink> LiveMcapWriter<S> {
             LiveCompression::Lz4 { level } => {
                 // No xxHash checksums in the frame: the chunk's CRC32 covers the same bytes
                 // (and readers that find a content checksum in an older file verify it).
-                let mut enc = lz4::EncoderBuilder::new()
-                    .level(level)
-                    .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
-                    .checksum(lz4::ContentChecksum::NoChecksum)
-                    .build(std::mem::take(&mut self.scratch))?;
-                io::Write::write_all(&mut enc, src)?;
-                let (out, r) = enc.finish();
-                r?;
-                self.scratch = out;
+                let scratch = std::mem::take(&mut self.scratch);
+                self.scratch = lz4_frame(src, level, Lz4Checksums::default(), scratch)?;
             }
             LiveCompression::Zstd { level } => {
                 if self.zstd.is_none() {

@@ -1379,6 +1379,7 @@ mod tests {
 
     use super::*;
     use crate::event::{Diagnostic, DiagnosticKind};
+    use crate::recording::live_file::Lz4Checksums;
     use crate::recording::schema::schema_bytes;
     use crate::recording::writer::{diagnostic_to_pb, ChunkCompression, Recorder, RecorderConfig};
 
@@ -1770,21 +1771,13 @@ mod tests {
         }
     }
 
-    /// One LZ4 frame of `data` as the `lz4` crate writes it, with or without the xxHash
-    /// content checksum.
+    /// One LZ4 frame of `data` at the default level, with both xxHash checksums or neither.
     fn lz4_frame(data: &[u8], checksum: bool) -> Vec<u8> {
-        let mut enc = lz4::EncoderBuilder::new()
-            .checksum(if checksum {
-                lz4::ContentChecksum::ChecksumEnabled
-            } else {
-                lz4::ContentChecksum::NoChecksum
-            })
-            .build(Vec::new())
-            .unwrap();
-        std::io::Write::write_all(&mut enc, data).unwrap();
-        let (frame, r) = enc.finish();
-        r.unwrap();
-        frame
+        let checksums = Lz4Checksums {
+            block: checksum,
+            content: checksum,
+        };
+        crate::recording::live_file::lz4_frame(data, 0, checksums, Vec::new()).unwrap()
     }
 
     #[test]
