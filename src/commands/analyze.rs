@@ -111,7 +111,7 @@ impl Sink {
         let (jsonl, csv) = match dir {
             Some(_) => {
                 let mut csv = create("segments.csv")?;
-                csv.write_all(report::SEGMENTS_CSV_HEADER.as_bytes())?;
+                csv.write_all(report::segments_csv_header().as_bytes())?;
                 (Some(create("results.jsonl")?), Some(csv))
             }
             None => (None, None),

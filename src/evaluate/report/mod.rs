@@ -9,7 +9,7 @@ pub mod table;
 use std::fmt::Write as _;
 use std::io::Write;
 
-use crate::evaluate::evaluator::{DriveSummary, SegmentReport};
+use crate::evaluate::evaluator::{DriveSummary, SegmentReport, VariantReport};
 
 /// One JSON object per segment, one line each (the `--format json` / `results.jsonl` format).
 pub fn segment_json(seg: &SegmentReport) -> String {
@@ -60,17 +60,131 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
     out
 }
 
-/// The header line of [`segments_csv`].
-pub const SEGMENTS_CSV_HEADER: &str =
-    "segment,label,start_s,end_s,samples,gaps,stiffness_n_per_mm,damping_ns_per_m,natural_frequency_hz,\
-     damping_ratio,aw_mps2,aw_band_mps2,vdv_mps175,mtvv_mps2,crest_factor,comfort,\
-     spring_force_min_n,spring_force_max_n,cycles,damage,blocks_to_failure,\
-     static_sag_mm,deflection_min_mm,deflection_max_mm,deflection_rms_mm,bump_stop_contacts\n";
+/// A value of one [`VariantColumn`].
+#[derive(Clone, Copy)]
+enum Cell {
+    Num(f64),
+    Count(u64),
+    Text(&'static str),
+}
+
+/// How a [`Cell::Num`] is printed (counts and text are printed as they are).
+#[derive(Clone, Copy)]
+enum Fmt {
+    /// Rust's shortest round-trip decimal (`{}`).
+    Shortest,
+    /// Fixed point with this many decimals (`{:.N}`).
+    Fixed(usize),
+    /// Scientific with this many mantissa decimals (`{:.Ne}`).
+    Exp(usize),
+}
+
+impl Cell {
+    /// Append the cell, right-aligned in `width` characters (0: no padding).
+    fn write(self, out: &mut String, fmt: Fmt, width: usize) {
+        let _ = match (self, fmt) {
+            (Cell::Num(x), Fmt::Shortest) => write!(out, "{x:>width$}"),
+            (Cell::Num(x), Fmt::Fixed(p)) => write!(out, "{x:>width$.p$}"),
+            (Cell::Num(x), Fmt::Exp(p)) => write!(out, "{x:>width$.p$e}"),
+            (Cell::Count(n), _) => write!(out, "{n:>width$}"),
+            (Cell::Text(t), _) => write!(out, "{t:>width$}"),
+        };
+    }
+}
+
+/// A variant's column in the console table: its heading (`label`, then ` unit` when
+/// `with_unit`), width and number format.
+struct TableColumn {
+    label: &'static str,
+    with_unit: bool,
+    width: usize,
+    fmt: Fmt,
+}
+
+/// One [`VariantReport`] field as the per-variant outputs show it: `name` is its JSON field and
+/// [`segments_csv`] column (unit suffix in the name), `unit` the unit as printed, `value` reads
+/// it; `csv` is its CSV number format and `table` its console column (none: CSV only).
+struct VariantColumn {
+    name: &'static str,
+    unit: &'static str,
+    value: fn(&VariantReport) -> Cell,
+    csv: Fmt,
+    table: Option<TableColumn>,
+}
+
+/// A [`VariantColumn`] from (name, unit, value, CSV format, table column): a `const`
+/// constructor, so that the list is one line a field.
+const fn vc(
+    name: &'static str,
+    unit: &'static str,
+    value: fn(&VariantReport) -> Cell,
+    csv: Fmt,
+    table: Option<TableColumn>,
+) -> VariantColumn {
+    VariantColumn {
+        name,
+        unit,
+        value,
+        csv,
+        table,
+    }
+}
+
+/// A console table column (see [`TableColumn`]).
+const fn col(label: &'static str, with_unit: bool, width: usize, fmt: Fmt) -> Option<TableColumn> {
+    Some(TableColumn {
+        label,
+        with_unit,
+        width,
+        fmt,
+    })
+}
+
+/// The variant fields of [`segments_csv`] and [`push_segment_table`], in column order: the one
+/// source of both (the table leaves out `crest_factor` and `deflection_rms_mm`).
+#[rustfmt::skip]
+const VARIANT_COLUMNS: [VariantColumn; 20] = {
+    use Cell::{Count, Num, Text};
+    use Fmt::{Exp, Fixed, Shortest};
+    [
+        vc("stiffness_n_per_mm", "N/mm", |v| Num(v.stiffness_n_per_mm), Shortest, col("k", true, 6, Fixed(1))),
+        vc("damping_ns_per_m", "N·s/m", |v| Num(v.damping_ns_per_m), Shortest, col("c", true, 7, Fixed(1))),
+        vc("natural_frequency_hz", "Hz", |v| Num(v.natural_frequency_hz), Fixed(4), col("fn", true, 6, Fixed(3))),
+        vc("damping_ratio", "", |v| Num(v.damping_ratio), Fixed(4), col("zeta", false, 5, Fixed(2))),
+        vc("aw_mps2", "m/s²", |v| Num(v.aw_mps2), Fixed(6), col("aw", true, 8, Fixed(4))),
+        vc("aw_band_mps2", "m/s²", |v| Num(v.aw_band_mps2), Fixed(6), col("aw_band", false, 8, Fixed(4))),
+        vc("vdv_mps175", "m/s^1.75", |v| Num(v.vdv_mps175), Fixed(6), col("VDV", false, 8, Fixed(4))),
+        vc("mtvv_mps2", "m/s²", |v| Num(v.mtvv_mps2), Fixed(6), col("MTVV", false, 8, Fixed(4))),
+        vc("crest_factor", "", |v| Num(v.crest_factor), Fixed(4), None),
+        vc("comfort", "", |v| Text(v.comfort.label()), Shortest, col("comfort", false, 22, Shortest)),
+        vc("spring_force_min_n", "N", |v| Num(v.spring_force_min_n), Fixed(3), col("F min", true, 9, Fixed(0))),
+        vc("spring_force_max_n", "N", |v| Num(v.spring_force_max_n), Fixed(3), col("F max", true, 9, Fixed(0))),
+        vc("cycles", "", |v| Num(v.cycles), Shortest, col("cycles", false, 8, Fixed(1))),
+        vc("damage", "", |v| Num(v.damage), Exp(6), col("damage", false, 10, Exp(3))),
+        vc("blocks_to_failure", "blocks", |v| Num(v.blocks_to_failure), Exp(6), col("blocks", false, 10, Exp(3))),
+        vc("static_sag_mm", "mm", |v| Num(v.static_sag_mm), Fixed(3), col("sag", true, 7, Fixed(1))),
+        vc("deflection_min_mm", "mm", |v| Num(v.deflection_min_mm), Fixed(3), col("dmin", true, 7, Fixed(1))),
+        vc("deflection_max_mm", "mm", |v| Num(v.deflection_max_mm), Fixed(3), col("dmax", true, 7, Fixed(1))),
+        vc("deflection_rms_mm", "mm", |v| Num(v.deflection_rms_mm), Fixed(3), None),
+        vc("bump_stop_contacts", "", |v| Count(v.bump_stop_contacts), Shortest, col("stops", false, 5, Shortest)),
+    ]
+};
+
+/// The header line of [`segments_csv`]: the segment's columns, then the variant fields' names.
+pub fn segments_csv_header() -> String {
+    let mut out = String::from("segment,label,start_s,end_s,samples,gaps");
+    for c in &VARIANT_COLUMNS {
+        out.push(',');
+        out.push_str(c.name);
+    }
+    out.push('\n');
+    out
+}
 
 /// One row per segment and variant (long format; `springride train` reads it too, by column
 /// name). The travel columns are the JSON's: mm, deflections compression positive.
 pub fn segments_csv(segments: &[SegmentReport]) -> String {
-    let mut out = String::from(SEGMENTS_CSV_HEADER);
+    let mut out = segments_csv_header();
     for s in segments {
         push_segment_csv_rows(&mut out, s);
     }
@@ -79,39 +193,22 @@ pub fn segments_csv(segments: &[SegmentReport]) -> String {
 
 /// Append the [`segments_csv`] rows of one segment (for streaming them out).
 pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
-    {
-        for v in &s.variants {
-            let _ = writeln!(
-                out,
-                "{},{},{:.3},{:.3},{},{},{},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.3},{:.3},{},{:.6e},{:.6e},{:.3},{:.3},{:.3},{:.3},{}",
-                s.segment,
-                csv_field(&s.label),
-                s.start_s,
-                s.end_s,
-                s.samples,
-                s.gaps,
-                v.stiffness_n_per_mm,
-                v.damping_ns_per_m,
-                v.natural_frequency_hz,
-                v.damping_ratio,
-                v.aw_mps2,
-                v.aw_band_mps2,
-                v.vdv_mps175,
-                v.mtvv_mps2,
-                v.crest_factor,
-                v.comfort.label(),
-                v.spring_force_min_n,
-                v.spring_force_max_n,
-                v.cycles,
-                v.damage,
-                v.blocks_to_failure,
-                v.static_sag_mm,
-                v.deflection_min_mm,
-                v.deflection_max_mm,
-                v.deflection_rms_mm,
-                v.bump_stop_contacts
-            );
+    for v in &s.variants {
+        let _ = write!(
+            out,
+            "{},{},{:.3},{:.3},{},{}",
+            s.segment,
+            csv_field(&s.label),
+            s.start_s,
+            s.end_s,
+            s.samples,
+            s.gaps
+        );
+        for c in &VARIANT_COLUMNS {
+            out.push(',');
+            (c.value)(v).write(out, c.csv, 0);
         }
+        out.push('\n');
     }
 }
 
@@ -165,51 +262,29 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
             );
             return;
         }
-        let _ = writeln!(
-            out,
-            "  {:>6} {:>7} {:>6} {:>5} {:>8} {:>8} {:>8} {:>8} {:>22} {:>9} {:>9} {:>8} {:>10} {:>10} {:>7} {:>7} {:>7} {:>5}",
-            "k N/mm",
-            "c N·s/m",
-            "fn Hz",
-            "zeta",
-            "aw m/s²",
-            "aw_band",
-            "VDV",
-            "MTVV",
-            "comfort",
-            "F min N",
-            "F max N",
-            "cycles",
-            "damage",
-            "blocks",
-            "sag mm",
-            "dmin mm",
-            "dmax mm",
-            "stops"
-        );
+        let table = || {
+            VARIANT_COLUMNS
+                .iter()
+                .filter_map(|c| c.table.as_ref().map(|t| (c, t)))
+        };
+        out.push(' ');
+        for (c, t) in table() {
+            out.push(' ');
+            let heading = if t.with_unit {
+                format!("{} {}", t.label, c.unit)
+            } else {
+                t.label.to_string()
+            };
+            let _ = write!(out, "{heading:>0$}", t.width);
+        }
+        out.push('\n');
         for v in &s.variants {
-            let _ = writeln!(
-                out,
-                "  {:>6.1} {:>7.1} {:>6.3} {:>5.2} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>22} {:>9.0} {:>9.0} {:>8.1} {:>10.3e} {:>10.3e} {:>7.1} {:>7.1} {:>7.1} {:>5}",
-                v.stiffness_n_per_mm,
-                v.damping_ns_per_m,
-                v.natural_frequency_hz,
-                v.damping_ratio,
-                v.aw_mps2,
-                v.aw_band_mps2,
-                v.vdv_mps175,
-                v.mtvv_mps2,
-                v.comfort.label(),
-                v.spring_force_min_n,
-                v.spring_force_max_n,
-                v.cycles,
-                v.damage,
-                v.blocks_to_failure,
-                v.static_sag_mm,
-                v.deflection_min_mm,
-                v.deflection_max_mm,
-                v.bump_stop_contacts
-            );
+            out.push(' ');
+            for (c, t) in table() {
+                out.push(' ');
+                (c.value)(v).write(out, t.fmt, t.width);
+            }
+            out.push('\n');
         }
     }
 }
@@ -357,4 +432,98 @@ pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluate::analysis::AnalysisConfig;
+    use crate::evaluate::evaluator::Evaluator;
+    use crate::event::{Sample, SourceEvent};
+
+    /// One whole segment of 30 s of two sines at 1 kHz, two variants.
+    fn segment() -> SegmentReport {
+        let cfg = AnalysisConfig {
+            stiffness_n_per_mm: vec![14.0, 26.0],
+            ..AnalysisConfig::default()
+        };
+        let mut e = Evaluator::new(&cfg, 1000.0, None, None).unwrap();
+        let mut segs: Vec<SegmentReport> = e.begin_input("road").into_iter().collect();
+        for i in 0..30_000u64 {
+            let t = i as f64 * 1e-3;
+            let a = 2.0 * (7.0 * t).sin() + 0.7 * (61.0 * t).sin();
+            let s = Sample::vertical(i, Some(i * 1000), a);
+            segs.extend(e.push_event(&SourceEvent::Sample(s)));
+        }
+        segs.extend(e.finish().0);
+        assert_eq!(segs.len(), 1);
+        segs.pop().unwrap()
+    }
+
+    /// Every CSV column of a variant is the JSON field of its name, printed to the column's
+    /// precision (`Fixed(p)`: within half a unit of the last decimal; `Exp(p)`: within half a
+    /// unit relative; shortest and counts: the same number; the comfort label: the JSON's name with spaces); and the
+    /// console table has the table columns' headings in order and one line per variant.
+    #[test]
+    fn variant_columns_are_the_json_fields_they_name() {
+        let seg = segment();
+        let json: serde_json::Value = serde_json::from_str(&segment_json(&seg)).unwrap();
+        let csv = segments_csv(std::slice::from_ref(&seg));
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(header.len(), 6 + VARIANT_COLUMNS.len());
+        let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+        assert_eq!(rows.len(), seg.variants.len());
+        for (row, v) in rows.iter().zip(json["variants"].as_array().unwrap()) {
+            for (i, c) in VARIANT_COLUMNS.iter().enumerate() {
+                assert_eq!(header[6 + i], c.name);
+                let cell = row[6 + i];
+                let want = &v[c.name];
+                assert!(!want.is_null(), "{} is not a JSON field", c.name);
+                match (want.as_f64(), c.csv) {
+                    (Some(x), Fmt::Fixed(p)) => {
+                        let got: f64 = cell.parse().unwrap();
+                        assert!((got - x).abs() <= 0.5 * 10f64.powi(-(p as i32)) * (1.0 + 1e-9));
+                    }
+                    (Some(x), Fmt::Exp(p)) => {
+                        let got: f64 = cell.parse().unwrap();
+                        let tol = 0.5 * 10f64.powi(-(p as i32)) * (1.0 + 1e-9);
+                        assert!(
+                            (got - x).abs() <= tol * x.abs(),
+                            "{}: {cell} vs {x}",
+                            c.name
+                        );
+                    }
+                    // Rust's `{}` of an f64 reads back exactly; JSON's numbers do too.
+                    (Some(x), Fmt::Shortest) => {
+                        assert_eq!(cell.parse::<f64>().unwrap(), x, "{}", c.name)
+                    }
+                    // The comfort category: the CSV prints its label, the JSON its snake_case
+                    // name.
+                    (None, _) => {
+                        let got = cell.replace(' ', "_");
+                        assert_eq!(Some(got.as_str()), want.as_str(), "{}", c.name)
+                    }
+                }
+            }
+        }
+        // The console table: the headings of the table columns, in order, each with its unit
+        // when it shows one.
+        let mut table = String::new();
+        push_segment_table(&mut table, &seg);
+        let heading_line = table.lines().nth(2).unwrap();
+        let mut at = 0;
+        for c in VARIANT_COLUMNS.iter() {
+            if let Some(t) = &c.table {
+                let h = if t.with_unit {
+                    format!("{} {}", t.label, c.unit)
+                } else {
+                    t.label.to_string()
+                };
+                let found = heading_line[at..].find(&h).unwrap_or_else(|| panic!("{h}"));
+                at += found + h.len();
+            }
+        }
+        assert_eq!(table.lines().count(), 3 + seg.variants.len());
+    }
 }
