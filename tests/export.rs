@@ -91,6 +91,10 @@ fn mdf4_export_reads_back_in_asammdf_bit_for_bit() {
     // 25 s → 3 segments (10, 10, 5 s), 15 s → 2 (10, 5 s); 5 s is the minimum, so all count.
     assert_eq!(want.len(), 5 * 3, "analyze gave {} rows", want.len());
     assert_eq!(rows.len(), want.len());
+    // 14 N/mm sags 245 mm, beyond the default 200 mm travel limit: contacts to compare.
+    assert!(rows
+        .iter()
+        .any(|r| r["bump_stop_contacts"].as_u64() > Some(0)));
     let bits = |r: &serde_json::Value, k: &str| f64::from_bits(r[k].as_u64().unwrap());
     for (row, (seg, v)) in rows.iter().zip(&want) {
         assert_eq!(row["segment"], seg["segment"]);
@@ -105,6 +109,10 @@ fn mdf4_export_reads_back_in_asammdf_bit_for_bit() {
             "cycles",
             "damage",
             "blocks_to_failure",
+            "static_sag_mm",
+            "deflection_min_mm",
+            "deflection_max_mm",
+            "deflection_rms_mm",
         ] {
             // serde_json parses the analyze output to the nearest f64 within an ulp.
             let (got, exp) = (bits(row, key), f64_of(v, key));
@@ -114,6 +122,7 @@ fn mdf4_export_reads_back_in_asammdf_bit_for_bit() {
                 seg["segment"]
             );
         }
+        assert_eq!(row["bump_stop_contacts"], v["bump_stop_contacts"]);
         let dur = bits(row, "end_time") - bits(row, "time");
         let want_dur = f64_of(seg, "end_s") - f64_of(seg, "start_s");
         assert!((dur - want_dur).abs() < 1e-9, "{dur} vs {want_dur}");

@@ -152,6 +152,11 @@ fn export_mdf4(
             cycles: v.cycles,
             damage: v.damage,
             blocks_to_failure: v.blocks_to_failure,
+            static_sag_mm: v.static_sag_mm,
+            deflection_min_mm: v.deflection_min_mm,
+            deflection_max_mm: v.deflection_max_mm,
+            deflection_rms_mm: v.deflection_rms_mm,
+            bump_stop_contacts: v.bump_stop_contacts,
         }));
     };
     for path in inputs {

@@ -13,7 +13,10 @@
 //!   only), master `time` = the segment's start on the raw groups' time axis (s), then `end_time`
 //!   (s), `segment`, `stiffness_n_per_mm` (N/mm), `damping_ns_per_m` (N·s/m),
 //!   `natural_frequency_hz` (Hz), `damping_ratio`, `aw_mps2` (m/s²), `vdv_mps175` (m/s^1.75),
-//!   `mtvv_mps2` (m/s²), `cycles`, `damage`, `blocks_to_failure`.
+//!   `mtvv_mps2` (m/s²), `cycles`, `damage`, `blocks_to_failure` (blocks), then the suspension
+//!   travel: `static_sag_mm` (mm), `deflection_min_mm`, `deflection_max_mm`, `deflection_rms_mm`
+//!   (mm, compression positive, as in the JSON) and `bump_stop_contacts` (u64). All f64 but
+//!   `segment` and `bump_stop_contacts`; every value is the JSON's, bit for bit.
 //!
 //! The raw groups are streamed to the file as samples arrive (memory bounded); the results group
 //! is written after them (a data block must be contiguous, so the two cannot interleave).
@@ -53,10 +56,15 @@ pub struct SegmentRow {
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
+    pub static_sag_mm: f64,
+    pub deflection_min_mm: f64,
+    pub deflection_max_mm: f64,
+    pub deflection_rms_mm: f64,
+    pub bump_stop_contacts: u64,
 }
 
 /// Channel names and units of `segment_results`, in record order (master first).
-pub const RESULT_CHANNELS: [(&str, &str); 13] = [
+pub const RESULT_CHANNELS: [(&str, &str); 18] = [
     ("time", "s"),
     ("end_time", "s"),
     ("segment", ""),
@@ -70,7 +78,15 @@ pub const RESULT_CHANNELS: [(&str, &str); 13] = [
     ("cycles", ""),
     ("damage", ""),
     ("blocks_to_failure", "blocks"),
+    ("static_sag_mm", "mm"),
+    ("deflection_min_mm", "mm"),
+    ("deflection_max_mm", "mm"),
+    ("deflection_rms_mm", "mm"),
+    ("bump_stop_contacts", ""),
 ];
+
+/// The integer channels of `segment_results` (u64); the others are f64.
+const RESULT_INTEGER_CHANNELS: [&str; 2] = ["segment", "bump_stop_contacts"];
 
 /// A streaming MDF4 writer: [`begin_raw`](Self::begin_raw) per input, [`push`](Self::push) per
 /// sample, [`end_raw`](Self::end_raw), then [`finish`](Self::finish) with the result rows.
@@ -192,11 +208,18 @@ impl Mdf4Export {
     /// Write the `segment_results` group and finalise the file.
     pub fn finish(mut self, rows: &[SegmentRow]) -> Result<(), Mdf4Error> {
         self.end_raw()?;
-        let mut channels: Vec<(&str, &str, DataType, u32)> = RESULT_CHANNELS
+        let channels: Vec<(&str, &str, DataType, u32)> = RESULT_CHANNELS
             .iter()
-            .map(|&(n, u)| (n, u, DataType::FloatLE, 64))
+            .map(|&(n, u)| {
+                let integer = RESULT_INTEGER_CHANNELS.contains(&n);
+                let t = if integer {
+                    DataType::UnsignedIntegerLE
+                } else {
+                    DataType::FloatLE
+                };
+                (n, u, t, 64)
+            })
             .collect();
-        channels[2].2 = DataType::UnsignedIntegerLE;
         let cg = self
             .add_group("segment_results", &channels)
             .map_err(|e| self.err(e))?;
@@ -219,6 +242,11 @@ impl Mdf4Export {
                 f(r.cycles),
                 f(r.damage),
                 f(r.blocks_to_failure),
+                f(r.static_sag_mm),
+                f(r.deflection_min_mm),
+                f(r.deflection_max_mm),
+                f(r.deflection_rms_mm),
+                DecodedValue::UnsignedInteger(r.bump_stop_contacts),
             ];
             self.w.write_record(&cg, &rec).map_err(|e| self.err(e))?;
         }

@@ -6,7 +6,7 @@ usage: check_mdf4.py OUT.mf4 IN.mcap [IN.mcap ...]
 Checks, per input (in order): a channel group named `accel_raw <file stem>` whose master channel
 `time` [s] equals the MCAP samples' time (daq_time_us * 1e-6, else mono_time_ns * 1e-9) bit for
 bit, `accel_z` [m/s²] equals az_mps2 bit for bit, `seq` equals seq; then a `segment_results`
-group with the documented channel names and units. Prints the segment results as JSON lines
+group with the documented channel names, units and types (u64 or f64). Prints the segment results as JSON lines
 (floats as IEEE-754 bit patterns, so the Rust test compares them exactly) on stdout.
 """
 import json
@@ -28,8 +28,12 @@ RESULT_CHANNELS = [
     ("time", "s"), ("end_time", "s"), ("segment", ""), ("stiffness_n_per_mm", "N/mm"),
     ("damping_ns_per_m", "N·s/m"), ("natural_frequency_hz", "Hz"), ("damping_ratio", ""),
     ("aw_mps2", "m/s²"), ("vdv_mps175", "m/s^1.75"), ("mtvv_mps2", "m/s²"), ("cycles", ""),
-    ("damage", ""), ("blocks_to_failure", "blocks"),
+    ("damage", ""), ("blocks_to_failure", "blocks"), ("static_sag_mm", "mm"),
+    ("deflection_min_mm", "mm"), ("deflection_max_mm", "mm"), ("deflection_rms_mm", "mm"),
+    ("bump_stop_contacts", ""),
 ]
+# Stored as u64 (printed as integers); the others are f64 (printed as their bit patterns).
+INTEGER_CHANNELS = {"segment", "bump_stop_contacts"}
 
 
 def fail(msg):
@@ -101,13 +105,16 @@ def main():
         sig = mdf.get(name, group=gi)
         if sig.unit != unit:
             fail(f"segment_results.{name}: unit {sig.unit!r}, expected {unit!r}")
+        kind = "u" if name in INTEGER_CHANNELS else "f"
+        if sig.samples.dtype.kind != kind or sig.samples.dtype.itemsize != 8:
+            fail(f"segment_results.{name}: dtype {sig.samples.dtype}, expected {kind}8")
         cols[name] = sig.samples
     n = len(cols["aw_mps2"])
     for i in range(n):
         row = {}
         for name, _ in RESULT_CHANNELS:
             v = cols[name][i]
-            row[name] = int(v) if name == "segment" else struct.unpack("<Q", struct.pack("<d", float(v)))[0]
+            row[name] = int(v) if name in INTEGER_CHANNELS else struct.unpack("<Q", struct.pack("<d", float(v)))[0]
         print(json.dumps(row))
     return 0
 
