@@ -519,3 +519,112 @@ fn a_closed_stdout_ends_the_command_quietly() {
         );
     }
 }
+
+/// Input damage and bad rows reported while no segment is open and followed by none (here:
+/// after the last listed segment of a segments file, at the end of the last input) are not
+/// lost: the drive summary, whose whole-drive results cover those samples, lists every input
+/// damage of the drive with its input and counts every bad row — the same through the
+/// per-input evaluators of `--jobs N` — and the console summary prints them.
+#[test]
+fn damage_after_the_last_segment_reaches_the_drive_summary() {
+    use springride::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
+    use springride::evaluate::report::{summary_json, summary_tail};
+    use springride::evaluate::segment::SegmentSpec;
+    use springride::evaluate::AnalysisConfig;
+    use springride::event::{Diagnostic, DiagnosticKind, SourceEvent};
+    use springride::Sample;
+
+    let fs = 1000.0;
+    let cfg = AnalysisConfig::default();
+    let specs = || {
+        Some(vec![SegmentSpec {
+            start_s: 0.0,
+            end_s: 6.0,
+            label: "listed".into(),
+        }])
+    };
+    let diag = |kind| {
+        SourceEvent::Diagnostic(Diagnostic {
+            mono_time_ns: 0,
+            kind,
+            detail: String::new(),
+        })
+    };
+    // Two inputs: 10 s each, the segment covers 0–6 s of each; the second ends with a bad row
+    // and a truncation 4 s after its segment closed. The first has a corrupt chunk inside its
+    // segment (that one the segment reports as well).
+    let inputs: Vec<(&str, Vec<SourceEvent>)> = (0..2u64)
+        .map(|k| {
+            let mut ev: Vec<SourceEvent> = (0..10_000u64)
+                .map(|i| {
+                    let a = (i as f64 * 0.013).sin() * 2.0 + (i as f64 * 0.21).sin();
+                    SourceEvent::Sample(Sample::vertical(i, Some(i * 1000), a))
+                })
+                .collect();
+            if k == 0 {
+                let chunk = DiagnosticKind::CorruptChunk {
+                    offset: 777,
+                    start_ns: 1,
+                    end_ns: 2,
+                };
+                ev.insert(3000, diag(chunk));
+            } else {
+                ev.push(diag(DiagnosticKind::BadRow));
+                ev.push(diag(DiagnosticKind::Truncated {
+                    valid_end: 1234,
+                    file_len: 2000,
+                }));
+            }
+            (if k == 0 { "first" } else { "second" }, ev)
+        })
+        .collect();
+
+    let mut e = Evaluator::new(&cfg, fs, specs(), None).unwrap();
+    let mut segs: Vec<SegmentReport> = Vec::new();
+    for (label, events) in &inputs {
+        segs.extend(e.begin_input(label));
+        for ev in events {
+            segs.extend(e.push_event(ev));
+        }
+    }
+    let (last, summary) = e.finish();
+    segs.extend(last);
+    assert_eq!(segs.len(), 2);
+    assert_eq!(
+        segs[0].damage,
+        ["corrupt chunk at byte 777 skipped: log time 1..=2 ns lost"]
+    );
+    assert!(segs[1].damage.is_empty() && segs[1].bad_rows == 0);
+
+    let want_damage = [
+        "first: corrupt chunk at byte 777 skipped: log time 1..=2 ns lost",
+        "second: truncated at byte 1234",
+    ];
+    let check = |s: &DriveSummary| {
+        assert_eq!(s.input_damage, want_damage);
+        assert_eq!(s.bad_rows, 1);
+        let json: serde_json::Value = serde_json::from_str(&summary_json(s)).unwrap();
+        assert_eq!(json["input_damage"][1], want_damage[1]);
+        assert_eq!(json["bad_rows"], 1);
+        let tail = summary_tail(s);
+        assert!(tail.contains("second: truncated at byte 1234"), "{tail}");
+        assert!(tail.contains("1 bad row"), "{tail}");
+    };
+    check(&summary);
+
+    // The per-input path of `--jobs N` gives the same summary.
+    let mut run = Evaluator::new(&cfg, fs, specs(), None).unwrap();
+    for (label, events) in &inputs {
+        let mut one = Evaluator::for_one_input(&cfg, fs, specs(), None).unwrap();
+        let mut reports: Vec<SegmentReport> = one.begin_input(label).into_iter().collect();
+        for ev in events {
+            reports.extend(one.push_event(ev));
+        }
+        let (last, tail) = one.finish_input();
+        reports.extend(last);
+        run.absorb_input(&mut reports, Some(tail));
+    }
+    let (_, parallel) = run.finish();
+    check(&parallel);
+    assert_eq!(parallel, summary);
+}

@@ -211,6 +211,16 @@ pub struct DriveSummary {
     pub warnings: Vec<Warning>,
     /// The design decision, when a life target is set.
     pub design: Option<design::Decision>,
+    /// Every input damage of the drive (a truncated file, a skipped chunk), `<input>: <what>`
+    /// in the order read: the whole-drive results cover those inputs, and damage outside every
+    /// segment (between listed segments, after the last one) is flagged on no segment but here.
+    /// Omitted from the JSON when empty.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub input_damage: Vec<String>,
+    /// Bad rows / lines of replayed text files skipped over the drive, inside segments or not
+    /// (omitted when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub bad_rows: u64,
 }
 
 /// Running values of one variant (see [`Evaluator::snapshot`]); field names are those of the
@@ -306,6 +316,11 @@ pub struct Evaluator {
     warnings: Vec<Warning>,
     /// Bad rows seen while no segment was open; they flag the next segment.
     pending_bad_rows: u64,
+    /// The label of the input being read (names its damage in [`DriveSummary::input_damage`]).
+    input_label: String,
+    /// [`DriveSummary::input_damage`] and [`DriveSummary::bad_rows`] so far.
+    input_damage: Vec<String>,
+    bad_rows: u64,
     /// The first extrapolated prediction was logged.
     extrapolation_warned: bool,
     /// For [`Evaluator::for_one_input`]: the drive chain is off and its input is kept here
@@ -325,6 +340,10 @@ pub struct InputTail {
     /// next segment, which may be in a later input.
     pending_damage: Vec<DiagnosticKind>,
     pending_bad_rows: u64,
+    /// The input's damage and bad rows for the drive's totals ([`DriveSummary::input_damage`],
+    /// [`DriveSummary::bad_rows`]).
+    input_damage: Vec<String>,
+    bad_rows: u64,
 }
 
 /// The quality flags in the order [`SegmentReport::quality`] lists them.
@@ -416,6 +435,9 @@ impl Evaluator {
             pending_damage: Vec::new(),
             warnings,
             pending_bad_rows: 0,
+            input_label: String::new(),
+            input_damage: Vec::new(),
+            bad_rows: 0,
             extrapolation_warned: false,
             drive_tape: None,
         })
@@ -430,6 +452,8 @@ impl Evaluator {
             samples: self.samples,
             pending_damage: std::mem::take(&mut self.pending_damage),
             pending_bad_rows: std::mem::take(&mut self.pending_bad_rows),
+            input_damage: std::mem::take(&mut self.input_damage),
+            bad_rows: self.bad_rows,
         };
         (last, tail)
     }
@@ -473,6 +497,8 @@ impl Evaluator {
         }
         self.pending_damage.extend(tail.pending_damage);
         self.pending_bad_rows += tail.pending_bad_rows;
+        self.input_damage.extend(tail.input_damage);
+        self.bad_rows += tail.bad_rows;
         self.samples += tail.samples;
         for a in tail.drive_accel_mps2 {
             self.sweep.push(a, false);
@@ -499,6 +525,7 @@ impl Evaluator {
     pub fn begin_input(&mut self, label: &str) -> Option<SegmentReport> {
         let closed = self.close_segment();
         self.segmenter.begin_input(label);
+        self.input_label = label.to_owned();
         self.t0_s = None;
         closed
     }
@@ -513,11 +540,16 @@ impl Evaluator {
             }
             SourceEvent::Diagnostic(d) => {
                 if d.kind == DiagnosticKind::BadRow {
+                    self.bad_rows += 1;
                     match self.open.as_mut() {
                         Some(open) => open.bad_rows += 1,
                         None => self.pending_bad_rows += 1,
                     }
                     return None;
+                }
+                if let Some((text, _)) = damage_text(&d.kind) {
+                    self.input_damage
+                        .push(format!("{}: {text}", self.input_label));
                 }
                 if self.open.is_none()
                     && matches!(
@@ -884,6 +916,8 @@ impl Evaluator {
             labels,
             warnings: self.warnings.clone(),
             design,
+            input_damage: self.input_damage.clone(),
+            bad_rows: self.bad_rows,
         }
     }
 }

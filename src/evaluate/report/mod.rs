@@ -297,6 +297,16 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
         "\n{} samples, {} segments",
         summary.samples, summary.segments
     );
+    if summary.bad_rows > 0 {
+        let n = summary.bad_rows;
+        let _ = writeln!(out, "{n} bad row{} skipped", if n == 1 { "" } else { "s" });
+    }
+    if !summary.input_damage.is_empty() {
+        let _ = writeln!(out, "input damage over the drive:");
+        for d in &summary.input_damage {
+            let _ = writeln!(out, "  {d}");
+        }
+    }
     if !summary.labels.is_empty() {
         let n = summary.labels[0].variants.len();
         let mut i = 0;
