@@ -1,23 +1,40 @@
-"""Fleet pipeline throughput on this machine: N one-hour recordings in a loopback S3 store
-(moto, its own process), the Ray pipeline on Ray local with 1 and with 2 CPUs.
+"""Fleet pipeline throughput on this machine: N one-hour recordings in a loopback S3 store (its
+own process), the Ray pipeline on Ray local with 1 and with 2 CPUs, and where the time goes.
 
     python -P python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64] [--cpus 1,2]
+        [--server moto|s3s-fs|s3rver] [--cli target/x86_64-unknown-linux-gnu/release/springride]
 
-Runs the Ray pipeline on Ray local with 1 CPU, then with 2, and prints files/s, the real-time
-factor and the real-time factor per core, reads from the store included (the moto server runs
-in its own process on the same cores). Not a test: timings depend on the machine's load.
+Prints JSON lines: ``reference`` (the CLI's own ``analyze`` of each input file: wall and user CPU,
+the minimum of three runs), ``stages`` (one object, minimum of three: the GET alone, with the
+client's and the server's CPU; ``springride.analyze`` on the path, on ``bytes``, on the GET's
+stream; the Parquet write), then one line per Ray run (files/s, × real time, × real time per
+core, speed-up over 1 CPU, the server's CPU seconds during the run, the mean task CPU, the
+load average) and a ``summary``. Not a test: timings depend on the machine's load.
+
+Servers: ``moto`` (Python, objects in memory; what the CI tests use), ``s3s-fs`` (Rust, objects
+as files; ``cargo install s3s-fs@0.14.1 --locked --features binary``, its binary given with
+``--s3s-fs-bin`` or found on PATH), ``s3rver`` (Node, objects as files; ``npm install
+s3rver@3.7.1``, ``--s3rver-bin``).
 """
 
 import argparse
 import json
 import os
+import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 import boto3
+import psutil
+import pyarrow.parquet as pq
 
+import springride
 from springride import fleet
+
+FLAGS = ["--segment", "60"]
 
 
 def main():
@@ -25,34 +42,46 @@ def main():
     p.add_argument("hours", nargs="+")
     p.add_argument("--copies", type=int, default=64)
     p.add_argument("--cpus", default="1,2", help="Ray local CPU counts to run, in order")
+    p.add_argument("--server", choices=["moto", "s3s-fs", "s3rver"], default="moto")
+    p.add_argument("--s3s-fs-bin", default=shutil.which("s3s-fs") or "s3s-fs")
+    p.add_argument("--s3rver-bin", default=shutil.which("s3rver") or "s3rver")
+    p.add_argument("--cli", help="the springride CLI, for the `analyze` reference")
+    p.add_argument("--no-stages", action="store_true", help="skip the per-stage measurement")
     a = p.parse_args()
-    for k, v in {"AWS_ACCESS_KEY_ID": "x", "AWS_SECRET_ACCESS_KEY": "x",
-                 "AWS_DEFAULT_REGION": "us-east-1"}.items():
-        os.environ[k] = v
-    # The S3 server in its own process (so its GIL is not the driver's); it shares the
-    # machine's cores with the workers, as the reads are part of what is measured.
-    port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "moto.server", "-H", "127.0.0.1",
-                               "-p", str(port)], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
-    url = f"http://127.0.0.1:{port}"
+    key, secret = ("S3RVER", "S3RVER") if a.server == "s3rver" else ("bench", "benchsecret")
+    os.environ.update(AWS_ACCESS_KEY_ID=key, AWS_SECRET_ACCESS_KEY=secret,
+                      AWS_DEFAULT_REGION="us-east-1")
+    out = {"server": a.server, "copies": a.copies, "load_avg_start": os.getloadavg()}
+    if a.cli:
+        out["reference"] = [cli_reference(a.cli, h) for h in a.hours]
+        emit("reference", out["reference"])
+    # The S3 server in its own process (so its GIL, if any, is not the driver's); it shares
+    # the machine's cores with the workers, as the reads are part of what is measured.
+    store = tempfile.mkdtemp(prefix="bench-s3-", dir=os.environ.get("BENCH_STORE_DIR"))
+    server, url = start_server(a, store)
+    proc = psutil.Process(server.pid)
     s3 = boto3.client("s3", endpoint_url=url)
-    for _ in range(100):
-        try:
-            s3.list_buckets()
-            break
-        except Exception:
-            time.sleep(0.2)
     try:
+        for _ in range(150):
+            try:
+                s3.list_buckets()
+                break
+            except Exception:
+                time.sleep(0.2)
         s3.create_bucket(Bucket="bench")
         t0 = time.perf_counter()
-        datas = [open(h, "rb").read() for h in a.hours]
-        for i in range(a.copies):
-            s3.put_object(Bucket="bench", Key=f"raw/car-{i % 8}/hour-{i:03d}.mcap",
-                          Body=datas[i % len(datas)])
-        print(f"uploaded {a.copies} files ({sum(len(d) for d in datas) / len(datas) / 1e6:.0f} "
-              f"MB each) in {time.perf_counter() - t0:.1f} s", flush=True)
-        flags = ["--segment", "60"]
+        sizes = [os.path.getsize(h) for h in a.hours]
+        # in parallel (moto takes ~10 s of one core per 200 MB PUT); not part of the timing
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(4) as pool:
+            list(pool.map(lambda i: s3.upload_file(a.hours[i % len(a.hours)], "bench",
+                                                   key_of(i)), range(a.copies)))
+        emit("uploaded", {"files": a.copies, "mb_each": [s / 1e6 for s in sizes],
+                          "seconds": time.perf_counter() - t0})
+        if not a.no_stages:
+            out["stages"] = stages(s3, url, proc, a.hours, len(a.hours))
+            emit("stages", out["stages"])
         import ray
 
         runs = {}
@@ -60,25 +89,151 @@ def main():
             # started before timing: `ray.init` takes seconds
             ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
             fleet.run_ray([])
-            pl = fleet.plan("s3://bench/raw", f"s3://bench/ray{cpus}", url, analysis_args=flags)
+            pl = fleet.plan("s3://bench/raw", f"s3://bench/ray{cpus}", url, analysis_args=FLAGS)
+            server_cpu0 = cpu_of(proc)
             t0 = time.perf_counter()
             res = fleet.run_ray(pl.tasks)
             wall = time.perf_counter() - t0
+            server_cpu = cpu_of(proc) - server_cpu0
             ray.shutdown()
             assert all(r["ok"] for r in res), [r for r in res if not r["ok"]][:2]
             rec = sum(r["recorded_s"] for r in res)
-            runs[cpus] = {"files": len(res), "cpus": cpus, "wall_s": wall,
-                          "files_per_s": len(res) / wall, "realtime_factor": rec / wall,
-                          "realtime_per_core": rec / wall / cpus,
-                          "task_seconds_mean": sum(r["seconds"] for r in res) / len(res),
-                          "load_avg_after": os.getloadavg()}
+            run = {"files": len(res), "cpus": cpus, "wall_s": wall,
+                   "files_per_s": len(res) / wall, "realtime_factor": rec / wall,
+                   "realtime_per_core": rec / wall / cpus,
+                   "task_wall_s_mean": sum(r["seconds"] for r in res) / len(res),
+                   "task_cpu_s_mean": sum(r["cpu_seconds"] for r in res) / len(res),
+                   "server_cpu_s_per_file": server_cpu / len(res),
+                   "load_avg_after": os.getloadavg()}
             if 1 in runs and cpus != 1:
-                runs[cpus]["speedup_vs_1_cpu"] = (runs[cpus]["files_per_s"]
-                                                  / runs[1]["files_per_s"])
-            print(json.dumps(runs[cpus]), flush=True)
+                run["speedup_vs_1_cpu"] = run["files_per_s"] / runs[1]["files_per_s"]
+            runs[cpus] = run
+            emit("ray", run)
+        out["ray"] = runs
     finally:
         server.terminate()
         server.wait()
+        shutil.rmtree(store, ignore_errors=True)
+    summary = {"server": a.server}
+    for cpus, r in out.get("ray", {}).items():
+        summary[f"cpus{cpus}"] = {k: round(r[k], 3) for k in
+                                  ("files_per_s", "realtime_factor", "realtime_per_core")}
+        if "speedup_vs_1_cpu" in r:
+            summary[f"cpus{cpus}"]["speedup_vs_1_cpu"] = round(r["speedup_vs_1_cpu"], 3)
+    if out.get("reference"):
+        ref = out["reference"][0]
+        summary["cli_analyze"] = {"wall_s": round(ref["wall_s"], 3),
+                                  "user_s": round(ref["user_s"], 3),
+                                  "realtime_per_core": round(ref["recorded_s"] / ref["user_s"])}
+        for cpus, r in out.get("ray", {}).items():
+            summary[f"cpus{cpus}"]["per_core_vs_cli_analyze"] = round(
+                r["realtime_per_core"] / summary["cli_analyze"]["realtime_per_core"], 3)
+    summary["load_avg_end"] = os.getloadavg()
+    emit("summary", summary)
+
+
+def emit(kind, value):
+    print(json.dumps({kind: value}), flush=True)
+
+
+def key_of(i: int) -> str:
+    return f"raw/car-{i % 8}/hour-{i:03d}.mcap"
+
+
+def cpu_of(proc) -> float:
+    t = proc.cpu_times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def start_server(a, store):
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    if a.server == "moto":
+        cmd = [sys.executable, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)]
+    elif a.server == "s3s-fs":
+        cmd = [a.s3s_fs_bin, "--host", "127.0.0.1", "--port", str(port),
+               "--access-key", os.environ["AWS_ACCESS_KEY_ID"],
+               "--secret-key", os.environ["AWS_SECRET_ACCESS_KEY"], store]
+    else:
+        cmd = [a.s3rver_bin, "--directory", store, "--address", "127.0.0.1",
+               "--port", str(port), "--silent"]
+    return subprocess.Popen(cmd, **quiet), url
+
+
+def cli_reference(cli: str, path: str) -> dict:
+    """`springride analyze` of one file (JSON to /dev/null): min wall and min user CPU of 3."""
+    best = None
+    for _ in range(3):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([cli, "--log", "error", "analyze", *FLAGS, "--format", "json", path],
+                       check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        run = {"wall_s": wall, "user_s": r1.ru_utime - r0.ru_utime,
+               "sys_s": r1.ru_stime - r0.ru_stime}
+        best = run if best is None else {k: min(best[k], run[k]) for k in run}
+    best.update(input=os.path.basename(path), size_mb=os.path.getsize(path) / 1e6,
+                recorded_s=recorded_s(springride.analyze(path, segment="60")))
+    return best
+
+
+def recorded_s(table) -> float:
+    """Samples over the sample rate, as the pipeline counts them (`fleet.process_one`)."""
+    samples = dict(zip(table.column("segment").to_pylist(), table.column("samples").to_pylist()))
+    return sum(samples.values()) / float(table.schema.metadata[b"sample_rate_hz"])
+
+
+def measure(fn, reps=3):
+    """min wall and min CPU (this process) of `reps` calls."""
+    best_w = best_c = float("inf")
+    for _ in range(reps):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        best_w = min(best_w, time.perf_counter() - t0)
+        best_c = min(best_c, time.process_time() - c0)
+    return {"wall_s": best_w, "cpu_s": best_c}
+
+
+def stages(s3, url, proc, hours, n):
+    """Where the time of one task goes (each the minimum of three runs)."""
+    res = {}
+    for i in range(n):
+        path, key = hours[i], key_of(i)
+        st = {}
+
+        def get_bytes():
+            return s3.get_object(Bucket="bench", Key=key)["Body"].read()
+
+        c0 = cpu_of(proc)
+        st["get_to_bytes"] = measure(get_bytes)
+        st["get_to_bytes"]["server_cpu_s"] = (cpu_of(proc) - c0) / 3
+
+        def get_drain():
+            body = s3.get_object(Bucket="bench", Key=key)["Body"]
+            while body.read(8 << 20):
+                pass
+
+        st["get_drain_8mib_reads"] = measure(get_drain)
+        st["analyze_path"] = measure(lambda: springride.analyze(path, segment="60"))
+        data = open(path, "rb").read()
+        st["analyze_bytes"] = measure(lambda: springride.analyze(data, segment="60"))
+        del data
+
+        def stream():
+            body = s3.get_object(Bucket="bench", Key=key)["Body"]
+            return springride.analyze(body, segment="60")
+
+        c0 = cpu_of(proc)
+        st["analyze_s3_stream"] = measure(stream)
+        st["analyze_s3_stream"]["server_cpu_s"] = (cpu_of(proc) - c0) / 3
+        table = springride.analyze(path, segment="60")
+        st["parquet_write"] = measure(lambda: pq.write_table(table, "/dev/null",
+                                                             compression="snappy"))
+        st["rows"] = table.num_rows
+        res[os.path.basename(path)] = st
+    return res
 
 
 def free_port() -> int:

@@ -190,12 +190,12 @@ def output_name(key: str, identity: str) -> str:
 
 def process_one(task: dict) -> dict:
     """Analyse one recording and write its Parquet; never raises (a failure is returned)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     inp = Location(**task["input"])
     out = Location(**task["output"])
     endpoint = task.get("endpoint_url")
     status = {"input": task["key"], "ok": False, "rows": 0, "output": "", "error": "",
-              "seconds": 0.0, "samples": 0, "recorded_s": 0.0}
+              "seconds": 0.0, "cpu_seconds": 0.0, "samples": 0, "recorded_s": 0.0}
     try:
         stream = open_stream(inp, task["key"], endpoint)
         try:
@@ -236,6 +236,7 @@ def process_one(task: dict) -> dict:
     except Exception as e:  # one file's failure is reported, the run goes on
         status["error"] = f"{type(e).__name__}: {e}"
     status["seconds"] = time.perf_counter() - t0
+    status["cpu_seconds"] = time.process_time() - c0
     return status
 
 

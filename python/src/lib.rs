@@ -3,7 +3,7 @@
 //! flag parser for the overrides), releases the GIL and runs the library's `analyze` chain.
 //! Results cross as an Arrow IPC stream of the long table (see `springride::report::table`).
 
-use std::io::{self, Cursor, Read};
+use std::io::{self, BufReader, Cursor, Read};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -70,6 +70,13 @@ fn build_config(
 /// A Python binary file-like object as a `Read`: each read takes the GIL for one `read(n)`.
 struct PyReader(Py<PyAny>);
 
+/// The `read(n)` size for a stream: the reader asks for whole chunk records (MiBs, read with
+/// one call straight into its buffer) and for small records (the message indexes after every
+/// chunk, read and dropped in reads of 16 KiB or less); a buffer this size turns those into
+/// one Python call per MiB (each call takes the GIL and goes through the Python object, e.g.
+/// botocore and urllib3).
+const STREAM_READ_BYTES: usize = 1 << 20;
+
 impl Read for PyReader {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         Python::attach(|py| {
@@ -129,7 +136,10 @@ fn open_source(source: Source, name: &str, opts: &ReplayOptions) -> anyhow::Resu
             EventIter::from_mcap(path, reader, opts)
         }
         Source::Stream(obj) => {
-            let reader = read_events_from(PyReader(obj), &path)?;
+            let reader = read_events_from(
+                BufReader::with_capacity(STREAM_READ_BYTES, PyReader(obj)),
+                &path,
+            )?;
             EventIter::from_mcap(path, reader, opts)
         }
     })

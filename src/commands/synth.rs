@@ -8,10 +8,21 @@ use anyhow::{bail, Context};
 
 use crate::commands::choice::choice;
 use crate::config::SyntheticConfig;
-use crate::recording::writer::write_samples;
+use crate::recording::writer::{write_samples_as, ChunkCompression};
 use crate::road::RoadPreset;
 use crate::sources::replay::FileKind;
 use crate::sources::synthetic::SyntheticSamples;
+
+/// The MCAP layout `synth` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Layout {
+    /// Full samples (every field in the payload, MCAP `sequence` set), lz4 chunks: ~56 B per
+    /// sample, the analyze benchmarks' input.
+    Full,
+    /// The daemon's live recordings: lean samples (no times repeated in the payload, MCAP
+    /// `sequence` 0), zstd chunks: ~32 B per sample.
+    Live,
+}
 
 /// Arguments of `springride synth`.
 #[derive(clap::Args, Debug)]
@@ -39,6 +50,10 @@ pub struct Args {
     /// `log_time` is this plus its sample time, so Foxglove places the file on a real date.
     #[arg(long, value_name = "RFC3339", default_value = "2026-01-01T00:00:00Z", value_parser = parse_start_ns)]
     pub start: i64,
+    /// MCAP layout: `full` (full samples, lz4) or `live` (the daemon's: lean samples, zstd).
+    /// Same samples, same `analyze` results; `live` files are smaller and slower to decode.
+    #[arg(long, value_enum, default_value = "full")]
+    pub layout: Layout,
     /// Output file: `.mcap` (springride recording) or `.csv` (`time_s,accel_mps2`).
     #[arg(value_name = "OUT")]
     pub out: PathBuf,
@@ -101,7 +116,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     args.out.display()
                 ),
             );
-            write_samples(&args.out, &meta, samples)
+            let (compression, lean) = match args.layout {
+                Layout::Full => (ChunkCompression::Lz4, false),
+                Layout::Live => {
+                    let cmd = meta.get_mut("command").expect("inserted above");
+                    *cmd = cmd.replacen(" --start ", " --layout live --start ", 1);
+                    (ChunkCompression::Zstd, true)
+                }
+            };
+            write_samples_as(&args.out, &meta, samples, compression, lean)
                 .with_context(|| format!("writing {}", args.out.display()))?;
         }
         Some(FileKind::Csv) => {

@@ -1194,6 +1194,19 @@ pub fn write_samples_with(
     samples: impl IntoIterator<Item = Sample>,
     compression: ChunkCompression,
 ) -> Result<u64, RecordError> {
+    write_samples_as(path, metadata, samples, compression, false)
+}
+
+/// [`write_samples`] with a given chunk compression and sample layout: `lean_samples` as
+/// [`RecorderConfig::lean_samples`] (with [`ChunkCompression::Zstd`], the layout of the
+/// daemon's live recordings; `synth --layout live`).
+pub fn write_samples_as(
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+    samples: impl IntoIterator<Item = Sample>,
+    compression: ChunkCompression,
+    lean_samples: bool,
+) -> Result<u64, RecordError> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -1205,7 +1218,7 @@ pub fn write_samples_with(
         max_file_bytes: u64::MAX,
         max_file_duration_s: f64::MAX,
         compression,
-        lean_samples: false,
+        lean_samples,
         ..RecorderConfig::default()
     };
     let mut md = metadata.clone();
