@@ -1,13 +1,15 @@
 """Fleet pipeline throughput on this machine: N one-hour recordings in a loopback S3 store (its
-own process), the Ray pipeline on Ray local with 1 and with 2 CPUs, and where the time goes.
+own process), the pipeline on one core (serial) and on Ray local with 2 CPUs, and where the time goes.
 
     python -P python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64] [--cpus 1,2]
         [--server moto|s3s-fs|s3rver] [--cli target/x86_64-unknown-linux-gnu/release/springride]
 
-Prints JSON lines: ``reference`` (the CLI's own ``analyze`` of each input file: wall and user CPU,
+CPU count 1 is the serial baseline (``fleet.run_serial``: the same task function, one after the
+other, in this process); larger counts are Ray local with that many CPUs. Prints JSON lines:
+``reference`` (the CLI's own ``analyze`` of each input file: wall and user CPU,
 the minimum of three runs), ``stages`` (one object, minimum of three: the GET alone, with the
 client's and the server's CPU; ``springride.analyze`` on the path, on ``bytes``, on the GET's
-stream; the Parquet write), then one line per Ray run (files/s, × real time, × real time per
+stream; the Parquet write), then one line per run (files/s, × real time, × real time per
 core, speed-up over 1 CPU, the server's CPU seconds during the run, the mean task CPU, the
 load average) and a ``summary``. Not a test: timings depend on the machine's load.
 
@@ -86,19 +88,26 @@ def main():
 
         runs = {}
         for cpus in [int(c) for c in a.cpus.split(",")]:
-            # started before timing: `ray.init` takes seconds
-            ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
-            fleet.run_ray([])
+            # 1 CPU: the same tasks one after the other in this process (on a 1-CPU Ray local
+            # cluster, Ray Data 2.61 did not schedule the map task: "Cluster resources are not
+            # enough to run any task", then nothing)
+            serial = cpus == 1
+            if not serial:
+                # started before timing: `ray.init` takes seconds
+                ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
+                fleet.run_ray([])
             pl = fleet.plan("s3://bench/raw", f"s3://bench/ray{cpus}", url, analysis_args=FLAGS)
             server_cpu0 = cpu_of(proc)
             t0 = time.perf_counter()
-            res = fleet.run_ray(pl.tasks)
+            res = fleet.run_serial(pl.tasks) if serial else fleet.run_ray(pl.tasks)
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
-            ray.shutdown()
+            if not serial:
+                ray.shutdown()
             assert all(r["ok"] for r in res), [r for r in res if not r["ok"]][:2]
             rec = sum(r["recorded_s"] for r in res)
-            run = {"files": len(res), "cpus": cpus, "wall_s": wall,
+            run = {"files": len(res), "cpus": cpus, "engine": "serial" if serial else "ray",
+                   "wall_s": wall,
                    "files_per_s": len(res) / wall, "realtime_factor": rec / wall,
                    "realtime_per_core": rec / wall / cpus,
                    "task_wall_s_mean": sum(r["seconds"] for r in res) / len(res),
