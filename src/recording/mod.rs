@@ -18,7 +18,8 @@ pub use self::read::{
 pub use self::recover::{recover_file, RecoverReport};
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};
 pub use self::writer::{
-    file_name, plain_sink, statvfs_free_bytes, write_samples, write_samples_as, write_samples_with, ChunkCompression,
-    FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats, SinkWrapper, TOPIC_ACCEL,
-    TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    file_name, plain_sink, statvfs_free_bytes, write_samples, write_samples_as, write_samples_with,
+    ChunkCompression, FreeSpaceProbe, RecordError, Recorder, RecorderConfig, RecorderStats,
+    SinkWrapper, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS,
+    TOPIC_METRICS, TOPIC_RESULTS,
 };
