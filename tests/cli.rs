@@ -364,6 +364,75 @@ fn synth_files_carry_data_time_from_the_start_option() {
 }
 
 #[test]
+fn synth_live_layout_is_the_daemons_with_the_same_samples_and_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for layout in ["full", "live"] {
+        let sub = dir.path().join(layout);
+        std::fs::create_dir(&sub).unwrap();
+        springride()
+            .current_dir(&sub)
+            .args(["synth", "--road", "rural", "--seconds", "20", "--seed", "3"])
+            .args(["--layout", layout, "drive.mcap"])
+            .assert()
+            .success();
+        files.push(sub.join("drive.mcap"));
+    }
+    let (full, live) = (&files[0], &files[1]);
+    // The samples as the reader restores them are the same, value for value.
+    let samples = mcap_samples(full);
+    assert_eq!(samples.len(), 20_000);
+    assert_eq!(mcap_samples(live), samples);
+    // Live: zstd chunks, MCAP `sequence` 0 (lean payloads); full: lz4 and the sample's seq.
+    for (path, compression, lean) in [(full, "lz4", false), (live, "zstd", true)] {
+        let bytes = std::fs::read(path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert!(!summary.chunk_indexes.is_empty());
+        assert!(summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == compression));
+        let seqs: Vec<u32> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == "/accel/raw")
+            .map(|m| m.sequence)
+            .collect();
+        assert_eq!(seqs.iter().all(|&s| s == 0), lean, "{compression}");
+    }
+    let (full_len, live_len) = (
+        std::fs::metadata(full).unwrap().len(),
+        std::fs::metadata(live).unwrap().len(),
+    );
+    assert!(
+        live_len * 10 < full_len * 7,
+        "live {live_len} B, full {full_len} B"
+    );
+    // `analyze` gives the same report, byte for byte (same relative name, same label).
+    let reports: Vec<_> = files
+        .iter()
+        .map(|f| {
+            let o = springride()
+                .current_dir(f.parent().unwrap())
+                .args([
+                    "--log",
+                    "error",
+                    "analyze",
+                    "--format",
+                    "json",
+                    "drive.mcap",
+                ])
+                .output()
+                .unwrap();
+            assert!(o.status.success());
+            o.stdout
+        })
+        .collect();
+    assert!(!reports[0].is_empty());
+    assert_eq!(reports[0], reports[1]);
+}
+
+#[test]
 fn bundled_fixtures_are_what_their_documented_commands_make() {
     let dir = tempfile::tempdir().unwrap();
     for (road, seed) in [("residential", 1), ("rural", 2)] {
