@@ -53,6 +53,9 @@ def main():
     key, secret = ("S3RVER", "S3RVER") if a.server == "s3rver" else ("bench", "benchsecret")
     os.environ.update(AWS_ACCESS_KEY_ID=key, AWS_SECRET_ACCESS_KEY=secret,
                       AWS_DEFAULT_REGION="us-east-1")
+    # Ray starts its workers at nice 15 (raylet's `worker_niceness`): beside the server and the
+    # serial baseline (nice 0), or any other load, they would get a smaller share of the cores.
+    os.environ.setdefault("RAY_worker_niceness", "0")
     out = {"server": a.server, "copies": a.copies, "load_avg_start": os.getloadavg()}
     if a.cli:
         out["reference"] = [cli_reference(a.cli, h) for h in a.hours]
