@@ -506,7 +506,7 @@ impl Evaluator {
                 self.add_to_label(&seg.label, duration_s, &seg.variants);
             }
         }
-        let Some(tail) = tail else { return None };
+        let tail = tail?;
         if !reports.is_empty() {
             self.pending_damage.clear();
             self.pending_bad_rows = 0;
