@@ -400,7 +400,7 @@ impl Sweep {
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
     /// `in_segment`, to the segment chain. Non-finite samples must be filtered by the caller.
     ///
-    /// The sample is buffered; every [`BLOCK`] samples (and before results are read) each lane
+    /// The sample is buffered; every `BLOCK` (256) samples (and before results are read) each lane
     /// group runs the buffered samples in one loop with its state in registers (the same
     /// per-sample operations in the same order per variant as one call per sample).
     #[inline]
