@@ -1,11 +1,19 @@
 """Fleet pipeline throughput on this machine: N one-hour recordings in a loopback S3 store (its
-own process), the pipeline on one core (serial) and on Ray local with 2 CPUs, and where the time goes.
+own process), the pipeline on one core and on Ray local with 2 CPUs, and where the time goes.
 
-    python -P python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64] [--cpus 1,2]
-        [--server moto|s3s-fs|s3rver] [--cli target/x86_64-unknown-linux-gnu/release/springride]
+    python -P python/bench_fleet.py HOUR.mcap [HOUR2.mcap ...] [--copies 64]
+        [--runs serial:1,ray:1,ray:2] [--no-pin] [--server moto|s3s-fs|s3rver]
+        [--cli target/x86_64-unknown-linux-gnu/release/springride]
 
-CPU count 1 is the serial baseline (``fleet.run_serial``: the same task function, one after the
-other, in this process); larger counts are Ray local with that many CPUs. Prints JSON lines:
+A run is ENGINE:CPUS. ``serial:1`` is the same task function one after the other in this
+process (``fleet.run_serial``); ``ray:N`` is Ray local with N CPUs (``fleet.run_ray``), its
+workers started and warmed up (springride imported) before the clock starts, the start-up
+reported apart. With pinning (the default) a run with N CPUs restricts everything it measures
+to the first N cores (``sched_setaffinity``): this process, Ray's processes (they inherit it)
+and the S3 server, so "one core" is the whole system on one core, the server that serves the
+reads included, and a 2-CPU run is the same system given a second core. ``--no-pin`` leaves
+every process free to use both cores (the serial run then gets the server's work done on the
+other core for free). Prints JSON lines:
 ``reference`` (the CLI's own ``analyze`` of each input file: wall and user CPU,
 the minimum of three runs), ``stages`` (one object, minimum of three: the GET alone, with the
 client's and the server's CPU; ``springride.analyze`` on the path, on ``bytes``, on the GET's
@@ -43,7 +51,10 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("hours", nargs="+")
     p.add_argument("--copies", type=int, default=64)
-    p.add_argument("--cpus", default="1,2", help="Ray local CPU counts to run, in order")
+    p.add_argument("--runs", default="serial:1,ray:1,ray:2",
+                   help="runs in order, ENGINE:CPUS (engine serial or ray)")
+    p.add_argument("--no-pin", action="store_true",
+                   help="do not restrict a run (and the server) to its first CPUS cores")
     p.add_argument("--server", choices=["moto", "s3s-fs", "s3rver"], default="moto")
     p.add_argument("--s3s-fs-bin", default=shutil.which("s3s-fs") or "s3s-fs")
     p.add_argument("--s3rver-bin", default=shutil.which("s3rver") or "s3rver")
@@ -90,58 +101,86 @@ def main():
         import ray
 
         runs = {}
-        for cpus in [int(c) for c in a.cpus.split(",")]:
-            # 1 CPU: the same tasks one after the other in this process (on a 1-CPU Ray local
-            # cluster, Ray Data 2.61 did not schedule the map task: "Cluster resources are not
-            # enough to run any task", then nothing)
-            serial = cpus == 1
-            if not serial:
-                # started before timing: `ray.init` takes seconds
+        all_cores = sorted(os.sched_getaffinity(0))
+        for spec in a.runs.split(","):
+            engine, _, n = spec.partition(":")
+            cpus = int(n or 1)
+            if engine not in ("serial", "ray") or (engine == "serial" and cpus != 1):
+                raise SystemExit(f"--runs: {spec!r} is not serial:1 or ray:N")
+            cores = set(all_cores if a.no_pin else all_cores[:cpus])
+            os.sched_setaffinity(0, cores)
+            os.sched_setaffinity(server.pid, cores)
+            startup = 0.0
+            if engine == "ray":
+                t0 = time.perf_counter()
                 ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
-                fleet.run_ray([])
-            pl = fleet.plan("s3://bench/raw", f"s3://bench/ray{cpus}", url, analysis_args=FLAGS)
+                warm_up(cpus)
+                startup = time.perf_counter() - t0
+            pl = fleet.plan("s3://bench/raw", f"s3://bench/{engine}{cpus}", url,
+                            analysis_args=FLAGS)
             server_cpu0 = cpu_of(proc)
             t0 = time.perf_counter()
-            res = fleet.run_serial(pl.tasks) if serial else fleet.run_ray(pl.tasks)
+            res = fleet.run_serial(pl.tasks) if engine == "serial" else fleet.run_ray(pl.tasks)
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
-            if not serial:
+            if engine == "ray":
                 ray.shutdown()
+            os.sched_setaffinity(0, all_cores)
+            os.sched_setaffinity(server.pid, all_cores)
             assert all(r["ok"] for r in res), [r for r in res if not r["ok"]][:2]
             rec = sum(r["recorded_s"] for r in res)
-            run = {"files": len(res), "cpus": cpus, "engine": "serial" if serial else "ray",
-                   "wall_s": wall,
+            run = {"run": spec, "files": len(res), "cpus": cpus, "engine": engine,
+                   "cores": sorted(cores), "wall_s": wall, "startup_s": startup,
                    "files_per_s": len(res) / wall, "realtime_factor": rec / wall,
                    "realtime_per_core": rec / wall / cpus,
                    "task_wall_s_mean": sum(r["seconds"] for r in res) / len(res),
                    "task_cpu_s_mean": sum(r["cpu_seconds"] for r in res) / len(res),
                    "server_cpu_s_per_file": server_cpu / len(res),
                    "load_avg_after": os.getloadavg()}
-            if 1 in runs and cpus != 1:
-                run["speedup_vs_1_cpu"] = run["files_per_s"] / runs[1]["files_per_s"]
-            runs[cpus] = run
-            emit("ray", run)
-        out["ray"] = runs
+            if cpus != 1:
+                for one in (r for r in runs.values() if r["cpus"] == 1):
+                    run[f"speedup_vs_{one['run']}"] = run["files_per_s"] / one["files_per_s"]
+            runs[spec] = run
+            emit("run", run)
+        out["runs"] = runs
     finally:
         server.terminate()
         server.wait()
         shutil.rmtree(store, ignore_errors=True)
-    summary = {"server": a.server}
-    for cpus, r in out.get("ray", {}).items():
-        summary[f"cpus{cpus}"] = {k: round(r[k], 3) for k in
-                                  ("files_per_s", "realtime_factor", "realtime_per_core")}
-        if "speedup_vs_1_cpu" in r:
-            summary[f"cpus{cpus}"]["speedup_vs_1_cpu"] = round(r["speedup_vs_1_cpu"], 3)
+    summary = {"server": a.server, "pinned": not a.no_pin}
+    for spec, r in out.get("runs", {}).items():
+        summary[spec] = {k: round(r[k], 3) for k in
+                         ("files_per_s", "realtime_factor", "realtime_per_core")}
+        for k in r:
+            if k.startswith("speedup_vs_"):
+                summary[spec][k] = round(r[k], 3)
     if out.get("reference"):
         ref = out["reference"][0]
         summary["cli_analyze"] = {"wall_s": round(ref["wall_s"], 3),
                                   "user_s": round(ref["user_s"], 3),
                                   "realtime_per_core": round(ref["recorded_s"] / ref["user_s"])}
-        for cpus, r in out.get("ray", {}).items():
-            summary[f"cpus{cpus}"]["per_core_vs_cli_analyze"] = round(
+        for spec, r in out.get("runs", {}).items():
+            summary[spec]["per_core_vs_cli_analyze"] = round(
                 r["realtime_per_core"] / summary["cli_analyze"]["realtime_per_core"], 3)
     summary["load_avg_end"] = os.getloadavg()
     emit("summary", summary)
+
+
+def warm_up(cpus: int) -> None:
+    """One small Ray Data task per CPU that imports springride, so the timed run does not pay
+    for starting the worker processes (seconds, once per cluster; a fleet run amortises it)."""
+    ctx = ray_data_context()
+    ctx.enable_progress_bars = False
+    import ray
+
+    ds = ray.data.from_items([{"i": i} for i in range(cpus)], override_num_blocks=cpus)
+    ds.map(lambda row: {"v": __import__("springride").__version__}, num_cpus=1).take_all()
+
+
+def ray_data_context():
+    import ray.data
+
+    return ray.data.DataContext.get_current()
 
 
 def emit(kind, value):
