@@ -1,9 +1,12 @@
 """The fleet pipeline end to end: recordings in an S3-compatible store (moto on loopback), Ray
 local with 2 CPUs, Parquet written back to the store and compared with the CLI; a rerun skips
-everything done; the same task function under Dask's LocalCluster."""
+everything done; the same task function under Dask's LocalCluster; the CLI on a one-CPU Ray
+cluster."""
 
 import io
 import math
+import os
+import subprocess
 from pathlib import PurePosixPath
 
 import boto3
@@ -165,3 +168,29 @@ def test_dask_local_cluster_runs_the_same_tasks(tmp_path, cli_reference):
         assert ident.startswith(f"{size}:") and t.column("input_size_bytes")[0].as_py() == size
     # the local-folder rerun skips them all
     assert fleet.plan(str(src), str(out), analysis_args=FLAGS).tasks == []
+
+
+def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
+    """`springride-fleet --num-cpus 1` on a local folder, in its own process (its own Ray local
+    cluster of one CPU): every task runs (an earlier round saw Ray Data leave the map task
+    unscheduled on one CPU; a stall fails here by the timeout instead of hanging CI)."""
+    import json
+    import sys
+
+    src = tmp_path / "in"
+    keys = list(fleet_layout())[:2]
+    for key in keys:
+        copy_as(fleet_layout()[key], src / key)
+    out = tmp_path / "out"
+    env = dict(os.environ, RAY_worker_niceness="0")
+    r = subprocess.run([sys.executable, "-m", "springride.fleet", str(src), str(out),
+                        "--num-cpus", "1", "--json", *FLAGS],
+                       capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["engine"] == "ray" and summary["analysed"] == 2 and not summary["failed"]
+    tables = [pq.read_table(p) for p in out.rglob("*.parquet")]
+    assert len(tables) == 2
+    for t in tables:
+        rel = str(PurePosixPath(t.column("input")[0].as_py()).relative_to(src))
+        assert_table_matches_cli(t.drop_columns(EXTRA), cli_reference[rel])
