@@ -6,7 +6,8 @@ own process), the pipeline on one core and on Ray local with 2 CPUs, and where t
         [--cli target/x86_64-unknown-linux-gnu/release/springride]
 
 A run is ENGINE:CPUS. ``serial:1`` is the same task function one after the other in this
-process (``fleet.run_serial``); ``ray:N`` is Ray local with N CPUs (``fleet.run_ray``), its
+process (``fleet.run_serial``); ``ray:N`` is Ray local with N CPUs (``fleet.run_ray``; ``ray:N:0.5`` reserves half a CPU per
+task, so two run per CPU), its
 workers started and warmed up (springride imported) before the clock starts, the start-up
 reported apart. With pinning (the default) a run with N CPUs restricts everything it measures
 to the first N cores (``sched_setaffinity``): this process, Ray's processes (they inherit it)
@@ -103,10 +104,11 @@ def main():
         runs = {}
         all_cores = sorted(os.sched_getaffinity(0))
         for spec in a.runs.split(","):
-            engine, _, n = spec.partition(":")
-            cpus = int(n or 1)
+            engine, _, rest = spec.partition(":")
+            n, _, per_task = rest.partition(":")
+            cpus, per_task = int(n or 1), float(per_task or 1)
             if engine not in ("serial", "ray") or (engine == "serial" and cpus != 1):
-                raise SystemExit(f"--runs: {spec!r} is not serial:1 or ray:N")
+                raise SystemExit(f"--runs: {spec!r} is not serial:1 or ray:N[:CPUS_PER_TASK]")
             cores = set(all_cores if a.no_pin else all_cores[:cpus])
             os.sched_setaffinity(0, cores)
             os.sched_setaffinity(server.pid, cores)
@@ -120,7 +122,8 @@ def main():
                             analysis_args=FLAGS)
             server_cpu0 = cpu_of(proc)
             t0 = time.perf_counter()
-            res = fleet.run_serial(pl.tasks) if engine == "serial" else fleet.run_ray(pl.tasks)
+            res = (fleet.run_serial(pl.tasks) if engine == "serial"
+                   else fleet.run_ray(pl.tasks, cpus_per_task=per_task))
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
             if engine == "ray":

@@ -287,8 +287,13 @@ def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
 # ---------------------------------------------------------------- engines
 
 
-def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None) -> list:
-    """One Ray Data task per file (each block holds one task)."""
+def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None,
+            cpus_per_task: float = 1.0) -> list:
+    """One Ray Data task per file (each block holds one task). ``cpus_per_task`` below 1 runs
+    more tasks than CPUs at once (0.5: two per CPU), which keeps the cores busy when object-store
+    reads are slower than the analysis."""
+    if not cpus_per_task > 0:
+        raise ValueError(f"cpus_per_task must be > 0, not {cpus_per_task}")
     import ray
 
     if not ray.is_initialized():
@@ -300,7 +305,7 @@ def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] 
     ctx.enable_progress_bars = False
     ds = ray.data.from_items([{"task": json.dumps(t)} for t in tasks],
                              override_num_blocks=len(tasks))
-    ds = ds.map(lambda row: process_one(json.loads(row["task"])), num_cpus=1)
+    ds = ds.map(lambda row: process_one(json.loads(row["task"])), num_cpus=cpus_per_task)
     return ds.take_all()
 
 
@@ -341,8 +346,14 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("--engine", choices=["ray", "dask", "serial"], default="ray")
     p.add_argument("--num-cpus", type=int, help="Ray: CPUs of a local cluster")
     p.add_argument("--ray-address", help="Ray: address of an existing cluster")
+    p.add_argument("--cpus-per-task", type=float, default=1.0, metavar="CPUS",
+                   help="Ray: CPUs reserved per file task (default 1; 0.5 runs two tasks per "
+                        "CPU, for object stores whose reads are slower than the analysis)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     args, analysis_args = p.parse_known_args(argv)
+    if not args.cpus_per_task > 0:
+        print(f"error: --cpus-per-task: must be > 0, not {args.cpus_per_task}", file=sys.stderr)
+        return 1
     try:
         pl = plan(args.input, args.output, args.endpoint_url, args.config, analysis_args)
     except Exception as e:
@@ -350,7 +361,7 @@ def main(argv: Optional[list] = None) -> int:
         return 1
     t0 = time.perf_counter()
     if args.engine == "ray":
-        results = run_ray(pl.tasks, args.num_cpus, args.ray_address)
+        results = run_ray(pl.tasks, args.num_cpus, args.ray_address, args.cpus_per_task)
     elif args.engine == "dask":
         results = run_dask(pl.tasks)
     else:

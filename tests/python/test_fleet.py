@@ -194,3 +194,9 @@ def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
     for t in tables:
         rel = str(PurePosixPath(t.column("input")[0].as_py()).relative_to(src))
         assert_table_matches_cli(t.drop_columns(EXTRA), cli_reference[rel])
+
+
+def test_fleet_cli_rejects_a_bad_cpus_per_task(tmp_path, capsys):
+    assert fleet.main([str(tmp_path), str(tmp_path / "out"), "--cpus-per-task", "0"]) == 1
+    assert "--cpus-per-task: must be > 0" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing planned, nothing written
