@@ -118,7 +118,7 @@ def main():
                 ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
                 warm_up(cpus)
                 startup = time.perf_counter() - t0
-            pl = fleet.plan("s3://bench/raw", f"s3://bench/{engine}{cpus}", url,
+            pl = fleet.plan("s3://bench/raw", "s3://bench/out-" + spec.replace(":", "-"), url,
                             analysis_args=FLAGS)
             server_cpu0 = cpu_of(proc)
             t0 = time.perf_counter()
