@@ -617,6 +617,43 @@ pub fn decode_sample_in(b: &[u8], log_time: u64, publish_time: u64) -> Option<Sa
         ay_mps2: None,
     };
     let mut i = 0;
+    // Fast path: the fields in field-number order, each at most once, as prost (and so the
+    // recorder) writes them — one predictable compare per field instead of the key dispatch
+    // (an indirect jump per field). It makes exactly the assignments the loop below makes for
+    // the same bytes; the loop then goes on from where it stopped (anything else: another
+    // order, a repeated or unknown field), so the result is the loop's from the start.
+    if b.get(i) == Some(&KEY_SEQ) {
+        i += 1;
+        s.seq = varint(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_DAQ_TIME_US) {
+        i += 1;
+        s.daq_time_us = Some(varint(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_HOST_TIME_NS) {
+        i += 1;
+        s.host_time_ns = varint(b, &mut i)? as i64;
+    }
+    if b.get(i) == Some(&KEY_MONO_TIME_NS) {
+        i += 1;
+        s.mono_time_ns = varint(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_AZ_MPS2) {
+        i += 1;
+        s.az_mps2 = fixed64(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_AX_MPS2) {
+        i += 1;
+        s.ax_mps2 = Some(fixed64(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_AY_MPS2) {
+        i += 1;
+        s.ay_mps2 = Some(fixed64(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_DAQ_IN_PUBLISH) {
+        i += 1;
+        daq_in_publish_time = varint(b, &mut i)? != 0;
+    }
     while i < b.len() {
         let key = b[i];
         i += 1;

@@ -546,7 +546,21 @@ impl Sweep {
             self.band_count[k] += n as u64;
             let odd = self.band_odd[k];
             let mut next = (0, odd);
-            for s in &mut self.seg {
+            // Two groups side by side (their filter chains interleaved), the odd one alone.
+            let mut pairs = self.seg.chunks_exact_mut(2);
+            for pair in &mut pairs {
+                let [a, b] = pair else {
+                    unreachable!("chunks of two")
+                };
+                next = BankState::run_stage_multi::<FUSED, 2>(
+                    &self.bank,
+                    k,
+                    [&mut a.bank, &mut b.bank],
+                    [&mut a.block[..n], &mut b.block[..n]],
+                    odd,
+                );
+            }
+            for s in pairs.into_remainder() {
                 next = s
                     .bank
                     .run_stage::<FUSED>(&self.bank, k, &mut s.block[..n], odd);

@@ -322,48 +322,79 @@ impl<const N: usize> BankState<N> {
     /// sum with the state held in registers across the block, then the anti-alias low pass,
     /// whose every second output (times its gain) is written back to the buffer's front for the
     /// next stage. `odd` is the stage's decimation phase; returns the next stage's sample count
-    /// and the new phase.
+    /// and the new phase. ([`Self::run_stage_multi`] for one signal.)
     #[inline(always)]
     pub(crate) fn run_stage<const FUSED: bool>(
         &mut self,
         coef: &BankCoef<N>,
         k: usize,
         buf: &mut [Lanes<N>],
+        odd: bool,
+    ) -> (usize, bool) {
+        Self::run_stage_multi::<FUSED, 1>(coef, k, [self], [buf], odd)
+    }
+
+    /// [`Self::run_stage`] for `M` independent signals at once — `M` banks, each with its own
+    /// buffer (all of one length and decimation phase `odd`). The band filters run signal by
+    /// signal (three sections and a square sum per band already fill the registers); the
+    /// anti-alias low pass runs for all `M` in one loop: its two recursions are chains of
+    /// multiply-adds (every sample waits for the previous one), so `M` chains side by side
+    /// fill the arithmetic units where one leaves them waiting. Every signal sees exactly the
+    /// operations, in the same order, of [`Self::run_stage`] on its own (same results, bit for
+    /// bit).
+    #[inline(always)]
+    pub(crate) fn run_stage_multi<const FUSED: bool, const M: usize>(
+        coef: &BankCoef<N>,
+        k: usize,
+        mut banks: [&mut Self; M],
+        bufs: [&mut [Lanes<N>]; M],
         mut odd: bool,
     ) -> (usize, bool) {
         let st = &coef.stages[k];
-        let range = 3 * st.band_off..3 * (st.band_off + st.bands);
-        let sections = self.sections[range.clone()].chunks_exact_mut(3);
-        let sums = &mut self.band_sum[st.band_off..st.band_off + st.bands];
-        for ((sec, c), sum) in sections.zip(coef.sections[range].chunks_exact(3)).zip(sums) {
-            let (mut s0, mut s1, mut s2, mut acc) = (sec[0], sec[1], sec[2], *sum);
-            for &x in buf.iter() {
-                let y = s0.band_pass::<FUSED>(&c[0], x);
-                let y = s1.band_pass::<FUSED>(&c[1], y);
-                let y = s2.band_pass::<FUSED>(&c[2], y);
-                acc = if FUSED {
-                    y.mul_add(y, acc)
-                } else {
-                    acc + y * y
-                };
+        let len = bufs.first().map_or(0, |b| b.len());
+        assert!(bufs.iter().all(|b| b.len() == len), "equal buffer lengths");
+        let bufs = bufs.map(|b| &mut b[..len]);
+        for (bank, buf) in banks.iter_mut().zip(bufs.iter()) {
+            let range = 3 * st.band_off..3 * (st.band_off + st.bands);
+            let sections = bank.sections[range.clone()].chunks_exact_mut(3);
+            let sums = &mut bank.band_sum[st.band_off..st.band_off + st.bands];
+            for ((sec, c), sum) in sections.zip(coef.sections[range].chunks_exact(3)).zip(sums) {
+                let (mut s0, mut s1, mut s2, mut acc) = (sec[0], sec[1], sec[2], *sum);
+                for &x in buf.iter() {
+                    let y = s0.band_pass::<FUSED>(&c[0], x);
+                    let y = s1.band_pass::<FUSED>(&c[1], y);
+                    let y = s2.band_pass::<FUSED>(&c[2], y);
+                    acc = if FUSED {
+                        y.mul_add(y, acc)
+                    } else {
+                        acc + y * y
+                    };
+                }
+                (sec[0], sec[1], sec[2], *sum) = (s0, s1, s2, acc);
             }
-            (sec[0], sec[1], sec[2], *sum) = (s0, s1, s2, acc);
         }
         let Some(([p, q], gain)) = &st.anti_alias else {
             return (0, odd);
         };
-        let [mut a, mut b] = self.anti_alias[k];
-        let mut m = 0;
-        for i in 0..buf.len() {
-            let y = b.low_pass::<FUSED>(q, a.low_pass::<FUSED>(p, buf[i]));
+        let mut aa: [[GainFree<N>; 2]; M] = std::array::from_fn(|m| banks[m].anti_alias[k]);
+        let mut out = 0;
+        for i in 0..len {
             odd = !odd;
+            for m in 0..M {
+                let [a, b] = &mut aa[m];
+                let y = b.low_pass::<FUSED>(q, a.low_pass::<FUSED>(p, bufs[m][i]));
+                if !odd {
+                    bufs[m][out] = *gain * y;
+                }
+            }
             if !odd {
-                buf[m] = *gain * y;
-                m += 1;
+                out += 1;
             }
         }
-        self.anti_alias[k] = [a, b];
-        (m, odd)
+        for (bank, aa) in banks.into_iter().zip(aa) {
+            bank.anti_alias[k] = aa;
+        }
+        (out, odd)
     }
 }
 

@@ -130,10 +130,15 @@ pub enum RunningIntegration {
 #[derive(Clone, Debug)]
 enum Running<const N: usize> {
     /// Ring of squared samples with a running sum, re-summed exactly at every wrap to stop drift.
+    /// The re-sum `((0 + ring[0]) + ring[1]) + … + ring[len − 1]` is accumulated as the ring is
+    /// written (`fresh`: the same additions in the same order, so the same value), instead of a
+    /// serial pass over the ring at the wrap.
     Linear {
         ring: Vec<Lanes<N>>,
         pos: usize,
         sum: Lanes<N>,
+        /// `ring[0] + … + ring[pos − 1]` in index order (0 at `pos = 0`).
+        fresh: Lanes<N>,
         inv_len: f64,
     },
     /// `m ← m·d + (1−d)·y²` with `d = e^{−Δt/τ}`.
@@ -157,6 +162,7 @@ impl<const N: usize> Running<N> {
                 ring: vec![Lanes::default(); n as usize],
                 pos: 0,
                 sum: Lanes::default(),
+                fresh: Lanes::default(),
                 inv_len: 1.0 / n,
             },
             RunningIntegration::Exponential => Running::Exponential {
@@ -168,10 +174,17 @@ impl<const N: usize> Running<N> {
 
     fn clear(&mut self) {
         match self {
-            Running::Linear { ring, pos, sum, .. } => {
+            Running::Linear {
+                ring,
+                pos,
+                sum,
+                fresh,
+                ..
+            } => {
                 ring.iter_mut().for_each(|v| *v = Lanes::default());
                 *pos = 0;
                 *sum = Lanes::default();
+                *fresh = Lanes::default();
             }
             Running::Exponential { mean_sq, .. } => *mean_sq = Lanes::default(),
         }
@@ -262,30 +275,66 @@ impl<const N: usize> RideLanes<N> {
                 ring,
                 pos,
                 sum,
+                fresh,
                 inv_len,
             } => {
-                let (mut p, mut run_sum, inv_len) = (*pos, *sum, *inv_len);
+                let (mut p, mut run_sum, mut fr, inv_len) = (*pos, *sum, *fresh, *inv_len);
                 let zero = Lanes::default();
-                accumulate::<N, FUSED>(
-                    (filter, sum_sq, sum_4, peak, max_ms, count),
-                    wk,
-                    block,
-                    |y2| {
-                        let old = std::mem::replace(&mut ring[p], y2);
-                        run_sum += y2 - old;
-                        p += 1;
-                        if p == ring.len() {
+                let len = ring.len();
+                let mut rest = block;
+                while !rest.is_empty() {
+                    // The samples before the one that fills the ring (no wrap test per sample),
+                    // then that one, which re-sums.
+                    let (piece, tail) = rest.split_at(rest.len().min(len - p - 1));
+                    let mut slots = ring[p..p + piece.len()].iter_mut();
+                    accumulate::<N, FUSED>(
+                        (
+                            &mut *filter,
+                            &mut *sum_sq,
+                            &mut *sum_4,
+                            &mut *peak,
+                            &mut *max_ms,
+                            &mut *count,
+                        ),
+                        wk,
+                        piece,
+                        |y2| {
+                            let slot = slots.next().expect("a slot per sample");
+                            let old = std::mem::replace(slot, y2);
+                            run_sum += y2 - old;
+                            fr += y2;
+                            (run_sum * inv_len).max(zero)
+                        },
+                    );
+                    p += piece.len();
+                    let Some((last, tail)) = tail.split_first() else {
+                        break;
+                    };
+                    accumulate::<N, FUSED>(
+                        (
+                            &mut *filter,
+                            &mut *sum_sq,
+                            &mut *sum_4,
+                            &mut *peak,
+                            &mut *max_ms,
+                            &mut *count,
+                        ),
+                        wk,
+                        std::slice::from_ref(last),
+                        |y2| {
+                            let old = std::mem::replace(&mut ring[p], y2);
+                            run_sum += y2 - old;
+                            fr += y2;
+                            // The ring is full: its exact re-sum (see `Running::Linear`).
                             p = 0;
-                            let mut s = Lanes::default();
-                            for &v in ring.iter() {
-                                s += v;
-                            }
-                            run_sum = s;
-                        }
-                        (run_sum * inv_len).max(zero)
-                    },
-                );
-                (*pos, *sum) = (p, run_sum);
+                            run_sum = fr;
+                            fr = zero;
+                            (run_sum * inv_len).max(zero)
+                        },
+                    );
+                    rest = tail;
+                }
+                (*pos, *sum, *fresh) = (p, run_sum, fr);
             }
             Running::Exponential { mean_sq, decay } => {
                 let (mut m, d) = (*mean_sq, *decay);
@@ -356,27 +405,35 @@ fn accumulate<const N: usize, const FUSED: bool>(
     let mut f = *filter;
     let (mut sum_sq_b, mut sum_4_b, mut pk, mut mx, mut n) =
         (sum_sq.block, sum_4.block, *peak, *max_ms, *count);
-    for &x in block {
-        n += 1;
-        let mut y = x;
-        for (sec, c) in f.iter_mut().zip(wk) {
-            y = sec.push::<FUSED>(c, y);
+    let mut rest = block;
+    while !rest.is_empty() {
+        // Up to the sample that completes a block of the sums (no test per sample), then the
+        // flush, as after that sample (peak and running value do not depend on the sums).
+        let to_flush = (SUM_BLOCK - n % SUM_BLOCK) as usize;
+        let (piece, tail) = rest.split_at(rest.len().min(to_flush));
+        for &x in piece {
+            let mut y = x;
+            for (sec, c) in f.iter_mut().zip(wk) {
+                y = sec.push::<FUSED>(c, y);
+            }
+            let y2 = y * y;
+            sum_sq_b += y2;
+            sum_4_b = if FUSED {
+                y2.mul_add(y2, sum_4_b)
+            } else {
+                sum_4_b + y2 * y2
+            };
+            pk = pk.max(y.abs());
+            mx = mx.max(running(y2));
         }
-        let y2 = y * y;
-        sum_sq_b += y2;
-        sum_4_b = if FUSED {
-            y2.mul_add(y2, sum_4_b)
-        } else {
-            sum_4_b + y2 * y2
-        };
+        n += piece.len() as u64;
         if n % SUM_BLOCK == 0 {
             Lanes::add_compensated(&mut sum_sq.total, &mut sum_sq.c, sum_sq_b);
             Lanes::add_compensated(&mut sum_4.total, &mut sum_4.c, sum_4_b);
             sum_sq_b = Lanes::default();
             sum_4_b = Lanes::default();
         }
-        pk = pk.max(y.abs());
-        mx = mx.max(running(y2));
+        rest = tail;
     }
     *filter = f;
     (sum_sq.block, sum_4.block, *peak, *max_ms, *count) = (sum_sq_b, sum_4_b, pk, mx, n);
