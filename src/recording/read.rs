@@ -2121,6 +2121,46 @@ mod tests {
         }
     }
 
+    /// Fields out of field-number order, repeated (the last counts) or after the in-order run
+    /// decode as prost does (the straight-line fast path hands over to the key loop).
+    #[test]
+    fn hand_decoder_out_of_order_and_repeated_fields() {
+        let s = Sample {
+            seq: 300,
+            daq_time_us: Some(7),
+            host_time_ns: -5,
+            mono_time_ns: 1 << 40,
+            az_mps2: 1.5,
+            ax_mps2: Some(-2.0),
+            ay_mps2: None,
+        };
+        let varint_field = |key: u8, v: u64| {
+            let mut f = vec![key];
+            prost::encoding::encode_varint(v, &mut f);
+            f
+        };
+        let double_field = |key: u8, v: f64| [&[key][..], &v.to_le_bytes()].concat();
+        let fields = [
+            varint_field(KEY_SEQ, s.seq),
+            varint_field(KEY_DAQ_TIME_US, 7),
+            varint_field(KEY_HOST_TIME_NS, s.host_time_ns as u64),
+            varint_field(KEY_MONO_TIME_NS, s.mono_time_ns),
+            double_field(KEY_AZ_MPS2, s.az_mps2),
+            double_field(KEY_AX_MPS2, -2.0),
+        ];
+        // Reversed; then in order with `seq` again at the end.
+        let reversed: Vec<u8> = fields.iter().rev().flatten().copied().collect();
+        let mut repeated: Vec<u8> = fields.iter().flatten().copied().collect();
+        repeated.extend(varint_field(KEY_SEQ, 9));
+        for bytes in [reversed, repeated] {
+            let hand = decode_sample(&bytes).expect("known fields");
+            let pb = decode_sample_prost(&bytes).expect("prost decodes it");
+            assert_eq!(bits(&hand), bits(&pb));
+        }
+        let hand = decode_sample(&fields.concat()).unwrap();
+        assert_eq!(bits(&hand), bits(&s));
+    }
+
     /// Keys the recorder writes, and overlong/ten-byte varints, decode as prost does.
     #[test]
     fn hand_decoder_edge_cases() {

@@ -296,6 +296,7 @@ impl<const N: usize> BankCoef<N> {
 /// The bank's filter state and band square sums in `N` lanes (one signal per lane): the one
 /// implementation behind [`BandEvaluator`] (width 1) and the sweep's band method.
 #[derive(Clone, Debug)]
+#[cfg_attr(test, derive(PartialEq))]
 pub(crate) struct BankState<const N: usize> {
     sections: Vec<GainFree<N>>,
     anti_alias: Vec<[GainFree<N>; 2]>,
@@ -612,6 +613,56 @@ fn anti_alias_filter(rate_hz: f64) -> AntiAlias {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two banks run side by side (`run_stage_multi`, M = 2) leave the same state, band sums
+    /// and decimated outputs as each run alone, stage by stage, over blocks of odd and
+    /// even lengths.
+    #[test]
+    fn two_banks_side_by_side_equal_each_alone() {
+        let coef = BandEvaluator::new(Weighting::Wk, 1000.0)
+            .unwrap()
+            .lanes::<2>();
+        let signal = |i: usize, f: f64| {
+            let t = i as f64;
+            Lanes([(t * f).sin() + (t * 0.013).cos(), (t * 0.29 * f).sin()])
+        };
+        let (mut a, mut b) = (BankState::new(&coef), BankState::new(&coef));
+        let (mut a1, mut b1) = (a.clone(), b.clone());
+        let (mut odd, mut odd1) = (vec![false; coef.stages()], vec![false; coef.stages()]);
+        let mut start = 0;
+        for len in [256usize, 255, 1, 77, 256, 256, 3, 256] {
+            let mut bufs = [0.31, 0.57].map(|f| {
+                (start..start + len)
+                    .map(|i| signal(i, f))
+                    .collect::<Vec<_>>()
+            });
+            let mut alone = bufs.clone();
+            start += len;
+            let (mut n, mut n1) = (len, len);
+            for k in 0..coef.stages() {
+                let [x, y] = &mut bufs;
+                let next = BankState::run_stage_multi::<false, 2>(
+                    &coef,
+                    k,
+                    [&mut a, &mut b],
+                    [&mut x[..n], &mut y[..n]],
+                    odd[k],
+                );
+                let na = a1.run_stage::<false>(&coef, k, &mut alone[0][..n1], odd1[k]);
+                let nb = b1.run_stage::<false>(&coef, k, &mut alone[1][..n1], odd1[k]);
+                assert_eq!(na, nb);
+                assert_eq!(next, na);
+                assert_eq!(bufs, alone, "stage {k}");
+                if !coef.has_next(k) {
+                    break;
+                }
+                ((n, odd[k]), (n1, odd1[k])) = (next, na);
+            }
+        }
+        assert_eq!(a, a1);
+        assert_eq!(b, b1);
+        assert!(a.band_sum.iter().all(|s| s.0[0] > 0.0));
+    }
 
     /// The gain-free sections times their gains are the general biquads they replace.
     #[test]

@@ -230,6 +230,8 @@ pub(crate) struct RideLanes<const N: usize> {
     max_ms: Lanes<N>,
     running: Running<N>,
     count: u64,
+    /// The weighted block (scratch of [`RideLanes::push_block`]'s first pass).
+    weighted: Vec<Lanes<N>>,
 }
 
 impl<const N: usize> RideLanes<N> {
@@ -253,6 +255,7 @@ impl<const N: usize> RideLanes<N> {
             max_ms: Lanes::default(),
             running: Running::new(mode, sample_rate_hz, integration_time_s)?,
             count: 0,
+            weighted: Vec::new(),
         })
     }
 
@@ -269,7 +272,19 @@ impl<const N: usize> RideLanes<N> {
             max_ms,
             running,
             count,
+            weighted,
         } = self;
+        // Two passes over the block: the cascade alone (its eight state values stay in
+        // registers, each biquad's recursion two multiply-adds per sample), then the
+        // accumulators over the weighted samples. In one loop the state of both did not fit
+        // the registers and part of the cascade's went through memory every sample, which
+        // lengthened its recursions. Each sample sees the same operations in the same order.
+        if weighted.len() < block.len() {
+            weighted.resize(block.len(), Lanes::default());
+        }
+        let weighted = &mut weighted[..block.len()];
+        weigh::<N, FUSED>(filter, wk, block, weighted);
+        let block = &*weighted;
         match running {
             Running::Linear {
                 ring,
@@ -289,14 +304,12 @@ impl<const N: usize> RideLanes<N> {
                     let mut slots = ring[p..p + piece.len()].iter_mut();
                     accumulate::<N, FUSED>(
                         (
-                            &mut *filter,
                             &mut *sum_sq,
                             &mut *sum_4,
                             &mut *peak,
                             &mut *max_ms,
                             &mut *count,
                         ),
-                        wk,
                         piece,
                         |y2| {
                             let slot = slots.next().expect("a slot per sample");
@@ -312,14 +325,12 @@ impl<const N: usize> RideLanes<N> {
                     };
                     accumulate::<N, FUSED>(
                         (
-                            &mut *filter,
                             &mut *sum_sq,
                             &mut *sum_4,
                             &mut *peak,
                             &mut *max_ms,
                             &mut *count,
                         ),
-                        wk,
                         std::slice::from_ref(last),
                         |y2| {
                             let old = std::mem::replace(&mut ring[p], y2);
@@ -338,15 +349,10 @@ impl<const N: usize> RideLanes<N> {
             }
             Running::Exponential { mean_sq, decay } => {
                 let (mut m, d) = (*mean_sq, *decay);
-                accumulate::<N, FUSED>(
-                    (filter, sum_sq, sum_4, peak, max_ms, count),
-                    wk,
-                    block,
-                    |y2| {
-                        m = m * d + (1.0 - d) * y2;
-                        m
-                    },
-                );
+                accumulate::<N, FUSED>((sum_sq, sum_4, peak, max_ms, count), block, |y2| {
+                    m = m * d + (1.0 - d) * y2;
+                    m
+                });
                 *mean_sq = m;
             }
         }
@@ -385,24 +391,41 @@ impl<const N: usize> RideLanes<N> {
     }
 }
 
-/// The per-sample body of [`RideLanes::push_block`]: cascade, `Σy²`, `Σy⁴` (flushed every
-/// [`SUM_BLOCK`] samples), peak `|y|`, and `running(y²)` → running mean square and its maximum.
+/// The cascade `wk` (state `filter`) over `block` into `out` (same length).
+#[inline(always)]
+fn weigh<const N: usize, const FUSED: bool>(
+    filter: &mut CascadeState<N>,
+    wk: &Cascade<N>,
+    block: &[Lanes<N>],
+    out: &mut [Lanes<N>],
+) {
+    let mut f = *filter;
+    for (&x, out) in block.iter().zip(out) {
+        let mut y = x;
+        for (sec, c) in f.iter_mut().zip(wk) {
+            y = sec.push::<FUSED>(c, y);
+        }
+        *out = y;
+    }
+    *filter = f;
+}
+
+/// The per-sample accumulators of [`RideLanes::push_block`] over the weighted samples `block`:
+/// `Σy²`, `Σy⁴` (flushed every [`SUM_BLOCK`] samples), peak `|y|`, and `running(y²)` → running
+/// mean square and its maximum.
 #[inline(always)]
 #[allow(clippy::type_complexity)]
 fn accumulate<const N: usize, const FUSED: bool>(
-    (filter, sum_sq, sum_4, peak, max_ms, count): (
-        &mut CascadeState<N>,
+    (sum_sq, sum_4, peak, max_ms, count): (
         &mut BlockSum<N>,
         &mut BlockSum<N>,
         &mut Lanes<N>,
         &mut Lanes<N>,
         &mut u64,
     ),
-    wk: &Cascade<N>,
     block: &[Lanes<N>],
     mut running: impl FnMut(Lanes<N>) -> Lanes<N>,
 ) {
-    let mut f = *filter;
     let (mut sum_sq_b, mut sum_4_b, mut pk, mut mx, mut n) =
         (sum_sq.block, sum_4.block, *peak, *max_ms, *count);
     let mut rest = block;
@@ -411,11 +434,7 @@ fn accumulate<const N: usize, const FUSED: bool>(
         // flush, as after that sample (peak and running value do not depend on the sums).
         let to_flush = (SUM_BLOCK - n % SUM_BLOCK) as usize;
         let (piece, tail) = rest.split_at(rest.len().min(to_flush));
-        for &x in piece {
-            let mut y = x;
-            for (sec, c) in f.iter_mut().zip(wk) {
-                y = sec.push::<FUSED>(c, y);
-            }
+        for &y in piece {
             let y2 = y * y;
             sum_sq_b += y2;
             sum_4_b = if FUSED {
@@ -435,7 +454,6 @@ fn accumulate<const N: usize, const FUSED: bool>(
         }
         rest = tail;
     }
-    *filter = f;
     (sum_sq.block, sum_4.block, *peak, *max_ms, *count) = (sum_sq_b, sum_4_b, pk, mx, n);
 }
 
@@ -584,3 +602,61 @@ crate::named::named!(Weighting {
     We => "we",
     Wj => "wj",
 });
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The block loop (cascade pass, then the accumulators split at ring wraps and sum-block
+    /// flushes) gives bit for bit what one sample per call gives, for any block lengths: the
+    /// lengths here cross the 1 s ring (1000 samples) and the 1024-sample sum blocks at every
+    /// offset, in both builds of the arithmetic and both running integrations.
+    #[test]
+    fn blocks_of_any_length_equal_one_sample_at_a_time() {
+        let fs = 1000.0;
+        let wk = WeightingFilter::new(Weighting::Wk, fs)
+            .unwrap()
+            .cascade::<2>();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let x: Vec<Lanes<2>> = (0..9000)
+            .map(|_| Lanes([rng.random_range(-9.0..9.0), rng.random_range(-0.5..0.5)]))
+            .collect();
+        for mode in [RunningIntegration::Linear, RunningIntegration::Exponential] {
+            let fresh = RideLanes::<2>::new(fs, mode, 1.0).unwrap();
+            let (mut one, mut blocks) = (fresh.clone(), fresh.clone());
+            let (mut one_fused, mut blocks_fused) = (fresh.clone(), fresh);
+            for s in x.chunks(1) {
+                one.push_block::<false>(&wk, s);
+                one_fused.push_block::<true>(&wk, s);
+            }
+            let mut rest = &x[..];
+            while !rest.is_empty() {
+                let (b, tail) = rest.split_at(rng.random_range(1..=700).min(rest.len()));
+                blocks.push_block::<false>(&wk, b);
+                blocks_fused.push_block::<true>(&wk, b);
+                rest = tail;
+            }
+            for (a, b) in [(&one, &blocks), (&one_fused, &blocks_fused)] {
+                for j in 0..2 {
+                    let (sa, sb) = (a.summary(fs, j), b.summary(fs, j));
+                    assert_eq!(sa.aw_mps2.to_bits(), sb.aw_mps2.to_bits(), "{mode:?}");
+                    assert_eq!(sa.vdv_mps175.to_bits(), sb.vdv_mps175.to_bits());
+                    assert_eq!(sa.mtvv_mps2.to_bits(), sb.mtvv_mps2.to_bits());
+                    assert_eq!(
+                        sa.peak_weighted_mps2.to_bits(),
+                        sb.peak_weighted_mps2.to_bits()
+                    );
+                    assert_eq!(
+                        a.running.mean_square().0[j].to_bits(),
+                        b.running.mean_square().0[j].to_bits()
+                    );
+                }
+            }
+            // The fused build differs from the plain one only by rounding.
+            let (p, f) = (one.summary(fs, 0), one_fused.summary(fs, 0));
+            assert!((p.aw_mps2 / f.aw_mps2 - 1.0).abs() < 1e-10);
+            assert_ne!(one.summary(fs, 0).mtvv_mps2, 0.0);
+        }
+    }
+}
