@@ -608,50 +608,66 @@ impl Evaluator {
     }
 
     /// Feed one sample (the hot path).
+    ///
+    /// The common case, no segment boundary, returns a literal `None`: returning a variable
+    /// of this type copies the whole report-sized value on every sample, even when it is
+    /// `None` (it was about 3 % of an `analyze`).
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
         let t = s.time_s();
         let t0 = *self.t0_s.get_or_insert(t);
-        let mut closed = None;
         match self.segmenter.decide(t - t0) {
-            Decision::Continue => {}
+            Decision::Continue => {
+                self.feed_sample(s.az_mps2, t - t0);
+                None
+            }
             Decision::Start { label } => {
-                closed = self.close_segment();
+                let closed = self.close_segment();
                 let mut open = self.new_segment(label, t - t0);
                 for kind in self.pending_damage.drain(..) {
                     Self::note_damage(&mut open, &kind);
                 }
                 self.open = Some(open);
                 self.sweep.start_segment();
+                self.feed_sample(s.az_mps2, t - t0);
+                closed
             }
-            Decision::Outside => closed = self.close_segment(),
+            Decision::Outside => {
+                let closed = self.close_segment();
+                self.feed_sample(s.az_mps2, t - t0);
+                closed
+            }
         }
+    }
+
+    /// [`Self::push_sample`] after the segment decision: acceleration `a` (m/s²) at `t_s`
+    /// from the input's first sample.
+    #[inline(always)]
+    fn feed_sample(&mut self, a: f64, t_s: f64) {
         self.samples += 1;
-        let a = s.az_mps2;
         if let Some(open) = self.open.as_mut() {
             open.samples += 1;
-            open.last_s = t - t0;
+            open.last_s = t_s;
             if !a.is_finite() {
                 // A model fed NaN stays NaN: skip the sample, flag the segment.
                 open.non_finite += 1;
-                return closed;
+                return;
             }
             if a.abs() > self.cfg.max_abs_accel_mps2 {
                 open.out_of_range += 1;
-                return closed;
+                return;
             }
             open.stats.push(a);
             open.welch.push(a);
-            open.envelope.push(t - t0, a);
+            open.envelope.push(t_s, a);
             self.sweep.push(a, true);
         } else if a.is_finite() && a.abs() <= self.cfg.max_abs_accel_mps2 {
             self.sweep.push(a, false);
         } else {
-            return closed;
+            return;
         }
         if let Some(tape) = self.drive_tape.as_mut() {
             tape.push(a);
         }
-        closed
     }
 
     fn new_segment(&mut self, label: String, start_s: f64) -> OpenSegment {
