@@ -617,6 +617,43 @@ pub fn decode_sample_in(b: &[u8], log_time: u64, publish_time: u64) -> Option<Sa
         ay_mps2: None,
     };
     let mut i = 0;
+    // Fast path: the fields in field-number order, each at most once, as prost (and so the
+    // recorder) writes them — one predictable compare per field instead of the key dispatch
+    // (an indirect jump per field). It makes exactly the assignments the loop below makes for
+    // the same bytes; the loop then goes on from where it stopped (anything else: another
+    // order, a repeated or unknown field), so the result is the loop's from the start.
+    if b.get(i) == Some(&KEY_SEQ) {
+        i += 1;
+        s.seq = varint(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_DAQ_TIME_US) {
+        i += 1;
+        s.daq_time_us = Some(varint(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_HOST_TIME_NS) {
+        i += 1;
+        s.host_time_ns = varint(b, &mut i)? as i64;
+    }
+    if b.get(i) == Some(&KEY_MONO_TIME_NS) {
+        i += 1;
+        s.mono_time_ns = varint(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_AZ_MPS2) {
+        i += 1;
+        s.az_mps2 = fixed64(b, &mut i)?;
+    }
+    if b.get(i) == Some(&KEY_AX_MPS2) {
+        i += 1;
+        s.ax_mps2 = Some(fixed64(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_AY_MPS2) {
+        i += 1;
+        s.ay_mps2 = Some(fixed64(b, &mut i)?);
+    }
+    if b.get(i) == Some(&KEY_DAQ_IN_PUBLISH) {
+        i += 1;
+        daq_in_publish_time = varint(b, &mut i)? != 0;
+    }
     while i < b.len() {
         let key = b[i];
         i += 1;
@@ -2082,6 +2119,46 @@ mod tests {
                 prop_assert_eq!(bits(&hand), bits(&pb.unwrap()));
             }
         }
+    }
+
+    /// Fields out of field-number order, repeated (the last counts) or after the in-order run
+    /// decode as prost does (the straight-line fast path hands over to the key loop).
+    #[test]
+    fn hand_decoder_out_of_order_and_repeated_fields() {
+        let s = Sample {
+            seq: 300,
+            daq_time_us: Some(7),
+            host_time_ns: -5,
+            mono_time_ns: 1 << 40,
+            az_mps2: 1.5,
+            ax_mps2: Some(-2.0),
+            ay_mps2: None,
+        };
+        let varint_field = |key: u8, v: u64| {
+            let mut f = vec![key];
+            prost::encoding::encode_varint(v, &mut f);
+            f
+        };
+        let double_field = |key: u8, v: f64| [&[key][..], &v.to_le_bytes()].concat();
+        let fields = [
+            varint_field(KEY_SEQ, s.seq),
+            varint_field(KEY_DAQ_TIME_US, 7),
+            varint_field(KEY_HOST_TIME_NS, s.host_time_ns as u64),
+            varint_field(KEY_MONO_TIME_NS, s.mono_time_ns),
+            double_field(KEY_AZ_MPS2, s.az_mps2),
+            double_field(KEY_AX_MPS2, -2.0),
+        ];
+        // Reversed; then in order with `seq` again at the end.
+        let reversed: Vec<u8> = fields.iter().rev().flatten().copied().collect();
+        let mut repeated: Vec<u8> = fields.iter().flatten().copied().collect();
+        repeated.extend(varint_field(KEY_SEQ, 9));
+        for bytes in [reversed, repeated] {
+            let hand = decode_sample(&bytes).expect("known fields");
+            let pb = decode_sample_prost(&bytes).expect("prost decodes it");
+            assert_eq!(bits(&hand), bits(&pb));
+        }
+        let hand = decode_sample(&fields.concat()).unwrap();
+        assert_eq!(bits(&hand), bits(&s));
     }
 
     /// Keys the recorder writes, and overlong/ten-byte varints, decode as prost does.
