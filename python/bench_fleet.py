@@ -120,12 +120,13 @@ def main():
                 startup = time.perf_counter() - t0
             pl = fleet.plan("s3://bench/raw", "s3://bench/out-" + spec.replace(":", "-"), url,
                             analysis_args=FLAGS)
-            server_cpu0 = cpu_of(proc)
+            server_cpu0, busy0 = cpu_of(proc), busy_core_seconds(cores)
             t0 = time.perf_counter()
             res = (fleet.run_serial(pl.tasks) if engine == "serial"
                    else fleet.run_ray(pl.tasks, cpus_per_task=per_task))
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
+            busy = busy_core_seconds(cores) - busy0
             if engine == "ray":
                 ray.shutdown()
             os.sched_setaffinity(0, all_cores)
@@ -139,6 +140,12 @@ def main():
                    "task_wall_s_mean": sum(r["seconds"] for r in res) / len(res),
                    "task_cpu_s_mean": sum(r["cpu_seconds"] for r in res) / len(res),
                    "server_cpu_s_per_file": server_cpu / len(res),
+                   # every busy CPU second of the run's cores (/proc/stat), per file; what the
+                   # task and the server do not account for is the engine's own (Ray's
+                   # processes, the driver) and anything else on those cores
+                   "busy_core_s_per_file": busy / len(res),
+                   "other_cpu_s_per_file": busy / len(res) - server_cpu / len(res)
+                   - sum(r["cpu_seconds"] for r in res) / len(res),
                    "load_avg_after": os.getloadavg()}
             if cpus != 1:
                 for one in (r for r in runs.values() if r["cpus"] == 1):
@@ -192,6 +199,20 @@ def emit(kind, value):
 
 def key_of(i: int) -> str:
     return f"raw/car-{i % 8}/hour-{i:03d}.mcap"
+
+
+def busy_core_seconds(cores) -> float:
+    """CPU seconds the given cores have spent not idle since boot (``/proc/stat``: user, nice,
+    system, irq, softirq, steal)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    busy = 0
+    with open("/proc/stat") as f:
+        for line in f:
+            name, *fields = line.split()
+            if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cores:
+                v = [int(x) for x in fields]
+                busy += v[0] + v[1] + v[2] + v[5] + v[6] + v[7]
+    return busy / tick
 
 
 def cpu_of(proc) -> float:
