@@ -116,17 +116,19 @@ def main():
             if engine == "ray":
                 t0 = time.perf_counter()
                 ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
-                warm_up(cpus)
+                warm_up(cpus, per_task)
                 startup = time.perf_counter() - t0
             pl = fleet.plan("s3://bench/raw", "s3://bench/out-" + spec.replace(":", "-"), url,
                             analysis_args=FLAGS)
             server_cpu0, busy0 = cpu_of(proc), busy_core_seconds(cores)
+            groups0 = cpu_by_group(server.pid)
             t0 = time.perf_counter()
             res = (fleet.run_serial(pl.tasks) if engine == "serial"
                    else fleet.run_ray(pl.tasks, cpus_per_task=per_task))
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
             busy = busy_core_seconds(cores) - busy0
+            groups = {g: c - groups0.get(g, 0.0) for g, c in cpu_by_group(server.pid).items()}
             if engine == "ray":
                 ray.shutdown()
             os.sched_setaffinity(0, all_cores)
@@ -146,6 +148,9 @@ def main():
                    "busy_core_s_per_file": busy / len(res),
                    "other_cpu_s_per_file": busy / len(res) - server_cpu / len(res)
                    - sum(r["cpu_seconds"] for r in res) / len(res),
+                   # CPU s per file by process: the driver (serially: the tasks too), Ray's
+                   # workers (tasks included), Ray's other processes (raylet, GCS, agents)
+                   "cpu_s_per_file_by_process": {g: c / len(res) for g, c in groups.items()},
                    "load_avg_after": os.getloadavg()}
             if cpus != 1:
                 for one in (r for r in runs.values() if r["cpus"] == 1):
@@ -176,15 +181,23 @@ def main():
     emit("summary", summary)
 
 
-def warm_up(cpus: int) -> None:
-    """One small Ray Data task per CPU that imports springride, so the timed run does not pay
-    for starting the worker processes (seconds, once per cluster; a fleet run amortises it)."""
+def warm_up(cpus: int, per_task: float) -> None:
+    """As many small Ray Data tasks at once as the run will have (``cpus / per_task``), each
+    importing springride and holding its worker for a moment, so that the timed run does not
+    pay for starting worker processes (seconds of CPU each, once per cluster; a fleet run
+    amortises it)."""
     ctx = ray_data_context()
     ctx.enable_progress_bars = False
     import ray
 
-    ds = ray.data.from_items([{"i": i} for i in range(cpus)], override_num_blocks=cpus)
-    ds.map(lambda row: {"v": __import__("springride").__version__}, num_cpus=1).take_all()
+    n = max(1, int(cpus / per_task + 1e-9))
+
+    def hold(row):
+        time.sleep(1.0)
+        return {"v": __import__("springride").__version__}
+
+    ds = ray.data.from_items([{"i": i} for i in range(n)], override_num_blocks=n)
+    ds.map(hold, num_cpus=per_task).take_all()
 
 
 def ray_data_context():
@@ -213,6 +226,29 @@ def busy_core_seconds(cores) -> float:
                 v = [int(x) for x in fields]
                 busy += v[0] + v[1] + v[2] + v[5] + v[6] + v[7]
     return busy / tick
+
+
+def cpu_by_group(server_pid: int) -> dict:
+    """CPU seconds so far of this process, of Ray's worker processes (``ray::…``, the tasks'
+    and Ray Data's actors) and of Ray's other processes (raylet, GCS, agents, monitors)."""
+    out = {"driver": 0.0, "ray_workers": 0.0, "ray_system": 0.0}
+    me = os.getpid()
+    for p in psutil.process_iter(["pid", "cmdline"]):
+        try:
+            if p.pid == server_pid:
+                continue
+            cl = " ".join(p.info["cmdline"] or [])
+            t = p.cpu_times()
+            c = t.user + t.system
+            if p.pid == me:
+                out["driver"] += c
+            elif cl.startswith("ray::"):
+                out["ray_workers"] += c
+            elif "/ray/" in cl or "ray" in cl.split("/")[-1]:
+                out["ray_system"] += c
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            pass
+    return out
 
 
 def cpu_of(proc) -> float:
