@@ -311,6 +311,12 @@ async fn daemon(
     // Events are taken in bursts (a DAQ read, the synthetic source's 10 ms tick): one pass of
     // the select per burst, not per sample.
     let mut burst: Vec<SourceEvent> = Vec::with_capacity(BURST_MAX);
+    // Made once, not per pass of the select: a fresh timer entry and signal listener per burst
+    // cost more than the burst's samples.
+    let ctrl_c = tokio::signal::ctrl_c();
+    tokio::pin!(ctrl_c);
+    let deadline_sleep = sleep_until_opt(deadline);
+    tokio::pin!(deadline_sleep);
     loop {
         tokio::select! {
             n = rx.recv_many(&mut burst, BURST_MAX) => {
@@ -376,8 +382,8 @@ async fn daemon(
                 }
             }
             _ = sigterm.recv() => { tracing::info!("SIGTERM: finishing"); break; }
-            _ = tokio::signal::ctrl_c() => { tracing::info!("SIGINT: finishing"); break; }
-            _ = sleep_until_opt(deadline) => { tracing::info!("duration reached: finishing"); break; }
+            _ = &mut ctrl_c => { tracing::info!("SIGINT: finishing"); break; }
+            _ = &mut deadline_sleep => { tracing::info!("duration reached: finishing"); break; }
             r = &mut source_task, if source_result.is_none() => {
                 // The source ended (replay done, or a fatal error): drain what it sent.
                 source_result = Some(r.unwrap_or_else(|e| Err(anyhow::anyhow!("source task: {e}"))));

@@ -5,9 +5,10 @@
 //! event, counts it, and the writer records a `QueueDrop` diagnostic with the count before its
 //! next write. The producer never blocks, so a slow disk cannot stall a live source.
 //!
-//! The writer thread drains the queue, then sleeps [`DRAIN_PERIOD`] (less with a shorter
-//! flush interval) instead of blocking on it: a send never wakes it, so at 1 kHz it wakes
-//! ~10 times a second, not once per sample (wake-ups dominated the daemon's CPU time).
+//! The writer thread drains the queue, then sleeps a quarter of the flush interval (at most
+//! [`DRAIN_PERIOD`]) instead of blocking on it: a send never wakes it, so at 1 kHz with the
+//! default 1 s flush it wakes 4 times a second, not once per sample (wake-ups dominated the
+//! daemon's CPU time). A flush is therefore up to a quarter interval late.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -23,8 +24,9 @@ use super::writer::{
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 
-/// How long the writer thread sleeps when its queue is empty, at most.
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(100);
+/// How long the writer thread sleeps when its queue is empty, at most (the default 65,536-event
+/// queue holds 65 s at 1 kHz).
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(250);
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
@@ -109,8 +111,9 @@ impl RecorderTask {
         });
         let (done_tx, done_rx) = tokio::sync::oneshot::channel();
         let sh = shared.clone();
-        let poll = Duration::from_secs_f64((cfg.flush_interval_s / 4.0).clamp(0.001, 0.25))
-            .min(DRAIN_PERIOD);
+        let poll = Duration::from_secs_f64(
+            (cfg.flush_interval_s / 4.0).clamp(0.001, DRAIN_PERIOD.as_secs_f64()),
+        );
         let delay = opts.write_delay;
         let thread = std::thread::Builder::new()
             .name("springride-recorder".into())

@@ -97,6 +97,12 @@ impl SourceContext {
         if self.shutdown.is_requested() {
             return Err(Stopped);
         }
+        // Room in the queue (the usual case): no waiting futures per sample.
+        let ev = match self.tx.try_send(ev) {
+            Ok(()) => return Ok(()),
+            Err(mpsc::error::TrySendError::Closed(_)) => return Err(Stopped),
+            Err(mpsc::error::TrySendError::Full(ev)) => ev,
+        };
         tokio::select! {
             biased;
             _ = self.shutdown.requested() => Err(Stopped),
