@@ -162,7 +162,8 @@ pub struct RecorderConfig {
     pub output_dir: PathBuf,
     /// Vehicle name: first part of every file name; letters, digits, `-`, `_`, `.` only.
     pub vehicle: String,
-    /// Close the chunk and hand it to the OS this often (bounds the loss on `kill -9`).
+    /// Close the chunk and hand it to the OS this often (bounds the loss on `kill -9`; the
+    /// writer thread checks every quarter interval, at most 250 ms, so a flush is up to that late).
     pub flush_interval_s: f64,
     /// `fdatasync` at most this often after a flush (bounds the loss on power failure);
     /// 0 = after every flush.
