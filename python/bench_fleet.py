@@ -135,19 +135,19 @@ def main():
             os.sched_setaffinity(server.pid, all_cores)
             assert all(r["ok"] for r in res), [r for r in res if not r["ok"]][:2]
             rec = sum(r["recorded_s"] for r in res)
+            task_cpu = sum(r["cpu_seconds"] for r in res) / len(res)
             run = {"run": spec, "files": len(res), "cpus": cpus, "engine": engine,
                    "cores": sorted(cores), "wall_s": wall, "startup_s": startup,
                    "files_per_s": len(res) / wall, "realtime_factor": rec / wall,
                    "realtime_per_core": rec / wall / cpus,
                    "task_wall_s_mean": sum(r["seconds"] for r in res) / len(res),
-                   "task_cpu_s_mean": sum(r["cpu_seconds"] for r in res) / len(res),
+                   "task_cpu_s_mean": task_cpu,
                    "server_cpu_s_per_file": server_cpu / len(res),
                    # every busy CPU second of the run's cores (/proc/stat), per file; what the
                    # task and the server do not account for is the engine's own (Ray's
                    # processes, the driver) and anything else on those cores
                    "busy_core_s_per_file": busy / len(res),
-                   "other_cpu_s_per_file": busy / len(res) - server_cpu / len(res)
-                   - sum(r["cpu_seconds"] for r in res) / len(res),
+                   "other_cpu_s_per_file": (busy - server_cpu) / len(res) - task_cpu,
                    # CPU s per file by process: the driver (serially: the tasks too), Ray's
                    # workers (tasks included), Ray's other processes (raylet, GCS, agents)
                    "cpu_s_per_file_by_process": {g: c / len(res) for g, c in groups.items()},
@@ -186,9 +186,9 @@ def warm_up(cpus: int, per_task: float) -> None:
     importing springride and holding its worker for a moment, so that the timed run does not
     pay for starting worker processes (seconds of CPU each, once per cluster; a fleet run
     amortises it)."""
-    ctx = ray_data_context()
-    ctx.enable_progress_bars = False
-    import ray
+    import ray.data
+
+    ray.data.DataContext.get_current().enable_progress_bars = False
 
     n = max(1, int(cpus / per_task + 1e-9))
 
@@ -198,12 +198,6 @@ def warm_up(cpus: int, per_task: float) -> None:
 
     ds = ray.data.from_items([{"i": i} for i in range(n)], override_num_blocks=n)
     ds.map(hold, num_cpus=per_task).take_all()
-
-
-def ray_data_context():
-    import ray.data
-
-    return ray.data.DataContext.get_current()
 
 
 def emit(kind, value):

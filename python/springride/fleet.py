@@ -287,13 +287,19 @@ def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
 # ---------------------------------------------------------------- engines
 
 
+def cpus_per_task_problem(cpus_per_task: float) -> Optional[str]:
+    """Why ``cpus_per_task`` cannot be used (it must be > 0; NaN is not), or None."""
+    return None if cpus_per_task > 0 else f"must be > 0, not {cpus_per_task}"
+
+
 def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None,
             cpus_per_task: float = 1.0) -> list:
     """One Ray Data task per file (each block holds one task). ``cpus_per_task`` below 1 runs
     more tasks than CPUs at once (0.5: two per CPU), which keeps the cores busy when object-store
     reads are slower than the analysis."""
-    if not cpus_per_task > 0:
-        raise ValueError(f"cpus_per_task must be > 0, not {cpus_per_task}")
+    problem = cpus_per_task_problem(cpus_per_task)
+    if problem:
+        raise ValueError(f"cpus_per_task {problem}")
     import ray
 
     if not ray.is_initialized():
@@ -351,8 +357,9 @@ def main(argv: Optional[list] = None) -> int:
                         "CPU, for object stores whose reads are slower than the analysis)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     args, analysis_args = p.parse_known_args(argv)
-    if not args.cpus_per_task > 0:
-        print(f"error: --cpus-per-task: must be > 0, not {args.cpus_per_task}", file=sys.stderr)
+    problem = cpus_per_task_problem(args.cpus_per_task)
+    if problem:  # before planning: nothing is listed or written
+        print(f"error: --cpus-per-task: {problem}", file=sys.stderr)
         return 1
     try:
         pl = plan(args.input, args.output, args.endpoint_url, args.config, analysis_args)

@@ -4,9 +4,11 @@ everything done; the same task function under Dask's LocalCluster; the CLI on a 
 cluster."""
 
 import io
+import json
 import math
 import os
 import subprocess
+import sys
 from pathlib import PurePosixPath
 
 import boto3
@@ -174,9 +176,6 @@ def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
     """`springride-fleet --num-cpus 1` on a local folder, in its own process (its own Ray local
     cluster of one CPU): every task runs (an earlier round saw Ray Data leave the map task
     unscheduled on one CPU; a stall fails here by the timeout instead of hanging CI)."""
-    import json
-    import sys
-
     src = tmp_path / "in"
     keys = list(fleet_layout())[:2]
     for key in keys:
