@@ -308,7 +308,7 @@ async fn daemon(
     let mut samples: u64 = 0;
     let mut source_result: Option<anyhow::Result<()>> = None;
 
-    // Events are taken in bursts (a DAQ read, the synthetic source's 10 ms tick): one pass of
+    // Events are taken in bursts (a DAQ read, the synthetic source's 50 ms burst): one pass of
     // the select per burst, not per sample.
     let mut burst: Vec<SourceEvent> = Vec::with_capacity(BURST_MAX);
     // Made once, not per pass of the select: a fresh timer entry and signal listener per burst
