@@ -115,7 +115,7 @@ def main():
             startup = 0.0
             if engine == "ray":
                 t0 = time.perf_counter()
-                ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False)
+                fleet.init_ray(cpus, cpus_per_task=per_task)
                 warm_up(cpus, per_task)
                 startup = time.perf_counter() - t0
             pl = fleet.plan("s3://bench/raw", "s3://bench/out-" + spec.replace(":", "-"), url,

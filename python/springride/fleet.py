@@ -27,6 +27,7 @@ import argparse
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import sys
@@ -292,6 +293,25 @@ def cpus_per_task_problem(cpus_per_task: float) -> Optional[str]:
     return None if cpus_per_task > 0 else f"must be > 0, not {cpus_per_task}"
 
 
+def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
+             cpus_per_task: float = 1.0) -> None:
+    """Connect to the Ray cluster at ``address``, or start a local one with ``num_cpus`` CPUs
+    (all when None); nothing if Ray is already initialised. A local cluster keeps as many idle
+    workers as tasks run at once: Ray's raylet keeps one per CPU (``num_workers_soft_limit``)
+    and kills the others after a second idle, so with ``cpus_per_task`` below 1 the next tasks
+    would start new worker processes (about a CPU second each: Python, pyarrow, springride)."""
+    import ray
+
+    if ray.is_initialized():
+        return
+    kw = {}
+    if address is None:
+        at_once = math.ceil((num_cpus or os.cpu_count() or 1) / cpus_per_task - 1e-9)
+        kw["_system_config"] = {"num_workers_soft_limit": max(1, at_once)}
+    ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
+             log_to_driver=False, **kw)
+
+
 def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None,
             cpus_per_task: float = 1.0) -> list:
     """One Ray Data task per file (each block holds one task). ``cpus_per_task`` below 1 runs
@@ -302,9 +322,7 @@ def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] 
         raise ValueError(f"cpus_per_task {problem}")
     import ray
 
-    if not ray.is_initialized():
-        ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
-                 log_to_driver=False, ignore_reinit_error=True)
+    init_ray(num_cpus, address, cpus_per_task)
     if not tasks:
         return []
     ctx = ray.data.DataContext.get_current()
