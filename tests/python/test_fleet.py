@@ -199,3 +199,41 @@ def test_fleet_cli_rejects_a_bad_cpus_per_task(tmp_path, capsys):
     assert fleet.main([str(tmp_path), str(tmp_path / "out"), "--cpus-per-task", "0"]) == 1
     assert "--cpus-per-task: must be > 0" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing planned, nothing written
+
+
+KEEPS_WORKERS = """
+import json, os, sys, time
+import ray
+from springride import fleet
+
+fleet.init_ray(2, cpus_per_task=0.5)
+ray.data.DataContext.get_current().enable_progress_bars = False
+
+
+def hold(row):
+    time.sleep(1.0)
+    return {"pid": os.getpid()}
+
+
+def pids():
+    ds = ray.data.from_items([{"i": i} for i in range(4)], override_num_blocks=4)
+    return sorted({r["pid"] for r in ds.map(hold, num_cpus=0.5).take_all()})
+
+
+first = pids()
+time.sleep(4)  # Ray kills idle workers above its soft limit after 1 s
+print(json.dumps([first, pids()]))
+"""
+
+
+def test_a_local_ray_cluster_keeps_a_worker_per_concurrent_task(tmp_path):
+    """With two tasks per CPU, the four workers that ran the first four tasks are still there,
+    idle, for the next four: no new worker process starts (Ray's default soft limit, one idle
+    worker per CPU, would have killed two of them, and starting one costs about a CPU
+    second)."""
+    env = dict(os.environ, RAY_worker_niceness="0")
+    r = subprocess.run([sys.executable, "-c", KEEPS_WORKERS], capture_output=True, text=True,
+                       timeout=300, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    first, again = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(first) == 4 and set(again) <= set(first), (first, again)
