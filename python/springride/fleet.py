@@ -293,6 +293,14 @@ def cpus_per_task_problem(cpus_per_task: float) -> Optional[str]:
     return None if cpus_per_task > 0 else f"must be > 0, not {cpus_per_task}"
 
 
+def default_cpus_per_task(input_url: str) -> float:
+    """CPUs per file task when none is given: 0.5 for an object store (two tasks per CPU: one
+    analyses while the other's GET waits for its first byte, 0.12 s for a 200 MB object from
+    moto, or streams slower than the analysis's ~300 MB/s, 50-100 MB/s from S3), 1 for a local
+    folder (reads keep up, and two analyses sharing a core cost ~5 % more CPU each)."""
+    return 0.5 if Location.parse(input_url).scheme == "s3" else 1.0
+
+
 def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
              cpus_per_task: float = 1.0) -> None:
     """Connect to the Ray cluster at ``address``, or start a local one with ``num_cpus`` CPUs
@@ -370,12 +378,13 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("--engine", choices=["ray", "dask", "serial"], default="ray")
     p.add_argument("--num-cpus", type=int, help="Ray: CPUs of a local cluster")
     p.add_argument("--ray-address", help="Ray: address of an existing cluster")
-    p.add_argument("--cpus-per-task", type=float, default=1.0, metavar="CPUS",
-                   help="Ray: CPUs reserved per file task (default 1; 0.5 runs two tasks per "
-                        "CPU, for object stores whose reads are slower than the analysis)")
+    p.add_argument("--cpus-per-task", type=float, metavar="CPUS",
+                   help="Ray: CPUs reserved per file task (default: 0.5 for an s3:// INPUT, "
+                        "two tasks per CPU, so that a core is not idle while a GET waits for "
+                        "its first byte or streams slower than the analysis; 1 for a folder)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     args, analysis_args = p.parse_known_args(argv)
-    problem = cpus_per_task_problem(args.cpus_per_task)
+    problem = None if args.cpus_per_task is None else cpus_per_task_problem(args.cpus_per_task)
     if problem:  # before planning: nothing is listed or written
         print(f"error: --cpus-per-task: {problem}", file=sys.stderr)
         return 1
@@ -384,9 +393,11 @@ def main(argv: Optional[list] = None) -> int:
     except Exception as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    per_task = (args.cpus_per_task if args.cpus_per_task is not None
+                else default_cpus_per_task(args.input))
     t0 = time.perf_counter()
     if args.engine == "ray":
-        results = run_ray(pl.tasks, args.num_cpus, args.ray_address, args.cpus_per_task)
+        results = run_ray(pl.tasks, args.num_cpus, args.ray_address, per_task)
     elif args.engine == "dask":
         results = run_dask(pl.tasks)
     else:
@@ -395,7 +406,9 @@ def main(argv: Optional[list] = None) -> int:
     failed = [r for r in results if not r["ok"]]
     recorded = sum(r["recorded_s"] for r in results if r["ok"])
     summary = {
-        "design": pl.design, "engine": args.engine, "inputs": len(pl.tasks) + len(pl.skipped),
+        "design": pl.design, "engine": args.engine,
+        **({"cpus_per_task": per_task} if args.engine == "ray" else {}),
+        "inputs": len(pl.tasks) + len(pl.skipped),
         "analysed": len(results) - len(failed), "skipped": len(pl.skipped),
         "failed": [{"input": r["input"], "error": r["error"]} for r in failed],
         "rows": sum(r["rows"] for r in results), "wall_s": wall,

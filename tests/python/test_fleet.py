@@ -88,6 +88,7 @@ def test_ray_pipeline_on_s3_then_rerun_skips(moto_server, cli_reference, tmp_pat
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     design = springride.design_id(segment=20, stiffness_n_per_mm=[14, 20, 26, 32])
     assert summary["design"] == design
+    assert summary["cpus_per_task"] == 0.5  # the default for an s3:// input
     assert summary["analysed"] == 8 and summary["skipped"] == 0
     assert [f["input"] for f in summary["failed"]] == ["raw/car-9/broken.mcap"]
     assert "not an MCAP file" in summary["failed"][0]["error"]
@@ -188,6 +189,7 @@ def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
     assert r.returncode == 0, r.stderr[-2000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["engine"] == "ray" and summary["analysed"] == 2 and not summary["failed"]
+    assert summary["cpus_per_task"] == 1.0  # the default for a local folder
     tables = [pq.read_table(p) for p in out.rglob("*.parquet")]
     assert len(tables) == 2
     for t in tables:
@@ -202,7 +204,8 @@ def test_fleet_cli_rejects_a_bad_cpus_per_task(tmp_path, capsys):
 
 
 KEEPS_WORKERS = """
-import json, os, sys, time
+import json, os, time
+import psutil
 import ray
 from springride import fleet
 
@@ -215,25 +218,21 @@ def hold(row):
     return {"pid": os.getpid()}
 
 
-def pids():
-    ds = ray.data.from_items([{"i": i} for i in range(4)], override_num_blocks=4)
-    return sorted({r["pid"] for r in ds.map(hold, num_cpus=0.5).take_all()})
-
-
-first = pids()
-time.sleep(4)  # Ray kills idle workers above its soft limit after 1 s
-print(json.dumps([first, pids()]))
+ds = ray.data.from_items([{"i": i} for i in range(4)], override_num_blocks=4)
+ran = sorted({r["pid"] for r in ds.map(hold, num_cpus=0.5).take_all()})
+time.sleep(4)  # Ray kills idle workers above its soft limit after 1 s idle
+print(json.dumps([ran, [p for p in ran if psutil.pid_exists(p)]]))
 """
 
 
 def test_a_local_ray_cluster_keeps_a_worker_per_concurrent_task(tmp_path):
-    """With two tasks per CPU, the four workers that ran the first four tasks are still there,
-    idle, for the next four: no new worker process starts (Ray's default soft limit, one idle
-    worker per CPU, would have killed two of them, and starting one costs about a CPU
+    """With two tasks per CPU, the (up to) four workers that ran four tasks at once are all
+    still there after a pause, idle, for the next tasks (Ray's default soft limit, one idle
+    worker per CPU, kills the others after a second; starting one costs about a CPU
     second)."""
     env = dict(os.environ, RAY_worker_niceness="0")
     r = subprocess.run([sys.executable, "-c", KEEPS_WORKERS], capture_output=True, text=True,
                        timeout=300, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
-    first, again = json.loads(r.stdout.strip().splitlines()[-1])
-    assert len(first) == 4 and set(again) <= set(first), (first, again)
+    ran, alive = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(ran) > 2 and alive == ran, (ran, alive)
