@@ -1,7 +1,7 @@
 """The fleet pipeline end to end: recordings in an S3-compatible store (moto on loopback), Ray
 local with 2 CPUs, Parquet written back to the store and compared with the CLI; a rerun skips
 everything done; the same task function under Dask's LocalCluster; the CLI on a one-CPU Ray
-cluster."""
+cluster; a local Ray cluster keeps a worker per concurrent task."""
 
 import io
 import json
