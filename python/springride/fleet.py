@@ -307,7 +307,8 @@ def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
     (all when None); nothing if Ray is already initialised. A local cluster keeps as many idle
     workers as tasks run at once: Ray's raylet keeps one per CPU (``num_workers_soft_limit``)
     and kills the others after a second idle, so with ``cpus_per_task`` below 1 the next tasks
-    would start new worker processes (about a CPU second each: Python, pyarrow, springride)."""
+    would start new worker processes (their imports alone, ray, pyarrow, springride and
+    boto3, take 1.7-1.9 CPU s)."""
     import ray
 
     if ray.is_initialized():

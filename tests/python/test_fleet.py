@@ -228,8 +228,8 @@ print(json.dumps([ran, [p for p in ran if psutil.pid_exists(p)]]))
 def test_a_local_ray_cluster_keeps_a_worker_per_concurrent_task(tmp_path):
     """With two tasks per CPU, the (up to) four workers that ran four tasks at once are all
     still there after a pause, idle, for the next tasks (Ray's default soft limit, one idle
-    worker per CPU, kills the others after a second; starting one costs about a CPU
-    second)."""
+    worker per CPU, kills the others after a second; a new one spends 1.7-1.9 CPU s on its
+    imports)."""
     env = dict(os.environ, RAY_worker_niceness="0")
     r = subprocess.run([sys.executable, "-c", KEEPS_WORKERS], capture_output=True, text=True,
                        timeout=300, env=env, cwd=tmp_path)
