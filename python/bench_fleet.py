@@ -190,7 +190,7 @@ def warm_up(cpus: int, per_task: float) -> None:
 
     ray.data.DataContext.get_current().enable_progress_bars = False
 
-    n = max(1, int(cpus / per_task + 1e-9))
+    n = fleet.tasks_at_once(cpus, per_task)
 
     def hold(row):
         time.sleep(1.0)

@@ -27,7 +27,6 @@ import argparse
 import hashlib
 import io
 import json
-import math
 import os
 import re
 import sys
@@ -301,6 +300,12 @@ def default_cpus_per_task(input_url: str) -> float:
     return 0.5 if Location.parse(input_url).scheme == "s3" else 1.0
 
 
+def tasks_at_once(cpus: float, cpus_per_task: float) -> int:
+    """How many tasks of ``cpus_per_task`` CPUs Ray runs at once on ``cpus`` CPUs (at least
+    one)."""
+    return max(1, int(cpus / cpus_per_task + 1e-9))
+
+
 def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
              cpus_per_task: float = 1.0) -> None:
     """Connect to the Ray cluster at ``address``, or start a local one with ``num_cpus`` CPUs
@@ -315,8 +320,8 @@ def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
         return
     kw = {}
     if address is None:
-        at_once = math.ceil((num_cpus or os.cpu_count() or 1) / cpus_per_task - 1e-9)
-        kw["_system_config"] = {"num_workers_soft_limit": max(1, at_once)}
+        at_once = tasks_at_once(num_cpus or os.cpu_count() or 1, cpus_per_task)
+        kw["_system_config"] = {"num_workers_soft_limit": at_once}
     ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
              log_to_driver=False, **kw)
 
