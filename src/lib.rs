@@ -11,7 +11,8 @@
 //! 2. [`sources`] (serial, SocketCAN, replay, synthetic), [`evaluate`] (segmenter,
 //!    evaluator, reports) and [`live`] (the Foxglove live view).
 //! 3. [`config`] (the TOML file, embedding each layer's own config type).
-//! 4. [`commands`] (the CLI's subcommands).
+//! 4. [`app`] (an analysis run and the daemon: what the commands and the Python binding use).
+//! 5. [`commands`] (the CLI's subcommands: thin adapters from arguments to [`app`]).
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
@@ -36,6 +37,8 @@ pub mod sources;
 // Layer 3.
 pub mod config;
 // Layer 4.
+pub mod app;
+// Layer 5.
 pub mod commands;
 
 pub use event::Sample;

@@ -1,0 +1,1 @@
+//! An analysis run over recorded files (moved here from `commands::analyze`).

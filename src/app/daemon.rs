@@ -1,0 +1,1 @@
+//! The daemon: sources → recorder, evaluator, live view (moved here from `commands::run`).
