@@ -11,8 +11,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::recording::writer::RecorderConfig;
 use crate::sources::can::CanConfig;
-use crate::sources::replay::ReplayOptions;
+use crate::sources::replay::{ReplayOptions, ReplaySource};
 use crate::sources::serial::SerialConfig;
+use crate::sources::Source;
 
 pub use crate::evaluate::analysis::AnalysisConfig;
 pub use crate::evaluate::segment::SegmentMode;
@@ -66,7 +67,31 @@ impl Default for VehicleConfig {
     }
 }
 
-/// Which source feeds the daemon.
+/// `[source]`: the accelerometer source, one of four kinds. In the file it is the `kind` key
+/// and the table of that kind (`kind = "serial"` with `[source.serial]`, …; no `kind` is the
+/// synthetic road); a replay may also carry `[source.can]`, the signal that decodes candump
+/// logs. Parsed once into this enum (the table's shape is [`SourceTable`]), so nothing else
+/// matches on optional tables.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "SourceTable", into = "SourceTable")]
+pub enum SourceConfig {
+    Serial(SerialConfig),
+    Can(CanConfig),
+    Replay {
+        replay: ReplayConfig,
+        /// The signal that decodes candump logs.
+        can: Option<CanConfig>,
+    },
+    Synthetic(SyntheticConfig),
+}
+
+impl Default for SourceConfig {
+    fn default() -> Self {
+        SourceConfig::Synthetic(SyntheticConfig::default())
+    }
+}
+
+/// Which kind of source `[source]` configures (its `kind` key).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum SourceKind {
@@ -77,15 +102,101 @@ pub enum SourceKind {
     Synthetic,
 }
 
-/// `[source]`: the kind and one table per kind (only the chosen one is required).
+/// `[source]` as written in the file: the kind and one table per kind (only the chosen one is
+/// required; the others are ignored, except `[source.can]` beside a replay).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
-pub struct SourceConfig {
+pub struct SourceTable {
     pub kind: SourceKind,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub serial: Option<SerialConfig>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub can: Option<CanConfig>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub replay: Option<ReplayConfig>,
     pub synthetic: SyntheticConfig,
+}
+
+impl TryFrom<SourceTable> for SourceConfig {
+    type Error = ConfigError;
+
+    fn try_from(t: SourceTable) -> Result<Self, ConfigError> {
+        Ok(match t.kind {
+            SourceKind::Serial => {
+                SourceConfig::Serial(t.serial.ok_or_else(|| missing("source.serial", "serial"))?)
+            }
+            SourceKind::Can => {
+                SourceConfig::Can(t.can.ok_or_else(|| missing("source.can", "can"))?)
+            }
+            SourceKind::Replay => SourceConfig::Replay {
+                replay: t.replay.ok_or_else(|| missing("source.replay", "replay"))?,
+                can: t.can,
+            },
+            SourceKind::Synthetic => SourceConfig::Synthetic(t.synthetic),
+        })
+    }
+}
+
+impl From<SourceConfig> for SourceTable {
+    fn from(c: SourceConfig) -> Self {
+        let mut t = SourceTable {
+            kind: c.kind(),
+            ..SourceTable::default()
+        };
+        match c {
+            SourceConfig::Serial(s) => t.serial = Some(s),
+            SourceConfig::Can(c) => t.can = Some(c),
+            SourceConfig::Replay { replay, can } => {
+                t.replay = Some(replay);
+                t.can = can;
+            }
+            SourceConfig::Synthetic(s) => t.synthetic = s,
+        }
+        t
+    }
+}
+
+impl SourceConfig {
+    /// The `kind` key.
+    pub fn kind(&self) -> SourceKind {
+        match self {
+            SourceConfig::Serial(_) => SourceKind::Serial,
+            SourceConfig::Can(_) => SourceKind::Can,
+            SourceConfig::Replay { .. } => SourceKind::Replay,
+            SourceConfig::Synthetic(_) => SourceKind::Synthetic,
+        }
+    }
+
+    /// The CAN signal definition: the CAN source's, or the one beside a replay.
+    pub fn can(&self) -> Option<&CanConfig> {
+        match self {
+            SourceConfig::Can(c) => Some(c),
+            SourceConfig::Replay { can, .. } => can.as_ref(),
+            _ => None,
+        }
+    }
+
+    /// The replayed files' table, for a replay.
+    pub fn replay(&self) -> Option<&ReplayConfig> {
+        match self {
+            SourceConfig::Replay { replay, .. } => Some(replay),
+            _ => None,
+        }
+    }
+
+    /// Checks the chosen kind's table; errors name the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        match self {
+            SourceConfig::Serial(s) => s.validate(),
+            SourceConfig::Can(c) => c.validate(),
+            SourceConfig::Replay { replay, can } => {
+                replay.validate()?;
+                // The signal definition that decodes candump logs.
+                can.as_ref().map_or(Ok(()), CanConfig::validate)
+            }
+            SourceConfig::Synthetic(s) => s.validate(),
+        }
+    }
 }
 
 impl Config {
@@ -95,12 +206,25 @@ impl Config {
         ReplayOptions {
             sample_rate_hz: self
                 .source
-                .replay
-                .as_ref()
+                .replay()
                 .and_then(|r| r.sample_rate_hz)
                 .or(self.analysis.sample_rate_hz),
-            can: self.source.can.clone(),
+            can: self.source.can().cloned(),
             ..ReplayOptions::default()
+        }
+    }
+
+    /// The accelerometer source `[source]` configures, ready to build.
+    pub fn accel_source(&self) -> Box<dyn Source + Send + Sync> {
+        match &self.source {
+            SourceConfig::Serial(s) => Box::new(s.clone()),
+            SourceConfig::Can(c) => Box::new(c.clone()),
+            SourceConfig::Replay { replay, .. } => Box::new(ReplaySource {
+                files: replay.files.clone(),
+                speed: replay.speed,
+                opts: self.replay_options(),
+            }),
+            SourceConfig::Synthetic(s) => Box::new(s.clone()),
         }
     }
 
@@ -143,58 +267,7 @@ impl Config {
                 ),
             ));
         }
-        match self.source.kind {
-            SourceKind::Serial => self
-                .source
-                .serial
-                .as_ref()
-                .ok_or_else(|| missing("source.serial", "serial"))?
-                .validate()?,
-            SourceKind::Can => self
-                .source
-                .can
-                .as_ref()
-                .ok_or_else(|| missing("source.can", "can"))?
-                .validate()?,
-            SourceKind::Replay => {
-                let r = self
-                    .source
-                    .replay
-                    .as_ref()
-                    .ok_or_else(|| missing("source.replay", "replay"))?;
-                if r.files.is_empty() {
-                    return Err(ConfigError::new(
-                        "source.replay.files",
-                        "needs at least one file",
-                    ));
-                }
-                // The signal definition that decodes candump logs.
-                if let Some(can) = &self.source.can {
-                    can.validate()?;
-                }
-                if !(r.speed.is_finite() && r.speed >= 0.0) {
-                    return Err(ConfigError::new(
-                        "source.replay.speed",
-                        format!("must be ≥ 0 (0 = as fast as possible), got {}", r.speed),
-                    ));
-                }
-            }
-            SourceKind::Synthetic => {
-                let s = &self.source.synthetic;
-                if !(100.0..=10_000.0).contains(&s.sample_rate_hz) {
-                    return Err(ConfigError::new(
-                        "source.synthetic.sample_rate_hz",
-                        format!("must be 100–10000 Hz, got {}", s.sample_rate_hz),
-                    ));
-                }
-                if !(s.speed.is_finite() && s.speed >= 0.0) {
-                    return Err(ConfigError::new(
-                        "source.synthetic.speed",
-                        format!("must be ≥ 0 (0 = as fast as possible), got {}", s.speed),
-                    ));
-                }
-            }
-        }
+        self.source.validate()?;
         self.recorder.validate()?;
         self.live.validate()?;
         self.analysis.validate()
@@ -216,7 +289,7 @@ mod tests {
     fn empty_file_is_the_embedded_default() {
         let cfg = Config::from_toml("", Path::new("x.toml")).unwrap();
         assert_eq!(cfg, Config::default());
-        assert_eq!(cfg.source.kind, SourceKind::Synthetic);
+        assert_eq!(cfg.source.kind(), SourceKind::Synthetic);
         assert_eq!(cfg.analysis.stiffness_n_per_mm.len(), 10);
         assert_eq!(cfg.analysis.stiffness_n_per_mm[9], 32.0);
         assert_eq!(cfg.analysis.damping_ns_per_m, vec![1556.4]);

@@ -1,1 +1,1077 @@
-//! The daemon: sources → recorder, evaluator, live view (moved here from `commands::run`).
+//! The daemon: sources → one bounded queue → (recorder, segmenter → evaluators → results, live
+//! view). Its lifecycle is explicit:
+//!
+//! 1. [`Daemon::build`] checks and builds everything from the config before anything starts
+//!    (shared with `validate`, so a config that validates starts): the sources' pre-flight
+//!    checks (a replayed file opens, a serial device exists), the sample rate, the segments
+//!    file and the network, the evaluator.
+//! 2. [`Daemon::start`] opens the recorder, the results file and the live view, and spawns
+//!    every source on a [`DaemonContext`] (the clock, the shutdown, the event queue): a
+//!    [`Running`] daemon.
+//! 3. [`Running::run`] handles the sources' events in bursts until a shutdown is asked for
+//!    ([`Shutdown::request`], SIGTERM/SIGINT), the `duration` on the context's clock is
+//!    reached, or the accelerometer source ends.
+//! 4. [`Running::stop`] evaluates the open segment, finalises the recording and writes the
+//!    summary: a [`DaemonReport`], or the error that says what was lost.
+//!
+//! Every event goes through [`DaemonCore::handle`], a synchronous step with no timers of its
+//! own: the data time comes from the samples, host time only from the context's clock. Tests
+//! drive it with a [`crate::clock::ManualClock`] and an inline [`Recorder`] (no threads, no
+//! sleeping).
+//!
+//! systemd integration (`Type=notify`): `READY=1` once the accelerometer source reports its
+//! input open, `WATCHDOG=1` pings only while samples flow, `STOPPING=1` on shutdown.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Context;
+use sd_notify::NotifyState;
+use tokio::sync::mpsc;
+
+use crate::clock::{SharedClock, SystemClock};
+use crate::config::Config;
+use crate::evaluate::evaluator::{DriveSummary, Evaluator, RunningSnapshot, SegmentReport};
+use crate::evaluate::report;
+use crate::event::{DiagnosticKind, SourceEvent};
+use crate::live::LiveServer;
+use crate::network::Model;
+use crate::recording::{RecordError, Recorder, RecorderHandle, RecorderJoin, RecorderTask};
+use crate::recording::{RecorderStats, TaskOptions};
+use crate::sources::replay::{resolve_sample_rate_hz, RATE_TOLERANCE};
+use crate::sources::{Shutdown, Source, SourceContext, SourceError, SourceId, Tagged};
+
+/// Events taken from the source queue at once, at most.
+const BURST_MAX: usize = 512;
+
+/// Events the sources' queue holds.
+const QUEUE_EVENTS: usize = 4096;
+
+/// The accelerometer source's id: the first of the daemon's sources. Its end ends the run.
+pub const ACCEL_SOURCE: SourceId = SourceId(0);
+
+/// What every part of a running daemon shares: the host clock (file names, host stamps,
+/// the duration), the shutdown every source watches, and where the sources send.
+#[derive(Debug, Clone)]
+pub struct DaemonContext {
+    pub clock: SharedClock,
+    pub shutdown: Shutdown,
+}
+
+impl Default for DaemonContext {
+    fn default() -> Self {
+        DaemonContext {
+            clock: SystemClock::shared(),
+            shutdown: Shutdown::new(),
+        }
+    }
+}
+
+/// How `run` was asked to run, beyond the config.
+#[derive(Debug, Clone, Default)]
+pub struct DaemonOptions {
+    /// The config file's text, stored in every recording's metadata.
+    pub config_text: String,
+    /// Stop after this long on the context's clock, s.
+    pub duration_s: Option<f64>,
+    /// Evaluate at `analysis.sample_rate_hz` even where the source says otherwise.
+    pub force_sample_rate: bool,
+}
+
+/// A daemon built from its config, not yet started.
+pub struct Daemon {
+    cfg: Config,
+    opts: DaemonOptions,
+    eval: Evaluator,
+    sources: Vec<Box<dyn Source + Send + Sync>>,
+}
+
+/// The sample rate the evaluator is built for: the source's (configured for live DAQs and the
+/// synthetic road, measured for replayed files). A given `analysis.sample_rate_hz` /
+/// `--sample-rate-hz` must agree with it within 1 % unless `force`.
+pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
+    let given = cfg.analysis.sample_rate_hz;
+    if let Some(r) = cfg.source.replay() {
+        let opts = cfg.replay_options();
+        let given = r.sample_rate_hz.or(given);
+        return Ok(resolve_sample_rate_hz(&r.files[0], &opts, given, force)?);
+    }
+    let source = cfg.accel_source();
+    let source_fs = source
+        .sample_rate_hz()
+        .context("the source has no sample rate")?;
+    let what = format!("source.{}.sample_rate_hz", source.kind());
+    match given {
+        Some(g) if (g - source_fs).abs() > RATE_TOLERANCE * source_fs => {
+            let msg = format!(
+                "the given sample rate {g} Hz (--sample-rate-hz / analysis.sample_rate_hz) \
+                 contradicts {what} = {source_fs} Hz"
+            );
+            anyhow::ensure!(
+                force,
+                "{msg}; add --force-sample-rate to evaluate at {g} Hz"
+            );
+            tracing::warn!("{msg}; evaluating at {g} Hz as forced");
+            Ok(g)
+        }
+        Some(g) => Ok(g),
+        None => Ok(source_fs),
+    }
+}
+
+/// Everything `run` checks and builds before its sources start (shared with `validate`):
+/// every source's pre-flight check, the sample rate, the segments file and the model, the
+/// evaluator. Returns the evaluator and warnings (a serial device that is not there yet).
+pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluator, Vec<String>)> {
+    let source = cfg.accel_source();
+    let warnings = source
+        .preflight()
+        .map_err(|e| anyhow::anyhow!(e))
+        .with_context(|| format!("the {} source", source.kind()))?;
+    let fs = model_sample_rate_hz(cfg, force_sample_rate)?;
+    let specs = match &cfg.analysis.segments_file {
+        Some(p) => Some(
+            crate::evaluate::segment::read_segments_file(p).context("analysis.segments_file")?,
+        ),
+        None => None,
+    };
+    let model = load_model(cfg).context("analysis.model")?;
+    let eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
+    Ok((eval, warnings))
+}
+
+fn load_model(cfg: &Config) -> anyhow::Result<Option<Model>> {
+    cfg.analysis
+        .model
+        .as_deref()
+        .map(|p| {
+            crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))
+        })
+        .transpose()
+}
+
+impl Daemon {
+    /// Check and build everything from `cfg` (see [`startup`]); warnings are logged.
+    pub fn build(cfg: Config, opts: DaemonOptions) -> anyhow::Result<Daemon> {
+        let (eval, warnings) = startup(&cfg, opts.force_sample_rate)?;
+        for w in warnings {
+            tracing::warn!("{w}");
+        }
+        let sources = vec![cfg.accel_source()];
+        Ok(Daemon {
+            cfg,
+            opts,
+            eval,
+            sources,
+        })
+    }
+
+    /// The recording's metadata: vehicle, sensor, config text, version, source, rate.
+    fn metadata(&self) -> BTreeMap<String, String> {
+        let mut metadata = BTreeMap::new();
+        metadata.insert("vehicle".to_string(), self.cfg.vehicle.name.clone());
+        metadata.insert(
+            "sensor_position".to_string(),
+            self.cfg.vehicle.sensor_position.clone(),
+        );
+        metadata.insert("config".to_string(), self.opts.config_text.clone());
+        metadata.insert(
+            "software_version".to_string(),
+            format!("springride {}", env!("CARGO_PKG_VERSION")),
+        );
+        metadata.insert(
+            "source_kind".to_string(),
+            self.sources[0].kind().to_string(),
+        );
+        metadata.insert(
+            "sample_rate_hz".to_string(),
+            format!("{}", self.eval.sample_rate_hz()),
+        );
+        metadata
+    }
+
+    /// Open the recorder, the results file and the live view; spawn every source.
+    pub fn start(self, ctx: DaemonContext) -> anyhow::Result<Running> {
+        let metadata = self.metadata();
+        let Daemon {
+            cfg,
+            opts,
+            eval,
+            sources,
+        } = self;
+        let recorder_opts = TaskOptions {
+            clock: ctx.clock.clone(),
+            ..TaskOptions::default()
+        };
+        let (recorder, recorder_join) =
+            RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
+                .context("opening the recorder")?;
+        let live = match &cfg.live.bind {
+            Some(_) => {
+                let l = LiveServer::start(&cfg.live).context("starting the live view")?;
+                tracing::info!(
+                    addr = %l.local_addr(),
+                    "live view: open ws://{} in Foxglove",
+                    l.local_addr()
+                );
+                Some(l)
+            }
+            None => None,
+        };
+        let lossless = sources[0].lossless();
+        let core = DaemonCore::new(&cfg, eval, ctx.clock.clone(), recorder, live, lossless);
+
+        let (tx, rx) = mpsc::channel::<Tagged>(QUEUE_EVENTS);
+        let base = SourceContext::new(tx, ctx.shutdown.clone(), ctx.clock.clone());
+        let mut tasks = tokio::task::JoinSet::new();
+        let mut kinds = Vec::with_capacity(sources.len());
+        for (i, source) in sources.iter().enumerate() {
+            let id = SourceId(i as u16);
+            let task = source.build(base.for_source(id));
+            kinds.push(source.kind());
+            tasks.spawn(async move { (id, task.await) });
+        }
+        drop(base);
+        tracing::info!(
+            sources = ?kinds,
+            sample_rate_hz = core.eval.sample_rate_hz(),
+            variants = cfg.analysis.variants().len(),
+            output_dir = %cfg.recorder.output_dir.display(),
+            "springride running"
+        );
+        let deadline_mono_ns = opts
+            .duration_s
+            .map(|d| ctx.clock.mono_ns().saturating_add((d * 1e9).round() as u64));
+        Ok(Running {
+            core,
+            recorder_join,
+            rx,
+            tasks,
+            kinds,
+            ctx,
+            deadline_mono_ns,
+            accel_result: None,
+        })
+    }
+
+    /// Build, start, run until shutdown and stop: `springride run`.
+    pub async fn run(cfg: Config, opts: DaemonOptions) -> anyhow::Result<DaemonReport> {
+        let daemon = Daemon::build(cfg, opts)?;
+        let mut running = daemon.start(DaemonContext::default())?;
+        running.run().await?;
+        running.stop().await
+    }
+}
+
+/// Why [`Running::run`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// SIGTERM, SIGINT or [`Shutdown::request`].
+    Shutdown,
+    /// `duration` reached on the context's clock.
+    Duration,
+    /// The accelerometer source ended (a replay is done, or it failed).
+    SourceEnded,
+}
+
+/// A started daemon: its sources run, their events wait in the queue.
+pub struct Running {
+    core: DaemonCore<RecorderHandle>,
+    recorder_join: RecorderJoin,
+    rx: mpsc::Receiver<Tagged>,
+    tasks: tokio::task::JoinSet<(SourceId, Result<(), SourceError>)>,
+    kinds: Vec<&'static str>,
+    ctx: DaemonContext,
+    deadline_mono_ns: Option<u64>,
+    /// The accelerometer source's end, once it ended.
+    accel_result: Option<Result<(), SourceError>>,
+}
+
+impl Running {
+    /// Handle the sources' events until a shutdown, the duration, or the end of the
+    /// accelerometer source (then what it sent is drained first).
+    pub async fn run(&mut self) -> anyhow::Result<StopReason> {
+        let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .context("installing the SIGTERM handler")?;
+        let watchdog = sd_notify::watchdog_enabled();
+        let mut watchdog_tick =
+            tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
+        // Events are taken in bursts (a DAQ read, the synthetic source's 50 ms burst): one
+        // pass of the select per burst, not per sample.
+        let mut burst: Vec<Tagged> = Vec::with_capacity(BURST_MAX);
+        // Made once, not per pass of the select: a fresh timer entry and signal listener per
+        // burst cost more than the burst's samples.
+        let ctrl_c = tokio::signal::ctrl_c();
+        tokio::pin!(ctrl_c);
+        let shutdown = self.ctx.shutdown.clone();
+        let requested = shutdown.requested();
+        tokio::pin!(requested);
+        // The duration is kept on the context's clock; this timer only wakes the loop.
+        let deadline = self.deadline_mono_ns.map(|d| {
+            let left = d.saturating_sub(self.ctx.clock.mono_ns());
+            tokio::time::Instant::now() + Duration::from_nanos(left)
+        });
+        let deadline_sleep = sleep_until_opt(deadline);
+        tokio::pin!(deadline_sleep);
+        let reason = loop {
+            tokio::select! {
+                n = self.rx.recv_many(&mut burst, BURST_MAX) => {
+                    if n == 0 {
+                        break StopReason::SourceEnded;
+                    }
+                    for ev in burst.drain(..) {
+                        self.core.handle(ev);
+                    }
+                    if self.rx.is_empty() {
+                        self.core.burst_done();
+                    }
+                    if self.deadline_reached() {
+                        tracing::info!("duration reached: finishing");
+                        break StopReason::Duration;
+                    }
+                }
+                _ = watchdog_tick.tick(), if watchdog.is_some() => {
+                    if self.core.take_samples_since_ping() > 0 {
+                        notify(&[NotifyState::Watchdog]);
+                    }
+                }
+                _ = sigterm.recv() => { tracing::info!("SIGTERM: finishing"); break StopReason::Shutdown; }
+                _ = &mut ctrl_c => { tracing::info!("SIGINT: finishing"); break StopReason::Shutdown; }
+                _ = &mut requested => { tracing::info!("shutdown requested: finishing"); break StopReason::Shutdown; }
+                _ = &mut deadline_sleep => {
+                    if self.deadline_reached() {
+                        tracing::info!("duration reached: finishing");
+                        break StopReason::Duration;
+                    }
+                    // The context's clock is behind tokio's: look again in a while.
+                    deadline_sleep.set(sleep_until_opt(Some(tokio::time::Instant::now() + Duration::from_millis(100))));
+                }
+                Some(done) = self.tasks.join_next(), if self.accel_result.is_none() => {
+                    if let Some(reason) = self.source_ended(done) {
+                        break reason;
+                    }
+                }
+            }
+        };
+        Ok(reason)
+    }
+
+    fn deadline_reached(&self) -> bool {
+        self.deadline_mono_ns
+            .is_some_and(|d| self.ctx.clock.mono_ns() >= d)
+    }
+
+    /// A source task ended. The accelerometer's end ends the run once its events are
+    /// drained (the queue closes when every sender is gone, or is drained here); another
+    /// source's end is logged and recording goes on.
+    fn source_ended(
+        &mut self,
+        done: Result<(SourceId, Result<(), SourceError>), tokio::task::JoinError>,
+    ) -> Option<StopReason> {
+        let (id, result) = match done {
+            Ok(d) => d,
+            Err(e) => (ACCEL_SOURCE, Err(format!("source task: {e}").into())),
+        };
+        let kind = self.kinds.get(id.0 as usize).copied().unwrap_or("?");
+        if id != ACCEL_SOURCE {
+            match result {
+                Ok(()) => tracing::info!(source = kind, "source ended"),
+                Err(e) => tracing::error!(source = kind, "source failed: {e}; recording goes on"),
+            }
+            return None;
+        }
+        self.accel_result = Some(result);
+        // Other sources stop with the accelerometer; what is queued is still handled.
+        self.ctx.shutdown.request();
+        self.tasks.abort_all();
+        while let Ok(ev) = self.rx.try_recv() {
+            self.core.handle(ev);
+        }
+        Some(StopReason::SourceEnded)
+    }
+
+    /// Stop every source, evaluate the open segment, finalise the recording, write the summary.
+    pub async fn stop(mut self) -> anyhow::Result<DaemonReport> {
+        notify(&[NotifyState::Stopping]);
+        self.ctx.shutdown.request();
+        drop(self.rx);
+        self.tasks.abort_all();
+        let (stopped, summary, recorder) = self.core.stop();
+        drop(recorder);
+        let (files, stats, finish_err) = self.recorder_join.finish_with_stats().await;
+        let report = DaemonReport {
+            files,
+            stats,
+            samples: stopped.samples,
+            summary,
+        };
+        log_stopped(&report, &stopped, finish_err.is_none());
+        if let Some(Err(e)) = self.accel_result {
+            return Err(anyhow::anyhow!(e).context("source failed"));
+        }
+        outcome(&report, finish_err, &stopped)?;
+        Ok(report)
+    }
+}
+
+/// What a stopped daemon did.
+#[derive(Debug)]
+pub struct DaemonReport {
+    /// The recording's files, in order.
+    pub files: Vec<PathBuf>,
+    pub stats: RecorderStats,
+    /// Samples received.
+    pub samples: u64,
+    pub summary: DriveSummary,
+}
+
+fn log_stopped(report: &DaemonReport, stopped: &Stopped, finalised: bool) {
+    let stats = &report.stats;
+    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
+    if lost == 0 && finalised {
+        for f in &report.files {
+            tracing::info!(file = %f.display(), "recording finalised");
+        }
+    } else {
+        tracing::error!(
+            samples_not_written = stats.samples_not_written,
+            events_not_written = stats.events_not_written,
+            queue_drops = stats.queue_drops,
+            write_errors = stats.write_errors,
+            files = ?report.files,
+            "recording INCOMPLETE: data was lost (every file stays readable up to its last complete chunk)"
+        );
+    }
+    tracing::info!(
+        samples = report.samples,
+        queue_drops = stopped.queue_drops,
+        live_queue_drops = stopped.live_drops,
+        segments = report.summary.segments,
+        "springride stopped"
+    );
+}
+
+/// The run's error, if any: data not written, the last file not finalised, results lost.
+fn outcome(
+    report: &DaemonReport,
+    finish_err: Option<RecordError>,
+    stopped: &Stopped,
+) -> anyhow::Result<()> {
+    let stats = &report.stats;
+    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
+    // One error that says both what was lost and, if it also failed, why the last file could
+    // not be finalised: which of the two shows up first depends on when the disk filled.
+    // Events dropped because the recorder's queue was full never reached the file either.
+    let incomplete = (lost > 0 || stats.write_errors > 0).then(|| {
+        format!(
+            "recording incomplete: {} samples and {} other events were not written ({} write errors, {} dropped with the recorder's queue full); see the log",
+            stats.samples_not_written,
+            stats.events_not_written,
+            stats.write_errors,
+            stats.queue_drops
+        )
+    });
+    if let Some(e) = finish_err {
+        let what = match &incomplete {
+            Some(lost) => format!("{lost}; finalising the recording"),
+            None => "finalising the recording".to_string(),
+        };
+        return Err(anyhow::Error::new(e).context(what));
+    }
+    if let Some(lost) = incomplete {
+        anyhow::bail!(lost);
+    }
+    if stopped.results_lost > 0 || !stopped.summary_written {
+        anyhow::bail!(
+            "{} result lines could not be written to {}{}",
+            stopped.results_lost,
+            stopped.results_path.display(),
+            if stopped.summary_written {
+                ""
+            } else {
+                "; the summary file was not written"
+            }
+        );
+    }
+    Ok(())
+}
+
+/// Where the daemon's records go: the recorder's queue in front of its writer thread
+/// ([`RecorderHandle`], the daemon's), or a [`Recorder`] written inline (tests: every write
+/// and timer decision happens in the caller's step, in order).
+pub trait RecordPort {
+    /// Record an event; `lossless`: wait for room rather than drop.
+    fn event(&mut self, ev: SourceEvent, lossless: bool);
+    /// A segment's result row (JSON) at data time `time_ns`.
+    fn result(&mut self, time_ns: i64, json: String);
+    /// A `/live/metrics` message at data time `time_ns`.
+    fn metrics(&mut self, time_ns: i64, json: String);
+    /// Events dropped so far with the queue full.
+    fn drops(&self) -> u64;
+}
+
+impl RecordPort for RecorderHandle {
+    fn event(&mut self, ev: SourceEvent, lossless: bool) {
+        if lossless {
+            self.send_event_blocking(ev);
+        } else {
+            self.send_event(ev);
+        }
+    }
+
+    fn result(&mut self, time_ns: i64, json: String) {
+        self.send_result(time_ns, json);
+    }
+
+    fn metrics(&mut self, time_ns: i64, json: String) {
+        self.send_metrics(time_ns, json);
+    }
+
+    fn drops(&self) -> u64 {
+        RecorderHandle::drops(self)
+    }
+}
+
+/// Inline: a write error is counted in the recorder's stats (as on its thread).
+impl RecordPort for Recorder {
+    fn event(&mut self, ev: SourceEvent, _lossless: bool) {
+        let _ = self.write_event(&ev);
+    }
+
+    fn result(&mut self, time_ns: i64, json: String) {
+        let _ = self.write_result(time_ns, &json);
+    }
+
+    fn metrics(&mut self, time_ns: i64, json: String) {
+        let _ = self.write_metrics(time_ns, &json);
+    }
+
+    fn drops(&self) -> u64 {
+        0
+    }
+}
+
+/// The daemon's synchronous step: each event to the live view, the evaluator and the
+/// recorder; closed segments to the results; metrics on schedule. No timers, no I/O waits
+/// beyond the recorder port's.
+pub struct DaemonCore<R: RecordPort> {
+    eval: Evaluator,
+    data_clock: DataClock,
+    recorder: R,
+    live: Option<LiveServer>,
+    results: ResultsFile,
+    lossless: bool,
+    ready: bool,
+    samples: u64,
+    samples_since_ping: u64,
+}
+
+/// What [`DaemonCore::stop`] counted.
+#[derive(Debug)]
+pub struct Stopped {
+    pub samples: u64,
+    pub queue_drops: u64,
+    pub live_drops: u64,
+    pub results_path: PathBuf,
+    /// Result lines that could not be written.
+    pub results_lost: u64,
+    pub summary_written: bool,
+}
+
+impl<R: RecordPort> DaemonCore<R> {
+    /// A core for `cfg` with its evaluator built; the results file is named from `clock`'s
+    /// wall time (`<vehicle>_<UTC>_results.jsonl` in the recording directory).
+    pub fn new(
+        cfg: &Config,
+        mut eval: Evaluator,
+        clock: SharedClock,
+        recorder: R,
+        live: Option<LiveServer>,
+        lossless: bool,
+    ) -> Self {
+        eval.begin_input(&cfg.vehicle.name);
+        let started = chrono::DateTime::from_timestamp_nanos(clock.wall_ns());
+        let results_path = cfg.recorder.output_dir.join(format!(
+            "{}_{}_results.jsonl",
+            cfg.vehicle.name,
+            started.format("%Y%m%dT%H%M%SZ")
+        ));
+        DaemonCore {
+            eval,
+            data_clock: DataClock::new(cfg.live.metrics_interval_s, clock),
+            recorder,
+            live,
+            results: ResultsFile::new(&results_path),
+            lossless,
+            ready: false,
+            samples: 0,
+            samples_since_ping: 0,
+        }
+    }
+
+    /// The results file (JSON Lines, one line per segment).
+    pub fn results_path(&self) -> &Path {
+        &self.results.path
+    }
+
+    /// Handle one event from a source.
+    pub fn handle(&mut self, tagged: Tagged) {
+        let Tagged { source, event: ev } = tagged;
+        match &ev {
+            SourceEvent::Sample(s) => {
+                self.samples += 1;
+                self.samples_since_ping += 1;
+                self.data_clock.sample(s.host_time_ns);
+                if let Some(l) = self.live.as_mut() {
+                    l.sample(s);
+                }
+            }
+            SourceEvent::Diagnostic(d) => {
+                if matches!(d.kind, DiagnosticKind::Connected)
+                    && !self.ready
+                    && source == ACCEL_SOURCE
+                {
+                    self.ready = true;
+                    notify(&[NotifyState::Ready, NotifyState::Status("recording")]);
+                    tracing::info!("input open: {}", d.detail);
+                } else {
+                    tracing::warn!(source = source.0, kind = d.kind.name(), "{}", d.detail);
+                }
+                if let Some(l) = self.live.as_mut() {
+                    l.diagnostic(d, self.data_clock.now_ns());
+                }
+            }
+            SourceEvent::Marker(m) => {
+                tracing::info!(label = %m.label, "segment marker");
+                if let Some(l) = self.live.as_mut() {
+                    l.marker(m, self.data_clock.now_ns());
+                }
+            }
+        }
+        if let Some(seg) = self.eval.push_event(&ev) {
+            let t = self.data_clock.now_ns();
+            publish(
+                &seg,
+                t,
+                &mut self.recorder,
+                self.live.as_mut(),
+                &mut self.results,
+            );
+        }
+        if self.data_clock.metrics_due() {
+            let snap = self.eval.snapshot();
+            let json = metrics_json(
+                &snap,
+                &self.data_clock,
+                self.recorder.drops(),
+                self.live.as_ref(),
+            );
+            let t = self.data_clock.now_ns();
+            if let Some(l) = self.live.as_mut() {
+                l.metrics(&json, t);
+            }
+            self.recorder.metrics(t as i64, json);
+        }
+        self.recorder.event(ev, self.lossless);
+    }
+
+    /// The sources' burst is handled: hand the batched samples to the live view.
+    pub fn burst_done(&mut self) {
+        if let Some(l) = self.live.as_mut() {
+            l.flush();
+        }
+    }
+
+    /// Samples since the last call (the systemd watchdog pings only while samples flow).
+    pub fn take_samples_since_ping(&mut self) -> u64 {
+        std::mem::take(&mut self.samples_since_ping)
+    }
+
+    /// The recorder port (tests read the inline recorder's files).
+    pub fn recorder(&mut self) -> &mut R {
+        &mut self.recorder
+    }
+
+    /// Evaluate the open segment, stop the live view, write the summary next to the results;
+    /// the recorder port is handed back (to be finalised).
+    pub fn stop(mut self) -> (Stopped, DriveSummary, R) {
+        let (last, summary) = self.eval.finish();
+        if let Some(seg) = last {
+            let t = self.data_clock.now_ns();
+            publish(
+                &seg,
+                t,
+                &mut self.recorder,
+                self.live.as_mut(),
+                &mut self.results,
+            );
+        }
+        let live_drops = self.live.as_ref().map_or(0, |l| l.drops());
+        if let Some(l) = self.live.take() {
+            l.stop();
+        }
+        let summary_path = self.results.path.with_extension("summary.json");
+        let summary_written = match write_atomically(
+            &summary_path,
+            serde_json::to_string_pretty(&summary)
+                .unwrap_or_default()
+                .as_bytes(),
+        ) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::error!("writing {}: {e}", summary_path.display());
+                false
+            }
+        };
+        let stopped = Stopped {
+            samples: self.samples,
+            queue_drops: self.recorder.drops(),
+            live_drops,
+            results_path: self.results.path.clone(),
+            results_lost: self.results.lost,
+            summary_written,
+        };
+        (stopped, summary, self.recorder)
+    }
+}
+
+/// Send a segment's results (at the data time) to the recording, the live view and the
+/// JSON Lines file, and log it.
+fn publish<R: RecordPort>(
+    seg: &SegmentReport,
+    time_ns: u64,
+    recorder: &mut R,
+    live: Option<&mut LiveServer>,
+    results: &mut ResultsFile,
+) {
+    let json = report::segment_json(seg);
+    if let Some(l) = live {
+        l.result(&json, time_ns);
+    }
+    results.append(&json);
+    recorder.result(time_ns as i64, json);
+    let nominal = seg.variants.iter().min_by(|a, b| {
+        (a.stiffness_n_per_mm - 20.0)
+            .abs()
+            .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
+    });
+    match nominal {
+        Some(v) => tracing::info!(
+            segment = seg.segment,
+            label = %seg.label,
+            samples = seg.samples,
+            gaps = seg.gaps,
+            stiffness_n_per_mm = v.stiffness_n_per_mm,
+            aw_mps2 = v.aw_mps2,
+            blocks_to_failure = v.blocks_to_failure,
+            "segment evaluated"
+        ),
+        None => tracing::info!(
+            segment = seg.segment,
+            samples = seg.samples,
+            quality = ?seg.quality,
+            "segment not evaluated"
+        ),
+    }
+}
+
+fn notify(state: &[NotifyState]) {
+    if let Err(e) = sd_notify::notify(state) {
+        tracing::debug!("sd_notify: {e}");
+    }
+}
+
+/// Write `bytes` to `path` whole or not at all: a temporary file in the same directory,
+/// `fsync`, then `rename` over `path`. A failure leaves no partial file.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let r = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}
+
+/// The run's data clock: the latest sample's data time (`host_time_ns`, ns since the Unix
+/// epoch), which stamps diagnostics, markers, results and metrics; and the metrics schedule.
+struct DataClock {
+    /// Host clock, for the time before the first sample.
+    host: SharedClock,
+    first_ns: Option<i64>,
+    last_ns: Option<i64>,
+    interval_ns: i64,
+    next_metrics_ns: Option<i64>,
+}
+
+impl DataClock {
+    fn new(interval_s: f64, host: SharedClock) -> Self {
+        DataClock {
+            host,
+            first_ns: None,
+            last_ns: None,
+            interval_ns: (interval_s * 1e9).round().max(1.0) as i64,
+            next_metrics_ns: None,
+        }
+    }
+
+    fn sample(&mut self, host_time_ns: i64) {
+        self.first_ns.get_or_insert(host_time_ns);
+        self.last_ns = Some(host_time_ns);
+    }
+
+    /// Data time now: the latest sample's, the wall clock before the first.
+    fn now_ns(&self) -> u64 {
+        self.last_ns.unwrap_or_else(|| self.host.wall_ns()).max(0) as u64
+    }
+
+    /// Data time since the first sample, s.
+    fn elapsed_s(&self) -> f64 {
+        match (self.first_ns, self.last_ns) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+            _ => 0.0,
+        }
+    }
+
+    /// True once per `interval` of data time (first at the first sample + interval).
+    fn metrics_due(&mut self) -> bool {
+        let Some(t) = self.last_ns else { return false };
+        let next = *self
+            .next_metrics_ns
+            .get_or_insert(t.saturating_add(self.interval_ns));
+        if t < next {
+            return false;
+        }
+        // Next slot after `t` (a data-time jump does not produce a burst of snapshots).
+        self.next_metrics_ns = Some(next + ((t - next) / self.interval_ns + 1) * self.interval_ns);
+        true
+    }
+}
+
+/// One `/live/metrics` message (`docs/foxglove/live-metrics.schema.json`).
+fn metrics_json(
+    snap: &RunningSnapshot,
+    clock: &DataClock,
+    recorder_drops: u64,
+    live: Option<&LiveServer>,
+) -> String {
+    #[derive(serde::Serialize)]
+    struct Metrics<'a> {
+        time_s: f64,
+        #[serde(flatten)]
+        snapshot: &'a RunningSnapshot,
+        live_queue_drops: u64,
+        recorder_queue_drops: u64,
+    }
+    serde_json::to_string(&Metrics {
+        time_s: clock.elapsed_s(),
+        snapshot: snap,
+        live_queue_drops: live.map_or(0, |l| l.drops()),
+        recorder_queue_drops: recorder_drops,
+    })
+    .expect("metrics serialise")
+}
+
+async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// The per-run JSON Lines results file; I/O errors are logged and counted, never fatal to
+/// recording. Lines are written whole: a line that fails (a full disk) is cut off again, so
+/// the file never ends in half a line.
+struct ResultsFile {
+    path: PathBuf,
+    /// Lines not written.
+    lost: u64,
+}
+
+impl ResultsFile {
+    fn new(path: &Path) -> Self {
+        ResultsFile {
+            path: path.to_path_buf(),
+            lost: 0,
+        }
+    }
+
+    fn append(&mut self, line: &str) {
+        let mut buf = Vec::with_capacity(line.len() + 1);
+        buf.extend_from_slice(line.as_bytes());
+        buf.push(b'\n');
+        let r = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.path)
+            .and_then(|mut f| {
+                let len = f.metadata()?.len();
+                f.write_all(&buf).inspect_err(|_| {
+                    // Take back a partial line.
+                    let _ = f.set_len(len);
+                })
+            });
+        if let Err(e) = r {
+            if self.lost == 0 {
+                tracing::error!("writing results to {}: {e}", self.path.display());
+            }
+            self.lost += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::{Clock, ManualClock};
+    use crate::config::SourceConfig;
+    use crate::event::Sample;
+    use crate::sources::synthetic::SyntheticSamples;
+    use std::sync::Arc;
+
+    /// 2026-01-01T00:00:00Z, ns.
+    const T0_NS: i64 = 1_767_225_600_000_000_000;
+
+    /// The daemon's step driven by a manual clock with an inline recorder: 1 kHz samples
+    /// stamped from the clock, which moves 1 ms per sample. Flushes come exactly every
+    /// `flush_interval_s` of clock time, files rotate every `max_file_duration_s` of log
+    /// time, segments close every `segment_s` of data time — no thread, no sleep, so every
+    /// count is exact.
+    #[test]
+    fn the_daemon_step_runs_on_the_manual_clock() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = Config::default();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        cfg.recorder.vehicle = "clocked".into();
+        cfg.vehicle.name = "clocked".into();
+        cfg.recorder.flush_interval_s = 1.0;
+        cfg.recorder.sync_interval_s = 5.0;
+        cfg.recorder.max_file_duration_s = 20.0;
+        cfg.analysis.segment_s = 10.0;
+        cfg.analysis.stiffness_n_per_mm = vec![20.0];
+        cfg.validate().unwrap();
+        let clock = ManualClock::new(1_000_000_000, T0_NS);
+        let (eval, warnings) = startup(&cfg, false).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        let recorder = Recorder::create_with(
+            &cfg.recorder,
+            &BTreeMap::new(),
+            Arc::new(|_: &Path| Ok(u64::MAX)),
+            clock.shared(),
+        )
+        .unwrap();
+        let mut core = DaemonCore::new(&cfg, eval, clock.shared(), recorder, None, false);
+        let results_path = core.results_path().to_path_buf();
+        assert!(
+            results_path.ends_with("clocked_20260101T000000Z_results.jsonl"),
+            "the results file is named from the clock: {}",
+            results_path.display()
+        );
+        let SourceConfig::Synthetic(synthetic) = &cfg.source else {
+            panic!("the default source is synthetic")
+        };
+        let mut road = SyntheticSamples::new(synthetic).unwrap();
+        let mut sample = |clock: &ManualClock| -> Tagged {
+            let mut s: Sample = road.next_sample();
+            s.host_time_ns = clock.wall_ns();
+            s.mono_time_ns = clock.mono_ns();
+            Tagged {
+                source: ACCEL_SOURCE,
+                event: SourceEvent::Sample(s),
+            }
+        };
+        let segments = |p: &Path| {
+            std::fs::read_to_string(p)
+                .map(|t| t.lines().count())
+                .unwrap_or(0)
+        };
+        // 0.999 s of clock time: no flush yet.
+        for _ in 0..999 {
+            core.handle(sample(&clock));
+            clock.advance_ns(1_000_000);
+        }
+        assert_eq!(core.recorder().stats().flushes, 0);
+        // The sample at 1.000 s: the first flush.
+        core.handle(sample(&clock));
+        clock.advance_ns(1_000_000);
+        assert_eq!(core.recorder().stats().flushes, 1);
+        // Up to 45 s: a flush per second, a segment per 10 s, a file per 20 s.
+        for _ in 1_000..45_000 {
+            core.handle(sample(&clock));
+            clock.advance_ns(1_000_000);
+        }
+        let stats = core.recorder().stats();
+        assert_eq!(stats.samples_written, 45_000);
+        assert!(
+            (43..=45).contains(&stats.flushes),
+            "a flush per second of clock time (rotations flush too): {}",
+            stats.flushes
+        );
+        assert_eq!(stats.files_opened, 3, "files for 0–20 s, 20–40 s, 40– s");
+        assert_eq!(segments(&results_path), 4, "segments 0–10, …, 30–40 s closed");
+        // The clock stops (a stalled source): no flush is due however often the recorder
+        // is asked.
+        let before = core.recorder().stats().flushes;
+        for _ in 0..100 {
+            core.recorder().tick().unwrap();
+        }
+        assert_eq!(core.recorder().stats().flushes, before);
+        clock.advance_ns(1_000_000_000);
+        core.recorder().tick().unwrap();
+        assert_eq!(core.recorder().stats().flushes, before + 1);
+
+        let (stopped, summary, recorder) = core.stop();
+        assert_eq!(stopped.samples, 45_000);
+        assert_eq!(summary.segments, 5, "the open 40–45 s segment is evaluated at stop");
+        assert_eq!(segments(&results_path), 5);
+        assert!(stopped.summary_written);
+        let files = recorder.finish().unwrap();
+        assert_eq!(files.len(), 3);
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "clocked_20260101T000000Z_000.mcap",
+                "clocked_20260101T000020Z_001.mcap",
+                "clocked_20260101T000040Z_002.mcap"
+            ]
+        );
+    }
+
+    /// Metrics every interval of data time: the first one interval after the first sample,
+    /// one per slot however the samples fall, and no burst after a jump in data time.
+    #[test]
+    fn metrics_are_due_once_per_interval_of_data_time() {
+        let mut c = DataClock::new(0.5, crate::clock::SystemClock::shared());
+        assert!(!c.metrics_due(), "nothing before the first sample");
+        let t0 = 1_767_225_600_000_000_000i64;
+        let mut due = Vec::new();
+        for ms in 0..2_000i64 {
+            c.sample(t0 + ms * 1_000_000);
+            if c.metrics_due() {
+                due.push(ms);
+            }
+        }
+        assert_eq!(due, vec![500, 1000, 1500]);
+        assert_eq!(c.now_ns(), (t0 + 1_999_000_000) as u64);
+        assert!((c.elapsed_s() - 1.999).abs() < 1e-12);
+        // A 10 s gap: one snapshot, then every 0.5 s again from there.
+        c.sample(t0 + 12_000_000_000);
+        assert!(c.metrics_due());
+        c.sample(t0 + 12_100_000_000);
+        assert!(!c.metrics_due());
+        c.sample(t0 + 12_500_000_000);
+        assert!(c.metrics_due());
+    }
+}

@@ -22,20 +22,22 @@ pub struct Args {
 }
 
 /// Run `springride validate`: the config parses and validates, and everything `run` checks at
-/// start-up holds (the files it names exist and parse; see [`crate::commands::run::startup`]).
+/// start-up holds (the files it names exist and parse; see [`crate::app::daemon::startup`]).
 /// A missing serial device is a warning (it may be plugged in later).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(&args.config)?;
-    let (_, warnings) = crate::commands::run::startup(&cfg, false)
+    let (_, warnings) = crate::app::daemon::startup(&cfg, false)
         .with_context(|| format!("{}: `run` would stop at start-up", args.config.display()))?;
     for w in &warnings {
         eprintln!("warning: {}: {w}", args.config.display());
     }
     println!(
-        "{}: valid ({:?} source, {} stiffness variants, recording into {})",
+        "{}: valid ({:?} source, {} variants ({} springs × {} dampers), recording into {})",
         args.config.display(),
-        cfg.source.kind,
+        cfg.source.kind(),
+        cfg.analysis.variants().len(),
         cfg.analysis.stiffness_n_per_mm.len(),
+        cfg.analysis.damping_ns_per_m.len(),
         cfg.recorder.output_dir.display()
     );
     Ok(())

@@ -1035,3 +1035,18 @@ pub async fn run(cfg: CanConfig, ctx: SourceContext) -> Result<(), CanError> {
         }
     }
 }
+/// `[source.can]` as a daemon source: [`run`] on its own task.
+impl super::Source for CanConfig {
+    fn kind(&self) -> &'static str {
+        "can"
+    }
+
+    fn sample_rate_hz(&self) -> Option<f64> {
+        Some(self.sample_rate_hz)
+    }
+
+    fn build(&self, ctx: SourceContext) -> super::SourceTask {
+        let cfg = self.clone();
+        Box::pin(async move { run(cfg, ctx).await.map_err(Into::into) })
+    }
+}

@@ -8,6 +8,10 @@
 //! Live sources are async tasks that send events into a bounded channel; replay readers are
 //! plain synchronous iterators (so `analyze` runs at full speed without tokio), wrapped by an
 //! async pacer for `run`.
+//!
+//! Every source's config type implements [`Source`]: `build(ctx)` returns the running task (as
+//! Vector's `SourceConfig::build(cx)`). The daemon runs several at once on one clock; each
+//! event arrives [`Tagged`] with the [`SourceId`] its context carries.
 
 pub mod can;
 pub mod candump;
@@ -16,6 +20,8 @@ pub mod replay;
 pub mod serial;
 pub mod synthetic;
 
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -69,26 +75,76 @@ impl Shutdown {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Stopped;
 
-/// What a running source is handed: where its events go, when to stop, and the clock it stamps
-/// host times with.
+/// Which of the daemon's sources an event came from: its index in the daemon's source list
+/// (0 is the accelerometer).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct SourceId(pub u16);
+
+/// An event and the source it came from (what the daemon's queue carries).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tagged {
+    pub source: SourceId,
+    pub event: SourceEvent,
+}
+
+/// The error a source ends with (its own typed error, boxed; the source is kept).
+pub type SourceError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// A running source: sends events until its input ends (`Ok`), it fails, or it is stopped
+/// (the receiver is gone or a shutdown is requested: `Ok`).
+pub type SourceTask = Pin<Box<dyn Future<Output = Result<(), SourceError>> + Send + 'static>>;
+
+/// A configured source. Each source's config type implements it in its own module; the daemon
+/// builds every configured source with a [`SourceContext`] of its own (one clock, one queue,
+/// one shutdown) and runs the tasks concurrently.
+pub trait Source {
+    /// The source's kind for logs and metadata: `serial`, `can`, `replay`, `synthetic`.
+    fn kind(&self) -> &'static str;
+    /// The sample rate the source is configured for, Hz (`None`: measured, as for a replay).
+    fn sample_rate_hz(&self) -> Option<f64> {
+        None
+    }
+    /// True when the source runs as fast as it can (a replay or synthesis at speed 0): the
+    /// daemon then waits for the recorder instead of dropping events.
+    fn lossless(&self) -> bool {
+        false
+    }
+    /// What to check before starting, beyond the config's own validation (a file opens, a
+    /// device exists): `Err` stops the daemon at start-up, the `Ok` strings are warnings.
+    fn preflight(&self) -> Result<Vec<String>, SourceError> {
+        Ok(Vec::new())
+    }
+    /// The running task.
+    fn build(&self, ctx: SourceContext) -> SourceTask;
+}
+
+/// What a running source is handed: where its events go (tagged with its id), when to stop,
+/// and the clock it stamps host times with.
 #[derive(Debug, Clone)]
 pub struct SourceContext {
-    pub tx: mpsc::Sender<SourceEvent>,
+    pub tx: mpsc::Sender<Tagged>,
+    pub id: SourceId,
     pub shutdown: Shutdown,
     pub clock: SharedClock,
 }
 
 impl SourceContext {
-    pub fn new(tx: mpsc::Sender<SourceEvent>, shutdown: Shutdown, clock: SharedClock) -> Self {
+    pub fn new(tx: mpsc::Sender<Tagged>, shutdown: Shutdown, clock: SharedClock) -> Self {
         SourceContext {
             tx,
+            id: SourceId::default(),
             shutdown,
             clock,
         }
     }
 
+    /// The same queue, shutdown and clock for the source `id`.
+    pub fn for_source(&self, id: SourceId) -> Self {
+        SourceContext { id, ..self.clone() }
+    }
+
     /// A context on the system clock with its own (never requested) shutdown.
-    pub fn system(tx: mpsc::Sender<SourceEvent>) -> Self {
+    pub fn system(tx: mpsc::Sender<Tagged>) -> Self {
         Self::new(tx, Shutdown::new(), SystemClock::shared())
     }
 
@@ -97,6 +153,10 @@ impl SourceContext {
         if self.shutdown.is_requested() {
             return Err(Stopped);
         }
+        let ev = Tagged {
+            source: self.id,
+            event: ev,
+        };
         // Room in the queue (the usual case): no waiting futures per sample.
         let ev = match self.tx.try_send(ev) {
             Ok(()) => return Ok(()),

@@ -551,6 +551,70 @@ pub async fn run(
     Ok(())
 }
 
+impl ReplayConfig {
+    /// Checks every field; errors name it as `source.replay.<field>`.
+    pub fn validate(&self) -> Result<(), crate::field_error::FieldError> {
+        use crate::field_error::FieldError;
+        if self.files.is_empty() {
+            return Err(FieldError::new(
+                "source.replay.files",
+                "needs at least one file",
+            ));
+        }
+        if !(self.speed.is_finite() && self.speed >= 0.0) {
+            return Err(FieldError::new(
+                "source.replay.speed",
+                format!("must be ≥ 0 (0 = as fast as possible), got {}", self.speed),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A replay as a daemon source: the files of `[source.replay]` with the options that open
+/// them (the CSV rate, the candump signal).
+#[derive(Debug, Clone)]
+pub struct ReplaySource {
+    pub files: Vec<PathBuf>,
+    pub speed: f64,
+    pub opts: ReplayOptions,
+}
+
+/// A replayed file that does not open or whose header does not parse.
+#[derive(Debug, thiserror::Error)]
+#[error("source.replay.files: {source}")]
+pub struct ReplayPreflightError {
+    #[source]
+    pub source: ReplayError,
+}
+
+impl super::Source for ReplaySource {
+    fn kind(&self) -> &'static str {
+        "replay"
+    }
+
+    fn lossless(&self) -> bool {
+        self.speed == 0.0
+    }
+
+    /// Every file opens and its header parses.
+    fn preflight(&self) -> Result<Vec<String>, super::SourceError> {
+        for f in &self.files {
+            open_file(f, &self.opts).map_err(|source| ReplayPreflightError { source })?;
+        }
+        Ok(Vec::new())
+    }
+
+    fn build(&self, ctx: SourceContext) -> super::SourceTask {
+        let (files, speed) = (self.files.clone(), self.speed);
+        let opts = ReplayOptions {
+            clock: ctx.clock.clone(),
+            ..self.opts.clone()
+        };
+        Box::pin(async move { run(files, opts, speed, ctx).await.map_err(Into::into) })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

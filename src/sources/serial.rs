@@ -457,6 +457,34 @@ pub async fn run(cfg: SerialConfig, ctx: SourceContext) -> Result<(), SerialErro
     }
 }
 
+/// `[source.serial]` as a daemon source: [`run`] on its own task.
+impl super::Source for SerialConfig {
+    fn kind(&self) -> &'static str {
+        "serial"
+    }
+
+    fn sample_rate_hz(&self) -> Option<f64> {
+        Some(self.sample_rate_hz)
+    }
+
+    /// A device that is not there yet is a warning: the source waits for it.
+    fn preflight(&self) -> Result<Vec<String>, super::SourceError> {
+        Ok(if self.device.exists() {
+            Vec::new()
+        } else {
+            vec![format!(
+                "source.serial.device {} does not exist (yet): the daemon will wait for it",
+                self.device.display()
+            )]
+        })
+    }
+
+    fn build(&self, ctx: SourceContext) -> super::SourceTask {
+        let cfg = self.clone();
+        Box::pin(async move { run(cfg, ctx).await.map_err(Into::into) })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -612,7 +640,8 @@ mod tests {
         drop(ctx);
         let mut evs = Vec::new();
         while let Some(e) = rx.recv().await {
-            evs.push(e);
+            assert_eq!(e.source, super::super::SourceId(0), "tagged with the context's id");
+            evs.push(e.event);
         }
         let seqs: Vec<u64> = evs
             .iter()

@@ -124,3 +124,42 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
         }
     }
 }
+impl SyntheticConfig {
+    /// Checks every field; errors name it as `source.synthetic.<field>`.
+    pub fn validate(&self) -> Result<(), crate::field_error::FieldError> {
+        use crate::field_error::FieldError;
+        if !(100.0..=10_000.0).contains(&self.sample_rate_hz) {
+            return Err(FieldError::new(
+                "source.synthetic.sample_rate_hz",
+                format!("must be 100–10000 Hz, got {}", self.sample_rate_hz),
+            ));
+        }
+        if !(self.speed.is_finite() && self.speed >= 0.0) {
+            return Err(FieldError::new(
+                "source.synthetic.speed",
+                format!("must be ≥ 0 (0 = as fast as possible), got {}", self.speed),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[source.synthetic]` as a daemon source: [`run`] on its own task.
+impl super::Source for SyntheticConfig {
+    fn kind(&self) -> &'static str {
+        "synthetic"
+    }
+
+    fn sample_rate_hz(&self) -> Option<f64> {
+        Some(self.sample_rate_hz)
+    }
+
+    fn lossless(&self) -> bool {
+        self.speed == 0.0
+    }
+
+    fn build(&self, ctx: SourceContext) -> super::SourceTask {
+        let cfg = self.clone();
+        Box::pin(async move { run(cfg, ctx).await.map_err(Into::into) })
+    }
+}
