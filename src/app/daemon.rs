@@ -168,6 +168,16 @@ impl Daemon {
         })
     }
 
+    /// Run `source` beside the configured ones (on the same clock, queue and shutdown); its
+    /// events arrive tagged with the returned id. Its end or failure is logged and recording
+    /// goes on; only the accelerometer's end ends the run. Samples are evaluated and
+    /// recorded from the accelerometer source only (another source's samples are counted
+    /// and reported, see [`Stopped::foreign_samples`]).
+    pub fn add_source(&mut self, source: Box<dyn Source + Send + Sync>) -> SourceId {
+        self.sources.push(source);
+        SourceId((self.sources.len() - 1) as u16)
+    }
+
     /// The recording's metadata: vehicle, sensor, config text, version, source, rate.
     fn metadata(&self) -> BTreeMap<String, String> {
         let mut metadata = BTreeMap::new();
@@ -483,6 +493,13 @@ fn outcome(
     if let Some(lost) = incomplete {
         anyhow::bail!(lost);
     }
+    if stopped.foreign_samples > 0 {
+        anyhow::bail!(
+            "{} samples came from a source other than the accelerometer and were neither \
+             evaluated nor recorded",
+            stopped.foreign_samples
+        );
+    }
     if stopped.results_lost > 0 || !stopped.summary_written {
         anyhow::bail!(
             "{} result lines could not be written to {}{}",
@@ -566,12 +583,16 @@ pub struct DaemonCore<R: RecordPort> {
     ready: bool,
     samples: u64,
     samples_since_ping: u64,
+    foreign_samples: u64,
 }
 
 /// What [`DaemonCore::stop`] counted.
 #[derive(Debug)]
 pub struct Stopped {
     pub samples: u64,
+    /// Samples that came from a source other than the accelerometer (neither evaluated nor
+    /// recorded; a run with any fails).
+    pub foreign_samples: u64,
     pub queue_drops: u64,
     pub live_drops: u64,
     pub results_path: PathBuf,
@@ -608,6 +629,7 @@ impl<R: RecordPort> DaemonCore<R> {
             ready: false,
             samples: 0,
             samples_since_ping: 0,
+            foreign_samples: 0,
         }
     }
 
@@ -620,6 +642,17 @@ impl<R: RecordPort> DaemonCore<R> {
     pub fn handle(&mut self, tagged: Tagged) {
         let Tagged { source, event: ev } = tagged;
         match &ev {
+            SourceEvent::Sample(_) if source != ACCEL_SOURCE => {
+                if self.foreign_samples == 0 {
+                    tracing::error!(
+                        source = source.0,
+                        "a sample from a source other than the accelerometer: not evaluated, \
+                         not recorded (counted in foreign_samples)"
+                    );
+                }
+                self.foreign_samples += 1;
+                return;
+            }
             SourceEvent::Sample(s) => {
                 self.samples += 1;
                 self.samples_since_ping += 1;
@@ -727,6 +760,7 @@ impl<R: RecordPort> DaemonCore<R> {
         };
         let stopped = Stopped {
             samples: self.samples,
+            foreign_samples: self.foreign_samples,
             queue_drops: self.recorder.drops(),
             live_drops,
             results_path: self.results.path.clone(),
@@ -939,6 +973,74 @@ mod tests {
 
     /// 2026-01-01T00:00:00Z, ns.
     const T0_NS: i64 = 1_767_225_600_000_000_000;
+
+    /// A source beside the accelerometer: one diagnostic, then a sample it should not send,
+    /// then it fails.
+    struct FailingAux;
+
+    impl Source for FailingAux {
+        fn kind(&self) -> &'static str {
+            "aux"
+        }
+
+        fn build(&self, ctx: SourceContext) -> crate::sources::SourceTask {
+            Box::pin(async move {
+                let d = crate::event::Diagnostic {
+                    mono_time_ns: ctx.mono_ns(),
+                    kind: DiagnosticKind::Connected,
+                    detail: "aux up".into(),
+                };
+                let _ = ctx.send(SourceEvent::Diagnostic(d)).await;
+                let _ = ctx
+                    .send(SourceEvent::Sample(Sample::vertical(0, None, 1.0)))
+                    .await;
+                Err("aux receiver lost".into())
+            })
+        }
+    }
+
+    /// Two sources on one queue: the replayed accelerometer and a source that fails. The
+    /// failure does not stop recording; every replayed sample is recorded and evaluated, the
+    /// second source's diagnostic is recorded, its sample is counted, and the run ends when the
+    /// replay does — with an error that names the foreign sample.
+    #[tokio::test]
+    async fn several_sources_run_on_one_queue_and_only_the_accelerometer_ends_the_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/residential.mcap");
+        let mut cfg = Config::from_toml(
+            &format!(
+                "[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+                 [analysis]\nsegment = \"whole\"\nstiffness_n_per_mm = [20.0]\n",
+                fixture.display().to_string()
+            ),
+            Path::new("two.toml"),
+        )
+        .unwrap();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        let mut daemon = Daemon::build(cfg, DaemonOptions::default()).unwrap();
+        assert_eq!(daemon.add_source(Box::new(FailingAux)), SourceId(1));
+        let mut running = daemon.start(DaemonContext::default()).unwrap();
+        assert_eq!(running.run().await.unwrap(), StopReason::SourceEnded);
+        let e = running.stop().await.unwrap_err().to_string();
+        assert!(e.contains("1 samples came from a source other than"), "{e}");
+        let files: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        assert_eq!(files.len(), 1);
+        let report = crate::recording::inspect_file(&files[0]).unwrap();
+        let count = |topic: &str| {
+            report
+                .channels
+                .iter()
+                .find(|c| c.topic == topic)
+                .map_or(0, |c| c.message_count)
+        };
+        assert_eq!(count("/accel/raw"), 60_000, "every replayed sample, none of aux's");
+        assert_eq!(count("/diagnostics"), 2, "the replay's and aux's Connected");
+        assert_eq!(count("/results"), 1, "the whole replay as one segment");
+    }
 
     /// The daemon's step driven by a manual clock with an inline recorder: 1 kHz samples
     /// stamped from the clock, which moves 1 ms per sample. Flushes come exactly every
