@@ -16,9 +16,17 @@
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
-    envelope, fatigue, iso2631, lanes, named, network, quarter_car, rainflow, road, stats,
-    strain_life, sweep, welch, Named,
+    envelope, fatigue, iso2631, lanes, named, quarter_car, rainflow, road, stats, strain_life,
+    sweep, welch, Named,
 };
+
+/// The core's [`springride_core::network`], and [`read_table`](network::read_table), which
+/// opens a training table file (the core only parses; the file is the shell's,
+/// [`model_file::read_table`]).
+pub mod network {
+    pub use crate::model_file::read_table;
+    pub use springride_core::network::*;
+}
 
 // Layer 0.
 pub mod clock;

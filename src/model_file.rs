@@ -1,10 +1,11 @@
-//! The network model's file: versioned JSON (`"format": "springride-ann/1"`) of the core's
-//! [`Model`] (its serde derives), checked by [`Model::validate`] after parsing.
+//! The network's files: the model, versioned JSON (`"format": "springride-ann/1"`) of the
+//! core's [`Model`] (its serde derives), checked by [`Model::validate`] after parsing; and the
+//! training table ([`read_table`], parsed by the core's sans-IO [`parse_table`]).
 
 use std::path::{Path, PathBuf};
 
 use springride_core::network::model::MODEL_FORMAT;
-use springride_core::network::{Model, NetworkError};
+use springride_core::network::{parse_table, Model, NetworkError, Table};
 
 /// Errors reading or writing a model file; each names the file.
 #[derive(Debug, thiserror::Error)]
@@ -98,4 +99,14 @@ pub fn save(model: &Model, path: impl AsRef<Path>) -> Result<(), ModelFileError>
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Reads a training table file (the paper's Table 2 shape or the long CSV `analyze` writes;
+/// [`parse_table`] says which rows it skips); errors name the file.
+pub fn read_table(path: &Path) -> Result<Table, NetworkError> {
+    let file = std::fs::File::open(path).map_err(|source| NetworkError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_table(std::io::BufReader::new(file), &path.display().to_string())
 }

@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use springride::quarter_car::{
     Hold, QuarterCar, QuarterCar2Dof, QuarterCar2DofParams, QuarterCarParams,
-    LIKELY_INTENDED_DAMPING_NS_PER_M, STANDARD_GRAVITY_MPS2,
+    LIKELY_INTENDED_DAMPING_NS_PER_M, PAPER_DAMPING_NS_PER_M, STANDARD_GRAVITY_MPS2,
 };
 
 #[derive(Clone, Copy, Debug)]
@@ -166,7 +166,8 @@ fn foh_harmonic_response_matches_continuous_transmissibility() {
 
 #[test]
 fn foh_20hz_matches_continuous_at_10khz_and_hold_corrected_reference_at_1khz() {
-    let p = QuarterCarParams::default();
+    // The paper's printed damper (ζ ≈ 2.9), given explicitly: the tolerances are for it.
+    let p = damped(PAPER_DAMPING_NS_PER_M);
     // At 10 kHz the triangle-hold attenuation sinc²(0.002) is 1.3e-5: continuous H within 0.1 %.
     let (d, _, a_s) = measure_1dof(&p, 20.0, 10_000.0, 10.0);
     let (hz, ha) = h_1dof(&p, 20.0);
@@ -279,10 +280,10 @@ fn zoh_is_exact_for_a_step_at_any_sample_foh_is_not() {
 
 #[test]
 fn preload_option_only_shifts_the_force() {
-    let with = QuarterCarParams::default();
+    let with = damped(PAPER_DAMPING_NS_PER_M);
     let without = QuarterCarParams {
         include_preload: false,
-        ..Default::default()
+        ..damped(PAPER_DAMPING_NS_PER_M)
     };
     let mut a = QuarterCar::new(&with, 1000.0).unwrap();
     let mut b = QuarterCar::new(&without, 1000.0).unwrap();

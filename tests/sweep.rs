@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use springride::fatigue::{FatigueParams, SpringFatigue};
 use springride::iso2631::{BandEvaluator, RideEvaluator, Weighting};
-use springride::quarter_car::{Hold, QuarterCar, QuarterCarParams};
+use springride::quarter_car::{Hold, QuarterCar, QuarterCarParams, PAPER_DAMPING_NS_PER_M};
 use springride::rainflow::ResidueMode;
 use springride::sweep::{SegmentVariant, Sweep, Travel, DEFAULT_TRAVEL_LIMIT_MM};
 
@@ -243,7 +243,12 @@ fn compare(
 fn variants(ks: &[f64], f: impl Fn(&mut QuarterCarParams)) -> Vec<QuarterCarParams> {
     ks.iter()
         .map(|&k| {
-            let mut p = QuarterCarParams::with_stiffness(k);
+            // The paper's printed damper unless `f` sets another (these tests predate the
+            // corrected default and keep their cases).
+            let mut p = QuarterCarParams {
+                damping_ns_per_m: PAPER_DAMPING_NS_PER_M,
+                ..QuarterCarParams::with_stiffness(k)
+            };
             f(&mut p);
             p
         })

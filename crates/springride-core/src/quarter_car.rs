@@ -32,14 +32,18 @@ pub const MIN_SAMPLE_RATE_HZ: f64 = 100.0;
 /// Highest accepted sample rate, Hz.
 pub const MAX_SAMPLE_RATE_HZ: f64 = 10_000.0;
 
-/// Damper value of the paper (Sec. 2.2, after its ref. \[12\]), N·s/m.
+/// Damper value printed in the paper (Sec. 2.2, after its ref. \[12\]), N·s/m.
 ///
 /// With m = 350 kg and k = 20 N/mm it gives ζ = c / (2√(km)) ≈ 2.94, a heavily overdamped
-/// suspension; [`LIKELY_INTENDED_DAMPING_NS_PER_M`] (ζ ≈ 0.29) is the probable intended value
-/// (a decimal slip). The paper's value is kept as the default.
+/// suspension: a decimal slip for [`DAMPING_NS_PER_M`] (ζ ≈ 0.29), the default. Kept for
+/// reproducing the paper as printed (`--damping-ns-per-m 15564`).
 pub const PAPER_DAMPING_NS_PER_M: f64 = 15_564.0;
-/// The probable intended damper value, N·s/m (ζ ≈ 0.29 at 20 N/mm, 350 kg).
-pub const LIKELY_INTENDED_DAMPING_NS_PER_M: f64 = 1_556.4;
+/// The default damper, N·s/m: the paper's printed [`PAPER_DAMPING_NS_PER_M`] with its decimal
+/// slip corrected (ζ ≈ 0.29 at 20 N/mm, 350 kg). The one default of the core's
+/// [`QuarterCarParams`] and the shell's `analysis.damping_ns_per_m`.
+pub const DAMPING_NS_PER_M: f64 = 1_556.4;
+/// The probable intended damper value, N·s/m: [`DAMPING_NS_PER_M`] under its old name.
+pub const LIKELY_INTENDED_DAMPING_NS_PER_M: f64 = DAMPING_NS_PER_M;
 
 /// How the input is held between samples for the exact discretisation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -131,13 +135,15 @@ fn discretise(
 ///
 /// Model (relative coordinate `z = x_s − x_u`): `m z̈ + c ż + k z = −m a_u`, with `a_u` the
 /// wheel (lower-arm) acceleration. Defaults are the paper's (Sec. 2.2): m = 350 kg,
-/// c = 15,564 N·s/m, k = 20 N/mm, motion ratio 1, preload included, FOH.
+/// k = 20 N/mm, motion ratio 1, preload included, FOH; the damper is [`DAMPING_NS_PER_M`] =
+/// 1,556.4 N·s/m (the paper prints 15,564, [`PAPER_DAMPING_NS_PER_M`], a decimal slip).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct QuarterCarParams {
     /// Sprung (body) mass carried by this corner, kg.
     pub sprung_mass_kg: f64,
-    /// Damper coefficient at the wheel, N·s/m. See [`PAPER_DAMPING_NS_PER_M`].
+    /// Damper coefficient at the wheel, N·s/m. Default [`DAMPING_NS_PER_M`]; see
+    /// [`PAPER_DAMPING_NS_PER_M`].
     pub damping_ns_per_m: f64,
     /// Spring rate at the wheel, N/mm.
     pub stiffness_n_per_mm: f64,
@@ -155,7 +161,7 @@ impl Default for QuarterCarParams {
     fn default() -> Self {
         QuarterCarParams {
             sprung_mass_kg: 350.0,
-            damping_ns_per_m: PAPER_DAMPING_NS_PER_M,
+            damping_ns_per_m: DAMPING_NS_PER_M,
             stiffness_n_per_mm: 20.0,
             motion_ratio: 1.0,
             include_preload: true,
@@ -449,13 +455,13 @@ pub struct QuarterCar2DofParams {
 
 impl Default for QuarterCar2DofParams {
     /// A sensible passenger-car corner: 350 kg sprung, 40 kg unsprung, 20 N/mm,
-    /// 1,556.4 N·s/m (the likely intended paper damper, ζ ≈ 0.29), tyre 200 kN/m, no tyre damping.
+    /// [`DAMPING_NS_PER_M`] = 1,556.4 N·s/m (ζ ≈ 0.29), tyre 200 kN/m, no tyre damping.
     fn default() -> Self {
         QuarterCar2DofParams {
             sprung_mass_kg: 350.0,
             unsprung_mass_kg: 40.0,
             stiffness_n_per_mm: 20.0,
-            damping_ns_per_m: LIKELY_INTENDED_DAMPING_NS_PER_M,
+            damping_ns_per_m: DAMPING_NS_PER_M,
             tyre_stiffness_n_per_m: 200_000.0,
             tyre_damping_ns_per_m: 0.0,
         }
@@ -644,14 +650,16 @@ mod tests {
 
     #[test]
     fn paper_defaults_give_expected_frequency_and_damping() {
-        let p = QuarterCarParams::default();
+        let p = QuarterCarParams {
+            damping_ns_per_m: PAPER_DAMPING_NS_PER_M,
+            ..QuarterCarParams::default()
+        };
         // f_n = sqrt(20000/350)/2pi = 1.2031 Hz; zeta = 15564 / (2 sqrt(7e6)) = 2.9413
         assert!((p.natural_frequency_hz() - 1.203_095).abs() < 1e-5);
         assert!((p.damping_ratio() - 2.941_3).abs() < 1e-3);
-        let q = QuarterCarParams {
-            damping_ns_per_m: LIKELY_INTENDED_DAMPING_NS_PER_M,
-            ..p
-        };
+        // The default: 1556.4 / (2 sqrt(7e6)) = 0.29413.
+        let q = QuarterCarParams::default();
+        assert_eq!(q.damping_ns_per_m, DAMPING_NS_PER_M);
         assert!((q.damping_ratio() - 0.294_13).abs() < 1e-4);
     }
 
@@ -686,7 +694,7 @@ mod tests {
     fn static_preload_and_motion_ratio() {
         // Constant input from t=0 settles to z = -m a / k: compression m a / k, force m(g + a).
         let p = QuarterCarParams {
-            damping_ns_per_m: LIKELY_INTENDED_DAMPING_NS_PER_M,
+            damping_ns_per_m: DAMPING_NS_PER_M,
             motion_ratio: 0.5,
             ..Default::default()
         };

@@ -33,7 +33,7 @@ pub use mlp::Mlp;
 pub use model::{Extrapolation, LifeTransform, Model, Range, TrainingRange, MODEL_FORMAT};
 pub use regression::LinearRegression;
 pub use split::{random_split, Division, Split};
-pub use table::{parse_table, read_table, Observation, SkippedRow, Table, TableFormat};
+pub use table::{parse_table, Observation, SkippedRow, Table, TableFormat};
 pub use train::{
     repeated_splits, train, RepeatSummary, SplitStats, StopReason, Summary, TrainConfig,
     TrainReport, TrainingRecord,
@@ -44,7 +44,8 @@ use std::path::PathBuf;
 /// Errors of the network module; each names the file, column, row or field at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum NetworkError {
-    /// A file could not be opened, read or written.
+    /// A file could not be opened, read or written (the shell's file functions; the core
+    /// itself does no I/O).
     #[error("{path}: {source}")]
     Io {
         /// The file.

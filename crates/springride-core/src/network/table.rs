@@ -7,11 +7,13 @@
 //!
 //! Rows with a missing, non-numeric or non-finite value, f_n ≤ 0, a_w < 0 or N ≤ 0 are counted
 //! and skipped, each with its line number and field; a missing column is an error.
+//!
+//! Sans-IO: [`parse_table`] reads any [`Read`] (a `&[u8]` of text, say); opening the file is the
+//! shell's (`springride::model_file::read_table`).
 
 use super::NetworkError;
 use serde::{Deserialize, Serialize};
 use std::io::Read;
-use std::path::Path;
 
 /// One (f_n, road, a_w, N) point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,16 +57,7 @@ pub struct Table {
     pub skipped: Vec<SkippedRow>,
 }
 
-/// Reads a table file (see the module docs).
-pub fn read_table(path: &Path) -> Result<Table, NetworkError> {
-    let file = std::fs::File::open(path).map_err(|source| NetworkError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse_table(std::io::BufReader::new(file), &path.display().to_string())
-}
-
-/// Parses a table from any reader; `source_name` names it in errors.
+/// Parses a table from any reader (see the module docs); `source_name` names it in errors.
 pub fn parse_table<R: Read>(reader: R, source_name: &str) -> Result<Table, NetworkError> {
     let csv_err = |source| NetworkError::Csv {
         source_name: source_name.to_string(),
