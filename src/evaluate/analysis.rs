@@ -9,9 +9,10 @@ use super::segment::SegmentMode;
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::field_error::FieldError;
 use crate::iso2631::Weighting;
-use crate::quarter_car::{Hold, QuarterCarParams, LIKELY_INTENDED_DAMPING_NS_PER_M};
+use crate::quarter_car::{Hold, QuarterCarParams, DAMPING_NS_PER_M};
 use crate::rainflow::ResidueMode;
 use crate::strain_life::{LifeModel, LocalModel, Material};
+use crate::sweep::{first_repeat, VariantGrid};
 
 /// `[analysis]`: the per-segment evaluation and its stiffness sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,9 +38,10 @@ pub struct AnalysisConfig {
     pub stiffness_n_per_mm: Vec<f64>,
     pub sprung_mass_kg: f64,
     /// The damper sweep, N·s/m: one number or a list (the variants are the grid stiffness ×
-    /// damper, damper-major). Default 1,556.4 N·s/m, the correction of the paper's printed
-    /// 15,564 (a decimal slip: ζ ≈ 2.9 at 20 N/mm; 1,556.4 gives ζ ≈ 0.29 and the paper's
-    /// Table 2 trends).
+    /// damper, damper-major). Default the core's one damper default
+    /// [`DAMPING_NS_PER_M`] = 1,556.4 N·s/m, the correction of the paper's printed 15,564
+    /// (a decimal slip: ζ ≈ 2.9 at 20 N/mm; 1,556.4 gives ζ ≈ 0.29 and the paper's Table 2
+    /// trends).
     #[serde(deserialize_with = "one_or_many")]
     pub damping_ns_per_m: Vec<f64>,
     /// Suspension travel at the wheel from the spring's free length to bump-stop contact, mm:
@@ -83,7 +85,7 @@ impl Default for AnalysisConfig {
             segments_file: None,
             stiffness_n_per_mm: (0..10).map(|i| 14.0 + 2.0 * i as f64).collect(),
             sprung_mass_kg: qc.sprung_mass_kg,
-            damping_ns_per_m: vec![LIKELY_INTENDED_DAMPING_NS_PER_M],
+            damping_ns_per_m: vec![DAMPING_NS_PER_M],
             travel_limit_mm: DEFAULT_TRAVEL_LIMIT_MM,
             motion_ratio: qc.motion_ratio,
             preload: qc.include_preload,
@@ -120,15 +122,23 @@ fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Er
 }
 
 impl AnalysisConfig {
-    /// The variants: the grid damper × stiffness, damper-major (all stiffnesses of the first
-    /// damper, then of the second, …), each with its own quarter-car parameters.
+    /// The variant grid damper × stiffness, damper-major: each variant's identity
+    /// ([`VariantIndex`](crate::sweep::VariantIndex)) from here to every report.
+    pub fn grid(&self) -> VariantGrid {
+        VariantGrid::new(
+            self.damping_ns_per_m.clone(),
+            self.stiffness_n_per_mm.clone(),
+        )
+    }
+
+    /// The variants in [`Self::grid`]'s order (all stiffnesses of the first damper, then of
+    /// the second, …), each with its own quarter-car parameters.
     pub fn variants(&self) -> Vec<QuarterCarParams> {
-        self.damping_ns_per_m
-            .iter()
-            .flat_map(|&c| {
-                self.stiffness_n_per_mm
-                    .iter()
-                    .map(move |&k| self.quarter_car(k, c))
+        let grid = self.grid();
+        grid.iter()
+            .map(|v| {
+                let (k, c) = grid.values(v);
+                self.quarter_car(k, c)
             })
             .collect()
     }
@@ -203,6 +213,14 @@ impl AnalysisConfig {
                 ));
             }
         }
+        let repeat = |name: &str, values: &[f64]| match first_repeat(values) {
+            Some((i, first)) => Err(f(
+                &format!("{name}[{i}]"),
+                format!("{} repeats [{first}]", values[i]),
+            )),
+            None => Ok(()),
+        };
+        repeat("damping_ns_per_m", &self.damping_ns_per_m)?;
         for (name, v, min_ok) in [
             ("sprung_mass_kg", self.sprung_mass_kg, false),
             ("motion_ratio", self.motion_ratio, false),
@@ -226,6 +244,7 @@ impl AnalysisConfig {
                 .validate()
                 .map_err(|e| f(&format!("stiffness_n_per_mm[{i}]"), e.to_string()))?;
         }
+        repeat("stiffness_n_per_mm", &self.stiffness_n_per_mm)?;
         self.fatigue()
             .stress_map
             .validate()
@@ -254,5 +273,49 @@ impl AnalysisConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_repeated_grid_value_is_refused_naming_both_places() {
+        let cfg = AnalysisConfig {
+            damping_ns_per_m: vec![1556.4, 3000.0, 1556.4],
+            ..AnalysisConfig::default()
+        };
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.field, "analysis.damping_ns_per_m[2]");
+        assert_eq!(e.message, "1556.4 repeats [0]");
+        let cfg = AnalysisConfig {
+            stiffness_n_per_mm: vec![14.0, 20.0, 26.0, 20.0],
+            ..AnalysisConfig::default()
+        };
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.field, "analysis.stiffness_n_per_mm[3]");
+        assert_eq!(e.message, "20 repeats [1]");
+        assert!(AnalysisConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn variants_follow_the_grid() {
+        let cfg = AnalysisConfig {
+            stiffness_n_per_mm: vec![14.0, 20.0],
+            damping_ns_per_m: vec![700.0, 1556.4, 3000.0],
+            ..AnalysisConfig::default()
+        };
+        let grid = cfg.grid();
+        let cars = cfg.variants();
+        assert_eq!(cars.len(), grid.len());
+        for (v, p) in grid.iter().zip(&cars) {
+            assert_eq!(
+                grid.values(v),
+                (p.stiffness_n_per_mm, p.damping_ns_per_m)
+            );
+        }
+        assert_eq!(cars[3].damping_ns_per_m, 1556.4);
+        assert_eq!(cars[3].stiffness_n_per_mm, 20.0);
     }
 }

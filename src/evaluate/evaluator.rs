@@ -42,7 +42,7 @@ use crate::network::Model;
 use crate::quarter_car::QuarterCarParams;
 use crate::rainflow::ResidueMode;
 use crate::stats::SignalStats;
-use crate::sweep::{Sweep, SweepError};
+use crate::sweep::{Sweep, SweepError, VariantGrid, VariantIndex};
 use crate::welch::{Welch, WelchError};
 
 /// Errors building the evaluator (bad parameters; names the variant).
@@ -72,6 +72,9 @@ pub struct InputStats {
 /// Results of one stiffness variant over one segment (field names are part of the interface).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VariantReport {
+    /// The variant's place in the grid ([`AnalysisConfig::grid`]); not part of the JSON.
+    #[serde(skip)]
+    pub variant: VariantIndex,
     pub stiffness_n_per_mm: f64,
     pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
@@ -166,6 +169,9 @@ pub struct SegmentPlots {
 /// Whole-drive damage per variant (continuous chain, residue carried across segments).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DriveVariant {
+    /// The variant's place in the grid ([`AnalysisConfig::grid`]); not part of the JSON.
+    #[serde(skip)]
+    pub variant: VariantIndex,
     pub stiffness_n_per_mm: f64,
     pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
@@ -177,6 +183,9 @@ pub struct DriveVariant {
 /// Per road label and variant: the paper's Table 2 row entries.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LabelVariant {
+    /// The variant's place in the grid ([`AnalysisConfig::grid`]); not part of the JSON.
+    #[serde(skip)]
+    pub variant: VariantIndex,
     pub stiffness_n_per_mm: f64,
     pub damping_ns_per_m: f64,
     pub natural_frequency_hz: f64,
@@ -227,6 +236,9 @@ pub struct DriveSummary {
 /// `/live/metrics` JSON Schema (`docs/foxglove/live-metrics.schema.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunningVariant {
+    /// The variant's place in the grid ([`AnalysisConfig::grid`]); not part of the JSON.
+    #[serde(skip)]
+    pub variant: VariantIndex,
     pub stiffness_n_per_mm: f64,
     pub natural_frequency_hz: f64,
     /// Running a_w of the open segment ([`Sweep::running_aw_mps2`]), m/s²; `None` outside one.
@@ -300,6 +312,8 @@ struct OpenSegment {
 pub struct Evaluator {
     cfg: AnalysisConfig,
     sample_rate_hz: f64,
+    /// The variants' grid: the sweep's variants are its damper-major order.
+    grid: VariantGrid,
     /// Every variant's segment and whole-drive chains.
     sweep: Sweep,
     /// A fresh Welch estimator (window and FFT plan made once), cloned for each segment.
@@ -433,6 +447,7 @@ impl Evaluator {
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,
+            grid: cfg.grid(),
             sweep,
             welch,
             segmenter: Segmenter::new(cfg.segment, cfg.segment_s, specs),
@@ -530,6 +545,11 @@ impl Evaluator {
     /// The variants' parameters, in sweep order (damper-major grid).
     pub fn variants(&self) -> &[QuarterCarParams] {
         self.sweep.params()
+    }
+
+    /// The variants' grid ([`AnalysisConfig::grid`]): [`Self::variants`] in its order.
+    pub fn grid(&self) -> &VariantGrid {
+        &self.grid
     }
 
     /// The sample rate the models were discretised at.
@@ -740,7 +760,7 @@ impl Evaluator {
         let mut variants = Vec::new();
         if evaluated {
             let results = self.sweep.segment(self.cfg.residue);
-            for (params, r) in self.sweep.params().iter().zip(results) {
+            for ((variant, params), r) in self.grid.iter().zip(self.sweep.params()).zip(results) {
                 let natural_frequency_hz = params.natural_frequency_hz();
                 let fat = r.fatigue;
                 let predicted = self
@@ -763,6 +783,7 @@ impl Evaluator {
                     );
                 }
                 variants.push(VariantReport {
+                    variant,
                     stiffness_n_per_mm: params.stiffness_n_per_mm,
                     damping_ns_per_m: params.damping_ns_per_m,
                     natural_frequency_hz,
@@ -872,8 +893,10 @@ impl Evaluator {
             .params()
             .iter()
             .zip(self.sweep.drive(self.cfg.residue))
+            .zip(self.grid.iter())
             .enumerate()
-            .map(|(i, (p, f))| RunningVariant {
+            .map(|(i, ((p, f), variant))| RunningVariant {
+                variant,
                 stiffness_n_per_mm: p.stiffness_n_per_mm,
                 natural_frequency_hz: p.natural_frequency_hz(),
                 segment_aw_mps2: aw.as_ref().map(|a| a[i]),
@@ -899,7 +922,9 @@ impl Evaluator {
             .params()
             .iter()
             .zip(self.sweep.drive(residue))
-            .map(|(p, f)| DriveVariant {
+            .zip(self.grid.iter())
+            .map(|((p, f), variant)| DriveVariant {
+                variant,
                 stiffness_n_per_mm: p.stiffness_n_per_mm,
                 damping_ns_per_m: p.damping_ns_per_m,
                 natural_frequency_hz: p.natural_frequency_hz(),
@@ -919,17 +944,21 @@ impl Evaluator {
                     .sweep
                     .params()
                     .iter()
-                    .enumerate()
-                    .map(|(i, p)| LabelVariant {
-                        stiffness_n_per_mm: p.stiffness_n_per_mm,
-                        damping_ns_per_m: p.damping_ns_per_m,
-                        natural_frequency_hz: p.natural_frequency_hz(),
-                        aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
-                        damage: acc.damage[i],
-                        blocks_to_failure: blocks(acc.damage[i]),
-                        deflection_min_mm: acc.defl_min_mm[i],
-                        deflection_max_mm: acc.defl_max_mm[i],
-                        bump_stop_contacts: acc.contacts[i],
+                    .zip(self.grid.iter())
+                    .map(|(p, variant)| {
+                        let i = variant.index;
+                        LabelVariant {
+                            variant,
+                            stiffness_n_per_mm: p.stiffness_n_per_mm,
+                            damping_ns_per_m: p.damping_ns_per_m,
+                            natural_frequency_hz: p.natural_frequency_hz(),
+                            aw_mps2: (acc.aw2_t[i] / acc.duration_s).sqrt(),
+                            damage: acc.damage[i],
+                            blocks_to_failure: blocks(acc.damage[i]),
+                            deflection_min_mm: acc.defl_min_mm[i],
+                            deflection_max_mm: acc.defl_max_mm[i],
+                            bump_stop_contacts: acc.contacts[i],
+                        }
                     })
                     .collect(),
             })

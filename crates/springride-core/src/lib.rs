@@ -12,7 +12,8 @@
 //! * [`stats`], [`welch`] — signal statistics and the Welch PSD.
 //! * [`road`] — ISO 8608 synthetic roads through a 2-DOF car.
 //! * [`network`] — the paper's 2-2-1 tansig network and Levenberg–Marquardt training.
-//! * [`sweep`] — the chain for every stiffness variant at once in SIMD [`lanes`].
+//! * [`sweep`] — the chain for every variant of the damper × spring grid at once in SIMD
+//!   [`lanes`].
 //! * [`envelope`] — min/max plot envelopes.
 //! * [`named`] — enums chosen by name in configs and on command lines.
 

@@ -1,6 +1,9 @@
 //! The per-sample evaluation chain for a sweep of quarter-car variants (spring stiffness and
 //! damping), run for [`LANES`] variants at a time in SIMD lanes.
 //!
+//! The variants of a run are a [`VariantGrid`] (dampers × springs, damper-major); a variant is
+//! identified by its [`VariantIndex`] in it, never by its floats.
+//!
 //! Every variant sees the same input sample, so the chain of each variant — quarter car →
 //! (ISO 2631-1 weighting + ride measures, one-third-octave band method, rainflow turning points
 //! of the spring force, force min/max) — runs lane by lane. The models are written once, generic
@@ -65,6 +68,99 @@ const SUM_BLOCK: u64 = 1024;
 /// `analysis.travel_limit_mm` defaults to this same constant. The paper's softest springs
 /// (14 and 16 N/mm under 350 kg: sag 245 and 215 mm) sit on the bump stop at rest with it.
 pub const DEFAULT_TRAVEL_LIMIT_MM: f64 = 200.0;
+
+/// A variant's place in the damper × spring grid ([`VariantGrid`]): what identifies it in
+/// every list of results (never its floats).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct VariantIndex {
+    /// Index into [`VariantGrid::dampers_ns_per_m`].
+    pub damper: usize,
+    /// Index into [`VariantGrid::springs_n_per_mm`].
+    pub spring: usize,
+    /// Position in the damper-major order, `damper · springs + spring`: the variant's index in
+    /// the sweep and in every per-variant list of the reports.
+    pub index: usize,
+}
+
+/// The swept variants: every damper × every spring, **damper-major** (all springs of the first
+/// damper, then of the second, …), the order of the sweep's variants and of every report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariantGrid {
+    dampers_ns_per_m: Vec<f64>,
+    springs_n_per_mm: Vec<f64>,
+}
+
+impl VariantGrid {
+    /// The grid of `dampers_ns_per_m` × `springs_n_per_mm` (the lists are checked by the
+    /// caller's validation, e.g. for repeats with [`first_repeat`]).
+    pub fn new(dampers_ns_per_m: Vec<f64>, springs_n_per_mm: Vec<f64>) -> Self {
+        VariantGrid {
+            dampers_ns_per_m,
+            springs_n_per_mm,
+        }
+    }
+
+    /// The dampers, N·s/m.
+    pub fn dampers_ns_per_m(&self) -> &[f64] {
+        &self.dampers_ns_per_m
+    }
+
+    /// The springs, N/mm.
+    pub fn springs_n_per_mm(&self) -> &[f64] {
+        &self.springs_n_per_mm
+    }
+
+    /// Number of variants (dampers × springs).
+    pub fn len(&self) -> usize {
+        self.dampers_ns_per_m.len() * self.springs_n_per_mm.len()
+    }
+
+    /// True without a damper or without a spring.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The variant at position `index` of the damper-major order. Panics beyond [`Self::len`].
+    pub fn variant(&self, index: usize) -> VariantIndex {
+        assert!(index < self.len(), "variant {index} of {}", self.len());
+        let n = self.springs_n_per_mm.len();
+        VariantIndex {
+            damper: index / n,
+            spring: index % n,
+            index,
+        }
+    }
+
+    /// Every variant, damper-major.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = VariantIndex> + '_ {
+        (0..self.len()).map(|i| self.variant(i))
+    }
+
+    /// The positions of damper `damper`'s variants (one per spring, in spring order).
+    pub fn damper_variants(&self, damper: usize) -> std::ops::Range<usize> {
+        let n = self.springs_n_per_mm.len();
+        damper * n..(damper + 1) * n
+    }
+
+    /// A variant's spring (N/mm) and damper (N·s/m).
+    pub fn values(&self, v: VariantIndex) -> (f64, f64) {
+        (
+            self.springs_n_per_mm[v.spring],
+            self.dampers_ns_per_m[v.damper],
+        )
+    }
+}
+
+/// The first value of `values` equal to an earlier one, as (its index, the earlier one's): a
+/// grid list with a repeat would sweep the same variant twice.
+pub fn first_repeat(values: &[f64]) -> Option<(usize, usize)> {
+    values.iter().enumerate().find_map(|(i, v)| {
+        values[..i]
+            .iter()
+            .position(|w| w == v)
+            .map(|first| (i, first))
+    })
+}
 
 /// Errors building a [`Sweep`] (they name the stiffness variant where there is one).
 #[derive(Debug, thiserror::Error)]
@@ -829,5 +925,37 @@ fn avx2_fma_available() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grid_is_damper_major() {
+        let g = VariantGrid::new(vec![1000.0, 1556.4], vec![14.0, 20.0, 26.0]);
+        assert_eq!(g.len(), 6);
+        let v = g.variant(4);
+        assert_eq!(
+            v,
+            VariantIndex {
+                damper: 1,
+                spring: 1,
+                index: 4
+            }
+        );
+        assert_eq!(g.values(v), (20.0, 1556.4));
+        assert_eq!(g.damper_variants(1), 3..6);
+        assert!(g.iter().enumerate().all(|(i, v)| v.index == i));
+        assert!(VariantGrid::new(vec![], vec![14.0]).is_empty());
+    }
+
+    #[test]
+    fn first_repeat_names_both_places() {
+        assert_eq!(first_repeat(&[1556.4, 700.0, 1556.4]), Some((2, 0)));
+        assert_eq!(first_repeat(&[1.0, 2.0, 3.0, 2.0, 3.0]), Some((3, 1)));
+        assert_eq!(first_repeat(&[14.0, 16.0]), None);
+        assert_eq!(first_repeat(&[]), None);
     }
 }

@@ -9,43 +9,19 @@
 //! stress-range histograms of every variant; the input PSD (log–log to 80 Hz) with the Wk
 //! weighting; the running r.m.s. against time with the MTVV; every warning and quality flag;
 //! the inputs (file, samples, duration, rate, SHA-256) and every setting.
+//!
+//! This module is the markup only: the data it draws is prepared by [`super::view`]
+//! ([`ReportView`]).
 
 use std::fmt::Write as _;
 
 use super::svg::{color, escape, Axis, Chart, Marker};
-use crate::evaluate::analysis::AnalysisConfig;
-use crate::evaluate::detail::DriveDetail;
-use crate::evaluate::evaluator::{DriveSummary, LabelVariant, SegmentReport};
-use crate::iso2631::{Comfort, WeightingFilter};
-
-/// The paper's Table 2 (Fig. 6/7 points): `natural_frequency_hz,road,aw_mps2,blocks_to_failure`.
-const PAPER_TABLE2: &str = include_str!("../../../fixtures/paper_table2.csv");
-/// ISO 2631-1 weighting runs to 80 Hz.
-const PSD_MAX_HZ: f64 = 80.0;
-const PSD_MIN_HZ: f64 = 0.5;
-
-/// One input file as the report lists it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct InputInfo {
-    pub path: String,
-    pub samples: u64,
-    pub duration_s: f64,
-    pub sample_rate_hz: f64,
-    /// SHA-256 of the file's bytes, hex.
-    pub sha256: String,
-}
-
-/// Everything the report shows.
-pub struct Report<'a> {
-    pub segments: &'a [SegmentReport],
-    pub summary: &'a DriveSummary,
-    pub cfg: &'a AnalysisConfig,
-    pub sample_rate_hz: f64,
-    pub inputs: &'a [InputInfo],
-    pub detail: Option<&'a DriveDetail>,
-    /// The effective settings as TOML.
-    pub settings_toml: &'a str,
-}
+use super::view::{
+    ComfortView, DamperSeries, DesignView, ReportView, Table2View, TradeoffView, PSD_MAX_HZ,
+    PSD_MIN_HZ,
+};
+pub use super::view::{InputInfo, Report};
+use crate::iso2631::Comfort;
 
 /// Figure ids, in page order (the browser test checks each has drawn data).
 pub const FIGURES: [&str; 11] = [
@@ -75,7 +51,12 @@ svg{max-width:100%;height:auto}\
 
 /// Render the whole report as one HTML document.
 pub fn render(r: &Report) -> String {
-    let s = r.summary;
+    html(&ReportView::new(r))
+}
+
+/// The markup of a prepared report.
+pub fn html(v: &ReportView) -> String {
+    let s = v.summary;
     let mut h = String::new();
     let _ = write!(
         h,
@@ -84,7 +65,6 @@ pub fn render(r: &Report) -> String {
          <title>springride report</title><style>{CSS}</style></head><body>\n\
          <h1>springride: spring and damper choice from a test drive</h1>\n"
     );
-    let duration: f64 = r.inputs.iter().map(|i| i.duration_s).sum();
     let _ = writeln!(
         h,
         "<p>{} samples ({:.1} s at {} Hz) in {} segments, {} variants ({} springs × {} dampers). \
@@ -92,19 +72,20 @@ pub fn render(r: &Report) -> String {
          by the measured lower-arm acceleration; life: blocks to failure of the coil spring \
          (rainflow, {:?} local model, {:?} life, Miner), a block being all segments of a road label.</p>",
         s.samples,
-        duration,
-        r.sample_rate_hz,
+        v.duration_s,
+        v.sample_rate_hz,
         s.segments,
         s.drive.len(),
-        r.cfg.stiffness_n_per_mm.len(),
-        r.cfg.damping_ns_per_m.len(),
-        r.cfg.local,
-        r.cfg.life_model,
+        v.springs,
+        v.dampers,
+        v.cfg.local,
+        v.cfg.life_model,
     );
-    warnings_html(&mut h, r);
+    warnings_html(&mut h, v);
     h.push_str("<h2>Design decision</h2>\n");
-    match &s.design {
-        Some(d) => {
+    match &v.design {
+        Some(dv) => {
+            let d = dv.decision;
             let cls = if d.chosen.is_some() { "ok" } else { "warn" };
             let _ = writeln!(
                 h,
@@ -121,20 +102,20 @@ pub fn render(r: &Report) -> String {
                     ),
                 }
             );
-            verdict_table(&mut h, d);
+            verdict_table(&mut h, dv);
         }
         None => h.push_str(
             "<p class=\"warn\">No life target set (<code>--life-target-blocks</code> / \
              <code>life_target_blocks</code>): no decision, only the trade-off.</p>\n",
         ),
     }
-    fig(&mut h, "fig-tradeoff", tradeoff(r), "Ride against durability per road label and damper. \
+    fig(&mut h, "fig-tradeoff", v.tradeoff.as_ref().map(|t| tradeoff(v, t)), "Ride against durability per road label and damper. \
         Dashed vertical: the life target. Shaded: ISO 2631-1 Annex C comfort categories (lower bounds \
         0.315, 0.5, 0.8, 1.25, 2 m/s²). Ring: the chosen variant. Better is up-right for life, down for ride.");
     fig(
         &mut h,
         "fig-comfort-bands",
-        comfort_bands(r),
+        Some(comfort_bands(&v.comfort)),
         "ISO 2631-1:1997 Annex C: likely reactions to the weighted r.m.s. a_w (m/s²), with the \
          standard's overlapping ranges: < 0.315 not uncomfortable, 0.315–0.63 a little, 0.5–1 fairly, \
          0.8–1.6 uncomfortable, 1.25–2.5 very, > 2 extremely uncomfortable. Bottom rows: this drive's \
@@ -144,8 +125,7 @@ pub fn render(r: &Report) -> String {
     );
 
     h.push_str("<h2>Table 2: ride and life against natural frequency</h2>\n");
-    let paper = paper_settings(r);
-    let note = if paper {
+    let note = if v.paper {
         " Crosses: the paper's Table 2 (fixtures/paper_table2.csv)."
     } else {
         " (The paper's points are overlaid only with the paper's settings: 350 kg, motion ratio 1, labels residential/rural.)"
@@ -153,22 +133,22 @@ pub fn render(r: &Report) -> String {
     fig(
         &mut h,
         "fig-table2-aw",
-        table2(r, false, paper),
+        v.table2_aw.as_ref().map(|t| table2(v, t)),
         &format!("a_w per label and damper.{note}"),
     );
     fig(
         &mut h,
         "fig-table2-life",
-        table2(r, true, paper),
+        v.table2_life.as_ref().map(|t| table2(v, t)),
         &format!("Blocks to failure per label and damper; dashed: the life target.{note}"),
     );
-    h.push_str(&table2_html(s));
+    h.push_str(&table2_html(v));
 
     h.push_str("<h2>Suspension travel</h2>\n");
     fig(
         &mut h,
         "fig-travel",
-        travel(r),
+        travel(v),
         "Spring travel from its free length per variant: the bar spans static sag + the smallest to \
         static sag + the largest dynamic deflection over all evaluated segments (compression \
         positive); diamond: the static sag m·g/k; dashed: the travel limit (bump stop). Crosses: \
@@ -180,20 +160,20 @@ pub fn render(r: &Report) -> String {
     fig(
         &mut h,
         "fig-damage-segments",
-        damage_segments(r),
+        damage_segments(v),
         "Miner damage of each segment (an independent block) per variant.",
     );
     fig(
         &mut h,
         "fig-damage-cumulative",
-        damage_cumulative(r),
+        damage_cumulative(v),
         "Cumulative damage over the drive per variant \
         (segments in drive order; x = end of the segment on the concatenated evaluated time).",
     );
-    whole_drive_table(&mut h, s);
+    whole_drive_table(&mut h, v);
 
     h.push_str("<h2>Rainflow</h2>\n");
-    let caption = match r.detail {
+    let caption = match v.detail {
         Some(d) => format!(
             "Range–mean matrix of the nominal spring stress over the whole drive, {} N/mm / {} N·s/m \
              ({:.1} cycles, {} MPa bins, residue closed as configured).",
@@ -201,18 +181,18 @@ pub fn render(r: &Report) -> String {
         ),
         None => "No drive detail (no variant evaluated).".into(),
     };
-    fig(&mut h, "fig-rainflow-matrix", matrix(r), &caption);
+    fig(&mut h, "fig-rainflow-matrix", matrix(v), &caption);
     fig(
         &mut h,
         "fig-stress-histograms",
-        histograms(r),
+        histograms(v),
         "Stress-range histograms (all segments summed) of every variant.",
     );
 
     h.push_str("<h2>Input and ride over time</h2>\n");
-    fig(&mut h, "fig-psd", psd(r), "Welch PSD of the measured lower-arm acceleration per road label \
+    fig(&mut h, "fig-psd", psd(v), "Welch PSD of the measured lower-arm acceleration per road label \
         (mean over its segments), log–log to 80 Hz; right axis: the ISO 2631-1 weighting |W(f)| used for a_w.");
-    let caption = match r.detail {
+    let caption = match v.detail {
         Some(d) => format!(
             "ISO 2631-1 running r.m.s. (1 s) of the weighted sprung-mass acceleration, {} N/mm / {} N·s/m, \
              over the drive (inputs concatenated; max per 0.1 s). MTVV {:.3} m/s² at {:.1} s.",
@@ -220,14 +200,14 @@ pub fn render(r: &Report) -> String {
         ),
         None => "No drive detail.".into(),
     };
-    fig(&mut h, "fig-running-rms", running(r), &caption);
+    fig(&mut h, "fig-running-rms", running(v), &caption);
 
-    segments_html(&mut h, r);
-    inputs_html(&mut h, r);
+    segments_html(&mut h, v);
+    inputs_html(&mut h, v);
     let _ = writeln!(
         h,
         "<h2>Settings</h2>\n<pre>{}</pre>\n<p>springride {}</p></body></html>",
-        escape(r.settings_toml),
+        escape(v.settings_toml),
         env!("CARGO_PKG_VERSION")
     );
     h
@@ -252,10 +232,6 @@ fn variant_name(k: f64, c: f64) -> String {
     format!("{k} N/mm / {c} N·s/m")
 }
 
-fn dampers(cfg: &AnalysisConfig) -> &[f64] {
-    &cfg.damping_ns_per_m
-}
-
 const MARKERS: [Marker; 4] = [
     Marker::Circle,
     Marker::Square,
@@ -263,18 +239,13 @@ const MARKERS: [Marker; 4] = [
     Marker::Cross,
 ];
 
-fn warnings_html(h: &mut String, r: &Report) {
-    let flagged: Vec<&SegmentReport> = r
-        .segments
-        .iter()
-        .filter(|s| !s.quality.is_empty())
-        .collect();
-    if r.summary.warnings.is_empty() && flagged.is_empty() {
+fn warnings_html(h: &mut String, v: &ReportView) {
+    if v.warnings.is_empty() && v.flagged.is_empty() {
         h.push_str("<p class=\"ok\">No warnings: every variant is a plausible car and no segment has a quality flag.</p>\n");
         return;
     }
     h.push_str("<h2>Warnings</h2>\n");
-    for w in &r.summary.warnings {
+    for w in v.warnings {
         let _ = writeln!(
             h,
             "<div class=\"warn\"><b>{}</b>: {}</div>",
@@ -282,7 +253,7 @@ fn warnings_html(h: &mut String, r: &Report) {
             escape(&w.message)
         );
     }
-    for s in flagged {
+    for s in &v.flagged {
         let _ = writeln!(
             h,
             "<div class=\"warn\"><b>segment {} [{}]</b> {:.1}–{:.1} s: {}</div>",
@@ -295,27 +266,15 @@ fn warnings_html(h: &mut String, r: &Report) {
     }
 }
 
-fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
-    h.push_str(
-        &super::decision_text(d)
-            .lines()
-            .filter(|l| l.contains("Pareto"))
-            .map(|l| format!("<p>{}</p>\n", escape(l.trim())))
-            .collect::<String>(),
-    );
+fn verdict_table(h: &mut String, d: &DesignView) {
+    for line in &d.pareto {
+        let _ = writeln!(h, "<p>{}</p>", escape(line));
+    }
     h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>static sag mm</th><th>max compression mm</th><th>travel used mm</th><th>bump-stop contacts</th><th>mean a_w m/s²</th><th class=\"l\">verdict</th></tr>\n");
-    let text = super::decision_text(d);
-    for v in &d.verdicts {
-        let why = if v.chosen {
-            "<b>chosen</b>".to_string()
-        } else {
-            let key = format!(
-                "rejected {} N/mm / {} N·s/m: ",
-                v.stiffness_n_per_mm, v.damping_ns_per_m
-            );
-            text.lines()
-                .find_map(|l| l.trim().strip_prefix(&key).map(escape))
-                .unwrap_or_default()
+    for (v, why) in &d.verdicts {
+        let why = match why {
+            None => "<b>chosen</b>".to_string(),
+            Some(why) => escape(why),
         };
         let _ = writeln!(
             h,
@@ -332,34 +291,21 @@ fn verdict_table(h: &mut String, d: &crate::evaluate::design::Decision) {
     h.push_str("</table>\n");
 }
 
-fn tradeoff(r: &Report) -> Option<String> {
-    let s = r.summary;
-    let pts: Vec<(f64, f64)> = s
-        .labels
-        .iter()
-        .flat_map(|l| l.variants.iter().map(|v| (v.blocks_to_failure, v.aw_mps2)))
-        .filter(|(b, a)| b.is_finite() && *b > 0.0 && a.is_finite())
-        .collect();
-    if pts.is_empty() {
-        return None;
-    }
-    let target = s.design.as_ref().map(|d| d.life_target_blocks);
-    let bmin = pts
-        .iter()
-        .map(|p| p.0)
-        .fold(f64::INFINITY, f64::min)
-        .min(target.unwrap_or(f64::INFINITY));
-    let bmax = pts
-        .iter()
-        .map(|p| p.0)
-        .fold(0.0, f64::max)
-        .max(target.unwrap_or(0.0));
-    let amax = pts.iter().map(|p| p.1).fold(0.0, f64::max);
-    let n_legend = s.labels.len() * dampers(r.cfg).len() + 2;
+/// A damper series' colour, marker and dashing (labels × dampers colours, a marker per damper).
+fn series_style(view: &ReportView, s: &DamperSeries) -> (&'static str, Marker, bool) {
+    (
+        color(s.label_index * view.dampers + s.damper),
+        MARKERS[s.damper % 4],
+        s.damper > 0,
+    )
+}
+
+fn tradeoff(view: &ReportView, t: &TradeoffView) -> String {
+    let n_legend = view.summary.labels.len() * view.dampers + 2;
     let mut c = Chart::new(
         "Ride (a_w) against spring life, per road label",
-        Axis::log(bmin, bmax, "blocks to failure (log)"),
-        Axis::linear_from(0.0, amax * 1.1, "a_w (m/s²)"),
+        Axis::log(t.blocks.min, t.blocks.max, "blocks to failure (log)"),
+        Axis::linear_from(0.0, t.aw_max_mps2 * 1.1, "a_w (m/s²)"),
     )
     .with_height(60.0 + 18.0 * n_legend as f64);
     let bands = [
@@ -373,47 +319,39 @@ fn tradeoff(r: &Report) -> Option<String> {
     for (lo, hi, fill, cat) in bands {
         c.hband(lo, hi, fill, cat.label());
     }
-    if let Some(t) = target {
+    if let Some(t) = t.life_target_blocks {
         c.vline(t, "#b00020", &format!("target {t:.0e}"));
     }
-    let nc = dampers(r.cfg).len();
-    let nk = r.cfg.stiffness_n_per_mm.len();
-    for (li, l) in s.labels.iter().enumerate() {
-        for (ci, &cd) in dampers(r.cfg).iter().enumerate() {
-            let vs = &l.variants[ci * nk..(ci + 1) * nk];
-            let line: Vec<(f64, f64)> = vs
-                .iter()
-                .map(|v| (v.blocks_to_failure, v.aw_mps2))
-                .collect();
-            let col = color(li * nc + ci);
-            c.line(None, col, &line, ci > 0);
-            let p: Vec<(f64, f64, String)> = vs
-                .iter()
-                .map(|v| {
-                    (
-                        v.blocks_to_failure,
+    for s in &t.series {
+        let (col, marker, dashed) = series_style(view, s);
+        let cd = s.damping_ns_per_m;
+        let line: Vec<(f64, f64)> = s
+            .variants
+            .iter()
+            .map(|v| (v.blocks_to_failure, v.aw_mps2))
+            .collect();
+        c.line(None, col, &line, dashed);
+        let p: Vec<(f64, f64, String)> = s
+            .variants
+            .iter()
+            .map(|v| {
+                (
+                    v.blocks_to_failure,
+                    v.aw_mps2,
+                    format!(
+                        "{}: {} — a_w {:.3}, life {:.3e}",
+                        s.label,
+                        variant_name(v.stiffness_n_per_mm, cd),
                         v.aw_mps2,
-                        format!(
-                            "{}: {} — a_w {:.3}, life {:.3e}",
-                            l.label,
-                            variant_name(v.stiffness_n_per_mm, cd),
-                            v.aw_mps2,
-                            v.blocks_to_failure
-                        ),
-                    )
-                })
-                .collect();
-            c.points(
-                Some(&format!("{} · {cd} N·s/m", l.label)),
-                col,
-                MARKERS[ci % 4],
-                &p,
-            );
-        }
+                        v.blocks_to_failure
+                    ),
+                )
+            })
+            .collect();
+        c.points(Some(&format!("{} · {cd} N·s/m", s.label)), col, marker, &p);
     }
-    if let Some(i) = s.design.as_ref().and_then(|d| d.chosen) {
-        for l in &s.labels {
-            let v = &l.variants[i];
+    if view.chosen().is_some() {
+        for v in &t.chosen {
             c.highlight(
                 v.blocks_to_failure,
                 v.aw_mps2,
@@ -425,7 +363,7 @@ fn tradeoff(r: &Report) -> Option<String> {
             "<circle cx=\"9\" cy=\"0\" r=\"7\" fill=\"none\" stroke=\"#000\" stroke-width=\"2\"/>",
         );
     }
-    Some(c.finish())
+    c.finish()
 }
 
 /// ISO 2631-1:1997 Annex C: the reactions and their (overlapping) a_w ranges, m/s² (`None` =
@@ -446,16 +384,10 @@ const ANNEX_C: [(Comfort, f64, Option<f64>, &str); 6] = [
 
 /// The Annex C ranges as one bar per reaction on an a_w axis (overlapping as in the standard),
 /// with this drive's a_w of every variant per road label in rows below them.
-fn comfort_bands(r: &Report) -> Option<String> {
+fn comfort_bands(v: &ComfortView) -> String {
     const ROW_PX: f64 = 30.0;
-    let labels = &r.summary.labels;
-    let aw_max = labels
-        .iter()
-        .flat_map(|l| l.variants.iter().map(|v| v.aw_mps2))
-        .filter(|a| a.is_finite())
-        .fold(0.0, f64::max);
-    let xmax = (aw_max * 1.1).max(3.0);
-    let nl = labels.len();
+    let xmax = v.aw_axis_max_mps2;
+    let nl = v.rows.len();
     let rows = nl + ANNEX_C.len();
     let mut c = Chart::new(
         "ISO 2631-1 Annex C comfort reactions against a_w",
@@ -490,9 +422,8 @@ fn comfort_bands(r: &Report) -> Option<String> {
             c.text(lo - 6.0 * xmax / plot_px, row, "end", &text);
         }
     }
-    let chosen = r.summary.design.as_ref().and_then(|d| d.chosen);
     c.mark_class("comfort-aw");
-    for (li, l) in labels.iter().enumerate() {
+    for (li, l) in v.rows.iter().enumerate() {
         let row = li as f64;
         let pts: Vec<(f64, f64, String)> = l
             .variants
@@ -517,160 +448,99 @@ fn comfort_bands(r: &Report) -> Option<String> {
             Marker::Circle,
             &pts,
         );
-        let max_here = l
-            .variants
-            .iter()
-            .map(|v| v.aw_mps2)
-            .filter(|a| a.is_finite())
-            .fold(0.0, f64::max);
-        c.text(max_here + 12.0 * xmax / plot_px, row, "start", &l.label);
-        if let Some(v) = chosen.and_then(|i| l.variants.get(i)) {
+        c.text(
+            l.aw_max_mps2 + 12.0 * xmax / plot_px,
+            row,
+            "start",
+            l.label,
+        );
+        if let Some(v) = l.chosen {
             c.highlight(v.aw_mps2, row, "");
         }
     }
     c.mark_class("");
-    Some(c.finish())
+    c.finish()
 }
 
-/// The paper's settings: 350 kg, motion ratio 1, and the paper's road labels.
-fn paper_settings(r: &Report) -> bool {
-    r.cfg.sprung_mass_kg == 350.0
-        && r.cfg.motion_ratio == 1.0
-        && r.summary
-            .labels
-            .iter()
-            .any(|l| l.label == "residential" || l.label == "rural")
-}
-
-fn paper_points() -> Vec<(f64, String, f64, f64)> {
-    PAPER_TABLE2
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Some((
-                f.first()?.parse().ok()?,
-                f.get(1)?.to_string(),
-                f.get(2)?.parse().ok()?,
-                f.get(3)?.parse().ok()?,
-            ))
-        })
-        .collect()
-}
-
-fn table2(r: &Report, life: bool, paper: bool) -> Option<String> {
-    let s = r.summary;
-    let l0 = s.labels.first()?;
-    let nk = r.cfg.stiffness_n_per_mm.len();
-    let nc = dampers(r.cfg).len();
-    let val = |v: &LabelVariant| if life { v.blocks_to_failure } else { v.aw_mps2 };
-    let mut ys: Vec<f64> = s
-        .labels
-        .iter()
-        .flat_map(|l| l.variants.iter().map(val))
-        .filter(|y| y.is_finite())
-        .collect();
-    let pp = if paper { paper_points() } else { Vec::new() };
-    let pp: Vec<_> = pp
-        .into_iter()
-        .filter(|p| s.labels.iter().any(|l| l.label == p.1))
-        .collect();
-    ys.extend(pp.iter().map(|p| if life { p.3 } else { p.2 }));
-    let fmin = l0
-        .variants
-        .iter()
-        .map(|v| v.natural_frequency_hz)
-        .fold(f64::INFINITY, f64::min)
-        .min(if pp.is_empty() { f64::INFINITY } else { 0.92 });
-    let fmax = l0
-        .variants
-        .iter()
-        .map(|v| v.natural_frequency_hz)
-        .fold(0.0, f64::max)
-        .max(if pp.is_empty() { 0.0 } else { 1.45 });
-    let ymin = ys.iter().copied().fold(f64::INFINITY, f64::min);
-    let ymax = ys.iter().copied().fold(0.0, f64::max);
-    let target = s.design.as_ref().map(|d| d.life_target_blocks);
-    let yaxis = if life {
-        Axis::log(
-            ymin.min(target.unwrap_or(f64::INFINITY)),
-            ymax.max(target.unwrap_or(0.0)),
-            "blocks to failure (log)",
-        )
+fn table2(view: &ReportView, t: &Table2View) -> String {
+    let s = view.summary;
+    let yaxis = if t.life {
+        Axis::log(t.value.min, t.value.max, "blocks to failure (log)")
     } else {
-        Axis::linear_from(0.0, ymax * 1.1, "a_w (m/s²)")
+        Axis::linear_from(t.value.min, t.value.max, "a_w (m/s²)")
     };
-    let n_legend = s.labels.len() * (nc + usize::from(!pp.is_empty()));
+    let n_legend = s.labels.len() * (view.dampers + usize::from(t.any_paper));
     let mut c = Chart::new(
-        if life {
+        if t.life {
             "Spring life against natural frequency"
         } else {
             "Ride a_w against natural frequency"
         },
-        Axis::linear(fmin, fmax, "natural frequency f_n (Hz)"),
+        Axis::linear(
+            t.natural_frequency_hz.min,
+            t.natural_frequency_hz.max,
+            "natural frequency f_n (Hz)",
+        ),
         yaxis,
     )
     .with_height(60.0 + 18.0 * n_legend as f64);
-    if life {
-        if let Some(t) = target {
-            c.hline(t, "#b00020", &format!("life target {t:.0e}"));
+    if t.life {
+        if let Some(target) = t.life_target_blocks {
+            c.hline(target, "#b00020", &format!("life target {target:.0e}"));
         }
     }
-    for (li, l) in s.labels.iter().enumerate() {
-        for (ci, &cd) in dampers(r.cfg).iter().enumerate() {
-            let vs = &l.variants[ci * nk..(ci + 1) * nk];
-            let col = color(li * nc + ci);
-            let line: Vec<(f64, f64)> = vs
+    for (li, paper) in &t.paper {
+        for ds in t.series.iter().filter(|ds| ds.label_index == *li) {
+            let (col, marker, dashed) = series_style(view, ds);
+            let cd = ds.damping_ns_per_m;
+            let line: Vec<(f64, f64)> = ds
+                .variants
                 .iter()
-                .map(|v| (v.natural_frequency_hz, val(v)))
+                .map(|v| (v.natural_frequency_hz, t.value(v)))
                 .collect();
-            c.line(None, col, &line, ci > 0);
-            let p: Vec<(f64, f64, String)> = vs
+            c.line(None, col, &line, dashed);
+            let p: Vec<(f64, f64, String)> = ds
+                .variants
                 .iter()
                 .map(|v| {
                     (
                         v.natural_frequency_hz,
-                        val(v),
+                        t.value(v),
                         format!(
                             "{}: {} — {:.4e}",
-                            l.label,
+                            ds.label,
                             variant_name(v.stiffness_n_per_mm, cd),
-                            val(v)
+                            t.value(v)
                         ),
                     )
                 })
                 .collect();
-            c.points(
-                Some(&format!("{} · {cd} N·s/m", l.label)),
-                col,
-                MARKERS[ci % 4],
-                &p,
-            );
+            c.points(Some(&format!("{} · {cd} N·s/m", ds.label)), col, marker, &p);
         }
-        let mine: Vec<(f64, f64, String)> = pp
+        let mine: Vec<(f64, f64, String)> = paper
             .iter()
-            .filter(|p| p.1 == l.label)
             .map(|p| {
                 (
-                    p.0,
-                    if life { p.3 } else { p.2 },
-                    format!("paper {}: f_n {} Hz", p.1, p.0),
+                    p.natural_frequency_hz,
+                    t.paper_value(p),
+                    format!("paper {}: f_n {} Hz", p.road, p.natural_frequency_hz),
                 )
             })
             .collect();
         if !mine.is_empty() {
             c.points(
-                Some(&format!("paper · {}", l.label)),
-                color(li * nc),
+                Some(&format!("paper · {}", s.labels[*li].label)),
+                color(li * view.dampers),
                 Marker::Cross,
                 &mine,
             );
         }
     }
-    Some(c.finish())
+    c.finish()
 }
 
-fn table2_html(s: &DriveSummary) -> String {
+fn table2_html(v: &ReportView) -> String {
+    let s = v.summary;
     let mut t = String::from("<table><tr><th>f_n Hz</th><th>k N/mm</th><th>c N·s/m</th>");
     for l in &s.labels {
         let _ = write!(
@@ -680,129 +550,57 @@ fn table2_html(s: &DriveSummary) -> String {
         );
     }
     t.push_str("</tr>\n");
-    let n = s.labels.first().map_or(0, |l| l.variants.len());
-    for i in 0..n {
-        let v0 = &s.labels[0].variants[i];
-        let _ = write!(
-            t,
-            "<tr><td>{:.3}</td><td>{}</td><td>{}</td>",
-            v0.natural_frequency_hz, v0.stiffness_n_per_mm, v0.damping_ns_per_m
-        );
-        for l in &s.labels {
-            let v = &l.variants[i];
+    if let Some(l0) = s.labels.first() {
+        for v0 in &l0.variants {
             let _ = write!(
                 t,
-                "<td>{:.4}</td><td>{:.3e}</td>",
-                v.aw_mps2, v.blocks_to_failure
+                "<tr><td>{:.3}</td><td>{}</td><td>{}</td>",
+                v0.natural_frequency_hz, v0.stiffness_n_per_mm, v0.damping_ns_per_m
             );
+            for l in &s.labels {
+                let v = &l.variants[v0.variant.index];
+                let _ = write!(
+                    t,
+                    "<td>{:.4}</td><td>{:.3e}</td>",
+                    v.aw_mps2, v.blocks_to_failure
+                );
+            }
+            t.push_str("</tr>\n");
         }
-        t.push_str("</tr>\n");
     }
     t.push_str("</table>\n");
     t
 }
 
-/// Travel of one variant over the drive's evaluated segments (all labels).
-struct VariantTravel {
-    stiffness_n_per_mm: f64,
-    damping_ns_per_m: f64,
-    static_sag_mm: f64,
-    /// Smallest and largest dynamic deflection (compression positive), mm; `None` when no
-    /// segment was evaluated.
-    deflection_mm: Option<(f64, f64)>,
-    bump_stop_contacts: u64,
-}
-
-fn variant_travel(r: &Report) -> Vec<VariantTravel> {
-    let labels = &r.summary.labels;
-    r.summary
-        .drive
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            let lo = labels
-                .iter()
-                .map(|l| l.variants[i].deflection_min_mm)
-                .reduce(f64::min);
-            let hi = labels
-                .iter()
-                .map(|l| l.variants[i].deflection_max_mm)
-                .reduce(f64::max);
-            VariantTravel {
-                stiffness_n_per_mm: d.stiffness_n_per_mm,
-                damping_ns_per_m: d.damping_ns_per_m,
-                static_sag_mm: crate::evaluate::design::static_sag_mm(
-                    r.cfg.sprung_mass_kg,
-                    d.stiffness_n_per_mm,
-                ),
-                deflection_mm: lo.zip(hi).filter(|(a, b)| a.is_finite() && b.is_finite()),
-                bump_stop_contacts: labels
-                    .iter()
-                    .map(|l| l.variants[i].bump_stop_contacts)
-                    .sum(),
-            }
-        })
-        .collect()
-}
-
 /// Per variant: static sag, and sag + the deflection range over the drive, against the limit.
-fn travel(r: &Report) -> Option<String> {
-    let limit = r.cfg.travel_limit_mm;
-    let vt = variant_travel(r);
-    if vt.is_empty() {
-        return None;
-    }
-    let cs = dampers(r.cfg);
-    let nc = cs.len().max(1);
-    let mut ks: Vec<f64> = vt.iter().map(|v| v.stiffness_n_per_mm).collect();
-    ks.sort_by(f64::total_cmp);
-    ks.dedup();
-    let gap = ks
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .fold(f64::INFINITY, f64::min);
-    let gap = if gap.is_finite() && gap > 0.0 {
-        gap
-    } else {
-        ks[0].abs().max(1.0) * 0.2
-    };
-    let bar = gap * 0.7 / nc as f64;
-    let x_of = |v: &VariantTravel| {
-        let ci = cs
-            .iter()
-            .position(|&c| c == v.damping_ns_per_m)
-            .unwrap_or(0);
-        v.stiffness_n_per_mm + (ci as f64 - (nc as f64 - 1.0) / 2.0) * bar
-    };
-    let top = vt
-        .iter()
-        .map(|v| v.static_sag_mm + v.deflection_mm.map_or(0.0, |d| d.1.max(0.0)))
-        .fold(limit, f64::max);
+fn travel(view: &ReportView) -> Option<String> {
+    let t = view.travel.as_ref()?;
+    let limit = t.limit_mm;
+    let bar = t.bar;
     let mut c = Chart::new(
         "Spring travel (static sag + dynamic deflection) against the travel limit",
-        Axis::linear(
-            ks[0] - gap / 2.0,
-            ks[ks.len() - 1] + gap / 2.0,
-            "spring rate k (N/mm)",
+        Axis::linear(t.stiffness.min, t.stiffness.max, "spring rate k (N/mm)"),
+        Axis::linear_from(
+            0.0,
+            t.top_mm * 1.08,
+            "travel from the spring's free length (mm)",
         ),
-        Axis::linear_from(0.0, top * 1.08, "travel from the spring's free length (mm)"),
     )
-    .with_height(variant_legend_height(nc + 3));
+    .with_height(variant_legend_height(t.dampers_ns_per_m.len().max(1) + 3));
     c.hline(limit, "#b00020", &format!("travel limit {limit} mm"));
     c.mark_class("travel-range");
-    for (ci, &cd) in cs.iter().enumerate() {
+    for (ci, &cd) in t.dampers_ns_per_m.iter().enumerate() {
         let mut any = false;
-        for v in vt.iter().filter(|v| v.damping_ns_per_m == cd) {
-            let Some((lo, hi)) = v.deflection_mm else {
+        for v in t.variants.iter().filter(|v| v.damper == ci) {
+            let (Some((lo, hi)), Some((t_lo, t_hi))) = (v.deflection_mm, v.travel_mm) else {
                 continue;
             };
             any = true;
-            let x = x_of(v);
             c.rect(
-                x - bar * 0.45,
-                x + bar * 0.45,
-                v.static_sag_mm + lo,
-                v.static_sag_mm + hi,
+                v.x - bar * 0.45,
+                v.x + bar * 0.45,
+                t_lo,
+                t_hi,
                 color(ci),
                 &format!(
                     "{}: sag {:.1} mm, deflection {:.1} … {:.1} mm → travel {:.1} … {:.1} mm of {limit} mm, {} bump-stop contacts",
@@ -810,8 +608,8 @@ fn travel(r: &Report) -> Option<String> {
                     v.static_sag_mm,
                     lo,
                     hi,
-                    v.static_sag_mm + lo,
-                    v.static_sag_mm + hi,
+                    t_lo,
+                    t_hi,
                     v.bump_stop_contacts
                 ),
             );
@@ -827,11 +625,12 @@ fn travel(r: &Report) -> Option<String> {
         }
     }
     c.mark_class("travel-sag");
-    let sag: Vec<(f64, f64, String)> = vt
+    let sag: Vec<(f64, f64, String)> = t
+        .variants
         .iter()
         .map(|v| {
             (
-                x_of(v),
+                v.x,
                 v.static_sag_mm,
                 format!(
                     "{}: static sag m·g/k {:.1} mm",
@@ -843,13 +642,14 @@ fn travel(r: &Report) -> Option<String> {
         .collect();
     c.points(Some("static sag m·g/k"), "#000", Marker::Diamond, &sag);
     c.mark_class("travel-contact");
-    let hit: Vec<(f64, f64, String)> = vt
+    let hit: Vec<(f64, f64, String)> = t
+        .variants
         .iter()
         .filter(|v| v.bump_stop_contacts > 0)
         .map(|v| {
             (
-                x_of(v),
-                v.static_sag_mm + v.deflection_mm.map_or(0.0, |d| d.1.max(0.0)),
+                v.x,
+                v.peak_mm,
                 format!(
                     "{}: {} bump-stop contacts",
                     variant_name(v.stiffness_n_per_mm, v.damping_ns_per_m),
@@ -865,34 +665,15 @@ fn travel(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-/// Drive-time end of each evaluated segment (evaluated segments concatenated).
-fn evaluated<'a>(r: &Report<'a>) -> Vec<(&'a SegmentReport, f64)> {
-    let mut t = 0.0;
-    r.segments
-        .iter()
-        .filter(|s| s.evaluated)
-        .map(|s| {
-            t += s.end_s - s.start_s;
-            (s, t)
-        })
-        .collect()
-}
-
 fn variant_legend_height(n: usize) -> f64 {
     60.0 + 18.0 * n as f64
 }
 
-fn damage_segments(r: &Report) -> Option<String> {
-    let segs = evaluated(r);
-    let nv = r.summary.drive.len();
-    let ds: Vec<f64> = segs
-        .iter()
-        .flat_map(|(s, _)| s.variants.iter().map(|v| v.damage))
-        .filter(|d| *d > 0.0 && d.is_finite())
-        .collect();
-    if ds.is_empty() {
-        return None;
-    }
+fn damage_segments(view: &ReportView) -> Option<String> {
+    let dv = &view.damage;
+    let span = dv.per_segment?;
+    let segs = &dv.segments;
+    let drive = view.drive();
     let mut c = Chart::new(
         "Damage per segment and variant",
         Axis::linear(
@@ -900,15 +681,10 @@ fn damage_segments(r: &Report) -> Option<String> {
             segs[segs.len() - 1].0.segment as f64,
             "segment",
         ),
-        Axis::log(
-            ds.iter().copied().fold(f64::INFINITY, f64::min),
-            ds.iter().copied().fold(0.0, f64::max),
-            "damage per segment (log)",
-        ),
+        Axis::log(span.min, span.max, "damage per segment (log)"),
     )
-    .with_height(variant_legend_height(nv));
-    for i in 0..nv {
-        let d = &r.summary.drive[i];
+    .with_height(variant_legend_height(drive.len()));
+    for (i, d) in drive.iter().enumerate() {
         let p: Vec<(f64, f64, String)> = segs
             .iter()
             .map(|(s, _)| {
@@ -937,47 +713,19 @@ fn damage_segments(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-fn damage_cumulative(r: &Report) -> Option<String> {
-    let segs = evaluated(r);
-    let nv = r.summary.drive.len();
-    if segs.is_empty() || nv == 0 {
-        return None;
-    }
-    let cum: Vec<Vec<(f64, f64)>> = (0..nv)
-        .map(|i| {
-            let mut acc = 0.0;
-            segs.iter()
-                .map(|(s, t)| {
-                    acc += s.variants[i].damage;
-                    (*t, acc)
-                })
-                .collect()
-        })
-        .collect();
-    let all: Vec<f64> = cum
-        .iter()
-        .flatten()
-        .map(|p| p.1)
-        .filter(|d| *d > 0.0)
-        .collect();
-    if all.is_empty() {
-        return None;
-    }
-    let tmax = segs[segs.len() - 1].1;
+fn damage_cumulative(view: &ReportView) -> Option<String> {
+    let dv = &view.damage;
+    let span = dv.cumulative_span?;
+    let drive = view.drive();
+    let tmax = dv.segments[dv.segments.len() - 1].1;
     let mut c = Chart::new(
         "Cumulative damage over the drive",
         Axis::linear_from(0.0, tmax, "evaluated drive time (s)"),
-        Axis::log(
-            all.iter().copied().fold(f64::INFINITY, f64::min),
-            all.iter().copied().fold(0.0, f64::max),
-            "cumulative damage (log)",
-        ),
+        Axis::log(span.min, span.max, "cumulative damage (log)"),
     )
-    .with_height(variant_legend_height(nv));
-    for (i, pts) in cum.iter().enumerate() {
-        let d = &r.summary.drive[i];
-        let mut line = vec![(0.0, f64::NAN)];
-        line.extend(pts.iter().copied());
+    .with_height(variant_legend_height(drive.len()));
+    for (i, pts) in dv.cumulative.iter().enumerate() {
+        let d = &drive[i];
         c.line(
             Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
             color(i),
@@ -988,9 +736,9 @@ fn damage_cumulative(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-fn whole_drive_table(h: &mut String, s: &DriveSummary) {
+fn whole_drive_table(h: &mut String, v: &ReportView) {
     h.push_str("<table><tr><th>k N/mm</th><th>c N·s/m</th><th>f_n Hz</th><th>cycles</th><th>drive damage</th><th>drives to failure</th></tr>\n");
-    for d in &s.drive {
+    for d in v.drive() {
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.1}</td><td>{:.3e}</td><td>{:.3e}</td></tr>",
@@ -1000,189 +748,85 @@ fn whole_drive_table(h: &mut String, s: &DriveSummary) {
     h.push_str("</table>\n<p>Whole drive: one continuous chain per variant, the rainflow residue carried across segments.</p>\n");
 }
 
-fn matrix(r: &Report) -> Option<String> {
-    let d = r.detail?;
-    let m = &d.matrix;
-    if m.cells.is_empty() {
-        return None;
-    }
-    let (wr, wm) = (m.range_bin_mpa, m.mean_bin_mpa);
-    let rmax = m
-        .cells
-        .iter()
-        .map(|c| (c.0 .0 + 1) as f64 * wr)
-        .fold(0.0, f64::max);
-    let mmin = m
-        .cells
-        .iter()
-        .map(|c| c.0 .1 as f64 * wm)
-        .fold(f64::INFINITY, f64::min);
-    let mmax = m
-        .cells
-        .iter()
-        .map(|c| (c.0 .1 + 1) as f64 * wm)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let cmax = m.cells.iter().map(|c| c.1).fold(0.0, f64::max);
+/// The matrix's colour scale: white to blue over the shade 0–1.
+fn shade_color(f: f64) -> String {
+    let r = (255.0 - f * 225.0) as u8;
+    let g = (255.0 - f * 160.0) as u8;
+    let b = (255.0 - f * 75.0) as u8;
+    format!("#{r:02x}{g:02x}{b:02x}")
+}
+
+fn matrix(view: &ReportView) -> Option<String> {
+    let (d, m) = (view.detail?, view.matrix.as_ref()?);
     let mut c = Chart::new(
         &format!(
             "Rainflow range–mean matrix, {}",
             variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)
         ),
-        Axis::linear(mmin, mmax, "mean stress (MPa)"),
-        Axis::linear_from(0.0, rmax, "stress range (MPa)"),
+        Axis::linear(m.mean_mpa.min, m.mean_mpa.max, "mean stress (MPa)"),
+        Axis::linear_from(0.0, m.range_max_mpa, "stress range (MPa)"),
     );
-    // Colour by log10(count) from 0.5 (a half cycle) to the maximum.
-    let shade = |n: f64| {
-        let f = ((n.max(0.5) / 0.5).log10() / (cmax / 0.5).log10().max(1e-9)).clamp(0.0, 1.0);
-        let r = (255.0 - f * 225.0) as u8;
-        let g = (255.0 - f * 160.0) as u8;
-        let b = (255.0 - f * 75.0) as u8;
-        format!("#{r:02x}{g:02x}{b:02x}")
-    };
-    for ((i, j), n) in &m.cells {
-        let (r0, m0) = (*i as f64 * wr, *j as f64 * wm);
+    for cell in &m.cells {
+        let ((r0, r1), (m0, m1), n) = (cell.range_mpa, cell.mean_mpa, cell.cycles);
         c.rect(
             m0,
-            m0 + wm,
+            m1,
             r0,
-            r0 + wr,
-            &shade(*n),
-            &format!(
-                "range {r0}–{} MPa, mean {m0}–{} MPa: {n} cycles",
-                r0 + wr,
-                m0 + wm
-            ),
+            r1,
+            &shade_color(cell.shade),
+            &format!("range {r0}–{r1} MPa, mean {m0}–{m1} MPa: {n} cycles"),
         );
     }
-    for (label, n) in [("0.5 cycle", 0.5), ("max", cmax)] {
+    for (label, n, shade) in m.legend {
         c.legend(
             &format!("{label} ({n})"),
             &format!(
                 "<rect x=\"0\" y=\"-6\" width=\"18\" height=\"12\" fill=\"{}\" stroke=\"#888\"/>",
-                shade(n)
+                shade_color(shade)
             ),
         );
     }
     Some(c.finish())
 }
 
-fn histograms(r: &Report) -> Option<String> {
-    let segs = evaluated(r);
-    let nv = r.summary.drive.len();
-    let first = segs.first()?.0.variants.first()?;
-    let w = first.stress_range_histogram.bin_width_mpa;
-    let nb = first.stress_range_histogram.counts.len();
-    let sums: Vec<Vec<f64>> = (0..nv)
-        .map(|i| {
-            let mut acc = vec![0.0; nb];
-            for (s, _) in &segs {
-                for (a, c) in acc
-                    .iter_mut()
-                    .zip(&s.variants[i].stress_range_histogram.counts)
-                {
-                    *a += c;
-                }
-            }
-            acc
-        })
-        .collect();
-    let last = sums
-        .iter()
-        .filter_map(|v| v.iter().rposition(|&c| c > 0.0))
-        .max()?;
-    let cmax = sums.iter().flatten().copied().fold(0.0, f64::max);
+fn histograms(view: &ReportView) -> Option<String> {
+    let hv = view.histograms.as_ref()?;
+    let drive = view.drive();
     let mut c = Chart::new(
         "Stress-range histograms (rainflow, all segments)",
-        Axis::linear_from(0.0, (last + 1) as f64 * w, "nominal stress range (MPa)"),
-        Axis::log(0.1, cmax, "cycles per bin (log)"),
+        Axis::linear_from(0.0, hv.range_max_mpa, "nominal stress range (MPa)"),
+        Axis::log(0.1, hv.cycles_max, "cycles per bin (log)"),
     )
-    .with_height(variant_legend_height(nv));
-    for (i, v) in sums.iter().enumerate() {
-        let d = &r.summary.drive[i];
-        // Step outline up to this variant's last counted bin; empty bins drop to the floor.
-        let mine = v.iter().rposition(|&c| c > 0.0).unwrap_or(0);
-        let mut pts = Vec::new();
-        for (b, &n) in v.iter().enumerate().take(mine + 1) {
-            let y = if n > 0.0 { n } else { 0.1 };
-            pts.push((b as f64 * w, y));
-            pts.push(((b + 1) as f64 * w, y));
-        }
+    .with_height(variant_legend_height(drive.len()));
+    for (i, pts) in hv.steps.iter().enumerate() {
+        let d = &drive[i];
         c.line(
             Some(&variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)),
             color(i),
-            &pts,
+            pts,
             i >= 10,
         );
     }
     Some(c.finish())
 }
 
-/// One label's averaged PSD: label, (frequency Hz, PSD) points, segments averaged.
-type LabelPsd = (String, Vec<(f64, f64)>, usize);
-
-fn psd(r: &Report) -> Option<String> {
-    let mut per_label: Vec<LabelPsd> = Vec::new();
-    for s in r
-        .segments
-        .iter()
-        .filter(|s| s.evaluated && !s.plots.psd.is_empty())
-    {
-        match per_label.iter_mut().find(|l| l.0 == s.label) {
-            Some(l) if l.1.len() == s.plots.psd.len() => {
-                for (a, b) in l.1.iter_mut().zip(&s.plots.psd) {
-                    a.1 += b.1;
-                }
-                l.2 += 1;
-            }
-            Some(_) => {}
-            None => per_label.push((s.label.clone(), s.plots.psd.clone(), 1)),
-        }
-    }
-    let series: Vec<(String, Vec<(f64, f64)>)> = per_label
-        .into_iter()
-        .map(|(l, p, n)| {
-            (
-                l,
-                p.into_iter()
-                    .filter(|(f, v)| *f >= PSD_MIN_HZ && *f <= PSD_MAX_HZ && *v > 0.0)
-                    .map(|(f, v)| (f, v / n as f64))
-                    .collect(),
-            )
-        })
-        .filter(|s: &(String, Vec<(f64, f64)>)| s.1.len() >= 2)
-        .collect();
-    if series.is_empty() {
-        return None;
-    }
-    let vals: Vec<f64> = series
-        .iter()
-        .flat_map(|s| s.1.iter().map(|p| p.1))
-        .collect();
+fn psd(view: &ReportView) -> Option<String> {
+    let p = view.psd.as_ref()?;
     let mut c = Chart::new(
         "Input PSD (lower-arm acceleration) and the ISO 2631-1 weighting",
         Axis::log(PSD_MIN_HZ, PSD_MAX_HZ, "frequency (Hz, log)"),
-        Axis::log(
-            vals.iter().copied().fold(f64::INFINITY, f64::min),
-            vals.iter().copied().fold(0.0, f64::max),
-            "PSD ((m/s²)²/Hz, log)",
-        ),
+        Axis::log(p.psd.min, p.psd.max, "PSD ((m/s²)²/Hz, log)"),
     )
     .with_y2(Axis::log(0.01, 2.0, "weighting |W(f)| (log)"))
-    .with_height(variant_legend_height(series.len() + 1));
-    for (i, (l, p)) in series.iter().enumerate() {
-        c.line(Some(&format!("PSD {l}")), color(i), p, false);
+    .with_height(variant_legend_height(p.series.len() + 1));
+    for (i, (l, pts)) in p.series.iter().enumerate() {
+        c.line(Some(&format!("PSD {l}")), color(i), pts, false);
     }
-    if let Ok(w) = WeightingFilter::new(r.cfg.weighting, r.sample_rate_hz) {
-        let pts: Vec<(f64, f64)> = (0..=200)
-            .map(|i| {
-                let f = PSD_MIN_HZ * (PSD_MAX_HZ / PSD_MIN_HZ).powf(i as f64 / 200.0);
-                (f, w.magnitude(f))
-            })
-            .collect();
+    if let Some(pts) = &p.weighting {
         c.line_on(
-            Some(&format!("|W| ({:?})", r.cfg.weighting)),
+            Some(&format!("|W| ({:?})", view.cfg.weighting)),
             "#000",
-            &pts,
+            pts,
             true,
             true,
         );
@@ -1190,32 +834,17 @@ fn psd(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-fn running(r: &Report) -> Option<String> {
-    let d = r.detail?;
-    if d.running_rms.len() < 2 {
-        return None;
-    }
-    // At most ~1500 points: the maximum of each group, so peaks (the MTVV) stay visible.
-    let step = d.running_rms.len().div_ceil(1500);
-    let pts: Vec<(f64, f64)> = d
-        .running_rms
-        .chunks(step)
-        .map(|ch| {
-            ch.iter()
-                .copied()
-                .fold((ch[0].0, 0.0f64), |a, b| (a.0, a.1.max(b.1)))
-        })
-        .collect();
-    let tmax = pts[pts.len() - 1].0;
+fn running(view: &ReportView) -> Option<String> {
+    let (d, r) = (view.detail?, view.running.as_ref()?);
     let mut c = Chart::new(
         &format!(
             "Running r.m.s. (1 s), {}",
             variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)
         ),
-        Axis::linear_from(0.0, tmax, "drive time (s)"),
+        Axis::linear_from(0.0, r.t_max_s, "drive time (s)"),
         Axis::linear_from(0.0, d.mtvv_mps2 * 1.15, "running r.m.s. a_w(t) (m/s²)"),
     );
-    c.line(Some("running r.m.s."), color(0), &pts, false);
+    c.line(Some("running r.m.s."), color(0), &r.points, false);
     c.hline(
         d.mtvv_mps2,
         "#b00020",
@@ -1229,7 +858,7 @@ fn running(r: &Report) -> Option<String> {
     Some(c.finish())
 }
 
-fn segments_html(h: &mut String, r: &Report) {
+fn segments_html(h: &mut String, r: &ReportView) {
     h.push_str("<h2>Segments and quality</h2>\n<table><tr><th>#</th><th class=\"l\">label</th><th>start s</th><th>end s</th><th>samples</th><th>gaps</th><th>missing</th><th>input rms m/s²</th><th>kurtosis</th><th>crest</th><th>PSD peak Hz</th><th class=\"l\">quality flags</th></tr>\n");
     for s in r.segments {
         let _ = writeln!(
@@ -1252,7 +881,7 @@ fn segments_html(h: &mut String, r: &Report) {
     h.push_str("</table>\n");
 }
 
-fn inputs_html(h: &mut String, r: &Report) {
+fn inputs_html(h: &mut String, r: &ReportView) {
     h.push_str("<h2>Inputs</h2>\n<table><tr><th class=\"l\">file</th><th>samples</th><th>duration s</th><th>sample rate Hz</th><th class=\"l\">SHA-256</th></tr>\n");
     for i in r.inputs {
         let _ = writeln!(

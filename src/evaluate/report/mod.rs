@@ -5,10 +5,12 @@
 pub mod html;
 pub mod svg;
 pub mod table;
+pub mod view;
 
 use std::fmt::Write as _;
 use std::io::Write;
 
+use crate::evaluate::design::{ParetoFront, Verdict};
 use crate::evaluate::evaluator::{DriveSummary, SegmentReport, VariantReport};
 
 /// One JSON object per segment, one line each (the `--format json` / `results.jsonl` format).
@@ -307,11 +309,13 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
             let _ = writeln!(out, "  {d}");
         }
     }
-    if !summary.labels.is_empty() {
-        let n = summary.labels[0].variants.len();
-        let mut i = 0;
-        while i < n {
-            let c = summary.labels[0].variants[i].damping_ns_per_m;
+    if let Some(l0) = summary.labels.first() {
+        // One Table 2 per damper: the variants of one grid damper are consecutive.
+        for rows in l0
+            .variants
+            .chunk_by(|a, b| a.variant.damper == b.variant.damper)
+        {
+            let c = rows[0].damping_ns_per_m;
             let _ = writeln!(
                 out,
                 "\nTable 2, damper {c} N·s/m (per road label; a block = all segments of the label)"
@@ -321,18 +325,16 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
                 let _ = write!(head, " {:>12} {:>12}", format!("{} aw", l.label), "blocks");
             }
             let _ = writeln!(out, "{head}");
-            while i < n && summary.labels[0].variants[i].damping_ns_per_m == c {
-                let v0 = &summary.labels[0].variants[i];
+            for v0 in rows {
                 let mut row = format!(
                     "  {:>6.1} {:>6.3}",
                     v0.stiffness_n_per_mm, v0.natural_frequency_hz
                 );
                 for l in &summary.labels {
-                    let v = &l.variants[i];
+                    let v = &l.variants[v0.variant.index];
                     let _ = write!(row, " {:>12.4} {:>12.3e}", v.aw_mps2, v.blocks_to_failure);
                 }
                 let _ = writeln!(out, "{row}");
-                i += 1;
             }
         }
     }
@@ -367,7 +369,6 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
 /// The design decision in words: the chosen variant, the Pareto fronts, and why each other
 /// variant was rejected.
 pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
-    use crate::evaluate::design::Rejection;
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -390,58 +391,66 @@ pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
         }
     }
     for f in &d.pareto {
-        let names: Vec<String> = f
-            .variants
-            .iter()
-            .map(|&i| {
-                let v = &d.verdicts[i];
-                format!("{}/{}", v.stiffness_n_per_mm, v.damping_ns_per_m)
-            })
-            .collect();
-        let _ = writeln!(
-            out,
-            "  Pareto front (a_w vs life) on {}: {} (k N/mm / c N·s/m)",
-            f.label,
-            names.join(", ")
-        );
+        let _ = writeln!(out, "  {}", pareto_text(d, f));
     }
     for v in d.verdicts.iter().filter(|v| !v.chosen) {
-        let why: Vec<String> = v
-            .rejected_because
-            .iter()
-            .map(|r| match r {
-                Rejection::LifeBelowTarget {
-                    label,
-                    blocks_to_failure,
-                    ..
-                } => format!("life {blocks_to_failure:.3e} blocks on {label}"),
-                Rejection::BeyondTravel {
-                    static_sag_mm,
-                    travel_used_mm,
-                    travel_limit_mm,
-                } => format!(
-                    "travel {travel_used_mm:.1} mm (static sag {static_sag_mm:.1} mm) > {travel_limit_mm} mm"
-                ),
-                Rejection::BumpStopContacts { contacts } => {
-                    format!("{contacts} bump-stop contacts")
-                }
-                Rejection::WorseRide {
-                    mean_aw_mps2,
-                    chosen_mean_aw_mps2,
-                } => format!(
-                    "feasible, mean a_w {mean_aw_mps2:.4} > {chosen_mean_aw_mps2:.4} m/s²"
-                ),
-            })
-            .collect();
         let _ = writeln!(
             out,
             "  rejected {} N/mm / {} N·s/m: {}",
             v.stiffness_n_per_mm,
             v.damping_ns_per_m,
-            why.join("; ")
+            rejection_text(v)
         );
     }
     out
+}
+
+/// One label's Pareto front in words (a line of [`decision_text`]).
+pub fn pareto_text(d: &crate::evaluate::design::Decision, f: &ParetoFront) -> String {
+    let names: Vec<String> = f
+        .variants
+        .iter()
+        .map(|&i| {
+            let v = &d.verdicts[i];
+            format!("{}/{}", v.stiffness_n_per_mm, v.damping_ns_per_m)
+        })
+        .collect();
+    format!(
+        "Pareto front (a_w vs life) on {}: {} (k N/mm / c N·s/m)",
+        f.label,
+        names.join(", ")
+    )
+}
+
+/// Why a variant was rejected, in words (`; `-separated; empty for the chosen one).
+pub fn rejection_text(v: &Verdict) -> String {
+    use crate::evaluate::design::Rejection;
+    let why: Vec<String> = v
+        .rejected_because
+        .iter()
+        .map(|r| match r {
+            Rejection::LifeBelowTarget {
+                label,
+                blocks_to_failure,
+                ..
+            } => format!("life {blocks_to_failure:.3e} blocks on {label}"),
+            Rejection::BeyondTravel {
+                static_sag_mm,
+                travel_used_mm,
+                travel_limit_mm,
+            } => format!(
+                "travel {travel_used_mm:.1} mm (static sag {static_sag_mm:.1} mm) > {travel_limit_mm} mm"
+            ),
+            Rejection::BumpStopContacts { contacts } => {
+                format!("{contacts} bump-stop contacts")
+            }
+            Rejection::WorseRide {
+                mean_aw_mps2,
+                chosen_mean_aw_mps2,
+            } => format!("feasible, mean a_w {mean_aw_mps2:.4} > {chosen_mean_aw_mps2:.4} m/s²"),
+        })
+        .collect();
+    why.join("; ")
 }
 
 #[cfg(test)]
