@@ -2,8 +2,10 @@
 //! those values, exactly (segments, labels, whole drive), and the grid is damper-major.
 
 use springride::config::{AnalysisConfig, SegmentMode};
+use springride::evaluate::evaluator::{DriveVariant, LabelVariant, VariantReport};
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
+use springride::sweep::VariantIndex;
 use springride::Sample;
 
 mod common;
@@ -43,19 +45,39 @@ fn every_grid_variant_equals_its_single_variant_run_exactly() {
             };
             let (segs, sum) = evaluate(&one, &inputs);
             assert_eq!(segs.len(), grid_segs.len());
+            // Each row knows its place in the grid (the single run's is the 1 × 1 grid's).
+            let at = VariantIndex {
+                damper: ci,
+                spring: ki,
+                index: i,
+            };
+            let alone = VariantIndex::default();
             for (g, s) in grid_segs.iter().zip(&segs) {
                 let gv = &g.variants[i];
                 assert_eq!((gv.stiffness_n_per_mm, gv.damping_ns_per_m), (k, c));
-                // Every field, bit for bit (PartialEq on f64 is exact).
-                assert_eq!(gv, &s.variants[0], "segment {} k {k} c {c}", g.segment);
+                assert_eq!((gv.variant, s.variants[0].variant), (at, alone));
+                // Every other field, bit for bit (PartialEq on f64 is exact).
+                let gv = VariantReport {
+                    variant: alone,
+                    ..gv.clone()
+                };
+                assert_eq!(gv, s.variants[0], "segment {} k {k} c {c}", g.segment);
             }
-            assert_eq!(grid_sum.drive[i], sum.drive[0], "drive k {k} c {c}");
+            let gd = &grid_sum.drive[i];
+            assert_eq!((gd.variant, sum.drive[0].variant), (at, alone));
+            let gd = DriveVariant {
+                variant: alone,
+                ..gd.clone()
+            };
+            assert_eq!(gd, sum.drive[0], "drive k {k} c {c}");
             for (gl, sl) in grid_sum.labels.iter().zip(&sum.labels) {
-                assert_eq!(
-                    gl.variants[i], sl.variants[0],
-                    "label {} k {k} c {c}",
-                    gl.label
-                );
+                let gv = &gl.variants[i];
+                assert_eq!((gv.variant, sl.variants[0].variant), (at, alone));
+                let gv = LabelVariant {
+                    variant: alone,
+                    ..gv.clone()
+                };
+                assert_eq!(gv, sl.variants[0], "label {} k {k} c {c}", gl.label);
             }
         }
     }

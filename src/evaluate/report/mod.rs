@@ -1,6 +1,9 @@
 //! Reports: JSON Lines (one object per segment), CSV tables (the paper's Table 2 shape, and one
-//! row per segment and variant), a readable terminal summary, an HTML report ([`html`]), and
-//! the long table as Arrow / Parquet ([`table`]).
+//! row per segment and variant), a readable terminal summary, an HTML report ([`html`], its data
+//! prepared by [`view`]), and the long table as Arrow / Parquet ([`table`]).
+//!
+//! Per-variant lists are in the grid's damper-major order; they are grouped by each row's
+//! [`VariantIndex`](crate::sweep::VariantIndex), never by comparing floats.
 
 pub mod html;
 pub mod svg;
@@ -477,6 +480,30 @@ mod tests {
         segs.extend(e.finish().0);
         assert_eq!(segs.len(), 1);
         segs.pop().unwrap()
+    }
+
+    /// The console's Table 2 is one table per damper of the grid (grouped by index).
+    #[test]
+    fn the_summary_has_a_table_2_per_damper() {
+        let cfg = AnalysisConfig {
+            stiffness_n_per_mm: vec![14.0, 26.0, 32.0],
+            damping_ns_per_m: vec![1556.4, 700.0],
+            ..AnalysisConfig::default()
+        };
+        let mut e = Evaluator::new(&cfg, 1000.0, None, None).unwrap();
+        e.begin_input("road");
+        for i in 0..10_000u64 {
+            let a = 2.0 * (7.0 * i as f64 * 1e-3).sin();
+            e.push_event(&SourceEvent::Sample(Sample::vertical(i, Some(i * 1000), a)));
+        }
+        let (_, summary) = e.finish();
+        let tail = summary_tail(&summary);
+        let heads: Vec<&str> = tail.lines().filter(|l| l.starts_with("Table 2")).collect();
+        assert_eq!(heads.len(), 2, "{tail}");
+        assert!(heads[0].contains("damper 1556.4 N·s/m"));
+        assert!(heads[1].contains("damper 700 N·s/m"));
+        let rows = tail.lines().skip_while(|l| !l.starts_with("Table 2, damper 700"));
+        assert_eq!(rows.skip(2).take_while(|l| l.starts_with("  ")).count(), 3);
     }
 
     /// Every CSV column of a variant is the JSON field of its name, printed to the column's

@@ -844,6 +844,98 @@ fn running(d: &DriveDetail) -> Option<RunningView> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::evaluate::evaluator::Evaluator;
+    use crate::event::{Sample, SourceEvent};
+
+    /// 30 s of two sines at 1 kHz labelled `rural`, evaluated with `cfg`.
+    fn run(cfg: &AnalysisConfig) -> (Vec<SegmentReport>, DriveSummary) {
+        let mut e = Evaluator::new(cfg, 1000.0, None, None).unwrap();
+        let mut segs: Vec<SegmentReport> = e.begin_input("rural").into_iter().collect();
+        for i in 0..30_000u64 {
+            let t = i as f64 * 1e-3;
+            let a = 2.0 * (7.0 * t).sin() + 0.7 * (61.0 * t).sin();
+            segs.extend(e.push_event(&SourceEvent::Sample(Sample::vertical(i, Some(i * 1000), a))));
+        }
+        let (last, summary) = e.finish();
+        segs.extend(last);
+        (segs, summary)
+    }
+
+    #[test]
+    fn series_and_travel_follow_the_grid() {
+        let cfg = AnalysisConfig {
+            stiffness_n_per_mm: vec![14.0, 26.0],
+            damping_ns_per_m: vec![1556.4, 700.0],
+            segment_s: 10.0,
+            ..AnalysisConfig::default()
+        };
+        let (segs, summary) = run(&cfg);
+        let report = Report {
+            segments: &segs,
+            summary: &summary,
+            cfg: &cfg,
+            sample_rate_hz: 1000.0,
+            inputs: &[],
+            detail: None,
+            settings_toml: "",
+        };
+        let v = ReportView::new(&report);
+        assert_eq!((v.springs, v.dampers), (2, 2));
+        // One series per (label, damper), the damper's springs in order.
+        let t = v.table2_aw.as_ref().unwrap();
+        assert_eq!(t.series.len(), 2);
+        let second = &t.series[1];
+        assert_eq!((second.damper, second.damping_ns_per_m), (1, 700.0));
+        assert_eq!(second.variants[1].variant.index, 3);
+        assert_eq!(second.variants[1].stiffness_n_per_mm, 26.0);
+        // 350 kg, motion ratio 1, a paper label: the paper's rural points are overlaid.
+        assert!(v.paper);
+        assert_eq!(t.paper.len(), 1);
+        assert_eq!(t.paper[0].1.len(), 10);
+        assert!(t.paper[0].1.iter().all(|p| p.road == "rural"));
+        // The dampers' travel bars side by side around each spring rate, by damper index.
+        let tv = v.travel.as_ref().unwrap();
+        let xs: Vec<f64> = tv.variants.iter().map(|t| t.x).collect();
+        assert!(xs[0] < 14.0 && 14.0 < xs[2], "{xs:?}");
+        assert!((xs[2] - xs[0] - tv.bar).abs() < 1e-12);
+        for t in &tv.variants {
+            let (lo, hi) = t.deflection_mm.unwrap();
+            assert_eq!(t.travel_mm, Some((t.static_sag_mm + lo, t.static_sag_mm + hi)));
+        }
+        // Three 10 s segments: the cumulative damage of each variant adds up its segments'.
+        assert_eq!(v.damage.segments.len(), 3);
+        for (i, cum) in v.damage.cumulative.iter().enumerate() {
+            let total: f64 = segs.iter().map(|s| s.variants[i].damage).sum();
+            assert_eq!(cum.len(), 3);
+            assert!((cum[2].1 - total).abs() <= 1e-12 * total.abs());
+            assert_eq!(cum[2].0, 30.0);
+        }
+        // The PSD of the one label is the mean of its segments'.
+        let psd = v.psd.as_ref().unwrap();
+        assert_eq!(psd.series.len(), 1);
+        let f0 = psd.series[0].1[0].0;
+        let at = |s: &SegmentReport| s.plots.psd.iter().find(|p| p.0 == f0).unwrap().1;
+        let mean = segs.iter().map(at).sum::<f64>() / 3.0;
+        assert!((psd.series[0].1[0].1 - mean).abs() <= 1e-12 * mean);
+    }
+
+    #[test]
+    fn paper_settings_allow_only_a_rounding_difference() {
+        let (_, summary) = run(&AnalysisConfig {
+            stiffness_n_per_mm: vec![20.0],
+            ..AnalysisConfig::default()
+        });
+        let with_mass = |m: f64| AnalysisConfig {
+            sprung_mass_kg: m,
+            ..AnalysisConfig::default()
+        };
+        assert!(paper_settings(&with_mass(350.0), &summary));
+        assert!(paper_settings(&with_mass(350.0 * (1.0 + 1e-12)), &summary));
+        assert!(!paper_settings(&with_mass(351.0), &summary));
+        let mut other = summary.clone();
+        other.labels[0].label = "motorway".into();
+        assert!(!paper_settings(&with_mass(350.0), &other));
+    }
 
     #[test]
     fn the_paper_table_parses() {
