@@ -310,10 +310,7 @@ mod tests {
         let cars = cfg.variants();
         assert_eq!(cars.len(), grid.len());
         for (v, p) in grid.iter().zip(&cars) {
-            assert_eq!(
-                grid.values(v),
-                (p.stiffness_n_per_mm, p.damping_ns_per_m)
-            );
+            assert_eq!(grid.values(v), (p.stiffness_n_per_mm, p.damping_ns_per_m));
         }
         assert_eq!(cars[3].damping_ns_per_m, 1556.4);
         assert_eq!(cars[3].stiffness_n_per_mm, 20.0);

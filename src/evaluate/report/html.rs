@@ -448,12 +448,7 @@ fn comfort_bands(v: &ComfortView) -> String {
             Marker::Circle,
             &pts,
         );
-        c.text(
-            l.aw_max_mps2 + 12.0 * xmax / plot_px,
-            row,
-            "start",
-            l.label,
-        );
+        c.text(l.aw_max_mps2 + 12.0 * xmax / plot_px, row, "start", l.label);
         if let Some(v) = l.chosen {
             c.highlight(v.aw_mps2, row, "");
         }

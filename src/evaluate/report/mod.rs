@@ -502,7 +502,9 @@ mod tests {
         assert_eq!(heads.len(), 2, "{tail}");
         assert!(heads[0].contains("damper 1556.4 N·s/m"));
         assert!(heads[1].contains("damper 700 N·s/m"));
-        let rows = tail.lines().skip_while(|l| !l.starts_with("Table 2, damper 700"));
+        let rows = tail
+            .lines()
+            .skip_while(|l| !l.starts_with("Table 2, damper 700"));
         assert_eq!(rows.skip(2).take_while(|l| l.starts_with("  ")).count(), 3);
     }
 

@@ -30,7 +30,7 @@ pub const PSD_MIN_HZ: f64 = 0.5;
 pub const PAPER_SETTINGS_REL_TOL: f64 = 1e-9;
 /// Points of the running r.m.s. figure at most (the maximum of each group is kept, so peaks
 /// such as the MTVV stay visible).
-const RUNNING_POINTS: usize = 1500;
+pub const RUNNING_POINTS: usize = 1500;
 
 /// One input file as the report lists it.
 #[derive(Debug, Clone, PartialEq)]
@@ -370,7 +370,11 @@ impl<'a> ReportView<'a> {
             springs: grid.springs_n_per_mm().len(),
             dampers: grid.dampers_ns_per_m().len(),
             warnings: &s.warnings,
-            flagged: r.segments.iter().filter(|s| !s.quality.is_empty()).collect(),
+            flagged: r
+                .segments
+                .iter()
+                .filter(|s| !s.quality.is_empty())
+                .collect(),
             design: s.design.as_ref().map(design),
             tradeoff: tradeoff(s),
             comfort: comfort(s),
@@ -400,11 +404,7 @@ impl<'a> ReportView<'a> {
 fn design(d: &Decision) -> DesignView<'_> {
     DesignView {
         decision: d,
-        pareto: d
-            .pareto
-            .iter()
-            .map(|f| super::pareto_text(d, f))
-            .collect(),
+        pareto: d.pareto.iter().map(|f| super::pareto_text(d, f)).collect(),
         verdicts: d
             .verdicts
             .iter()
@@ -657,7 +657,13 @@ fn damage(segments: &[SegmentReport], variants: usize) -> DamageView<'_> {
                 .collect()
         })
         .collect();
-    let cumulative_span = positive_span(cumulative.iter().flatten().map(|p| p.1).filter(|d| *d > 0.0));
+    let cumulative_span = positive_span(
+        cumulative
+            .iter()
+            .flatten()
+            .map(|p| p.1)
+            .filter(|d| *d > 0.0),
+    );
     DamageView {
         segments: segs,
         per_segment,
@@ -689,9 +695,8 @@ fn matrix(d: &DriveDetail) -> Option<MatrixView> {
         .fold(f64::NEG_INFINITY, f64::max);
     let cmax = m.cells.iter().map(|c| c.1).fold(0.0, f64::max);
     // log10(count) from 0.5 (a half cycle) to the maximum.
-    let shade = |n: f64| {
-        ((n.max(0.5) / 0.5).log10() / (cmax / 0.5).log10().max(1e-9)).clamp(0.0, 1.0)
-    };
+    let shade =
+        |n: f64| ((n.max(0.5) / 0.5).log10() / (cmax / 0.5).log10().max(1e-9)).clamp(0.0, 1.0);
     Some(MatrixView {
         mean_mpa: Span {
             min: mmin,
@@ -900,7 +905,10 @@ mod tests {
         assert!((xs[2] - xs[0] - tv.bar).abs() < 1e-12);
         for t in &tv.variants {
             let (lo, hi) = t.deflection_mm.unwrap();
-            assert_eq!(t.travel_mm, Some((t.static_sag_mm + lo, t.static_sag_mm + hi)));
+            assert_eq!(
+                t.travel_mm,
+                Some((t.static_sag_mm + lo, t.static_sag_mm + hi))
+            );
         }
         // Three 10 s segments: the cumulative damage of each variant adds up its segments'.
         assert_eq!(v.damage.segments.len(), 3);
@@ -952,6 +960,10 @@ mod tests {
                     0.92,rural,0.274,8.33e8\n1,rural,x,1e7\n";
         let e = paper_points(text).unwrap_err();
         assert_eq!(e.line, 3);
-        assert!(e.to_string().starts_with("fixtures/paper_table2.csv line 3: "), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("fixtures/paper_table2.csv line 3: "),
+            "{e}"
+        );
     }
 }
