@@ -314,8 +314,11 @@ macro_rules! fuzz_target {
             let seeds = $seeds;
             let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
                 cases: cases($default),
+                // tests/fuzz_parsers.proptest-regressions (`proptest!` sets `source_file` itself; a
+                // runner made by hand persists nothing without it)
+                source_file: Some(file!()),
                 failure_persistence: Some(Box::new(
-                    proptest::test_runner::FileFailurePersistence::SourceParallel(
+                    proptest::test_runner::FileFailurePersistence::WithSource(
                         "proptest-regressions",
                     ),
                 )),

@@ -7,8 +7,7 @@ use assert_cmd::prelude::*;
 use springride::event::SourceEvent;
 use springride::recording::{read_events, RecordedEvent};
 
-mod common;
-use common::springride;
+use crate::common::springride;
 
 fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     let out = dir.join(format!("{road}.mcap"));

@@ -7,8 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-mod common;
-use common::{jsonl, repo, springride, text};
+use crate::common::{jsonl, repo, springride, text};
 
 fn run(args: &[&str]) -> Output {
     springride()

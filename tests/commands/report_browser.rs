@@ -10,8 +10,7 @@ use std::process::Command;
 use assert_cmd::prelude::*;
 use springride::evaluate::report::html::FIGURES;
 
-mod common;
-use common::{repo, springride};
+use crate::common::{repo, springride};
 
 #[test]
 fn report_loads_in_chromium_with_every_figure_drawn() {

@@ -1,7 +1,8 @@
-//! Setup helpers shared by the test binaries (`mod common;` in each): the CLI binary, repository
-//! paths, running a command that must succeed, JSON Lines output, evaluating synthetic roads in
-//! process, recorder settings and samples for the recording tests, the Python `mcap` reader,
-//! and a CAN config reading a DBC signal. Each binary uses a different subset.
+//! Setup helpers shared by the test harnesses (`mod common;` at the root of tests/models.rs,
+//! tests/formats.rs and tests/commands.rs; their areas `use crate::common::…`): the CLI binary,
+//! repository paths, running a command that must succeed, JSON Lines output, evaluating synthetic
+//! roads in process, recorder settings and samples for the recording tests, the Python `mcap`
+//! reader, and a CAN config reading a DBC signal. Each harness uses a different subset.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};

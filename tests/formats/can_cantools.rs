@@ -22,8 +22,7 @@ use springride::recording::{read_events, RecordedEvent};
 use springride::sources::can::{CanConfig, CounterRef, DbcEncoding, SignalRef};
 use springride::sources::candump::CandumpReader;
 
-mod common;
-use common::dbc_can_config;
+use crate::common::dbc_can_config;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

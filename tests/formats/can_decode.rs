@@ -18,8 +18,7 @@ use springride::sources::can::{
 };
 use springride::sources::candump::{CandumpError, CandumpReader};
 
-mod common;
-use common::dbc_can_config;
+use crate::common::dbc_can_config;
 
 const G: f64 = 9.80665;
 

@@ -7,8 +7,7 @@ use std::process::Command;
 
 use assert_cmd::prelude::*;
 
-mod common;
-use common::{output_ok, springride};
+use crate::common::{output_ok, springride};
 
 fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
     let out = dir.join(format!("{road}.mcap"));

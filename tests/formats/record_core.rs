@@ -14,8 +14,7 @@ use springride::recording::{
 };
 use springride::Sample;
 
-mod common;
-use common::{recorder_config, sample_1khz, T0_NS};
+use crate::common::{recorder_config, sample_1khz, T0_NS};
 
 fn cfg(dir: &Path) -> RecorderConfig {
     recorder_config(dir, "testcar")

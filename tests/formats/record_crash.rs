@@ -13,8 +13,7 @@ use springride::recording::{
 };
 use springride::Sample;
 
-mod common;
-use common::{ensure_python_mcap, output_ok, recorder_config, repo, springride};
+use crate::common::{ensure_python_mcap, output_ok, recorder_config, repo, springride};
 
 const CHILD_ENV: &str = "SPRINGRIDE_RECORD_CRASH_CHILD_DIR";
 
@@ -38,6 +37,15 @@ fn pattern_sample(seq: u64, host_time_ns: i64) -> Sample {
 /// The production recorder settings (flush every 1.0 s), without the free-space guard.
 fn child_config(dir: &Path) -> RecorderConfig {
     recorder_config(dir, "crashcar")
+}
+
+/// `crash_child_writer`'s name as the test harness lists it: this module's path without the
+/// crate's name (`record_crash::crash_child_writer` in tests/formats.rs).
+fn child_test_name() -> String {
+    match module_path!().split_once("::") {
+        Some((_crate, module)) => format!("{module}::crash_child_writer"),
+        None => "crash_child_writer".into(),
+    }
 }
 
 /// In the child (env var set): record paced 1 kHz samples until SIGKILL (exits after 20 s if
@@ -104,7 +112,7 @@ fn kill_minus_nine_loses_at_most_one_flush_interval() {
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "crash_child_writer",
+            &child_test_name(),
             "--nocapture",
             "--test-threads=1",
         ])

@@ -27,8 +27,7 @@ use springride::recording::{
 };
 use springride::Sample;
 
-mod common;
-use common::{
+use crate::common::{
     ensure_python_mcap, output_ok, recorder_config, repo, sample_1khz, springride, T0_NS,
 };
 

@@ -6,8 +6,7 @@ use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
 use springride::Sample;
 
-mod common;
-use common::{evaluate, road};
+use crate::common::{evaluate, road};
 
 #[test]
 fn every_grid_variant_equals_its_single_variant_run_exactly() {

@@ -9,8 +9,7 @@ use springride::quarter_car::QuarterCar;
 use springride::rainflow::ResidueMode;
 use springride::road::RoadPreset;
 
-mod common;
-use common::{evaluate, road, FS};
+use crate::common::{evaluate, road, FS};
 
 fn cfg(mode: SegmentMode, segment_s: f64) -> AnalysisConfig {
     AnalysisConfig {

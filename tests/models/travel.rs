@@ -13,8 +13,7 @@ use springride::quarter_car::{QuarterCar, QuarterCarParams};
 use springride::recording::{read_events, RecordedEvent};
 use springride::Sample;
 
-mod common;
-use common::{evaluate, jsonl, output_ok, repo, springride, FS};
+use crate::common::{evaluate, jsonl, output_ok, repo, springride, FS};
 
 const G: f64 = 9.80665;
 
@@ -144,7 +143,7 @@ fn json_travel_of_a_harmonic_input_matches_the_closed_form() {
             let rms_mm =
                 z_mm / 2f64.sqrt() * ((hold_s + 0.375 * ramp_s) / (hold_s + ramp_s)).sqrt();
             let what = format!("f {f_hz} Hz, k {k}, zeta {zeta:.3}: {v} vs amplitude {z_mm} mm");
-            // Sampling and the first-order hold: ≤ 3e-5 (see tests/sweep.rs).
+            // Sampling and the first-order hold: ≤ 3e-5 (see tests/models/sweep.rs).
             assert!(
                 (num(v, "deflection_max_mm") / z_mm - 1.0).abs() < 2e-4,
                 "{what}"

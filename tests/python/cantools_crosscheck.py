@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""cantools reference for springride's CAN decoding (tests/can_cantools.rs runs this).
+"""cantools reference for springride's CAN decoding (tests/formats/can_cantools.rs runs this).
 
     python3 tests/python/cantools_crosscheck.py OUT_DIR
 
