@@ -1,13 +1,21 @@
 //! The `springride` binary end to end: synth → analyze → report, `run` on a replay, train and
 //! predict, `--help`, `analyze --jobs`, damaged input, and the HTML report in a headless browser.
 //!
-//! One test binary, one module per area in tests/commands/ (`cargo test --test commands <area>::`).
+//! One test binary; each area is a module in tests/commands/
+//! (`cargo test --test commands <area>::`), named by `#[path]`: a tests/commands/main.rs root would make proptest look for the areas'
+//! regressions in tests/proptest-regressions/, not next to each area's file.
 
 mod common;
 
+#[path = "commands/analyze_jobs.rs"]
 mod analyze_jobs;
+#[path = "commands/cli.rs"]
 mod cli;
+#[path = "commands/cli_train.rs"]
 mod cli_train;
+#[path = "commands/damaged_input.rs"]
 mod damaged_input;
+#[path = "commands/help.rs"]
 mod help;
+#[path = "commands/report_browser.rs"]
 mod report_browser;
