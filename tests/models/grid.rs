@@ -8,8 +8,7 @@ use springride::road::RoadPreset;
 use springride::sweep::VariantIndex;
 use springride::Sample;
 
-mod common;
-use common::{evaluate, road};
+use crate::common::{evaluate, road};
 
 #[test]
 fn every_grid_variant_equals_its_single_variant_run_exactly() {
