@@ -183,7 +183,7 @@ fn csv(bytes: &[u8]) {
 fn can_config() -> springride::sources::can::CanConfig {
     let text = std::fs::read_to_string(root().join("config/can.toml")).unwrap();
     let cfg = springride::config::Config::from_toml(&text, Path::new("can.toml")).unwrap();
-    cfg.source.can.unwrap()
+    cfg.source.can().cloned().unwrap()
 }
 
 fn candump(bytes: &[u8]) {

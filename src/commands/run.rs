@@ -12,7 +12,6 @@ use anyhow::Context;
 
 use super::shared::{load_config, AnalysisFlags};
 use crate::app::daemon::{Daemon, DaemonOptions};
-use crate::config::Config;
 
 /// Arguments of `springride run`.
 #[derive(clap::Args, Debug)]
@@ -73,9 +72,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()
         .context("starting the tokio runtime")?;
     rt.block_on(Daemon::run(cfg, opts)).map(|_| ())
-}
-
-/// The sample rate the evaluator is built for (see [`crate::app::daemon::model_sample_rate_hz`]).
-pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
-    crate::app::daemon::model_sample_rate_hz(cfg, force)
 }

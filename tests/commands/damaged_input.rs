@@ -261,7 +261,7 @@ fn a_given_rate_that_contradicts_the_time_stamps_is_an_error_naming_both() {
 
 #[test]
 fn live_sources_use_their_configured_rate() {
-    use springride::commands::run::model_sample_rate_hz;
+    use springride::app::daemon::model_sample_rate_hz;
     let dir = tempfile::tempdir().unwrap();
     let serial = dir.path().join("serial.toml");
     std::fs::write(

@@ -15,7 +15,7 @@ use springride::codec::serial::{
 };
 use springride::event::{Diagnostic, DiagnosticKind, SourceEvent};
 use springride::sources::serial::{run, SerialConfig, SerialMode};
-use springride::sources::SourceContext;
+use springride::sources::{SourceContext, Tagged};
 use tokio::sync::mpsc;
 
 /// A pty master (the simulated DAQ) and the path of its slave.
@@ -77,14 +77,14 @@ fn test_config(device: &Path, mode: SerialMode) -> SerialConfig {
 
 /// Receives events until `pred` holds for one of them (returned events include it).
 async fn recv_until(
-    rx: &mut mpsc::Receiver<SourceEvent>,
+    rx: &mut mpsc::Receiver<Tagged>,
     out: &mut Vec<SourceEvent>,
     pred: impl Fn(&SourceEvent) -> bool,
 ) {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
     loop {
         match tokio::time::timeout_at(deadline, rx.recv()).await {
-            Ok(Some(e)) => {
+            Ok(Some(Tagged { event: e, .. })) => {
                 let done = pred(&e);
                 out.push(e);
                 if done {
@@ -99,9 +99,9 @@ async fn recv_until(
 
 /// Receives until the source has been quiet for 300 ms (six error-report intervals), so every
 /// aggregated error report of the stream is in `out`.
-async fn drain_until_quiet(rx: &mut mpsc::Receiver<SourceEvent>, out: &mut Vec<SourceEvent>) {
+async fn drain_until_quiet(rx: &mut mpsc::Receiver<Tagged>, out: &mut Vec<SourceEvent>) {
     while let Ok(Some(e)) = tokio::time::timeout(Duration::from_millis(300), rx.recv()).await {
-        out.push(e);
+        out.push(e.event);
     }
 }
 

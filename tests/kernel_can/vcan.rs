@@ -15,7 +15,7 @@ use springride::event::{DiagnosticKind, Sample, SourceEvent};
 use springride::sources::can::{
     run, CanConfig, CounterRef, InlineCounter, InlineSignal, SignalRef,
 };
-use springride::sources::SourceContext;
+use springride::sources::{SourceContext, Tagged};
 use tokio::sync::mpsc;
 
 const G: f64 = 9.80665;
@@ -55,7 +55,7 @@ fn inline(id: u32, extended: bool) -> InlineSignal {
 
 /// The source running on its own runtime thread; events arrive on `rx`.
 struct Running {
-    rx: mpsc::Receiver<SourceEvent>,
+    rx: mpsc::Receiver<Tagged>,
     rt: tokio::runtime::Runtime,
     task: tokio::task::JoinHandle<Result<(), springride::sources::can::CanError>>,
 }
@@ -72,7 +72,8 @@ impl Running {
         let first = rt
             .block_on(async { tokio::time::timeout(Duration::from_secs(10), rx.recv()).await })
             .expect("source did not start within 10 s")
-            .expect("source ended before Connected");
+            .expect("source ended before Connected")
+            .event;
         assert!(
             matches!(&first, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected),
             "first event must be Connected, got {first:?}"
@@ -97,7 +98,7 @@ impl Running {
                 .rt
                 .block_on(async { tokio::time::timeout(left, self.rx.recv()).await })
             {
-                Ok(Some(ev)) => events.push(ev),
+                Ok(Some(ev)) => events.push(ev.event),
                 _ => break,
             }
         }
