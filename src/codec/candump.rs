@@ -7,7 +7,7 @@
 //! — the line trimmed of Unicode white space, fields split at single spaces, exactly six
 //! fractional timestamp digits, the ID's width (3 or 8 hex digits) picking standard or
 //! extended, a fourth field being the direction and further fields ignored — and gives its
-//! [`ParseError`]s; `tests/candump_parse.rs` checks it against that reader on random lines.
+//! [`ParseError`]s; `tests/formats/candump_parse.rs` checks it against that reader on random lines.
 //!
 //! Every line is a record or a bad line (an empty line, too, as in socketcan); decoding goes on
 //! after a bad line. Unlike socketcan's reader, a line that is not UTF-8 or longer than

@@ -26,7 +26,7 @@
 //! * Speed: input goes into one [`BLOCK_BYTES`] buffer ([`super::lines::LineBuffer`]), lines
 //!   are found with `memchr` and fields in place, numbers are parsed by `fast-float2` (the
 //!   Eisel–Lemire algorithm; it accepts exactly what `str::parse::<f64>` accepts and gives the
-//!   same bits — `tests/csv_fast_parse.rs` checks it); nothing is allocated per line.
+//!   same bits — `tests/formats/csv_fast_parse.rs` checks it); nothing is allocated per line.
 //!   `benches/csv_parse.rs` measures it.
 
 use std::collections::VecDeque;

@@ -1,6 +1,6 @@
 //! `springride run`: the daemon ([`crate::app::daemon`]). With no config it runs the embedded
 //! default: the synthetic residential road at real-time pace, recorded into `./recordings`.
-//! This module only turns the arguments into a [`Config`] and [`DaemonOptions`].
+//! This module only turns the arguments into a [`crate::config::Config`] and [`DaemonOptions`].
 //!
 //! With `--live ADDR` (or `[live] bind`), a Foxglove WebSocket server ([`crate::live`]) shows
 //! the drive as it is recorded; it stops with the daemon. Running per-variant metrics go to

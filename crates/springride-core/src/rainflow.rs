@@ -15,7 +15,7 @@
 //!    here those reversals stay in the residue and at [`Rainflow::finish`] with
 //!    [`ResidueMode::Half`] every consecutive range of the residue is counted as a half cycle.
 //!    This reproduces ASTM's counts per (range, mean) exactly (verified against a literal
-//!    ASTM implementation in `tests/rainflow.rs`), with one difference of form: where ASTM
+//!    ASTM implementation in `tests/models/rainflow.rs`), with one difference of form: where ASTM
 //!    records two back-to-back half cycles of the same range and mean next to the starting
 //!    point (`Z = Y`, e.g. every cycle of a constant-amplitude sine), they are emitted as one
 //!    full cycle. Damage and histograms are identical; this is what keeps the residue bounded.

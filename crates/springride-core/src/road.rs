@@ -26,7 +26,7 @@
 //! output is the dynamic unsprung acceleration (gravity not included), what a lower-arm
 //! accelerometer with gravity removed reads.
 //!
-//! **Preset results** (120 s at 1 kHz, seeds 1–4, see `tests/road.rs`): residential kurtosis
+//! **Preset results** (120 s at 1 kHz, seeds 1–4, see `tests/models/road.rs`): residential kurtosis
 //! 8.9–11.2, mean 9.7 (paper 9.68); rural 3.8–4.0 (paper 4.02); RMS ≈ 3.1 / 9.1 m/s². The
 //! lower-arm acceleration PSD peaks at the wheel-hop frequency (≈ 11.5 Hz), not at the 1–2 Hz
 //! the paper reports: for an ISO 8608 road (w = 2, flat road-velocity spectrum) the unsprung

@@ -23,7 +23,7 @@
 //! the cap frequency, is a little flatter below it, and falls to zero at Nyquist (the bilinear
 //! transform maps `f = ∞` to Nyquist).
 //!
-//! **Accuracy (measured, tests/iso2631.rs).** At fs ≥ 1 kHz the digital weighting is within
+//! **Accuracy (measured, tests/models/iso2631.rs).** At fs ≥ 1 kHz the digital weighting is within
 //! 0.15 dB of Table 3 at every band 0.1–80 Hz (worst near 80 Hz, where the bilinear transform
 //! compresses the 1/f asymptote). At low rates the same warping limits the ±0.5 dB agreement to
 //! bands ≤ fs/8 (25 Hz at 200 Hz, 12.5 Hz at 100 Hz); bands above Nyquist cannot be represented.
