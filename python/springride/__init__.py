@@ -15,7 +15,7 @@ import hashlib
 import json
 import os
 from pathlib import PurePath
-from typing import Any, Mapping, Optional, Union
+from typing import Any, Iterable, Mapping, Optional, Union
 
 import pyarrow as pa
 
@@ -27,6 +27,8 @@ __all__ = [
     "inspect",
     "settings",
     "design_id",
+    "recording_metadata",
+    "overrides_from_args",
     "overrides_to_args",
     "SpringrideError",
     "__version__",
@@ -37,7 +39,9 @@ Config = Union[None, str, os.PathLike, Mapping[str, Any]]
 
 
 def overrides_to_args(overrides: Mapping[str, Any]) -> list[str]:
-    """The CLI arguments for keyword overrides named as the CLI's flags.
+    """The CLI arguments for keyword overrides named as the CLI's flags (to run
+    ``springride analyze`` with the settings of a Python call; the calls themselves pass the
+    keywords to the native module as they are, checked there).
 
     ``stiffness_n_per_mm=[14, 20, 32]`` → ``--stiffness-n-per-mm 14,20,32``;
     ``segment="whole"`` → ``--segment whole``; ``preload=False`` → ``--no-preload``;
@@ -63,6 +67,33 @@ def overrides_to_args(overrides: Mapping[str, Any]) -> list[str]:
             value = os.fspath(value)
         args.extend([flag, str(value)])
     return args
+
+
+def overrides_from_args(args: Iterable[str]) -> dict[str, Any]:
+    """The keyword overrides of ``springride analyze``'s analysis flags, the inverse of
+    :func:`overrides_to_args`: ``["--segment", "whole", "--no-preload"]`` →
+    ``{"segment": "whole", "no_preload": True}``. Values stay text, read by the native module
+    as the CLI reads them; a later flag wins, as on the command line."""
+    flags = {flag.split()[0]: (key, flag, switch) for key, flag, switch in _native.override_keys()}
+    out: dict[str, Any] = {}
+    it = iter(args)
+    for arg in it:
+        name, eq, value = str(arg).partition("=")
+        if name not in flags:
+            raise SpringrideError(
+                f"unexpected argument '{arg}' found; the analysis flags are "
+                + ", ".join(flags))
+        key, flag, switch = flags[name]
+        if switch and eq:
+            raise SpringrideError(
+                f"unexpected value '{value}' for '{flag}' found; no more were expected")
+        if not switch and not eq:
+            value = next(it, None)
+            if value is None:
+                raise SpringrideError(f"a value is required for '{flag}' but none was supplied")
+        out.pop(key, None)  # re-inserted last: the later of --preload/--no-preload wins
+        out[key] = True if switch else value
+    return out
 
 
 def _num(v: Any) -> str:
@@ -99,8 +130,10 @@ def analyze(
     file-like object (read once, front to back, in ``read(n)`` calls: an object-store stream
     needs no temporary file); bytes and streams are MCAP. ``config``: a TOML file (its
     ``[analysis]`` table) or a dict with the keys of ``[analysis]``. ``overrides``: the CLI's
-    analysis flags by name (``stiffness_n_per_mm=[14, 20, 32]``, ``segment="whole"``,
-    ``damping_ns_per_m=1556.4``, ...). ``label``: the road label of the input's segments
+    analysis flags by name (``stiffness_n_per_mm=[14, 20, 32]`` or ``"14:32:2"``,
+    ``segment="whole"`` or ``10``, ``damping_ns_per_m=1556.4``, ``residue="repeat"``,
+    ``preload=False``, ``strict=True``, ...; ``None`` is not given), checked as the CLI checks
+    its flags and with its messages (an unknown keyword is an error naming the valid ones). ``label``: the road label of the input's segments
     (default: the file stem, as the CLI; ``"input"`` for bytes). ``segments``: a segments CSV.
 
     Returns the long table (see the module doc); its schema metadata carries
@@ -116,7 +149,7 @@ def analyze(
         source,
         config_path,
         analysis_json,
-        overrides_to_args(overrides),
+        overrides,
         label,
         None if segments is None else os.fspath(segments),
     )
@@ -133,7 +166,11 @@ def analyze(
 
 
 def recording_metadata(table: pa.Table) -> dict:
-    """The ``springride`` metadata record of the recording an ``analyze`` table came from."""
+    """The ``springride`` metadata record of the recording an :func:`analyze` table came from:
+    string keys and values such as ``vehicle`` and ``software_version`` (``springride synth``
+    adds ``road``, ``seed``, ``sample_rate_hz``, ``command``), read from the table's schema
+    metadata; ``{}`` when the recording had none (a CSV or candump input, or a table not made
+    by :func:`analyze`)."""
     md = table.schema.metadata or {}
     return json.loads(md.get(b"recording_metadata", b"{}"))
 
@@ -141,7 +178,7 @@ def recording_metadata(table: pa.Table) -> dict:
 def settings(config: Config = None, **overrides: Any) -> str:
     """The effective ``[analysis]`` settings (config, then overrides, validated) as TOML."""
     config_path, analysis_json = _config_args(config)
-    return _native.settings(config_path, analysis_json, overrides_to_args(overrides))
+    return _native.settings(config_path, analysis_json, overrides)
 
 
 def design_id(config: Config = None, **overrides: Any) -> str:

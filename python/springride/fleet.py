@@ -252,9 +252,9 @@ def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
          config: Any = None, analysis_args: Iterable[str] = (), **overrides: Any) -> Plan:
     """List the inputs and the outputs already there; one task per input not yet done."""
     inp, out = Location.parse(input_url), Location.parse(output_url)
-    args = list(analysis_args) + springride.overrides_to_args(overrides)
+    given = {**springride.overrides_from_args(analysis_args), **overrides}
     cfg_path, cfg_json = springride._config_args(config)
-    settings = springride._native.settings(cfg_path, cfg_json, args)
+    settings = springride._native.settings(cfg_path, cfg_json, given)
     design = hashlib.sha256(settings.encode()).hexdigest()[:16]
     # The workers get the effective settings themselves (no config file needed on them).
     effective = tomllib.loads(settings)
@@ -278,7 +278,8 @@ def plan(input_url: str, output_url: str, endpoint_url: Optional[str] = None,
             "key": e.key, "rel": rel, "size": e.size, "identity": e.identity,
             "design": design, "settings": effective, "stale": existing,
             # the flags that are not settings (they do not change the design's numbers)
-            "strict": "--strict" in args, "force_sample_rate": "--force-sample-rate" in args,
+            "strict": bool(given.get("strict")),
+            "force_sample_rate": bool(given.get("force_sample_rate")),
         })
     put_bytes(out, design_loc.join("_settings.toml").prefix, settings.encode(), endpoint_url)
     return Plan(design, settings, tasks, skipped)

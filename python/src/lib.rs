@@ -1,21 +1,23 @@
-//! `springride._native`: the Rust side of the `springride` Python package. Each call parses
-//! its settings exactly as the CLI does (config file or `[analysis]` dict, then the CLI's own
-//! flag parser for the overrides), releases the GIL and runs the library's `analyze` chain.
-//! Results cross as an Arrow IPC stream of the long table (see `springride::report::table`).
+//! `springride._native`: the Rust side of the `springride` Python package. Each call takes
+//! its settings as the CLI's analysis does (config file or `[analysis]` dict, then the keyword
+//! overrides as the application layer's typed `AnalysisOverrides`, with the CLI's messages),
+//! releases the GIL and runs the library's `analyze` chain. Results cross as an Arrow IPC
+//! stream of the long table (see `springride::report::table`).
 
 use std::io::{self, BufReader, Cursor, Read};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use clap::Parser;
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::pybacked::PyBackedBytes;
-use pyo3::types::PyBytes;
+use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple};
 
-use springride::commands::analyze::{analyze_events, input_label};
-use springride::commands::shared::AnalysisFlags;
+use springride::app::analysis::{analyze_events, input_label};
+use springride::app::settings::{
+    with_overrides, AnalysisOverrides, OverrideValue, OVERRIDE_KEYS,
+};
 use springride::config::{AnalysisConfig, Config};
 use springride::evaluate::report::table::{ipc_stream, segments_batch};
 use springride::evaluate::segment::read_segments_file;
@@ -29,27 +31,55 @@ create_exception!(
     "An analysis or input error, with the CLI's message (it names the field, file or byte)."
 );
 
-/// The CLI's analysis flags, parsed by clap exactly as `springride analyze` parses them.
-#[derive(Parser)]
-#[command(name = "springride.analyze", no_binary_name = true)]
-struct Overrides {
-    #[command(flatten)]
-    flags: AnalysisFlags,
-}
-
 fn err(e: anyhow::Error) -> PyErr {
     SpringrideError::new_err(format!("{e:#}"))
 }
 
+/// A keyword argument's value: `bool`, a number (`int`, `float`, anything with `__float__`),
+/// `str`, `os.PathLike`, a list or tuple of these; anything else as its `str()`, which the CLI
+/// would have been given.
+fn override_value(v: &Bound<'_, PyAny>) -> PyResult<OverrideValue> {
+    if let Ok(b) = v.cast::<PyBool>() {
+        return Ok(OverrideValue::Bool(b.is_true()));
+    }
+    if let Ok(s) = v.cast::<PyString>() {
+        return Ok(OverrideValue::Text(s.to_str()?.to_owned()));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        return v
+            .try_iter()?
+            .map(|item| override_value(&item?))
+            .collect::<PyResult<_>>()
+            .map(OverrideValue::List);
+    }
+    if let Ok(x) = v.extract::<f64>() {
+        return Ok(OverrideValue::Number(x));
+    }
+    if let Ok(p) = v.extract::<PathBuf>() {
+        return Ok(OverrideValue::Text(p.to_string_lossy().into_owned()));
+    }
+    Ok(OverrideValue::Text(v.str()?.to_str()?.to_owned()))
+}
+
+/// The keyword overrides (a dict, in call order; `None` values are not given), checked.
+fn overrides_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<AnalysisOverrides> {
+    let mut values = Vec::new();
+    for (k, v) in d.into_iter().flat_map(|d| d.iter()) {
+        if !v.is_none() {
+            values.push((k.extract::<String>()?, override_value(&v)?));
+        }
+    }
+    AnalysisOverrides::from_values(values).map_err(|e| SpringrideError::new_err(e.to_string()))
+}
+
 /// The config: a TOML file, or the keys of `[analysis]` as JSON (from a dict), then the
-/// overrides as CLI arguments; validated once, as `analyze` validates it. Also the flags that
-/// are not settings (`--strict`, `--force-sample-rate`).
+/// overrides; validated once, as `analyze` validates it.
 fn build_config(
     config_path: Option<PathBuf>,
     analysis_json: Option<String>,
-    args: Vec<String>,
-) -> anyhow::Result<(Config, AnalysisFlags)> {
-    let mut cfg = match (config_path, analysis_json) {
+    overrides: &AnalysisOverrides,
+) -> anyhow::Result<Config> {
+    let cfg = match (config_path, analysis_json) {
         (Some(p), _) => Config::load(&p)?,
         (None, Some(j)) => {
             let analysis: AnalysisConfig = serde_json::from_str(&j)
@@ -61,10 +91,7 @@ fn build_config(
         }
         (None, None) => Config::default(),
     };
-    let o = Overrides::try_parse_from(&args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
-    o.flags.apply(&mut cfg.analysis)?;
-    cfg.validate().context("after applying the overrides")?;
-    Ok((cfg, o.flags))
+    with_overrides(cfg, overrides).context("after applying the overrides")
 }
 
 /// A Python binary file-like object as a `Read`: each read takes the GIL for one `read(n)`.
@@ -148,14 +175,14 @@ fn open_source(source: Source, name: &str, opts: &ReplayOptions) -> anyhow::Resu
 /// Analyse one recording; returns the long table as an Arrow IPC stream, the label used, the
 /// sample rate and the MCAP metadata records.
 #[pyfunction]
-#[pyo3(signature = (source, config_path=None, analysis_json=None, args=Vec::new(), label=None, segments=None))]
+#[pyo3(signature = (source, config_path=None, analysis_json=None, overrides=None, label=None, segments=None))]
 #[allow(clippy::type_complexity)]
 fn analyze(
     py: Python<'_>,
     source: &Bound<'_, PyAny>,
     config_path: Option<PathBuf>,
     analysis_json: Option<String>,
-    args: Vec<String>,
+    overrides: Option<&Bound<'_, PyDict>>,
     label: Option<String>,
     segments: Option<PathBuf>,
 ) -> PyResult<(
@@ -165,6 +192,7 @@ fn analyze(
     Vec<(String, std::collections::BTreeMap<String, String>)>,
 )> {
     let src = source_of(source)?;
+    let overrides = overrides_of(overrides)?;
     let label = match (&label, &src) {
         (Some(l), _) => l.clone(),
         (None, Source::Path(p)) => input_label(p),
@@ -175,15 +203,14 @@ fn analyze(
         _ => format!("<{label}>"),
     };
     let result = py.detach(move || -> anyhow::Result<_> {
-        let (cfg, flags) = build_config(config_path, analysis_json, args)?;
+        let cfg = build_config(config_path, analysis_json, &overrides)?;
         let specs = match segments.as_ref().or(cfg.analysis.segments_file.as_ref()) {
             Some(p) => Some(read_segments_file(p)?),
             None => None,
         };
-        let mut opts = cfg.replay_options();
-        opts.strict = flags.strict;
+        let opts = overrides.replay_options(&cfg);
         let events = open_source(src, &name, &opts)?;
-        let a = analyze_events(&cfg, specs, &label, events, flags.force_sample_rate)?;
+        let a = analyze_events(&cfg, specs, &label, events, overrides.force_sample_rate)?;
         let ipc = ipc_stream(&segments_batch(&a.segments)?)?;
         Ok((ipc, label, a.sample_rate_hz, a.metadata))
     });
@@ -194,15 +221,16 @@ fn analyze(
 /// The effective `[analysis]` settings (config, then overrides) as TOML text: what a run with
 /// them computes (the fleet pipeline hashes it into the design id).
 #[pyfunction]
-#[pyo3(signature = (config_path=None, analysis_json=None, args=Vec::new()))]
+#[pyo3(signature = (config_path=None, analysis_json=None, overrides=None))]
 fn settings(
     py: Python<'_>,
     config_path: Option<PathBuf>,
     analysis_json: Option<String>,
-    args: Vec<String>,
+    overrides: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<String> {
+    let overrides = overrides_of(overrides)?;
     py.detach(move || {
-        let (cfg, _) = build_config(config_path, analysis_json, args)?;
+        let cfg = build_config(config_path, analysis_json, &overrides)?;
         toml::to_string(&cfg.analysis).context("serialising the settings")
     })
     .map_err(err)
@@ -219,6 +247,16 @@ fn inspect(py: Python<'_>, path: PathBuf) -> PyResult<String> {
     .map_err(err)
 }
 
+/// The keyword overrides: `(key, CLI flag as its errors name it, is a switch)`, in the CLI's
+/// order.
+#[pyfunction]
+fn override_keys() -> Vec<(&'static str, &'static str, bool)> {
+    OVERRIDE_KEYS
+        .iter()
+        .map(|k| (k.key, k.flag, k.switch))
+        .collect()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", springride::VERSION)?;
@@ -226,5 +264,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(analyze, m)?)?;
     m.add_function(wrap_pyfunction!(settings, m)?)?;
     m.add_function(wrap_pyfunction!(inspect, m)?)?;
+    m.add_function(wrap_pyfunction!(override_keys, m)?)?;
     Ok(())
 }

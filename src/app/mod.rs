@@ -8,3 +8,4 @@
 
 pub mod analysis;
 pub mod daemon;
+pub mod settings;

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use super::analyze::input_label;
 use super::shared::{load_config, AnalysisFlags};
+use crate::app::analysis::input_label;
 use crate::evaluate::evaluator::{Evaluator, SegmentReport};
 use crate::evaluate::segment::read_segments_file;
 use crate::event::SourceEvent;

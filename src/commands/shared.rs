@@ -1,15 +1,17 @@
-//! What `analyze` and `run` share: the engineering flags over `[analysis]`, loading the config
-//! and the trained network.
+//! What `analyze` and `run` share: the engineering flags over `[analysis]` (clap's side of
+//! [`AnalysisOverrides`]), loading the config with them, and the trained network.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+pub use crate::app::settings::{load_model, load_model_file};
+use crate::app::settings::{
+    parse_sweep, with_overrides, AnalysisOverrides, SegmentOverride, SweepList,
+};
 use crate::commands::choice::choice;
-use crate::config::{AnalysisConfig, Config, SegmentMode};
-use crate::fatigue::StressMap;
+use crate::config::{AnalysisConfig, Config};
 use crate::iso2631::Weighting;
-use crate::network::Model;
 use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
 use crate::strain_life::{LifeModel, LocalModel};
@@ -22,11 +24,11 @@ pub struct AnalysisFlags {
     pub mass_kg: Option<f64>,
     /// Damper sweep, N·s/m: one value, a list `1000,1556.4` or a range `1000:3000:500`
     /// [default: 1556.4, the correction of the paper's printed 15564 (a decimal slip)].
-    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
-    pub damping_ns_per_m: Option<StiffnessList>,
+    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_sweep)]
+    pub damping_ns_per_m: Option<SweepList>,
     /// Spring stiffness sweep: a list `14,16,20` or a range `14:32:2` (N/mm) [default: 14:32:2].
-    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_stiffness)]
-    pub stiffness_n_per_mm: Option<StiffnessList>,
+    #[arg(long, value_name = "LIST|FROM:TO:STEP", value_parser = parse_sweep)]
+    pub stiffness_n_per_mm: Option<SweepList>,
     /// Suspension travel from the spring's free length to the bump stop, mm [default: 200].
     #[arg(long, value_name = "MM")]
     pub travel_limit_mm: Option<f64>,
@@ -66,7 +68,7 @@ pub struct AnalysisFlags {
     /// Segments: `whole` (one per input), `markers`, or a length in seconds [default: 60 s
     /// fixed segments; shorter than 5 s are not evaluated].
     #[arg(long, value_name = "whole|markers|SECONDS")]
-    pub segment: Option<String>,
+    pub segment: Option<SegmentOverride>,
     /// Sample rate, Hz, 100–10000 (needed for one-column CSV) [default: measured from the
     /// timestamps; a given rate more than 1 % off the time stamps' is an error].
     #[arg(long, value_name = "HZ")]
@@ -85,163 +87,269 @@ pub struct AnalysisFlags {
     pub model: Option<PathBuf>,
 }
 
-/// A parsed sweep of values (stiffnesses or dampers).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct StiffnessList(pub Vec<f64>);
-
-/// Parse `14,16,20` or `14:32:2` (inclusive range).
-pub fn parse_stiffness(s: &str) -> Result<StiffnessList, String> {
-    let num = |t: &str| {
-        t.trim()
-            .parse::<f64>()
-            .map_err(|_| format!("not a number: {t:?}"))
-    };
-    if s.contains(':') {
-        let parts: Vec<&str> = s.split(':').collect();
-        if parts.len() != 3 {
-            return Err(format!("a range is FROM:TO:STEP, got {s:?}"));
+impl From<&AnalysisFlags> for AnalysisOverrides {
+    fn from(f: &AnalysisFlags) -> AnalysisOverrides {
+        AnalysisOverrides {
+            mass_kg: f.mass_kg,
+            damping_ns_per_m: f.damping_ns_per_m.as_ref().map(|v| v.0.clone()),
+            stiffness_n_per_mm: f.stiffness_n_per_mm.as_ref().map(|v| v.0.clone()),
+            travel_limit_mm: f.travel_limit_mm,
+            motion_ratio: f.motion_ratio,
+            stress_per_newton_mpa: f.stress_per_newton_mpa,
+            wahl_wire_mm: f.wahl_wire_mm,
+            wahl_coil_mm: f.wahl_coil_mm,
+            // clap keeps the later of the two (`overrides_with`)
+            preload: if f.no_preload {
+                Some(false)
+            } else {
+                f.preload.then_some(true)
+            },
+            life_model: f.life_model,
+            local: f.local,
+            residue: f.residue,
+            hold: f.hold,
+            weighting: f.weighting,
+            segment: f.segment,
+            sample_rate_hz: f.sample_rate_hz,
+            force_sample_rate: f.force_sample_rate,
+            strict: f.strict,
+            life_target_blocks: f.life_target_blocks,
+            model: f.model.clone(),
         }
-        let (from, to, step) = (num(parts[0])?, num(parts[1])?, num(parts[2])?);
-        if !(step.is_finite() && step > 0.0) || to < from {
-            return Err(format!("range {s:?} needs STEP > 0 and TO ≥ FROM"));
-        }
-        let n = ((to - from) / step + 1e-9).floor() as usize + 1;
-        if n > 10_000 {
-            return Err(format!("range {s:?} gives {n} values; at most 10000"));
-        }
-        Ok(StiffnessList(
-            (0..n).map(|i| from + step * i as f64).collect(),
-        ))
-    } else {
-        s.split(',')
-            .map(num)
-            .collect::<Result<_, _>>()
-            .map(StiffnessList)
     }
 }
 
 impl AnalysisFlags {
-    /// Apply the flags over a config's `[analysis]`.
-    pub fn apply(&self, a: &mut AnalysisConfig) -> anyhow::Result<()> {
-        if let Some(v) = self.mass_kg {
-            a.sprung_mass_kg = v;
-        }
-        if let Some(v) = &self.damping_ns_per_m {
-            a.damping_ns_per_m = v.0.clone();
-        }
-        if let Some(v) = self.travel_limit_mm {
-            a.travel_limit_mm = v;
-        }
-        if let Some(v) = &self.stiffness_n_per_mm {
-            a.stiffness_n_per_mm = v.0.clone();
-        }
-        if let Some(v) = self.motion_ratio {
-            a.motion_ratio = v;
-        }
-        if let Some(v) = self.stress_per_newton_mpa {
-            a.stress = StressMap::Linear {
-                stress_per_newton_mpa: v,
-            };
-        }
-        if let (Some(d), Some(dd)) = (self.wahl_wire_mm, self.wahl_coil_mm) {
-            a.stress = StressMap::Wahl {
-                wire_diameter_mm: d,
-                coil_diameter_mm: dd,
-            };
-        }
-        if self.no_preload {
-            a.preload = false;
-        } else if self.preload {
-            a.preload = true;
-        }
-        if let Some(v) = self.life_model {
-            a.life_model = v;
-        }
-        if let Some(v) = self.local {
-            a.local = v;
-        }
-        if let Some(v) = self.residue {
-            a.residue = v;
-        }
-        if let Some(v) = self.hold {
-            a.hold = v;
-        }
-        if let Some(v) = self.weighting {
-            a.weighting = v;
-        }
-        if let Some(s) = &self.segment {
-            match s.as_str() {
-                "whole" => a.segment = SegmentMode::Whole,
-                "markers" => a.segment = SegmentMode::Markers,
-                secs => {
-                    a.segment = SegmentMode::Fixed;
-                    a.segment_s = secs.parse().with_context(|| {
-                        format!("--segment: expected whole, markers or seconds, got {secs:?}")
-                    })?;
-                }
-            }
-        }
-        if let Some(v) = self.sample_rate_hz {
-            a.sample_rate_hz = Some(v);
-        }
-        if let Some(v) = self.life_target_blocks {
-            a.life_target_blocks = Some(v);
-        }
-        if let Some(v) = &self.model {
-            a.model = Some(v.clone());
-        }
-        Ok(())
+    /// Apply the flags over a config's `[analysis]` ([`AnalysisOverrides::apply`]).
+    pub fn apply(&self, a: &mut AnalysisConfig) {
+        AnalysisOverrides::from(self).apply(a);
     }
 }
 
 /// Load the config (or the default), apply flags, validate once.
 pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result<Config> {
-    let mut cfg = match path {
+    let cfg = match path {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    flags.apply(&mut cfg.analysis)?;
-    cfg.validate()
-        .context("after applying the command-line flags")?;
-    Ok(cfg)
-}
-
-/// Load the configured network, if any.
-pub fn load_model(cfg: &AnalysisConfig) -> anyhow::Result<Option<Model>> {
-    cfg.model.as_deref().map(load_model_file).transpose()
-}
-
-/// Load a model file; warns when it predates the stored training range.
-pub fn load_model_file(p: &Path) -> anyhow::Result<Model> {
-    let m = crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))?;
-    if m.training_range().is_none() {
-        let msg = format!(
-            "model {}: no training range stored (written by an older springride); \
-             extrapolation is judged from its input scaling ranges — retrain to store it",
-            p.display()
-        );
-        eprintln!("warning: {msg}");
-        tracing::warn!("{msg}");
-    }
-    Ok(m)
+    with_overrides(cfg, &flags.into()).context("after applying the command-line flags")
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::app::settings::{OverrideValue, OVERRIDE_KEYS};
+    use clap::{CommandFactory, Parser};
+    use OverrideValue::{Bool, List, Number, Text};
+
+    #[derive(Parser, Debug)]
+    #[command(name = "analyze", no_binary_name = true)]
+    struct Cli {
+        #[command(flatten)]
+        flags: AnalysisFlags,
+    }
+
+    /// The flags as `springride analyze` parses them, or clap's message without its `error: `
+    /// and the hints after it.
+    fn cli(args: &[&str]) -> Result<AnalysisFlags, String> {
+        Cli::try_parse_from(args).map(|c| c.flags).map_err(|e| {
+            let text = e.to_string();
+            let text = text.strip_prefix("error: ").unwrap_or(&text);
+            text.split("\n\n").next().unwrap_or_default().to_string()
+        })
+    }
+
+    fn typed(values: Vec<(&str, OverrideValue)>) -> Result<AnalysisOverrides, String> {
+        AnalysisOverrides::from_values(values).map_err(|e| e.to_string())
+    }
+
+    fn applied(o: &AnalysisOverrides) -> AnalysisConfig {
+        let mut a = AnalysisConfig::default();
+        o.apply(&mut a);
+        a
+    }
 
     #[test]
-    fn stiffness_lists_and_ranges() {
-        assert_eq!(
-            parse_stiffness("14,16,20").unwrap().0,
-            vec![14.0, 16.0, 20.0]
+    fn typed_overrides_are_the_flags() {
+        let flags = cli(&[
+            "--mass-kg",
+            "400",
+            "--damping-ns-per-m",
+            "1000,1556.4",
+            "--stiffness-n-per-mm",
+            "14:20:2",
+            "--travel-limit-mm",
+            "150",
+            "--motion-ratio",
+            "0.9",
+            "--wahl-wire-mm",
+            "12",
+            "--wahl-coil-mm",
+            "90",
+            "--preload",
+            "--no-preload",
+            "--life-model",
+            "morrow",
+            "--local",
+            "elastic",
+            "--residue",
+            "repeat",
+            "--hold",
+            "zoh",
+            "--weighting",
+            "wd",
+            "--segment",
+            "30",
+            "--sample-rate-hz",
+            "1000",
+            "--force-sample-rate",
+            "--strict",
+            "--life-target-blocks",
+            "1e5",
+            "--model",
+            "m.json",
+        ])
+        .unwrap();
+        let o = typed(vec![
+            ("mass_kg", Number(400.0)),
+            (
+                "damping_ns_per_m",
+                List(vec![Number(1000.0), Number(1556.4)]),
+            ),
+            ("stiffness_n_per_mm", Text("14:20:2".into())),
+            ("travel_limit_mm", Number(150.0)),
+            ("motion_ratio", Text("0.9".into())),
+            ("wahl_wire_mm", Number(12.0)),
+            ("wahl_coil_mm", Number(90.0)),
+            ("preload", Bool(true)),
+            ("no_preload", Bool(true)),
+            ("life_model", Text("morrow".into())),
+            ("local", Text("elastic".into())),
+            ("residue", Text("repeat".into())),
+            ("hold", Text("zoh".into())),
+            ("weighting", Text("wd".into())),
+            ("segment", Number(30.0)),
+            ("sample_rate_hz", Number(1000.0)),
+            ("force_sample_rate", Bool(true)),
+            ("strict", Bool(true)),
+            ("life_target_blocks", Number(1e5)),
+            ("model", Text("m.json".into())),
+        ])
+        .unwrap();
+        assert_eq!(AnalysisOverrides::from(&flags), o);
+        assert_eq!(applied(&AnalysisOverrides::from(&flags)), applied(&o));
+        assert_ne!(applied(&o), AnalysisConfig::default());
+        for (args, values) in [
+            (
+                &["--stress-per-newton-mpa", "2.5", "--segment", "whole"][..],
+                vec![
+                    ("stress_per_newton_mpa", Number(2.5)),
+                    ("segment", Text("whole".into())),
+                ],
+            ),
+            (
+                &["--segment", "markers", "--preload"],
+                vec![
+                    ("segment", Text("markers".into())),
+                    ("no_preload", Bool(false)),
+                ],
+            ),
+            (&[], vec![("strict", Bool(false))]),
+        ] {
+            let (f, o) = (cli(args).unwrap(), typed(values).unwrap());
+            assert_eq!(AnalysisOverrides::from(&f), o, "{args:?}");
+            assert_eq!(applied(&AnalysisOverrides::from(&f)), applied(&o));
+        }
+    }
+
+    #[test]
+    fn a_bad_value_gets_the_cli_message() {
+        let bad = |key: &str| -> &'static str {
+            match key {
+                "damping_ns_per_m" | "stiffness_n_per_mm" => "14:x:2",
+                "life_model" | "local" | "residue" | "hold" | "weighting" => "nonsense",
+                "segment" => "long",
+                _ => "abc",
+            }
+        };
+        let mut checked = 0;
+        for k in OVERRIDE_KEYS {
+            let long = k.flag.split(' ').next().unwrap();
+            let (args, value) = if k.switch {
+                (vec![format!("{long}=yes")], Text("yes".into()))
+            } else if k.key == "model" {
+                continue; // any text is a path
+            } else {
+                (
+                    vec![long.to_string(), bad(k.key).to_string()],
+                    Text(bad(k.key).into()),
+                )
+            };
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let clap = cli(&args).unwrap_err();
+            assert_eq!(typed(vec![(k.key, value)]).unwrap_err(), clap, "{}", k.key);
+            checked += 1;
+        }
+        assert_eq!(checked, OVERRIDE_KEYS.len() - 1);
+        // the rules between the flags
+        for (args, values) in [
+            (
+                &[
+                    "--stress-per-newton-mpa",
+                    "1",
+                    "--wahl-wire-mm",
+                    "1",
+                    "--wahl-coil-mm",
+                    "2",
+                ][..],
+                vec![
+                    ("stress_per_newton_mpa", Number(1.0)),
+                    ("wahl_wire_mm", Number(1.0)),
+                    ("wahl_coil_mm", Number(2.0)),
+                ],
+            ),
+            (
+                &["--wahl-wire-mm", "1"],
+                vec![("wahl_wire_mm", Number(1.0))],
+            ),
+            (
+                &["--wahl-coil-mm", "1"],
+                vec![("wahl_coil_mm", Number(1.0))],
+            ),
+            (
+                &["--force-sample-rate"],
+                vec![("force_sample_rate", Bool(true))],
+            ),
+        ] {
+            assert_eq!(
+                typed(values).unwrap_err(),
+                cli(args).unwrap_err(),
+                "{args:?}"
+            );
+        }
+        // an unknown keyword names itself and the valid ones
+        let e = typed(vec![("stifness_n_per_mm", Number(14.0))]).unwrap_err();
+        assert!(
+            e.contains("`stifness_n_per_mm`") && e.contains("stiffness_n_per_mm"),
+            "{e}"
         );
-        let r = parse_stiffness("14:32:2").unwrap().0;
-        assert_eq!(r.len(), 10);
-        assert_eq!(r[0], 14.0);
-        assert_eq!(r[9], 32.0);
-        assert!(parse_stiffness("14:32").is_err());
-        assert!(parse_stiffness("14,x").unwrap_err().contains("x"));
-        assert!(parse_stiffness("32:14:2").is_err());
+    }
+
+    #[test]
+    fn every_flag_has_its_key() {
+        let cmd = Cli::command();
+        let longs: Vec<&str> = cmd.get_arguments().filter_map(|a| a.get_long()).collect();
+        let keys: Vec<String> = OVERRIDE_KEYS
+            .iter()
+            .map(|k| {
+                k.flag
+                    .split(' ')
+                    .next()
+                    .unwrap()
+                    .trim_start_matches("--")
+                    .to_string()
+            })
+            .collect();
+        assert_eq!(longs, keys);
     }
 }

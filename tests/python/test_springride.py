@@ -2,13 +2,15 @@
 
 import io
 import json
+import os
+import subprocess
 import threading
 
 import pyarrow.parquet as pq
 import pytest
 
 import springride
-from conftest import FIXTURES, assert_table_matches_cli, cli, cli_json, copy_as
+from conftest import FIXTURES, assert_table_matches_cli, cli, cli_bin, cli_json, copy_as
 
 SETTINGS = [
     ({}, []),
@@ -104,6 +106,79 @@ def test_errors_name_the_problem(tmp_path, fixture_files):
         springride.analyze(data[: len(data) // 2], strict=True)
     with pytest.raises(springride.SpringrideError, match="readable up to byte"):
         springride.analyze(io.BytesIO(data[: len(data) // 2]), strict=True)
+
+
+def cli_error(*args) -> str:
+    """The message of a failing `springride analyze ARGS` (clap's, without `error: ` and its
+    hints)."""
+    p = subprocess.run([cli_bin(), "analyze", *map(str, args)], capture_output=True,
+                       text=True, env=dict(os.environ, SPRINGRIDE_LOG="error"))
+    assert p.returncode != 0
+    return p.stderr.removeprefix("error: ").split("\n\n")[0]
+
+
+@pytest.mark.parametrize("overrides,flags", [
+    ({"residue": "nonsense"}, ["--residue", "nonsense"]),
+    ({"life_model": 3}, ["--life-model", "3"]),
+    ({"stiffness_n_per_mm": [14, "x"]}, ["--stiffness-n-per-mm", "14,x"]),
+    ({"damping_ns_per_m": "1000:500:100"}, ["--damping-ns-per-m", "1000:500:100"]),
+    ({"mass_kg": "heavy"}, ["--mass-kg", "heavy"]),
+    ({"segment": "long"}, ["--segment", "long"]),
+    ({"wahl_wire_mm": 12}, ["--wahl-wire-mm", "12"]),
+    ({"stress_per_newton_mpa": 2, "wahl_wire_mm": 12, "wahl_coil_mm": 90},
+     ["--stress-per-newton-mpa", "2", "--wahl-wire-mm", "12", "--wahl-coil-mm", "90"]),
+    ({"force_sample_rate": True}, ["--force-sample-rate"]),
+])
+def test_a_bad_value_gets_the_cli_message(fixture_files, overrides, flags):
+    want = cli_error(fixture_files[0], *flags)
+    for call in (lambda: springride.analyze(fixture_files[0], **overrides),
+                 lambda: springride.settings(**overrides)):
+        with pytest.raises(springride.SpringrideError) as e:
+            call()
+        assert str(e.value) == want
+
+
+def test_an_unknown_keyword_names_the_valid_ones(fixture_files):
+    with pytest.raises(springride.SpringrideError) as e:
+        springride.analyze(fixture_files[0], stifness_n_per_mm=[14, 20])
+    msg = str(e.value)
+    assert "`stifness_n_per_mm`" in msg and "stiffness_n_per_mm" in msg and "segment" in msg
+    with pytest.raises(springride.SpringrideError, match="stifness"):
+        springride.design_id(stifness_n_per_mm=[14, 20])
+
+
+def test_typed_keywords_and_flags_agree():
+    """Numbers, lists, text in the CLI's syntax, paths and None: the settings of the same
+    flags; the flags read back by overrides_from_args give them too."""
+    import pathlib
+
+    kw = dict(stiffness_n_per_mm=(14, 16.5), damping_ns_per_m="1000:2000:500", segment=12.5,
+              preload=False, life_model="morrow", mass_kg=None,
+              model=None, sample_rate_hz=1000, force_sample_rate=True)
+    args = springride.overrides_to_args(kw)
+    assert springride.settings(**kw) == springride.settings(
+        **springride.overrides_from_args(args))
+    assert 'segment_s = 12.5' in springride.settings(**kw)
+    assert springride.overrides_from_args(["--preload", "--no-preload", "--segment=whole"]) == {
+        "no_preload": True, "segment": "whole"}
+    with pytest.raises(springride.SpringrideError, match="unexpected argument '--nope'"):
+        springride.overrides_from_args(["--nope"])
+    p = pathlib.Path("no/such/model.json")
+    with pytest.raises(springride.SpringrideError, match="no/such/model.json"):
+        springride.analyze(FIXTURES / "residential.mcap", model=p)
+
+
+def test_the_package_is_typed():
+    import importlib.resources
+
+    files = importlib.resources.files("springride")
+    assert files.joinpath("py.typed").is_file()
+    stub = files.joinpath("_native.pyi").read_text()
+    for name in ("def analyze(", "def settings(", "def inspect(", "def override_keys(",
+                 "class SpringrideError", "__version__"):
+        assert name in stub
+    assert "recording_metadata" in springride.__all__
+    assert all(hasattr(springride, n) for n in springride.__all__)
 
 
 def test_damaged_input_is_read_past_as_the_cli_does(tmp_path, fixture_files):

@@ -1,0 +1,331 @@
+//! The scheduling of an analysis run: the inputs one after another (each read and decoded on
+//! a thread of its own when a second core is free), or several at once on `jobs` threads,
+//! merged in input order so that every output byte is the sequential run's.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Condvar, Mutex};
+
+use anyhow::{bail, Context};
+
+use super::sink::Sink;
+use super::{input_label, Progress};
+use crate::evaluate::analysis::AnalysisConfig;
+use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
+use crate::evaluate::segment::SegmentSpec;
+use crate::event::SourceEvent;
+use crate::network::Model;
+use crate::sources::replay::{open_file, ReplayError, ReplayOptions};
+
+/// What every input's evaluation shares.
+pub(super) struct Run<'a> {
+    pub(super) inputs: &'a [PathBuf],
+    pub(super) opts: &'a ReplayOptions,
+    pub(super) cfg: &'a AnalysisConfig,
+    /// The first input's sample rate (the models').
+    pub(super) fs: f64,
+    pub(super) rate_of: &'a (dyn Fn(&Path) -> Result<f64, ReplayError> + Sync),
+    pub(super) progress: &'a dyn Progress,
+}
+
+/// One input evaluated alone ([`Evaluator::for_one_input`]), in the order the sequential run
+/// produces and checks things.
+struct Outcome {
+    /// The sample-rate check (before the previous input's last segment is emitted).
+    rate: anyhow::Result<()>,
+    /// The segments closed while reading.
+    reports: Vec<SegmentReport>,
+    /// The segment open at the end (emitted when the next input passes its rate check).
+    last: Option<SegmentReport>,
+    /// The rest, or the reading error after `reports`.
+    read: anyhow::Result<(InputTail, Option<String>)>,
+}
+
+impl Run<'_> {
+    /// The sample rate of input `i > 0` agrees with the first input's.
+    fn check_rate(&self, i: usize) -> anyhow::Result<()> {
+        let path = &self.inputs[i];
+        if i > 0 {
+            let file_fs = (self.rate_of)(path)?;
+            if (file_fs - self.fs).abs() > 1e-6 * self.fs {
+                bail!(
+                    "{}: sample rate {file_fs} Hz differs from the first input's {} Hz; analyse them separately",
+                    path.display(),
+                    self.fs
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// `--jobs 1` (or one input): the inputs one after another through the run's evaluator,
+    /// each segment emitted as it closes; `pipelined`: each input read and decoded on a
+    /// thread of its own ([`Run::read_pipelined`]).
+    pub(super) fn sequential(
+        &self,
+        eval: &mut Evaluator,
+        sink: &mut Sink<'_>,
+        pipelined: bool,
+    ) -> anyhow::Result<()> {
+        let mut total: u64 = 0;
+        let mut failed: Option<anyhow::Error> = None;
+        for (i, path) in self.inputs.iter().enumerate() {
+            self.check_rate(i)?;
+            if let Some(seg) = eval.begin_input(&input_label(path)) {
+                sink.emit(seg)?;
+            }
+            self.progress.input(path);
+            let each = |ev: &SourceEvent| {
+                if let Some(seg) = eval.push_event(ev) {
+                    if failed.is_none() {
+                        if let Err(e) = sink.emit(seg) {
+                            failed = Some(e);
+                        }
+                    }
+                }
+                total += 1;
+                if total % 65_536 == 0 {
+                    self.progress.events(path, total);
+                }
+            };
+            let bad = if pipelined {
+                self.read_pipelined(path, each)?
+            } else {
+                open_file(path, self.opts)?.for_each_event(each)?
+            };
+            if let Some(e) = failed.take() {
+                return Err(e);
+            }
+            if let Some(msg) = bad.summary(path) {
+                self.progress.warn(&msg);
+            }
+            self.progress.input_done();
+        }
+        Ok(())
+    }
+
+    /// The events of `path`, in order, to `f` — as `open_file(path)?.for_each_event(f)` —
+    /// read and decoded on a second thread, handed over in batches.
+    fn read_pipelined(
+        &self,
+        path: &Path,
+        mut f: impl FnMut(&SourceEvent),
+    ) -> Result<crate::sources::replay::BadRows, ReplayError> {
+        const BATCH: usize = 4096;
+        std::thread::scope(|scope| {
+            let (full_tx, full_rx) = mpsc::sync_channel::<Vec<SourceEvent>>(4);
+            let (empty_tx, empty_rx) = mpsc::channel::<Vec<SourceEvent>>();
+            let reader = scope.spawn(move || {
+                let mut batch = Vec::with_capacity(BATCH);
+                let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                    batch.push(ev.clone());
+                    if batch.len() == BATCH {
+                        let next = empty_rx
+                            .try_recv()
+                            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
+                        // The receiver lives until this thread ends.
+                        let _ = full_tx.send(std::mem::replace(&mut batch, next));
+                    }
+                });
+                if !batch.is_empty() {
+                    let _ = full_tx.send(batch);
+                }
+                bad
+            });
+            for mut batch in full_rx {
+                batch.iter().for_each(&mut f);
+                batch.clear();
+                let _ = empty_tx.send(batch);
+            }
+            reader
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
+    }
+
+    /// Input `i` alone (a worker of [`Run::parallel`]); `stop` cuts the work short.
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_one(
+        &self,
+        i: usize,
+        specs: &Option<Vec<SegmentSpec>>,
+        model: &Option<Model>,
+        keep_plots: bool,
+        events: &AtomicU64,
+        stop: &AtomicBool,
+        tapes: &Mutex<Vec<Vec<f64>>>,
+    ) -> Outcome {
+        let path = &self.inputs[i];
+        let mut reports = Vec::new();
+        let mut last = None;
+        let rate = self.check_rate(i);
+        if rate.is_err() {
+            return Outcome {
+                rate,
+                reports,
+                last,
+                read: Ok(Default::default()),
+            };
+        }
+        let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
+            let mut eval =
+                Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
+            let tape = tapes.lock().unwrap_or_else(|e| e.into_inner()).pop();
+            if let Some(tape) = tape {
+                eval.reuse_drive_tape(tape);
+            }
+            eval.begin_input(&input_label(path));
+            let mut keep = |mut seg: SegmentReport| {
+                if !keep_plots {
+                    seg.plots = Default::default();
+                }
+                seg
+            };
+            let mut n: u64 = 0;
+            let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                n += 1;
+                if n % 65_536 == 0 {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let total = events.fetch_add(65_536, Ordering::Relaxed) + 65_536;
+                    self.progress.events(path, total);
+                }
+                if let Some(seg) = eval.push_event(ev) {
+                    reports.push(keep(seg));
+                }
+            })?;
+            let (closed, tail) = eval.finish_input();
+            last = closed.map(&mut keep);
+            Ok((tail, bad.summary(path)))
+        };
+        let read = read();
+        Outcome {
+            rate,
+            reports,
+            last,
+            read,
+        }
+    }
+
+    /// `--jobs N`: the inputs evaluated alone on `jobs` threads, merged in input order into
+    /// the run's evaluator ([`Evaluator::absorb_input`]: segment numbers, labels, pending input
+    /// damage and the whole-drive chain, the state that crosses inputs), so every output byte
+    /// is that of [`Run::sequential`]. An input's segments are emitted when it and all before
+    /// it are done. At most `2 × jobs` inputs are in flight or waiting to be merged, each
+    /// holding its drive-chain samples (8 bytes a sample): with `jobs + 1`, inputs of equal
+    /// length finishing together left a worker idle while the first was merged.
+    pub(super) fn parallel(
+        &self,
+        jobs: usize,
+        specs: &Option<Vec<SegmentSpec>>,
+        model: &Option<Model>,
+        keep_plots: bool,
+        eval: &mut Evaluator,
+        sink: &mut Sink<'_>,
+    ) -> anyhow::Result<()> {
+        let n = self.inputs.len();
+        let window = 2 * jobs;
+        // (next input to start, inputs merged)
+        let gate = (Mutex::new((0usize, 0usize)), Condvar::new());
+        let stop = AtomicBool::new(false);
+        let events = AtomicU64::new(0);
+        // Drive-chain buffers of merged inputs, for the next ones.
+        let tapes = Mutex::new(Vec::new());
+        let (tx, rx) = mpsc::channel::<(usize, Outcome)>();
+        std::thread::scope(|scope| {
+            for _ in 0..jobs.min(n) {
+                let tx = tx.clone();
+                let (gate, stop, events, tapes) = (&gate, &stop, &events, &tapes);
+                scope.spawn(move || loop {
+                    let i = {
+                        let mut g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+                        while !stop.load(Ordering::Relaxed) && g.0 < n && g.0 >= g.1 + window {
+                            g = gate.1.wait(g).unwrap_or_else(|e| e.into_inner());
+                        }
+                        if stop.load(Ordering::Relaxed) || g.0 >= n {
+                            return;
+                        }
+                        g.0 += 1;
+                        g.0 - 1
+                    };
+                    let out = self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes);
+                    if tx.send((i, out)).is_err() {
+                        return;
+                    }
+                });
+            }
+            drop(tx);
+            let merged = self.merge(n, &rx, &gate, &tapes, eval, sink);
+            {
+                // Under the lock, so that no worker misses the wake-up between its check and
+                // its wait.
+                let _g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+                stop.store(true, Ordering::Relaxed);
+            }
+            gate.1.notify_all();
+            merged
+        })
+    }
+
+    /// The workers' outcomes in input order into `eval` and `sink`.
+    fn merge(
+        &self,
+        n: usize,
+        rx: &mpsc::Receiver<(usize, Outcome)>,
+        gate: &(Mutex<(usize, usize)>, Condvar),
+        tapes: &Mutex<Vec<Vec<f64>>>,
+        eval: &mut Evaluator,
+        sink: &mut Sink<'_>,
+    ) -> anyhow::Result<()> {
+        let mut waiting = std::collections::BTreeMap::new();
+        let mut held_last: Option<SegmentReport> = None;
+        let mut next = 0;
+        while next < n {
+            let Some(out) = waiting.remove(&next) else {
+                let (i, out) = rx.recv().context("an analysis thread stopped")?;
+                waiting.insert(i, out);
+                continue;
+            };
+            let Outcome {
+                rate,
+                mut reports,
+                last,
+                read,
+            } = out;
+            rate?;
+            if let Some(seg) = held_last.take() {
+                sink.emit(seg)?;
+            }
+            let (tail, msg, failed) = match read {
+                Ok((tail, msg)) => (Some(tail), msg, None),
+                Err(e) => (None, None, Some(e)),
+            };
+            let closed = reports.len();
+            reports.extend(last);
+            if let Some(tape) = eval.absorb_input(&mut reports, tail) {
+                tapes.lock().unwrap_or_else(|e| e.into_inner()).push(tape);
+            }
+            let mut reports = reports.into_iter();
+            for seg in reports.by_ref().take(closed) {
+                sink.emit(seg)?;
+            }
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            held_last = reports.next();
+            if let Some(msg) = msg {
+                self.progress.warn(&msg);
+            }
+            self.progress.input_done();
+            next += 1;
+            let mut g = gate.0.lock().unwrap_or_else(|e| e.into_inner());
+            g.1 = next;
+            gate.1.notify_all();
+        }
+        if let Some(seg) = held_last {
+            sink.emit(seg)?;
+        }
+        Ok(())
+    }
+}
