@@ -15,9 +15,7 @@ use pyo3::pybacked::PyBackedBytes;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyList, PyString, PyTuple};
 
 use springride::app::analysis::{analyze_events, input_label};
-use springride::app::settings::{
-    with_overrides, AnalysisOverrides, OverrideValue, OVERRIDE_KEYS,
-};
+use springride::app::settings::{with_overrides, AnalysisOverrides, OverrideValue, OVERRIDE_KEYS};
 use springride::config::{AnalysisConfig, Config};
 use springride::evaluate::report::table::{ipc_stream, segments_batch};
 use springride::evaluate::segment::read_segments_file;

@@ -10,7 +10,7 @@ use crate::app::settings::{
     parse_sweep, with_overrides, AnalysisOverrides, SegmentOverride, SweepList,
 };
 use crate::commands::choice::choice;
-use crate::config::{AnalysisConfig, Config};
+use crate::config::Config;
 use crate::iso2631::Weighting;
 use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
@@ -119,13 +119,6 @@ impl From<&AnalysisFlags> for AnalysisOverrides {
     }
 }
 
-impl AnalysisFlags {
-    /// Apply the flags over a config's `[analysis]` ([`AnalysisOverrides::apply`]).
-    pub fn apply(&self, a: &mut AnalysisConfig) {
-        AnalysisOverrides::from(self).apply(a);
-    }
-}
-
 /// Load the config (or the default), apply flags, validate once.
 pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result<Config> {
     let cfg = match path {
@@ -139,6 +132,7 @@ pub fn load_config(path: Option<&Path>, flags: &AnalysisFlags) -> anyhow::Result
 mod tests {
     use super::*;
     use crate::app::settings::{OverrideValue, OVERRIDE_KEYS};
+    use crate::config::AnalysisConfig;
     use clap::{CommandFactory, Parser};
     use OverrideValue::{Bool, List, Number, Text};
 
