@@ -41,7 +41,7 @@ fn override_value(v: &Bound<'_, PyAny>) -> PyResult<OverrideValue> {
         return Ok(OverrideValue::Bool(b.is_true()));
     }
     if let Ok(s) = v.cast::<PyString>() {
-        return Ok(OverrideValue::Text(s.to_str()?.to_owned()));
+        return Ok(OverrideValue::Text(s.extract::<String>()?));
     }
     if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
         return v
@@ -56,7 +56,7 @@ fn override_value(v: &Bound<'_, PyAny>) -> PyResult<OverrideValue> {
     if let Ok(p) = v.extract::<PathBuf>() {
         return Ok(OverrideValue::Text(p.to_string_lossy().into_owned()));
     }
-    Ok(OverrideValue::Text(v.str()?.to_str()?.to_owned()))
+    Ok(OverrideValue::Text(v.str()?.extract::<String>()?))
 }
 
 /// The keyword overrides (a dict, in call order; `None` values are not given), checked.
