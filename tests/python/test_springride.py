@@ -159,8 +159,10 @@ def test_typed_keywords_and_flags_agree():
     assert springride.settings(**kw) == springride.settings(
         **springride.overrides_from_args(args))
     assert 'segment_s = 12.5' in springride.settings(**kw)
-    assert springride.overrides_from_args(["--preload", "--no-preload", "--segment=whole"]) == {
-        "no_preload": True, "segment": "whole"}
+    later = springride.overrides_from_args(["--no-preload", "--preload", "--no-preload",
+                                            "--segment=whole"])
+    assert list(later.items()) == [("preload", True), ("no_preload", True), ("segment", "whole")]
+    assert "preload = false" in springride.settings(**later)  # the later flag wins
     with pytest.raises(springride.SpringrideError, match="unexpected argument '--nope'"):
         springride.overrides_from_args(["--nope"])
     p = pathlib.Path("no/such/model.json")
