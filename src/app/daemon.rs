@@ -37,7 +37,6 @@ use crate::evaluate::evaluator::{DriveSummary, Evaluator, RunningSnapshot, Segme
 use crate::evaluate::report;
 use crate::event::{DiagnosticKind, SourceEvent};
 use crate::live::LiveServer;
-use crate::network::Model;
 use crate::recording::{RecordError, Recorder, RecorderHandle, RecorderJoin, RecorderTask};
 use crate::recording::{RecorderStats, TaskOptions};
 use crate::sources::replay::{resolve_sample_rate_hz, RATE_TOLERANCE};
@@ -137,19 +136,9 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
         ),
         None => None,
     };
-    let model = load_model(cfg).context("analysis.model")?;
+    let model = crate::app::settings::load_model(&cfg.analysis).context("analysis.model")?;
     let eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
     Ok((eval, warnings))
-}
-
-fn load_model(cfg: &Config) -> anyhow::Result<Option<Model>> {
-    cfg.analysis
-        .model
-        .as_deref()
-        .map(|p| {
-            crate::model_file::load(p).with_context(|| format!("loading model {}", p.display()))
-        })
-        .transpose()
 }
 
 impl Daemon {
@@ -1037,7 +1026,11 @@ mod tests {
                 .find(|c| c.topic == topic)
                 .map_or(0, |c| c.message_count)
         };
-        assert_eq!(count("/accel/raw"), 60_000, "every replayed sample, none of aux's");
+        assert_eq!(
+            count("/accel/raw"),
+            60_000,
+            "every replayed sample, none of aux's"
+        );
         assert_eq!(count("/diagnostics"), 2, "the replay's and aux's Connected");
         assert_eq!(count("/results"), 1, "the whole replay as one segment");
     }
@@ -1118,7 +1111,11 @@ mod tests {
             stats.flushes
         );
         assert_eq!(stats.files_opened, 3, "files for 0–20 s, 20–40 s, 40– s");
-        assert_eq!(segments(&results_path), 4, "segments 0–10, …, 30–40 s closed");
+        assert_eq!(
+            segments(&results_path),
+            4,
+            "segments 0–10, …, 30–40 s closed"
+        );
         // The clock stops (a stalled source): no flush is due however often the recorder
         // is asked.
         let before = core.recorder().stats().flushes;
@@ -1132,7 +1129,10 @@ mod tests {
 
         let (stopped, summary, recorder) = core.stop();
         assert_eq!(stopped.samples, 45_000);
-        assert_eq!(summary.segments, 5, "the open 40–45 s segment is evaluated at stop");
+        assert_eq!(
+            summary.segments, 5,
+            "the open 40–45 s segment is evaluated at stop"
+        );
         assert_eq!(segments(&results_path), 5);
         assert!(stopped.summary_written);
         let files = recorder.finish().unwrap();

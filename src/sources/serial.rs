@@ -640,7 +640,11 @@ mod tests {
         drop(ctx);
         let mut evs = Vec::new();
         while let Some(e) = rx.recv().await {
-            assert_eq!(e.source, super::super::SourceId(0), "tagged with the context's id");
+            assert_eq!(
+                e.source,
+                super::super::SourceId(0),
+                "tagged with the context's id"
+            );
             evs.push(e.event);
         }
         let seqs: Vec<u64> = evs
