@@ -9,6 +9,13 @@
 //! [`DRAIN_PERIOD`]) instead of blocking on it: a send never wakes it, so at 1 kHz with the
 //! default 1 s flush it wakes 4 times a second, not once per sample (wake-ups dominated the
 //! daemon's CPU time). A flush is therefore up to a quarter interval late.
+//!
+//! Only the waiting is real time: whether a flush, sync, retry or free-space check is due is
+//! decided by the recorder's [`crate::clock::Clock`]. [`RecorderHandle::sync`] (and
+//! [`RecorderHandle::sync_blocking`]) wake the thread, wait until it has written everything
+//! queued before and run its timer duty once, and return its counters: with a
+//! [`crate::clock::ManualClock`] a test advances the clock, calls `sync`, and sees exactly the
+//! flushes the clock made due, without sleeping.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -34,6 +41,8 @@ enum Msg {
     Event(SourceEvent),
     Result { time_ns: i64, json: String },
     Metrics { time_ns: i64, json: String },
+    /// Run the timer duty and answer with the counters (see [`RecorderHandle::sync`]).
+    Sync(tokio::sync::oneshot::Sender<RecorderStats>),
 }
 
 struct Shared {
@@ -73,6 +82,8 @@ impl Default for TaskOptions {
 pub struct RecorderHandle {
     tx: SyncSender<Msg>,
     shared: Arc<Shared>,
+    /// The writer thread, to wake it for a [`RecorderHandle::sync`].
+    thread: std::thread::Thread,
 }
 
 /// Owner of the writer thread; [`RecorderJoin::finish`] closes the queue and finalises the file.
@@ -135,15 +146,7 @@ impl RecorderTask {
                     }
                     let got = msg.is_some();
                     match msg {
-                        Some(Msg::Event(ev)) => {
-                            let _ = rec.write_event(&ev);
-                        }
-                        Some(Msg::Result { time_ns, json }) => {
-                            let _ = rec.write_result(time_ns, &json);
-                        }
-                        Some(Msg::Metrics { time_ns, json }) => {
-                            let _ = rec.write_metrics(time_ns, &json);
-                        }
+                        Some(m) => handle(&mut rec, m),
                         None => {
                             let _ = rec.tick();
                         }
@@ -155,23 +158,14 @@ impl RecorderTask {
                         if sh.closed.load(Ordering::Acquire) {
                             break;
                         }
-                        // Empty queue: sleep instead of blocking on it (see the module doc).
-                        std::thread::sleep(poll);
+                        // Empty queue: sleep instead of blocking on it (see the module doc);
+                        // only `sync` wakes the thread early.
+                        std::thread::park_timeout(poll);
                     }
                 }
                 // Drain what was queued before close, then finalise.
                 while let Ok(m) = rx.try_recv() {
-                    match m {
-                        Msg::Event(ev) => {
-                            let _ = rec.write_event(&ev);
-                        }
-                        Msg::Result { time_ns, json } => {
-                            let _ = rec.write_result(time_ns, &json);
-                        }
-                        Msg::Metrics { time_ns, json } => {
-                            let _ = rec.write_metrics(time_ns, &json);
-                        }
-                    }
+                    handle(&mut rec, m);
                 }
                 let drops = sh.drops.load(Ordering::Relaxed);
                 if drops > reported {
@@ -184,6 +178,7 @@ impl RecorderTask {
             RecorderHandle {
                 tx,
                 shared: shared.clone(),
+                thread: thread.thread().clone(),
             },
             RecorderJoin {
                 shared,
@@ -194,7 +189,51 @@ impl RecorderTask {
     }
 }
 
+/// One queued message, written by the writer thread.
+fn handle(rec: &mut Recorder, m: Msg) {
+    match m {
+        Msg::Event(ev) => {
+            let _ = rec.write_event(&ev);
+        }
+        Msg::Result { time_ns, json } => {
+            let _ = rec.write_result(time_ns, &json);
+        }
+        Msg::Metrics { time_ns, json } => {
+            let _ = rec.write_metrics(time_ns, &json);
+        }
+        Msg::Sync(reply) => {
+            let _ = rec.tick();
+            let _ = reply.send(rec.stats());
+        }
+    }
+}
+
 impl RecorderHandle {
+    /// Queue a sync request (waiting while the queue is full) and wake the writer thread.
+    fn request_sync(&self) -> Option<tokio::sync::oneshot::Receiver<RecorderStats>> {
+        if self.shared.closed.load(Ordering::Acquire) {
+            return None;
+        }
+        let (reply, rx) = tokio::sync::oneshot::channel();
+        self.tx.send(Msg::Sync(reply)).ok()?;
+        self.thread.unpark();
+        Some(rx)
+    }
+
+    /// Wait until the writer thread has written every message queued before this call and
+    /// run its timer duty ([`Recorder::tick`]) once, and return its counters; `None` once
+    /// the recorder is finishing. Waits while the queue is full. With a
+    /// [`crate::clock::ManualClock`]: advance the clock, then `sync`, and the flushes, syncs
+    /// and retries the clock made due have happened.
+    pub async fn sync(&self) -> Option<RecorderStats> {
+        self.request_sync()?.await.ok()
+    }
+
+    /// [`RecorderHandle::sync`] for synchronous code (not from inside an async runtime).
+    pub fn sync_blocking(&self) -> Option<RecorderStats> {
+        self.request_sync()?.blocking_recv().ok()
+    }
+
     fn offer(&self, m: Msg) {
         if self.shared.closed.load(Ordering::Acquire) {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);

@@ -32,6 +32,11 @@
 //! `kill -9` every message up to the last flush is readable with [`read_events`]; after a
 //! power loss, every message up to the last sync.
 //!
+//! Time: every timer (flush, sync, free-space check, back-off after a write error, how long
+//! early events are held) reads the recorder's [`crate::clock::Clock`] (`mono_ns`), never
+//! `Instant::now()`; rotation by duration uses the messages' log time. Driven by a
+//! [`crate::clock::ManualClock`], the recorder is deterministic (see the tests).
+//!
 //! [`read_events`]: super::read::read_events
 
 use std::collections::BTreeMap;
@@ -39,7 +44,7 @@ use std::fs::{self, File, OpenOptions};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::Compression;
@@ -371,12 +376,15 @@ pub struct Recorder {
     cfg: RecorderConfig,
     metadata: BTreeMap<String, String>,
     probe: FreeSpaceProbe,
-    /// Host time for file names, diagnostics and untimed messages.
+    /// Host time for file names, diagnostics and untimed messages, and the one time source
+    /// of every timer decision (flush, sync, free-space check, back-off, early events):
+    /// [`Recorder::tick`] with a [`crate::clock::ManualClock`] flushes exactly when it says.
     clock: SharedClock,
     wrap_sink: SinkWrapper,
     file: Option<OpenFile>,
-    /// After a write error: no writing before this instant (samples are counted as lost).
-    retry_at: Option<Instant>,
+    /// After a write error: no writing before this monotonic clock reading, ns (samples are
+    /// counted as lost).
+    retry_at: Option<u64>,
     backoff: Duration,
     /// Samples lost since the last write error (reported when writing works again).
     lost_since_error: u64,
@@ -384,20 +392,28 @@ pub struct Recorder {
     files: Vec<PathBuf>,
     flush_every: Duration,
     sync_every: Duration,
-    last_flush: Instant,
-    last_sync: Instant,
-    last_disk_check: Instant,
+    /// Monotonic clock readings (ns, [`crate::clock::Clock::mono_ns`]) of the last flush,
+    /// sync and free-space check: every timer decision compares the clock with these.
+    last_flush: u64,
+    last_sync: u64,
+    last_disk_check: u64,
     last_log_time: Option<u64>,
     /// Samples not written during the current pause (disk floor or failure).
     paused_samples: u64,
     buf: Vec<u8>,
     stats: RecorderStats,
     /// Markers and diagnostics that arrived before the first sample (see the module doc).
-    early: Vec<(Instant, SourceEvent)>,
+    /// Each with the monotonic clock reading (ns) it arrived at.
+    early: Vec<(u64, SourceEvent)>,
 }
 
 fn clamp_ns(t: i64) -> u64 {
     t.max(0) as u64
+}
+
+/// Time from monotonic clock reading `since` to `now` (both ns; zero if the clock reads earlier).
+fn elapsed(now: u64, since: u64) -> Duration {
+    Duration::from_nanos(now.saturating_sub(since))
 }
 
 /// `<vehicle>_<YYYYMMDDTHHMMSSZ>_<nnn>.mcap` for a start time in ns since the UNIX epoch.
@@ -453,7 +469,7 @@ impl Recorder {
             .or_insert_with(|| cfg.vehicle.clone());
         md.entry("software_version".into())
             .or_insert_with(|| format!("springride {}", env!("CARGO_PKG_VERSION")));
-        let now = Instant::now();
+        let now = clock.mono_ns();
         let mut rec = Recorder {
             flush_every: Duration::from_secs_f64(cfg.flush_interval_s),
             sync_every: Duration::from_secs_f64(cfg.sync_interval_s),
@@ -650,7 +666,7 @@ impl Recorder {
         self.count_lost(&f.ch, &e);
         self.stats.write_errors += 1;
         self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-        self.retry_at = Some(Instant::now() + self.backoff);
+        self.retry_at = Some(self.retry_time());
         tracing::error!(
             path = %f.path.display(),
             error = %e.source,
@@ -664,7 +680,7 @@ impl Recorder {
     }
 
     fn check_disk(&mut self) {
-        self.last_disk_check = Instant::now();
+        self.last_disk_check = self.clock.mono_ns();
         let free = match (self.probe)(&self.cfg.output_dir) {
             Ok(b) => b,
             Err(e) => {
@@ -714,7 +730,7 @@ impl Recorder {
 
     fn resume(&mut self, free: u64, why: &str) {
         if self.file.is_none() {
-            if self.retry_at.is_some_and(|t| Instant::now() < t) {
+            if self.retry_at.is_some_and(|t| self.clock.mono_ns() < t) {
                 return;
             }
             let start = self
@@ -728,7 +744,7 @@ impl Recorder {
                 Err(e) => {
                     self.stats.write_errors += 1;
                     self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-                    self.retry_at = Some(Instant::now() + self.backoff);
+                    self.retry_at = Some(self.retry_time());
                     tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open a new recording file");
                     return;
                 }
@@ -749,7 +765,7 @@ impl Recorder {
     /// After a write error, once the pause is over: write again (on the same file), with a
     /// diagnostic that says how many samples were lost.
     fn retry_after_error(&mut self) {
-        if self.file.is_none() || self.retry_at.is_none_or(|t| Instant::now() < t) {
+        if self.file.is_none() || self.retry_at.is_none_or(|t| self.clock.mono_ns() < t) {
             return;
         }
         self.retry_at = None;
@@ -769,12 +785,18 @@ impl Recorder {
         self.paused_samples = 0;
     }
 
+    /// When to try again after a write error: the clock now plus the current back-off.
+    fn retry_time(&self) -> u64 {
+        let backoff_ns = u64::try_from(self.backoff.as_nanos()).unwrap_or(u64::MAX);
+        self.clock.mono_ns().saturating_add(backoff_ns)
+    }
+
     fn writable(&self) -> bool {
         self.file.is_some() && !self.stats.disk_floor_active && self.retry_at.is_none()
     }
 
     fn flush_now(&mut self, force_sync: bool) {
-        self.last_flush = Instant::now();
+        self.last_flush = self.clock.mono_ns();
         let Some(f) = self.file.as_mut() else { return };
         match f.writer.flush() {
             Ok(_) => {}
@@ -788,7 +810,7 @@ impl Recorder {
         if self.retry_at.is_none() && self.lost_since_error == 0 {
             self.backoff = Duration::ZERO;
         }
-        if force_sync || self.last_flush.duration_since(self.last_sync) >= self.sync_every {
+        if force_sync || elapsed(self.last_flush, self.last_sync) >= self.sync_every {
             self.last_sync = self.last_flush;
             if let Err(e) = f.writer.sink_mut().sync_data() {
                 // The data is in the page cache; count the error, keep going.
@@ -824,7 +846,7 @@ impl Recorder {
             Err(e) => {
                 self.stats.write_errors += 1;
                 self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-                self.retry_at = Some(Instant::now() + self.backoff);
+                self.retry_at = Some(self.retry_time());
                 tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open the next recording file; will retry");
             }
         }
@@ -834,19 +856,19 @@ impl Recorder {
     /// `flush_interval_s` (with `fdatasync` every `sync_interval_s`), size rotation, retry
     /// after a write error.
     pub fn tick(&mut self) -> Result<(), RecordError> {
-        let now = Instant::now();
+        let now = self.clock.mono_ns();
         if self
             .early
             .first()
-            .is_some_and(|(t, _)| now.duration_since(*t) >= EARLY_MAX_AGE)
+            .is_some_and(|(t, _)| elapsed(now, *t) >= EARLY_MAX_AGE)
         {
             self.write_early();
         }
-        if now.duration_since(self.last_disk_check) >= self.flush_every {
+        if elapsed(now, self.last_disk_check) >= self.flush_every {
             self.check_disk();
         }
         self.retry_after_error();
-        if now.duration_since(self.last_flush) >= self.flush_every {
+        if elapsed(now, self.last_flush) >= self.flush_every {
             if self.file.as_ref().is_some_and(|f| f.dirty) {
                 self.flush_now(false);
             } else {
@@ -910,7 +932,7 @@ impl Recorder {
             && self.last_log_time.is_none()
             && self.early.len() < EARLY_MAX_EVENTS
         {
-            self.early.push((Instant::now(), ev.clone()));
+            self.early.push((self.clock.mono_ns(), ev.clone()));
             return Ok(());
         }
         self.write_now(ev);
@@ -1225,6 +1247,8 @@ pub fn write_samples_as(
     let mut md = metadata.clone();
     md.entry("software_version".into())
         .or_insert_with(|| format!("springride {}", env!("CARGO_PKG_VERSION")));
+    let clock = SystemClock::shared();
+    let now = clock.mono_ns();
     let mut rec = Recorder {
         flush_every: Duration::from_secs(3600),
         sync_every: Duration::from_secs(3600),
@@ -1232,16 +1256,16 @@ pub fn write_samples_as(
         metadata: md,
         probe: Arc::new(|_| Ok(u64::MAX)),
         wrap_sink: plain_sink(),
-        clock: SystemClock::shared(),
+        clock,
         file: None,
         retry_at: None,
         backoff: Duration::ZERO,
         lost_since_error: 0,
         next_index: 0,
         files: Vec::new(),
-        last_flush: Instant::now(),
-        last_sync: Instant::now(),
-        last_disk_check: Instant::now(),
+        last_flush: now,
+        last_sync: now,
+        last_disk_check: now,
         last_log_time: None,
         paused_samples: 0,
         buf: Vec::with_capacity(128),
@@ -1272,3 +1296,6 @@ pub fn write_samples_as(
     }
     Ok(rec.stats.samples_written)
 }
+
+#[cfg(test)]
+mod clock_tests;
