@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use prost::Message as _;
 use serde::Serialize;
 
+use super::damage::{open_messages_skipping, scan_damage, ReadDamage};
+use super::error::RecordError;
+use super::framing::{scan_records, truncation_error};
 use super::live_file::TrailerKind;
-use super::read::{
-    open_messages_skipping, scan_damage, scan_records, truncation_error, ReadDamage,
-};
 use super::schema::{AccelSamplePb, DiagnosticPb};
-use super::writer::{RecordError, METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
+use super::schema::{METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
 use crate::event::GapDetector;
 
 /// One channel of a file.

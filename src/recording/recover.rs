@@ -3,7 +3,7 @@
 //! Every message that can be read is copied with its channel, schema, sequence and times:
 //! the event reader first finds what cannot be read (a cut end, chunks failing their CRC or
 //! decompression, unreadable bytes), then the crate's linear reader copies the rest
-//! ([`super::read::SkipDamage`]). Top-level metadata records are copied too. What could not be
+//! ([`super::damage::SkipDamage`]). Top-level metadata records are copied too. What could not be
 //! saved is reported ([`RecoverReport::lost`]). The crate has no recover function
 //! (crate-notes), hence this.
 
@@ -16,9 +16,10 @@ use mcap::records::MessageHeader;
 use mcap::WriteOptions;
 use serde::Serialize;
 
+use super::damage::{open_messages_skipping, scan_damage, ReadDamage};
+use super::error::RecordError;
+use super::framing::scan_records;
 use super::live_file::TrailerKind;
-use super::read::{open_messages_skipping, scan_damage, scan_records, ReadDamage};
-use super::writer::RecordError;
 
 /// What was saved.
 #[derive(Debug, Clone, PartialEq, Serialize)]

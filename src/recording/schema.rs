@@ -1,4 +1,7 @@
-//! Protobuf wire types of the recording channels and their schema (generated from the `.proto`).
+//! The recording's names and wire types in one place: topics, schema names and the metadata
+//! record's name (imported by the writer, the readers, `inspect` and the live view), the
+//! protobuf wire types of the channels and their schema (generated from the `.proto`), and the
+//! conversions between events and their messages.
 //!
 //! Why protobuf and not JSON: a sample is ~40 bytes of protobuf vs ~170 bytes of JSON before
 //! compression, encoding is ~2x faster (crate-notes: 1.9 M vs 1.0 M msg/s), `f64` values are
@@ -11,6 +14,26 @@
 
 use prost_types::FileDescriptorSet;
 
+use crate::event::{Diagnostic, DiagnosticKind};
+
+/// Topic of the raw acceleration channel.
+pub const TOPIC_ACCEL: &str = "/accel/raw";
+/// Topic of the diagnostics channel.
+pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
+/// Topic of the segment markers channel.
+pub const TOPIC_MARKERS: &str = "/markers";
+/// Topic of the per-segment results channel (JSON text).
+pub const TOPIC_RESULTS: &str = "/results";
+/// Schema name of the results channel.
+pub const RESULT_SCHEMA: &str = "springride.SegmentResult";
+/// Topic of the diagnostics as Foxglove `foxglove.Log` (the Log panel).
+pub const TOPIC_LOG: &str = "/log";
+/// Topic of the segment markers as Foxglove `foxglove.Event`.
+pub const TOPIC_EVENTS: &str = "/events";
+/// Topic of the running per-variant metrics (JSON, `springride.LiveMetrics`).
+pub const TOPIC_METRICS: &str = "/live/metrics";
+/// Name of the metadata record repeated at the start of every file.
+pub const METADATA_NAME: &str = "springride";
 /// Full protobuf name of the sample message (MCAP schema name).
 pub const SAMPLE_SCHEMA: &str = "springride.AccelSample";
 /// Full protobuf name of the diagnostic message.
@@ -87,6 +110,94 @@ pub fn sample_from_lean(
     if daq_in_publish_time && s.daq_time_us.is_none() {
         s.daq_time_us = Some(publish_time / 1000);
     }
+}
+
+/// A diagnostic as its `springride.Diagnostic` message.
+pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
+    let mut pb = DiagnosticPb {
+        mono_time_ns: d.mono_time_ns,
+        kind: d.kind.name().to_string(),
+        detail: d.detail.clone(),
+        ..Default::default()
+    };
+    match &d.kind {
+        DiagnosticKind::Gap { after_seq, missing } => {
+            pb.after_seq = Some(*after_seq);
+            pb.missing = Some(*missing);
+        }
+        DiagnosticKind::Reconnected { downtime_ms } => pb.downtime_ms = Some(*downtime_ms),
+        DiagnosticKind::CanError { class } => pb.class = Some(class.clone()),
+        DiagnosticKind::QueueDrop { count } => pb.count = Some(*count),
+        DiagnosticKind::DiskFloor { free_bytes } => pb.free_bytes = Some(*free_bytes),
+        DiagnosticKind::Truncated {
+            valid_end,
+            file_len,
+        } => {
+            pb.byte_offset = Some(*valid_end);
+            pb.file_len = Some(*file_len);
+        }
+        DiagnosticKind::CorruptChunk {
+            offset,
+            start_ns,
+            end_ns,
+        } => {
+            pb.byte_offset = Some(*offset);
+            pb.start_ns = Some(*start_ns);
+            pb.end_ns = Some(*end_ns);
+        }
+        DiagnosticKind::CrcError
+        | DiagnosticKind::FramingError
+        | DiagnosticKind::Connected
+        | DiagnosticKind::Disconnected
+        | DiagnosticKind::BadRow
+        | DiagnosticKind::OutOfRange
+        | DiagnosticKind::Other => {}
+    }
+    pb
+}
+
+/// Inverse of [`diagnostic_to_pb`]; `None` for an unknown kind name.
+pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
+    use crate::proto::DiagnosticKindName as N;
+    let kind = match N::from_str_name(&pb.kind)? {
+        N::Gap => DiagnosticKind::Gap {
+            after_seq: pb.after_seq.unwrap_or(0),
+            missing: pb.missing.unwrap_or(0),
+        },
+        N::CrcError => DiagnosticKind::CrcError,
+        N::FramingError => DiagnosticKind::FramingError,
+        N::Connected => DiagnosticKind::Connected,
+        N::Disconnected => DiagnosticKind::Disconnected,
+        N::Reconnected => DiagnosticKind::Reconnected {
+            downtime_ms: pb.downtime_ms.unwrap_or(0),
+        },
+        N::CanError => DiagnosticKind::CanError {
+            class: pb.class.unwrap_or_default(),
+        },
+        N::QueueDrop => DiagnosticKind::QueueDrop {
+            count: pb.count.unwrap_or(0),
+        },
+        N::DiskFloor => DiagnosticKind::DiskFloor {
+            free_bytes: pb.free_bytes.unwrap_or(0),
+        },
+        N::Truncated => DiagnosticKind::Truncated {
+            valid_end: pb.byte_offset.unwrap_or(0),
+            file_len: pb.file_len.unwrap_or(0),
+        },
+        N::CorruptChunk => DiagnosticKind::CorruptChunk {
+            offset: pb.byte_offset.unwrap_or(0),
+            start_ns: pb.start_ns.unwrap_or(0),
+            end_ns: pb.end_ns.unwrap_or(0),
+        },
+        N::Other => DiagnosticKind::Other,
+        N::BadRow => DiagnosticKind::BadRow,
+        N::OutOfRange => DiagnosticKind::OutOfRange,
+    };
+    Some(Diagnostic {
+        mono_time_ns: pb.mono_time_ns,
+        kind,
+        detail: pb.detail,
+    })
 }
 
 /// The `FileDescriptorSet` describing all messages (one file, `springride.proto`).
@@ -298,12 +409,15 @@ mod tests {
             let lean = lean_sample_pb(&s).encode_to_vec();
             let full = AccelSamplePb::from(&s).encode_to_vec();
             assert!(lean.len() < full.len(), "{s:?}");
-            let hand = crate::recording::read::decode_sample_in(&lean, log, publish).unwrap();
+            let hand =
+                crate::recording::sample_decoder::decode_sample_in(&lean, log, publish).unwrap();
             assert_eq!(format!("{hand:?}"), format!("{s:?}"));
-            let back = crate::recording::read::decode_sample_prost_in(&lean, log, publish).unwrap();
+            let back =
+                crate::recording::sample_decoder::decode_sample_prost_in(&lean, log, publish)
+                    .unwrap();
             assert_eq!(format!("{back:?}"), format!("{s:?}"));
             // A full payload (every older file) decodes the same whatever the header says.
-            let old = crate::recording::read::decode_sample_in(&full, 1, 2).unwrap();
+            let old = crate::recording::sample_decoder::decode_sample_in(&full, 1, 2).unwrap();
             assert_eq!(format!("{old:?}"), format!("{s:?}"));
         }
     }

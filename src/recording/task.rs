@@ -39,8 +39,14 @@ type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
 enum Msg {
     Event(SourceEvent),
-    Result { time_ns: i64, json: String },
-    Metrics { time_ns: i64, json: String },
+    Result {
+        time_ns: i64,
+        json: String,
+    },
+    Metrics {
+        time_ns: i64,
+        json: String,
+    },
     /// Run the timer duty and answer with the counters (see [`RecorderHandle::sync`]).
     Sync(tokio::sync::oneshot::Sender<RecorderStats>),
 }

@@ -37,7 +37,7 @@
 //! `Instant::now()`; rotation by duration uses the messages' log time. Driven by a
 //! [`crate::clock::ManualClock`], the recorder is deterministic (see the tests).
 //!
-//! [`read_events`]: super::read::read_events
+//! [`read_events`]: super::reader::read_events
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
@@ -51,81 +51,26 @@ use mcap::Compression;
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
+pub use super::error::RecordError;
 use super::live_file::{spill_file_in, FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
-    self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
-    SAMPLE_SCHEMA,
+    self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, SAMPLE_SCHEMA,
+};
+// The names' old paths (`recording::writer::TOPIC_ACCEL`, …), used by the live view.
+pub(crate) use super::schema::diagnostic_to_pb;
+pub use super::schema::{
+    METADATA_NAME, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
 use crate::field_error::FieldError;
 
-/// Topic of the raw acceleration channel.
-pub const TOPIC_ACCEL: &str = "/accel/raw";
-/// Topic of the diagnostics channel.
-pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
-/// Topic of the segment markers channel.
-pub const TOPIC_MARKERS: &str = "/markers";
-/// Topic of the per-segment results channel (JSON text).
-pub const TOPIC_RESULTS: &str = "/results";
-/// Schema name of the results channel.
-pub const RESULT_SCHEMA: &str = "springride.SegmentResult";
-/// Topic of the diagnostics as Foxglove `foxglove.Log` (the Log panel).
-pub const TOPIC_LOG: &str = "/log";
-/// Topic of the segment markers as Foxglove `foxglove.Event`.
-pub const TOPIC_EVENTS: &str = "/events";
-/// Topic of the running per-variant metrics (JSON, `springride.LiveMetrics`).
-pub const TOPIC_METRICS: &str = "/live/metrics";
 /// Events held before the first sample, at most (see the module doc).
 const EARLY_MAX_EVENTS: usize = 256;
 /// How long events are held before the first sample, at most.
 const EARLY_MAX_AGE: Duration = Duration::from_secs(2);
-/// Name of the metadata record repeated at the start of every file.
-pub const METADATA_NAME: &str = "springride";
-
-/// Errors of the recorder, reader, `inspect` and `recover`. Each names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    #[error("{}: I/O error: {source}", path.display())]
-    Io { path: PathBuf, source: io::Error },
-    #[error("{}: MCAP error: {source}", path.display())]
-    Mcap {
-        path: PathBuf,
-        source: mcap::McapError,
-    },
-    #[error("{}: not an MCAP file (bad magic at byte 0)", path.display())]
-    NotMcap { path: PathBuf },
-    #[error(
-        "{}: readable up to byte offset {valid_end} of {file_len}, then: {reason}",
-        path.display()
-    )]
-    Truncated {
-        path: PathBuf,
-        valid_end: u64,
-        file_len: u64,
-        reason: String,
-    },
-    #[error("recorder config: {0}")]
-    Config(#[from] FieldError),
-    #[error("recorder thread: {0}")]
-    Task(String),
-}
-
-impl RecordError {
-    pub(crate) fn io(path: &Path, source: io::Error) -> Self {
-        RecordError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
-    pub(crate) fn mcap(path: &Path, source: mcap::McapError) -> Self {
-        RecordError::Mcap {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
-}
 
 /// Compression of the MCAP chunks. `Lz4` is the type's default (`synth` files, the analyze
 /// benchmark input); [`RecorderConfig`] defaults to `Zstd` (live recordings: size matters more
@@ -1111,93 +1056,6 @@ impl Recorder {
         let stats = self.stats();
         (std::mem::take(&mut self.files), stats, err)
     }
-}
-
-pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
-    let mut pb = DiagnosticPb {
-        mono_time_ns: d.mono_time_ns,
-        kind: d.kind.name().to_string(),
-        detail: d.detail.clone(),
-        ..Default::default()
-    };
-    match &d.kind {
-        DiagnosticKind::Gap { after_seq, missing } => {
-            pb.after_seq = Some(*after_seq);
-            pb.missing = Some(*missing);
-        }
-        DiagnosticKind::Reconnected { downtime_ms } => pb.downtime_ms = Some(*downtime_ms),
-        DiagnosticKind::CanError { class } => pb.class = Some(class.clone()),
-        DiagnosticKind::QueueDrop { count } => pb.count = Some(*count),
-        DiagnosticKind::DiskFloor { free_bytes } => pb.free_bytes = Some(*free_bytes),
-        DiagnosticKind::Truncated {
-            valid_end,
-            file_len,
-        } => {
-            pb.byte_offset = Some(*valid_end);
-            pb.file_len = Some(*file_len);
-        }
-        DiagnosticKind::CorruptChunk {
-            offset,
-            start_ns,
-            end_ns,
-        } => {
-            pb.byte_offset = Some(*offset);
-            pb.start_ns = Some(*start_ns);
-            pb.end_ns = Some(*end_ns);
-        }
-        DiagnosticKind::CrcError
-        | DiagnosticKind::FramingError
-        | DiagnosticKind::Connected
-        | DiagnosticKind::Disconnected
-        | DiagnosticKind::BadRow
-        | DiagnosticKind::OutOfRange
-        | DiagnosticKind::Other => {}
-    }
-    pb
-}
-
-/// Inverse of [`diagnostic_to_pb`]; `None` for an unknown kind name.
-pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
-    use crate::proto::DiagnosticKindName as N;
-    let kind = match N::from_str_name(&pb.kind)? {
-        N::Gap => DiagnosticKind::Gap {
-            after_seq: pb.after_seq.unwrap_or(0),
-            missing: pb.missing.unwrap_or(0),
-        },
-        N::CrcError => DiagnosticKind::CrcError,
-        N::FramingError => DiagnosticKind::FramingError,
-        N::Connected => DiagnosticKind::Connected,
-        N::Disconnected => DiagnosticKind::Disconnected,
-        N::Reconnected => DiagnosticKind::Reconnected {
-            downtime_ms: pb.downtime_ms.unwrap_or(0),
-        },
-        N::CanError => DiagnosticKind::CanError {
-            class: pb.class.unwrap_or_default(),
-        },
-        N::QueueDrop => DiagnosticKind::QueueDrop {
-            count: pb.count.unwrap_or(0),
-        },
-        N::DiskFloor => DiagnosticKind::DiskFloor {
-            free_bytes: pb.free_bytes.unwrap_or(0),
-        },
-        N::Truncated => DiagnosticKind::Truncated {
-            valid_end: pb.byte_offset.unwrap_or(0),
-            file_len: pb.file_len.unwrap_or(0),
-        },
-        N::CorruptChunk => DiagnosticKind::CorruptChunk {
-            offset: pb.byte_offset.unwrap_or(0),
-            start_ns: pb.start_ns.unwrap_or(0),
-            end_ns: pb.end_ns.unwrap_or(0),
-        },
-        N::Other => DiagnosticKind::Other,
-        N::BadRow => DiagnosticKind::BadRow,
-        N::OutOfRange => DiagnosticKind::OutOfRange,
-    };
-    Some(Diagnostic {
-        mono_time_ns: pb.mono_time_ns,
-        kind,
-        detail: pb.detail,
-    })
 }
 
 /// Write samples to one finished MCAP file at `path` (for `synth`): no rotation, no disk

@@ -61,7 +61,11 @@ impl FileSink for Switch {
 
 /// A recorder on `clock` whose free-space probe counts its calls and whose files fail while
 /// the returned switch is set.
-fn recorder(dir: &Path, cfg: &RecorderConfig, clock: &ManualClock) -> (Recorder, Arc<AtomicU64>, Arc<AtomicBool>) {
+fn recorder(
+    dir: &Path,
+    cfg: &RecorderConfig,
+    clock: &ManualClock,
+) -> (Recorder, Arc<AtomicU64>, Arc<AtomicBool>) {
     let probes = Arc::new(AtomicU64::new(0));
     let fail = Arc::new(AtomicBool::new(false));
     let (p, f) = (probes.clone(), fail.clone());
@@ -93,7 +97,11 @@ fn flush_and_sync_happen_exactly_when_their_intervals_elapse() {
         seq += 1;
         clock.advance_ns(S - 1);
         rec.tick().unwrap();
-        assert_eq!(rec.stats().flushes, second - 1, "1 ns before second {second}");
+        assert_eq!(
+            rec.stats().flushes,
+            second - 1,
+            "1 ns before second {second}"
+        );
         assert_eq!(
             probes.load(Ordering::SeqCst) - probes_at_start,
             second - 1,
@@ -117,7 +125,14 @@ fn flush_and_sync_happen_exactly_when_their_intervals_elapse() {
     // What the flushes wrote is readable while the file is still open.
     let n = crate::recording::read_events(&path)
         .unwrap()
-        .filter(|e| matches!(e, Ok(crate::recording::RecordedEvent::Source(SourceEvent::Sample(_)))))
+        .filter(|e| {
+            matches!(
+                e,
+                Ok(crate::recording::RecordedEvent::Source(
+                    SourceEvent::Sample(_)
+                ))
+            )
+        })
         .count();
     assert_eq!(n, 10);
     rec.finish().unwrap();
@@ -140,7 +155,11 @@ fn backoff_after_a_write_error_ends_when_the_clock_says() {
     assert_eq!(st.samples_not_written, 1, "the lost chunk's sample");
     clock.advance_ns(S - 1);
     rec.write_event(&SourceEvent::Sample(sample(1))).unwrap();
-    assert_eq!(rec.stats().samples_not_written, 2, "1 ns before the retry: paused");
+    assert_eq!(
+        rec.stats().samples_not_written,
+        2,
+        "1 ns before the retry: paused"
+    );
     assert_eq!(rec.stats().write_errors, 1);
     // The retry at 1 s fails too: the pause doubles to 2 s.
     clock.advance_ns(1);
@@ -152,11 +171,19 @@ fn backoff_after_a_write_error_ends_when_the_clock_says() {
     clock.advance_ns(2 * S - 1);
     rec.write_event(&SourceEvent::Sample(sample(3))).unwrap();
     let st = rec.stats();
-    assert_eq!((st.samples_written, st.samples_not_written), (0, 4), "{st:?}");
+    assert_eq!(
+        (st.samples_written, st.samples_not_written),
+        (0, 4),
+        "{st:?}"
+    );
     clock.advance_ns(1);
     rec.write_event(&SourceEvent::Sample(sample(4))).unwrap();
     let st = rec.stats();
-    assert_eq!((st.samples_written, st.samples_not_written), (1, 4), "{st:?}");
+    assert_eq!(
+        (st.samples_written, st.samples_not_written),
+        (1, 4),
+        "{st:?}"
+    );
     assert_eq!(st.write_errors, 2);
     assert_eq!(rec.files().len(), 1, "no new file while writing fails");
     // Once a flush succeeds with nothing lost, the back-off starts again at one interval.
@@ -213,7 +240,11 @@ fn rotation_by_duration_happens_at_the_sample_that_reaches_it() {
     assert_eq!(rec.files().len(), 1);
     rec.write_event(&SourceEvent::Sample(sample(2000))).unwrap();
     assert_eq!(rec.files().len(), 2, "rotated at 2 s of log time");
-    let second = rec.files()[1].file_name().unwrap().to_string_lossy().into_owned();
+    let second = rec.files()[1]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     assert_eq!(second, file_name("clk", (T0_NS + 2_000_000_000) as u64, 1));
     for seq in 2001..4000 {
         rec.write_event(&SourceEvent::Sample(sample(seq))).unwrap();
@@ -236,7 +267,8 @@ fn writer_thread_flushes_when_the_manual_clock_says() {
         free_space_probe: Arc::new(|_: &Path| Ok(u64::MAX)),
         ..TaskOptions::default()
     };
-    let (handle, join) = RecorderTask::spawn_with(config(dir.path()), BTreeMap::new(), opts).unwrap();
+    let (handle, join) =
+        RecorderTask::spawn_with(config(dir.path()), BTreeMap::new(), opts).unwrap();
     for second in 1..=3u64 {
         for i in 0..100 {
             handle.send_event(SourceEvent::Sample(sample(second * 1000 + i)));
