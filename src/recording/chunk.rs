@@ -52,10 +52,13 @@ impl ChunkBuf {
         self.len = 0;
     }
 
-    /// The chunk's bytes.
+    /// The chunk's bytes (read once per sample: no bounds check).
     #[inline(always)]
     pub(super) fn as_slice(&self) -> &[u8] {
-        &self.bytes[..self.len]
+        debug_assert!(self.len <= self.bytes.len());
+        // SAFETY: `len <= bytes.len()` always: `clear` sets it to 0, `load` only to the length
+        // of what it wrote into `bytes` (all of `bytes`, or at most the `initialised` part).
+        unsafe { self.bytes.get_unchecked(..self.len) }
     }
 
     /// The first `n` bytes of the buffer as an initialised slice to decode into (grown,

@@ -92,7 +92,8 @@ fn flush_and_sync_happen_exactly_when_their_intervals_elapse() {
     let (mut rec, probes, _) = recorder(dir.path(), &cfg, &clock);
     let probes_at_start = probes.load(Ordering::SeqCst);
     for second in 1..=10u64 {
-        rec.write_event(&SourceEvent::Sample(sample(second))).unwrap();
+        rec.write_event(&SourceEvent::Sample(sample(second)))
+            .unwrap();
         clock.advance_ns(S - 1);
         rec.tick().unwrap();
         assert_eq!(
