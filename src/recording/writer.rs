@@ -32,95 +32,45 @@
 //! `kill -9` every message up to the last flush is readable with [`read_events`]; after a
 //! power loss, every message up to the last sync.
 //!
-//! [`read_events`]: super::read::read_events
+//! Time: every timer (flush, sync, free-space check, back-off after a write error, how long
+//! early events are held) reads the recorder's [`crate::clock::Clock`] (`mono_ns`), never
+//! `Instant::now()`; rotation by duration uses the messages' log time. Driven by a
+//! [`crate::clock::ManualClock`], the recorder is deterministic (see the tests).
+//!
+//! [`read_events`]: super::reader::read_events
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::Compression;
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
+pub use super::error::RecordError;
 use super::live_file::{spill_file_in, FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
-    self, AccelSamplePb, DiagnosticPb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
-    SAMPLE_SCHEMA,
+    self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, SAMPLE_SCHEMA,
+};
+// The names' old paths (`recording::writer::TOPIC_ACCEL`, …), used by the live view.
+pub(crate) use super::schema::diagnostic_to_pb;
+pub use super::schema::{
+    METADATA_NAME, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
+    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
 use crate::field_error::FieldError;
 
-/// Topic of the raw acceleration channel.
-pub const TOPIC_ACCEL: &str = "/accel/raw";
-/// Topic of the diagnostics channel.
-pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
-/// Topic of the segment markers channel.
-pub const TOPIC_MARKERS: &str = "/markers";
-/// Topic of the per-segment results channel (JSON text).
-pub const TOPIC_RESULTS: &str = "/results";
-/// Schema name of the results channel.
-pub const RESULT_SCHEMA: &str = "springride.SegmentResult";
-/// Topic of the diagnostics as Foxglove `foxglove.Log` (the Log panel).
-pub const TOPIC_LOG: &str = "/log";
-/// Topic of the segment markers as Foxglove `foxglove.Event`.
-pub const TOPIC_EVENTS: &str = "/events";
-/// Topic of the running per-variant metrics (JSON, `springride.LiveMetrics`).
-pub const TOPIC_METRICS: &str = "/live/metrics";
 /// Events held before the first sample, at most (see the module doc).
 const EARLY_MAX_EVENTS: usize = 256;
 /// How long events are held before the first sample, at most.
 const EARLY_MAX_AGE: Duration = Duration::from_secs(2);
-/// Name of the metadata record repeated at the start of every file.
-pub const METADATA_NAME: &str = "springride";
-
-/// Errors of the recorder, reader, `inspect` and `recover`. Each names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    #[error("{}: I/O error: {source}", path.display())]
-    Io { path: PathBuf, source: io::Error },
-    #[error("{}: MCAP error: {source}", path.display())]
-    Mcap {
-        path: PathBuf,
-        source: mcap::McapError,
-    },
-    #[error("{}: not an MCAP file (bad magic at byte 0)", path.display())]
-    NotMcap { path: PathBuf },
-    #[error(
-        "{}: readable up to byte offset {valid_end} of {file_len}, then: {reason}",
-        path.display()
-    )]
-    Truncated {
-        path: PathBuf,
-        valid_end: u64,
-        file_len: u64,
-        reason: String,
-    },
-    #[error("recorder config: {0}")]
-    Config(#[from] FieldError),
-    #[error("recorder thread: {0}")]
-    Task(String),
-}
-
-impl RecordError {
-    pub(crate) fn io(path: &Path, source: io::Error) -> Self {
-        RecordError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
-    pub(crate) fn mcap(path: &Path, source: mcap::McapError) -> Self {
-        RecordError::Mcap {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
-}
 
 /// Compression of the MCAP chunks. `Lz4` is the type's default (`synth` files, the analyze
 /// benchmark input); [`RecorderConfig`] defaults to `Zstd` (live recordings: size matters more
@@ -371,12 +321,15 @@ pub struct Recorder {
     cfg: RecorderConfig,
     metadata: BTreeMap<String, String>,
     probe: FreeSpaceProbe,
-    /// Host time for file names, diagnostics and untimed messages.
+    /// Host time for file names, diagnostics and untimed messages, and the one time source
+    /// of every timer decision (flush, sync, free-space check, back-off, early events):
+    /// [`Recorder::tick`] with a [`crate::clock::ManualClock`] flushes exactly when it says.
     clock: SharedClock,
     wrap_sink: SinkWrapper,
     file: Option<OpenFile>,
-    /// After a write error: no writing before this instant (samples are counted as lost).
-    retry_at: Option<Instant>,
+    /// After a write error: no writing before this monotonic clock reading, ns (samples are
+    /// counted as lost).
+    retry_at: Option<u64>,
     backoff: Duration,
     /// Samples lost since the last write error (reported when writing works again).
     lost_since_error: u64,
@@ -384,20 +337,28 @@ pub struct Recorder {
     files: Vec<PathBuf>,
     flush_every: Duration,
     sync_every: Duration,
-    last_flush: Instant,
-    last_sync: Instant,
-    last_disk_check: Instant,
+    /// Monotonic clock readings (ns, [`crate::clock::Clock::mono_ns`]) of the last flush,
+    /// sync and free-space check: every timer decision compares the clock with these.
+    last_flush: u64,
+    last_sync: u64,
+    last_disk_check: u64,
     last_log_time: Option<u64>,
     /// Samples not written during the current pause (disk floor or failure).
     paused_samples: u64,
     buf: Vec<u8>,
     stats: RecorderStats,
     /// Markers and diagnostics that arrived before the first sample (see the module doc).
-    early: Vec<(Instant, SourceEvent)>,
+    /// Each with the monotonic clock reading (ns) it arrived at.
+    early: Vec<(u64, SourceEvent)>,
 }
 
 fn clamp_ns(t: i64) -> u64 {
     t.max(0) as u64
+}
+
+/// Time from monotonic clock reading `since` to `now` (both ns; zero if the clock reads earlier).
+fn elapsed(now: u64, since: u64) -> Duration {
+    Duration::from_nanos(now.saturating_sub(since))
 }
 
 /// `<vehicle>_<YYYYMMDDTHHMMSSZ>_<nnn>.mcap` for a start time in ns since the UNIX epoch.
@@ -453,7 +414,7 @@ impl Recorder {
             .or_insert_with(|| cfg.vehicle.clone());
         md.entry("software_version".into())
             .or_insert_with(|| format!("springride {}", env!("CARGO_PKG_VERSION")));
-        let now = Instant::now();
+        let now = clock.mono_ns();
         let mut rec = Recorder {
             flush_every: Duration::from_secs_f64(cfg.flush_interval_s),
             sync_every: Duration::from_secs_f64(cfg.sync_interval_s),
@@ -650,7 +611,7 @@ impl Recorder {
         self.count_lost(&f.ch, &e);
         self.stats.write_errors += 1;
         self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-        self.retry_at = Some(Instant::now() + self.backoff);
+        self.retry_at = Some(self.retry_time());
         tracing::error!(
             path = %f.path.display(),
             error = %e.source,
@@ -664,7 +625,7 @@ impl Recorder {
     }
 
     fn check_disk(&mut self) {
-        self.last_disk_check = Instant::now();
+        self.last_disk_check = self.clock.mono_ns();
         let free = match (self.probe)(&self.cfg.output_dir) {
             Ok(b) => b,
             Err(e) => {
@@ -714,7 +675,7 @@ impl Recorder {
 
     fn resume(&mut self, free: u64, why: &str) {
         if self.file.is_none() {
-            if self.retry_at.is_some_and(|t| Instant::now() < t) {
+            if self.retry_at.is_some_and(|t| self.clock.mono_ns() < t) {
                 return;
             }
             let start = self
@@ -728,7 +689,7 @@ impl Recorder {
                 Err(e) => {
                     self.stats.write_errors += 1;
                     self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-                    self.retry_at = Some(Instant::now() + self.backoff);
+                    self.retry_at = Some(self.retry_time());
                     tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open a new recording file");
                     return;
                 }
@@ -749,7 +710,7 @@ impl Recorder {
     /// After a write error, once the pause is over: write again (on the same file), with a
     /// diagnostic that says how many samples were lost.
     fn retry_after_error(&mut self) {
-        if self.file.is_none() || self.retry_at.is_none_or(|t| Instant::now() < t) {
+        if self.file.is_none() || self.retry_at.is_none_or(|t| self.clock.mono_ns() < t) {
             return;
         }
         self.retry_at = None;
@@ -769,12 +730,18 @@ impl Recorder {
         self.paused_samples = 0;
     }
 
+    /// When to try again after a write error: the clock now plus the current back-off.
+    fn retry_time(&self) -> u64 {
+        let backoff_ns = u64::try_from(self.backoff.as_nanos()).unwrap_or(u64::MAX);
+        self.clock.mono_ns().saturating_add(backoff_ns)
+    }
+
     fn writable(&self) -> bool {
         self.file.is_some() && !self.stats.disk_floor_active && self.retry_at.is_none()
     }
 
     fn flush_now(&mut self, force_sync: bool) {
-        self.last_flush = Instant::now();
+        self.last_flush = self.clock.mono_ns();
         let Some(f) = self.file.as_mut() else { return };
         match f.writer.flush() {
             Ok(_) => {}
@@ -788,7 +755,7 @@ impl Recorder {
         if self.retry_at.is_none() && self.lost_since_error == 0 {
             self.backoff = Duration::ZERO;
         }
-        if force_sync || self.last_flush.duration_since(self.last_sync) >= self.sync_every {
+        if force_sync || elapsed(self.last_flush, self.last_sync) >= self.sync_every {
             self.last_sync = self.last_flush;
             if let Err(e) = f.writer.sink_mut().sync_data() {
                 // The data is in the page cache; count the error, keep going.
@@ -824,7 +791,7 @@ impl Recorder {
             Err(e) => {
                 self.stats.write_errors += 1;
                 self.backoff = (self.backoff * 2).clamp(self.flush_every, MAX_BACKOFF);
-                self.retry_at = Some(Instant::now() + self.backoff);
+                self.retry_at = Some(self.retry_time());
                 tracing::error!(error = %e, retry_in_s = self.backoff.as_secs_f64(), "cannot open the next recording file; will retry");
             }
         }
@@ -834,19 +801,19 @@ impl Recorder {
     /// `flush_interval_s` (with `fdatasync` every `sync_interval_s`), size rotation, retry
     /// after a write error.
     pub fn tick(&mut self) -> Result<(), RecordError> {
-        let now = Instant::now();
+        let now = self.clock.mono_ns();
         if self
             .early
             .first()
-            .is_some_and(|(t, _)| now.duration_since(*t) >= EARLY_MAX_AGE)
+            .is_some_and(|(t, _)| elapsed(now, *t) >= EARLY_MAX_AGE)
         {
             self.write_early();
         }
-        if now.duration_since(self.last_disk_check) >= self.flush_every {
+        if elapsed(now, self.last_disk_check) >= self.flush_every {
             self.check_disk();
         }
         self.retry_after_error();
-        if now.duration_since(self.last_flush) >= self.flush_every {
+        if elapsed(now, self.last_flush) >= self.flush_every {
             if self.file.as_ref().is_some_and(|f| f.dirty) {
                 self.flush_now(false);
             } else {
@@ -910,7 +877,7 @@ impl Recorder {
             && self.last_log_time.is_none()
             && self.early.len() < EARLY_MAX_EVENTS
         {
-            self.early.push((Instant::now(), ev.clone()));
+            self.early.push((self.clock.mono_ns(), ev.clone()));
             return Ok(());
         }
         self.write_now(ev);
@@ -1091,93 +1058,6 @@ impl Recorder {
     }
 }
 
-pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
-    let mut pb = DiagnosticPb {
-        mono_time_ns: d.mono_time_ns,
-        kind: d.kind.name().to_string(),
-        detail: d.detail.clone(),
-        ..Default::default()
-    };
-    match &d.kind {
-        DiagnosticKind::Gap { after_seq, missing } => {
-            pb.after_seq = Some(*after_seq);
-            pb.missing = Some(*missing);
-        }
-        DiagnosticKind::Reconnected { downtime_ms } => pb.downtime_ms = Some(*downtime_ms),
-        DiagnosticKind::CanError { class } => pb.class = Some(class.clone()),
-        DiagnosticKind::QueueDrop { count } => pb.count = Some(*count),
-        DiagnosticKind::DiskFloor { free_bytes } => pb.free_bytes = Some(*free_bytes),
-        DiagnosticKind::Truncated {
-            valid_end,
-            file_len,
-        } => {
-            pb.byte_offset = Some(*valid_end);
-            pb.file_len = Some(*file_len);
-        }
-        DiagnosticKind::CorruptChunk {
-            offset,
-            start_ns,
-            end_ns,
-        } => {
-            pb.byte_offset = Some(*offset);
-            pb.start_ns = Some(*start_ns);
-            pb.end_ns = Some(*end_ns);
-        }
-        DiagnosticKind::CrcError
-        | DiagnosticKind::FramingError
-        | DiagnosticKind::Connected
-        | DiagnosticKind::Disconnected
-        | DiagnosticKind::BadRow
-        | DiagnosticKind::OutOfRange
-        | DiagnosticKind::Other => {}
-    }
-    pb
-}
-
-/// Inverse of [`diagnostic_to_pb`]; `None` for an unknown kind name.
-pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
-    use crate::proto::DiagnosticKindName as N;
-    let kind = match N::from_str_name(&pb.kind)? {
-        N::Gap => DiagnosticKind::Gap {
-            after_seq: pb.after_seq.unwrap_or(0),
-            missing: pb.missing.unwrap_or(0),
-        },
-        N::CrcError => DiagnosticKind::CrcError,
-        N::FramingError => DiagnosticKind::FramingError,
-        N::Connected => DiagnosticKind::Connected,
-        N::Disconnected => DiagnosticKind::Disconnected,
-        N::Reconnected => DiagnosticKind::Reconnected {
-            downtime_ms: pb.downtime_ms.unwrap_or(0),
-        },
-        N::CanError => DiagnosticKind::CanError {
-            class: pb.class.unwrap_or_default(),
-        },
-        N::QueueDrop => DiagnosticKind::QueueDrop {
-            count: pb.count.unwrap_or(0),
-        },
-        N::DiskFloor => DiagnosticKind::DiskFloor {
-            free_bytes: pb.free_bytes.unwrap_or(0),
-        },
-        N::Truncated => DiagnosticKind::Truncated {
-            valid_end: pb.byte_offset.unwrap_or(0),
-            file_len: pb.file_len.unwrap_or(0),
-        },
-        N::CorruptChunk => DiagnosticKind::CorruptChunk {
-            offset: pb.byte_offset.unwrap_or(0),
-            start_ns: pb.start_ns.unwrap_or(0),
-            end_ns: pb.end_ns.unwrap_or(0),
-        },
-        N::Other => DiagnosticKind::Other,
-        N::BadRow => DiagnosticKind::BadRow,
-        N::OutOfRange => DiagnosticKind::OutOfRange,
-    };
-    Some(Diagnostic {
-        mono_time_ns: pb.mono_time_ns,
-        kind,
-        detail: pb.detail,
-    })
-}
-
 /// Write samples to one finished MCAP file at `path` (for `synth`): no rotation, no disk
 /// floor, one chunk per `4 MiB`, default compression. Returns the number of samples written.
 pub fn write_samples(
@@ -1225,6 +1105,8 @@ pub fn write_samples_as(
     let mut md = metadata.clone();
     md.entry("software_version".into())
         .or_insert_with(|| format!("springride {}", env!("CARGO_PKG_VERSION")));
+    let clock = SystemClock::shared();
+    let now = clock.mono_ns();
     let mut rec = Recorder {
         flush_every: Duration::from_secs(3600),
         sync_every: Duration::from_secs(3600),
@@ -1232,16 +1114,16 @@ pub fn write_samples_as(
         metadata: md,
         probe: Arc::new(|_| Ok(u64::MAX)),
         wrap_sink: plain_sink(),
-        clock: SystemClock::shared(),
+        clock,
         file: None,
         retry_at: None,
         backoff: Duration::ZERO,
         lost_since_error: 0,
         next_index: 0,
         files: Vec::new(),
-        last_flush: Instant::now(),
-        last_sync: Instant::now(),
-        last_disk_check: Instant::now(),
+        last_flush: now,
+        last_sync: now,
+        last_disk_check: now,
         last_log_time: None,
         paused_samples: 0,
         buf: Vec::with_capacity(128),
@@ -1272,3 +1154,6 @@ pub fn write_samples_as(
     }
     Ok(rec.stats.samples_written)
 }
+
+#[cfg(test)]
+mod clock_tests;
