@@ -1088,8 +1088,8 @@ mod tests {
                 .map(|t| t.lines().count())
                 .unwrap_or(0)
         };
-        // 0.999 s of clock time: no flush yet.
-        for _ in 0..999 {
+        // Samples at 0, 1, …, 999 ms of clock time: no flush yet.
+        for _ in 0..1_000 {
             core.handle(sample(&clock));
             clock.advance_ns(1_000_000);
         }
@@ -1099,7 +1099,7 @@ mod tests {
         clock.advance_ns(1_000_000);
         assert_eq!(core.recorder().stats().flushes, 1);
         // Up to 45 s: a flush per second, a segment per 10 s, a file per 20 s.
-        for _ in 1_000..45_000 {
+        for _ in 1_001..45_000 {
             core.handle(sample(&clock));
             clock.advance_ns(1_000_000);
         }
@@ -1116,19 +1116,23 @@ mod tests {
             4,
             "segments 0–10, …, 30–40 s closed"
         );
-        // The clock stops (a stalled source): no flush is due however often the recorder
-        // is asked.
+        // The flush due at 45.000 s, then a sample and a stopped clock (a stalled source):
+        // no flush is due however often the recorder is asked, until a second has passed.
+        core.recorder().tick().unwrap();
         let before = core.recorder().stats().flushes;
+        core.handle(sample(&clock));
         for _ in 0..100 {
             core.recorder().tick().unwrap();
         }
+        clock.advance_ns(999_999_999);
+        core.recorder().tick().unwrap();
         assert_eq!(core.recorder().stats().flushes, before);
-        clock.advance_ns(1_000_000_000);
+        clock.advance_ns(1);
         core.recorder().tick().unwrap();
         assert_eq!(core.recorder().stats().flushes, before + 1);
 
         let (stopped, summary, recorder) = core.stop();
-        assert_eq!(stopped.samples, 45_000);
+        assert_eq!(stopped.samples, 45_001);
         assert_eq!(
             summary.segments, 5,
             "the open 40–45 s segment is evaluated at stop"
