@@ -48,7 +48,10 @@ fn subcommands() -> Vec<(String, String)> {
         }
     }
     out.retain(|(name, _)| name != "help");
-    assert!(!out.is_empty(), "no subcommands found in `springride --help`:\n{h}");
+    assert!(
+        !out.is_empty(),
+        "no subcommands found in `springride --help`:\n{h}"
+    );
     out
 }
 
