@@ -1,5 +1,5 @@
 //! The `springride` binary end to end: synth → analyze → report, `run` on a replay, train and
-//! predict, `--help`, `analyze --jobs`, damaged input, and the HTML report in a headless browser.
+//! predict, `--help` and the README's command table, `analyze --jobs`, damaged input, and the HTML report in a headless browser.
 //!
 //! One test binary; each area is a module in tests/commands/
 //! (`cargo test --test commands <area>::`), named by `#[path]`: a tests/commands/main.rs root would make proptest look for the areas'
@@ -17,5 +17,7 @@ mod cli_train;
 mod damaged_input;
 #[path = "commands/help.rs"]
 mod help;
+#[path = "commands/readme.rs"]
+mod readme;
 #[path = "commands/report_browser.rs"]
 mod report_browser;

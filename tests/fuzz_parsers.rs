@@ -4,7 +4,7 @@
 //! deletions, truncations, duplicated ranges, splices of two seeds — plus raw random bytes.
 //! Every input must give a result or an error: no panic, bounded buffers, every byte counted.
 //!
-//! Runs under `cargo test` with a small budget (a few seconds); `.ci/run` sets
+//! Runs under `cargo test` with a small budget (a few seconds); `.ci/test` sets
 //! `SPRINGRIDE_FUZZ_SCALE=10` for a bounded longer run (about a minute), and a long campaign is
 //! `SPRINGRIDE_FUZZ_SCALE=1000 cargo test --release --test fuzz_parsers` (see fuzz/README.md). Failing inputs found by proptest are kept in
 //! `tests/fuzz_parsers.proptest-regressions`; inputs worth keeping as files go into

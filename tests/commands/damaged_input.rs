@@ -431,7 +431,7 @@ fn validate_checks_what_run_checks_at_start_up() {
 }
 
 /// Exit status and peak RSS (KiB) of `springride ARGS`, as GNU time reports it. Measured
-/// through `/usr/bin/time` (installed by .ci/run) rather than this process's `wait4`: a child
+/// through `/usr/bin/time` (installed by .ci/test) rather than this process's `wait4`: a child
 /// forked from the big test process starts with the parent's resident pages counted.
 fn peak_rss_kib(args: &[&std::ffi::OsStr]) -> (bool, i64) {
     let bin = assert_cmd::cargo::cargo_bin("springride");

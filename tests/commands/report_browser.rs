@@ -1,5 +1,5 @@
 //! The HTML report in a real browser (Debian `chromium` headless, driven by `playwright-core`
-//! from tests/browser, both installed by .ci/run): the page loads with no console error, every
+//! from tests/browser, both installed by .ci/test): the page loads with no console error, every
 //! figure has drawn data, text is ≥ 11 px, no legend covers data; a full-page screenshot is kept
 //! in $SPRINGRIDE_ARTEFACTS (default target/ci-artefacts), not committed.
 //! Also: the report's rainflow matrix counts exactly the whole drive's cycles of its variant.
@@ -46,7 +46,7 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
     let browser = repo("tests/browser");
     assert!(
         browser.join("node_modules/playwright-core").exists(),
-        "playwright-core missing: run `npm ci` in tests/browser (as .ci/run does)"
+        "playwright-core missing: run `npm ci` in tests/browser (as .ci/test does)"
     );
     let o = Command::new("node")
         .current_dir(&browser)

@@ -116,9 +116,9 @@ pub fn recorder_config(dir: &Path, vehicle: &str) -> RecorderConfig {
     }
 }
 
-/// Make sure the official Python reader is importable (`import mcap, mcap_protobuf`): on a
-/// fresh machine, install tests/python/requirements.txt once per test binary, so that `cargo
-/// test` alone sets up what it needs.
+/// Make sure the official Python reader is importable (`import mcap, mcap_protobuf`), with the
+/// way to get it: `bash .ci/test setup` makes the tests' venv and puts it first on `PATH`.
+/// Nothing is installed from here (a test must not change the machine's Python).
 pub fn ensure_python_mcap() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
@@ -126,13 +126,11 @@ pub fn ensure_python_mcap() {
             .args(["-c", "import mcap, mcap_protobuf"])
             .status()
             .is_ok_and(|s| s.success());
-        if !ok {
-            let _ = Command::new("python3")
-                .args(["-m", "pip", "install", "--quiet"])
-                .args(["--disable-pip-version-check", "-r"])
-                .arg(repo("tests/python/requirements.txt"))
-                .status();
-        }
+        assert!(
+            ok,
+            "python3 cannot import mcap and mcap_protobuf: run `bash .ci/test setup` and put \
+             target/pyenv/tests/bin first on PATH (or run the tests with `bash .ci/test tests`)"
+        );
     });
 }
 

@@ -44,7 +44,7 @@ fn reference() -> &'static (PathBuf, Value) {
             .expect("run python3");
         assert!(
             out.status.success(),
-            "cantools reference failed (pip install -r tests/python/requirements.txt):\n{}",
+            "cantools reference failed (run `bash .ci/test setup`: the venv target/pyenv/tests first on PATH):\n{}",
             String::from_utf8_lossy(&out.stderr)
         );
         let expected: Value =

@@ -67,7 +67,7 @@ fn mdf4_export_reads_back_in_asammdf_bit_for_bit() {
         .unwrap_or_else(|e| panic!("cannot run python3 ({e})"));
     assert!(
         out.status.success(),
-        "check_mdf4.py failed (pip install -r tests/python/requirements.txt):\n{}",
+        "check_mdf4.py failed (run `bash .ci/test setup`: the venv target/pyenv/tests first on PATH):\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let rows: Vec<serde_json::Value> = String::from_utf8(out.stdout)

@@ -91,12 +91,12 @@ fn python_check(file: &Path, expected: usize, truncated: bool) {
         cmd.arg("--truncated");
     }
     let out = cmd.output().unwrap_or_else(|e| {
-        panic!("cannot run python3 ({e}): install Python 3, then `pip install mcap mcap-protobuf-support`")
+        panic!("cannot run python3 ({e}): install Python 3, then `bash .ci/test setup` (the venv target/pyenv/tests first on PATH)")
     });
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         out.status.code() != Some(3),
-        "Python modules missing: run `pip install mcap mcap-protobuf-support`\n{stderr}"
+        "Python modules missing: run `bash .ci/test setup` (the venv target/pyenv/tests first on PATH)\n{stderr}"
     );
     assert!(
         out.status.success(),

@@ -16,7 +16,7 @@ try:
     from mcap.reader import make_reader, NonSeekingReader
     from mcap_protobuf.decoder import DecoderFactory
 except ImportError as e:  # the Rust test turns this into a failure with this hint
-    print(f"missing Python module ({e}): pip install mcap mcap-protobuf-support", file=sys.stderr)
+    print(f"missing Python module ({e}): bash .ci/test setup (its venv, target/pyenv/tests, first on PATH)", file=sys.stderr)
     sys.exit(3)
 
 

@@ -1,4 +1,4 @@
-"""Shared fixtures of the Python package tests (run by .ci/run in the wheel's venv)."""
+"""Shared fixtures of the Python package tests (run by .ci/test in the wheel's venv)."""
 
 import json
 import math

@@ -19,7 +19,7 @@ try:
     from mcap.reader import make_reader, NonSeekingReader
     from mcap_protobuf.decoder import DecoderFactory
 except ImportError as e:
-    print(f"missing Python module ({e}): pip install -r tests/python/requirements.txt", file=sys.stderr)
+    print(f"missing Python module ({e}): bash .ci/test setup (its venv, target/pyenv/tests, first on PATH)", file=sys.stderr)
     sys.exit(3)
 
 
