@@ -494,7 +494,8 @@ pub async fn run(
     if ctx.send(opened).await.is_err() {
         return Ok(());
     }
-    let start = tokio::time::Instant::now();
+    // Pacing is measured on the context's clock; tokio only sleeps the time that is left.
+    let start_ns = ctx.mono_ns();
     let mut replayed_s = 0.0;
     for path in files {
         // Reading is synchronous and fast; batch it through a small blocking channel.
@@ -529,10 +530,11 @@ pub async fn run(
                 if speed > 0.0 {
                     // Sleep only when ≥ 5 ms ahead: events go out in small batches, so
                     // pacing costs ~200 wake-ups/s, not one per sample.
-                    let due = start + Duration::from_secs_f64((replayed_s / speed).max(0.0));
-                    if due > tokio::time::Instant::now() + Duration::from_millis(5) {
+                    let due_ns = start_ns + ((replayed_s / speed).max(0.0) * 1e9) as u64;
+                    let ahead_ns = due_ns.saturating_sub(ctx.mono_ns());
+                    if ahead_ns > 5_000_000 {
                         tokio::select! {
-                            _ = tokio::time::sleep_until(due) => {}
+                            _ = tokio::time::sleep(Duration::from_nanos(ahead_ns)) => {}
                             _ = ctx.stopped() => return Ok(()),
                         }
                     }
