@@ -564,10 +564,7 @@ impl RecordPort for Recorder {
 /// beyond the recorder port's.
 pub struct DaemonCore<R: RecordPort> {
     eval: Evaluator,
-    data_clock: DataClock,
-    recorder: R,
-    live: Option<LiveServer>,
-    results: ResultsFile,
+    out: Outputs<R>,
     lossless: bool,
     ready: bool,
     samples: u64,
@@ -610,10 +607,12 @@ impl<R: RecordPort> DaemonCore<R> {
         ));
         DaemonCore {
             eval,
-            data_clock: DataClock::new(cfg.live.metrics_interval_s, clock),
-            recorder,
-            live,
-            results: ResultsFile::new(&results_path),
+            out: Outputs {
+                data_clock: DataClock::new(cfg.live.metrics_interval_s, clock),
+                recorder,
+                live,
+                results: ResultsFile::new(&results_path),
+            },
             lossless,
             ready: false,
             samples: 0,
@@ -624,7 +623,7 @@ impl<R: RecordPort> DaemonCore<R> {
 
     /// The results file (JSON Lines, one line per segment).
     pub fn results_path(&self) -> &Path {
-        &self.results.path
+        &self.out.results.path
     }
 
     /// Handle one event from a source.
@@ -645,8 +644,8 @@ impl<R: RecordPort> DaemonCore<R> {
             SourceEvent::Sample(s) => {
                 self.samples += 1;
                 self.samples_since_ping += 1;
-                self.data_clock.sample(s.host_time_ns);
-                if let Some(l) = self.live.as_mut() {
+                self.out.data_clock.sample(s.host_time_ns);
+                if let Some(l) = self.out.live.as_mut() {
                     l.sample(s);
                 }
             }
@@ -661,47 +660,40 @@ impl<R: RecordPort> DaemonCore<R> {
                 } else {
                     tracing::warn!(source = source.0, kind = d.kind.name(), "{}", d.detail);
                 }
-                if let Some(l) = self.live.as_mut() {
-                    l.diagnostic(d, self.data_clock.now_ns());
+                if let Some(l) = self.out.live.as_mut() {
+                    l.diagnostic(d, self.out.data_clock.now_ns());
                 }
             }
             SourceEvent::Marker(m) => {
                 tracing::info!(label = %m.label, "segment marker");
-                if let Some(l) = self.live.as_mut() {
-                    l.marker(m, self.data_clock.now_ns());
+                if let Some(l) = self.out.live.as_mut() {
+                    l.marker(m, self.out.data_clock.now_ns());
                 }
             }
         }
         if let Some(seg) = self.eval.push_event(&ev) {
-            let t = self.data_clock.now_ns();
-            publish(
-                &seg,
-                t,
-                &mut self.recorder,
-                self.live.as_mut(),
-                &mut self.results,
-            );
+            self.out.publish(&seg);
         }
-        if self.data_clock.metrics_due() {
+        if self.out.data_clock.metrics_due() {
             let snap = self.eval.snapshot();
             let json = metrics_json(
                 &snap,
-                &self.data_clock,
-                self.recorder.drops(),
-                self.live.as_ref(),
+                &self.out.data_clock,
+                self.out.recorder.drops(),
+                self.out.live.as_ref(),
             );
-            let t = self.data_clock.now_ns();
-            if let Some(l) = self.live.as_mut() {
+            let t = self.out.data_clock.now_ns();
+            if let Some(l) = self.out.live.as_mut() {
                 l.metrics(&json, t);
             }
-            self.recorder.metrics(t as i64, json);
+            self.out.recorder.metrics(t as i64, json);
         }
-        self.recorder.event(ev, self.lossless);
+        self.out.recorder.event(ev, self.lossless);
     }
 
     /// The sources' burst is handled: hand the batched samples to the live view.
     pub fn burst_done(&mut self) {
-        if let Some(l) = self.live.as_mut() {
+        if let Some(l) = self.out.live.as_mut() {
             l.flush();
         }
     }
@@ -713,7 +705,7 @@ impl<R: RecordPort> DaemonCore<R> {
 
     /// The recorder port (tests read the inline recorder's files).
     pub fn recorder(&mut self) -> &mut R {
-        &mut self.recorder
+        &mut self.out.recorder
     }
 
     /// Evaluate the open segment, stop the live view, write the summary next to the results;
@@ -721,20 +713,13 @@ impl<R: RecordPort> DaemonCore<R> {
     pub fn stop(mut self) -> (Stopped, DriveSummary, R) {
         let (last, summary) = self.eval.finish();
         if let Some(seg) = last {
-            let t = self.data_clock.now_ns();
-            publish(
-                &seg,
-                t,
-                &mut self.recorder,
-                self.live.as_mut(),
-                &mut self.results,
-            );
+            self.out.publish(&seg);
         }
-        let live_drops = self.live.as_ref().map_or(0, |l| l.drops());
-        if let Some(l) = self.live.take() {
+        let live_drops = self.out.live.as_ref().map_or(0, |l| l.drops());
+        if let Some(l) = self.out.live.take() {
             l.stop();
         }
-        let summary_path = self.results.path.with_extension("summary.json");
+        let summary_path = self.out.results.path.with_extension("summary.json");
         let summary_written = match write_atomically(
             &summary_path,
             serde_json::to_string_pretty(&summary)
@@ -750,53 +735,59 @@ impl<R: RecordPort> DaemonCore<R> {
         let stopped = Stopped {
             samples: self.samples,
             foreign_samples: self.foreign_samples,
-            queue_drops: self.recorder.drops(),
+            queue_drops: self.out.recorder.drops(),
             live_drops,
-            results_path: self.results.path.clone(),
-            results_lost: self.results.lost,
+            results_path: self.out.results.path.clone(),
+            results_lost: self.out.results.lost,
             summary_written,
         };
-        (stopped, summary, self.recorder)
+        (stopped, summary, self.out.recorder)
     }
 }
 
-/// Send a segment's results (at the data time) to the recording, the live view and the
-/// JSON Lines file, and log it.
-fn publish<R: RecordPort>(
-    seg: &SegmentReport,
-    time_ns: u64,
-    recorder: &mut R,
-    live: Option<&mut LiveServer>,
-    results: &mut ResultsFile,
-) {
-    let json = report::segment_json(seg);
-    if let Some(l) = live {
-        l.result(&json, time_ns);
-    }
-    results.append(&json);
-    recorder.result(time_ns as i64, json);
-    let nominal = seg.variants.iter().min_by(|a, b| {
-        (a.stiffness_n_per_mm - 20.0)
-            .abs()
-            .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
-    });
-    match nominal {
-        Some(v) => tracing::info!(
-            segment = seg.segment,
-            label = %seg.label,
-            samples = seg.samples,
-            gaps = seg.gaps,
-            stiffness_n_per_mm = v.stiffness_n_per_mm,
-            aw_mps2 = v.aw_mps2,
-            blocks_to_failure = v.blocks_to_failure,
-            "segment evaluated"
-        ),
-        None => tracing::info!(
-            segment = seg.segment,
-            samples = seg.samples,
-            quality = ?seg.quality,
-            "segment not evaluated"
-        ),
+/// Where the daemon's step sends things: the recorder port, the live view, the results file,
+/// and the data clock that stamps them.
+struct Outputs<R: RecordPort> {
+    data_clock: DataClock,
+    recorder: R,
+    live: Option<LiveServer>,
+    results: ResultsFile,
+}
+
+impl<R: RecordPort> Outputs<R> {
+    /// Send a segment's results (at the data time) to the recording, the live view and the
+    /// JSON Lines file, and log it.
+    fn publish(&mut self, seg: &SegmentReport) {
+        let time_ns = self.data_clock.now_ns();
+        let json = report::segment_json(seg);
+        if let Some(l) = self.live.as_mut() {
+            l.result(&json, time_ns);
+        }
+        self.results.append(&json);
+        self.recorder.result(time_ns as i64, json);
+        let nominal = seg.variants.iter().min_by(|a, b| {
+            (a.stiffness_n_per_mm - 20.0)
+                .abs()
+                .total_cmp(&(b.stiffness_n_per_mm - 20.0).abs())
+        });
+        match nominal {
+            Some(v) => tracing::info!(
+                segment = seg.segment,
+                label = %seg.label,
+                samples = seg.samples,
+                gaps = seg.gaps,
+                stiffness_n_per_mm = v.stiffness_n_per_mm,
+                aw_mps2 = v.aw_mps2,
+                blocks_to_failure = v.blocks_to_failure,
+                "segment evaluated"
+            ),
+            None => tracing::info!(
+                segment = seg.segment,
+                samples = seg.samples,
+                quality = ?seg.quality,
+                "segment not evaluated"
+            ),
+        }
     }
 }
 
