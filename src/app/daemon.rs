@@ -91,13 +91,17 @@ pub struct Daemon {
 /// synthetic road, measured for replayed files). A given `analysis.sample_rate_hz` /
 /// `--sample-rate-hz` must agree with it within 1 % unless `force`.
 pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
+    sample_rate_of(cfg, &*cfg.accel_source(), force)
+}
+
+/// [`model_sample_rate_hz`] for the accelerometer source already built from `cfg`.
+fn sample_rate_of(cfg: &Config, source: &dyn Source, force: bool) -> anyhow::Result<f64> {
     let given = cfg.analysis.sample_rate_hz;
     if let Some(r) = cfg.source.replay() {
         let opts = cfg.replay_options();
         let given = r.sample_rate_hz.or(given);
         return Ok(resolve_sample_rate_hz(&r.files[0], &opts, given, force)?);
     }
-    let source = cfg.accel_source();
     let source_fs = source
         .sample_rate_hz()
         .context("the source has no sample rate")?;
@@ -124,12 +128,20 @@ pub fn model_sample_rate_hz(cfg: &Config, force: bool) -> anyhow::Result<f64> {
 /// every source's pre-flight check, the sample rate, the segments file and the model, the
 /// evaluator. Returns the evaluator and warnings (a serial device that is not there yet).
 pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluator, Vec<String>)> {
-    let source = cfg.accel_source();
+    prepare(cfg, &*cfg.accel_source(), force_sample_rate)
+}
+
+/// [`startup`] for the accelerometer source already built from `cfg`.
+fn prepare(
+    cfg: &Config,
+    source: &dyn Source,
+    force_sample_rate: bool,
+) -> anyhow::Result<(Evaluator, Vec<String>)> {
     let warnings = source
         .preflight()
         .map_err(|e| anyhow::anyhow!(e))
         .with_context(|| format!("the {} source", source.kind()))?;
-    let fs = model_sample_rate_hz(cfg, force_sample_rate)?;
+    let fs = sample_rate_of(cfg, source, force_sample_rate)?;
     let specs = match &cfg.analysis.segments_file {
         Some(p) => Some(
             crate::evaluate::segment::read_segments_file(p).context("analysis.segments_file")?,
@@ -144,11 +156,12 @@ pub fn startup(cfg: &Config, force_sample_rate: bool) -> anyhow::Result<(Evaluat
 impl Daemon {
     /// Check and build everything from `cfg` (see [`startup`]); warnings are logged.
     pub fn build(cfg: Config, opts: DaemonOptions) -> anyhow::Result<Daemon> {
-        let (eval, warnings) = startup(&cfg, opts.force_sample_rate)?;
+        let accel = cfg.accel_source();
+        let (eval, warnings) = prepare(&cfg, &*accel, opts.force_sample_rate)?;
         for w in warnings {
             tracing::warn!("{w}");
         }
-        let sources = vec![cfg.accel_source()];
+        let sources = vec![accel];
         Ok(Daemon {
             cfg,
             opts,
@@ -406,11 +419,14 @@ impl Running {
             samples: stopped.samples,
             summary,
         };
-        log_stopped(&report, &stopped, finish_err.is_none());
+        // Events that never reached a file: not written, or dropped with the queue full.
+        let stats = &report.stats;
+        let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
+        log_stopped(&report, &stopped, lost == 0 && finish_err.is_none());
         if let Some(Err(e)) = self.accel_result {
             return Err(anyhow::anyhow!(e).context("source failed"));
         }
-        outcome(&report, finish_err, &stopped)?;
+        outcome(&report, lost, finish_err, &stopped)?;
         Ok(report)
     }
 }
@@ -426,10 +442,11 @@ pub struct DaemonReport {
     pub summary: DriveSummary,
 }
 
-fn log_stopped(report: &DaemonReport, stopped: &Stopped, finalised: bool) {
+/// Log the stop: each finalised file when `complete` (nothing lost, the last file
+/// finalised), else what was lost.
+fn log_stopped(report: &DaemonReport, stopped: &Stopped, complete: bool) {
     let stats = &report.stats;
-    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
-    if lost == 0 && finalised {
+    if complete {
         for f in &report.files {
             tracing::info!(file = %f.display(), "recording finalised");
         }
@@ -452,14 +469,15 @@ fn log_stopped(report: &DaemonReport, stopped: &Stopped, finalised: bool) {
     );
 }
 
-/// The run's error, if any: data not written, the last file not finalised, results lost.
+/// The run's error, if any: `lost` events not written, the last file not finalised,
+/// results lost.
 fn outcome(
     report: &DaemonReport,
+    lost: u64,
     finish_err: Option<RecordError>,
     stopped: &Stopped,
 ) -> anyhow::Result<()> {
     let stats = &report.stats;
-    let lost = stats.samples_not_written + stats.events_not_written + stats.queue_drops;
     // One error that says both what was lost and, if it also failed, why the last file could
     // not be finalised: which of the two shows up first depends on when the disk filled.
     // Events dropped because the recorder's queue was full never reached the file either.
