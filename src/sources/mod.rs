@@ -75,6 +75,18 @@ impl Shutdown {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Stopped;
 
+/// A pace factor (`speed`) is ≥ 0: 1 = as recorded / real time, 0 = as fast as possible.
+pub(crate) fn check_speed(field: &str, speed: f64) -> Result<(), crate::field_error::FieldError> {
+    if speed.is_finite() && speed >= 0.0 {
+        Ok(())
+    } else {
+        Err(crate::field_error::FieldError::new(
+            field,
+            format!("must be ≥ 0 (0 = as fast as possible), got {speed}"),
+        ))
+    }
+}
+
 /// Which of the daemon's sources an event came from: its index in the daemon's source list
 /// (0 is the accelerometer).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]

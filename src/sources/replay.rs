@@ -563,13 +563,7 @@ impl ReplayConfig {
                 "needs at least one file",
             ));
         }
-        if !(self.speed.is_finite() && self.speed >= 0.0) {
-            return Err(FieldError::new(
-                "source.replay.speed",
-                format!("must be ≥ 0 (0 = as fast as possible), got {}", self.speed),
-            ));
-        }
-        Ok(())
+        super::check_speed("source.replay.speed", self.speed)
     }
 }
 

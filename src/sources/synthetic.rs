@@ -134,13 +134,7 @@ impl SyntheticConfig {
                 format!("must be 100–10000 Hz, got {}", self.sample_rate_hz),
             ));
         }
-        if !(self.speed.is_finite() && self.speed >= 0.0) {
-            return Err(FieldError::new(
-                "source.synthetic.speed",
-                format!("must be ≥ 0 (0 = as fast as possible), got {}", self.speed),
-            ));
-        }
-        Ok(())
+        super::check_speed("source.synthetic.speed", self.speed)
     }
 }
 
