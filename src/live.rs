@@ -44,12 +44,10 @@ use tokio::sync::{mpsc, oneshot};
 use crate::event::{Diagnostic, Marker, Sample};
 use crate::field_error::FieldError as ConfigError;
 use crate::recording::schema::{
-    self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, METRICS_JSON_SCHEMA,
-    METRICS_SCHEMA, RESULT_JSON_SCHEMA, SAMPLE_SCHEMA,
-};
-use crate::recording::writer::{
-    diagnostic_to_pb, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
-    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    self, diagnostic_to_pb, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
+    METRICS_JSON_SCHEMA, METRICS_SCHEMA, RESULT_JSON_SCHEMA, RESULT_SCHEMA, SAMPLE_SCHEMA,
+    TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS,
+    TOPIC_RESULTS,
 };
 
 /// `/log` messages kept for new subscribers.

@@ -24,9 +24,10 @@ use std::sync::mpsc::{self, SyncSender, TryRecvError, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
+use super::error::RecordError;
 use super::writer::{
-    plain_sink, statvfs_free_bytes, FreeSpaceProbe, RecordError, Recorder, RecorderConfig,
-    RecorderStats, SinkWrapper,
+    plain_sink, statvfs_free_bytes, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
+    SinkWrapper,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;

@@ -51,16 +51,12 @@ use mcap::Compression;
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 
-pub use super::error::RecordError;
+use super::error::RecordError;
 use super::live_file::{spill_file_in, FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
-    self, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA, SAMPLE_SCHEMA,
-};
-// The names' old paths (`recording::writer::TOPIC_ACCEL`, …), used by the live view.
-pub(crate) use super::schema::diagnostic_to_pb;
-pub use super::schema::{
-    METADATA_NAME, RESULT_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG,
-    TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    self, diagnostic_to_pb, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
+    METADATA_NAME, RESULT_SCHEMA, SAMPLE_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS,
+    TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
