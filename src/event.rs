@@ -1,5 +1,6 @@
-//! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`]
-//! (wrapped in a [`SourceEvent`]) and the gap detectors every source shares.
+//! Events: the one vocabulary every layer speaks — [`Sample`], [`Marker`], [`Diagnostic`],
+//! the car's position [`Fix`] and vehicle [`Speed`] (wrapped in a [`SourceEvent`]) and the gap
+//! detectors every source shares.
 //!
 //! Bottom layer: imports only the generated schema ([`crate::proto`]) for the kinds' names.
 
@@ -64,6 +65,91 @@ pub enum SourceEvent {
     Sample(Sample),
     Marker(Marker),
     Diagnostic(Diagnostic),
+    /// A position fix (boxed: a few per second beside a thousand samples, so the hot path's
+    /// event stays the size of a sample).
+    Fix(Box<Fix>),
+    /// A vehicle-speed reading (CAN wheel speed).
+    Speed(Speed),
+}
+
+/// A position fix from a GNSS receiver (gpsd `TPV`, NMEA `RMC`/`GGA`, a CSV replay's
+/// `lat_deg`/`lon_deg` columns), WGS 84.
+///
+/// `host_time_ns` is the fix's *data time* on the samples' clock (the host wall clock at
+/// reception, as [`Sample::host_time_ns`]; a replay keeps the recording's): its MCAP
+/// `log_time`, and what orders it among the samples. A receiver without a fix sends no `Fix`
+/// but a [`DiagnosticKind::NoFix`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fix {
+    /// Data time: host wall clock at reception, ns since the UNIX epoch.
+    pub host_time_ns: i64,
+    /// The receiver's own UTC time of the fix, ns since the UNIX epoch, where it sends one.
+    pub gps_time_ns: Option<i64>,
+    /// Latitude, degrees north (WGS 84).
+    pub lat_deg: f64,
+    /// Longitude, degrees east (WGS 84).
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, m (3-D fixes).
+    pub alt_m: Option<f64>,
+    /// Speed over ground from the receiver, m/s.
+    pub speed_mps: Option<f64>,
+    /// Course over ground, degrees clockwise from true north.
+    pub track_deg: Option<f64>,
+    pub quality: FixQuality,
+    /// Satellites used in the fix.
+    pub satellites: Option<u32>,
+    /// Horizontal dilution of precision.
+    pub hdop: Option<f64>,
+}
+
+/// How a fix was obtained (NMEA GGA quality 1/2/4/5/6; gpsd TPV `status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FixQuality {
+    /// Autonomous GNSS (GGA 1; gpsd status 1).
+    Gps,
+    /// Differential: SBAS, DGPS (GGA 2; gpsd status 2).
+    Dgps,
+    /// RTK with fixed integers (GGA 4; gpsd status 3).
+    RtkFixed,
+    /// RTK float (GGA 5; gpsd status 4).
+    RtkFloat,
+    /// Dead reckoning / estimated (GGA 6; gpsd status 5 or 6).
+    Estimated,
+}
+
+impl FixQuality {
+    /// Stable short name, as recorded (`gps`, `dgps`, `rtk_fixed`, `rtk_float`, `estimated`).
+    pub fn name(self) -> &'static str {
+        match self {
+            FixQuality::Gps => "gps",
+            FixQuality::Dgps => "dgps",
+            FixQuality::RtkFixed => "rtk_fixed",
+            FixQuality::RtkFloat => "rtk_float",
+            FixQuality::Estimated => "estimated",
+        }
+    }
+
+    /// The inverse of [`FixQuality::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            FixQuality::Gps,
+            FixQuality::Dgps,
+            FixQuality::RtkFixed,
+            FixQuality::RtkFloat,
+            FixQuality::Estimated,
+        ]
+        .into_iter()
+        .find(|q| q.name() == name)
+    }
+}
+
+/// Vehicle speed from the car's bus (a wheel-speed or vehicle-speed CAN signal), m/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Speed {
+    /// Data time: host wall clock at reception, ns since the UNIX epoch (as [`Fix::host_time_ns`]).
+    pub host_time_ns: i64,
+    /// Speed, m/s (the source converts the signal's `km/h`).
+    pub speed_mps: f64,
 }
 
 /// A road-segment marker (marker frame on serial, marker CAN ID, marker channel in MCAP).
@@ -120,6 +206,11 @@ pub enum DiagnosticKind {
     /// A decoded value outside its declared range (CAN: the DBC `[min|max]`); the sample is
     /// recorded.
     OutOfRange,
+    /// The position receiver is connected but has no fix (gpsd TPV mode 1, NMEA status `V` /
+    /// GGA quality 0).
+    NoFix,
+    /// A position fix ignored: it jumps further than the speed allows, or lies outside WGS 84.
+    FixRejected,
     /// Anything else worth keeping in the recording.
     Other,
 }
@@ -147,6 +238,8 @@ impl DiagnosticKind {
             DiagnosticKind::CorruptChunk { .. } => DiagnosticKindName::CorruptChunk,
             DiagnosticKind::BadRow => DiagnosticKindName::BadRow,
             DiagnosticKind::OutOfRange => DiagnosticKindName::OutOfRange,
+            DiagnosticKind::NoFix => DiagnosticKindName::NoFix,
+            DiagnosticKind::FixRejected => DiagnosticKindName::FixRejected,
             DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }

@@ -688,6 +688,7 @@ impl<R: RecordPort> DaemonCore<R> {
                     l.marker(m, self.out.data_clock.now_ns());
                 }
             }
+            SourceEvent::Fix(_) | SourceEvent::Speed(_) => {}
         }
         if let Some(seg) = self.eval.push_event(&ev) {
             self.out.publish(&seg);

@@ -575,6 +575,8 @@ impl Evaluator {
                 self.segmenter.marker(&m.label);
                 None
             }
+            // Position and speed: used by route and distance segmentation (not yet).
+            SourceEvent::Fix(_) | SourceEvent::Speed(_) => None,
             SourceEvent::Diagnostic(d) => {
                 if d.kind == DiagnosticKind::BadRow {
                     self.bad_rows += 1;

@@ -151,6 +151,8 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         | DiagnosticKind::Disconnected
         | DiagnosticKind::BadRow
         | DiagnosticKind::OutOfRange
+        | DiagnosticKind::NoFix
+        | DiagnosticKind::FixRejected
         | DiagnosticKind::Other => {}
     }
     pb
@@ -192,6 +194,8 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         N::Other => DiagnosticKind::Other,
         N::BadRow => DiagnosticKind::BadRow,
         N::OutOfRange => DiagnosticKind::OutOfRange,
+        N::NoFix => DiagnosticKind::NoFix,
+        N::FixRejected => DiagnosticKind::FixRejected,
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,
@@ -244,7 +248,7 @@ pub fn diagnostic_log(d: &crate::event::Diagnostic, time_ns: u64) -> foxglove::m
             Level::Warning,
             format!(" ({missing} samples missing after seq {after_seq})"),
         ),
-        K::CrcError | K::FramingError | K::BadRow | K::OutOfRange => {
+        K::CrcError | K::FramingError | K::BadRow | K::OutOfRange | K::NoFix | K::FixRejected => {
             (Level::Warning, String::new())
         }
         K::Reconnected { downtime_ms } => (Level::Warning, format!(" (down {downtime_ms} ms)")),

@@ -892,6 +892,8 @@ impl Recorder {
         match ev {
             SourceEvent::Sample(s) => self.write_sample(s),
             SourceEvent::Marker(m) => self.write_marker(m),
+            // Not recorded yet (the /gps and /speed channels come next): counted as not written.
+            SourceEvent::Fix(_) | SourceEvent::Speed(_) => self.stats.events_not_written += 1,
             SourceEvent::Diagnostic(d) => {
                 let t = self.other_log_time();
                 self.before_write(t);

@@ -96,6 +96,7 @@ fn replay(log: &Path, cfg: &CanConfig) -> Replayed {
                 other => panic!("unexpected diagnostic {other:?}: {}", d.detail),
             },
             SourceEvent::Marker(_) => {}
+            other => panic!("a candump log has no position or speed: {other:?}"),
         }
     }
     r.stats = reader.stats().clone();
