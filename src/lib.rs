@@ -6,7 +6,7 @@
 //!    diagnostics, gap detection), [`clock`] (host time), [`field_error`] (a config error
 //!    naming its field), and the pure core
 //!    (`springride-core`: [`quarter_car`], [`iso2631`], [`rainflow`], [`strain_life`],
-//!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], …).
+//!    [`fatigue`], [`stats`], [`welch`], [`road`], [`network`], [`sweep`], [`geo`], [`route`], …).
 //! 1. [`codec`] (sans-IO decoders) and [`recording`] (MCAP writer, reader, inspect, recover).
 //! 2. [`sources`] (serial, SocketCAN, replay, synthetic), [`evaluate`] (segmenter,
 //!    evaluator, reports) and [`live`] (the Foxglove live view).
@@ -16,8 +16,8 @@
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
-    envelope, fatigue, iso2631, lanes, named, quarter_car, rainflow, road, stats, strain_life,
-    sweep, welch, Named,
+    envelope, fatigue, geo, iso2631, lanes, named, quarter_car, rainflow, road, route, stats,
+    strain_life, sweep, welch, Named,
 };
 
 /// The core's [`springride_core::network`], and [`read_table`](network::read_table), which

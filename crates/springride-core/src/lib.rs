@@ -15,10 +15,13 @@
 //! * [`sweep`] — the chain for every variant of the damper × spring grid at once in SIMD
 //!   [`lanes`].
 //! * [`envelope`] — min/max plot envelopes.
+//! * [`geo`] — WGS 84 distances, a local plane, polygons and corridors.
+//! * [`route`] — a route of named sections, the GPS route tracker and the odometer.
 //! * [`named`] — enums chosen by name in configs and on command lines.
 
 pub mod envelope;
 pub mod fatigue;
+pub mod geo;
 pub mod iso2631;
 pub mod lanes;
 pub mod named;
@@ -26,6 +29,7 @@ pub mod network;
 pub mod quarter_car;
 pub mod rainflow;
 pub mod road;
+pub mod route;
 pub mod stats;
 pub mod strain_life;
 pub mod sweep;
