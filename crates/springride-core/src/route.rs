@@ -395,6 +395,7 @@ pub struct RouteTracker {
     laps: Vec<u32>,
     /// Time of the last accepted fix + `max_outage_s` while in a section, else +∞.
     deadline_s: f64,
+    last_fix_s: f64,
 }
 
 impl RouteTracker {
@@ -407,6 +408,7 @@ impl RouteTracker {
             current: None,
             laps,
             deadline_s: f64::INFINITY,
+            last_fix_s: f64::NAN,
         }
     }
 
@@ -428,6 +430,7 @@ impl RouteTracker {
             };
         }
         let lost = self.check_outage(t_s);
+        self.last_fix_s = t_s;
         let here = self.route.locate(p);
         let change = if here == self.current {
             None
@@ -469,8 +472,10 @@ impl RouteTracker {
     fn lost(&mut self) -> Option<RouteChange> {
         self.deadline_s = f64::INFINITY;
         let section = self.current.take()?;
-        let since_s = self.jumps.last().map_or(0.0, |(t, _)| t);
-        Some(RouteChange::Lost { section, since_s })
+        Some(RouteChange::Lost {
+            section,
+            since_s: self.last_fix_s,
+        })
     }
 
     /// The section the car is in.
@@ -611,5 +616,416 @@ impl Odometer {
 impl Default for Odometer {
     fn default() -> Self {
         Odometer::new(OdometerConfig::default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const O: LatLon = LatLon {
+        lat_deg: 48.0,
+        lon_deg: 11.0,
+    };
+
+    fn frame() -> LocalFrame {
+        LocalFrame::new(O)
+    }
+
+    fn ll(x: f64, y: f64) -> LatLon {
+        frame().to_lat_lon(x, y)
+    }
+
+    fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<LatLon> {
+        vec![ll(x0, y0), ll(x1, y0), ll(x1, y1), ll(x0, y1), ll(x0, y0)]
+    }
+
+    fn area(name: &str, ring: Vec<LatLon>) -> Section {
+        Section {
+            name: name.into(),
+            label: name.into(),
+            shape: Shape::Area(vec![Polygon {
+                exterior: ring,
+                holes: vec![],
+            }]),
+        }
+    }
+
+    /// Three sections along the x axis: A [0, 100] (an area), B a road from x = 100 to 200
+    /// (half-width 10), a gap, C [300, 400] with a hole [330, 370]².
+    fn route() -> Route {
+        let c = Section {
+            name: "C".into(),
+            label: "pave".into(),
+            shape: Shape::Area(vec![Polygon {
+                exterior: rect(300.0, -50.0, 400.0, 50.0),
+                holes: vec![rect(330.0, -20.0, 370.0, 20.0)],
+            }]),
+        };
+        let b = Section {
+            name: "B".into(),
+            label: "rural".into(),
+            shape: Shape::Road {
+                line: vec![ll(100.0, 0.0), ll(200.0, 0.0)],
+                half_width_m: 10.0,
+            },
+        };
+        Route::new(vec![area("A", rect(0.0, -50.0, 100.0, 50.0)), b, c]).unwrap()
+    }
+
+    /// Independent reference: which section holds (x, y), from the rectangles above.
+    fn truth(x: f64, y: f64) -> Option<usize> {
+        if (0.0..=100.0).contains(&x) && y.abs() <= 50.0 {
+            Some(0)
+        } else if (100.0..=200.0).contains(&x) && y.abs() <= 10.0 {
+            Some(1)
+        } else if (300.0..=400.0).contains(&x)
+            && y.abs() <= 50.0
+            && !((330.0..=370.0).contains(&x) && y.abs() <= 20.0)
+        {
+            Some(2)
+        } else {
+            None
+        }
+    }
+
+    #[test]
+    fn validation() {
+        let e = Route::new(vec![]).unwrap_err();
+        assert!(e.to_string().contains("no sections"), "{e}");
+        let e = Route::new(vec![
+            area("A", rect(0.0, 0.0, 1.0, 1.0)),
+            area("A", rect(5.0, 0.0, 6.0, 1.0)),
+        ])
+        .unwrap_err();
+        assert_eq!((e.index, e.name.as_deref()), (1, Some("A")));
+        assert!(
+            e.to_string().starts_with("feature 1 (A): duplicate name"),
+            "{e}"
+        );
+        let e = Route::new(vec![area("", rect(0.0, 0.0, 1.0, 1.0))]).unwrap_err();
+        assert_eq!(e.to_string(), "feature 0: the name is empty");
+        let mut r = rect(0.0, 0.0, 1.0, 1.0);
+        r[1].lat_deg = 91.0;
+        assert!(Route::new(vec![area("x", r)])
+            .unwrap_err()
+            .message
+            .contains("out of range"));
+        let mut r = rect(0.0, 0.0, 1.0, 1.0);
+        r.pop();
+        assert!(Route::new(vec![area("x", r)])
+            .unwrap_err()
+            .message
+            .contains("not closed"));
+        let bow = vec![
+            ll(0.0, 0.0),
+            ll(10.0, 10.0),
+            ll(10.0, 0.0),
+            ll(0.0, 10.0),
+            ll(0.0, 0.0),
+        ];
+        assert!(Route::new(vec![area("x", bow)])
+            .unwrap_err()
+            .message
+            .contains("intersects itself"));
+        let road = |line: Vec<LatLon>, w: f64| Section {
+            name: "r".into(),
+            label: "r".into(),
+            shape: Shape::Road {
+                line,
+                half_width_m: w,
+            },
+        };
+        assert!(
+            Route::new(vec![road(vec![ll(0.0, 0.0), ll(0.0, 0.0)], 5.0)])
+                .unwrap_err()
+                .message
+                .contains("2 distinct")
+        );
+        for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(Route::new(vec![road(vec![ll(0.0, 0.0), ll(9.0, 0.0)], w)])
+                .unwrap_err()
+                .message
+                .contains("half-width"));
+        }
+    }
+
+    #[test]
+    fn locate_against_reference_and_overlap_rule() {
+        let r = route();
+        let f = *r.frame();
+        for i in 0..=500 {
+            for j in -70..=70 {
+                let (x, y) = (i as f64 - 50.0 + 0.37, j as f64 + 0.29);
+                // r's frame is not `frame()`: go through lat/lon.
+                let p = ll(x, y);
+                let near = [0.0, 100.0, 200.0, 300.0, 330.0, 370.0, 400.0]
+                    .iter()
+                    .any(|b| (x - b).abs() < 0.01)
+                    || [10.0, 20.0, 50.0]
+                        .iter()
+                        .any(|b| (y.abs() - b).abs() < 0.01);
+                if !near {
+                    assert_eq!(r.locate(p), truth(x, y), "({x}, {y}) {:?}", f.to_xy_m(p));
+                }
+            }
+        }
+        // Overlap: a road through an area belongs to whichever comes first.
+        let a = area("A", rect(0.0, -50.0, 100.0, 50.0));
+        let b = Section {
+            name: "B".into(),
+            label: "B".into(),
+            shape: Shape::Road {
+                line: vec![ll(-50.0, 0.0), ll(150.0, 0.0)],
+                half_width_m: 5.0,
+            },
+        };
+        let ab = Route::new(vec![a.clone(), b.clone()]).unwrap();
+        let ba = Route::new(vec![b, a]).unwrap();
+        assert_eq!(ab.locate(ll(50.0, 1.0)), Some(0));
+        assert_eq!(ba.locate(ll(50.0, 1.0)), Some(0));
+        assert_eq!(ab.locate(ll(120.0, 1.0)), Some(1));
+        assert_eq!(ba.locate(ll(50.0, 30.0)), Some(1));
+    }
+
+    /// Drive the x axis back and forth at 10 Hz, 15 m/s: every change the tracker reports is
+    /// where the reference `truth` changes between successive fixes, laps counted per section.
+    #[test]
+    fn tracker_crossings_and_laps_against_reference() {
+        let mut t = RouteTracker::new(route(), TrackerConfig::default());
+        let (mut expected, mut got) = (Vec::new(), Vec::new());
+        let mut laps = [0u32; 3];
+        let mut prev = None;
+        for k in 0..2000 {
+            let ts = k as f64 * 0.1;
+            // a triangle wave between x = −20 and 420 (15 m/s), y = 3 m (in B's corridor).
+            let s = (ts * 15.0) % 880.0;
+            let x = -20.0 + if s < 440.0 { s } else { 880.0 - s } + 0.013;
+            let here = truth(x, 3.0);
+            if here != prev {
+                expected.push(match here {
+                    Some(i) => {
+                        laps[i] += 1;
+                        RouteChange::Enter {
+                            section: i,
+                            lap: laps[i],
+                        }
+                    }
+                    None => RouteChange::Leave,
+                });
+                prev = here;
+            }
+            assert_eq!(t.check_outage(ts), None);
+            let out = t.push_fix(ts, ll(x, 3.0), Some(15.0));
+            assert!(out.accepted && out.lost.is_none());
+            got.extend(out.change);
+            assert_eq!(t.current(), here);
+        }
+        assert_eq!(got, expected);
+        // The hole in C splits it: A B C C per pass (and back), about 4.5 passes in 200 s.
+        assert!(laps[2] >= 8 && laps[0] >= 4, "{laps:?}");
+        assert_eq!(t.laps(), &laps);
+    }
+
+    #[test]
+    fn outage_bridged_or_lost_and_jumps_rejected() {
+        let cfg = TrackerConfig::default();
+        let mut t = RouteTracker::new(route(), cfg);
+        assert_eq!(
+            t.push_fix(0.0, ll(10.0, 0.0), None).change,
+            Some(RouteChange::Enter { section: 0, lap: 1 })
+        );
+        // 4.9 s without a fix, samples every ms: bridged.
+        for k in 1..=4900 {
+            assert_eq!(t.check_outage(k as f64 * 1e-3), None);
+        }
+        let o = t.push_fix(4.9, ll(20.0, 0.0), None);
+        assert_eq!((o.accepted, o.change), (true, None));
+        // 5.1 s: Lost at the first sample past 5 s, once.
+        let mut lost = Vec::new();
+        for k in 4901..=10_000 {
+            lost.extend(t.check_outage(k as f64 * 1e-3));
+        }
+        assert_eq!(
+            lost,
+            vec![RouteChange::Lost {
+                section: 0,
+                since_s: 4.9
+            }]
+        );
+        assert_eq!(t.current(), None);
+        // Back: a new lap of the same section.
+        assert_eq!(
+            t.push_fix(10.0, ll(30.0, 0.0), None).change,
+            Some(RouteChange::Enter { section: 0, lap: 2 })
+        );
+        // A jump 1 km away 0.1 s later: rejected, nothing changes (8.34 + 30 m allowed).
+        let o = t.push_fix(10.1, ll(30.0, 1000.0), None);
+        assert_eq!((o.accepted, o.change, t.current()), (false, None, Some(0)));
+        // A fix within the allowance is taken: 35 m in 0.1 s (≤ 38.34 m).
+        assert!(t.push_fix(10.1, ll(65.0, 0.0), None).accepted);
+        // A receiver speed above v_max widens the allowance: 100 m in 1 s at 120 m/s.
+        assert!(!t.clone().push_fix(11.1, ll(65.0, 120.0), None).accepted);
+        assert!(
+            t.clone()
+                .push_fix(11.1, ll(65.0, 120.0), Some(120.0))
+                .accepted
+        );
+        // Time going backwards, non-finite or out-of-range positions: rejected.
+        assert!(!t.push_fix(9.0, ll(65.0, 0.0), None).accepted);
+        assert!(!t.push_fix(12.0, LatLon::new(f64::NAN, 0.0), None).accepted);
+        assert!(!t.push_fix(12.0, LatLon::new(95.0, 0.0), None).accepted);
+        // A long gap without check_outage: the Lost comes with the next fix.
+        let o = t.push_fix(30.0, ll(70.0, 0.0), None);
+        assert_eq!(
+            o.lost,
+            Some(RouteChange::Lost {
+                section: 0,
+                since_s: 10.1
+            })
+        );
+        assert_eq!(o.change, Some(RouteChange::Enter { section: 0, lap: 3 }));
+        // Outside: no deadline.
+        assert_eq!(
+            t.push_fix(31.0, ll(70.0, 80.0), None).change,
+            Some(RouteChange::Leave)
+        );
+        assert_eq!(t.check_outage(1e9), None);
+    }
+
+    /// A deterministic N(0, 1) stream (Box–Muller over a 64-bit LCG).
+    struct Gauss(u64);
+    impl Gauss {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn next(&mut self) -> f64 {
+            let (u, v) = (self.uniform(), self.uniform());
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        }
+    }
+
+    #[test]
+    fn odometer_circle_of_known_length() {
+        // Three laps of a circle of radius 200 m at 12 m/s, 10 Hz, receiver speed reported;
+        // noise: a slow AR(1) wander (σ 1 m, τ 20 s, as GPS errors are correlated) plus 2 cm white.
+        let (r, v) = (200.0, 12.0);
+        let length = 3.0 * 2.0 * std::f64::consts::PI * r;
+        let n = (length / v * 10.0).round() as usize;
+        let mut g = Gauss(7);
+        let (mut ex, mut ey) = (0.0, 0.0);
+        let a = (-0.1f64 / 20.0).exp();
+        let s = (1.0 - a * a).sqrt();
+        let mut odo = Odometer::default();
+        for k in 0..=n {
+            let th = k as f64 * 0.1 * v / r;
+            ex = a * ex + s * g.next();
+            ey = a * ey + s * g.next();
+            let (x, y) = (
+                r * th.cos() + ex + 0.02 * g.next(),
+                r * th.sin() + ey + 0.02 * g.next(),
+            );
+            assert!(odo.push_fix(k as f64 * 0.1, ll(x, y), Some(v), Some(0.9)));
+        }
+        let rel = (odo.distance_m() - length) / length;
+        assert!(
+            rel.abs() < 0.005,
+            "{} m vs {length} m ({rel:+.4})",
+            odo.distance_m()
+        );
+        // Without receiver speed (the min-step rule), exact positions: chords of ≥ 3 m, within 0.1 %.
+        let mut odo = Odometer::default();
+        for k in 0..=n {
+            let th = k as f64 * 0.1 * v / r;
+            odo.push_fix(
+                k as f64 * 0.1,
+                ll(r * th.cos(), r * th.sin()),
+                None,
+                Some(0.8),
+            );
+        }
+        assert!(
+            ((odo.distance_m() - length) / length).abs() < 0.001,
+            "{}",
+            odo.distance_m()
+        );
+    }
+
+    #[test]
+    fn odometer_stationary_and_jumps() {
+        // 10 min parked at 10 Hz. White jitter σ 1.5 m with receiver speed ~0.1 m/s: nothing.
+        // Without speed, HDOP 1, σ 0.6 m per axis: only moves beyond max(3, 2.5) m from the
+        // anchor count (a 0.2 % chance per fix from a central anchor): ≤ 20 m in 10 min, under
+        // 1 % of the jitter's raw path (about 4.5 km).
+        let mut g = Gauss(3);
+        let (mut with_speed, mut without) = (Odometer::default(), Odometer::default());
+        let (mut raw, mut prev) = (0.0, None);
+        for k in 0..6000 {
+            let p = ll(1.5 * g.next(), 1.5 * g.next());
+            with_speed.push_fix(k as f64 * 0.1, p, Some(0.1 * g.next().abs()), Some(1.0));
+            let p = ll(0.6 * g.next(), 0.6 * g.next());
+            without.push_fix(k as f64 * 0.1, p, None, Some(1.0));
+            raw += prev.map_or(0.0, |q| haversine_m(q, p));
+            prev = Some(p);
+        }
+        assert_eq!(with_speed.distance_m(), 0.0);
+        assert!(
+            without.distance_m() < 20.0 && without.distance_m() < 0.01 * raw,
+            "{} of {raw}",
+            without.distance_m()
+        );
+        // A straight 1004 m at 20 m/s with a 500 m jump every 7th fix: the jumps are not counted.
+        let mut odo = Odometer::default();
+        let mut rejected = 0;
+        for k in 0..=502 {
+            let x = k as f64 * 2.0;
+            let y = if k % 7 == 3 { 500.0 } else { 0.0 };
+            if !odo.push_fix(k as f64 * 0.1, ll(x, y), Some(20.0), None) {
+                rejected += 1;
+            }
+        }
+        assert_eq!(rejected, (0..=502).filter(|k| k % 7 == 3).count());
+        assert!(
+            (odo.distance_m() - 1000.0).abs() < 0.01,
+            "{}",
+            odo.distance_m()
+        );
+    }
+
+    #[test]
+    fn odometer_speed_integration() {
+        // v(t) = 10 + 5 sin(0.5 t) at 100 Hz for 60 s: ∫ = 600 + 10 (1 − cos 30); trapezoid error
+        // ≤ T·h²·max|v''|/12 = 60·1e-4·1.25/12 < 1e-3 m. Fixes meanwhile (far off) add nothing.
+        let mut odo = Odometer::default();
+        for k in 0..=6000 {
+            let t = k as f64 * 0.01;
+            odo.push_speed(t, 10.0 + 5.0 * (0.5 * t).sin());
+            if k % 10 == 5 {
+                odo.push_fix(t, ll(t * 3.0, 0.0), Some(3.0), None);
+            }
+        }
+        let exact = 600.0 + 10.0 * (1.0 - 30f64.cos());
+        assert!(
+            (odo.distance_m() - exact).abs() < 1e-3,
+            "{} vs {exact}",
+            odo.distance_m()
+        );
+        // The speed stops: fixes take over from the last one seen.
+        let d0 = odo.distance_m();
+        for k in 1..=20 {
+            let t = 60.0 + k as f64 * 0.1;
+            odo.push_fix(t, ll(180.0 + k as f64 * 1.0, 0.0), Some(10.0), None);
+        }
+        // Fixes 60.1 … 61.0 are within 1 s of the last reading (t = 60): nothing; 61.1 … 62.0
+        // count from the anchor at 61.0: 10 m.
+        assert!(
+            (odo.distance_m() - d0 - 10.0).abs() < 1e-6,
+            "{}",
+            odo.distance_m() - d0
+        );
     }
 }
