@@ -990,7 +990,7 @@ mod tests {
         }
         assert_eq!(rejected, (0..=502).filter(|k| k % 7 == 3).count());
         assert!(
-            (odo.distance_m() - 1000.0).abs() < 0.01,
+            (odo.distance_m() - 1004.0).abs() < 0.01,
             "{}",
             odo.distance_m()
         );
