@@ -1,5 +1,5 @@
 //! Evaluation: the segmenter, the per-segment [`Evaluator`] (input statistics, the stiffness
-//! sweep, the drive summary) and the reports.
+//! sweep, the drive summary), the reports and the route file (GeoJSON sections).
 //!
 //! Layer rule: imports only [`crate::event`] and the pure core (`springride-core`), never a
 //! source, the recorder or the config.
@@ -10,6 +10,7 @@ pub mod detail;
 pub mod evaluator;
 pub mod plausibility;
 pub mod report;
+pub mod route_file;
 pub mod segment;
 
 pub use self::analysis::AnalysisConfig;
