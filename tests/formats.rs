@@ -1,6 +1,7 @@
 //! Bytes in and out: the CAN, candump, CSV and serial codecs and sources (a pty), the MCAP
 //! recorder and its readers (crashes, damage, the Python and TypeScript readers), and the MDF4/CSV
-//! export, against references written here or the formats' own readers.
+//! export, and GeoJSON route containment, against references written here or the formats' own
+//! readers (shapely for routes).
 //!
 //! One test binary; each area is a module in tests/formats/ (`cargo test --test formats <area>::`),
 //! named by `#[path]`: a tests/formats/main.rs root would make proptest look for the areas'
@@ -26,6 +27,8 @@ mod record_core;
 mod record_crash;
 #[path = "formats/record_damage.rs"]
 mod record_damage;
+#[path = "formats/route_shapely.rs"]
+mod route_shapely;
 #[path = "formats/serial_config.rs"]
 mod serial_config;
 #[path = "formats/serial_protocol.rs"]

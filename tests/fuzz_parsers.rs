@@ -1,5 +1,5 @@
 //! Structured fuzzing of every parser that takes outside bytes: the serial binary and ASCII
-//! decoders, CSV, candump, DBC, the config, the MCAP reader (and `inspect`). Inputs are valid
+//! decoders, CSV, candump, DBC, the config, the MCAP reader (and `inspect`), GeoJSON routes. Inputs are valid
 //! seeds (fixtures, encoder output) put through random mutations — byte flips, insertions,
 //! deletions, truncations, duplicated ranges, splices of two seeds — plus raw random bytes.
 //! Every input must give a result or an error: no panic, bounded buffers, every byte counted.
@@ -212,6 +212,20 @@ fn config(bytes: &[u8]) {
     }
 }
 
+fn geojson(bytes: &[u8]) {
+    let text = String::from_utf8_lossy(bytes);
+    match springride::evaluate::route_file::parse_route(&text, Path::new("fuzz.geojson")) {
+        Ok(route) => {
+            assert!(!route.sections().is_empty());
+            for s in 0..route.sections().len() {
+                let _ = route.contains(s, springride::geo::LatLon::new(48.78, 9.18));
+            }
+            let _ = route.locate(route.frame().origin());
+        }
+        Err(e) => assert!(e.to_string().starts_with("route file fuzz.geojson: ")),
+    }
+}
+
 fn mcap(bytes: &[u8]) {
     with_file("in.mcap", bytes, |p| {
         if let Ok(mut r) = springride::recording::read_events(p) {
@@ -350,6 +364,12 @@ fuzz_target!(
 fuzz_target!(fuzz_dbc, vec![read("fixtures/can/accel.dbc")], dbc, 400);
 fuzz_target!(fuzz_config, config_seeds(), config, 400);
 fuzz_target!(fuzz_mcap, mcap_seeds(), mcap, 150);
+fuzz_target!(
+    fuzz_geojson,
+    vec![read("fuzz/corpus/geojson/route.geojson")],
+    geojson,
+    400
+);
 
 /// Every file kept in `fuzz/corpus/<target>/` goes through its target again.
 #[test]
@@ -371,6 +391,7 @@ fn corpus_regressions() {
             "dbc" => dbc,
             "config" => config,
             "mcap" => mcap,
+            "geojson" => geojson,
             other => panic!("fuzz/corpus/{other}: unknown target"),
         };
         for file in std::fs::read_dir(&target_dir).unwrap() {
