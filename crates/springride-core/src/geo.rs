@@ -409,7 +409,7 @@ mod tests {
             for j in 0..30 {
                 let p = (i as f64 * 0.1 + 0.05, j as f64 * 0.1 + 0.05);
                 let truth = p.1 < 1.0 || p.0 < 1.0 || p.0 > 2.0;
-                assert_eq!(point_in_rings(p, &[u.clone()]), truth, "{p:?}");
+                assert_eq!(point_in_rings(p, std::slice::from_ref(&u)), truth, "{p:?}");
             }
         }
     }
@@ -507,7 +507,7 @@ mod tests {
                 (p.0 - b.0) * (b.0 - a.0) + (p.1 - b.1) * (b.1 - a.1) > 0.0
             };
             let near_boundary = (pr.distance_m - w).abs() < 0.02 || p.0.abs() < 0.02;
-            if !near_boundary && !(beyond_start || beyond_end) {
+            if !(near_boundary || beyond_start || beyond_end) {
                 assert_eq!(in_corridor(p, &line, w), inside_dense, "{p:?}");
             }
             if beyond_start && p.1.abs() < 100.0 && p.0 < -0.02 && (p.0 - 100.0).hypot(p.1) > w {

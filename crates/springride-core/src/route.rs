@@ -111,8 +111,9 @@ fn coords(s: &Section) -> Vec<LatLon> {
 impl Route {
     /// Validates: ≥ 1 section; names non-empty and unique; every position in range (latitude
     /// [−90, 90], longitude [−180, 180]); rings closed with ≥ 4 positions, simple (no
-    /// self-intersection), and the rings of one polygon not touching each other; lines with
-    /// ≥ 2 distinct vertices; `half_width_m` finite and > 0.
+    /// self-intersection), the rings of one polygon not touching each other, each hole inside
+    /// the outer ring and in no other hole; lines with ≥ 2 distinct vertices; `half_width_m`
+    /// finite and > 0. The polygons of one area may overlap (their union is the area).
     pub fn new(sections: Vec<Section>) -> Result<Route, RouteError> {
         if sections.is_empty() {
             return Err(RouteError {
@@ -207,6 +208,33 @@ impl Route {
                                 if rings_intersect(&rings[a], &rings[b]) {
                                     return Err(err(i, s, format!("polygon {k}: rings {a} and {b} (0 = outer) cross or touch")));
                                 }
+                            }
+                        }
+                        // Rings do not touch, so one vertex tells inside from outside.
+                        for h in 1..rings.len() {
+                            let v = rings[h][0];
+                            if !point_in_rings(v, &rings[..1]) {
+                                return Err(err(
+                                    i,
+                                    s,
+                                    format!(
+                                        "polygon {k}'s hole {} is not inside its outer ring",
+                                        h - 1
+                                    ),
+                                ));
+                            }
+                            if let Some(o) = (1..rings.len())
+                                .find(|&o| o != h && point_in_rings(v, &rings[o..=o]))
+                            {
+                                return Err(err(
+                                    i,
+                                    s,
+                                    format!(
+                                        "polygon {k}'s hole {} lies inside its hole {}",
+                                        h - 1,
+                                        o - 1
+                                    ),
+                                ));
                             }
                         }
                         let bb =
@@ -717,6 +745,28 @@ mod tests {
             .unwrap_err()
             .message
             .contains("not closed"));
+        let holed = |hole: Vec<LatLon>| Section {
+            name: "h".into(),
+            label: "h".into(),
+            shape: Shape::Area(vec![Polygon {
+                exterior: rect(0.0, 0.0, 10.0, 10.0),
+                holes: vec![hole, rect(1.0, 1.0, 2.0, 2.0)],
+            }]),
+        };
+        assert!(Route::new(vec![holed(rect(4.0, 4.0, 6.0, 6.0))]).is_ok());
+        let e = Route::new(vec![holed(rect(20.0, 4.0, 26.0, 6.0))]).unwrap_err();
+        assert!(
+            e.message.contains("hole 0 is not inside its outer ring"),
+            "{e}"
+        );
+        let e = Route::new(vec![holed(rect(0.5, 0.5, 3.0, 3.0))]).unwrap_err();
+        assert!(e.message.contains("hole 1 lies inside its hole 0"), "{e}");
+        let e = Route::new(vec![holed(rect(1.5, 1.5, 3.0, 3.0))]).unwrap_err();
+        assert!(
+            e.message
+                .contains("rings 1 and 2 (0 = outer) cross or touch"),
+            "{e}"
+        );
         let bow = vec![
             ll(0.0, 0.0),
             ll(10.0, 10.0),
