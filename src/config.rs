@@ -16,7 +16,7 @@ use crate::sources::serial::SerialConfig;
 use crate::sources::Source;
 
 pub use crate::evaluate::analysis::AnalysisConfig;
-pub use crate::evaluate::segment::SegmentMode;
+pub use crate::evaluate::segment::{RouteOutside, SegmentMode};
 pub use crate::field_error::FieldError as ConfigError;
 pub use crate::sources::replay::ReplayConfig;
 pub use crate::sources::synthetic::SyntheticConfig;

@@ -26,6 +26,8 @@ mod quarter_car;
 mod rainflow;
 #[path = "models/road.rs"]
 mod road;
+#[path = "models/route_segments.rs"]
+mod route_segments;
 #[path = "models/stats.rs"]
 mod stats;
 #[path = "models/strain_life.rs"]

@@ -13,7 +13,7 @@ use anyhow::Context;
 
 use serde::de::{self, Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 
-use crate::config::{AnalysisConfig, Config, ConfigError, SegmentMode};
+use crate::config::{AnalysisConfig, Config, ConfigError, RouteOutside, SegmentMode};
 use crate::fatigue::StressMap;
 use crate::iso2631::Weighting;
 use crate::network::Model;
@@ -64,26 +64,45 @@ impl FromStr for SweepList {
     }
 }
 
-/// How the inputs are cut into segments: one per input, at the recorded markers, or fixed
-/// lengths (`--segment whole|markers|SECONDS`).
+/// How the inputs are cut into segments: one per input, at the recorded markers, by the
+/// sections of a route, or fixed durations or distances
+/// (`--segment whole|markers|route|SECONDS|METRESm`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SegmentOverride {
     Whole,
     Markers,
+    /// The sections of the route file (`--route`).
+    Route,
     /// Fixed segments of this length, s.
     Seconds(f64),
+    /// Fixed segments of this distance, m (`500m`, `2km`).
+    Metres(f64),
 }
 
 impl FromStr for SegmentOverride {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
+        let expected =
+            || format!("expected whole, markers, route, seconds or metres (500m, 2km), got {s:?}");
+        let number = |n: &str, scale: f64| {
+            n.trim()
+                .parse::<f64>()
+                .map(|v| v * scale)
+                .map_err(|_| expected())
+        };
         match s {
             "whole" => Ok(SegmentOverride::Whole),
             "markers" => Ok(SegmentOverride::Markers),
-            secs => secs
-                .parse()
-                .map(SegmentOverride::Seconds)
-                .map_err(|_| format!("expected whole, markers or seconds, got {secs:?}")),
+            "route" => Ok(SegmentOverride::Route),
+            _ => {
+                if let Some(km) = s.strip_suffix("km") {
+                    number(km, 1000.0).map(SegmentOverride::Metres)
+                } else if let Some(m) = s.strip_suffix('m') {
+                    number(m, 1.0).map(SegmentOverride::Metres)
+                } else {
+                    number(s.strip_suffix('s').unwrap_or(s), 1.0).map(SegmentOverride::Seconds)
+                }
+            }
         }
     }
 }
@@ -137,11 +156,14 @@ pub const OVERRIDE_KEYS: &[OverrideKey] = &[
     value("residue", "--residue <RESIDUE>"),
     value("hold", "--hold <HOLD>"),
     value("weighting", "--weighting <WEIGHTING>"),
-    value("segment", "--segment <whole|markers|SECONDS>"),
+    value("segment", "--segment <whole|markers|route|SECONDS|METRESm>"),
+    value("route", "--route <FILE.geojson>"),
+    value("route_outside", "--route-outside <ROUTE_OUTSIDE>"),
     value("sample_rate_hz", "--sample-rate-hz <HZ>"),
     switch("force_sample_rate", "--force-sample-rate"),
     switch("strict", "--strict"),
     value("life_target_blocks", "--life-target-blocks <BLOCKS>"),
+    value("life_target_km", "--life-target-km <KM>"),
     value("model", "--model <MODEL.json>"),
 ];
 
@@ -254,6 +276,10 @@ pub struct AnalysisOverrides {
     pub hold: Option<Hold>,
     pub weighting: Option<Weighting>,
     pub segment: Option<SegmentOverride>,
+    /// The route file (GeoJSON) for route segmentation.
+    pub route: Option<PathBuf>,
+    /// What the route segmentation does outside every section.
+    pub route_outside: Option<RouteOutside>,
     /// The sample rate, Hz.
     pub sample_rate_hz: Option<f64>,
     /// Evaluate at `sample_rate_hz` even where the time stamps disagree (needs it).
@@ -262,6 +288,8 @@ pub struct AnalysisOverrides {
     pub strict: bool,
     /// The design target, blocks.
     pub life_target_blocks: Option<f64>,
+    /// The design target, km.
+    pub life_target_km: Option<f64>,
     /// A trained network's file.
     pub model: Option<PathBuf>,
 }
@@ -300,10 +328,13 @@ impl AnalysisOverrides {
             "hold" => self.hold = Some(choice(key, v)?),
             "weighting" => self.weighting = Some(choice(key, v)?),
             "segment" => self.segment = Some(segment(key, v)?),
+            "route" => self.route = Some(path(key, v)?),
+            "route_outside" => self.route_outside = Some(choice(key, v)?),
             "sample_rate_hz" => self.sample_rate_hz = Some(number(key, v)?),
             "force_sample_rate" => self.force_sample_rate = switch_value(key, v)?,
             "strict" => self.strict = switch_value(key, v)?,
             "life_target_blocks" => self.life_target_blocks = Some(number(key, v)?),
+            "life_target_km" => self.life_target_km = Some(number(key, v)?),
             "model" => self.model = Some(path(key, v)?),
             _ => return Err(OverrideError::Unknown { key: key.into() }),
         }
@@ -387,17 +418,35 @@ impl AnalysisOverrides {
         match self.segment {
             Some(SegmentOverride::Whole) => a.segment = SegmentMode::Whole,
             Some(SegmentOverride::Markers) => a.segment = SegmentMode::Markers,
+            Some(SegmentOverride::Route) => a.segment = SegmentMode::Route,
             Some(SegmentOverride::Seconds(s)) => {
                 a.segment = SegmentMode::Fixed;
                 a.segment_s = s;
             }
+            Some(SegmentOverride::Metres(m)) => {
+                a.segment = SegmentMode::Distance;
+                a.segment_m = m;
+            }
             None => {}
+        }
+        if let Some(v) = &self.route {
+            a.route_file = Some(v.clone());
+            // A route given alone means: segment by it.
+            if self.segment.is_none() {
+                a.segment = SegmentMode::Route;
+            }
+        }
+        if let Some(v) = self.route_outside {
+            a.route_outside = v;
         }
         if let Some(v) = self.sample_rate_hz {
             a.sample_rate_hz = Some(v);
         }
         if let Some(v) = self.life_target_blocks {
             a.life_target_blocks = Some(v);
+        }
+        if let Some(v) = self.life_target_km {
+            a.life_target_km = Some(v);
         }
         if let Some(v) = &self.model {
             a.model = Some(v.clone());
@@ -511,7 +560,11 @@ fn segment(key: &str, v: OverrideValue) -> Result<SegmentOverride, OverrideError
     match &v {
         OverrideValue::Number(x) => Ok(SegmentOverride::Seconds(*x)),
         OverrideValue::Text(s) => s.parse().map_err(|e: String| invalid(key, &v, e)),
-        _ => Err(invalid(key, &v, "expected whole, markers or seconds")),
+        _ => Err(invalid(
+            key,
+            &v,
+            "expected whole, markers, route, seconds or metres (500m, 2km)",
+        )),
     }
 }
 

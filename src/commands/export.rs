@@ -157,6 +157,11 @@ fn export_mdf4(
             deflection_max_mm: v.deflection_max_mm,
             deflection_rms_mm: v.deflection_rms_mm,
             bump_stop_contacts: v.bump_stop_contacts,
+            lap: seg.lap.map_or(0, u64::from),
+            distance_m: seg.distance_m.unwrap_or(f64::NAN),
+            mean_speed_kmh: seg.mean_speed_kmh.unwrap_or(f64::NAN),
+            damage_per_km: v.damage_per_km.unwrap_or(f64::NAN),
+            km_to_failure: v.km_to_failure.unwrap_or(f64::NAN),
         }));
     };
     for path in inputs {

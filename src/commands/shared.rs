@@ -10,7 +10,7 @@ use crate::app::settings::{
     parse_sweep, with_overrides, AnalysisOverrides, SegmentOverride, SweepList,
 };
 use crate::commands::choice::choice;
-use crate::config::Config;
+use crate::config::{Config, RouteOutside};
 use crate::iso2631::Weighting;
 use crate::quarter_car::Hold;
 use crate::rainflow::ResidueMode;
@@ -65,10 +65,19 @@ pub struct AnalysisFlags {
     /// ISO 2631-1 frequency weighting of the sprung-mass acceleration.
     #[arg(long, value_parser = choice::<Weighting>())]
     pub weighting: Option<Weighting>,
-    /// Segments: `whole` (one per input), `markers`, or a length in seconds [default: 60 s
-    /// fixed segments; shorter than 5 s are not evaluated].
-    #[arg(long, value_name = "whole|markers|SECONDS")]
+    /// Segments: `whole` (one per input), `markers`, `route` (the sections of --route), a
+    /// length in seconds (`60`), or a distance driven (`500m`, `2km`; from GPS or the vehicle
+    /// speed) [default: 60 s fixed segments; shorter than 5 s are not evaluated].
+    #[arg(long, value_name = "whole|markers|route|SECONDS|METRESm")]
     pub segment: Option<SegmentOverride>,
+    /// Route of named road sections, GeoJSON (RFC 7946: LineString roads with a `width_m`
+    /// corridor half-width, Polygon areas; `name`, `label` properties); implies --segment route.
+    #[arg(long, value_name = "FILE.geojson")]
+    pub route: Option<PathBuf>,
+    /// --segment route: outside every section, evaluate nothing (`skip`) or one segment per
+    /// stretch labelled `outside` (`segment`) [default: skip].
+    #[arg(long, value_parser = choice::<RouteOutside>())]
+    pub route_outside: Option<RouteOutside>,
     /// Sample rate, Hz, 100–10000 (needed for one-column CSV) [default: measured from the
     /// timestamps; a given rate more than 1 % off the time stamps' is an error].
     #[arg(long, value_name = "HZ")]
@@ -82,6 +91,10 @@ pub struct AnalysisFlags {
     /// Design target: fatigue life in blocks every road label must reach.
     #[arg(long, value_name = "BLOCKS")]
     pub life_target_blocks: Option<f64>,
+    /// Design target: fatigue life in km of its road every road label with a known distance
+    /// (GPS or vehicle speed) must reach.
+    #[arg(long, value_name = "KM")]
+    pub life_target_km: Option<f64>,
     /// A trained network (`springride train`): adds predicted a_w per variant.
     #[arg(long, value_name = "MODEL.json")]
     pub model: Option<PathBuf>,
@@ -110,10 +123,13 @@ impl From<&AnalysisFlags> for AnalysisOverrides {
             hold: f.hold,
             weighting: f.weighting,
             segment: f.segment,
+            route: f.route.clone(),
+            route_outside: f.route_outside,
             sample_rate_hz: f.sample_rate_hz,
             force_sample_rate: f.force_sample_rate,
             strict: f.strict,
             life_target_blocks: f.life_target_blocks,
+            life_target_km: f.life_target_km,
             model: f.model.clone(),
         }
     }
@@ -200,6 +216,12 @@ mod tests {
             "--strict",
             "--life-target-blocks",
             "1e5",
+            "--life-target-km",
+            "2e4",
+            "--route",
+            "r.geojson",
+            "--route-outside",
+            "segment",
             "--model",
             "m.json",
         ])
@@ -227,6 +249,9 @@ mod tests {
             ("force_sample_rate", Bool(true)),
             ("strict", Bool(true)),
             ("life_target_blocks", Number(1e5)),
+            ("life_target_km", Number(2e4)),
+            ("route", Text("r.geojson".into())),
+            ("route_outside", Text("segment".into())),
             ("model", Text("m.json".into())),
         ])
         .unwrap();
@@ -261,7 +286,9 @@ mod tests {
         let bad = |key: &str| -> &'static str {
             match key {
                 "damping_ns_per_m" | "stiffness_n_per_mm" => "14:x:2",
-                "life_model" | "local" | "residue" | "hold" | "weighting" => "nonsense",
+                "life_model" | "local" | "residue" | "hold" | "weighting" | "route_outside" => {
+                    "nonsense"
+                }
                 "segment" => "long",
                 _ => "abc",
             }
@@ -271,7 +298,7 @@ mod tests {
             let long = k.flag.split(' ').next().unwrap();
             let (args, value) = if k.switch {
                 (vec![format!("{long}=yes")], Text("yes".into()))
-            } else if k.key == "model" {
+            } else if k.key == "model" || k.key == "route" {
                 continue; // any text is a path
             } else {
                 (
@@ -284,7 +311,7 @@ mod tests {
             assert_eq!(typed(vec![(k.key, value)]).unwrap_err(), clap, "{}", k.key);
             checked += 1;
         }
-        assert_eq!(checked, OVERRIDE_KEYS.len() - 1);
+        assert_eq!(checked, OVERRIDE_KEYS.len() - 2);
         // the rules between the flags
         for (args, values) in [
             (

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::segment::SegmentMode;
+use super::segment::{RouteOutside, SegmentMode};
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::field_error::FieldError;
 use crate::iso2631::Weighting;
@@ -34,6 +34,18 @@ pub struct AnalysisConfig {
     pub min_segment_s: f64,
     /// Optional segments file (CSV `start_s,end_s,label`, seconds from the start of the input).
     pub segments_file: Option<PathBuf>,
+    /// Segment length for `segment = "distance"`, m (`--segment 500m`).
+    pub segment_m: f64,
+    /// The route of named sections for `segment = "route"`: a GeoJSON FeatureCollection
+    /// (RFC 7946; [`crate::evaluate::route_file`]).
+    pub route_file: Option<PathBuf>,
+    /// `segment = "route"`: what happens outside every section (`skip`: nothing is evaluated;
+    /// `segment`: each stretch outside is a segment labelled `outside`).
+    pub route_outside: RouteOutside,
+    /// `segment = "route"`: a GPS outage inside a section up to this long is bridged by the
+    /// last fix (the segment goes on, its `gps_fix_fraction` shows it); a longer one closes the
+    /// segment, flagged `gps_lost`, s.
+    pub max_gps_outage_s: f64,
     /// The stiffness sweep, N/mm.
     pub stiffness_n_per_mm: Vec<f64>,
     pub sprung_mass_kg: f64,
@@ -68,6 +80,9 @@ pub struct AnalysisConfig {
     pub welch_segment_len: usize,
     /// Design target: fatigue life in blocks that every road label must reach.
     pub life_target_blocks: Option<f64>,
+    /// Design target: fatigue life in km of its road that every road label with a known
+    /// distance must reach.
+    pub life_target_km: Option<f64>,
     /// A trained network (`springride train`) to predict a_w from f_n and life.
     pub model: Option<PathBuf>,
 }
@@ -83,6 +98,10 @@ impl Default for AnalysisConfig {
             segment_s: 60.0,
             min_segment_s: 5.0,
             segments_file: None,
+            segment_m: 500.0,
+            route_file: None,
+            route_outside: RouteOutside::Skip,
+            max_gps_outage_s: 5.0,
             stiffness_n_per_mm: (0..10).map(|i| 14.0 + 2.0 * i as f64).collect(),
             sprung_mass_kg: qc.sprung_mass_kg,
             damping_ns_per_m: vec![DAMPING_NS_PER_M],
@@ -99,6 +118,7 @@ impl Default for AnalysisConfig {
             hysteresis_n: fp.hysteresis_n,
             welch_segment_len: 8192,
             life_target_blocks: None,
+            life_target_km: None,
             model: None,
         }
     }
@@ -190,6 +210,24 @@ impl AnalysisConfig {
                 format!("must be > 0 s, got {}", self.segment_s),
             ));
         }
+        if !(self.segment_m.is_finite() && self.segment_m > 0.0) {
+            return Err(f(
+                "segment_m",
+                format!("must be > 0 m, got {}", self.segment_m),
+            ));
+        }
+        if self.segment == SegmentMode::Route && self.route_file.is_none() {
+            return Err(f(
+                "route_file",
+                "segment = \"route\" needs a route file (GeoJSON; --route FILE)".to_string(),
+            ));
+        }
+        if !(self.max_gps_outage_s.is_finite() && self.max_gps_outage_s > 0.0) {
+            return Err(f(
+                "max_gps_outage_s",
+                format!("must be > 0 s, got {}", self.max_gps_outage_s),
+            ));
+        }
         if !(self.min_segment_s.is_finite() && self.min_segment_s >= 0.0) {
             return Err(f(
                 "min_segment_s",
@@ -270,6 +308,11 @@ impl AnalysisConfig {
         if let Some(t) = self.life_target_blocks {
             if !(t.is_finite() && t > 0.0) {
                 return Err(f("life_target_blocks", format!("must be > 0, got {t}")));
+            }
+        }
+        if let Some(t) = self.life_target_km {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(f("life_target_km", format!("must be > 0 km, got {t}")));
             }
         }
         Ok(())

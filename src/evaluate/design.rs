@@ -3,7 +3,9 @@
 //!
 //! A variant is **feasible** when
 //! 1. its fatigue life reaches the target on every road label (`blocks_to_failure ≥ target`,
-//!    a block being all segments of the label), and
+//!    a block being all segments of the label; and/or, with a target in km,
+//!    `km_to_failure ≥ life_target_km` on every label whose distance is known — labels without
+//!    one are listed in `labels_without_distance`, not checked against it), and
 //! 2. it stays within the suspension travel: the static sag `m·g/k` (spring compressed by the
 //!    corner's weight, at the wheel) plus the largest dynamic compression measured over the
 //!    evaluated segments (when travel data exists) does not exceed the travel limit (the stroke
@@ -29,6 +31,8 @@ pub struct Candidate {
     pub aw_mps2: Vec<f64>,
     /// Per road label: blocks to failure.
     pub blocks_to_failure: Vec<f64>,
+    /// Per road label: kilometres of that road to failure (`None`: distance unknown).
+    pub km_to_failure: Vec<Option<f64>>,
     /// Largest dynamic spring compression over the evaluated segments, mm (positive = towards the bump
     /// stop), when the evaluation measured travel; `None` = only the static check applies.
     pub max_compression_mm: Option<f64>,
@@ -66,6 +70,12 @@ pub enum Rejection {
         label: String,
         blocks_to_failure: f64,
         life_target_blocks: f64,
+    },
+    /// Life in km below the km target on this label.
+    KmBelowTarget {
+        label: String,
+        km_to_failure: f64,
+        life_target_km: f64,
     },
     /// Static sag (plus dynamic compression where measured) beyond the travel limit.
     BeyondTravel {
@@ -111,7 +121,14 @@ pub struct ParetoFront {
 /// The design decision.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Decision {
-    pub life_target_blocks: f64,
+    /// The life target in blocks (null when only a km target was set).
+    pub life_target_blocks: Option<f64>,
+    /// The life target in km of each road (omitted when not set).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub life_target_km: Option<f64>,
+    /// With a km target: the labels whose distance is unknown (not checked against it).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub labels_without_distance: Vec<String>,
     pub travel_limit_mm: f64,
     /// Index (sweep order) of the chosen variant; `None` when no variant is feasible.
     pub chosen: Option<usize>,
@@ -120,6 +137,19 @@ pub struct Decision {
     pub chosen_mean_aw_mps2: Option<f64>,
     pub verdicts: Vec<Verdict>,
     pub pareto: Vec<ParetoFront>,
+}
+
+impl Decision {
+    /// The life target in words: `1.000e4 blocks`, `20000 km`, or both joined by `and`.
+    pub fn target_text(&self) -> String {
+        let blocks = self.life_target_blocks.map(|b| format!("{b:.3e} blocks"));
+        let km = self.life_target_km.map(|k| format!("{k} km"));
+        match (blocks, km) {
+            (Some(b), Some(k)) => format!("{b} and {k}"),
+            (Some(t), None) | (None, Some(t)) => t,
+            (None, None) => "no life target".to_string(),
+        }
+    }
 }
 
 /// Indices of the variants on the (a_w ↓, life ↑) Pareto front of one label.
@@ -137,11 +167,18 @@ pub fn pareto_front(aw_mps2: &[f64], blocks_to_failure: &[f64]) -> Vec<usize> {
         .collect()
 }
 
+/// The life targets of a decision: in blocks, in km of each road, or both.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LifeTarget {
+    pub blocks: Option<f64>,
+    pub km: Option<f64>,
+}
+
 /// Decide among `candidates` (sweep order) for road `labels`.
 pub fn decide(
     labels: &[String],
     candidates: &[Candidate],
-    life_target_blocks: f64,
+    target: LifeTarget,
     travel_limit_mm: f64,
 ) -> Decision {
     let mut verdicts: Vec<Verdict> = candidates
@@ -149,12 +186,27 @@ pub fn decide(
         .map(|c| {
             let mut why = Vec::new();
             for (l, &b) in labels.iter().zip(&c.blocks_to_failure) {
+                let Some(life_target_blocks) = target.blocks else {
+                    break;
+                };
                 // NaN life (nothing evaluated) is not ≥ the target: rejected.
                 if b.partial_cmp(&life_target_blocks).is_none_or(|o| o.is_lt()) {
                     why.push(Rejection::LifeBelowTarget {
                         label: l.clone(),
                         blocks_to_failure: b,
                         life_target_blocks,
+                    });
+                }
+            }
+            for (l, km) in labels.iter().zip(&c.km_to_failure) {
+                let (Some(life_target_km), Some(km)) = (target.km, km) else {
+                    continue;
+                };
+                if km.partial_cmp(&life_target_km).is_none_or(|o| o.is_lt()) {
+                    why.push(Rejection::KmBelowTarget {
+                        label: l.clone(),
+                        km_to_failure: *km,
+                        life_target_km,
                     });
                 }
             }
@@ -214,8 +266,23 @@ pub fn decide(
             }
         })
         .collect();
+    let labels_without_distance = match target.km {
+        Some(_) => labels
+            .iter()
+            .enumerate()
+            .filter(|(li, _)| {
+                candidates
+                    .first()
+                    .is_some_and(|c| c.km_to_failure.get(*li).copied().flatten().is_none())
+            })
+            .map(|(_, l)| l.clone())
+            .collect(),
+        None => Vec::new(),
+    };
     Decision {
-        life_target_blocks,
+        life_target_blocks: target.blocks,
+        life_target_km: target.km,
+        labels_without_distance,
         travel_limit_mm,
         chosen,
         chosen_stiffness_n_per_mm: chosen.map(|c| candidates[c].stiffness_n_per_mm),

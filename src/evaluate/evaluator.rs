@@ -26,14 +26,24 @@
 //! Per road label (e.g. all `residential` segments), a_w is combined by energy over time,
 //! `a_w = sqrt(Σ a_w,i² T_i / Σ T_i)`, and the label's block is all its segments: damage adds
 //! (Miner), blocks to failure = 1 / Σ damage.
+//!
+//! **Where the car is.** GPS fixes and vehicle speed ([`SourceEvent::Fix`],
+//! [`SourceEvent::Speed`]) go to [`Position`]: the distance driven per segment (`distance_m`,
+//! `mean_speed_kmh`; per variant `damage_per_km = damage / (distance_m / 1000)` and
+//! `km_to_failure = 1 / damage_per_km`, Miner's rule per kilometre of that road), the share of
+//! the segment vouched for by fixes (`gps_fix_fraction`) and, with `segment = "route"`, the
+//! sections of the route: a segment per visit (`section`, `lap`), opened and closed at the sample
+//! after the fix that crossed the boundary (resolution: one fix interval).
 
 use serde::Serialize;
 
 use super::analysis::AnalysisConfig;
-use super::design::{self, decide, Candidate};
+use super::design::{self, decide, Candidate, LifeTarget};
 use super::plausibility::Warning;
+use super::position::{Position, Track};
+use super::route_file::{read_route_file, RouteFileError};
 use crate::envelope::{Bin, Envelope};
-use crate::evaluate::segment::{Decision, SegmentSpec, Segmenter};
+use crate::evaluate::segment::{Decision, SegmentMode, SegmentSpec, Segmenter};
 use crate::event::Sample;
 use crate::event::{DiagnosticKind, SourceEvent};
 use crate::fatigue::RangeHistogram;
@@ -41,6 +51,7 @@ use crate::iso2631::Comfort;
 use crate::network::Model;
 use crate::quarter_car::QuarterCarParams;
 use crate::rainflow::ResidueMode;
+use crate::route::RouteChange;
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError, VariantGrid, VariantIndex};
 use crate::welch::{Welch, WelchError};
@@ -57,6 +68,9 @@ pub enum PipelineError {
     /// A sample rate outside what the models are discretised for.
     #[error("sample rate {sample_rate_hz} Hz: springride evaluates 100–10000 Hz")]
     SampleRate { sample_rate_hz: f64 },
+    /// The route file of `segment = "route"` (names the file and the feature).
+    #[error("analysis.route_file: {0}")]
+    Route(#[source] RouteFileError),
 }
 
 /// Input-signal statistics of a segment.
@@ -106,6 +120,12 @@ pub struct VariantReport {
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
+    /// Damage per kilometre driven in the segment (`damage / (distance_m / 1000)`); null where
+    /// the segment's distance is unknown or under [`MIN_DISTANCE_M`].
+    pub damage_per_km: Option<f64>,
+    /// Kilometres of this road to failure, `1 / damage_per_km` (null as `damage_per_km`, and
+    /// when nothing was damaged).
+    pub km_to_failure: Option<f64>,
     /// Rainflow histogram of the nominal stress ranges (fixed bins, MPa).
     pub stress_range_histogram: RangeHistogram,
     /// a_w predicted by the configured network from (f_n, blocks_to_failure).
@@ -145,6 +165,23 @@ pub struct SegmentReport {
     /// Bad rows / lines of a replayed text file skipped in the segment (omitted when 0).
     #[serde(skip_serializing_if = "is_zero")]
     pub bad_rows: u64,
+    /// Route segmentation: the section visited (its `name` in the route file; `label` is its
+    /// road label); null otherwise.
+    pub section: Option<String>,
+    /// The visit of `section`, from 1, counted over the drive; null without a section.
+    pub lap: Option<u32>,
+    /// Distance driven in the segment, m: the vehicle speed integrated where it is known, else
+    /// the GPS track (the core's `route::Odometer`); null without either.
+    pub distance_m: Option<f64>,
+    /// `distance_m` over the segment's duration, km/h.
+    pub mean_speed_kmh: Option<f64>,
+    /// Share of the segment's duration vouched for by accepted GPS fixes (each covers the time
+    /// since the previous one, at most 1 s); null when the input has no fix.
+    pub gps_fix_fraction: Option<f64>,
+    /// Fixes rejected in the segment: a jump further than the car can drive (flag
+    /// `gps_jumps`; omitted when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub gps_jumps: u64,
     /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
     pub evaluated: bool,
     pub input: InputStats,
@@ -162,6 +199,9 @@ fn is_zero(n: &u64) -> bool {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SegmentPlots {
     pub envelope: Vec<Bin>,
+    /// The segment's GPS track, (latitude, longitude) in degrees, thinned to at most
+    /// [`Track::MAX_POINTS`] (+ the last fix).
+    pub track: Vec<(f64, f64)>,
     /// (frequency Hz, PSD (m/s²)²/Hz), up to 100 Hz.
     pub psd: Vec<(f64, f64)>,
 }
@@ -198,6 +238,10 @@ pub struct LabelVariant {
     pub deflection_max_mm: f64,
     /// Bump-stop contacts summed over the label's segments.
     pub bump_stop_contacts: u64,
+    /// The label's damage per km (`damage / distance_km`); null without a distance.
+    pub damage_per_km: Option<f64>,
+    /// Kilometres of this road to failure, `1 / damage_per_km`.
+    pub km_to_failure: Option<f64>,
 }
 
 /// One road label's aggregate over its evaluated segments.
@@ -206,6 +250,9 @@ pub struct LabelSummary {
     pub label: String,
     pub segments: u64,
     pub duration_s: f64,
+    /// Kilometres driven in the label's evaluated segments; null when any of them has no
+    /// distance (a per-km figure over part of the damage would be wrong).
+    pub distance_km: Option<f64>,
     pub variants: Vec<LabelVariant>,
 }
 
@@ -214,6 +261,9 @@ pub struct LabelSummary {
 pub struct DriveSummary {
     pub samples: u64,
     pub segments: u64,
+    /// Kilometres driven over the whole drive, in segments or not (null when no input has a
+    /// fix or a speed).
+    pub distance_km: Option<f64>,
     pub drive: Vec<DriveVariant>,
     pub labels: Vec<LabelSummary>,
     /// Implausible settings (once per run, naming the variants).
@@ -271,6 +321,8 @@ struct LabelAcc {
     label: String,
     segments: u64,
     duration_s: f64,
+    /// Σ distance of the label's segments, m; `None` once one of them has none.
+    distance_m: Option<f64>,
     aw2_t: Vec<f64>,
     damage: Vec<f64>,
     defl_min_mm: Vec<f64>,
@@ -282,6 +334,17 @@ struct LabelAcc {
 #[derive(Debug, Clone)]
 struct OpenSegment {
     label: String,
+    /// Route mode: the section visited.
+    section: Option<String>,
+    lap: Option<u32>,
+    /// The input's distance when the segment opened, m.
+    distance_start_m: Option<f64>,
+    /// Σ [`FixEffect::covered_s`](super::position::FixEffect::covered_s) of the segment's fixes.
+    fix_covered_s: f64,
+    gps_jumps: u64,
+    /// The route visit ended for want of fixes.
+    gps_lost: bool,
+    track: Track,
     start_s: f64,
     last_s: f64,
     samples: u64,
@@ -340,6 +403,12 @@ pub struct Evaluator {
     /// For [`Evaluator::for_one_input`]: the drive chain is off and its input is kept here
     /// (the samples [`Sweep::push`] took, in order) for [`Evaluator::absorb_input`].
     drive_tape: Option<Vec<f64>>,
+    /// Where the car is: distance, fixes, the route's sections.
+    position: Position,
+    /// Visits per section so far (the segments' `lap`).
+    laps: std::collections::BTreeMap<String, u32>,
+    /// Distance of the inputs finished so far, m (`None` while none had one).
+    distance_done_m: Option<f64>,
 }
 
 /// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
@@ -358,10 +427,31 @@ pub struct InputTail {
     /// [`DriveSummary::bad_rows`]).
     input_damage: Vec<String>,
     bad_rows: u64,
+    /// The input's distance, m (as [`DriveSummary::distance_km`]).
+    distance_m: Option<f64>,
+}
+
+/// The shortest segment distance a per-km figure is given for, m.
+pub const MIN_DISTANCE_M: f64 = 1.0;
+
+/// `damage / km` and `1 / that`, for a distance of at least [`MIN_DISTANCE_M`].
+fn per_km(damage: f64, distance_m: Option<f64>) -> (Option<f64>, Option<f64>) {
+    match distance_m.filter(|d| *d >= MIN_DISTANCE_M) {
+        Some(d) => {
+            let per_km = damage / (d / 1000.0);
+            (Some(per_km), Some(blocks(per_km)))
+        }
+        None => (None, None),
+    }
+}
+
+/// Adds two optional distances (unknown when either is).
+fn add_distance(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    Some(a? + b?)
 }
 
 /// The quality flags in the order [`SegmentReport::quality`] lists them.
-const QUALITY_ORDER: [&str; 9] = [
+const QUALITY_ORDER: [&str; 11] = [
     "gaps",
     "crc_errors",
     "queue_drops",
@@ -370,6 +460,8 @@ const QUALITY_ORDER: [&str; 9] = [
     "corrupt_chunk",
     "out_of_range_samples",
     "bad_rows",
+    "gps_lost",
+    "gps_jumps",
     "too_short",
 ];
 
@@ -444,13 +536,20 @@ impl Evaluator {
             .with_travel_limit_mm(cfg.travel_limit_mm);
         let welch =
             Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
+        let route = match (&cfg.segment, &cfg.route_file) {
+            (SegmentMode::Route, Some(p)) => {
+                Some(read_route_file(p).map_err(PipelineError::Route)?)
+            }
+            _ => None,
+        };
         Ok(Evaluator {
             cfg: cfg.clone(),
             sample_rate_hz,
             grid: cfg.grid(),
             sweep,
             welch,
-            segmenter: Segmenter::new(cfg.segment, cfg.segment_s, specs),
+            segmenter: Segmenter::new(cfg.segment, cfg.segment_s, specs)
+                .with_route_outside(cfg.route_outside),
             open: None,
             t0_s: None,
             next_index: 0,
@@ -465,6 +564,9 @@ impl Evaluator {
             bad_rows: 0,
             extrapolation_warned: false,
             drive_tape: None,
+            position: Position::new(route, cfg.max_gps_outage_s),
+            laps: Default::default(),
+            distance_done_m: None,
         })
     }
 
@@ -472,7 +574,9 @@ impl Evaluator {
     /// segment and returns it with what the run's evaluator needs from this input.
     pub fn finish_input(mut self) -> (Option<SegmentReport>, InputTail) {
         let last = self.close_segment();
+        let distance_m = self.position.distance_m();
         let tail = InputTail {
+            distance_m,
             drive_accel_mps2: self.drive_tape.take().unwrap_or_default(),
             samples: self.samples,
             pending_damage: std::mem::take(&mut self.pending_damage),
@@ -515,10 +619,13 @@ impl Evaluator {
             }
             seg.segment = self.next_index;
             self.next_index += 1;
+            if let Some(section) = &seg.section {
+                seg.lap = Some(self.next_lap(section));
+            }
             if seg.evaluated {
                 // As `close_segment` computes it.
                 let duration_s = seg.samples as f64 * (1.0 / self.sample_rate_hz);
-                self.add_to_label(&seg.label, duration_s, &seg.variants);
+                self.add_to_label(&seg.label, duration_s, seg.distance_m, &seg.variants);
             }
         }
         let tail = tail?;
@@ -531,6 +638,7 @@ impl Evaluator {
         self.input_damage.extend(tail.input_damage);
         self.bad_rows += tail.bad_rows;
         self.samples += tail.samples;
+        self.add_input_distance(tail.distance_m);
         self.sweep.push_drive(&tail.drive_accel_mps2);
         let mut tape = tail.drive_accel_mps2;
         tape.clear();
@@ -561,6 +669,9 @@ impl Evaluator {
     /// or a segments file say otherwise. Closes the open segment.
     pub fn begin_input(&mut self, label: &str) -> Option<SegmentReport> {
         let closed = self.close_segment();
+        let done = self.position.distance_m();
+        self.add_input_distance(done);
+        self.position.begin_input();
         self.segmenter.begin_input(label);
         self.input_label = label.to_owned();
         self.t0_s = None;
@@ -575,8 +686,26 @@ impl Evaluator {
                 self.segmenter.marker(&m.label);
                 None
             }
-            // Position and speed: used by route and distance segmentation (not yet).
-            SourceEvent::Fix(_) | SourceEvent::Speed(_) => None,
+            SourceEvent::Fix(f) => {
+                let effect = self.position.fix(f);
+                if let Some(open) = self.open.as_mut() {
+                    open.fix_covered_s += effect.covered_s;
+                    open.gps_jumps += u64::from(!effect.accepted);
+                    if effect.accepted {
+                        open.track.push(f.lat_deg, f.lon_deg);
+                    }
+                }
+                for change in [effect.lost, effect.change].into_iter().flatten() {
+                    self.route_change(change);
+                }
+                self.check_distance();
+                None
+            }
+            SourceEvent::Speed(s) => {
+                self.position.speed(s);
+                self.check_distance();
+                None
+            }
             SourceEvent::Diagnostic(d) => {
                 if d.kind == DiagnosticKind::BadRow {
                     self.bad_rows += 1;
@@ -617,6 +746,52 @@ impl Evaluator {
         }
     }
 
+    /// Route mode: the car entered or left a section; the next sample opens or closes its
+    /// segment.
+    fn route_change(&mut self, change: RouteChange) {
+        match change {
+            RouteChange::Enter { section, .. } => {
+                if let Some((name, label)) = self.position.section(section) {
+                    let (name, label) = (name.to_string(), label.to_string());
+                    self.segmenter.enter(&name, &label);
+                }
+            }
+            RouteChange::Leave => self.segmenter.leave(),
+            RouteChange::Lost { .. } => {
+                if let Some(open) = self.open.as_mut() {
+                    open.gps_lost = true;
+                }
+                self.segmenter.leave();
+            }
+        }
+    }
+
+    /// Distance mode: ask for the next segment once the open one has `segment_m`.
+    fn check_distance(&mut self) {
+        if self.cfg.segment != SegmentMode::Distance {
+            return;
+        }
+        let (Some(open), Some(now)) = (self.open.as_ref(), self.position.distance_m()) else {
+            return;
+        };
+        if now - open.distance_start_m.unwrap_or(0.0) >= self.cfg.segment_m {
+            self.segmenter.distance_reached();
+        }
+    }
+
+    /// The next lap of `section` over the drive.
+    fn next_lap(&mut self, section: &str) -> u32 {
+        let lap = self.laps.entry(section.to_string()).or_insert(0);
+        *lap += 1;
+        *lap
+    }
+
+    fn add_input_distance(&mut self, d: Option<f64>) {
+        if let Some(d) = d {
+            self.distance_done_m = Some(self.distance_done_m.unwrap_or(0.0) + d);
+        }
+    }
+
     /// Flag input damage (a truncated file, a skipped chunk) on a segment.
     fn note_damage(open: &mut OpenSegment, kind: &DiagnosticKind) {
         if let Some((text, _)) = damage_text(kind) {
@@ -635,6 +810,11 @@ impl Evaluator {
     /// of this type copies the whole report-sized value on every sample, even when it is
     /// `None` (it was about 3 % of an `analyze`).
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
+        if self.position.outage_due(s.host_time_ns) {
+            if let Some(lost) = self.position.check_outage(s.host_time_ns) {
+                self.route_change(lost);
+            }
+        }
         let t = s.time_s();
         let t0 = *self.t0_s.get_or_insert(t);
         match self.segmenter.decide(t - t0) {
@@ -642,9 +822,9 @@ impl Evaluator {
                 self.feed_sample(s.az_mps2, t - t0);
                 None
             }
-            Decision::Start { label } => {
+            Decision::Start { label, section } => {
                 let closed = self.close_segment();
-                let mut open = self.new_segment(label, t - t0);
+                let mut open = self.new_segment(label, section, t - t0);
                 for kind in self.pending_damage.drain(..) {
                     Self::note_damage(&mut open, &kind);
                 }
@@ -692,8 +872,16 @@ impl Evaluator {
         }
     }
 
-    fn new_segment(&mut self, label: String, start_s: f64) -> OpenSegment {
+    fn new_segment(&mut self, label: String, section: Option<String>, start_s: f64) -> OpenSegment {
+        let lap = section.as_deref().map(|s| self.next_lap(s));
         OpenSegment {
+            section,
+            lap,
+            distance_start_m: self.position.distance_m(),
+            fix_covered_s: 0.0,
+            gps_jumps: 0,
+            gps_lost: false,
+            track: Track::default(),
             out_of_range: 0,
             bad_rows: std::mem::take(&mut self.pending_bad_rows),
             label,
@@ -747,6 +935,18 @@ impl Evaluator {
         if open.bad_rows > 0 {
             quality.push("bad_rows".to_string());
         }
+        if open.gps_lost {
+            quality.push("gps_lost".to_string());
+        }
+        if open.gps_jumps > 0 {
+            quality.push("gps_jumps".to_string());
+        }
+        // The distance since the segment opened (a segment opened before the input's first
+        // fix or speed counts from zero).
+        let distance_m = self
+            .position
+            .distance_m()
+            .map(|now| now - open.distance_start_m.unwrap_or(0.0));
         let evaluated = duration_s >= self.cfg.min_segment_s;
         if !evaluated {
             quality.push("too_short".to_string());
@@ -809,17 +1009,20 @@ impl Evaluator {
                     cycles: fat.cycles,
                     damage: fat.damage,
                     blocks_to_failure: fat.blocks_to_failure,
+                    damage_per_km: per_km(fat.damage, distance_m).0,
+                    km_to_failure: per_km(fat.damage, distance_m).1,
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
                     extrapolated,
                 });
             }
-            self.add_to_label(&open.label, duration_s, &variants);
+            self.add_to_label(&open.label, duration_s, distance_m, &variants);
         }
         let psd = open.welch.psd();
         let plots = SegmentPlots {
             envelope: open.envelope.bins().to_vec(),
+            track: open.track.points(),
             psd: psd
                 .freq_hz
                 .iter()
@@ -840,6 +1043,17 @@ impl Evaluator {
             damage: open.damage,
             out_of_range_samples: open.out_of_range,
             bad_rows: open.bad_rows,
+            section: open.section,
+            lap: open.lap,
+            distance_m,
+            mean_speed_kmh: distance_m
+                .filter(|_| duration_s > 0.0)
+                .map(|d| d / duration_s * 3.6),
+            gps_fix_fraction: self
+                .position
+                .has_fix()
+                .then(|| (open.fix_covered_s / duration_s.max(f64::MIN_POSITIVE)).min(1.0)),
+            gps_jumps: open.gps_jumps,
             evaluated,
             input,
             variants,
@@ -847,7 +1061,13 @@ impl Evaluator {
         })
     }
 
-    fn add_to_label(&mut self, label: &str, duration_s: f64, variants: &[VariantReport]) {
+    fn add_to_label(
+        &mut self,
+        label: &str,
+        duration_s: f64,
+        distance_m: Option<f64>,
+        variants: &[VariantReport],
+    ) {
         let n = variants.len();
         let acc = match self.labels.iter().position(|l| l.label == label) {
             Some(i) => &mut self.labels[i],
@@ -856,6 +1076,7 @@ impl Evaluator {
                     label: label.to_string(),
                     segments: 0,
                     duration_s: 0.0,
+                    distance_m: Some(0.0),
                     aw2_t: vec![0.0; n],
                     damage: vec![0.0; n],
                     defl_min_mm: vec![f64::INFINITY; n],
@@ -867,6 +1088,7 @@ impl Evaluator {
         };
         acc.segments += 1;
         acc.duration_s += duration_s;
+        acc.distance_m = add_distance(acc.distance_m, distance_m);
         for (i, v) in variants.iter().enumerate() {
             acc.aw2_t[i] += v.aw_mps2 * v.aw_mps2 * duration_s;
             acc.damage[i] += v.damage;
@@ -942,6 +1164,7 @@ impl Evaluator {
                 label: acc.label.clone(),
                 segments: acc.segments,
                 duration_s: acc.duration_s,
+                distance_km: acc.distance_m.map(|d| d / 1000.0),
                 variants: self
                     .sweep
                     .params()
@@ -960,12 +1183,18 @@ impl Evaluator {
                             deflection_min_mm: acc.defl_min_mm[i],
                             deflection_max_mm: acc.defl_max_mm[i],
                             bump_stop_contacts: acc.contacts[i],
+                            damage_per_km: per_km(acc.damage[i], acc.distance_m).0,
+                            km_to_failure: per_km(acc.damage[i], acc.distance_m).1,
                         }
                     })
                     .collect(),
             })
             .collect();
-        let design = self.cfg.life_target_blocks.map(|target| {
+        let target = LifeTarget {
+            blocks: self.cfg.life_target_blocks,
+            km: self.cfg.life_target_km,
+        };
+        let design = (target.blocks.is_some() || target.km.is_some()).then(|| {
             design_decision(
                 target,
                 self.cfg.travel_limit_mm,
@@ -973,9 +1202,15 @@ impl Evaluator {
                 &labels,
             )
         });
+        let open_input_m = self.position.distance_m();
+        let distance_km = match (self.distance_done_m, open_input_m) {
+            (None, None) => None,
+            (a, b) => Some((a.unwrap_or(0.0) + b.unwrap_or(0.0)) / 1000.0),
+        };
         DriveSummary {
             samples: self.samples,
             segments: self.next_index,
+            distance_km,
             drive,
             labels,
             warnings: self.warnings.clone(),
@@ -1021,7 +1256,7 @@ pub fn blocks(damage: f64) -> f64 {
 /// bump-stop contact on any label (`bump_stop_contacts`, summed over the labels); then the
 /// lowest mean a_w. Without labels (nothing evaluated) only the static sag is checked.
 pub fn design_decision(
-    life_target_blocks: f64,
+    target: LifeTarget,
     travel_limit_mm: f64,
     params: &[QuarterCarParams],
     labels: &[LabelSummary],
@@ -1039,6 +1274,7 @@ pub fn design_decision(
                 .iter()
                 .map(|l| l.variants[i].blocks_to_failure)
                 .collect(),
+            km_to_failure: labels.iter().map(|l| l.variants[i].km_to_failure).collect(),
             max_compression_mm: labels
                 .iter()
                 .map(|l| l.variants[i].deflection_max_mm)
@@ -1049,5 +1285,5 @@ pub fn design_decision(
                 .reduce(|a, b| a + b),
         })
         .collect();
-    decide(&names, &candidates, life_target_blocks, travel_limit_mm)
+    decide(&names, &candidates, target, travel_limit_mm)
 }

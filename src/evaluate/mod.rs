@@ -9,6 +9,7 @@ pub mod design;
 pub mod detail;
 pub mod evaluator;
 pub mod plausibility;
+pub mod position;
 pub mod report;
 pub mod route_file;
 pub mod segment;

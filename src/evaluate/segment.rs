@@ -1,9 +1,13 @@
 //! Splitting a drive into road segments.
 //!
-//! Three ways, chosen by [`SegmentMode`]: fixed-duration blocks (default 60 s), one segment per
-//! input (`whole`), or marker events (a marker starts a new segment carrying its label). A
-//! segments file (`start_s,end_s,label`, seconds from the start of the input) overrides the mode
-//! for replay. The segmenter only decides; the pipeline evaluates.
+//! Five ways, chosen by [`SegmentMode`]: fixed-duration blocks (default 60 s), one segment per
+//! input (`whole`), marker events (a marker starts a new segment carrying its label), the
+//! sections of a route (`route`: the car enters and leaves named sections, from its GPS fixes)
+//! or fixed distances (`distance`: every `segment_m` metres driven). A segments file
+//! (`start_s,end_s,label`, seconds from the start of the input) overrides the mode for replay.
+//! The segmenter only decides; the pipeline evaluates (and, for `route` and `distance`, tells
+//! it where the car is: [`Segmenter::enter`], [`Segmenter::leave`],
+//! [`Segmenter::distance_reached`]).
 
 use std::path::{Path, PathBuf};
 
@@ -20,7 +24,35 @@ pub enum SegmentMode {
     Whole,
     /// A marker event (serial marker frame, CAN marker ID, MCAP marker channel) starts a segment.
     Markers,
+    /// The sections of a route file (`route_file`): a segment per visit of a section.
+    Route,
+    /// Fixed distances of `segment_m` driven (from GPS fixes or the vehicle speed).
+    Distance,
 }
+
+/// `segment = "route"`: what becomes of the drive outside every section.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RouteOutside {
+    /// Nothing outside the sections is evaluated (the whole-drive damage still runs over it).
+    #[default]
+    Skip,
+    /// Each stretch outside every section is a segment labelled [`OUTSIDE_LABEL`].
+    Segment,
+}
+
+impl crate::Named for RouteOutside {
+    const ALL: &'static [Self] = &[RouteOutside::Skip, RouteOutside::Segment];
+    fn name(self) -> &'static str {
+        match self {
+            RouteOutside::Skip => "skip",
+            RouteOutside::Segment => "segment",
+        }
+    }
+}
+
+/// The label of a stretch outside every section (`route_outside = "segment"`).
+pub const OUTSIDE_LABEL: &str = "outside";
 
 /// One row of a segments file.
 #[derive(Debug, Clone, PartialEq)]
@@ -118,8 +150,12 @@ pub fn parse_segments(text: &str, path: &Path) -> Result<Vec<SegmentSpec>, Segme
 pub enum Decision {
     /// The sample belongs to the open segment.
     Continue,
-    /// Close the open segment (if any); the sample starts a new one with this label.
-    Start { label: String },
+    /// Close the open segment (if any); the sample starts a new one with this label (and, in
+    /// route mode, in this section of the route).
+    Start {
+        label: String,
+        section: Option<String>,
+    },
     /// Close the open segment (if any); the sample belongs to no segment.
     Outside,
 }
@@ -134,6 +170,9 @@ pub struct Segmenter {
     /// Index of the open fixed block or spec row.
     open: Option<usize>,
     pending_marker: Option<String>,
+    /// Route and distance modes: the decision the car's position asks for at the next sample.
+    pending_place: Option<Decision>,
+    route_outside: RouteOutside,
     new_input: bool,
     /// Times safely inside the open fixed block (no division needed to decide).
     inside: (f64, f64),
@@ -149,8 +188,56 @@ impl Segmenter {
             input_label: String::new(),
             open: None,
             pending_marker: None,
+            pending_place: None,
+            route_outside: RouteOutside::Skip,
             new_input: true,
             inside: (f64::INFINITY, f64::NEG_INFINITY),
+        }
+    }
+
+    /// Route mode: what to do outside every section (default [`RouteOutside::Skip`]).
+    pub fn with_route_outside(mut self, outside: RouteOutside) -> Self {
+        self.route_outside = outside;
+        self
+    }
+
+    /// Route mode: the car entered section `section` (road label `label`); the next sample
+    /// starts its segment.
+    pub fn enter(&mut self, section: &str, label: &str) {
+        if self.mode == SegmentMode::Route && self.specs.is_none() {
+            self.pending_place = Some(Decision::Start {
+                label: label.to_string(),
+                section: Some(section.to_string()),
+            });
+        }
+    }
+
+    /// Route mode: the car left every section (or its position was lost); the next sample
+    /// closes the section's segment.
+    pub fn leave(&mut self) {
+        if self.mode == SegmentMode::Route && self.specs.is_none() {
+            self.pending_place = Some(self.outside());
+        }
+    }
+
+    /// Distance mode: the open segment has its `segment_m`; the next sample starts the next.
+    pub fn distance_reached(&mut self) {
+        if self.mode == SegmentMode::Distance && self.specs.is_none() {
+            self.pending_place = Some(Decision::Start {
+                label: self.input_label.clone(),
+                section: None,
+            });
+        }
+    }
+
+    /// Route mode's decision outside every section.
+    fn outside(&self) -> Decision {
+        match self.route_outside {
+            RouteOutside::Skip => Decision::Outside,
+            RouteOutside::Segment => Decision::Start {
+                label: OUTSIDE_LABEL.to_string(),
+                section: None,
+            },
         }
     }
 
@@ -159,6 +246,7 @@ impl Segmenter {
         self.input_label = label.to_string();
         self.open = None;
         self.pending_marker = None;
+        self.pending_place = None;
         self.new_input = true;
     }
 
@@ -188,6 +276,7 @@ impl Segmenter {
                 (Some(_), false) => Decision::Continue,
                 (Some(i), true) => Decision::Start {
                     label: specs[i].label.clone(),
+                    section: None,
                 },
                 (None, true) => Decision::Outside,
                 (None, false) => Decision::Continue,
@@ -210,6 +299,7 @@ impl Segmenter {
                     self.open = Some(block);
                     Decision::Start {
                         label: self.input_label.clone(),
+                        section: None,
                     }
                 } else {
                     Decision::Continue
@@ -219,6 +309,7 @@ impl Segmenter {
                 if std::mem::take(&mut self.new_input) {
                     Decision::Start {
                         label: self.input_label.clone(),
+                        section: None,
                     }
                 } else {
                     Decision::Continue
@@ -227,10 +318,31 @@ impl Segmenter {
             SegmentMode::Markers => {
                 if let Some(label) = self.pending_marker.take() {
                     self.new_input = false;
-                    Decision::Start { label }
+                    Decision::Start {
+                        label,
+                        section: None,
+                    }
                 } else if std::mem::take(&mut self.new_input) {
                     Decision::Start {
                         label: self.input_label.clone(),
+                        section: None,
+                    }
+                } else {
+                    Decision::Continue
+                }
+            }
+            SegmentMode::Route | SegmentMode::Distance => {
+                if let Some(d) = self.pending_place.take() {
+                    self.new_input = false;
+                    d
+                } else if std::mem::take(&mut self.new_input) {
+                    match self.mode {
+                        // Until a fix places the car in a section.
+                        SegmentMode::Route => self.outside(),
+                        _ => Decision::Start {
+                            label: self.input_label.clone(),
+                            section: None,
+                        },
                     }
                 } else {
                     Decision::Continue
@@ -270,7 +382,8 @@ mod tests {
         assert_eq!(
             s.decide(0.0),
             Decision::Start {
-                label: "drive".into()
+                label: "drive".into(),
+                section: None
             }
         );
         assert_eq!(s.decide(0.1), Decision::Continue);
@@ -278,7 +391,8 @@ mod tests {
         assert_eq!(
             s.decide(0.2),
             Decision::Start {
-                label: "rural".into()
+                label: "rural".into(),
+                section: None
             }
         );
         assert_eq!(s.decide(0.3), Decision::Continue);
@@ -292,9 +406,63 @@ mod tests {
         s.begin_input("x");
         assert_eq!(s.decide(0.5), Decision::Outside);
         assert_eq!(s.decide(0.9), Decision::Continue);
-        assert_eq!(s.decide(1.0), Decision::Start { label: "a".into() });
-        assert_eq!(s.decide(2.5), Decision::Start { label: "b".into() });
+        let start = |l: &str| Decision::Start {
+            label: l.into(),
+            section: None,
+        };
+        assert_eq!(s.decide(1.0), start("a"));
+        assert_eq!(s.decide(2.5), start("b"));
         assert_eq!(s.decide(3.5), Decision::Outside);
+    }
+
+    #[test]
+    fn route_mode_opens_on_entry_and_closes_on_leaving() {
+        let mut s = Segmenter::new(SegmentMode::Route, 60.0, None);
+        s.begin_input("drive");
+        assert_eq!(s.decide(0.0), Decision::Outside, "no fix yet: outside");
+        assert_eq!(s.decide(0.1), Decision::Continue);
+        s.enter("pave_1", "pave");
+        let pave = Decision::Start {
+            label: "pave".into(),
+            section: Some("pave_1".into()),
+        };
+        assert_eq!(s.decide(0.2), pave);
+        assert_eq!(s.decide(0.3), Decision::Continue);
+        s.leave();
+        assert_eq!(s.decide(0.4), Decision::Outside);
+        let mut s = Segmenter::new(SegmentMode::Route, 60.0, None)
+            .with_route_outside(RouteOutside::Segment);
+        s.begin_input("drive");
+        let outside = Decision::Start {
+            label: OUTSIDE_LABEL.into(),
+            section: None,
+        };
+        assert_eq!(s.decide(0.0), outside);
+        s.enter("pave_1", "pave");
+        assert_eq!(s.decide(0.1), pave);
+        s.leave();
+        assert_eq!(s.decide(0.2), outside);
+        // Markers and distances do not move a route segmentation.
+        s.marker("x");
+        s.distance_reached();
+        assert_eq!(s.decide(0.3), Decision::Continue);
+    }
+
+    #[test]
+    fn distance_mode_starts_when_the_distance_is_reached() {
+        let mut s = Segmenter::new(SegmentMode::Distance, 60.0, None);
+        s.begin_input("drive");
+        let drive = Decision::Start {
+            label: "drive".into(),
+            section: None,
+        };
+        assert_eq!(s.decide(0.0), drive);
+        assert_eq!(s.decide(70.0), Decision::Continue, "time does not cut it");
+        s.enter("a", "b");
+        assert_eq!(s.decide(70.1), Decision::Continue, "nor a section");
+        s.distance_reached();
+        assert_eq!(s.decide(70.2), drive);
+        assert_eq!(s.decide(70.3), Decision::Continue);
     }
 
     #[test]

@@ -15,8 +15,11 @@
 //!   `natural_frequency_hz` (Hz), `damping_ratio`, `aw_mps2` (m/s²), `vdv_mps175` (m/s^1.75),
 //!   `mtvv_mps2` (m/s²), `cycles`, `damage`, `blocks_to_failure` (blocks), then the suspension
 //!   travel: `static_sag_mm` (mm), `deflection_min_mm`, `deflection_max_mm`, `deflection_rms_mm`
-//!   (mm, compression positive, as in the JSON) and `bump_stop_contacts` (u64). All f64 but
-//!   `segment` and `bump_stop_contacts`; every value is the JSON's, bit for bit.
+//!   (mm, compression positive, as in the JSON) and `bump_stop_contacts` (u64), then where the
+//!   car was: `lap` (u64, 0 without a route section), `distance_m` (m), `mean_speed_kmh`
+//!   (km/h), `damage_per_km` (1/km), `km_to_failure` (km) — NaN where the JSON has null (no
+//!   distance); the section's name is in the JSON only. All f64 but `segment`,
+//!   `bump_stop_contacts` and `lap`; every value is the JSON's, bit for bit.
 //!
 //! The raw groups are streamed to the file as samples arrive (memory bounded); the results group
 //! is written after them (a data block must be contiguous, so the two cannot interleave).
@@ -61,10 +64,17 @@ pub struct SegmentRow {
     pub deflection_max_mm: f64,
     pub deflection_rms_mm: f64,
     pub bump_stop_contacts: u64,
+    /// The route section's visit, 0 without one.
+    pub lap: u64,
+    /// NaN where unknown (as the four after it).
+    pub distance_m: f64,
+    pub mean_speed_kmh: f64,
+    pub damage_per_km: f64,
+    pub km_to_failure: f64,
 }
 
 /// Channel names and units of `segment_results`, in record order (master first).
-pub const RESULT_CHANNELS: [(&str, &str); 18] = [
+pub const RESULT_CHANNELS: [(&str, &str); 23] = [
     ("time", "s"),
     ("end_time", "s"),
     ("segment", ""),
@@ -83,10 +93,15 @@ pub const RESULT_CHANNELS: [(&str, &str); 18] = [
     ("deflection_max_mm", "mm"),
     ("deflection_rms_mm", "mm"),
     ("bump_stop_contacts", ""),
+    ("lap", ""),
+    ("distance_m", "m"),
+    ("mean_speed_kmh", "km/h"),
+    ("damage_per_km", "1/km"),
+    ("km_to_failure", "km"),
 ];
 
 /// The integer channels of `segment_results` (u64); the others are f64.
-const RESULT_INTEGER_CHANNELS: [&str; 2] = ["segment", "bump_stop_contacts"];
+const RESULT_INTEGER_CHANNELS: [&str; 3] = ["segment", "bump_stop_contacts", "lap"];
 
 /// A streaming MDF4 writer: [`begin_raw`](Self::begin_raw) per input, [`push`](Self::push) per
 /// sample, [`end_raw`](Self::end_raw), then [`finish`](Self::finish) with the result rows.
@@ -247,6 +262,11 @@ impl Mdf4Export {
                 f(r.deflection_max_mm),
                 f(r.deflection_rms_mm),
                 DecodedValue::UnsignedInteger(r.bump_stop_contacts),
+                DecodedValue::UnsignedInteger(r.lap),
+                f(r.distance_m),
+                f(r.mean_speed_kmh),
+                f(r.damage_per_km),
+                f(r.km_to_failure),
             ];
             self.w.write_record(&cg, &rec).map_err(|e| self.err(e))?;
         }

@@ -122,6 +122,25 @@ fn mdf4_export_reads_back_in_asammdf_bit_for_bit() {
             );
         }
         assert_eq!(row["bump_stop_contacts"], v["bump_stop_contacts"]);
+        // Where the car was: the JSON's value, or NaN (MDF4 has no null) where it has none.
+        assert_eq!(row["lap"].as_u64(), Some(seg["lap"].as_u64().unwrap_or(0)));
+        for (key, from) in [
+            ("distance_m", seg),
+            ("mean_speed_kmh", seg),
+            ("damage_per_km", v),
+            ("km_to_failure", v),
+        ] {
+            let got = bits(row, key);
+            match from[key].as_f64() {
+                Some(exp) => assert!(
+                    (got - exp).abs() <= 1e-15 * exp.abs(),
+                    "segment {} {key}: MDF {got:e} vs analyze {exp:e}",
+                    seg["segment"]
+                ),
+                // null: no distance (NaN), or no damage (km_to_failure ∞).
+                None => assert!(!got.is_finite(), "{key}: null in the JSON, {got} in MDF4"),
+            }
+        }
         let dur = bits(row, "end_time") - bits(row, "time");
         let want_dur = f64_of(seg, "end_s") - f64_of(seg, "start_s");
         assert!((dur - want_dur).abs() < 1e-9, "{dur} vs {want_dur}");

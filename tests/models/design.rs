@@ -3,7 +3,9 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use springride::evaluate::design::{decide, pareto_front, static_sag_mm, Candidate, Rejection};
+use springride::evaluate::design::{
+    decide, pareto_front, static_sag_mm, Candidate, LifeTarget, Rejection,
+};
 
 const G: f64 = 9.80665;
 
@@ -21,6 +23,13 @@ fn random_case(rng: &mut ChaCha8Rng, n: usize, labels: usize) -> Vec<Candidate> 
                 .map(|_| match rng.random_range(0..10) {
                     0 => f64::INFINITY,
                     k => 10f64.powi(k),
+                })
+                .collect(),
+            // Kilometres to failure: unknown (no distance) on some labels.
+            km_to_failure: (0..labels)
+                .map(|_| {
+                    rng.random_bool(0.8)
+                        .then(|| rng.random_range(1..6) as f64 * 1e4)
                 })
                 .collect(),
             // Negative: the spring never compressed beyond its static position.
@@ -58,8 +67,16 @@ fn decision_and_fronts_equal_a_brute_force() {
         let labels: Vec<String> = (0..nl).map(|i| format!("road{i}")).collect();
         let cands = random_case(&mut rng, n, nl);
         let target = 10f64.powi(rng.random_range(2..8));
+        // Blocks, km or both.
+        let (blocks, km) = match rng.random_range(0..3) {
+            0 => (Some(target), None),
+            1 => (None, Some(rng.random_range(1..6) as f64 * 1e4)),
+            _ => (Some(target), Some(rng.random_range(1..6) as f64 * 1e4)),
+        };
         let limit = rng.random_range(100..300) as f64;
-        let d = decide(&labels, &cands, target, limit);
+        let d = decide(&labels, &cands, LifeTarget { blocks, km }, limit);
+        let target = blocks.unwrap_or(0.0);
+        let km_target = km.unwrap_or(0.0);
 
         // Feasibility from the definition, written out independently.
         let feasible: Vec<bool> = cands
@@ -68,6 +85,7 @@ fn decision_and_fronts_equal_a_brute_force() {
                 let sag = c.sprung_mass_kg * G / c.stiffness_n_per_mm;
                 let dynamic = c.max_compression_mm.map_or(0.0, |x| x.max(0.0));
                 c.blocks_to_failure.iter().all(|&b| b >= target)
+                    && c.km_to_failure.iter().flatten().all(|&k| k >= km_target)
                     && sag + dynamic <= limit
                     && c.bump_stop_contacts.unwrap_or(0) == 0
             })
@@ -99,11 +117,19 @@ fn decision_and_fronts_equal_a_brute_force() {
                 .filter(|(_, &b)| b < target)
                 .map(|(l, _)| l.as_str())
                 .collect();
+            let low_km: Vec<&str> = labels
+                .iter()
+                .zip(&c.km_to_failure)
+                .filter(|(_, k)| k.is_some_and(|k| k < km_target))
+                .map(|(l, _)| l.as_str())
+                .collect();
             let mut got_low = Vec::new();
+            let mut got_low_km = Vec::new();
             let (mut travel, mut contacts, mut worse) = (false, false, false);
             for r in &v.rejected_because {
                 match r {
                     Rejection::LifeBelowTarget { label, .. } => got_low.push(label.as_str()),
+                    Rejection::KmBelowTarget { label, .. } => got_low_km.push(label.as_str()),
                     Rejection::BeyondTravel { .. } => travel = true,
                     Rejection::BumpStopContacts { contacts: k } => {
                         assert!(*k > 0);
@@ -113,6 +139,7 @@ fn decision_and_fronts_equal_a_brute_force() {
                 }
             }
             assert_eq!(got_low, low, "case {case} variant {i}");
+            assert_eq!(got_low_km, low_km, "case {case} variant {i}");
             let used = static_sag_mm(350.0, c.stiffness_n_per_mm)
                 + c.max_compression_mm.unwrap_or(0.0).max(0.0);
             assert_eq!(travel, used > limit);
@@ -161,11 +188,16 @@ fn the_paper_shaped_sweep_rejects_soft_springs_for_travel_and_stiff_for_life() {
             sprung_mass_kg: 350.0,
             aw_mps2: vec![0.28 + 0.03 * i as f64],
             blocks_to_failure: vec![2.6e6 / 4f64.powi(i as i32)],
+            km_to_failure: vec![None],
             max_compression_mm: None,
             bump_stop_contacts: None,
         })
         .collect();
-    let d = decide(&["residential".into()], &cands, 1e4, 200.0);
+    let target = LifeTarget {
+        blocks: Some(1e4),
+        km: None,
+    };
+    let d = decide(&["residential".into()], &cands, target, 200.0);
     // 14 and 16 N/mm sag 245 and 215 mm > 200; 24 N/mm lives 2.6e6/4⁵ ≈ 2.5e3 < 1e4.
     assert_eq!(d.chosen, Some(2));
     assert_eq!(d.chosen_stiffness_n_per_mm, Some(18.0));

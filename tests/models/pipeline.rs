@@ -131,8 +131,16 @@ fn labels_aggregate_and_the_design_answer_picks_the_softest_ride_meeting_the_tar
     let target = lives.iter().copied().fold(f64::INFINITY, f64::min) * 1.0001;
     let limit = c.travel_limit_mm;
     let params = c.variants();
-    let d =
-        springride::evaluate::evaluator::design_decision(target, limit, &params, &summary.labels);
+    let life_target = springride::evaluate::design::LifeTarget {
+        blocks: Some(target),
+        km: None,
+    };
+    let d = springride::evaluate::evaluator::design_decision(
+        life_target,
+        limit,
+        &params,
+        &summary.labels,
+    );
     // Feasible, by brute force over the segments: life on every label; static sag m·g/k plus
     // the largest compression of any segment within the travel (14 N/mm sags 245 mm); no
     // bump-stop contact in any segment.

@@ -30,10 +30,11 @@ RESULT_CHANNELS = [
     ("aw_mps2", "m/s²"), ("vdv_mps175", "m/s^1.75"), ("mtvv_mps2", "m/s²"), ("cycles", ""),
     ("damage", ""), ("blocks_to_failure", "blocks"), ("static_sag_mm", "mm"),
     ("deflection_min_mm", "mm"), ("deflection_max_mm", "mm"), ("deflection_rms_mm", "mm"),
-    ("bump_stop_contacts", ""),
+    ("bump_stop_contacts", ""), ("lap", ""), ("distance_m", "m"), ("mean_speed_kmh", "km/h"),
+    ("damage_per_km", "1/km"), ("km_to_failure", "km"),
 ]
 # Stored as u64 (printed as integers); the others are f64 (printed as their bit patterns).
-INTEGER_CHANNELS = {"segment", "bump_stop_contacts"}
+INTEGER_CHANNELS = {"segment", "bump_stop_contacts", "lap"}
 
 
 def fail(msg):

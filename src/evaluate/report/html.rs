@@ -93,12 +93,12 @@ pub fn html(v: &ReportView) -> String {
                 match (d.chosen_stiffness_n_per_mm, d.chosen_damping_ns_per_m, d.chosen_mean_aw_mps2) {
                     (Some(k), Some(c), Some(aw)) => format!(
                         "<b>Build {k} N/mm with {c} N·s/m</b>: the lowest mean a_w ({aw:.3} m/s²) among the \
-                         variants that reach {:.3e} blocks on every road label and stay within {} mm of travel.",
-                        d.life_target_blocks, d.travel_limit_mm
+                         variants that reach {} on every road label and stay within {} mm of travel.",
+                        d.target_text(), d.travel_limit_mm
                     ),
                     _ => format!(
-                        "<b>No variant</b> reaches {:.3e} blocks on every road label within {} mm of travel.",
-                        d.life_target_blocks, d.travel_limit_mm
+                        "<b>No variant</b> reaches {} on every road label within {} mm of travel.",
+                        d.target_text(), d.travel_limit_mm
                     ),
                 }
             );
@@ -155,6 +155,24 @@ pub fn html(v: &ReportView) -> String {
         variants that touched the bump stop (contacts in the tooltip); a variant whose sag is above \
         the line sits on the bump stop at rest.",
     );
+
+    if v.map.is_some() {
+        h.push_str("<h2>Where the car was</h2>\n");
+        fig(
+            &mut h,
+            "fig-map-sections",
+            map_sections(v),
+            "The GPS track of every segment (east and north from the track's centre, equal scale; \
+            no map tiles), coloured by route section (or road label).",
+        );
+        fig(
+            &mut h,
+            "fig-map-damage",
+            map_damage(v),
+            "The same track coloured by the damage rate (Miner damage per km, log scale) of the \
+            variant named in the title; grey: segments without a distance.",
+        );
+    }
 
     h.push_str("<h2>Damage</h2>\n");
     fig(
@@ -805,6 +823,68 @@ fn histograms(view: &ReportView) -> Option<String> {
     Some(c.finish())
 }
 
+fn map_chart(m: &crate::evaluate::report::view::MapView, title: &str) -> Chart {
+    Chart::new(
+        title,
+        Axis::linear(m.x.min, m.x.max, "east (m)"),
+        Axis::linear(m.y.min, m.y.max, "north (m)"),
+    )
+    .with_height(560.0)
+}
+
+fn map_sections(view: &ReportView) -> Option<String> {
+    let m = view.map.as_ref()?;
+    let mut c = map_chart(m, "Track by section");
+    for (i, name) in m.names.iter().enumerate() {
+        let mut first = true;
+        for seg in m.segments.iter().filter(|s| &s.name == name) {
+            c.line(first.then_some(name.as_str()), color(i), &seg.points, false);
+            first = false;
+        }
+    }
+    Some(c.finish())
+}
+
+/// The colour of damage rate `d` on a log scale over `span`: five classes, light to dark red.
+fn damage_color(
+    d: Option<f64>,
+    span: Option<&crate::evaluate::report::view::Span>,
+) -> (&'static str, usize) {
+    const CLASSES: [&str; 5] = ["#fcbba1", "#fc9272", "#fb6a4a", "#de2d26", "#a50f15"];
+    match (d.filter(|d| *d > 0.0 && d.is_finite()), span) {
+        (Some(d), Some(s)) if s.max > s.min => {
+            let f = (d.ln() - s.min.ln()) / (s.max.ln() - s.min.ln());
+            let k = ((f * 5.0).floor() as usize).min(4);
+            (CLASSES[k], k)
+        }
+        (Some(_), Some(_)) => (CLASSES[4], 4),
+        _ => ("#999999", 5),
+    }
+}
+
+fn map_damage(view: &ReportView) -> Option<String> {
+    let m = view.map.as_ref()?;
+    let (k, c0) = m.variant;
+    let mut c = map_chart(m, &format!("Damage per km, {}", variant_name(k, c0)));
+    let mut legend = [false; 6];
+    for seg in &m.segments {
+        let (col, class) = damage_color(seg.damage_per_km, m.damage_per_km.as_ref());
+        let label = match (&m.damage_per_km, class) {
+            (_, 5) => "no distance".to_string(),
+            (Some(s), k) => {
+                let r = (s.max / s.min).max(1.0);
+                let lo = s.min * r.powf(k as f64 / 5.0);
+                let hi = s.min * r.powf((k + 1) as f64 / 5.0);
+                format!("{lo:.2e}–{hi:.2e} /km")
+            }
+            (None, _) => String::new(),
+        };
+        let first = !std::mem::replace(&mut legend[class], true);
+        c.line(first.then_some(label.as_str()), col, &seg.points, false);
+    }
+    Some(c.finish())
+}
+
 fn psd(view: &ReportView) -> Option<String> {
     let p = view.psd.as_ref()?;
     let mut c = Chart::new(
@@ -854,15 +934,21 @@ fn running(view: &ReportView) -> Option<String> {
 }
 
 fn segments_html(h: &mut String, r: &ReportView) {
-    h.push_str("<h2>Segments and quality</h2>\n<table><tr><th>#</th><th class=\"l\">label</th><th>start s</th><th>end s</th><th>samples</th><th>gaps</th><th>missing</th><th>input rms m/s²</th><th>kurtosis</th><th>crest</th><th>PSD peak Hz</th><th class=\"l\">quality flags</th></tr>\n");
+    h.push_str("<h2>Segments and quality</h2>\n<table><tr><th>#</th><th class=\"l\">label</th><th class=\"l\">section</th><th>lap</th><th>start s</th><th>end s</th><th>km</th><th>km/h</th><th>GPS fix</th><th>samples</th><th>gaps</th><th>missing</th><th>input rms m/s²</th><th>kurtosis</th><th>crest</th><th>PSD peak Hz</th><th class=\"l\">quality flags</th></tr>\n");
+    let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("–".to_string(), f);
     for s in r.segments {
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.2}</td><td>{:.2}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+            "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.2}</td><td>{:.2}</td><td>{}</td><td class=\"l\">{}</td></tr>",
             s.segment,
             escape(&s.label),
+            s.section.as_deref().map_or("–".into(), escape),
+            s.lap.map_or("–".into(), |l| l.to_string()),
             s.start_s,
             s.end_s,
+            opt(s.distance_m, &|d| format!("{:.3}", d / 1000.0)),
+            opt(s.mean_speed_kmh, &|v| format!("{v:.1}")),
+            opt(s.gps_fix_fraction, &|f| format!("{:.0} %", f * 100.0)),
             s.samples,
             s.gaps,
             s.missing_samples,

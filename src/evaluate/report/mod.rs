@@ -69,6 +69,8 @@ pub fn table2_csv(summary: &DriveSummary) -> String {
 #[derive(Clone, Copy)]
 enum Cell {
     Num(f64),
+    /// A number that may be unknown (printed blank).
+    Opt(Option<f64>),
     Count(u64),
     Text(&'static str),
 }
@@ -91,6 +93,11 @@ impl Cell {
             (Cell::Num(x), Fmt::Shortest) => write!(out, "{x:>width$}"),
             (Cell::Num(x), Fmt::Fixed(p)) => write!(out, "{x:>width$.p$}"),
             (Cell::Num(x), Fmt::Exp(p)) => write!(out, "{x:>width$.p$e}"),
+            (Cell::Opt(Some(x)), f) => {
+                Cell::Num(x).write(out, f, width);
+                Ok(())
+            }
+            (Cell::Opt(None), _) => write!(out, "{:>width$}", ""),
             (Cell::Count(n), _) => write!(out, "{n:>width$}"),
             (Cell::Text(t), _) => write!(out, "{t:>width$}"),
         };
@@ -148,8 +155,8 @@ const fn col(label: &'static str, with_unit: bool, width: usize, fmt: Fmt) -> Op
 /// The variant fields of [`segments_csv`] and [`push_segment_table`], in column order: the one
 /// source of both (the table leaves out `crest_factor` and `deflection_rms_mm`).
 #[rustfmt::skip]
-const VARIANT_COLUMNS: [VariantColumn; 20] = {
-    use Cell::{Count, Num, Text};
+const VARIANT_COLUMNS: [VariantColumn; 22] = {
+    use Cell::{Count, Num, Opt, Text};
     use Fmt::{Exp, Fixed, Shortest};
     [
         vc("stiffness_n_per_mm", "N/mm", |v| Num(v.stiffness_n_per_mm), Shortest, col("k", true, 6, Fixed(1))),
@@ -167,6 +174,8 @@ const VARIANT_COLUMNS: [VariantColumn; 20] = {
         vc("cycles", "", |v| Num(v.cycles), Shortest, col("cycles", false, 8, Fixed(1))),
         vc("damage", "", |v| Num(v.damage), Exp(6), col("damage", false, 10, Exp(3))),
         vc("blocks_to_failure", "blocks", |v| Num(v.blocks_to_failure), Exp(6), col("blocks", false, 10, Exp(3))),
+        vc("damage_per_km", "1/km", |v| Opt(v.damage_per_km), Exp(6), None),
+        vc("km_to_failure", "km", |v| Opt(v.km_to_failure), Exp(6), col("life", true, 10, Exp(3))),
         vc("static_sag_mm", "mm", |v| Num(v.static_sag_mm), Fixed(3), col("sag", true, 7, Fixed(1))),
         vc("deflection_min_mm", "mm", |v| Num(v.deflection_min_mm), Fixed(3), col("dmin", true, 7, Fixed(1))),
         vc("deflection_max_mm", "mm", |v| Num(v.deflection_max_mm), Fixed(3), col("dmax", true, 7, Fixed(1))),
@@ -175,9 +184,13 @@ const VARIANT_COLUMNS: [VariantColumn; 20] = {
     ]
 };
 
+/// The segment's columns of [`segments_csv`], before the variant's.
+const SEGMENT_COLUMNS: &str =
+    "segment,label,start_s,end_s,samples,gaps,section,lap,distance_m,mean_speed_kmh,gps_fix_fraction";
+
 /// The header line of [`segments_csv`]: the segment's columns, then the variant fields' names.
 pub fn segments_csv_header() -> String {
-    let mut out = String::from("segment,label,start_s,end_s,samples,gaps");
+    let mut out = String::from(SEGMENT_COLUMNS);
     for c in &VARIANT_COLUMNS {
         out.push(',');
         out.push_str(c.name);
@@ -201,14 +214,21 @@ pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
     for v in &s.variants {
         let _ = write!(
             out,
-            "{},{},{:.3},{:.3},{},{}",
+            "{},{},{:.3},{:.3},{},{},{},{},",
             s.segment,
             csv_field(&s.label),
             s.start_s,
             s.end_s,
             s.samples,
-            s.gaps
+            s.gaps,
+            s.section.as_deref().map(csv_field).unwrap_or_default(),
+            s.lap.map(|l| l.to_string()).unwrap_or_default(),
         );
+        Cell::Opt(s.distance_m).write(out, Fmt::Fixed(1), 0);
+        out.push(',');
+        Cell::Opt(s.mean_speed_kmh).write(out, Fmt::Fixed(2), 0);
+        out.push(',');
+        Cell::Opt(s.gps_fix_fraction).write(out, Fmt::Fixed(4), 0);
         for c in &VARIANT_COLUMNS {
             out.push(',');
             (c.value)(v).write(out, c.csv, 0);
@@ -260,6 +280,9 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
                 .psd_peak_hz
                 .map_or("-".to_string(), |f| format!("{f:.2} Hz"))
         );
+        if let Some(line) = where_line(s) {
+            let _ = writeln!(out, "  {line}");
+        }
         if !s.evaluated {
             let _ = writeln!(
                 out,
@@ -294,13 +317,41 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
     }
 }
 
+/// Where a segment was driven, in words: its section and lap, distance, mean speed and GPS
+/// cover (`None` when nothing of it is known).
+fn where_line(s: &SegmentReport) -> Option<String> {
+    let mut parts = Vec::new();
+    if let Some(section) = &s.section {
+        parts.push(format!("section {section} lap {}", s.lap.unwrap_or(0)));
+    }
+    if let Some(d) = s.distance_m {
+        let speed = s
+            .mean_speed_kmh
+            .map(|v| format!(" at {v:.1} km/h"))
+            .unwrap_or_default();
+        parts.push(format!("{:.3} km{speed}", d / 1000.0));
+    }
+    if let Some(f) = s.gps_fix_fraction {
+        parts.push(format!("GPS fix {:.0} % of the time", f * 100.0));
+    }
+    if s.gps_jumps > 0 {
+        parts.push(format!("{} GPS jumps ignored", s.gps_jumps));
+    }
+    (!parts.is_empty()).then(|| parts.join(", "))
+}
+
 /// The end of the summary table: counts, Table 2, the whole drive, the design answer.
 pub fn summary_tail(summary: &DriveSummary) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "\n{} samples, {} segments",
-        summary.samples, summary.segments
+        "\n{} samples, {} segments{}",
+        summary.samples,
+        summary.segments,
+        summary
+            .distance_km
+            .map(|d| format!(", {d:.3} km driven"))
+            .unwrap_or_default()
     );
     if summary.bad_rows > 0 {
         let n = summary.bad_rows;
@@ -341,6 +392,9 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
             }
         }
     }
+    if summary.labels.iter().any(|l| l.distance_km.is_some()) {
+        per_km_table(&mut out, summary);
+    }
     let _ = writeln!(
         out,
         "\nWhole drive (continuous, residue carried across segments)"
@@ -369,14 +423,64 @@ pub fn summary_tail(summary: &DriveSummary) -> String {
     out
 }
 
+/// Per road label with a known distance: the kilometres driven and, per variant, the damage
+/// per km and the km of that road to failure.
+fn per_km_table(out: &mut String, summary: &DriveSummary) {
+    let labels: Vec<_> = summary
+        .labels
+        .iter()
+        .filter(|l| l.distance_km.is_some())
+        .collect();
+    let _ = writeln!(
+        out,
+        "\nPer kilometre (Miner's rule over each label's segments)"
+    );
+    for l in &labels {
+        let _ = writeln!(
+            out,
+            "  {}: {:.3} km in {} segments",
+            l.label,
+            l.distance_km.unwrap_or(0.0),
+            l.segments
+        );
+    }
+    let mut head = format!("  {:>6} {:>7}", "k N/mm", "c N·s/m");
+    for l in &labels {
+        let _ = write!(
+            head,
+            " {:>12} {:>12}",
+            format!("{} dmg/km", l.label),
+            "km to fail"
+        );
+    }
+    let _ = writeln!(out, "{head}");
+    let n = labels.first().map_or(0, |l| l.variants.len());
+    for i in 0..n {
+        let v0 = &labels[0].variants[i];
+        let mut row = format!(
+            "  {:>6.1} {:>7.1}",
+            v0.stiffness_n_per_mm, v0.damping_ns_per_m
+        );
+        for l in &labels {
+            let v = &l.variants[i];
+            row.push(' ');
+            Cell::Opt(v.damage_per_km).write(&mut row, Fmt::Exp(3), 12);
+            row.push(' ');
+            Cell::Opt(v.km_to_failure).write(&mut row, Fmt::Exp(3), 12);
+        }
+        let _ = writeln!(out, "{row}");
+    }
+}
+
 /// The design decision in words: the chosen variant, the Pareto fronts, and why each other
 /// variant was rejected.
 pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "\nDesign decision: life ≥ {:.3e} blocks on every road label, travel ≤ {} mm, then the lowest mean a_w",
-        d.life_target_blocks, d.travel_limit_mm
+        "\nDesign decision: life ≥ {} on every road label, travel ≤ {} mm, then the lowest mean a_w",
+        d.target_text(),
+        d.travel_limit_mm
     );
     match (
         d.chosen_stiffness_n_per_mm,
@@ -437,6 +541,11 @@ pub fn rejection_text(v: &Verdict) -> String {
                 blocks_to_failure,
                 ..
             } => format!("life {blocks_to_failure:.3e} blocks on {label}"),
+            Rejection::KmBelowTarget {
+                label,
+                km_to_failure,
+                ..
+            } => format!("life {km_to_failure:.4} km on {label}"),
             Rejection::BeyondTravel {
                 static_sag_mm,
                 travel_used_mm,
@@ -519,15 +628,21 @@ mod tests {
         let csv = segments_csv(std::slice::from_ref(&seg));
         let mut lines = csv.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-        assert_eq!(header.len(), 6 + VARIANT_COLUMNS.len());
+        // The segment's columns come first.
+        let first = SEGMENT_COLUMNS.split(',').count();
+        assert_eq!(header.len(), first + VARIANT_COLUMNS.len());
         let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
         assert_eq!(rows.len(), seg.variants.len());
         for (row, v) in rows.iter().zip(json["variants"].as_array().unwrap()) {
             for (i, c) in VARIANT_COLUMNS.iter().enumerate() {
-                assert_eq!(header[6 + i], c.name);
-                let cell = row[6 + i];
+                assert_eq!(header[first + i], c.name);
+                let cell = row[first + i];
                 let want = &v[c.name];
-                assert!(!want.is_null(), "{} is not a JSON field", c.name);
+                assert!(v.get(c.name).is_some(), "{} is not a JSON field", c.name);
+                if want.is_null() {
+                    assert_eq!(cell, "", "{}: null is an empty cell", c.name);
+                    continue;
+                }
                 match (want.as_f64(), c.csv) {
                     (Some(x), Fmt::Fixed(p)) => {
                         let got: f64 = cell.parse().unwrap();

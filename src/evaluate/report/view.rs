@@ -313,6 +313,34 @@ pub struct RunningView {
     pub t_max_s: f64,
 }
 
+/// One segment's track on the map.
+#[derive(Debug, Clone)]
+pub struct MapSegment {
+    /// The section (route segmentation) or the label.
+    pub name: String,
+    /// East, north from the map's centre, m.
+    pub points: Vec<(f64, f64)>,
+    /// The mapped variant's damage per km in the segment, when known.
+    pub damage_per_km: Option<f64>,
+}
+
+/// The drive's GPS track per segment, on the plane of a [`LocalFrame`] about the centre of the
+/// track's bounding box (equirectangular: metric to 0.2 % over 20 km), no map tiles.
+#[derive(Debug, Clone)]
+pub struct MapView {
+    pub segments: Vec<MapSegment>,
+    /// The sections (or labels) in order of first appearance: one colour each.
+    pub names: Vec<String>,
+    /// A square extent (equal scale east and north), m.
+    pub x: Span,
+    pub y: Span,
+    /// The variant whose damage rate colours the second map: the chosen one, else the one
+    /// nearest 20 N/mm of the first damper (stiffness N/mm, damper N·s/m).
+    pub variant: (f64, f64),
+    /// Positive damage per km over the segments (log colour scale); `None` when unknown.
+    pub damage_per_km: Option<Span>,
+}
+
 /// Everything the report shows, prepared.
 pub struct ReportView<'a> {
     pub cfg: &'a AnalysisConfig,
@@ -342,6 +370,8 @@ pub struct ReportView<'a> {
     pub histograms: Option<HistogramView>,
     pub psd: Option<PsdView>,
     pub running: Option<RunningView>,
+    /// The track, when the inputs have GPS.
+    pub map: Option<MapView>,
 }
 
 impl<'a> ReportView<'a> {
@@ -387,6 +417,7 @@ impl<'a> ReportView<'a> {
             histograms: histograms(r.segments, s.drive.len()),
             psd: psd(r),
             running: r.detail.and_then(running),
+            map: map(r.segments, s),
         }
     }
 
@@ -423,7 +454,7 @@ fn tradeoff(s: &DriveSummary) -> Option<TradeoffView<'_>> {
     if pts.is_empty() {
         return None;
     }
-    let target = s.design.as_ref().map(|d| d.life_target_blocks);
+    let target = s.design.as_ref().and_then(|d| d.life_target_blocks);
     let bmin = pts
         .iter()
         .map(|p| p.0)
@@ -509,7 +540,7 @@ fn table2<'a>(s: &'a DriveSummary, life: bool, paper: &[PaperPoint]) -> Option<T
         .max(if pp.is_empty() { 0.0 } else { 1.45 });
     let ymin = ys.iter().copied().fold(f64::INFINITY, f64::min);
     let ymax = ys.iter().copied().fold(0.0, f64::max);
-    let target = s.design.as_ref().map(|d| d.life_target_blocks);
+    let target = s.design.as_ref().and_then(|d| d.life_target_blocks);
     let value = if life {
         Span {
             min: ymin.min(target.unwrap_or(f64::INFINITY)),
@@ -637,6 +668,89 @@ fn evaluated(segments: &[SegmentReport]) -> Vec<(&SegmentReport, f64)> {
             (s, t)
         })
         .collect()
+}
+
+/// The map of the track ([`MapView`]); `None` when no segment has a track.
+fn map(segments: &[SegmentReport], s: &DriveSummary) -> Option<MapView> {
+    use crate::geo::{LatLon, LocalFrame};
+    let all = || segments.iter().flat_map(|g| g.plots.track.iter());
+    let (lat0, lat1, lon0, lon1) = all().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), &(lat, lon)| (a.min(lat), b.max(lat), c.min(lon), d.max(lon)),
+    );
+    if !lat0.is_finite() {
+        return None;
+    }
+    let frame = LocalFrame::new(LatLon::new(0.5 * (lat0 + lat1), 0.5 * (lon0 + lon1)));
+    // The mapped variant: the chosen one, else the one nearest 20 N/mm of the first damper.
+    let drive = &s.drive;
+    let index = s.design.as_ref().and_then(|d| d.chosen).or_else(|| {
+        (0..drive.len()).min_by(|&a, &b| {
+            let key = |i: usize| {
+                (
+                    drive[i].variant.damper,
+                    (drive[i].stiffness_n_per_mm - 20.0).abs(),
+                )
+            };
+            key(a)
+                .partial_cmp(&key(b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+    })?;
+    let variant = (
+        drive[index].stiffness_n_per_mm,
+        drive[index].damping_ns_per_m,
+    );
+    let mut names: Vec<String> = Vec::new();
+    let mut half = 1.0f64;
+    let segs: Vec<MapSegment> = segments
+        .iter()
+        .filter(|g| !g.plots.track.is_empty())
+        .map(|g| {
+            let name = g.section.clone().unwrap_or_else(|| g.label.clone());
+            if !names.contains(&name) {
+                names.push(name.clone());
+            }
+            let points: Vec<(f64, f64)> = g
+                .plots
+                .track
+                .iter()
+                .map(|&(lat, lon)| frame.to_xy_m(LatLon::new(lat, lon)))
+                .collect();
+            for &(x, y) in &points {
+                half = half.max(x.abs()).max(y.abs());
+            }
+            MapSegment {
+                name,
+                points,
+                damage_per_km: g.variants.get(index).and_then(|v| v.damage_per_km),
+            }
+        })
+        .collect();
+    let half = half * 1.05;
+    Some(MapView {
+        damage_per_km: positive_span(
+            segs.iter()
+                .filter_map(|m| m.damage_per_km)
+                .filter(|d| *d > 0.0 && d.is_finite()),
+        ),
+        segments: segs,
+        names,
+        x: Span {
+            min: -half,
+            max: half,
+        },
+        y: Span {
+            min: -half,
+            max: half,
+        },
+        variant,
+    })
 }
 
 fn damage(segments: &[SegmentReport], variants: usize) -> DamageView<'_> {
