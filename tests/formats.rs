@@ -18,6 +18,8 @@ mod candump_parse;
 mod csv_fast_parse;
 #[path = "formats/csv_replay.rs"]
 mod csv_replay;
+#[path = "formats/dbc_tolerant.rs"]
+mod dbc_tolerant;
 #[path = "formats/export.rs"]
 mod export;
 #[path = "formats/record_core.rs"]

@@ -18,11 +18,16 @@
 //! * **Range**: `[min|max]`, none for `[0|0]`.
 //! * **CAN FD**: a message longer than 8 bytes, or with `VFrameFormat` `StandardCAN_FD` /
 //!   `ExtendedCAN_FD`, needs `fd = true`.
+//! * **Malformed `SG_` lines** ([`SkippedSignal`]): left out, as cantools loads such a file;
+//!   the message holding one is refused when the config names it (a bad line could be its
+//!   multiplexer), the others decode ([`DbcFile::skipped_signals`] lists them for a warning).
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use super::dbc_syntax::{AttrValue, DbcDatabase, DbcEncoding, MessageDef, SignalDef, SyntaxError};
+use super::dbc_syntax::{
+    AttrValue, DbcDatabase, DbcEncoding, MessageDef, SignalDef, SkippedSignal, SyntaxError,
+};
 use super::signal::{
     mps2_per_unit, BitField, FrameId, MuxCondition, SignalDecoder, SignalError, ValueType,
     CANFD_MAX_LEN,
@@ -189,6 +194,20 @@ impl DbcFile {
         &self.db
     }
 
+    /// The `SG_` lines that did not parse, with their message's name, in file order. A message
+    /// with one is refused when the config names it; the caller warns once about the others.
+    pub fn skipped_signals(&self) -> impl Iterator<Item = (&str, &SkippedSignal)> {
+        self.db
+            .messages
+            .iter()
+            .flat_map(|m| m.skipped.iter().map(move |s| (m.name.as_str(), s)))
+    }
+
+    /// The file this was read from (as given).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     fn message_err(&self, m: &MessageDef, why: String) -> DbcLoadError {
         DbcLoadError::Message {
             path: self.path.clone(),
@@ -235,7 +254,17 @@ impl DbcFile {
                 path: self.path.clone(),
                 message: name.to_owned(),
             }),
-            [m] => Ok(m),
+            [m] => match m.skipped.first() {
+                None => Ok(m),
+                Some(bad) => Err(self.message_err(
+                    m,
+                    format!(
+                        "line {} `{}` could not be read ({}); springride cannot decode this \
+                         message faithfully: fix the line",
+                        bad.line, bad.text, bad.error.message
+                    ),
+                )),
+            },
             [m, other, ..] => Err(self.message_err(
                 m,
                 format!(

@@ -144,6 +144,21 @@ pub struct MessageDef {
     pub transmitter: String,
     pub signals: Vec<SignalDef>,
     pub line: usize,
+    /// `SG_` lines of this message that did not parse, left out of `signals` (cantools
+    /// loads such a file too); the message cannot be decoded faithfully (see [`SkippedSignal`]).
+    pub skipped: Vec<SkippedSignal>,
+}
+
+/// An `SG_` line that did not parse: skipped up to the next `SG_` or statement keyword, so
+/// that one malformed line (opendbc's `vw_pq.dbc`: `SG_ MO2_Mp_Code m : …`, an `m` without
+/// a number) does not refuse the other messages of the file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkippedSignal {
+    /// 1-based line of the `SG_`.
+    pub line: usize,
+    /// The line's text, trimmed.
+    pub text: String,
+    pub error: SyntaxError,
 }
 
 /// `SIG_VALTYPE_ <id> <signal> : <type>;` (0 integer, 1 float32, 2 float64).
@@ -221,6 +236,7 @@ impl DbcDatabase {
             pos: 0,
             db: DbcDatabase::default(),
             text,
+            encoding,
         };
         p.file()
             .map_err(|(off, msg)| locate(text, off, encoding, msg))?;
@@ -447,6 +463,7 @@ struct Parser<'a> {
     pos: usize,
     db: DbcDatabase,
     text: &'a str,
+    encoding: DbcEncoding,
 }
 
 impl Parser<'_> {
@@ -650,10 +667,32 @@ impl Parser<'_> {
         let size = self.uint("message size")?;
         let transmitter = self.expect(Kind::Word, "transmitter node")?.text;
         let mut signals = Vec::new();
+        let mut skipped = Vec::new();
         while self.is_word("SG_") {
             let off = self.here();
             self.pos += 1;
-            signals.push(self.signal(off)?);
+            match self.signal(off) {
+                Ok(s) => signals.push(s),
+                Err((at, why)) => {
+                    // Resynchronise at the next `SG_` or statement keyword (a receiver list
+                    // holds no keyword; a missing `;` elsewhere is still an error).
+                    while self
+                        .peek()
+                        .is_some_and(|t| !(t.kind == Kind::Word && is_keyword(&t.text)))
+                    {
+                        self.pos += 1;
+                    }
+                    let line_start = self.text[..off].rfind('\n').map_or(0, |i| i + 1);
+                    let line_end = self.text[off..]
+                        .find('\n')
+                        .map_or(self.text.len(), |i| off + i);
+                    skipped.push(SkippedSignal {
+                        line: self.line_of(off),
+                        text: self.text[line_start..line_end].trim().to_owned(),
+                        error: locate(self.text, at, self.encoding, why),
+                    });
+                }
+            }
         }
         self.db.messages.push(MessageDef {
             raw_id,
@@ -662,6 +701,7 @@ impl Parser<'_> {
             transmitter,
             signals,
             line: self.line_of(start),
+            skipped,
         });
         Ok(())
     }
@@ -968,9 +1008,18 @@ mod tests {
 
     #[test]
     fn errors_name_line_and_offset() {
-        let e = parse("BO_ 1 M: 8 A\n SG_ X : 0|8@2+ (1,0) [0|0] \"\" A\n").unwrap_err();
-        assert_eq!((e.line, e.column), (2, 14));
-        assert!(e.message.contains("byte order"), "{e}");
+        // A malformed `SG_` line is skipped, kept with its message, line and error.
+        let db = parse("BO_ 1 M: 8 A\n SG_ X : 0|8@2+ (1,0) [0|0] \"\" A\n SG_ Y : 8|8@1+ (1,0) [0|0] \"\" A\nBO_ 2 N: 8 A\n").unwrap();
+        let m = &db.messages[0];
+        assert_eq!(
+            m.signals.iter().map(|s| &s.name[..]).collect::<Vec<_>>(),
+            ["Y"]
+        );
+        let bad = &m.skipped[0];
+        assert_eq!((bad.line, bad.error.line, bad.error.column), (2, 2, 14));
+        assert_eq!(bad.text, "SG_ X : 0|8@2+ (1,0) [0|0] \"\" A");
+        assert!(bad.error.message.contains("byte order"), "{}", bad.error);
+        assert_eq!(db.messages[1].name, "N");
         // A comment without `;` must not swallow the next message.
         let e = parse("CM_ BO_ 1 \"x\"\nVAL_ 1 X 0 \"a\" ;\nBO_ 2 N: 8 A\n").unwrap_err();
         assert_eq!(e.line, 1);

@@ -387,6 +387,19 @@ impl CanConfig {
                 })?;
                 let dbc = DbcFile::open(path, self.dbc_encoding)?;
                 let s = dbc.signal(message, name, self.mps2_per_unit)?;
+                // Once per load: the configured message has none (it would be refused).
+                for (other, bad) in dbc.skipped_signals() {
+                    tracing::warn!(
+                        dbc_file = %path.display(),
+                        line = bad.line,
+                        message = other,
+                        "DBC line {} of message `{other}` skipped (not the configured message, \
+                         whose signals decode): {}: `{}`",
+                        bad.line,
+                        bad.error.message,
+                        bad.text
+                    );
+                }
                 if s.size as usize > max_bytes {
                     return Err(FieldError::new(
                         field("fd"),
