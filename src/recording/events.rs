@@ -48,6 +48,25 @@ pub(super) enum Kind {
     /// not events, not counted as skipped.
     Derived,
     Unknown,
+    /// Every channel of a tapping reader: its messages go to the [`MessageTap`].
+    Tapped,
+}
+
+/// Takes every message record of a tapping reader ([`EventStream::with_tap`]) in place of
+/// decoding it into an event (`inspect` counts messages this way, in the same single pass
+/// that finds the damage).
+pub(super) trait MessageTap: Send {
+    /// A message on channel `channel_id` (defined in `channels`), its payload `data`.
+    fn message(
+        &mut self,
+        channels: &ChannelAccumulator<'static>,
+        channel_id: u16,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    );
+    /// The tap back as its own type (see [`EventStream::take_tap`]).
+    fn into_any(self: Box<Self>) -> Box<dyn std::any::Any>;
 }
 
 impl Kind {
@@ -114,6 +133,8 @@ pub(super) struct EventStream {
     last_good_end_ns: u64,
     /// Top-level metadata records read so far, in file order.
     metadata: Vec<Metadata>,
+    /// Where messages go instead of being decoded, if set.
+    tap: Option<Box<dyn MessageTap>>,
 }
 
 /// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
@@ -144,7 +165,7 @@ pub(super) fn decode_event(
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
-        Kind::Derived | Kind::Unknown | Kind::Undefined => None,
+        Kind::Derived | Kind::Unknown | Kind::Undefined | Kind::Tapped => None,
     }
 }
 
@@ -304,6 +325,7 @@ impl EventStream {
     fn record(
         channels: &mut ChannelAccumulator<'static>,
         kinds: &mut Vec<Kind>,
+        tap: Option<&mut (dyn MessageTap + 'static)>,
         op: u8,
         body: &[u8],
     ) -> McapResult<Step> {
@@ -320,6 +342,10 @@ impl EventStream {
                     return Err(McapError::UnknownChannel(seq, id));
                 }
                 let publish_time = u64::from_le_bytes(h[14..22].try_into().expect("8 bytes"));
+                if let (Kind::Tapped, Some(tap)) = (kind, tap) {
+                    tap.message(channels, id, log_time, publish_time, data);
+                    return Ok(Step::Nothing);
+                }
                 Ok(match decode_event(kind, log_time, publish_time, data) {
                     Some(ev) => Step::Event(ev),
                     None if kind == Kind::Derived => Step::Nothing,
@@ -334,7 +360,11 @@ impl EventStream {
             }
             op::CHANNEL => {
                 if let Record::Channel(c) = mcap::parse_record(op, body)? {
-                    let (id, kind) = (c.id as usize, Kind::of_topic(&c.topic));
+                    let kind = match tap {
+                        Some(_) => Kind::Tapped,
+                        None => Kind::of_topic(&c.topic),
+                    };
+                    let id = c.id as usize;
                     channels.add_channel(c)?;
                     if kinds.len() <= id {
                         kinds.resize(id + 1, Kind::Undefined);
@@ -472,7 +502,13 @@ impl EventStream {
                 }
                 let body = &rest[..len as usize];
                 self.pos += 9 + len as usize;
-                match Self::record(&mut self.channels, &mut self.kinds, op, body) {
+                match Self::record(
+                    &mut self.channels,
+                    &mut self.kinds,
+                    self.tap.as_deref_mut(),
+                    op,
+                    body,
+                ) {
                     Ok(Step::Event(ev)) => return Some(Ok(ev)),
                     Ok(Step::Skipped(ch)) => self.skip(ch),
                     Ok(Step::Nothing) => {}
@@ -579,7 +615,13 @@ impl EventStream {
                     }
                     Ok(Step::Nothing)
                 }
-                _ => Self::record(&mut self.channels, &mut self.kinds, opcode, body),
+                _ => Self::record(
+                    &mut self.channels,
+                    &mut self.kinds,
+                    self.tap.as_deref_mut(),
+                    opcode,
+                    body,
+                ),
             };
             match step {
                 Ok(Step::Event(ev)) => return Some(Ok(ev)),
@@ -617,6 +659,19 @@ impl EventStream {
             last_good_end_ns: 0,
             record_len: 0,
             metadata: Vec::new(),
+            tap: None,
         }
+    }
+
+    /// Hand every message to `tap` instead of decoding it (set before reading: events are
+    /// then only the damage diagnostics).
+    pub(super) fn with_tap(mut self, tap: Box<dyn MessageTap>) -> Self {
+        self.tap = Some(tap);
+        self
+    }
+
+    /// The tap given to [`Self::with_tap`], taken back (no more messages reach it).
+    pub(super) fn take_tap(&mut self) -> Option<Box<dyn MessageTap>> {
+        self.tap.take()
     }
 }

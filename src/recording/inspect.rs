@@ -6,13 +6,18 @@ use std::path::{Path, PathBuf};
 use prost::Message as _;
 use serde::Serialize;
 
-use super::damage::{open_messages_skipping, scan_damage, ReadDamage};
+use mcap::read::ChannelAccumulator;
+
+use super::damage::ReadDamage;
 use super::error::RecordError;
-use super::framing::{scan_records, truncation_error};
+use super::events::MessageTap;
+use super::framing::scan_records;
 use super::live_file::TrailerKind;
-use super::schema::{AccelSamplePb, DiagnosticPb};
+use super::reader::read_events;
+use super::sample_decoder::{decode_sample_in, decode_sample_prost_in};
+use super::schema::DiagnosticPb;
 use super::schema::{METADATA_NAME, TOPIC_ACCEL, TOPIC_DIAGNOSTICS};
-use crate::event::GapDetector;
+use crate::event::{DiagnosticKind, GapDetector, Sample};
 
 /// One channel of a file.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -83,11 +88,186 @@ fn hist_median(h: &BTreeMap<i64, u64>) -> Option<i64> {
     None
 }
 
-/// Read the whole file once (bounded memory: the dt histogram holds distinct µs intervals).
+/// What a channel's messages are to `inspect`.
+#[derive(Clone, Copy, PartialEq)]
+enum Role {
+    Accel,
+    Diagnostic,
+    Other,
+}
+
+/// The per-message part of a [`FileReport`], filled by the event reader's tap (one pass
+/// over the file, the same that finds the damage).
+struct Tally {
+    /// Channel id -> its report and role, from its first message.
+    channels: Vec<Option<(ChannelReport, Role)>>,
+    messages: u64,
+    start_log_time_ns: Option<u64>,
+    end_log_time_ns: Option<u64>,
+    sample_count: u64,
+    gaps: GapDetector,
+    seq_gaps: u64,
+    seq_missing: u64,
+    /// Distinct µs intervals between samples -> count; the current run of equal intervals
+    /// (`run_dt_us`, `run_len`) is added when it ends (one map update per run, not per sample).
+    dt_hist_us: BTreeMap<i64, u64>,
+    run_dt_us: i64,
+    run_len: u64,
+    last_t_ns: Option<i128>,
+    gap_diagnostics: u64,
+    gap_diagnostic_missing: u64,
+    diagnostics: BTreeMap<String, u64>,
+}
+
+impl Tally {
+    fn new() -> Tally {
+        Tally {
+            channels: Vec::new(),
+            messages: 0,
+            start_log_time_ns: None,
+            end_log_time_ns: None,
+            sample_count: 0,
+            gaps: GapDetector::new(),
+            seq_gaps: 0,
+            seq_missing: 0,
+            dt_hist_us: BTreeMap::new(),
+            run_dt_us: 0,
+            run_len: 0,
+            last_t_ns: None,
+            gap_diagnostics: 0,
+            gap_diagnostic_missing: 0,
+            diagnostics: BTreeMap::new(),
+        }
+    }
+
+    /// The first message on channel `id`: its report, from the channel record.
+    #[cold]
+    fn first_on(&mut self, channels: &ChannelAccumulator<'static>, id: u16) {
+        let Some(c) = channels.get(id) else { return };
+        let report = ChannelReport {
+            topic: c.topic.clone(),
+            schema: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            schema_encoding: c
+                .schema
+                .as_ref()
+                .map(|s| s.encoding.clone())
+                .unwrap_or_default(),
+            message_encoding: c.message_encoding.clone(),
+            message_count: 0,
+        };
+        let role = match c.topic.as_str() {
+            TOPIC_ACCEL => Role::Accel,
+            TOPIC_DIAGNOSTICS => Role::Diagnostic,
+            _ => Role::Other,
+        };
+        let i = id as usize;
+        if self.channels.len() <= i {
+            self.channels.resize(i + 1, None);
+        }
+        self.channels[i] = Some((report, role));
+    }
+
+    #[inline]
+    fn sample(&mut self, s: &Sample) {
+        self.sample_count += 1;
+        if let Some(DiagnosticKind::Gap { missing, .. }) = self.gaps.check(s.seq) {
+            self.seq_gaps += 1;
+            self.seq_missing += missing;
+        }
+        // Lean samples carry their DAQ time as the publish time (filled in by the decoder).
+        let t_ns: i128 = match s.daq_time_us {
+            Some(us) => us as i128 * 1000,
+            None => s.mono_time_ns as i128,
+        };
+        if let Some(prev) = self.last_t_ns {
+            let dt_us = ((t_ns - prev) as f64 / 1000.0).round() as i64;
+            if dt_us > 0 {
+                if dt_us != self.run_dt_us {
+                    self.end_run();
+                    self.run_dt_us = dt_us;
+                }
+                self.run_len += 1;
+            }
+        }
+        self.last_t_ns = Some(t_ns);
+    }
+
+    fn end_run(&mut self) {
+        if self.run_len > 0 {
+            *self.dt_hist_us.entry(self.run_dt_us).or_insert(0) += self.run_len;
+            self.run_len = 0;
+        }
+    }
+
+    #[cold]
+    fn diagnostic(&mut self, data: &[u8]) {
+        let Ok(d) = DiagnosticPb::decode(data) else {
+            return;
+        };
+        if d.kind == "gap" {
+            self.gap_diagnostics += 1;
+            self.gap_diagnostic_missing += d.missing.unwrap_or(0);
+        }
+        *self.diagnostics.entry(d.kind).or_insert(0) += 1;
+    }
+}
+
+impl MessageTap for Tally {
+    #[inline]
+    fn message(
+        &mut self,
+        channels: &ChannelAccumulator<'static>,
+        id: u16,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) {
+        self.messages += 1;
+        self.start_log_time_ns = Some(self.start_log_time_ns.map_or(log_time, |t| t.min(log_time)));
+        self.end_log_time_ns = Some(self.end_log_time_ns.map_or(log_time, |t| t.max(log_time)));
+        if !matches!(self.channels.get(id as usize), Some(Some(_))) {
+            self.first_on(channels, id);
+        }
+        let Some(Some((ch, role))) = self.channels.get_mut(id as usize) else {
+            return;
+        };
+        ch.message_count += 1;
+        match *role {
+            Role::Accel => {
+                if let Some(s) = decode_sample_in(data, log_time, publish_time)
+                    .or_else(|| decode_sample_prost_in(data, log_time, publish_time))
+                {
+                    self.sample(&s);
+                }
+            }
+            Role::Diagnostic => self.diagnostic(data),
+            Role::Other => {}
+        }
+    }
+
+    fn into_any(self: Box<Self>) -> Box<dyn std::any::Any> {
+        self
+    }
+}
+
+/// Read the whole file once (bounded memory: the dt histogram holds distinct µs intervals):
+/// the event reader finds the damage and hands every message to a [`Tally`]; the record
+/// walker ([`scan_records`], no decompression) gives the footer and the metadata.
 pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
     let scan = scan_records(path)?;
-    let damage = scan_damage(path)?;
-    let mut reader = open_messages_skipping(path, &damage)?;
+    let mut reader = read_events(path)?.with_tap(Box::new(Tally::new()));
+    // Events are only the damage diagnostics: the reader logs the damage, kept below.
+    for item in reader.by_ref() {
+        item?;
+    }
+    let damage = reader.damage().to_vec();
+    let mut t = *reader
+        .take_tap()
+        .expect("the tap set above")
+        .into_any()
+        .downcast::<Tally>()
+        .expect("a Tally");
+    t.end_run();
     let closed = scan.complete
         && scan
             .footer
@@ -111,132 +291,40 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
             _ => None,
         })
         .unwrap_or(scan.valid_end);
-    let mut channels: BTreeMap<u16, ChannelReport> = BTreeMap::new();
-    let mut rep = FileReport {
+    let duration_s = match (t.start_log_time_ns, t.end_log_time_ns) {
+        (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+        _ => 0.0,
+    };
+    let median = hist_median(&t.dt_hist_us);
+    Ok(FileReport {
         path: path.to_path_buf(),
         file_len: scan.file_len,
         complete: scan.complete,
         closed,
         status: status.to_string(),
-        damage: damage.clone(),
+        damage,
         valid_end,
         read_error: None,
-        channels: Vec::new(),
-        messages: 0,
-        start_log_time_ns: None,
-        end_log_time_ns: None,
-        duration_s: 0.0,
-        sample_count: 0,
-        median_dt_s: None,
-        sample_rate_hz: None,
-        seq_gaps: 0,
-        seq_missing: 0,
-        gap_diagnostics: 0,
-        gap_diagnostic_missing: 0,
-        diagnostics: BTreeMap::new(),
+        channels: t.channels.into_iter().flatten().map(|(c, _)| c).collect(),
+        messages: t.messages,
+        start_log_time_ns: t.start_log_time_ns,
+        end_log_time_ns: t.end_log_time_ns,
+        duration_s,
+        sample_count: t.sample_count,
+        median_dt_s: median.map(|m| m as f64 * 1e-6),
+        sample_rate_hz: median.map(|m| 1e6 / m as f64),
+        seq_gaps: t.seq_gaps,
+        seq_missing: t.seq_missing,
+        gap_diagnostics: t.gap_diagnostics,
+        gap_diagnostic_missing: t.gap_diagnostic_missing,
+        diagnostics: t.diagnostics,
         metadata: scan
             .metadata
             .iter()
             .find(|m| m.name == METADATA_NAME)
             .map(|m| m.metadata.clone())
             .unwrap_or_default(),
-    };
-    let mut gaps = GapDetector::new();
-    let mut dt_hist_us: BTreeMap<i64, u64> = BTreeMap::new();
-    let mut last_t_ns: Option<i128> = None;
-    for item in reader.by_ref() {
-        let msg = match item {
-            Ok(m) => m,
-            Err(e) => {
-                let err = truncation_error(path, e.to_string());
-                rep.read_error = Some(err.to_string());
-                if let RecordError::Truncated { valid_end, .. } = err {
-                    rep.valid_end = valid_end;
-                }
-                break;
-            }
-        };
-        rep.messages += 1;
-        rep.start_log_time_ns = Some(
-            rep.start_log_time_ns
-                .map_or(msg.log_time, |t| t.min(msg.log_time)),
-        );
-        rep.end_log_time_ns = Some(
-            rep.end_log_time_ns
-                .map_or(msg.log_time, |t| t.max(msg.log_time)),
-        );
-        let ch = channels
-            .entry(msg.channel.id)
-            .or_insert_with(|| ChannelReport {
-                topic: msg.channel.topic.clone(),
-                schema: msg
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
-                schema_encoding: msg
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.encoding.clone())
-                    .unwrap_or_default(),
-                message_encoding: msg.channel.message_encoding.clone(),
-                message_count: 0,
-            });
-        ch.message_count += 1;
-        match msg.channel.topic.as_str() {
-            TOPIC_ACCEL => {
-                let Ok(s) = AccelSamplePb::decode(&*msg.data) else {
-                    continue;
-                };
-                rep.sample_count += 1;
-                if let Some(crate::event::DiagnosticKind::Gap { missing, .. }) = gaps.check(s.seq) {
-                    rep.seq_gaps += 1;
-                    rep.seq_missing += missing;
-                }
-                // Lean samples carry their DAQ time as the publish time.
-                let daq_us = match s.daq_time_us {
-                    Some(us) => Some(us),
-                    None if s.daq_time_in_publish_time == Some(true) => {
-                        Some(msg.publish_time / 1000)
-                    }
-                    None => None,
-                };
-                let t_ns: i128 = match daq_us {
-                    Some(us) => us as i128 * 1000,
-                    None => s.mono_time_ns as i128,
-                };
-                if let Some(prev) = last_t_ns {
-                    let dt_us = ((t_ns - prev) as f64 / 1000.0).round() as i64;
-                    if dt_us > 0 {
-                        *dt_hist_us.entry(dt_us).or_insert(0) += 1;
-                    }
-                }
-                last_t_ns = Some(t_ns);
-            }
-            TOPIC_DIAGNOSTICS => {
-                let Ok(d) = DiagnosticPb::decode(&*msg.data) else {
-                    continue;
-                };
-                if d.kind == "gap" {
-                    rep.gap_diagnostics += 1;
-                    rep.gap_diagnostic_missing += d.missing.unwrap_or(0);
-                }
-                *rep.diagnostics.entry(d.kind).or_insert(0) += 1;
-            }
-            _ => {}
-        }
-    }
-    rep.channels = channels.into_values().collect();
-    if let (Some(a), Some(b)) = (rep.start_log_time_ns, rep.end_log_time_ns) {
-        rep.duration_s = (b - a) as f64 * 1e-9;
-    }
-    if let Some(m) = hist_median(&dt_hist_us) {
-        rep.median_dt_s = Some(m as f64 * 1e-6);
-        rep.sample_rate_hz = Some(1e6 / m as f64);
-    }
-    Ok(rep)
+    })
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use mcap::records::Metadata;
 
 use super::damage::ReadDamage;
 use super::error::RecordError;
-use super::events::{EventStream, RecordedEvent};
+use super::events::{EventStream, MessageTap, RecordedEvent};
 use super::input::{check_magic, open_past_magic, Input, SeekFrom0};
 use crate::event::SourceEvent;
 
@@ -49,6 +49,19 @@ impl EventReader {
             stream: self.stream.strict(strict),
             ..self
         }
+    }
+
+    /// Hand every message to `tap` instead of decoding it (see `events::MessageTap`).
+    pub(super) fn with_tap(self, tap: Box<dyn MessageTap>) -> Self {
+        EventReader {
+            stream: self.stream.with_tap(tap),
+            ..self
+        }
+    }
+
+    /// The tap given to [`Self::with_tap`], taken back.
+    pub(super) fn take_tap(&mut self) -> Option<Box<dyn MessageTap>> {
+        self.stream.take_tap()
     }
 
     /// Top-level metadata records read so far (all of them once the reader is at the end).
