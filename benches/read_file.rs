@@ -1,4 +1,5 @@
-//! Pure read of a one-hour 1 kHz recording (3.6 M samples): all events, summing az.
+//! Pure read of a one-hour 1 kHz recording (3.6 M samples): all events, summing az; and
+//! `inspect` of the same file (`inspect_file`: counts, rate, gaps, damage), side by side.
 //!
 //! Generates the file in a temp dir (sines + noise), or reads `SPRINGRIDE_READ_FILE` if set
 //! (e.g. a `springride synth --road rural --seconds 3600` file). Prints the best of 5 runs.
@@ -12,7 +13,9 @@ use std::time::Instant;
 
 use springride::event::SourceEvent;
 use springride::recording::live_file::{lz4_frame, Lz4Checksums};
-use springride::recording::{read_events, write_samples_with, ChunkCompression, RecordedEvent};
+use springride::recording::{
+    inspect_file, read_events, write_samples_with, ChunkCompression, RecordedEvent,
+};
 use springride::Sample;
 
 const N: u64 = 3_600_000;
@@ -201,15 +204,32 @@ fn main() {
     }
     // Interleaved runs, so a busy machine disturbs every file alike.
     let mut best = vec![(f64::INFINITY, f64::INFINITY, 0u64); paths.len()];
+    let mut inspect_best = vec![(f64::INFINITY, f64::INFINITY, 0u64); paths.len()];
     for _ in 0..5 {
-        for (path, b) in paths.iter().zip(best.iter_mut()) {
+        for ((path, b), ib) in paths
+            .iter()
+            .zip(best.iter_mut())
+            .zip(inspect_best.iter_mut())
+        {
             let (t, c) = (Instant::now(), thread_cpu_s());
             let (k, acc) = read_all(path);
             b.1 = b.1.min(thread_cpu_s() - c);
             b.0 = b.0.min(t.elapsed().as_secs_f64());
             b.2 = k;
             black_box(acc);
+            let (t, c) = (Instant::now(), thread_cpu_s());
+            let r = inspect_file(path).unwrap();
+            ib.1 = ib.1.min(thread_cpu_s() - c);
+            ib.0 = ib.0.min(t.elapsed().as_secs_f64());
+            ib.2 = r.sample_count;
         }
+    }
+    for (path, &(wall, cpu, n)) in paths.iter().zip(&inspect_best) {
+        println!(
+            "read_file: inspect {}: {n} samples, best of 5: {wall:.3} s wall, {cpu:.3} s CPU ({:.1} ns/sample)",
+            path.file_name().unwrap().to_string_lossy(),
+            cpu * 1e9 / n.max(1) as f64,
+        );
     }
     for (path, &(wall, cpu, n)) in paths.iter().zip(&best) {
         let len = std::fs::metadata(path).unwrap().len();

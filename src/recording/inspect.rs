@@ -71,6 +71,26 @@ pub struct FileReport {
     pub metadata: BTreeMap<String, String>,
 }
 
+/// `(dt_ns / 1000.0).round() as i64` (half away from zero), in integers where that is the
+/// same: below 2^40 ns the quotient's rounding error is far from a half (libm's `round` is a
+/// call, per sample).
+#[inline]
+fn round_ns_to_us(dt_ns: i128) -> i64 {
+    const EXACT: i128 = 1 << 40;
+    if dt_ns.abs() < EXACT {
+        let (q, r) = ((dt_ns / 1000) as i64, (dt_ns % 1000) as i64);
+        if r >= 500 {
+            q + 1
+        } else if r <= -500 {
+            q - 1
+        } else {
+            q
+        }
+    } else {
+        (dt_ns as f64 / 1000.0).round() as i64
+    }
+}
+
 /// Median of a histogram `value -> count`.
 fn hist_median(h: &BTreeMap<i64, u64>) -> Option<i64> {
     let n: u64 = h.values().sum();
@@ -146,7 +166,11 @@ impl Tally {
         let Some(c) = channels.get(id) else { return };
         let report = ChannelReport {
             topic: c.topic.clone(),
-            schema: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            schema: c
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
             schema_encoding: c
                 .schema
                 .as_ref()
@@ -180,7 +204,7 @@ impl Tally {
             None => s.mono_time_ns as i128,
         };
         if let Some(prev) = self.last_t_ns {
-            let dt_us = ((t_ns - prev) as f64 / 1000.0).round() as i64;
+            let dt_us = round_ns_to_us(t_ns - prev);
             if dt_us > 0 {
                 if dt_us != self.run_dt_us {
                     self.end_run();
@@ -330,6 +354,24 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn integer_rounding_matches_the_float_rounding() {
+        let float = |d: i128| (d as f64 / 1000.0).round() as i64;
+        let mut x = 1u64;
+        let mut cases: Vec<i128> = vec![0, 499, 500, 501, -499, -500, -501, 999_500, 1_000_000];
+        cases.extend([(1 << 40) - 1, (1 << 40) - 500, -(1 << 40) + 500, 1 << 41]);
+        for _ in 0..100_000 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let d = (x >> 24) as i128 - (1 << 39);
+            cases.extend([d, d / 1000 * 1000 + 500, d / 1000 * 1000 - 500]);
+        }
+        for d in cases {
+            assert_eq!(round_ns_to_us(d), float(d), "{d}");
+        }
+    }
 
     #[test]
     fn histogram_median_matches_sorted_median() {

@@ -750,3 +750,99 @@ fn early_events_carry_the_first_samples_data_time_and_foxglove_channels_are_writ
         .unwrap()
         .contains("m/s²"));
 }
+
+/// Counts, per channel and in total, and the log-time range straight from the `mcap` crate's
+/// reader (every message of the file, decoded by nothing of springride's).
+fn brute_force_counts(path: &Path) -> (BTreeMap<String, u64>, u64, u64, u64, u64) {
+    let bytes = std::fs::read(path).unwrap();
+    let (mut per_topic, mut total, mut samples) = (BTreeMap::new(), 0u64, 0u64);
+    let (mut lo, mut hi) = (u64::MAX, 0u64);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        *per_topic.entry(m.channel.topic.clone()).or_insert(0u64) += 1;
+        total += 1;
+        samples += u64::from(m.channel.topic == "/accel/raw");
+        lo = lo.min(m.log_time);
+        hi = hi.max(m.log_time);
+    }
+    (per_topic, total, samples, lo, hi)
+}
+
+/// `inspect`'s counts (one pass through the event reader's tap) equal the `mcap` crate's, on
+/// both sample layouts (full and the daemon's lean one) and on a recording with diagnostics,
+/// markers and the Foxglove channels.
+#[test]
+fn inspect_counts_equal_the_mcap_crates_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for layout in ["full", "live"] {
+        let p = dir.path().join(format!("{layout}.mcap"));
+        let out = crate::common::springride()
+            .args(["synth", "--seconds", "7", "--seed", "4", "--layout", layout])
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        files.push(p);
+    }
+    let mut rec = Recorder::create(
+        &RecorderConfig {
+            chunk_size_bytes: 4096,
+            ..cfg(dir.path())
+        },
+        &meta(),
+    )
+    .unwrap();
+    for i in (0..3000).filter(|i| !(700..705).contains(i)) {
+        if i % 1000 == 0 {
+            rec.write_event(&SourceEvent::Marker(Marker {
+                time_s: i as f64 * 1e-3,
+                label: format!("m{i}"),
+            }))
+            .unwrap();
+        }
+        if i == 705 {
+            rec.write_event(&SourceEvent::Diagnostic(Diagnostic {
+                mono_time_ns: 1,
+                kind: DiagnosticKind::Gap {
+                    after_seq: 699,
+                    missing: 5,
+                },
+                detail: "test".into(),
+            }))
+            .unwrap();
+        }
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+    }
+    files.extend(rec.finish().unwrap());
+    for f in &files {
+        let r = inspect_file(f).unwrap();
+        let (per_topic, total, samples, lo, hi) = brute_force_counts(f);
+        let ours: BTreeMap<String, u64> = r
+            .channels
+            .iter()
+            .map(|c| (c.topic.clone(), c.message_count))
+            .collect();
+        assert_eq!(ours, per_topic, "{}", f.display());
+        assert_eq!(
+            (r.messages, r.sample_count),
+            (total, samples),
+            "{}",
+            f.display()
+        );
+        assert_eq!(
+            (r.start_log_time_ns, r.end_log_time_ns),
+            (Some(lo), Some(hi)),
+            "{}",
+            f.display()
+        );
+        assert_eq!(r.status, "complete");
+    }
+    let last = inspect_file(files.last().unwrap()).unwrap();
+    assert_eq!((last.seq_gaps, last.seq_missing), (1, 5));
+    assert_eq!(last.diagnostics.get("gap"), Some(&1));
+}
