@@ -275,7 +275,7 @@ impl MessageTap for Tally {
 }
 
 /// Read the whole file once (bounded memory: the dt histogram holds distinct µs intervals):
-/// the event reader finds the damage and hands every message to a [`Tally`]; the record
+/// the event reader finds the damage and hands every message to a tally; the record
 /// walker ([`scan_records`], no decompression) gives the footer and the metadata.
 pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
     let scan = scan_records(path)?;
