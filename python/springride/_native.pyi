@@ -35,4 +35,4 @@ def inspect(path: Union[str, os.PathLike[str]]) -> str:
 
 def override_keys() -> list[tuple[str, str, bool]]:
     """The keyword overrides in the CLI's order: ``(key, flag as the CLI's errors name it,
-    is a switch)``, e.g. ``("segment", "--segment <whole|markers|SECONDS>", False)``."""
+    is a switch)``, e.g. ``("segment", "--segment <whole|markers|route|SECONDS|METRESm>", False)``."""
