@@ -747,8 +747,12 @@ impl Evaluator {
         if open.bad_rows > 0 {
             quality.push("bad_rows".to_string());
         }
-        let evaluated = duration_s >= self.cfg.min_segment_s;
-        if !evaluated {
+        // A segment whose every sample was skipped (beyond the sensor range, or not finite)
+        // has nothing to evaluate: flagged, no variants (not a_w 0, "not uncomfortable").
+        let usable = open.samples - open.non_finite - open.out_of_range;
+        let long_enough = duration_s >= self.cfg.min_segment_s;
+        let evaluated = long_enough && usable > 0;
+        if !long_enough {
             quality.push("too_short".to_string());
         }
         let input = InputStats {

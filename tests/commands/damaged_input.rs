@@ -627,3 +627,24 @@ fn damage_after_the_last_segment_reaches_the_drive_summary() {
     check(&parallel);
     assert_eq!(parallel, summary);
 }
+
+/// A segment whose every sample is beyond `max_abs_accel_mps2` has nothing to evaluate:
+/// `evaluated: false`, no variants, flagged (not a_w 0 and "not uncomfortable").
+#[test]
+fn a_segment_of_only_out_of_range_samples_is_not_evaluated() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = write_csv(&dir.path().join("railed.csv"), 8_000, 1e-3, |i| {
+        Some(format!("{},600", i as f64 * 1e-3))
+    });
+    let s = whole(&f, &[]);
+    assert_eq!(s["out_of_range_samples"], 8_000);
+    assert_eq!(s["evaluated"], false, "{s}");
+    assert_eq!(s["variants"].as_array().unwrap().len(), 0, "{s}");
+    let quality: Vec<&str> = s["quality"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| q.as_str().unwrap())
+        .collect();
+    assert_eq!(quality, ["out_of_range_samples"]);
+}
