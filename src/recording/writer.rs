@@ -32,6 +32,12 @@
 //! `kill -9` every message up to the last flush is readable with [`read_events`]; after a
 //! power loss, every message up to the last sync.
 //!
+//! File names ([`file_name`]): `<vehicle>_<UTC stamp>_<index>.mcap`, the stamp the data time
+//! (`log_time`) of the file's first message, the index counting the recording's files, so the
+//! names sort in data order. A file is created (and made durable) before data arrives, under
+//! the time at hand, and renamed at its first message (see
+//! `Recorder::name_from_first_log_time`).
+//!
 //! Time: every timer (flush, sync, free-space check, back-off after a write error, how long
 //! early events are held) reads the recorder's [`crate::clock::Clock`] (`mono_ns`), never
 //! `Instant::now()`; rotation by duration uses the messages' log time. Driven by a
@@ -307,6 +313,9 @@ struct OpenFile {
     path: PathBuf,
     ch: Channels,
     start_log_time: Option<u64>,
+    /// The index in the recorder's own file name ([`file_name`]), which is renamed to the
+    /// data time of its first message; `None` for a file the caller named (`synth`).
+    index: Option<u32>,
     sequence: u32,
     dirty: bool,
     since_size_check: u32,
@@ -357,6 +366,32 @@ fn elapsed(now: u64, since: u64) -> Duration {
     Duration::from_nanos(now.saturating_sub(since))
 }
 
+/// `rename(from, to)` that fails with `AlreadyExists` instead of replacing `to`
+/// (`renameat2(RENAME_NOREPLACE)`, Linux ≥ 3.15 on ext4, xfs, btrfs, tmpfs).
+fn rename_no_replace(from: &Path, to: &Path) -> io::Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        std::ffi::CString::new(p.as_os_str().as_bytes())
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))
+    };
+    let (from, to) = (c(from)?, c(to)?);
+    // SAFETY: two valid NUL-terminated paths, relative to the working directory.
+    let rc = unsafe {
+        libc::renameat2(
+            libc::AT_FDCWD,
+            from.as_ptr(),
+            libc::AT_FDCWD,
+            to.as_ptr(),
+            libc::RENAME_NOREPLACE,
+        )
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
 /// `<vehicle>_<YYYYMMDDTHHMMSSZ>_<nnn>.mcap` for a start time in ns since the UNIX epoch.
 pub fn file_name(vehicle: &str, start_ns: u64, index: u32) -> String {
     let secs = (start_ns / 1_000_000_000) as i64;
@@ -367,7 +402,8 @@ pub fn file_name(vehicle: &str, start_ns: u64, index: u32) -> String {
 }
 
 impl Recorder {
-    /// Validate the config, check free space and open the first file (named from the wall clock).
+    /// Validate the config, check free space and open the first file (named from the wall
+    /// clock until its first message renames it to that message's data time).
     pub fn create(
         cfg: &RecorderConfig,
         metadata: &BTreeMap<String, String>,
@@ -479,7 +515,8 @@ impl Recorder {
             }
         };
         match self.init_file(path.clone(), file) {
-            Ok(f) => {
+            Ok(mut f) => {
+                f.index = Some(self.next_index);
                 self.next_index += 1;
                 Ok(f)
             }
@@ -553,6 +590,7 @@ impl Recorder {
             path,
             ch,
             start_log_time: None,
+            index: None,
             sequence: 0,
             dirty: false,
             since_size_check: 0,
@@ -837,6 +875,13 @@ impl Recorder {
         if self.retry_at.is_some() {
             return false;
         }
+        if self
+            .file
+            .as_ref()
+            .is_some_and(|f| f.start_log_time.is_none() && f.index.is_some())
+        {
+            self.name_from_first_log_time(log_time);
+        }
         let Some(f) = self.file.as_mut() else {
             return false;
         };
@@ -859,6 +904,45 @@ impl Recorder {
             self.check_size();
         }
         true
+    }
+
+    /// One clock for every file name: a file is named by the data time of its first message
+    /// (its first `log_time`). A file is opened (and made durable) before any data arrives,
+    /// named from the time at hand (the wall clock at start, the last sample's time at a
+    /// resume or size rotation); its first message renames it when the stamp differs.
+    /// Crash-safe: the rename is atomic and never replaces a file (`RENAME_NOREPLACE`; a taken
+    /// name takes the next index), and the directory is `fsync`ed so the new name survives a
+    /// power cut. A failed rename keeps the old name (logged).
+    fn name_from_first_log_time(&mut self, log_time: u64) {
+        let Some(f) = self.file.as_mut() else { return };
+        let Some(mut index) = f.index else { return };
+        let dir = self.cfg.output_dir.clone();
+        loop {
+            let path = dir.join(file_name(&self.cfg.vehicle, log_time, index));
+            if path == f.path {
+                return;
+            }
+            match rename_no_replace(&f.path, &path) {
+                Ok(()) => {
+                    if let Err(e) = File::open(&dir).and_then(|d| d.sync_all()) {
+                        tracing::error!(dir = %dir.display(), error = %e, "fsync of the recording directory failed");
+                    }
+                    tracing::info!(from = %f.path.display(), to = %path.display(), "recording file named by its first message's time");
+                    if let Some(p) = self.files.iter_mut().rev().find(|p| **p == f.path) {
+                        *p = path.clone();
+                    }
+                    f.path = path;
+                    f.index = Some(index);
+                    self.next_index = self.next_index.max(index + 1);
+                    return;
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => index += 1,
+                Err(e) => {
+                    tracing::warn!(path = %f.path.display(), to = %path.display(), error = %e, "cannot rename the recording file to its first message's time; it keeps its name");
+                    return;
+                }
+            }
+        }
     }
 
     fn other_log_time(&self) -> u64 {

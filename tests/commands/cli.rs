@@ -490,3 +490,55 @@ fn analyze_with_a_trained_model_adds_the_prediction() {
         assert!((diff - (pred - aw)).abs() < 1e-12);
     }
 }
+
+/// One clock for every file name: a replay at full speed with rotation every 10 s of data
+/// writes files named by the data time of their first message (not the wall clock at start for
+/// the first and the data time for the others), so the names sort in data order.
+#[test]
+fn rotated_replay_names_every_file_by_its_first_log_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = synth(dir.path(), "rural", 45, 3);
+    let rec = dir.path().join("rec");
+    let cfg = dir.path().join("replay.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[vehicle]\nname = \"soak\"\n[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+             [recorder]\nmax_file_duration_s = 10.0\n",
+            input.display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = springride()
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .arg("--output-dir")
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut files = mcap_files(&rec);
+    files.sort();
+    assert_eq!(files.len(), 5, "{files:?}");
+    let mut last_seq = None;
+    for (i, f) in files.iter().enumerate() {
+        let bytes = std::fs::read(f).unwrap();
+        let first = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .next()
+            .expect("a message")
+            .unwrap();
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(
+            name,
+            springride::recording::file_name("soak", first.log_time, i as u32),
+            "{files:?}"
+        );
+        // sorted by name = data order: the first sample follows the previous file's last
+        let seqs: Vec<u64> = mcap_samples(f).iter().map(|s| s.seq).collect();
+        if let Some(prev) = last_seq {
+            assert_eq!(seqs[0], prev + 1, "{name}");
+        }
+        last_seq = seqs.last().copied();
+    }
+}
