@@ -38,7 +38,7 @@ use crate::evaluate::report;
 use crate::event::{DiagnosticKind, SourceEvent};
 use crate::live::LiveServer;
 use crate::recording::{RecordError, Recorder, RecorderHandle, RecorderJoin, RecorderTask};
-use crate::recording::{RecorderStats, TaskOptions};
+use crate::recording::{RecorderStats, SinkWrapper, TaskOptions};
 use crate::sources::replay::{resolve_sample_rate_hz, RATE_TOLERANCE};
 use crate::sources::{Shutdown, Source, SourceContext, SourceError, SourceId, Tagged};
 
@@ -85,6 +85,8 @@ pub struct Daemon {
     opts: DaemonOptions,
     eval: Evaluator,
     sources: Vec<Box<dyn Source + Send + Sync>>,
+    /// Wraps every recording file ([`Daemon::wrap_recording_files`]); the file itself if none.
+    wrap_sink: Option<SinkWrapper>,
 }
 
 /// The sample rate the evaluator is built for: the source's (configured for live DAQs and the
@@ -167,7 +169,14 @@ impl Daemon {
             opts,
             eval,
             sources,
+            wrap_sink: None,
         })
+    }
+
+    /// Wrap every recording file the recorder opens from now on (tests: a disk that stalls
+    /// or fails under a running daemon).
+    pub fn wrap_recording_files(&mut self, wrap: SinkWrapper) {
+        self.wrap_sink = Some(wrap);
     }
 
     /// Run `source` beside the configured ones (on the same clock, queue and shutdown); its
@@ -212,11 +221,15 @@ impl Daemon {
             opts,
             eval,
             sources,
+            wrap_sink,
         } = self;
-        let recorder_opts = TaskOptions {
+        let mut recorder_opts = TaskOptions {
             clock: ctx.clock.clone(),
             ..TaskOptions::default()
         };
+        if let Some(w) = wrap_sink {
+            recorder_opts.wrap_sink = w;
+        }
         let (recorder, recorder_join) =
             RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
                 .context("opening the recorder")?;
@@ -739,22 +752,30 @@ impl<R: RecordPort> DaemonCore<R> {
             l.stop();
         }
         let summary_path = self.out.results.path.with_extension("summary.json");
-        let summary_written = match write_atomically(
-            &summary_path,
-            serde_json::to_string_pretty(&summary)
-                .unwrap_or_default()
-                .as_bytes(),
-        ) {
-            Ok(()) => true,
-            Err(e) => {
-                tracing::error!("writing {}: {e}", summary_path.display());
-                false
+        let queue_drops = self.out.recorder.drops();
+        // Events dropped with the recorder's queue full are in the summary too (only then:
+        // the summary of a run without drops is the drive summary alone).
+        let text = if queue_drops > 0 {
+            let mut v = serde_json::to_value(&summary).unwrap_or_default();
+            if let Some(m) = v.as_object_mut() {
+                m.insert("recorder_queue_drops".into(), queue_drops.into());
             }
+            serde_json::to_string_pretty(&v)
+        } else {
+            serde_json::to_string_pretty(&summary)
         };
+        let summary_written =
+            match write_atomically(&summary_path, text.unwrap_or_default().as_bytes()) {
+                Ok(()) => true,
+                Err(e) => {
+                    tracing::error!("writing {}: {e}", summary_path.display());
+                    false
+                }
+            };
         let stopped = Stopped {
             samples: self.samples,
             foreign_samples: self.foreign_samples,
-            queue_drops: self.out.recorder.drops(),
+            queue_drops,
             live_drops,
             results_path: self.out.results.path.clone(),
             results_lost: self.out.results.lost,
@@ -1043,6 +1064,137 @@ mod tests {
         );
         assert_eq!(count("/diagnostics"), 2, "the replay's and aux's Connected");
         assert_eq!(count("/results"), 1, "the whole replay as one segment");
+    }
+
+    /// A file sink whose writes wait while `stalled` is set (a disk that stops answering),
+    /// telling through `waiting` that a write is held.
+    struct StalledDisk {
+        file: std::fs::File,
+        gate: Arc<(std::sync::Mutex<bool>, std::sync::Condvar)>,
+        waiting: Arc<std::sync::atomic::AtomicBool>,
+    }
+
+    impl StalledDisk {
+        fn wait_while_stalled(&self) {
+            let (stalled, cv) = &*self.gate;
+            let mut s = stalled.lock().unwrap();
+            while *s {
+                self.waiting
+                    .store(true, std::sync::atomic::Ordering::SeqCst);
+                s = cv.wait(s).unwrap();
+            }
+        }
+    }
+
+    impl crate::recording::FileSink for StalledDisk {
+        fn write_all_at(&mut self, offset: u64, bytes: &[u8]) -> std::io::Result<()> {
+            self.wait_while_stalled();
+            crate::recording::FileSink::write_all_at(&mut self.file, offset, bytes)
+        }
+        fn set_len(&mut self, len: u64) -> std::io::Result<()> {
+            self.wait_while_stalled();
+            crate::recording::FileSink::set_len(&mut self.file, len)
+        }
+        fn sync_data(&mut self) -> std::io::Result<()> {
+            self.wait_while_stalled();
+            crate::recording::FileSink::sync_data(&mut self.file)
+        }
+    }
+
+    /// A disk writer that stalls while a fast replay (not lossless: speed > 0) runs: the
+    /// recorder's queue overflows; the drop is counted (the recorder's stats, a `queue_drop`
+    /// diagnostic in the file), reported (the log's "recording INCOMPLETE", the summary's
+    /// `recorder_queue_drops`, the error) and `run` fails. The stall is released only after
+    /// the replay has ended, so the overflow is certain (no sleep decides it).
+    #[tokio::test]
+    async fn a_stalled_disk_writer_overflows_the_queue_and_the_run_fails() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let dir = tempfile::tempdir().unwrap();
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/residential.mcap");
+        let mut cfg = Config::from_toml(
+            &format!(
+                "[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 1000.0\n\
+                 [analysis]\nsegment = \"whole\"\nstiffness_n_per_mm = [20.0]\n\
+                 [recorder]\nqueue_capacity = 256\nchunk_size_bytes = 1024\n",
+                fixture.display().to_string()
+            ),
+            Path::new("stall.toml"),
+        )
+        .unwrap();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        let gate = Arc::new((std::sync::Mutex::new(false), std::sync::Condvar::new()));
+        let waiting = Arc::new(AtomicBool::new(false));
+        let (g, w) = (gate.clone(), waiting.clone());
+        let mut daemon = Daemon::build(cfg, DaemonOptions::default()).unwrap();
+        daemon.wrap_recording_files(Arc::new(move |file| {
+            Box::new(StalledDisk {
+                file,
+                gate: g.clone(),
+                waiting: w.clone(),
+            }) as Box<dyn crate::recording::FileSink>
+        }));
+        let log = Arc::new(std::sync::Mutex::new(Vec::<u8>::new()));
+        let l = log.clone();
+        let _guard = tracing::subscriber::set_default(
+            tracing_subscriber::fmt()
+                .with_ansi(false)
+                .with_writer(move || LogSink(l.clone()))
+                .finish(),
+        );
+        let mut running = daemon.start(DaemonContext::default()).unwrap();
+        // The first file is open (written before the stall); from now on the writer hangs at
+        // its first chunk.
+        *gate.0.lock().unwrap() = true;
+        assert_eq!(running.run().await.unwrap(), StopReason::SourceEnded);
+        assert!(waiting.load(Ordering::SeqCst), "the writer is held");
+        *gate.0.lock().unwrap() = false;
+        gate.1.notify_all();
+        let e = running.stop().await.unwrap_err().to_string();
+        let drops: u64 = e
+            .split(" dropped with the recorder's queue full")
+            .next()
+            .and_then(|head| head.rsplit(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{e}"));
+        assert!(drops > 50_000, "60 000 samples, a 256-event queue: {e}");
+        let log = String::from_utf8(log.lock().unwrap().clone()).unwrap();
+        assert!(log.contains("recording INCOMPLETE"), "{log}");
+        assert!(log.contains(&format!("queue_drops={drops}")), "{log}");
+        let summary = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.to_string_lossy().ends_with(".summary.json"))
+            .expect("a summary");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap();
+        assert_eq!(summary["recorder_queue_drops"], drops);
+        let files: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        let report = crate::recording::inspect_file(&files[0]).unwrap();
+        assert!(
+            report
+                .diagnostics
+                .get("queue_drop")
+                .is_some_and(|n| *n >= 1),
+            "{:?}",
+            report.diagnostics
+        );
+    }
+
+    /// A `MakeWriter` target for the captured log.
+    struct LogSink(Arc<std::sync::Mutex<Vec<u8>>>);
+
+    impl std::io::Write for LogSink {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
     }
 
     /// The daemon's step driven by a manual clock with an inline recorder: 1 kHz samples
