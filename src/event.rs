@@ -194,6 +194,9 @@ pub enum DiagnosticKind {
     DiskFloor { free_bytes: u64 },
     /// A replayed file ends early: readable up to byte `valid_end` of `file_len`.
     Truncated { valid_end: u64, file_len: u64 },
+    /// A replayed recording that was never closed (the recorder was killed, or the power cut):
+    /// every message up to its last flush is there, what came after it is not.
+    NotClosed,
     /// A chunk of a replayed file (at byte `offset`) failed its CRC or did not decompress:
     /// its messages, log time `start_ns..=end_ns` (0 when unknown), are lost.
     CorruptChunk {
@@ -235,6 +238,7 @@ impl DiagnosticKind {
             DiagnosticKind::QueueDrop { .. } => DiagnosticKindName::QueueDrop,
             DiagnosticKind::DiskFloor { .. } => DiagnosticKindName::DiskFloor,
             DiagnosticKind::Truncated { .. } => DiagnosticKindName::Truncated,
+            DiagnosticKind::NotClosed => DiagnosticKindName::NotClosed,
             DiagnosticKind::CorruptChunk { .. } => DiagnosticKindName::CorruptChunk,
             DiagnosticKind::BadRow => DiagnosticKindName::BadRow,
             DiagnosticKind::OutOfRange => DiagnosticKindName::OutOfRange,

@@ -42,6 +42,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r.input.display(),
             r.input_len
         );
+    } else if r.summary_regenerated && !r.lost_anything() {
+        println!(
+            "{}: summary section cut at byte {} of {} (after the data end): every message copied, summary regenerated",
+            r.input.display(),
+            r.input_valid_end,
+            r.input_len
+        );
     } else if !r.input_was_complete {
         println!(
             "{}: input ended at byte {} of {} (last complete record)",

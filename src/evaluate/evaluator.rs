@@ -133,7 +133,7 @@ pub struct SegmentReport {
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
     /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`,
-    /// `truncated`, `corrupt_chunk`, `out_of_range_samples`, `bad_rows`.
+    /// `truncated`, `not_closed` (a crash file: never closed), `corrupt_chunk`, `out_of_range_samples`, `bad_rows`.
     pub quality: Vec<String>,
     /// What could not be read inside the segment (truncation, skipped chunks), with byte
     /// offsets and the log-time range lost.
@@ -293,6 +293,8 @@ struct OpenSegment {
     non_finite: u64,
     /// The input file ends early inside this segment.
     truncated: bool,
+    /// The input was never closed (a crash file): the drive ends up to a flush early.
+    not_closed: bool,
     /// Corrupt chunks of the input skipped inside this segment.
     corrupt_chunks: u64,
     /// What the reader could not read, in words with byte offsets.
@@ -361,12 +363,13 @@ pub struct InputTail {
 }
 
 /// The quality flags in the order [`SegmentReport::quality`] lists them.
-const QUALITY_ORDER: [&str; 9] = [
+const QUALITY_ORDER: [&str; 10] = [
     "gaps",
     "crc_errors",
     "queue_drops",
     "non_finite_samples",
     "truncated",
+    "not_closed",
     "corrupt_chunk",
     "out_of_range_samples",
     "bad_rows",
@@ -593,7 +596,9 @@ impl Evaluator {
                 if self.open.is_none()
                     && matches!(
                         d.kind,
-                        DiagnosticKind::Truncated { .. } | DiagnosticKind::CorruptChunk { .. }
+                        DiagnosticKind::Truncated { .. }
+                            | DiagnosticKind::NotClosed
+                            | DiagnosticKind::CorruptChunk { .. }
                     )
                 {
                     // Input damage before a segment opened: it belongs to the next segment.
@@ -624,6 +629,7 @@ impl Evaluator {
         }
         match kind {
             DiagnosticKind::Truncated { .. } => open.truncated = true,
+            DiagnosticKind::NotClosed => open.not_closed = true,
             DiagnosticKind::CorruptChunk { .. } => open.corrupt_chunks += 1,
             _ => {}
         }
@@ -706,6 +712,7 @@ impl Evaluator {
             drops: 0,
             non_finite: 0,
             truncated: false,
+            not_closed: false,
             corrupt_chunks: 0,
             damage: Vec::new(),
             stats: SignalStats::new(),
@@ -737,6 +744,9 @@ impl Evaluator {
         }
         if open.truncated {
             quality.push("truncated".to_string());
+        }
+        if open.not_closed {
+            quality.push("not_closed".to_string());
         }
         if open.corrupt_chunks > 0 {
             quality.push("corrupt_chunk".to_string());
@@ -996,6 +1006,12 @@ fn damage_text(kind: &DiagnosticKind) -> Option<(String, &'static str)> {
         DiagnosticKind::Truncated { valid_end, .. } => {
             Some((format!("truncated at byte {valid_end}"), "truncated"))
         }
+        DiagnosticKind::NotClosed => Some((
+            "not closed (the recorder was killed or the power cut): up to a flush interval \
+             missing at the end"
+                .to_string(),
+            "not_closed",
+        )),
         DiagnosticKind::CorruptChunk {
             offset,
             start_ns,

@@ -79,16 +79,22 @@ impl<R: Read + Seek> Read for SkipDamage<R> {
     }
 }
 
-/// A linear message reader over the readable part of a file (see [`SkipDamage`]).
+/// A linear message reader over the readable part of a file (see [`SkipDamage`]), ending at
+/// `data_end` when given (the summary after it has no messages: a cut one is no loss).
 pub fn open_messages_skipping(
     path: &Path,
     damage: &[ReadDamage],
+    data_end: Option<u64>,
 ) -> Result<mcap::io::MessageReader<BufReader<SkipDamage<File>>>, RecordError> {
     let mut file = open_past_magic(path)?;
     file.seek(SeekFrom::Start(0))
         .map_err(|e| RecordError::io(path, e))?;
+    let mut skip = SkipDamage::new(file, damage);
+    if let Some(end) = data_end {
+        skip.end = skip.end.min(end);
+    }
     Ok(mcap::io::MessageReader::new_with_options(
-        BufReader::with_capacity(256 * 1024, SkipDamage::new(file, damage)),
+        BufReader::with_capacity(256 * 1024, skip),
         LinearReaderOptions::default().with_skip_end_magic(true),
     ))
 }

@@ -15,10 +15,11 @@ use super::chunk::{ChunkBuf, ChunkDecompressor};
 use super::damage::ReadDamage;
 use super::error::RecordError;
 use super::framing::{
-    chunk_times_of, find_next_record, truncation_error, valid_opcode, MAX_CHUNK, MESSAGE_HEADER,
-    OP_METADATA,
+    chunk_times_of, find_next_record, footer_of_tail, truncation_error, valid_opcode, FOOTER_TAIL,
+    MAX_CHUNK, MESSAGE_HEADER, OP_METADATA,
 };
 use super::input::{read_up_to, Input};
+use super::live_file::TrailerKind;
 use super::sample_decoder::{decode_sample_in, decode_sample_prost_in};
 use super::schema::{
     diagnostic_from_pb, DiagnosticPb, SegmentMarkerPb, TOPIC_ACCEL, TOPIC_DIAGNOSTICS,
@@ -241,6 +242,50 @@ impl EventStream {
         };
         self.damaged(d);
         self.queued.take().map(Ok)
+    }
+
+    /// After the data end: whether the file was finalised by the recorder, as `inspect` tells
+    /// (a footer with summary offsets, [`TrailerKind::Final`]; a live trailer has none, a file
+    /// cut after its data has no footer). A file is read at its end; a stream to its end (the
+    /// summary is small).
+    fn closed_at_end(&mut self) -> io::Result<bool> {
+        let mut tail = [0u8; FOOTER_TAIL];
+        let got = match self.file.get_ref() {
+            Input::Stream(_) => {
+                let mut rest = Vec::new();
+                self.file.read_to_end(&mut rest)?;
+                let n = rest.len().min(FOOTER_TAIL);
+                tail[FOOTER_TAIL - n..].copy_from_slice(&rest[rest.len() - n..]);
+                n
+            }
+            _ => {
+                let len = self.input_len().unwrap_or(0);
+                if len < self.offset + FOOTER_TAIL as u64 {
+                    return Ok(false);
+                }
+                self.file.seek(SeekFrom::Start(len - FOOTER_TAIL as u64))?;
+                read_up_to(&mut self.file, &mut tail)?
+            }
+        };
+        Ok(got == FOOTER_TAIL
+            && footer_of_tail(&tail)
+                .is_some_and(|f| TrailerKind::of_footer(&f) == TrailerKind::Final))
+    }
+
+    /// A recording read to its data end but never closed: every message up to its last
+    /// flush is there (not damage: nothing that is in the file was lost), said with a
+    /// diagnostic so the last segment is flagged `not_closed`.
+    fn not_closed(&mut self) -> Option<Result<RecordedEvent, RecordError>> {
+        Some(Ok(RecordedEvent::Source(SourceEvent::Diagnostic(
+            Diagnostic {
+                mono_time_ns: 0,
+                kind: DiagnosticKind::NotClosed,
+                detail: format!(
+                    "{}: never closed (the recorder was killed or the power cut): readable up to its last flush",
+                    self.path.display()
+                ),
+            },
+        ))))
     }
 
     /// The file ends early (or the framing is broken past repair): stop, reporting where.
@@ -522,6 +567,13 @@ impl EventStream {
                 // Like `MessageReader` with `skip_end_magic`: stop at data end (or a footer).
                 if matches!(opcode, op::DATA_END | op::FOOTER) {
                     self.done = true;
+                    if opcode == op::DATA_END {
+                        match self.closed_at_end() {
+                            Ok(true) => {}
+                            Ok(false) => return self.not_closed(),
+                            Err(e) => return self.io_fail(e),
+                        }
+                    }
                 }
                 continue 'outer;
             }

@@ -33,6 +33,25 @@ pub struct ScanInfo {
     pub metadata: Vec<Metadata>,
     /// The footer, when the file has one.
     pub footer: Option<mcap::records::Footer>,
+    /// Byte offset just past the data end record (where the summary section starts), when
+    /// the walk got there: every message of the file is before it.
+    pub data_end: Option<u64>,
+}
+
+/// Footer record (opcode, length 20, body) and closing magic: a complete file's last bytes.
+pub(super) const FOOTER_TAIL: usize = 9 + 20 + 8;
+
+/// The footer in a file's last [`FOOTER_TAIL`] bytes, if they are a footer record and the
+/// closing magic (a file cut anywhere before its end has none).
+pub(super) fn footer_of_tail(tail: &[u8; FOOTER_TAIL]) -> Option<mcap::records::Footer> {
+    let u = |i: usize| u64::from_le_bytes(tail[i..i + 8].try_into().expect("8 bytes"));
+    (tail[0] == OP_FOOTER && u(1) == 20 && &tail[29..] == MCAP_MAGIC).then(|| {
+        mcap::records::Footer {
+            summary_start: u(9),
+            summary_offset_start: u(17),
+            summary_crc: u32::from_le_bytes(tail[25..29].try_into().expect("4 bytes")),
+        }
+    })
 }
 
 pub(super) fn valid_opcode(op: u8) -> bool {
@@ -105,6 +124,9 @@ pub fn scan_records(path: &Path) -> Result<ScanInfo, RecordError> {
         }
         info.records += 1;
         info.valid_end = end;
+        if op == op::DATA_END {
+            info.data_end = Some(end);
+        }
         pos = end;
         if op == OP_FOOTER {
             if len == 20 {

@@ -87,7 +87,7 @@ fn hist_median(h: &BTreeMap<i64, u64>) -> Option<i64> {
 pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
     let scan = scan_records(path)?;
     let damage = scan_damage(path)?;
-    let mut reader = open_messages_skipping(path, &damage)?;
+    let mut reader = open_messages_skipping(path, &damage, None)?;
     let closed = scan.complete
         && scan
             .footer

@@ -11,7 +11,7 @@ use super::damage::ReadDamage;
 use super::error::RecordError;
 use super::events::{EventStream, RecordedEvent};
 use super::input::{check_magic, open_past_magic, Input, SeekFrom0};
-use crate::event::SourceEvent;
+use crate::event::{DiagnosticKind, SourceEvent};
 
 /// Iterator over the events of a recording (see [`read_events`]): the event state machine
 /// (`events::EventStream`) plus the logging of what it reports.
@@ -73,9 +73,14 @@ impl EventReader {
     }
 
     /// The state machine's slow path, then the log lines for what it found: each new damage
-    /// as a warning, undecodable messages at debug level.
+    /// and a recording never closed as a warning, undecodable messages at debug level.
     fn next_other(&mut self) -> Option<Result<RecordedEvent, RecordError>> {
         let item = self.stream.next_other();
+        if let Some(Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d)))) = &item {
+            if d.kind == DiagnosticKind::NotClosed {
+                tracing::warn!("{}", d.detail);
+            }
+        }
         let damage = self.stream.damage();
         if damage.len() > self.damage_logged {
             let file = self.stream.path().display();

@@ -38,6 +38,9 @@ pub struct RecoverReport {
     pub lost: Vec<ReadDamage>,
     /// The read error that ended the copy, if any.
     pub read_error: Option<String>,
+    /// The input's summary section (after its data end) was cut or damaged; every message is
+    /// before it, and the output has a new summary.
+    pub summary_regenerated: bool,
 }
 
 impl RecoverReport {
@@ -64,7 +67,7 @@ pub fn recover_file(
     }
     let scan = scan_records(input)?;
     let damage = scan_damage(input)?;
-    let reader = open_messages_skipping(input, &damage)?;
+    let reader = open_messages_skipping(input, &damage, scan.data_end)?;
     let out = if force {
         File::create(output)
     } else {
@@ -148,6 +151,7 @@ pub fn recover_file(
             && scan
                 .footer
                 .is_some_and(|f| TrailerKind::of_footer(&f) == TrailerKind::Final),
+        summary_regenerated: !scan.complete && scan.data_end.is_some(),
         lost: damage,
         read_error,
     })

@@ -153,6 +153,7 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
         | DiagnosticKind::OutOfRange
         | DiagnosticKind::NoFix
         | DiagnosticKind::FixRejected
+        | DiagnosticKind::NotClosed
         | DiagnosticKind::Other => {}
     }
     pb
@@ -196,6 +197,7 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         N::OutOfRange => DiagnosticKind::OutOfRange,
         N::NoFix => DiagnosticKind::NoFix,
         N::FixRejected => DiagnosticKind::FixRejected,
+        N::NotClosed => DiagnosticKind::NotClosed,
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,
@@ -254,6 +256,7 @@ pub fn diagnostic_log(d: &crate::event::Diagnostic, time_ns: u64) -> foxglove::m
         K::Reconnected { downtime_ms } => (Level::Warning, format!(" (down {downtime_ms} ms)")),
         K::QueueDrop { count } => (Level::Warning, format!(" ({count} events dropped)")),
         K::Disconnected => (Level::Error, String::new()),
+        K::NotClosed => (Level::Warning, String::new()),
         K::CanError { class } => (Level::Error, format!(" ({class})")),
         K::DiskFloor { free_bytes } => (Level::Error, format!(" ({free_bytes} bytes free)")),
         K::Truncated {

@@ -715,3 +715,131 @@ fn without_message_indexes_only_the_indexed_typescript_reader_fails() {
         "{idx}"
     );
 }
+
+/// `analyze` of a recording that was never closed (the file as `kill -9` leaves it: a copy
+/// taken after a flush of a recorder still writing) flags its last segment `not_closed`, warns
+/// on stderr and says so in the drive summary; a cut one says `truncated` the same way; the
+/// closed file says neither.
+#[test]
+fn analyze_flags_a_crash_file_and_a_cut_file_on_the_last_segment() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec_dir = dir.path().join("rec");
+    let mut rec = Recorder::create(&cfg(&rec_dir, 16 * 1024), &BTreeMap::new()).unwrap();
+    let crash = dir.path().join("crash.mcap");
+    for i in 0..30_000u64 {
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+        if i == 25_000 {
+            let flushes = rec.stats().flushes;
+            assert!(flushes > 0);
+            std::fs::copy(&rec.files()[0], &crash).unwrap();
+        }
+    }
+    let closed = rec.finish().unwrap().remove(0);
+    assert_eq!(inspect_file(&crash).unwrap().status, "not_closed");
+    let full = std::fs::read(&closed).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() * 2 / 3]).unwrap();
+    for (path, flag) in [
+        (&crash, Some("not_closed")),
+        (&cut, Some("truncated")),
+        (&closed, None),
+    ] {
+        let o = output_ok(
+            springride()
+                .args(["analyze", "--format", "json", "--segment", "10"])
+                .arg(path),
+        );
+        let segs = crate::common::jsonl(&o.stdout);
+        assert!(segs.len() >= 2, "{}", segs.len());
+        for (k, s) in segs.iter().enumerate() {
+            let q: Vec<&str> = s["quality"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|q| q.as_str().unwrap())
+                .collect();
+            let last = k + 1 == segs.len();
+            for f in ["not_closed", "truncated"] {
+                assert_eq!(
+                    q.contains(&f),
+                    last && flag == Some(f),
+                    "{} segment {k}: {q:?}",
+                    path.display()
+                );
+            }
+        }
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        let table = output_ok(springride().args(["analyze"]).arg(path));
+        let summary = String::from_utf8_lossy(&table.stdout).into_owned();
+        match flag {
+            Some("not_closed") => {
+                assert!(err.contains("never closed"), "{err}");
+                assert!(summary.contains("not closed"), "{summary}");
+            }
+            Some(_) => {
+                assert!(err.contains("truncated"), "{err}");
+                assert!(summary.contains("truncated at byte"), "{summary}");
+            }
+            None => {
+                assert!(
+                    !err.contains("never closed") && !err.contains("truncated"),
+                    "{err}"
+                );
+                assert!(!summary.contains("input damage"), "{summary}");
+            }
+        }
+    }
+}
+
+/// `recover` of a file whose only damage is a cut summary section (every message is before
+/// the data end) saves every message, says the summary was regenerated and exits 0; a file cut
+/// inside its data still exits non-zero, saying what it could not save.
+#[test]
+fn recover_of_a_cut_summary_is_no_loss_but_a_cut_data_section_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = recording(&dir.path().join("rec"), 4000, 16 * 1024);
+    let full = std::fs::read(&path).unwrap();
+    let data_end = springride::recording::scan_records(&path)
+        .unwrap()
+        .data_end
+        .expect("a data end") as usize;
+    assert!(full.len() - data_end > 40, "a summary section");
+    let cut_summary = dir.path().join("cut_summary.mcap");
+    std::fs::write(&cut_summary, &full[..(data_end + full.len()) / 2]).unwrap();
+    let out = dir.path().join("recovered.mcap");
+    let o = springride()
+        .arg("recover")
+        .arg(&cut_summary)
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("summary regenerated"), "{stdout}");
+    assert!(!stdout.contains("could not save"), "{stdout}");
+    let (seqs, damage) = read_ours(&out);
+    assert_eq!(seqs, (0..4000).collect::<Vec<u64>>());
+    assert!(damage.is_empty());
+    assert_eq!(inspect_file(&out).unwrap().status, "complete");
+
+    let cut_data = dir.path().join("cut_data.mcap");
+    std::fs::write(&cut_data, &full[..data_end / 2]).unwrap();
+    let out2 = dir.path().join("recovered2.mcap");
+    let o = springride()
+        .arg("recover")
+        .arg(&cut_data)
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("could not save") && !stdout.contains("summary regenerated"),
+        "{stdout}"
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("could not be saved"));
+}
