@@ -328,7 +328,7 @@ def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
 
 
 def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None,
-            cpus_per_task: float = 1.0) -> list:
+            cpus_per_task: float = 1.0, progress: Optional["Progress"] = None) -> list:
     """One Ray Data task per file (each block holds one task). ``cpus_per_task`` below 1 runs
     more tasks than CPUs at once (0.5: two per CPU), which keeps the cores busy when object-store
     reads are slower than the analysis."""
@@ -341,16 +341,28 @@ def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] 
     if not tasks:
         return []
     ctx = ray.data.DataContext.get_current()
-    ctx.enable_progress_bars = False
+    ctx.enable_progress_bars = False  # ours instead: files, rate, errors (Progress)
     ds = ray.data.from_items([{"task": json.dumps(t)} for t in tasks],
                              override_num_blocks=len(tasks))
-    ds = ds.map(lambda row: process_one(json.loads(row["task"])), num_cpus=cpus_per_task)
-    return ds.take_all()
+    ds = ds.map(process_row, num_cpus=cpus_per_task)
+    out = []
+    for r in ds.iter_rows():
+        out.append(r)
+        if progress is not None:
+            progress.done(r)
+    return out
 
 
-def run_dask(tasks: list, client=None) -> list:
+def process_row(row: dict) -> dict:
+    """Ray Data's map function: one task, JSON in a row. A module-level function of this
+    importable module, so Ray pickles it by reference (never by value with the module's boto3
+    clients, as it would a function of ``__main__``)."""
+    return process_one(json.loads(row["task"]))
+
+
+def run_dask(tasks: list, client=None, progress: Optional["Progress"] = None) -> list:
     """The same task function on a Dask cluster (a ``LocalCluster`` when none is given)."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client, LocalCluster, as_completed
 
     own = client is None
     if own:
@@ -358,16 +370,78 @@ def run_dask(tasks: list, client=None) -> list:
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        return client.gather(client.map(process_one, tasks, pure=False))
+        futures = client.map(process_one, tasks, pure=False)
+        if progress is not None:
+            for f in as_completed(futures):
+                progress.done(f.result())
+        return client.gather(futures)
     finally:
         if own:
             client.close()
             cluster.close()
 
 
-def run_serial(tasks: list) -> list:
+def run_serial(tasks: list, progress: Optional["Progress"] = None) -> list:
     """All tasks one after the other in this process (one core: the baseline)."""
-    return [process_one(t) for t in tasks]
+    out = []
+    for t in tasks:
+        out.append(process_one(t))
+        if progress is not None:
+            progress.done(out[-1])
+    return out
+
+
+class Progress:
+    """Files done / total, rate (files/s, and recorded time / wall time: × real time) and
+    errors, on ``stream`` (stderr): one line rewritten in place on a terminal (at most every
+    ``tty_every_s``), plain lines on anything else (a log: at most every ``every_s``, and the
+    last one always)."""
+
+    def __init__(self, total: int, stream=None, every_s: float = 10.0,
+                 tty_every_s: float = 0.2, clock=time.perf_counter):
+        self.total, self.files, self.errors, self.recorded_s = total, 0, 0, 0.0
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.every_s = tty_every_s if self.tty else every_s
+        self.clock = clock
+        self.t0 = clock()
+        self.shown_at: Optional[float] = None
+
+    def elapsed_s(self) -> float:
+        return self.clock() - self.t0
+
+    def fields(self) -> dict:
+        """The progress as the run summary has it."""
+        wall = self.elapsed_s()
+        return {"files_done": self.files, "files_total": self.total, "errors": self.errors,
+                "files_per_s": self.files / wall if wall > 0 else 0.0,
+                "realtime_factor": self.recorded_s / wall if wall > 0 else 0.0}
+
+    def line(self) -> str:
+        f = self.fields()
+        return (f"{f['files_done']}/{f['files_total']} files, {f['files_per_s']:.2f} files/s, "
+                f"{f['realtime_factor']:.0f}x real time, {f['errors']} errors")
+
+    def done(self, result: dict) -> None:
+        """One file finished (``process_one``'s status)."""
+        self.files += 1
+        if result.get("ok"):
+            self.recorded_s += result.get("recorded_s", 0.0)
+        else:
+            self.errors += 1
+        now = self.clock()
+        if (self.files == self.total or self.shown_at is None
+                or now - self.shown_at >= self.every_s):
+            self.shown_at = now
+            self.show(final=self.files == self.total)
+
+    def show(self, final: bool = False) -> None:
+        if self.tty:
+            self.stream.write("\r\x1b[K" + self.line() + ("\n" if final else ""))
+        else:
+            self.stream.write(f"progress: {self.line()}\n")
+        self.stream.flush()
 
 
 def main(argv: Optional[list] = None) -> int:
@@ -403,12 +477,13 @@ def main(argv: Optional[list] = None) -> int:
     per_task = (args.cpus_per_task if args.cpus_per_task is not None
                 else default_cpus_per_task(args.input))
     t0 = time.perf_counter()
+    progress = Progress(len(pl.tasks))
     if args.engine == "ray":
-        results = run_ray(pl.tasks, args.num_cpus, args.ray_address, per_task)
+        results = run_ray(pl.tasks, args.num_cpus, args.ray_address, per_task, progress)
     elif args.engine == "dask":
-        results = run_dask(pl.tasks)
+        results = run_dask(pl.tasks, progress=progress)
     else:
-        results = run_serial(pl.tasks)
+        results = run_serial(pl.tasks, progress)
     wall = time.perf_counter() - t0
     failed = [r for r in results if not r["ok"]]
     recorded = sum(r["recorded_s"] for r in results if r["ok"])
@@ -420,6 +495,7 @@ def main(argv: Optional[list] = None) -> int:
         "failed": [{"input": r["input"], "error": r["error"]} for r in failed],
         "rows": sum(r["rows"] for r in results), "wall_s": wall,
         "recorded_s": recorded, "realtime_factor": recorded / wall if wall > 0 else 0.0,
+        "progress": progress.fields(),
     }
     out = Location.parse(args.output)
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
@@ -437,4 +513,9 @@ def main(argv: Optional[list] = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m springride.fleet`: this file runs as `__main__`, whose functions Ray would
+    # pickle by value (with the boto3 client cache: "cannot pickle 'SSLContext' object").
+    # Run the importable module's `main` instead: nothing of `__main__` reaches a worker.
+    from springride import fleet as _fleet
+
+    sys.exit(_fleet.main())

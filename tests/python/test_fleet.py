@@ -236,3 +236,126 @@ def test_a_local_ray_cluster_keeps_a_worker_per_concurrent_task(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     ran, alive = json.loads(r.stdout.strip().splitlines()[-1])
     assert len(ran) > 2 and alive == ran, (ran, alive)
+
+
+def fleet_command(how: str) -> list:
+    """The fleet CLI as the docs give it: ``python -m springride.fleet`` (the module's own
+    docstring) or the ``springride-fleet`` console script of the venv."""
+    if how == "module":
+        return [sys.executable, "-m", "springride.fleet"]
+    script = os.path.join(os.path.dirname(sys.executable), "springride-fleet")
+    assert os.path.exists(script), script
+    return [script]
+
+
+@pytest.mark.parametrize("how", ["module", "console_script"])
+def test_fleet_cli_on_s3_both_ways(moto_server, cli_reference, how):
+    """Both invocations on an s3:// input (an earlier round: as `__main__`, Ray pickled the map
+    function by value with the module's boto3 client cache, "cannot pickle 'SSLContext'"), in
+    their own process; the progress goes to stderr as plain lines (not a terminal)."""
+    s3 = boto3.client("s3", endpoint_url=moto_server)
+    bucket = f"both-{how.replace('_', '-')}"
+    s3.create_bucket(Bucket=bucket)
+    keys = list(fleet_layout())[:2]
+    for key in keys:
+        s3.upload_file(str(fleet_layout()[key]), bucket, key)
+    env = dict(os.environ, RAY_worker_niceness="0")
+    r = subprocess.run([*fleet_command(how), f"s3://{bucket}/raw", f"s3://{bucket}/results",
+                        "--endpoint-url", moto_server, "--num-cpus", "1", "--json", *FLAGS],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["analysed"] == 2 and not summary["failed"], summary
+    assert summary["progress"]["files_done"] == summary["progress"]["files_total"] == 2
+    assert "\r" not in r.stderr
+    assert "progress: 2/2 files" in r.stderr, r.stderr[-2000:]
+    tables, _ = read_outputs_s3(s3, bucket, "results/")
+    assert len(tables) == 2
+    for t in tables.values():
+        rel = t.column("input")[0].as_py().split("/", 3)[3]
+        assert_table_matches_cli(t.drop_columns(EXTRA), cli_reference[rel])
+
+
+def imported_top_modules(path):
+    """Top-level modules a file imports, split into (module level, inside `run_dask`)."""
+    import ast
+
+    tree = ast.parse(open(path).read())
+    dask_fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "run_dask")
+    inside = {id(n) for n in ast.walk(dask_fn)}
+    top, dask = set(), set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            names = [node.module]
+        else:
+            continue
+        for n in names:
+            (dask if id(node) in inside else top).add(n.split(".")[0])
+    return top, dask
+
+
+def test_the_fleet_extra_declares_every_import_of_the_fleet_module():
+    """Every third-party module `springride/fleet.py` imports is declared: in the package's
+    dependencies or its `fleet` extra (the `dask` extra for `run_dask`), `tomli` only where
+    it is imported (Python < 3.11)."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+
+    from conftest import ROOT
+
+    meta = tomllib.loads((ROOT / "python/pyproject.toml").read_text())["project"]
+    extras = meta["optional-dependencies"]
+    reqs = lambda lst: {Requirement(r).name.lower(): Requirement(r) for r in lst}
+    base, fleet_x, dask_x = reqs(meta["dependencies"]), reqs(extras["fleet"]), reqs(extras["dask"])
+    assert "springride" in dask_x and "fleet" in dask_x["springride"].extras
+    # an import name -> the distribution that provides it
+    dist = {"botocore": "boto3", "tomli": "tomli"}
+    top, in_dask = imported_top_modules(ROOT / "python/springride/fleet.py")
+    third = lambda mods: {dist.get(m, m) for m in mods - set(sys.stdlib_module_names) - {"springride", "tomllib"}}
+    missing = third(top) - set(base) - set(fleet_x)
+    assert not missing, f"imported by fleet.py, not declared in its `fleet` extra: {missing}"
+    missing = third(in_dask) - set(base) - set(fleet_x) - set(dask_x)
+    assert not missing, f"imported by run_dask, not declared in the `dask` extra: {missing}"
+    assert "ray" in fleet_x and "data" in fleet_x["ray"].extras
+    marker = fleet_x["tomli"].marker
+    assert marker is not None and marker.evaluate({"python_version": "3.10"})
+    assert not marker.evaluate({"python_version": "3.11"})
+    # nothing declared that is not imported (a stale entry drifts too)
+    assert set(fleet_x) <= third(top), set(fleet_x) - third(top)
+
+
+class FakeStream(io.StringIO):
+    def __init__(self, tty):
+        super().__init__()
+        self.tty = tty
+
+    def isatty(self):
+        return self.tty
+
+
+def test_progress_rewrites_a_line_on_a_terminal_and_writes_plain_lines_elsewhere():
+    now = [0.0]
+    for tty in (True, False):
+        now[0] = 0.0
+        out = FakeStream(tty)
+        p = fleet.Progress(3, out, every_s=10.0, tty_every_s=0.2, clock=lambda: now[0])
+        now[0] = 1.0
+        p.done({"ok": True, "recorded_s": 600.0})
+        now[0] = 1.1  # within both intervals: not shown
+        p.done({"ok": False, "recorded_s": 0.0})
+        now[0] = 2.0
+        p.done({"ok": True, "recorded_s": 600.0})  # the last: always shown
+        f = p.fields()
+        assert (f["files_done"], f["files_total"], f["errors"]) == (3, 3, 1)
+        assert f["files_per_s"] == pytest.approx(1.5) and f["realtime_factor"] == pytest.approx(600)
+        text = out.getvalue()
+        if tty:
+            assert text.count("\r") == 2 and text.endswith("3/3 files, 1.50 files/s, 600x real time, 1 errors\n")
+        else:
+            assert "\r" not in text and text.splitlines() == [
+                "progress: 1/3 files, 1.00 files/s, 600x real time, 0 errors",
+                "progress: 3/3 files, 1.50 files/s, 600x real time, 1 errors",
+            ]
