@@ -1146,7 +1146,13 @@ mod tests {
         // its first chunk.
         *gate.0.lock().unwrap() = true;
         assert_eq!(running.run().await.unwrap(), StopReason::SourceEnded);
-        assert!(waiting.load(Ordering::SeqCst), "the writer is held");
+        // The writer thread wakes (at most a drain period after the first event), takes what
+        // the queue held and is held at its first chunk: wait for that, then release it.
+        let t0 = std::time::Instant::now();
+        while !waiting.load(Ordering::SeqCst) {
+            assert!(t0.elapsed() < std::time::Duration::from_secs(30), "the writer is held");
+            std::thread::yield_now();
+        }
         *gate.0.lock().unwrap() = false;
         gate.1.notify_all();
         let e = running.stop().await.unwrap_err().to_string();

@@ -102,6 +102,13 @@ fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
         each.pop();
     }
     assert_eq!(each, items, "{}: for_each_event", path.display());
+    // A file never closed (a live trailer, or no footer after the data end) ends with the
+    // reader's `not_closed` diagnostic: about the file, not a message in it.
+    if let Some(Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d)))) = items.last() {
+        if d.kind == DiagnosticKind::NotClosed {
+            items.pop();
+        }
+    }
     items
 }
 
