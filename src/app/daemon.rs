@@ -1150,7 +1150,10 @@ mod tests {
         // the queue held and is held at its first chunk: wait for that, then release it.
         let t0 = std::time::Instant::now();
         while !waiting.load(Ordering::SeqCst) {
-            assert!(t0.elapsed() < std::time::Duration::from_secs(30), "the writer is held");
+            assert!(
+                t0.elapsed() < std::time::Duration::from_secs(30),
+                "the writer is held"
+            );
             std::thread::yield_now();
         }
         *gate.0.lock().unwrap() = false;
