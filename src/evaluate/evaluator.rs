@@ -153,7 +153,7 @@ pub struct SegmentReport {
     /// Samples missing inside the segment, from the gap events.
     pub missing_samples: u64,
     /// Quality flags: `gaps`, `too_short`, `crc_errors`, `queue_drops`, `non_finite_samples`,
-    /// `truncated`, `corrupt_chunk`, `out_of_range_samples`, `bad_rows`.
+    /// `truncated`, `not_closed` (a crash file: never closed), `corrupt_chunk`, `out_of_range_samples`, `bad_rows`.
     pub quality: Vec<String>,
     /// What could not be read inside the segment (truncation, skipped chunks), with byte
     /// offsets and the log-time range lost.
@@ -356,6 +356,8 @@ struct OpenSegment {
     non_finite: u64,
     /// The input file ends early inside this segment.
     truncated: bool,
+    /// The input was never closed (a crash file): the drive ends up to a flush early.
+    not_closed: bool,
     /// Corrupt chunks of the input skipped inside this segment.
     corrupt_chunks: u64,
     /// What the reader could not read, in words with byte offsets.
@@ -451,12 +453,13 @@ fn add_distance(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 }
 
 /// The quality flags in the order [`SegmentReport::quality`] lists them.
-const QUALITY_ORDER: [&str; 11] = [
+const QUALITY_ORDER: [&str; 12] = [
     "gaps",
     "crc_errors",
     "queue_drops",
     "non_finite_samples",
     "truncated",
+    "not_closed",
     "corrupt_chunk",
     "out_of_range_samples",
     "bad_rows",
@@ -722,7 +725,9 @@ impl Evaluator {
                 if self.open.is_none()
                     && matches!(
                         d.kind,
-                        DiagnosticKind::Truncated { .. } | DiagnosticKind::CorruptChunk { .. }
+                        DiagnosticKind::Truncated { .. }
+                            | DiagnosticKind::NotClosed
+                            | DiagnosticKind::CorruptChunk { .. }
                     )
                 {
                     // Input damage before a segment opened: it belongs to the next segment.
@@ -799,6 +804,7 @@ impl Evaluator {
         }
         match kind {
             DiagnosticKind::Truncated { .. } => open.truncated = true,
+            DiagnosticKind::NotClosed => open.not_closed = true,
             DiagnosticKind::CorruptChunk { .. } => open.corrupt_chunks += 1,
             _ => {}
         }
@@ -894,6 +900,7 @@ impl Evaluator {
             drops: 0,
             non_finite: 0,
             truncated: false,
+            not_closed: false,
             corrupt_chunks: 0,
             damage: Vec::new(),
             stats: SignalStats::new(),
@@ -926,6 +933,9 @@ impl Evaluator {
         if open.truncated {
             quality.push("truncated".to_string());
         }
+        if open.not_closed {
+            quality.push("not_closed".to_string());
+        }
         if open.corrupt_chunks > 0 {
             quality.push("corrupt_chunk".to_string());
         }
@@ -947,8 +957,12 @@ impl Evaluator {
             .position
             .distance_m()
             .map(|now| now - open.distance_start_m.unwrap_or(0.0));
-        let evaluated = duration_s >= self.cfg.min_segment_s;
-        if !evaluated {
+        // A segment whose every sample was skipped (beyond the sensor range, or not finite)
+        // has nothing to evaluate: flagged, no variants (not a_w 0, "not uncomfortable").
+        let usable = open.samples - open.non_finite - open.out_of_range;
+        let long_enough = duration_s >= self.cfg.min_segment_s;
+        let evaluated = long_enough && usable > 0;
+        if !long_enough {
             quality.push("too_short".to_string());
         }
         let input = InputStats {
@@ -1227,6 +1241,12 @@ fn damage_text(kind: &DiagnosticKind) -> Option<(String, &'static str)> {
         DiagnosticKind::Truncated { valid_end, .. } => {
             Some((format!("truncated at byte {valid_end}"), "truncated"))
         }
+        DiagnosticKind::NotClosed => Some((
+            "not closed (the recorder was killed or the power cut): up to a flush interval \
+             missing at the end"
+                .to_string(),
+            "not_closed",
+        )),
         DiagnosticKind::CorruptChunk {
             offset,
             start_ns,
