@@ -9,12 +9,16 @@
 //! * [`dbc_syntax`] — DBC text: encodings, tokenizer, the statements springride reads.
 //! * [`csv`] — CSV sample files (`time_s,accel_mps2`, …): rows, gaps, counted bad rows.
 //! * [`candump`] — candump `-l` log lines to timestamped CAN frames, counted bad lines.
+//! * [`nmea`] — NMEA 0183 sentences (RMC, GGA, VTG) to position fixes, counted bad sentences.
+//! * [`gpsd`] — gpsd's JSON reports (TPV, SKY) to position fixes, counted bad lines.
 //! * [`lines`] — the block-buffered line splitter the text decoders share.
 
 pub mod candump;
 pub mod csv;
 pub mod dbc;
 pub mod dbc_syntax;
+pub mod gpsd;
 pub mod lines;
+pub mod nmea;
 pub mod serial;
 pub mod signal;
