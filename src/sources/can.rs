@@ -623,7 +623,7 @@ fn marker_label(data: &[u8]) -> String {
     }
 }
 
-fn frame_id_of<F: Frame>(f: &F) -> FrameId {
+pub(crate) fn frame_id_of<F: Frame>(f: &F) -> FrameId {
     FrameId {
         id: f.raw_id(),
         extended: f.is_extended(),
@@ -880,13 +880,14 @@ impl CanDecoder {
 // The live SocketCAN source (async shell)
 // ---------------------------------------------------------------------------------------------
 
-enum Socket {
+/// A raw CAN socket, classic or FD (shared with the speed source).
+pub(crate) enum Socket {
     Classic(socketcan::tokio::CanSocket),
     Fd(socketcan::tokio::CanFdSocket),
 }
 
 impl Socket {
-    fn open(interface: &str, fd: bool) -> std::io::Result<Self> {
+    pub(crate) fn open(interface: &str, fd: bool) -> std::io::Result<Self> {
         let s = if fd {
             let s = socketcan::tokio::CanFdSocket::open(interface)?;
             s.set_recv_timestamp(true)?;
@@ -901,7 +902,7 @@ impl Socket {
         Ok(s)
     }
 
-    async fn read(&self) -> std::io::Result<(CanAnyFrame, SystemTime)> {
+    pub(crate) async fn read(&self) -> std::io::Result<(CanAnyFrame, SystemTime)> {
         match self {
             Socket::Classic(s) => {
                 let (f, t) = s.read_frame_with_timestamp().await?;
@@ -920,7 +921,7 @@ pub fn interface_is_up(interface: &str) -> Option<bool> {
     Some(flags & libc::IFF_UP as u32 != 0)
 }
 
-fn frame_time(ts: SystemTime, clock: &dyn Clock) -> FrameTime {
+pub(crate) fn frame_time(ts: SystemTime, clock: &dyn Clock) -> FrameTime {
     let host_time_ns = ts
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)

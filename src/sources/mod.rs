@@ -16,8 +16,10 @@
 pub mod can;
 pub mod candump;
 pub mod csv;
+pub mod gps;
 pub mod replay;
 pub mod serial;
+pub mod speed;
 pub mod synthetic;
 
 use std::future::Future;

@@ -160,35 +160,35 @@ pub enum SerialError {
     Config(#[from] FieldError),
 }
 
-/// Doubling delay between `min` and `max`.
+/// Doubling delay between `min` and `max` (shared with the GPS and speed sources).
 #[derive(Debug, Clone)]
-struct Backoff {
+pub(crate) struct Backoff {
     min_ms: u64,
     max_ms: u64,
     next_ms: u64,
 }
 
 impl Backoff {
-    fn new(min_ms: u64, max_ms: u64) -> Self {
+    pub(crate) fn new(min_ms: u64, max_ms: u64) -> Self {
         Backoff {
             min_ms,
             max_ms,
             next_ms: min_ms,
         }
     }
-    fn next_delay(&mut self) -> Duration {
+    pub(crate) fn next_delay(&mut self) -> Duration {
         let d = self.next_ms;
         self.next_ms = (self.next_ms.saturating_mul(2)).min(self.max_ms);
         Duration::from_millis(d)
     }
-    fn reset(&mut self) {
+    pub(crate) fn reset(&mut self) {
         self.next_ms = self.min_ms;
     }
 }
 
-/// Errors of one kind counted since the last report.
+/// Errors of one kind counted since the last report (shared with the GPS source).
 #[derive(Debug, Clone, Default)]
-struct ErrorTally {
+pub(crate) struct ErrorTally {
     count: u64,
     total: u64,
     bytes: u64,
@@ -197,7 +197,7 @@ struct ErrorTally {
 }
 
 impl ErrorTally {
-    fn add(&mut self, offset: u64, bytes: u64) {
+    pub(crate) fn add(&mut self, offset: u64, bytes: u64) {
         if self.count == 0 {
             self.first_offset = offset;
         }
@@ -210,7 +210,12 @@ impl ErrorTally {
     /// The aggregated diagnostic, if any error was counted since the last one. The detail starts
     /// with `count=<n> total=<m>`; byte offsets count bytes received since the source started
     /// (over all connections).
-    fn take(&mut self, kind: DiagnosticKind, device: &str, mono_ns: u64) -> Option<Diagnostic> {
+    pub(crate) fn take(
+        &mut self,
+        kind: DiagnosticKind,
+        device: &str,
+        mono_ns: u64,
+    ) -> Option<Diagnostic> {
         if self.count == 0 {
             return None;
         }
