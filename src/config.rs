@@ -11,8 +11,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::recording::writer::RecorderConfig;
 use crate::sources::can::CanConfig;
+pub use crate::sources::gps::GpsConfig;
 use crate::sources::replay::{ReplayOptions, ReplaySource};
 use crate::sources::serial::SerialConfig;
+pub use crate::sources::speed::SpeedConfig;
 use crate::sources::Source;
 
 pub use crate::evaluate::analysis::AnalysisConfig;
@@ -46,6 +48,12 @@ pub struct Config {
     pub analysis: AnalysisConfig,
     /// `[live]`: the Foxglove live view (off by default) and the metrics interval.
     pub live: crate::live::LiveConfig,
+    /// `[gps]`: the position source run beside the accelerometer (none by default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gps: Option<GpsConfig>,
+    /// `[speed]`: the vehicle-speed source run beside the accelerometer (none by default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed: Option<SpeedConfig>,
 }
 
 /// Who and where: written into every recording's metadata and its file names.
@@ -270,7 +278,25 @@ impl Config {
         self.source.validate()?;
         self.recorder.validate()?;
         self.live.validate()?;
+        if let Some(g) = &self.gps {
+            g.validate()?;
+        }
+        if let Some(s) = &self.speed {
+            s.validate()?;
+        }
         self.analysis.validate()
+    }
+
+    /// The sources run beside the accelerometer: `[gps]`, then `[speed]`, where configured.
+    pub fn aux_sources(&self) -> Vec<Box<dyn Source + Send + Sync>> {
+        let mut v: Vec<Box<dyn Source + Send + Sync>> = Vec::new();
+        if let Some(g) = &self.gps {
+            v.push(Box::new(g.clone()));
+        }
+        if let Some(s) = &self.speed {
+            v.push(Box::new(s.clone()));
+        }
+        v
     }
 }
 
@@ -351,6 +377,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("source.serial"), "{e}");
+
+        let e = Config::from_toml("[gps]\nkind = \"gpsd\"\naddress = \"nohost\"\n", Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gps.address"), "{e}");
+        let e = Config::from_toml(
+            "[speed]\nkind = \"can\"\ninterface = \"can0\"\ndbc_file = \"/nonexistent.dbc\"\n\
+             message = \"M\"\nsignal = \"S\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("speed.dbc_file"), "{e}");
+        let g = Config::from_toml("[gps]\nkind = \"nmea\"\ndevice = \"/dev/ttyACM0\"\n", Path::new("x.toml"))
+            .unwrap();
+        assert_eq!(g.gps.as_ref().map(|g| g.baud_rate()), Some(9600));
+        assert_eq!(g.aux_sources().len(), 1);
 
         let e = Config::from_toml("[analysis]\nsegment_sx = 3\n", Path::new("x.toml"))
             .unwrap_err()

@@ -20,6 +20,8 @@ mod csv_fast_parse;
 mod csv_replay;
 #[path = "formats/export.rs"]
 mod export;
+#[path = "formats/gps_sources.rs"]
+mod gps_sources;
 #[path = "formats/record_core.rs"]
 mod record_core;
 #[path = "formats/record_crash.rs"]

@@ -279,7 +279,7 @@ fn csv_seeds() -> Vec<Vec<u8>> {
 }
 
 fn config_seeds() -> Vec<Vec<u8>> {
-    ["can", "replay", "serial", "synthetic"]
+    ["can", "gps", "replay", "serial", "synthetic"]
         .iter()
         .map(|f| read(&format!("config/{f}.toml")))
         .collect()

@@ -161,7 +161,13 @@ impl Daemon {
         for w in warnings {
             tracing::warn!("{w}");
         }
-        let sources = vec![accel];
+        let mut sources = vec![accel];
+        for aux in cfg.aux_sources() {
+            for w in aux.preflight().map_err(|e| anyhow::anyhow!(e))? {
+                tracing::warn!("{w}");
+            }
+            sources.push(aux);
+        }
         Ok(Daemon {
             cfg,
             opts,
@@ -588,6 +594,9 @@ pub struct DaemonCore<R: RecordPort> {
     samples: u64,
     samples_since_ping: u64,
     foreign_samples: u64,
+    /// Position fixes and vehicle-speed readings received (the first of each is logged).
+    fixes: u64,
+    speeds: u64,
 }
 
 /// What [`DaemonCore::stop`] counted.
@@ -636,6 +645,8 @@ impl<R: RecordPort> DaemonCore<R> {
             samples: 0,
             samples_since_ping: 0,
             foreign_samples: 0,
+            fixes: 0,
+            speeds: 0,
         }
     }
 
@@ -688,7 +699,28 @@ impl<R: RecordPort> DaemonCore<R> {
                     l.marker(m, self.out.data_clock.now_ns());
                 }
             }
-            SourceEvent::Fix(_) | SourceEvent::Speed(_) => {}
+            SourceEvent::Fix(f) => {
+                if self.fixes == 0 {
+                    tracing::info!(
+                        source = source.0,
+                        lat_deg = f.lat_deg,
+                        lon_deg = f.lon_deg,
+                        quality = f.quality.name(),
+                        "first position fix"
+                    );
+                }
+                self.fixes += 1;
+            }
+            SourceEvent::Speed(s) => {
+                if self.speeds == 0 {
+                    tracing::info!(
+                        source = source.0,
+                        speed_mps = s.speed_mps,
+                        "first vehicle-speed reading"
+                    );
+                }
+                self.speeds += 1;
+            }
         }
         if let Some(seg) = self.eval.push_event(&ev) {
             self.out.publish(&seg);

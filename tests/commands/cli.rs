@@ -308,6 +308,7 @@ fn validate_names_the_bad_field() {
         "config/replay.toml",
         "config/serial.toml",
         "config/can.toml",
+        "config/gps.toml",
     ] {
         springride()
             .args(["validate", "--config", example])

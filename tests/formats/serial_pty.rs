@@ -19,12 +19,12 @@ use springride::sources::{SourceContext, Tagged};
 use tokio::sync::mpsc;
 
 /// A pty master (the simulated DAQ) and the path of its slave.
-struct Pty {
-    master: File,
-    slave: PathBuf,
+pub(crate) struct Pty {
+    pub(crate) master: File,
+    pub(crate) slave: PathBuf,
 }
 
-fn open_pty() -> Pty {
+pub(crate) fn open_pty() -> Pty {
     // SAFETY: plain libc calls on a descriptor we own; ptsname_r writes into our buffer.
     unsafe {
         let fd = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
@@ -46,7 +46,7 @@ fn open_pty() -> Pty {
 }
 
 /// Points `link` at `target` atomically (rename over the old link), like udev does.
-fn point_link(link: &Path, target: &Path) {
+pub(crate) fn point_link(link: &Path, target: &Path) {
     let tmp = link.with_extension("new");
     let _ = std::fs::remove_file(&tmp);
     std::os::unix::fs::symlink(target, &tmp).expect("symlink");
@@ -54,7 +54,7 @@ fn point_link(link: &Path, target: &Path) {
 }
 
 /// Writes `bytes` from a blocking thread in small pieces (a serial line delivers in pieces too).
-async fn write_all(master: &File, bytes: Vec<u8>) {
+pub(crate) async fn write_all(master: &File, bytes: Vec<u8>) {
     let mut m = master.try_clone().expect("dup master");
     tokio::task::spawn_blocking(move || {
         for c in bytes.chunks(61) {
@@ -76,7 +76,7 @@ fn test_config(device: &Path, mode: SerialMode) -> SerialConfig {
 }
 
 /// Receives events until `pred` holds for one of them (returned events include it).
-async fn recv_until(
+pub(crate) async fn recv_until(
     rx: &mut mpsc::Receiver<Tagged>,
     out: &mut Vec<SourceEvent>,
     pred: impl Fn(&SourceEvent) -> bool,
@@ -99,7 +99,7 @@ async fn recv_until(
 
 /// Receives until the source has been quiet for 300 ms (six error-report intervals), so every
 /// aggregated error report of the stream is in `out`.
-async fn drain_until_quiet(rx: &mut mpsc::Receiver<Tagged>, out: &mut Vec<SourceEvent>) {
+pub(crate) async fn drain_until_quiet(rx: &mut mpsc::Receiver<Tagged>, out: &mut Vec<SourceEvent>) {
     while let Ok(Some(e)) = tokio::time::timeout(Duration::from_millis(300), rx.recv()).await {
         out.push(e.event);
     }
@@ -133,7 +133,7 @@ fn gaps(events: &[SourceEvent]) -> Vec<(u64, u64)> {
 }
 
 /// Sum of `count=` over aggregated diagnostics of one kind.
-fn aggregated_count(events: &[SourceEvent], want: &DiagnosticKind) -> u64 {
+pub(crate) fn aggregated_count(events: &[SourceEvent], want: &DiagnosticKind) -> u64 {
     events
         .iter()
         .filter_map(|e| match e {
