@@ -378,9 +378,12 @@ mod tests {
             .to_string();
         assert!(e.contains("source.serial"), "{e}");
 
-        let e = Config::from_toml("[gps]\nkind = \"gpsd\"\naddress = \"nohost\"\n", Path::new("x.toml"))
-            .unwrap_err()
-            .to_string();
+        let e = Config::from_toml(
+            "[gps]\nkind = \"gpsd\"\naddress = \"nohost\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("gps.address"), "{e}");
         let e = Config::from_toml(
             "[speed]\nkind = \"can\"\ninterface = \"can0\"\ndbc_file = \"/nonexistent.dbc\"\n\
@@ -390,8 +393,11 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("speed.dbc_file"), "{e}");
-        let g = Config::from_toml("[gps]\nkind = \"nmea\"\ndevice = \"/dev/ttyACM0\"\n", Path::new("x.toml"))
-            .unwrap();
+        let g = Config::from_toml(
+            "[gps]\nkind = \"nmea\"\ndevice = \"/dev/ttyACM0\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
         assert_eq!(g.gps.as_ref().map(|g| g.baud_rate()), Some(9600));
         assert_eq!(g.aux_sources().len(), 1);
 

@@ -1,5 +1,5 @@
 //! Structured fuzzing of every parser that takes outside bytes: the serial binary and ASCII
-//! decoders, CSV, candump, DBC, the config, the MCAP reader (and `inspect`). Inputs are valid
+//! decoders, CSV, candump, DBC, NMEA, gpsd's JSON, the config, the MCAP reader (and `inspect`). Inputs are valid
 //! seeds (fixtures, encoder output) put through random mutations — byte flips, insertions,
 //! deletions, truncations, duplicated ranges, splices of two seeds — plus raw random bytes.
 //! Every input must give a result or an error: no panic, bounded buffers, every byte counted.
@@ -153,6 +153,58 @@ fn serial_ascii(bytes: &[u8]) {
     let s = d.stats();
     assert_eq!(s.bytes_in, bytes.len() as u64);
     assert!(s.bytes_skipped <= s.bytes_in);
+}
+
+fn nmea(bytes: &[u8]) {
+    let mut d = springride::codec::nmea::NmeaDecoder::new();
+    let mut fed = 0;
+    let mut fixes = 0u64;
+    loop {
+        match d.poll() {
+            springride::codec::nmea::NmeaStep::Fix(f) => {
+                assert!(f.lat_deg.abs() <= 90.0 && f.lon_deg.abs() <= 180.0, "{f:?}");
+                fixes += 1;
+            }
+            springride::codec::nmea::NmeaStep::NeedData if fed == bytes.len() => d.finish(),
+            springride::codec::nmea::NmeaStep::NeedData => {
+                fed += d.push(&bytes[fed..(fed + 7).min(bytes.len())]);
+            }
+            springride::codec::nmea::NmeaStep::End => break,
+            _ => {}
+        }
+    }
+    assert_eq!(d.counts().fixes, fixes);
+    assert_eq!(
+        d.byte_counts().total(),
+        bytes.len() as u64,
+        "every byte counted"
+    );
+}
+
+fn gpsd(bytes: &[u8]) {
+    let mut d = springride::codec::gpsd::GpsdDecoder::new();
+    let mut fed = 0;
+    // A cut connection half-way, as a reconnect does.
+    let cut = bytes.len() / 2;
+    loop {
+        match d.poll() {
+            springride::codec::gpsd::GpsdStep::NeedData if fed == bytes.len() => d.finish(),
+            springride::codec::gpsd::GpsdStep::NeedData => {
+                if fed == cut && cut > 0 {
+                    d.reset();
+                }
+                let end = if fed < cut { cut } else { bytes.len() };
+                fed += d.push(&bytes[fed..(fed + 5).min(end)]);
+            }
+            springride::codec::gpsd::GpsdStep::End => break,
+            _ => {}
+        }
+    }
+    assert_eq!(
+        d.byte_counts().total(),
+        bytes.len() as u64,
+        "every byte counted"
+    );
 }
 
 fn with_file<R>(name: &str, bytes: &[u8], f: impl FnOnce(&Path) -> R) -> R {
@@ -349,6 +401,13 @@ fuzz_target!(
 );
 fuzz_target!(fuzz_dbc, vec![read("fixtures/can/accel.dbc")], dbc, 400);
 fuzz_target!(fuzz_config, config_seeds(), config, 400);
+fuzz_target!(fuzz_nmea, vec![read("fixtures/gps/route.nmea")], nmea, 400);
+fuzz_target!(
+    fuzz_gpsd,
+    vec![read("fixtures/gps/gpsd_session.jsonl")],
+    gpsd,
+    400
+);
 fuzz_target!(fuzz_mcap, mcap_seeds(), mcap, 150);
 
 /// Every file kept in `fuzz/corpus/<target>/` goes through its target again.
@@ -370,7 +429,9 @@ fn corpus_regressions() {
             "candump" => candump,
             "dbc" => dbc,
             "config" => config,
+            "gpsd" => gpsd,
             "mcap" => mcap,
+            "nmea" => nmea,
             other => panic!("fuzz/corpus/{other}: unknown target"),
         };
         for file in std::fs::read_dir(&target_dir).unwrap() {

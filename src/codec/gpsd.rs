@@ -61,7 +61,10 @@ pub struct GpsdCounts {
 pub enum GpsdStep {
     Fix(Box<Fix>),
     /// A `TPV` of mode 0 (unknown) or 1 (no fix).
-    NoFix { offset: u64, mode: u8 },
+    NoFix {
+        offset: u64,
+        mode: u8,
+    },
     /// A line that is not a report, counted; decoding goes on.
     Bad {
         /// 1-based line number.

@@ -159,10 +159,7 @@ impl Epoch {
             alt_m: self.alt_m,
             speed_mps: self.speed_mps.or(self.vtg_speed_mps),
             track_deg: self.track_deg.or(self.vtg_track_deg),
-            quality: self
-                .quality
-                .or(self.rmc_quality)
-                .unwrap_or(FixQuality::Gps),
+            quality: self.quality.or(self.rmc_quality).unwrap_or(FixQuality::Gps),
             satellites: self.satellites,
             hdop: self.hdop,
         }))
@@ -745,8 +742,10 @@ mod tests {
         // The classic examples of the NMEA FAQ, with their published checksums.
         let input = "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n\
                      $GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W*6A\r\n";
-        assert_eq!(sentence("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
-                   input.lines().next().unwrap().to_owned() + "\r\n");
+        assert_eq!(
+            sentence("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+            input.lines().next().unwrap().to_owned() + "\r\n"
+        );
         let (steps, d) = decode(input.as_bytes(), 5);
         let f = fixes(&steps);
         assert_eq!(f.len(), 1, "{steps:?}");
@@ -755,7 +754,10 @@ mod tests {
         assert!((f.lon_deg - (11.0 + 31.0 / 60.0)).abs() < 1e-12);
         assert!((f.speed_mps.unwrap() - 22.4 * 1852.0 / 3600.0).abs() < 1e-12);
         assert_eq!(f.track_deg, Some(84.4));
-        assert_eq!((f.satellites, f.hdop, f.alt_m), (Some(8), Some(0.9), Some(545.4)));
+        assert_eq!(
+            (f.satellites, f.hdop, f.alt_m),
+            (Some(8), Some(0.9), Some(545.4))
+        );
         assert_eq!(f.quality, FixQuality::Gps);
         // 1994-03-23T12:35:19Z
         assert_eq!(f.gps_time_ns, Some(764_426_119_000_000_000));
@@ -769,16 +771,24 @@ mod tests {
         // Partial line from joining mid-stream.
         input.push_str("4.5,M,46.9,M,,*47\r\n");
         // Epoch 1 (u-blox order: RMC, VTG, GGA, GSA): emitted at its GGA.
-        input.push_str(&sentence("GNRMC,083559.00,A,4717.11437,N,00833.91522,E,0.004,77.52,091202,,,D"));
+        input.push_str(&sentence(
+            "GNRMC,083559.00,A,4717.11437,N,00833.91522,E,0.004,77.52,091202,,,D",
+        ));
         input.push_str(&sentence("GNVTG,77.52,T,,M,0.004,N,0.008,K,D"));
-        input.push_str(&sentence("GNGGA,083559.00,4717.11437,N,00833.91522,E,2,08,1.01,499.6,M,48.0,M,,"));
-        input.push_str(&sentence("GNGSA,A,3,23,29,07,08,09,18,26,28,,,,,1.94,1.18,1.54"));
+        input.push_str(&sentence(
+            "GNGGA,083559.00,4717.11437,N,00833.91522,E,2,08,1.01,499.6,M,48.0,M,,",
+        ));
+        input.push_str(&sentence(
+            "GNGSA,A,3,23,29,07,08,09,18,26,28,,,,,1.94,1.18,1.54",
+        ));
         // Epoch 2: a bad checksum on its RMC, so only GGA and VTG: emitted when epoch 3 starts.
         let bad_at = input.len() as u64;
         let mut rmc = sentence("GNRMC,083600.00,A,4717.11500,N,00833.91600,E,10.0,90.0,091202,,,A");
         rmc.replace_range(rmc.len() - 4..rmc.len() - 2, "00");
         input.push_str(&rmc);
-        input.push_str(&sentence("GPGGA,083600.00,4717.11500,N,00833.91600,E,1,07,1.2,500.0,M,48.0,M,,"));
+        input.push_str(&sentence(
+            "GPGGA,083600.00,4717.11500,N,00833.91600,E,1,07,1.2,500.0,M,48.0,M,,",
+        ));
         input.push_str(&sentence("GPVTG,90.0,T,,M,19.438,N,36.0,K,A"));
         // No checksum at all.
         let nocheck_at = input.len() as u64;
@@ -789,9 +799,13 @@ mod tests {
         input.push_str(&sentence("GPGGA,083602.00,,,,,0,00,99.99,,,,,,"));
         // Unparsable: right checksum, latitude minutes ≥ 60.
         let unparsable_at = input.len() as u64;
-        input.push_str(&sentence("GPGGA,083603.00,4777.000,N,00833.917,E,1,07,1.2,500.0,M,48.0,M,,"));
+        input.push_str(&sentence(
+            "GPGGA,083603.00,4777.000,N,00833.917,E,1,07,1.2,500.0,M,48.0,M,,",
+        ));
         // Epoch 4: RMC only, emitted at the end of the input; a late GGA of epoch 1 adds nothing.
-        input.push_str(&sentence("GLRMC,083604.00,A,4717.12000,S,00833.92000,W,1.0,180.0,091202,,,E"));
+        input.push_str(&sentence(
+            "GLRMC,083604.00,A,4717.12000,S,00833.92000,W,1.0,180.0,091202,,,E",
+        ));
         input.push_str(&sentence("PUBX,00,083604.00"));
         let (steps, d) = decode(input.as_bytes(), 13);
         let f = fixes(&steps);
@@ -800,7 +814,10 @@ mod tests {
         assert!((f[0].lat_deg - (47.0 + 17.11437 / 60.0)).abs() < 1e-12);
         assert!((f[0].lon_deg - (8.0 + 33.91522 / 60.0)).abs() < 1e-12);
         assert_eq!(f[0].quality, FixQuality::Dgps);
-        assert_eq!((f[0].satellites, f[0].hdop, f[0].alt_m), (Some(8), Some(1.01), Some(499.6)));
+        assert_eq!(
+            (f[0].satellites, f[0].hdop, f[0].alt_m),
+            (Some(8), Some(1.01), Some(499.6))
+        );
         assert_eq!(f[0].gps_time_ns, Some(1_039_422_959_000_000_000));
         // Epoch 2: GGA position, VTG speed (km/h) and track, no date.
         assert!((f[1].speed_mps.unwrap() - 10.0).abs() < 1e-12);
@@ -808,10 +825,18 @@ mod tests {
         assert_eq!(f[1].satellites, Some(7));
         // Epoch 4: southern/western hemisphere, RMC mode E, no GGA.
         assert!(f[2].lat_deg < -47.0 && f[2].lon_deg < -8.0);
-        assert_eq!((f[2].quality, f[2].satellites), (FixQuality::Estimated, None));
-        let no_fix: Vec<&NmeaStep> = steps.iter().filter(|s| matches!(s, NmeaStep::NoFix { .. })).collect();
+        assert_eq!(
+            (f[2].quality, f[2].satellites),
+            (FixQuality::Estimated, None)
+        );
+        let no_fix: Vec<&NmeaStep> = steps
+            .iter()
+            .filter(|s| matches!(s, NmeaStep::NoFix { .. }))
+            .collect();
         assert_eq!(no_fix.len(), 1, "one no-fix epoch");
-        assert!(matches!(no_fix[0], NmeaStep::NoFix { time_of_day_ms, .. } if *time_of_day_ms == 30_962_000));
+        assert!(
+            matches!(no_fix[0], NmeaStep::NoFix { time_of_day_ms, .. } if *time_of_day_ms == 30_962_000)
+        );
         let bad: Vec<(BadSentence, u64)> = steps
             .iter()
             .filter_map(|s| match s {
@@ -829,9 +854,22 @@ mod tests {
             ]
         );
         let c = d.counts();
-        assert_eq!((c.sentences, c.bad_checksum, c.unparsable, c.unsupported, c.blank), (8, 2, 2, 2, 1));
+        assert_eq!(
+            (
+                c.sentences,
+                c.bad_checksum,
+                c.unparsable,
+                c.unsupported,
+                c.blank
+            ),
+            (8, 2, 2, 2, 1)
+        );
         assert_eq!((c.fixes, c.no_fix_epochs), (3, 1));
-        assert_eq!(d.byte_counts().total(), input.len() as u64, "every byte accounted");
+        assert_eq!(
+            d.byte_counts().total(),
+            input.len() as u64,
+            "every byte accounted"
+        );
     }
 
     #[test]

@@ -122,7 +122,10 @@ impl GpsConfig {
             GpsKind::Gpsd => format!("gpsd {}", self.address()),
             GpsKind::Nmea => format!(
                 "NMEA {}",
-                self.device.as_deref().unwrap_or(std::path::Path::new("")).display()
+                self.device
+                    .as_deref()
+                    .unwrap_or(std::path::Path::new(""))
+                    .display()
             ),
         }
     }
@@ -323,8 +326,12 @@ impl Session {
                 Item::NoFix(detail) => {
                     if !self.no_fix {
                         self.no_fix = true;
-                        diag(ctx, DiagnosticKind::NoFix, format!("{}: {detail}", self.name))
-                            .await?;
+                        diag(
+                            ctx,
+                            DiagnosticKind::NoFix,
+                            format!("{}: {detail}", self.name),
+                        )
+                        .await?;
                     }
                 }
                 Item::Checksum(offset) => self.checksum.add(offset, 0),
@@ -387,9 +394,7 @@ async fn read_connection<R: AsyncRead + Unpin>(
             }
             Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
         };
-        session
-            .decoder
-            .feed(&buf[..n], ctx.wall_ns(), &mut items);
+        session.decoder.feed(&buf[..n], ctx.wall_ns(), &mut items);
         if session.forward(&mut items, ctx).await.is_err() {
             return ConnectionEnd::Closed;
         }

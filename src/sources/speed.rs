@@ -320,8 +320,12 @@ BO_ 2566844926 Mux: 8 ECU
             .resolve()
             .unwrap();
         // 0x2328 = 9000 × 0.01 = 90 km/h = 25 m/s.
-        let s = decode_speed(&can, &frame(1280, false, &[0x28, 0x23, 0, 0, 0, 0, 0, 0]), 7)
-            .expect("the signal's frame");
+        let s = decode_speed(
+            &can,
+            &frame(1280, false, &[0x28, 0x23, 0, 0, 0, 0, 0, 0]),
+            7,
+        )
+        .expect("the signal's frame");
         assert_eq!(s.host_time_ns, 7);
         assert!((s.speed_mps - 25.0).abs() < 1e-12, "{}", s.speed_mps);
         assert_eq!(decode_speed(&can, &frame(1281, false, &[0; 8]), 7), None);

@@ -55,9 +55,11 @@ async fn nmea_through_a_pty_gives_the_good_fixes_and_counts_the_bad() {
     let (tx, mut rx) = mpsc::channel::<Tagged>(1024);
     let src = tokio::spawn(run(cfg, SourceContext::system(tx)));
     let mut events = Vec::new();
-    recv_until(&mut rx, &mut events, |e| {
-        matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected)
-    })
+    recv_until(
+        &mut rx,
+        &mut events,
+        |e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected),
+    )
     .await;
 
     // 20 epochs at 1 Hz. Epochs 3, 7, 11: both sentences with a wrong checksum (no fix);
@@ -76,9 +78,7 @@ async fn nmea_through_a_pty_gives_the_good_fixes_and_counts_the_bad() {
             )
         } else {
             (
-                sentence(&format!(
-                    "GNRMC,{hms},A,{la},N,{lo},E,20.0,45.0,010126,,,A"
-                )),
+                sentence(&format!("GNRMC,{hms},A,{la},N,{lo},E,20.0,45.0,010126,,,A")),
                 sentence(&format!(
                     "GNGGA,{hms},{la},N,{lo},E,1,10,0.8,500.0,M,47.0,M,,"
                 )),
@@ -248,8 +248,16 @@ async fn gpsd_from_gpsfake_gives_the_routes_fixes_in_order() {
             .iter()
             .find(|r| r.0 == t)
             .unwrap_or_else(|| panic!("a fix at {t} s not in the log: {f:?}"));
-        assert!((f.lat_deg - lat).abs() < 1e-7, "{t}: {} vs {lat}", f.lat_deg);
-        assert!((f.lon_deg - lon).abs() < 1e-7, "{t}: {} vs {lon}", f.lon_deg);
+        assert!(
+            (f.lat_deg - lat).abs() < 1e-7,
+            "{t}: {} vs {lat}",
+            f.lat_deg
+        );
+        assert!(
+            (f.lon_deg - lon).abs() < 1e-7,
+            "{t}: {} vs {lon}",
+            f.lon_deg
+        );
         assert!(seen.last().is_none_or(|&p| p <= t), "fixes out of order");
         if seen.last() != Some(&t) {
             seen.push(t);
@@ -262,7 +270,7 @@ async fn gpsd_from_gpsfake_gives_the_routes_fixes_in_order() {
         seen.len(),
         route.len()
     );
-    assert!(events.iter().any(
-        |e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected)
-    ));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected)));
 }
