@@ -1077,6 +1077,43 @@ mod tests {
         assert_eq!(count("/results"), 1, "the whole replay as one segment");
     }
 
+    /// `[gps]` runs beside the accelerometer: a gpsd that is not there (connection refused,
+    /// retried) neither delays nor stops the recording, and the run ends with the replay.
+    #[tokio::test]
+    async fn a_gps_that_is_not_there_does_not_stop_the_recording() {
+        let dir = tempfile::tempdir().unwrap();
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/residential.mcap");
+        let mut cfg = Config::from_toml(
+            &format!(
+                "[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+                 [analysis]\nsegment = \"whole\"\nstiffness_n_per_mm = [20.0]\n\
+                 [gps]\nkind = \"gpsd\"\naddress = \"127.0.0.1:1\"\nreconnect_backoff_min_ms = 10\n",
+                fixture.display().to_string()
+            ),
+            Path::new("gps.toml"),
+        )
+        .unwrap();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        let daemon = Daemon::build(cfg, DaemonOptions::default()).unwrap();
+        let kinds: Vec<&str> = daemon.sources.iter().map(|s| s.kind()).collect();
+        assert_eq!(kinds, ["replay", "gps"]);
+        let mut running = daemon.start(DaemonContext::default()).unwrap();
+        assert_eq!(running.run().await.unwrap(), StopReason::SourceEnded);
+        running.stop().await.unwrap();
+        let files: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        let report = crate::recording::inspect_file(&files[0]).unwrap();
+        let accel = report
+            .channels
+            .iter()
+            .find(|c| c.topic == "/accel/raw")
+            .map_or(0, |c| c.message_count);
+        assert_eq!(accel, 60_000, "every replayed sample");
+    }
+
     /// The daemon's step driven by a manual clock with an inline recorder: 1 kHz samples
     /// stamped from the clock, which moves 1 ms per sample. Flushes come exactly every
     /// `flush_interval_s` of clock time, files rotate every `max_file_duration_s` of log
