@@ -686,6 +686,8 @@ impl<R: RecordPort> DaemonCore<R> {
                     self.ready = true;
                     notify(&[NotifyState::Ready, NotifyState::Status("recording")]);
                     tracing::info!("input open: {}", d.detail);
+                } else if matches!(d.kind, DiagnosticKind::Connected) {
+                    tracing::info!(source = source.0, "connected: {}", d.detail);
                 } else {
                     tracing::warn!(source = source.0, kind = d.kind.name(), "{}", d.detail);
                 }
