@@ -243,7 +243,19 @@ async fn gpsd_from_gpsfake_gives_the_routes_fixes_in_order() {
     let got = fixes(&events);
     let mut seen = Vec::new();
     for f in &got {
-        let t = f.gps_time_ns.expect("gpsd sends the fix time") / 1_000_000_000 % 86_400;
+        let Some(t_ns) = f.gps_time_ns else {
+            // gpsd may report a first position before it has the date (no `time`): it must
+            // still be one of the log's.
+            assert!(
+                route
+                    .iter()
+                    .any(|&(_, lat, lon)| (f.lat_deg - lat).abs() < 1e-7
+                        && (f.lon_deg - lon).abs() < 1e-7),
+                "an untimed fix not on the log's route: {f:?}"
+            );
+            continue;
+        };
+        let t = t_ns / 1_000_000_000 % 86_400;
         let &(_, lat, lon) = route
             .iter()
             .find(|r| r.0 == t)
