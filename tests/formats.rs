@@ -23,6 +23,8 @@ mod csv_replay;
 mod dbc_tolerant;
 #[path = "formats/export.rs"]
 mod export;
+#[path = "formats/gps_sources.rs"]
+mod gps_sources;
 #[path = "formats/record_core.rs"]
 mod record_core;
 #[path = "formats/record_crash.rs"]

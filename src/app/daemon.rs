@@ -163,7 +163,13 @@ impl Daemon {
         for w in warnings {
             tracing::warn!("{w}");
         }
-        let sources = vec![accel];
+        let mut sources = vec![accel];
+        for aux in cfg.aux_sources() {
+            for w in aux.preflight().map_err(|e| anyhow::anyhow!(e))? {
+                tracing::warn!("{w}");
+            }
+            sources.push(aux);
+        }
         Ok(Daemon {
             cfg,
             opts,
@@ -601,6 +607,9 @@ pub struct DaemonCore<R: RecordPort> {
     samples: u64,
     samples_since_ping: u64,
     foreign_samples: u64,
+    /// Position fixes and vehicle-speed readings received (the first of each is logged).
+    fixes: u64,
+    speeds: u64,
 }
 
 /// What [`DaemonCore::stop`] counted.
@@ -649,6 +658,8 @@ impl<R: RecordPort> DaemonCore<R> {
             samples: 0,
             samples_since_ping: 0,
             foreign_samples: 0,
+            fixes: 0,
+            speeds: 0,
         }
     }
 
@@ -688,6 +699,8 @@ impl<R: RecordPort> DaemonCore<R> {
                     self.ready = true;
                     notify(&[NotifyState::Ready, NotifyState::Status("recording")]);
                     tracing::info!("input open: {}", d.detail);
+                } else if matches!(d.kind, DiagnosticKind::Connected) {
+                    tracing::info!(source = source.0, "connected: {}", d.detail);
                 } else {
                     tracing::warn!(source = source.0, kind = d.kind.name(), "{}", d.detail);
                 }
@@ -701,7 +714,28 @@ impl<R: RecordPort> DaemonCore<R> {
                     l.marker(m, self.out.data_clock.now_ns());
                 }
             }
-            SourceEvent::Fix(_) | SourceEvent::Speed(_) => {}
+            SourceEvent::Fix(f) => {
+                if self.fixes == 0 {
+                    tracing::info!(
+                        source = source.0,
+                        lat_deg = f.lat_deg,
+                        lon_deg = f.lon_deg,
+                        quality = f.quality.name(),
+                        "first position fix"
+                    );
+                }
+                self.fixes += 1;
+            }
+            SourceEvent::Speed(s) => {
+                if self.speeds == 0 {
+                    tracing::info!(
+                        source = source.0,
+                        speed_mps = s.speed_mps,
+                        "first vehicle-speed reading"
+                    );
+                }
+                self.speeds += 1;
+            }
         }
         if let Some(seg) = self.eval.push_event(&ev) {
             self.out.publish(&seg);
@@ -1350,5 +1384,42 @@ mod tests {
         assert!(!c.metrics_due());
         c.sample(t0 + 12_500_000_000);
         assert!(c.metrics_due());
+    }
+
+    /// `[gps]` runs beside the accelerometer: a gpsd that is not there (connection refused,
+    /// retried) neither delays nor stops the recording, and the run ends with the replay.
+    #[tokio::test]
+    async fn a_gps_that_is_not_there_does_not_stop_the_recording() {
+        let dir = tempfile::tempdir().unwrap();
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/residential.mcap");
+        let mut cfg = Config::from_toml(
+            &format!(
+                "[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+                 [analysis]\nsegment = \"whole\"\nstiffness_n_per_mm = [20.0]\n\
+                 [gps]\nkind = \"gpsd\"\naddress = \"127.0.0.1:1\"\nreconnect_backoff_min_ms = 10\n",
+                fixture.display().to_string()
+            ),
+            Path::new("gps.toml"),
+        )
+        .unwrap();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        let daemon = Daemon::build(cfg, DaemonOptions::default()).unwrap();
+        let kinds: Vec<&str> = daemon.sources.iter().map(|s| s.kind()).collect();
+        assert_eq!(kinds, ["replay", "gps"]);
+        let mut running = daemon.start(DaemonContext::default()).unwrap();
+        assert_eq!(running.run().await.unwrap(), StopReason::SourceEnded);
+        running.stop().await.unwrap();
+        let files: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        let report = crate::recording::inspect_file(&files[0]).unwrap();
+        let accel = report
+            .channels
+            .iter()
+            .find(|c| c.topic == "/accel/raw")
+            .map_or(0, |c| c.message_count);
+        assert_eq!(accel, 60_000, "every replayed sample");
     }
 }

@@ -324,7 +324,7 @@ pub struct MapSegment {
     pub damage_per_km: Option<f64>,
 }
 
-/// The drive's GPS track per segment, on the plane of a [`LocalFrame`] about the centre of the
+/// The drive's GPS track per segment, on the plane of a [`LocalFrame`](crate::geo::LocalFrame) about the centre of the
 /// track's bounding box (equirectangular: metric to 0.2 % over 20 km), no map tiles.
 #[derive(Debug, Clone)]
 pub struct MapView {
