@@ -8,7 +8,9 @@ mod generated {
     include!(concat!(env!("OUT_DIR"), "/springride.rs"));
 }
 
-pub use self::generated::{AccelSample, Diagnostic, DiagnosticKindName, SegmentMarker};
+pub use self::generated::{
+    AccelSample, Diagnostic, DiagnosticKindName, GpsStatus, SegmentMarker, VehicleSpeed,
+};
 
 /// Field numbers of every message, one module per message (`field::accel_sample::SEQ`).
 pub mod field {

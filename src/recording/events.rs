@@ -21,8 +21,9 @@ use super::framing::{
 use super::input::{read_up_to, Input};
 use super::sample_decoder::{decode_sample_in, decode_sample_prost_in};
 use super::schema::{
-    diagnostic_from_pb, DiagnosticPb, SegmentMarkerPb, TOPIC_ACCEL, TOPIC_DIAGNOSTICS,
-    TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    diagnostic_from_pb, fix_from_pb, speed_from_pb, DiagnosticPb, GpsStatusPb, SegmentMarkerPb,
+    VehicleSpeedPb, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_GPS, TOPIC_GPS_STATUS,
+    TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS, TOPIC_SPEED,
 };
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
@@ -44,6 +45,11 @@ pub(super) enum Kind {
     Diagnostic,
     Marker,
     Result,
+    /// `/gps` (`foxglove.LocationFix`): a fix, with the status just before it.
+    Gps,
+    /// `/gps/status`: held for the `/gps` message that follows it.
+    GpsStatus,
+    Speed,
     /// Channels derived from the events for Foxglove (`/log`, `/events`, `/live/metrics`):
     /// not events, not counted as skipped.
     Derived,
@@ -57,6 +63,9 @@ impl Kind {
             TOPIC_DIAGNOSTICS => Kind::Diagnostic,
             TOPIC_MARKERS => Kind::Marker,
             TOPIC_RESULTS => Kind::Result,
+            TOPIC_GPS => Kind::Gps,
+            TOPIC_GPS_STATUS => Kind::GpsStatus,
+            TOPIC_SPEED => Kind::Speed,
             TOPIC_LOG | TOPIC_EVENTS | TOPIC_METRICS => Kind::Derived,
             _ => Kind::Unknown,
         }
@@ -114,10 +123,65 @@ pub(super) struct EventStream {
     last_good_end_ns: u64,
     /// Top-level metadata records read so far, in file order.
     metadata: Vec<Metadata>,
+    /// The `/gps/status` waiting for its `/gps`.
+    pending: PendingStatus,
 }
 
-/// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
+/// The `/gps/status` message waiting for its `/gps` message (same log time), if any.
+#[derive(Debug, Default)]
+pub(super) struct PendingStatus(Option<(u64, GpsStatusPb)>);
+
+/// What decoding a message gave.
+pub(super) enum Decoded {
+    Event(RecordedEvent),
+    /// Decoded and kept for the next message (a `/gps/status`): not an event, not skipped.
+    Held,
+    /// Not an event (unknown topic, bad payload).
+    None,
+}
+
+/// A message on channel `kind` (`pending`: the `/gps/status` before a `/gps`).
 pub(super) fn decode_event(
+    kind: Kind,
+    log_time: u64,
+    publish_time: u64,
+    data: &[u8],
+    pending: &mut PendingStatus,
+) -> Decoded {
+    match kind {
+        Kind::GpsStatus => match GpsStatusPb::decode(data) {
+            Ok(st) => {
+                pending.0 = Some((log_time, st));
+                Decoded::Held
+            }
+            Err(_) => {
+                pending.0 = None;
+                Decoded::None
+            }
+        },
+        Kind::Gps => {
+            let status = pending
+                .0
+                .take()
+                .filter(|(t, _)| *t == log_time)
+                .map(|(_, st)| st);
+            match foxglove::messages::LocationFix::decode(data)
+                .ok()
+                .and_then(|loc| fix_from_pb(&loc, status, log_time))
+            {
+                Some(f) => Decoded::Event(RecordedEvent::Source(SourceEvent::Fix(Box::new(f)))),
+                None => Decoded::None,
+            }
+        }
+        k => match decode_other(k, log_time, publish_time, data) {
+            Some(ev) => Decoded::Event(ev),
+            None => Decoded::None,
+        },
+    }
+}
+
+/// A message on a channel other than the fixes', or `None` if it is not an event.
+fn decode_other(
     kind: Kind,
     log_time: u64,
     publish_time: u64,
@@ -144,6 +208,11 @@ pub(super) fn decode_event(
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
+        Kind::Speed => {
+            let s = speed_from_pb(VehicleSpeedPb::decode(data).ok()?, log_time);
+            Some(RecordedEvent::Source(SourceEvent::Speed(s)))
+        }
+        Kind::Gps | Kind::GpsStatus => None,
         Kind::Derived | Kind::Unknown | Kind::Undefined => None,
     }
 }
@@ -304,6 +373,7 @@ impl EventStream {
     fn record(
         channels: &mut ChannelAccumulator<'static>,
         kinds: &mut Vec<Kind>,
+        pending: &mut PendingStatus,
         op: u8,
         body: &[u8],
     ) -> McapResult<Step> {
@@ -320,10 +390,11 @@ impl EventStream {
                     return Err(McapError::UnknownChannel(seq, id));
                 }
                 let publish_time = u64::from_le_bytes(h[14..22].try_into().expect("8 bytes"));
-                Ok(match decode_event(kind, log_time, publish_time, data) {
-                    Some(ev) => Step::Event(ev),
-                    None if kind == Kind::Derived => Step::Nothing,
-                    None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
+                Ok(match decode_event(kind, log_time, publish_time, data, pending) {
+                    Decoded::Event(ev) => Step::Event(ev),
+                    Decoded::Held => Step::Nothing,
+                    Decoded::None if kind == Kind::Derived => Step::Nothing,
+                    Decoded::None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
                 })
             }
             op::SCHEMA => {
@@ -472,7 +543,7 @@ impl EventStream {
                 }
                 let body = &rest[..len as usize];
                 self.pos += 9 + len as usize;
-                match Self::record(&mut self.channels, &mut self.kinds, op, body) {
+                match Self::record(&mut self.channels, &mut self.kinds, &mut self.pending, op, body) {
                     Ok(Step::Event(ev)) => return Some(Ok(ev)),
                     Ok(Step::Skipped(ch)) => self.skip(ch),
                     Ok(Step::Nothing) => {}
@@ -579,7 +650,13 @@ impl EventStream {
                     }
                     Ok(Step::Nothing)
                 }
-                _ => Self::record(&mut self.channels, &mut self.kinds, opcode, body),
+                _ => Self::record(
+                    &mut self.channels,
+                    &mut self.kinds,
+                    &mut self.pending,
+                    opcode,
+                    body,
+                ),
             };
             match step {
                 Ok(Step::Event(ev)) => return Some(Ok(ev)),
@@ -617,6 +694,7 @@ impl EventStream {
             last_good_end_ns: 0,
             record_len: 0,
             metadata: Vec::new(),
+            pending: PendingStatus::default(),
         }
     }
 }

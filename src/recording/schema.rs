@@ -40,10 +40,124 @@ pub const SAMPLE_SCHEMA: &str = "springride.AccelSample";
 pub const DIAGNOSTIC_SCHEMA: &str = "springride.Diagnostic";
 /// Full protobuf name of the marker message.
 pub const MARKER_SCHEMA: &str = "springride.SegmentMarker";
+/// Topic of the position fixes as Foxglove `foxglove.LocationFix` (the Map panel).
+pub const TOPIC_GPS: &str = "/gps";
+/// Topic of what a fix carries beyond its `LocationFix` (`springride.GpsStatus`).
+pub const TOPIC_GPS_STATUS: &str = "/gps/status";
+/// Full protobuf name of the fix status message.
+pub const GPS_STATUS_SCHEMA: &str = "springride.GpsStatus";
+/// Topic of the vehicle speed (`springride.VehicleSpeed`).
+pub const TOPIC_SPEED: &str = "/speed";
+/// Full protobuf name of the vehicle-speed message.
+pub const SPEED_SCHEMA: &str = "springride.VehicleSpeed";
+/// Frame id of the `/gps` messages.
+pub const GPS_FRAME_ID: &str = "gps";
+/// User equivalent range error, m (1 σ), for the `/gps` covariance from HDOP: σ_E = σ_N =
+/// HDOP × UERE, σ_U = 2 × HDOP × UERE (the ROS `nmea_navsat_driver` approximation; 5 m is a
+/// single-frequency receiver without corrections).
+pub const GPS_UERE_M: f64 = 5.0;
 
 pub use crate::proto::{
-    AccelSample as AccelSamplePb, Diagnostic as DiagnosticPb, SegmentMarker as SegmentMarkerPb,
+    AccelSample as AccelSamplePb, Diagnostic as DiagnosticPb, GpsStatus as GpsStatusPb,
+    SegmentMarker as SegmentMarkerPb, VehicleSpeed as VehicleSpeedPb,
 };
+
+/// A fix as its Foxglove `foxglove.LocationFix` at `time_ns`: position, altitude (0 without
+/// one), frame [`GPS_FRAME_ID`], heading from the track (rad), and the ENU covariance from
+/// HDOP ([`GPS_UERE_M`], type `APPROXIMATED`; `UNKNOWN` and empty without HDOP).
+pub fn fix_location(f: &crate::event::Fix, time_ns: u64) -> foxglove::messages::LocationFix {
+    use foxglove::messages::location_fix::PositionCovarianceType as C;
+    let (position_covariance, cov_type) = match f.hdop {
+        Some(h) if h.is_finite() && h > 0.0 => {
+            let var_h = (h * GPS_UERE_M).powi(2);
+            let var_u = (2.0 * h * GPS_UERE_M).powi(2);
+            (
+                vec![var_h, 0.0, 0.0, 0.0, var_h, 0.0, 0.0, 0.0, var_u],
+                C::Approximated,
+            )
+        }
+        _ => (Vec::new(), C::Unknown),
+    };
+    foxglove::messages::LocationFix {
+        timestamp: Some(foxglove_timestamp(time_ns)),
+        frame_id: GPS_FRAME_ID.to_string(),
+        latitude: f.lat_deg,
+        longitude: f.lon_deg,
+        altitude: f.alt_m.unwrap_or(0.0),
+        position_covariance,
+        position_covariance_type: cov_type as i32,
+        heading: f.track_deg.map(f64::to_radians),
+        velocity: None,
+        color: None,
+        metadata: Vec::new(),
+    }
+}
+
+/// What a fix carries beyond its `LocationFix` (`/gps/status`).
+pub fn fix_status_pb(f: &crate::event::Fix) -> GpsStatusPb {
+    GpsStatusPb {
+        quality: f.quality.name().to_string(),
+        satellites: f.satellites,
+        hdop: f.hdop,
+        speed_mps: f.speed_mps,
+        track_deg: f.track_deg,
+        gps_time_ns: f.gps_time_ns,
+        alt_m: f.alt_m,
+        host_time_ns: (f.host_time_ns < 0).then_some(f.host_time_ns),
+    }
+}
+
+/// A fix from its `LocationFix` at `log_time` and, when there is one, its status: exact for
+/// what was written. Without a status (a file from another writer) the quality is `Gps`, the
+/// altitude the `LocationFix`'s, and the rest absent; `None` for an unknown quality name.
+pub fn fix_from_pb(
+    loc: &foxglove::messages::LocationFix,
+    status: Option<GpsStatusPb>,
+    log_time: u64,
+) -> Option<crate::event::Fix> {
+    let log_ns = log_time.min(i64::MAX as u64) as i64;
+    let mut fix = crate::event::Fix {
+        host_time_ns: log_ns,
+        gps_time_ns: None,
+        lat_deg: loc.latitude,
+        lon_deg: loc.longitude,
+        alt_m: Some(loc.altitude),
+        speed_mps: None,
+        track_deg: None,
+        quality: crate::event::FixQuality::Gps,
+        satellites: None,
+        hdop: None,
+    };
+    if let Some(st) = status {
+        fix.quality = crate::event::FixQuality::from_name(&st.quality)?;
+        fix.host_time_ns = st.host_time_ns.unwrap_or(log_ns);
+        fix.gps_time_ns = st.gps_time_ns;
+        fix.alt_m = st.alt_m;
+        fix.speed_mps = st.speed_mps;
+        fix.track_deg = st.track_deg;
+        fix.satellites = st.satellites;
+        fix.hdop = st.hdop;
+    }
+    Some(fix)
+}
+
+/// A vehicle speed as its `springride.VehicleSpeed`.
+pub fn speed_pb(s: &crate::event::Speed) -> VehicleSpeedPb {
+    VehicleSpeedPb {
+        speed_mps: s.speed_mps,
+        host_time_ns: (s.host_time_ns < 0).then_some(s.host_time_ns),
+    }
+}
+
+/// Inverse of [`speed_pb`], the data time being `log_time` unless the payload has one.
+pub fn speed_from_pb(pb: VehicleSpeedPb, log_time: u64) -> crate::event::Speed {
+    crate::event::Speed {
+        host_time_ns: pb
+            .host_time_ns
+            .unwrap_or(log_time.min(i64::MAX as u64) as i64),
+        speed_mps: pb.speed_mps,
+    }
+}
 
 impl From<&crate::event::Sample> for AccelSamplePb {
     /// Every field in the payload (live view, full recordings).
@@ -433,6 +547,8 @@ mod tests {
         assert_eq!(SAMPLE_SCHEMA, AccelSamplePb::full_name());
         assert_eq!(DIAGNOSTIC_SCHEMA, DiagnosticPb::full_name());
         assert_eq!(MARKER_SCHEMA, SegmentMarkerPb::full_name());
+        assert_eq!(GPS_STATUS_SCHEMA, GpsStatusPb::full_name());
+        assert_eq!(SPEED_SCHEMA, VehicleSpeedPb::full_name());
         let set = file_descriptor_set();
         assert_eq!(set.file.len(), 1);
         assert_eq!(set.file[0].name(), "springride.proto");

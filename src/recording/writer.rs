@@ -14,6 +14,9 @@
 //! | [`TOPIC_LOG`]  | protobuf | `foxglove.Log` (well-known)    | diagnostic      |
 //! | [`TOPIC_EVENTS`] | protobuf | `foxglove.Event` (well-known) | segment marker |
 //! | [`TOPIC_METRICS`] | json  | `springride.LiveMetrics` (jsonschema) | metrics snapshot |
+//! | [`TOPIC_GPS`]  | protobuf | `foxglove.LocationFix` (well-known) | position fix |
+//! | [`TOPIC_GPS_STATUS`] | protobuf | `springride.GpsStatus` | position fix (quality, HDOP, ...) |
+//! | [`TOPIC_SPEED`] | protobuf | `springride.VehicleSpeed`    | vehicle-speed reading |
 //!
 //! Times (Foxglove's timeline is `log_time`): a sample's `log_time` is its data time,
 //! `host_time_ns` — the host wall clock at reception for live sources, the synthetic start
@@ -23,8 +26,10 @@
 //! ([`schema::lean_sample_pb`]) and write MCAP `sequence` 0. Markers and
 //! diagnostics carry the log time of the latest sample; those that arrive before the first
 //! sample are held (up to 2 s, 256 events) and written, in order, at the first sample's time,
-//! so `log_time` never goes back (held longer, they are written at the wall clock). Results
-//! and metrics carry the data time the caller gives.
+//! so `log_time` never goes back (held longer, they are written at the wall clock). Fixes and
+//! speeds carry their own data time (`host_time_ns`, the samples' clock) and go through the
+//! same early-event rule; a fix's `/gps/status` is written just before its `/gps`, with the
+//! same log time. Results and metrics carry the data time the caller gives.
 //!
 //! Crash safety: the crate closes a chunk only when it exceeds the chunk size or on
 //! `flush()`, so [`Recorder::tick`] flushes every `flush_interval_s` (closing the chunk and
@@ -54,13 +59,14 @@ use serde::{Deserialize, Serialize};
 use super::error::RecordError;
 use super::live_file::{spill_file_in, FileSink, FlushError, LiveCompression, LiveMcapWriter};
 use super::schema::{
-    self, diagnostic_to_pb, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
-    METADATA_NAME, RESULT_SCHEMA, SAMPLE_SCHEMA, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS,
-    TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    self, diagnostic_to_pb, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, GPS_STATUS_SCHEMA,
+    MARKER_SCHEMA, METADATA_NAME, RESULT_SCHEMA, SAMPLE_SCHEMA, SPEED_SCHEMA, TOPIC_ACCEL,
+    TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_GPS, TOPIC_GPS_STATUS, TOPIC_LOG, TOPIC_MARKERS,
+    TOPIC_METRICS, TOPIC_RESULTS, TOPIC_SPEED,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::Sample;
-use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
+use crate::event::{Diagnostic, DiagnosticKind, Fix, Marker, SourceEvent, Speed};
 use crate::field_error::FieldError;
 
 /// Events held before the first sample, at most (see the module doc).
@@ -300,6 +306,9 @@ struct Channels {
     log: u16,
     events: u16,
     metrics: u16,
+    gps: u16,
+    gps_status: u16,
+    speed: u16,
 }
 
 struct OpenFile {
@@ -533,6 +542,10 @@ impl Recorder {
             "jsonschema",
             schema::METRICS_JSON_SCHEMA.as_bytes(),
         );
+        let (fix_name, fix_pb) = schema::foxglove_schema::<foxglove::messages::LocationFix>();
+        let s_fix = writer.add_schema(&fix_name, "protobuf", &fix_pb);
+        let s_gps_status = writer.add_schema(GPS_STATUS_SCHEMA, "protobuf", &pb);
+        let s_speed = writer.add_schema(SPEED_SCHEMA, "protobuf", &pb);
         let ch = Channels {
             accel: writer.add_channel(s_sample, TOPIC_ACCEL, "protobuf", &none),
             diagnostics: writer.add_channel(s_diag, TOPIC_DIAGNOSTICS, "protobuf", &none),
@@ -541,6 +554,9 @@ impl Recorder {
             log: writer.add_channel(s_log, TOPIC_LOG, "protobuf", &none),
             events: writer.add_channel(s_event, TOPIC_EVENTS, "protobuf", &none),
             metrics: writer.add_channel(s_metrics, TOPIC_METRICS, "json", &none),
+            gps: writer.add_channel(s_fix, TOPIC_GPS, "protobuf", &none),
+            gps_status: writer.add_channel(s_gps_status, TOPIC_GPS_STATUS, "protobuf", &none),
+            speed: writer.add_channel(s_speed, TOPIC_SPEED, "protobuf", &none),
         };
         // Make the header, metadata and channels durable at once: an empty file is still valid.
         writer.flush().map_err(|e| io_err(e.source))?;
@@ -892,8 +908,8 @@ impl Recorder {
         match ev {
             SourceEvent::Sample(s) => self.write_sample(s),
             SourceEvent::Marker(m) => self.write_marker(m),
-            // Not recorded yet (the /gps and /speed channels come next): counted as not written.
-            SourceEvent::Fix(_) | SourceEvent::Speed(_) => self.stats.events_not_written += 1,
+            SourceEvent::Fix(f) => self.write_fix(f),
+            SourceEvent::Speed(s) => self.write_speed(s),
             SourceEvent::Diagnostic(d) => {
                 let t = self.other_log_time();
                 self.before_write(t);
@@ -954,6 +970,35 @@ impl Recorder {
         self.buf.clear();
         let _ = foxglove::Encode::encode(&schema::marker_event(m, t), &mut self.buf);
         self.put(|c| c.events, t, t);
+    }
+
+    /// A fix at its data time: `/gps/status`, then `/gps` (`foxglove.LocationFix`).
+    fn write_fix(&mut self, f: &Fix) {
+        let t = clamp_ns(f.host_time_ns);
+        self.before_write(t);
+        if !self.writable() {
+            self.stats.events_not_written += 1;
+            return;
+        }
+        self.buf.clear();
+        let _ = schema::fix_status_pb(f).encode(&mut self.buf);
+        let status = self.put(|c| c.gps_status, t, t);
+        self.buf.clear();
+        let _ = foxglove::Encode::encode(&schema::fix_location(f, t), &mut self.buf);
+        if !(status && self.put(|c| c.gps, t, t)) {
+            self.stats.events_not_written += 1;
+        }
+    }
+
+    /// A vehicle speed at its data time (`/speed`).
+    fn write_speed(&mut self, s: &Speed) {
+        let t = clamp_ns(s.host_time_ns);
+        self.before_write(t);
+        self.buf.clear();
+        let _ = schema::speed_pb(s).encode(&mut self.buf);
+        if !(self.writable() && self.put(|c| c.speed, t, t)) {
+            self.stats.events_not_written += 1;
+        }
     }
 
     /// Write a diagnostic without timer duty (used inside the duty itself). Writes even in
@@ -1086,6 +1131,20 @@ pub fn write_samples_as(
     compression: ChunkCompression,
     lean_samples: bool,
 ) -> Result<u64, RecordError> {
+    let events = samples.into_iter().map(SourceEvent::Sample);
+    write_events_as(path, metadata, events, compression, lean_samples)
+}
+
+/// [`write_samples_as`] with any events (samples, fixes, speeds, markers, diagnostics),
+/// written in the order given (`synth`: fixes and speeds between the samples, in time
+/// order). Returns the number of samples written.
+pub fn write_events_as(
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+    events: impl IntoIterator<Item = SourceEvent>,
+    compression: ChunkCompression,
+    lean_samples: bool,
+) -> Result<u64, RecordError> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -1130,8 +1189,11 @@ pub fn write_samples_as(
     };
     let opened = rec.init_file(path.to_path_buf(), file)?;
     rec.file = Some(opened);
-    for s in samples {
-        rec.write_sample(&s);
+    for ev in events {
+        match &ev {
+            SourceEvent::Sample(s) => rec.write_sample(s),
+            other => rec.write_now(other),
+        }
         if rec.stats.write_errors > 0 {
             return Err(RecordError::Task(format!(
                 "{}: write failed after {} samples",

@@ -17,7 +17,7 @@ use prost::Message as _;
 
 use super::*;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, Sample};
-use crate::recording::events::{decode_event, Kind};
+use crate::recording::events::{decode_event, Decoded, Kind, PendingStatus};
 use crate::recording::framing::truncation_error;
 use crate::recording::input::open_messages;
 use crate::recording::sample_decoder::decode_sample_prost_in;
@@ -29,6 +29,7 @@ use crate::recording::writer::{ChunkCompression, Recorder, RecorderConfig};
 /// The reader before the fast path: `mcap::io::MessageReader` and prost. The oracle.
 fn reference_events(path: &Path) -> Vec<Result<RecordedEvent, RecordError>> {
     let mut kinds: HashMap<u16, Kind> = HashMap::new();
+    let mut pending = PendingStatus::default();
     let mut out = Vec::new();
     for item in open_messages(path).expect("open") {
         match item {
@@ -41,7 +42,10 @@ fn reference_events(path: &Path) -> Vec<Result<RecordedEvent, RecordError>> {
                         decode_sample_prost_in(&msg.data, msg.log_time, msg.publish_time)
                             .map(|s| RecordedEvent::Source(SourceEvent::Sample(s)))
                     }
-                    k => decode_event(k, msg.log_time, msg.publish_time, &msg.data),
+                    k => match decode_event(k, msg.log_time, msg.publish_time, &msg.data, &mut pending) {
+                        Decoded::Event(ev) => Some(ev),
+                        Decoded::Held | Decoded::None => None,
+                    },
                 };
                 out.extend(ev.map(Ok));
             }
