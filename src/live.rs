@@ -11,6 +11,7 @@
 //! | `/log`            | protobuf | `foxglove.Log` (the Log panel)           |
 //! | `/markers`        | protobuf | `springride.SegmentMarker`               |
 //! | `/events`         | protobuf | `foxglove.Event`                         |
+//! | `/gps`            | protobuf | `foxglove.LocationFix` (the Map panel)   |
 //! | `/results`        | json     | `springride.SegmentResult` (jsonschema), as each segment closes |
 //! | `/live/metrics`   | json     | `springride.LiveMetrics` (jsonschema), every `metrics_interval_s` |
 //!
@@ -41,13 +42,13 @@ use prost::Message as _;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, oneshot};
 
-use crate::event::{Diagnostic, Marker, Sample};
+use crate::event::{Diagnostic, Fix, Marker, Sample};
 use crate::field_error::FieldError as ConfigError;
 use crate::recording::schema::{
     self, diagnostic_to_pb, AccelSamplePb, SegmentMarkerPb, DIAGNOSTIC_SCHEMA, MARKER_SCHEMA,
     METRICS_JSON_SCHEMA, METRICS_SCHEMA, RESULT_JSON_SCHEMA, RESULT_SCHEMA, SAMPLE_SCHEMA,
-    TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS,
-    TOPIC_RESULTS,
+    TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_GPS, TOPIC_LOG, TOPIC_MARKERS,
+    TOPIC_METRICS, TOPIC_RESULTS,
 };
 
 /// `/log` messages kept for new subscribers.
@@ -142,6 +143,7 @@ enum LiveMsg {
     Samples(Vec<Sample>),
     Diagnostic(Diagnostic, u64),
     Marker(Marker, u64),
+    Fix(Box<Fix>),
     Result(String, u64),
     Metrics(String, u64),
 }
@@ -262,6 +264,12 @@ impl LiveServer {
         self.offer(LiveMsg::Marker(m.clone(), time_ns));
     }
 
+    /// A position fix at its data time (on `/gps`, as `foxglove.LocationFix`).
+    pub fn fix(&mut self, f: &Fix) {
+        self.flush();
+        self.offer(LiveMsg::Fix(Box::new(f.clone())));
+    }
+
     /// A segment's result (JSON, `springride.SegmentResult`) at data time `time_ns`.
     pub fn result(&mut self, json: &str, time_ns: u64) {
         self.flush();
@@ -304,6 +312,7 @@ struct Channels {
     log: Arc<RawChannel>,
     markers: Arc<RawChannel>,
     events: Arc<RawChannel>,
+    gps: Arc<RawChannel>,
     results: Arc<RawChannel>,
     metrics: Arc<RawChannel>,
 }
@@ -325,7 +334,9 @@ impl Channels {
         };
         let (log_name, log_pb) = schema::foxglove_schema::<foxglove::messages::Log>();
         let (event_name, event_pb) = schema::foxglove_schema::<foxglove::messages::Event>();
+        let (fix_name, fix_pb) = schema::foxglove_schema::<foxglove::messages::LocationFix>();
         Ok(Channels {
+            gps: proto(TOPIC_GPS, &fix_name, fix_pb)?,
             accel: proto(TOPIC_ACCEL, SAMPLE_SCHEMA, pb.clone())?,
             diagnostics: proto(TOPIC_DIAGNOSTICS, DIAGNOSTIC_SCHEMA, pb.clone())?,
             log: proto(TOPIC_LOG, &log_name, log_pb)?,
@@ -379,6 +390,14 @@ impl Channels {
                     buf.clear();
                     let _ = foxglove::Encode::encode(&schema::marker_event(&m, t), buf);
                     self.events.log_with_meta(buf, at(t));
+                }
+            }
+            LiveMsg::Fix(f) => {
+                if self.gps.has_sinks() {
+                    let t = f.host_time_ns.max(0) as u64;
+                    buf.clear();
+                    let _ = foxglove::Encode::encode(&schema::fix_location(&f, t), buf);
+                    self.gps.log_with_meta(buf, at(t));
                 }
             }
             LiveMsg::Result(json, t) => self.results.log_with_meta(json.as_bytes(), at(t)),

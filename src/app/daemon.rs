@@ -688,7 +688,12 @@ impl<R: RecordPort> DaemonCore<R> {
                     l.marker(m, self.out.data_clock.now_ns());
                 }
             }
-            SourceEvent::Fix(_) | SourceEvent::Speed(_) => {}
+            SourceEvent::Fix(f) => {
+                if let Some(l) = self.out.live.as_mut() {
+                    l.fix(f);
+                }
+            }
+            SourceEvent::Speed(_) => {}
         }
         if let Some(seg) = self.eval.push_event(&ev) {
             self.out.publish(&seg);

@@ -8,10 +8,12 @@ use anyhow::{bail, Context};
 
 use crate::commands::choice::choice;
 use crate::config::SyntheticConfig;
-use crate::recording::writer::{write_samples_as, ChunkCompression};
-use crate::road::RoadPreset;
+use crate::event::{SourceEvent, Speed};
+use crate::recording::writer::{write_events_as, ChunkCompression};
+use crate::road::{RoadParams, RoadPreset};
 use crate::sources::replay::FileKind;
 use crate::sources::synthetic::SyntheticSamples;
+use crate::sources::track::Track;
 
 /// The MCAP layout `synth` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,6 +56,17 @@ pub struct Args {
     /// Same samples, same `analyze` results; `live` files are smaller and slower to decode.
     #[arg(long, value_enum, default_value = "full")]
     pub layout: Layout,
+    /// GPS fixes per second on `/gps` (0 = none): the car drives the track's centre line at
+    /// the road preset's speed, lapping it.
+    #[arg(long, default_value_t = 10.0)]
+    pub gps_rate_hz: f64,
+    /// Vehicle-speed readings per second on `/speed` (0 = none): the preset's speed.
+    #[arg(long, default_value_t = 10.0)]
+    pub speed_rate_hz: f64,
+    /// Centre line to drive (GeoJSON `LineString`, closed; in a FeatureCollection the one whose
+    /// property `road` is the preset). Default: the built-in `fixtures/route/track.geojson`.
+    #[arg(long, value_name = "FILE")]
+    pub track: Option<PathBuf>,
     /// Output file: `.mcap` (springride recording) or `.csv` (`time_s,accel_mps2`).
     #[arg(value_name = "OUT")]
     pub out: PathBuf,
@@ -73,6 +86,41 @@ fn format_start(ns: i64) -> String {
     chrono::DateTime::from_timestamp_nanos(ns).to_rfc3339_opts(chrono::SecondsFormat::AutoSi, true)
 }
 
+/// Data times `start + k / rate` (ns) before `end`, `k = 0, 1, …`; none for rate 0.
+fn ticks(start_ns: i64, end_ns: i64, rate_hz: f64) -> impl Iterator<Item = i64> {
+    let period_ns = if rate_hz > 0.0 { 1e9 / rate_hz } else { f64::INFINITY };
+    (0u64..)
+        .map(move |k| start_ns.saturating_add((k as f64 * period_ns).round().min(9e18) as i64))
+        .take_while(move |&t| rate_hz > 0.0 && t < end_ns)
+}
+
+/// Samples, fixes and speeds in data-time order: a fix or speed goes before the sample of the
+/// same time (as a CSV replay emits them), a fix before a speed.
+fn merge_by_time(
+    samples: impl Iterator<Item = crate::event::Sample>,
+    fixes: impl Iterator<Item = SourceEvent>,
+    speeds: impl Iterator<Item = SourceEvent>,
+) -> impl Iterator<Item = SourceEvent> {
+    let time = |e: &SourceEvent| match e {
+        SourceEvent::Fix(f) => f.host_time_ns,
+        SourceEvent::Speed(s) => s.host_time_ns,
+        _ => i64::MAX,
+    };
+    let mut fixes = fixes.peekable();
+    let mut speeds = speeds.peekable();
+    samples.flat_map(move |s| {
+        let mut out = Vec::new();
+        while let Some(f) = fixes.next_if(|f| time(f) <= s.host_time_ns) {
+            out.push(f);
+        }
+        while let Some(v) = speeds.next_if(|v| time(v) <= s.host_time_ns) {
+            out.push(v);
+        }
+        out.push(SourceEvent::Sample(s));
+        out
+    })
+}
+
 /// Run `springride synth`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
@@ -84,6 +132,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         sample_rate_hz: args.sample_rate_hz,
         speed: 0.0,
     };
+    for (flag, v) in [
+        ("--gps-rate-hz", args.gps_rate_hz),
+        ("--speed-rate-hz", args.speed_rate_hz),
+    ] {
+        if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+            bail!("{flag} must be in [0, 1000], got {v}");
+        }
+    }
+    let road_name = format!("{:?}", args.road).to_lowercase();
+    let track = match &args.track {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading --track {}", p.display()))?;
+            Track::from_geojson(&text, &road_name)
+                .with_context(|| format!("--track {}", p.display()))?
+        }
+        None => Track::builtin(&road_name).context("the built-in track")?,
+    };
+    let speed_mps = RoadParams::preset(args.road).speed_mps();
     let mut gen = SyntheticSamples::new(&cfg).context("--road/--sample-rate-hz")?;
     let n = (args.seconds * args.sample_rate_hz).round() as u64;
     let start_ns = args.start;
@@ -92,6 +159,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let offset_ns = s.daq_time_us.unwrap_or(0).saturating_mul(1000);
         s.host_time_ns = start_ns.saturating_add(i64::try_from(offset_ns).unwrap_or(i64::MAX));
         s
+    });
+    let end_ns = start_ns.saturating_add((args.seconds * 1e9).round() as i64);
+    let fixes = ticks(start_ns, end_ns, args.gps_rate_hz).map(move |t_ns| {
+        let s_m = speed_mps * (t_ns - start_ns) as f64 * 1e-9;
+        SourceEvent::Fix(Box::new(track.fix_at(s_m, t_ns, speed_mps)))
+    });
+    let speeds = ticks(start_ns, end_ns, args.speed_rate_hz).map(move |t_ns| {
+        SourceEvent::Speed(Speed {
+            host_time_ns: t_ns,
+            speed_mps,
+        })
     });
     match FileKind::of(&args.out) {
         Some(FileKind::Mcap) => {
@@ -107,11 +185,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             meta.insert(
                 "command".into(),
                 format!(
-                    "springride synth --road {} --seconds {} --seed {} --sample-rate-hz {} --start {} {}",
-                    format!("{:?}", args.road).to_lowercase(),
+                    "springride synth --road {} --seconds {} --seed {} --sample-rate-hz {} --gps-rate-hz {} --speed-rate-hz {}{} --start {} {}",
+                    road_name,
                     args.seconds,
                     args.seed,
                     args.sample_rate_hz,
+                    args.gps_rate_hz,
+                    args.speed_rate_hz,
+                    args.track
+                        .as_ref()
+                        .map(|p| format!(" --track {}", p.display()))
+                        .unwrap_or_default(),
                     format_start(args.start),
                     args.out.display()
                 ),
@@ -124,7 +208,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     (ChunkCompression::Zstd, true)
                 }
             };
-            write_samples_as(&args.out, &meta, samples, compression, lean)
+            let events = merge_by_time(samples, fixes, speeds);
+            write_events_as(&args.out, &meta, events, compression, lean)
                 .with_context(|| format!("writing {}", args.out.display()))?;
         }
         Some(FileKind::Csv) => {

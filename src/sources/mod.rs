@@ -19,6 +19,7 @@ pub mod csv;
 pub mod replay;
 pub mod serial;
 pub mod synthetic;
+pub mod track;
 
 use std::future::Future;
 use std::pin::Pin;

@@ -27,6 +27,8 @@ function parsePath(path) {
 
 const series = [];
 const topics = new Set();
+/** Map panels' topics: foxglove.LocationFix wherever the file has them (a drive without GPS has none). */
+const mapTopics = [];
 for (const [id, cfg] of Object.entries(layout.configById)) {
   if (id.startsWith("Plot!")) {
     check(cfg.paths?.length > 0, `${id} has no series`);
@@ -37,6 +39,7 @@ for (const [id, cfg] of Object.entries(layout.configById)) {
     }
   } else if (id.startsWith("RosOut!")) topics.add(cfg.topicToRender);
   else if (id.startsWith("RawMessages!")) topics.add(cfg.topicPath);
+  else if (id.startsWith("map!")) mapTopics.push(cfg.followTopic);
 }
 
 const seen = new Set();
@@ -53,5 +56,9 @@ forEachMessage(file, (topic, m, decoded, ch) => {
 });
 for (const t of topics) check(seen.has(t), `layout topic ${t} has no message in ${file}`);
 check(schemaOf.get("/log") === "foxglove.Log", "the Log panel's topic is foxglove.Log");
+for (const t of mapTopics) {
+  check(t === "/gps", `the Map panel follows /gps, not ${t}`);
+  if (seen.has(t)) check(schemaOf.get(t) === "foxglove.LocationFix", `${t} is foxglove.LocationFix`);
+}
 for (const s of series) check(s.resolved, `${s.id}: ${s.path} resolves to no number in ${file}`);
 console.log(`OK layout: ${series.length} plot series on ${[...topics].join(", ")} resolve in ${file}`);

@@ -559,3 +559,162 @@ fn corrupt_chunk_is_skipped_and_reading_goes_on() {
     );
     assert_eq!(r.damage().len(), 1, "{:?}", r.damage());
 }
+
+/// A fix with every field set (awkward f64 values: exact round trip).
+fn full_fix(t_ns: i64) -> crate::event::Fix {
+    crate::event::Fix {
+        host_time_ns: t_ns,
+        gps_time_ns: Some(t_ns - 18_000_000_007),
+        lat_deg: 52.250_089_932_123_457 + t_ns as f64 * 1e-18,
+        lon_deg: -0.1 - 1e-12,
+        alt_m: Some(-0.0),
+        speed_mps: Some(8.333_333_333_333_334),
+        track_deg: Some(359.999_999_9),
+        quality: crate::event::FixQuality::RtkFloat,
+        satellites: Some(17),
+        hdop: Some(0.7),
+    }
+}
+
+/// Fixes (full and bare) and speeds between samples, in both layouts (full lz4, the daemon's
+/// lean zstd) and through the recorder: read back equal, in the order written, by the fast
+/// reader and the `mcap` crate + prost reference alike.
+#[test]
+fn fixes_and_speeds_round_trip_in_order_among_samples() {
+    use crate::event::{Fix, FixQuality, Speed};
+    use crate::recording::writer::write_events_as;
+    let dir = tempfile::tempdir().unwrap();
+    let mut events = Vec::new();
+    for i in 0..3000u64 {
+        let mut s = sample(i);
+        s.host_time_ns = 1_767_225_600_000_000_000 + i as i64 * 1_000_000;
+        if i % 100 == 0 {
+            let f = if i % 200 == 0 {
+                full_fix(s.host_time_ns)
+            } else {
+                Fix {
+                    host_time_ns: s.host_time_ns,
+                    gps_time_ns: None,
+                    lat_deg: 52.0,
+                    lon_deg: 10.5,
+                    alt_m: None,
+                    speed_mps: None,
+                    track_deg: None,
+                    quality: FixQuality::Gps,
+                    satellites: None,
+                    hdop: None,
+                }
+            };
+            events.push(SourceEvent::Fix(Box::new(f)));
+            events.push(SourceEvent::Speed(Speed {
+                host_time_ns: s.host_time_ns,
+                speed_mps: 19.444_444_444_444_443,
+            }));
+        }
+        events.push(SourceEvent::Sample(s));
+    }
+    for (name, compression, lean) in [
+        ("full.mcap", ChunkCompression::Lz4, false),
+        ("live.mcap", ChunkCompression::Zstd, true),
+    ] {
+        let path = dir.path().join(name);
+        write_events_as(&path, &BTreeMap::new(), events.clone(), compression, lean).unwrap();
+        let mut r = read_events(&path).unwrap();
+        let back: Vec<SourceEvent> = r
+            .by_ref()
+            .map(|e| match e.unwrap() {
+                RecordedEvent::Source(ev) => ev,
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(format!("{back:?}"), format!("{events:?}"), "{name}");
+        assert_eq!(r.skipped(), 0, "{name}");
+        let reference: Vec<SourceEvent> = reference_events(&path)
+            .into_iter()
+            .map(|e| match e.unwrap() {
+                RecordedEvent::Source(ev) => ev,
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(reference, events, "{name}: reference reader");
+    }
+    // Through the recorder (the daemon's path): the fix held before the first sample comes
+    // back before it.
+    let cfg = RecorderConfig {
+        output_dir: dir.path().join("rec"),
+        ..RecorderConfig::default()
+    };
+    let mut rec = Recorder::create(&cfg, &BTreeMap::new()).unwrap();
+    for ev in &events {
+        rec.write_event(ev).unwrap();
+    }
+    let stats = rec.stats();
+    assert_eq!(stats.events_not_written, 0);
+    let files = rec.finish().unwrap();
+    let back: Vec<SourceEvent> = read_events(&files[0])
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            RecordedEvent::Source(ev) => Some(ev),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(back, events);
+}
+
+/// A `/gps` message that does not decode, a status with an unknown quality and a `/speed`
+/// that does not decode are counted as undecodable and skipped; the rest reads on.
+#[test]
+fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
+    use crate::recording::schema::{
+        fix_location, fix_status_pb, TOPIC_GPS, TOPIC_GPS_STATUS, TOPIC_SPEED,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.mcap");
+    let f = File::create(&path).unwrap();
+    let mut w = WriteOptions::new().create(BufWriter::new(f)).unwrap();
+    let pb = schema_bytes();
+    let none = BTreeMap::new();
+    let s = w.add_schema("springride.AccelSample", "protobuf", &pb).unwrap();
+    let g = w.add_schema("springride.GpsStatus", "protobuf", &pb).unwrap();
+    let v = w.add_schema("springride.VehicleSpeed", "protobuf", &pb).unwrap();
+    let accel = w.add_channel(s, TOPIC_ACCEL, "protobuf", &none).unwrap();
+    let gps = w.add_channel(0, TOPIC_GPS, "protobuf", &none).unwrap();
+    let status = w.add_channel(g, TOPIC_GPS_STATUS, "protobuf", &none).unwrap();
+    let speed = w.add_channel(v, TOPIC_SPEED, "protobuf", &none).unwrap();
+    let put = |w: &mut mcap::Writer<BufWriter<File>>, ch: u16, t: u64, data: &[u8]| {
+        let h = MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&h, data).unwrap();
+    };
+    let good = full_fix(5);
+    put(&mut w, accel, 1, &AccelSamplePb::from(&sample(0)).encode_to_vec());
+    put(&mut w, gps, 2, &[0xff, 0xff, 0xff]); // not a LocationFix
+    let mut st = fix_status_pb(&good);
+    st.quality = "nope".into();
+    put(&mut w, status, 3, &st.encode_to_vec());
+    let mut loc = Vec::new();
+    foxglove::Encode::encode(&fix_location(&good, 3), &mut loc).unwrap();
+    put(&mut w, gps, 3, &loc); // its status has an unknown quality: skipped
+    put(&mut w, speed, 4, &[0x09, 0x01]); // a cut double
+    put(&mut w, status, 5, &fix_status_pb(&good).encode_to_vec());
+    let mut loc = Vec::new();
+    foxglove::Encode::encode(&fix_location(&good, 5), &mut loc).unwrap();
+    put(&mut w, gps, 5, &loc);
+    put(&mut w, accel, 6, &AccelSamplePb::from(&sample(1)).encode_to_vec());
+    w.finish().unwrap();
+    let mut r = read_events(&path).unwrap();
+    let back: Vec<_> = r.by_ref().map(|e| e.unwrap()).collect();
+    assert_eq!(
+        back,
+        vec![
+            RecordedEvent::Source(SourceEvent::Sample(sample(0))),
+            RecordedEvent::Source(SourceEvent::Fix(Box::new(good))),
+            RecordedEvent::Source(SourceEvent::Sample(sample(1))),
+        ]
+    );
+    assert_eq!(r.skipped(), 3);
+}
