@@ -42,6 +42,7 @@ fn decode(input: &[u8]) -> (u64, u64, u64) {
             }
             CsvStep::Item(CsvItem::BadRow(_)) => bad += 1,
             CsvStep::Item(CsvItem::Gap { .. }) => gaps += 1,
+            CsvStep::Item(CsvItem::Fix { .. } | CsvItem::Speed { .. }) => {}
             CsvStep::NeedData if fed == input.len() => d.finish(),
             CsvStep::NeedData => fed += d.push(&input[fed..]),
             CsvStep::End => break,

@@ -7,6 +7,12 @@
 //!   `accel`; `ax_mps2`/`ax`; `ay_mps2`/`ay`. Without a header: 1 column = acceleration,
 //!   2 = `time_s,az`, 4 = `time_s,ax,ay,az` (the serial ASCII order).
 //! * Without a time column the sample rate is required and `time_s = row / rate`.
+//! * Optional position and speed columns (by header name only): `lat_deg` and `lon_deg`
+//!   (WGS 84; both or neither per row, empty cells where there is no fix, as a 1–20 Hz GPS is
+//!   exported beside 1 kHz samples) give a [`CsvItem::Fix`], `speed_mps` (vehicle speed) a
+//!   [`CsvItem::Speed`], both just before the row's sample, at the data time a replay gives
+//!   that sample ([`DEFAULT_START_NS`] + its time). One of lat/lon alone, a latitude outside
+//!   ±90°, a longitude outside ±180°, a negative speed or a non-number is a bad row.
 //! * Samples: `seq` = data-row index (0-based, bad rows keep their index, so they leave a hole),
 //!   `daq_time_us = round(time_s · 10⁶)`; host times are 0 (a file has no reception time — the
 //!   replay pacer fills them).
@@ -32,14 +38,14 @@
 use std::collections::VecDeque;
 
 use super::lines::{Line, LineBuffer, LineStep};
-use crate::event::{DiagnosticKind, Sample, TimeGapDetector};
+use crate::event::{DiagnosticKind, Sample, TimeGapDetector, DEFAULT_START_NS};
 
 /// Rows looked ahead to estimate the nominal interval when no sample rate is given.
 pub const LOOKAHEAD_ROWS: usize = 9;
 /// Buffer size; a line with its line end must fit in it.
 pub const BLOCK_BYTES: usize = 1 << 20;
-/// Most columns a layout has (time, ax, ay, az).
-const MAX_COLUMNS: usize = 4;
+/// Most columns a layout has (time, ax, ay, az, lat, lon, speed).
+const MAX_COLUMNS: usize = 7;
 
 /// Errors of the CSV decoder: each names the 1-based line (and, for rows, the byte offset of
 /// the line's start and the column). No path: the reader adds it.
@@ -166,7 +172,17 @@ struct Columns {
     az: usize,
     ax: Option<usize>,
     ay: Option<usize>,
+    lat: Option<usize>,
+    lon: Option<usize>,
+    speed: Option<usize>,
     count: usize,
+}
+
+impl Columns {
+    /// Any of the position/speed columns.
+    fn has_extras(&self) -> bool {
+        self.lat.is_some() || self.lon.is_some() || self.speed.is_some()
+    }
 }
 
 fn header_columns(line: u64, names: &[String]) -> Result<Columns, CsvDecodeError> {
@@ -175,6 +191,9 @@ fn header_columns(line: u64, names: &[String]) -> Result<Columns, CsvDecodeError
         az: usize::MAX,
         ax: None,
         ay: None,
+        lat: None,
+        lon: None,
+        speed: None,
         count: names.len(),
     };
     let header_err = |message: String| CsvDecodeError::Header { line, message };
@@ -183,6 +202,9 @@ fn header_columns(line: u64, names: &[String]) -> Result<Columns, CsvDecodeError
             "time_s" | "t_s" | "time" => &mut cols.time,
             "ax_mps2" | "ax" => &mut cols.ax,
             "ay_mps2" | "ay" => &mut cols.ay,
+            "lat_deg" => &mut cols.lat,
+            "lon_deg" => &mut cols.lon,
+            "speed_mps" => &mut cols.speed,
             "accel_mps2" | "az_mps2" | "az" | "accel" => {
                 if cols.az != usize::MAX {
                     return Err(header_err(format!(
@@ -195,7 +217,7 @@ fn header_columns(line: u64, names: &[String]) -> Result<Columns, CsvDecodeError
             }
             other => {
                 return Err(header_err(format!(
-                    "column {} `{other}`: unknown (expected time_s, accel_mps2, ax_mps2, ay_mps2)",
+                    "column {} `{other}`: unknown (expected time_s, accel_mps2, ax_mps2, ay_mps2, lat_deg, lon_deg, speed_mps)",
                     i + 1
                 )))
             }
@@ -210,6 +232,9 @@ fn header_columns(line: u64, names: &[String]) -> Result<Columns, CsvDecodeError
     }
     if cols.az == usize::MAX {
         return Err(header_err("no acceleration column (accel_mps2)".into()));
+    }
+    if cols.lat.is_some() != cols.lon.is_some() {
+        return Err(header_err("lat_deg and lon_deg go together".into()));
     }
     Ok(cols)
 }
@@ -231,6 +256,9 @@ fn positional_columns(line: u64, n: usize) -> Result<Columns, CsvDecodeError> {
         az,
         ax,
         ay,
+        lat: None,
+        lon: None,
+        speed: None,
         count: n,
     })
 }
@@ -268,6 +296,22 @@ pub enum CsvItem {
     },
     /// A bad row, counted and skipped.
     BadRow(CsvDecodeError),
+    /// A position fix of the next sample's row (`lat_deg`, `lon_deg`), at `host_time_ns`.
+    Fix {
+        host_time_ns: i64,
+        lat_deg: f64,
+        lon_deg: f64,
+    },
+    /// A vehicle speed of the next sample's row (`speed_mps`), at `host_time_ns`.
+    Speed { host_time_ns: i64, speed_mps: f64 },
+}
+
+/// The position/speed cells of one row (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RowExtras {
+    seq: u64,
+    lat_lon_deg: Option<(f64, f64)>,
+    speed_mps: Option<f64>,
 }
 
 /// One step of [`CsvDecoder::poll`].
@@ -287,6 +331,8 @@ struct RowParser {
     rate_hz: Option<f64>,
     next_row: u64,
     last_t_us: Option<u64>,
+    /// Position/speed cells of the rows parsed and not yet yielded (GPS layouts only).
+    extras: VecDeque<RowExtras>,
 }
 
 impl RowParser {
@@ -310,6 +356,9 @@ impl RowParser {
     /// line end.
     #[inline]
     fn parse_fast(&mut self, bytes: &[u8]) -> Option<Sample> {
+        if self.cols.has_extras() {
+            return None;
+        }
         let count = self.cols.count;
         let mut v = [0.0f64; MAX_COLUMNS];
         let mut pos = 0;
@@ -410,6 +459,38 @@ impl RowParser {
         let az = field(self.cols.az, "accel_mps2")?;
         let ax = self.cols.ax.map(|i| field(i, "ax_mps2")).transpose()?;
         let ay = self.cols.ay.map(|i| field(i, "ay_mps2")).transpose()?;
+        if self.cols.has_extras() {
+            // Empty = no value; otherwise a finite number in range.
+            let cell = |idx: Option<usize>, name: &'static str, ok: fn(f64) -> bool| {
+                let Some(i) = idx else { return Ok(None) };
+                if fields[i].is_empty() {
+                    return Ok(None);
+                }
+                let v = field(i, name)?;
+                if ok(v) {
+                    Ok(Some(v))
+                } else {
+                    Err(err(i, name, "out of range"))
+                }
+            };
+            let lat = cell(self.cols.lat, "lat_deg", |v| (-90.0..=90.0).contains(&v))?;
+            let lon = cell(self.cols.lon, "lon_deg", |v| (-180.0..=180.0).contains(&v))?;
+            let speed_mps = cell(self.cols.speed, "speed_mps", |v| v >= 0.0)?;
+            let lat_lon_deg = match (lat, lon, self.cols.lat, self.cols.lon) {
+                (Some(a), Some(o), _, _) => Some((a, o)),
+                (None, None, _, _) => None,
+                (Some(_), None, _, Some(i)) => return Err(err(i, "lon_deg", "latitude without longitude")),
+                (None, Some(_), Some(i), _) => return Err(err(i, "lat_deg", "longitude without latitude")),
+                _ => None,
+            };
+            if lat_lon_deg.is_some() || speed_mps.is_some() {
+                self.extras.push_back(RowExtras {
+                    seq,
+                    lat_lon_deg,
+                    speed_mps,
+                });
+            }
+        }
         self.last_t_us = Some(t_us);
         Ok(Sample {
             seq,
@@ -449,6 +530,10 @@ pub struct CsvDecoder {
     ahead: VecDeque<Result<Sample, CsvDecodeError>>,
     /// A sample held back behind its gap notice.
     pending: Option<Sample>,
+    /// A sample held back behind its row's fix and speed (in `queued`).
+    after_extras: Option<Sample>,
+    /// Fix and speed items to yield before `after_extras`.
+    queued: VecDeque<CsvItem>,
     counts: CsvByteCounts,
 }
 
@@ -471,15 +556,21 @@ impl CsvDecoder {
                     az: 0,
                     ax: None,
                     ay: None,
+                    lat: None,
+                    lon: None,
+                    speed: None,
                     count: 1,
                 },
                 rate_hz: sample_rate_hz,
                 next_row: 0,
                 last_t_us: None,
+                extras: VecDeque::new(),
             },
             gaps: sample_rate_hz.map(|r| TimeGapDetector::new(1e6 / r)),
             ahead: VecDeque::new(),
             pending: None,
+            after_extras: None,
+            queued: VecDeque::new(),
             counts: CsvByteCounts::default(),
         })
     }
@@ -683,6 +774,29 @@ impl CsvDecoder {
         }
     }
 
+    /// Queue the fix and speed of `sample`'s row (at the data time a replay gives the sample:
+    /// [`DEFAULT_START_NS`] + its time) before it; the first of them.
+    #[cold]
+    fn extras_before(&mut self, sample: Sample) -> CsvItem {
+        let x = self.parser.extras.pop_front().expect("checked by the caller");
+        let host_time_ns = DEFAULT_START_NS + (sample.time_s() * 1e9).round() as i64;
+        if let Some((lat_deg, lon_deg)) = x.lat_lon_deg {
+            self.queued.push_back(CsvItem::Fix {
+                host_time_ns,
+                lat_deg,
+                lon_deg,
+            });
+        }
+        if let Some(speed_mps) = x.speed_mps {
+            self.queued.push_back(CsvItem::Speed {
+                host_time_ns,
+                speed_mps,
+            });
+        }
+        self.after_extras = Some(sample);
+        self.queued.pop_front().expect("a fix or a speed")
+    }
+
     /// The next item, or what is needed to go on. `Err` only for a fatal error (header, empty
     /// input, missing sample rate), after which the decoder ends.
     #[inline]
@@ -698,17 +812,33 @@ impl CsvDecoder {
         if let Some(s) = self.pending.take() {
             return Ok(CsvStep::Item(CsvItem::Sample(s)));
         }
-        let row = match self.ahead.pop_front() {
-            Some(r) => r,
-            None => match self.next_row() {
-                Ok(r) => r,
-                Err(step) => return Ok(step),
-            },
+        if let Some(item) = self.queued.pop_front() {
+            return Ok(CsvStep::Item(item));
+        }
+        let sample = match self.after_extras.take() {
+            Some(s) => s,
+            None => {
+                let row = match self.ahead.pop_front() {
+                    Some(r) => r,
+                    None => match self.next_row() {
+                        Ok(r) => r,
+                        Err(step) => return Ok(step),
+                    },
+                };
+                match row {
+                    Ok(s) => s,
+                    Err(e) => return Ok(CsvStep::Item(CsvItem::BadRow(e))),
+                }
+            }
         };
-        let sample = match row {
-            Ok(s) => s,
-            Err(e) => return Ok(CsvStep::Item(CsvItem::BadRow(e))),
-        };
+        if self
+            .parser
+            .extras
+            .front()
+            .is_some_and(|x| x.seq == sample.seq)
+        {
+            return Ok(CsvStep::Item(self.extras_before(sample)));
+        }
         let t_us = sample.daq_time_us.unwrap_or_default();
         if let Some(kind) = self.gaps.as_mut().and_then(|g| g.check(sample.seq, t_us)) {
             self.pending = Some(sample);
@@ -750,6 +880,7 @@ mod tests {
                     CsvItem::Sample(s) => format!("s{}@{}", s.seq, s.daq_time_us.unwrap()),
                     CsvItem::Gap { t_us, .. } => format!("gap@{t_us}"),
                     CsvItem::BadRow(e) => format!("bad: {e}"),
+                    CsvItem::Fix { .. } | CsvItem::Speed { .. } => "extra".into(),
                 })
                 .collect();
             assert_eq!(
@@ -816,5 +947,65 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(d.byte_counts().total(), 17);
+    }
+
+    /// Sparse GPS and speed columns: a fix (and a speed) just before its row's sample, at the
+    /// data time a replay gives the sample; bad cells are bad rows naming line and column;
+    /// rows without them are plain samples.
+    #[test]
+    fn sparse_gps_and_speed_columns_give_fixes_and_speeds_before_their_rows() {
+        let input = b"time_s,accel_mps2,lat_deg,lon_deg,speed_mps\n\
+0.000,1,52.25,10.52,8.5\n\
+0.001,2,,,\n\
+0.002,3,,,8.25\n\
+0.003,4,52.5,,\n\
+0.004,5,91,10,\n\
+0.005,6,x,10,\n\
+0.006,7,,,-1\n\
+0.007,8,-52.125,-10.0625,\n";
+        for chunk in [1, 7, 1000] {
+            let (items, _) = decode(input, Some(1000.0), chunk);
+            let kinds: Vec<String> = items
+                .iter()
+                .map(|i| match i {
+                    CsvItem::Sample(s) => format!("s{}", s.seq),
+                    CsvItem::Gap { t_us, .. } => format!("gap@{t_us}"),
+                    CsvItem::BadRow(e) => format!("bad: {e}"),
+                    CsvItem::Fix {
+                        host_time_ns,
+                        lat_deg,
+                        lon_deg,
+                    } => format!("fix {lat_deg:?},{lon_deg:?}@{}", host_time_ns - DEFAULT_START_NS),
+                    CsvItem::Speed {
+                        host_time_ns,
+                        speed_mps,
+                    } => format!("speed {speed_mps:?}@{}", host_time_ns - DEFAULT_START_NS),
+                })
+                .collect();
+            assert_eq!(
+                kinds,
+                [
+                    "fix 52.25,10.52@0",
+                    "speed 8.5@0",
+                    "s0",
+                    "s1",
+                    "speed 8.25@2000000",
+                    "s2",
+                    "bad: line 5, column 4 (`lon_deg`): latitude without longitude: \"\"",
+                    "bad: line 6, column 3 (`lat_deg`): out of range: \"91\"",
+                    "bad: line 7, column 3 (`lat_deg`): not a number: \"x\"",
+                    "bad: line 8, column 5 (`speed_mps`): out of range: \"-1\"",
+                    "fix -52.125,-10.0625@7000000",
+                    "gap@7000",
+                    "s7",
+                ],
+                "chunk {chunk}"
+            );
+        }
+        // lat_deg without lon_deg in the header is refused.
+        let mut d = CsvDecoder::new(Some(1000.0)).unwrap();
+        d.push(b"time_s,accel_mps2,lat_deg\n0,1,52\n");
+        d.finish();
+        assert!(d.poll().unwrap_err().to_string().contains("go together"));
     }
 }

@@ -93,8 +93,9 @@ pub fn fix_location(f: &crate::event::Fix, time_ns: u64) -> foxglove::messages::
     }
 }
 
-/// What a fix carries beyond its `LocationFix` (`/gps/status`).
-pub fn fix_status_pb(f: &crate::event::Fix) -> GpsStatusPb {
+/// What a fix carries beyond its `LocationFix` (`/gps/status`), written at `log_time`: the
+/// data time only when it is not the log time.
+pub fn fix_status_pb(f: &crate::event::Fix, log_time: u64) -> GpsStatusPb {
     GpsStatusPb {
         quality: f.quality.name().to_string(),
         satellites: f.satellites,
@@ -103,7 +104,8 @@ pub fn fix_status_pb(f: &crate::event::Fix) -> GpsStatusPb {
         track_deg: f.track_deg,
         gps_time_ns: f.gps_time_ns,
         alt_m: f.alt_m,
-        host_time_ns: (f.host_time_ns < 0).then_some(f.host_time_ns),
+        host_time_ns: (f.host_time_ns < 0 || f.host_time_ns as u64 != log_time)
+            .then_some(f.host_time_ns),
     }
 }
 
@@ -141,11 +143,13 @@ pub fn fix_from_pb(
     Some(fix)
 }
 
-/// A vehicle speed as its `springride.VehicleSpeed`.
-pub fn speed_pb(s: &crate::event::Speed) -> VehicleSpeedPb {
+/// A vehicle speed as its `springride.VehicleSpeed` at `log_time` (the data time in the
+/// payload only when it is not the log time).
+pub fn speed_pb(s: &crate::event::Speed, log_time: u64) -> VehicleSpeedPb {
     VehicleSpeedPb {
         speed_mps: s.speed_mps,
-        host_time_ns: (s.host_time_ns < 0).then_some(s.host_time_ns),
+        host_time_ns: (s.host_time_ns < 0 || s.host_time_ns as u64 != log_time)
+            .then_some(s.host_time_ns),
     }
 }
 

@@ -27,9 +27,10 @@
 //! diagnostics carry the log time of the latest sample; those that arrive before the first
 //! sample are held (up to 2 s, 256 events) and written, in order, at the first sample's time,
 //! so `log_time` never goes back (held longer, they are written at the wall clock). Fixes and
-//! speeds carry their own data time (`host_time_ns`, the samples' clock) and go through the
-//! same early-event rule; a fix's `/gps/status` is written just before its `/gps`, with the
-//! same log time. Results and metrics carry the data time the caller gives.
+//! speeds are logged at their own data time (`host_time_ns`, the samples' clock), or at the
+//! latest sample's when that is later (an early or late arrival: the log time never goes back;
+//! the payload then carries the data time), and go through the same early-event rule; a fix's
+//! `/gps/status` is written just before its `/gps`, with the same log time. Results and metrics carry the data time the caller gives.
 //!
 //! Crash safety: the crate closes a chunk only when it exceeds the chunk size or on
 //! `flush()`, so [`Recorder::tick`] flushes every `flush_interval_s` (closing the chunk and
@@ -972,16 +973,22 @@ impl Recorder {
         self.put(|c| c.events, t, t);
     }
 
+    /// The log time of an event with its own data time: that time, or the latest sample's
+    /// when later (the log time never goes back).
+    fn own_log_time(&self, host_time_ns: i64) -> u64 {
+        clamp_ns(host_time_ns).max(self.last_log_time.unwrap_or(0))
+    }
+
     /// A fix at its data time: `/gps/status`, then `/gps` (`foxglove.LocationFix`).
     fn write_fix(&mut self, f: &Fix) {
-        let t = clamp_ns(f.host_time_ns);
+        let t = self.own_log_time(f.host_time_ns);
         self.before_write(t);
         if !self.writable() {
             self.stats.events_not_written += 1;
             return;
         }
         self.buf.clear();
-        let _ = schema::fix_status_pb(f).encode(&mut self.buf);
+        let _ = schema::fix_status_pb(f, t).encode(&mut self.buf);
         let status = self.put(|c| c.gps_status, t, t);
         self.buf.clear();
         let _ = foxglove::Encode::encode(&schema::fix_location(f, t), &mut self.buf);
@@ -992,10 +999,10 @@ impl Recorder {
 
     /// A vehicle speed at its data time (`/speed`).
     fn write_speed(&mut self, s: &Speed) {
-        let t = clamp_ns(s.host_time_ns);
+        let t = self.own_log_time(s.host_time_ns);
         self.before_write(t);
         self.buf.clear();
-        let _ = schema::speed_pb(s).encode(&mut self.buf);
+        let _ = schema::speed_pb(s, t).encode(&mut self.buf);
         if !(self.writable() && self.put(|c| c.speed, t, t)) {
             self.stats.events_not_written += 1;
         }

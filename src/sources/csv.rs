@@ -266,6 +266,33 @@ impl Iterator for CsvReader {
             match step {
                 CsvStep::Item(CsvItem::Sample(s)) => return Some(Ok(SourceEvent::Sample(s))),
                 CsvStep::Item(CsvItem::BadRow(e)) => return Some(Err(CsvError::at(&self.path, e))),
+                CsvStep::Item(CsvItem::Fix {
+                    host_time_ns,
+                    lat_deg,
+                    lon_deg,
+                }) => {
+                    return Some(Ok(SourceEvent::Fix(Box::new(crate::event::Fix {
+                        host_time_ns,
+                        gps_time_ns: None,
+                        lat_deg,
+                        lon_deg,
+                        alt_m: None,
+                        speed_mps: None,
+                        track_deg: None,
+                        quality: crate::event::FixQuality::Gps,
+                        satellites: None,
+                        hdop: None,
+                    }))))
+                }
+                CsvStep::Item(CsvItem::Speed {
+                    host_time_ns,
+                    speed_mps,
+                }) => {
+                    return Some(Ok(SourceEvent::Speed(crate::event::Speed {
+                        host_time_ns,
+                        speed_mps,
+                    })))
+                }
                 CsvStep::Item(CsvItem::Gap { kind, t_us }) => {
                     return Some(Ok(SourceEvent::Diagnostic(Diagnostic {
                         mono_time_ns: self.clock.mono_ns(),

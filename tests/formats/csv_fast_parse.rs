@@ -383,7 +383,7 @@ fn decoder_items(text: &[u8], rate: Option<f64>, pieces: &[usize]) -> Result<Vec
                 s.ax_mps2.map(f64::to_bits),
                 s.ay_mps2.map(f64::to_bits),
             )),
-            CsvStep::Item(CsvItem::Gap { .. }) => {}
+            CsvStep::Item(CsvItem::Gap { .. } | CsvItem::Fix { .. } | CsvItem::Speed { .. }) => {}
             CsvStep::Item(CsvItem::BadRow(e)) => {
                 assert!(e.is_row_error());
                 let line = match e {

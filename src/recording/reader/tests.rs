@@ -693,14 +693,14 @@ fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
     let good = full_fix(5);
     put(&mut w, accel, 1, &AccelSamplePb::from(&sample(0)).encode_to_vec());
     put(&mut w, gps, 2, &[0xff, 0xff, 0xff]); // not a LocationFix
-    let mut st = fix_status_pb(&good);
+    let mut st = fix_status_pb(&good, 5);
     st.quality = "nope".into();
     put(&mut w, status, 3, &st.encode_to_vec());
     let mut loc = Vec::new();
     foxglove::Encode::encode(&fix_location(&good, 3), &mut loc).unwrap();
     put(&mut w, gps, 3, &loc); // its status has an unknown quality: skipped
     put(&mut w, speed, 4, &[0x09, 0x01]); // a cut double
-    put(&mut w, status, 5, &fix_status_pb(&good).encode_to_vec());
+    put(&mut w, status, 5, &fix_status_pb(&good, 5).encode_to_vec());
     let mut loc = Vec::new();
     foxglove::Encode::encode(&fix_location(&good, 5), &mut loc).unwrap();
     put(&mut w, gps, 5, &loc);
@@ -717,4 +717,49 @@ fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
         ]
     );
     assert_eq!(r.skipped(), 3);
+}
+
+/// A fix and a speed that arrive after a later sample (another thread's clock reading) are
+/// logged at that sample's time, so the log time never goes back, and read back with their
+/// own data time.
+#[test]
+fn late_fixes_keep_their_data_time_and_the_log_time_never_goes_back() {
+    use crate::event::Speed;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = RecorderConfig {
+        output_dir: dir.path().to_path_buf(),
+        ..RecorderConfig::default()
+    };
+    let mut rec = Recorder::create(&cfg, &BTreeMap::new()).unwrap();
+    let mut s = sample(0);
+    s.host_time_ns = 2_000_000_000;
+    let late = full_fix(1_999_000_000);
+    let speed = Speed {
+        host_time_ns: 1_999_500_000,
+        speed_mps: 3.25,
+    };
+    let events = vec![
+        SourceEvent::Sample(s),
+        SourceEvent::Fix(Box::new(late)),
+        SourceEvent::Speed(speed),
+    ];
+    for ev in &events {
+        rec.write_event(ev).unwrap();
+    }
+    let files = rec.finish().unwrap();
+    let back: Vec<SourceEvent> = read_events(&files[0])
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            RecordedEvent::Source(ev) => Some(ev),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(back, events);
+    let mut prev = 0;
+    for m in open_messages(&files[0]).unwrap() {
+        let m = m.unwrap();
+        assert!(m.log_time >= prev, "{} goes back", m.channel.topic);
+        prev = m.log_time;
+    }
+    assert_eq!(prev, 2_000_000_000);
 }
