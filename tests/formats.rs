@@ -26,6 +26,8 @@ mod record_core;
 mod record_crash;
 #[path = "formats/record_damage.rs"]
 mod record_damage;
+#[path = "formats/record_gps.rs"]
+mod record_gps;
 #[path = "formats/serial_config.rs"]
 mod serial_config;
 #[path = "formats/serial_protocol.rs"]

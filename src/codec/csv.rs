@@ -303,7 +303,10 @@ pub enum CsvItem {
         lon_deg: f64,
     },
     /// A vehicle speed of the next sample's row (`speed_mps`), at `host_time_ns`.
-    Speed { host_time_ns: i64, speed_mps: f64 },
+    Speed {
+        host_time_ns: i64,
+        speed_mps: f64,
+    },
 }
 
 /// The position/speed cells of one row (see the module doc).
@@ -479,8 +482,12 @@ impl RowParser {
             let lat_lon_deg = match (lat, lon, self.cols.lat, self.cols.lon) {
                 (Some(a), Some(o), _, _) => Some((a, o)),
                 (None, None, _, _) => None,
-                (Some(_), None, _, Some(i)) => return Err(err(i, "lon_deg", "latitude without longitude")),
-                (None, Some(_), Some(i), _) => return Err(err(i, "lat_deg", "longitude without latitude")),
+                (Some(_), None, _, Some(i)) => {
+                    return Err(err(i, "lon_deg", "latitude without longitude"))
+                }
+                (None, Some(_), Some(i), _) => {
+                    return Err(err(i, "lat_deg", "longitude without latitude"))
+                }
                 _ => None,
             };
             if lat_lon_deg.is_some() || speed_mps.is_some() {
@@ -778,7 +785,11 @@ impl CsvDecoder {
     /// [`DEFAULT_START_NS`] + its time) before it; the first of them.
     #[cold]
     fn extras_before(&mut self, sample: Sample) -> CsvItem {
-        let x = self.parser.extras.pop_front().expect("checked by the caller");
+        let x = self
+            .parser
+            .extras
+            .pop_front()
+            .expect("checked by the caller");
         let host_time_ns = DEFAULT_START_NS + (sample.time_s() * 1e9).round() as i64;
         if let Some((lat_deg, lon_deg)) = x.lat_lon_deg {
             self.queued.push_back(CsvItem::Fix {
@@ -975,7 +986,10 @@ mod tests {
                         host_time_ns,
                         lat_deg,
                         lon_deg,
-                    } => format!("fix {lat_deg:?},{lon_deg:?}@{}", host_time_ns - DEFAULT_START_NS),
+                    } => format!(
+                        "fix {lat_deg:?},{lon_deg:?}@{}",
+                        host_time_ns - DEFAULT_START_NS
+                    ),
                     CsvItem::Speed {
                         host_time_ns,
                         speed_mps,

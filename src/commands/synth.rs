@@ -88,7 +88,11 @@ fn format_start(ns: i64) -> String {
 
 /// Data times `start + k / rate` (ns) before `end`, `k = 0, 1, …`; none for rate 0.
 fn ticks(start_ns: i64, end_ns: i64, rate_hz: f64) -> impl Iterator<Item = i64> {
-    let period_ns = if rate_hz > 0.0 { 1e9 / rate_hz } else { f64::INFINITY };
+    let period_ns = if rate_hz > 0.0 {
+        1e9 / rate_hz
+    } else {
+        f64::INFINITY
+    };
     (0u64..)
         .map(move |k| start_ns.saturating_add((k as f64 * period_ns).round().min(9e18) as i64))
         .take_while(move |&t| rate_hz > 0.0 && t < end_ns)

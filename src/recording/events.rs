@@ -390,12 +390,14 @@ impl EventStream {
                     return Err(McapError::UnknownChannel(seq, id));
                 }
                 let publish_time = u64::from_le_bytes(h[14..22].try_into().expect("8 bytes"));
-                Ok(match decode_event(kind, log_time, publish_time, data, pending) {
-                    Decoded::Event(ev) => Step::Event(ev),
-                    Decoded::Held => Step::Nothing,
-                    Decoded::None if kind == Kind::Derived => Step::Nothing,
-                    Decoded::None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
-                })
+                Ok(
+                    match decode_event(kind, log_time, publish_time, data, pending) {
+                        Decoded::Event(ev) => Step::Event(ev),
+                        Decoded::Held => Step::Nothing,
+                        Decoded::None if kind == Kind::Derived => Step::Nothing,
+                        Decoded::None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
+                    },
+                )
             }
             op::SCHEMA => {
                 if let Record::Schema { header, data } = mcap::parse_record(op, body)? {
@@ -543,7 +545,13 @@ impl EventStream {
                 }
                 let body = &rest[..len as usize];
                 self.pos += 9 + len as usize;
-                match Self::record(&mut self.channels, &mut self.kinds, &mut self.pending, op, body) {
+                match Self::record(
+                    &mut self.channels,
+                    &mut self.kinds,
+                    &mut self.pending,
+                    op,
+                    body,
+                ) {
                     Ok(Step::Event(ev)) => return Some(Ok(ev)),
                     Ok(Step::Skipped(ch)) => self.skip(ch),
                     Ok(Step::Nothing) => {}

@@ -49,6 +49,6 @@ pub use self::schema::{
 pub use self::task::{RecorderHandle, RecorderJoin, RecorderTask, TaskOptions};
 pub use self::writer::{
     file_name, plain_sink, statvfs_free_bytes, write_events_as, write_samples, write_samples_as,
-    write_samples_with,
-    ChunkCompression, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats, SinkWrapper,
+    write_samples_with, ChunkCompression, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
+    SinkWrapper,
 };

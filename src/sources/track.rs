@@ -94,7 +94,9 @@ impl Track {
             cum_m.push(cum_m.last().copied().unwrap_or(0.0) + d);
         }
         if cum_m.last().copied().unwrap_or(0.0) < 1.0 {
-            return Err(TrackError::Invalid("the centre line is shorter than 1 m".into()));
+            return Err(TrackError::Invalid(
+                "the centre line is shorter than 1 m".into(),
+            ));
         }
         Ok(Track { lat_lon_deg, cum_m })
     }
@@ -118,10 +120,17 @@ impl Track {
     /// `s_m` from the start, lapping: linear between the two vertices around `s_m mod length`.
     pub fn at(&self, s_m: f64) -> (f64, f64, f64) {
         let s = s_m.rem_euclid(self.length_m());
-        let i = self.cum_m.partition_point(|&c| c <= s).clamp(1, self.cum_m.len() - 1);
+        let i = self
+            .cum_m
+            .partition_point(|&c| c <= s)
+            .clamp(1, self.cum_m.len() - 1);
         let (a, b) = (self.lat_lon_deg[i - 1], self.lat_lon_deg[i]);
         let seg = self.cum_m[i] - self.cum_m[i - 1];
-        let f = if seg > 0.0 { (s - self.cum_m[i - 1]) / seg } else { 0.0 };
+        let f = if seg > 0.0 {
+            (s - self.cum_m[i - 1]) / seg
+        } else {
+            0.0
+        };
         let lat = a.0 + f * (b.0 - a.0);
         let lon = a.1 + f * (b.1 - a.1);
         let de = (b.1 - a.1).to_radians() * a.0.to_radians().cos();
@@ -156,7 +165,12 @@ fn collect_lines<'a>(
 ) {
     match v.get("type").and_then(|t| t.as_str()) {
         Some("FeatureCollection") => {
-            for f in v.get("features").and_then(|f| f.as_array()).into_iter().flatten() {
+            for f in v
+                .get("features")
+                .and_then(|f| f.as_array())
+                .into_iter()
+                .flatten()
+            {
                 collect_lines(f, out);
             }
         }
@@ -199,7 +213,11 @@ mod tests {
         let (bx, by) = en_m(a, b);
         let (px, py) = en_m(a, p);
         let l2 = bx * bx + by * by;
-        let t = if l2 > 0.0 { ((px * bx + py * by) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let t = if l2 > 0.0 {
+            ((px * bx + py * by) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         ((px - t * bx).powi(2) + (py - t * by).powi(2)).sqrt()
     }
 
@@ -220,7 +238,10 @@ mod tests {
                 sum += haversine_m(w[0].lat_deg, w[0].lon_deg, w[1].lat_deg, w[1].lon_deg);
             }
             let expect = v * dur_s;
-            assert!((sum - expect).abs() / expect < 1e-3, "{road}: {sum} vs {expect}");
+            assert!(
+                (sum - expect).abs() / expect < 1e-3,
+                "{road}: {sum} vs {expect}"
+            );
             assert!(expect > t.length_m(), "{road}: laps the loop");
             for f in &fixes {
                 let p = (f.lat_deg, f.lon_deg);
@@ -237,8 +258,15 @@ mod tests {
     #[test]
     fn open_or_bad_tracks_are_refused() {
         let open = r#"{"type":"LineString","coordinates":[[10,52],[10.001,52],[10.001,52.001]]}"#;
-        assert!(Track::from_geojson(open, "x").unwrap_err().to_string().contains("closed"));
-        let bad = r#"{"type":"LineString","coordinates":[[10,95],[10.001,52],[10.001,52.001],[10,95]]}"#;
-        assert!(Track::from_geojson(bad, "x").unwrap_err().to_string().contains("out of range"));
+        assert!(Track::from_geojson(open, "x")
+            .unwrap_err()
+            .to_string()
+            .contains("closed"));
+        let bad =
+            r#"{"type":"LineString","coordinates":[[10,95],[10.001,52],[10.001,52.001],[10,95]]}"#;
+        assert!(Track::from_geojson(bad, "x")
+            .unwrap_err()
+            .to_string()
+            .contains("out of range"));
     }
 }

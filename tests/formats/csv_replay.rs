@@ -199,3 +199,58 @@ fn header_errors_and_missing_file() {
         Err(CsvError::Empty { .. })
     ));
 }
+
+/// Sparse `lat_deg`/`lon_deg`/`speed_mps` columns (a 1–20 Hz GPS beside 1 kHz samples): a
+/// fix and a speed just before their row's sample, at the data time a replay gives it; a row
+/// with a latitude and no longitude is a bad row naming line and column; the samples are those
+/// of the acceleration columns alone.
+#[test]
+fn sparse_gps_columns_give_fixes_and_speeds_before_their_rows() {
+    use springride::event::DEFAULT_START_NS;
+    let mut ok = Vec::new();
+    let mut errs = Vec::new();
+    for r in CsvReader::open(fixture("gps_sparse.csv"), Some(1000.0)).expect("opens") {
+        match r {
+            Ok(e) => ok.push(e),
+            Err(e) => errs.push(e.to_string()),
+        }
+    }
+    let kinds: Vec<String> = ok
+        .iter()
+        .filter(|e| !matches!(e, SourceEvent::Diagnostic(_)))
+        .map(|e| match e {
+            SourceEvent::Sample(s) => format!("s{}", s.seq),
+            SourceEvent::Fix(f) => format!(
+                "fix {:?},{:?}@{} {}",
+                f.lat_deg,
+                f.lon_deg,
+                f.host_time_ns - DEFAULT_START_NS,
+                f.quality.name()
+            ),
+            SourceEvent::Speed(v) => {
+                format!(
+                    "speed {:?}@{}",
+                    v.speed_mps,
+                    v.host_time_ns - DEFAULT_START_NS
+                )
+            }
+            other => format!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "fix 52.25,10.52066103@0 gps",
+            "speed 8.333333333333334@0",
+            "s0",
+            "s1",
+            "s2",
+            "fix 52.250000123,10.520661@3000000 gps",
+            "speed 8.5@3000000",
+            "s3",
+            "s5",
+        ]
+    );
+    assert_eq!(errs.len(), 1, "{errs:?}");
+    assert!(errs[0].contains("line 6, column 4 (`lon_deg`)"), "{errs:?}");
+}

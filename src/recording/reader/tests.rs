@@ -42,7 +42,13 @@ fn reference_events(path: &Path) -> Vec<Result<RecordedEvent, RecordError>> {
                         decode_sample_prost_in(&msg.data, msg.log_time, msg.publish_time)
                             .map(|s| RecordedEvent::Source(SourceEvent::Sample(s)))
                     }
-                    k => match decode_event(k, msg.log_time, msg.publish_time, &msg.data, &mut pending) {
+                    k => match decode_event(
+                        k,
+                        msg.log_time,
+                        msg.publish_time,
+                        &msg.data,
+                        &mut pending,
+                    ) {
                         Decoded::Event(ev) => Some(ev),
                         Decoded::Held | Decoded::None => None,
                     },
@@ -674,12 +680,20 @@ fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
     let mut w = WriteOptions::new().create(BufWriter::new(f)).unwrap();
     let pb = schema_bytes();
     let none = BTreeMap::new();
-    let s = w.add_schema("springride.AccelSample", "protobuf", &pb).unwrap();
-    let g = w.add_schema("springride.GpsStatus", "protobuf", &pb).unwrap();
-    let v = w.add_schema("springride.VehicleSpeed", "protobuf", &pb).unwrap();
+    let s = w
+        .add_schema("springride.AccelSample", "protobuf", &pb)
+        .unwrap();
+    let g = w
+        .add_schema("springride.GpsStatus", "protobuf", &pb)
+        .unwrap();
+    let v = w
+        .add_schema("springride.VehicleSpeed", "protobuf", &pb)
+        .unwrap();
     let accel = w.add_channel(s, TOPIC_ACCEL, "protobuf", &none).unwrap();
     let gps = w.add_channel(0, TOPIC_GPS, "protobuf", &none).unwrap();
-    let status = w.add_channel(g, TOPIC_GPS_STATUS, "protobuf", &none).unwrap();
+    let status = w
+        .add_channel(g, TOPIC_GPS_STATUS, "protobuf", &none)
+        .unwrap();
     let speed = w.add_channel(v, TOPIC_SPEED, "protobuf", &none).unwrap();
     let put = |w: &mut mcap::Writer<BufWriter<File>>, ch: u16, t: u64, data: &[u8]| {
         let h = MessageHeader {
@@ -691,7 +705,12 @@ fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
         w.write_to_known_channel(&h, data).unwrap();
     };
     let good = full_fix(5);
-    put(&mut w, accel, 1, &AccelSamplePb::from(&sample(0)).encode_to_vec());
+    put(
+        &mut w,
+        accel,
+        1,
+        &AccelSamplePb::from(&sample(0)).encode_to_vec(),
+    );
     put(&mut w, gps, 2, &[0xff, 0xff, 0xff]); // not a LocationFix
     let mut st = fix_status_pb(&good, 5);
     st.quality = "nope".into();
@@ -704,7 +723,12 @@ fn damaged_gps_and_speed_messages_are_counted_not_fatal() {
     let mut loc = Vec::new();
     foxglove::Encode::encode(&fix_location(&good, 5), &mut loc).unwrap();
     put(&mut w, gps, 5, &loc);
-    put(&mut w, accel, 6, &AccelSamplePb::from(&sample(1)).encode_to_vec());
+    put(
+        &mut w,
+        accel,
+        6,
+        &AccelSamplePb::from(&sample(1)).encode_to_vec(),
+    );
     w.finish().unwrap();
     let mut r = read_events(&path).unwrap();
     let back: Vec<_> = r.by_ref().map(|e| e.unwrap()).collect();
