@@ -99,7 +99,8 @@ fn ticks(start_ns: i64, end_ns: i64, rate_hz: f64) -> impl Iterator<Item = i64> 
 }
 
 /// Samples, fixes and speeds in data-time order: a fix or speed goes before the sample of the
-/// same time (as a CSV replay emits them), a fix before a speed.
+/// same time (as a CSV replay emits them), a fix before a speed of the same time. Fixes and
+/// speeds after the last sample are left out.
 fn merge_by_time(
     samples: impl Iterator<Item = crate::event::Sample>,
     fixes: impl Iterator<Item = SourceEvent>,
@@ -110,18 +111,19 @@ fn merge_by_time(
         SourceEvent::Speed(s) => s.host_time_ns,
         _ => i64::MAX,
     };
+    let mut samples = samples.peekable();
     let mut fixes = fixes.peekable();
     let mut speeds = speeds.peekable();
-    samples.flat_map(move |s| {
-        let mut out = Vec::new();
-        while let Some(f) = fixes.next_if(|f| time(f) <= s.host_time_ns) {
-            out.push(f);
+    std::iter::from_fn(move || {
+        let t = samples.peek()?.host_time_ns;
+        let tf = fixes.peek().map(time).filter(|&x| x <= t);
+        let tv = speeds.peek().map(time).filter(|&x| x <= t);
+        match (tf, tv) {
+            (Some(f), Some(v)) if v < f => speeds.next(),
+            (Some(_), _) => fixes.next(),
+            (None, Some(_)) => speeds.next(),
+            (None, None) => samples.next().map(SourceEvent::Sample),
         }
-        while let Some(v) = speeds.next_if(|v| time(v) <= s.host_time_ns) {
-            out.push(v);
-        }
-        out.push(SourceEvent::Sample(s));
-        out
     })
 }
 
