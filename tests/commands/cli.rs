@@ -446,6 +446,25 @@ fn bundled_fixtures_are_what_their_documented_commands_make() {
             "fixtures/{road}.mcap differs from `springride synth --road {road} --seconds 60 --seed {seed}`"
         );
         assert_eq!(a.len(), b.len());
+        // The GPS track and the speed too (600 of each: 10 Hz).
+        let others = |p: &Path| -> Vec<SourceEvent> {
+            read_events(p)
+                .unwrap()
+                .filter_map(|e| match e.unwrap() {
+                    RecordedEvent::Source(ev @ (SourceEvent::Fix(_) | SourceEvent::Speed(_))) => {
+                        Some(ev)
+                    }
+                    _ => None,
+                })
+                .collect()
+        };
+        let fresh_others = others(&fresh);
+        assert_eq!(fresh_others.len(), 1200, "{road}");
+        assert_eq!(
+            fresh_others,
+            others(&bundled),
+            "fixtures/{road}.mcap: /gps or /speed"
+        );
     }
 }
 
