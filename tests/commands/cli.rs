@@ -337,13 +337,25 @@ fn synth_files_carry_data_time_from_the_start_option() {
     ] {
         let bytes = std::fs::read(path).unwrap();
         let mut n = 0i64;
+        let mut others = 0i64;
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
-            assert_eq!(m.channel.topic, "/accel/raw");
+            if m.channel.topic != "/accel/raw" {
+                // The 10 Hz GPS track and speed, at their own data time from the start.
+                assert!(
+                    ["/gps", "/gps/status", "/speed"].contains(&m.channel.topic.as_str()),
+                    "{}",
+                    m.channel.topic
+                );
+                assert_eq!((m.log_time as i64 - start) % 100_000_000, 0);
+                others += 1;
+                continue;
+            }
             assert_eq!(m.log_time as i64, start + n * 1_000_000, "sample {n}");
             n += 1;
         }
         assert_eq!(n, 2000);
+        assert_eq!(others, 3 * 20);
         let s = mcap_samples(path);
         assert!(s
             .iter()
