@@ -571,7 +571,7 @@ fn full_fix(t_ns: i64) -> crate::event::Fix {
     crate::event::Fix {
         host_time_ns: t_ns,
         gps_time_ns: Some(t_ns - 18_000_000_007),
-        lat_deg: 52.250_089_932_123_46 + t_ns as f64 * 1e-9,
+        lat_deg: 52.250_089_932_123_46 + (t_ns % 1000) as f64 * 1e-9,
         lon_deg: -0.1 - 1e-12,
         alt_m: Some(-0.0),
         speed_mps: Some(8.333_333_333_333_334),
