@@ -31,6 +31,8 @@ mod record_core;
 mod record_crash;
 #[path = "formats/record_damage.rs"]
 mod record_damage;
+#[path = "formats/record_gps.rs"]
+mod record_gps;
 #[path = "formats/route_shapely.rs"]
 mod route_shapely;
 #[path = "formats/serial_config.rs"]

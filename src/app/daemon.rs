@@ -725,6 +725,9 @@ impl<R: RecordPort> DaemonCore<R> {
                     );
                 }
                 self.fixes += 1;
+                if let Some(l) = self.out.live.as_mut() {
+                    l.fix(f);
+                }
             }
             SourceEvent::Speed(s) => {
                 if self.speeds == 0 {

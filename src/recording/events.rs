@@ -22,8 +22,9 @@ use super::input::{read_up_to, Input};
 use super::live_file::TrailerKind;
 use super::sample_decoder::{decode_sample_in, decode_sample_prost_in};
 use super::schema::{
-    diagnostic_from_pb, DiagnosticPb, SegmentMarkerPb, TOPIC_ACCEL, TOPIC_DIAGNOSTICS,
-    TOPIC_EVENTS, TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS,
+    diagnostic_from_pb, fix_from_pb, speed_from_pb, DiagnosticPb, GpsStatusPb, SegmentMarkerPb,
+    VehicleSpeedPb, TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_GPS, TOPIC_GPS_STATUS,
+    TOPIC_LOG, TOPIC_MARKERS, TOPIC_METRICS, TOPIC_RESULTS, TOPIC_SPEED,
 };
 use crate::event::Sample;
 use crate::event::{Diagnostic, DiagnosticKind, Marker, SourceEvent};
@@ -45,6 +46,11 @@ pub(super) enum Kind {
     Diagnostic,
     Marker,
     Result,
+    /// `/gps` (`foxglove.LocationFix`): a fix, with the status just before it.
+    Gps,
+    /// `/gps/status`: held for the `/gps` message that follows it.
+    GpsStatus,
+    Speed,
     /// Channels derived from the events for Foxglove (`/log`, `/events`, `/live/metrics`):
     /// not events, not counted as skipped.
     Derived,
@@ -77,6 +83,9 @@ impl Kind {
             TOPIC_DIAGNOSTICS => Kind::Diagnostic,
             TOPIC_MARKERS => Kind::Marker,
             TOPIC_RESULTS => Kind::Result,
+            TOPIC_GPS => Kind::Gps,
+            TOPIC_GPS_STATUS => Kind::GpsStatus,
+            TOPIC_SPEED => Kind::Speed,
             TOPIC_LOG | TOPIC_EVENTS | TOPIC_METRICS => Kind::Derived,
             _ => Kind::Unknown,
         }
@@ -136,10 +145,65 @@ pub(super) struct EventStream {
     metadata: Vec<Metadata>,
     /// Where messages go instead of being decoded, if set.
     tap: Option<Box<dyn MessageTap>>,
+    /// The `/gps/status` waiting for its `/gps`.
+    pending: PendingStatus,
 }
 
-/// A message on channel `kind`, or `None` if it is not an event (unknown topic, bad payload).
+/// The `/gps/status` message waiting for its `/gps` message (same log time), if any.
+#[derive(Debug, Default)]
+pub(super) struct PendingStatus(Option<(u64, GpsStatusPb)>);
+
+/// What decoding a message gave.
+pub(super) enum Decoded {
+    Event(RecordedEvent),
+    /// Decoded and kept for the next message (a `/gps/status`): not an event, not skipped.
+    Held,
+    /// Not an event (unknown topic, bad payload).
+    None,
+}
+
+/// A message on channel `kind` (`pending`: the `/gps/status` before a `/gps`).
 pub(super) fn decode_event(
+    kind: Kind,
+    log_time: u64,
+    publish_time: u64,
+    data: &[u8],
+    pending: &mut PendingStatus,
+) -> Decoded {
+    match kind {
+        Kind::GpsStatus => match GpsStatusPb::decode(data) {
+            Ok(st) => {
+                pending.0 = Some((log_time, st));
+                Decoded::Held
+            }
+            Err(_) => {
+                pending.0 = None;
+                Decoded::None
+            }
+        },
+        Kind::Gps => {
+            let status = pending
+                .0
+                .take()
+                .filter(|(t, _)| *t == log_time)
+                .map(|(_, st)| st);
+            match foxglove::messages::LocationFix::decode(data)
+                .ok()
+                .and_then(|loc| fix_from_pb(&loc, status, log_time))
+            {
+                Some(f) => Decoded::Event(RecordedEvent::Source(SourceEvent::Fix(Box::new(f)))),
+                None => Decoded::None,
+            }
+        }
+        k => match decode_other(k, log_time, publish_time, data) {
+            Some(ev) => Decoded::Event(ev),
+            None => Decoded::None,
+        },
+    }
+}
+
+/// A message on a channel other than the fixes', or `None` if it is not an event.
+fn decode_other(
     kind: Kind,
     log_time: u64,
     publish_time: u64,
@@ -166,6 +230,11 @@ pub(super) fn decode_event(
             time_ns: log_time.min(i64::MAX as u64) as i64,
             json: String::from_utf8(data.to_vec()).ok()?,
         }),
+        Kind::Speed => {
+            let s = speed_from_pb(VehicleSpeedPb::decode(data).ok()?, log_time);
+            Some(RecordedEvent::Source(SourceEvent::Speed(s)))
+        }
+        Kind::Gps | Kind::GpsStatus => None,
         Kind::Derived | Kind::Unknown | Kind::Undefined | Kind::Tapped => None,
     }
 }
@@ -371,6 +440,7 @@ impl EventStream {
         channels: &mut ChannelAccumulator<'static>,
         kinds: &mut Vec<Kind>,
         tap: Option<&mut (dyn MessageTap + 'static)>,
+        pending: &mut PendingStatus,
         op: u8,
         body: &[u8],
     ) -> McapResult<Step> {
@@ -391,11 +461,14 @@ impl EventStream {
                     tap.message(channels, id, log_time, publish_time, data);
                     return Ok(Step::Nothing);
                 }
-                Ok(match decode_event(kind, log_time, publish_time, data) {
-                    Some(ev) => Step::Event(ev),
-                    None if kind == Kind::Derived => Step::Nothing,
-                    None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
-                })
+                Ok(
+                    match decode_event(kind, log_time, publish_time, data, pending) {
+                        Decoded::Event(ev) => Step::Event(ev),
+                        Decoded::Held => Step::Nothing,
+                        Decoded::None if kind == Kind::Derived => Step::Nothing,
+                        Decoded::None => Step::Skipped((kind != Kind::Unknown).then_some(id)),
+                    },
+                )
             }
             op::SCHEMA => {
                 if let Record::Schema { header, data } = mcap::parse_record(op, body)? {
@@ -551,6 +624,7 @@ impl EventStream {
                     &mut self.channels,
                     &mut self.kinds,
                     self.tap.as_deref_mut(),
+                    &mut self.pending,
                     op,
                     body,
                 ) {
@@ -671,6 +745,7 @@ impl EventStream {
                     &mut self.channels,
                     &mut self.kinds,
                     self.tap.as_deref_mut(),
+                    &mut self.pending,
                     opcode,
                     body,
                 ),
@@ -712,6 +787,7 @@ impl EventStream {
             record_len: 0,
             metadata: Vec::new(),
             tap: None,
+            pending: PendingStatus::default(),
         }
     }
 
