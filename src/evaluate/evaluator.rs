@@ -816,9 +816,18 @@ impl Evaluator {
     /// of this type copies the whole report-sized value on every sample, even when it is
     /// `None` (it was about 3 % of an `analyze`).
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
-        if self.position.outage_due(s.host_time_ns) {
-            if let Some(lost) = self.position.check_outage(s.host_time_ns) {
-                self.route_change(lost);
+        if self.position.outage_armed() {
+            // The sample's data time on the fixes' clock: a file with no clock of its own
+            // (CSV: host time 0) is timed from DEFAULT_START_NS, as its fixes are.
+            let host = if s.host_time_ns > 0 {
+                s.host_time_ns
+            } else {
+                crate::event::DEFAULT_START_NS + (s.time_s() * 1e9).round() as i64
+            };
+            if self.position.outage_due(host) {
+                if let Some(lost) = self.position.check_outage(host) {
+                    self.route_change(lost);
+                }
             }
         }
         let t = s.time_s();

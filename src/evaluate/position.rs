@@ -138,8 +138,14 @@ impl Position {
         self.last_fix_s.is_some()
     }
 
-    /// Route mode, per sample: whether the outage check is due at this data time (the common
-    /// case is one compare and `false`).
+    /// Route mode, per sample: whether the car is in a section, so that an outage can end its
+    /// visit (the common case outside route mode: one compare, `false`).
+    #[inline(always)]
+    pub fn outage_armed(&self) -> bool {
+        self.outage_deadline_ns != i64::MAX
+    }
+
+    /// Whether the outage check is due at this data time.
     #[inline(always)]
     pub fn outage_due(&self, host_time_ns: i64) -> bool {
         host_time_ns > self.outage_deadline_ns

@@ -5,9 +5,9 @@
 //! `road`); the named sections of the same made-up town are `fixtures/route/route.geojson`.
 
 use crate::event::{Fix, FixQuality};
-
-/// Mean Earth radius, m (IUGG R1), for the haversine distance.
-pub const EARTH_RADIUS_M: f64 = 6_371_008.8;
+use crate::geo::LatLon;
+#[cfg(test)]
+use crate::geo::EARTH_RADIUS_M;
 
 /// The bundled tracks (`fixtures/route/track.geojson`).
 pub const BUILTIN_TRACKS: &str = include_str!(concat!(
@@ -15,14 +15,10 @@ pub const BUILTIN_TRACKS: &str = include_str!(concat!(
     "/fixtures/route/track.geojson"
 ));
 
-/// Great-circle distance between two WGS 84 points (degrees), m: the haversine formula on a
-/// sphere of radius [`EARTH_RADIUS_M`].
+/// Great-circle distance between two WGS 84 points (degrees), m: the core's
+/// [`crate::geo::haversine_m`] (the odometer's) on coordinate pairs.
 pub fn haversine_m(lat1_deg: f64, lon1_deg: f64, lat2_deg: f64, lon2_deg: f64) -> f64 {
-    let (p1, p2) = (lat1_deg.to_radians(), lat2_deg.to_radians());
-    let dp = p2 - p1;
-    let dl = (lon2_deg - lon1_deg).to_radians();
-    let h = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
-    2.0 * EARTH_RADIUS_M * h.sqrt().min(1.0).asin()
+    crate::geo::haversine_m(LatLon::new(lat1_deg, lon1_deg), LatLon::new(lat2_deg, lon2_deg))
 }
 
 /// A track that cannot be used.

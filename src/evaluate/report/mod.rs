@@ -545,7 +545,7 @@ pub fn rejection_text(v: &Verdict) -> String {
                 label,
                 km_to_failure,
                 ..
-            } => format!("life {km_to_failure:.4} km on {label}"),
+            } => format!("life {km_to_failure:.0} km on {label}"),
             Rejection::BeyondTravel {
                 static_sag_mm,
                 travel_used_mm,
