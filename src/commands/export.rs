@@ -109,20 +109,33 @@ fn export_csv(inputs: &[PathBuf], opts: &ReplayOptions, out: &Path) -> anyhow::R
     let mut w = CsvExport::create(out)?;
     let mut n = 0u64;
     let mut err = None;
+    // The CSV is `time_s,accel_mps2`: position and speed are counted and said, not dropped
+    // silently.
+    let (mut fixes, mut speeds) = (0u64, 0u64);
     for path in inputs {
-        open_file(path, opts)?.for_each_event(|ev| {
-            if let (SourceEvent::Sample(s), None) = (ev, &err) {
-                match w.push(s) {
-                    Ok(()) => n += 1,
-                    Err(e) => err = Some(e),
-                }
-            }
+        open_file(path, opts)?.for_each_event(|ev| match (ev, &err) {
+            (SourceEvent::Sample(s), None) => match w.push(s) {
+                Ok(()) => n += 1,
+                Err(e) => err = Some(e),
+            },
+            (SourceEvent::Fix(_), _) => fixes += 1,
+            (SourceEvent::Speed(_), _) => speeds += 1,
+            _ => {}
         })?;
         if let Some(e) = err.take() {
             return Err(e).with_context(|| format!("exporting {}", path.display()));
         }
     }
     w.finish()?;
+    if fixes + speeds > 0 {
+        tracing::warn!(
+            fixes,
+            speeds,
+            "the CSV export holds time_s,accel_mps2 only: {fixes} GPS fixes and {speeds} \
+             vehicle-speed readings of the input are not in it (export to MDF4, or analyze the \
+             MCAP, for distances and per-km results)"
+        );
+    }
     Ok(n)
 }
 

@@ -18,7 +18,10 @@ pub const BUILTIN_TRACKS: &str = include_str!(concat!(
 /// Great-circle distance between two WGS 84 points (degrees), m: the core's
 /// [`crate::geo::haversine_m`] (the odometer's) on coordinate pairs.
 pub fn haversine_m(lat1_deg: f64, lon1_deg: f64, lat2_deg: f64, lon2_deg: f64) -> f64 {
-    crate::geo::haversine_m(LatLon::new(lat1_deg, lon1_deg), LatLon::new(lat2_deg, lon2_deg))
+    crate::geo::haversine_m(
+        LatLon::new(lat1_deg, lon1_deg),
+        LatLon::new(lat2_deg, lon2_deg),
+    )
 }
 
 /// A track that cannot be used.

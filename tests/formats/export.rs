@@ -169,7 +169,30 @@ fn csv_export_analyses_to_the_same_results_as_the_mcap() {
     let a = analyze_json(&[&mcap], &flags);
     let b = analyze_json(&[&csv], &flags);
     assert_eq!(a.len(), 2);
-    assert_eq!(a, b, "analyze of the CSV export differs from the MCAP's");
+    // The CSV has the acceleration only (the export says so): the recording's GPS track and
+    // speed, and what comes of them (distance, per-km damage), are the MCAP's alone.
+    let without_position = |mut segs: Vec<serde_json::Value>| {
+        for s in &mut segs {
+            let o = s.as_object_mut().unwrap();
+            for k in ["distance_m", "mean_speed_kmh", "gps_fix_fraction"] {
+                o.insert(k.into(), serde_json::Value::Null);
+            }
+            for v in o["variants"].as_array_mut().unwrap() {
+                let v = v.as_object_mut().unwrap();
+                for k in ["damage_per_km", "km_to_failure"] {
+                    v.insert(k.into(), serde_json::Value::Null);
+                }
+            }
+        }
+        segs
+    };
+    assert!(a[0]["distance_m"].as_f64().unwrap() > 0.0);
+    assert!(b[0]["distance_m"].is_null());
+    assert_eq!(
+        without_position(a),
+        b,
+        "analyze of the CSV export differs from the MCAP's"
+    );
 }
 
 #[test]

@@ -33,8 +33,8 @@ fn python_reads_the_fixtures_gps_as_foxglove_location_fix() {
 #[test]
 fn fixture_tracks_are_consistent_with_the_speed() {
     use springride::event::SourceEvent;
-    use springride::recording::{read_events, RecordedEvent};
     use springride::geo::EARTH_RADIUS_M;
+    use springride::recording::{read_events, RecordedEvent};
     use springride::sources::track::{haversine_m, Track};
     for (road, kmh) in [("residential", 30.0f64), ("rural", 70.0)] {
         let v = kmh / 3.6;

@@ -23,12 +23,15 @@ use super::view::{
 pub use super::view::{InputInfo, Report};
 use crate::iso2631::Comfort;
 
-/// Figure ids, in page order (the browser test checks each has drawn data).
-pub const FIGURES: [&str; 11] = [
+/// Figure ids, in page order (the browser test checks each has drawn data); the two maps only
+/// where the inputs have GPS (the bundled fixtures do).
+pub const FIGURES: [&str; 13] = [
     "fig-tradeoff",
     "fig-table2-aw",
     "fig-table2-life",
     "fig-travel",
+    "fig-map-sections",
+    "fig-map-damage",
     "fig-damage-segments",
     "fig-damage-cumulative",
     "fig-rainflow-matrix",
