@@ -286,3 +286,211 @@ async fn gpsd_from_gpsfake_gives_the_routes_fixes_in_order() {
         .iter()
         .any(|e| matches!(e, SourceEvent::Diagnostic(d) if d.kind == DiagnosticKind::Connected)));
 }
+
+/// A point `east_m`, `north_m` from route.nmea's start, as `[lon, lat]`, on make_route.py's
+/// local flat earth (R = 6371 km).
+fn route_point(east_m: f64, north_m: f64) -> serde_json::Value {
+    const R_M: f64 = 6_371_000.0;
+    const LAT0: f64 = 48.137154;
+    const LON0: f64 = 11.576124;
+    serde_json::json!([
+        LON0 + (east_m / (R_M * LAT0.to_radians().cos())).to_degrees(),
+        LAT0 + (north_m / R_M).to_degrees(),
+    ])
+}
+
+/// The whole chain live: route.nmea replayed by gpsfake into a real gpsd, `springride run` (the
+/// synthetic accelerometer at real time, `[gps] kind = "gpsd"`, `segment = "route"`) connected
+/// to it; then the results file has the two legs as sections in order, and the recording's `/gps`
+/// read back with `@mcap/core` (tests/foxglove/dump_gps.mjs) as `foxglove.LocationFix` is the
+/// log's positions in order.
+///
+/// The log: 30 s east then 30 s north at 10 m/s, one epoch (3 sentences) per second of log
+/// time; gpsfake sends a sentence per 0.1 s, so an epoch lasts 0.3 s on the host clock the
+/// fixes are stamped with (18 s for the log). The route: "east_leg" from 20 m before the start
+/// to 260 m east, "north_leg" from 40 m to 320 m north of the corner (300 m east), both 15 m
+/// half-widths: the corner's fixes (270–300 m east, 10–30 m north) are in neither.
+#[test]
+fn gpsd_from_gpsfake_into_the_daemon_gives_the_route_sections_in_order() {
+    if gpsfake().is_none() {
+        return;
+    }
+    let log = crate::common::repo("fixtures/gps/route.nmea");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let epochs: Vec<(f64, f64)> = text
+        .lines()
+        .filter(|l| l.starts_with("$GPRMC"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (dm(f[3], 2), dm(f[5], 3))
+        })
+        .collect();
+    assert_eq!(epochs.len(), 61);
+    let dir = tempfile::tempdir().unwrap();
+    let road = |name: &str, a: serde_json::Value, b: serde_json::Value| {
+        serde_json::json!({
+            "type": "Feature",
+            "properties": {"name": name, "width_m": 15.0},
+            "geometry": {"type": "LineString", "coordinates": [a, b]},
+        })
+    };
+    let route = serde_json::json!({
+        "type": "FeatureCollection",
+        "features": [
+            road("east_leg", route_point(-20.0, 0.0), route_point(260.0, 0.0)),
+            road("north_leg", route_point(300.0, 40.0), route_point(300.0, 320.0)),
+        ],
+    });
+    let route_file = dir.path().join("legs.geojson");
+    std::fs::write(&route_file, route.to_string()).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let out_dir = dir.path().join("rec");
+    let config = dir.path().join("gps.toml");
+    std::fs::write(
+        &config,
+        format!(
+            r#"[vehicle]
+name = "e2e"
+
+[source]
+kind = "synthetic"
+
+[source.synthetic]
+road = "residential"
+seed = 1
+sample_rate_hz = 1000.0
+speed = 1.0
+
+[gps]
+kind = "gpsd"
+address = "127.0.0.1:{port}"
+reconnect_backoff_min_ms = 20
+reconnect_backoff_max_ms = 100
+
+[recorder]
+output_dir = {out:?}
+
+[analysis]
+segment = "route"
+route_file = {route:?}
+min_segment_s = 1.0
+"#,
+            out = out_dir.display().to_string(),
+            route = route_file.display().to_string(),
+        ),
+    )
+    .unwrap();
+    // gpsfake starts its own gpsd on `port` and feeds it the log once, a sentence per 0.1 s.
+    let mut gpsfake = Command::new("gpsfake")
+        .args(["-q", "-1", "-c", "0.1", "-P", &port.to_string()])
+        .arg(&log)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start gpsfake");
+    // 183 sentences × 0.1 s plus gpsd's start: the log is over well within 30 s.
+    let run = crate::common::springride()
+        .args(["run", "--config"])
+        .arg(&config)
+        .args(["--duration", "30"])
+        .output()
+        .expect("springride run");
+    // SAFETY: a signal to the child we started, by its id (gpsfake stops its gpsd on SIGTERM).
+    unsafe {
+        libc::kill(gpsfake.id() as i32, libc::SIGTERM);
+    }
+    let _ = gpsfake.wait();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "springride run: {stderr}");
+
+    // (1) The results: one segment per leg, in the route's order.
+    let files: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let results = files
+        .iter()
+        .find(|p| p.to_string_lossy().ends_with("_results.jsonl"))
+        .unwrap_or_else(|| panic!("no results file in {files:?}"));
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(results)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let sections: Vec<&str> = rows.iter().filter_map(|r| r["section"].as_str()).collect();
+    assert_eq!(sections, ["east_leg", "north_leg"], "{rows:#?}\n{stderr}");
+    // Each leg is its fixes' haversine sum (10 m per epoch): east_leg from the first fix gpsd
+    // reports (t = 0 s, or a few epochs later: gpsd may miss the first sentences while it
+    // recognises the device) to the first outside (270 m); north_leg from the first inside
+    // (40 m) to the first outside (end of the log, 300 m, or the run's end). So 230–270 m east,
+    // 250–270 m north. On the host clock an epoch is 0.3 s, so the mean speed is 10 m/s × 10/3
+    // (±20 %: the segment boundaries are at the next accelerometer sample, and gpsd's epochs are
+    // sent at the pace of their three sentences, not evenly).
+    for (row, (lo_m, hi_m)) in rows.iter().zip([(225.0, 275.0), (245.0, 275.0)]) {
+        let d = row["distance_m"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{row}"));
+        assert!((lo_m..=hi_m).contains(&d), "{}: {d} m", row["section"]);
+        let v_mps = row["mean_speed_kmh"].as_f64().unwrap() / 3.6;
+        let want_mps = 10.0 / 0.3;
+        assert!(
+            (v_mps - want_mps).abs() < 0.2 * want_mps,
+            "{}: {v_mps} m/s on the host clock, expected {want_mps}",
+            row["section"]
+        );
+    }
+
+    // (2) /gps read back with @mcap/core: foxglove.LocationFix, the log's positions in order.
+    let mcaps: Vec<&PathBuf> = files
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert!(!mcaps.is_empty(), "no recording in {files:?}");
+    let fox = crate::common::repo("tests/foxglove");
+    if !fox.join("node_modules/@mcap/core").exists() {
+        let ok = Command::new("npm")
+            .args([
+                "ci",
+                "--no-audit",
+                "--no-fund",
+                "--ignore-scripts",
+                "--loglevel=error",
+            ])
+            .current_dir(&fox)
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "npm ci in tests/foxglove failed (Node 20 + npm needed)");
+    }
+    let mut mcaps = mcaps;
+    mcaps.sort();
+    let out = Command::new("node")
+        .arg(fox.join("dump_gps.mjs"))
+        .args(&mcaps)
+        .output()
+        .expect("node");
+    assert!(
+        out.status.success(),
+        "dump_gps.mjs: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut next = 0;
+    let mut n = 0;
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let (lat, lon) = (
+            v["latitude"].as_f64().unwrap(),
+            v["longitude"].as_f64().unwrap(),
+        );
+        let i = (next.max(1) - 1..epochs.len())
+            .find(|&i| (epochs[i].0 - lat).abs() < 1e-6 && (epochs[i].1 - lon).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("/gps fix {v} not on route.nmea after epoch {next}"));
+        next = i + 1;
+        n += 1;
+    }
+    assert!(n >= 30, "only {n} fixes on /gps");
+}
