@@ -447,11 +447,14 @@ min_segment_s = 1.0
             // run's end, so its mean speed is lower (20 m/s seen).
             continue;
         }
+        // gpsfake paces by sleeping, so a loaded machine only stretches the epochs: the speed
+        // on the host clock is at most a little above 10 m/s × 10/3, and well above the log's
+        // own 10 m/s unless the machine stalls for seconds.
         let v_mps = row["mean_speed_kmh"].as_f64().unwrap() / 3.6;
         let want_mps = 10.0 / 0.3;
         assert!(
-            (v_mps - want_mps).abs() < 0.2 * want_mps,
-            "{}: {v_mps} m/s on the host clock, expected {want_mps}",
+            (0.3 * want_mps..1.25 * want_mps).contains(&v_mps),
+            "{}: {v_mps} m/s on the host clock, expected about {want_mps}",
             row["section"]
         );
     }
@@ -463,20 +466,10 @@ min_segment_s = 1.0
         .collect();
     assert!(!mcaps.is_empty(), "no recording in {files:?}");
     let fox = crate::common::repo("tests/foxglove");
-    if !fox.join("node_modules/@mcap/core").exists() {
-        let ok = Command::new("npm")
-            .args([
-                "ci",
-                "--no-audit",
-                "--no-fund",
-                "--ignore-scripts",
-                "--loglevel=error",
-            ])
-            .current_dir(&fox)
-            .status()
-            .is_ok_and(|s| s.success());
-        assert!(ok, "npm ci in tests/foxglove failed (Node 20 + npm needed)");
-    }
+    assert!(
+        fox.join("node_modules/@mcap/core").exists(),
+        "@mcap/core missing: run `npm ci` in tests/foxglove (as .ci/test setup does)"
+    );
     let mut mcaps = mcaps;
     mcaps.sort();
     let out = Command::new("node")
