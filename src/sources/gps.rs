@@ -16,14 +16,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncWriteExt};
 use tokio_serial::SerialPortBuilderExt;
 
-use super::serial::{Backoff, ErrorTally};
+use super::serial::{diag, read_connection, Backoff, ConnectionEnd, ErrorTally, StreamSession};
 use super::{SourceContext, Stopped};
 use crate::codec::gpsd::{GpsdDecoder, GpsdStep, WATCH_REQUEST};
 use crate::codec::nmea::{BadSentence, NmeaDecoder, NmeaStep};
-use crate::event::{Diagnostic, DiagnosticKind, Fix, SourceEvent};
+use crate::event::{DiagnosticKind, Fix, SourceEvent};
 use crate::field_error::FieldError;
 
 /// gpsd's default address.
@@ -295,20 +295,13 @@ impl Decoder {
 struct Session {
     name: String,
     decoder: Decoder,
+    /// The decoded items of one read (kept for its allocation).
+    items: Vec<Item>,
     checksum: ErrorTally,
     framing: ErrorTally,
     /// In a no-fix period (its `NoFix` sent).
     no_fix: bool,
     fixes: u64,
-}
-
-async fn diag(ctx: &SourceContext, kind: DiagnosticKind, detail: String) -> Result<(), Stopped> {
-    ctx.send(SourceEvent::Diagnostic(Diagnostic {
-        mono_time_ns: ctx.mono_ns(),
-        kind,
-        detail,
-    }))
-    .await
 }
 
 impl Session {
@@ -340,6 +333,16 @@ impl Session {
         }
         Ok(())
     }
+}
+
+impl StreamSession for Session {
+    async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped> {
+        let mut items = std::mem::take(&mut self.items);
+        self.decoder.feed(bytes, ctx.wall_ns(), &mut items);
+        let sent = self.forward(&mut items, ctx).await;
+        self.items = items;
+        sent
+    }
 
     async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped> {
         for (kind, tally) in [
@@ -351,53 +354,6 @@ impl Session {
             }
         }
         Ok(())
-    }
-}
-
-/// How one connection ended.
-enum ConnectionEnd {
-    Closed,
-    Lost(String),
-}
-
-async fn read_connection<R: AsyncRead + Unpin>(
-    input: &mut R,
-    session: &mut Session,
-    report_every: Duration,
-    ctx: &SourceContext,
-) -> ConnectionEnd {
-    let mut buf = vec![0u8; 4096];
-    let mut items = Vec::with_capacity(16);
-    let mut tick = tokio::time::interval(report_every);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    loop {
-        let read = tokio::select! {
-            r = input.read(&mut buf) => r,
-            _ = tick.tick() => {
-                if session.flush_errors(ctx).await.is_err() {
-                    return ConnectionEnd::Closed;
-                }
-                continue;
-            }
-            _ = ctx.stopped() => return ConnectionEnd::Closed,
-        };
-        let n = match read {
-            Ok(0) => return ConnectionEnd::Lost("read returned 0 bytes (EOF)".into()),
-            Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock
-                ) =>
-            {
-                continue
-            }
-            Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
-        };
-        session.decoder.feed(&buf[..n], ctx.wall_ns(), &mut items);
-        if session.forward(&mut items, ctx).await.is_err() {
-            return ConnectionEnd::Closed;
-        }
     }
 }
 
@@ -432,6 +388,7 @@ pub async fn run(cfg: GpsConfig, ctx: SourceContext) -> Result<(), GpsError> {
             GpsKind::Gpsd => Decoder::Gpsd(GpsdDecoder::new()),
             GpsKind::Nmea => Decoder::Nmea(NmeaDecoder::new()),
         },
+        items: Vec::with_capacity(16),
         checksum: ErrorTally::default(),
         framing: ErrorTally::default(),
         no_fix: false,
@@ -604,6 +561,7 @@ mod tests {
         let mut session = Session {
             name: "test".into(),
             decoder: Decoder::Gpsd(GpsdDecoder::new()),
+            items: Vec::new(),
             checksum: ErrorTally::default(),
             framing: ErrorTally::default(),
             no_fix: false,

@@ -241,6 +241,9 @@ impl ErrorTally {
 /// survives too: its `finish` drops a partial frame at each loss, ASCII numbering continues.)
 struct Session {
     device: String,
+    decoder: WireDecoder,
+    /// The decoded items of one read (kept for its allocation).
+    items: Vec<Decoded>,
     mode: SerialMode,
     seq_gaps: GapDetector,
     time_gaps: TimeGapDetector,
@@ -248,7 +251,12 @@ struct Session {
     framing: ErrorTally,
 }
 
-async fn diag(ctx: &SourceContext, kind: DiagnosticKind, detail: String) -> Result<(), Stopped> {
+/// Sends a diagnostic stamped now (shared with the GPS source).
+pub(crate) async fn diag(
+    ctx: &SourceContext,
+    kind: DiagnosticKind,
+    detail: String,
+) -> Result<(), Stopped> {
     ctx.send(SourceEvent::Diagnostic(Diagnostic {
         mono_time_ns: ctx.mono_ns(),
         kind,
@@ -296,6 +304,27 @@ impl Session {
         Ok(())
     }
 
+    /// The decoder's partial frame at a connection's loss: dropped, counted, forwarded.
+    async fn finish(&mut self, ctx: &SourceContext) -> Result<(), Stopped> {
+        let mut items = std::mem::take(&mut self.items);
+        self.decoder.finish(&mut |d| items.push(d));
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
+        let sent = self.forward(&mut items, host, mono, ctx).await;
+        self.items = items;
+        sent
+    }
+}
+
+impl StreamSession for Session {
+    async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped> {
+        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
+        let mut items = std::mem::take(&mut self.items);
+        self.decoder.push_bytes(bytes, &mut |d| items.push(d));
+        let sent = self.forward(&mut items, host, mono, ctx).await;
+        self.items = items;
+        sent
+    }
+
     async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped> {
         for (kind, tally) in [
             (DiagnosticKind::CrcError, &mut self.crc),
@@ -310,27 +339,37 @@ impl Session {
     }
 }
 
+/// What a byte-stream source does with its input, for [`read_connection`] (the serial DAQ and
+/// the GPS receiver share the loop).
+pub(crate) trait StreamSession {
+    /// The bytes of one read, received now (on `ctx`'s clock).
+    async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped>;
+    /// The error-report interval elapsed: send the errors counted since the last report.
+    async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped>;
+}
+
 /// How one connection ended.
-enum ConnectionEnd {
+pub(crate) enum ConnectionEnd {
+    /// The source was stopped (shutdown, or the daemon's queue closed).
     Closed,
+    /// EOF or a read error, in words.
     Lost(String),
 }
 
-/// Reads one open port until it fails or returns EOF.
-async fn read_connection<R: AsyncRead + Unpin>(
-    port: &mut R,
-    decoder: &mut WireDecoder,
-    session: &mut Session,
+/// Reads one open input into `session` until it fails, returns EOF or the source is stopped;
+/// the session's errors are reported every `report_every`.
+pub(crate) async fn read_connection<R: AsyncRead + Unpin, S: StreamSession>(
+    input: &mut R,
+    session: &mut S,
     report_every: Duration,
     ctx: &SourceContext,
 ) -> ConnectionEnd {
     let mut buf = vec![0u8; 4096];
-    let mut items = Vec::with_capacity(256);
     let mut tick = tokio::time::interval(report_every);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         let read = tokio::select! {
-            r = port.read(&mut buf) => r,
+            r = input.read(&mut buf) => r,
             _ = tick.tick() => {
                 if session.flush_errors(ctx).await.is_err() {
                     return ConnectionEnd::Closed;
@@ -352,9 +391,7 @@ async fn read_connection<R: AsyncRead + Unpin>(
             }
             Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
         };
-        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
-        decoder.push_bytes(&buf[..n], &mut |d| items.push(d));
-        if session.forward(&mut items, host, mono, ctx).await.is_err() {
+        if session.bytes(&buf[..n], ctx).await.is_err() {
             return ConnectionEnd::Closed;
         }
     }
@@ -376,9 +413,10 @@ fn open_port(cfg: &SerialConfig) -> Result<tokio_serial::SerialStream, tokio_ser
 pub async fn run(cfg: SerialConfig, ctx: SourceContext) -> Result<(), SerialError> {
     cfg.validate()?;
     let device = cfg.device.display().to_string();
-    let mut decoder = cfg.decoder();
     let mut session = Session {
         device: device.clone(),
+        decoder: cfg.decoder(),
+        items: Vec::with_capacity(256),
         mode: cfg.mode,
         seq_gaps: GapDetector::new(),
         time_gaps: TimeGapDetector::new(1e6 / cfg.sample_rate_hz),
@@ -431,15 +469,10 @@ pub async fn run(cfg: SerialConfig, ctx: SourceContext) -> Result<(), SerialErro
         if sent.is_err() {
             return Ok(());
         }
-        let end = read_connection(&mut port, &mut decoder, &mut session, report_every, &ctx).await;
+        let end = read_connection(&mut port, &mut session, report_every, &ctx).await;
         drop(port);
         // A partial frame/line from before the loss can never complete.
-        let mut items = Vec::new();
-        decoder.finish(&mut |d| items.push(d));
-        let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
-        if session.forward(&mut items, host, mono, &ctx).await.is_err()
-            || session.flush_errors(&ctx).await.is_err()
-        {
+        if session.finish(&ctx).await.is_err() || session.flush_errors(&ctx).await.is_err() {
             return Ok(());
         }
         match end {
@@ -608,9 +641,10 @@ mod tests {
     async fn reads_from_any_async_reader_and_reports_eof() {
         use crate::codec::serial::{encode_sample, AxisValues};
         let cfg = SerialConfig::new("/dev/null");
-        let mut decoder = cfg.decoder();
         let mut session = Session {
             device: "test".into(),
+            decoder: cfg.decoder(),
+            items: Vec::new(),
             mode: SerialMode::Binary,
             seq_gaps: GapDetector::new(),
             time_gaps: TimeGapDetector::new(1000.0),
@@ -633,14 +667,7 @@ mod tests {
         let (tx, mut rx) = mpsc::channel(64);
         let ctx = SourceContext::system(tx);
         let mut reader: &[u8] = &bytes;
-        let end = read_connection(
-            &mut reader,
-            &mut decoder,
-            &mut session,
-            Duration::from_secs(60),
-            &ctx,
-        )
-        .await;
+        let end = read_connection(&mut reader, &mut session, Duration::from_secs(60), &ctx).await;
         assert!(matches!(end, ConnectionEnd::Lost(_)));
         drop(ctx);
         let mut evs = Vec::new();
