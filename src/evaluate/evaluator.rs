@@ -988,6 +988,7 @@ impl Evaluator {
             for ((variant, params), r) in self.grid.iter().zip(self.sweep.params()).zip(results) {
                 let natural_frequency_hz = params.natural_frequency_hz();
                 let fat = r.fatigue;
+                let (damage_per_km, km_to_failure) = per_km(fat.damage, distance_m);
                 let predicted = self
                     .model
                     .as_ref()
@@ -1032,8 +1033,8 @@ impl Evaluator {
                     cycles: fat.cycles,
                     damage: fat.damage,
                     blocks_to_failure: fat.blocks_to_failure,
-                    damage_per_km: per_km(fat.damage, distance_m).0,
-                    km_to_failure: per_km(fat.damage, distance_m).1,
+                    damage_per_km,
+                    km_to_failure,
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
@@ -1195,6 +1196,7 @@ impl Evaluator {
                     .zip(self.grid.iter())
                     .map(|(p, variant)| {
                         let i = variant.index;
+                        let (damage_per_km, km_to_failure) = per_km(acc.damage[i], acc.distance_m);
                         LabelVariant {
                             variant,
                             stiffness_n_per_mm: p.stiffness_n_per_mm,
@@ -1206,8 +1208,8 @@ impl Evaluator {
                             deflection_min_mm: acc.defl_min_mm[i],
                             deflection_max_mm: acc.defl_max_mm[i],
                             bump_stop_contacts: acc.contacts[i],
-                            damage_per_km: per_km(acc.damage[i], acc.distance_m).0,
-                            km_to_failure: per_km(acc.damage[i], acc.distance_m).1,
+                            damage_per_km,
+                            km_to_failure,
                         }
                     })
                     .collect(),
