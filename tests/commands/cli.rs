@@ -7,25 +7,7 @@ use assert_cmd::prelude::*;
 use springride::event::SourceEvent;
 use springride::recording::{read_events, RecordedEvent};
 
-use crate::common::springride;
-
-fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
-    let out = dir.join(format!("{road}.mcap"));
-    springride()
-        .args([
-            "synth",
-            "--road",
-            road,
-            "--seconds",
-            &seconds.to_string(),
-            "--seed",
-            &seed.to_string(),
-        ])
-        .arg(&out)
-        .assert()
-        .success();
-    out
-}
+use crate::common::{springride, synth};
 
 /// The MCAP files a run wrote into `dir`.
 fn mcap_files(dir: &Path) -> Vec<PathBuf> {

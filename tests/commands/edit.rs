@@ -3,24 +3,13 @@
 //! time; `--keep-damage 1` gives the input's samples and damage exactly; the joins are tapered
 //! to zero; bad flags are named.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use assert_cmd::prelude::*;
 
-use crate::common::{output_ok, springride};
+use crate::common::{output_ok, springride, synth};
 use springride::event::SourceEvent;
 use springride::sources::replay::{open_file, ReplayOptions};
-
-fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
-    let out = dir.join(format!("{road}.mcap"));
-    springride()
-        .args(["synth", "--road", road, "--seconds", &seconds.to_string()])
-        .args(["--seed", &seed.to_string()])
-        .arg(&out)
-        .assert()
-        .success();
-    out
-}
 
 /// The 20 N/mm spring's whole-drive damage by `analyze --out` (summary.json).
 fn drive_damage(dir: &Path, input: &Path) -> f64 {

@@ -27,6 +27,19 @@ pub fn springride() -> Command {
 }
 
 /// A path in the repository (`fixtures/…`, `config/…`, `tests/…`).
+/// `springride synth --road ROAD --seconds S --seed N DIR/ROAD.mcap` (the default layout).
+pub fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
+    let out = dir.join(format!("{road}.mcap"));
+    let status = springride()
+        .args(["synth", "--road", road, "--seconds", &seconds.to_string()])
+        .args(["--seed", &seed.to_string()])
+        .arg(&out)
+        .status()
+        .expect("springride synth runs");
+    assert!(status.success(), "springride synth failed");
+    out
+}
+
 pub fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }

@@ -2,23 +2,12 @@
 //! equal the MCAP's bit for bit, channel names and units as documented, per-segment results
 //! equal `analyze`'s), and the CSV export analysed gives the MCAP's results exactly.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use assert_cmd::prelude::*;
 
-use crate::common::{output_ok, springride};
-
-fn synth(dir: &Path, road: &str, seconds: u32, seed: u32) -> PathBuf {
-    let out = dir.join(format!("{road}.mcap"));
-    springride()
-        .args(["synth", "--road", road, "--seconds", &seconds.to_string()])
-        .args(["--seed", &seed.to_string()])
-        .arg(&out)
-        .assert()
-        .success();
-    out
-}
+use crate::common::{output_ok, springride, synth};
 
 fn analyze_json(inputs: &[&Path], extra: &[&str]) -> Vec<serde_json::Value> {
     let out = output_ok(
