@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 use tokio::io::{AsyncRead, AsyncWriteExt};
 use tokio_serial::SerialPortBuilderExt;
 
-use super::serial::{diag, read_connection, Backoff, ConnectionEnd, ErrorTally, StreamSession};
+use super::serial::{
+    diag, read_connection, validate_reconnect, Backoff, ConnectionEnd, ErrorTally, StreamSession,
+};
 use super::{SourceContext, Stopped};
 use crate::codec::gpsd::{GpsdDecoder, GpsdStep, WATCH_REQUEST};
 use crate::codec::nmea::{BadSentence, NmeaDecoder, NmeaStep};
@@ -177,28 +179,12 @@ impl GpsConfig {
                 }
             }
         }
-        if self.reconnect_backoff_min_ms == 0 {
-            return Err(FieldError::new(
-                field("reconnect_backoff_min_ms"),
-                "must be at least 1 ms",
-            ));
-        }
-        if self.reconnect_backoff_max_ms < self.reconnect_backoff_min_ms {
-            return Err(FieldError::new(
-                field("reconnect_backoff_max_ms"),
-                format!(
-                    "{} ms is below reconnect_backoff_min_ms = {} ms",
-                    self.reconnect_backoff_max_ms, self.reconnect_backoff_min_ms
-                ),
-            ));
-        }
-        if self.error_report_interval_ms == 0 {
-            return Err(FieldError::new(
-                field("error_report_interval_ms"),
-                "must be at least 1 ms",
-            ));
-        }
-        Ok(())
+        validate_reconnect(
+            &field,
+            self.reconnect_backoff_min_ms,
+            self.reconnect_backoff_max_ms,
+            self.error_report_interval_ms,
+        )
     }
 }
 

@@ -118,28 +118,12 @@ impl SerialConfig {
                 format!("{r} Hz is not in 100..=10000 Hz"),
             ));
         }
-        if self.reconnect_backoff_min_ms == 0 {
-            return Err(FieldError::new(
-                field("reconnect_backoff_min_ms"),
-                "must be at least 1 ms",
-            ));
-        }
-        if self.reconnect_backoff_max_ms < self.reconnect_backoff_min_ms {
-            return Err(FieldError::new(
-                field("reconnect_backoff_max_ms"),
-                format!(
-                    "{} ms is below reconnect_backoff_min_ms = {} ms",
-                    self.reconnect_backoff_max_ms, self.reconnect_backoff_min_ms
-                ),
-            ));
-        }
-        if self.error_report_interval_ms == 0 {
-            return Err(FieldError::new(
-                field("error_report_interval_ms"),
-                "must be at least 1 ms",
-            ));
-        }
-        Ok(())
+        validate_reconnect(
+            &field,
+            self.reconnect_backoff_min_ms,
+            self.reconnect_backoff_max_ms,
+            self.error_report_interval_ms,
+        )
     }
 
     fn decoder(&self) -> WireDecoder {
@@ -158,6 +142,36 @@ impl SerialConfig {
 pub enum SerialError {
     #[error(transparent)]
     Config(#[from] FieldError),
+}
+
+/// Checks the reconnect fields every reconnecting source shares (serial DAQ, GPS receiver):
+/// `reconnect_backoff_min_ms` ≥ 1, `reconnect_backoff_max_ms` ≥ the minimum and
+/// `error_report_interval_ms` ≥ 1; `field` turns a key into the name an error reports.
+pub(crate) fn validate_reconnect(
+    field: &dyn Fn(&str) -> String,
+    backoff_min_ms: u64,
+    backoff_max_ms: u64,
+    error_report_interval_ms: u64,
+) -> Result<(), FieldError> {
+    if backoff_min_ms == 0 {
+        return Err(FieldError::new(
+            field("reconnect_backoff_min_ms"),
+            "must be at least 1 ms",
+        ));
+    }
+    if backoff_max_ms < backoff_min_ms {
+        return Err(FieldError::new(
+            field("reconnect_backoff_max_ms"),
+            format!("{backoff_max_ms} ms is below reconnect_backoff_min_ms = {backoff_min_ms} ms"),
+        ));
+    }
+    if error_report_interval_ms == 0 {
+        return Err(FieldError::new(
+            field("error_report_interval_ms"),
+            "must be at least 1 ms",
+        ));
+    }
+    Ok(())
 }
 
 /// Doubling delay between `min` and `max` (shared with the GPS and speed sources).
