@@ -31,6 +31,7 @@ IMG_MIB = 128
 KINDS = ("random", "rot-pre", "rot-post", "shutdown")
 STATUS_RE = re.compile(r"^CUT_STATUS t=([0-9.e+-]+) samples=(\d+)")
 STOPPED_RE = re.compile(r"springride stopped samples=(\d+)")
+ANSI_RE = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
 
 def log(msg):
@@ -49,7 +50,7 @@ class Console:
 
     def _read(self):
         for raw in self.proc.stdout:
-            line = raw.decode("utf-8", "replace").rstrip("\r\n").replace("\r", "")
+            line = ANSI_RE.sub("", raw.decode("utf-8", "replace").rstrip("\r\n").replace("\r", ""))
             with self.cv:
                 self.lines.append((time.monotonic(), line))
                 self.cv.notify_all()
@@ -291,15 +292,25 @@ def main():
             lost = max(0, st_samples - recorded)
             if lost > limit:
                 problems.append(f"lost {lost} samples > {limit} (sync_interval_s + flush_interval_s)")
+        # The daemon's result files beside the recording (written by the app, not the recorder;
+        # derived data, `analyze` recomputes them from the .mcap): reported, not judged.
+        others = sorted(n for n in os.listdir(files_dir) if not n.endswith(".mcap")) \
+            if os.path.isdir(files_dir) else []
+        summary = [n for n in others if n.endswith(".summary.json")]
+        side = ("summary" if summary else "no summary") if stopped else "-"
+        warn = []
+        if stopped and not summary:
+            warn.append(f"  cut {i}: warning: the daemon stopped cleanly before the cut, but no "
+                        f"*_results.summary.json survived (files: {others})")
         ok = not problems
         how = ",".join(sorted({h for *_, h in files})) or "-"
         row = (i, plan["kind"], since_start, finalised, term_sent, bool(stopped), len(files), how,
-               fs["needs_recovery"], st_samples, recorded, lost, ok)
+               fs["needs_recovery"], st_samples, recorded, lost, side, ok)
         msgs = [f"cut {i:2d}/{len(plans)} {plan['kind']:8s} at {since_start:5.2f} s: {len(files)} files "
                 f"({how}), status {st_samples}, on disk {recorded}, lost {lost} "
                 f"({lost / rate:.3f} s){'' if ok else ' FAIL'} [boot {t_up:.1f} s, check "
                 f"{time.monotonic() - t_kill:.1f} s]"]
-        msgs += [f"  cut {i}: {p}" for p in problems]
+        msgs += [f"  cut {i}: {p}" for p in problems] + warn
         if not ok:
             msgs.append("  console tail:\n" + "\n".join(tail))
         return row, msgs
@@ -402,11 +413,18 @@ def main():
     print(f"\npower cuts (seed {a.seed}; sync_interval_s {sync_s}, flush_interval_s {flush_s}, "
           f"{rate:.0f} Hz; limit {limit} samples):")
     print(f"{'cut':>3} {'kind':8} {'at_s':>5} {'rot':>3} {'term':>4} {'stop':>4} {'files':>5} "
-          f"{'read':18} {'jrnl':>4} {'status':>6} {'on_disk':>7} {'lost':>5} {'lost_s':>6}  result")
-    for (i, kind, at, rot, term, stop, nf, how, jr, st, rec, lost, ok) in rows:
+          f"{'read':18} {'jrnl':>4} {'status':>6} {'on_disk':>7} {'lost':>5} {'lost_s':>6} "
+          f"{'results':10}  result")
+    for (i, kind, at, rot, term, stop, nf, how, jr, st, rec, lost, side, ok) in rows:
         print(f"{i:>3} {kind:8} {at:5.2f} {rot:>3} {'y' if term else '-':>4} {'y' if stop else '-':>4} "
-              f"{nf:>5} {how:18} {'y' if jr else '-':>4} {st:>6} {rec:>7} {lost:>5} {lost / rate:6.3f}  "
-              f"{'ok' if ok else 'FAIL'}")
+              f"{nf:>5} {how:18} {'y' if jr else '-':>4} {st:>6} {rec:>7} {lost:>5} {lost / rate:6.3f} "
+              f"{side:10}  {'ok' if ok else 'FAIL'}")
+    print("columns: at_s = cut, s after /init started the daemon; rot = files finalised before the "
+          "cut; term = SIGTERM sent; stop = the daemon had stopped cleanly (then nothing may be lost); "
+          "read = as is (all four readers) / stream (the two stream readers; the indexed ones need "
+          "`recover`) / recovered; jrnl = journal to replay; status = samples at the last status "
+          "line; on_disk = samples in the files (seq 0..on_disk-1); lost = status - on_disk "
+          "(after a clean stop: the daemon's count - on_disk)")
     cut_rows = [r for r in rows if not r[5]]
     worst = max(cut_rows, key=lambda r: r[11], default=None)
     if worst:
