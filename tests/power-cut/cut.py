@@ -213,7 +213,8 @@ def plan_cuts(rng, n):
         if k == "random":
             plans.append({"kind": k, "after_s": rng.uniform(0.0, 6.0)})
         elif k == "rot-pre":
-            plans.append({"kind": k, "rotation": rng.choice((1, 2)), "offset_s": rng.uniform(-0.15, 0.02)})
+            # (the status line is ~0.1-0.2 s old when it arrives: aim earlier)
+            plans.append({"kind": k, "rotation": rng.choice((1, 2)), "offset_s": rng.uniform(-0.3, 0.0)})
         elif k == "rot-post":
             plans.append({"kind": k, "rotation": rng.choice((1, 2)), "offset_s": rng.uniform(0.0, 0.2)})
         else:
@@ -271,7 +272,7 @@ def main():
 
 
     def check_cut(i, plan, files_dir, problems, fs, since_start, finalised, term_sent, stopped,
-                  st_samples, t_up, t_kill, tail):
+                  st_samples, st_est, t_up, t_kill, tail):
         files = check_files(files_dir, a.springride, problems) if os.path.isdir(files_dir) else []
         # Continuity over the run's files: 0, 1, 2, ... in name order, no gap, no duplicate.
         expect = 0
@@ -285,11 +286,12 @@ def main():
         recorded = expect
         if stopped:
             # A completed shutdown: nothing may be lost.
-            lost = stopped[-1] - recorded
+            lost = lost_est = stopped[-1] - recorded
             if lost != 0:
                 problems.append(f"the daemon stopped cleanly with {stopped[-1]} samples, {recorded} on disk")
         else:
             lost = max(0, st_samples - recorded)
+            lost_est = max(0, st_est - recorded)
             if lost > limit:
                 problems.append(f"lost {lost} samples > {limit} (sync_interval_s + flush_interval_s)")
         # The daemon's result files beside the recording (written by the app, not the recorder;
@@ -305,7 +307,7 @@ def main():
         ok = not problems
         how = ",".join(sorted({h for *_, h in files})) or "-"
         row = (i, plan["kind"], since_start, finalised, term_sent, bool(stopped), len(files), how,
-               fs["needs_recovery"], st_samples, recorded, lost, side, ok)
+               fs["needs_recovery"], st_samples, recorded, lost, lost_est, side, ok)
         msgs = [f"cut {i:2d}/{len(plans)} {plan['kind']:8s} at {since_start:5.2f} s: {len(files)} files "
                 f"({how}), status {st_samples}, on disk {recorded}, lost {lost} "
                 f"({lost / rate:.3f} s){'' if ok else ' FAIL'} [boot {t_up:.1f} s, check "
@@ -368,6 +370,10 @@ def main():
         statuses = [STATUS_RE.match(l) for l in before]
         statuses = [m for m in statuses if m]
         st_samples = int(statuses[-1][2]) if statuses else 0
+        # The samples generated up to the kill, extrapolated from the last status line's
+        # arrival (real-time source; includes the console's latency, so an upper estimate).
+        st_times = [t for t, l in con.lines if t <= t_kill and STATUS_RE.match(l)]
+        st_est = st_samples + round((t_kill - st_times[-1]) * rate) if st_times else 0
         stopped = [int(m[1]) for l in before if (m := STOPPED_RE.search(l))]
         finalised = sum("recording file finalised" in l for l in before)
         term_sent = any(l.startswith("CUT_TERM") for l in before)
@@ -384,7 +390,7 @@ def main():
             f"journal {'to replay' if fs['needs_recovery'] else 'clean'}")
         # The readers and `recover` (the slow part) run while the next cut's VM boots.
         jobs.append(pool.submit(check_cut, i, plan, files_dir, problems, fs, since_start, finalised,
-                                term_sent, stopped, st_samples, t_up, t_kill,
+                                term_sent, stopped, st_samples, st_est, t_up, t_kill,
                                 [l for _, l in con.lines[-15:]]))
 
     for job in jobs:
@@ -413,23 +419,26 @@ def main():
     print(f"\npower cuts (seed {a.seed}; sync_interval_s {sync_s}, flush_interval_s {flush_s}, "
           f"{rate:.0f} Hz; limit {limit} samples):")
     print(f"{'cut':>3} {'kind':8} {'at_s':>5} {'rot':>3} {'term':>4} {'stop':>4} {'files':>5} "
-          f"{'read':18} {'jrnl':>4} {'status':>6} {'on_disk':>7} {'lost':>5} {'lost_s':>6} "
+          f"{'read':9} {'jrnl':>4} {'status':>6} {'on_disk':>7} {'lost':>5} {'lost_s':>6} {'est_s':>6} "
           f"{'results':10}  result")
-    for (i, kind, at, rot, term, stop, nf, how, jr, st, rec, lost, side, ok) in rows:
+    for (i, kind, at, rot, term, stop, nf, how, jr, st, rec, lost, est, side, ok) in rows:
         print(f"{i:>3} {kind:8} {at:5.2f} {rot:>3} {'y' if term else '-':>4} {'y' if stop else '-':>4} "
-              f"{nf:>5} {how:18} {'y' if jr else '-':>4} {st:>6} {rec:>7} {lost:>5} {lost / rate:6.3f} "
-              f"{side:10}  {'ok' if ok else 'FAIL'}")
+              f"{nf:>5} {how:9} {'y' if jr else '-':>4} {st:>6} {rec:>7} {lost:>5} {lost / rate:6.3f} "
+              f"{est / rate:6.3f} {side:10}  {'ok' if ok else 'FAIL'}")
     print("columns: at_s = cut, s after /init started the daemon; rot = files finalised before the "
           "cut; term = SIGTERM sent; stop = the daemon had stopped cleanly (then nothing may be lost); "
           "read = as is (all four readers) / stream (the two stream readers; the indexed ones need "
           "`recover`) / recovered; jrnl = journal to replay; status = samples at the last status "
           "line; on_disk = samples in the files (seq 0..on_disk-1); lost = status - on_disk "
-          "(after a clean stop: the daemon's count - on_disk)")
+          "(after a clean stop: the daemon's count - on_disk); est_s = the loss with the status "
+          "extrapolated to the kill at the source's real-time rate (an upper estimate)")
     cut_rows = [r for r in rows if not r[5]]
     worst = max(cut_rows, key=lambda r: r[11], default=None)
+    worst_est = max(cut_rows, key=lambda r: r[12], default=None)
     if worst:
-        print(f"worst loss: {worst[11]} samples = {worst[11] / rate:.3f} s (cut {worst[0]}, {worst[1]}) "
-              f"over {len(rows)} cuts; sync_interval_s {sync_s}")
+        print(f"worst loss: {worst[11]} samples = {worst[11] / rate:.3f} s (cut {worst[0]}, {worst[1]}); "
+              f"extrapolated to the kill: {worst_est[12] / rate:.3f} s (cut {worst_est[0]}); over "
+              f"{len(rows)} cuts, sync_interval_s {sync_s}, flush_interval_s {flush_s}")
     print(f"{len(rows) - failures} of {len(rows)} cuts ok in {time.monotonic() - t_all:.0f} s")
     return 1 if failures else 0
 
