@@ -81,7 +81,7 @@ def boot(qemu, initrd, tools, img, append, log_path):
     cmd = qemu + ["-nic", "none", "-initrd", initrd,
                   "-drive", f"file={img},if=virtio,format=raw,cache=none,aio=threads",
                   "-drive", f"file={tools},if=virtio,format=raw,readonly=on",
-                  "-append", f"console=ttyS0 panic=-1 quiet loglevel=3 mitigations=off {append}"]
+                  "-append", f"console=ttyS0 panic=-1 quiet loglevel=3 mitigations=off no_timer_check {append}"]
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
     return proc, Console(proc, log_path)
@@ -324,12 +324,25 @@ def main():
         shutil.rmtree(cut_dir, ignore_errors=True)
         os.makedirs(cut_dir)
         problems = []
-        t_boot = time.monotonic()
         append = f"cut_run={i} cut_term={plan.get('term_ms', 0)}"
-        proc, con = boot(a.qemu, a.initrd, a.tools, img, append, os.path.join(cut_dir, "console.log"))
-        deadline = t_boot + 90
-        kill_at, note = None, ""
-        start = con.wait_for(lambda l: l.startswith("CUT_START") or l.startswith("CUT_ERROR"), deadline)
+        kill_at = None
+        for attempt in range(1, 4):
+            # A boot that dies before /init mounts the disk (TCG on a loaded host: a kernel
+            # panic in the timer check) is no result about power cuts: boot again.
+            t_boot = time.monotonic()
+            proc, con = boot(a.qemu, a.initrd, a.tools, img, append,
+                             os.path.join(cut_dir, f"console{'' if attempt == 1 else attempt}.log"))
+            deadline = t_boot + 90
+            start = con.wait_for(lambda l: l.startswith(("CUT_START", "CUT_ERROR", "CUT_MOUNTED")), deadline)
+            if start is not None and con.lines[start][1].startswith("CUT_MOUNTED"):
+                start = con.wait_for(lambda l: l.startswith(("CUT_START", "CUT_ERROR")), deadline, start)
+                break
+            kill(proc)
+            con.close()
+            last = next((l for _, l in reversed(con.lines) if l.strip()), "")
+            log(f"cut {i}: boot {attempt} failed before mounting the disk ({last[-120:]}); booting again")
+        else:
+            start = None
         if start is None or con.lines[start][1].startswith("CUT_ERROR"):
             problems.append("the VM did not start the daemon" + (f": {con.lines[start][1]}" if start is not None else ""))
         else:
