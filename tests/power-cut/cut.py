@@ -333,8 +333,9 @@ def main():
             proc, con = boot(a.qemu, a.initrd, a.tools, img, append,
                              os.path.join(cut_dir, f"console{'' if attempt == 1 else attempt}.log"))
             deadline = t_boot + 90
-            start = con.wait_for(lambda l: l.startswith(("CUT_START", "CUT_ERROR", "CUT_MOUNTED")), deadline)
-            if start is not None and con.lines[start][1].startswith("CUT_MOUNTED"):
+            start = con.wait_for(lambda l: "CUT_MOUNTED" in l or l.startswith(("CUT_START", "CUT_ERROR")),
+                                 deadline)
+            if start is not None and "CUT_MOUNTED" in con.lines[start][1]:
                 start = con.wait_for(lambda l: l.startswith(("CUT_START", "CUT_ERROR")), deadline, start)
                 break
             kill(proc)
