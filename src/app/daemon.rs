@@ -1176,7 +1176,8 @@ fn notify(state: &[NotifyState]) {
 }
 
 /// Write `bytes` to `path` whole or not at all: a temporary file in the same directory,
-/// `fsync`, then `rename` over `path`. A failure leaves no partial file.
+/// `fsync`, `rename` over `path`, then `fsync` of the directory (so the new name survives a power
+/// cut). A failure leaves no partial file.
 fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
@@ -1185,7 +1186,12 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        // The rename survives a power cut only once the directory is synced too.
+        match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(dir) => std::fs::File::open(dir)?.sync_all(),
+            None => std::fs::File::open(".")?.sync_all(),
+        }
     })();
     if r.is_err() {
         let _ = std::fs::remove_file(&tmp);

@@ -35,7 +35,8 @@
 //!
 //! Crash safety: the crate closes a chunk only when it exceeds the chunk size or on
 //! `flush()`, so [`Recorder::tick`] flushes every `flush_interval_s` (closing the chunk and
-//! writing it to the OS) and calls `fdatasync` at most every `sync_interval_s`. After a
+//! writing it to the OS) and calls `fdatasync` at the last flush before `sync_interval_s` has
+//! passed since the previous one (so a power cut loses at most `sync_interval_s` of data). After a
 //! `kill -9` every message up to the last flush is readable with [`read_events`]; after a
 //! power loss, every message up to the last sync.
 //!
@@ -985,7 +986,14 @@ impl Recorder {
         if self.retry_at.is_none() && self.lost_since_error == 0 {
             self.backoff = Duration::ZERO;
         }
-        if force_sync || elapsed(self.last_flush, self.last_sync) >= self.sync_every {
+        // Sync at the last flush that still falls within `sync_every` of the previous sync, so
+        // no flushed chunk waits longer than `sync_interval_s` for its `fdatasync` (a rule of
+        // "once `sync_every` has passed" syncs up to one flush interval late).
+        let since_sync = elapsed(self.last_flush, self.last_sync);
+        if force_sync
+            || since_sync >= self.sync_every
+            || since_sync + self.flush_every > self.sync_every
+        {
             self.last_sync = self.last_flush;
             if let Err(e) = f.writer.sink_mut().sync_data() {
                 // The data is in the page cache; count the error, keep going.
