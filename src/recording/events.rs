@@ -72,8 +72,66 @@ pub(super) trait MessageTap: Send {
         publish_time: u64,
         data: &[u8],
     );
+    /// The run of messages at the reader's position in a chunk, in one loop: the default
+    /// calls [`Self::message`] on each (a static call, inlined into the tap's own copy of this
+    /// method), so a chunk costs one dynamic call instead of one per message.
+    #[inline]
+    fn messages(&mut self, channels: &ChannelAccumulator<'static>, run: &mut TappedRun<'_>) {
+        for m in run {
+            self.message(channels, m.channel_id, m.log_time, m.publish_time, m.data);
+        }
+    }
     /// The tap back as its own type (see [`EventStream::take_tap`]).
     fn into_any(self: Box<Self>) -> Box<dyn std::any::Any>;
+}
+
+/// One message record of a [`TappedRun`].
+pub(super) struct TappedMessage<'a> {
+    pub(super) channel_id: u16,
+    pub(super) log_time: u64,
+    pub(super) publish_time: u64,
+    pub(super) data: &'a [u8],
+}
+
+/// The message records from a position in a tapping reader's chunk up to the first record
+/// that is not one (a schema or channel record, a message on a channel not defined yet, a
+/// length that does not fit): each of those is left to the reader's general path, which
+/// handles it (and its errors) as before. A message is taken here exactly when the general
+/// path would hand it to the tap.
+pub(super) struct TappedRun<'a> {
+    records: &'a [u8],
+    /// Offset of the next record in `records`.
+    pos: usize,
+    kinds: &'a [Kind],
+}
+
+impl<'a> Iterator for TappedRun<'a> {
+    type Item = TappedMessage<'a>;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<TappedMessage<'a>> {
+        let rest = self.records.get(self.pos..)?;
+        let (&[op::MESSAGE], r) = rest.split_first_chunk::<1>()? else {
+            return None;
+        };
+        let (len, r) = r.split_first_chunk::<8>()?;
+        let len = u64::from_le_bytes(*len);
+        if len < MESSAGE_HEADER as u64 || len > r.len() as u64 {
+            return None;
+        }
+        let (h, data) = r[..len as usize].split_at(MESSAGE_HEADER);
+        let channel_id = u16::from_le_bytes([h[0], h[1]]);
+        if self.kinds.get(channel_id as usize) != Some(&Kind::Tapped) {
+            return None;
+        }
+        self.pos += 9 + len as usize;
+        Some(TappedMessage {
+            channel_id,
+            log_time: u64::from_le_bytes(h[6..14].try_into().expect("8 bytes")),
+            publish_time: u64::from_le_bytes(h[14..22].try_into().expect("8 bytes")),
+            data,
+        })
+    }
 }
 
 impl Kind {
@@ -602,6 +660,18 @@ impl EventStream {
         'outer: while !self.done {
             // Records inside the current chunk.
             while self.pos < self.chunk.as_slice().len() {
+                if let Some(tap) = self.tap.as_deref_mut() {
+                    let mut run = TappedRun {
+                        records: self.chunk.as_slice(),
+                        pos: self.pos,
+                        kinds: &self.kinds,
+                    };
+                    tap.messages(&self.channels, &mut run);
+                    self.pos = run.pos;
+                    if self.pos >= self.chunk.as_slice().len() {
+                        break;
+                    }
+                }
                 if let Some(s) = self.next_sample() {
                     return Some(Ok(RecordedEvent::Source(SourceEvent::Sample(s))));
                 }

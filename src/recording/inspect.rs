@@ -78,7 +78,9 @@ pub struct FileReport {
 fn round_ns_to_us(dt_ns: i128) -> i64 {
     const EXACT: i128 = 1 << 40;
     if dt_ns.abs() < EXACT {
-        let (q, r) = ((dt_ns / 1000) as i64, (dt_ns % 1000) as i64);
+        // In i64: an i128 division is a call (`__divti3`), an i64 one by a constant a multiply.
+        let d = dt_ns as i64;
+        let (q, r) = (d / 1000, d % 1000);
         if r >= 500 {
             q + 1
         } else if r <= -500 {
