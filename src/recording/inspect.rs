@@ -110,9 +110,10 @@ fn hist_median(h: &BTreeMap<i64, u64>) -> Option<i64> {
     None
 }
 
-/// What a channel's messages are to `inspect`.
+/// What a channel's messages are to `inspect` (`Unseen`: no message on it yet).
 #[derive(Clone, Copy, PartialEq)]
 enum Role {
+    Unseen,
     Accel,
     Diagnostic,
     Other,
@@ -121,11 +122,15 @@ enum Role {
 /// The per-message part of a [`FileReport`], filled by the event reader's tap (one pass
 /// over the file, the same that finds the damage).
 struct Tally {
-    /// Channel id -> its report and role, from its first message.
-    channels: Vec<Option<(ChannelReport, Role)>>,
+    /// Channel id -> its report, from its first message (its `message_count` is filled in
+    /// from `slots` at the end).
+    channels: Vec<Option<ChannelReport>>,
+    /// Channel id -> its role and message count: the per-message lookup, 16 bytes.
+    slots: Vec<(Role, u64)>,
     messages: u64,
-    start_log_time_ns: Option<u64>,
-    end_log_time_ns: Option<u64>,
+    /// Least and greatest log time (meaningful once `messages > 0`).
+    min_log_time_ns: u64,
+    max_log_time_ns: u64,
     sample_count: u64,
     gaps: GapDetector,
     seq_gaps: u64,
@@ -145,9 +150,10 @@ impl Tally {
     fn new() -> Tally {
         Tally {
             channels: Vec::new(),
+            slots: Vec::new(),
             messages: 0,
-            start_log_time_ns: None,
-            end_log_time_ns: None,
+            min_log_time_ns: u64::MAX,
+            max_log_time_ns: 0,
             sample_count: 0,
             gaps: GapDetector::new(),
             seq_gaps: 0,
@@ -189,8 +195,24 @@ impl Tally {
         let i = id as usize;
         if self.channels.len() <= i {
             self.channels.resize(i + 1, None);
+            self.slots.resize(i + 1, (Role::Unseen, 0));
         }
-        self.channels[i] = Some((report, role));
+        self.channels[i] = Some(report);
+        self.slots[i] = (role, 0);
+    }
+
+    /// The channels with messages, in channel id order, with their counts.
+    fn take_channels(&mut self) -> Vec<ChannelReport> {
+        std::mem::take(&mut self.channels)
+            .into_iter()
+            .zip(std::mem::take(&mut self.slots))
+            .filter_map(|(c, (_, n))| {
+                c.map(|c| ChannelReport {
+                    message_count: n,
+                    ..c
+                })
+            })
+            .collect()
     }
 
     #[inline]
@@ -239,7 +261,7 @@ impl Tally {
 }
 
 impl MessageTap for Tally {
-    #[inline]
+    #[inline(always)]
     fn message(
         &mut self,
         channels: &ChannelAccumulator<'static>,
@@ -249,15 +271,20 @@ impl MessageTap for Tally {
         data: &[u8],
     ) {
         self.messages += 1;
-        self.start_log_time_ns = Some(self.start_log_time_ns.map_or(log_time, |t| t.min(log_time)));
-        self.end_log_time_ns = Some(self.end_log_time_ns.map_or(log_time, |t| t.max(log_time)));
-        if !matches!(self.channels.get(id as usize), Some(Some(_))) {
+        self.min_log_time_ns = self.min_log_time_ns.min(log_time);
+        self.max_log_time_ns = self.max_log_time_ns.max(log_time);
+        let i = id as usize;
+        if !matches!(self.slots.get(i), Some((r, _)) if *r != Role::Unseen) {
             self.first_on(channels, id);
         }
-        let Some(Some((ch, role))) = self.channels.get_mut(id as usize) else {
+        // Still unseen: no channel record for it (counted in `messages` only).
+        let Some((role, count)) = self.slots.get_mut(i) else {
             return;
         };
-        ch.message_count += 1;
+        if *role == Role::Unseen {
+            return;
+        }
+        *count += 1;
         match *role {
             Role::Accel => {
                 if let Some(s) = decode_sample_in(data, log_time, publish_time)
@@ -267,7 +294,7 @@ impl MessageTap for Tally {
                 }
             }
             Role::Diagnostic => self.diagnostic(data),
-            Role::Other => {}
+            Role::Other | Role::Unseen => {}
         }
     }
 
@@ -294,6 +321,10 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
         .downcast::<Tally>()
         .expect("a Tally");
     t.end_run();
+    let (start_log_time_ns, end_log_time_ns) = match t.messages {
+        0 => (None, None),
+        _ => (Some(t.min_log_time_ns), Some(t.max_log_time_ns)),
+    };
     let closed = scan.complete
         && scan
             .footer
@@ -317,11 +348,12 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
             _ => None,
         })
         .unwrap_or(scan.valid_end);
-    let duration_s = match (t.start_log_time_ns, t.end_log_time_ns) {
+    let duration_s = match (start_log_time_ns, end_log_time_ns) {
         (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
         _ => 0.0,
     };
     let median = hist_median(&t.dt_hist_us);
+    let channels = t.take_channels();
     Ok(FileReport {
         path: path.to_path_buf(),
         file_len: scan.file_len,
@@ -331,10 +363,10 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
         damage,
         valid_end,
         read_error: None,
-        channels: t.channels.into_iter().flatten().map(|(c, _)| c).collect(),
+        channels,
         messages: t.messages,
-        start_log_time_ns: t.start_log_time_ns,
-        end_log_time_ns: t.end_log_time_ns,
+        start_log_time_ns,
+        end_log_time_ns,
         duration_s,
         sample_count: t.sample_count,
         median_dt_s: median.map(|m| m as f64 * 1e-6),

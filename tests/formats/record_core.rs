@@ -782,51 +782,7 @@ fn brute_force_counts(path: &Path) -> (BTreeMap<String, u64>, u64, u64, u64, u64
 #[test]
 fn inspect_counts_equal_the_mcap_crates_reader() {
     let dir = tempfile::tempdir().unwrap();
-    let mut files = Vec::new();
-    for layout in ["full", "live"] {
-        let p = dir.path().join(format!("{layout}.mcap"));
-        let out = crate::common::springride()
-            .args(["synth", "--seconds", "7", "--seed", "4", "--layout", layout])
-            .arg(&p)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        files.push(p);
-    }
-    let mut rec = Recorder::create(
-        &RecorderConfig {
-            chunk_size_bytes: 4096,
-            ..cfg(dir.path())
-        },
-        &meta(),
-    )
-    .unwrap();
-    for i in (0..3000).filter(|i| !(700..705).contains(i)) {
-        if i % 1000 == 0 {
-            rec.write_event(&SourceEvent::Marker(Marker {
-                time_s: i as f64 * 1e-3,
-                label: format!("m{i}"),
-            }))
-            .unwrap();
-        }
-        if i == 705 {
-            rec.write_event(&SourceEvent::Diagnostic(Diagnostic {
-                mono_time_ns: 1,
-                kind: DiagnosticKind::Gap {
-                    after_seq: 699,
-                    missing: 5,
-                },
-                detail: "test".into(),
-            }))
-            .unwrap();
-        }
-        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
-    }
-    files.extend(rec.finish().unwrap());
+    let files = inspect_test_files(dir.path());
     for f in &files {
         let r = inspect_file(f).unwrap();
         let (per_topic, total, samples, lo, hi) = brute_force_counts(f);
@@ -853,4 +809,122 @@ fn inspect_counts_equal_the_mcap_crates_reader() {
     let last = inspect_file(files.last().unwrap()).unwrap();
     assert_eq!((last.seq_gaps, last.seq_missing), (1, 5));
     assert_eq!(last.diagnostics.get("gap"), Some(&1));
+}
+
+/// `inspect`'s sample statistics (the tap's batched pass) equal the plain event reader's
+/// samples counted the straightforward way, and the file without its summary section (cut
+/// where the summary starts, as a recorder that never closed leaves no summary) gives the
+/// same report apart from the status: nothing `inspect` prints comes from the summary.
+#[test]
+fn inspect_equals_a_plain_scan_and_needs_no_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    for f in inspect_test_files(dir.path()) {
+        let r = inspect_file(&f).unwrap();
+        // The reference: every sample of the event reader; the lower median of the µs
+        // intervals > 0 (DAQ time, else monotonic time) by sorting.
+        let (mut n, mut gaps, mut missing) = (0u64, 0u64, 0u64);
+        let (mut last_seq, mut last_t): (Option<u64>, Option<i128>) = (None, None);
+        let mut dts = Vec::new();
+        for ev in read_events(&f).unwrap() {
+            let RecordedEvent::Source(SourceEvent::Sample(s)) = ev.unwrap() else {
+                continue;
+            };
+            n += 1;
+            if let Some(l) = last_seq.filter(|l| s.seq > l + 1) {
+                gaps += 1;
+                missing += s.seq - l - 1;
+            }
+            last_seq = Some(s.seq);
+            let t = match s.daq_time_us {
+                Some(us) => us as i128 * 1000,
+                None => s.mono_time_ns as i128,
+            };
+            if let Some(p) = last_t {
+                let dt_us = ((t - p) as f64 / 1000.0).round() as i64;
+                if dt_us > 0 {
+                    dts.push(dt_us);
+                }
+            }
+            last_t = Some(t);
+        }
+        dts.sort_unstable();
+        let median = (!dts.is_empty()).then(|| dts[(dts.len() - 1) / 2] as f64 * 1e-6);
+        assert_eq!(
+            (r.sample_count, r.seq_gaps, r.seq_missing, r.median_dt_s),
+            (n, gaps, missing, median),
+            "{}",
+            f.display()
+        );
+
+        let summary_start = scan_records(&f).unwrap().footer.unwrap().summary_start;
+        let cut = dir.path().join("no_summary.mcap");
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&cut, &bytes[..summary_start as usize]).unwrap();
+        let c = inspect_file(&cut).unwrap();
+        assert_eq!(
+            (c.status.as_str(), c.valid_end, c.damage.len()),
+            ("truncated", summary_start, 0)
+        );
+        let same = |x: &springride::recording::FileReport| springride::recording::FileReport {
+            path: PathBuf::new(),
+            file_len: 0,
+            complete: false,
+            closed: false,
+            status: String::new(),
+            valid_end: 0,
+            ..x.clone()
+        };
+        assert_eq!(same(&c), same(&r), "{}", f.display());
+    }
+}
+
+/// Two `synth` files (full and the daemon's lean samples) and a recording with markers, a
+/// gap and its diagnostic, in `dir`.
+fn inspect_test_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for layout in ["full", "live"] {
+        let p = dir.join(format!("{layout}.mcap"));
+        let out = crate::common::springride()
+            .args(["synth", "--seconds", "7", "--seed", "4", "--layout", layout])
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        files.push(p);
+    }
+    let mut rec = Recorder::create(
+        &RecorderConfig {
+            chunk_size_bytes: 4096,
+            ..cfg(dir)
+        },
+        &meta(),
+    )
+    .unwrap();
+    for i in (0..3000).filter(|i| !(700..705).contains(i)) {
+        if i % 1000 == 0 {
+            rec.write_event(&SourceEvent::Marker(Marker {
+                time_s: i as f64 * 1e-3,
+                label: format!("m{i}"),
+            }))
+            .unwrap();
+        }
+        if i == 705 {
+            rec.write_event(&SourceEvent::Diagnostic(Diagnostic {
+                mono_time_ns: 1,
+                kind: DiagnosticKind::Gap {
+                    after_seq: 699,
+                    missing: 5,
+                },
+                detail: "test".into(),
+            }))
+            .unwrap();
+        }
+        rec.write_event(&SourceEvent::Sample(sample(i))).unwrap();
+    }
+    files.extend(rec.finish().unwrap());
+    files
 }
