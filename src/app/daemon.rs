@@ -752,8 +752,9 @@ pub struct Stopped {
 }
 
 impl<R: RecordPort> DaemonCore<R> {
-    /// A core for `cfg` with its evaluator built; the results file is named from `clock`'s
-    /// wall time (`<vehicle>_<UTC>_results.jsonl` in the recording directory).
+    /// A core for `cfg` with its evaluator built; the results file
+    /// (`<vehicle>_<UTC>_results.jsonl` in the recording directory) is named by the data time
+    /// of the first sample, as the recording's files are (`clock`'s wall time until then).
     pub fn new(
         cfg: &Config,
         mut eval: Evaluator,
@@ -764,19 +765,18 @@ impl<R: RecordPort> DaemonCore<R> {
     ) -> Self {
         eval.begin_input(&cfg.vehicle.name);
         let triggers = Triggers::new(cfg, eval.sample_rate_hz());
-        let started = chrono::DateTime::from_timestamp_nanos(clock.wall_ns());
-        let results_path = cfg.recorder.output_dir.join(format!(
-            "{}_{}_results.jsonl",
-            cfg.vehicle.name,
-            started.format("%Y%m%dT%H%M%SZ")
-        ));
+        let results = ResultsFile::new(
+            &cfg.recorder.output_dir,
+            &cfg.vehicle.name,
+            clock.wall_ns(),
+        );
         DaemonCore {
             eval,
             out: Outputs {
                 data_clock: DataClock::new(cfg.live.metrics_interval_s, clock),
                 recorder,
                 live,
-                results: ResultsFile::new(&results_path),
+                results,
             },
             lossless,
             ready: false,
@@ -839,6 +839,9 @@ impl<R: RecordPort> DaemonCore<R> {
             }
             SourceEvent::Sample(s) => {
                 self.samples += 1;
+                if self.samples == 1 {
+                    self.out.results.name_by_data_time(s.host_time_ns);
+                }
                 self.samples_since_ping += 1;
                 self.last_time_s = Some(s.time_s());
                 self.out.data_clock.sample(s.host_time_ns);
@@ -1291,20 +1294,44 @@ async fn sleep_until_opt(deadline: Option<tokio::time::Instant>) {
 /// recording. Lines are written whole: a line that fails (a full disk) is cut off again, so
 /// the file never ends in half a line.
 struct ResultsFile {
+    dir: PathBuf,
+    vehicle: String,
     path: PathBuf,
+    /// Lines written or tried (the name is fixed from the first one on).
+    lines: u64,
     /// Lines not written.
     lost: u64,
 }
 
 impl ResultsFile {
-    fn new(path: &Path) -> Self {
+    /// `<dir>/<vehicle>_<UTC of time_ns>_results.jsonl`, a provisional name until
+    /// [`ResultsFile::name_by_data_time`].
+    fn new(dir: &Path, vehicle: &str, time_ns: i64) -> Self {
         ResultsFile {
-            path: path.to_path_buf(),
+            dir: dir.to_path_buf(),
+            vehicle: vehicle.to_string(),
+            path: Self::path_for(dir, vehicle, time_ns),
+            lines: 0,
             lost: 0,
         }
     }
 
+    fn path_for(dir: &Path, vehicle: &str, time_ns: i64) -> PathBuf {
+        let t = chrono::DateTime::from_timestamp_nanos(time_ns);
+        dir.join(format!("{vehicle}_{}_results.jsonl", t.format("%Y%m%dT%H%M%SZ")))
+    }
+
+    /// Name the file by the first sample's data time (ns since the epoch), the clock of the
+    /// recording's file names; nothing is written before (lines come at segment ends), so
+    /// no file is renamed.
+    fn name_by_data_time(&mut self, data_ns: i64) {
+        if self.lines == 0 {
+            self.path = Self::path_for(&self.dir, &self.vehicle, data_ns);
+        }
+    }
+
     fn append(&mut self, line: &str) {
+        self.lines += 1;
         let mut buf = Vec::with_capacity(line.len() + 1);
         buf.extend_from_slice(line.as_bytes());
         buf.push(b'\n');
@@ -1669,6 +1696,91 @@ mod tests {
                 "clocked_20260101T000020Z_001.mcap",
                 "clocked_20260101T000040Z_002.mcap"
             ]
+        );
+    }
+
+    /// One clock for every file name: a replay started on 2026-12-23 of data from
+    /// 2026-01-01 names its recording files, its snapshot, its results and its summary by the
+    /// data time (the first file too, which is created before its first sample under the wall
+    /// clock and renamed at it), so sorted by name they are in data order.
+    #[test]
+    fn a_replays_files_are_all_named_by_the_data_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = Config::default();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        cfg.recorder.vehicle = "soak".into();
+        cfg.vehicle.name = "soak".into();
+        cfg.recorder.max_file_duration_s = 10.0;
+        cfg.recorder.snapshot_buffer_s = 5.0;
+        cfg.analysis.segment_s = 10.0;
+        cfg.analysis.stiffness_n_per_mm = vec![20.0];
+        cfg.validate().unwrap();
+        // The wall clock: 2026-12-23T15:25:53Z; the data: 2026-01-01T00:00:00Z on.
+        let wall_ns = 1_798_039_553_000_000_000;
+        let clock = ManualClock::new(1_000_000_000, wall_ns);
+        let (eval, _) = startup(&cfg, false).unwrap();
+        let recorder = Recorder::create_with(
+            &cfg.recorder,
+            &BTreeMap::new(),
+            Arc::new(|_: &Path| Ok(u64::MAX)),
+            clock.shared(),
+        )
+        .unwrap();
+        let mut core = DaemonCore::new(&cfg, eval, clock.shared(), recorder, None, false);
+        let SourceConfig::Synthetic(synthetic) = &cfg.source else {
+            panic!("the default source is synthetic")
+        };
+        let mut road = SyntheticSamples::new(synthetic).unwrap();
+        let mut snapshot = None;
+        for i in 0..25_000i64 {
+            let mut s: Sample = road.next_sample();
+            s.host_time_ns = T0_NS + i * 1_000_000;
+            s.mono_time_ns = clock.mono_ns();
+            core.handle(Tagged {
+                source: ACCEL_SOURCE,
+                event: SourceEvent::Sample(s),
+            });
+            if i == 12_500 {
+                snapshot = Some(core.snapshot(1.0, 1.0).unwrap());
+            }
+            clock.advance_ns(1_000);
+        }
+        let (stopped, _, recorder) = core.stop();
+        let (files, stats, err) = recorder.finish_with_stats();
+        assert!(err.is_none(), "{err:?}");
+        let name = |p: &Path| p.file_name().unwrap().to_string_lossy().into_owned();
+        let names: Vec<String> = files.iter().map(|f| name(f)).collect();
+        assert_eq!(
+            names,
+            [
+                "soak_20260101T000000Z_000.mcap",
+                "soak_20260101T000010Z_001.mcap",
+                "soak_20260101T000020Z_002.mcap"
+            ]
+        );
+        assert_eq!(
+            name(&snapshot.unwrap()),
+            "soak_20260101T000011Z_snapshot.mcap"
+        );
+        assert_eq!(stats.snapshot_files.len(), 1);
+        assert_eq!(
+            name(&stopped.results_path),
+            "soak_20260101T000000Z_results.jsonl"
+        );
+        assert!(stopped.results_path.exists());
+        assert!(dir
+            .path()
+            .join("soak_20260101T000000Z_results.summary.json")
+            .exists());
+        let mut on_disk: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| name(&e.unwrap().path()))
+            .filter(|n| n != "snapshots")
+            .collect();
+        on_disk.sort();
+        assert!(
+            on_disk.iter().all(|n| n.starts_with("soak_20260101T")),
+            "no file named by the wall clock: {on_disk:?}"
         );
     }
 

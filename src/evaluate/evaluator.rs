@@ -184,8 +184,12 @@ pub struct SegmentReport {
     /// `gps_jumps`; omitted when 0).
     #[serde(skip_serializing_if = "is_zero")]
     pub gps_jumps: u64,
-    /// `false` when the segment was shorter than `min_segment_s`: then `variants` is empty.
+    /// `false` when the segment was not evaluated (`not_evaluated_reason` says why): then
+    /// `variants` is empty (the long table's variant columns null).
     pub evaluated: bool,
+    /// Why the segment was not evaluated; omitted when it was.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub not_evaluated_reason: Option<NotEvaluated>,
     pub input: InputStats,
     pub variants: Vec<VariantReport>,
     /// The load-data quality checks ([`SegmentQa`]; `[analysis.qa]`).
@@ -197,6 +201,30 @@ pub struct SegmentReport {
     /// Bounded plot data for the HTML report (not part of the JSON interface).
     #[serde(skip)]
     pub plots: SegmentPlots,
+}
+
+/// Why a segment was not evaluated ([`SegmentReport::not_evaluated_reason`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NotEvaluated {
+    /// Shorter than `min_segment_s` (flag `too_short`).
+    TooShort,
+    /// Every sample was skipped: beyond `max_abs_accel_mps2` or not finite (flags
+    /// `out_of_range_samples` / `non_finite_samples`); nothing to evaluate, so no a_w 0 and
+    /// "not uncomfortable".
+    NoUsableSamples,
+}
+
+impl NotEvaluated {
+    /// The reason in words (the console report, the log).
+    pub fn text(self) -> &'static str {
+        match self {
+            NotEvaluated::TooShort => "shorter than the minimum segment length",
+            NotEvaluated::NoUsableSamples => {
+                "no usable sample (every one beyond max_abs_accel_mps2 or not finite)"
+            }
+        }
+    }
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -1052,9 +1080,26 @@ impl Evaluator {
         // has nothing to evaluate: flagged, no variants (not a_w 0, "not uncomfortable").
         let usable = open.samples - open.non_finite - open.out_of_range;
         let long_enough = duration_s >= self.cfg.min_segment_s;
-        let evaluated = long_enough && usable > 0;
+        let not_evaluated_reason = if !long_enough {
+            Some(NotEvaluated::TooShort)
+        } else if usable == 0 {
+            Some(NotEvaluated::NoUsableSamples)
+        } else {
+            None
+        };
+        let evaluated = not_evaluated_reason.is_none();
         if !long_enough {
             quality.push("too_short".to_string());
+        }
+        if not_evaluated_reason == Some(NotEvaluated::NoUsableSamples) {
+            tracing::warn!(
+                segment = index,
+                samples = open.samples,
+                out_of_range_samples = open.out_of_range,
+                non_finite_samples = open.non_finite,
+                "segment not evaluated: {}",
+                NotEvaluated::NoUsableSamples.text()
+            );
         }
         let input = InputStats {
             // NaN (JSON null) when the segment has too few samples for the statistic.
@@ -1163,6 +1208,7 @@ impl Evaluator {
                 .then(|| (open.fix_covered_s / duration_s.max(f64::MIN_POSITIVE)).min(1.0)),
             gps_jumps: open.gps_jumps,
             evaluated,
+            not_evaluated_reason,
             input,
             variants,
             qa,

@@ -17,5 +17,7 @@ pub mod segment;
 pub mod trigger;
 
 pub use self::analysis::AnalysisConfig;
-pub use self::evaluator::{design_decision, DriveSummary, Evaluator, SegmentReport, VariantReport};
+pub use self::evaluator::{
+    design_decision, DriveSummary, Evaluator, NotEvaluated, SegmentReport, VariantReport,
+};
 pub use self::segment::SegmentMode;

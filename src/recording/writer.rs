@@ -40,10 +40,11 @@
 //! power loss, every message up to the last sync.
 //!
 //! File names ([`file_name`]): `<vehicle>_<UTC stamp>_<index>.mcap`, the stamp the data time
-//! (`log_time`) of the file's first message, the index counting the recording's files, so the
-//! names sort in data order. A file is created (and made durable) before data arrives, under
-//! the time at hand, and renamed at its first message (see
-//! `Recorder::name_from_first_log_time`).
+//! (`log_time`) of the file's first sample, the index counting the recording's files, so the
+//! names sort in data order (snapshot files, [`super::snapshot_file_name`], and the daemon's
+//! results file take the same clock). A file is created (and made durable) before data
+//! arrives, under the time at hand, and renamed at its first sample (see
+//! `Recorder::name_from_first_sample`).
 //!
 //! Time: every timer (flush, sync, free-space check, back-off after a write error, how long
 //! early events are held) reads the recorder's [`crate::clock::Clock`] (`mono_ns`), never
@@ -402,8 +403,10 @@ struct OpenFile {
     ch: Channels,
     start_log_time: Option<u64>,
     /// The index in the recorder's own file name ([`file_name`]), which is renamed to the
-    /// data time of its first message; `None` for a file the caller named (`synth`).
+    /// data time of its first sample; `None` for a file the caller named (`synth`).
     index: Option<u32>,
+    /// Its first sample has been written (and the file named by its time).
+    named: bool,
     sequence: u32,
     dirty: bool,
     since_size_check: u32,
@@ -613,7 +616,7 @@ fn new_mcap_writer(
 
 impl Recorder {
     /// Validate the config, check free space and open the first file (named from the wall
-    /// clock until its first message renames it to that message's data time).
+    /// clock until its first sample renames it to that sample's data time).
     pub fn create(
         cfg: &RecorderConfig,
         metadata: &BTreeMap<String, String>,
@@ -780,6 +783,7 @@ impl Recorder {
             ch,
             start_log_time: None,
             index: None,
+            named: false,
             sequence: 0,
             dirty: false,
             since_size_check: 0,
@@ -1075,13 +1079,6 @@ impl Recorder {
         if self.retry_at.is_some() {
             return false;
         }
-        if self
-            .file
-            .as_ref()
-            .is_some_and(|f| f.start_log_time.is_none() && f.index.is_some())
-        {
-            self.name_from_first_log_time(log_time);
-        }
         let Some(f) = self.file.as_mut() else {
             return false;
         };
@@ -1235,15 +1232,19 @@ impl Recorder {
         Ok(())
     }
 
-    /// One clock for every file name: a file is named by the data time of its first message
-    /// (its first `log_time`). A file is opened (and made durable) before any data arrives,
-    /// named from the time at hand (the wall clock at start, the last sample's time at a
-    /// resume or size rotation); its first message renames it when the stamp differs.
-    /// Crash-safe: the rename is atomic and never replaces a file (`RENAME_NOREPLACE`; a taken
-    /// name takes the next index), and the directory is `fsync`ed so the new name survives a
-    /// power cut. A failed rename keeps the old name (logged).
-    fn name_from_first_log_time(&mut self, log_time: u64) {
+    /// One clock for every file name: a file is named by the data time of its first sample
+    /// (its `log_time`). A file is opened (and made durable) before any data arrives, named
+    /// from the time at hand (the wall clock at start, the last sample's time at a resume or
+    /// size rotation); its first sample renames it when the stamp differs (events before it
+    /// carry its time, or the wall clock when held longer than the early-event limit, which
+    /// does not name the file). Crash-safe: until the rename the file is a valid recording
+    /// under its first name; the rename is atomic and never replaces a file
+    /// (`RENAME_NOREPLACE`; a taken name takes the next index), and the directory is
+    /// `fsync`ed so the new name survives a power cut. A failed rename keeps the old name
+    /// (logged).
+    fn name_from_first_sample(&mut self, log_time: u64) {
         let Some(f) = self.file.as_mut() else { return };
+        f.named = true;
         let Some(mut index) = f.index else { return };
         let dir = self.cfg.output_dir.clone();
         loop {
@@ -1256,7 +1257,7 @@ impl Recorder {
                     if let Err(e) = File::open(&dir).and_then(|d| d.sync_all()) {
                         tracing::error!(dir = %dir.display(), error = %e, "fsync of the recording directory failed");
                     }
-                    tracing::info!(from = %f.path.display(), to = %path.display(), "recording file named by its first message's time");
+                    tracing::info!(from = %f.path.display(), to = %path.display(), "recording file named by its first sample's time");
                     if let Some(p) = self.files.iter_mut().rev().find(|p| **p == f.path) {
                         *p = path.clone();
                     }
@@ -1267,7 +1268,7 @@ impl Recorder {
                 }
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => index += 1,
                 Err(e) => {
-                    tracing::warn!(path = %f.path.display(), to = %path.display(), error = %e, "cannot rename the recording file to its first message's time; it keeps its name");
+                    tracing::warn!(path = %f.path.display(), to = %path.display(), error = %e, "cannot rename the recording file to its first sample's time; it keeps its name");
                     return;
                 }
             }
@@ -1328,6 +1329,9 @@ impl Recorder {
             self.stats.samples_not_written += 1;
             self.paused_samples += 1;
             return;
+        }
+        if self.file.as_ref().is_some_and(|f| !f.named) {
+            self.name_from_first_sample(log_time);
         }
         let publish_time = schema::sample_publish_time(s);
         let pb = if self.cfg.lean_samples {

@@ -523,11 +523,13 @@ fn analyze_with_a_trained_model_adds_the_prediction() {
     }
 }
 
-/// One clock for every file name: a replay at full speed with rotation every 10 s of data
-/// writes files named by the data time of their first message (not the wall clock at start for
-/// the first and the data time for the others), so the names sort in data order.
+/// One clock for every file name: a paced replay (x60) of data that starts at a known time
+/// (synth's 2026-01-01T00:00:00Z) with rotation every 10 s of data writes files named by the
+/// data time of their first sample (not the wall clock at start for the first and the data
+/// time for the others), so the names sort in data order; the results file and its summary
+/// take the same clock.
 #[test]
-fn rotated_replay_names_every_file_by_its_first_log_time() {
+fn rotated_replay_names_every_file_by_its_first_samples_data_time() {
     let dir = tempfile::tempdir().unwrap();
     let input = synth(dir.path(), "rural", 45, 3);
     let rec = dir.path().join("rec");
@@ -535,7 +537,7 @@ fn rotated_replay_names_every_file_by_its_first_log_time() {
     std::fs::write(
         &cfg,
         format!(
-            "[vehicle]\nname = \"soak\"\n[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 0.0\n\
+            "[vehicle]\nname = \"soak\"\n[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\nspeed = 60.0\n\
              [recorder]\nmax_file_duration_s = 10.0\n",
             input.display().to_string()
         ),
@@ -551,26 +553,35 @@ fn rotated_replay_names_every_file_by_its_first_log_time() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut files = mcap_files(&rec);
     files.sort();
-    assert_eq!(files.len(), 5, "{files:?}");
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "soak_20260101T000000Z_000.mcap",
+            "soak_20260101T000010Z_001.mcap",
+            "soak_20260101T000020Z_002.mcap",
+            "soak_20260101T000030Z_003.mcap",
+            "soak_20260101T000040Z_004.mcap",
+        ]
+    );
     let mut last_seq = None;
-    for (i, f) in files.iter().enumerate() {
-        let bytes = std::fs::read(f).unwrap();
-        let first = mcap::MessageStream::new(&bytes)
-            .unwrap()
-            .next()
-            .expect("a message")
-            .unwrap();
-        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+    for (i, (f, name)) in files.iter().zip(&names).enumerate() {
+        let samples = mcap_samples(f);
+        let first = samples.first().expect("a sample");
         assert_eq!(
-            name,
-            springride::recording::file_name("soak", first.log_time, i as u32),
-            "{files:?}"
+            *name,
+            springride::recording::file_name("soak", first.host_time_ns as u64, i as u32),
+            "named by its first sample's data time"
         );
         // sorted by name = data order: the first sample follows the previous file's last
-        let seqs: Vec<u64> = mcap_samples(f).iter().map(|s| s.seq).collect();
         if let Some(prev) = last_seq {
-            assert_eq!(seqs[0], prev + 1, "{name}");
+            assert_eq!(first.seq, prev + 1, "{name}");
         }
-        last_seq = seqs.last().copied();
+        last_seq = samples.last().map(|s| s.seq);
     }
+    assert!(rec.join("soak_20260101T000000Z_results.jsonl").exists());
+    assert!(rec.join("soak_20260101T000000Z_results.summary.json").exists());
 }

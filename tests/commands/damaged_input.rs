@@ -647,4 +647,45 @@ fn a_segment_of_only_out_of_range_samples_is_not_evaluated() {
         .map(|q| q.as_str().unwrap())
         .collect();
     assert_eq!(quality, ["out_of_range_samples"]);
+    assert_eq!(s["not_evaluated_reason"], "no_usable_samples", "{s}");
+    // The console says why, with a warning; nothing is called comfortable anywhere.
+    let out = run(&["analyze", f.to_str().unwrap(), "--segment", "whole"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("not evaluated: no usable sample (every one beyond max_abs_accel_mps2"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("uncomfortable"), "{stdout}");
+    assert!(
+        text(&out.stderr).contains("segment not evaluated: no usable sample"),
+        "{}",
+        text(&out.stderr)
+    );
+    let dir2 = dir.path().join("out");
+    let out = run(&[
+        "analyze",
+        f.to_str().unwrap(),
+        "--segment",
+        "whole",
+        "--out",
+        dir2.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir2.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["labels"].as_array().map(Vec::len), Some(0), "{summary}");
+    let rows = jsonl(&std::fs::read(dir2.join("results.jsonl")).unwrap());
+    assert_eq!(rows[0]["not_evaluated_reason"], "no_usable_samples");
+}
+
+/// A segment shorter than `min_segment_s` says so in `not_evaluated_reason`.
+#[test]
+fn a_too_short_segment_says_why_it_was_not_evaluated() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = write_csv(&dir.path().join("short.csv"), 500, 1e-3, |_| None);
+    let s = whole(&f, &[]);
+    assert_eq!(s["evaluated"], false, "{s}");
+    assert_eq!(s["not_evaluated_reason"], "too_short", "{s}");
 }

@@ -789,6 +789,24 @@ fn analyze_flags_a_crash_file_and_a_cut_file_on_the_last_segment() {
             }
         }
     }
+    // summary.json says it too (its input damage names the file and the cause).
+    let out = dir.path().join("out");
+    output_ok(
+        springride()
+            .args(["analyze", "--segment", "10", "--out"])
+            .arg(&out)
+            .arg(&crash),
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+            .unwrap();
+    let damage = summary["input_damage"].as_array().expect("input_damage");
+    assert!(
+        damage
+            .iter()
+            .any(|d| d.as_str().unwrap().contains("not closed")),
+        "{summary}"
+    );
 }
 
 /// `recover` of a file whose only damage is a cut summary section (every message is before

@@ -14,7 +14,7 @@ use std::fmt::Write as _;
 use std::io::Write;
 
 use crate::evaluate::design::{ParetoFront, Verdict};
-use crate::evaluate::evaluator::{DriveSummary, SegmentReport, VariantReport};
+use crate::evaluate::evaluator::{DriveSummary, NotEvaluated, SegmentReport, VariantReport};
 
 /// One JSON object per segment, one line each (the `--format json` / `results.jsonl` format).
 pub fn segment_json(seg: &SegmentReport) -> String {
@@ -305,10 +305,8 @@ pub fn push_segment_table(out: &mut String, s: &SegmentReport) {
             let _ = writeln!(out, "  {line}");
         }
         if !s.evaluated {
-            let _ = writeln!(
-                out,
-                "  not evaluated: shorter than the minimum segment length"
-            );
+            let why = s.not_evaluated_reason.map_or("", NotEvaluated::text);
+            let _ = writeln!(out, "  not evaluated: {why}");
             return;
         }
         let table = || {

@@ -223,6 +223,40 @@ fn events_before_the_first_sample_are_held_exactly_two_seconds() {
     rec.finish().unwrap();
 }
 
+/// A file is named by its first sample's data time, not by its first message: a marker held
+/// past the early-event limit is written at the wall clock (here a day after the data), and
+/// the first sample still renames the file to the data time.
+#[test]
+fn a_file_is_named_by_its_first_sample_not_an_early_event() {
+    let dir = tempfile::tempdir().unwrap();
+    let day_ns = 86_400 * S as i64;
+    let clock = ManualClock::new(S, T0_NS + day_ns);
+    let (mut rec, _, _) = recorder(dir.path(), &config(dir.path()), &clock);
+    let wall_name = file_name("clk", (T0_NS + day_ns) as u64, 0);
+    assert_eq!(rec.files()[0].file_name().unwrap().to_string_lossy(), wall_name);
+    let m = Marker {
+        time_s: 0.0,
+        label: "early".into(),
+    };
+    rec.write_event(&SourceEvent::Marker(m)).unwrap();
+    clock.advance_ns(EARLY_MAX_AGE.as_nanos() as u64);
+    rec.tick().unwrap();
+    assert_eq!(rec.stats().markers_written, 1, "released at the wall clock");
+    assert_eq!(
+        rec.files()[0].file_name().unwrap().to_string_lossy(),
+        wall_name,
+        "an event does not name the file"
+    );
+    rec.write_event(&SourceEvent::Sample(sample(0))).unwrap();
+    let files = rec.finish().unwrap();
+    assert_eq!(files.len(), 1);
+    assert_eq!(
+        files[0].file_name().unwrap().to_string_lossy(),
+        file_name("clk", T0_NS as u64, 0)
+    );
+    assert!(files[0].exists() && !dir.path().join(&wall_name).exists());
+}
+
 #[test]
 fn rotation_by_duration_happens_at_the_sample_that_reaches_it() {
     let dir = tempfile::tempdir().unwrap();
