@@ -765,11 +765,8 @@ impl<R: RecordPort> DaemonCore<R> {
     ) -> Self {
         eval.begin_input(&cfg.vehicle.name);
         let triggers = Triggers::new(cfg, eval.sample_rate_hz());
-        let results = ResultsFile::new(
-            &cfg.recorder.output_dir,
-            &cfg.vehicle.name,
-            clock.wall_ns(),
-        );
+        let results =
+            ResultsFile::new(&cfg.recorder.output_dir, &cfg.vehicle.name, clock.wall_ns());
         DaemonCore {
             eval,
             out: Outputs {
@@ -1318,7 +1315,10 @@ impl ResultsFile {
 
     fn path_for(dir: &Path, vehicle: &str, time_ns: i64) -> PathBuf {
         let t = chrono::DateTime::from_timestamp_nanos(time_ns);
-        dir.join(format!("{vehicle}_{}_results.jsonl", t.format("%Y%m%dT%H%M%SZ")))
+        dir.join(format!(
+            "{vehicle}_{}_results.jsonl",
+            t.format("%Y%m%dT%H%M%SZ")
+        ))
     }
 
     /// Name the file by the first sample's data time (ns since the epoch), the clock of the

@@ -583,5 +583,7 @@ fn rotated_replay_names_every_file_by_its_first_samples_data_time() {
         last_seq = samples.last().map(|s| s.seq);
     }
     assert!(rec.join("soak_20260101T000000Z_results.jsonl").exists());
-    assert!(rec.join("soak_20260101T000000Z_results.summary.json").exists());
+    assert!(rec
+        .join("soak_20260101T000000Z_results.summary.json")
+        .exists());
 }

@@ -673,9 +673,12 @@ fn a_segment_of_only_out_of_range_samples_is_not_evaluated() {
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir2.join("summary.json")).unwrap())
-            .unwrap();
-    assert_eq!(summary["labels"].as_array().map(Vec::len), Some(0), "{summary}");
+        serde_json::from_str(&std::fs::read_to_string(dir2.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["labels"].as_array().map(Vec::len),
+        Some(0),
+        "{summary}"
+    );
     let rows = jsonl(&std::fs::read(dir2.join("results.jsonl")).unwrap());
     assert_eq!(rows[0]["not_evaluated_reason"], "no_usable_samples");
 }

@@ -798,8 +798,7 @@ fn analyze_flags_a_crash_file_and_a_cut_file_on_the_last_segment() {
             .arg(&crash),
     );
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let damage = summary["input_damage"].as_array().expect("input_damage");
     assert!(
         damage

@@ -233,7 +233,10 @@ fn a_file_is_named_by_its_first_sample_not_an_early_event() {
     let clock = ManualClock::new(S, T0_NS + day_ns);
     let (mut rec, _, _) = recorder(dir.path(), &config(dir.path()), &clock);
     let wall_name = file_name("clk", (T0_NS + day_ns) as u64, 0);
-    assert_eq!(rec.files()[0].file_name().unwrap().to_string_lossy(), wall_name);
+    assert_eq!(
+        rec.files()[0].file_name().unwrap().to_string_lossy(),
+        wall_name
+    );
     let m = Marker {
         time_s: 0.0,
         label: "early".into(),
