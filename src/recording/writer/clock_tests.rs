@@ -257,7 +257,7 @@ fn a_file_is_named_by_its_first_sample_not_an_early_event() {
         files[0].file_name().unwrap().to_string_lossy(),
         file_name("clk", T0_NS as u64, 0)
     );
-    assert!(files[0].exists() && !dir.path().join(&wall_name).exists());
+    assert!(files[0].exists() && !dir.path().join(wall_name).exists());
 }
 
 #[test]
