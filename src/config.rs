@@ -397,6 +397,7 @@ impl Config {
         crate::evaluate::trigger::validate_triggers(
             &self.triggers,
             self.recorder.snapshot_buffer_s,
+            &self.analysis,
         )?;
         if let Some(c) = &self.control {
             c.validate()?;

@@ -30,9 +30,22 @@
 //! The last [`LOG_REPLAY`] `/log` messages are kept and sent to each new `/log` subscriber,
 //! so an engineer who connects mid-drive sees in the Log panel what happened before (the
 //! source's `connected`, earlier gaps or CRC errors).
+//!
+//! Alarms ([`LiveServer::alarm`]): a WARNING `foxglove.Log` on `/log`, a `/diagnostics`
+//! message, a `foxglove.Event` on `/events`, and a WebSocket status (level warning, id
+//! `alarm/<trigger>`; the app's problems list) that stays until the alarm clears (removed
+//! then; sent again to a client that subscribes to `/log` while it is in force). Annotations
+//! ([`LiveServer::annotation`]: trigger firings, as recorded) go to `/events`.
+//!
+//! Services ([`LiveServices`], with `[live] allow_control`): the SDK's services capability,
+//! JSON requests and responses (request and response encoding `json`, JSON Schemas given by
+//! the caller); a call is handed to the caller's [`ServiceHandler`] on the live thread (it
+//! must not block) and answered when its [`ServiceAnswer`] is called (an error is a service
+//! call failure with the text).
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -50,6 +63,7 @@ use crate::recording::schema::{
     TOPIC_ACCEL, TOPIC_DIAGNOSTICS, TOPIC_EVENTS, TOPIC_GPS, TOPIC_LOG, TOPIC_MARKERS,
     TOPIC_METRICS, TOPIC_RESULTS,
 };
+use crate::recording::Annotation;
 
 /// `/log` messages kept for new subscribers.
 pub const LOG_REPLAY: usize = 100;
@@ -68,6 +82,13 @@ pub struct LiveConfig {
     pub client_backlog: usize,
     /// Data-time interval of the `/live/metrics` snapshots (live and recorded), s.
     pub metrics_interval_s: f64,
+    /// Offer the control commands (`springride ctl`'s) as WebSocket services. On a bind that
+    /// is not loopback only with `token_file`.
+    pub allow_control: bool,
+    /// The bearer token the services require (`"token"` in every request's JSON): its first
+    /// line, at least 16 characters; the file must not be readable by others.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub token_file: Option<PathBuf>,
 }
 
 impl Default for LiveConfig {
@@ -78,6 +99,8 @@ impl Default for LiveConfig {
             queue_capacity: 8192,
             client_backlog: 2048,
             metrics_interval_s: 0.5,
+            allow_control: false,
+            token_file: None,
         }
     }
 }
@@ -85,8 +108,31 @@ impl Default for LiveConfig {
 impl LiveConfig {
     /// Check every field; errors name it.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if let Some(b) = &self.bind {
-            parse_bind(b)?;
+        let bind = self.bind.as_deref().map(parse_bind).transpose()?;
+        if self.allow_control {
+            match bind {
+                None => {
+                    return Err(ConfigError::new(
+                        "live.allow_control",
+                        "needs live.bind (the live view the services are offered on)".to_string(),
+                    ))
+                }
+                Some(b) if !b.ip().is_loopback() && self.token_file.is_none() => {
+                    return Err(ConfigError::new(
+                        "live.allow_control",
+                        format!(
+                            "refused on live.bind = {b} (not loopback: anyone who can reach it \
+                             could control the recorder) without live.token_file"
+                        ),
+                    ))
+                }
+                Some(_) => {}
+            }
+        } else if self.token_file.is_some() {
+            return Err(ConfigError::new(
+                "live.token_file",
+                "only goes with live.allow_control = true".to_string(),
+            ));
         }
         if self.accel_decimation == 0 {
             return Err(ConfigError::new(
@@ -141,11 +187,63 @@ const SAMPLE_BATCH: usize = 64;
 
 enum LiveMsg {
     Samples(Vec<Sample>),
+    Alarm(Box<Alarm>),
+    Annotation(Box<Annotation>, u64),
     Diagnostic(Diagnostic, u64),
     Marker(Marker, u64),
     Fix(Box<Fix>),
     Result(String, u64),
     Metrics(String, u64),
+}
+
+/// An alarm raised or cleared (see [`LiveServer::alarm`]).
+struct Alarm {
+    trigger: String,
+    text: String,
+    time_ns: u64,
+    active: bool,
+}
+
+/// A service call's answer: the response (JSON bytes) or the error text. Call it once.
+pub type ServiceAnswer = Box<dyn FnOnce(Result<Vec<u8>, String>) + Send>;
+
+/// Handles a call of service `name` with its request payload; runs on the live thread, so it
+/// must not block (hand the work over and answer later).
+pub type ServiceHandler = Arc<dyn Fn(&str, &[u8], ServiceAnswer) + Send + Sync>;
+
+/// One service: its name and the JSON Schemas of its request and response.
+#[derive(Debug, Clone)]
+pub struct LiveService {
+    pub name: String,
+    /// The service schema's name (e.g. `springride/Mark`).
+    pub schema_name: String,
+    pub request_schema: String,
+    pub response_schema: String,
+}
+
+/// The services the live view offers and what answers them.
+#[derive(Clone)]
+pub struct LiveServices {
+    pub services: Vec<LiveService>,
+    pub handler: ServiceHandler,
+}
+
+/// The SDK's handler: hands the call to the [`ServiceHandler`].
+struct CallHandler(ServiceHandler);
+
+impl foxglove::websocket::service::Handler for CallHandler {
+    fn call(
+        &self,
+        request: foxglove::websocket::service::Request,
+        responder: foxglove::websocket::service::Responder,
+    ) {
+        let name = request.service_name().to_string();
+        (self.0)(
+            &name,
+            request.payload(),
+            Box::new(move |r: Result<Vec<u8>, String>| responder.respond(r)),
+        );
+    }
 }
 
 /// The daemon's side of the live view: cheap, non-blocking publishing calls.
@@ -163,7 +261,11 @@ pub struct LiveServer {
 impl LiveServer {
     /// Start the server thread and bind `cfg.bind` (which must be set). Returns once the
     /// socket listens, so a bad address is an error here, not later.
-    pub fn start(cfg: &LiveConfig) -> Result<LiveServer, LiveError> {
+    /// `services`: offered to clients (with `allow_control`).
+    pub fn start(
+        cfg: &LiveConfig,
+        services: Option<LiveServices>,
+    ) -> Result<LiveServer, LiveError> {
         cfg.validate()?;
         let bind_text = cfg.bind.clone().unwrap_or_default();
         let bind = parse_bind(&bind_text)?;
@@ -188,7 +290,7 @@ impl LiveServer {
                         return;
                     }
                 };
-                rt.block_on(serve(bind, backlog, rx, stop_rx, ready_tx));
+                rt.block_on(serve(bind, backlog, services, rx, stop_rx, ready_tx));
             })
             .map_err(|e| start_err(format!("cannot start the thread: {e}")))?;
         let port = match ready_rx.recv() {
@@ -268,6 +370,25 @@ impl LiveServer {
     pub fn fix(&mut self, f: &Fix) {
         self.flush();
         self.offer(LiveMsg::Fix(Box::new(f.clone())));
+    }
+
+    /// An alarm of trigger `trigger` raised (`active`) or cleared, at data time `time_ns`:
+    /// `/log` (WARNING when raised, INFO when cleared), `/diagnostics`, `/events`, and the
+    /// WebSocket status `alarm/<trigger>` while it is in force.
+    pub fn alarm(&mut self, trigger: &str, text: String, time_ns: u64, active: bool) {
+        self.flush();
+        self.offer(LiveMsg::Alarm(Box::new(Alarm {
+            trigger: trigger.to_string(),
+            text,
+            time_ns,
+            active,
+        })));
+    }
+
+    /// An annotation (a trigger's firing) on `/events`, at data time `time_ns`.
+    pub fn annotation(&mut self, a: &Annotation, time_ns: u64) {
+        self.flush();
+        self.offer(LiveMsg::Annotation(Box::new(a.clone()), time_ns));
     }
 
     /// A segment's result (JSON, `springride.SegmentResult`) at data time `time_ns`.
@@ -400,14 +521,73 @@ impl Channels {
                     self.gps.log_with_meta(buf, at(t));
                 }
             }
+            LiveMsg::Alarm(a) => {
+                let t = a.time_ns;
+                if self.diagnostics.has_sinks() {
+                    buf.clear();
+                    let d = Diagnostic {
+                        mono_time_ns: 0,
+                        kind: crate::event::DiagnosticKind::Other,
+                        detail: a.text.clone(),
+                    };
+                    let _ = diagnostic_to_pb(&d).encode(buf);
+                    self.diagnostics.log_with_meta(buf, at(t));
+                }
+                if self.events.has_sinks() {
+                    buf.clear();
+                    let ev = Annotation {
+                        start_ns: t,
+                        end_ns: t,
+                        kind: "alarm".into(),
+                        metadata: vec![
+                            ("trigger".into(), a.trigger.clone()),
+                            (
+                                "state".into(),
+                                if a.active { "raised" } else { "cleared" }.into(),
+                            ),
+                            ("text".into(), a.text.clone()),
+                        ],
+                    };
+                    let _ = foxglove::Encode::encode(&ev.to_event(), buf);
+                    self.events.log_with_meta(buf, at(t));
+                }
+                use foxglove::messages::log::Level;
+                let log = foxglove::messages::Log {
+                    timestamp: Some(schema::foxglove_timestamp(t)),
+                    level: if a.active {
+                        Level::Warning
+                    } else {
+                        Level::Info
+                    } as i32,
+                    message: a.text.clone(),
+                    name: "springride".to_string(),
+                    file: String::new(),
+                    line: 0,
+                };
+                buf.clear();
+                let _ = foxglove::Encode::encode(&log, buf);
+                self.log.log_with_meta(buf, at(t));
+                if kept.len() == LOG_REPLAY {
+                    kept.pop_front();
+                }
+                kept.push_back((buf.clone(), t));
+            }
+            LiveMsg::Annotation(a, t) => {
+                if self.events.has_sinks() {
+                    buf.clear();
+                    let _ = foxglove::Encode::encode(&a.to_event(), buf);
+                    self.events.log_with_meta(buf, at(t));
+                }
+            }
             LiveMsg::Result(json, t) => self.results.log_with_meta(json.as_bytes(), at(t)),
             LiveMsg::Metrics(json, t) => self.metrics.log_with_meta(json.as_bytes(), at(t)),
         }
     }
 }
 
-/// Tells the live thread which sink just subscribed to `/log` (to replay the kept messages).
-struct LogSubscribers(mpsc::UnboundedSender<foxglove::SinkId>);
+/// Tells the live thread which client just subscribed to `/log` (to replay the kept messages
+/// and the alarms in force).
+struct LogSubscribers(mpsc::UnboundedSender<foxglove::websocket::Client>);
 
 impl foxglove::websocket::ServerListener for LogSubscribers {
     fn on_subscribe(
@@ -416,9 +596,7 @@ impl foxglove::websocket::ServerListener for LogSubscribers {
         channel: foxglove::websocket::ChannelView,
     ) {
         if channel.topic() == TOPIC_LOG {
-            if let Some(sink) = client.sink_id() {
-                let _ = self.0.send(sink);
-            }
+            let _ = self.0.send(client);
         }
     }
 }
@@ -427,6 +605,7 @@ impl foxglove::websocket::ServerListener for LogSubscribers {
 async fn serve(
     bind: SocketAddr,
     backlog: usize,
+    services: Option<LiveServices>,
     mut rx: mpsc::Receiver<LiveMsg>,
     mut stop: oneshot::Receiver<()>,
     ready: std::sync::mpsc::Sender<Result<u16, String>>,
@@ -440,14 +619,35 @@ async fn serve(
         }
     };
     let (sub_tx, mut sub_rx) = mpsc::unbounded_channel();
-    let started = foxglove::WebSocketServer::new()
+    let mut server = foxglove::WebSocketServer::new()
         .listener(Arc::new(LogSubscribers(sub_tx)))
         .name(format!("springride {}", env!("CARGO_PKG_VERSION")))
         .bind(bind.ip().to_string(), bind.port())
         .context(&ctx)
-        .message_backlog_size(backlog)
-        .start()
-        .await;
+        .message_backlog_size(backlog);
+    if let Some(s) = services {
+        use foxglove::websocket::service::{Service, ServiceSchema};
+        let json =
+            |name: &str, text: &str| Schema::new(name, "jsonschema", text.as_bytes().to_vec());
+        let list: Vec<Service> = s
+            .services
+            .iter()
+            .map(|d| {
+                let schema = ServiceSchema::new(d.schema_name.clone())
+                    .with_request(
+                        "json",
+                        json(&format!("{}_Request", d.schema_name), &d.request_schema),
+                    )
+                    .with_response(
+                        "json",
+                        json(&format!("{}_Response", d.schema_name), &d.response_schema),
+                    );
+                Service::builder(d.name.clone(), schema).handler(CallHandler(s.handler.clone()))
+            })
+            .collect();
+        server = server.supported_encodings(["json"]).services(list);
+    }
+    let started = server.start().await;
     let handle = match started {
         Ok(h) => h,
         Err(e) => {
@@ -459,6 +659,8 @@ async fn serve(
     let mut batch = Vec::with_capacity(256);
     let mut buf = Vec::with_capacity(256);
     let mut kept = VecDeque::with_capacity(LOG_REPLAY);
+    // The alarms in force: their WebSocket statuses, by id.
+    let mut alarms: BTreeMap<String, foxglove::websocket::Status> = BTreeMap::new();
     loop {
         tokio::select! {
             // Events first: what was queued before the stop is still published.
@@ -468,14 +670,29 @@ async fn serve(
                     break;
                 }
                 for m in batch.drain(..) {
+                    if let LiveMsg::Alarm(a) = &m {
+                        let id = format!("alarm/{}", a.trigger);
+                        if a.active {
+                            let st = foxglove::websocket::Status::warning(a.text.clone()).with_id(id.clone());
+                            handle.publish_status(st.clone());
+                            alarms.insert(id, st);
+                        } else if alarms.remove(&id).is_some() {
+                            handle.remove_status(vec![id]);
+                        }
+                    }
                     channels.publish(m, &mut buf, &mut kept);
                 }
             }
-            Some(sink) = sub_rx.recv() => {
-                for (msg, t) in &kept {
-                    channels
-                        .log
-                        .log_with_meta_to_sink(msg, PartialMetadata::with_log_time(*t), Some(sink));
+            Some(client) = sub_rx.recv() => {
+                if let Some(sink) = client.sink_id() {
+                    for (msg, t) in &kept {
+                        channels
+                            .log
+                            .log_with_meta_to_sink(msg, PartialMetadata::with_log_time(*t), Some(sink));
+                    }
+                }
+                for st in alarms.values() {
+                    client.send_status(st.clone());
                 }
             }
             _ = &mut stop => break,
@@ -510,6 +727,24 @@ mod tests {
         c.accel_decimation = 1;
         c.metrics_interval_s = 2.0;
         assert_eq!(c.validate().unwrap_err().field, "live.metrics_interval_s");
+        c.metrics_interval_s = 0.5;
+        // Control over the live view: loopback, or a token.
+        c.allow_control = true;
+        assert!(c.validate().is_ok());
+        c.bind = Some("0.0.0.0:8765".into());
+        let e = c.validate().unwrap_err();
+        assert_eq!(e.field, "live.allow_control");
+        assert!(
+            e.to_string().contains("live.bind") && e.to_string().contains("live.token_file"),
+            "{e}"
+        );
+        c.token_file = Some("token".into());
+        assert!(c.validate().is_ok());
+        c.allow_control = false;
+        assert_eq!(c.validate().unwrap_err().field, "live.token_file");
+        c.allow_control = true;
+        c.bind = None;
+        assert_eq!(c.validate().unwrap_err().field, "live.allow_control");
     }
 
     #[test]

@@ -246,6 +246,16 @@ fn control(bytes: &[u8]) {
     }
     assert_eq!(d.counts().total(), bytes.len() as u64, "every byte counted");
     assert_eq!(d.counts().buffered, 0);
+    // The same bytes as a live-view service call's payload (`parse_service_request`): a
+    // request of the service's command, or an error; never a panic.
+    for cmd in ["mark", "status", "snapshot", "nope"] {
+        match springride::codec::control::parse_service_request(cmd, bytes) {
+            Ok(r) => assert_eq!(r.command.name(), cmd),
+            Err(e) => {
+                let _ = e.to_string();
+            }
+        }
+    }
 }
 
 fn control_seeds() -> Vec<Vec<u8>> {
@@ -254,6 +264,8 @@ fn control_seeds() -> Vec<Vec<u8>> {
         b"{\"cmd\":\"note\",\"text\":\"pothole \\u00e9\",\"token\":\"abc\"}\r\n{\"cmd\":\"end\"}".to_vec(),
         b"{\"cmd\":\"snapshot\",\"before_s\":2.5,\"after_s\":1e1}\n\n{\"cmd\":\"split\",\"id\":1}\n"
             .to_vec(),
+        b"{\"label\":\"pave\",\"token\":\"abc\"}".to_vec(),
+        b"{\"before_s\":2.5}".to_vec(),
     ]
 }
 

@@ -22,6 +22,9 @@
 //! a partial line must be completed within `read_timeout_s` (else closed; an idle connection
 //! within ten times that), a reply must be taken within [`WRITE_TIMEOUT`]. At most
 //! `max_connections` at once (more: an error reply, closed).
+//!
+//! The same commands as the live view's WebSocket services (`[live] allow_control`):
+//! [`services`]. A call goes the same way (the bounded queue, [`submit`], [`await_answer`]).
 
 use std::net::SocketAddr;
 use std::os::unix::fs::{FileTypeExt, PermissionsExt};
@@ -39,6 +42,8 @@ use crate::codec::control::{
     MAX_LINE_BYTES,
 };
 use crate::config::ControlConfig;
+
+pub mod services;
 
 /// Commands queued between the server and the daemon's loop.
 pub const COMMAND_QUEUE: usize = 32;
@@ -64,25 +69,30 @@ pub struct ControlRequest {
 /// The bearer token of `[control] token_file`: its first line, trimmed. The file must not be
 /// readable by others (errors name `control.token_file`).
 pub fn load_token(cfg: &ControlConfig) -> anyhow::Result<Option<String>> {
-    let Some(path) = &cfg.token_file else {
-        return Ok(None);
-    };
-    let meta = std::fs::metadata(path)
-        .with_context(|| format!("control.token_file: {}", path.display()))?;
+    cfg.token_file
+        .as_deref()
+        .map(|p| load_token_file(p, "control.token_file"))
+        .transpose()
+}
+
+/// A bearer token file's first line, trimmed: at least 16 characters, the file not readable
+/// by others (errors name `field`: `control.token_file`, `live.token_file`).
+pub fn load_token_file(path: &Path, field: &str) -> anyhow::Result<String> {
+    let meta = std::fs::metadata(path).with_context(|| format!("{field}: {}", path.display()))?;
     anyhow::ensure!(
         meta.permissions().mode() & 0o004 == 0,
-        "control.token_file: {} is readable by every user (chmod 0600 or 0640)",
+        "{field}: {} is readable by every user (chmod 0600 or 0640)",
         path.display()
     );
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("control.token_file: {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("{field}: {}", path.display()))?;
     let token = text.lines().next().unwrap_or("").trim().to_string();
     anyhow::ensure!(
         token.len() >= 16,
-        "control.token_file: {} must hold a token of at least 16 characters on its first line",
+        "{field}: {} must hold a token of at least 16 characters on its first line",
         path.display()
     );
-    Ok(Some(token))
+    Ok(token)
 }
 
 /// The gid of group `name` (a number, or a name from `/etc/group`).
@@ -445,20 +455,9 @@ impl Serve {
 
     /// Check the token and the rate, hand the command to the daemon, wait for its answer.
     async fn answer(&self, req: Request, bucket: &mut Bucket, peer: &str) -> (Reply, After) {
-        if let Some(want) = &self.token {
-            let ok = req
-                .token
-                .as_deref()
-                .is_some_and(|t| constant_time_eq(t.as_bytes(), want.as_bytes()));
-            if !ok {
-                let why = if req.token.is_none() {
-                    "token required"
-                } else {
-                    "wrong token"
-                };
-                tracing::warn!(%peer, "control TCP: {why}: closing the connection");
-                return (Err(format!("permission denied: {why}")), After::Close);
-            }
+        if let Err(why) = check_token(self.token.as_deref(), req.token.as_deref()) {
+            tracing::warn!(%peer, "control TCP: {why}: closing the connection");
+            return (Err(format!("permission denied: {why}")), After::Close);
         }
         if !bucket.take() {
             return (
@@ -469,28 +468,50 @@ impl Serve {
             );
         }
         let name = req.command.name();
-        let (reply, rx) = oneshot::channel();
-        let sent = self.tx.try_send(ControlRequest {
-            command: req.command,
-            reply,
-        });
-        if let Err(e) = sent {
-            let msg = match e {
-                mpsc::error::TrySendError::Full(_) => "the daemon is busy; try again",
-                mpsc::error::TrySendError::Closed(_) => "the daemon is stopping",
-            };
-            return (Err(msg.into()), After::KeepOpen);
-        }
-        let reply = match tokio::time::timeout(ANSWER_TIMEOUT, rx).await {
-            Ok(Ok(r)) => r,
-            Ok(Err(_)) => Err("the daemon is stopping".into()),
-            Err(_) => Err(format!(
-                "the daemon did not answer within {} s",
-                ANSWER_TIMEOUT.as_secs()
-            )),
+        let rx = match submit(&self.tx, req.command) {
+            Ok(rx) => rx,
+            Err(msg) => return (Err(msg), After::KeepOpen),
         };
+        let reply = await_answer(rx).await;
         tracing::info!(%peer, cmd = name, ok = reply.is_ok(), "control request");
         (reply, After::KeepOpen)
+    }
+}
+
+/// The bearer-token check (constant time): `Err` says why not.
+fn check_token(want: Option<&str>, given: Option<&str>) -> Result<(), &'static str> {
+    let Some(want) = want else { return Ok(()) };
+    match given {
+        None => Err("token required"),
+        Some(t) if constant_time_eq(t.as_bytes(), want.as_bytes()) => Ok(()),
+        Some(_) => Err("wrong token"),
+    }
+}
+
+/// Hand `command` to the daemon's loop without waiting (`try_send`: a full queue is an error,
+/// never a wait); its answer comes on the receiver ([`await_answer`]).
+pub fn submit(
+    tx: &mpsc::Sender<ControlRequest>,
+    command: Command,
+) -> Result<oneshot::Receiver<Reply>, String> {
+    let (reply, rx) = oneshot::channel();
+    tx.try_send(ControlRequest { command, reply })
+        .map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => "the daemon is busy; try again".to_string(),
+            mpsc::error::TrySendError::Closed(_) => "the daemon is stopping".to_string(),
+        })?;
+    Ok(rx)
+}
+
+/// The daemon's answer, or an error after [`ANSWER_TIMEOUT`] or when it stops.
+pub async fn await_answer(rx: oneshot::Receiver<Reply>) -> Reply {
+    match tokio::time::timeout(ANSWER_TIMEOUT, rx).await {
+        Ok(Ok(r)) => r,
+        Ok(Err(_)) => Err("the daemon is stopping".into()),
+        Err(_) => Err(format!(
+            "the daemon did not answer within {} s",
+            ANSWER_TIMEOUT.as_secs()
+        )),
     }
 }
 

@@ -99,6 +99,8 @@ pub struct Daemon {
     wrap_sink: Option<SinkWrapper>,
     /// `[control] token_file`'s token (read and checked at build).
     control_token: Option<String>,
+    /// `[live] token_file`'s token (the live view's services).
+    live_token: Option<String>,
 }
 
 /// The sample rate the evaluator is built for: the source's (configured for live DAQs and the
@@ -164,7 +166,7 @@ fn prepare(
     };
     let model = crate::app::settings::load_model(&cfg.analysis).context("analysis.model")?;
     let eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
-    crate::evaluate::trigger::TriggerSet::new(&cfg.triggers, fs)?;
+    crate::evaluate::trigger::TriggerSet::new(&cfg.triggers, &cfg.analysis, fs)?;
     Ok((eval, warnings))
 }
 
@@ -190,6 +192,12 @@ impl Daemon {
             }
             None => None,
         };
+        let live_token = match &cfg.live.token_file {
+            Some(p) if cfg.live.allow_control => {
+                Some(crate::app::control::load_token_file(p, "live.token_file")?)
+            }
+            _ => None,
+        };
         Ok(Daemon {
             cfg,
             opts,
@@ -197,6 +205,7 @@ impl Daemon {
             sources,
             wrap_sink: None,
             control_token,
+            live_token,
         })
     }
 
@@ -250,6 +259,7 @@ impl Daemon {
             sources,
             wrap_sink,
             control_token,
+            live_token,
         } = self;
         let mut recorder_opts = TaskOptions {
             clock: ctx.clock.clone(),
@@ -261,28 +271,46 @@ impl Daemon {
         let (recorder, recorder_join) =
             RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
                 .context("opening the recorder")?;
+        // One queue of control commands for the control server and the live view's services.
+        let (control_tx, control_rx) = if cfg.control.is_some() || cfg.live.allow_control {
+            let (tx, rx) = mpsc::channel(crate::app::control::COMMAND_QUEUE);
+            (Some(tx), Some(rx))
+        } else {
+            (None, None)
+        };
         let live = match &cfg.live.bind {
             Some(_) => {
-                let l = LiveServer::start(&cfg.live).context("starting the live view")?;
+                let services = match (&control_tx, cfg.live.allow_control) {
+                    (Some(tx), true) => Some(crate::app::control::services::live_services(
+                        tx.clone(),
+                        live_token,
+                    )),
+                    _ => None,
+                };
+                let l = LiveServer::start(&cfg.live, services).context("starting the live view")?;
                 tracing::info!(
                     addr = %l.local_addr(),
                     "live view: open ws://{} in Foxglove",
                     l.local_addr()
                 );
+                if cfg.live.allow_control {
+                    tracing::info!(
+                        token = cfg.live.token_file.is_some(),
+                        "live view: the control commands are WebSocket services (/springride/…)"
+                    );
+                }
                 Some(l)
             }
             None => None,
         };
         let lossless = sources[0].lossless();
         let core = DaemonCore::new(&cfg, eval, ctx.clock.clone(), recorder, live, lossless);
-        let (control, control_rx) = match &cfg.control {
-            Some(c) => {
-                let (tx, rx) = mpsc::channel(crate::app::control::COMMAND_QUEUE);
-                let server = ControlServer::start(c, control_token, tx)
-                    .context("starting the control server")?;
-                (Some(server), Some(rx))
-            }
-            None => (None, None),
+        let control = match (&cfg.control, control_tx) {
+            (Some(c), Some(tx)) => Some(
+                ControlServer::start(c, control_token, tx)
+                    .context("starting the control server")?,
+            ),
+            _ => None,
         };
 
         let (tx, rx) = mpsc::channel::<Tagged>(QUEUE_EVENTS);

@@ -97,6 +97,9 @@ pub enum RequestError {
     NotUtf8 { line: u64 },
     #[error("request line {line}: not a JSON request: {message}")]
     Json { line: u64, message: String },
+    /// A service call's request (the live view) that is not one.
+    #[error("service request: {message}")]
+    Call { message: String },
     #[error("request line {line}: {message}")]
     Invalid {
         line: u64,
@@ -242,12 +245,45 @@ fn parse_line(line: u64, bytes: &[u8]) -> Result<Request, RequestError> {
             message: e.to_string(),
         })?;
     let id = w.id;
-    let invalid = |message: String| RequestError::Invalid { line, id, message };
+    request_of(w).map_err(|message| RequestError::Invalid { line, id, message })
+}
+
+/// A Foxglove WebSocket service call's request (the live view's services, `[live]
+/// allow_control`): `payload` is a request line's JSON object without `cmd` (the service
+/// names the command, `cmd`), e.g. `{"label":"pave"}` for `mark`, `{"token":"…"}`; an empty
+/// payload is `{}`. The same keys, checks and messages as a line; at most
+/// [`MAX_LINE_BYTES`]. Errors are [`RequestError::Call`].
+pub fn parse_service_request(cmd: &str, payload: &[u8]) -> Result<Request, RequestError> {
+    let call = |message: String| RequestError::Call { message };
+    if payload.len() > MAX_LINE_BYTES {
+        return Err(call(format!(
+            "request longer than {MAX_LINE_BYTES} bytes ({} bytes)",
+            payload.len()
+        )));
+    }
+    let text = std::str::from_utf8(payload).map_err(|_| call("not UTF-8".into()))?;
+    let mut w: Wire = if text.trim().is_empty() {
+        Wire::default()
+    } else {
+        serde_json::from_str(text).map_err(|e| call(format!("not a JSON request: {e}")))?
+    };
+    if w.cmd.is_some() {
+        return Err(call(format!(
+            "\"cmd\" does not go in a service call (the service names it: {cmd:?})"
+        )));
+    }
+    w.cmd = Some(cmd.to_string());
+    request_of(w).map_err(call)
+}
+
+/// A parsed request object as a request, or why not.
+fn request_of(w: Wire) -> Result<Request, String> {
+    let invalid = |message: String| message;
     let cmd = w
         .cmd
         .as_deref()
         .ok_or_else(|| invalid("no \"cmd\" key".into()))?;
-    let refuse = |key: &str, has: bool| -> Result<(), RequestError> {
+    let refuse = |key: &str, has: bool| -> Result<(), String> {
         if has {
             Err(invalid(format!(
                 "\"{key}\" does not go with \"cmd\":\"{cmd}\""
@@ -256,7 +292,7 @@ fn parse_line(line: u64, bytes: &[u8]) -> Result<Request, RequestError> {
             Ok(())
         }
     };
-    let no_args = |w: &Wire| -> Result<(), RequestError> {
+    let no_args = |w: &Wire| -> Result<(), String> {
         refuse("label", w.label.is_some())?;
         refuse("text", w.text.is_some())?;
         refuse("before_s", w.before_s.is_some())?;
@@ -318,7 +354,7 @@ fn parse_line(line: u64, bytes: &[u8]) -> Result<Request, RequestError> {
         }
     };
     Ok(Request {
-        id,
+        id: w.id,
         token: w.token,
         command,
     })
@@ -503,6 +539,43 @@ mod tests {
         assert!(one(r#"{"cmd":"end","id":-1}"#).is_err());
         assert!(one(r#"[1,2]"#).is_err());
         assert!(one(r#"{"cmd":"end","id":5}"#).is_ok());
+    }
+
+    #[test]
+    fn service_requests_take_the_command_from_the_service() {
+        let r = parse_service_request("mark", br#"{"label":"pave","token":"t"}"#).unwrap();
+        assert_eq!(
+            (r.command, r.token.as_deref()),
+            (
+                Command::Mark {
+                    label: "pave".into()
+                },
+                Some("t")
+            )
+        );
+        assert_eq!(
+            parse_service_request("status", b"").unwrap().command,
+            Command::Status
+        );
+        assert_eq!(
+            parse_service_request("split", b" {} ").unwrap().command,
+            Command::Split
+        );
+        for (cmd, payload, says) in [
+            ("mark", &br#"{"label":""}"#[..], "non-empty"),
+            ("mark", br#"{"cmd":"end"}"#, "does not go in a service call"),
+            ("status", br#"{"label":"x"}"#, "does not go with"),
+            ("note", b"{", "not a JSON request"),
+            ("end", b"\xff", "UTF-8"),
+            ("fly", b"{}", "unknown cmd"),
+            ("snapshot", br#"{"before_s":-1}"#, "must be"),
+        ] {
+            let e = parse_service_request(cmd, payload).unwrap_err();
+            assert!(matches!(e, RequestError::Call { .. }), "{e:?}");
+            assert!(e.to_string().contains(says), "{cmd} {payload:?}: {e}");
+        }
+        let long = vec![b' '; MAX_LINE_BYTES + 1];
+        assert!(parse_service_request("status", &long).is_err());
     }
 
     #[test]

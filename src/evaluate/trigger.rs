@@ -14,14 +14,27 @@
 //!   was measured, independent of the variant grid (and costs one Wk filter per sample);
 //! - `speed_kmh`: the latest vehicle speed (`[speed]`, else a fix's speed), held between
 //!   readings; unknown (never fires) before the first;
-//! - `damage_rate_per_s` (with `variant`): not available yet — rejected by validation.
+//! - `damage_rate_per_s` (with `variant`, the spring stiffness in N/mm, and optionally
+//!   `damping_ns_per_m`, default the first damper): the running damage rate of that variant of
+//!   the grid (`analysis.stiffness_n_per_mm` × `analysis.damping_ns_per_m`): the Miner damage
+//!   of the cycles its fatigue chain closed within the last [`DAMAGE_RATE_WINDOW_S`] of data,
+//!   divided by that window, 1/s. The chain is the evaluator's (the core's quarter car of the
+//!   variant → spring force → rainflow with `analysis.hysteresis_n` → strain-life → Miner;
+//!   the residue not counted), run on the measured `az` for this trigger alone (one scalar
+//!   quarter car and counter per sample, only when such a trigger exists).
 
 use serde::{Deserialize, Serialize};
+use springride_core::fatigue::SpringFatigue;
 use springride_core::iso2631::{RideEvaluator, Weighting};
+use springride_core::quarter_car::QuarterCar;
 use springride_core::trigger::{Condition, Trigger, TriggerEdge, TriggerTiming};
 
+use super::analysis::AnalysisConfig;
 use crate::event::{Sample, SourceEvent};
 use crate::field_error::FieldError;
+
+/// The window of `damage_rate_per_s`, s of data.
+pub const DAMAGE_RATE_WINDOW_S: f64 = 1.0;
 
 /// One `[[trigger]]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,8 +43,8 @@ pub struct TriggerConfig {
     /// Unique; names the snapshot files (`<vehicle>_<UTC>_<name>.mcap`): letters, digits,
     /// `-`, `_`.
     pub name: String,
-    /// `abs_accel_mps2`, `running_aw_mps2`, `speed_kmh` (`damage_rate_per_s` is not
-    /// supported yet).
+    /// `abs_accel_mps2`, `running_aw_mps2`, `speed_kmh`, `damage_rate_per_s` (with
+    /// `variant`).
     pub signal: String,
     /// Fires while `signal > above` (exactly one of `above`, `below`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -52,9 +65,13 @@ pub struct TriggerConfig {
     /// Also a warning in the log, live, and in the active alarms until the firing ends.
     #[serde(default)]
     pub alarm: bool,
-    /// The variant (spring stiffness, N/mm) of `damage_rate_per_s`.
+    /// The variant (spring stiffness, N/mm, one of `analysis.stiffness_n_per_mm`) of
+    /// `damage_rate_per_s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub variant: Option<f64>,
+    /// Its damper (one of `analysis.damping_ns_per_m`; default the first), N·s/m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_ns_per_m: Option<f64>,
 }
 
 fn default_pre_s() -> f64 {
@@ -73,6 +90,7 @@ pub enum TriggerSignal {
     AbsAccel,
     RunningAw,
     Speed,
+    DamageRate,
 }
 
 impl TriggerSignal {
@@ -82,6 +100,7 @@ impl TriggerSignal {
             TriggerSignal::AbsAccel => "abs_accel_mps2",
             TriggerSignal::RunningAw => "running_aw_mps2",
             TriggerSignal::Speed => "speed_kmh",
+            TriggerSignal::DamageRate => "damage_rate_per_s",
         }
     }
 }
@@ -109,25 +128,34 @@ impl TriggerConfig {
             "abs_accel_mps2" => TriggerSignal::AbsAccel,
             "running_aw_mps2" => TriggerSignal::RunningAw,
             "speed_kmh" => TriggerSignal::Speed,
-            "damage_rate_per_s" => {
-                return Err(err(
-                    "signal",
-                    "\"damage_rate_per_s\" is not supported yet (the evaluator's damage is \
-                     known only per closed segment); use abs_accel_mps2, running_aw_mps2 or \
-                     speed_kmh"
-                        .into(),
-                ))
-            }
+            "damage_rate_per_s" => TriggerSignal::DamageRate,
             other => {
                 return Err(err(
                     "signal",
-                    format!("{other:?}: must be abs_accel_mps2, running_aw_mps2 or speed_kmh"),
+                    format!(
+                        "{other:?}: must be abs_accel_mps2, running_aw_mps2, speed_kmh or \
+                         damage_rate_per_s"
+                    ),
                 ))
             }
         };
-        if self.variant.is_some() {
+        if signal == TriggerSignal::DamageRate {
+            if self.variant.is_none() {
+                return Err(err(
+                    "variant",
+                    "damage_rate_per_s needs variant = a spring stiffness of \
+                     analysis.stiffness_n_per_mm, N/mm"
+                        .into(),
+                ));
+            }
+        } else if self.variant.is_some() {
             return Err(err(
                 "variant",
+                "only for signal = \"damage_rate_per_s\"".into(),
+            ));
+        } else if self.damping_ns_per_m.is_some() {
+            return Err(err(
+                "damping_ns_per_m",
                 "only for signal = \"damage_rate_per_s\"".into(),
             ));
         }
@@ -165,6 +193,49 @@ impl TriggerConfig {
         Ok(signal)
     }
 
+    /// `damage_rate_per_s`: the quarter car of its variant of `analysis`'s grid (errors name
+    /// `trigger[at].variant` / `.damping_ns_per_m` when the grid has no such variant).
+    fn variant_car(
+        &self,
+        at: usize,
+        analysis: &AnalysisConfig,
+    ) -> Result<springride_core::quarter_car::QuarterCarParams, FieldError> {
+        let err = |f: &str, m: String| FieldError::new(format!("trigger[{at}].{f}"), m);
+        // The grid's own value: a variant is identified by its index, not a float compare.
+        let find = |grid: &[f64], v: f64| {
+            grid.iter()
+                .position(|&g| (g - v).abs() <= 1e-9 * g.abs().max(1.0))
+                .map(|i| grid[i])
+        };
+        let k = self.variant.unwrap_or(f64::NAN);
+        let k = find(&analysis.stiffness_n_per_mm, k).ok_or_else(|| {
+            err(
+                "variant",
+                format!(
+                    "{k} N/mm is not a variant of analysis.stiffness_n_per_mm {:?}",
+                    analysis.stiffness_n_per_mm
+                ),
+            )
+        })?;
+        let c = match self.damping_ns_per_m {
+            None => analysis
+                .damping_ns_per_m
+                .first()
+                .copied()
+                .unwrap_or(f64::NAN),
+            Some(c) => find(&analysis.damping_ns_per_m, c).ok_or_else(|| {
+                err(
+                    "damping_ns_per_m",
+                    format!(
+                        "{c} N·s/m is not a damper of analysis.damping_ns_per_m {:?}",
+                        analysis.damping_ns_per_m
+                    ),
+                )
+            })?,
+        };
+        Ok(analysis.quarter_car(k, c))
+    }
+
     fn condition(&self) -> Condition {
         match (self.above, self.below) {
             (Some(x), _) => Condition::Above(x),
@@ -174,10 +245,17 @@ impl TriggerConfig {
     }
 }
 
-/// Every trigger's config checked, names unique (see [`TriggerConfig::validate`]).
-pub fn validate_triggers(triggers: &[TriggerConfig], buffer_s: f64) -> Result<(), FieldError> {
+/// Every trigger's config checked, names unique, a `damage_rate_per_s` variant in
+/// `analysis`'s grid (see [`TriggerConfig::validate`]).
+pub fn validate_triggers(
+    triggers: &[TriggerConfig],
+    buffer_s: f64,
+    analysis: &AnalysisConfig,
+) -> Result<(), FieldError> {
     for (i, t) in triggers.iter().enumerate() {
-        t.validate(i, buffer_s)?;
+        if t.validate(i, buffer_s)? == TriggerSignal::DamageRate {
+            t.variant_car(i, analysis)?;
+        }
         if triggers[..i].iter().any(|u| u.name == t.name) {
             return Err(FieldError::new(
                 format!("trigger[{i}].name"),
@@ -217,6 +295,34 @@ pub enum TriggerFiring {
 struct Watched {
     signal: TriggerSignal,
     trigger: Trigger,
+    /// `damage_rate_per_s`: its variant's chain.
+    damage: Option<Box<DamageRate>>,
+}
+
+/// `damage_rate_per_s` of one variant (see the module doc): `(D(t) − D(t − window)) /
+/// window`, `D` the Miner damage of the cycles closed so far (before the first full window,
+/// `D(t − window)` is 0).
+struct DamageRate {
+    car: QuarterCar,
+    fatigue: SpringFatigue,
+    /// `D` at each of the window's last samples (a ring; `at` the oldest).
+    ring: Vec<f64>,
+    at: usize,
+    window_s: f64,
+}
+
+impl DamageRate {
+    #[inline]
+    fn push(&mut self, az_mps2: f64) -> f64 {
+        self.fatigue.push(self.car.push(az_mps2).spring_force_n);
+        let d = self.fatigue.damage();
+        let old = std::mem::replace(&mut self.ring[self.at], d);
+        self.at += 1;
+        if self.at == self.ring.len() {
+            self.at = 0;
+        }
+        (d - old) / self.window_s
+    }
 }
 
 /// The configured triggers and the signals they need, fed per event.
@@ -232,8 +338,13 @@ pub struct TriggerSet {
 }
 
 impl TriggerSet {
-    /// Triggers for validated `configs` at the accelerometer's `sample_rate_hz`.
-    pub fn new(configs: &[TriggerConfig], sample_rate_hz: f64) -> Result<Self, FieldError> {
+    /// Triggers for validated `configs` at the accelerometer's `sample_rate_hz`; `analysis`:
+    /// the variants and fatigue chain of `damage_rate_per_s`.
+    pub fn new(
+        configs: &[TriggerConfig],
+        analysis: &AnalysisConfig,
+        sample_rate_hz: f64,
+    ) -> Result<Self, FieldError> {
         let mut watched = Vec::with_capacity(configs.len());
         for (i, c) in configs.iter().enumerate() {
             let signal = c.validate(i, f64::INFINITY)?;
@@ -242,9 +353,28 @@ impl TriggerSet {
                 post_s: c.post_s,
                 holdoff_s: c.holdoff_s,
             };
+            let damage = if signal == TriggerSignal::DamageRate {
+                let p = c.variant_car(i, analysis)?;
+                let field = |m: String| FieldError::new(format!("trigger[{i}].variant"), m);
+                let car = QuarterCar::new(&p, sample_rate_hz)
+                    .map_err(|e| field(format!("the variant's quarter car: {e}")))?;
+                let fatigue = SpringFatigue::new(&analysis.fatigue())
+                    .map_err(|e| field(format!("the fatigue chain: {e}")))?;
+                let n = ((DAMAGE_RATE_WINDOW_S * sample_rate_hz).round() as usize).max(1);
+                Some(Box::new(DamageRate {
+                    car,
+                    fatigue,
+                    ring: vec![0.0; n],
+                    at: 0,
+                    window_s: DAMAGE_RATE_WINDOW_S,
+                }))
+            } else {
+                None
+            };
             watched.push(Watched {
                 signal,
                 trigger: Trigger::new(c.condition(), timing),
+                damage,
             });
         }
         let aw = if watched.iter().any(|w| w.signal == TriggerSignal::RunningAw) {
@@ -331,6 +461,9 @@ impl TriggerSet {
                 TriggerSignal::AbsAccel => s.az_mps2.abs(),
                 TriggerSignal::RunningAw => aw,
                 TriggerSignal::Speed => self.speed_kmh,
+                TriggerSignal::DamageRate => {
+                    w.damage.as_mut().map_or(f64::NAN, |d| d.push(s.az_mps2))
+                }
             };
             if let Some(e) = w.trigger.push(time_s, value) {
                 out.push(firing(index, e, t0, w.trigger.timing().pre_s));
@@ -420,8 +553,23 @@ mod tests {
                 "trigger[1].signal",
             ),
             (
-                second("signal = \"damage_rate_per_s\"\nvariant = 20.0\nabove = 1.0\n"),
-                "trigger[1].signal",
+                second("signal = \"damage_rate_per_s\"\nabove = 1.0\n"),
+                "trigger[1].variant",
+            ),
+            (
+                second("signal = \"damage_rate_per_s\"\nvariant = 21.0\nabove = 1.0\n"),
+                "trigger[1].variant",
+            ),
+            (
+                second(
+                    "signal = \"damage_rate_per_s\"\nvariant = 20.0\ndamping_ns_per_m = 999.0\n\
+                     above = 1.0\n",
+                ),
+                "trigger[1].damping_ns_per_m",
+            ),
+            (
+                second("signal = \"speed_kmh\"\ndamping_ns_per_m = 999.0\nabove = 1.0\n"),
+                "trigger[1].damping_ns_per_m",
             ),
             (
                 second("signal = \"speed_kmh\"\nvariant = 20.0\nabove = 1.0\n"),
@@ -474,8 +622,9 @@ mod tests {
             holdoff_s: 0.0,
             alarm: false,
             variant: None,
+            damping_ns_per_m: None,
         };
-        let mut set = TriggerSet::new(&[cfg], 1000.0).unwrap();
+        let mut set = TriggerSet::new(&[cfg], &AnalysisConfig::default(), 1000.0).unwrap();
         let mut out = Vec::new();
         let sample = |ms: i64| {
             SourceEvent::Sample(Sample {
@@ -505,6 +654,65 @@ mod tests {
         assert_eq!(out.len(), 1, "{out:?}");
         assert!(
             matches!(out[0], TriggerFiring::Start { index: 0, time_ns: 100_000_000, value, window_start_ns: 100_000_000 } if (value - 18.0).abs() < 1e-9),
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn damage_rate_fires_on_a_bump_and_is_zero_on_a_smooth_road() {
+        let text = format!(
+            "{OK}[[trigger]]\nname = \"hammered\"\nsignal = \"damage_rate_per_s\"\n\
+             variant = 20.0\nabove = 0.0\npre_s = 0.0\npost_s = 0.5\nholdoff_s = 0.0\n"
+        );
+        let cfg: Config = toml::from_str(&text).unwrap();
+        cfg.validate().unwrap();
+        let mut set = TriggerSet::new(&cfg.triggers, &cfg.analysis, 1000.0).unwrap();
+        let mut out = Vec::new();
+        let sample = |ms: i64, az: f64| {
+            SourceEvent::Sample(Sample {
+                seq: ms as u64,
+                daq_time_us: None,
+                host_time_ns: ms * 1_000_000,
+                mono_time_ns: 0,
+                az_mps2: az,
+                ax_mps2: None,
+                ay_mps2: None,
+            })
+        };
+        // 2 s at rest: no damage, no firing.
+        for ms in 0..2000 {
+            set.push_event(&sample(ms, 0.0), &mut out);
+        }
+        assert!(out.is_empty(), "{out:?}");
+        // A bump: 0.3 s of a 10 Hz, 25 m/s² oscillation (below the abs_accel trigger's 30).
+        for ms in 2000..2300 {
+            let t = (ms - 2000) as f64 * 1e-3;
+            let az = 25.0 * (2.0 * std::f64::consts::PI * 10.0 * t).sin();
+            set.push_event(&sample(ms, az), &mut out);
+        }
+        for ms in 2300..6000 {
+            set.push_event(&sample(ms, 0.0), &mut out);
+        }
+        let starts: Vec<_> = out
+            .iter()
+            .filter_map(|f| match f {
+                TriggerFiring::Start {
+                    index: 1,
+                    time_ns,
+                    value,
+                    ..
+                } => Some((*time_ns, *value)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(starts.len(), 1, "{out:?}");
+        let (t, v) = starts[0];
+        assert!((2_000_000_000..2_400_000_000).contains(&t), "{t}");
+        assert!(v > 0.0 && v.is_finite(), "{v}");
+        // Over once the window has passed the bump's cycles.
+        assert!(
+            out.iter()
+                .any(|f| matches!(f, TriggerFiring::End { index: 1, end_ns, .. } if *end_ns < 4_000_000_000)),
             "{out:?}"
         );
     }

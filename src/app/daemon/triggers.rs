@@ -1,15 +1,16 @@
 //! The daemon's triggers: each firing of a `[[trigger]]` ([`TriggerSet`]) becomes a snapshot
 //! file (requested from the recorder at the start, its end given at the end: written on the
-//! recorder's thread), an annotation on `/events` at its end, and with `alarm = true` a
-//! warning in the log, a live `/diagnostics` message and an entry in the active alarms until
-//! it ends. [`Triggers::snapshot`] is a requested snapshot (`ctl snapshot`).
+//! recorder's thread), an annotation on `/events` at its end (recorded and live), and with
+//! `alarm = true` a warning in the log, a live alarm ([`LiveServer::alarm`]: `/log` WARNING,
+//! `/diagnostics`, `/events`, a WebSocket status until it clears) and an entry in the active
+//! alarms (`ctl status`) until it ends. [`Triggers::snapshot`] is a requested snapshot (`ctl snapshot`).
 
 use std::path::{Path, PathBuf};
 
 use super::RecordPort;
 use crate::config::Config;
 use crate::evaluate::trigger::{TriggerFiring, TriggerSet};
-use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use crate::event::SourceEvent;
 use crate::live::LiveServer;
 use crate::recording::{snapshot_file_name, Annotation, SnapshotRequest};
 
@@ -52,10 +53,11 @@ impl Triggers {
     /// The triggers of `cfg` at the accelerometer's rate (none if they cannot be built: logged;
     /// `Daemon::build` checks them first, so that does not happen).
     pub fn new(cfg: &Config, sample_rate_hz: f64) -> Self {
-        let set = TriggerSet::new(&cfg.triggers, sample_rate_hz).unwrap_or_else(|e| {
-            tracing::error!("{e}: no triggers");
-            TriggerSet::new(&[], sample_rate_hz).expect("no triggers build")
-        });
+        let set =
+            TriggerSet::new(&cfg.triggers, &cfg.analysis, sample_rate_hz).unwrap_or_else(|e| {
+                tracing::error!("{e}: no triggers");
+                TriggerSet::new(&[], &cfg.analysis, sample_rate_hz).expect("no triggers build")
+            });
         Triggers {
             set,
             scratch: Vec::new(),
@@ -123,12 +125,11 @@ impl Triggers {
                     if cfg.alarm {
                         tracing::warn!(trigger = %cfg.name, signal, value, "ALARM: trigger {} fired ({signal} = {value})", cfg.name);
                         if let Some(l) = live.as_deref_mut() {
-                            l.diagnostic(
-                                &alarm_diagnostic(format!(
-                                    "ALARM {}: {signal} = {value}",
-                                    cfg.name
-                                )),
+                            l.alarm(
+                                &cfg.name,
+                                format!("ALARM {}: {signal} = {value}", cfg.name),
                                 now_ns,
+                                true,
                             );
                         }
                         self.alarms.push(ActiveAlarm {
@@ -160,7 +161,7 @@ impl Triggers {
                     let signal = self.set.signal(index).name();
                     rec.snapshot_end(a.snapshot_id, window_end_ns.max(0) as u64);
                     let file = file_name_of(&a.path);
-                    rec.annotate(Annotation {
+                    let annotation = Annotation {
                         start_ns: start_ns.max(0) as u64,
                         end_ns: end_ns.max(0) as u64,
                         kind: "trigger".into(),
@@ -172,17 +173,20 @@ impl Triggers {
                             ("window_start_ns".into(), window_start_ns.to_string()),
                             ("window_end_ns".into(), window_end_ns.to_string()),
                         ],
-                    });
+                    };
+                    if let Some(l) = live.as_deref_mut() {
+                        l.annotation(&annotation, now_ns);
+                    }
+                    rec.annotate(annotation);
                     tracing::info!(trigger = %cfg.name, signal, peak, duration_s = (end_ns - start_ns) as f64 * 1e-9, "trigger firing ended");
                     if let Some(i) = self.alarms.iter().position(|al| al.trigger == cfg.name) {
                         self.alarms.remove(i);
                         if let Some(l) = live.as_deref_mut() {
-                            l.diagnostic(
-                                &alarm_diagnostic(format!(
-                                    "alarm {} cleared (peak {signal} = {peak})",
-                                    cfg.name
-                                )),
+                            l.alarm(
+                                &cfg.name,
+                                format!("alarm {} cleared (peak {signal} = {peak})", cfg.name),
                                 now_ns,
+                                false,
                             );
                         }
                     }
@@ -252,13 +256,4 @@ fn file_name_of(p: &Path) -> String {
     p.file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default()
-}
-
-/// An alarm for the live view's `/diagnostics` (not recorded: the firing's event is).
-fn alarm_diagnostic(detail: String) -> Diagnostic {
-    Diagnostic {
-        mono_time_ns: 0,
-        kind: DiagnosticKind::Other,
-        detail,
-    }
 }
