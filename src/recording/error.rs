@@ -28,6 +28,16 @@ pub enum RecordError {
         file_len: u64,
         reason: String,
     },
+    #[error(
+        "{}: not written: free disk space {free_bytes} B is below recorder.min_free_bytes = \
+         {min_free_bytes} B",
+        path.display()
+    )]
+    DiskFloor {
+        path: PathBuf,
+        free_bytes: u64,
+        min_free_bytes: u64,
+    },
     #[error("recorder config: {0}")]
     Config(#[from] FieldError),
     #[error("recorder thread: {0}")]

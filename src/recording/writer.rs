@@ -858,7 +858,28 @@ impl Recorder {
         };
         self.stats.last_free_bytes = Some(free);
         if self.snapshot_mode() {
-            // No continuous file to pause or resume.
+            // No continuous file to pause or resume: the floor holds the snapshot files back.
+            if !self.stats.disk_floor_active && free < self.cfg.min_free_bytes {
+                tracing::error!(
+                    free_bytes = free,
+                    min_free_bytes = self.cfg.min_free_bytes,
+                    "free disk space below floor: no snapshot files written"
+                );
+                self.stats.disk_floor_active = true;
+                self.cut_snapshots(free);
+            } else if self.stats.disk_floor_active
+                && free
+                    >= self
+                        .cfg
+                        .min_free_bytes
+                        .saturating_add(self.cfg.resume_margin_bytes)
+            {
+                self.stats.disk_floor_active = false;
+                tracing::warn!(
+                    free_bytes = free,
+                    "free disk space back: snapshot files again"
+                );
+            }
             return;
         }
         if !self.stats.disk_floor_active && free < self.cfg.min_free_bytes {
@@ -881,6 +902,7 @@ impl Recorder {
             self.flush_now(true);
             self.stats.disk_floor_active = true;
             self.paused_samples = 0;
+            self.cut_snapshots(free);
         } else if self.stats.disk_floor_active
             && free
                 >= self
@@ -963,9 +985,23 @@ impl Recorder {
         self.clock.mono_ns().saturating_add(backoff_ns)
     }
 
+    /// The disk floor is reached: every open snapshot file is finalised now (cut short,
+    /// logged), so no snapshot writes below the floor.
+    fn cut_snapshots(&mut self, free: u64) {
+        for snap in std::mem::take(&mut self.snapshots) {
+            tracing::warn!(
+                path = %snap.path.display(),
+                free_bytes = free,
+                "snapshot cut short: free disk space below recorder.min_free_bytes"
+            );
+            self.finish_snapshot(snap);
+        }
+    }
+
     fn writable(&self) -> bool {
         if self.snapshot_mode() {
-            return !self.stats.disk_floor_active;
+            // Only the ring (memory): the snapshot files keep to the floor on their own.
+            return true;
         }
         self.file.is_some() && !self.stats.disk_floor_active && self.retry_at.is_none()
     }
@@ -1134,7 +1170,18 @@ impl Recorder {
     /// are written at once, the live ones follow until `end_ns`. Returns the file's path
     /// (the request's, or with `-2`, `-3`, … when it exists). A snapshot whose end has already
     /// been written is finalised now.
+    ///
+    /// Refused ([`RecordError::DiskFloor`]) while the free disk space is below
+    /// `min_free_bytes` (read again now): a snapshot never writes below the recorder's floor.
     pub fn open_snapshot(&mut self, req: SnapshotRequest) -> Result<PathBuf, RecordError> {
+        self.check_disk();
+        if self.stats.disk_floor_active {
+            return Err(RecordError::DiskFloor {
+                path: req.path,
+                free_bytes: self.stats.last_free_bytes.unwrap_or(0),
+                min_free_bytes: self.cfg.min_free_bytes,
+            });
+        }
         let dir = match req.path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),

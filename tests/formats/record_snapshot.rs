@@ -347,3 +347,128 @@ fn snapshot_mode_keeps_a_bounded_ring_and_writes_the_requested_last_seconds() {
         .iter()
         .all(|x| x.az_mps2.to_bits() == az_at(x.seq, &[]).to_bits()));
 }
+
+/// [`core`] with the free disk space read from `free` (bytes).
+fn core_with_free(
+    cfg: &Config,
+    clock: &ManualClock,
+    free: &Arc<std::sync::atomic::AtomicU64>,
+) -> DaemonCore<Recorder> {
+    let (eval, _) = startup(cfg, false).unwrap();
+    let f = free.clone();
+    let recorder = Recorder::create_with(
+        &cfg.recorder,
+        &BTreeMap::new(),
+        Arc::new(move |_: &Path| Ok(f.load(std::sync::atomic::Ordering::SeqCst))),
+        clock.shared(),
+    )
+    .unwrap();
+    DaemonCore::new(cfg, eval, clock.shared(), recorder, None, false)
+}
+
+/// Snapshot files keep to the recorder's disk floor, in both modes: a trigger's firing and
+/// `ctl snapshot` below `min_free_bytes` write no file (the request is an error), and a
+/// snapshot being written when the floor is reached is finalised at once (cut short).
+#[test]
+fn snapshots_keep_to_the_disk_floor() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    for mode in [RecorderMode::Continuous, RecorderMode::Snapshot] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = config(dir.path(), "");
+        cfg.recorder.mode = mode;
+        cfg.recorder.min_free_bytes = 1_000_000;
+        cfg.recorder.resume_margin_bytes = 0;
+        cfg.recorder.flush_interval_s = 0.1;
+        cfg.validate().unwrap();
+        let (plenty, low) = (10_000_000, 10);
+        let free = Arc::new(AtomicU64::new(plenty));
+        let clock = ManualClock::new(1_000_000_000, T0_NS);
+        let mut core = core_with_free(&cfg, &clock, &free);
+        let bumps = [(5_000, 5_100), (20_000, 20_100)];
+        let (mut refused, mut requested) = (None, None);
+        for ms in 0..35_000u64 {
+            match ms {
+                12_000 | 28_000 => free.store(low, Ordering::SeqCst),
+                24_000 => free.store(plenty, Ordering::SeqCst),
+                21_000 => refused = Some(core.snapshot(5.0, 0.0)),
+                26_000 => requested = Some(core.snapshot(5.0, 5.0).unwrap()),
+                _ => {}
+            }
+            core.handle(sample(ms, &clock, &bumps));
+            clock.advance_ns(1_000_000);
+        }
+        let e = refused.unwrap().unwrap_err();
+        assert!(e.contains("recorder.min_free_bytes"), "{mode:?}: {e}");
+        // Both triggers fired twice; the second bump's snapshots were refused.
+        assert_eq!(core.trigger_firings(), 4, "{mode:?}");
+        let (_, _, recorder) = core.stop();
+        let (_, stats, _) = recorder.finish_with_stats();
+        let names: Vec<String> = stats
+            .snapshot_files
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "trig_20260101T000004Z_hard.mcap",
+                "trig_20260101T000003Z_bump.mcap",
+                "trig_20260101T000021Z_snapshot.mcap",
+            ],
+            "{mode:?}"
+        );
+        let on_disk = std::fs::read_dir(cfg.recorder.snapshot_dir())
+            .unwrap()
+            .count();
+        assert_eq!(on_disk, 3, "{mode:?}: no file for a refused snapshot");
+        // The requested [21 s, 31 s] was cut when the floor came at 28 s (checked every 0.1 s).
+        let requested = requested.unwrap();
+        assert_eq!(stats.snapshot_files[2], requested);
+        let s = samples(&[requested]);
+        assert_eq!(s[0].seq, 21_000, "{mode:?}");
+        let last = s.last().unwrap().seq;
+        assert!(
+            (28_000..28_200).contains(&last),
+            "{mode:?}: last sample {last}"
+        );
+    }
+}
+
+/// `damage_rate_per_s` through the daemon's step: a bump on a smooth road fires it once and
+/// writes its snapshot.
+#[test]
+fn damage_rate_fires_on_a_bump() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(
+        dir.path(),
+        "[[trigger]]\nname = \"hammered\"\nsignal = \"damage_rate_per_s\"\nvariant = 20.0\n\
+         above = 0.0\npre_s = 1.0\npost_s = 1.0\nholdoff_s = 30.0\nalarm = true\n",
+    );
+    cfg.triggers.retain(|t| t.name == "hammered");
+    let clock = ManualClock::new(1_000_000_000, T0_NS);
+    let mut core = core(&cfg, &clock);
+    let mut alarms = Vec::new();
+    for ms in 0..12_000u64 {
+        let mut t = sample(ms, &clock, &[(5_000, 5_100)]);
+        if let SourceEvent::Sample(s) = &mut t.event {
+            if !(5_000..5_100).contains(&ms) {
+                s.az_mps2 = 0.0;
+            }
+        }
+        core.handle(t);
+        if ms == 5_500 {
+            alarms = core.active_alarms();
+        }
+        clock.advance_ns(1_000_000);
+    }
+    assert_eq!(core.trigger_firings(), 1);
+    assert_eq!(alarms.len(), 1, "{alarms:?}");
+    assert_eq!(alarms[0].signal, "damage_rate_per_s");
+    assert!(alarms[0].value > 0.0);
+    let (_, _, recorder) = core.stop();
+    let (_, stats, _) = recorder.finish_with_stats();
+    assert_eq!(stats.snapshot_files.len(), 1);
+    assert!(stats.snapshot_files[0]
+        .to_string_lossy()
+        .ends_with("_hammered.mcap"));
+}

@@ -44,6 +44,8 @@ pub struct Triggers {
     snapshot_dir: PathBuf,
     /// The ring's span (the most a requested snapshot can reach back), s.
     buffer_s: f64,
+    /// `recorder.min_free_bytes`: no requested snapshot below it.
+    min_free_bytes: u64,
     next_id: u64,
     /// Firings so far.
     pub fired: u64,
@@ -66,6 +68,7 @@ impl Triggers {
             vehicle: cfg.recorder.vehicle.clone(),
             snapshot_dir: cfg.recorder.snapshot_dir(),
             buffer_s: cfg.recorder.snapshot_buffer_s,
+            min_free_bytes: cfg.recorder.min_free_bytes,
             next_id: 0,
             fired: 0,
         }
@@ -217,6 +220,16 @@ impl Triggers {
                  (recorder.snapshot_buffer_s = {} s)",
                 self.buffer_s
             ));
+        }
+        // The recorder refuses it below its floor too (a firing's is refused there, logged).
+        if let Some(free) = rec.status().free_disk_bytes {
+            if free < self.min_free_bytes {
+                return Err(format!(
+                    "no snapshot written: free disk space {free} B is below \
+                     recorder.min_free_bytes = {} B",
+                    self.min_free_bytes
+                ));
+            }
         }
         let start = now_ns.saturating_sub((before_s * 1e9).round() as u64);
         let end = now_ns.saturating_add((after_s * 1e9).round() as u64);
