@@ -523,3 +523,71 @@ fn ctl_refuses_other_users_bad_requests_and_slow_clients_without_stalling_the_re
     assert!(log.contains("refused"), "{log}");
     assert!(log.contains("wrong token"), "{log}");
 }
+
+/// `[live] allow_control = true` on a live bind that is not loopback, without `[live]
+/// token_file`: `run` and `validate` refuse, naming `live.allow_control`, `live.bind` and
+/// `live.token_file` (also when `--live` moves a loopback bind off loopback); on loopback,
+/// or with a token file, the config is valid.
+#[test]
+fn live_control_off_loopback_needs_a_token_or_run_refuses_to_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("live.toml");
+    let write = |live: &str| {
+        std::fs::write(
+            &cfg,
+            format!(
+                "[source]\nkind = \"replay\"\n[source.replay]\nfiles = [{:?}]\n[live]\n{live}",
+                repo("fixtures/residential.mcap").display().to_string()
+            ),
+        )
+        .unwrap()
+    };
+    let run = |extra: &[&str]| {
+        springride()
+            .args(["run", "--duration", "1", "--config"])
+            .arg(&cfg)
+            .arg("--output-dir")
+            .arg(dir.path())
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let validate = || {
+        springride()
+            .args(["validate", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap()
+    };
+    let refused = |out: std::process::Output| {
+        assert!(!out.status.success());
+        let err = text(&out.stderr);
+        for key in ["live.allow_control", "live.bind", "live.token_file"] {
+            assert!(err.contains(key), "{key}: {err}");
+        }
+    };
+    write("bind = \"0.0.0.0:0\"\nallow_control = true\n");
+    refused(run(&[]));
+    refused(validate());
+    write("bind = \"127.0.0.1:0\"\nallow_control = true\n");
+    assert!(validate().status.success(), "{}", text(&validate().stderr));
+    refused(run(&["--live", "0.0.0.0:0"]));
+    let token = dir.path().join("live.token");
+    std::fs::write(&token, "a-live-view-token-0123456789\n").unwrap();
+    std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o600)).unwrap();
+    write(&format!(
+        "bind = \"0.0.0.0:0\"\nallow_control = true\ntoken_file = {:?}\n",
+        token.display().to_string()
+    ));
+    let v = validate();
+    assert!(v.status.success(), "{}", text(&v.stderr));
+    // A token file others can read is refused at start.
+    std::fs::set_permissions(&token, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = run(&[]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("live.token_file"),
+        "{}",
+        text(&out.stderr)
+    );
+}
