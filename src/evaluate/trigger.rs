@@ -17,16 +17,21 @@
 //! - `damage_rate_per_s` (with `variant`, the spring stiffness in N/mm, and optionally
 //!   `damping_ns_per_m`, default the first damper): the running damage rate of that variant of
 //!   the grid (`analysis.stiffness_n_per_mm` × `analysis.damping_ns_per_m`): the Miner damage
-//!   of the cycles its fatigue chain closed within the last [`DAMAGE_RATE_WINDOW_S`] of data,
-//!   divided by that window, 1/s. The chain is the evaluator's (the core's quarter car of the
-//!   variant → spring force → rainflow with `analysis.hysteresis_n` → strain-life → Miner;
-//!   the residue not counted), run on the measured `az` for this trigger alone (one scalar
-//!   quarter car and counter per sample, only when such a trigger exists).
+//!   of the half cycles counted within the last [`DAMAGE_RATE_WINDOW_S`] of data, divided by
+//!   that window, 1/s. A half cycle is the force range between two successive reversals of
+//!   the variant's spring force (reversals gated by `analysis.hysteresis_n`, as the rainflow
+//!   counter's), its damage `0.5 / N_f` of the evaluator's strain-life curve (the core's
+//!   quarter car of the variant → spring force → stress map → strain-life, SWT/Neuber by
+//!   default). Half cycles, not rainflow's closed cycles: a running rate must see a decaying
+//!   ring-down at once, which rainflow keeps in its residue. Run on the measured `az` for
+//!   this trigger alone (one scalar quarter car and a compare per sample, a strain-life
+//!   evaluation per reversal; only when such a trigger exists).
 
 use serde::{Deserialize, Serialize};
-use springride_core::fatigue::SpringFatigue;
 use springride_core::iso2631::{RideEvaluator, Weighting};
 use springride_core::quarter_car::QuarterCar;
+use springride_core::rainflow::Cycle;
+use springride_core::strain_life::StrainLife;
 use springride_core::trigger::{Condition, Trigger, TriggerEdge, TriggerTiming};
 
 use super::analysis::AnalysisConfig;
@@ -300,11 +305,21 @@ struct Watched {
 }
 
 /// `damage_rate_per_s` of one variant (see the module doc): `(D(t) − D(t − window)) /
-/// window`, `D` the Miner damage of the cycles closed so far (before the first full window,
-/// `D(t − window)` is 0).
+/// window`, `D` the Miner damage of the half cycles counted so far (before the first full
+/// window, `D(t − window)` is 0).
 struct DamageRate {
     car: QuarterCar,
-    fatigue: SpringFatigue,
+    life: StrainLife,
+    stress_per_newton_mpa: f64,
+    hysteresis_n: f64,
+    /// The last reversal, the running extreme since it and the direction (+1 rising, −1
+    /// falling, 0 before the first range beyond the hysteresis: `lo`/`hi` so far).
+    turn: f64,
+    extreme: f64,
+    dir: i8,
+    lo: f64,
+    hi: f64,
+    damage: f64,
     /// `D` at each of the window's last samples (a ring; `at` the oldest).
     ring: Vec<f64>,
     at: usize,
@@ -312,10 +327,60 @@ struct DamageRate {
 }
 
 impl DamageRate {
+    /// A half cycle from reversal `from` to `to` (N) into `damage`.
+    fn half_cycle(&mut self, from: f64, to: f64) {
+        let k = self.stress_per_newton_mpa;
+        let (a, b) = (k * from, k * to);
+        self.damage += self.life.damage(&Cycle {
+            range: (a - b).abs(),
+            mean: 0.5 * (a + b),
+            count: 0.5,
+            from: a,
+            to: b,
+        });
+    }
+
+    /// The spring force `f`: a half cycle when it confirms a reversal.
+    #[inline]
+    fn force(&mut self, f: f64) {
+        if !f.is_finite() {
+            return;
+        }
+        let h = self.hysteresis_n;
+        match self.dir {
+            1 if f > self.extreme => self.extreme = f,
+            1 if self.extreme - f > h => {
+                let (from, to) = (self.turn, self.extreme);
+                (self.turn, self.extreme, self.dir) = (to, f, -1);
+                self.half_cycle(from, to);
+            }
+            -1 if f < self.extreme => self.extreme = f,
+            -1 if f - self.extreme > h => {
+                let (from, to) = (self.turn, self.extreme);
+                (self.turn, self.extreme, self.dir) = (to, f, 1);
+                self.half_cycle(from, to);
+            }
+            0 => {
+                self.lo = self.lo.min(f);
+                self.hi = self.hi.max(f);
+                if self.hi - self.lo > h {
+                    // The first range: from the other extreme towards this one.
+                    if f >= self.hi {
+                        (self.turn, self.extreme, self.dir) = (self.lo, f, 1);
+                    } else {
+                        (self.turn, self.extreme, self.dir) = (self.hi, f, -1);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
     #[inline]
     fn push(&mut self, az_mps2: f64) -> f64 {
-        self.fatigue.push(self.car.push(az_mps2).spring_force_n);
-        let d = self.fatigue.damage();
+        let f = self.car.push(az_mps2).spring_force_n;
+        self.force(f);
+        let d = self.damage;
         let old = std::mem::replace(&mut self.ring[self.at], d);
         self.at += 1;
         if self.at == self.ring.len() {
@@ -358,12 +423,21 @@ impl TriggerSet {
                 let field = |m: String| FieldError::new(format!("trigger[{i}].variant"), m);
                 let car = QuarterCar::new(&p, sample_rate_hz)
                     .map_err(|e| field(format!("the variant's quarter car: {e}")))?;
-                let fatigue = SpringFatigue::new(&analysis.fatigue())
-                    .map_err(|e| field(format!("the fatigue chain: {e}")))?;
+                let fp = analysis.fatigue();
+                let life = StrainLife::new(&fp.material, fp.life_model, fp.local_model)
+                    .map_err(|e| field(format!("the strain-life curve: {e}")))?;
                 let n = ((DAMAGE_RATE_WINDOW_S * sample_rate_hz).round() as usize).max(1);
                 Some(Box::new(DamageRate {
                     car,
-                    fatigue,
+                    life,
+                    stress_per_newton_mpa: fp.stress_map.stress_per_newton_mpa(),
+                    hysteresis_n: fp.hysteresis_n,
+                    turn: 0.0,
+                    extreme: 0.0,
+                    dir: 0,
+                    lo: f64::INFINITY,
+                    hi: f64::NEG_INFINITY,
+                    damage: 0.0,
                     ring: vec![0.0; n],
                     at: 0,
                     window_s: DAMAGE_RATE_WINDOW_S,

@@ -413,7 +413,7 @@ fn snapshots_keep_to_the_disk_floor() {
             [
                 "trig_20260101T000004Z_hard.mcap",
                 "trig_20260101T000003Z_bump.mcap",
-                "trig_20260101T000021Z_snapshot.mcap",
+                "trig_20260101T000020Z_snapshot.mcap",
             ],
             "{mode:?}"
         );
@@ -421,14 +421,21 @@ fn snapshots_keep_to_the_disk_floor() {
             .unwrap()
             .count();
         assert_eq!(on_disk, 3, "{mode:?}: no file for a refused snapshot");
-        // The requested [21 s, 31 s] was cut when the floor came at 28 s (checked every 0.1 s).
+        // The requested [20.999 s, 30.999 s] (now: the latest sample, 25.999 s) was cut when the
+        // floor came at 28 s (checked every 0.1 s).
         let requested = requested.unwrap();
         assert_eq!(stats.snapshot_files[2], requested);
         let s = samples(&[requested]);
-        assert_eq!(s[0].seq, 21_000, "{mode:?}");
+        // Continuous: the ring holds what was recorded, and the recording itself paused at the
+        // floor (12–24 s); snapshot mode's ring kept on (memory only).
+        let first = match mode {
+            RecorderMode::Continuous => 24_000,
+            RecorderMode::Snapshot => 20_999,
+        };
+        assert_eq!(s[0].seq, first, "{mode:?}");
         let last = s.last().unwrap().seq;
         assert!(
-            (28_000..28_200).contains(&last),
+            (27_900..28_200).contains(&last),
             "{mode:?}: last sample {last}"
         );
     }
