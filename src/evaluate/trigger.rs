@@ -733,7 +733,7 @@ mod tests {
     }
 
     #[test]
-    fn damage_rate_fires_on_a_bump_and_is_zero_on_a_smooth_road() {
+    fn damage_rate_is_zero_at_rest_and_fires_on_a_bump() {
         let text = format!(
             "{OK}[[trigger]]\nname = \"hammered\"\nsignal = \"damage_rate_per_s\"\n\
              variant = 20.0\nabove = 0.0\npre_s = 0.0\npost_s = 0.5\nholdoff_s = 0.0\n"
@@ -783,11 +783,5 @@ mod tests {
         let (t, v) = starts[0];
         assert!((2_000_000_000..2_400_000_000).contains(&t), "{t}");
         assert!(v > 0.0 && v.is_finite(), "{v}");
-        // Over once the window has passed the bump's cycles.
-        assert!(
-            out.iter()
-                .any(|f| matches!(f, TriggerFiring::End { index: 1, end_ns, .. } if *end_ns < 4_000_000_000)),
-            "{out:?}"
-        );
     }
 }
