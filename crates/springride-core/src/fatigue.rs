@@ -21,6 +21,7 @@
 //! 60–120 s road blocks with dynamic ±1–3 kN fall in the paper's Table 2 range (10²–10⁹).
 
 use crate::rainflow::{Cycle, Rainflow, RainflowError, ResidueMode};
+use crate::spectra::{CycleSpectra, SpectraParams};
 use crate::strain_life::{LifeModel, LocalModel, Material, StrainLife, StrainLifeError};
 use thiserror::Error;
 
@@ -226,6 +227,9 @@ pub struct FatigueSummary {
     pub blocks_to_failure: f64,
     /// Stress-range histogram.
     pub range_histogram: RangeHistogram,
+    /// The force's cycle spectra, when on ([`SpringFatigue::with_spectra`]).
+    #[serde(skip)]
+    pub spectra: Option<Box<CycleSpectra>>,
 }
 
 /// Damage accumulator (separate from the counter so the counter's callback can borrow it).
@@ -236,6 +240,7 @@ struct Accumulator {
     damage: f64,
     cycles: f64,
     histogram: RangeHistogram,
+    spectra: Option<Box<CycleSpectra>>,
 }
 
 impl Accumulator {
@@ -249,9 +254,13 @@ impl Accumulator {
             from: k * c.from,
             to: k * c.to,
         };
-        self.damage += self.strain_life.damage(&s);
+        let d = self.strain_life.damage(&s);
+        self.damage += d;
         self.cycles += c.count;
         self.histogram.add(s.range, c.count);
+        if let Some(sp) = self.spectra.as_mut() {
+            sp.add(&c, d);
+        }
     }
 }
 
@@ -278,8 +287,16 @@ impl SpringFatigue {
                 damage: 0.0,
                 cycles: 0.0,
                 histogram: RangeHistogram::new(),
+                spectra: None,
             },
         })
+    }
+
+    /// Also bins every counted cycle of the force into the from–to and range–mean matrices
+    /// and sums `n·ΔF^m` for the damage-equivalent load ([`crate::spectra`]).
+    pub fn with_spectra(mut self, p: &SpectraParams) -> Self {
+        self.acc.spectra = Some(Box::new(CycleSpectra::new(p)));
+        self
     }
 
     /// Feeds one spring-force sample (N). Non-finite samples are skipped and counted.
@@ -329,6 +346,7 @@ impl SpringFatigue {
                 f64::INFINITY
             },
             range_histogram: acc.histogram,
+            spectra: acc.spectra,
         }
     }
 

@@ -29,6 +29,7 @@ pub mod network;
 pub mod quarter_car;
 pub mod rainflow;
 pub mod road;
+pub mod spectra;
 pub mod route;
 pub mod stats;
 pub mod strain_life;

@@ -50,6 +50,7 @@ use crate::iso2631::{
 use crate::lanes::{and, and_not, any, lane, or, Lanes, Mask};
 use crate::quarter_car::{CarLanes, CarState, QuarterCar, QuarterCarError, QuarterCarParams};
 use crate::rainflow::ResidueMode;
+use crate::spectra::{LevelCrossings, LevelSpectra, SpectraParams, SpectrumBins, TimeAtLevel};
 
 /// Variants per SIMD group.
 pub const LANES: usize = 4;
@@ -189,6 +190,9 @@ pub struct SegmentVariant {
     pub spring_force_min_n: f64,
     pub spring_force_max_n: f64,
     pub travel: Travel,
+    /// Level crossings and time-at-level of the spring force, when the spectra are on
+    /// ([`Sweep::with_spectra`]; the cycle matrices are in `fatigue.spectra`).
+    pub levels: Option<LevelSpectra>,
 }
 
 /// Suspension travel of one variant over a segment.
@@ -278,6 +282,18 @@ struct SegmentGroup {
     /// Lanes in bump-stop contact at the last sample, and the entries counted so far.
     in_contact: Mask<LANES>,
     contacts: V,
+    /// The spring force's pending excursion with no hysteresis (every turning point), for the
+    /// level crossings.
+    level_turns: Turns,
+}
+
+/// The per-sample spectra of the segment chain ([`Sweep::with_spectra`]).
+#[derive(Clone, Debug)]
+struct SegSpectra {
+    bins: SpectrumBins,
+    fresh: Vec<LevelCrossings>,
+    levels: Vec<LevelCrossings>,
+    time: Vec<TimeAtLevel>,
 }
 
 /// Drive chain of one lane group.
@@ -325,6 +341,8 @@ pub struct Sweep {
     drive_on: bool,
     /// Run the AVX2 + FMA build.
     fused: bool,
+    /// Level crossings and time-at-level per variant (segment chain), when on.
+    spectra: Option<SegSpectra>,
 }
 
 impl Sweep {
@@ -377,6 +395,7 @@ impl Sweep {
                 defl_sq_b: V::default(),
                 in_contact: [0; LANES],
                 contacts: V::default(),
+                level_turns: Turns::new(real_lanes(cars.len(), g)),
             })
             .collect();
         let drive = (0..groups)
@@ -414,6 +433,7 @@ impl Sweep {
             band_on: true,
             drive_on: true,
             fused: avx2_fma_available(),
+            spectra: None,
         }
         .with_travel_limit_mm(DEFAULT_TRAVEL_LIMIT_MM))
     }
@@ -437,6 +457,36 @@ impl Sweep {
     /// The travel limit, m.
     pub fn travel_limit_m(&self) -> f64 {
         self.travel_limit_m
+    }
+
+    /// Turns the load spectra on ([`crate::spectra`]): every counted cycle of both chains into
+    /// the from–to and range–mean matrices and the damage-equivalent load's sum, and per sample
+    /// of the segment chain the level crossings (reference `reference_n`, default each
+    /// variant's static spring force, the preload `m·g` or 0 without it) and the time-at-level.
+    /// Set it before the first sample.
+    pub fn with_spectra(mut self, p: &SpectraParams, reference_n: Option<f64>) -> Self {
+        self.fatigue_template = self.fatigue_template.clone().with_spectra(p);
+        for f in self.seg_fatigue.iter_mut().chain(&mut self.drive_fatigue) {
+            f.clone_from(&self.fatigue_template);
+        }
+        let fresh: Vec<LevelCrossings> = (0..self.len())
+            .map(|i| {
+                let c = &self.params[i];
+                let r = reference_n.unwrap_or(if c.include_preload {
+                    c.sprung_mass_kg * crate::quarter_car::STANDARD_GRAVITY_MPS2
+                } else {
+                    0.0
+                });
+                LevelCrossings::new(p.bins, r, p.reset_band_n)
+            })
+            .collect();
+        self.spectra = Some(SegSpectra {
+            bins: p.bins,
+            levels: fresh.clone(),
+            fresh,
+            time: vec![TimeAtLevel::default(); self.len()],
+        });
+        self
     }
 
     /// Leaves out the band method (its `aw_band_mps2` stays 0) and/or the drive chain (its
@@ -491,6 +541,10 @@ impl Sweep {
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
         self.pending = 0;
+        if let Some(sp) = self.spectra.as_mut() {
+            sp.levels.clone_from(&sp.fresh);
+            sp.time.iter_mut().for_each(|t| *t = TimeAtLevel::default());
+        }
     }
 
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
@@ -595,6 +649,7 @@ impl Sweep {
                 started,
                 before,
                 &mut self.seg_fatigue,
+                self.spectra.as_mut(),
                 g,
             );
         }
@@ -696,6 +751,17 @@ impl Sweep {
                         },
                         bump_stop_contacts: g.contacts.0[j] as u64,
                     },
+                    levels: self.spectra.as_ref().map(|sp| {
+                        let mut lc = sp.levels[i].clone();
+                        if g.level_turns.dir.0[j] != 0.0 {
+                            lc.extend_pending(g.level_turns.ext.0[j]);
+                        }
+                        LevelSpectra {
+                            level_crossings: lc.counts(),
+                            reference_n: lc.reference_n(),
+                            time_at_level: sp.time[i].clone(),
+                        }
+                    }),
                 }
             })
             .collect()
@@ -829,6 +895,7 @@ fn seg_group(
     started: bool,
     before: u64,
     counters: &mut [SpringFatigue],
+    mut spectra: Option<&mut SegSpectra>,
     g: usize,
 ) {
     // The state in locals for the loop (not re-read and written per sample).
@@ -838,6 +905,8 @@ fn seg_group(
     let (mut defl_min, mut defl_max) = (s.defl_min, s.defl_max);
     let (mut sq, mut sq_c, mut sq_b) = (s.defl_sq, s.defl_sq_c, s.defl_sq_b);
     let (mut in_contact, mut contacts) = (s.in_contact, s.contacts);
+    let mut level_turns = s.level_turns;
+    let real = spectra.as_ref().map_or(0, |sp| real_lanes(sp.levels.len(), g));
     let mut count = before;
     for (i, (&a, out_accel)) in input.iter().zip(s.block.iter_mut()).enumerate() {
         let out = car.push(c, a, started || i > 0);
@@ -864,7 +933,18 @@ fn seg_group(
         if any(slow) {
             turns = feed_counters(turns, slow, force, counters, g);
         }
+        // Level crossings (every turning point) and time-at-level.
+        if let Some(sp) = spectra.as_deref_mut() {
+            let slow = level_turns.push(force, V::default());
+            if any(slow) {
+                level_turns = feed_levels(level_turns, slow, force, &mut sp.levels, g);
+            }
+            for (j, t) in sp.time[g * LANES..g * LANES + real].iter_mut().enumerate() {
+                t.add(&sp.bins, force.0[j]);
+            }
+        }
     }
+    s.level_turns = level_turns;
     s.car = car;
     s.turns = turns;
     (s.force_min, s.force_max) = (force_min, force_max);
@@ -896,6 +976,34 @@ fn feed_counters(
     slow: Mask<LANES>,
     force: V,
     counters: &mut [SpringFatigue],
+    group: usize,
+) -> Turns {
+    for j in 0..LANES {
+        let Some(f) = counters.get_mut(group * LANES + j) else {
+            break;
+        };
+        if !lane(&slow, j) {
+            continue;
+        }
+        if t.dir.0[j] != 0.0 {
+            f.extend_pending(t.ext.0[j]);
+        }
+        f.push(force.0[j]);
+        let (dir, ext) = f.pending().unwrap_or((0.0, 0.0));
+        t.dir.0[j] = dir;
+        t.ext.0[j] = ext;
+    }
+    t
+}
+
+/// As [`feed_counters`], for the level-crossing counters (no hysteresis).
+#[cold]
+#[inline(never)]
+fn feed_levels(
+    mut t: Turns,
+    slow: Mask<LANES>,
+    force: V,
+    counters: &mut [LevelCrossings],
     group: usize,
 ) -> Turns {
     for j in 0..LANES {

@@ -1,0 +1,643 @@
+//! Load spectra of the spring force, streamed: the rainflow **from–to** and **range–mean**
+//! matrices, **level-crossing** counts and **time-at-level** (ASTM E1049-85 §5.4.4, §5.1.1,
+//! §5.1.2), and the **damage-equivalent load**.
+//!
+//! **Bins.** One grid of width `w` per run ([`SpectrumBins`]), the same for every variant,
+//! segment and the drive, so spectra add and compare bin by bin:
+//! * *open* (the default): bin `k` holds `[k·w, (k+1)·w)` for every integer `k` the data
+//!   reaches (memory grows with the force span, not the signal length; at most
+//!   [`SpectrumBins::OPEN_LIMIT`] bins either side of zero, beyond that clamped into the edge);
+//! * *fixed*: `bins` bins over `[min, max)`; a force outside is counted as out of range (the
+//!   evaluator reports it as an error naming the keys).
+//!
+//! Ranges are binned from 0 with the same width (bin `k`: `[k·w, (k+1)·w)`). A bin is reported
+//! by its centre. Matrices count cycles where they are counted (a full cycle 1, a half 0.5) and
+//! keep each cell's Miner damage, summed from the exact cycles, so the matrix's total damage is
+//! the chain's damage (to the rounding of a reordered sum).
+//!
+//! **Level crossings** (ASTM §5.1.1) at the levels `L_k` = the bins' centres, reference `F_ref`
+//! (the static spring force by default): for a level `L_k ≥ F_ref` one count each time the
+//! force rises past it (`x[i−1] ≤ L_k < x[i]`), for `L_k < F_ref` each time it falls past it
+//! (`x[i] < L_k ≤ x[i−1]`). With a reset band `b > 0` (§5.1.2: one count per excursion, the
+//! level armed again only by a return through a secondary level), a level above the reference
+//! counts again only after the force went below `L_k − b`, a level below only after it went
+//! above `L_k + b`. Counted exactly from the signal's turning points (every strict local
+//! extreme, no hysteresis): between two of them the signal is monotone, so the levels it
+//! crosses are those between them.
+//!
+//! **Time-at-level**: samples per force bin (× the sample interval = seconds).
+//!
+//! **Damage-equivalent load** `ΔF_eq = (Σ nᵢ ΔFᵢ^m / N_eq)^(1/m)`: the constant-amplitude force
+//! range that does, for a Basquin-type slope `m` (`N ∝ ΔF^−m`), in `N_eq` cycles the damage of
+//! the counted cycles; `Σ nᵢ ΔFᵢ^m` is summed from the exact ranges, not the bins.
+
+use std::collections::BTreeMap;
+
+use crate::rainflow::Cycle;
+
+/// The force grid (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpectrumBins {
+    /// Origin of key 0 (the lower edge of the guard bin below a fixed grid; `−OPEN_LIMIT·w`
+    /// for the open grid).
+    lo: f64,
+    width: f64,
+    inv_width: f64,
+    /// Fixed grid: its bin count (keys `1..=bins`, `0` below and `bins + 1` above it).
+    fixed: Option<usize>,
+}
+
+impl SpectrumBins {
+    /// Bins of an open grid either side of zero.
+    pub const OPEN_LIMIT: i64 = 1 << 16;
+
+    /// The open grid of width `width_n` (> 0, finite: the caller validates).
+    pub fn open(width_n: f64) -> Self {
+        SpectrumBins {
+            lo: -(Self::OPEN_LIMIT as f64) * width_n,
+            width: width_n,
+            inv_width: 1.0 / width_n,
+            fixed: None,
+        }
+    }
+
+    /// `bins` equal bins over `[min_n, max_n)` (`min_n < max_n`, `bins ≥ 1`: the caller
+    /// validates).
+    pub fn fixed(min_n: f64, max_n: f64, bins: usize) -> Self {
+        let width = (max_n - min_n) / bins as f64;
+        SpectrumBins {
+            lo: min_n - width,
+            width,
+            inv_width: 1.0 / width,
+            fixed: Some(bins),
+        }
+    }
+
+    /// Bin width, N.
+    pub fn width_n(&self) -> f64 {
+        self.width
+    }
+
+    /// The fixed grid's `(min, max, bins)`; `None` for the open grid.
+    pub fn fixed_range(&self) -> Option<(f64, f64, usize)> {
+        self.fixed
+            .map(|b| (self.lo + self.width, self.lo + (b + 1) as f64 * self.width, b))
+    }
+
+    /// The largest key.
+    fn top(&self) -> i64 {
+        match self.fixed {
+            Some(b) => b as i64 + 1,
+            None => 2 * Self::OPEN_LIMIT,
+        }
+    }
+
+    /// The key of force `x`: `⌊(x − lo)/w⌋` clamped to `0..=top` (one multiply; the cast
+    /// saturates and truncates, which is the floor for the non-negative values it keeps).
+    #[inline(always)]
+    pub fn key(&self, x: f64) -> i64 {
+        (((x - self.lo) * self.inv_width) as i64).min(self.top())
+    }
+
+    /// Whether `key` is a bin of the grid (not a fixed grid's guard bin).
+    #[inline]
+    pub fn holds(&self, key: i64) -> bool {
+        match self.fixed {
+            Some(b) => key >= 1 && key <= b as i64,
+            None => true,
+        }
+    }
+
+    /// Centre of bin `key`, N (the level `L_k` of the level crossings).
+    pub fn centre(&self, key: i64) -> f64 {
+        self.lo + (key as f64 + 0.5) * self.width
+    }
+
+    /// The key of a range `r ≥ 0`: `⌊r/w⌋`.
+    #[inline]
+    pub fn range_key(&self, r: f64) -> i64 {
+        ((r * self.inv_width) as i64).min(self.top())
+    }
+
+    /// Centre of range bin `key`, N.
+    pub fn range_centre(&self, key: i64) -> f64 {
+        (key as f64 + 0.5) * self.width
+    }
+
+    /// The keys of the levels (valid bins), clamped to the grid.
+    fn level_keys(&self) -> (i64, i64) {
+        match self.fixed {
+            Some(b) => (1, b as i64),
+            None => (0, self.top()),
+        }
+    }
+}
+
+/// A histogram over integer keys, grown on demand (bounded by the keys' span).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Dense {
+    offset: i64,
+    values: Vec<f64>,
+}
+
+impl Dense {
+    /// Adds `v` at `key`.
+    #[inline(always)]
+    pub fn add(&mut self, key: i64, v: f64) {
+        let i = key.wrapping_sub(self.offset) as usize;
+        match self.values.get_mut(i) {
+            Some(x) => *x += v,
+            None => self.grow_add(key, v),
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn grow_add(&mut self, key: i64, v: f64) {
+        if self.values.is_empty() {
+            self.offset = key;
+            self.values.push(0.0);
+        } else if key < self.offset {
+            let n = (self.offset - key) as usize;
+            self.values.splice(0..0, std::iter::repeat(0.0).take(n));
+            self.offset = key;
+        } else {
+            let n = (key - self.offset) as usize + 1;
+            self.values.resize(n, 0.0);
+        }
+        self.values[(key - self.offset) as usize] += v;
+    }
+
+    /// The value at `key` (0 where nothing was added).
+    pub fn get(&self, key: i64) -> f64 {
+        let i = key.wrapping_sub(self.offset) as usize;
+        self.values.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// Non-zero `(key, value)` in key order.
+    pub fn iter(&self) -> impl Iterator<Item = (i64, f64)> + '_ {
+        self.values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v != 0.0)
+            .map(|(i, v)| (self.offset + i as i64, *v))
+    }
+
+    /// Adds every value of `other`.
+    pub fn merge(&mut self, other: &Dense) {
+        for (k, v) in other.iter() {
+            self.add(k, v);
+        }
+    }
+
+    /// Sum of the values.
+    pub fn total(&self) -> f64 {
+        self.values.iter().sum()
+    }
+}
+
+/// A matrix cell: cycles (half cycles 0.5) and their Miner damage.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cell {
+    pub count: f64,
+    pub damage: f64,
+}
+
+/// Settings of the spectra (the shell's `[analysis.spectra]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpectraParams {
+    pub bins: SpectrumBins,
+    /// Level-crossing reset band `b`, N (0: none).
+    pub reset_band_n: f64,
+    /// Damage-equivalent load's slope `m` (> 0).
+    pub del_slope: f64,
+    /// Damage-equivalent load's cycles `N_eq` (> 0).
+    pub del_cycles: f64,
+}
+
+/// The cycle spectra of one counter: the matrices, `Σ n ΔF^m` and out-of-range cycles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CycleSpectra {
+    bins: SpectrumBins,
+    del_slope: f64,
+    /// (from key, to key) → cell.
+    pub from_to: BTreeMap<(i64, i64), Cell>,
+    /// (range key, mean key) → cell.
+    pub range_mean: BTreeMap<(i64, i64), Cell>,
+    /// `Σ nᵢ ΔFᵢ^m` over the counted cycles (exact ranges), N^m.
+    pub del_sum: f64,
+    /// Cycles whose from or to lies outside a fixed grid (counted, not in the matrices).
+    pub out_of_range: f64,
+}
+
+impl CycleSpectra {
+    /// Empty spectra on `p`'s grid.
+    pub fn new(p: &SpectraParams) -> Self {
+        CycleSpectra {
+            bins: p.bins,
+            del_slope: p.del_slope,
+            from_to: BTreeMap::new(),
+            range_mean: BTreeMap::new(),
+            del_sum: 0.0,
+            out_of_range: 0.0,
+        }
+    }
+
+    /// Adds a counted cycle (force units, N) and its Miner damage.
+    pub fn add(&mut self, c: &Cycle, damage: f64) {
+        self.del_sum += c.count * c.range.powf(self.del_slope);
+        let b = &self.bins;
+        let (f, t) = (b.key(c.from), b.key(c.to));
+        if !(b.holds(f) && b.holds(t)) {
+            self.out_of_range += c.count;
+            return;
+        }
+        let add = |m: &mut BTreeMap<(i64, i64), Cell>, k| {
+            let cell = m.entry(k).or_default();
+            cell.count += c.count;
+            cell.damage += damage;
+        };
+        add(&mut self.from_to, (f, t));
+        add(&mut self.range_mean, (b.range_key(c.range), b.key(c.mean)));
+    }
+
+    /// The grid.
+    pub fn bins(&self) -> &SpectrumBins {
+        &self.bins
+    }
+
+    /// Adds another counter's spectra (same grid).
+    pub fn merge(&mut self, o: &CycleSpectra) {
+        for (m, om) in [
+            (&mut self.from_to, &o.from_to),
+            (&mut self.range_mean, &o.range_mean),
+        ] {
+            for (k, c) in om {
+                let cell = m.entry(*k).or_default();
+                cell.count += c.count;
+                cell.damage += c.damage;
+            }
+        }
+        self.del_sum += o.del_sum;
+        self.out_of_range += o.out_of_range;
+    }
+}
+
+/// `ΔF_eq = (Σ nᵢ ΔFᵢ^m / N_eq)^(1/m)` from `del_sum = Σ nᵢ ΔFᵢ^m`, N (0 without cycles).
+pub fn damage_equivalent_load(del_sum: f64, slope: f64, cycles: f64) -> f64 {
+    (del_sum / cycles).powf(1.0 / slope)
+}
+
+/// Streaming level-crossing counter (see the module docs) with its turning-point detector.
+/// `Clone` = snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelCrossings {
+    bins: SpectrumBins,
+    reference_n: f64,
+    reset_band_n: f64,
+    /// The last turning point (or the first sample).
+    last: f64,
+    /// The pending running extreme.
+    ext: f64,
+    /// +1 rising, −1 falling, 0 before the signal first moved.
+    dir: f64,
+    started: bool,
+    /// Counts per level key.
+    counts: Dense,
+    /// With a reset band: 1 for a level counted and not armed again.
+    disarmed: Dense,
+}
+
+impl LevelCrossings {
+    /// A counter on `bins` around `reference_n` with reset band `reset_band_n` (N, ≥ 0).
+    pub fn new(bins: SpectrumBins, reference_n: f64, reset_band_n: f64) -> Self {
+        LevelCrossings {
+            bins,
+            reference_n,
+            reset_band_n,
+            last: 0.0,
+            ext: 0.0,
+            dir: 0.0,
+            started: false,
+            counts: Dense::default(),
+            disarmed: Dense::default(),
+        }
+    }
+
+    /// Feeds one sample (non-finite: skipped).
+    pub fn push(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        if !self.started {
+            self.started = true;
+            (self.last, self.ext) = (x, x);
+            return;
+        }
+        if self.dir == 0.0 {
+            if x != self.ext {
+                self.dir = if x > self.ext { 1.0 } else { -1.0 };
+                self.ext = x;
+            }
+        } else if self.dir * x >= self.dir * self.ext {
+            self.ext = x;
+        } else {
+            self.run(self.last, self.ext);
+            self.last = self.ext;
+            self.ext = x;
+            self.dir = -self.dir;
+        }
+    }
+
+    /// The pending excursion `(direction, extreme)` (as [`crate::rainflow::Rainflow::pending`],
+    /// with no hysteresis): a sample `x` with `d·x ≥ d·e` only moves the extreme.
+    pub fn pending(&self) -> Option<(f64, f64)> {
+        (self.dir != 0.0).then_some((self.dir, self.ext))
+    }
+
+    /// Moves the pending extreme to `x` (see [`LevelCrossings::pending`]).
+    pub fn extend_pending(&mut self, x: f64) {
+        if self.dir != 0.0 {
+            self.ext = x;
+        }
+    }
+
+    /// The monotone run `a → b`: its crossings and, with a reset band, the levels it arms.
+    fn run(&mut self, a: f64, b: f64) {
+        let bins = self.bins;
+        let (kmin, kmax) = bins.level_keys();
+        let band = self.reset_band_n;
+        let keys = |x: f64, y: f64| {
+            let (lo, hi) = (x.min(y), x.max(y));
+            (
+                (bins.key(lo) - 1).max(kmin),
+                (bins.key(hi) + 1).min(kmax),
+            )
+        };
+        if b > a {
+            let (k0, k1) = keys(a, b);
+            for k in k0..=k1 {
+                let l = bins.centre(k);
+                if l >= self.reference_n && a <= l && l < b {
+                    self.count(k);
+                }
+            }
+            if band > 0.0 {
+                let (k0, k1) = keys(a - band, b - band);
+                for k in k0..=k1 {
+                    let l = bins.centre(k);
+                    if l < self.reference_n && l + band < b {
+                        self.arm(k);
+                    }
+                }
+            }
+        } else if b < a {
+            let (k0, k1) = keys(b, a);
+            for k in k0..=k1 {
+                let l = bins.centre(k);
+                if l < self.reference_n && b < l && l <= a {
+                    self.count(k);
+                }
+            }
+            if band > 0.0 {
+                let (k0, k1) = keys(b + band, a + band);
+                for k in k0..=k1 {
+                    let l = bins.centre(k);
+                    if l >= self.reference_n && l - band > b {
+                        self.arm(k);
+                    }
+                }
+            }
+        }
+    }
+
+    fn count(&mut self, k: i64) {
+        if self.reset_band_n > 0.0 {
+            if self.disarmed.get(k) != 0.0 {
+                return;
+            }
+            self.disarmed.add(k, 1.0);
+        }
+        self.counts.add(k, 1.0);
+    }
+
+    fn arm(&mut self, k: i64) {
+        if self.disarmed.get(k) != 0.0 {
+            self.disarmed.add(k, -1.0);
+        }
+    }
+
+    /// The counts so far, the pending run to the last sample included, per level key.
+    pub fn counts(&self) -> Dense {
+        let mut s = self.clone();
+        if s.dir != 0.0 {
+            s.run(s.last, s.ext);
+        }
+        s.counts
+    }
+
+    /// The reference, N.
+    pub fn reference_n(&self) -> f64 {
+        self.reference_n
+    }
+}
+
+/// Samples per force bin ([`SpectrumBins::key`]; a fixed grid's guard keys count the samples
+/// out of range).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TimeAtLevel {
+    pub samples: Dense,
+}
+
+impl TimeAtLevel {
+    /// One sample at force `x`.
+    #[inline(always)]
+    pub fn add(&mut self, bins: &SpectrumBins, x: f64) {
+        self.samples.add(bins.key(x), 1.0);
+    }
+
+    /// Samples outside a fixed grid.
+    pub fn out_of_range(&self, bins: &SpectrumBins) -> f64 {
+        match bins.fixed {
+            Some(b) => self.samples.get(0) + self.samples.get(b as i64 + 1),
+            None => 0.0,
+        }
+    }
+}
+
+/// The per-sample spectra of a segment: level crossings and time-at-level.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelSpectra {
+    pub level_crossings: Dense,
+    pub reference_n: f64,
+    pub time_at_level: TimeAtLevel,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A reproducible pseudo-random sequence in [0, 1).
+    fn lcg(seed: u64, n: usize) -> Vec<f64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (s >> 11) as f64 / (1u64 << 53) as f64
+            })
+            .collect()
+    }
+
+    /// Brute force, per sample: ASTM §5.1.1 (and §5.1.2 with `band > 0`) at every level.
+    fn brute(bins: &SpectrumBins, x: &[f64], r: f64, band: f64) -> BTreeMap<i64, f64> {
+        let (kmin, kmax) = bins.level_keys();
+        let lo = x.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hi = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let k0 = (bins.key(lo) - 2).max(kmin);
+        let k1 = (bins.key(hi) + 2).min(kmax);
+        let mut out = BTreeMap::new();
+        for k in k0..=k1 {
+            let l = bins.centre(k);
+            let mut armed = true;
+            let mut n = 0.0;
+            for w in x.windows(2) {
+                let (p, c) = (w[0], w[1]);
+                if l >= r {
+                    if p <= l && l < c && armed {
+                        n += 1.0;
+                        armed = band <= 0.0;
+                    }
+                    if band > 0.0 && c < l - band {
+                        armed = true;
+                    }
+                } else {
+                    if c < l && l <= p && armed {
+                        n += 1.0;
+                        armed = band <= 0.0;
+                    }
+                    if band > 0.0 && c > l + band {
+                        armed = true;
+                    }
+                }
+            }
+            if n > 0.0 {
+                out.insert(k, n);
+            }
+        }
+        out
+    }
+
+    fn streamed(bins: SpectrumBins, x: &[f64], r: f64, band: f64) -> BTreeMap<i64, f64> {
+        let mut lc = LevelCrossings::new(bins, r, band);
+        for &v in x {
+            lc.push(v);
+        }
+        lc.counts().iter().collect()
+    }
+
+    #[test]
+    fn level_crossings_match_a_brute_force_count() {
+        for (seed, band) in [(1, 0.0), (2, 0.0), (3, 0.15), (4, 0.4), (5, 1.3)] {
+            // A random walk with plateaus (repeated samples) and a random signal.
+            let u = lcg(seed, 4000);
+            let mut walk = vec![0.0];
+            for (i, v) in u.iter().enumerate() {
+                let last = *walk.last().unwrap();
+                walk.push(if i % 17 == 0 { last } else { last + (v - 0.5) * 0.7 });
+            }
+            let noise: Vec<f64> = u.iter().map(|v| (v - 0.5) * 6.0).collect();
+            for x in [&walk, &noise] {
+                for bins in [SpectrumBins::open(0.25), SpectrumBins::fixed(-2.0, 2.0, 9)] {
+                    for r in [0.0, 0.6, -1.1] {
+                        assert_eq!(
+                            streamed(bins, x, r, band),
+                            brute(&bins, x, r, band),
+                            "seed {seed} band {band} reference {r} bins {bins:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn level_crossings_of_a_hand_built_signal() {
+        // Levels at 0.5, 1.5, 2.5, … (width 1); reference 0.
+        let bins = SpectrumBins::open(1.0);
+        let x = [0.0, 3.0, 1.0, 2.0, 0.2, 3.0, -2.0];
+        let c = streamed(bins, &x, 0.0, 0.0);
+        let at = |l: f64| c.get(&bins.key(l)).copied().unwrap_or(0.0);
+        // Up: 0→3 crosses 0.5, 1.5, 2.5; 1→2 crosses 1.5; 0.2→3 crosses 0.5, 1.5, 2.5.
+        assert_eq!((at(0.5), at(1.5), at(2.5)), (2.0, 3.0, 2.0));
+        // Down (levels below 0): 3 → −2 crosses −0.5, −1.5.
+        assert_eq!((at(-0.5), at(-1.5)), (1.0, 1.0));
+        // A reset band of 0.6: 1.5 is armed again only below 0.9, which 2→0.2 reaches, 1.0
+        // does not: 0→3 counts 1.5, 1→2 does not, 0.2→3 does.
+        // (0.5 is armed again only below −0.1, 2.5 below 1.9, which 3→1 reaches.)
+        let c = streamed(bins, &x, 0.0, 0.6);
+        let at = |l: f64| c.get(&bins.key(l)).copied().unwrap_or(0.0);
+        assert_eq!((at(0.5), at(1.5), at(2.5)), (1.0, 2.0, 2.0));
+    }
+
+    #[test]
+    fn time_at_level_matches_a_brute_force_count() {
+        let x: Vec<f64> = lcg(9, 5000).iter().map(|v| (v - 0.5) * 10.0).collect();
+        for bins in [SpectrumBins::open(0.3), SpectrumBins::fixed(-4.0, 4.5, 17)] {
+            let mut t = TimeAtLevel::default();
+            x.iter().for_each(|&v| t.add(&bins, v));
+            let w = bins.width_n();
+            match bins.fixed_range() {
+                None => {
+                    for (k, n) in t.samples.iter() {
+                        let lo = bins.centre(k) - w / 2.0;
+                        let want = x.iter().filter(|&&v| v >= lo && v < lo + w).count();
+                        assert_eq!(n, want as f64, "bin {k}");
+                    }
+                }
+                Some((min, max, b)) => {
+                    for i in 0..b {
+                        let lo = min + i as f64 * w;
+                        let want = x.iter().filter(|&&v| v >= lo && v < lo + w).count();
+                        assert_eq!(t.samples.get(i as i64 + 1), want as f64, "bin {i}");
+                    }
+                    let out = x.iter().filter(|&&v| v < min || v >= max).count();
+                    assert_eq!(t.out_of_range(&bins), out as f64);
+                }
+            }
+            assert_eq!(t.samples.total(), x.len() as f64);
+        }
+    }
+
+    #[test]
+    fn the_damage_equivalent_load_has_its_closed_form() {
+        // 10 cycles of 200 N and 1000 of 100 N, m = 4, N_eq = 1e6:
+        // ΔF_eq = ((10·200⁴ + 1000·100⁴) / 1e6)^(1/4).
+        let p = SpectraParams {
+            bins: SpectrumBins::open(50.0),
+            reset_band_n: 0.0,
+            del_slope: 4.0,
+            del_cycles: 1e6,
+        };
+        let mut s = CycleSpectra::new(&p);
+        let cycle = |from: f64, to: f64, count| Cycle {
+            range: (from - to).abs(),
+            mean: (from + to) / 2.0,
+            count,
+            from,
+            to,
+        };
+        for _ in 0..10 {
+            s.add(&cycle(-100.0, 100.0, 1.0), 0.0);
+        }
+        for _ in 0..2000 {
+            s.add(&cycle(0.0, 100.0, 0.5), 0.0);
+        }
+        let want = ((10.0 * 200f64.powi(4) + 1000.0 * 100f64.powi(4)) / 1e6).powf(0.25);
+        let got = damage_equivalent_load(s.del_sum, 4.0, 1e6);
+        assert!((got - want).abs() <= 1e-12 * want, "{got} {want}");
+        assert_eq!(s.from_to[&(p.bins.key(-100.0), p.bins.key(100.0))].count, 10.0);
+        assert_eq!(s.range_mean[&(p.bins.range_key(100.0), p.bins.key(50.0))].count, 1000.0);
+    }
+}
