@@ -16,7 +16,7 @@
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
-    envelope, fatigue, geo, iso2631, lanes, named, quarter_car, rainflow, road, route, stats,
+    envelope, fatigue, geo, iso2631, lanes, named, quarter_car, rainflow, road, route, spectra, stats,
     strain_life, sweep, welch, Named,
 };
 

@@ -28,6 +28,8 @@ mod rainflow;
 mod road;
 #[path = "models/route_segments.rs"]
 mod route_segments;
+#[path = "models/spectra.rs"]
+mod spectra;
 #[path = "models/stats.rs"]
 mod stats;
 #[path = "models/strain_life.rs"]

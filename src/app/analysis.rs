@@ -144,6 +144,9 @@ impl AnalysisRun {
                 .with_context(|| format!("creating output directory {}", dir.display()))?;
         }
         let mut sink = Sink::new(outputs, dir, out)?;
+        if let (Some(dir), true) = (dir, cfg.analysis.spectra.enabled) {
+            sink = sink.with_spectra(dir, 1.0 / fs)?;
+        }
         let started = std::time::Instant::now();
         let jobs = self.jobs.max(1);
         let run = Run {
@@ -164,6 +167,7 @@ impl AnalysisRun {
         if let Some(seg) = last {
             sink.emit(seg)?;
         }
+        sink.finish_spectra(&summary)?;
         progress.finished();
         let secs = started.elapsed().as_secs_f64();
         tracing::info!(

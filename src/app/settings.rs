@@ -165,6 +165,8 @@ pub const OVERRIDE_KEYS: &[OverrideKey] = &[
     value("life_target_blocks", "--life-target-blocks <BLOCKS>"),
     value("life_target_km", "--life-target-km <KM>"),
     value("model", "--model <MODEL.json>"),
+    value("del_cycles", "--del-cycles <CYCLES>"),
+    value("del_slope", "--del-slope <M>"),
 ];
 
 fn flag(key: &str) -> &'static str {
@@ -292,6 +294,10 @@ pub struct AnalysisOverrides {
     pub life_target_km: Option<f64>,
     /// A trained network's file.
     pub model: Option<PathBuf>,
+    /// The damage-equivalent load's cycles `N_eq` (`analysis.spectra.del_cycles`).
+    pub del_cycles: Option<f64>,
+    /// The damage-equivalent load's slope `m` (`analysis.spectra.del_slope`).
+    pub del_slope: Option<f64>,
 }
 
 impl AnalysisOverrides {
@@ -336,6 +342,8 @@ impl AnalysisOverrides {
             "life_target_blocks" => self.life_target_blocks = Some(number(key, v)?),
             "life_target_km" => self.life_target_km = Some(number(key, v)?),
             "model" => self.model = Some(path(key, v)?),
+            "del_cycles" => self.del_cycles = Some(number(key, v)?),
+            "del_slope" => self.del_slope = Some(number(key, v)?),
             _ => return Err(OverrideError::Unknown { key: key.into() }),
         }
         Ok(())
@@ -450,6 +458,12 @@ impl AnalysisOverrides {
         }
         if let Some(v) = &self.model {
             a.model = Some(v.clone());
+        }
+        if let Some(v) = self.del_cycles {
+            a.spectra.del_cycles = v;
+        }
+        if let Some(v) = self.del_slope {
+            a.spectra.del_slope = Some(v);
         }
     }
 

@@ -98,6 +98,13 @@ pub struct AnalysisFlags {
     /// A trained network (`springride train`): adds predicted a_w per variant.
     #[arg(long, value_name = "MODEL.json")]
     pub model: Option<PathBuf>,
+    /// Damage-equivalent load: the constant-amplitude cycles N_eq [default: 1e6].
+    #[arg(long, value_name = "CYCLES")]
+    pub del_cycles: Option<f64>,
+    /// Damage-equivalent load: the S–N slope m [default: −1/b, the material's Basquin exponent
+    /// b: 12.5 for SAE 5160].
+    #[arg(long, value_name = "M")]
+    pub del_slope: Option<f64>,
 }
 
 impl From<&AnalysisFlags> for AnalysisOverrides {
@@ -131,6 +138,8 @@ impl From<&AnalysisFlags> for AnalysisOverrides {
             life_target_blocks: f.life_target_blocks,
             life_target_km: f.life_target_km,
             model: f.model.clone(),
+            del_cycles: f.del_cycles,
+            del_slope: f.del_slope,
         }
     }
 }
@@ -224,6 +233,10 @@ mod tests {
             "segment",
             "--model",
             "m.json",
+            "--del-cycles",
+            "2e6",
+            "--del-slope",
+            "5",
         ])
         .unwrap();
         let o = typed(vec![
@@ -253,6 +266,8 @@ mod tests {
             ("route", Text("r.geojson".into())),
             ("route_outside", Text("segment".into())),
             ("model", Text("m.json".into())),
+            ("del_cycles", Number(2e6)),
+            ("del_slope", Number(5.0)),
         ])
         .unwrap();
         assert_eq!(AnalysisOverrides::from(&flags), o);

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::segment::{RouteOutside, SegmentMode};
+use super::spectra::SpectraConfig;
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::field_error::FieldError;
 use crate::iso2631::Weighting;
@@ -85,6 +86,8 @@ pub struct AnalysisConfig {
     pub life_target_km: Option<f64>,
     /// A trained network (`springride train`) to predict a_w from f_n and life.
     pub model: Option<PathBuf>,
+    /// `[analysis.spectra]`: load spectra and the damage-equivalent load.
+    pub spectra: SpectraConfig,
 }
 
 impl Default for AnalysisConfig {
@@ -120,6 +123,7 @@ impl Default for AnalysisConfig {
             life_target_blocks: None,
             life_target_km: None,
             model: None,
+            spectra: SpectraConfig::default(),
         }
     }
 }
@@ -315,6 +319,7 @@ impl AnalysisConfig {
                 return Err(f("life_target_km", format!("must be > 0 km, got {t}")));
             }
         }
+        self.spectra.validate(&self.material)?;
         Ok(())
     }
 }

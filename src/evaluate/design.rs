@@ -16,6 +16,14 @@
 //! labels' a_w (ties: the earlier variant in sweep order). A variant is on a label's **Pareto
 //! front** when no other variant has both a lower-or-equal a_w and a higher-or-equal life with
 //! at least one strictly better (ISO 2631-1 a_w lower is better; life higher is better).
+//!
+//! That front is often one point (the softest spring both rides best and lives longest); what
+//! it pays with is travel. The **three-objective front** of a label (`pareto_aw_life_travel`)
+//! takes the travel used as a third objective, minimised: `static_sag_mm + max(0, largest
+//! dynamic compression over the evaluated segments)` ([`Candidate::travel_used_mm`], the
+//! travel the variant needs over the drive, the same on every label), with a_w and life of the
+//! label; a variant is on it when no other is at least as good in all three and strictly
+//! better in one.
 
 use serde::Serialize;
 
@@ -137,6 +145,8 @@ pub struct Decision {
     pub chosen_mean_aw_mps2: Option<f64>,
     pub verdicts: Vec<Verdict>,
     pub pareto: Vec<ParetoFront>,
+    /// Per label: the front over a_w (min), life (max) and travel used (min).
+    pub pareto_aw_life_travel: Vec<ParetoFront>,
 }
 
 impl Decision {
@@ -164,6 +174,24 @@ pub fn pareto_front(aw_mps2: &[f64], blocks_to_failure: &[f64]) -> Vec<usize> {
                     && (aw_mps2[j] < aw_mps2[i] || blocks_to_failure[j] > blocks_to_failure[i])
             })
         })
+        .collect()
+}
+
+/// Indices of the variants on the (a_w ↓, life ↑, travel used ↓) Pareto front of one label.
+pub fn pareto_front_3(aw_mps2: &[f64], blocks_to_failure: &[f64], travel_mm: &[f64]) -> Vec<usize> {
+    let n = aw_mps2.len();
+    // j dominates i: no worse in every objective, better in one.
+    let dominates = |j: usize, i: usize| {
+        let no_worse = aw_mps2[j] <= aw_mps2[i]
+            && blocks_to_failure[j] >= blocks_to_failure[i]
+            && travel_mm[j] <= travel_mm[i];
+        no_worse
+            && (aw_mps2[j] < aw_mps2[i]
+                || blocks_to_failure[j] > blocks_to_failure[i]
+                || travel_mm[j] < travel_mm[i])
+    };
+    (0..n)
+        .filter(|&i| !(0..n).any(|j| j != i && dominates(j, i)))
         .collect()
 }
 
@@ -266,6 +294,19 @@ pub fn decide(
             }
         })
         .collect();
+    let travel: Vec<f64> = candidates.iter().map(|c| c.travel_used_mm()).collect();
+    let pareto_aw_life_travel = labels
+        .iter()
+        .enumerate()
+        .map(|(li, l)| {
+            let aw: Vec<f64> = candidates.iter().map(|c| c.aw_mps2[li]).collect();
+            let life: Vec<f64> = candidates.iter().map(|c| c.blocks_to_failure[li]).collect();
+            ParetoFront {
+                label: l.clone(),
+                variants: pareto_front_3(&aw, &life, &travel),
+            }
+        })
+        .collect();
     let labels_without_distance = match target.km {
         Some(_) => labels
             .iter()
@@ -290,5 +331,87 @@ pub fn decide(
         chosen_mean_aw_mps2: chosen.map(|c| verdicts[c].mean_aw_mps2),
         verdicts,
         pareto,
+        pareto_aw_life_travel,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force: `i` is on the front iff no `j` is ≤ in a_w, ≥ in life, ≤ in travel with
+    /// the three not all equal — written from the definition, over every pair.
+    fn brute(aw: &[f64], life: &[f64], travel: &[f64]) -> Vec<usize> {
+        let mut on = Vec::new();
+        'outer: for i in 0..aw.len() {
+            for j in 0..aw.len() {
+                let weakly = aw[j] <= aw[i] && life[j] >= life[i] && travel[j] <= travel[i];
+                let same = aw[j] == aw[i] && life[j] == life[i] && travel[j] == travel[i];
+                if j != i && weakly && !same {
+                    continue 'outer;
+                }
+            }
+            on.push(i);
+        }
+        on
+    }
+
+    #[test]
+    fn the_three_objective_front_is_the_brute_force_one() {
+        let mut s = 7u64;
+        let mut next = |levels: u64| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+            ((s >> 33) % levels) as f64
+        };
+        for n in [1, 2, 5, 10, 30] {
+            for _ in 0..200 {
+                // Few levels, so ties are common.
+                let aw: Vec<f64> = (0..n).map(|_| next(4)).collect();
+                let life: Vec<f64> = (0..n).map(|_| next(4)).collect();
+                let travel: Vec<f64> = (0..n).map(|_| next(4)).collect();
+                assert_eq!(
+                    pareto_front_3(&aw, &life, &travel),
+                    brute(&aw, &life, &travel)
+                );
+            }
+        }
+        // The fixtures' shape: the softest spring best in a_w and life, worst in travel.
+        let aw = [0.5, 0.6, 0.7];
+        let life = [1e6, 1e5, 1e4];
+        let travel = [260.0, 220.0, 190.0];
+        assert_eq!(pareto_front(&aw, &life), vec![0]);
+        assert_eq!(pareto_front_3(&aw, &life, &travel), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn the_decision_gives_both_fronts() {
+        let c = |k: f64, aw: f64, life: f64, comp: f64| Candidate {
+            stiffness_n_per_mm: k,
+            damping_ns_per_m: 1556.4,
+            sprung_mass_kg: 350.0,
+            aw_mps2: vec![aw],
+            blocks_to_failure: vec![life],
+            km_to_failure: vec![None],
+            max_compression_mm: Some(comp),
+            bump_stop_contacts: Some(0),
+        };
+        let cands = [
+            c(14.0, 0.5, 1e6, 40.0),
+            c(20.0, 0.6, 1e5, 30.0),
+            c(26.0, 0.7, 1e4, 20.0),
+            // Worse than 20 N/mm in every objective.
+            c(21.0, 0.65, 5e4, 45.0),
+        ];
+        let d = decide(
+            &["rural".to_string()],
+            &cands,
+            LifeTarget {
+                blocks: Some(1.0),
+                km: None,
+            },
+            300.0,
+        );
+        assert_eq!(d.pareto[0].variants, vec![0]);
+        assert_eq!(d.pareto_aw_life_travel[0].variants, vec![0, 1, 2]);
     }
 }

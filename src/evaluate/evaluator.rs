@@ -37,11 +37,14 @@
 
 use serde::Serialize;
 
+use std::sync::Arc;
+
 use super::analysis::AnalysisConfig;
 use super::design::{self, decide, Candidate, LifeTarget};
 use super::plausibility::Warning;
 use super::position::{Position, Track};
 use super::route_file::{read_route_file, RouteFileError};
+use super::spectra::{self, AccelLevels, SpectraSummary, VariantSpectra};
 use crate::envelope::{Bin, Envelope};
 use crate::evaluate::segment::{Decision, SegmentMode, SegmentSpec, Segmenter};
 use crate::event::Sample;
@@ -52,6 +55,7 @@ use crate::network::Model;
 use crate::quarter_car::QuarterCarParams;
 use crate::rainflow::ResidueMode;
 use crate::route::RouteChange;
+use crate::spectra::LevelSpectra;
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError, VariantGrid, VariantIndex};
 use crate::welch::{Welch, WelchError};
@@ -126,6 +130,16 @@ pub struct VariantReport {
     /// Kilometres of this road to failure, `1 / damage_per_km` (null as `damage_per_km`, and
     /// when nothing was damaged).
     pub km_to_failure: Option<f64>,
+    /// Damage-equivalent load: the constant-amplitude spring-force range that does the
+    /// segment's damage in `del_cycles` cycles (`(Σ nᵢ ΔFᵢ^m / N_eq)^(1/m)`,
+    /// [`crate::evaluate::spectra`]), N; null with the spectra off.
+    pub del_n: Option<f64>,
+    /// The DEL of the segment's count per km (`N_eq` cycles per km of road), N; null as
+    /// `damage_per_km`.
+    pub del_n_per_km: Option<f64>,
+    /// The load spectra (not part of the JSON: `spectra.parquet`, `summary.json`).
+    #[serde(skip)]
+    pub spectra: Option<Arc<VariantSpectra>>,
     /// Rainflow histogram of the nominal stress ranges (fixed bins, MPa).
     pub stress_range_histogram: RangeHistogram,
     /// a_w predicted by the configured network from (f_n, blocks_to_failure).
@@ -189,6 +203,9 @@ pub struct SegmentReport {
     /// Bounded plot data for the HTML report (not part of the JSON interface).
     #[serde(skip)]
     pub plots: SegmentPlots,
+    /// The measured acceleration's time-at-level (not part of the JSON interface).
+    #[serde(skip)]
+    pub accel_levels: Option<Arc<AccelLevels>>,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -218,6 +235,11 @@ pub struct DriveVariant {
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
+    /// The drive's damage-equivalent load, N (null with the spectra off).
+    pub del_n: Option<f64>,
+    /// The drive's spectra: the drive chain's matrices, the segments' level spectra summed.
+    #[serde(skip)]
+    pub spectra: Option<Arc<VariantSpectra>>,
 }
 
 /// Per road label and variant: the paper's Table 2 row entries.
@@ -242,6 +264,10 @@ pub struct LabelVariant {
     pub damage_per_km: Option<f64>,
     /// Kilometres of this road to failure, `1 / damage_per_km`.
     pub km_to_failure: Option<f64>,
+    /// The label's damage-equivalent load (its segments' cycles), N.
+    pub del_n: Option<f64>,
+    /// The DEL of the label's count per km, N; null without a distance.
+    pub del_n_per_km: Option<f64>,
 }
 
 /// One road label's aggregate over its evaluated segments.
@@ -280,6 +306,9 @@ pub struct DriveSummary {
     /// (omitted when 0).
     #[serde(skip_serializing_if = "is_zero")]
     pub bad_rows: u64,
+    /// The drive's load spectra in compact form (omitted with the spectra off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spectra: Option<SpectraSummary>,
 }
 
 /// Running values of one variant (see [`Evaluator::snapshot`]); field names are those of the
@@ -328,6 +357,8 @@ struct LabelAcc {
     defl_min_mm: Vec<f64>,
     defl_max_mm: Vec<f64>,
     contacts: Vec<u64>,
+    /// Σ n ΔF^m of the label's segments (NaN with the spectra off).
+    del_sum: Vec<f64>,
 }
 
 /// The open segment.
@@ -369,6 +400,8 @@ struct OpenSegment {
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
+    /// The measured acceleration's time-at-level, with the spectra on.
+    accel: Option<AccelLevels>,
 }
 
 /// The streaming evaluator: feed it [`SourceEvent`]s, get a [`SegmentReport`] the moment a
@@ -411,6 +444,10 @@ pub struct Evaluator {
     laps: std::collections::BTreeMap<String, u32>,
     /// Distance of the inputs finished so far, m (`None` while none had one).
     distance_done_m: Option<f64>,
+    /// The segments' level spectra summed per variant, and their acceleration time-at-level
+    /// (the drive's), with the spectra on.
+    drive_levels: Vec<Option<LevelSpectra>>,
+    drive_accel: Option<AccelLevels>,
 }
 
 /// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
@@ -535,8 +572,11 @@ impl Evaluator {
         for w in warnings.iter().filter(|_| log_warnings) {
             tracing::warn!(kind = w.kind, "{}", w.message);
         }
-        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?
+        let mut sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?
             .with_travel_limit_mm(cfg.travel_limit_mm);
+        if let Some(p) = cfg.spectra.params(&cfg.material) {
+            sweep = sweep.with_spectra(&p, cfg.spectra.reference_n);
+        }
         let welch =
             Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
         let route = match (&cfg.segment, &cfg.route_file) {
@@ -570,6 +610,11 @@ impl Evaluator {
             position: Position::new(route, cfg.max_gps_outage_s),
             laps: Default::default(),
             distance_done_m: None,
+            drive_levels: vec![None; cars.len()],
+            drive_accel: cfg
+                .spectra
+                .enabled
+                .then(|| AccelLevels::new(cfg.spectra.accel_bin_width_mps2)),
         })
     }
 
@@ -629,6 +674,9 @@ impl Evaluator {
                 // As `close_segment` computes it.
                 let duration_s = seg.samples as f64 * (1.0 / self.sample_rate_hz);
                 self.add_to_label(&seg.label, duration_s, seg.distance_m, &seg.variants);
+                if let (Some(d), Some(a)) = (self.drive_accel.as_mut(), &seg.accel_levels) {
+                    d.samples.merge(&a.samples);
+                }
             }
         }
         let tail = tail?;
@@ -876,6 +924,9 @@ impl Evaluator {
             open.stats.push(a);
             open.welch.push(a);
             open.envelope.push(t_s, a);
+            if let Some(t) = open.accel.as_mut() {
+                t.add(a);
+            }
             self.sweep.push(a, true);
         } else if a.is_finite() && a.abs() <= self.cfg.max_abs_accel_mps2 {
             self.sweep.push(a, false);
@@ -915,6 +966,11 @@ impl Evaluator {
             stats: SignalStats::new(),
             welch: self.welch.clone(),
             envelope: Envelope::new(1000),
+            accel: self
+                .cfg
+                .spectra
+                .enabled
+                .then(|| AccelLevels::new(self.cfg.spectra.accel_bin_width_mps2)),
         }
     }
 
@@ -987,8 +1043,15 @@ impl Evaluator {
             let results = self.sweep.segment(self.cfg.residue);
             for ((variant, params), r) in self.grid.iter().zip(self.sweep.params()).zip(results) {
                 let natural_frequency_hz = params.natural_frequency_hz();
-                let fat = r.fatigue;
+                let mut fat = r.fatigue;
                 let (damage_per_km, km_to_failure) = per_km(fat.damage, distance_m);
+                let spectra = fat.spectra.take().map(|cycles| {
+                    Arc::new(VariantSpectra {
+                        cycles: *cycles,
+                        levels: r.levels,
+                    })
+                });
+                let (del_n, del_n_per_km) = self.del(spectra.as_deref().map(|s| s.cycles.del_sum), distance_m);
                 let predicted = self
                     .model
                     .as_ref()
@@ -1035,6 +1098,9 @@ impl Evaluator {
                     blocks_to_failure: fat.blocks_to_failure,
                     damage_per_km,
                     km_to_failure,
+                    del_n,
+                    del_n_per_km,
+                    spectra,
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
@@ -1042,6 +1108,9 @@ impl Evaluator {
                 });
             }
             self.add_to_label(&open.label, duration_s, distance_m, &variants);
+            if let (Some(d), Some(a)) = (self.drive_accel.as_mut(), &open.accel) {
+                d.samples.merge(&a.samples);
+            }
         }
         let psd = open.welch.psd();
         let plots = SegmentPlots {
@@ -1082,6 +1151,7 @@ impl Evaluator {
             input,
             variants,
             plots,
+            accel_levels: open.accel.filter(|_| evaluated).map(Arc::new),
         })
     }
 
@@ -1106,6 +1176,7 @@ impl Evaluator {
                     defl_min_mm: vec![f64::INFINITY; n],
                     defl_max_mm: vec![f64::NEG_INFINITY; n],
                     contacts: vec![0; n],
+                    del_sum: vec![0.0; n],
                 });
                 self.labels.last_mut().expect("just pushed")
             }
@@ -1119,7 +1190,32 @@ impl Evaluator {
             acc.defl_min_mm[i] = acc.defl_min_mm[i].min(v.deflection_min_mm);
             acc.defl_max_mm[i] = acc.defl_max_mm[i].max(v.deflection_max_mm);
             acc.contacts[i] += v.bump_stop_contacts;
+            acc.del_sum[i] += v.spectra.as_ref().map_or(f64::NAN, |s| s.cycles.del_sum);
+            if let Some(l) = v.spectra.as_ref().and_then(|s| s.levels.as_ref()) {
+                match self.drive_levels.get_mut(i) {
+                    Some(Some(d)) => {
+                        d.level_crossings.merge(&l.level_crossings);
+                        d.time_at_level.samples.merge(&l.time_at_level.samples);
+                    }
+                    Some(d) => *d = Some(l.clone()),
+                    None => {}
+                }
+            }
         }
+    }
+
+    /// `del_n` and `del_n_per_km` from `Σ n ΔF^m` (`None`: the spectra are off).
+    fn del(&self, del_sum: Option<f64>, distance_m: Option<f64>) -> (Option<f64>, Option<f64>) {
+        let Some(sum) = del_sum.filter(|s| !s.is_nan()) else {
+            return (None, None);
+        };
+        let s = &self.cfg.spectra;
+        let m = s.slope(&self.cfg.material);
+        let del = crate::spectra::damage_equivalent_load(sum, m, s.del_cycles);
+        let km = distance_m
+            .filter(|d| *d >= MIN_DISTANCE_M)
+            .map(|d| crate::spectra::damage_equivalent_load(sum / (d / 1000.0), m, s.del_cycles));
+        (Some(del), km)
     }
 
     /// End of the drive: close the open segment and summarise (drive damage with the residue
@@ -1171,14 +1267,24 @@ impl Evaluator {
             .iter()
             .zip(self.sweep.drive(residue))
             .zip(self.grid.iter())
-            .map(|((p, f), variant)| DriveVariant {
-                variant,
-                stiffness_n_per_mm: p.stiffness_n_per_mm,
-                damping_ns_per_m: p.damping_ns_per_m,
-                natural_frequency_hz: p.natural_frequency_hz(),
-                cycles: f.cycles,
-                damage: f.damage,
-                blocks_to_failure: f.blocks_to_failure,
+            .map(|((p, f), variant)| {
+                let spectra = f.spectra.map(|cycles| {
+                    Arc::new(VariantSpectra {
+                        cycles: *cycles,
+                        levels: self.drive_levels[variant.index].clone(),
+                    })
+                });
+                DriveVariant {
+                    variant,
+                    stiffness_n_per_mm: p.stiffness_n_per_mm,
+                    damping_ns_per_m: p.damping_ns_per_m,
+                    natural_frequency_hz: p.natural_frequency_hz(),
+                    cycles: f.cycles,
+                    damage: f.damage,
+                    blocks_to_failure: f.blocks_to_failure,
+                    del_n: self.del(spectra.as_ref().map(|s| s.cycles.del_sum), None).0,
+                    spectra,
+                }
             })
             .collect();
         let labels: Vec<LabelSummary> = self
@@ -1197,6 +1303,7 @@ impl Evaluator {
                     .map(|(p, variant)| {
                         let i = variant.index;
                         let (damage_per_km, km_to_failure) = per_km(acc.damage[i], acc.distance_m);
+                        let (del_n, del_n_per_km) = self.del(Some(acc.del_sum[i]), acc.distance_m);
                         LabelVariant {
                             variant,
                             stiffness_n_per_mm: p.stiffness_n_per_mm,
@@ -1210,6 +1317,8 @@ impl Evaluator {
                             bump_stop_contacts: acc.contacts[i],
                             damage_per_km,
                             km_to_failure,
+                            del_n,
+                            del_n_per_km,
                         }
                     })
                     .collect(),
@@ -1236,12 +1345,29 @@ impl Evaluator {
             samples: self.samples,
             segments: self.next_index,
             distance_km,
-            drive,
             labels,
             warnings: self.warnings.clone(),
             design,
             input_damage: self.input_damage.clone(),
             bad_rows: self.bad_rows,
+            spectra: self.drive_accel.as_ref().map(|accel| {
+                let s = &self.cfg.spectra;
+                let vs: Vec<_> = drive
+                    .iter()
+                    .filter_map(|d| {
+                        let sp = d.spectra.as_deref()?;
+                        Some((d.stiffness_n_per_mm, d.damping_ns_per_m, sp))
+                    })
+                    .collect();
+                spectra::summary(
+                    s,
+                    s.slope(&self.cfg.material),
+                    1.0 / self.sample_rate_hz,
+                    &vs,
+                    accel,
+                )
+            }),
+            drive,
         }
     }
 }

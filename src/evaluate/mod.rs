@@ -13,6 +13,7 @@ pub mod position;
 pub mod report;
 pub mod route_file;
 pub mod segment;
+pub mod spectra;
 
 pub use self::analysis::AnalysisConfig;
 pub use self::evaluator::{design_decision, DriveSummary, Evaluator, SegmentReport, VariantReport};

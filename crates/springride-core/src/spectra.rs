@@ -640,4 +640,91 @@ mod tests {
         assert_eq!(s.from_to[&(p.bins.key(-100.0), p.bins.key(100.0))].count, 10.0);
         assert_eq!(s.range_mean[&(p.bins.range_key(100.0), p.bins.key(50.0))].count, 1000.0);
     }
+
+    #[test]
+    fn the_matrix_holds_the_chain_s_damage_and_the_sweep_counts_as_the_scalar_models() {
+        use crate::fatigue::{FatigueParams, SpringFatigue};
+        use crate::iso2631::Weighting;
+        use crate::quarter_car::{QuarterCar, QuarterCarParams};
+        use crate::rainflow::ResidueMode;
+        use crate::sweep::Sweep;
+        let fs = 1000.0;
+        // A rough road's lower-arm acceleration: a random walk of steps, m/s².
+        let u = lcg(21, 30_000);
+        let mut a = Vec::with_capacity(u.len());
+        let mut x = 0.0;
+        for v in &u {
+            x = 0.97 * x + (v - 0.5) * 12.0;
+            a.push(x);
+        }
+        let p = SpectraParams {
+            bins: SpectrumBins::open(100.0),
+            reset_band_n: 50.0,
+            del_slope: 12.5,
+            del_cycles: 1e6,
+        };
+        let fp = FatigueParams::default();
+        // Five variants: two lane groups, the second with padding lanes.
+        let cars: Vec<QuarterCarParams> = [14.0, 18.0, 22.0, 26.0, 30.0]
+            .iter()
+            .map(|&k| QuarterCarParams {
+                stiffness_n_per_mm: k,
+                ..QuarterCarParams::default()
+            })
+            .collect();
+        let mut sweep = Sweep::new(&cars, &fp, Weighting::Wk, fs)
+            .unwrap()
+            .with_spectra(&p, None);
+        sweep.start_segment();
+        for &v in &a {
+            sweep.push(v, true);
+        }
+        let seg = sweep.segment(ResidueMode::Half);
+        let drive = sweep.drive(ResidueMode::Half);
+        for (i, c) in cars.iter().enumerate() {
+            let mut car = QuarterCar::new(c, fs).unwrap();
+            let mut fat = SpringFatigue::new(&fp).unwrap().with_spectra(&p);
+            let reference = c.sprung_mass_kg * crate::quarter_car::STANDARD_GRAVITY_MPS2;
+            let mut lc = LevelCrossings::new(p.bins, reference, p.reset_band_n);
+            let mut t = TimeAtLevel::default();
+            for &v in &a {
+                let f = car.push(v).spring_force_n;
+                fat.push(f);
+                lc.push(f);
+                t.add(&p.bins, f);
+            }
+            let want = fat.finish(ResidueMode::Half);
+            let got = &seg[i];
+            assert_eq!(got.fatigue.damage, want.damage, "variant {i}");
+            assert_eq!(got.fatigue.spectra, want.spectra, "variant {i}");
+            assert_eq!(drive[i].spectra, want.spectra, "variant {i}");
+            let levels = got.levels.as_ref().unwrap();
+            assert_eq!(levels.level_crossings, lc.counts(), "variant {i}");
+            assert_eq!(levels.time_at_level, t, "variant {i}");
+            assert_eq!(levels.reference_n, reference);
+            // The matrix's cells hold the chain's damage (1e-9 relative) and its cycles.
+            let sp = want.spectra.as_ref().unwrap();
+            let cell_damage: f64 = sp.from_to.values().map(|c| c.damage).sum();
+            let rm_damage: f64 = sp.range_mean.values().map(|c| c.damage).sum();
+            let cell_cycles: f64 = sp.from_to.values().map(|c| c.count).sum();
+            assert!(want.damage > 0.0);
+            assert!((cell_damage - want.damage).abs() <= 1e-9 * want.damage);
+            assert!((rm_damage - want.damage).abs() <= 1e-9 * want.damage);
+            assert_eq!(cell_cycles, want.cycles);
+            assert_eq!(sp.out_of_range, 0.0);
+            assert_eq!(t.samples.total(), a.len() as f64);
+        }
+        // Spectra on or off: the same damage, bit for bit.
+        let mut plain = Sweep::new(&cars, &fp, Weighting::Wk, fs).unwrap();
+        plain.start_segment();
+        for &v in &a {
+            plain.push(v, true);
+        }
+        let off = plain.segment(ResidueMode::Half);
+        for (on, off) in seg.iter().zip(&off) {
+            assert_eq!(on.fatigue.damage, off.fatigue.damage);
+            assert_eq!(on.ride, off.ride);
+            assert!(off.levels.is_none() && off.fatigue.spectra.is_none());
+        }
+    }
 }

@@ -25,7 +25,7 @@ use crate::iso2631::Comfort;
 
 /// Figure ids, in page order (the browser test checks each has drawn data); the two maps only
 /// where the inputs have GPS (the bundled fixtures do).
-pub const FIGURES: [&str; 13] = [
+pub const FIGURES: [&str; 14] = [
     "fig-tradeoff",
     "fig-table2-aw",
     "fig-table2-life",
@@ -35,6 +35,7 @@ pub const FIGURES: [&str; 13] = [
     "fig-damage-segments",
     "fig-damage-cumulative",
     "fig-rainflow-matrix",
+    "fig-level-crossings",
     "fig-stress-histograms",
     "fig-psd",
     "fig-running-rms",
@@ -205,6 +206,15 @@ pub fn html(v: &ReportView) -> String {
     fig(&mut h, "fig-rainflow-matrix", matrix(v), &caption);
     fig(
         &mut h,
+        "fig-level-crossings",
+        level_crossings(v),
+        "Level crossings of the spring force over the drive (ASTM E1049-85 §5.1.1: rising \
+         crossings of the levels at or above the reference, the static force, falling ones \
+         below it; the segments' counts summed) of the detailed variant, with its \
+         damage-equivalent load; the full spectra of every variant are in spectra.parquet.",
+    );
+    fig(
+        &mut h,
         "fig-stress-histograms",
         histograms(v),
         "Stress-range histograms (all segments summed) of every variant.",
@@ -370,6 +380,32 @@ fn tradeoff(view: &ReportView, t: &TradeoffView) -> String {
             })
             .collect();
         c.points(Some(&format!("{} · {cd} N·s/m", s.label)), col, marker, &p);
+    }
+    // The three-objective front (a_w, life, travel used): ringed in grey.
+    if let Some(d) = &view.summary.design {
+        let mut first = true;
+        for (f, l) in d.pareto_aw_life_travel.iter().zip(&view.summary.labels) {
+            let pts: Vec<(f64, f64, String)> = f
+                .variants
+                .iter()
+                .filter_map(|&i| l.variants.get(i))
+                .map(|v| {
+                    let travel = d.verdicts.get(v.variant.index).map_or(f64::NAN, |x| x.travel_used_mm);
+                    (
+                        v.blocks_to_failure,
+                        v.aw_mps2,
+                        format!(
+                            "{}: {} on the a_w–life–travel front (travel used {travel:.0} mm)",
+                            l.label,
+                            variant_name(v.stiffness_n_per_mm, v.damping_ns_per_m)
+                        ),
+                    )
+                })
+                .collect();
+            let label = first.then_some("on the a_w–life–travel front");
+            c.points(label, "#777", Marker::Square, &pts);
+            first = false;
+        }
     }
     if view.chosen().is_some() {
         for v in &t.chosen {
@@ -802,6 +838,52 @@ fn matrix(view: &ReportView) -> Option<String> {
             ),
         );
     }
+    Some(c.finish())
+}
+
+/// The detailed variant's drive level-crossing curve: crossings (log) against the level.
+fn level_crossings(view: &ReportView) -> Option<String> {
+    let d = view.detail?;
+    let drive = view.drive().get(d.variant)?;
+    let s = drive.spectra.as_deref()?;
+    let l = s.levels.as_ref()?;
+    let b = s.cycles.bins();
+    let pts: Vec<(f64, f64)> = l
+        .level_crossings
+        .iter()
+        .map(|(k, n)| (n, b.centre(k)))
+        .collect();
+    let (lo, hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| (a.min(p.1), z.max(p.1)));
+    let n_max = pts.iter().map(|p| p.0).fold(1.0, f64::max);
+    if pts.is_empty() {
+        return None;
+    }
+    let w = b.width_n();
+    let mut c = Chart::new(
+        &format!(
+            "Level crossings, {}",
+            variant_name(d.stiffness_n_per_mm, d.damping_ns_per_m)
+        ),
+        Axis::log(0.5, n_max * 2.0, "crossings over the drive (log)"),
+        Axis::linear(lo - w, hi + w, "spring force level (N)"),
+    );
+    c.line(Some("level crossings"), color(0), &pts, false);
+    let tips: Vec<(f64, f64, String)> = pts
+        .iter()
+        .map(|(n, lv)| (*n, *lv, format!("level {lv:.0} N: {n} crossings")))
+        .collect();
+    c.points(None, color(0), Marker::Circle, &tips);
+    c.hline(
+        l.reference_n,
+        "#555",
+        &format!(
+            "reference {:.0} N; DEL {:.0} N",
+            l.reference_n,
+            drive.del_n.unwrap_or(f64::NAN)
+        ),
+    );
     Some(c.finish())
 }
 

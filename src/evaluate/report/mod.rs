@@ -7,6 +7,7 @@
 
 pub mod html;
 pub mod svg;
+pub mod spectra_table;
 pub mod table;
 pub mod view;
 
@@ -500,6 +501,9 @@ pub fn decision_text(d: &crate::evaluate::design::Decision) -> String {
     for f in &d.pareto {
         let _ = writeln!(out, "  {}", pareto_text(d, f));
     }
+    for f in &d.pareto_aw_life_travel {
+        let _ = writeln!(out, "  {}", pareto3_text(d, f));
+    }
     for v in d.verdicts.iter().filter(|v| !v.chosen) {
         let _ = writeln!(
             out,
@@ -524,6 +528,26 @@ pub fn pareto_text(d: &crate::evaluate::design::Decision, f: &ParetoFront) -> St
         .collect();
     format!(
         "Pareto front (a_w vs life) on {}: {} (k N/mm / c N·s/m)",
+        f.label,
+        names.join(", ")
+    )
+}
+
+/// One label's three-objective front (a_w, life, travel used) in words.
+pub fn pareto3_text(d: &crate::evaluate::design::Decision, f: &ParetoFront) -> String {
+    let names: Vec<String> = f
+        .variants
+        .iter()
+        .map(|&i| {
+            let v = &d.verdicts[i];
+            format!(
+                "{}/{} ({:.0} mm)",
+                v.stiffness_n_per_mm, v.damping_ns_per_m, v.travel_used_mm
+            )
+        })
+        .collect();
+    format!(
+        "Pareto front (a_w, life, travel used) on {}: {} (k N/mm / c N·s/m (travel))",
         f.label,
         names.join(", ")
     )
