@@ -16,8 +16,8 @@
 
 // Pure core: the `springride-core` crate, re-exported under its old paths.
 pub use springride_core::{
-    envelope, fatigue, geo, iso2631, lanes, named, quarter_car, rainflow, road, route, spectra, stats,
-    strain_life, sweep, welch, Named,
+    envelope, fatigue, geo, iso2631, lanes, named, quarter_car, rainflow, road, route, spectra,
+    stats, strain_life, sweep, welch, Named,
 };
 
 /// The core's [`springride_core::network`], and [`read_table`](network::read_table), which

@@ -1051,7 +1051,8 @@ impl Evaluator {
                         levels: r.levels,
                     })
                 });
-                let (del_n, del_n_per_km) = self.del(spectra.as_deref().map(|s| s.cycles.del_sum), distance_m);
+                let (del_n, del_n_per_km) =
+                    self.del(spectra.as_deref().map(|s| s.cycles.del_sum), distance_m);
                 let predicted = self
                     .model
                     .as_ref()

@@ -223,7 +223,8 @@ impl AccelLevels {
     /// One sample.
     #[inline]
     pub fn add(&mut self, a_mps2: f64) {
-        self.samples.add((a_mps2 / self.width_mps2).floor() as i64, 1.0);
+        self.samples
+            .add((a_mps2 / self.width_mps2).floor() as i64, 1.0);
     }
 }
 

@@ -80,8 +80,13 @@ impl SpectrumBins {
 
     /// The fixed grid's `(min, max, bins)`; `None` for the open grid.
     pub fn fixed_range(&self) -> Option<(f64, f64, usize)> {
-        self.fixed
-            .map(|b| (self.lo + self.width, self.lo + (b + 1) as f64 * self.width, b))
+        self.fixed.map(|b| {
+            (
+                self.lo + self.width,
+                self.lo + (b + 1) as f64 * self.width,
+                b,
+            )
+        })
     }
 
     /// The largest key.
@@ -369,10 +374,7 @@ impl LevelCrossings {
         let band = self.reset_band_n;
         let keys = |x: f64, y: f64| {
             let (lo, hi) = (x.min(y), x.max(y));
-            (
-                (bins.key(lo) - 1).max(kmin),
-                (bins.key(hi) + 1).min(kmax),
-            )
+            ((bins.key(lo) - 1).max(kmin), (bins.key(hi) + 1).min(kmax))
         };
         if b > a {
             let (k0, k1) = keys(a, b);
@@ -545,7 +547,11 @@ mod tests {
             let mut walk = vec![0.0];
             for (i, v) in u.iter().enumerate() {
                 let last = *walk.last().unwrap();
-                walk.push(if i % 17 == 0 { last } else { last + (v - 0.5) * 0.7 });
+                walk.push(if i % 17 == 0 {
+                    last
+                } else {
+                    last + (v - 0.5) * 0.7
+                });
             }
             let noise: Vec<f64> = u.iter().map(|v| (v - 0.5) * 6.0).collect();
             for x in [&walk, &noise] {
@@ -637,8 +643,14 @@ mod tests {
         let want = ((10.0 * 200f64.powi(4) + 1000.0 * 100f64.powi(4)) / 1e6).powf(0.25);
         let got = damage_equivalent_load(s.del_sum, 4.0, 1e6);
         assert!((got - want).abs() <= 1e-12 * want, "{got} {want}");
-        assert_eq!(s.from_to[&(p.bins.key(-100.0), p.bins.key(100.0))].count, 10.0);
-        assert_eq!(s.range_mean[&(p.bins.range_key(100.0), p.bins.key(50.0))].count, 1000.0);
+        assert_eq!(
+            s.from_to[&(p.bins.key(-100.0), p.bins.key(100.0))].count,
+            10.0
+        );
+        assert_eq!(
+            s.range_mean[&(p.bins.range_key(100.0), p.bins.key(50.0))].count,
+            1000.0
+        );
     }
 
     #[test]

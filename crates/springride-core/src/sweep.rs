@@ -906,7 +906,9 @@ fn seg_group(
     let (mut sq, mut sq_c, mut sq_b) = (s.defl_sq, s.defl_sq_c, s.defl_sq_b);
     let (mut in_contact, mut contacts) = (s.in_contact, s.contacts);
     let mut level_turns = s.level_turns;
-    let real = spectra.as_ref().map_or(0, |sp| real_lanes(sp.levels.len(), g));
+    let real = spectra
+        .as_ref()
+        .map_or(0, |sp| real_lanes(sp.levels.len(), g));
     let mut count = before;
     for (i, (&a, out_accel)) in input.iter().zip(s.block.iter_mut()).enumerate() {
         let out = car.push(c, a, started || i > 0);

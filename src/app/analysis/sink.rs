@@ -73,7 +73,8 @@ impl<'w> Sink<'w> {
         let p = dir.join("spectra.parquet");
         #[cfg(feature = "parquet")]
         {
-            let f = std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?;
+            let f =
+                std::fs::File::create(&p).with_context(|| format!("creating {}", p.display()))?;
             let w = report::spectra_table::SpectraFile::new(std::io::BufWriter::new(f))
                 .with_context(|| format!("writing {}", p.display()))?;
             self.spectra = Some((w, p, dt_s));
@@ -95,7 +96,8 @@ impl<'w> Sink<'w> {
         for (k, c, fmin, fmax, s) in variants {
             let Some(s) = s else { continue };
             if s.out_of_range() > 0.0 {
-                if let Some(e) = spectra::out_of_range_error(s.cycles.bins(), segment, k, fmin, fmax)
+                if let Some(e) =
+                    spectra::out_of_range_error(s.cycles.bins(), segment, k, fmin, fmax)
                 {
                     return Err(e.into());
                 }
@@ -117,12 +119,19 @@ impl<'w> Sink<'w> {
     pub(super) fn finish_spectra(&mut self, summary: &DriveSummary) -> anyhow::Result<()> {
         let drive = summary.drive.iter().map(|d| {
             let s = d.spectra.as_deref();
-            (d.stiffness_n_per_mm, d.damping_ns_per_m, f64::NAN, f64::NAN, s)
+            (
+                d.stiffness_n_per_mm,
+                d.damping_ns_per_m,
+                f64::NAN,
+                f64::NAN,
+                s,
+            )
         });
         self.write_spectra(None, drive)?;
         #[cfg(feature = "parquet")]
         if let Some((w, p, _)) = self.spectra.take() {
-            w.close().with_context(|| format!("writing {}", p.display()))?;
+            w.close()
+                .with_context(|| format!("writing {}", p.display()))?;
         }
         Ok(())
     }

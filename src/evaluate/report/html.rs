@@ -390,7 +390,10 @@ fn tradeoff(view: &ReportView, t: &TradeoffView) -> String {
                 .iter()
                 .filter_map(|&i| l.variants.get(i))
                 .map(|v| {
-                    let travel = d.verdicts.get(v.variant.index).map_or(f64::NAN, |x| x.travel_used_mm);
+                    let travel = d
+                        .verdicts
+                        .get(v.variant.index)
+                        .map_or(f64::NAN, |x| x.travel_used_mm);
                     (
                         v.blocks_to_failure,
                         v.aw_mps2,
@@ -855,7 +858,9 @@ fn level_crossings(view: &ReportView) -> Option<String> {
         .collect();
     let (lo, hi) = pts
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| (a.min(p.1), z.max(p.1)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| {
+            (a.min(p.1), z.max(p.1))
+        });
     let n_max = pts.iter().map(|p| p.0).fold(1.0, f64::max);
     if pts.is_empty() {
         return None;

@@ -6,8 +6,8 @@
 //! [`VariantIndex`](crate::sweep::VariantIndex), never by comparing floats.
 
 pub mod html;
-pub mod svg;
 pub mod spectra_table;
+pub mod svg;
 pub mod table;
 pub mod view;
 
