@@ -5,7 +5,7 @@ usage: python3 .ci/layers.py   (from the repository root; exit 1 on a violation)
 import os, re, sys
 
 CORE = {"envelope", "fatigue", "geo", "iso2631", "lanes", "named", "network", "quarter_car", "rainflow",
-        "road", "route", "stats", "strain_life", "sweep", "welch", "Named", "Sample"}
+        "road", "route", "spectra", "stats", "strain_life", "sweep", "welch", "Named", "Sample"}
 BOTTOM = {"proto", "event", "clock", "field_error"}
 ALLOWED = {
     "proto": set(), "event": {"proto"}, "clock": set(), "field_error": set(),
