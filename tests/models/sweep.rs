@@ -172,6 +172,8 @@ impl Reference {
             spring_force_min_n: self.min,
             spring_force_max_n: self.max,
             travel: self.travel.result(),
+            // The spectra are off here (their sweep-vs-scalar test is in core's spectra.rs).
+            levels: None,
         }
     }
 }
