@@ -167,6 +167,9 @@ pub const OVERRIDE_KEYS: &[OverrideKey] = &[
     value("life_target_km", "--life-target-km <KM>"),
     value("model", "--model <MODEL.json>"),
     value("qa", "--qa <QA>"),
+    switch("spectra", "--spectra"),
+    value("del_cycles", "--del-cycles <CYCLES>"),
+    value("del_slope", "--del-slope <M>"),
 ];
 
 fn flag(key: &str) -> &'static str {
@@ -296,6 +299,13 @@ pub struct AnalysisOverrides {
     pub model: Option<PathBuf>,
     /// The load-data checks' mode (`[analysis.qa] mode`).
     pub qa: Option<QaMode>,
+    /// Count the load spectra and the damage-equivalent load (`analysis.spectra.enabled`;
+    /// `false` leaves the config's setting).
+    pub spectra: bool,
+    /// The damage-equivalent load's cycles `N_eq` (`analysis.spectra.del_cycles`).
+    pub del_cycles: Option<f64>,
+    /// The damage-equivalent load's slope `m` (`analysis.spectra.del_slope`).
+    pub del_slope: Option<f64>,
 }
 
 impl AnalysisOverrides {
@@ -341,6 +351,9 @@ impl AnalysisOverrides {
             "life_target_blocks" => self.life_target_blocks = Some(number(key, v)?),
             "life_target_km" => self.life_target_km = Some(number(key, v)?),
             "model" => self.model = Some(path(key, v)?),
+            "spectra" => self.spectra = switch_value(key, v)?,
+            "del_cycles" => self.del_cycles = Some(number(key, v)?),
+            "del_slope" => self.del_slope = Some(number(key, v)?),
             _ => return Err(OverrideError::Unknown { key: key.into() }),
         }
         Ok(())
@@ -458,6 +471,15 @@ impl AnalysisOverrides {
         }
         if let Some(v) = &self.model {
             a.model = Some(v.clone());
+        }
+        if self.spectra {
+            a.spectra.enabled = true;
+        }
+        if let Some(v) = self.del_cycles {
+            a.spectra.del_cycles = v;
+        }
+        if let Some(v) = self.del_slope {
+            a.spectra.del_slope = Some(v);
         }
     }
 

@@ -37,12 +37,15 @@
 
 use serde::Serialize;
 
+use std::sync::Arc;
+
 use super::analysis::AnalysisConfig;
 use super::design::{self, decide, Candidate, LifeTarget};
 use super::plausibility::Warning;
 use super::position::{Position, Track};
 use super::qa::{DropoutCheck, SegmentQa, QA_FAILED};
 use super::route_file::{read_route_file, RouteFileError};
+use super::spectra::{self, AccelLevels, SpectraSummary, VariantSpectra};
 use crate::envelope::{Bin, Envelope};
 use crate::evaluate::segment::{Decision, SegmentMode, SegmentSpec, Segmenter};
 use crate::event::Sample;
@@ -54,6 +57,7 @@ use crate::qa::{QaCleaner, QaDetector, QaMode};
 use crate::quarter_car::QuarterCarParams;
 use crate::rainflow::ResidueMode;
 use crate::route::RouteChange;
+use crate::spectra::LevelSpectra;
 use crate::stats::SignalStats;
 use crate::sweep::{Sweep, SweepError, VariantGrid, VariantIndex};
 use crate::welch::{Welch, WelchError};
@@ -128,6 +132,18 @@ pub struct VariantReport {
     /// Kilometres of this road to failure, `1 / damage_per_km` (null as `damage_per_km`, and
     /// when nothing was damaged).
     pub km_to_failure: Option<f64>,
+    /// Damage-equivalent load: the constant-amplitude spring-force range that does the
+    /// segment's damage in `del_cycles` cycles (`(Σ nᵢ ΔFᵢ^m / N_eq)^(1/m)`,
+    /// [`crate::evaluate::spectra`]), N; omitted with the spectra off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n: Option<f64>,
+    /// The DEL of the segment's count per km (`N_eq` cycles per km of road), N; omitted with
+    /// the spectra off and where `damage_per_km` is null.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n_per_km: Option<f64>,
+    /// The load spectra (not part of the JSON: `spectra.parquet`, `summary.json`).
+    #[serde(skip)]
+    pub spectra: Option<Arc<VariantSpectra>>,
     /// Rainflow histogram of the nominal stress ranges (fixed bins, MPa).
     pub stress_range_histogram: RangeHistogram,
     /// a_w predicted by the configured network from (f_n, blocks_to_failure).
@@ -197,6 +213,9 @@ pub struct SegmentReport {
     /// Bounded plot data for the HTML report (not part of the JSON interface).
     #[serde(skip)]
     pub plots: SegmentPlots,
+    /// The measured acceleration's time-at-level (not part of the JSON interface).
+    #[serde(skip)]
+    pub accel_levels: Option<Arc<AccelLevels>>,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -226,6 +245,17 @@ pub struct DriveVariant {
     pub cycles: f64,
     pub damage: f64,
     pub blocks_to_failure: f64,
+    /// The drive's damage-equivalent load (the drive chain's cycles), N (omitted with the
+    /// spectra off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n: Option<f64>,
+    /// The DEL of the drive's count per km (`N_eq` cycles per km driven), N (omitted with the
+    /// spectra off or without a distance).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n_per_km: Option<f64>,
+    /// The drive's spectra: the drive chain's matrices, the segments' level spectra summed.
+    #[serde(skip)]
+    pub spectra: Option<Arc<VariantSpectra>>,
 }
 
 /// Per road label and variant: the paper's Table 2 row entries.
@@ -250,6 +280,14 @@ pub struct LabelVariant {
     pub damage_per_km: Option<f64>,
     /// Kilometres of this road to failure, `1 / damage_per_km`.
     pub km_to_failure: Option<f64>,
+    /// The label's damage-equivalent load (its segments' cycles), N; omitted with the spectra
+    /// off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n: Option<f64>,
+    /// The DEL of the label's count per km, N; omitted with the spectra off or without a
+    /// distance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub del_n_per_km: Option<f64>,
 }
 
 /// One road label's aggregate over its evaluated segments.
@@ -292,6 +330,9 @@ pub struct DriveSummary {
     /// when none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub qa_failed_segments: Vec<u64>,
+    /// The drive's load spectra in compact form (omitted with the spectra off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spectra: Option<SpectraSummary>,
 }
 
 /// Running values of one variant (see [`Evaluator::snapshot`]); field names are those of the
@@ -340,6 +381,8 @@ struct LabelAcc {
     defl_min_mm: Vec<f64>,
     defl_max_mm: Vec<f64>,
     contacts: Vec<u64>,
+    /// Σ n ΔF^m of the label's segments (NaN with the spectra off).
+    del_sum: Vec<f64>,
 }
 
 /// The open segment.
@@ -430,6 +473,10 @@ pub struct Evaluator {
     distance_done_m: Option<f64>,
     /// [`DriveSummary::qa_failed_segments`] so far.
     qa_failed: Vec<u64>,
+    /// The segments' level spectra summed per variant, and their acceleration time-at-level
+    /// (the drive's), with the spectra on.
+    drive_levels: Vec<Option<LevelSpectra>>,
+    drive_accel: Option<AccelLevels>,
 }
 
 /// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
@@ -555,8 +602,15 @@ impl Evaluator {
         for w in warnings.iter().filter(|_| log_warnings) {
             tracing::warn!(kind = w.kind, "{}", w.message);
         }
-        let sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?
+        let mut sweep = Sweep::new(&cars, &cfg.fatigue(), cfg.weighting, sample_rate_hz)?
             .with_travel_limit_mm(cfg.travel_limit_mm);
+        if let Some(p) = cfg.spectra.params(&cfg.material) {
+            sweep = sweep.with_spectra(
+                &p,
+                cfg.spectra.reference_n,
+                cfg.spectra.accel_bin_width_mps2,
+            );
+        }
         let welch =
             Welch::new(sample_rate_hz, cfg.welch_segment_len).map_err(PipelineError::Welch)?;
         let route = match (&cfg.segment, &cfg.route_file) {
@@ -591,6 +645,11 @@ impl Evaluator {
             laps: Default::default(),
             distance_done_m: None,
             qa_failed: Vec::new(),
+            drive_levels: vec![None; cars.len()],
+            drive_accel: cfg
+                .spectra
+                .enabled
+                .then(|| AccelLevels::new(cfg.spectra.accel_bin_width_mps2)),
         })
     }
 
@@ -654,6 +713,9 @@ impl Evaluator {
                 // As `close_segment` computes it.
                 let duration_s = seg.samples as f64 * (1.0 / self.sample_rate_hz);
                 self.add_to_label(&seg.label, duration_s, seg.distance_m, &seg.variants);
+            }
+            if seg.evaluated {
+                self.add_to_drive_spectra(&seg.variants, seg.accel_levels.as_deref());
             }
         }
         let tail = tail?;
@@ -1065,12 +1127,25 @@ impl Evaluator {
             psd_peak_hz: open.welch.peak_frequency_hz(0.2),
         };
         let mut variants = Vec::new();
+        let mut accel_levels = None;
         if evaluated {
             let results = self.sweep.segment(self.cfg.residue);
+            accel_levels = self.sweep.accel_time_at_level().map(|samples| AccelLevels {
+                width_mps2: self.cfg.spectra.accel_bin_width_mps2,
+                samples,
+            });
             for ((variant, params), r) in self.grid.iter().zip(self.sweep.params()).zip(results) {
                 let natural_frequency_hz = params.natural_frequency_hz();
-                let fat = r.fatigue;
+                let mut fat = r.fatigue;
                 let (damage_per_km, km_to_failure) = per_km(fat.damage, distance_m);
+                let spectra = fat.spectra.take().map(|cycles| {
+                    Arc::new(VariantSpectra {
+                        cycles: *cycles,
+                        levels: r.levels,
+                    })
+                });
+                let (del_n, del_n_per_km) =
+                    self.del(spectra.as_deref().map(|s| s.cycles.del_sum), distance_m);
                 let predicted = self
                     .model
                     .as_ref()
@@ -1117,6 +1192,9 @@ impl Evaluator {
                     blocks_to_failure: fat.blocks_to_failure,
                     damage_per_km,
                     km_to_failure,
+                    del_n,
+                    del_n_per_km,
+                    spectra,
                     stress_range_histogram: fat.range_histogram,
                     predicted_aw_mps2: predicted,
                     predicted_minus_measured_mps2: predicted.map(|p| p - r.ride.aw_mps2),
@@ -1126,6 +1204,7 @@ impl Evaluator {
             if !qa_failed {
                 self.add_to_label(&open.label, duration_s, distance_m, &variants);
             }
+            self.add_to_drive_spectra(&variants, accel_levels.as_ref());
         }
         let psd = open.welch.psd();
         let plots = SegmentPlots {
@@ -1168,6 +1247,7 @@ impl Evaluator {
             qa,
             qa_replaced_samples: replaced,
             plots,
+            accel_levels: accel_levels.map(Arc::new),
         })
     }
 
@@ -1192,6 +1272,7 @@ impl Evaluator {
                     defl_min_mm: vec![f64::INFINITY; n],
                     defl_max_mm: vec![f64::NEG_INFINITY; n],
                     contacts: vec![0; n],
+                    del_sum: vec![0.0; n],
                 });
                 self.labels.last_mut().expect("just pushed")
             }
@@ -1205,7 +1286,43 @@ impl Evaluator {
             acc.defl_min_mm[i] = acc.defl_min_mm[i].min(v.deflection_min_mm);
             acc.defl_max_mm[i] = acc.defl_max_mm[i].max(v.deflection_max_mm);
             acc.contacts[i] += v.bump_stop_contacts;
+            acc.del_sum[i] += v.spectra.as_ref().map_or(f64::NAN, |s| s.cycles.del_sum);
         }
+    }
+
+    /// An evaluated segment's level spectra and acceleration time-at-level into the drive's
+    /// (every evaluated segment, `qa_failed` or not, as the drive chain counts every sample).
+    fn add_to_drive_spectra(&mut self, variants: &[VariantReport], accel: Option<&AccelLevels>) {
+        if let (Some(d), Some(a)) = (self.drive_accel.as_mut(), accel) {
+            d.samples.merge(&a.samples);
+        }
+        for (i, v) in variants.iter().enumerate() {
+            let Some(l) = v.spectra.as_ref().and_then(|s| s.levels.as_ref()) else {
+                continue;
+            };
+            match self.drive_levels.get_mut(i) {
+                Some(Some(d)) => {
+                    d.level_crossings.merge(&l.level_crossings);
+                    d.time_at_level.samples.merge(&l.time_at_level.samples);
+                }
+                Some(d) => *d = Some(l.clone()),
+                None => {}
+            }
+        }
+    }
+
+    /// `del_n` and `del_n_per_km` from `Σ n ΔF^m` (`None`: the spectra are off).
+    fn del(&self, del_sum: Option<f64>, distance_m: Option<f64>) -> (Option<f64>, Option<f64>) {
+        let Some(sum) = del_sum.filter(|s| !s.is_nan()) else {
+            return (None, None);
+        };
+        let s = &self.cfg.spectra;
+        let m = s.slope(&self.cfg.material);
+        let del = crate::spectra::damage_equivalent_load(sum, m, s.del_cycles);
+        let km = distance_m
+            .filter(|d| *d >= MIN_DISTANCE_M)
+            .map(|d| crate::spectra::damage_equivalent_load(sum / (d / 1000.0), m, s.del_cycles));
+        (Some(del), km)
     }
 
     /// End of the drive: close the open segment and summarise (drive damage with the residue
@@ -1251,20 +1368,40 @@ impl Evaluator {
 
     /// The drive summary so far (the continuous chains are cloned, not consumed).
     pub fn summary_with(&self, residue: ResidueMode) -> DriveSummary {
+        let open_input_m = self.position.distance_m();
+        let distance_km = match (self.distance_done_m, open_input_m) {
+            (None, None) => None,
+            (a, b) => Some((a.unwrap_or(0.0) + b.unwrap_or(0.0)) / 1000.0),
+        };
         let drive: Vec<DriveVariant> = self
             .sweep
             .params()
             .iter()
             .zip(self.sweep.drive(residue))
             .zip(self.grid.iter())
-            .map(|((p, f), variant)| DriveVariant {
-                variant,
-                stiffness_n_per_mm: p.stiffness_n_per_mm,
-                damping_ns_per_m: p.damping_ns_per_m,
-                natural_frequency_hz: p.natural_frequency_hz(),
-                cycles: f.cycles,
-                damage: f.damage,
-                blocks_to_failure: f.blocks_to_failure,
+            .map(|((p, f), variant)| {
+                let spectra = f.spectra.map(|cycles| {
+                    Arc::new(VariantSpectra {
+                        cycles: *cycles,
+                        levels: self.drive_levels[variant.index].clone(),
+                    })
+                });
+                let (del_n, del_n_per_km) = self.del(
+                    spectra.as_ref().map(|s| s.cycles.del_sum),
+                    distance_km.map(|d| d * 1000.0),
+                );
+                DriveVariant {
+                    variant,
+                    stiffness_n_per_mm: p.stiffness_n_per_mm,
+                    damping_ns_per_m: p.damping_ns_per_m,
+                    natural_frequency_hz: p.natural_frequency_hz(),
+                    cycles: f.cycles,
+                    damage: f.damage,
+                    blocks_to_failure: f.blocks_to_failure,
+                    del_n,
+                    del_n_per_km,
+                    spectra,
+                }
             })
             .collect();
         let labels: Vec<LabelSummary> = self
@@ -1283,6 +1420,7 @@ impl Evaluator {
                     .map(|(p, variant)| {
                         let i = variant.index;
                         let (damage_per_km, km_to_failure) = per_km(acc.damage[i], acc.distance_m);
+                        let (del_n, del_n_per_km) = self.del(Some(acc.del_sum[i]), acc.distance_m);
                         LabelVariant {
                             variant,
                             stiffness_n_per_mm: p.stiffness_n_per_mm,
@@ -1296,6 +1434,8 @@ impl Evaluator {
                             bump_stop_contacts: acc.contacts[i],
                             damage_per_km,
                             km_to_failure,
+                            del_n,
+                            del_n_per_km,
                         }
                     })
                     .collect(),
@@ -1315,22 +1455,34 @@ impl Evaluator {
             d.left_out_segments = self.qa_failed.clone();
             d
         });
-        let open_input_m = self.position.distance_m();
-        let distance_km = match (self.distance_done_m, open_input_m) {
-            (None, None) => None,
-            (a, b) => Some((a.unwrap_or(0.0) + b.unwrap_or(0.0)) / 1000.0),
-        };
         DriveSummary {
             samples: self.samples,
             segments: self.next_index,
             distance_km,
-            drive,
             labels,
             warnings: self.warnings.clone(),
             design,
             input_damage: self.input_damage.clone(),
             bad_rows: self.bad_rows,
             qa_failed_segments: self.qa_failed.clone(),
+            spectra: self.drive_accel.as_ref().map(|accel| {
+                let s = &self.cfg.spectra;
+                let vs: Vec<_> = drive
+                    .iter()
+                    .filter_map(|d| {
+                        let sp = d.spectra.as_deref()?;
+                        Some((d.stiffness_n_per_mm, d.damping_ns_per_m, sp))
+                    })
+                    .collect();
+                spectra::summary(
+                    s,
+                    s.slope(&self.cfg.material),
+                    1.0 / self.sample_rate_hz,
+                    &vs,
+                    accel,
+                )
+            }),
+            drive,
         }
     }
 }

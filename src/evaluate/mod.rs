@@ -14,6 +14,7 @@ pub mod qa;
 pub mod report;
 pub mod route_file;
 pub mod segment;
+pub mod spectra;
 pub mod trigger;
 
 pub use self::analysis::AnalysisConfig;

@@ -21,7 +21,7 @@ fn report_loads_in_chromium_with_every_figure_drawn() {
         .arg(repo("fixtures/residential.mcap"))
         .arg(repo("fixtures/rural.mcap"))
         .args(["--segment", "20", "--life-target-blocks", "1e4"])
-        .args(["--damping-ns-per-m", "1556.4,3000", "--out"])
+        .args(["--damping-ns-per-m", "1556.4,3000", "--spectra", "--out"])
         .arg(&out)
         .arg("--html")
         .assert()

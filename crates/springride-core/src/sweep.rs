@@ -50,6 +50,9 @@ use crate::iso2631::{
 use crate::lanes::{and, and_not, any, lane, or, Lanes, Mask};
 use crate::quarter_car::{CarLanes, CarState, QuarterCar, QuarterCarError, QuarterCarParams};
 use crate::rainflow::ResidueMode;
+use crate::spectra::{
+    LevelCrossings, LevelSpectra, SpectraParams, SpectrumBins, Tally, TimeAtLevel,
+};
 
 /// Variants per SIMD group.
 pub const LANES: usize = 4;
@@ -189,6 +192,9 @@ pub struct SegmentVariant {
     pub spring_force_min_n: f64,
     pub spring_force_max_n: f64,
     pub travel: Travel,
+    /// Level crossings and time-at-level of the spring force, when the spectra are on
+    /// ([`Sweep::with_spectra`]; the cycle matrices are in `fatigue.spectra`).
+    pub levels: Option<LevelSpectra>,
 }
 
 /// Suspension travel of one variant over a segment.
@@ -278,6 +284,28 @@ struct SegmentGroup {
     /// Lanes in bump-stop contact at the last sample, and the entries counted so far.
     in_contact: Mask<LANES>,
     contacts: V,
+    /// With the spectra on: the block's spring forces (as `block`, [`BLOCK`] at most), for the
+    /// spectra's own pass over them ([`spectra_block`]); empty with them off.
+    forces: Vec<V>,
+}
+
+/// The per-sample spectra of the segment chain ([`Sweep::with_spectra`]), counted in a pass of
+/// their own over each block's buffered forces and input samples after the lane loop
+/// ([`spectra_block`]), so that the lane loop only stores the force.
+#[derive(Clone, Debug)]
+struct SegSpectra {
+    bins: SpectrumBins,
+    /// Level-crossing counters per variant as at a segment's start, and the running ones.
+    fresh: Vec<LevelCrossings>,
+    levels: Vec<LevelCrossings>,
+    /// Per group: the force's pending excursion with no hysteresis (every turning point).
+    turns: Vec<Turns>,
+    turns_fresh: Vec<Turns>,
+    /// Time-at-level tallies per variant.
+    time: Vec<Tally>,
+    /// The input acceleration's time-at-level: bin `⌊a/w⌋`, `1/w` = `accel_inv_width`.
+    accel: Tally,
+    accel_inv_width: f64,
 }
 
 /// Drive chain of one lane group.
@@ -325,6 +353,8 @@ pub struct Sweep {
     drive_on: bool,
     /// Run the AVX2 + FMA build.
     fused: bool,
+    /// Level crossings and time-at-level per variant (segment chain), when on.
+    spectra: Option<SegSpectra>,
 }
 
 impl Sweep {
@@ -377,6 +407,7 @@ impl Sweep {
                 defl_sq_b: V::default(),
                 in_contact: [0; LANES],
                 contacts: V::default(),
+                forces: Vec::new(),
             })
             .collect();
         let drive = (0..groups)
@@ -414,6 +445,7 @@ impl Sweep {
             band_on: true,
             drive_on: true,
             fused: avx2_fma_available(),
+            spectra: None,
         }
         .with_travel_limit_mm(DEFAULT_TRAVEL_LIMIT_MM))
     }
@@ -437,6 +469,59 @@ impl Sweep {
     /// The travel limit, m.
     pub fn travel_limit_m(&self) -> f64 {
         self.travel_limit_m
+    }
+
+    /// Turns the load spectra on ([`crate::spectra`]): every counted cycle of both chains into
+    /// the from–to and range–mean matrices and the damage-equivalent load's sum, and per sample
+    /// of the segment chain the level crossings (reference `reference_n`, default each
+    /// variant's static spring force, the preload `m·g` or 0 without it), the force's
+    /// time-at-level and the input acceleration's ([`Sweep::accel_time_at_level`], bins of
+    /// `accel_bin_width_mps2`). Set it before the first sample.
+    pub fn with_spectra(
+        mut self,
+        p: &SpectraParams,
+        reference_n: Option<f64>,
+        accel_bin_width_mps2: f64,
+    ) -> Self {
+        self.fatigue_template = self.fatigue_template.clone().with_spectra(p);
+        for f in self.seg_fatigue.iter_mut().chain(&mut self.drive_fatigue) {
+            f.clone_from(&self.fatigue_template);
+        }
+        for s in self.seg_fresh.iter_mut().chain(&mut self.seg) {
+            s.forces = vec![V::default(); BLOCK];
+        }
+        let turns: Vec<Turns> = (0..self.cars.len())
+            .map(|g| Turns::new(real_lanes(self.len(), g)))
+            .collect();
+        let fresh: Vec<LevelCrossings> = (0..self.len())
+            .map(|i| {
+                let c = &self.params[i];
+                let r = reference_n.unwrap_or(if c.include_preload {
+                    c.sprung_mass_kg * crate::quarter_car::STANDARD_GRAVITY_MPS2
+                } else {
+                    0.0
+                });
+                LevelCrossings::new(p.bins, r, p.reset_band_n)
+            })
+            .collect();
+        self.spectra = Some(SegSpectra {
+            bins: p.bins,
+            levels: fresh.clone(),
+            fresh,
+            turns: turns.clone(),
+            turns_fresh: turns,
+            time: vec![Tally::default(); self.len()],
+            accel: Tally::default(),
+            accel_inv_width: 1.0 / accel_bin_width_mps2,
+        });
+        self
+    }
+
+    /// The input acceleration's time-at-level over the segment so far, samples per bin `⌊a/w⌋`
+    /// ([`Sweep::with_spectra`]; `None` with the spectra off).
+    pub fn accel_time_at_level(&mut self) -> Option<crate::spectra::Dense> {
+        self.flush_block();
+        self.spectra.as_ref().map(|sp| sp.accel.to_dense())
     }
 
     /// Leaves out the band method (its `aw_band_mps2` stays 0) and/or the drive chain (its
@@ -491,6 +576,12 @@ impl Sweep {
         self.band_count.iter_mut().for_each(|c| *c = 0);
         self.band_odd.iter_mut().for_each(|o| *o = false);
         self.pending = 0;
+        if let Some(sp) = self.spectra.as_mut() {
+            sp.levels.clone_from(&sp.fresh);
+            sp.turns.clone_from(&sp.turns_fresh);
+            sp.time.iter_mut().for_each(Tally::clear);
+            sp.accel.clear();
+        }
     }
 
     /// Feeds one finite lower-arm acceleration sample (m/s²) to the drive chain and, when
@@ -586,17 +677,22 @@ impl Sweep {
             .zip(&self.cars)
             .zip(&self.contact_threshold);
         for (g, ((s, c), threshold)) in groups.enumerate() {
-            seg_group(
-                s,
-                c,
-                *threshold,
-                self.hysteresis,
-                input,
-                started,
-                before,
-                &mut self.seg_fatigue,
-                g,
-            );
+            let args = (s, c, *threshold, self.hysteresis, input, started, before);
+            match self.spectra.as_mut() {
+                None => {
+                    seg_group::<false>(args, &mut self.seg_fatigue, g);
+                }
+                Some(sp) => {
+                    let s = seg_group::<true>(args, &mut self.seg_fatigue, g);
+                    spectra_block(sp, &s.forces[..input.len()], g);
+                }
+            }
+        }
+        if let Some(sp) = self.spectra.as_mut() {
+            let inv = sp.accel_inv_width;
+            for &a in input {
+                sp.accel.add((a * inv).floor() as i64);
+            }
         }
     }
 
@@ -696,6 +792,20 @@ impl Sweep {
                         },
                         bump_stop_contacts: g.contacts.0[j] as u64,
                     },
+                    levels: self.spectra.as_ref().map(|sp| {
+                        let mut lc = sp.levels[i].clone();
+                        let t = &sp.turns[i / LANES];
+                        if t.dir.0[j] != 0.0 {
+                            lc.extend_pending(t.ext.0[j]);
+                        }
+                        LevelSpectra {
+                            level_crossings: lc.counts(),
+                            reference_n: lc.reference_n(),
+                            time_at_level: TimeAtLevel {
+                                samples: sp.time[i].to_dense(),
+                            },
+                        }
+                    }),
                 }
             })
             .collect()
@@ -818,19 +928,15 @@ fn drive_lanes(
 /// The segment chain of one lane group over `input` (the segment's samples after its first
 /// `before`; `started`: a sample of the segment came before): quarter car, force extremes,
 /// sprung-mass acceleration into `s.block`, travel, rainflow turning points.
-#[allow(clippy::too_many_arguments)]
+///
+/// `SPECTRA`: also store each force in `s.forces` (for [`spectra_block`]); the only per-sample
+/// work the spectra add to this loop, and none without them (a separate instance).
 #[inline(always)]
-fn seg_group(
-    s: &mut SegmentGroup,
-    c: &CarLanes<LANES>,
-    threshold: V,
-    hysteresis: V,
-    input: &[f64],
-    started: bool,
-    before: u64,
+fn seg_group<'s, const SPECTRA: bool>(
+    (s, c, threshold, hysteresis, input, started, before): SegArgs<'s, '_>,
     counters: &mut [SpringFatigue],
     g: usize,
-) {
+) -> &'s mut SegmentGroup {
     // The state in locals for the loop (not re-read and written per sample).
     let mut car = s.car;
     let mut turns = s.turns;
@@ -839,6 +945,7 @@ fn seg_group(
     let (mut sq, mut sq_c, mut sq_b) = (s.defl_sq, s.defl_sq_c, s.defl_sq_b);
     let (mut in_contact, mut contacts) = (s.in_contact, s.contacts);
     let mut count = before;
+    let forces = &mut s.forces;
     for (i, (&a, out_accel)) in input.iter().zip(s.block.iter_mut()).enumerate() {
         let out = car.push(c, a, started || i > 0);
         count += 1;
@@ -864,6 +971,9 @@ fn seg_group(
         if any(slow) {
             turns = feed_counters(turns, slow, force, counters, g);
         }
+        if SPECTRA {
+            forces[i] = force;
+        }
     }
     s.car = car;
     s.turns = turns;
@@ -871,6 +981,56 @@ fn seg_group(
     (s.defl_min, s.defl_max) = (defl_min, defl_max);
     (s.defl_sq, s.defl_sq_c, s.defl_sq_b) = (sq, sq_c, sq_b);
     (s.in_contact, s.contacts) = (in_contact, contacts);
+    s
+}
+
+/// [`seg_group`]'s arguments: the group, its cars, the contact threshold, the hysteresis, the
+/// block's input, whether a sample of the segment came before and how many.
+type SegArgs<'s, 'i> = (
+    &'s mut SegmentGroup,
+    &'i CarLanes<LANES>,
+    V,
+    V,
+    &'i [f64],
+    bool,
+    u64,
+);
+
+/// The spectra's pass over one group's block of spring forces (after [`seg_group`]): the
+/// level crossings from every turning point (no hysteresis; the scalar
+/// [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
+/// time-at-level tally (the lanes interleaved, so four independent increment chains).
+#[inline(always)]
+fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize) {
+    let mut turns = sp.turns[g];
+    for &force in forces {
+        let slow = turns.push(force, V::default());
+        if any(slow) {
+            turns = feed_levels(turns, slow, force, &mut sp.levels, g);
+        }
+    }
+    sp.turns[g] = turns;
+    let (lo, inv) = sp.bins.origin_and_inverse_width();
+    let top = sp.bins.key(f64::INFINITY);
+    let key = |x: f64| (((x - lo) * inv) as i64).clamp(0, top);
+    let real = real_lanes(sp.levels.len(), g);
+    match &mut sp.time[g * LANES..g * LANES + real] {
+        [t0, t1, t2, t3] => {
+            for f in forces {
+                t0.add(key(f.0[0]));
+                t1.add(key(f.0[1]));
+                t2.add(key(f.0[2]));
+                t3.add(key(f.0[3]));
+            }
+        }
+        tallies => {
+            for f in forces {
+                for (j, t) in tallies.iter_mut().enumerate() {
+                    t.add(key(f.0[j]));
+                }
+            }
+        }
+    }
 }
 
 /// Lanes of group `g` that hold a variant.
@@ -896,6 +1056,34 @@ fn feed_counters(
     slow: Mask<LANES>,
     force: V,
     counters: &mut [SpringFatigue],
+    group: usize,
+) -> Turns {
+    for j in 0..LANES {
+        let Some(f) = counters.get_mut(group * LANES + j) else {
+            break;
+        };
+        if !lane(&slow, j) {
+            continue;
+        }
+        if t.dir.0[j] != 0.0 {
+            f.extend_pending(t.ext.0[j]);
+        }
+        f.push(force.0[j]);
+        let (dir, ext) = f.pending().unwrap_or((0.0, 0.0));
+        t.dir.0[j] = dir;
+        t.ext.0[j] = ext;
+    }
+    t
+}
+
+/// As [`feed_counters`], for the level-crossing counters (no hysteresis).
+#[cold]
+#[inline(never)]
+fn feed_levels(
+    mut t: Turns,
+    slow: Mask<LANES>,
+    force: V,
+    counters: &mut [LevelCrossings],
     group: usize,
 ) -> Turns {
     for j in 0..LANES {
