@@ -41,7 +41,11 @@ fn sums(batches: &[RecordBatch]) -> Sums {
         let time = col::<Float64Array>(b, "time_s");
         for i in 0..b.num_rows() {
             let e = out
-                .entry((seg.value(i), k.value(i).to_bits(), kind.value(i).to_string()))
+                .entry((
+                    seg.value(i),
+                    k.value(i).to_bits(),
+                    kind.value(i).to_string(),
+                ))
                 .or_default();
             if !count.is_null(i) {
                 e.0 += count.value(i);
@@ -62,7 +66,13 @@ fn spectra_parquet_adds_up_to_the_results() {
     let out = dir.path().join("out");
     let o = output_ok(
         springride()
-            .args(["analyze", "--segment", "20", "--stiffness-n-per-mm", "16,24"])
+            .args([
+                "analyze",
+                "--segment",
+                "20",
+                "--stiffness-n-per-mm",
+                "16,24",
+            ])
             .args(["--format", "json", "--spectra", "--out"])
             .arg(&out)
             .arg(&res),
@@ -88,8 +98,7 @@ fn spectra_parquet_adds_up_to_the_results() {
     }
     // The drive (segment −1): the drive chain's cycles, the segments' samples and crossings.
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for d in summary["drive"].as_array().unwrap() {
         let k = d["stiffness_n_per_mm"].as_f64().unwrap().to_bits();
         let at = |kind: &str| rows[&(-1, k, kind.to_string())];
@@ -168,7 +177,11 @@ fn bad_spectra_settings_name_their_flag_or_key() {
     fails(&["--del-slope=-3"], None, "--del-slope");
     // Fixed bins that cannot hold the spring force (≈ 3.4 kN static on the default car).
     let narrow = "[analysis.spectra]\nforce_min_n = 0.0\nforce_max_n = 1000.0\nbins = 10\n";
-    fails(&[], Some(narrow), "analysis.spectra.force_min_n/force_max_n");
+    fails(
+        &[],
+        Some(narrow),
+        "analysis.spectra.force_min_n/force_max_n",
+    );
     let partial = "[analysis.spectra]\nforce_min_n = 0.0\n";
     fails(&[], Some(partial), "analysis.spectra.bins");
 }
