@@ -170,7 +170,7 @@ impl Dense {
             self.values.push(0.0);
         } else if key < self.offset {
             let n = (self.offset - key) as usize;
-            self.values.splice(0..0, std::iter::repeat(0.0).take(n));
+            self.values.splice(0..0, std::iter::repeat_n(0.0, n));
             self.offset = key;
         } else {
             let n = (key - self.offset) as usize + 1;
@@ -478,7 +478,7 @@ impl Tally {
             self.counts.push(0);
         } else if key < self.offset {
             let n = (self.offset - key) as usize;
-            self.counts.splice(0..0, std::iter::repeat(0).take(n));
+            self.counts.splice(0..0, std::iter::repeat_n(0, n));
             self.offset = key;
         } else {
             self.counts.resize((key - self.offset) as usize + 1, 0);
