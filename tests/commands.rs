@@ -25,3 +25,5 @@ mod help;
 mod readme;
 #[path = "commands/report_browser.rs"]
 mod report_browser;
+#[path = "commands/spectra.rs"]
+mod spectra;

@@ -104,6 +104,19 @@ pub struct AnalysisFlags {
     /// samples by linear interpolation before the models see them [default: report].
     #[arg(long, value_parser = choice::<QaMode>())]
     pub qa: Option<QaMode>,
+    /// Load spectra (from–to and range–mean matrices, level crossings, time-at-level; with
+    /// --out also spectra.parquet) and the damage-equivalent load `del_n` [default: off,
+    /// `[analysis.spectra] enabled`].
+    #[arg(long)]
+    pub spectra: bool,
+    /// Damage-equivalent load (with --spectra): the constant-amplitude cycles N_eq
+    /// [default: 1e6].
+    #[arg(long, value_name = "CYCLES")]
+    pub del_cycles: Option<f64>,
+    /// Damage-equivalent load (with --spectra): the S–N slope m [default: −1/b, the material's
+    /// Basquin exponent b: 12.5 for SAE 5160].
+    #[arg(long, value_name = "M")]
+    pub del_slope: Option<f64>,
 }
 
 impl From<&AnalysisFlags> for AnalysisOverrides {
@@ -138,6 +151,9 @@ impl From<&AnalysisFlags> for AnalysisOverrides {
             life_target_km: f.life_target_km,
             model: f.model.clone(),
             qa: f.qa,
+            spectra: f.spectra,
+            del_cycles: f.del_cycles,
+            del_slope: f.del_slope,
         }
     }
 }
@@ -267,6 +283,11 @@ mod tests {
             "m.json",
             "--qa",
             "exclude",
+            "--spectra",
+            "--del-cycles",
+            "2e6",
+            "--del-slope",
+            "5",
         ])
         .unwrap();
         let o = typed(vec![
@@ -297,6 +318,9 @@ mod tests {
             ("route_outside", Text("segment".into())),
             ("model", Text("m.json".into())),
             ("qa", Text("exclude".into())),
+            ("spectra", Bool(true)),
+            ("del_cycles", Number(2e6)),
+            ("del_slope", Number(5.0)),
         ])
         .unwrap();
         assert_eq!(AnalysisOverrides::from(&flags), o);

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::segment::{RouteOutside, SegmentMode};
+use super::spectra::SpectraConfig;
 use crate::fatigue::{FatigueParams, StressMap};
 use crate::field_error::FieldError;
 use crate::iso2631::Weighting;
@@ -89,6 +90,8 @@ pub struct AnalysisConfig {
     /// `[analysis.qa]`: the load-data quality checks and their thresholds
     /// ([`crate::qa::QaConfig`]; `--qa report|exclude`).
     pub qa: QaConfig,
+    /// `[analysis.spectra]`: load spectra and the damage-equivalent load.
+    pub spectra: SpectraConfig,
 }
 
 impl Default for AnalysisConfig {
@@ -125,6 +128,7 @@ impl Default for AnalysisConfig {
             life_target_km: None,
             model: None,
             qa: QaConfig::default(),
+            spectra: SpectraConfig::default(),
         }
     }
 }
@@ -323,6 +327,7 @@ impl AnalysisConfig {
         self.qa
             .validate()
             .map_err(|e| f(&format!("qa.{}", e.field), e.message))?;
+        self.spectra.validate(&self.material)?;
         Ok(())
     }
 }

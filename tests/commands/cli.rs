@@ -54,6 +54,7 @@ fn analyze_writes_reports_that_parse() {
             "--html",
             "--life-target-blocks",
             "1e3",
+            "--spectra",
             "--out",
         ])
         .arg(&out)
@@ -89,6 +90,7 @@ fn analyze_writes_reports_that_parse() {
                 "cycles",
                 "damage",
                 "blocks_to_failure",
+                "del_n",
             ] {
                 assert!(v.get(key).is_some(), "missing variants[].{key}");
             }

@@ -34,6 +34,7 @@ pub mod quarter_car;
 pub mod rainflow;
 pub mod road;
 pub mod route;
+pub mod spectra;
 pub mod stats;
 pub mod strain_life;
 pub mod sweep;
