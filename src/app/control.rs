@@ -54,7 +54,7 @@ pub const RATE_BURST: f64 = 40.0;
 /// A reply not taken by the client within this closes the connection.
 pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
 /// The daemon's loop answers within this, or the request gets an error reply.
-const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The socket's mode: owner and group read and write.
 pub const SOCKET_MODE: u32 = 0o660;
