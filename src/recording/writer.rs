@@ -872,13 +872,7 @@ impl Recorder {
                 );
                 self.stats.disk_floor_active = true;
                 self.cut_snapshots(free);
-            } else if self.stats.disk_floor_active
-                && free
-                    >= self
-                        .cfg
-                        .min_free_bytes
-                        .saturating_add(self.cfg.resume_margin_bytes)
-            {
+            } else if self.stats.disk_floor_active && self.floor_cleared(free) {
                 self.stats.disk_floor_active = false;
                 tracing::warn!(
                     free_bytes = free,
@@ -908,13 +902,7 @@ impl Recorder {
             self.stats.disk_floor_active = true;
             self.paused_samples = 0;
             self.cut_snapshots(free);
-        } else if self.stats.disk_floor_active
-            && free
-                >= self
-                    .cfg
-                    .min_free_bytes
-                    .saturating_add(self.cfg.resume_margin_bytes)
-        {
+        } else if self.stats.disk_floor_active && self.floor_cleared(free) {
             self.stats.disk_floor_active = false;
             tracing::warn!(
                 free_bytes = free,
@@ -1044,6 +1032,15 @@ impl Recorder {
             }
         }
         self.check_size();
+    }
+
+    /// The disk floor has cleared: `free` is at least `min_free_bytes` + `resume_margin_bytes`
+    /// (the margin keeps recording and snapshots from flapping at the floor).
+    fn floor_cleared(&self, free: u64) -> bool {
+        free >= self
+            .cfg
+            .min_free_bytes
+            .saturating_add(self.cfg.resume_margin_bytes)
     }
 
     fn check_size(&mut self) {
