@@ -26,6 +26,28 @@ Servers: ``moto`` (Python, objects in memory; what the CI tests use), ``s3s-fs``
 as files; ``cargo install s3s-fs@0.14.1 --locked --features binary``, its binary given with
 ``--s3s-fs-bin`` or found on PATH), ``s3rver`` (Node, objects as files; ``npm install
 s3rver@3.7.1``, ``--s3rver-bin``).
+
+**Local mode** (``--local``; issue 28's "fleet on every core"): no object store, a folder of
+one-hour files, and the fleet command run as a user runs it, start-up included:
+
+    python -P python/bench_fleet.py --local [--files 24,64] [--dir /var/tmp/springride-fleet]
+        [--local-runs serial:1,threads:2,ray:1,ray:2,auto] [--repeat 3]
+        [--cli target/x86_64-unknown-linux-gnu/release/springride]
+
+makes ``max(--files)`` one-hour recordings with ``springride synth --seconds 3600 --seed I``
+(distinct seeds, alternately residential and rural, in eight vehicle folders) under ``--dir``
+if they are not there (it checks the free space first and makes as many as fit, saying so),
+and a folder per count of hard links to the first N of them; reads them all once (the page
+cache then holds them, as the runs assume: ~146-203 MB a file, so 64 need 9-13 GB of RAM);
+then, ``--repeat`` times in turn, runs ``python -m springride.fleet FOLDER OUT --engine E
+--num-cpus N --json --segment 60`` into a fresh OUT for every count and run (``ENGINE:CPUS``,
+``auto`` = no ``--engine``, all cores), with a run of N CPUs pinned to the first N cores
+(``sched_setaffinity`` before exec; Ray's processes inherit it). Per run it prints the wall
+time as a user sees it (process start to exit: imports, Ray's start-up and shutdown included),
+the engine's own wall time and start-up from the run's summary, × real time and × real time
+per core (over the user's wall), the busy CPU seconds of the pinned cores per file
+(``/proc/stat``), and at the end a ``local_summary``: best and mean of each run and count,
+``ray:2`` over ``ray:1``, and every run over ``serial:1``.
 """
 
 import argparse
@@ -50,7 +72,19 @@ FLAGS = ["--segment", "60"]
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("hours", nargs="+")
+    p.add_argument("hours", nargs="*",
+                   help="one-hour recordings (S3 mode: uploaded; --local: not needed)")
+    p.add_argument("--local", action="store_true",
+                   help="local-folder mode: synth the files, run the fleet CLI as a user does")
+    p.add_argument("--files", default="24,64", help="--local: file counts, comma-separated")
+    p.add_argument("--dir", default="/var/tmp/springride-fleet",
+                   help="--local: where the recordings are made (and kept)")
+    p.add_argument("--local-runs", default="serial:1,threads:2,ray:1,ray:2,auto",
+                   help="--local: ENGINE:CPUS runs (serial, threads, ray, dask; auto = the "
+                        "default engine on every core)")
+    p.add_argument("--repeat", type=int, default=3, help="--local: rounds of every run")
+    p.add_argument("--springride", help="--local: the CLI that synths the files (default: "
+                   "--cli, else springride on PATH)")
     p.add_argument("--copies", type=int, default=64)
     p.add_argument("--runs", default="serial:1,ray:1,ray:2",
                    help="runs in order, ENGINE:CPUS (engine serial or ray)")
@@ -62,6 +96,10 @@ def main():
     p.add_argument("--cli", help="the springride CLI, for the `analyze` reference")
     p.add_argument("--no-stages", action="store_true", help="skip the per-stage measurement")
     a = p.parse_args()
+    if a.local:
+        return local_main(a)
+    if not a.hours:
+        p.error("give one-hour recordings (or --local)")
     key, secret = ("S3RVER", "S3RVER") if a.server == "s3rver" else ("bench", "benchsecret")
     os.environ.update(AWS_ACCESS_KEY_ID=key, AWS_SECRET_ACCESS_KEY=secret,
                       AWS_DEFAULT_REGION="us-east-1")
@@ -107,8 +145,9 @@ def main():
             engine, _, rest = spec.partition(":")
             n, _, per_task = rest.partition(":")
             cpus, per_task = int(n or 1), float(per_task or 1)
-            if engine not in ("serial", "ray") or (engine == "serial" and cpus != 1):
-                raise SystemExit(f"--runs: {spec!r} is not serial:1 or ray:N[:CPUS_PER_TASK]")
+            if engine not in ("serial", "ray", "threads") or (engine == "serial" and cpus != 1):
+                raise SystemExit(f"--runs: {spec!r} is not serial:1, threads:N[:CPUS_PER_TASK] "
+                                 "or ray:N[:CPUS_PER_TASK]")
             cores = set(all_cores if a.no_pin else all_cores[:cpus])
             os.sched_setaffinity(0, cores)
             os.sched_setaffinity(server.pid, cores)
@@ -124,6 +163,8 @@ def main():
             groups0 = cpu_by_group(server.pid)
             t0 = time.perf_counter()
             res = (fleet.run_serial(pl.tasks) if engine == "serial"
+                   else fleet.run_threads(pl.tasks, fleet.tasks_at_once(cpus, per_task))
+                   if engine == "threads"
                    else fleet.run_ray(pl.tasks, cpus_per_task=per_task))
             wall = time.perf_counter() - t0
             server_cpu = cpu_of(proc) - server_cpu0
@@ -182,22 +223,141 @@ def main():
 
 
 def warm_up(cpus: int, per_task: float) -> None:
-    """As many small Ray Data tasks at once as the run will have (``cpus / per_task``), each
-    importing springride and holding its worker for a moment, so that the timed run does not
-    pay for starting worker processes (seconds of CPU each, once per cluster; a fleet run
-    amortises it)."""
-    import ray.data
-
-    ray.data.DataContext.get_current().enable_progress_bars = False
+    """As many small Ray tasks at once as the run will have (``cpus / per_task``), each
+    importing springride's fleet module and holding its worker for a moment, so that the timed
+    run does not pay for starting worker processes (seconds of CPU each, once per cluster; a
+    fleet run amortises it)."""
+    import ray
 
     n = fleet.tasks_at_once(cpus, per_task)
 
-    def hold(row):
+    def hold(_):
         time.sleep(1.0)
-        return {"v": __import__("springride").__version__}
+        return __import__("springride.fleet").__version__
 
-    ds = ray.data.from_items([{"i": i} for i in range(n)], override_num_blocks=n)
-    ds.map(hold, num_cpus=per_task).take_all()
+    ray.get([ray.remote(num_cpus=per_task)(hold).remote(i) for i in range(n)])
+
+
+# ---------------------------------------------------------------- --local
+
+
+def local_main(a) -> None:
+    """The local-folder benchmark (see the module doc)."""
+    counts = sorted({int(n) for n in a.files.split(",")})
+    cli = a.springride or a.cli or shutil.which("springride")
+    if not cli:
+        raise SystemExit("--local: give --cli or --springride (the CLI that synths the files)")
+    out = {"load_avg_start": os.getloadavg(), "cpus": sorted(os.sched_getaffinity(0))}
+    made = make_hours(cli, a.dir, counts[-1])
+    if len(made) < counts[-1]:
+        counts = sorted({min(n, len(made)) for n in counts})
+        emit("warning", f"disk space for {len(made)} files only: counts {counts}")
+    folders = {n: link_folder(a.dir, made[:n]) for n in counts}
+    t0 = time.perf_counter()
+    for f in made:  # into the page cache (the runs read from it)
+        with open(f, "rb") as fh:
+            while fh.read(16 << 20):
+                pass
+    emit("files", {"made": len(made), "mb_each": round(os.path.getsize(made[0]) / 1e6, 1),
+                   "counts": counts, "dir": a.dir,
+                   "read_all_s": round(time.perf_counter() - t0, 1)})
+    if a.cli:
+        out["reference"] = cli_reference(a.cli, made[0])
+        emit("reference", out["reference"])
+    specs = a.local_runs.split(",")
+    all_cores = sorted(os.sched_getaffinity(0))
+    rows = []
+    for rnd in range(a.repeat):
+        for n in counts:
+            for spec in specs:
+                r = local_run(spec, folders[n], n, all_cores, a.dir)
+                r["round"] = rnd
+                rows.append(r)
+                emit("local_run", r)
+    summary = {"load_avg_end": os.getloadavg(), "rounds": a.repeat}
+    for n in counts:
+        by = {}
+        for spec in specs:
+            rs = [r for r in rows if r["files"] == n and r["run"] == spec]
+            walls = [r["user_wall_s"] for r in rs]
+            by[spec] = {"user_wall_s_best": round(min(walls), 2),
+                        "user_wall_s_mean": round(sum(walls) / len(walls), 2),
+                        "startup_s_mean": round(sum(r["startup_s"] for r in rs) / len(rs), 2),
+                        "engine": rs[0]["engine"],
+                        "realtime_per_core_best": round(max(r["realtime_per_core"] for r in rs)),
+                        "busy_core_s_per_file_mean": round(
+                            sum(r["busy_core_s_per_file"] for r in rs) / len(rs), 3)}
+        for spec, v in by.items():
+            for ref in ("serial:1", "ray:1"):
+                if ref in by and spec != ref:
+                    for k in ("best", "mean"):
+                        v[f"speedup_vs_{ref}_{k}"] = round(
+                            by[ref][f"user_wall_s_{k}"] / v[f"user_wall_s_{k}"], 3)
+        summary[f"{n}_files"] = by
+    emit("local_summary", summary)
+
+
+def make_hours(cli: str, folder: str, n: int) -> list:
+    """``n`` one-hour recordings under ``folder`` (made with ``synth`` where missing, as many
+    as the free disk space allows with 2 GB to spare)."""
+    os.makedirs(folder, exist_ok=True)
+    paths = [os.path.join(folder, "hours", f"car-{i % 8}", f"hour-{i:03d}.mcap")
+             for i in range(n)]
+    out = []
+    for i, path in enumerate(paths):
+        if not os.path.exists(path):
+            size = os.path.getsize(out[0]) if out else 250e6
+            if shutil.disk_usage(folder).free < size + 2e9:
+                break
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            tmp = path + ".tmp.mcap"
+            subprocess.run([cli, "--log", "error", "synth", "--seconds", "3600",
+                            "--seed", str(i + 1), "--road", ["residential", "rural"][i % 2],
+                            tmp], check=True)
+            os.replace(tmp, path)
+        out.append(path)
+    return out
+
+
+def link_folder(folder: str, files: list) -> str:
+    """A folder of hard links to ``files`` (same names and vehicle folders): the input of the
+    runs with ``len(files)`` files."""
+    d = os.path.join(folder, f"in-{len(files)}")
+    for f in files:
+        dst = os.path.join(d, os.path.relpath(f, os.path.join(folder, "hours")))
+        if not os.path.exists(dst):
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            os.link(f, dst)
+    return d
+
+
+def local_run(spec: str, folder: str, n: int, all_cores: list, workdir: str) -> dict:
+    """One run of the fleet CLI as a user runs it (pinned to its first CPUS cores)."""
+    engine, _, rest = spec.partition(":")
+    cpus = int(rest or len(all_cores))
+    cores = set(all_cores[:cpus])
+    out = tempfile.mkdtemp(prefix="out-", dir=workdir)
+    cmd = [sys.executable, "-m", "springride.fleet", folder, out, "--json", *FLAGS]
+    if engine != "auto":
+        cmd += ["--engine", engine, "--num-cpus", str(cpus)]
+    busy0 = busy_core_seconds(cores)
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True,
+                       preexec_fn=lambda: os.sched_setaffinity(0, cores))
+    wall = time.perf_counter() - t0
+    busy = busy_core_seconds(cores) - busy0
+    shutil.rmtree(out, ignore_errors=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {r.returncode}\n{r.stderr[-3000:]}")
+    sm = json.loads(r.stdout.strip().splitlines()[-1])
+    assert sm["analysed"] == n and not sm["failed"], sm
+    rec = sm["recorded_s"]
+    return {"run": spec, "files": n, "engine": sm["engine"], "cores": sorted(cores),
+            "user_wall_s": wall, "engine_wall_s": sm["wall_s"], "startup_s": sm["startup_s"],
+            "other_s": wall - sm["wall_s"] - sm["startup_s"],
+            "realtime_factor": rec / wall, "realtime_per_core": rec / wall / len(cores),
+            "engine_realtime_per_core": rec / sm["wall_s"] / len(cores),
+            "busy_core_s_per_file": busy / n, "load_avg": os.getloadavg()[0]}
 
 
 def emit(kind, value):

@@ -1,11 +1,13 @@
-"""Fleet re-analysis: ``analyze`` over every recording under a prefix, one task per file, on Ray
-Data (or Dask, or serially), results as Parquet partitioned by design, vehicle and date.
+"""Fleet re-analysis: ``analyze`` over every recording under a prefix, one task per file, on a
+thread pool in this process, on Ray (or Dask, or serially), results as Parquet partitioned by
+design, vehicle and date.
 
     python -m springride.fleet INPUT OUTPUT [--endpoint-url URL] [--config F] [analysis flags]
 
 INPUT and OUTPUT are ``s3://bucket/prefix`` (``--endpoint-url`` for S3-compatible stores;
 credentials as boto3 finds them) or local folders. Every ``.mcap`` under INPUT (recursively)
-is one task: the object is streamed into :func:`springride.analyze` (no temporary file), and
+is one task: an object is streamed into :func:`springride.analyze` (no temporary file), a local
+file is read by the Rust reader from its path, and
 its long table, with ``design_id``, ``springride_version``, ``input``, ``input_identity``
 (the ETag, or size and mtime for a local file) and ``input_size_bytes`` on every row, is
 written to
@@ -19,6 +21,12 @@ the same design skips every input whose output for its identity exists (a change
 recomputed and its old output removed). A failing file is reported (and listed in
 ``OUTPUT/design=<id>/_runs/<time>.json``); the others go on. Exit status: 0, or 2 when some
 file failed.
+
+``--engine auto`` (the default) chooses by the job: Ray when a cluster address is given
+(``--ray-address`` or ``RAY_ADDRESS``: more machines than this one), serially for a single
+file, else threads in this process, as many as Ray would run tasks at once (the analysis
+releases the GIL, so they use every core, with no start-up: a local Ray cluster takes 5-6 s to
+start on two idle cores, and costs ~0.1 CPU s per file of its own). It prints which and why.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import json
 import os
 import re
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -85,21 +94,26 @@ class Location:
 
 
 _clients: dict = {}
+_clients_lock = threading.Lock()
 
 
 def s3_client(endpoint_url: Optional[str]):
-    """A boto3 S3 client (one per process and endpoint), with standard retries."""
+    """A boto3 S3 client (one per process and endpoint, shared by its threads: a client is
+    thread-safe, its creation is not), with standard retries and a connection per thread of
+    ``run_threads``."""
     key = endpoint_url or ""
-    if key not in _clients:
-        import boto3
-        from botocore.config import Config
+    with _clients_lock:
+        if key not in _clients:
+            import boto3
+            from botocore.config import Config
 
-        _clients[key] = boto3.client(
-            "s3",
-            endpoint_url=endpoint_url,
-            config=Config(retries={"max_attempts": 5, "mode": "standard"}),
-        )
-    return _clients[key]
+            _clients[key] = boto3.session.Session().client(
+                "s3",
+                endpoint_url=endpoint_url,
+                config=Config(retries={"max_attempts": 5, "mode": "standard"},
+                              max_pool_connections=max(10, 2 * (os.cpu_count() or 1))),
+            )
+        return _clients[key]
 
 
 @dataclass(frozen=True)
@@ -197,16 +211,18 @@ def process_one(task: dict) -> dict:
     status = {"input": task["key"], "ok": False, "rows": 0, "output": "", "error": "",
               "seconds": 0.0, "cpu_seconds": 0.0, "samples": 0, "recorded_s": 0.0}
     try:
-        stream = open_stream(inp, task["key"], endpoint)
-        try:
-            table = springride.analyze(
-                stream, task["settings"], label=PurePosixPath(task["key"]).stem,
-                strict=task.get("strict") or None,
-                **({"sample_rate_hz": task["settings"].get("sample_rate_hz"),
-                    "force_sample_rate": True} if task.get("force_sample_rate") else {}),
-            )
-        finally:
-            stream.close()
+        kw = dict(label=PurePosixPath(task["key"]).stem, strict=task.get("strict") or None,
+                  **({"sample_rate_hz": task["settings"].get("sample_rate_hz"),
+                      "force_sample_rate": True} if task.get("force_sample_rate") else {}))
+        if inp.scheme == "file":
+            # by path: Rust reads the file itself (no Python read() per MiB, no GIL)
+            table = springride.analyze(task["key"], task["settings"], **kw)
+        else:
+            stream = open_stream(inp, task["key"], endpoint)
+            try:
+                table = springride.analyze(stream, task["settings"], **kw)
+            finally:
+                stream.close()
         md = springride.recording_metadata(table)
         vehicle, date = _part(md.get("vehicle")), _part(date_of(md, task["key"]))
         n = table.num_rows
@@ -329,34 +345,39 @@ def init_ray(num_cpus: Optional[int] = None, address: Optional[str] = None,
 
 def run_ray(tasks: list, num_cpus: Optional[int] = None, address: Optional[str] = None,
             cpus_per_task: float = 1.0, progress: Optional["Progress"] = None) -> list:
-    """One Ray Data task per file (each block holds one task). ``cpus_per_task`` below 1 runs
-    more tasks than CPUs at once (0.5: two per CPU), which keeps the cores busy when object-store
-    reads are slower than the analysis."""
+    """One Ray task per file (``ray.remote`` of :func:`process_one`, ``cpus_per_task`` CPUs
+    each), results in task order. ``cpus_per_task`` below 1 runs more tasks than CPUs at once
+    (0.5: two per CPU), which keeps the cores busy when object-store reads are slower than the
+    analysis. Plain tasks, not Ray Data: a file is one task either way, and Ray Data's
+    streaming executor, its actors and its blocks in the object store cost the driver and the
+    workers CPU per file (and its import, each worker's start-up) for nothing a file needs."""
     problem = cpus_per_task_problem(cpus_per_task)
     if problem:
         raise ValueError(f"cpus_per_task {problem}")
+    if not tasks:  # nothing to start a cluster for
+        return []
     import ray
 
     init_ray(num_cpus, address, cpus_per_task)
-    if not tasks:
-        return []
-    ctx = ray.data.DataContext.get_current()
-    ctx.enable_progress_bars = False  # ours instead: files, rate, errors (Progress)
-    ds = ray.data.from_items([{"task": json.dumps(t)} for t in tasks],
-                             override_num_blocks=len(tasks))
-    ds = ds.map(process_row, num_cpus=cpus_per_task)
-    out = []
-    for r in ds.iter_rows():
-        out.append(r)
-        if progress is not None:
-            progress.done(r)
+    remote = ray.remote(num_cpus=cpus_per_task)(process_one)
+    refs = [remote.remote(t) for t in tasks]
+    index = {r: i for i, r in enumerate(refs)}
+    out: list = [None] * len(tasks)
+    pending = refs
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for r in done:
+            out[index[r]] = ray.get(r)
+            if progress is not None:
+                progress.done(out[index[r]])
     return out
 
 
 def process_row(row: dict) -> dict:
-    """Ray Data's map function: one task, JSON in a row. A module-level function of this
-    importable module, so Ray pickles it by reference (never by value with the module's boto3
-    clients, as it would a function of ``__main__``)."""
+    """A Ray Data map function of one task, JSON in a row (the pipeline ran on Ray Data before
+    it ran plain tasks; kept for code that maps over its own dataset of tasks). A module-level
+    function of this importable module, so Ray pickles it by reference (never by value with
+    the module's boto3 clients, as it would a function of ``__main__``)."""
     return process_one(json.loads(row["task"]))
 
 
@@ -379,6 +400,63 @@ def run_dask(tasks: list, client=None, progress: Optional["Progress"] = None) ->
         if own:
             client.close()
             cluster.close()
+
+
+def run_threads(tasks: list, workers: int, progress: Optional["Progress"] = None) -> list:
+    """The tasks on ``workers`` threads of this process, results in task order. The analysis
+    releases the GIL (``springride.analyze`` runs in Rust, a local file read by path), so the
+    threads use as many cores with no start-up and nothing of their own per file; what holds
+    the GIL per file is the Parquet table's few columns and, for an object store, botocore's
+    ``read`` of each MiB (~0.06 CPU s per 200 MB object)."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    out: list = [None] * len(tasks)
+    with ThreadPoolExecutor(max_workers=max(1, workers),
+                            thread_name_prefix="springride-fleet") as pool:
+        futures = {pool.submit(process_one, t): i for i, t in enumerate(tasks)}
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            if progress is not None:
+                progress.done(out[futures[f]])
+    return out
+
+
+# Ray's cost on one machine (2 idle cores, Ray 2.61): `ray.init` of a local cluster and its
+# workers' first imports, 5.6-5.8 s (13 s on one core), and ~0.1 CPU s per file of its own;
+# a thread pool has neither. Ray wins only with more cores than this machine's.
+RAY_LOCAL_STARTUP_S = 5.7
+
+
+def ray_address_given(address: Optional[str]) -> Optional[str]:
+    """The Ray cluster the run would join: ``--ray-address``, else ``RAY_ADDRESS`` (as
+    ``ray.init`` reads it), else None (a local cluster would be started)."""
+    return address or os.environ.get("RAY_ADDRESS") or None
+
+
+def choose_engine(n_tasks: int, cpus: int, ray_address: Optional[str] = None,
+                  cpus_per_task: float = 1.0) -> tuple[str, str]:
+    """``--engine auto``: ``(engine, why)``. Ray on a cluster given by address (it has more
+    cores than this machine); otherwise nothing to start: serially for at most one file,
+    threads in this process for more (a local Ray cluster would do the same work on the same
+    cores after RAY_LOCAL_STARTUP_S of start-up, and spend ~0.1 CPU s per file besides)."""
+    address = ray_address_given(ray_address)
+    if address:
+        return "ray", f"a Ray cluster is given ({address})"
+    if n_tasks <= 1:
+        return "serial", f"{n_tasks} file{'' if n_tasks == 1 else 's'} to analyse, nothing to run in parallel"
+    at_once = min(n_tasks, tasks_at_once(cpus, cpus_per_task))
+    return "threads", (f"{n_tasks} files on this machine's {cpus} CPU{'s' if cpus != 1 else ''}: "
+                       f"{at_once} threads in this process, no start-up (a local Ray cluster "
+                       f"takes ~{RAY_LOCAL_STARTUP_S:.0f} s to start; give --ray-address to use "
+                       f"a cluster, or --engine ray)")
+
+
+def local_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, as ``taskset`` sets it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def run_serial(tasks: list, progress: Optional["Progress"] = None) -> list:
@@ -448,7 +526,8 @@ def main(argv: Optional[list] = None) -> int:
     p = argparse.ArgumentParser(
         prog="springride-fleet",
         description="Re-analyse every recording under INPUT, one task per file, into "
-                    "Parquet under OUTPUT (partitioned by design, vehicle and date). "
+                    "Parquet under OUTPUT (partitioned by design, vehicle and date), on "
+                    "threads in this process or on Ray (--engine auto chooses; see --engine). "
                     "Other options are the analysis flags of `springride analyze` "
                     "(e.g. --segment whole --stiffness-n-per-mm 14:32:2).",
     )
@@ -456,18 +535,29 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("output", metavar="OUTPUT", help="s3://bucket/prefix or a local folder")
     p.add_argument("--endpoint-url", help="S3-compatible endpoint (e.g. http://127.0.0.1:9000)")
     p.add_argument("--config", help="TOML config (its [analysis] table)")
-    p.add_argument("--engine", choices=["ray", "dask", "serial"], default="ray")
-    p.add_argument("--num-cpus", type=int, help="Ray: CPUs of a local cluster")
+    p.add_argument("--engine", choices=["auto", "threads", "ray", "dask", "serial"],
+                   default="auto",
+                   help="auto (the default): ray when a cluster is given (--ray-address or "
+                        "RAY_ADDRESS), serial for one file, else threads (this process, every "
+                        "CPU, no start-up: faster than a local Ray cluster on one machine, "
+                        "which takes seconds to start); it prints which and why")
+    p.add_argument("--num-cpus", type=int,
+                   help="CPUs to use on this machine: a local Ray cluster's, or the threads' "
+                        "(default: all this process may use)")
     p.add_argument("--ray-address", help="Ray: address of an existing cluster")
     p.add_argument("--cpus-per-task", type=float, metavar="CPUS",
-                   help="Ray: CPUs reserved per file task (default: 0.5 for an s3:// INPUT, "
-                        "two tasks per CPU, so that a core is not idle while a GET waits for "
-                        "its first byte or streams slower than the analysis; 1 for a folder)")
+                   help="CPUs per file task, Ray's reservation or threads' share (default: "
+                        "0.5 for an s3:// INPUT, two tasks per CPU, so that a core is not idle "
+                        "while a GET waits for its first byte or streams slower than the "
+                        "analysis; 1 for a folder)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     args, analysis_args = p.parse_known_args(argv)
     problem = None if args.cpus_per_task is None else cpus_per_task_problem(args.cpus_per_task)
     if problem:  # before planning: nothing is listed or written
         print(f"error: --cpus-per-task: {problem}", file=sys.stderr)
+        return 1
+    if args.num_cpus is not None and args.num_cpus < 1:
+        print(f"error: --num-cpus: must be >= 1, not {args.num_cpus}", file=sys.stderr)
         return 1
     try:
         pl = plan(args.input, args.output, args.endpoint_url, args.config, analysis_args)
@@ -476,24 +566,38 @@ def main(argv: Optional[list] = None) -> int:
         return 1
     per_task = (args.cpus_per_task if args.cpus_per_task is not None
                 else default_cpus_per_task(args.input))
+    cpus = args.num_cpus or local_cpus()
+    engine, why = args.engine, "asked for"
+    if engine == "auto":
+        engine, why = choose_engine(len(pl.tasks), cpus, args.ray_address, per_task)
+    print(f"engine: {engine} ({why})", file=sys.stderr, flush=True)
+    startup = 0.0
+    if engine == "ray" and pl.tasks:
+        t0 = time.perf_counter()
+        init_ray(args.num_cpus, args.ray_address, per_task)
+        startup = time.perf_counter() - t0
     t0 = time.perf_counter()
     progress = Progress(len(pl.tasks))
-    if args.engine == "ray":
+    if engine == "ray":
         results = run_ray(pl.tasks, args.num_cpus, args.ray_address, per_task, progress)
-    elif args.engine == "dask":
+    elif engine == "dask":
         results = run_dask(pl.tasks, progress=progress)
+    elif engine == "threads":
+        results = run_threads(pl.tasks, tasks_at_once(cpus, per_task), progress)
     else:
         results = run_serial(pl.tasks, progress)
     wall = time.perf_counter() - t0
     failed = [r for r in results if not r["ok"]]
     recorded = sum(r["recorded_s"] for r in results if r["ok"])
     summary = {
-        "design": pl.design, "engine": args.engine,
-        **({"cpus_per_task": per_task} if args.engine == "ray" else {}),
+        "design": pl.design, "engine": engine, "engine_asked": args.engine,
+        "engine_reason": why,
+        **({"cpus_per_task": per_task} if engine in ("ray", "threads") else {}),
+        **({"threads": tasks_at_once(cpus, per_task)} if engine == "threads" else {}),
         "inputs": len(pl.tasks) + len(pl.skipped),
         "analysed": len(results) - len(failed), "skipped": len(pl.skipped),
         "failed": [{"input": r["input"], "error": r["error"]} for r in failed],
-        "rows": sum(r["rows"] for r in results), "wall_s": wall,
+        "rows": sum(r["rows"] for r in results), "wall_s": wall, "startup_s": startup,
         "recorded_s": recorded, "realtime_factor": recorded / wall if wall > 0 else 0.0,
         "progress": progress.fields(),
     }
@@ -506,7 +610,8 @@ def main(argv: Optional[list] = None) -> int:
     else:
         print(f"design {pl.design}: {summary['analysed']} analysed, {summary['skipped']} "
               f"skipped (done), {len(failed)} failed, {summary['rows']} rows, "
-              f"{wall:.1f} s ({summary['realtime_factor']:.0f}x real time)")
+              f"{wall:.1f} s ({summary['realtime_factor']:.0f}x real time), engine {engine}"
+              + (f", after {startup:.1f} s of Ray start-up" if startup else ""))
         for f in failed:
             print(f"  FAILED {f['input']}: {f['error']}", file=sys.stderr)
     return 2 if failed else 0
