@@ -286,7 +286,11 @@ def local_main(a) -> None:
                         "engine": rs[0]["engine"],
                         "realtime_per_core_best": round(max(r["realtime_per_core"] for r in rs)),
                         "busy_core_s_per_file_mean": round(
-                            sum(r["busy_core_s_per_file"] for r in rs) / len(rs), 3)}
+                            sum(r["busy_core_s_per_file"] for r in rs) / len(rs), 3),
+                        "process_cpu_s_per_file_mean": round(
+                            sum(r["process_cpu_s_per_file"] for r in rs) / len(rs), 3),
+                        "task_cpu_s_per_file_mean": round(
+                            sum(r["task_cpu_s_per_file"] for r in rs) / len(rs), 3)}
         for spec, v in by.items():
             for ref in ("serial:1", "ray:1"):
                 if ref in by and spec != ref:
@@ -341,11 +345,16 @@ def local_run(spec: str, folder: str, n: int, all_cores: list, workdir: str) -> 
     if engine != "auto":
         cmd += ["--engine", engine, "--num-cpus", str(cpus)]
     busy0 = busy_core_seconds(cores)
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True,
                        preexec_fn=lambda: os.sched_setaffinity(0, cores))
     wall = time.perf_counter() - t0
     busy = busy_core_seconds(cores) - busy0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # the command's processes and those they waited for (Ray's raylet, GCS and workers when
+    # `ray.shutdown` reaps them): CPU that other load on the machine does not add to
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     shutil.rmtree(out, ignore_errors=True)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {r.returncode}\n{r.stderr[-3000:]}")
@@ -357,7 +366,8 @@ def local_run(spec: str, folder: str, n: int, all_cores: list, workdir: str) -> 
             "other_s": wall - sm["wall_s"] - sm["startup_s"],
             "realtime_factor": rec / wall, "realtime_per_core": rec / wall / len(cores),
             "engine_realtime_per_core": rec / sm["wall_s"] / len(cores),
-            "busy_core_s_per_file": busy / n, "load_avg": os.getloadavg()[0]}
+            "busy_core_s_per_file": busy / n, "process_cpu_s_per_file": cpu / n,
+            "task_cpu_s_per_file": sm["task_cpu_s"] / n, "load_avg": os.getloadavg()[0]}
 
 
 def emit(kind, value):

@@ -204,7 +204,8 @@ def output_name(key: str, identity: str) -> str:
 
 def process_one(task: dict) -> dict:
     """Analyse one recording and write its Parquet; never raises (a failure is returned)."""
-    t0, c0 = time.perf_counter(), time.process_time()
+    # this thread's CPU (the analysis runs in the calling thread; threads share the process)
+    t0, c0 = time.perf_counter(), time.thread_time()
     inp = Location(**task["input"])
     out = Location(**task["output"])
     endpoint = task.get("endpoint_url")
@@ -252,7 +253,7 @@ def process_one(task: dict) -> dict:
     except Exception as e:  # one file's failure is reported, the run goes on
         status["error"] = f"{type(e).__name__}: {e}"
     status["seconds"] = time.perf_counter() - t0
-    status["cpu_seconds"] = time.process_time() - c0
+    status["cpu_seconds"] = time.thread_time() - c0
     return status
 
 
@@ -599,6 +600,7 @@ def main(argv: Optional[list] = None) -> int:
         "failed": [{"input": r["input"], "error": r["error"]} for r in failed],
         "rows": sum(r["rows"] for r in results), "wall_s": wall, "startup_s": startup,
         "recorded_s": recorded, "realtime_factor": recorded / wall if wall > 0 else 0.0,
+        "task_cpu_s": sum(r["cpu_seconds"] for r in results),
         "progress": progress.fields(),
     }
     out = Location.parse(args.output)

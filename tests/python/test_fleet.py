@@ -1,7 +1,8 @@
 """The fleet pipeline end to end: recordings in an S3-compatible store (moto on loopback), Ray
 local with 2 CPUs, Parquet written back to the store and compared with the CLI; a rerun skips
 everything done; the same task function under Dask's LocalCluster; the CLI on a one-CPU Ray
-cluster; a local Ray cluster keeps a worker per concurrent task."""
+cluster; a local Ray cluster keeps a worker per concurrent task; `--engine auto`'s choice;
+every engine writes the same Parquet files."""
 
 import io
 import json
@@ -82,7 +83,7 @@ def test_ray_pipeline_on_s3_then_rerun_skips(moto_server, cli_reference, tmp_pat
     s3.put_object(Bucket="fleet", Key="raw/car-9/broken.mcap", Body=b"not an MCAP recording")
     s3.put_object(Bucket="fleet", Key="raw/notes.txt", Body=b"not a recording")
     argv = ["s3://fleet/raw", "s3://fleet/results", "--endpoint-url", moto_server,
-            "--num-cpus", "2", "--json", *FLAGS]
+            "--engine", "ray", "--num-cpus", "2", "--json", *FLAGS]
     assert fleet.main(argv) == 2  # the broken file failed, the others ran
     import json
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -174,9 +175,10 @@ def test_dask_local_cluster_runs_the_same_tasks(tmp_path, cli_reference):
 
 
 def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
-    """`springride-fleet --num-cpus 1` on a local folder, in its own process (its own Ray local
-    cluster of one CPU): every task runs (an earlier round saw Ray Data leave the map task
-    unscheduled on one CPU; a stall fails here by the timeout instead of hanging CI)."""
+    """`springride-fleet --engine ray --num-cpus 1` on a local folder, in its own process (its
+    own Ray local cluster of one CPU): every task runs (an earlier round saw Ray Data leave the
+    map task unscheduled on one CPU; a stall fails here by the timeout instead of hanging
+    CI)."""
     src = tmp_path / "in"
     keys = list(fleet_layout())[:2]
     for key in keys:
@@ -184,12 +186,13 @@ def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
     out = tmp_path / "out"
     env = dict(os.environ, RAY_worker_niceness="0")
     r = subprocess.run([sys.executable, "-m", "springride.fleet", str(src), str(out),
-                        "--num-cpus", "1", "--json", *FLAGS],
+                        "--engine", "ray", "--num-cpus", "1", "--json", *FLAGS],
                        capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["engine"] == "ray" and summary["analysed"] == 2 and not summary["failed"]
     assert summary["cpus_per_task"] == 1.0  # the default for a local folder
+    assert "engine: ray (asked for)" in r.stderr
     tables = [pq.read_table(p) for p in out.rglob("*.parquet")]
     assert len(tables) == 2
     for t in tables:
@@ -210,16 +213,15 @@ import ray
 from springride import fleet
 
 fleet.init_ray(2, cpus_per_task=0.5)
-ray.data.DataContext.get_current().enable_progress_bars = False
 
 
-def hold(row):
+def hold(i):
     time.sleep(1.0)
-    return {"pid": os.getpid()}
+    return os.getpid()
 
 
-ds = ray.data.from_items([{"i": i} for i in range(4)], override_num_blocks=4)
-ran = sorted({r["pid"] for r in ds.map(hold, num_cpus=0.5).take_all()})
+task = ray.remote(num_cpus=0.5)(hold)  # as fleet.run_ray runs its tasks
+ran = sorted(set(ray.get([task.remote(i) for i in range(4)])))
 time.sleep(4)  # Ray kills idle workers above its soft limit after 1 s idle
 print(json.dumps([ran, [p for p in ran if psutil.pid_exists(p)]]))
 """
@@ -261,7 +263,8 @@ def test_fleet_cli_on_s3_both_ways(moto_server, cli_reference, how):
         s3.upload_file(str(fleet_layout()[key]), bucket, key)
     env = dict(os.environ, RAY_worker_niceness="0")
     r = subprocess.run([*fleet_command(how), f"s3://{bucket}/raw", f"s3://{bucket}/results",
-                        "--endpoint-url", moto_server, "--num-cpus", "1", "--json", *FLAGS],
+                        "--endpoint-url", moto_server, "--engine", "ray", "--num-cpus", "1",
+                        "--json", *FLAGS],
                        capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
@@ -359,3 +362,97 @@ def test_progress_rewrites_a_line_on_a_terminal_and_writes_plain_lines_elsewhere
                 "progress: 1/3 files, 1.00 files/s, 600x real time, 0 errors",
                 "progress: 3/3 files, 1.50 files/s, 600x real time, 1 errors",
             ]
+
+
+def test_auto_chooses_by_the_job():
+    """`--engine auto`: serially for one file (or none), threads in this process for more on
+    this machine (as many as Ray would run at once: 2 per CPU for an object store), Ray when a
+    cluster is given, by flag or by RAY_ADDRESS."""
+    env = os.environ.pop("RAY_ADDRESS", None)
+    try:
+        assert fleet.choose_engine(0, 8)[0] == "serial"
+        engine, why = fleet.choose_engine(1, 8)
+        assert engine == "serial" and "1 file" in why
+        engine, why = fleet.choose_engine(24, 2)
+        assert engine == "threads" and "2 threads" in why and "start" in why
+        engine, why = fleet.choose_engine(64, 2, cpus_per_task=0.5)
+        assert engine == "threads" and "4 threads" in why  # two per CPU for s3://
+        assert "3 threads" in fleet.choose_engine(3, 8)[1]  # never more threads than files
+        engine, why = fleet.choose_engine(1, 2, ray_address="ray://head:10001")
+        assert engine == "ray" and "ray://head:10001" in why
+        os.environ["RAY_ADDRESS"] = "auto"
+        assert fleet.choose_engine(2, 2) == ("ray", "a Ray cluster is given (auto)")
+    finally:
+        os.environ.pop("RAY_ADDRESS", None)
+        if env is not None:
+            os.environ["RAY_ADDRESS"] = env
+
+
+def test_the_cli_says_which_engine_auto_chose(tmp_path, capsys):
+    src = tmp_path / "in"
+    for key, f in list(fleet_layout().items())[:2]:
+        copy_as(f, src / key)
+    assert fleet.main([str(src), str(tmp_path / "out"), "--num-cpus", "2", "--json",
+                       *FLAGS]) == 0
+    cap = capsys.readouterr()
+    summary = json.loads(cap.out.strip().splitlines()[-1])
+    assert summary["engine"] == "threads" and summary["engine_asked"] == "auto"
+    assert summary["threads"] == 2 and summary["startup_s"] == 0.0
+    assert "engine: threads (2 files on this machine's 2 CPUs: 2 threads" in cap.err
+    # one file left to do (the other's output removed): serially
+    done = sorted((tmp_path / "out").rglob("*.parquet"))
+    done[0].unlink()
+    assert fleet.main([str(src), str(tmp_path / "out"), "--json", *FLAGS]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out.strip().splitlines()[-1])["engine"] == "serial"
+    assert "engine: serial (1 file to analyse" in cap.err
+
+
+@pytest.mark.parametrize("scheme", ["file", "s3"])
+def test_every_engine_writes_the_same_files(tmp_path, moto_server, scheme):
+    """serial, threads, Ray and Dask on the same inputs: the same output files, name for name,
+    and the same tables, value for value (the CLI comparison is the tests above); a local
+    file is read by path, an object streamed."""
+    layout = dict(list(fleet_layout().items())[:4])
+    s3 = boto3.client("s3", endpoint_url=moto_server)
+    if scheme == "file":
+        src = tmp_path / "in"
+        for key, f in layout.items():
+            copy_as(f, src / key)
+        inp, endpoint = str(src), None
+    else:
+        s3.create_bucket(Bucket="engines")
+        for key, f in layout.items():
+            s3.upload_file(str(f), "engines", key)
+        inp, endpoint = "s3://engines/raw", moto_server
+    runners = {
+        "serial": fleet.run_serial,
+        "threads": lambda tasks: fleet.run_threads(tasks, 3),
+        "ray": lambda tasks: fleet.run_ray(tasks, 2, cpus_per_task=0.5),
+        "dask": fleet.run_dask,
+    }
+    got = {}
+    for engine, run in runners.items():
+        out = str(tmp_path / f"out-{engine}") if scheme == "file" else f"s3://engines/out-{engine}"
+        pl = fleet.plan(inp, out, endpoint, analysis_args=FLAGS)
+        results = run(pl.tasks)
+        assert [r["input"] for r in results] == [t["key"] for t in pl.tasks]  # task order
+        assert all(r["ok"] for r in results), results
+        assert all(0 < r["cpu_seconds"] <= r["seconds"] * 1.05 + 0.01 for r in results)
+        got[engine] = {PurePosixPath(r["output"]).name: (r["output"], r["rows"], r["samples"])
+                       for r in results}
+    names = set(got["serial"])
+    assert len(names) == 4 and all(set(g) == names for g in got.values())
+
+    def read(key):
+        if scheme == "file":
+            return pq.read_table(key)
+        return pq.read_table(io.BytesIO(s3.get_object(Bucket="engines", Key=key)["Body"].read()))
+
+    for name in names:
+        ref = read(got["serial"][name][0])
+        for engine, g in got.items():
+            assert g[name][1:] == got["serial"][name][1:]
+            t = read(g[name][0])
+            assert t.schema.equals(ref.schema, check_metadata=True), engine
+            assert t.equals(ref), (engine, name)
