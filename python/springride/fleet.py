@@ -412,13 +412,17 @@ def run_threads(tasks: list, workers: int, progress: Optional["Progress"] = None
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     out: list = [None] * len(tasks)
-    with ThreadPoolExecutor(max_workers=max(1, workers),
-                            thread_name_prefix="springride-fleet") as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="springride-fleet")
+    try:
         futures = {pool.submit(process_one, t): i for i, t in enumerate(tasks)}
         for f in as_completed(futures):
             out[futures[f]] = f.result()
             if progress is not None:
                 progress.done(out[futures[f]])
+    except BaseException:  # Ctrl-C: the files being analysed finish, the others do not start
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return out
 
 

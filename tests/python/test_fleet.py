@@ -207,16 +207,22 @@ def test_fleet_cli_rejects_a_bad_cpus_per_task(tmp_path, capsys):
 
 
 KEEPS_WORKERS = """
-import json, os, time
+import json, os, sys, time
 import psutil
 import ray
 from springride import fleet
 
 fleet.init_ray(2, cpus_per_task=0.5)
+barrier = sys.argv[1]
 
 
 def hold(i):
-    time.sleep(1.0)
+    # all four at once, each in its own worker (Ray would otherwise run a task on a worker
+    # freed by another before starting a new one)
+    open(os.path.join(barrier, str(os.getpid())), "w").close()
+    t0 = time.time()
+    while len(os.listdir(barrier)) < 4 and time.time() - t0 < 120:
+        time.sleep(0.05)
     return os.getpid()
 
 
@@ -233,11 +239,13 @@ def test_a_local_ray_cluster_keeps_a_worker_per_concurrent_task(tmp_path):
     worker per CPU, kills the others after a second; a new one spends 1.7-1.9 CPU s on its
     imports)."""
     env = dict(os.environ, RAY_worker_niceness="0")
-    r = subprocess.run([sys.executable, "-c", KEEPS_WORKERS], capture_output=True, text=True,
-                       timeout=300, env=env, cwd=tmp_path)
+    barrier = tmp_path / "barrier"
+    barrier.mkdir()
+    r = subprocess.run([sys.executable, "-c", KEEPS_WORKERS, str(barrier)], capture_output=True,
+                       text=True, timeout=300, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     ran, alive = json.loads(r.stdout.strip().splitlines()[-1])
-    assert len(ran) > 2 and alive == ran, (ran, alive)
+    assert len(ran) == 4 and alive == ran, (ran, alive)
 
 
 def fleet_command(how: str) -> list:
