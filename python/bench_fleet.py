@@ -362,10 +362,12 @@ def local_run(spec: str, folder: str, n: int, all_cores: list, workdir: str) -> 
     assert sm["analysed"] == n and not sm["failed"], sm
     rec = sm["recorded_s"]
     return {"run": spec, "files": n, "engine": sm["engine"], "cores": sorted(cores),
-            "user_wall_s": wall, "engine_wall_s": sm["wall_s"], "startup_s": sm["startup_s"],
-            "other_s": wall - sm["wall_s"] - sm["startup_s"],
+            # the user's wall = imports and planning + start-up + the run + exit (Ray's shutdown)
+            "user_wall_s": wall, "startup_s": sm["startup_s"],
+            "engine_wall_s": sm["wall_s"] - sm["startup_s"],
+            "other_s": wall - sm["wall_s"],
             "realtime_factor": rec / wall, "realtime_per_core": rec / wall / len(cores),
-            "engine_realtime_per_core": rec / sm["wall_s"] / len(cores),
+            "engine_realtime_per_core": rec / (sm["wall_s"] - sm["startup_s"]) / len(cores),
             "busy_core_s_per_file": busy / n, "process_cpu_s_per_file": cpu / n,
             "task_cpu_s_per_file": sm["task_cpu_s"] / n, "load_avg": os.getloadavg()[0]}
 

@@ -576,13 +576,12 @@ def main(argv: Optional[list] = None) -> int:
     if engine == "auto":
         engine, why = choose_engine(len(pl.tasks), cpus, args.ray_address, per_task)
     print(f"engine: {engine} ({why})", file=sys.stderr, flush=True)
-    startup = 0.0
-    if engine == "ray" and pl.tasks:
-        t0 = time.perf_counter()
-        init_ray(args.num_cpus, args.ray_address, per_task)
-        startup = time.perf_counter() - t0
     t0 = time.perf_counter()
     progress = Progress(len(pl.tasks))
+    startup = 0.0  # part of wall_s: Ray's start-up (a local cluster's, or joining one)
+    if engine == "ray" and pl.tasks:
+        init_ray(args.num_cpus, args.ray_address, per_task)
+        startup = time.perf_counter() - t0
     if engine == "ray":
         results = run_ray(pl.tasks, args.num_cpus, args.ray_address, per_task, progress)
     elif engine == "dask":
@@ -617,7 +616,7 @@ def main(argv: Optional[list] = None) -> int:
         print(f"design {pl.design}: {summary['analysed']} analysed, {summary['skipped']} "
               f"skipped (done), {len(failed)} failed, {summary['rows']} rows, "
               f"{wall:.1f} s ({summary['realtime_factor']:.0f}x real time), engine {engine}"
-              + (f", after {startup:.1f} s of Ray start-up" if startup else ""))
+              + (f" ({startup:.1f} s of it Ray's start-up)" if startup else ""))
         for f in failed:
             print(f"  FAILED {f['input']}: {f['error']}", file=sys.stderr)
     return 2 if failed else 0

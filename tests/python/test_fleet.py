@@ -193,6 +193,7 @@ def test_fleet_cli_on_a_one_cpu_ray_cluster(tmp_path, cli_reference):
     assert summary["engine"] == "ray" and summary["analysed"] == 2 and not summary["failed"]
     assert summary["cpus_per_task"] == 1.0  # the default for a local folder
     assert "engine: ray (asked for)" in r.stderr
+    assert 0 < summary["startup_s"] < summary["wall_s"]  # Ray's start-up, part of the wall
     tables = [pq.read_table(p) for p in out.rglob("*.parquet")]
     assert len(tables) == 2
     for t in tables:
