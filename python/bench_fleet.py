@@ -6,8 +6,10 @@ own process), the pipeline on one core and on Ray local with 2 CPUs, and where t
         [--cli target/x86_64-unknown-linux-gnu/release/springride]
 
 A run is ENGINE:CPUS. ``serial:1`` is the same task function one after the other in this
-process (``fleet.run_serial``); ``ray:N`` is Ray local with N CPUs (``fleet.run_ray``; ``ray:N:0.5`` reserves half a CPU per
-task, so two run per CPU), its
+process (``fleet.run_serial``); ``threads:N`` is N threads of this process
+(``fleet.run_threads``, what ``--engine auto`` runs on one machine; ``threads:N:0.5`` two per
+CPU); ``ray:N`` is Ray local with N CPUs (``fleet.run_ray``; ``ray:N:0.5`` reserves half a CPU
+per task, so two run per CPU), its
 workers started and warmed up (springride imported) before the clock starts, the start-up
 reported apart. With pinning (the default) a run with N CPUs restricts everything it measures
 to the first N cores (``sched_setaffinity``): this process, Ray's processes (they inherit it)
@@ -87,7 +89,7 @@ def main():
                    "--cli, else springride on PATH)")
     p.add_argument("--copies", type=int, default=64)
     p.add_argument("--runs", default="serial:1,ray:1,ray:2",
-                   help="runs in order, ENGINE:CPUS (engine serial or ray)")
+                   help="runs in order, ENGINE:CPUS[:CPUS_PER_TASK] (engine serial, threads or ray)")
     p.add_argument("--no-pin", action="store_true",
                    help="do not restrict a run (and the server) to its first CPUS cores")
     p.add_argument("--server", choices=["moto", "s3s-fs", "s3rver"], default="moto")
