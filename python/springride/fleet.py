@@ -40,6 +40,7 @@ import re
 import sys
 import threading
 import time
+from array import array
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any, Iterable, Optional
@@ -202,6 +203,17 @@ def output_name(key: str, identity: str) -> str:
     return f"{stem}-{_h(key)}-{_h(identity)}.parquet"
 
 
+def constant_column(value, n: int) -> pa.Array:
+    """``n`` copies of a ``str`` (Utf8) or ``int`` (Int64), built from buffers: ``pa.array``
+    of Python objects imports pandas on its first call (pyarrow checks for pandas types),
+    0.4-0.5 CPU s once in every process that runs tasks, a Ray worker's or this one."""
+    if isinstance(value, str):
+        b = value.encode()
+        offsets = array("i", range(0, len(b) * (n + 1), len(b))) if b else array("i", [0] * (n + 1))
+        return pa.StringArray.from_buffers(n, pa.py_buffer(offsets), pa.py_buffer(b * n))
+    return pa.Array.from_buffers(pa.int64(), n, [None, pa.py_buffer(array("q", [value]) * n)])
+
+
 def process_one(task: dict) -> dict:
     """Analyse one recording and write its Parquet; never raises (a failure is returned)."""
     # this thread's CPU (the analysis runs in the calling thread; threads share the process)
@@ -228,11 +240,12 @@ def process_one(task: dict) -> dict:
         vehicle, date = _part(md.get("vehicle")), _part(date_of(md, task["key"]))
         n = table.num_rows
         extra = {
-            "design_id": pa.array([task["design"]] * n, pa.string()),
-            "springride_version": pa.array([springride.__version__] * n, pa.string()),
-            "input": pa.array([inp.join(task["rel"]).url() if inp.scheme == "s3" else task["key"]] * n, pa.string()),
-            "input_identity": pa.array([task["identity"]] * n, pa.string()),
-            "input_size_bytes": pa.array([task["size"]] * n, pa.int64()),
+            "design_id": constant_column(task["design"], n),
+            "springride_version": constant_column(springride.__version__, n),
+            "input": constant_column(
+                inp.join(task["rel"]).url() if inp.scheme == "s3" else task["key"], n),
+            "input_identity": constant_column(task["identity"], n),
+            "input_size_bytes": constant_column(int(task["size"]), n),
         }
         for name, col in extra.items():
             table = table.append_column(name, col)
