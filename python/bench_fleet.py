@@ -38,9 +38,10 @@ one-hour files, and the fleet command run as a user runs it, start-up included:
 
 makes ``max(--files)`` one-hour recordings with ``springride synth --seconds 3600 --seed I``
 (distinct seeds, alternately residential and rural, in eight vehicle folders) under ``--dir``
-if they are not there (it checks the free space first and makes as many as fit, saying so),
-and a folder per count of hard links to the first N of them; reads them all once (the page
-cache then holds them, as the runs assume: ~146-203 MB a file, so 64 need 9-13 GB of RAM);
+if they are not there: ``--distinct`` of them (default all) made, the others hard links to
+them, and links also when the free space runs short (2 GB kept; it says so), then a folder
+per count of hard links to the first N; reads them all once (the page cache then holds them,
+as the runs assume: ~207 MB a file, so 64 distinct need ~13 GB of disk and of RAM);
 then, ``--repeat`` times in turn, runs ``python -m springride.fleet FOLDER OUT --engine E
 --num-cpus N --json --segment 60`` into a fresh OUT for every count and run (``ENGINE:CPUS``,
 ``auto`` = no ``--engine``, all cores), with a run of N CPUs pinned to the first N cores
@@ -85,6 +86,9 @@ def main():
                    help="--local: ENGINE:CPUS runs (serial, threads, ray, dask; auto = the "
                         "default engine on every core)")
     p.add_argument("--repeat", type=int, default=3, help="--local: rounds of every run")
+    p.add_argument("--distinct", type=int,
+                   help="--local: distinct files to synth (default: all); the others are hard "
+                        "links to them (also when the disk is short)")
     p.add_argument("--springride", help="--local: the CLI that synths the files (default: "
                    "--cli, else springride on PATH)")
     p.add_argument("--copies", type=int, default=64)
@@ -250,17 +254,18 @@ def local_main(a) -> None:
     if not cli:
         raise SystemExit("--local: give --cli or --springride (the CLI that synths the files)")
     out = {"load_avg_start": os.getloadavg(), "cpus": sorted(os.sched_getaffinity(0))}
-    made = make_hours(cli, a.dir, counts[-1])
-    if len(made) < counts[-1]:
-        counts = sorted({min(n, len(made)) for n in counts})
-        emit("warning", f"disk space for {len(made)} files only: counts {counts}")
+    made, distinct = make_hours(cli, a.dir, counts[-1], a.distinct or counts[-1])
+    if distinct < (a.distinct or counts[-1]):
+        emit("warning", f"disk space for {distinct} distinct files only: the others are hard "
+                        "links to them")
     folders = {n: link_folder(a.dir, made[:n]) for n in counts}
     t0 = time.perf_counter()
-    for f in made:  # into the page cache (the runs read from it)
+    for f in made[:distinct]:  # into the page cache (the runs read from it)
         with open(f, "rb") as fh:
             while fh.read(16 << 20):
                 pass
-    emit("files", {"made": len(made), "mb_each": round(os.path.getsize(made[0]) / 1e6, 1),
+    emit("files", {"files": len(made), "distinct": distinct,
+                   "mb_each": round(os.path.getsize(made[0]) / 1e6, 1),
                    "counts": counts, "dir": a.dir,
                    "read_all_s": round(time.perf_counter() - t0, 1)})
     if a.cli:
@@ -303,26 +308,35 @@ def local_main(a) -> None:
     emit("local_summary", summary)
 
 
-def make_hours(cli: str, folder: str, n: int) -> list:
-    """``n`` one-hour recordings under ``folder`` (made with ``synth`` where missing, as many
-    as the free disk space allows with 2 GB to spare)."""
+def make_hours(cli: str, folder: str, n: int, distinct: int) -> tuple:
+    """``n`` one-hour recordings under ``folder``: the first ``distinct`` made with ``synth``
+    where missing (as many as the free disk space allows with 2 GB to spare), the others hard
+    links to them in turn (the same bytes under another name: the same work for ``analyze``,
+    no disk, and less page cache). Returns (paths, how many are distinct)."""
     os.makedirs(folder, exist_ok=True)
     paths = [os.path.join(folder, "hours", f"car-{i % 8}", f"hour-{i:03d}.mcap")
              for i in range(n)]
-    out = []
+    made = 0
     for i, path in enumerate(paths):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        if made and (i >= distinct or made < i):  # a link (or space ran out before)
+            if not os.path.exists(path):
+                os.link(paths[i % made], path)
+            continue
         if not os.path.exists(path):
-            size = os.path.getsize(out[0]) if out else 250e6
+            size = os.path.getsize(paths[0]) if made else 250e6
             if shutil.disk_usage(folder).free < size + 2e9:
-                break
-            os.makedirs(os.path.dirname(path), exist_ok=True)
+                if not made:
+                    raise SystemExit(f"{folder}: no space for one hour file")
+                os.link(paths[i % made], path)
+                continue
             tmp = path + ".tmp.mcap"
             subprocess.run([cli, "--log", "error", "synth", "--seconds", "3600",
                             "--seed", str(i + 1), "--road", ["residential", "rural"][i % 2],
-                            tmp], check=True)
+                            tmp], check=True, stdout=subprocess.DEVNULL)
             os.replace(tmp, path)
-        out.append(path)
-    return out
+        made += 1
+    return paths, made
 
 
 def link_folder(folder: str, files: list) -> str:
