@@ -46,8 +46,12 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // `run` handles SIGTERM/SIGINT as a clean stop from this first instant: held (pending)
+    // until its handlers are installed; the other commands keep the default action.
+    springride::app::daemon::signals::hold();
     let cli = Cli::parse();
     if !matches!(cli.command, Command::Run(_)) {
+        springride::app::daemon::signals::release();
         quiet_broken_pipe();
     }
     init_logging(&cli.log);

@@ -25,5 +25,7 @@ mod help;
 mod readme;
 #[path = "commands/report_browser.rs"]
 mod report_browser;
+#[path = "commands/run_faults.rs"]
+mod run_faults;
 #[path = "commands/spectra.rs"]
 mod spectra;

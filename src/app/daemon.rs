@@ -9,7 +9,7 @@
 //!    every source on a [`DaemonContext`] (the clock, the shutdown, the event queue): a
 //!    [`Running`] daemon.
 //! 3. [`Running::run`] handles the sources' events in bursts until a shutdown is asked for
-//!    ([`Shutdown::request`], SIGTERM/SIGINT), the `duration` on the context's clock is
+//!    ([`Shutdown::request`]; SIGTERM/SIGINT from the process's start: [`signals`]), the `duration` on the context's clock is
 //!    reached, or the accelerometer source ends.
 //! 4. [`Running::stop`] evaluates the open segment, finalises the recording and writes the
 //!    summary: a [`DaemonReport`], or the error that says what was lost.
@@ -44,6 +44,7 @@ use crate::recording::{RecorderStats, RecorderStatus, SinkWrapper, SplitReply, T
 use crate::sources::replay::{resolve_sample_rate_hz, RATE_TOLERANCE};
 use crate::sources::{Shutdown, Source, SourceContext, SourceError, SourceId, Tagged};
 
+pub mod signals;
 mod triggers;
 pub use self::triggers::ActiveAlarm;
 use self::triggers::Triggers;
@@ -348,10 +349,14 @@ impl Daemon {
         })
     }
 
-    /// Build, start, run until shutdown and stop: `springride run`.
+    /// Build, start, run until shutdown and stop: `springride run`. SIGTERM and SIGINT
+    /// request the shutdown from the first line ([`signals`]): one during the build or the
+    /// start stops the daemon as soon as it runs, cleanly.
     pub async fn run(cfg: Config, opts: DaemonOptions) -> anyhow::Result<DaemonReport> {
+        let ctx = DaemonContext::default();
+        signals::stop_on_signal(&ctx.shutdown)?;
         let daemon = Daemon::build(cfg, opts)?;
-        let mut running = daemon.start(DaemonContext::default())?;
+        let mut running = daemon.start(ctx)?;
         running.run().await?;
         running.stop().await
     }
@@ -360,7 +365,7 @@ impl Daemon {
 /// Why [`Running::run`] returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
-    /// SIGTERM, SIGINT or [`Shutdown::request`].
+    /// [`Shutdown::request`] (SIGTERM or SIGINT under [`Daemon::run`]).
     Shutdown,
     /// `duration` reached on the context's clock.
     Duration,
@@ -388,18 +393,14 @@ impl Running {
     /// Handle the sources' events until a shutdown, the duration, or the end of the
     /// accelerometer source (then what it sent is drained first).
     pub async fn run(&mut self) -> anyhow::Result<StopReason> {
-        let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .context("installing the SIGTERM handler")?;
         let watchdog = sd_notify::watchdog_enabled();
         let mut watchdog_tick =
             tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
         // Events are taken in bursts (a DAQ read, the synthetic source's 50 ms burst): one
         // pass of the select per burst, not per sample.
         let mut burst: Vec<Tagged> = Vec::with_capacity(BURST_MAX);
-        // Made once, not per pass of the select: a fresh timer entry and signal listener per
-        // burst cost more than the burst's samples.
-        let ctrl_c = tokio::signal::ctrl_c();
-        tokio::pin!(ctrl_c);
+        // Made once, not per pass of the select: a fresh timer entry and listener per burst
+        // cost more than the burst's samples.
         let shutdown = self.ctx.shutdown.clone();
         let requested = shutdown.requested();
         tokio::pin!(requested);
@@ -432,8 +433,6 @@ impl Running {
                         notify(&[NotifyState::Watchdog]);
                     }
                 }
-                _ = sigterm.recv() => { tracing::info!("SIGTERM: finishing"); break StopReason::Shutdown; }
-                _ = &mut ctrl_c => { tracing::info!("SIGINT: finishing"); break StopReason::Shutdown; }
                 _ = &mut requested => { tracing::info!("shutdown requested: finishing"); break StopReason::Shutdown; }
                 _ = &mut deadline_sleep => {
                     if self.deadline_reached() {

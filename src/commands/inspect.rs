@@ -62,7 +62,10 @@ fn print_text(r: &FileReport) {
         ),
         _ => println!("  time range: (no messages)"),
     }
-    println!("  samples: {}", r.sample_count);
+    match (r.first_seq, r.last_seq) {
+        (Some(a), Some(b)) => println!("  samples: {} (sequence {a} .. {b})", r.sample_count),
+        _ => println!("  samples: {}", r.sample_count),
+    }
     match (r.sample_rate_hz, r.median_dt_s) {
         (Some(f), Some(dt)) => println!("  sample rate: {f:.3} Hz (median dt {:.6} s)", dt),
         _ => println!("  sample rate: (fewer than two samples)"),

@@ -59,6 +59,13 @@ pub struct FileReport {
     pub median_dt_s: Option<f64>,
     /// 1 / `median_dt_s`.
     pub sample_rate_hz: Option<f64>,
+    /// Sequence numbers of the first and the last sample (null without samples). With
+    /// `seq_gaps` 0 and `sample_count` = `last_seq - first_seq + 1` the file holds every
+    /// number in between exactly once (a repeat or a step back would make the count larger);
+    /// files of one recording continue where the previous one ended (`first_seq` = its
+    /// `last_seq + 1`).
+    pub first_seq: Option<u64>,
+    pub last_seq: Option<u64>,
     /// Sequence-number gaps found in the data, and samples missing in them.
     pub seq_gaps: u64,
     pub seq_missing: u64,
@@ -132,6 +139,7 @@ struct Tally {
     min_log_time_ns: u64,
     max_log_time_ns: u64,
     sample_count: u64,
+    first_seq: Option<u64>,
     gaps: GapDetector,
     seq_gaps: u64,
     seq_missing: u64,
@@ -155,6 +163,7 @@ impl Tally {
             min_log_time_ns: u64::MAX,
             max_log_time_ns: 0,
             sample_count: 0,
+            first_seq: None,
             gaps: GapDetector::new(),
             seq_gaps: 0,
             seq_missing: 0,
@@ -218,6 +227,7 @@ impl Tally {
     #[inline]
     fn sample(&mut self, s: &Sample) {
         self.sample_count += 1;
+        self.first_seq.get_or_insert(s.seq);
         if let Some(DiagnosticKind::Gap { missing, .. }) = self.gaps.check(s.seq) {
             self.seq_gaps += 1;
             self.seq_missing += missing;
@@ -371,6 +381,8 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecordError> {
         sample_count: t.sample_count,
         median_dt_s: median.map(|m| m as f64 * 1e-6),
         sample_rate_hz: median.map(|m| 1e6 / m as f64),
+        first_seq: t.first_seq,
+        last_seq: t.gaps.last_seq(),
         seq_gaps: t.seq_gaps,
         seq_missing: t.seq_missing,
         gap_diagnostics: t.gap_diagnostics,
