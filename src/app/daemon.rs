@@ -269,7 +269,7 @@ impl Daemon {
         if let Some(w) = wrap_sink {
             recorder_opts.wrap_sink = w;
         }
-        let (recorder, recorder_join) =
+        let (mut recorder, recorder_join) =
             RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
                 .context("opening the recorder")?;
         // One queue of control commands for the control server and the live view's services.
@@ -305,6 +305,8 @@ impl Daemon {
             None => None,
         };
         let lossless = sources[0].lossless();
+        // Lossless: the results and metrics wait for room too, as the samples do.
+        recorder.wait_for_room(lossless);
         let core = DaemonCore::new(&cfg, eval, ctx.clock.clone(), recorder, live, lossless);
         let control = match (&cfg.control, control_tx) {
             (Some(c), Some(tx)) => Some(

@@ -227,7 +227,9 @@ impl Tally {
     #[inline]
     fn sample(&mut self, s: &Sample) {
         self.sample_count += 1;
-        self.first_seq.get_or_insert(s.seq);
+        if self.first_seq.is_none() {
+            self.first_seq = Some(s.seq);
+        }
         if let Some(DiagnosticKind::Gap { missing, .. }) = self.gaps.check(s.seq) {
             self.seq_gaps += 1;
             self.seq_missing += missing;

@@ -137,6 +137,8 @@ pub struct RecorderHandle {
     shared: Arc<Shared>,
     /// The writer thread, to wake it for a [`RecorderHandle::sync`].
     thread: std::thread::Thread,
+    /// Every message waits for room in a full queue ([`RecorderHandle::wait_for_room`]).
+    wait: bool,
 }
 
 /// Owner of the writer thread; [`RecorderJoin::finish`] closes the queue and finalises the file.
@@ -240,6 +242,7 @@ impl RecorderTask {
                 tx,
                 shared: shared.clone(),
                 thread: thread.thread().clone(),
+                wait: false,
             },
             RecorderJoin {
                 shared,
@@ -309,9 +312,24 @@ impl RecorderHandle {
         self.request_sync()?.blocking_recv().ok()
     }
 
+    /// With `on`, results, metrics, annotations, notes and snapshot requests wait for room in
+    /// a full queue as [`RecorderHandle::send_event_blocking`] does, instead of being
+    /// dropped: for an as-fast-as-possible replay, where the queue is full most of the time
+    /// and the producer can simply slow down (the soak found `/live/metrics` messages dropped
+    /// there: 43 over 24 h of data).
+    pub fn wait_for_room(&mut self, on: bool) {
+        self.wait = on;
+    }
+
     fn offer(&self, m: Msg) {
         if self.shared.closed.load(Ordering::Acquire) {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        if self.wait {
+            if self.tx.send(m).is_err() {
+                self.shared.drops.fetch_add(1, Ordering::Relaxed);
+            }
             return;
         }
         match self.tx.try_send(m) {

@@ -2,6 +2,7 @@
 """Drive the soak of tests/soak/run: HOURS of data through `springride run`, then check it.
 
 usage: soak.py --springride BIN --work DIR --hours H [--python-files N] [--keep] [--input MCAP]
+               [--run-bin BIN]   (soak that build's `run`, e.g. a release; checked with BIN)
 
 1. `springride synth --layout live` writes HOURS of the residential road at 1 kHz (the
    daemon's own recording layout, data time from 2026-01-01T00:00:00Z) into DIR/input.mcap
@@ -91,6 +92,7 @@ def main():
     ap.add_argument("--work", required=True)
     ap.add_argument("--hours", type=float, required=True)
     ap.add_argument("--input")
+    ap.add_argument("--run-bin", help="the springride whose `run` is soaked (default --springride)")
     ap.add_argument("--python-files", type=int, default=1)
     ap.add_argument("--keep", action="store_true")
     a = ap.parse_args()
@@ -142,7 +144,7 @@ socket = {json.dumps(sock)}
     series = []  # (wall s, data s, rss kB, hwm kB, fds)
     t0 = time.monotonic()
     with open(daemon_log, "w") as lf:
-        p = subprocess.Popen([a.springride, "run", "--config", cfg, "--output-dir", rec],
+        p = subprocess.Popen([a.run_bin or a.springride, "run", "--config", cfg, "--output-dir", rec],
                              stdout=subprocess.DEVNULL, stderr=lf)
         drops_seen = 0
         while p.poll() is None:
