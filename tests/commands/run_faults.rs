@@ -95,7 +95,12 @@ fn sigterm_at_any_moment_of_the_start_up_stops_cleanly() {
         assert!(log.contains("SIGTERM: finishing"), "{delay_ms} ms: {log}");
         for f in mcap_files(&rec) {
             let r = springride::recording::inspect_file(&f).unwrap();
-            assert_eq!(r.status, "complete", "{delay_ms} ms: {}\n{log}", f.display());
+            assert_eq!(
+                r.status,
+                "complete",
+                "{delay_ms} ms: {}\n{log}",
+                f.display()
+            );
         }
     }
 }
@@ -120,7 +125,12 @@ impl Stall {
                 std::io::Error::last_os_error()
             );
             let r = libc::ptrace(libc::PTRACE_INTERRUPT, tid, null, null);
-            assert_eq!(r, 0, "PTRACE_INTERRUPT: {}", std::io::Error::last_os_error());
+            assert_eq!(
+                r,
+                0,
+                "PTRACE_INTERRUPT: {}",
+                std::io::Error::last_os_error()
+            );
             let mut st = 0;
             let w = libc::waitpid(tid, &mut st, libc::__WALL);
             assert_eq!(w, tid, "waitpid: {}", std::io::Error::last_os_error());
@@ -283,7 +293,10 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
         drop_diagnostics += r.diagnostics.get("queue_drop").copied().unwrap_or(0);
     }
     assert!(drop_diagnostics >= 1, "a queue_drop diagnostic is recorded");
-    assert!(missing > 0 && missing <= drops, "{missing} missing, {drops} dropped");
+    assert!(
+        missing > 0 && missing <= drops,
+        "{missing} missing, {drops} dropped"
+    );
     assert_eq!(
         recorded + missing,
         received,
