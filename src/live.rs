@@ -254,6 +254,10 @@ pub struct LiveServer {
     decimation: u32,
     phase: u32,
     batch: Vec<Sample>,
+    /// `/accel/raw` and `/gps`: with no subscriber, their events are not sent to the live
+    /// thread at all (it would drop them), so it is not woken for them. None: always sent.
+    accel: Option<Arc<RawChannel>>,
+    gps: Option<Arc<RawChannel>>,
     stop: Option<oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -293,8 +297,8 @@ impl LiveServer {
                 rt.block_on(serve(bind, backlog, services, rx, stop_rx, ready_tx));
             })
             .map_err(|e| start_err(format!("cannot start the thread: {e}")))?;
-        let port = match ready_rx.recv() {
-            Ok(Ok(port)) => port,
+        let (port, accel, gps) = match ready_rx.recv() {
+            Ok(Ok(ready)) => ready,
             Ok(Err(message)) => return Err(start_err(message)),
             Err(_) => return Err(start_err("server thread ended".into())),
         };
@@ -305,6 +309,8 @@ impl LiveServer {
             decimation: cfg.accel_decimation.max(1),
             phase: 0,
             batch: Vec::with_capacity(SAMPLE_BATCH),
+            accel: Some(accel),
+            gps: Some(gps),
             stop: Some(stop_tx),
             thread: Some(thread),
         })
@@ -338,7 +344,8 @@ impl LiveServer {
         if self.phase == self.decimation {
             self.phase = 0;
         }
-        if publish {
+        // Looked at once per batch: a new subscriber's samples start with the next batch.
+        if publish && (!self.batch.is_empty() || subscribed(&self.accel)) {
             self.batch.push(*s);
             if self.batch.len() == SAMPLE_BATCH {
                 self.flush();
@@ -368,6 +375,9 @@ impl LiveServer {
 
     /// A position fix at its data time (on `/gps`, as `foxglove.LocationFix`).
     pub fn fix(&mut self, f: &Fix) {
+        if !subscribed(&self.gps) {
+            return;
+        }
         self.flush();
         self.offer(LiveMsg::Fix(Box::new(f.clone())));
     }
@@ -424,6 +434,11 @@ impl Drop for LiveServer {
     fn drop(&mut self) {
         self.shutdown();
     }
+}
+
+/// Does a client subscribe to `ch` (None: as if one did)?
+fn subscribed(ch: &Option<Arc<RawChannel>>) -> bool {
+    ch.as_ref().is_none_or(|c| c.has_sinks())
 }
 
 /// The server's channels.
@@ -601,6 +616,9 @@ impl foxglove::websocket::ServerListener for LogSubscribers {
     }
 }
 
+/// What the live thread hands back once it listens: the port, `/accel/raw` and `/gps`.
+type Ready = (u16, Arc<RawChannel>, Arc<RawChannel>);
+
 /// The live thread: start the server, then publish queued events until told to stop.
 async fn serve(
     bind: SocketAddr,
@@ -608,7 +626,7 @@ async fn serve(
     services: Option<LiveServices>,
     mut rx: mpsc::Receiver<LiveMsg>,
     mut stop: oneshot::Receiver<()>,
-    ready: std::sync::mpsc::Sender<Result<u16, String>>,
+    ready: std::sync::mpsc::Sender<Result<Ready, String>>,
 ) {
     let ctx = foxglove::Context::new();
     let channels = match Channels::new(&ctx) {
@@ -655,7 +673,11 @@ async fn serve(
             return;
         }
     };
-    let _ = ready.send(Ok(handle.port()));
+    let _ = ready.send(Ok((
+        handle.port(),
+        channels.accel.clone(),
+        channels.gps.clone(),
+    )));
     let mut batch = Vec::with_capacity(256);
     let mut buf = Vec::with_capacity(256);
     let mut kept = VecDeque::with_capacity(LOG_REPLAY);
@@ -757,6 +779,8 @@ mod tests {
             decimation: 3,
             phase: 0,
             batch: Vec::new(),
+            accel: None,
+            gps: None,
             stop: None,
             thread: None,
         };
