@@ -614,6 +614,24 @@ impl Evaluator {
         }
     }
 
+    /// For a [`Evaluator::for_one_input`] evaluator: the drive chain's input kept since the
+    /// last call (the samples in order), replaced by `spare` (emptied first); for
+    /// [`Evaluator::absorb_drive`] while the input is still being read.
+    pub fn take_drive_tape(&mut self, mut spare: Vec<f64>) -> Vec<f64> {
+        spare.clear();
+        match self.drive_tape.as_mut() {
+            Some(t) => std::mem::replace(t, spare),
+            None => Vec::new(),
+        }
+    }
+
+    /// Runs the next input's drive-chain samples ([`Evaluator::take_drive_tape`]) through the
+    /// whole-drive chain, in order, before its [`Evaluator::absorb_input`] (which runs the
+    /// rest): the drive chain sees the samples of one input after another either way.
+    pub fn absorb_drive(&mut self, accel_mps2: &[f64]) {
+        self.sweep.push_drive(accel_mps2);
+    }
+
     fn build(
         cfg: &AnalysisConfig,
         sample_rate_hz: f64,

@@ -149,6 +149,19 @@ fn csv_inputs_and_whole_segments_give_the_same_bytes_with_any_jobs() {
 }
 
 #[test]
+fn inputs_longer_than_a_drive_handover_give_the_same_bytes_with_any_jobs() {
+    // More than 65,536 events each: the merge runs their drive-chain samples in pieces, some
+    // while the input is still being evaluated, some held until the inputs before are merged.
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a.csv");
+    let b = tmp.path().join("b.csv");
+    write_csv(&a, 140, &[70_000]);
+    write_csv(&b, 70, &[]);
+    let inputs = [a.clone(), b.clone(), a, b];
+    assert_jobs_independent(&inputs, &["--segment", "30", "--life-target-blocks", "1e4"]);
+}
+
+#[test]
 fn input_damage_outside_segments_flags_the_next_files_segment_with_any_jobs() {
     let tmp = tempfile::tempdir().unwrap();
     // A segments file that ends before the inputs do: a bad row late in a CSV and the

@@ -41,6 +41,26 @@ struct Outcome {
     read: anyhow::Result<(InputTail, Option<String>)>,
 }
 
+/// A worker's message to the merge of [`Run::parallel`], for input `i`.
+enum Message {
+    /// The next samples of the input's drive-chain tape ([`Evaluator::take_drive_tape`]): run
+    /// by the merge as soon as the inputs before it are merged, while the input is still being
+    /// evaluated, so that the last input's merge is not all left for after its end.
+    Drive(Vec<f64>),
+    /// The input is done.
+    Done(Box<Outcome>),
+}
+
+/// Events between two [`Message::Drive`] hand-overs (and progress reports).
+const HANDOVER_EVENTS: u64 = 65_536;
+
+/// An input's messages that came before the merge reached it.
+#[derive(Default)]
+struct Held {
+    drive: Vec<Vec<f64>>,
+    done: Option<Box<Outcome>>,
+}
+
 impl Run<'_> {
     /// The sample rate of input `i > 0` agrees with the first input's.
     fn check_rate(&self, i: usize) -> anyhow::Result<()> {
@@ -154,6 +174,7 @@ impl Run<'_> {
         events: &AtomicU64,
         stop: &AtomicBool,
         tapes: &Mutex<Vec<Vec<f64>>>,
+        tx: &mpsc::Sender<(usize, Message)>,
     ) -> Outcome {
         let path = &self.inputs[i];
         let mut reports = Vec::new();
@@ -170,8 +191,8 @@ impl Run<'_> {
         let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
             let mut eval =
                 Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
-            let tape = tapes.lock().unwrap_or_else(|e| e.into_inner()).pop();
-            if let Some(tape) = tape {
+            let spare = || tapes.lock().unwrap_or_else(|e| e.into_inner()).pop();
+            if let Some(tape) = spare() {
                 eval.reuse_drive_tape(tape);
             }
             eval.begin_input(&input_label(path));
@@ -184,12 +205,18 @@ impl Run<'_> {
             let mut n: u64 = 0;
             let bad = open_file(path, self.opts)?.for_each_event(|ev| {
                 n += 1;
-                if n % 65_536 == 0 {
+                if n % HANDOVER_EVENTS == 0 {
                     if stop.load(Ordering::Relaxed) {
                         return;
                     }
-                    let total = events.fetch_add(65_536, Ordering::Relaxed) + 65_536;
+                    let total =
+                        events.fetch_add(HANDOVER_EVENTS, Ordering::Relaxed) + HANDOVER_EVENTS;
                     self.progress.events(path, total);
+                    let piece = eval.take_drive_tape(spare().unwrap_or_default());
+                    if !piece.is_empty() {
+                        // A closed receiver: the merge stopped (it ends the run).
+                        let _ = tx.send((i, Message::Drive(piece)));
+                    }
                 }
                 if let Some(seg) = eval.push_event(ev) {
                     reports.push(keep(seg));
@@ -232,7 +259,7 @@ impl Run<'_> {
         let events = AtomicU64::new(0);
         // Drive-chain buffers of merged inputs, for the next ones.
         let tapes = Mutex::new(Vec::new());
-        let (tx, rx) = mpsc::channel::<(usize, Outcome)>();
+        let (tx, rx) = mpsc::channel::<(usize, Message)>();
         std::thread::scope(|scope| {
             for _ in 0..jobs.min(n) {
                 let tx = tx.clone();
@@ -249,8 +276,9 @@ impl Run<'_> {
                         g.0 += 1;
                         g.0 - 1
                     };
-                    let out = self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes);
-                    if tx.send((i, out)).is_err() {
+                    let out =
+                        self.evaluate_one(i, specs, model, keep_plots, events, stop, tapes, &tx);
+                    if tx.send((i, Message::Done(Box::new(out)))).is_err() {
                         return;
                     }
                 });
@@ -268,31 +296,46 @@ impl Run<'_> {
         })
     }
 
-    /// The workers' outcomes in input order into `eval` and `sink`.
+    /// The workers' outcomes in input order into `eval` and `sink`; the drive-chain samples
+    /// of the next input to merge as they come ([`Message::Drive`]), those of later inputs
+    /// when it is their turn.
     fn merge(
         &self,
         n: usize,
-        rx: &mpsc::Receiver<(usize, Outcome)>,
+        rx: &mpsc::Receiver<(usize, Message)>,
         gate: &(Mutex<(usize, usize)>, Condvar),
         tapes: &Mutex<Vec<Vec<f64>>>,
         eval: &mut Evaluator,
         sink: &mut Sink<'_>,
     ) -> anyhow::Result<()> {
-        let mut waiting = std::collections::BTreeMap::new();
+        let mut waiting = std::collections::BTreeMap::<usize, Held>::new();
         let mut held_last: Option<SegmentReport> = None;
         let mut next = 0;
+        let absorb_drive = |eval: &mut Evaluator, piece: Vec<f64>| {
+            eval.absorb_drive(&piece);
+            tapes.lock().unwrap_or_else(|e| e.into_inner()).push(piece);
+        };
         while next < n {
-            let Some(out) = waiting.remove(&next) else {
-                let (i, out) = rx.recv().context("an analysis thread stopped")?;
-                waiting.insert(i, out);
+            let held = waiting.entry(next).or_default();
+            for piece in held.drive.drain(..) {
+                absorb_drive(eval, piece);
+            }
+            let Some(out) = held.done.take() else {
+                let (i, msg) = rx.recv().context("an analysis thread stopped")?;
+                match msg {
+                    Message::Drive(piece) if i == next => absorb_drive(eval, piece),
+                    Message::Drive(piece) => waiting.entry(i).or_default().drive.push(piece),
+                    Message::Done(out) => waiting.entry(i).or_default().done = Some(out),
+                }
                 continue;
             };
+            waiting.remove(&next);
             let Outcome {
                 rate,
                 mut reports,
                 last,
                 read,
-            } = out;
+            } = *out;
             rate?;
             if let Some(seg) = held_last.take() {
                 sink.emit(seg)?;
