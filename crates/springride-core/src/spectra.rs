@@ -486,6 +486,35 @@ impl Tally {
         self.counts[(key - self.offset) as usize] += 1;
     }
 
+    /// Grows it to hold the keys `lo..=hi` (`lo ≤ hi`), so that [`Tally::cells`] can be
+    /// indexed by `key − offset` for them.
+    #[inline]
+    pub fn cover(&mut self, lo: i64, hi: i64) {
+        if self.counts.is_empty() {
+            self.offset = lo;
+        } else if lo < self.offset {
+            let n = (self.offset - lo) as usize;
+            self.counts.splice(0..0, std::iter::repeat_n(0, n));
+            self.offset = lo;
+        }
+        let len = (hi - self.offset) as usize + 1;
+        if len > self.counts.len() {
+            self.counts.resize(len, 0);
+        }
+    }
+
+    /// The key of the first cell.
+    #[inline]
+    pub fn offset(&self) -> i64 {
+        self.offset
+    }
+
+    /// The cells, key `offset + i` at `i`.
+    #[inline]
+    pub fn cells(&mut self) -> &mut [u32] {
+        &mut self.counts
+    }
+
     /// Empties it (keeps the memory).
     pub fn clear(&mut self) {
         self.counts.iter_mut().for_each(|c| *c = 0);

@@ -684,7 +684,7 @@ impl Sweep {
                 }
                 Some(sp) => {
                     let s = seg_group::<true>(args, &mut self.seg_fatigue, g);
-                    spectra_block(sp, &s.forces[..input.len()], g);
+                    spectra_block(sp, &mut s.forces[..input.len()], g);
                 }
             }
         }
@@ -999,34 +999,53 @@ type SegArgs<'s, 'i> = (
 /// The spectra's pass over one group's block of spring forces (after [`seg_group`]): the
 /// level crossings from every turning point (no hysteresis; the scalar
 /// [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
-/// time-at-level tally (the lanes interleaved, so four independent increment chains).
+/// time-at-level tally. The loop over the block finds the turning points and turns each force
+/// into its clamped bin coordinate `y = min(max((x − lo)/w, 0), top)` in place (branch-free,
+/// in SIMD lanes; [`SpectrumBins::key`] is `⌊y⌋`), with the block's smallest and largest `y`
+/// per lane; each tally is then grown once to hold that span, and a second loop only
+/// increments `⌊y⌋`'s cell (the lanes interleaved: four independent increment chains).
 #[inline(always)]
-fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize) {
+fn spectra_block(sp: &mut SegSpectra, forces: &mut [V], g: usize) {
+    let (lo, inv) = sp.bins.origin_and_inverse_width();
+    let (zero, top) = (V::splat(0.0), V::splat(sp.bins.key(f64::INFINITY) as f64));
+    let (mut y_min, mut y_max) = (top, zero);
     let mut turns = sp.turns[g];
-    for &force in forces {
+    for f in forces.iter_mut() {
+        let force = *f;
         let slow = turns.push(force, V::default());
         if any(slow) {
             turns = feed_levels(turns, slow, force, &mut sp.levels, g);
         }
+        // NaN → 0 (`max` keeps its second operand), ±∞ → the edges: as `key`'s saturating cast.
+        let y = ((force - lo) * inv).max(zero).min(top);
+        y_min = y_min.min(y);
+        y_max = y_max.max(y);
+        *f = y;
     }
     sp.turns[g] = turns;
-    let (lo, inv) = sp.bins.origin_and_inverse_width();
-    let top = sp.bins.key(f64::INFINITY);
-    let key = |x: f64| (((x - lo) * inv) as i64).clamp(0, top);
     let real = real_lanes(sp.levels.len(), g);
-    match &mut sp.time[g * LANES..g * LANES + real] {
+    let tallies = &mut sp.time[g * LANES..g * LANES + real];
+    for (j, t) in tallies.iter_mut().enumerate() {
+        t.cover(y_min.0[j] as i64, y_max.0[j] as i64);
+    }
+    // `⌊y⌋ − offset` is in the tally's cells (covered above).
+    let cell = |t: &Tally, y: f64| (y as i64 - t.offset()) as usize;
+    match tallies {
         [t0, t1, t2, t3] => {
-            for f in forces {
-                t0.add(key(f.0[0]));
-                t1.add(key(f.0[1]));
-                t2.add(key(f.0[2]));
-                t3.add(key(f.0[3]));
+            let (o0, o1, o2, o3) = (t0.offset(), t1.offset(), t2.offset(), t3.offset());
+            let (c0, c1, c2, c3) = (t0.cells(), t1.cells(), t2.cells(), t3.cells());
+            for y in forces.iter() {
+                c0[(y.0[0] as i64 - o0) as usize] += 1;
+                c1[(y.0[1] as i64 - o1) as usize] += 1;
+                c2[(y.0[2] as i64 - o2) as usize] += 1;
+                c3[(y.0[3] as i64 - o3) as usize] += 1;
             }
         }
         tallies => {
-            for f in forces {
-                for (j, t) in tallies.iter_mut().enumerate() {
-                    t.add(key(f.0[j]));
+            for (j, t) in tallies.iter_mut().enumerate() {
+                for y in forces.iter() {
+                    let i = cell(t, y.0[j]);
+                    t.cells()[i] += 1;
                 }
             }
         }

@@ -10,6 +10,8 @@
 //! where the JSON has `null`, e.g. a non-finite value), strings → Utf8, booleans → Boolean,
 //! arrays of numbers or strings → List of Float64 or Utf8, deeper objects → their JSON text.
 //! A segment that was not evaluated (too short) gives one row with null variant columns.
+//! The `qa` checks are also flat typed columns (`qa_<check>_count`, `qa_<check>_value`,
+//! `qa_failed`, `qa_replaced_samples`).
 
 use std::sync::Arc;
 
@@ -23,6 +25,7 @@ use serde_json::Value;
 
 use super::segment_json;
 use crate::evaluate::evaluator::SegmentReport;
+use crate::evaluate::qa::{SegmentQa, QA_FAILED};
 
 /// Errors writing the table.
 #[derive(Debug, thiserror::Error)]
@@ -203,7 +206,57 @@ pub fn segments_batch(segments: &[SegmentReport]) -> Result<RecordBatch, TableEr
     if arrays.is_empty() {
         return Ok(RecordBatch::new_empty(Arc::new(Schema::empty())));
     }
+    for (name, array) in qa_columns(segments) {
+        if let Some(i) = fields.iter().position(|f| f.name() == name.as_str()) {
+            fields.remove(i);
+            arrays.remove(i);
+        }
+        fields.push(Field::new(name, array.data_type().clone(), true));
+        arrays.push(array);
+    }
     Ok(RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays)?)
+}
+
+/// The `qa` object's checks flat, beside its JSON text columns (`qa_spikes`, …), typed
+/// whatever the rows hold: per check `qa_<check>_count` (UInt64) and `qa_<check>_value`
+/// (Float64: the offset's mean, the drift's slope, the noise floor; null for the checks without
+/// a measured value and a noise floor not yet measured), `qa_failed` (Boolean: the quality
+/// flag) and `qa_replaced_samples` (UInt64, null in `report` mode). One value per row, as the
+/// segment's other columns.
+fn qa_columns(segments: &[SegmentReport]) -> Vec<(String, ArrayRef)> {
+    let rows = |s: &SegmentReport| s.variants.len().max(1);
+    let mut out: Vec<(String, ArrayRef)> = Vec::new();
+    let names = SegmentQa::default().checks().map(|(name, _)| name);
+    for (i, name) in names.iter().enumerate() {
+        let (mut count, mut value) = (UInt64Builder::new(), Float64Builder::new());
+        for s in segments {
+            let c = s.qa.checks()[i].1.count;
+            let v = match *name {
+                "offset" => Some(s.qa.offset.mean_mps2),
+                "drift" => Some(s.qa.drift.slope_mps2_per_min),
+                "noise" => s.qa.noise.rms_mps2,
+                _ => None,
+            }
+            .filter(|v| v.is_finite());
+            for _ in 0..rows(s) {
+                count.append_value(c);
+                value.append_option(v);
+            }
+        }
+        out.push((format!("qa_{name}_count"), Arc::new(count.finish())));
+        out.push((format!("qa_{name}_value"), Arc::new(value.finish())));
+    }
+    let (mut failed, mut replaced) = (BooleanBuilder::new(), UInt64Builder::new());
+    for s in segments {
+        let f = s.quality.iter().any(|q| q == QA_FAILED);
+        for _ in 0..rows(s) {
+            failed.append_value(f);
+            replaced.append_option(s.qa_replaced_samples);
+        }
+    }
+    out.push(("qa_failed".into(), Arc::new(failed.finish())));
+    out.push(("qa_replaced_samples".into(), Arc::new(replaced.finish())));
+    out
 }
 
 /// One Arrow array from a column's JSON values (see the module doc for the types).
