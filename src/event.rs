@@ -214,8 +214,36 @@ pub enum DiagnosticKind {
     NoFix,
     /// A position fix ignored: it jumps further than the speed allows, or lies outside WGS 84.
     FixRejected,
+    /// A segment's load-data quality check that flagged something (level warning), or the
+    /// segment's `qa_failed` flag (`check` = [`QaFlag::FAILED`], level error).
+    Qa(Box<QaFlag>),
     /// Anything else worth keeping in the recording.
     Other,
+}
+
+/// A [`DiagnosticKind::Qa`]: one check of a segment's `qa` object (boxed: the event stays small).
+#[derive(Debug, Clone, PartialEq)]
+pub struct QaFlag {
+    /// The check's name in the `qa` object (`spikes`, `flat`, …) or [`QaFlag::FAILED`].
+    pub check: String,
+    /// The check's count (flagged samples or runs, 1 for a segment-wide check); for
+    /// `qa_failed` the flagged samples.
+    pub count: u64,
+    /// The first flagged times, s from the input's start (the check's `times_s`).
+    pub times_s: Vec<f64>,
+    /// The check's measured value (offset, drift, noise floor; the flagged share for
+    /// `qa_failed`), where it has one.
+    pub value: Option<f64>,
+}
+
+impl QaFlag {
+    /// The check name of the segment's `qa_failed` flag.
+    pub const FAILED: &'static str = "qa_failed";
+
+    /// Whether this is the `qa_failed` flag (an error) rather than a check (a warning).
+    pub fn failed(&self) -> bool {
+        self.check == Self::FAILED
+    }
 }
 
 impl DiagnosticKind {
@@ -244,6 +272,7 @@ impl DiagnosticKind {
             DiagnosticKind::OutOfRange => DiagnosticKindName::OutOfRange,
             DiagnosticKind::NoFix => DiagnosticKindName::NoFix,
             DiagnosticKind::FixRejected => DiagnosticKindName::FixRejected,
+            DiagnosticKind::Qa(_) => DiagnosticKindName::Qa,
             DiagnosticKind::Other => DiagnosticKindName::Other,
         }
     }

@@ -37,7 +37,7 @@ use crate::codec::control::{Command, Reply};
 use crate::config::Config;
 use crate::evaluate::evaluator::{DriveSummary, Evaluator, RunningSnapshot, SegmentReport};
 use crate::evaluate::report;
-use crate::event::{DiagnosticKind, Marker, SourceEvent};
+use crate::event::{Diagnostic, DiagnosticKind, Marker, QaFlag, SourceEvent};
 use crate::live::LiveServer;
 use crate::recording::{RecordError, Recorder, RecorderHandle, RecorderJoin, RecorderTask};
 use crate::recording::{RecorderStats, RecorderStatus, SinkWrapper, SplitReply, TaskOptions};
@@ -1169,6 +1169,12 @@ impl<R: RecordPort> Outputs<R> {
         if let Some(l) = self.live.as_mut() {
             l.result(&json, time_ns);
         }
+        for d in qa_diagnostics(seg) {
+            if let Some(l) = self.live.as_mut() {
+                l.diagnostic(&d, time_ns);
+            }
+            self.recorder.event(SourceEvent::Diagnostic(d), false);
+        }
         self.results.append(&json);
         self.recorder.result(time_ns as i64, json);
         let nominal = seg.variants.iter().min_by(|a, b| {
@@ -1195,6 +1201,21 @@ impl<R: RecordPort> Outputs<R> {
             ),
         }
     }
+}
+
+/// A closed segment's QA flags as `qa` diagnostics ([`crate::evaluate::qa::SegmentQa::flags`]),
+/// the detail naming the segment and the check.
+fn qa_diagnostics(seg: &SegmentReport) -> Vec<Diagnostic> {
+    let failed = seg.quality.iter().any(|q| q == QaFlag::FAILED);
+    seg.qa
+        .flags(failed)
+        .into_iter()
+        .map(|q| Diagnostic {
+            mono_time_ns: 0,
+            detail: format!("segment {} ({}): qa/{}", seg.segment, seg.label, q.check),
+            kind: DiagnosticKind::Qa(Box::new(q)),
+        })
+        .collect()
 }
 
 fn notify(state: &[NotifyState]) {
@@ -1730,6 +1751,70 @@ mod tests {
                 "clocked_20260101T000020Z_001.mcap",
                 "clocked_20260101T000040Z_002.mcap"
             ]
+        );
+    }
+
+    /// A segment's QA flags reach the recording's `/diagnostics` (and, by the same call, the
+    /// live view): a spike injected at 4.000 s gives one `qa` diagnostic `spikes` at the end of
+    /// the segment, with its count and time; a clean segment gives none.
+    #[test]
+    fn a_segment_s_qa_flags_are_published_as_diagnostics() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = Config::default();
+        cfg.recorder.output_dir = dir.path().to_path_buf();
+        cfg.recorder.vehicle = "qa".into();
+        cfg.vehicle.name = "qa".into();
+        cfg.analysis.segment_s = 10.0;
+        cfg.analysis.stiffness_n_per_mm = vec![20.0];
+        cfg.validate().unwrap();
+        let clock = ManualClock::new(1_000_000_000, T0_NS);
+        let (eval, _) = startup(&cfg, false).unwrap();
+        let recorder = Recorder::create_with(
+            &cfg.recorder,
+            &BTreeMap::new(),
+            Arc::new(|_: &Path| Ok(u64::MAX)),
+            clock.shared(),
+        )
+        .unwrap();
+        let mut core = DaemonCore::new(&cfg, eval, clock.shared(), recorder, None, false);
+        let SourceConfig::Synthetic(synthetic) = &cfg.source else {
+            panic!("the default source is synthetic")
+        };
+        let mut road = SyntheticSamples::new(synthetic).unwrap();
+        for i in 0..20_500 {
+            let mut s: Sample = road.next_sample();
+            if i == 4_000 {
+                s.az_mps2 += 80.0;
+            }
+            s.host_time_ns = clock.wall_ns();
+            s.mono_time_ns = clock.mono_ns();
+            core.handle(Tagged {
+                source: ACCEL_SOURCE,
+                event: SourceEvent::Sample(s),
+            });
+            clock.advance_ns(1_000_000);
+        }
+        let (_, _, recorder) = core.stop();
+        let mut flags = Vec::new();
+        for f in recorder.finish().unwrap() {
+            for ev in crate::recording::read_events(&f).unwrap() {
+                if let Ok(crate::recording::RecordedEvent::Source(SourceEvent::Diagnostic(d))) = ev
+                {
+                    if let DiagnosticKind::Qa(q) = d.kind {
+                        flags.push((d.detail, *q));
+                    }
+                }
+            }
+        }
+        let spikes: Vec<_> = flags.iter().filter(|(_, q)| q.check == "spikes").collect();
+        assert_eq!(spikes.len(), 1, "{flags:?}");
+        let (detail, q) = spikes[0];
+        assert!(detail.starts_with("segment 0 "), "{detail}");
+        assert_eq!(q.count, 1);
+        assert!((q.times_s[0] - 4.0).abs() < 1e-6, "{:?}", q.times_s);
+        assert!(
+            flags.iter().all(|(d, _)| d.starts_with("segment 0 ")),
+            "the clean segments flag nothing: {flags:?}"
         );
     }
 

@@ -4,12 +4,13 @@
 
 use serde::Serialize;
 
+use crate::event::QaFlag;
 use crate::qa::{Check, ClipCheck, DriftCheck, NoiseCheck, OffsetCheck, QaChecks, QaMode};
 use crate::qa::{RunCheck, SpikeCheck};
 
 /// The quality flag of a segment whose QA flagged more than `max_flagged_share` of its
 /// samples: left out of the labels and the design decision.
-pub const QA_FAILED: &str = "qa_failed";
+pub const QA_FAILED: &str = QaFlag::FAILED;
 
 /// Dropouts: the segment's gap events (missing sequence numbers, reconnects).
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
@@ -75,6 +76,37 @@ impl SegmentQa {
         ]
     }
 
+    /// The segment's QA as diagnostics (published on `/diagnostics` at the segment's end):
+    /// one [`QaFlag`] per check that fired (its count, first times and measured value), then
+    /// `qa_failed` when `failed` (the flagged samples and share); none for a clean segment.
+    pub fn flags(&self, failed: bool) -> Vec<QaFlag> {
+        let mut out: Vec<QaFlag> = self
+            .checks()
+            .into_iter()
+            .filter(|(_, c)| c.count > 0)
+            .map(|(name, c)| QaFlag {
+                check: name.to_string(),
+                count: c.count,
+                times_s: c.times_s.clone(),
+                value: match name {
+                    "offset" => Some(self.offset.mean_mps2),
+                    "drift" => Some(self.drift.slope_mps2_per_min),
+                    "noise" => self.noise.rms_mps2,
+                    _ => None,
+                },
+            })
+            .collect();
+        if failed {
+            out.push(QaFlag {
+                check: QaFlag::FAILED.to_string(),
+                count: self.flagged_samples,
+                times_s: Vec::new(),
+                value: Some(self.flagged_share),
+            });
+        }
+        out
+    }
+
     /// Whether any check fired.
     pub fn any(&self) -> bool {
         self.checks().iter().any(|(_, c)| c.count > 0)
@@ -132,5 +164,38 @@ impl SegmentQa {
                 100.0 * self.flagged_share
             )
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_name_each_fired_check_and_the_failure() {
+        let clean = SegmentQa::default();
+        assert!(clean.flags(false).is_empty());
+        let mut qa = SegmentQa::default();
+        qa.spikes.check.add(1.5);
+        qa.spikes.check.add(2.5);
+        qa.offset.check.add(0.0);
+        qa.offset.mean_mps2 = 0.8;
+        qa.flagged_samples = 2;
+        qa.flagged_share = 0.02;
+        let flags = qa.flags(true);
+        let named: Vec<_> = flags
+            .iter()
+            .map(|f| (f.check.as_str(), f.count, f.value))
+            .collect();
+        assert_eq!(
+            named,
+            [
+                ("spikes", 2, None),
+                ("offset", 1, Some(0.8)),
+                (QA_FAILED, 2, Some(0.02))
+            ]
+        );
+        assert_eq!(flags[0].times_s, [1.5, 2.5]);
+        assert!(flags[2].failed() && !flags[0].failed());
     }
 }

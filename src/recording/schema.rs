@@ -267,6 +267,12 @@ pub(crate) fn diagnostic_to_pb(d: &Diagnostic) -> DiagnosticPb {
             pb.start_ns = Some(*start_ns);
             pb.end_ns = Some(*end_ns);
         }
+        DiagnosticKind::Qa(q) => {
+            pb.count = Some(q.count);
+            pb.check = Some(q.check.clone());
+            pb.value = q.value;
+            pb.times_s = q.times_s.clone();
+        }
         DiagnosticKind::CrcError
         | DiagnosticKind::FramingError
         | DiagnosticKind::Connected
@@ -320,6 +326,12 @@ pub(crate) fn diagnostic_from_pb(pb: DiagnosticPb) -> Option<Diagnostic> {
         N::NoFix => DiagnosticKind::NoFix,
         N::FixRejected => DiagnosticKind::FixRejected,
         N::NotClosed => DiagnosticKind::NotClosed,
+        N::Qa => DiagnosticKind::Qa(Box::new(crate::event::QaFlag {
+            check: pb.check.unwrap_or_default(),
+            count: pb.count.unwrap_or(0),
+            times_s: pb.times_s,
+            value: pb.value,
+        })),
     };
     Some(Diagnostic {
         mono_time_ns: pb.mono_time_ns,
@@ -379,6 +391,22 @@ pub fn diagnostic_log(d: &crate::event::Diagnostic, time_ns: u64) -> foxglove::m
         K::QueueDrop { count } => (Level::Warning, format!(" ({count} events dropped)")),
         K::Disconnected => (Level::Error, String::new()),
         K::NotClosed => (Level::Warning, String::new()),
+        K::Qa(q) => (
+            if q.failed() {
+                Level::Error
+            } else {
+                Level::Warning
+            },
+            format!(
+                " (qa/{}: count {}{}{})",
+                q.check,
+                q.count,
+                q.times_s
+                    .first()
+                    .map_or(String::new(), |t| format!(", first at {t:.3} s")),
+                q.value.map_or(String::new(), |v| format!(", value {v}"))
+            ),
+        ),
         K::CanError { class } => (Level::Error, format!(" ({class})")),
         K::DiskFloor { free_bytes } => (Level::Error, format!(" ({free_bytes} bytes free)")),
         K::Truncated {
@@ -583,5 +611,37 @@ mod tests {
             set.file[0].source_code_info.is_none(),
             "no comments in recordings"
         );
+    }
+
+    #[test]
+    fn a_qa_diagnostic_round_trips_and_logs_at_its_level() {
+        use crate::event::QaFlag;
+        use foxglove::messages::log::Level;
+        let d = |check: &str, value| Diagnostic {
+            mono_time_ns: 0,
+            kind: DiagnosticKind::Qa(Box::new(QaFlag {
+                check: check.into(),
+                count: 3,
+                times_s: vec![1.25, 7.5],
+                value,
+            })),
+            detail: format!("segment 2 (rural): qa/{check}"),
+        };
+        for (check, value, level) in [
+            ("spikes", None, Level::Warning),
+            ("offset", Some(0.75), Level::Warning),
+            ("qa_failed", Some(0.02), Level::Error),
+        ] {
+            let d = d(check, value);
+            let pb = diagnostic_to_pb(&d);
+            assert_eq!(pb.kind, "qa");
+            let back = DiagnosticPb::decode(pb.encode_to_vec().as_slice()).unwrap();
+            assert_eq!(diagnostic_from_pb(back), Some(d.clone()));
+            let log = diagnostic_log(&d, 5);
+            assert_eq!(log.level, level as i32, "{check}");
+            assert!(log
+                .message
+                .contains(&format!("qa/{check}: count 3, first at 1.250 s")));
+        }
     }
 }

@@ -78,8 +78,29 @@ def flatten_reference(segments: list) -> tuple[list, list]:
                         row.update({f"{k}_{k2}": x2 for k2, x2 in x.items()})
                     else:
                         row[k] = x
+            row.update(qa_flat(s))
             rows.append(row)
-    return seg_cols + var_cols, rows
+    names = [c for c in seg_cols + var_cols if c != "qa_replaced_samples"]
+    return names + list(qa_flat(segments[0]) if segments else []), rows
+
+
+# The checks of the `qa` object and the field that is each one's measured value.
+QA_VALUES = {"spikes": None, "flat": None, "clipped": None, "dropouts": None,
+             "offset": "mean_mps2", "drift": "slope_mps2_per_min", "noise": "rms_mps2"}
+
+
+def qa_flat(s: dict) -> dict:
+    """The typed QA columns of a segment, from its JSON: `qa_<check>_count`, `qa_<check>_value`
+    (null where the check has no value), `qa_failed` (the quality flag), `qa_replaced_samples`
+    (null in `report` mode); the table puts them last."""
+    qa = s["qa"]
+    out = {}
+    for check, field in QA_VALUES.items():
+        out[f"qa_{check}_count"] = qa[check]["count"]
+        out[f"qa_{check}_value"] = float(qa[check][field]) if field and qa[check][field] is not None else None
+    out["qa_failed"] = "qa_failed" in s["quality"]
+    out["qa_replaced_samples"] = s.get("qa_replaced_samples")
+    return out
 
 
 def same_value(a, b) -> bool:

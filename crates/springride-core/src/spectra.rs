@@ -31,7 +31,8 @@
 //! range that does, for a Basquin-type slope `m` (`N ∝ ΔF^−m`), in `N_eq` cycles the damage of
 //! the counted cycles; `Σ nᵢ ΔFᵢ^m` is summed from the exact ranges, not the bins.
 
-use std::collections::BTreeMap;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::rainflow::Cycle;
 
@@ -214,6 +215,86 @@ pub struct Cell {
     pub damage: f64,
 }
 
+/// A cycle matrix: cells by `(row key, column key)`, in a hash map (one multiply per key to
+/// hash: a cycle's cell update costs a few dozen instructions, not a tree search); read in key
+/// order ([`Matrix::iter`], sorted when read, which is once per segment).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Matrix(HashMap<(i64, i64), Cell, BuildHasherDefault<KeyHasher>>);
+
+impl Matrix {
+    /// The cell at `key`, created empty.
+    #[inline]
+    fn cell(&mut self, key: (i64, i64)) -> &mut Cell {
+        self.0.entry(key).or_default()
+    }
+
+    /// `(key, cell)` in key order.
+    pub fn iter(&self) -> std::vec::IntoIter<(&(i64, i64), &Cell)> {
+        let mut v: Vec<_> = self.0.iter().collect();
+        v.sort_unstable_by_key(|(k, _)| **k);
+        v.into_iter()
+    }
+
+    /// The cells (in no particular order).
+    pub fn values(&self) -> impl Iterator<Item = &Cell> {
+        self.0.values()
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether no cycle was counted.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl<'a> IntoIterator for &'a Matrix {
+    type Item = (&'a (i64, i64), &'a Cell);
+    type IntoIter = std::vec::IntoIter<(&'a (i64, i64), &'a Cell)>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl std::ops::Index<&(i64, i64)> for Matrix {
+    type Output = Cell;
+    fn index(&self, key: &(i64, i64)) -> &Cell {
+        &self.0[key]
+    }
+}
+
+/// The matrices' key hash: each integer word mixed in by a rotate, xor and one multiply (the
+/// FxHash step, rustc's; the keys are small integers, not attacker input).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+
+    #[inline]
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+
+    #[inline]
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
 /// Settings of the spectra (the shell's `[analysis.spectra]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpectraParams {
@@ -232,9 +313,9 @@ pub struct CycleSpectra {
     bins: SpectrumBins,
     del_slope: f64,
     /// (from key, to key) → cell.
-    pub from_to: BTreeMap<(i64, i64), Cell>,
+    pub from_to: Matrix,
     /// (range key, mean key) → cell.
-    pub range_mean: BTreeMap<(i64, i64), Cell>,
+    pub range_mean: Matrix,
     /// `Σ nᵢ ΔFᵢ^m` over the counted cycles (exact ranges), N^m.
     pub del_sum: f64,
     /// Cycles whose from or to lies outside a fixed grid (counted, not in the matrices).
@@ -247,8 +328,8 @@ impl CycleSpectra {
         CycleSpectra {
             bins: p.bins,
             del_slope: p.del_slope,
-            from_to: BTreeMap::new(),
-            range_mean: BTreeMap::new(),
+            from_to: Matrix::default(),
+            range_mean: Matrix::default(),
             del_sum: 0.0,
             out_of_range: 0.0,
         }
@@ -263,8 +344,8 @@ impl CycleSpectra {
             self.out_of_range += c.count;
             return;
         }
-        let add = |m: &mut BTreeMap<(i64, i64), Cell>, k| {
-            let cell = m.entry(k).or_default();
+        let add = |m: &mut Matrix, k| {
+            let cell = m.cell(k);
             cell.count += c.count;
             cell.damage += damage;
         };
@@ -284,7 +365,7 @@ impl CycleSpectra {
             (&mut self.range_mean, &o.range_mean),
         ] {
             for (k, c) in om {
-                let cell = m.entry(*k).or_default();
+                let cell = m.cell(*k);
                 cell.count += c.count;
                 cell.damage += c.damage;
             }
@@ -564,6 +645,7 @@ pub struct LevelSpectra {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::BTreeMap;
 
     /// A reproducible pseudo-random sequence in [0, 1).
     fn lcg(seed: u64, n: usize) -> Vec<f64> {
