@@ -16,8 +16,9 @@ ALLOWED = {
     "sources": BOTTOM | {"codec", "recording"} | CORE,
     "evaluate": BOTTOM | CORE,
     "live": BOTTOM | {"recording"} | CORE,
-    "config": BOTTOM | {"codec", "model_file", "export", "recording", "sources", "evaluate", "live"} | CORE,
-    "app": BOTTOM | {"codec", "model_file", "export", "recording", "sources", "evaluate", "live", "config"} | CORE,
+    "upload": BOTTOM,
+    "config": BOTTOM | {"codec", "model_file", "export", "recording", "sources", "evaluate", "live", "upload"} | CORE,
+    "app": BOTTOM | {"codec", "model_file", "export", "recording", "sources", "evaluate", "live", "upload", "config"} | CORE,
     "commands": None,  # anything
 }
 USE = re.compile(r"\bcrate::(\{[^;]*?\}|[A-Za-z_][A-Za-z0-9_]*)", re.S)

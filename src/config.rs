@@ -61,6 +61,9 @@ pub struct Config {
     /// `[control]`: the control socket `springride ctl` talks to (none by default).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub control: Option<ControlConfig>,
+    /// `[upload]`: finalised files to an S3-compatible bucket (none by default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub upload: Option<crate::upload::UploadConfig>,
 }
 
 /// `[control]`: where the daemon takes `springride ctl` requests (the protocol:
@@ -401,6 +404,9 @@ impl Config {
         )?;
         if let Some(c) = &self.control {
             c.validate()?;
+        }
+        if let Some(u) = self.upload.as_ref().filter(|u| u.enabled) {
+            u.validate()?;
         }
         self.analysis.validate()
     }

@@ -42,6 +42,7 @@ pub mod recording;
 pub mod evaluate;
 pub mod live;
 pub mod sources;
+pub mod upload;
 // Layer 3.
 pub mod config;
 // Layer 4.

@@ -27,3 +27,5 @@ mod readme;
 mod report_browser;
 #[path = "commands/spectra.rs"]
 mod spectra;
+#[path = "commands/upload.rs"]
+mod upload;

@@ -268,6 +268,15 @@ impl Daemon {
         if let Some(w) = wrap_sink {
             recorder_opts.wrap_sink = w;
         }
+        // `[upload]`: started before the recorder opens its first file, so the backlog scan
+        // sees only finished files; the recorder's thread only `try_send`s finalised paths.
+        let upload = start_upload(&cfg)?;
+        if let Some((u, _)) = &upload {
+            let n = u.notifier();
+            recorder_opts.on_finalised = Some(std::sync::Arc::new(move |p: &Path| {
+                n.file_finalised(p)
+            }));
+        }
         let (recorder, recorder_join) =
             RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
                 .context("opening the recorder")?;
@@ -304,7 +313,10 @@ impl Daemon {
             None => None,
         };
         let lossless = sources[0].lossless();
-        let core = DaemonCore::new(&cfg, eval, ctx.clock.clone(), recorder, live, lossless);
+        let mut core = DaemonCore::new(&cfg, eval, ctx.clock.clone(), recorder, live, lossless);
+        if let Some((u, _)) = &upload {
+            core.set_upload_status(u.status_fn());
+        }
         let control = match (&cfg.control, control_tx) {
             (Some(c), Some(tx)) => Some(
                 ControlServer::start(c, control_token, tx)
@@ -345,6 +357,7 @@ impl Daemon {
             accel_result: None,
             control,
             control_rx,
+            upload,
         })
     }
 
@@ -355,6 +368,23 @@ impl Daemon {
         running.run().await?;
         running.stop().await
     }
+}
+
+/// Start the uploader `[upload]` configures (if enabled), with how long it may drain at the
+/// stop.
+fn start_upload(
+    cfg: &Config,
+) -> anyhow::Result<Option<(crate::upload::UploadHandle, Duration)>> {
+    let Some(u) = cfg.upload.as_ref().filter(|u| u.enabled) else {
+        return Ok(None);
+    };
+    let dirs = crate::upload::UploadDirs {
+        recording_dir: cfg.recorder.output_dir.clone(),
+        snapshot_dir: Some(cfg.recorder.snapshot_dir()),
+        vehicle: u.vehicle.clone().unwrap_or_else(|| cfg.vehicle.name.clone()),
+    };
+    let h = crate::upload::Uploader::start(u, dirs).context("starting the uploader")?;
+    Ok(Some((h, Duration::from_secs_f64(u.drain_on_stop_s))))
 }
 
 /// Why [`Running::run`] returned.
@@ -382,6 +412,8 @@ pub struct Running {
     /// `[control]`: the server and the commands it hands over.
     control: Option<ControlServer>,
     control_rx: Option<mpsc::Receiver<ControlRequest>>,
+    /// `[upload]`: the uploader and how long it may drain at the stop.
+    upload: Option<(crate::upload::UploadHandle, Duration)>,
 }
 
 impl Running {
@@ -510,6 +542,17 @@ impl Running {
         let (stopped, summary, recorder) = self.core.stop();
         drop(recorder);
         let (files, stats, finish_err) = self.recorder_join.finish_with_stats().await;
+        if let Some((u, drain)) = self.upload.take() {
+            // The last recording file is queued by the recorder's hook; results and summary
+            // are finalised now.
+            let summary = stopped.results_path.with_extension("summary.json");
+            for p in [&stopped.results_path, &summary] {
+                if p.exists() {
+                    u.file_finalised(p);
+                }
+            }
+            u.stop(drain).await;
+        }
         let report = DaemonReport {
             files,
             stats,
@@ -762,7 +805,12 @@ pub struct DaemonCore<R: RecordPort> {
     source_state: &'static str,
     /// `segment = "markers"` without a segments file: markers start segments.
     markers_segment: bool,
+    /// `[upload]`'s counters for `ctl status`.
+    upload_status: Option<UploadStatusFn>,
 }
+
+/// Gives the uploader's counters ([`crate::upload::UploadHandle::status_fn`]).
+pub type UploadStatusFn = std::sync::Arc<dyn Fn() -> crate::upload::UploadStatus + Send + Sync>;
 
 /// What [`DaemonCore::stop`] counted.
 #[derive(Debug)]
@@ -815,7 +863,13 @@ impl<R: RecordPort> DaemonCore<R> {
             source_state: "starting",
             markers_segment: cfg.analysis.segment == crate::evaluate::segment::SegmentMode::Markers
                 && cfg.analysis.segments_file.is_none(),
+            upload_status: None,
         }
+    }
+
+    /// Show the uploader's counters in `ctl status` (`upload`).
+    pub fn set_upload_status(&mut self, f: UploadStatusFn) {
+        self.upload_status = Some(f);
     }
 
     /// Write a snapshot of `[now − before_s, now + after_s]` (data time; now = the latest
@@ -1063,8 +1117,9 @@ impl<R: RecordPort> DaemonCore<R> {
     /// `disconnected`), `samples` (received), `file` (being recorded), `segment` (`{index,
     /// label}` of the open one, or null), `free_disk_bytes` (the recorder's last reading),
     /// `queue_drops` (events the recorder's queue dropped), `live_drops` (the live view's),
-    /// `alarms` (active alarms; empty: no triggers yet), and `data_time_s` (since the first
-    /// sample).
+    /// `alarms` (active alarms; empty: no triggers yet), `data_time_s` (since the first
+    /// sample), and with `[upload]` `upload` ([`crate::upload::UploadStatus`]: state, queued,
+    /// in_progress, done, failed, retries, bytes_uploaded, journal_errors, last_error).
     pub fn status(&self) -> serde_json::Map<String, serde_json::Value> {
         use serde_json::json;
         let snap = self.eval.snapshot();
@@ -1091,6 +1146,12 @@ impl<R: RecordPort> DaemonCore<R> {
             serde_json::to_value(self.active_alarms()).unwrap_or_else(|_| json!([])),
         );
         m.insert("data_time_s".into(), self.out.data_clock.elapsed_s().into());
+        if let Some(f) = &self.upload_status {
+            m.insert(
+                "upload".into(),
+                serde_json::to_value(f()).unwrap_or_default(),
+            );
+        }
         m
     }
 

@@ -28,7 +28,7 @@ use super::annotation::Annotation;
 use super::error::RecordError;
 use super::snapshot::SnapshotRequest;
 use super::writer::{
-    plain_sink, statvfs_free_bytes, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
+    plain_sink, statvfs_free_bytes, FinalisedHook, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
     SinkWrapper,
 };
 use crate::clock::{SharedClock, SystemClock};
@@ -117,6 +117,8 @@ pub struct TaskOptions {
     pub clock: SharedClock,
     /// Wraps every recording file (tests inject write errors); the file itself by default.
     pub wrap_sink: SinkWrapper,
+    /// Told of every finalised file on the writer thread (the uploader); none by default.
+    pub on_finalised: Option<FinalisedHook>,
 }
 
 impl Default for TaskOptions {
@@ -126,6 +128,7 @@ impl Default for TaskOptions {
             write_delay: Duration::ZERO,
             clock: SystemClock::shared(),
             wrap_sink: plain_sink(),
+            on_finalised: None,
         }
     }
 }
@@ -168,6 +171,9 @@ impl RecorderTask {
             opts.clock,
             opts.wrap_sink,
         )?;
+        if let Some(h) = opts.on_finalised {
+            rec.on_finalised(h);
+        }
         let (tx, rx) = mpsc::sync_channel::<Msg>(cfg.queue_capacity);
         let shared = Arc::new(Shared {
             drops: AtomicU64::new(0),

@@ -354,6 +354,10 @@ pub fn plain_sink() -> SinkWrapper {
 
 type McapWriter = LiveMcapWriter<Box<dyn FileSink>>;
 
+/// Called on the recorder's thread with the path of every recording or snapshot file that was
+/// finalised (the uploader's feed); it must not block (`try_send`).
+pub type FinalisedHook = Arc<dyn Fn(&Path) + Send + Sync>;
+
 /// Longest wait between two attempts after a write error.
 const MAX_BACKOFF: Duration = Duration::from_secs(30);
 
@@ -451,6 +455,8 @@ pub struct Recorder {
     ring: Option<SnapshotRing>,
     /// Snapshot files being written.
     snapshots: Vec<OpenSnapshot>,
+    /// Told of every finalised file ([`Recorder::on_finalised`]).
+    finalised: Option<FinalisedHook>,
 }
 
 fn clamp_ns(t: i64) -> u64 {
@@ -685,6 +691,7 @@ impl Recorder {
             early: Vec::new(),
             ring: (cfg.snapshot_buffer_s > 0.0).then(|| SnapshotRing::new(cfg.snapshot_buffer_s)),
             snapshots: Vec::new(),
+            finalised: None,
         };
         match (rec.probe)(&rec.cfg.output_dir) {
             Ok(free) if free < rec.cfg.min_free_bytes => {
@@ -706,6 +713,13 @@ impl Recorder {
             rec.file = Some(f);
         }
         Ok(rec)
+    }
+
+    /// Call `hook` with the path of every file finalised from now on (recording files at
+    /// rotation, split and finish; snapshot files). A file that could not be finalised is not
+    /// reported (the uploader's scan at the next start finds it).
+    pub fn on_finalised(&mut self, hook: FinalisedHook) {
+        self.finalised = Some(hook);
     }
 
     /// Counters so far.
@@ -798,6 +812,9 @@ impl Recorder {
         match f.writer.finish() {
             Ok(_) => {
                 tracing::info!(path = %f.path.display(), "recording file finalised");
+                if let Some(h) = &self.finalised {
+                    h(&f.path);
+                }
                 Ok(f.path)
             }
             Err(e) => {
@@ -1260,6 +1277,9 @@ impl Recorder {
         match snap.writer.finish() {
             Ok(_) => {
                 tracing::info!(path = %snap.path.display(), "snapshot file finalised");
+                if let Some(h) = &self.finalised {
+                    h(&snap.path);
+                }
                 self.stats.snapshot_files.push(snap.path);
             }
             Err(e) => {
