@@ -1708,6 +1708,7 @@ pub fn write_events_as(
         early: Vec::new(),
         ring: None,
         snapshots: Vec::new(),
+        finalised: None,
     };
     let opened = rec.init_file(path.to_path_buf(), file)?;
     rec.file = Some(opened);

@@ -233,13 +233,33 @@ impl Uploader {
     /// The S3 client `[upload]` configures, credentials as the AWS SDKs find them in the
     /// environment (`AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`, `AWS_SESSION_TOKEN`, web
     /// identity, ECS/EC2 instance credentials; [`AmazonS3Builder::from_env`]).
+    ///
+    /// Without `AWS_ACCESS_KEY_ID`, the shared credentials file is read as the SDKs read it
+    /// (`AWS_SHARED_CREDENTIALS_FILE`, else `~/.aws/credentials`; profile `AWS_PROFILE`, else
+    /// `default`); without that either, object_store asks the instance metadata service.
     pub fn builder(cfg: &UploadConfig) -> AmazonS3Builder {
-        Self::configure(AmazonS3Builder::from_env(), cfg)
+        let mut b = AmazonS3Builder::from_env();
+        if std::env::var_os("AWS_ACCESS_KEY_ID").is_none() {
+            match profile_credentials() {
+                Some((file, id, secret, token)) => {
+                    tracing::info!(file = %file.display(), "upload: credentials from the shared credentials file");
+                    b = b.with_access_key_id(id).with_secret_access_key(secret);
+                    if let Some(t) = token {
+                        b = b.with_token(t);
+                    }
+                }
+                None => tracing::warn!(
+                    "upload: no AWS_ACCESS_KEY_ID and no shared credentials file: trying the instance role (EC2/ECS metadata)"
+                ),
+            }
+        }
+        Self::configure(b, cfg)
     }
 
     /// Apply `[upload]` to `b` (tests hand in a builder with static credentials).
     pub fn configure(b: AmazonS3Builder, cfg: &UploadConfig) -> AmazonS3Builder {
         // rustls without a bundled provider: install ring's once (an error means one is set).
+        #[allow(deprecated)] // ring: builds statically with only cc; no post-quantum key exchange
         let _ = rustls::crypto::ring::default_provider().install_default();
         let mut b = b
             .with_bucket_name(&cfg.bucket)
@@ -442,6 +462,32 @@ impl UploadHandle {
         }
         self.shared.status()
     }
+}
+
+/// The shared credentials file's key id, secret and session token for the profile (see
+/// [`Uploader::builder`]), with the file's path.
+fn profile_credentials() -> Option<(PathBuf, String, String, Option<String>)> {
+    let file = match std::env::var_os("AWS_SHARED_CREDENTIALS_FILE") {
+        Some(f) => PathBuf::from(f),
+        None => PathBuf::from(std::env::var_os("HOME")?).join(".aws/credentials"),
+    };
+    let profile = std::env::var("AWS_PROFILE").unwrap_or_else(|_| "default".into());
+    let text = std::fs::read_to_string(&file).ok()?;
+    let (mut id, mut secret, mut token, mut inside) = (None, None, None, false);
+    for line in text.lines().map(str::trim) {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            inside = name.trim() == profile;
+        } else if let (true, Some((k, v))) = (inside, line.split_once('=')) {
+            let v = Some(v.trim().to_string());
+            match k.trim() {
+                "aws_access_key_id" => id = v,
+                "aws_secret_access_key" => secret = v,
+                "aws_session_token" => token = v,
+                _ => {}
+            }
+        }
+    }
+    Some((file, id?, secret?, token))
 }
 
 /// SHA-256 (hex) and size of a file, read on the blocking pool.

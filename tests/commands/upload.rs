@@ -192,7 +192,8 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
 }
 
 fn store(port: u16, bucket: &str) -> AmazonS3 {
-    let _ = rustls::crypto::ring::default_provider().install_default();
+    #[allow(deprecated)] // ring: builds statically with only cc; no post-quantum key exchange
+        let _ = rustls::crypto::ring::default_provider().install_default();
     AmazonS3Builder::new()
         .with_endpoint(format!("http://127.0.0.1:{port}"))
         .with_allow_http(true)
@@ -449,8 +450,11 @@ async fn a_file_deleted_while_queued_is_dropped_with_a_warning() {
         ..config(port, "drives", &dir)
     };
     let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    assert_eq!(up.status().state, "retrying");
+    let t0 = Instant::now();
+    while up.status().state != "retrying" {
+        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", up.status());
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     std::fs::remove_file(dir.join(b)).unwrap();
     faults.down.store(false, Ordering::SeqCst);
     assert!(up.wait_idle(Duration::from_secs(30)).await, "{:?}", up.status());
@@ -536,7 +540,7 @@ fn the_daemon_uploads_every_finalised_file() {
     let mut local: Vec<PathBuf> = std::fs::read_dir(&rec)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+        .filter(|p| p.is_file() && !p.file_name().unwrap().to_string_lossy().starts_with('.'))
         .collect();
     local.sort();
     assert!(local.iter().filter(|p| p.extension().is_some_and(|e| e == "mcap")).count() >= 2, "{local:?}");
