@@ -273,9 +273,8 @@ impl Daemon {
         let upload = start_upload(&cfg)?;
         if let Some((u, _)) = &upload {
             let n = u.notifier();
-            recorder_opts.on_finalised = Some(std::sync::Arc::new(move |p: &Path| {
-                n.file_finalised(p)
-            }));
+            recorder_opts.on_finalised =
+                Some(std::sync::Arc::new(move |p: &Path| n.file_finalised(p)));
         }
         let (recorder, recorder_join) =
             RecorderTask::spawn_with(cfg.recorder.clone(), metadata, recorder_opts)
@@ -372,16 +371,17 @@ impl Daemon {
 
 /// Start the uploader `[upload]` configures (if enabled), with how long it may drain at the
 /// stop.
-fn start_upload(
-    cfg: &Config,
-) -> anyhow::Result<Option<(crate::upload::UploadHandle, Duration)>> {
+fn start_upload(cfg: &Config) -> anyhow::Result<Option<(crate::upload::UploadHandle, Duration)>> {
     let Some(u) = cfg.upload.as_ref().filter(|u| u.enabled) else {
         return Ok(None);
     };
     let dirs = crate::upload::UploadDirs {
         recording_dir: cfg.recorder.output_dir.clone(),
         snapshot_dir: Some(cfg.recorder.snapshot_dir()),
-        vehicle: u.vehicle.clone().unwrap_or_else(|| cfg.vehicle.name.clone()),
+        vehicle: u
+            .vehicle
+            .clone()
+            .unwrap_or_else(|| cfg.vehicle.name.clone()),
     };
     let h = crate::upload::Uploader::start(u, dirs).context("starting the uploader")?;
     Ok(Some((h, Duration::from_secs_f64(u.drain_on_stop_s))))

@@ -58,6 +58,6 @@ pub use self::task::{
 };
 pub use self::writer::{
     file_name, plain_sink, statvfs_free_bytes, write_events_as, write_samples, write_samples_as,
-    write_samples_with, ChunkCompression, FinalisedHook, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
-    SinkWrapper,
+    write_samples_with, ChunkCompression, FinalisedHook, FreeSpaceProbe, Recorder, RecorderConfig,
+    RecorderStats, SinkWrapper,
 };

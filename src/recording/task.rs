@@ -28,8 +28,8 @@ use super::annotation::Annotation;
 use super::error::RecordError;
 use super::snapshot::SnapshotRequest;
 use super::writer::{
-    plain_sink, statvfs_free_bytes, FinalisedHook, FreeSpaceProbe, Recorder, RecorderConfig, RecorderStats,
-    SinkWrapper,
+    plain_sink, statvfs_free_bytes, FinalisedHook, FreeSpaceProbe, Recorder, RecorderConfig,
+    RecorderStats, SinkWrapper,
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;

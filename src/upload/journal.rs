@@ -304,9 +304,20 @@ mod tests {
             upload_id: Some("u1".into()),
         };
         j.append(&start("a")).unwrap();
-        j.append(&Entry::Part { file: "a".into(), index: 0, etag: "e0".into() }).unwrap();
+        j.append(&Entry::Part {
+            file: "a".into(),
+            index: 0,
+            etag: "e0".into(),
+        })
+        .unwrap();
         j.append(&start("b")).unwrap();
-        j.append(&Entry::Done { file: "b".into(), key: "k/b".into(), size: 20, sha256: "ab".into() }).unwrap();
+        j.append(&Entry::Done {
+            file: "b".into(),
+            key: "k/b".into(),
+            size: 20,
+            sha256: "ab".into(),
+        })
+        .unwrap();
         j.append(&Entry::Deleted { file: "b".into() }).unwrap();
         j.append(&Entry::Gone { file: "c".into() }).unwrap();
         drop(j);
@@ -320,7 +331,10 @@ mod tests {
             FileState::InProgress(p) => assert_eq!(p.parts, ["e0"]),
             s => panic!("{s:?}"),
         }
-        assert!(matches!(st.files["b"], FileState::Done { deleted: true, .. }));
+        assert!(matches!(
+            st.files["b"],
+            FileState::Done { deleted: true, .. }
+        ));
         assert_eq!(st.files["c"], FileState::Gone);
         // Compacted: the same state, no torn line.
         let (_, again) = Journal::open(&p).unwrap();

@@ -51,7 +51,9 @@ pub mod bandwidth;
 pub mod journal;
 pub mod uploader;
 
-pub use self::uploader::{UploadDirs, UploadError, UploadHandle, UploadNotifier, UploadStatus, Uploader};
+pub use self::uploader::{
+    UploadDirs, UploadError, UploadHandle, UploadNotifier, UploadStatus, Uploader,
+};
 
 /// S3's smallest part (every part of a multipart upload but the last), bytes.
 pub const MIN_PART_BYTES: u64 = 5 * 1024 * 1024;
@@ -160,7 +162,10 @@ impl UploadConfig {
         if self.prefix.split('/').any(|p| p == "." || p == "..") || self.prefix.contains('\\') {
             return Err(FieldError::new(
                 "upload.prefix",
-                format!("must be a key prefix without '.', '..' or '\\', got {:?}", self.prefix),
+                format!(
+                    "must be a key prefix without '.', '..' or '\\', got {:?}",
+                    self.prefix
+                ),
             ));
         }
         if let Some(u) = &self.endpoint_url {
@@ -242,7 +247,11 @@ impl UploadConfig {
                 format!("must be ≥ 0 s, got {}", self.drain_on_stop_s),
             ));
         }
-        if self.journal.as_ref().is_some_and(|j| j.file_name().is_none()) {
+        if self
+            .journal
+            .as_ref()
+            .is_some_and(|j| j.file_name().is_none())
+        {
             return Err(FieldError::new(
                 "upload.journal",
                 format!("must be a file path, got {:?}", self.journal),
@@ -278,31 +287,108 @@ mod tests {
         assert!(ok().validate().is_ok());
         let cases: Vec<(UploadConfig, &str)> = vec![
             (UploadConfig::default(), "upload.bucket"),
-            (UploadConfig { bucket: "Drives".into(), ..ok() }, "upload.bucket"),
-            (UploadConfig { prefix: "a/../b".into(), ..ok() }, "upload.prefix"),
-            (UploadConfig { endpoint_url: Some("ftp://x".into()), ..ok() }, "upload.endpoint_url"),
-            (UploadConfig { endpoint_url: Some("http://s3.example.net".into()), ..ok() }, "upload.endpoint_url"),
-            (UploadConfig { vehicle: Some("a b".into()), ..ok() }, "upload.vehicle"),
-            (UploadConfig { max_concurrent: 0, ..ok() }, "upload.max_concurrent"),
-            (UploadConfig { bandwidth_limit_bytes_per_s: Some(0), ..ok() }, "upload.bandwidth_limit_bytes_per_s"),
-            (UploadConfig { part_size_bytes: 1 << 20, ..ok() }, "upload.part_size_bytes"),
-            (UploadConfig { retry_initial_s: 0.0, ..ok() }, "upload.retry_initial_s"),
-            (UploadConfig { retry_max_s: 0.5, ..ok() }, "upload.retry_max_s"),
-            (UploadConfig { drain_on_stop_s: -1.0, ..ok() }, "upload.drain_on_stop_s"),
+            (
+                UploadConfig {
+                    bucket: "Drives".into(),
+                    ..ok()
+                },
+                "upload.bucket",
+            ),
+            (
+                UploadConfig {
+                    prefix: "a/../b".into(),
+                    ..ok()
+                },
+                "upload.prefix",
+            ),
+            (
+                UploadConfig {
+                    endpoint_url: Some("ftp://x".into()),
+                    ..ok()
+                },
+                "upload.endpoint_url",
+            ),
+            (
+                UploadConfig {
+                    endpoint_url: Some("http://s3.example.net".into()),
+                    ..ok()
+                },
+                "upload.endpoint_url",
+            ),
+            (
+                UploadConfig {
+                    vehicle: Some("a b".into()),
+                    ..ok()
+                },
+                "upload.vehicle",
+            ),
+            (
+                UploadConfig {
+                    max_concurrent: 0,
+                    ..ok()
+                },
+                "upload.max_concurrent",
+            ),
+            (
+                UploadConfig {
+                    bandwidth_limit_bytes_per_s: Some(0),
+                    ..ok()
+                },
+                "upload.bandwidth_limit_bytes_per_s",
+            ),
+            (
+                UploadConfig {
+                    part_size_bytes: 1 << 20,
+                    ..ok()
+                },
+                "upload.part_size_bytes",
+            ),
+            (
+                UploadConfig {
+                    retry_initial_s: 0.0,
+                    ..ok()
+                },
+                "upload.retry_initial_s",
+            ),
+            (
+                UploadConfig {
+                    retry_max_s: 0.5,
+                    ..ok()
+                },
+                "upload.retry_max_s",
+            ),
+            (
+                UploadConfig {
+                    drain_on_stop_s: -1.0,
+                    ..ok()
+                },
+                "upload.drain_on_stop_s",
+            ),
         ];
         for (c, field) in cases {
             let e = c.validate().unwrap_err();
             assert_eq!(e.field, field, "{e}");
         }
-        for url in ["http://127.0.0.1:9000", "http://localhost:1", "http://[::1]:5", "https://s3.example.net/"] {
-            let c = UploadConfig { endpoint_url: Some(url.into()), ..ok() };
+        for url in [
+            "http://127.0.0.1:9000",
+            "http://localhost:1",
+            "http://[::1]:5",
+            "https://s3.example.net/",
+        ] {
+            let c = UploadConfig {
+                endpoint_url: Some(url.into()),
+                ..ok()
+            };
             assert!(c.validate().is_ok(), "{url}");
         }
     }
 
     #[test]
     fn keys_are_prefix_vehicle_file() {
-        let c = UploadConfig { prefix: "/raw/".into(), ..ok() };
+        let c = UploadConfig {
+            prefix: "/raw/".into(),
+            ..ok()
+        };
         assert_eq!(c.key("car1", "a.mcap"), "raw/car1/a.mcap");
         assert_eq!(ok().key("car1", "a.mcap"), "car1/a.mcap");
     }

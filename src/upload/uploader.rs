@@ -47,7 +47,9 @@ pub struct UploadDirs {
 /// Errors starting the uploader.
 #[derive(Debug, thiserror::Error)]
 pub enum UploadError {
-    #[error("upload: cannot build the S3 client (upload.endpoint_url, upload.region, credentials): {0}")]
+    #[error(
+        "upload: cannot build the S3 client (upload.endpoint_url, upload.region, credentials): {0}"
+    )]
     Store(#[source] object_store::Error),
 }
 
@@ -136,9 +138,14 @@ fn classify(e: &object_store::Error) -> Failure {
     } else if matches!(
         e,
         object_store::Error::PermissionDenied { .. } | object_store::Error::Unauthenticated { .. }
-    ) || ["403 Forbidden", "AccessDenied", "InvalidAccessKeyId", "SignatureDoesNotMatch"]
-        .iter()
-        .any(|c| message.contains(c))
+    ) || [
+        "403 Forbidden",
+        "AccessDenied",
+        "InvalidAccessKeyId",
+        "SignatureDoesNotMatch",
+    ]
+    .iter()
+    .any(|c| message.contains(c))
     {
         FailKind::Refused
     } else {
@@ -265,7 +272,11 @@ impl Uploader {
             .with_bucket_name(&cfg.bucket)
             .with_client_options(
                 ClientOptions::new()
-                    .with_allow_http(cfg.endpoint_url.as_deref().is_some_and(|u| u.starts_with("http://")))
+                    .with_allow_http(
+                        cfg.endpoint_url
+                            .as_deref()
+                            .is_some_and(|u| u.starts_with("http://")),
+                    )
                     .with_connect_timeout(Duration::from_secs(10))
                     .with_timeout(Duration::from_secs(120)),
             )
@@ -570,7 +581,9 @@ impl Shared {
             }
         }
         for d in dirs {
-            let Ok(rd) = std::fs::read_dir(&d) else { continue };
+            let Ok(rd) = std::fs::read_dir(&d) else {
+                continue;
+            };
             let mut names: Vec<String> = rd
                 .filter_map(|e| e.ok())
                 .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
@@ -588,7 +601,10 @@ impl Shared {
     async fn journal(self: &Arc<Self>, e: Entry) -> bool {
         let sh = self.clone();
         let r = tokio::task::spawn_blocking(move || {
-            let mut j = sh.journal.lock().map_err(|_| io::Error::other("poisoned"))?;
+            let mut j = sh
+                .journal
+                .lock()
+                .map_err(|_| io::Error::other("poisoned"))?;
             match j.as_mut() {
                 Some(j) => j.append(&e),
                 None => Err(io::Error::other("no journal")),
@@ -651,7 +667,9 @@ impl Shared {
 
     /// Note a state; log only when it changes.
     fn set_state(&self, state: &str, error: Option<String>) {
-        let Ok(mut s) = self.status.lock() else { return };
+        let Ok(mut s) = self.status.lock() else {
+            return;
+        };
         let changed = s.0 != state;
         if changed {
             match (&error, state) {
@@ -700,7 +718,10 @@ impl Shared {
                 _ = stop.changed() => return,
             };
             match r {
-                Ok(Outcome::Uploaded { bytes, resumed_at_part }) => {
+                Ok(Outcome::Uploaded {
+                    bytes,
+                    resumed_at_part,
+                }) => {
                     self.done.fetch_add(1, Ordering::Relaxed);
                     self.set_state("idle", None);
                     let s = t0.elapsed().as_secs_f64();
@@ -722,7 +743,10 @@ impl Shared {
                 }
                 Ok(Outcome::Gone) => {
                     self.failed.fetch_add(1, Ordering::Relaxed);
-                    let msg = format!("{} was deleted before it was uploaded: dropped from the queue", path.display());
+                    let msg = format!(
+                        "{} was deleted before it was uploaded: dropped from the queue",
+                        path.display()
+                    );
                     tracing::warn!("upload: {msg}");
                     if let Ok(mut s) = self.status.lock() {
                         s.1 = Some(msg);
@@ -764,7 +788,11 @@ impl Shared {
 
     /// The object's size and SHA-256 metadata, `None` if there is none.
     async fn remote(&self, key: &ObjectPath) -> Result<Option<(u64, Option<String>)>, Failure> {
-        match self.store.get_opts(key, GetOptions::new().with_head(true)).await {
+        match self
+            .store
+            .get_opts(key, GetOptions::new().with_head(true))
+            .await
+        {
             Ok(r) => Ok(Some((
                 r.meta.size,
                 r.attributes
@@ -793,7 +821,10 @@ impl Shared {
 
     async fn restart(self: &Arc<Self>, file: &str) {
         self.set_progress(file, None);
-        self.journal(Entry::Restart { file: file.to_string() }).await;
+        self.journal(Entry::Restart {
+            file: file.to_string(),
+        })
+        .await;
     }
 
     /// One try at one file (see the module doc of [`crate::upload`]).
@@ -869,10 +900,17 @@ impl Shared {
                 .map_err(|e| classify(&e))?;
             self.bytes.fetch_add(size, Ordering::Relaxed);
         } else {
-            let known = self.progress.lock().ok().and_then(|m| m.get(&file).cloned());
+            let known = self
+                .progress
+                .lock()
+                .ok()
+                .and_then(|m| m.get(&file).cloned());
             let (id, mut etags) = match known {
                 Some(p)
-                    if p.key == key_s && p.size == size && p.sha256 == sha && p.upload_id.is_some() =>
+                    if p.key == key_s
+                        && p.size == size
+                        && p.sha256 == sha
+                        && p.upload_id.is_some() =>
                 {
                     (p.upload_id.unwrap_or_default(), p.parts)
                 }
@@ -938,7 +976,11 @@ impl Shared {
                     .await
                     .map_err(|e| local_failure(path, &e))?;
                 self.throttle(len).await;
-                match self.store.put_part(&key, &id, idx, PutPayload::from(buf)).await {
+                match self
+                    .store
+                    .put_part(&key, &id, idx, PutPayload::from(buf))
+                    .await
+                {
                     Ok(pid) => {
                         self.bytes.fetch_add(len, Ordering::Relaxed);
                         etags.push(pid.content_id.clone());
@@ -1031,9 +1073,14 @@ impl Shared {
         }
         match tokio::fs::remove_file(path).await {
             Ok(()) => {
-                self.journal(Entry::Deleted { file: file.to_string() }).await;
+                self.journal(Entry::Deleted {
+                    file: file.to_string(),
+                })
+                .await;
             }
-            Err(e) => tracing::warn!(file = %path.display(), error = %e, "upload: cannot delete the uploaded file"),
+            Err(e) => {
+                tracing::warn!(file = %path.display(), error = %e, "upload: cannot delete the uploaded file")
+            }
         }
     }
 }

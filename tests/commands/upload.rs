@@ -86,7 +86,10 @@ impl Moto {
         BufReader::new(child.stdout.take().unwrap())
             .read_line(&mut line)
             .unwrap();
-        let port = line.trim().parse().unwrap_or_else(|_| panic!("moto said {line:?}"));
+        let port = line
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("moto said {line:?}"));
         Moto { child, port }
     }
 }
@@ -122,7 +125,9 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
     let port = l.local_addr().unwrap().port();
     tokio::spawn(async move {
         loop {
-            let Ok((mut client, _)) = l.accept().await else { return };
+            let Ok((mut client, _)) = l.accept().await else {
+                return;
+            };
             let f = faults.clone();
             tokio::spawn(async move {
                 if f.down.load(Ordering::SeqCst) {
@@ -148,7 +153,8 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
                     .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
                     .is_ok()
                     .then(|| f.cut_after.load(Ordering::SeqCst));
-                let Ok(server) = tokio::net::TcpStream::connect(("127.0.0.1", upstream)).await else {
+                let Ok(server) = tokio::net::TcpStream::connect(("127.0.0.1", upstream)).await
+                else {
                     return;
                 };
                 let (mut cr, mut cw) = client.into_split();
@@ -193,7 +199,7 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
 
 fn store(port: u16, bucket: &str) -> AmazonS3 {
     #[allow(deprecated)] // ring: builds statically with only cc; no post-quantum key exchange
-        let _ = rustls::crypto::ring::default_provider().install_default();
+    let _ = rustls::crypto::ring::default_provider().install_default();
     AmazonS3Builder::new()
         .with_endpoint(format!("http://127.0.0.1:{port}"))
         .with_allow_http(true)
@@ -260,7 +266,11 @@ async fn objects(s: &AmazonS3, prefix: &str) -> Vec<(String, u64, Vec<u8>)> {
     let mut out = Vec::new();
     for m in l.objects {
         let bytes = s.get(&m.location).await.unwrap().bytes().await.unwrap();
-        out.push((m.location.to_string(), m.size, Sha256::digest(&bytes).to_vec()));
+        out.push((
+            m.location.to_string(),
+            m.size,
+            Sha256::digest(&bytes).to_vec(),
+        ));
     }
     out.sort();
     out
@@ -315,11 +325,18 @@ async fn cuts_mid_part_and_an_outage_every_file_once_verified_then_deleted() {
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let during = up.status();
     faults.down.store(false, Ordering::SeqCst);
-    assert!(up.wait_idle(Duration::from_secs(120)).await, "{:?}", up.status());
+    assert!(
+        up.wait_idle(Duration::from_secs(120)).await,
+        "{:?}",
+        up.status()
+    );
     let st = up.stop(Duration::ZERO).await;
     assert_eq!(st.done, 3, "{st:?}");
     assert_eq!(st.failed, 0, "{st:?}");
-    assert!(st.retries > 0, "the faults were seen: {st:?} (during the outage: {during:?})");
+    assert!(
+        st.retries > 0,
+        "the faults were seen: {st:?} (during the outage: {during:?})"
+    );
     assert!(faults.cuts_done.load(Ordering::SeqCst) >= 1);
     // Exactly one object per file, under its name, with its bytes.
     let s = store(moto.port, "drives");
@@ -337,9 +354,16 @@ async fn cuts_mid_part_and_an_outage_every_file_once_verified_then_deleted() {
     for (name, _) in files {
         let f = dir.join(name).to_string_lossy().into_owned();
         assert!(!dir.join(name).exists(), "{name} deleted");
-        let done = entries.iter().position(|e| matches!(e, Entry::Done { file, .. } if *file == f));
-        let del = entries.iter().position(|e| matches!(e, Entry::Deleted { file } if *file == f));
-        assert!(done.is_some() && del.is_some() && done < del, "{name}: {entries:?}");
+        let done = entries
+            .iter()
+            .position(|e| matches!(e, Entry::Done { file, .. } if *file == f));
+        let del = entries
+            .iter()
+            .position(|e| matches!(e, Entry::Deleted { file } if *file == f));
+        assert!(
+            done.is_some() && del.is_some() && done < del,
+            "{name}: {entries:?}"
+        );
     }
 }
 
@@ -359,7 +383,12 @@ async fn a_restart_mid_file_resumes_the_multipart_upload_under_the_same_name() {
     let cfg = config(port, "drives", &dir);
     let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
     let t0 = Instant::now();
-    while journal(&dir).iter().filter(|e| matches!(e, Entry::Part { .. })).count() < 2 {
+    while journal(&dir)
+        .iter()
+        .filter(|e| matches!(e, Entry::Part { .. }))
+        .count()
+        < 2
+    {
         assert!(t0.elapsed() < Duration::from_secs(60), "{:?}", up.status());
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
@@ -370,7 +399,11 @@ async fn a_restart_mid_file_resumes_the_multipart_upload_under_the_same_name() {
     faults.budget.store(0, Ordering::SeqCst);
     faults.down.store(false, Ordering::SeqCst);
     let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
-    assert!(up.wait_idle(Duration::from_secs(120)).await, "{:?}", up.status());
+    assert!(
+        up.wait_idle(Duration::from_secs(120)).await,
+        "{:?}",
+        up.status()
+    );
     let second = up.stop(Duration::ZERO).await;
     assert_eq!(second.done, 1, "{second:?}");
     // Resumed: the parts already in S3 were not sent again.
@@ -412,7 +445,10 @@ async fn refused_credentials_and_a_missing_bucket_are_clear_and_nothing_is_delet
     }
     let st = up.stop(Duration::ZERO).await;
     let e = st.last_error.unwrap_or_default();
-    assert!(e.contains("upload.bucket") && e.contains("credentials") && e.contains("403"), "{e}");
+    assert!(
+        e.contains("upload.bucket") && e.contains("credentials") && e.contains("403"),
+        "{e}"
+    );
     assert!(dir.join(name).exists());
 
     // Straight to moto, a bucket that is not there.
@@ -428,7 +464,10 @@ async fn refused_credentials_and_a_missing_bucket_are_clear_and_nothing_is_delet
     }
     let st = up.stop(Duration::ZERO).await;
     let e = st.last_error.unwrap_or_default();
-    assert!(e.contains("upload.bucket = \"nosuch\"") && e.contains("NoSuchBucket"), "{e}");
+    assert!(
+        e.contains("upload.bucket = \"nosuch\"") && e.contains("NoSuchBucket"),
+        "{e}"
+    );
     assert!(dir.join(name).exists());
     assert!(done_files(&journal(&dir)).is_empty());
 }
@@ -442,7 +481,10 @@ async fn a_file_deleted_while_queued_is_dropped_with_a_warning() {
     let port = proxy(moto.port, faults.clone()).await;
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().to_path_buf();
-    let (a, b) = ("car7_20260101T000000Z_000.mcap", "car7_20260101T001000Z_001.mcap");
+    let (a, b) = (
+        "car7_20260101T000000Z_000.mcap",
+        "car7_20260101T001000Z_001.mcap",
+    );
     write_file(&dir.join(a), 1000, 1);
     write_file(&dir.join(b), 2000, 2);
     let cfg = UploadConfig {
@@ -457,12 +499,21 @@ async fn a_file_deleted_while_queued_is_dropped_with_a_warning() {
     }
     std::fs::remove_file(dir.join(b)).unwrap();
     faults.down.store(false, Ordering::SeqCst);
-    assert!(up.wait_idle(Duration::from_secs(30)).await, "{:?}", up.status());
+    assert!(
+        up.wait_idle(Duration::from_secs(30)).await,
+        "{:?}",
+        up.status()
+    );
     let st = up.stop(Duration::ZERO).await;
     assert_eq!((st.done, st.failed), (1, 1), "{st:?}");
-    assert!(st.last_error.unwrap_or_default().contains("deleted before it was uploaded"));
+    assert!(st
+        .last_error
+        .unwrap_or_default()
+        .contains("deleted before it was uploaded"));
     let gone = dir.join(b).to_string_lossy().into_owned();
-    assert!(journal(&dir).iter().any(|e| matches!(e, Entry::Gone { file } if *file == gone)));
+    assert!(journal(&dir)
+        .iter()
+        .any(|e| matches!(e, Entry::Gone { file } if *file == gone)));
     let got = objects(&store(moto.port, "drives"), "raw/car7").await;
     assert_eq!(got.len(), 1);
 }
@@ -474,7 +525,11 @@ async fn throughput_to_loopback_moto_with_and_without_a_bandwidth_cap() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().to_path_buf();
     let mb = 40;
-    write_file(&dir.join("car7_20260101T000000Z_000.mcap"), mb * 1024 * 1024, 5);
+    write_file(
+        &dir.join("car7_20260101T000000Z_000.mcap"),
+        mb * 1024 * 1024,
+        5,
+    );
     let cfg = config(moto.port, "drives", &dir);
     let t0 = Instant::now();
     let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
@@ -487,7 +542,11 @@ async fn throughput_to_loopback_moto_with_and_without_a_bandwidth_cap() {
         st.bytes_uploaded as f64 / 1e6 / s
     );
     // Capped at 4 MB/s: 12 MiB more takes ≥ (12.6 MB − 4 MB of burst) / 4 MB/s ≈ 2.1 s.
-    write_file(&dir.join("car7_20260101T001000Z_001.mcap"), 12 * 1024 * 1024, 6);
+    write_file(
+        &dir.join("car7_20260101T001000Z_001.mcap"),
+        12 * 1024 * 1024,
+        6,
+    );
     let cfg = UploadConfig {
         bandwidth_limit_bytes_per_s: Some(4_000_000),
         ..cfg
@@ -498,7 +557,10 @@ async fn throughput_to_loopback_moto_with_and_without_a_bandwidth_cap() {
     let s = t0.elapsed().as_secs_f64();
     let st = up.stop(Duration::ZERO).await;
     assert_eq!(st.done, 1);
-    eprintln!("capped at 4 MB/s: {:.2} MB/s", st.bytes_uploaded as f64 / 1e6 / s);
+    eprintln!(
+        "capped at 4 MB/s: {:.2} MB/s",
+        st.bytes_uploaded as f64 / 1e6 / s
+    );
     assert!(s >= 2.0, "the cap holds: {s} s");
 }
 
@@ -543,7 +605,14 @@ fn the_daemon_uploads_every_finalised_file() {
         .filter(|p| p.is_file() && !p.file_name().unwrap().to_string_lossy().starts_with('.'))
         .collect();
     local.sort();
-    assert!(local.iter().filter(|p| p.extension().is_some_and(|e| e == "mcap")).count() >= 2, "{local:?}");
+    assert!(
+        local
+            .iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+            .count()
+            >= 2,
+        "{local:?}"
+    );
     let rt = tokio::runtime::Runtime::new().unwrap();
     let got = rt.block_on(objects(&store(moto.port, "fleet"), "raw/uptest"));
     let want: Vec<(String, u64, Vec<u8>)> = local
@@ -558,5 +627,9 @@ fn the_daemon_uploads_every_finalised_file() {
         })
         .collect();
     assert_eq!(got, want, "{log}");
-    assert_eq!(log.matches("uploaded and verified").count(), want.len(), "{log}");
+    assert_eq!(
+        log.matches("uploaded and verified").count(),
+        want.len(),
+        "{log}"
+    );
 }
