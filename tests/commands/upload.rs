@@ -148,11 +148,7 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
                         .await;
                     return;
                 }
-                let cut = f
-                    .cuts_left
-                    .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
-                    .is_ok()
-                    .then(|| f.cut_after.load(Ordering::SeqCst));
+                let cut = Some(f.cut_after.load(Ordering::SeqCst)).filter(|&c| c > 0);
                 let Ok(server) = tokio::net::TcpStream::connect(("127.0.0.1", upstream)).await
                 else {
                     return;
@@ -170,7 +166,15 @@ async fn proxy(upstream: u16, faults: Arc<Faults>) -> u16 {
                                 Ok(n) => n,
                             };
                             n_conn += n as u64;
-                            if cut.is_some_and(|c| n_conn > c) {
+                            // A connection that carries more than `cut_after` is cut, while
+                            // cuts are left (short requests never reach it).
+                            if cut.is_some_and(|c| n_conn > c)
+                                && f.cuts_left
+                                    .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
+                                        n.checked_sub(1)
+                                    })
+                                    .is_ok()
+                            {
                                 f.cuts_done.fetch_add(1, Ordering::SeqCst);
                                 return;
                             }
