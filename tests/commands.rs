@@ -29,3 +29,5 @@ mod report_browser;
 mod run_faults;
 #[path = "commands/spectra.rs"]
 mod spectra;
+#[path = "commands/upload.rs"]
+mod upload;
