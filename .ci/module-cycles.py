@@ -10,7 +10,8 @@ import os, re, sys
 root = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 crates = []
 for d, _, files in os.walk(root):
-    if "/target" in d or "/.git" in d or "/node_modules" in d:
+    # vendor/: third-party crates kept as published (vendor/*/SPRINGRIDE.md), not ours to check
+    if "/target" in d or "/.git" in d or "/node_modules" in d or "/vendor" in d:
         continue
     if "Cargo.toml" in files and os.path.isdir(os.path.join(d, "src")):
         crates.append(os.path.join(d, "src"))
