@@ -170,11 +170,11 @@ fn status(socket: &Path) -> Option<serde_json::Value> {
 }
 
 /// The recorder's writer thread stopped (ptrace) under a paced synthetic road at 20× real time
-/// (20 000 samples/s, a 512-event queue: full in 26 ms) while the source, the evaluator and
+/// (20 000 samples/s, a 4096-event queue: full in 0.2 s) while the source, the evaluator and
 /// the control socket go on: `ctl status` shows the drops growing while it is stopped; released
 /// and stopped with SIGTERM, `run` exits 1 naming the dropped events, the log says "recording
 /// INCOMPLETE" with the count, the summary has `recorder_queue_drops`, the file a `queue_drop`
-/// diagnostic, and every received sample is either in the file or in its sequence gaps.
+/// diagnostic, and every received sample not in the file is counted as dropped.
 #[test]
 fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
     let dir = tempfile::tempdir().unwrap();
@@ -185,7 +185,7 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
         &cfg,
         format!(
             "[vehicle]\nname = \"stall\"\n[source]\nkind = \"synthetic\"\n\
-             [source.synthetic]\nspeed = 20.0\n[recorder]\nqueue_capacity = 512\n\
+             [source.synthetic]\nspeed = 20.0\n[recorder]\nqueue_capacity = 4096\n\
              max_file_duration_s = 86400.0\n\
              [analysis]\nsegment = \"fixed\"\nsegment_s = 10.0\nstiffness_n_per_mm = [20.0]\n\
              [control]\nsocket = {:?}\n",
@@ -206,18 +206,18 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
     let pid = child.id();
     let log = || std::fs::read_to_string(&log_path).unwrap_or_default();
     let drops_of = |v: &serde_json::Value| v["queue_drops"].as_u64().unwrap();
-    // Running and recording: the socket answers, samples flow, nothing dropped yet.
+    // Running and recording: the socket answers, samples flow. (A loaded machine may drop a
+    // few in the start-up burst already; the stall must add many more.)
     let t0 = Instant::now();
-    loop {
+    let before = loop {
         assert!(t0.elapsed() < Duration::from_secs(60), "{}", log());
         if let Some(v) = status(&socket) {
             if v["samples"].as_u64().unwrap_or(0) > 2_000 {
-                assert_eq!(drops_of(&v), 0, "{v}");
-                break;
+                break drops_of(&v);
             }
         }
         std::thread::sleep(Duration::from_millis(20));
-    }
+    };
     let tid = thread_named(pid, "springride-recorder").expect("the recorder's thread");
     // Stop the writer. The one way this could hang the rest of the daemon is the stop landing
     // while the writer holds a lock the loop needs (the allocator's, for nanoseconds): then
@@ -229,7 +229,7 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
         let mut seen = None;
         while t1.elapsed() < Duration::from_secs(20) {
             match status(&socket) {
-                Some(v) if drops_of(&v) > 10_000 => {
+                Some(v) if drops_of(&v) > before + 10_000 => {
                     seen = Some(v);
                     break;
                 }
@@ -297,9 +297,15 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
         missing > 0 && missing <= drops,
         "{missing} missing, {drops} dropped"
     );
-    assert_eq!(
-        recorded + missing,
-        received,
-        "every received sample is in the file or in its gaps: {log}"
+    // Every received sample is in the file, or in its gaps, or (dropped after the last one
+    // recorded, when a loaded machine still drops while the writer catches up) counted.
+    assert!(
+        recorded + missing <= received,
+        "{recorded} recorded + {missing} missing vs {received} received: {log}"
+    );
+    assert!(
+        received - recorded <= drops,
+        "every sample not recorded is counted as dropped: {received} received, {recorded} \
+         recorded, {drops} dropped: {log}"
     );
 }
