@@ -20,7 +20,7 @@ use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, ObjectStoreExt};
 use sha2::{Digest, Sha256};
 use springride::upload::journal::{read_entries, Entry};
-use springride::upload::{UploadConfig, UploadDirs, Uploader};
+use springride::upload::{UploadConfig, UploadDirs, UploadHandle, Uploader};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 use crate::common::repo;
@@ -244,6 +244,20 @@ fn dirs(dir: &Path) -> UploadDirs {
     }
 }
 
+/// The uploader on `dir` with the test's credentials.
+fn start(cfg: &UploadConfig, dir: &Path) -> UploadHandle {
+    Uploader::start_with(cfg, dirs(dir), Uploader::configure(creds(), cfg)).unwrap()
+}
+
+/// Wait (at most 30 s) until the uploader's state is `state`.
+async fn wait_for_state(up: &UploadHandle, state: &str) {
+    let t0 = Instant::now();
+    while up.status().state != state {
+        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", up.status());
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// A file of `len` pseudo-random bytes; its SHA-256.
 fn write_file(path: &Path, len: usize, seed: u64) -> Vec<u8> {
     let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -322,7 +336,7 @@ async fn cuts_mid_part_and_an_outage_every_file_once_verified_then_deleted() {
         delete_after_upload: true,
         ..config(port, "drives", &dir)
     };
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     // Then the server is unreachable for a while, and back.
     tokio::time::sleep(Duration::from_millis(300)).await;
     faults.down.store(true, Ordering::SeqCst);
@@ -385,7 +399,7 @@ async fn a_restart_mid_file_resumes_the_multipart_upload_under_the_same_name() {
     // Two parts and a bit get through, then the link dies.
     faults.budget.store(11 * 1024 * 1024, Ordering::SeqCst);
     let cfg = config(port, "drives", &dir);
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     let t0 = Instant::now();
     while journal(&dir)
         .iter()
@@ -402,7 +416,7 @@ async fn a_restart_mid_file_resumes_the_multipart_upload_under_the_same_name() {
     // The daemon starts again; the link is back.
     faults.budget.store(0, Ordering::SeqCst);
     faults.down.store(false, Ordering::SeqCst);
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     assert!(
         up.wait_idle(Duration::from_secs(120)).await,
         "{:?}",
@@ -419,7 +433,7 @@ async fn a_restart_mid_file_resumes_the_multipart_upload_under_the_same_name() {
     assert_eq!(got, [(format!("raw/car7/{name}"), len as u64, sha)]);
     assert!(dir.join(name).exists(), "kept without delete_after_upload");
     // A third start uploads nothing again.
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     assert!(up.wait_idle(Duration::from_secs(10)).await);
     let third = up.stop(Duration::ZERO).await;
     assert_eq!((third.done, third.bytes_uploaded), (0, 0), "{third:?}");
@@ -441,12 +455,8 @@ async fn refused_credentials_and_a_missing_bucket_are_clear_and_nothing_is_delet
         delete_after_upload: true,
         ..config(port, "drives", &dir)
     };
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
-    let t0 = Instant::now();
-    while up.status().state != "refused" {
-        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", up.status());
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let up = start(&cfg, &dir);
+    wait_for_state(&up, "refused").await;
     let st = up.stop(Duration::ZERO).await;
     let e = st.last_error.unwrap_or_default();
     assert!(
@@ -460,12 +470,8 @@ async fn refused_credentials_and_a_missing_bucket_are_clear_and_nothing_is_delet
         delete_after_upload: true,
         ..config(moto.port, "nosuch", &dir)
     };
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
-    let t0 = Instant::now();
-    while up.status().state != "bucket_missing" {
-        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", up.status());
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let up = start(&cfg, &dir);
+    wait_for_state(&up, "bucket_missing").await;
     let st = up.stop(Duration::ZERO).await;
     let e = st.last_error.unwrap_or_default();
     assert!(
@@ -495,12 +501,8 @@ async fn a_file_deleted_while_queued_is_dropped_with_a_warning() {
         max_concurrent: 1,
         ..config(port, "drives", &dir)
     };
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
-    let t0 = Instant::now();
-    while up.status().state != "retrying" {
-        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", up.status());
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let up = start(&cfg, &dir);
+    wait_for_state(&up, "retrying").await;
     std::fs::remove_file(dir.join(b)).unwrap();
     faults.down.store(false, Ordering::SeqCst);
     assert!(
@@ -536,7 +538,7 @@ async fn throughput_to_loopback_moto_with_and_without_a_bandwidth_cap() {
     );
     let cfg = config(moto.port, "drives", &dir);
     let t0 = Instant::now();
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     assert!(up.wait_idle(Duration::from_secs(120)).await);
     let s = t0.elapsed().as_secs_f64();
     let st = up.stop(Duration::ZERO).await;
@@ -556,7 +558,7 @@ async fn throughput_to_loopback_moto_with_and_without_a_bandwidth_cap() {
         ..cfg
     };
     let t0 = Instant::now();
-    let up = Uploader::start_with(&cfg, dirs(&dir), Uploader::configure(creds(), &cfg)).unwrap();
+    let up = start(&cfg, &dir);
     assert!(up.wait_idle(Duration::from_secs(120)).await);
     let s = t0.elapsed().as_secs_f64();
     let st = up.stop(Duration::ZERO).await;
