@@ -158,6 +158,16 @@ fn thread_named(pid: u32, name: &str) -> Option<i32> {
         .and_then(|e| e.file_name().to_str()?.parse().ok())
 }
 
+/// The number after `key` on the log's "springride stopped" line.
+fn stopped_field(log: &str, key: &str) -> u64 {
+    log.lines()
+        .find(|l| l.contains("springride stopped"))
+        .and_then(|l| l.split(key).nth(1))
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no {key} on the stop line: {log}"))
+}
+
 /// `status` over the control socket, waiting at most 3 s for the answer.
 fn status(socket: &Path) -> Option<serde_json::Value> {
     use std::io::{BufRead, Write};
@@ -256,26 +266,14 @@ fn a_stopped_disk_writer_overflows_the_queue_and_run_exits_non_zero() {
     let exit = wait_for(&mut child, Duration::from_secs(60), "after SIGTERM");
     let log = log();
     assert_eq!(exit.code(), Some(1), "{log}");
-    let drops: u64 = log
-        .lines()
-        .find(|l| l.contains("springride stopped"))
-        .and_then(|l| l.split("queue_drops=").nth(1))
-        .and_then(|t| t.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("{log}"));
+    let drops = stopped_field(&log, "queue_drops=");
     assert!(drops >= drops_of(&after), "{drops} vs {after}");
     assert!(log.contains("recording INCOMPLETE"), "{log}");
     assert!(
         log.contains(&format!("{drops} dropped with the recorder's queue full")),
         "the exit error names the count: {log}"
     );
-    let received: u64 = log
-        .lines()
-        .find(|l| l.contains("springride stopped"))
-        .and_then(|l| l.split(" samples=").nth(1))
-        .and_then(|t| t.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("{log}"));
+    let received = stopped_field(&log, " samples=");
     let summary = std::fs::read_dir(&rec)
         .unwrap()
         .map(|e| e.unwrap().path())
