@@ -49,11 +49,61 @@ use crate::field_error::FieldError;
 
 pub mod bandwidth;
 pub mod journal;
+#[cfg(not(feature = "upload"))]
+#[path = "off.rs"]
+pub mod uploader;
+#[cfg(feature = "upload")]
 pub mod uploader;
 
-pub use self::uploader::{
-    UploadDirs, UploadError, UploadHandle, UploadNotifier, UploadStatus, Uploader,
-};
+pub use self::uploader::{UploadHandle, UploadNotifier, Uploader};
+
+/// Where the uploader looks for files at start (the backlog) and what it calls the vehicle.
+#[derive(Debug, Clone)]
+pub struct UploadDirs {
+    /// The recording directory (`recorder.output_dir`): recordings, results, summaries.
+    pub recording_dir: PathBuf,
+    /// The snapshot directory, if it is another one.
+    pub snapshot_dir: Option<PathBuf>,
+    /// The vehicle's folder in the bucket (`upload.vehicle`, else `vehicle.name`).
+    pub vehicle: String,
+}
+
+/// Errors starting the uploader.
+#[derive(Debug, thiserror::Error)]
+pub enum UploadError {
+    #[cfg(feature = "upload")]
+    #[error(
+        "upload: cannot build the S3 client (upload.endpoint_url, upload.region, credentials): {0}"
+    )]
+    Store(#[source] object_store::Error),
+    /// A build without the `upload` feature (the Python wheel).
+    #[cfg(not(feature = "upload"))]
+    #[error("upload: this build of springride has no S3 upload (cargo feature `upload`)")]
+    NotBuilt,
+}
+
+/// What `ctl status` shows of the uploader.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct UploadStatus {
+    /// `idle`, `uploading`, `retrying` (offline or a server error), `refused` (credentials),
+    /// `bucket_missing`, `clock_skew`, `stopped`.
+    pub state: String,
+    /// Files waiting.
+    pub queued: u64,
+    /// Files being uploaded now.
+    pub in_progress: u64,
+    /// Files uploaded and verified (or found already in the bucket) since the start.
+    pub done: u64,
+    /// Files given up: deleted by hand before they were uploaded, or unreadable.
+    pub failed: u64,
+    /// Tries that failed (each retried after a back-off).
+    pub retries: u64,
+    /// Bytes sent in parts and `PUT`s since the start.
+    pub bytes_uploaded: u64,
+    /// Journal writes that failed (the daemon goes on).
+    pub journal_errors: u64,
+    pub last_error: Option<String>,
+}
 
 /// S3's smallest part (every part of a multipart upload but the last), bytes.
 pub const MIN_PART_BYTES: u64 = 5 * 1024 * 1024;
@@ -143,6 +193,13 @@ fn is_loopback(host: &str) -> bool {
 impl UploadConfig {
     /// Checks every field; errors name it (`upload.part_size_bytes`, …).
     pub fn validate(&self) -> Result<(), FieldError> {
+        if cfg!(not(feature = "upload")) {
+            return Err(FieldError::new(
+                "upload.enabled",
+                "this build of springride has no S3 upload (built without the cargo feature \
+                 `upload`, as the Python wheel is): set it to false or remove [upload]",
+            ));
+        }
         let b = &self.bucket;
         if b.len() < 3
             || b.len() > 63

@@ -17,14 +17,13 @@ use object_store::{
     Attribute, AttributeValue, Attributes, BackoffConfig, ClientOptions, GetOptions, ObjectStore,
     PutMultipartOptions, PutOptions, PutPayload, RetryConfig,
 };
-use serde::Serialize;
 use sha2::{Digest, Sha256};
 use tokio::io::{AsyncReadExt, AsyncSeekExt};
 use tokio::sync::{mpsc, watch, Notify};
 
 use super::bandwidth::TokenBucket;
 use super::journal::{Entry, FileState, InProgress, Journal};
-use super::UploadConfig;
+use super::{UploadConfig, UploadDirs, UploadError, UploadStatus};
 
 /// Finalised files waiting in the intake queue, at most (a full queue: the uploader rescans
 /// the directories).
@@ -32,49 +31,6 @@ const INTAKE_CAPACITY: usize = 1024;
 
 /// The object's user metadata key holding the SHA-256 of the file (`x-amz-meta-sha256`).
 const SHA256_META: &str = "sha256";
-
-/// Where the uploader looks for files at start (the backlog) and what it calls the vehicle.
-#[derive(Debug, Clone)]
-pub struct UploadDirs {
-    /// The recording directory (`recorder.output_dir`): recordings, results, summaries.
-    pub recording_dir: PathBuf,
-    /// The snapshot directory, if it is another one.
-    pub snapshot_dir: Option<PathBuf>,
-    /// The vehicle's folder in the bucket (`upload.vehicle`, else `vehicle.name`).
-    pub vehicle: String,
-}
-
-/// Errors starting the uploader.
-#[derive(Debug, thiserror::Error)]
-pub enum UploadError {
-    #[error(
-        "upload: cannot build the S3 client (upload.endpoint_url, upload.region, credentials): {0}"
-    )]
-    Store(#[source] object_store::Error),
-}
-
-/// What `ctl status` shows of the uploader.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct UploadStatus {
-    /// `idle`, `uploading`, `retrying` (offline or a server error), `refused` (credentials),
-    /// `bucket_missing`, `clock_skew`, `stopped`.
-    pub state: String,
-    /// Files waiting.
-    pub queued: u64,
-    /// Files being uploaded now.
-    pub in_progress: u64,
-    /// Files uploaded and verified (or found already in the bucket) since the start.
-    pub done: u64,
-    /// Files given up: deleted by hand before they were uploaded, or unreadable.
-    pub failed: u64,
-    /// Tries that failed (each retried after a back-off).
-    pub retries: u64,
-    /// Bytes sent in parts and `PUT`s since the start.
-    pub bytes_uploaded: u64,
-    /// Journal writes that failed (the daemon goes on).
-    pub journal_errors: u64,
-    pub last_error: Option<String>,
-}
 
 /// Why a try failed, as far as what to do next goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

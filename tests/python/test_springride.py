@@ -87,6 +87,17 @@ def test_config_file_dict_and_overrides_agree(tmp_path, fixture_files):
     assert springride.design_id(cfg) != springride.design_id(segment=20)
 
 
+def test_the_wheel_has_no_upload_and_says_which_field(tmp_path):
+    # The wheel is built without the `upload` feature (no S3 client in it): a config that turns
+    # `[upload]` on is refused naming the field; the same table turned off is fine.
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[upload]\nbucket = "fleet"\n')
+    with pytest.raises(springride.SpringrideError, match=r"upload\.enabled.*no S3 upload"):
+        springride.settings(cfg)
+    cfg.write_text('[upload]\nenabled = false\nbucket = "fleet"\n')
+    assert "segment" in springride.settings(cfg)
+
+
 def test_csv_path_equals_cli(tmp_path):
     src = FIXTURES / "csv/three_axis.csv"
     table = springride.analyze(src, segment="whole")

@@ -69,6 +69,7 @@ impl<'w> Sink<'w> {
 
     /// Also `dir/spectra.parquet` (built with the `parquet` feature), time-at-level from the
     /// sample interval `dt_s`.
+    #[cfg_attr(not(feature = "parquet"), allow(unused_mut))]
     pub(super) fn with_spectra(mut self, dir: &Path, dt_s: f64) -> anyhow::Result<Self> {
         let p = dir.join("spectra.parquet");
         #[cfg(feature = "parquet")]
