@@ -105,6 +105,39 @@ pub(crate) async fn drain_until_quiet(rx: &mut mpsc::Receiver<Tagged>, out: &mut
     }
 }
 
+/// A serial source reading `mode` from a fresh pty through the link `name` in a temporary
+/// directory, spawned and past its `Connected` diagnostic (the events so far in `ev`).
+struct Started {
+    dir: tempfile::TempDir,
+    link: PathBuf,
+    pty: Pty,
+    rx: mpsc::Receiver<Tagged>,
+    ev: Vec<SourceEvent>,
+    src: tokio::task::JoinHandle<Result<(), springride::sources::serial::SerialError>>,
+}
+
+async fn start(name: &str, mode: SerialMode) -> Started {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let link = dir.path().join(name);
+    let pty = open_pty();
+    point_link(&link, &pty.slave);
+    let (tx, mut rx) = mpsc::channel(1024);
+    let src = tokio::spawn(run(test_config(&link, mode), SourceContext::system(tx)));
+    let mut ev = Vec::new();
+    recv_until(&mut rx, &mut ev, |e| {
+        is_kind(e, |k| *k == DiagnosticKind::Connected)
+    })
+    .await;
+    Started {
+        dir,
+        link,
+        pty,
+        rx,
+        ev,
+        src,
+    }
+}
+
 fn is_kind(e: &SourceEvent, f: impl Fn(&DiagnosticKind) -> bool) -> bool {
     matches!(e, SourceEvent::Diagnostic(Diagnostic { kind, .. }) if f(kind))
 }
@@ -191,20 +224,14 @@ fn binary_stream(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn binary_stream_with_garbage_crc_errors_and_gap() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let link = dir.path().join("usb-springride_daq-if00");
-    let pty = open_pty();
-    point_link(&link, &pty.slave);
-    let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(
-        test_config(&link, SerialMode::Binary),
-        SourceContext::system(tx),
-    ));
-    let mut ev = Vec::new();
-    recv_until(&mut rx, &mut ev, |e| {
-        is_kind(e, |k| *k == DiagnosticKind::Connected)
-    })
-    .await;
+    let Started {
+        dir: _dir,
+        link: _,
+        pty,
+        mut rx,
+        mut ev,
+        src,
+    } = start("usb-springride_daq-if00", SerialMode::Binary).await;
 
     // seq 0..200 without 120; garbage every 10 frames; a corrupted extra frame every 25 (8 of them).
     let sent: Vec<u64> = (0..200).filter(|&s| s != 120).collect();
@@ -257,20 +284,14 @@ async fn binary_stream_with_garbage_crc_errors_and_gap() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_stream_with_garbage_and_time_gap() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let link = dir.path().join("daq");
-    let pty = open_pty();
-    point_link(&link, &pty.slave);
-    let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(
-        test_config(&link, SerialMode::Ascii),
-        SourceContext::system(tx),
-    ));
-    let mut ev = Vec::new();
-    recv_until(&mut rx, &mut ev, |e| {
-        is_kind(e, |k| *k == DiagnosticKind::Connected)
-    })
-    .await;
+    let Started {
+        dir: _dir,
+        link: _,
+        pty,
+        mut rx,
+        mut ev,
+        src,
+    } = start("daq", SerialMode::Ascii).await;
 
     let mut text = String::from("# springride-daq fw 1.0, 1000 Hz\n");
     let mut expected = Vec::new();
@@ -327,20 +348,14 @@ async fn ascii_stream_with_garbage_and_time_gap() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unplug_and_replug_reports_disconnect_reconnect_and_gap() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let link = dir.path().join("usb-springride_daq-if00");
-    let first = open_pty();
-    point_link(&link, &first.slave);
-    let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(
-        test_config(&link, SerialMode::Binary),
-        SourceContext::system(tx),
-    ));
-    let mut ev = Vec::new();
-    recv_until(&mut rx, &mut ev, |e| {
-        is_kind(e, |k| *k == DiagnosticKind::Connected)
-    })
-    .await;
+    let Started {
+        dir: _dir,
+        link,
+        pty: first,
+        mut rx,
+        mut ev,
+        src,
+    } = start("usb-springride_daq-if00", SerialMode::Binary).await;
 
     // Before the unplug: seq 0..50 and half a frame that the unplug cuts off.
     let mut bytes = binary_stream(0..50, false, None);
@@ -431,20 +446,14 @@ async fn unplug_and_replug_reports_disconnect_reconnect_and_gap() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ascii_unplug_replug_continues_numbering_and_reports_time_gap() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let link = dir.path().join("daq");
-    let first = open_pty();
-    point_link(&link, &first.slave);
-    let (tx, mut rx) = mpsc::channel(1024);
-    let src = tokio::spawn(run(
-        test_config(&link, SerialMode::Ascii),
-        SourceContext::system(tx),
-    ));
-    let mut ev = Vec::new();
-    recv_until(&mut rx, &mut ev, |e| {
-        is_kind(e, |k| *k == DiagnosticKind::Connected)
-    })
-    .await;
+    let Started {
+        dir: _dir,
+        link,
+        pty: first,
+        mut rx,
+        mut ev,
+        src,
+    } = start("daq", SerialMode::Ascii).await;
     let lines = |r: std::ops::Range<u64>| -> Vec<u8> {
         r.map(|i| encode_ascii_sample(i * 1000, None, None, i as f64))
             .collect::<String>()
