@@ -272,6 +272,14 @@ impl<const N: usize> CarLanes<N> {
         self.inv_mr.0[j] = c.inv_motion_ratio;
     }
 
+    /// Spring force `k·d + preload` (N, compression positive) at deflection `d` (m): the one
+    /// formula of [`CarState::push`]'s force. Non-decreasing in `d` (`k > 0`; IEEE rounding
+    /// is monotone), so the force extremes over samples are this at the deflection extremes.
+    #[inline(always)]
+    pub(crate) fn spring_force_n(&self, deflection_m: Lanes<N>) -> Lanes<N> {
+        self.k * deflection_m + self.preload
+    }
+
     /// The model of lane `j`.
     fn lane(&self, j: usize) -> CarCoefficients {
         CarCoefficients {
@@ -327,7 +335,7 @@ impl<const N: usize> CarState<N> {
         let deflection_m = -self.z_m;
         CarLaneOutput {
             deflection_m,
-            spring_force_n: c.k * deflection_m + c.preload,
+            spring_force_n: c.spring_force_n(deflection_m),
             sprung_accel_mps2: c.neg_k_over_m * self.z_m - c.c_over_m * self.v_mps,
         }
     }

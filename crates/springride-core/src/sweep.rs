@@ -273,9 +273,10 @@ struct SegmentGroup {
     /// [`BLOCK`] at most; reused in place for each band stage's decimated input.
     block: Vec<V>,
     turns: Turns,
-    force_min: V,
-    force_max: V,
     /// Deflection extremes and square sum (block sum: total, compensation, block partial).
+    /// The force extremes are the force at the deflection extremes
+    /// ([`CarLanes::spring_force_n`] is non-decreasing: the same values as a min/max of the
+    /// forces, two fewer registers in the lane loop).
     defl_min: V,
     defl_max: V,
     defl_sq: V,
@@ -397,8 +398,6 @@ impl Sweep {
                 ride: ride.clone(),
                 bank: BankState::new(&bank),
                 turns: Turns::new(real_lanes(cars.len(), g)),
-                force_min: V::splat(f64::INFINITY),
-                force_max: V::splat(f64::NEG_INFINITY),
                 block: vec![V::default(); BLOCK],
                 defl_min: V::splat(f64::INFINITY),
                 defl_max: V::splat(f64::NEG_INFINITY),
@@ -770,6 +769,7 @@ impl Sweep {
         (0..self.len())
             .map(|i| {
                 let (g, j) = (&self.seg[i / LANES], i % LANES);
+                let car = &self.cars[i / LANES];
                 let band = self.band_template.summary_from(
                     |k, b| g.bank.band_sum(&self.bank, k, b, j),
                     |k| self.band_count[k],
@@ -778,8 +778,8 @@ impl Sweep {
                     ride: g.ride.summary(self.sample_rate_hz, j),
                     aw_band_mps2: band.aw_mps2,
                     fatigue: summary_of(&self.seg_fatigue[i], &g.turns, j, residue),
-                    spring_force_min_n: g.force_min.0[j],
-                    spring_force_max_n: g.force_max.0[j],
+                    spring_force_min_n: car.spring_force_n(g.defl_min).0[j],
+                    spring_force_max_n: car.spring_force_n(g.defl_max).0[j],
                     travel: Travel {
                         static_sag_m: self.params[i].static_sag_m(),
                         deflection_min_m: g.defl_min.0[j],
@@ -937,51 +937,117 @@ fn seg_group<'s, const SPECTRA: bool>(
     counters: &mut [SpringFatigue],
     g: usize,
 ) -> &'s mut SegmentGroup {
-    // The state in locals for the loop (not re-read and written per sample).
-    let mut car = s.car;
-    let mut turns = s.turns;
-    let (mut force_min, mut force_max) = (s.force_min, s.force_max);
-    let (mut defl_min, mut defl_max) = (s.defl_min, s.defl_max);
-    let (mut sq, mut sq_c, mut sq_b) = (s.defl_sq, s.defl_sq_c, s.defl_sq_b);
-    let (mut in_contact, mut contacts) = (s.in_contact, s.contacts);
-    let mut count = before;
-    let forces = &mut s.forces;
-    for (i, (&a, out_accel)) in input.iter().zip(s.block.iter_mut()).enumerate() {
-        let out = car.push(c, a, started || i > 0);
-        count += 1;
-        let force = out.spring_force_n;
-        force_min = force_min.min(force);
-        force_max = force_max.max(force);
-        *out_accel = out.sprung_accel_mps2;
-        // Travel.
-        let d = out.deflection_m;
-        defl_min = defl_min.min(d);
-        defl_max = defl_max.max(d);
-        sq_b += d * d;
-        if count % SUM_BLOCK == 0 {
-            V::add_compensated(&mut sq, &mut sq_c, sq_b);
-            sq_b = V::default();
-        }
-        let over = d.gt(threshold);
-        let entered = and_not(over, in_contact);
-        contacts += V::select(entered, V::splat(1.0), V::default());
-        in_contact = over;
-        // Rainflow turning points.
-        let slow = turns.push(force, hysteresis);
-        if any(slow) {
-            turns = feed_counters(turns, slow, force, counters, g);
-        }
-        if SPECTRA {
-            forces[i] = force;
+    // The state in locals for the loop (not re-read and written per sample); the
+    // deflection's compensated square sum (`sq`, `sq_c`) is touched only between the loop's
+    // parts, at the sample that completes a [`SUM_BLOCK`].
+    let mut l = SegLoop {
+        car: s.car,
+        turns: s.turns,
+        defl_min: s.defl_min,
+        defl_max: s.defl_max,
+        sq_b: s.defl_sq_b,
+        in_contact: s.in_contact,
+        contacts: s.contacts,
+    };
+    let to_flush = (SUM_BLOCK - before % SUM_BLOCK) as usize;
+    let split = to_flush.min(input.len());
+    let (sq, sq_c) = (&mut s.defl_sq, &mut s.defl_sq_c);
+    let (block, forces) = (&mut s.block, &mut s.forces);
+    l.run::<SPECTRA>(
+        c,
+        threshold,
+        hysteresis,
+        input,
+        started,
+        0..split,
+        block,
+        forces,
+        counters,
+        g,
+    );
+    if split == to_flush {
+        V::add_compensated(sq, sq_c, l.sq_b);
+        l.sq_b = V::default();
+    }
+    l.run::<SPECTRA>(
+        c,
+        threshold,
+        hysteresis,
+        input,
+        started,
+        split..input.len(),
+        block,
+        forces,
+        counters,
+        g,
+    );
+    s.car = l.car;
+    s.turns = l.turns;
+    (s.defl_min, s.defl_max, s.defl_sq_b) = (l.defl_min, l.defl_max, l.sq_b);
+    (s.in_contact, s.contacts) = (l.in_contact, l.contacts);
+    s
+}
+
+/// [`seg_group`]'s per-sample state, in locals (registers) for its loop.
+struct SegLoop {
+    car: CarState<LANES>,
+    turns: Turns,
+    defl_min: V,
+    defl_max: V,
+    /// The deflection's square sum in the current [`SUM_BLOCK`].
+    sq_b: V,
+    in_contact: Mask<LANES>,
+    contacts: V,
+}
+
+impl SegLoop {
+    /// The samples `range` of `input` (none completes a [`SUM_BLOCK`] before the last).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn run<const SPECTRA: bool>(
+        &mut self,
+        c: &CarLanes<LANES>,
+        threshold: V,
+        hysteresis: V,
+        input: &[f64],
+        started: bool,
+        range: std::ops::Range<usize>,
+        block: &mut [V],
+        forces: &mut [V],
+        counters: &mut [SpringFatigue],
+        g: usize,
+    ) {
+        let l = self;
+        let first = range.start;
+        let forces: &mut [V] = if SPECTRA {
+            &mut forces[range.clone()]
+        } else {
+            &mut []
+        };
+        let samples = input[range.clone()].iter().zip(&mut block[range]);
+        for (k, (&a, out_accel)) in samples.enumerate() {
+            let out = l.car.push(c, a, started || first + k > 0);
+            let force = out.spring_force_n;
+            *out_accel = out.sprung_accel_mps2;
+            // Travel.
+            let d = out.deflection_m;
+            l.defl_min = l.defl_min.min(d);
+            l.defl_max = l.defl_max.max(d);
+            l.sq_b += d * d;
+            let over = d.gt(threshold);
+            let entered = and_not(over, l.in_contact);
+            l.contacts += V::select(entered, V::splat(1.0), V::default());
+            l.in_contact = over;
+            // Rainflow turning points.
+            let slow = l.turns.push(force, hysteresis);
+            if any(slow) {
+                l.turns = feed_counters(l.turns, slow, force, counters, g);
+            }
+            if SPECTRA {
+                forces[k] = force;
+            }
         }
     }
-    s.car = car;
-    s.turns = turns;
-    (s.force_min, s.force_max) = (force_min, force_max);
-    (s.defl_min, s.defl_max) = (defl_min, defl_max);
-    (s.defl_sq, s.defl_sq_c, s.defl_sq_b) = (sq, sq_c, sq_b);
-    (s.in_contact, s.contacts) = (in_contact, contacts);
-    s
 }
 
 /// [`seg_group`]'s arguments: the group, its cars, the contact threshold, the hysteresis, the
