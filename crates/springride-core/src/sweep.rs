@@ -19,8 +19,8 @@
 //! samples.
 //!
 //! The input samples are buffered; every `BLOCK` (256) samples, and before results are read,
-//! each lane group runs the buffer through its quarter cars, force extremes and rainflow
-//! turning points (leaving the sprung-mass accelerations in a second buffer), then the
+//! each lane group runs the buffer through its quarter cars, deflection (hence force) extremes
+//! and rainflow turning points (leaving the sprung-mass accelerations in a second buffer), then the
 //! weighting cascade with the ride accumulators and then the band bank, stage by stage, run
 //! over that buffer — each with its state in registers for the whole block instead of a load
 //! and store per sample (the scalar types run the same code one sample at a time; each model
@@ -926,8 +926,9 @@ fn drive_lanes(
 }
 
 /// The segment chain of one lane group over `input` (the segment's samples after its first
-/// `before`; `started`: a sample of the segment came before): quarter car, force extremes,
-/// sprung-mass acceleration into `s.block`, travel, rainflow turning points.
+/// `before`; `started`: a sample of the segment came before): quarter car, deflection extremes
+/// (hence force extremes), sprung-mass acceleration into `s.block`, travel, rainflow turning
+/// points.
 ///
 /// `SPECTRA`: also store each force in `s.forces` (for [`spectra_block`]); the only per-sample
 /// work the spectra add to this loop, and none without them (a separate instance).
