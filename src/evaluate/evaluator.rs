@@ -815,7 +815,20 @@ impl Evaluator {
     }
 
     /// Feed one event; returns the report of a segment that this event closed.
+    ///
+    /// Inlined, so that a sample goes to [`Self::push_sample`]'s inlined common case in the
+    /// caller's loop (no call); every other event is out of line.
+    #[inline]
     pub fn push_event(&mut self, ev: &SourceEvent) -> Option<SegmentReport> {
+        match ev {
+            SourceEvent::Sample(s) => self.push_sample(s),
+            other => self.push_other(other),
+        }
+    }
+
+    /// [`Self::push_event`] for everything but a sample.
+    #[inline(never)]
+    fn push_other(&mut self, ev: &SourceEvent) -> Option<SegmentReport> {
         match ev {
             SourceEvent::Sample(s) => self.push_sample(s),
             SourceEvent::Marker(m) => {
@@ -952,21 +965,12 @@ impl Evaluator {
     ///
     /// The common case, no segment boundary, returns a literal `None`: returning a variable
     /// of this type copies the whole report-sized value on every sample, even when it is
-    /// `None` (it was about 3 % of an `analyze`).
+    /// `None` (it was about 3 % of an `analyze`). Inlined with the segment decision's
+    /// common case; a boundary and the route's outage check are out of line.
+    #[inline]
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
         if self.position.outage_armed() {
-            // The sample's data time on the fixes' clock: a file with no clock of its own
-            // (CSV: host time 0) is timed from DEFAULT_START_NS, as its fixes are.
-            let host = if s.host_time_ns > 0 {
-                s.host_time_ns
-            } else {
-                crate::event::DEFAULT_START_NS + (s.time_s() * 1e9).round() as i64
-            };
-            if self.position.outage_due(host) {
-                if let Some(lost) = self.position.check_outage(host) {
-                    self.route_change(lost);
-                }
-            }
+            self.check_outage(s);
         }
         let t = s.time_s();
         let t0 = *self.t0_s.get_or_insert(t);
@@ -975,20 +979,50 @@ impl Evaluator {
                 self.feed_sample(s.az_mps2, t - t0);
                 None
             }
+            d => self.boundary(d, s.az_mps2, t - t0),
+        }
+    }
+
+    /// Route mode, the outage deadline armed: whether the fixes stopped by the sample's time.
+    #[inline(never)]
+    fn check_outage(&mut self, s: &Sample) {
+        // The sample's data time on the fixes' clock: a file with no clock of its own
+        // (CSV: host time 0) is timed from DEFAULT_START_NS, as its fixes are.
+        let host = if s.host_time_ns > 0 {
+            s.host_time_ns
+        } else {
+            crate::event::DEFAULT_START_NS + (s.time_s() * 1e9).round() as i64
+        };
+        if self.position.outage_due(host) {
+            if let Some(lost) = self.position.check_outage(host) {
+                self.route_change(lost);
+            }
+        }
+    }
+
+    /// [`Self::push_sample`] at a segment boundary (`d` is not `Continue`): the sample `a`
+    /// (m/s²) at `t_s` from the input's first sample.
+    #[inline(never)]
+    fn boundary(&mut self, d: Decision, a: f64, t_s: f64) -> Option<SegmentReport> {
+        match d {
+            Decision::Continue => {
+                self.feed_sample(a, t_s);
+                None
+            }
             Decision::Start { label, section } => {
                 let closed = self.close_segment();
-                let mut open = self.new_segment(label, section, t - t0);
+                let mut open = self.new_segment(label, section, t_s);
                 for kind in self.pending_damage.drain(..) {
                     Self::note_damage(&mut open, &kind);
                 }
                 self.open = Some(open);
                 self.sweep.start_segment();
-                self.feed_sample(s.az_mps2, t - t0);
+                self.feed_sample(a, t_s);
                 closed
             }
             Decision::Outside => {
                 let closed = self.close_segment();
-                self.feed_sample(s.az_mps2, t - t0);
+                self.feed_sample(a, t_s);
                 closed
             }
         }

@@ -174,9 +174,17 @@ pub struct Segmenter {
     pending_place: Option<Decision>,
     route_outside: RouteOutside,
     new_input: bool,
-    /// Times safely inside the open fixed block (no division needed to decide).
+    /// Times at which [`Segmenter::decide`] is `Continue` with no change of state (safely
+    /// inside the open fixed block; any time in the other modes once nothing is pending),
+    /// as an open interval; empty ([`NOTHING_INSIDE`]) after anything that may start or
+    /// end a segment (a new input, a marker, a place), until the next full decision.
     inside: (f64, f64),
 }
+
+/// The empty [`Segmenter::inside`]: every time takes the full decision.
+const NOTHING_INSIDE: (f64, f64) = (f64::INFINITY, f64::NEG_INFINITY);
+/// Every finite time.
+const ALL_INSIDE: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
 
 impl Segmenter {
     /// `specs` (from a segments file) override `mode`.
@@ -191,7 +199,7 @@ impl Segmenter {
             pending_place: None,
             route_outside: RouteOutside::Skip,
             new_input: true,
-            inside: (f64::INFINITY, f64::NEG_INFINITY),
+            inside: NOTHING_INSIDE,
         }
     }
 
@@ -204,6 +212,7 @@ impl Segmenter {
     /// Route mode: the car entered section `section` (road label `label`); the next sample
     /// starts its segment.
     pub fn enter(&mut self, section: &str, label: &str) {
+        self.inside = NOTHING_INSIDE;
         if self.mode == SegmentMode::Route && self.specs.is_none() {
             self.pending_place = Some(Decision::Start {
                 label: label.to_string(),
@@ -215,6 +224,7 @@ impl Segmenter {
     /// Route mode: the car left every section (or its position was lost); the next sample
     /// closes the section's segment.
     pub fn leave(&mut self) {
+        self.inside = NOTHING_INSIDE;
         if self.mode == SegmentMode::Route && self.specs.is_none() {
             self.pending_place = Some(self.outside());
         }
@@ -222,6 +232,7 @@ impl Segmenter {
 
     /// Distance mode: the open segment has its `segment_m`; the next sample starts the next.
     pub fn distance_reached(&mut self) {
+        self.inside = NOTHING_INSIDE;
         if self.mode == SegmentMode::Distance && self.specs.is_none() {
             self.pending_place = Some(Decision::Start {
                 label: self.input_label.clone(),
@@ -248,11 +259,13 @@ impl Segmenter {
         self.pending_marker = None;
         self.pending_place = None;
         self.new_input = true;
+        self.inside = NOTHING_INSIDE;
     }
 
     /// A marker arrived; in marker mode the next sample starts a segment with its label
     /// (an empty label keeps the input's label).
     pub fn marker(&mut self, label: &str) {
+        self.inside = NOTHING_INSIDE;
         if self.mode == SegmentMode::Markers && self.specs.is_none() {
             let l = if label.is_empty() {
                 self.input_label.clone()
@@ -264,7 +277,20 @@ impl Segmenter {
     }
 
     /// Decide for a sample at `t_rel_s` seconds from the start of the input.
+    ///
+    /// Inlined: a time in the window where nothing can change (nearly every sample) is two
+    /// compares; the full decision is out of line.
+    #[inline(always)]
     pub fn decide(&mut self, t_rel_s: f64) -> Decision {
+        if t_rel_s > self.inside.0 && t_rel_s < self.inside.1 {
+            return Decision::Continue;
+        }
+        self.decide_full(t_rel_s)
+    }
+
+    /// [`Self::decide`] outside [`Self::inside`]; sets it for the next samples.
+    #[inline(never)]
+    fn decide_full(&mut self, t_rel_s: f64) -> Decision {
         if let Some(specs) = &self.specs {
             let idx = specs
                 .iter()
@@ -284,9 +310,6 @@ impl Segmenter {
         }
         match self.mode {
             SegmentMode::Fixed => {
-                if !self.new_input && t_rel_s > self.inside.0 && t_rel_s < self.inside.1 {
-                    return Decision::Continue;
-                }
                 let block = (t_rel_s.max(0.0) / self.segment_s).floor() as usize;
                 // Away from the edges by a relative 1e-9 the floor above is unambiguous.
                 let (lo, hi) = (block as f64, block as f64 + 1.0);
@@ -312,6 +335,7 @@ impl Segmenter {
                         section: None,
                     }
                 } else {
+                    self.inside = ALL_INSIDE;
                     Decision::Continue
                 }
             }
@@ -328,6 +352,7 @@ impl Segmenter {
                         section: None,
                     }
                 } else {
+                    self.inside = ALL_INSIDE;
                     Decision::Continue
                 }
             }
@@ -345,6 +370,7 @@ impl Segmenter {
                         },
                     }
                 } else {
+                    self.inside = ALL_INSIDE;
                     Decision::Continue
                 }
             }

@@ -31,31 +31,41 @@ impl Envelope {
         }
     }
 
-    /// Add a sample at time `t_s`.
+    /// Add a sample at time `t_s`. Inlined: a sample into the open bin (all but one in
+    /// `per_bin`) is two compares and a count; opening a bin is out of line.
+    #[inline]
     pub fn push(&mut self, t_s: f64, x: f64) {
         if self.in_bin == 0 {
-            if self.bins.len() == self.max_bins {
-                self.merge_pairs();
-                // The last (merged) bin may still have room.
-                if self.in_bin > 0 {
-                    self.add_to_last(x);
-                    return;
-                }
-            }
-            self.bins.push(Bin {
-                t_s,
-                min: x,
-                max: x,
-            });
-            self.in_bin = 1;
+            self.open_bin(t_s, x);
         } else {
             self.add_to_last(x);
         }
+    }
+
+    /// [`Self::push`] when no bin is open: a new bin (merging pairs first if there are
+    /// `max_bins`).
+    #[inline(never)]
+    fn open_bin(&mut self, t_s: f64, x: f64) {
+        if self.bins.len() == self.max_bins {
+            self.merge_pairs();
+            // The last (merged) bin may still have room.
+            if self.in_bin > 0 {
+                self.add_to_last(x);
+                return;
+            }
+        }
+        self.bins.push(Bin {
+            t_s,
+            min: x,
+            max: x,
+        });
+        self.in_bin = 1;
         if self.in_bin == self.per_bin {
             self.in_bin = 0;
         }
     }
 
+    #[inline]
     fn add_to_last(&mut self, x: f64) {
         let last = self.bins.last_mut().expect("a bin is open");
         last.min = last.min.min(x);
