@@ -967,7 +967,7 @@ impl Evaluator {
     /// of this type copies the whole report-sized value on every sample, even when it is
     /// `None` (it was about 3 % of an `analyze`). Inlined with the segment decision's
     /// common case; a boundary and the route's outage check are out of line.
-    #[inline]
+    #[inline(always)]
     pub fn push_sample(&mut self, s: &Sample) -> Option<SegmentReport> {
         if self.position.outage_armed() {
             self.check_outage(s);
