@@ -491,6 +491,26 @@ mod tests {
         assert_eq!(s.decide(70.3), Decision::Continue);
     }
 
+    /// A new input starts a segment even at a time inside the window where the last input's
+    /// samples took the fast path (whole input, fixed blocks).
+    #[test]
+    fn a_new_input_starts_inside_the_fast_window() {
+        for mode in [SegmentMode::Whole, SegmentMode::Fixed] {
+            let mut s = Segmenter::new(mode, 60.0, None);
+            let start = |l: &str| Decision::Start {
+                label: l.into(),
+                section: None,
+            };
+            s.begin_input("one");
+            assert_eq!(s.decide(0.0), start("one"));
+            assert_eq!(s.decide(1.0), Decision::Continue);
+            assert_eq!(s.decide(2.0), Decision::Continue);
+            s.begin_input("two");
+            assert_eq!(s.decide(2.0), start("two"), "{mode:?}");
+            assert_eq!(s.decide(3.0), Decision::Continue);
+        }
+    }
+
     #[test]
     fn segments_file_errors_name_the_line() {
         let e = parse_segments("start_s,end_s,label\n1,2,a\n1.5,3,b\n", Path::new("s.csv"))
