@@ -65,7 +65,8 @@ impl Envelope {
         }
     }
 
-    #[inline]
+    /// Always inlined (a hint alone left it a call per sample in `push`'s callers).
+    #[inline(always)]
     fn add_to_last(&mut self, x: f64) {
         let last = self.bins.last_mut().expect("a bin is open");
         last.min = last.min.min(x);
