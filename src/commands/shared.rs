@@ -101,7 +101,8 @@ pub struct AnalysisFlags {
     pub model: Option<PathBuf>,
     /// Load-data quality checks: `report` flags spikes, flat lines, clipping, dropouts,
     /// offset, drift and the noise floor (results unchanged); `exclude` also replaces flagged
-    /// samples by linear interpolation before the models see them [default: report].
+    /// samples by linear interpolation before the models see them; `off` runs no check (the
+    /// segment's `qa` is `{"mode": "off"}`) [default: report].
     #[arg(long, value_parser = choice::<QaMode>())]
     pub qa: Option<QaMode>,
     /// Load spectra (from–to and range–mean matrices, level crossings, time-at-level; with

@@ -452,8 +452,8 @@ struct OpenSegment {
     stats: SignalStats,
     welch: Welch,
     envelope: Envelope,
-    /// The load-data quality checks of the segment's samples.
-    qa: QaDetector,
+    /// The load-data quality checks of the segment's samples (`None`: `--qa off`).
+    qa: Option<QaDetector>,
     /// `--qa exclude`: the delay line that interpolates flagged samples.
     cleaner: Option<QaCleaner>,
     dropouts: DropoutCheck,
@@ -1011,16 +1011,19 @@ impl Evaluator {
                 open.out_of_range += 1;
                 return;
             }
-            let flagged = open.qa.push(a, t_s);
-            if let Some(cleaner) = open.cleaner.as_mut() {
-                let pending = open.qa.pending_from();
-                let (stats, welch, envelope) =
-                    (&mut open.stats, &mut open.welch, &mut open.envelope);
-                let (sweep, tape) = (&mut self.sweep, &mut self.drive_tape);
-                cleaner.push(a, t_s, flagged, pending, |y, t| {
-                    feed_clean(stats, welch, envelope, sweep, tape, y, t)
-                });
-                return;
+            if let Some(qa) = open.qa.as_mut() {
+                let flagged = qa.push(a, t_s);
+                // `exclude` (the cleaner is there only with the checks).
+                if let Some(cleaner) = open.cleaner.as_mut() {
+                    let pending = qa.pending_from();
+                    let (stats, welch, envelope) =
+                        (&mut open.stats, &mut open.welch, &mut open.envelope);
+                    let (sweep, tape) = (&mut self.sweep, &mut self.drive_tape);
+                    cleaner.push(a, t_s, flagged, pending, |y, t| {
+                        feed_clean(stats, welch, envelope, sweep, tape, y, t)
+                    });
+                    return;
+                }
             }
             open.stats.push(a);
             open.welch.push(a);
@@ -1064,7 +1067,8 @@ impl Evaluator {
             stats: SignalStats::new(),
             welch: self.welch.clone(),
             envelope: Envelope::new(1000),
-            qa: QaDetector::new(&self.cfg.qa, self.cfg.max_abs_accel_mps2),
+            qa: (self.cfg.qa.mode != QaMode::Off)
+                .then(|| QaDetector::new(&self.cfg.qa, self.cfg.max_abs_accel_mps2)),
             cleaner: (self.cfg.qa.mode == QaMode::Exclude)
                 .then(|| QaCleaner::new(self.cfg.qa.max_interp_samples)),
             dropouts: DropoutCheck::default(),
@@ -1122,13 +1126,16 @@ impl Evaluator {
             quality.push("gps_jumps".to_string());
         }
         let replaced = open.cleaner.as_ref().map(QaCleaner::replaced);
-        let qa = SegmentQa::new(
-            open.qa.finish(),
-            open.dropouts,
-            open.samples,
-            self.cfg.qa.mode,
-        );
-        let qa_failed = qa.flagged_share > self.cfg.qa.max_flagged_share;
+        let qa = match open.qa {
+            Some(detector) => SegmentQa::new(
+                detector.finish(),
+                open.dropouts,
+                open.samples,
+                self.cfg.qa.mode,
+            ),
+            None => SegmentQa::off(),
+        };
+        let qa_failed = qa.checked() && qa.flagged_share > self.cfg.qa.max_flagged_share;
         if qa_failed {
             quality.push(QA_FAILED.to_string());
             self.qa_failed.push(index);

@@ -1,8 +1,9 @@
 //! A segment's load-data quality checks ([`crate::qa`]) as reported: the segment JSON's `qa`
 //! object, with the dropouts (the segment's gap events) beside the detector's checks, the
 //! flagged share that sets the quality flag `qa_failed`, and the line the console prints.
+//! With `mode = "off"` nothing was checked and the object is only `{"mode": "off"}`.
 
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 
 use crate::event::QaFlag;
 use crate::qa::{Check, ClipCheck, DriftCheck, NoiseCheck, OffsetCheck, QaChecks, QaMode};
@@ -22,8 +23,10 @@ pub struct DropoutCheck {
     pub missing_samples: u64,
 }
 
-/// The segment JSON's `qa` object: one entry per check.
+/// The segment JSON's `qa` object: one entry per check, and the mode; with the mode `off`
+/// only the mode (nothing was checked: [`SegmentQa::off`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
+#[serde(remote = "Self")]
 pub struct SegmentQa {
     pub spikes: SpikeCheck,
     pub flat: RunCheck,
@@ -36,12 +39,39 @@ pub struct SegmentQa {
     pub flagged_samples: u64,
     /// `flagged_samples / samples` (0 without samples); above `max_flagged_share`: `qa_failed`.
     pub flagged_share: f64,
-    /// `report` or `exclude` (then the segment's `qa_replaced_samples` says how many were
-    /// interpolated).
+    /// `report`, `exclude` (then the segment's `qa_replaced_samples` says how many were
+    /// interpolated) or `off`.
     pub mode: QaMode,
 }
 
+impl Serialize for SegmentQa {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Off {
+            mode: QaMode,
+        }
+        if self.checked() {
+            SegmentQa::serialize(self, s)
+        } else {
+            Off { mode: self.mode }.serialize(s)
+        }
+    }
+}
+
 impl SegmentQa {
+    /// The `qa` of a segment evaluated with the checks off.
+    pub fn off() -> Self {
+        SegmentQa {
+            mode: QaMode::Off,
+            ..SegmentQa::default()
+        }
+    }
+
+    /// Whether the checks ran (the mode is not `off`): the counts mean something.
+    pub fn checked(&self) -> bool {
+        self.mode != QaMode::Off
+    }
+
     /// The report of `checks` and `dropouts` over a segment of `samples`.
     pub fn new(checks: QaChecks, dropouts: DropoutCheck, samples: u64, mode: QaMode) -> Self {
         let flagged_samples = checks.flagged_samples();

@@ -57,15 +57,19 @@ pub enum QaMode {
     /// Replace spikes and flat / clipped runs by linear interpolation ([`QaCleaner`]) before
     /// the models see them.
     Exclude,
+    /// No check runs (nothing computed per sample): the segment's `qa` says only
+    /// `{"mode": "off"}` and no segment is `qa_failed`.
+    Off,
 }
 
-crate::named::named!(QaMode { Report => "report", Exclude => "exclude" });
+crate::named::named!(QaMode { Report => "report", Exclude => "exclude", Off => "off" });
 
 /// `[analysis.qa]`: the thresholds of the checks (defaults and their sources in each field).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QaConfig {
-    /// `report` (flag; results as without QA) or `exclude` (interpolate flagged samples).
+    /// `report` (flag; results as without QA), `exclude` (interpolate flagged samples) or
+    /// `off` (no checks).
     pub mode: QaMode,
     /// Spike threshold in robust scales. Default 8: for Gaussian differences a sample beyond
     /// 8 s from both neighbours has a probability below 1e-15 (Hampel's usual 3 is meant for

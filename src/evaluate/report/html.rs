@@ -1076,6 +1076,14 @@ fn qa_html(h: &mut String, r: &ReportView) {
     };
     for s in r.segments {
         let q = &s.qa;
+        if !q.checked() {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td colspan=\"9\">not checked (<code>--qa off</code>)</td></tr>",
+                s.segment
+            );
+            continue;
+        }
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",

@@ -240,6 +240,12 @@ pub fn push_segment_csv_rows(out: &mut String, s: &SegmentReport) {
             (c.value)(v).write(out, c.csv, 0);
         }
         let q = &s.qa;
+        if !q.checked() {
+            // `--qa off`: nothing checked, empty cells.
+            out.push_str(&",".repeat(QA_COLUMNS.matches(',').count()));
+            out.push('\n');
+            continue;
+        }
         let _ = write!(
             out,
             ",{},{},{},{},",

@@ -221,8 +221,8 @@ pub fn segments_batch(segments: &[SegmentReport]) -> Result<RecordBatch, TableEr
 /// whatever the rows hold: per check `qa_<check>_count` (UInt64) and `qa_<check>_value`
 /// (Float64: the offset's mean, the drift's slope, the noise floor; null for the checks without
 /// a measured value and a noise floor not yet measured), `qa_failed` (Boolean: the quality
-/// flag) and `qa_replaced_samples` (UInt64, null in `report` mode). One value per row, as the
-/// segment's other columns.
+/// flag) and `qa_replaced_samples` (UInt64, null in `report` mode); all null for a segment
+/// evaluated with `--qa off`. One value per row, as the segment's other columns.
 fn qa_columns(segments: &[SegmentReport]) -> Vec<(String, ArrayRef)> {
     let rows = |s: &SegmentReport| s.variants.len().max(1);
     let mut out: Vec<(String, ArrayRef)> = Vec::new();
@@ -230,16 +230,17 @@ fn qa_columns(segments: &[SegmentReport]) -> Vec<(String, ArrayRef)> {
     for (i, name) in names.iter().enumerate() {
         let (mut count, mut value) = (UInt64Builder::new(), Float64Builder::new());
         for s in segments {
-            let c = s.qa.checks()[i].1.count;
+            // `--qa off`: nothing checked, null.
+            let c = s.qa.checked().then(|| s.qa.checks()[i].1.count);
             let v = match *name {
                 "offset" => Some(s.qa.offset.mean_mps2),
                 "drift" => Some(s.qa.drift.slope_mps2_per_min),
                 "noise" => s.qa.noise.rms_mps2,
                 _ => None,
             }
-            .filter(|v| v.is_finite());
+            .filter(|v| v.is_finite() && c.is_some());
             for _ in 0..rows(s) {
-                count.append_value(c);
+                count.append_option(c);
                 value.append_option(v);
             }
         }
@@ -250,7 +251,7 @@ fn qa_columns(segments: &[SegmentReport]) -> Vec<(String, ArrayRef)> {
     for s in segments {
         let f = s.quality.iter().any(|q| q == QA_FAILED);
         for _ in 0..rows(s) {
-            failed.append_value(f);
+            failed.append_option(s.qa.checked().then_some(f));
             replaced.append_option(s.qa_replaced_samples);
         }
     }
