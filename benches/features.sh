@@ -10,8 +10,10 @@
 # Makes in DIR, if missing: the one-hour file (`synth --road rural --seconds 3600 --seed 9`, the
 # benchmarks' input, GPS and speed at 10 Hz), a 20 km square loop for `synth --track` with the
 # same hour driven on it, and a route of 20 sections of 1 km along that loop (GeoJSON, as
-# fixtures/route/route.geojson). QA has no off switch in builds without `--qa off`: there,
-# "all off" and "QA only" are the same run (QA `report` runs always) and are both printed.
+# fixtures/route/route.geojson). The cases: all off (`--qa off`, no spectra), QA only (`--qa
+# report`, the default), spectra only (`--qa off --spectra`), both, and the route with both.
+# A build older than `--qa off` (main before 2026-12-24) cannot turn QA off: there "all off"
+# and "QA only" are the same run (QA `report` runs always), said so above the table.
 set -euo pipefail
 BIN=$(realpath "$1")
 DIR=${2:-/tmp/springride-features}

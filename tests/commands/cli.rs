@@ -571,3 +571,38 @@ fn rotated_replay_names_every_file_by_its_first_samples_data_time() {
         .join("soak_20260101T000000Z_results.summary.json")
         .exists());
 }
+
+/// `--qa off` and `[analysis.qa] mode = "off"`: the segments' `qa` says only the mode, and
+/// every other field is that of the default (`report`) run.
+#[test]
+fn qa_off_from_the_flag_and_the_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = synth(dir.path(), "rural", 20, 4);
+    let cfg = dir.path().join("qa-off.toml");
+    std::fs::write(&cfg, "[analysis.qa]\nmode = \"off\"\n").unwrap();
+    let analyze = |args: &[&str]| {
+        let o = springride()
+            .arg("analyze")
+            .args(args)
+            .args(["--segment", "10", "--format", "json"])
+            .arg(&input)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json_lines(&String::from_utf8(o.stdout).unwrap())
+    };
+    let report = analyze(&[]);
+    assert_eq!(report.len(), 2);
+    let config = cfg.to_str().unwrap();
+    for off in [analyze(&["--qa", "off"]), analyze(&["--config", config])] {
+        assert_eq!(off.len(), report.len());
+        for (o, r) in off.iter().zip(&report) {
+            assert_eq!(o["qa"], serde_json::json!({"mode": "off"}));
+            assert_eq!(r["qa"]["mode"], "report");
+            let (mut o, mut r) = (o.clone(), r.clone());
+            o.as_object_mut().unwrap().remove("qa");
+            r.as_object_mut().unwrap().remove("qa");
+            assert_eq!(o, r);
+        }
+    }
+}

@@ -158,3 +158,40 @@ fn a_bad_qa_threshold_names_its_field() {
     let e = toml::from_str::<AnalysisConfig>("[qa]\nspike = 3\n").unwrap_err();
     assert!(e.to_string().contains("unknown field `spike`"), "{e}");
 }
+
+/// `off`: no check runs. The results are those of `report` (which computes as is); the `qa`
+/// object is only the mode; a segment that `report` finds stuck for 30 % of it is not
+/// `qa_failed` and stays in its label and the decision.
+#[test]
+fn off_runs_no_check_and_never_fails_a_segment() {
+    let samples = with(road(RoadPreset::Rural, 60.0, 5), |i, x| {
+        if (20_000..26_000).contains(&i) {
+            *x = 1.25;
+        }
+        if i % 5_000 == 2_500 {
+            *x += 90.0;
+        }
+    });
+    let mut on = cfg(QaMode::Report);
+    on.life_target_blocks = Some(1.0);
+    let mut off = on.clone();
+    off.qa.mode = QaMode::Off;
+    let (a, sa) = evaluate(&on, &[("rural", &samples)]);
+    let (b, sb) = evaluate(&off, &[("rural", &samples)]);
+    assert_eq!(a[1].quality, ["qa_failed"]);
+    assert_eq!(sa.qa_failed_segments, [1]);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.variants, y.variants);
+        assert_eq!(x.input, y.input);
+        assert!(y.quality.is_empty(), "{:?}", y.quality);
+        assert_eq!(y.qa, springride::evaluate::qa::SegmentQa::off());
+        assert_eq!(y.qa_replaced_samples, None);
+        let json: serde_json::Value = serde_json::from_str(&segment_json(y)).unwrap();
+        assert_eq!(json["qa"], serde_json::json!({"mode": "off"}));
+        assert!(json.get("qa_replaced_samples").is_none());
+    }
+    assert!(sb.qa_failed_segments.is_empty());
+    assert_eq!(sa.drive, sb.drive);
+    assert_eq!(sb.labels[0].segments, 3);
+    assert!(sb.design.as_ref().unwrap().left_out_segments.is_empty());
+}

@@ -83,6 +83,12 @@ impl<const N: usize> Lanes<N> {
         self.cmp(o, |a, b| a > b)
     }
 
+    /// Lane-wise `!(a >= b)`: `a < b`, or either is NaN.
+    #[inline(always)]
+    pub fn not_ge(self, o: Self) -> Mask<N> {
+        self.cmp(o, |a, b| !(a >= b))
+    }
+
     /// `self == o` per lane.
     #[inline(always)]
     pub fn eq(self, o: Self) -> Mask<N> {

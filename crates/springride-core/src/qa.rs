@@ -356,6 +356,9 @@ pub struct QaDetector {
     /// so the median is an integer select), `fill` of them so far.
     block: Box<[u64]>,
     fill: usize,
+    /// The last block's median (bits) and a block-sized buffer, for [`robust_scale_bits`].
+    median_guess: Option<u64>,
+    scratch: Vec<u64>,
     /// The first block's signed differences and sample times (for judging it once it
     /// completes); emptied then.
     first_d: Vec<f64>,
@@ -398,6 +401,8 @@ impl QaDetector {
             raw_scale_min: None,
             block: vec![0; b].into_boxed_slice(),
             fill: 0,
+            median_guess: None,
+            scratch: Vec::new(),
             first_d: Vec::with_capacity(b),
             first_t: Vec::with_capacity(b + 1),
             flat: Run::default(),
@@ -558,7 +563,7 @@ impl QaDetector {
     /// next block (and, for the first block, judges the first block itself).
     #[cold]
     fn end_block(&mut self) {
-        let raw = robust_scale_bits(&mut self.block);
+        let raw = robust_scale_bits(&mut self.block, &mut self.median_guess, &mut self.scratch);
         self.fill = 0;
         self.raw_scale_min = Some(self.raw_scale_min.map_or(raw, |m| m.min(raw)));
         let s = raw.max(self.min_scale);
@@ -641,19 +646,60 @@ pub fn robust_scale(abs_d: &mut [f64]) -> f64 {
     MAD_TO_SIGMA * median_in_place(abs_d)
 }
 
-/// [`robust_scale`] of absolute differences stored as their bits (reorders them).
-fn robust_scale_bits(abs_bits: &mut [u64]) -> f64 {
+/// Relative half-width of the band around the last block's median in which
+/// [`robust_scale_bits`] looks for this block's middle values first.
+const MEDIAN_BAND: f64 = 0.2;
+
+/// [`robust_scale`] of absolute differences stored as their bits (reorders them; non-negative
+/// floats order as their bits). With `guess`, the last block's median: one pass counts the
+/// values below `guess·(1 − MEDIAN_BAND)` and gathers those up to `guess·(1 + MEDIAN_BAND)` into
+/// `scratch`, and when the middle ranks fall among them a select over those (a tenth of the
+/// block, typically) finds them; otherwise a select over the block. The same values either
+/// way. `guess` becomes this block's median.
+fn robust_scale_bits(abs_bits: &mut [u64], guess: &mut Option<u64>, scratch: &mut Vec<u64>) -> f64 {
     let n = abs_bits.len();
     let mid = n / 2;
-    let (lower, m, _) = abs_bits.select_nth_unstable(mid);
-    let upper = f64::from_bits(*m);
+    let (below, upper) = guess
+        .and_then(|g| middle_in_band(abs_bits, mid, g, scratch))
+        .unwrap_or_else(|| {
+            let (lower, m, _) = abs_bits.select_nth_unstable(mid);
+            (lower.iter().copied().max(), *m)
+        });
+    let upper = f64::from_bits(upper);
     let median = if n % 2 == 1 {
         upper
     } else {
-        let below = lower.iter().copied().max().map_or(upper, f64::from_bits);
-        0.5 * (below + upper)
+        0.5 * (below.map_or(upper, f64::from_bits) + upper)
     };
+    *guess = Some(median.to_bits());
     MAD_TO_SIGMA * median
+}
+
+/// The values (bits) at ranks `mid − 1` (`None` for `mid = 0`) and `mid` of `v`, if both are
+/// within the band around `guess` ([`robust_scale_bits`]).
+fn middle_in_band(v: &[u64], mid: usize, guess: u64, scratch: &mut Vec<u64>) -> Option<(Option<u64>, u64)> {
+    let g = f64::from_bits(guess);
+    let (lo, hi) = ((g * (1.0 - MEDIAN_BAND)).to_bits(), (g * (1.0 + MEDIAN_BAND)).to_bits());
+    scratch.resize(v.len(), 0);
+    let (mut below, mut k) = (0, 0);
+    for &b in v {
+        scratch[k] = b;
+        k += usize::from(b.wrapping_sub(lo) <= hi - lo);
+        below += usize::from(b < lo);
+    }
+    let band = &mut scratch[..k];
+    if mid.saturating_sub(1) < below || mid >= below + band.len() {
+        return None;
+    }
+    let (lower, m, _) = band.select_nth_unstable(mid - below);
+    let upper = *m;
+    let before = if mid == 0 {
+        None
+    } else {
+        // Rank `mid − 1` ≥ `below`: in the band, below `mid`.
+        lower.iter().copied().max()
+    };
+    Some((before, upper))
 }
 
 /// The median of `v` (mean of the two middle values for an even length), reordering `v`.

@@ -394,10 +394,16 @@ pub struct LevelCrossings {
     /// +1 rising, −1 falling, 0 before the signal first moved.
     dir: f64,
     started: bool,
-    /// Counts per level key.
+    /// With a reset band: counts per level key. Without: their difference array (a monotone
+    /// run crosses a contiguous range of levels, `+1` at its first key and `−1` after its
+    /// last; the counts are its prefix sums, [`LevelCrossings::counts`]). Up-crossings are
+    /// counted only at levels from `k_ref` up and down-crossings only below it, so one array
+    /// holds both.
     counts: Dense,
     /// With a reset band: 1 for a level counted and not armed again.
     disarmed: Dense,
+    /// The first level key at or above the reference.
+    k_ref: i64,
 }
 
 impl LevelCrossings {
@@ -413,7 +419,26 @@ impl LevelCrossings {
             started: false,
             counts: Dense::default(),
             disarmed: Dense::default(),
+            k_ref: first_level(&bins, reference_n, false),
         }
+    }
+
+    /// The direction of the pending excursion: +1 rising, −1 falling, 0 before the signal
+    /// first moved.
+    #[inline]
+    pub fn direction(&self) -> f64 {
+        self.dir
+    }
+
+    /// A reversal at turning point `p`, the signal now at `x` (finite, moving back from `p`),
+    /// for a caller that finds the turning points itself (the sweep's lanes): as
+    /// [`LevelCrossings::push`] of `x` when the pending extreme is `p` and `x` reverses.
+    #[inline]
+    pub fn turn(&mut self, p: f64, x: f64) {
+        self.run(self.last, p);
+        self.last = p;
+        self.ext = x;
+        self.dir = -self.dir;
     }
 
     /// Feeds one sample (non-finite: skipped).
@@ -455,7 +480,28 @@ impl LevelCrossings {
     }
 
     /// The monotone run `a → b`: its crossings and, with a reset band, the levels it arms.
+    /// Without a reset band, rising: the levels `L ≥ F_ref` with `a ≤ L < b`, falling: those
+    /// below `F_ref` with `b < L ≤ a` — contiguous key ranges, added to the difference array.
     fn run(&mut self, a: f64, b: f64) {
+        if self.reset_band_n <= 0.0 {
+            let bins = &self.bins;
+            let (k0, k1) = if b > a {
+                (
+                    first_level(bins, a, false).max(self.k_ref),
+                    first_level(bins, b, false),
+                )
+            } else {
+                (
+                    first_level(bins, b, true),
+                    first_level(bins, a, true).min(self.k_ref),
+                )
+            };
+            if k0 < k1 {
+                self.counts.add(k0, 1.0);
+                self.counts.add(k1, -1.0);
+            }
+            return;
+        }
         let bins = self.bins;
         let (kmin, kmax) = bins.level_keys();
         let band = self.reset_band_n;
@@ -522,13 +568,53 @@ impl LevelCrossings {
         if s.dir != 0.0 {
             s.run(s.last, s.ext);
         }
-        s.counts
+        if s.reset_band_n > 0.0 {
+            return s.counts;
+        }
+        let mut out = Dense::default();
+        let mut sum = 0.0;
+        for (i, d) in s.counts.values.iter().enumerate() {
+            sum += d;
+            if sum != 0.0 {
+                out.add(s.counts.offset + i as i64, sum);
+            }
+        }
+        out
     }
 
     /// The reference, N.
     pub fn reference_n(&self) -> f64 {
         self.reference_n
     }
+}
+
+/// The first level key (clamped to the grid's levels, one past the last if none) whose centre
+/// is `≥ x` (`strict`: `> x`); the levels' centres increase with the key.
+fn first_level(bins: &SpectrumBins, x: f64, strict: bool) -> i64 {
+    let (kmin, kmax) = bins.level_keys();
+    let above = |k: i64| {
+        let c = bins.centre(k);
+        if strict {
+            c > x
+        } else {
+            c >= x
+        }
+    };
+    // `x`'s bin up to the rounding of `key` (off by one at most, at a bin edge, half a bin
+    // from any level): the first level is at most one key below it or two above. (Bounded
+    // steps, not a search loop the compiler would vectorise over the whole grid.)
+    let mut k = bins.key(x).max(kmin).min(kmax + 1);
+    for _ in 0..2 {
+        if k > kmin && above(k - 1) {
+            k -= 1;
+        }
+    }
+    for _ in 0..3 {
+        if k <= kmax && !above(k) {
+            k += 1;
+        }
+    }
+    k
 }
 
 /// Counts per integer key in `u32` cells, grown on demand: the sweep's per-sample tally of
@@ -823,6 +909,14 @@ mod tests {
 
     #[test]
     fn the_matrix_holds_the_chain_s_damage_and_the_sweep_counts_as_the_scalar_models() {
+        // With a reset band (the counters' per-level path) and without (the difference
+        // array the sweep's turning points feed).
+        for band in [50.0, 0.0] {
+            sweep_counts_as_the_scalar_models(band);
+        }
+    }
+
+    fn sweep_counts_as_the_scalar_models(band: f64) {
         use crate::fatigue::{FatigueParams, SpringFatigue};
         use crate::iso2631::Weighting;
         use crate::quarter_car::{QuarterCar, QuarterCarParams};
@@ -839,7 +933,7 @@ mod tests {
         }
         let p = SpectraParams {
             bins: SpectrumBins::open(100.0),
-            reset_band_n: 50.0,
+            reset_band_n: band,
             del_slope: 12.5,
             del_cycles: 1e6,
         };

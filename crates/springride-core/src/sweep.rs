@@ -298,14 +298,50 @@ struct SegSpectra {
     /// Level-crossing counters per variant as at a segment's start, and the running ones.
     fresh: Vec<LevelCrossings>,
     levels: Vec<LevelCrossings>,
-    /// Per group: the force's pending excursion with no hysteresis (every turning point).
-    turns: Vec<Turns>,
-    turns_fresh: Vec<Turns>,
+    /// Per group: the force's turning-point state with no hysteresis (every turning point).
+    turns: Vec<LevelTurns>,
+    turns_fresh: Vec<LevelTurns>,
     /// Time-at-level tallies per variant.
     time: Vec<Tally>,
     /// The input acceleration's time-at-level: bin `⌊a/w⌋`, `1/w` = `accel_inv_width`.
     accel: Tally,
     accel_inv_width: f64,
+}
+
+/// The level crossings' turning points in one lane group (no hysteresis: a run's running
+/// extreme is its last sample): per lane the last finite sample and the running direction
+/// (+1, −1; NaN before the signal first moved, so each sample takes [`feed_levels`] until it
+/// has; 0 in padding lanes, which never do).
+#[derive(Clone, Copy, Debug)]
+struct LevelTurns {
+    prev: V,
+    dir: V,
+}
+
+impl LevelTurns {
+    fn new(n_real: usize) -> Self {
+        let mut dir = V::default();
+        dir.0[..n_real].fill(f64::NAN);
+        LevelTurns {
+            prev: V::default(),
+            dir,
+        }
+    }
+
+    /// Takes force `f`; returns the lanes that reversed, have no direction yet or are not
+    /// finite (`!(dir·(f − prev) ≥ 0)`; an infinite `f` only where `CHECKED`), with `prev`
+    /// already `f` (the old `prev` is returned beside it for [`feed_levels`]).
+    #[inline(always)]
+    fn push<const CHECKED: bool>(&mut self, f: V) -> (Mask<LANES>, V) {
+        let p = self.prev;
+        let slow = (self.dir * (f - p)).not_ge(V::default());
+        self.prev = f;
+        if CHECKED {
+            (or(slow, f.not_finite()), p)
+        } else {
+            (slow, p)
+        }
+    }
 }
 
 /// Drive chain of one lane group.
@@ -490,8 +526,8 @@ impl Sweep {
         for s in self.seg_fresh.iter_mut().chain(&mut self.seg) {
             s.forces = vec![V::default(); BLOCK];
         }
-        let turns: Vec<Turns> = (0..self.cars.len())
-            .map(|g| Turns::new(real_lanes(self.len(), g)))
+        let turns: Vec<LevelTurns> = (0..self.cars.len())
+            .map(|g| LevelTurns::new(real_lanes(self.len(), g)))
             .collect();
         let fresh: Vec<LevelCrossings> = (0..self.len())
             .map(|i| {
@@ -683,8 +719,13 @@ impl Sweep {
                     seg_group::<false>(args, &mut self.seg_fatigue, g);
                 }
                 Some(sp) => {
+                    let rejected = rejected_samples(&self.seg_fatigue, g);
                     let s = seg_group::<true>(args, &mut self.seg_fatigue, g);
-                    spectra_block(sp, &mut s.forces[..input.len()], g);
+                    // A non-finite force in the block (the rainflow counters skipped it):
+                    // the checked pass.
+                    let finite = rejected_samples(&self.seg_fatigue, g) == rejected;
+                    let span = (s.force_min, s.force_max);
+                    spectra_block(sp, &s.forces[..input.len()], g, finite, span);
                 }
             }
         }
@@ -794,10 +835,7 @@ impl Sweep {
                     },
                     levels: self.spectra.as_ref().map(|sp| {
                         let mut lc = sp.levels[i].clone();
-                        let t = &sp.turns[i / LANES];
-                        if t.dir.0[j] != 0.0 {
-                            lc.extend_pending(t.ext.0[j]);
-                        }
+                        lc.extend_pending(sp.turns[i / LANES].prev.0[j]);
                         LevelSpectra {
                             level_crossings: lc.counts(),
                             reference_n: lc.reference_n(),
@@ -997,59 +1035,130 @@ type SegArgs<'s, 'i> = (
 );
 
 /// The spectra's pass over one group's block of spring forces (after [`seg_group`]): the
-/// level crossings from every turning point (no hysteresis; the scalar
-/// [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
-/// time-at-level tally. The loop over the block finds the turning points and turns each force
-/// into its clamped bin coordinate `y = min(max((x − lo)/w, 0), top)` in place (branch-free,
-/// in SIMD lanes; [`SpectrumBins::key`] is `⌊y⌋`), with the block's smallest and largest `y`
-/// per lane; each tally is then grown once to hold that span, and a second loop only
-/// increments `⌊y⌋`'s cell (the lanes interleaved: four independent increment chains).
+/// level crossings from every turning point (no hysteresis: [`LevelTurns`] in SIMD lanes, the
+/// scalar [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
+/// time-at-level tally, bin `⌊y⌋` of `y = min(max((x − lo)/w, 0), top)` ([`SpectrumBins::key`]).
+///
+/// `finite` (no force of the block was non-finite): each tally is first grown to hold the
+/// bins of `span`, the segment's force extremes so far per lane (which hold every force of a
+/// block without NaN), so that the loop converts `y − offset` of all four lanes at once and
+/// increments the cells unchecked (`y − offset` is exact: both are integers or `y`'s
+/// fraction below 2¹⁷). Otherwise a checked pass: non-finite forces are skipped by the level
+/// crossings and tallied at `⌊y⌋`'s clamp as `key` does (NaN: bin 0).
 #[inline(always)]
-fn spectra_block(sp: &mut SegSpectra, forces: &mut [V], g: usize) {
-    let (lo, inv) = sp.bins.origin_and_inverse_width();
-    let (zero, top) = (V::splat(0.0), V::splat(sp.bins.key(f64::INFINITY) as f64));
-    let (mut y_min, mut y_max) = (top, zero);
+fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize, finite: bool, span: (V, V)) {
+    let real = real_lanes(sp.levels.len(), g);
+    let bins = sp.bins;
+    let (lo, inv) = bins.origin_and_inverse_width();
+    let top = V::splat(bins.key(f64::INFINITY) as f64);
     let mut turns = sp.turns[g];
-    for f in forces.iter_mut() {
-        let force = *f;
-        let slow = turns.push(force, V::default());
-        if any(slow) {
-            turns = feed_levels(turns, slow, force, &mut sp.levels, g);
+    let levels = &mut sp.levels[..];
+    let tallies = &mut sp.time[g * LANES..g * LANES + real];
+    // The span's bins inside the grid: no force of the block needs the clamp.
+    let inside = (0..real).all(|j| {
+        let (a, b) = (((span.0 .0[j] - lo) * inv), ((span.1 .0[j] - lo) * inv));
+        a >= 0.0 && b < top.0[0]
+    });
+    if !(finite && inside) {
+        for &force in forces {
+            let (slow, p) = turns.push::<true>(force);
+            if any(slow) {
+                turns = feed_levels(turns, p, slow, force, levels, g);
+            }
+            let y = ((force - lo) * inv).max(V::default()).min(top);
+            for (j, t) in tallies.iter_mut().enumerate() {
+                t.add(y.0[j] as i64);
+            }
         }
-        // NaN → 0 (`max` keeps its second operand), ±∞ → the edges: as `key`'s saturating cast.
-        let y = ((force - lo) * inv).max(zero).min(top);
-        y_min = y_min.min(y);
-        y_max = y_max.max(y);
-        *f = y;
+        sp.turns[g] = turns;
+        return;
+    }
+    let mut offset = V::default();
+    for (j, t) in tallies.iter_mut().enumerate() {
+        t.cover(bins.key(span.0 .0[j]), bins.key(span.1 .0[j]));
+        offset.0[j] = t.offset() as f64;
+    }
+    let cells: Vec<&mut [u32]> = tallies.iter_mut().map(Tally::cells).collect();
+    let pass = (&mut turns, levels, g, forces, offset, lo, inv);
+    match real {
+        4 => finite_pass::<4>(pass, cells.try_into().expect("4 lanes")),
+        3 => finite_pass::<3>(pass, cells.try_into().expect("3 lanes")),
+        2 => finite_pass::<2>(pass, cells.try_into().expect("2 lanes")),
+        _ => finite_pass::<1>(pass, cells.try_into().expect("1 lane")),
     }
     sp.turns[g] = turns;
-    let real = real_lanes(sp.levels.len(), g);
-    let tallies = &mut sp.time[g * LANES..g * LANES + real];
-    for (j, t) in tallies.iter_mut().enumerate() {
-        t.cover(y_min.0[j] as i64, y_max.0[j] as i64);
-    }
-    // `⌊y⌋ − offset` is in the tally's cells (covered above).
-    let cell = |t: &Tally, y: f64| (y as i64 - t.offset()) as usize;
-    match tallies {
-        [t0, t1, t2, t3] => {
-            let (o0, o1, o2, o3) = (t0.offset(), t1.offset(), t2.offset(), t3.offset());
-            let (c0, c1, c2, c3) = (t0.cells(), t1.cells(), t2.cells(), t3.cells());
-            for y in forces.iter() {
-                c0[(y.0[0] as i64 - o0) as usize] += 1;
-                c1[(y.0[1] as i64 - o1) as usize] += 1;
-                c2[(y.0[2] as i64 - o2) as usize] += 1;
-                c3[(y.0[3] as i64 - o3) as usize] += 1;
-            }
+}
+
+/// [`finite_pass`]'s state and block: the group's turning points, its level-crossing
+/// counters, the group, the forces, each lane's tally offset, the grid's origin and `1/w`.
+type FinitePass<'a> = (
+    &'a mut LevelTurns,
+    &'a mut [LevelCrossings],
+    usize,
+    &'a [V],
+    V,
+    f64,
+    f64,
+);
+
+/// [`spectra_block`]'s pass over a block of finite forces inside the grid (no clamp), `REAL`
+/// lanes tallied into `cells` (covered for every force of the block).
+#[inline(always)]
+fn finite_pass<const REAL: usize>(
+    (turns, levels, g, forces, offset, lo, inv): FinitePass<'_>,
+    mut cells: [&mut [u32]; REAL],
+) {
+    let mut t = *turns;
+    for &force in forces {
+        let (slow, p) = t.push::<false>(force);
+        if any(slow) {
+            t = feed_levels(t, p, slow, force, levels, g);
         }
-        tallies => {
-            for (j, t) in tallies.iter_mut().enumerate() {
-                for y in forces.iter() {
-                    let i = cell(t, y.0[j]);
-                    t.cells()[i] += 1;
-                }
-            }
+        let k = truncate_lanes((force - lo) * inv - offset);
+        for (c, &k) in cells.iter_mut().zip(&k) {
+            let i = k as usize;
+            debug_assert!(i < c.len());
+            // SAFETY: a real lane's `y − offset` is in `0..len` of its cells (covered for the
+            // span that holds the force, inside the grid).
+            unsafe { *c.get_unchecked_mut(i) += 1 };
         }
     }
+    *turns = t;
+}
+
+/// `y` truncated to integers, lane by lane, for lanes in `0..2³¹` (others: unspecified); on
+/// x86-64 two SSE2 conversions of two lanes each.
+#[inline(always)]
+fn truncate_lanes(y: V) -> [u32; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            _mm_cvttpd_epi32, _mm_loadu_pd, _mm_storeu_si128, _mm_unpacklo_epi64,
+        };
+        let mut out = [0u32; LANES];
+        // SAFETY: SSE2 is part of x86-64; the loads read lanes 0–1 and 2–3 of `y`, the store
+        // writes the four `u32` of `out`.
+        unsafe {
+            let a = _mm_cvttpd_epi32(_mm_loadu_pd(y.0.as_ptr()));
+            let b = _mm_cvttpd_epi32(_mm_loadu_pd(y.0.as_ptr().add(2)));
+            _mm_storeu_si128(out.as_mut_ptr().cast(), _mm_unpacklo_epi64(a, b));
+        }
+        out
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        y.0.map(|v| v as u32)
+    }
+}
+
+/// The rejected (non-finite) samples of group `g`'s rainflow counters.
+fn rejected_samples(counters: &[SpringFatigue], g: usize) -> u64 {
+    counters
+        .iter()
+        .skip(g * LANES)
+        .take(LANES)
+        .map(|f| f.rainflow().rejected_samples())
+        .sum()
 }
 
 /// Lanes of group `g` that hold a variant.
@@ -1095,30 +1204,37 @@ fn feed_counters(
     t
 }
 
-/// As [`feed_counters`], for the level-crossing counters (no hysteresis).
+/// The level crossings' flagged lanes ([`LevelTurns::push`], `p`: the samples before `force`):
+/// a reversal counts the run to its turning point `p`; before the signal first moved the
+/// sample goes to the counter's own [`LevelCrossings::push`]; a non-finite one is skipped.
 #[cold]
 #[inline(never)]
 fn feed_levels(
-    mut t: Turns,
+    mut t: LevelTurns,
+    p: V,
     slow: Mask<LANES>,
     force: V,
     counters: &mut [LevelCrossings],
     group: usize,
-) -> Turns {
+) -> LevelTurns {
     for j in 0..LANES {
-        let Some(f) = counters.get_mut(group * LANES + j) else {
+        let Some(c) = counters.get_mut(group * LANES + j) else {
             break;
         };
         if !lane(&slow, j) {
             continue;
         }
-        if t.dir.0[j] != 0.0 {
-            f.extend_pending(t.ext.0[j]);
+        let x = force.0[j];
+        if !x.is_finite() {
+            t.prev.0[j] = p.0[j];
+        } else if t.dir.0[j].is_nan() {
+            c.push(x);
+            let d = c.direction();
+            t.dir.0[j] = if d == 0.0 { f64::NAN } else { d };
+        } else {
+            c.turn(p.0[j], x);
+            t.dir.0[j] = -t.dir.0[j];
         }
-        f.push(force.0[j]);
-        let (dir, ext) = f.pending().unwrap_or((0.0, 0.0));
-        t.dir.0[j] = dir;
-        t.ext.0[j] = ext;
     }
     t
 }

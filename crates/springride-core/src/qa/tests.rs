@@ -54,6 +54,30 @@ fn the_robust_scale_is_the_sorted_mad() {
     }
 }
 
+/// The block scale with the last block's median as a guess (near, far, zero, none) is the
+/// sorted MAD, for odd and even blocks.
+#[test]
+fn the_block_scale_with_a_guess_is_the_sorted_mad() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut scratch = Vec::new();
+    for n in [16usize, 17, 1023, 1024] {
+        for _ in 0..20 {
+            let v: Vec<f64> = (0..n)
+                .map(|_| rng.random_range(-5.0..5.0) * rng.random_range(0.0f64..3.0).exp())
+                .collect();
+            let want = mad_sorted(&v);
+            let m = median_sorted(&v.iter().map(|x| x.abs()).collect::<Vec<_>>());
+            for g in [None, Some(m), Some(1.05 * m), Some(0.9 * m), Some(3.0 * m), Some(0.0)] {
+                let mut bits: Vec<u64> = v.iter().map(|x| x.abs().to_bits()).collect();
+                let mut guess = g.map(f64::to_bits);
+                let got = robust_scale_bits(&mut bits, &mut guess, &mut scratch);
+                assert_eq!(got, want, "n {n} guess {g:?}");
+                assert_eq!(guess, Some(m.to_bits()));
+            }
+        }
+    }
+}
+
 /// Spikes on random data against a brute-force detector written from the definition: sample
 /// `i` is judged with the scale of block `max(⌊i/B⌋ − 1, 0)` of the differences.
 #[test]
