@@ -366,7 +366,6 @@ pub struct QaDetector {
     flat: Run,
     clip: Run,
     t0: f64,
-    last_t: f64,
     /// Σx and Σ i·x (i: the sample's index; Σi, Σi² in closed form).
     sum_x: f64,
     sum_ix: f64,
@@ -408,7 +407,6 @@ impl QaDetector {
             flat: Run::default(),
             clip: Run::default(),
             t0: 0.0,
-            last_t: 0.0,
             sum_x: 0.0,
             sum_ix: 0.0,
             sum_dd: 0.0,
@@ -457,7 +455,6 @@ impl QaDetector {
     pub fn push(&mut self, x: f64, t_s: f64) -> Flagged {
         let i = self.n;
         self.n += 1;
-        self.last_t = t_s;
         self.sum_x += x;
         self.sum_ix += i as f64 * x;
         let mut out = Flagged::default();
@@ -596,7 +593,8 @@ impl QaDetector {
         }
         // Least squares against the sample index, Σi = n(n−1)/2, Σi² = (n−1)n(2n−1)/6;
         // per second over the mean sample interval.
-        let duration_s = self.last_t - self.t0;
+        // `prev_t`: the last sample's time.
+        let duration_s = self.prev_t - self.t0;
         let sum_i = n * (n - 1.0) / 2.0;
         let sum_ii = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
         let den = n * sum_ii - sum_i * sum_i;
@@ -677,9 +675,17 @@ fn robust_scale_bits(abs_bits: &mut [u64], guess: &mut Option<u64>, scratch: &mu
 
 /// The values (bits) at ranks `mid − 1` (`None` for `mid = 0`) and `mid` of `v`, if both are
 /// within the band around `guess` ([`robust_scale_bits`]).
-fn middle_in_band(v: &[u64], mid: usize, guess: u64, scratch: &mut Vec<u64>) -> Option<(Option<u64>, u64)> {
+fn middle_in_band(
+    v: &[u64],
+    mid: usize,
+    guess: u64,
+    scratch: &mut Vec<u64>,
+) -> Option<(Option<u64>, u64)> {
     let g = f64::from_bits(guess);
-    let (lo, hi) = ((g * (1.0 - MEDIAN_BAND)).to_bits(), (g * (1.0 + MEDIAN_BAND)).to_bits());
+    let (lo, hi) = (
+        (g * (1.0 - MEDIAN_BAND)).to_bits(),
+        (g * (1.0 + MEDIAN_BAND)).to_bits(),
+    );
     scratch.resize(v.len(), 0);
     let (mut below, mut k) = (0, 0);
     for &b in v {

@@ -328,18 +328,26 @@ impl LevelTurns {
         }
     }
 
-    /// Takes force `f`; returns the lanes that reversed, have no direction yet or are not
-    /// finite (`!(dir·(f − prev) ≥ 0)`; an infinite `f` only where `CHECKED`), with `prev`
-    /// already `f` (the old `prev` is returned beside it for [`feed_levels`]).
+    /// The lanes force `f` sends to [`feed_levels`]: reversed, no direction yet or not finite
+    /// (`!(dir·(f − prev) ≥ 0)`; an infinite `f` only where `CHECKED`). The others only move
+    /// `prev` to `f` ([`LevelTurns::step`]).
     #[inline(always)]
-    fn push<const CHECKED: bool>(&mut self, f: V) -> (Mask<LANES>, V) {
-        let p = self.prev;
-        let slow = (self.dir * (f - p)).not_ge(V::default());
-        self.prev = f;
+    fn slow<const CHECKED: bool>(&self, f: V) -> Mask<LANES> {
+        let slow = (self.dir * (f - self.prev)).not_ge(V::default());
         if CHECKED {
-            (or(slow, f.not_finite()), p)
+            or(slow, f.not_finite())
         } else {
-            (slow, p)
+            slow
+        }
+    }
+
+    /// Takes force `f` (the flagged lanes through [`feed_levels`]).
+    #[inline(always)]
+    fn step<const CHECKED: bool>(&mut self, f: V, counters: &mut [LevelCrossings], g: usize) {
+        if any(self.slow::<CHECKED>(f)) {
+            feed_levels::<CHECKED>(self, f, counters, g);
+        } else {
+            self.prev = f;
         }
     }
 }
@@ -1061,10 +1069,7 @@ fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize, finite: bool, span
     });
     if !(finite && inside) {
         for &force in forces {
-            let (slow, p) = turns.push::<true>(force);
-            if any(slow) {
-                turns = feed_levels(turns, p, slow, force, levels, g);
-            }
+            turns.step::<true>(force, levels, g);
             let y = ((force - lo) * inv).max(V::default()).min(top);
             for (j, t) in tallies.iter_mut().enumerate() {
                 t.add(y.0[j] as i64);
@@ -1110,10 +1115,7 @@ fn finite_pass<const REAL: usize>(
 ) {
     let mut t = *turns;
     for &force in forces {
-        let (slow, p) = t.push::<false>(force);
-        if any(slow) {
-            t = feed_levels(t, p, slow, force, levels, g);
-        }
+        t.step::<false>(force, levels, g);
         let k = truncate_lanes((force - lo) * inv - offset);
         for (c, &k) in cells.iter_mut().zip(&k) {
             let i = k as usize;
@@ -1204,39 +1206,39 @@ fn feed_counters(
     t
 }
 
-/// The level crossings' flagged lanes ([`LevelTurns::push`], `p`: the samples before `force`):
-/// a reversal counts the run to its turning point `p`; before the signal first moved the
-/// sample goes to the counter's own [`LevelCrossings::push`]; a non-finite one is skipped.
+/// Force `f` in every lane of `t` ([`LevelTurns::slow`]): a reversal counts the run to its
+/// turning point, the last sample; before the signal first moved the sample goes to the
+/// counter's own [`LevelCrossings::push`]; a non-finite one is skipped (`prev` stays).
 #[cold]
 #[inline(never)]
-fn feed_levels(
-    mut t: LevelTurns,
-    p: V,
-    slow: Mask<LANES>,
-    force: V,
+fn feed_levels<const CHECKED: bool>(
+    t: &mut LevelTurns,
+    f: V,
     counters: &mut [LevelCrossings],
     group: usize,
-) -> LevelTurns {
-    for j in 0..LANES {
-        let Some(c) = counters.get_mut(group * LANES + j) else {
-            break;
-        };
-        if !lane(&slow, j) {
-            continue;
+) {
+    let slow = t.slow::<CHECKED>(f);
+    for (j, c) in counters.iter_mut().skip(group * LANES).take(LANES).enumerate() {
+        let (x, p) = (f.0[j], t.prev.0[j]);
+        if lane(&slow, j) {
+            if !x.is_finite() {
+                continue;
+            }
+            if t.dir.0[j].is_nan() {
+                c.push(x);
+                let d = c.direction();
+                t.dir.0[j] = if d == 0.0 { f64::NAN } else { d };
+            } else {
+                c.turn(p, x);
+                t.dir.0[j] = -t.dir.0[j];
+            }
         }
-        let x = force.0[j];
-        if !x.is_finite() {
-            t.prev.0[j] = p.0[j];
-        } else if t.dir.0[j].is_nan() {
-            c.push(x);
-            let d = c.direction();
-            t.dir.0[j] = if d == 0.0 { f64::NAN } else { d };
-        } else {
-            c.turn(p.0[j], x);
-            t.dir.0[j] = -t.dir.0[j];
-        }
+        t.prev.0[j] = x;
     }
-    t
+    // Padding lanes.
+    for j in real_lanes(counters.len(), group)..LANES {
+        t.prev.0[j] = f.0[j];
+    }
 }
 
 /// Whether the AVX2 + FMA build of the hot loop can run here.

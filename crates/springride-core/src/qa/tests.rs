@@ -67,7 +67,14 @@ fn the_block_scale_with_a_guess_is_the_sorted_mad() {
                 .collect();
             let want = mad_sorted(&v);
             let m = median_sorted(&v.iter().map(|x| x.abs()).collect::<Vec<_>>());
-            for g in [None, Some(m), Some(1.05 * m), Some(0.9 * m), Some(3.0 * m), Some(0.0)] {
+            for g in [
+                None,
+                Some(m),
+                Some(1.05 * m),
+                Some(0.9 * m),
+                Some(3.0 * m),
+                Some(0.0),
+            ] {
                 let mut bits: Vec<u64> = v.iter().map(|x| x.abs().to_bits()).collect();
                 let mut guess = g.map(f64::to_bits);
                 let got = robust_scale_bits(&mut bits, &mut guess, &mut scratch);
