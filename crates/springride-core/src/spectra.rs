@@ -404,6 +404,8 @@ pub struct LevelCrossings {
     disarmed: Dense,
     /// The first level key at or above the reference.
     k_ref: i64,
+    /// The last run's end (bits) and its [`first_levels`]: the next run's start.
+    end_levels: (u64, i64, i64),
 }
 
 impl LevelCrossings {
@@ -420,6 +422,7 @@ impl LevelCrossings {
             counts: Dense::default(),
             disarmed: Dense::default(),
             k_ref: first_level(&bins, reference_n, false),
+            end_levels: (f64::NAN.to_bits(), 0, 0),
         }
     }
 
@@ -484,17 +487,16 @@ impl LevelCrossings {
     /// below `F_ref` with `b < L ≤ a` — contiguous key ranges, added to the difference array.
     fn run(&mut self, a: f64, b: f64) {
         if self.reset_band_n <= 0.0 {
-            let bins = &self.bins;
+            let (a_ge, a_gt) = match self.end_levels {
+                (bits, ge, gt) if bits == a.to_bits() => (ge, gt),
+                _ => first_levels(&self.bins, a),
+            };
+            let (b_ge, b_gt) = first_levels(&self.bins, b);
+            self.end_levels = (b.to_bits(), b_ge, b_gt);
             let (k0, k1) = if b > a {
-                (
-                    first_level(bins, a, false).max(self.k_ref),
-                    first_level(bins, b, false),
-                )
+                (a_ge.max(self.k_ref), b_ge)
             } else {
-                (
-                    first_level(bins, b, true),
-                    first_level(bins, a, true).min(self.k_ref),
-                )
+                (b_gt, a_gt.min(self.k_ref))
             };
             if k0 < k1 {
                 self.counts.add(k0, 1.0);
@@ -615,6 +617,18 @@ fn first_level(bins: &SpectrumBins, x: f64, strict: bool) -> i64 {
         }
     }
     k
+}
+
+/// The first level keys whose centre is `≥ x` and `> x` ([`first_level`]; they differ only
+/// when `x` is a centre).
+fn first_levels(bins: &SpectrumBins, x: f64) -> (i64, i64) {
+    let ge = first_level(bins, x, false);
+    let (_, kmax) = bins.level_keys();
+    if ge <= kmax && bins.centre(ge) == x {
+        (ge, ge + 1)
+    } else {
+        (ge, ge)
+    }
 }
 
 /// Counts per integer key in `u32` cells, grown on demand: the sweep's per-sample tally of

@@ -1218,7 +1218,12 @@ fn feed_levels<const CHECKED: bool>(
     group: usize,
 ) {
     let slow = t.slow::<CHECKED>(f);
-    for (j, c) in counters.iter_mut().skip(group * LANES).take(LANES).enumerate() {
+    for (j, c) in counters
+        .iter_mut()
+        .skip(group * LANES)
+        .take(LANES)
+        .enumerate()
+    {
         let (x, p) = (f.0[j], t.prev.0[j]);
         if lane(&slow, j) {
             if !x.is_finite() {
