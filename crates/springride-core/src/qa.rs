@@ -57,15 +57,19 @@ pub enum QaMode {
     /// Replace spikes and flat / clipped runs by linear interpolation ([`QaCleaner`]) before
     /// the models see them.
     Exclude,
+    /// No check runs (nothing computed per sample): the segment's `qa` says only
+    /// `{"mode": "off"}` and no segment is `qa_failed`.
+    Off,
 }
 
-crate::named::named!(QaMode { Report => "report", Exclude => "exclude" });
+crate::named::named!(QaMode { Report => "report", Exclude => "exclude", Off => "off" });
 
 /// `[analysis.qa]`: the thresholds of the checks (defaults and their sources in each field).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QaConfig {
-    /// `report` (flag; results as without QA) or `exclude` (interpolate flagged samples).
+    /// `report` (flag; results as without QA), `exclude` (interpolate flagged samples) or
+    /// `off` (no checks).
     pub mode: QaMode,
     /// Spike threshold in robust scales. Default 8: for Gaussian differences a sample beyond
     /// 8 s from both neighbours has a probability below 1e-15 (Hampel's usual 3 is meant for
@@ -352,6 +356,9 @@ pub struct QaDetector {
     /// so the median is an integer select), `fill` of them so far.
     block: Box<[u64]>,
     fill: usize,
+    /// The last block's median (bits) and a block-sized buffer, for [`robust_scale_bits`].
+    median_guess: Option<u64>,
+    scratch: Vec<u64>,
     /// The first block's signed differences and sample times (for judging it once it
     /// completes); emptied then.
     first_d: Vec<f64>,
@@ -359,7 +366,6 @@ pub struct QaDetector {
     flat: Run,
     clip: Run,
     t0: f64,
-    last_t: f64,
     /// Σx and Σ i·x (i: the sample's index; Σi, Σi² in closed form).
     sum_x: f64,
     sum_ix: f64,
@@ -394,12 +400,13 @@ impl QaDetector {
             raw_scale_min: None,
             block: vec![0; b].into_boxed_slice(),
             fill: 0,
+            median_guess: None,
+            scratch: Vec::new(),
             first_d: Vec::with_capacity(b),
             first_t: Vec::with_capacity(b + 1),
             flat: Run::default(),
             clip: Run::default(),
             t0: 0.0,
-            last_t: 0.0,
             sum_x: 0.0,
             sum_ix: 0.0,
             sum_dd: 0.0,
@@ -448,7 +455,6 @@ impl QaDetector {
     pub fn push(&mut self, x: f64, t_s: f64) -> Flagged {
         let i = self.n;
         self.n += 1;
-        self.last_t = t_s;
         self.sum_x += x;
         self.sum_ix += i as f64 * x;
         let mut out = Flagged::default();
@@ -554,7 +560,7 @@ impl QaDetector {
     /// next block (and, for the first block, judges the first block itself).
     #[cold]
     fn end_block(&mut self) {
-        let raw = robust_scale_bits(&mut self.block);
+        let raw = robust_scale_bits(&mut self.block, &mut self.median_guess, &mut self.scratch);
         self.fill = 0;
         self.raw_scale_min = Some(self.raw_scale_min.map_or(raw, |m| m.min(raw)));
         let s = raw.max(self.min_scale);
@@ -587,7 +593,8 @@ impl QaDetector {
         }
         // Least squares against the sample index, Σi = n(n−1)/2, Σi² = (n−1)n(2n−1)/6;
         // per second over the mean sample interval.
-        let duration_s = self.last_t - self.t0;
+        // `prev_t`: the last sample's time.
+        let duration_s = self.prev_t - self.t0;
         let sum_i = n * (n - 1.0) / 2.0;
         let sum_ii = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
         let den = n * sum_ii - sum_i * sum_i;
@@ -637,19 +644,68 @@ pub fn robust_scale(abs_d: &mut [f64]) -> f64 {
     MAD_TO_SIGMA * median_in_place(abs_d)
 }
 
-/// [`robust_scale`] of absolute differences stored as their bits (reorders them).
-fn robust_scale_bits(abs_bits: &mut [u64]) -> f64 {
+/// Relative half-width of the band around the last block's median in which
+/// [`robust_scale_bits`] looks for this block's middle values first.
+const MEDIAN_BAND: f64 = 0.2;
+
+/// [`robust_scale`] of absolute differences stored as their bits (reorders them; non-negative
+/// floats order as their bits). With `guess`, the last block's median: one pass counts the
+/// values below `guess·(1 − MEDIAN_BAND)` and gathers those up to `guess·(1 + MEDIAN_BAND)` into
+/// `scratch`, and when the middle ranks fall among them a select over those (a tenth of the
+/// block, typically) finds them; otherwise a select over the block. The same values either
+/// way. `guess` becomes this block's median.
+fn robust_scale_bits(abs_bits: &mut [u64], guess: &mut Option<u64>, scratch: &mut Vec<u64>) -> f64 {
     let n = abs_bits.len();
     let mid = n / 2;
-    let (lower, m, _) = abs_bits.select_nth_unstable(mid);
-    let upper = f64::from_bits(*m);
+    let (below, upper) = guess
+        .and_then(|g| middle_in_band(abs_bits, mid, g, scratch))
+        .unwrap_or_else(|| {
+            let (lower, m, _) = abs_bits.select_nth_unstable(mid);
+            (lower.iter().copied().max(), *m)
+        });
+    let upper = f64::from_bits(upper);
     let median = if n % 2 == 1 {
         upper
     } else {
-        let below = lower.iter().copied().max().map_or(upper, f64::from_bits);
-        0.5 * (below + upper)
+        0.5 * (below.map_or(upper, f64::from_bits) + upper)
     };
+    *guess = Some(median.to_bits());
     MAD_TO_SIGMA * median
+}
+
+/// The values (bits) at ranks `mid − 1` (`None` for `mid = 0`) and `mid` of `v`, if both are
+/// within the band around `guess` ([`robust_scale_bits`]).
+fn middle_in_band(
+    v: &[u64],
+    mid: usize,
+    guess: u64,
+    scratch: &mut Vec<u64>,
+) -> Option<(Option<u64>, u64)> {
+    let g = f64::from_bits(guess);
+    let (lo, hi) = (
+        (g * (1.0 - MEDIAN_BAND)).to_bits(),
+        (g * (1.0 + MEDIAN_BAND)).to_bits(),
+    );
+    scratch.resize(v.len(), 0);
+    let (mut below, mut k) = (0, 0);
+    for &b in v {
+        scratch[k] = b;
+        k += usize::from(b.wrapping_sub(lo) <= hi - lo);
+        below += usize::from(b < lo);
+    }
+    let band = &mut scratch[..k];
+    if mid.saturating_sub(1) < below || mid >= below + band.len() {
+        return None;
+    }
+    let (lower, m, _) = band.select_nth_unstable(mid - below);
+    let upper = *m;
+    let before = if mid == 0 {
+        None
+    } else {
+        // Rank `mid − 1` ≥ `below`: in the band, below `mid`.
+        lower.iter().copied().max()
+    };
+    Some((before, upper))
 }
 
 /// The median of `v` (mean of the two middle values for an even length), reordering `v`.
