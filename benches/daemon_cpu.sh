@@ -10,7 +10,8 @@
 # (tests/foxglove/bench_client.mjs; mode `client`) or without a client (mode `noclient`).
 # Every BIN runs AT THE SAME TIME as the others, on the same gpsd, so they share the load; the
 # figure is CPU seconds per wall second from /proc/PID/stat (utime + stime) over SECS (default
-# 120) after a 5 s start. RUNS (default 1) repeats each mode. With -t, each BIN is then traced
+# 120) after a 5 s start, and the wake-ups per second (voluntary context switches of all its
+# threads, which the load does not change). RUNS (default 1) repeats each mode. With -t, each BIN is then traced
 # one after the other by `strace -c -f` for STRACE_SECS: syscalls per second (load-independent).
 #
 # Needs gpsd + gpsd-clients (gpsfake), node with tests/foxglove/node_modules (`npm ci` there).
@@ -36,6 +37,8 @@ trap cleanup EXIT
 tck=$(getconf CLK_TCK)
 free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
 cpu_of() { awk '{print $14 + $15}' "/proc/$1/stat"; }
+# Voluntary context switches (wake-ups) of every thread of PID so far.
+wakes_of() { cat /proc/"$1"/task/*/status 2>/dev/null | awk '/^voluntary_ctxt_switches/{n += $2} END{print n + 0}'; }
 
 gps_port=$(free_port)
 # 3 sentences (RMC, GGA, VTG) per epoch every 1/30 s: 10 fixes per second.
@@ -107,12 +110,12 @@ one_run() { # mode, run index
     done
   fi
   sleep 5
-  local t0 t1 c0=() c1=()
+  local t0 t1 c0=() c1=() w0=() w1=()
   t0=$(date +%s.%N)
-  for p in "${dpids[@]}"; do c0+=("$(cpu_of "$p")"); done
+  for p in "${dpids[@]}"; do c0+=("$(cpu_of "$p")"); w0+=("$(wakes_of "$p")"); done
   sleep "$secs"
   t1=$(date +%s.%N)
-  for p in "${dpids[@]}"; do c1+=("$(cpu_of "$p")"); done
+  for p in "${dpids[@]}"; do c1+=("$(cpu_of "$p")"); w1+=("$(wakes_of "$p")"); done
   local load; load=$(cut -d' ' -f1-3 /proc/loadavg)
   if [ "$strace_s" != 0 ]; then
     for k in "${!dpids[@]}"; do
@@ -129,7 +132,7 @@ one_run() { # mode, run index
   done
   for p in "${dpids[@]}" "${cpids[@]}"; do wait "$p" 2>/dev/null || true; done
   for k in "${!dpids[@]}"; do
-    python3 -c "print(f'$mode run $i: {(${c1[$k]}-${c0[$k]})/$tck/($t1-$t0)*100:.3f} % of one core over {$t1-$t0:.0f} s  ${bins[$k]}  (load $load)')"
+    python3 -c "print(f'$mode run $i: {(${c1[$k]}-${c0[$k]})/$tck/($t1-$t0)*100:.3f} % of one core, {(${w1[$k]}-${w0[$k]})/($t1-$t0):.1f} wake-ups/s over {$t1-$t0:.0f} s  ${bins[$k]}  (load $load)')"
   done
 }
 

@@ -185,13 +185,18 @@ pub enum LiveError {
 /// Samples batched before they cross to the live thread, at most.
 const SAMPLE_BATCH: usize = 64;
 
+/// How long fixes without samples are held at most ([`LiveServer::burst_done`]): two of the
+/// synthetic source's bursts.
+pub const FIX_HOLD: Duration = Duration::from_millis(100);
+
 enum LiveMsg {
-    Samples(Vec<Sample>),
+    /// Samples, and the fixes that came among them: `(i, fix)` goes before `samples[i]`
+    /// (`i == samples.len()`: after the last).
+    Batch(Vec<Sample>, Vec<(usize, Box<Fix>)>),
     Alarm(Box<Alarm>),
     Annotation(Box<Annotation>, u64),
     Diagnostic(Diagnostic, u64),
     Marker(Marker, u64),
-    Fix(Box<Fix>),
     Result(String, u64),
     Metrics(String, u64),
 }
@@ -254,6 +259,11 @@ pub struct LiveServer {
     decimation: u32,
     phase: u32,
     batch: Vec<Sample>,
+    /// Fixes batched with the samples (see [`LiveMsg::Batch`]).
+    fixes: Vec<(usize, Box<Fix>)>,
+    /// Does a client subscribe to `/accel/raw`? Looked at once per batch (at each flush), not
+    /// per sample: a new subscriber's samples start with the next batch.
+    accel_on: bool,
     /// `/accel/raw` and `/gps`: with no subscriber, their events are not sent to the live
     /// thread at all (it would drop them), so it is not woken for them. None: always sent.
     accel: Option<Arc<RawChannel>>,
@@ -309,6 +319,8 @@ impl LiveServer {
             decimation: cfg.accel_decimation.max(1),
             phase: 0,
             batch: Vec::with_capacity(SAMPLE_BATCH),
+            fixes: Vec::new(),
+            accel_on: accel.has_sinks(),
             accel: Some(accel),
             gps: Some(gps),
             stop: Some(stop_tx),
@@ -328,7 +340,7 @@ impl LiveServer {
 
     fn offer(&self, m: LiveMsg) {
         let events = match &m {
-            LiveMsg::Samples(b) => b.len() as u64,
+            LiveMsg::Batch(b, f) => (b.len() + f.len()) as u64,
             _ => 1,
         };
         if self.tx.try_send(m).is_err() {
@@ -344,8 +356,7 @@ impl LiveServer {
         if self.phase == self.decimation {
             self.phase = 0;
         }
-        // Looked at once per batch: a new subscriber's samples start with the next batch.
-        if publish && (!self.batch.is_empty() || subscribed(&self.accel)) {
+        if publish && self.accel_on {
             self.batch.push(*s);
             if self.batch.len() == SAMPLE_BATCH {
                 self.flush();
@@ -353,12 +364,27 @@ impl LiveServer {
         }
     }
 
-    /// Hand the batched samples to the live thread.
+    /// Hand the batched samples and fixes to the live thread.
     pub fn flush(&mut self) {
-        if !self.batch.is_empty() {
+        if !self.batch.is_empty() || !self.fixes.is_empty() {
             let b = std::mem::replace(&mut self.batch, Vec::with_capacity(SAMPLE_BATCH));
-            self.offer(LiveMsg::Samples(b));
+            let f = std::mem::take(&mut self.fixes);
+            self.offer(LiveMsg::Batch(b, f));
         }
+        self.accel_on = subscribed(&self.accel);
+    }
+
+    /// The daemon has drained its sources' queue: hand the batch over if it holds samples.
+    /// Fixes alone are held for the next samples (one wake-up of the live thread and one
+    /// WebSocket write per source burst, not one more per fix); returns true if some are
+    /// held: the caller flushes them ([`LiveServer::flush`]) within [`FIX_HOLD`] if no
+    /// samples come.
+    pub fn burst_done(&mut self) -> bool {
+        if self.batch.is_empty() && !self.fixes.is_empty() {
+            return true;
+        }
+        self.flush();
+        false
     }
 
     /// A diagnostic at data time `time_ns` (on `/diagnostics` and `/log`).
@@ -378,8 +404,8 @@ impl LiveServer {
         if !subscribed(&self.gps) {
             return;
         }
-        self.flush();
-        self.offer(LiveMsg::Fix(Box::new(f.clone())));
+        // Batched with the samples, in order (see [`LiveServer::burst_done`]).
+        self.fixes.push((self.batch.len(), Box::new(f.clone())));
     }
 
     /// An alarm of trigger `trigger` raised (`active`) or cleared, at data time `time_ns`:
@@ -483,19 +509,38 @@ impl Channels {
         })
     }
 
+    /// A fix on `/gps` (if someone subscribes).
+    fn publish_fix(&self, f: &Fix, buf: &mut Vec<u8>) {
+        if self.gps.has_sinks() {
+            let t = f.host_time_ns.max(0) as u64;
+            buf.clear();
+            let _ = foxglove::Encode::encode(&schema::fix_location(f, t), buf);
+            self.gps
+                .log_with_meta(buf, PartialMetadata::with_log_time(t));
+        }
+    }
+
     /// Encode (into `buf`) and publish one event, only for channels someone subscribes to;
     /// `/log` messages are also kept in `kept` (the last [`LOG_REPLAY`]).
     fn publish(&self, m: LiveMsg, buf: &mut Vec<u8>, kept: &mut VecDeque<(Vec<u8>, u64)>) {
         let at = PartialMetadata::with_log_time;
         match m {
-            LiveMsg::Samples(batch) => {
-                if self.accel.has_sinks() {
-                    for s in &batch {
+            LiveMsg::Batch(batch, fixes) => {
+                let accel = self.accel.has_sinks();
+                let mut fixes = fixes.into_iter().peekable();
+                for (i, s) in batch.iter().enumerate() {
+                    while let Some((_, f)) = fixes.next_if(|(at_i, _)| *at_i <= i) {
+                        self.publish_fix(&f, buf);
+                    }
+                    if accel {
                         buf.clear();
                         let _ = AccelSamplePb::from(s).encode(buf);
                         self.accel
                             .log_with_meta(buf, at(s.host_time_ns.max(0) as u64));
                     }
+                }
+                for (_, f) in fixes {
+                    self.publish_fix(&f, buf);
                 }
             }
             LiveMsg::Diagnostic(d, t) => {
@@ -526,14 +571,6 @@ impl Channels {
                     buf.clear();
                     let _ = foxglove::Encode::encode(&schema::marker_event(&m, t), buf);
                     self.events.log_with_meta(buf, at(t));
-                }
-            }
-            LiveMsg::Fix(f) => {
-                if self.gps.has_sinks() {
-                    let t = f.host_time_ns.max(0) as u64;
-                    buf.clear();
-                    let _ = foxglove::Encode::encode(&schema::fix_location(&f, t), buf);
-                    self.gps.log_with_meta(buf, at(t));
                 }
             }
             LiveMsg::Alarm(a) => {
@@ -779,6 +816,8 @@ mod tests {
             decimation: 3,
             phase: 0,
             batch: Vec::new(),
+            fixes: Vec::new(),
+            accel_on: true,
             accel: None,
             gps: None,
             stop: None,
@@ -789,7 +828,7 @@ mod tests {
         }
         assert!(rx.try_recv().is_err(), "batched until flushed");
         live.flush();
-        let Ok(LiveMsg::Samples(batch)) = rx.try_recv() else {
+        let Ok(LiveMsg::Batch(batch, _)) = rx.try_recv() else {
             panic!("one batch")
         };
         let seqs: Vec<u64> = batch.iter().map(|s| s.seq).collect();
@@ -798,7 +837,7 @@ mod tests {
         for i in 0..(3 * SAMPLE_BATCH as u64) {
             live.sample(&Sample::vertical(i, None, 0.0));
         }
-        let Ok(LiveMsg::Samples(batch)) = rx.try_recv() else {
+        let Ok(LiveMsg::Batch(batch, _)) = rx.try_recv() else {
             panic!("a full batch")
         };
         assert_eq!(batch.len(), SAMPLE_BATCH);
@@ -813,5 +852,61 @@ mod tests {
         }
         live.flush();
         assert_eq!(live.drops(), 2 + 2);
+    }
+
+    #[test]
+    fn fixes_ride_with_the_samples_in_order_and_alone_are_held() {
+        let (tx, mut rx) = mpsc::channel(8);
+        let mut live = LiveServer {
+            tx,
+            drops: Arc::new(AtomicU64::new(0)),
+            addr: "127.0.0.1:1".parse().unwrap(),
+            decimation: 1,
+            phase: 0,
+            batch: Vec::new(),
+            fixes: Vec::new(),
+            accel_on: true,
+            accel: None,
+            gps: None,
+            stop: None,
+            thread: None,
+        };
+        let fix = |t: i64| Fix {
+            host_time_ns: t,
+            gps_time_ns: None,
+            lat_deg: 48.0,
+            lon_deg: 11.0,
+            alt_m: None,
+            speed_mps: None,
+            track_deg: None,
+            quality: crate::event::FixQuality::Gps,
+            satellites: None,
+            hdop: None,
+        };
+        // A fix alone is held, not sent.
+        live.fix(&fix(1));
+        assert!(live.burst_done(), "held");
+        assert!(rx.try_recv().is_err());
+        // The next burst carries it before its samples; a fix among them keeps its place.
+        for i in 0..3 {
+            live.sample(&Sample::vertical(i, None, 0.0));
+        }
+        live.fix(&fix(2));
+        live.sample(&Sample::vertical(3, None, 0.0));
+        live.fix(&fix(3));
+        assert!(!live.burst_done());
+        let Ok(LiveMsg::Batch(batch, fixes)) = rx.try_recv() else {
+            panic!("one batch")
+        };
+        assert_eq!(batch.len(), 4);
+        let at: Vec<(usize, i64)> = fixes.iter().map(|(i, f)| (*i, f.host_time_ns)).collect();
+        assert_eq!(at, vec![(0, 1), (3, 2), (4, 3)]);
+        // Held fixes go with a forced flush (the hold's deadline), and before any other
+        // message (a diagnostic flushes first).
+        live.fix(&fix(4));
+        assert!(live.burst_done());
+        live.metrics("{}", 5);
+        assert!(matches!(rx.try_recv(), Ok(LiveMsg::Batch(b, f)) if b.is_empty() && f.len() == 1));
+        assert!(matches!(rx.try_recv(), Ok(LiveMsg::Metrics(..))));
     }
 }

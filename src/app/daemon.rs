@@ -366,7 +366,20 @@ impl Daemon {
     /// Build, start, run until shutdown and stop: `springride run`. SIGTERM and SIGINT
     /// request the shutdown from the first line ([`signals`]): one during the build or the
     /// start stops the daemon as soon as it runs, cleanly.
+    ///
+    /// The daemon runs as a spawned task, not as the caller's own future: on a current-thread
+    /// runtime (`springride run`'s) a source waking `block_on`'s future writes the runtime's
+    /// eventfd and costs one more `epoll_wait` per burst; waking a task is a queue push.
     pub async fn run(cfg: Config, opts: DaemonOptions) -> anyhow::Result<DaemonReport> {
+        match tokio::spawn(Self::run_here(cfg, opts)).await {
+            Ok(r) => r,
+            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+            Err(e) => Err(anyhow::Error::new(e).context("the daemon's task")),
+        }
+    }
+
+    /// [`Daemon::run`] in the caller's task.
+    async fn run_here(cfg: Config, opts: DaemonOptions) -> anyhow::Result<DaemonReport> {
         let ctx = DaemonContext::default();
         signals::stop_on_signal(&ctx.shutdown)?;
         let daemon = Daemon::build(cfg, opts)?;
@@ -445,6 +458,9 @@ impl Running {
         });
         let deadline_sleep = sleep_until_opt(deadline);
         tokio::pin!(deadline_sleep);
+        // Fixes the live view holds for the next burst, flushed by this if none comes (made
+        // only while some are held, dropped as soon as none is: no wake-up otherwise).
+        let mut live_hold: Option<std::pin::Pin<Box<tokio::time::Sleep>>> = None;
         let reason = loop {
             tokio::select! {
                 n = self.rx.recv_many(&mut burst, BURST_MAX) => {
@@ -455,7 +471,11 @@ impl Running {
                         self.core.handle(ev);
                     }
                     if self.rx.is_empty() {
-                        self.core.burst_done();
+                        if !self.core.burst_done() {
+                            live_hold = None;
+                        } else if live_hold.is_none() {
+                            live_hold = Some(Box::pin(tokio::time::sleep(crate::live::FIX_HOLD)));
+                        }
                     }
                     if self.deadline_reached() {
                         tracing::info!("duration reached: finishing");
@@ -475,6 +495,10 @@ impl Running {
                     }
                     // The context's clock is behind tokio's: look again in a while.
                     deadline_sleep.set(sleep_until_opt(Some(tokio::time::Instant::now() + Duration::from_millis(100))));
+                }
+                _ = wait_opt(&mut live_hold) => {
+                    live_hold = None;
+                    self.core.flush_live();
                 }
                 req = recv_control(&mut self.control_rx) => match req {
                     Some(r) => self.core.control(r.command, r.reply),
@@ -1016,8 +1040,16 @@ impl<R: RecordPort> DaemonCore<R> {
         self.out.recorder.event(ev, self.lossless);
     }
 
-    /// The sources' burst is handled: hand the batched samples to the live view.
-    pub fn burst_done(&mut self) {
+    /// The sources' burst is handled: hand the batched samples to the live view. Returns
+    /// true if the live view holds fixes that came without samples
+    /// ([`LiveServer::burst_done`]): call [`DaemonCore::flush_live`] within
+    /// [`crate::live::FIX_HOLD`] if no burst comes.
+    pub fn burst_done(&mut self) -> bool {
+        self.out.live.as_mut().is_some_and(LiveServer::burst_done)
+    }
+
+    /// Hand everything batched to the live view now.
+    pub fn flush_live(&mut self) {
         if let Some(l) = self.out.live.as_mut() {
             l.flush();
         }
@@ -1393,6 +1425,14 @@ fn metrics_json(
 async fn recv_control(rx: &mut Option<mpsc::Receiver<ControlRequest>>) -> Option<ControlRequest> {
     match rx {
         Some(r) => r.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Wait for `sleep`; never if None.
+async fn wait_opt(sleep: &mut Option<std::pin::Pin<Box<tokio::time::Sleep>>>) {
+    match sleep {
+        Some(s) => s.as_mut().await,
         None => std::future::pending().await,
     }
 }

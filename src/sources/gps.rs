@@ -341,6 +341,10 @@ impl StreamSession for Session {
         }
         Ok(())
     }
+
+    fn errors_pending(&self) -> bool {
+        self.checksum.pending() || self.framing.pending()
+    }
 }
 
 /// An open input.

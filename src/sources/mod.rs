@@ -21,6 +21,7 @@ pub mod replay;
 pub mod serial;
 pub mod speed;
 pub mod synthetic;
+pub mod ticker;
 pub mod track;
 
 use std::future::Future;

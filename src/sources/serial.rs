@@ -211,6 +211,11 @@ pub(crate) struct ErrorTally {
 }
 
 impl ErrorTally {
+    /// Errors counted since the last report?
+    pub(crate) fn pending(&self) -> bool {
+        self.count > 0
+    }
+
     pub(crate) fn add(&mut self, offset: u64, bytes: u64) {
         if self.count == 0 {
             self.first_offset = offset;
@@ -351,6 +356,10 @@ impl StreamSession for Session {
         }
         Ok(())
     }
+
+    fn errors_pending(&self) -> bool {
+        self.crc.pending() || self.framing.pending()
+    }
 }
 
 /// What a byte-stream source does with its input, for [`read_connection`] (the serial DAQ and
@@ -360,6 +369,8 @@ pub(crate) trait StreamSession {
     async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped>;
     /// The error-report interval elapsed: send the errors counted since the last report.
     async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped>;
+    /// Are errors counted that [`StreamSession::flush_errors`] has not reported yet?
+    fn errors_pending(&self) -> bool;
 }
 
 /// How one connection ended.
@@ -371,7 +382,9 @@ pub(crate) enum ConnectionEnd {
 }
 
 /// Reads one open input into `session` until it fails, returns EOF or the source is stopped;
-/// the session's errors are reported every `report_every`.
+/// the session's errors are reported at most once per `report_every`: `report_every` after
+/// the first error counted since the last report (no timer runs while there is none, so an
+/// error-free input wakes the task only for its reads).
 pub(crate) async fn read_connection<R: AsyncRead + Unpin, S: StreamSession>(
     input: &mut R,
     session: &mut S,
@@ -379,18 +392,30 @@ pub(crate) async fn read_connection<R: AsyncRead + Unpin, S: StreamSession>(
     ctx: &SourceContext,
 ) -> ConnectionEnd {
     let mut buf = vec![0u8; 4096];
-    let mut tick = tokio::time::interval(report_every);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Made once, not per read.
+    let stopped = ctx.stopped();
+    tokio::pin!(stopped);
+    let report = tokio::time::sleep(Duration::ZERO);
+    tokio::pin!(report);
+    // Is `report` set for errors counted since the last report?
+    let mut armed = false;
     loop {
+        if !armed && session.errors_pending() {
+            report
+                .as_mut()
+                .reset(tokio::time::Instant::now() + report_every);
+            armed = true;
+        }
         let read = tokio::select! {
             r = input.read(&mut buf) => r,
-            _ = tick.tick() => {
+            _ = &mut report, if armed => {
+                armed = false;
                 if session.flush_errors(ctx).await.is_err() {
                     return ConnectionEnd::Closed;
                 }
                 continue;
             }
-            _ = ctx.stopped() => return ConnectionEnd::Closed,
+            _ = &mut stopped => return ConnectionEnd::Closed,
         };
         let n = match read {
             Ok(0) => return ConnectionEnd::Lost("read returned 0 bytes (EOF)".into()),

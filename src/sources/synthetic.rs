@@ -102,15 +102,23 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
     }
     // Host-time spacing of the samples, ns.
     let step_ns = 1e9 / (cfg.sample_rate_hz * cfg.speed);
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(BURST_S / cfg.speed));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let period = Duration::from_secs_f64(BURST_S / cfg.speed);
+    let mut tick = Pacer::new(period);
     let mono0 = ctx.mono_ns();
     let mut sent: u64 = 0;
+    // Made once: a fresh pair of shutdown listeners per burst costs more than needed.
+    let stopped = ctx.stopped();
+    tokio::pin!(stopped);
+    // The first burst (the first sample) goes at once, as an interval's first tick.
+    let mut first = true;
     loop {
-        tokio::select! {
-            _ = tick.tick() => {}
-            _ = ctx.stopped() => return Ok(()),
+        if !first {
+            tokio::select! {
+                _ = tick.tick() => {}
+                _ = &mut stopped => return Ok(()),
+            }
         }
+        first = false;
         let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
         let due = (mono.saturating_sub(mono0) as f64 / step_ns).floor() as u64 + 1;
         while sent < due {
@@ -124,6 +132,41 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
         }
     }
 }
+/// The paced source's wake-up: a timerfd ([`super::ticker::Ticker`]: one epoll event per
+/// burst); tokio's interval where a timerfd cannot be made.
+enum Pacer {
+    Timerfd(super::ticker::Ticker),
+    Tokio(tokio::time::Interval),
+}
+
+impl Pacer {
+    fn new(period: Duration) -> Pacer {
+        match super::ticker::Ticker::new(period) {
+            Ok(t) => Pacer::Timerfd(t),
+            Err(e) => {
+                tracing::debug!("synthetic source: no timerfd ({e}); tokio's interval paces it");
+                let mut i = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
+                i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+                Pacer::Tokio(i)
+            }
+        }
+    }
+
+    async fn tick(&mut self) {
+        match self {
+            Pacer::Timerfd(t) => {
+                if t.tick().await.is_err() {
+                    // A failed read (none is expected): do not spin.
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+            }
+            Pacer::Tokio(i) => {
+                i.tick().await;
+            }
+        }
+    }
+}
+
 impl SyntheticConfig {
     /// Checks every field; errors name it as `source.synthetic.<field>`.
     pub fn validate(&self) -> Result<(), crate::field_error::FieldError> {
