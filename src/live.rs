@@ -19,8 +19,10 @@
 //!
 //! Isolation: the daemon only `try_send`s into a bounded queue ([`LiveConfig::queue_capacity`]
 //! messages — samples travel in batches, flushed whenever the daemon has drained its source
-//! queue, so the live thread wakes once per source burst, not per sample; a full queue drops
-//! the message and counts its events, [`LiveServer::drops`]); one thread
+//! queue, so the live thread wakes once per source burst, not per sample; position fixes ride
+//! in the next burst's batch, in their place among the samples (held at most [`FIX_HOLD`]
+//! when no samples come), so they do not wake it either; a full queue drops the message and
+//! counts its events, [`LiveServer::drops`]); one thread
 //! (`springride-live`, its own single-threaded tokio runtime) encodes, publishes and runs the
 //! server. Each client has the SDK's bounded backlog ([`LiveConfig::client_backlog`]
 //! messages), which drops the oldest messages for a slow or stalled client. So neither a slow

@@ -56,7 +56,12 @@ impl Ticker {
         loop {
             let mut guard = self.fd.readable().await?;
             match guard.try_io(|fd| read_expirations(fd.get_ref().as_raw_fd())) {
-                Ok(r) => return r,
+                Ok(r) => {
+                    // The read took every expiration: the next one is a new edge, so the
+                    // next tick waits for it instead of first reading `EAGAIN`.
+                    guard.clear_ready();
+                    return r;
+                }
                 Err(_would_block) => continue,
             }
         }
