@@ -85,6 +85,7 @@ impl<const N: usize> Lanes<N> {
 
     /// Lane-wise `!(a >= b)`: `a < b`, or either is NaN.
     #[inline(always)]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN is "not ≥" on purpose
     pub fn not_ge(self, o: Self) -> Mask<N> {
         self.cmp(o, |a, b| !(a >= b))
     }

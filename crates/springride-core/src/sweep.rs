@@ -731,7 +731,9 @@ impl Sweep {
                     // A non-finite force in the block (the rainflow counters skipped it):
                     // the checked pass.
                     let finite = rejected_samples(&self.seg_fatigue, g) == rejected;
-                    let span = (s.force_min, s.force_max);
+                    // The segment's force extremes so far (the force at its deflection
+                    // extremes: `spring_force_n` is non-decreasing).
+                    let span = (c.spring_force_n(s.defl_min), c.spring_force_n(s.defl_max));
                     spectra_block(sp, &s.forces[..input.len()], g, finite, span);
                 }
             }
