@@ -148,9 +148,11 @@ socket = {json.dumps(sock)}
                              stdout=subprocess.DEVNULL, stderr=lf)
         drops_seen = 0
         while p.poll() is None:
+            # The descriptors first: the status query's own connection is open in the daemon
+            # until it has answered (counted right after the query it is there or not by chance).
+            fds = fd_count(p.pid)
             st = data_time_s(sock) if os.path.exists(sock) else None
             mem = proc_status(p.pid)
-            fds = fd_count(p.pid)
             if st is not None and mem is not None and fds is not None and p.poll() is None:
                 series.append((time.monotonic() - t0, st[0], mem[0], mem[1], fds))
                 drops_seen = max(drops_seen, st[1])
