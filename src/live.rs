@@ -808,14 +808,13 @@ mod tests {
         assert_eq!(c.validate().unwrap_err().field, "live.allow_control");
     }
 
-    #[test]
-    fn decimation_publishes_every_nth_sample_and_a_full_queue_counts_drops() {
-        let (tx, mut rx) = mpsc::channel(4);
-        let mut live = LiveServer {
+    /// A server's front end on `tx` with no server thread behind it.
+    fn unstarted(tx: mpsc::Sender<LiveMsg>, decimation: u32) -> LiveServer {
+        LiveServer {
             tx,
             drops: Arc::new(AtomicU64::new(0)),
             addr: "127.0.0.1:1".parse().unwrap(),
-            decimation: 3,
+            decimation,
             phase: 0,
             batch: Vec::new(),
             fixes: Vec::new(),
@@ -824,7 +823,13 @@ mod tests {
             gps: None,
             stop: None,
             thread: None,
-        };
+        }
+    }
+
+    #[test]
+    fn decimation_publishes_every_nth_sample_and_a_full_queue_counts_drops() {
+        let (tx, mut rx) = mpsc::channel(4);
+        let mut live = unstarted(tx, 3);
         for i in 0..9 {
             live.sample(&Sample::vertical(i, None, 0.0));
         }
@@ -859,20 +864,7 @@ mod tests {
     #[test]
     fn fixes_ride_with_the_samples_in_order_and_alone_are_held() {
         let (tx, mut rx) = mpsc::channel(8);
-        let mut live = LiveServer {
-            tx,
-            drops: Arc::new(AtomicU64::new(0)),
-            addr: "127.0.0.1:1".parse().unwrap(),
-            decimation: 1,
-            phase: 0,
-            batch: Vec::new(),
-            fixes: Vec::new(),
-            accel_on: true,
-            accel: None,
-            gps: None,
-            stop: None,
-            thread: None,
-        };
+        let mut live = unstarted(tx, 1);
         let fix = |t: i64| Fix {
             host_time_ns: t,
             gps_time_ns: None,
