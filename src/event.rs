@@ -102,6 +102,25 @@ pub struct Fix {
     pub hdop: Option<f64>,
 }
 
+impl Fix {
+    /// A fix that carries only a position (autonomous GNSS, nothing else known), as a CSV
+    /// track's rows give it; set other fields with `Fix { speed_mps: .., ..Fix::position(..) }`.
+    pub fn position(host_time_ns: i64, lat_deg: f64, lon_deg: f64) -> Fix {
+        Fix {
+            host_time_ns,
+            gps_time_ns: None,
+            lat_deg,
+            lon_deg,
+            alt_m: None,
+            speed_mps: None,
+            track_deg: None,
+            quality: FixQuality::Gps,
+            satellites: None,
+            hdop: None,
+        }
+    }
+}
+
 /// How a fix was obtained (NMEA GGA quality 1/2/4/5/6; gpsd TPV `status`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FixQuality {

@@ -865,18 +865,7 @@ mod tests {
     fn fixes_ride_with_the_samples_in_order_and_alone_are_held() {
         let (tx, mut rx) = mpsc::channel(8);
         let mut live = unstarted(tx, 1);
-        let fix = |t: i64| Fix {
-            host_time_ns: t,
-            gps_time_ns: None,
-            lat_deg: 48.0,
-            lon_deg: 11.0,
-            alt_m: None,
-            speed_mps: None,
-            track_deg: None,
-            quality: crate::event::FixQuality::Gps,
-            satellites: None,
-            hdop: None,
-        };
+        let fix = |t: i64| Fix::position(t, 48.0, 11.0);
         // A fix alone is held, not sent.
         live.fix(&fix(1));
         assert!(live.burst_done(), "held");

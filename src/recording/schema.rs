@@ -123,16 +123,8 @@ pub fn fix_from_pb(
 ) -> Option<crate::event::Fix> {
     let log_ns = log_time.min(i64::MAX as u64) as i64;
     let mut fix = crate::event::Fix {
-        host_time_ns: log_ns,
-        gps_time_ns: None,
-        lat_deg: loc.latitude,
-        lon_deg: loc.longitude,
         alt_m: Some(loc.altitude),
-        speed_mps: None,
-        track_deg: None,
-        quality: crate::event::FixQuality::Gps,
-        satellites: None,
-        hdop: None,
+        ..crate::event::Fix::position(log_ns, loc.latitude, loc.longitude)
     };
     if let Some(st) = status {
         fix.quality = crate::event::FixQuality::from_name(&st.quality)?;

@@ -271,18 +271,11 @@ impl Iterator for CsvReader {
                     lat_deg,
                     lon_deg,
                 }) => {
-                    return Some(Ok(SourceEvent::Fix(Box::new(crate::event::Fix {
+                    return Some(Ok(SourceEvent::Fix(Box::new(crate::event::Fix::position(
                         host_time_ns,
-                        gps_time_ns: None,
                         lat_deg,
                         lon_deg,
-                        alt_m: None,
-                        speed_mps: None,
-                        track_deg: None,
-                        quality: crate::event::FixQuality::Gps,
-                        satellites: None,
-                        hdop: None,
-                    }))))
+                    )))))
                 }
                 CsvStep::Item(CsvItem::Speed {
                     host_time_ns,

@@ -7,7 +7,7 @@
 use springride::evaluate::analysis::AnalysisConfig;
 use springride::evaluate::evaluator::{Evaluator, SegmentReport};
 use springride::evaluate::segment::{RouteOutside, SegmentMode};
-use springride::event::{Fix, FixQuality, Sample, SourceEvent, Speed, DEFAULT_START_NS};
+use springride::event::{Fix, Sample, SourceEvent, Speed, DEFAULT_START_NS};
 use springride::geo::{LatLon, LocalFrame};
 
 const V_MPS: f64 = 20.0;
@@ -95,16 +95,10 @@ fn evaluate(
                 let jump = d.jump_at_s.is_some_and(|j| (t - j).abs() < 1e-9);
                 let p = f.to_lat_lon(x_at(t), if jump { 5000.0 } else { 0.0 });
                 let fix = Fix {
-                    host_time_ns: host,
-                    gps_time_ns: None,
-                    lat_deg: p.lat_deg,
-                    lon_deg: p.lon_deg,
-                    alt_m: None,
                     speed_mps: Some(V_MPS),
-                    track_deg: None,
-                    quality: FixQuality::Gps,
                     satellites: Some(9),
                     hdop: Some(0.9),
+                    ..Fix::position(host, p.lat_deg, p.lon_deg)
                 };
                 segs.extend(e.push_event(&SourceEvent::Fix(Box::new(fix))));
             }

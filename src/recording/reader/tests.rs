@@ -594,7 +594,7 @@ fn full_fix(t_ns: i64) -> crate::event::Fix {
 /// reader and the `mcap` crate + prost reference alike.
 #[test]
 fn fixes_and_speeds_round_trip_in_order_among_samples() {
-    use crate::event::{Fix, FixQuality, Speed};
+    use crate::event::{Fix, Speed};
     use crate::recording::writer::write_events_as;
     let dir = tempfile::tempdir().unwrap();
     let mut events = Vec::new();
@@ -605,18 +605,7 @@ fn fixes_and_speeds_round_trip_in_order_among_samples() {
             let f = if i % 200 == 0 {
                 full_fix(s.host_time_ns)
             } else {
-                Fix {
-                    host_time_ns: s.host_time_ns,
-                    gps_time_ns: None,
-                    lat_deg: 52.0,
-                    lon_deg: 10.5,
-                    alt_m: None,
-                    speed_mps: None,
-                    track_deg: None,
-                    quality: FixQuality::Gps,
-                    satellites: None,
-                    hdop: None,
-                }
+                Fix::position(s.host_time_ns, 52.0, 10.5)
             };
             events.push(SourceEvent::Fix(Box::new(f)));
             events.push(SourceEvent::Speed(Speed {
