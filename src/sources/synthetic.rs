@@ -109,16 +109,8 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
     // Made once: a fresh pair of shutdown listeners per burst costs more than needed.
     let stopped = ctx.stopped();
     tokio::pin!(stopped);
-    // The first burst (the first sample) goes at once, as an interval's first tick.
-    let mut first = true;
+    // The first burst (the first sample) goes at once, then one burst per tick.
     loop {
-        if !first {
-            tokio::select! {
-                _ = tick.tick() => {}
-                _ = &mut stopped => return Ok(()),
-            }
-        }
-        first = false;
         let (host, mono) = (ctx.wall_ns(), ctx.mono_ns());
         let due = (mono.saturating_sub(mono0) as f64 / step_ns).floor() as u64 + 1;
         while sent < due {
@@ -130,8 +122,13 @@ pub async fn run(cfg: SyntheticConfig, ctx: SourceContext) -> Result<(), RoadErr
                 return Ok(());
             }
         }
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = &mut stopped => return Ok(()),
+        }
     }
 }
+
 /// The paced source's wake-up: a timerfd ([`super::ticker::Ticker`]: one epoll event per
 /// burst); tokio's interval where a timerfd cannot be made.
 enum Pacer {
