@@ -21,8 +21,8 @@ use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
 use crate::event::SourceEvent;
 use crate::sources::replay::{
-    open_file, reconcile_sample_rate_hz, resolve_sample_rate_hz, sample_rate_from_times, EventIter,
-    ReplayOptions, SAMPLES_FOR_RATE,
+    open_file, resolve_sample_rate_hz, EventIter, MeasuredInput, ReplayOptions, Replayed,
+    SAMPLES_FOR_RATE,
 };
 
 /// What a run writes to its text output as the segments end.
@@ -125,8 +125,9 @@ impl AnalysisRun {
         }
         let given_rate = opts.sample_rate_hz;
         let force = self.force_sample_rate;
-        // The models' rate: the file's time stamps', or the given one if they agree.
-        let rate_of = |path: &Path| resolve_sample_rate_hz(path, opts, given_rate, force);
+        // The models' rate: the file's time stamps', or the given one if they agree; the file
+        // stays open for its evaluation, which starts with the samples measured.
+        let open_of = |path: &Path| MeasuredInput::open(path, opts, given_rate, force);
         let specs = match self
             .segments
             .as_ref()
@@ -135,7 +136,7 @@ impl AnalysisRun {
             Some(p) => Some(read_segments_file(p)?),
             None => None,
         };
-        let fs = rate_of(first)?;
+        let (fs, first_input) = open_of(first)?;
         let model = load_model(&cfg.analysis)?;
         let mut eval = Evaluator::new(&cfg.analysis, fs, specs.clone(), model.clone())?;
         let dir = outputs.dir.as_deref();
@@ -151,10 +152,10 @@ impl AnalysisRun {
         let jobs = self.jobs.max(1);
         let run = Run {
             inputs: &self.inputs,
-            opts,
             cfg: &cfg.analysis,
             fs,
-            rate_of: &rate_of,
+            open_of: &open_of,
+            first: std::sync::Mutex::new(Some(first_input)),
             progress,
         };
         if jobs > 1 && self.inputs.len() > 1 {
@@ -304,69 +305,34 @@ pub struct Analysis {
 
 /// Analyse one input read once front to back (a stream: the Python package's `analyze`), with
 /// the results `springride analyze INPUT` gives for it. The rate is checked as `analyze`
-/// checks it ([`resolve_sample_rate_hz`]): measured from the first
-/// [`SAMPLES_FOR_RATE`] samples' times, which are held meanwhile (the CLI reads the file
-/// twice; a stream cannot be). `force_sample_rate` is the CLI's `--force-sample-rate`.
+/// checks it ([`resolve_sample_rate_hz`], [`MeasuredInput::measure`]): measured from the first
+/// [`SAMPLES_FOR_RATE`] samples' times, which are held meanwhile, as the CLI holds them.
+/// `force_sample_rate` is the CLI's `--force-sample-rate`.
 pub fn analyze_events(
     cfg: &Config,
     specs: Option<Vec<SegmentSpec>>,
     label: &str,
-    mut events: EventIter,
+    events: EventIter,
     force_sample_rate: bool,
 ) -> anyhow::Result<Analysis> {
     let given = cfg.replay_options().sample_rate_hz;
-    let mut head = Vec::new();
-    let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
-    let mut head_error = None;
-    while times.len() < SAMPLES_FOR_RATE {
-        match events.next() {
-            None => break,
-            Some(Ok(ev)) => {
-                if let SourceEvent::Sample(s) = &ev {
-                    times.push(s.time_s());
-                }
-                head.push(ev);
-            }
-            Some(Err(e)) => {
-                head_error = Some(e);
-                break;
-            }
-        }
-    }
     let path = events.path().to_path_buf();
-    // The CLI's measuring pass stops at the same error: without a given rate that is the
-    // error; with one, a warning (as `reconcile_sample_rate_hz` gives), and its second pass
-    // meets the error again.
-    let fs = match (head_error.as_ref(), given) {
-        (Some(_), None) => return Err(head_error.take().expect("matched Some").into()),
-        (Some(e), Some(given)) => {
-            tracing::warn!("{e}; evaluating at the given {given} Hz");
-            given
-        }
-        (None, _) => reconcile_sample_rate_hz(
-            &path,
-            sample_rate_from_times(&path, &times),
-            given,
-            force_sample_rate,
-        )?,
-    };
+    let (fs, mut input) = MeasuredInput::measure(events, given, force_sample_rate)?;
     let model = load_model(&cfg.analysis)?;
     let mut eval = Evaluator::new(&cfg.analysis, fs, specs, model)?;
     let mut segments = Vec::new();
     segments.extend(eval.begin_input(label));
-    for ev in &head {
-        segments.extend(eval.push_event(ev));
-    }
-    if let Some(e) = head_error {
-        return Err(e.into());
-    }
-    let bad = events.drain(|ev| segments.extend(eval.push_event(ev)))?;
+    let bad = input.drain_runs(|item| match item {
+        Replayed::Event(ev) => segments.extend(eval.push_event(ev)),
+        Replayed::Samples(run) => eval.push_samples(run, |seg| segments.push(seg)),
+    })?;
     if let Some(msg) = bad.summary(&path) {
         tracing::warn!("{msg}");
     }
     let (last, summary) = eval.finish();
     segments.extend(last);
-    let metadata = events
+    let metadata = input
+        .events()
         .mcap_metadata()
         .iter()
         .map(|m| (m.name.clone(), m.metadata.clone()))

@@ -505,6 +505,10 @@ pub struct Evaluator {
     /// (the drive's), with the spectra on.
     drive_levels: Vec<Option<LevelSpectra>>,
     drive_accel: Option<AccelLevels>,
+    /// [`Evaluator::push_samples`]' scratch: the accelerations and times of a stretch of
+    /// plain samples.
+    plain_accel: Vec<f64>,
+    plain_t: Vec<f64>,
 }
 
 /// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
@@ -696,6 +700,8 @@ impl Evaluator {
                 .spectra
                 .enabled
                 .then(|| AccelLevels::new(cfg.spectra.accel_bin_width_mps2)),
+            plain_accel: Vec::new(),
+            plain_t: Vec::new(),
         })
     }
 
@@ -983,16 +989,95 @@ impl Evaluator {
         }
     }
 
+    /// Feed a run of samples, in order, as [`Self::push_sample`] of each, handing every report
+    /// a sample closes to `emit`. The samples that take the common path — a segment open and
+    /// its sample times strictly inside the segmenter's window
+    /// ([`Segmenter::continuing`]), finite and within the sensor range, no route outage due,
+    /// no `--qa exclude` delay line — go to the input statistics, the Welch estimator, the
+    /// envelope and the sweep a stretch at a time ([`Sweep::push_slice`]); every other one
+    /// (a boundary, a non-finite or out-of-range value, the input's first sample) goes through
+    /// [`Self::push_sample`] at its place. Each model sees the same samples in the same order
+    /// as one call per sample, so every result is bit for bit the same.
+    pub fn push_samples(&mut self, run: &[Sample], mut emit: impl FnMut(SegmentReport)) {
+        let mut i = 0;
+        while i < run.len() {
+            let n = self.plain_prefix(&run[i..]);
+            if n > 0 {
+                self.feed_plain(n);
+                i += n;
+                continue;
+            }
+            if let Some(seg) = self.push_sample(&run[i]) {
+                emit(seg);
+            }
+            i += 1;
+        }
+    }
+
+    /// How many samples at the start of `run` take [`Self::push_samples`]'s common path; their
+    /// accelerations and times (s from the input's first sample) are left in
+    /// [`Self::plain_accel`] and [`Self::plain_t`].
+    #[inline]
+    fn plain_prefix(&mut self, run: &[Sample]) -> usize {
+        let (Some(t0), Some(open)) = (self.t0_s, self.open.as_ref()) else {
+            return 0;
+        };
+        if open.cleaner.is_some() {
+            return 0;
+        }
+        let (lo, hi) = self.segmenter.continuing();
+        let max_abs = self.cfg.max_abs_accel_mps2;
+        let armed = self.position.outage_armed();
+        self.plain_accel.clear();
+        self.plain_t.clear();
+        for s in run {
+            let t = s.time_s() - t0;
+            let a = s.az_mps2;
+            // `!(x <= m)` also stops at NaN, as `feed_sample`'s checks do.
+            if !(t > lo && t < hi) || !a.is_finite() || !(a.abs() <= max_abs) {
+                break;
+            }
+            if armed && self.position.outage_due(data_time_ns(s)) {
+                break;
+            }
+            self.plain_accel.push(a);
+            self.plain_t.push(t);
+        }
+        self.plain_accel.len()
+    }
+
+    /// [`Self::feed_sample`] of the `n` samples [`Self::plain_prefix`] found, each model over
+    /// them in one loop.
+    fn feed_plain(&mut self, n: usize) {
+        let open = self.open.as_mut().expect("plain samples need an open segment");
+        let (a, t) = (&self.plain_accel[..n], &self.plain_t[..n]);
+        self.samples += n as u64;
+        open.samples += n as u64;
+        open.last_s = t[n - 1];
+        if let Some(qa) = open.qa.as_mut() {
+            for (&a, &t) in a.iter().zip(t) {
+                let _ = qa.push(a, t);
+            }
+        }
+        for &a in a {
+            open.stats.push(a);
+        }
+        for &a in a {
+            open.welch.push(a);
+        }
+        for (&a, &t) in a.iter().zip(t) {
+            open.envelope.push(t, a);
+        }
+        self.sweep.push_slice(a, true);
+        if let Some(tape) = self.drive_tape.as_mut() {
+            tape.extend_from_slice(a);
+        }
+    }
+
     /// Route mode, the outage deadline armed: whether the fixes stopped by the sample's time.
     #[inline(never)]
     fn check_outage(&mut self, s: &Sample) {
-        // The sample's data time on the fixes' clock: a file with no clock of its own
-        // (CSV: host time 0) is timed from DEFAULT_START_NS, as its fixes are.
-        let host = if s.host_time_ns > 0 {
-            s.host_time_ns
-        } else {
-            crate::event::DEFAULT_START_NS + (s.time_s() * 1e9).round() as i64
-        };
+        let host = data_time_ns(s);
         if self.position.outage_due(host) {
             if let Some(lost) = self.position.check_outage(host) {
                 self.route_change(lost);
@@ -1589,6 +1674,17 @@ impl Evaluator {
             }),
             drive,
         }
+    }
+}
+
+/// A sample's data time on the fixes' clock, ns: a file with no clock of its own (CSV: host
+/// time 0) is timed from [`crate::event::DEFAULT_START_NS`], as its fixes are.
+#[inline(always)]
+fn data_time_ns(s: &Sample) -> i64 {
+    if s.host_time_ns > 0 {
+        s.host_time_ns
+    } else {
+        crate::event::DEFAULT_START_NS + (s.time_s() * 1e9).round() as i64
     }
 }
 

@@ -276,6 +276,14 @@ impl Segmenter {
         }
     }
 
+    /// The open interval of times at which [`Self::decide`] is `Continue` without a change of
+    /// state (empty after anything that may start or end a segment, until the next full
+    /// decision): samples whose times all lie strictly inside it need no decision.
+    #[inline(always)]
+    pub fn continuing(&self) -> (f64, f64) {
+        self.inside
+    }
+
     /// Decide for a sample at `t_rel_s` seconds from the start of the input.
     ///
     /// Inlined: a time in the window where nothing can change (nearly every sample) is two

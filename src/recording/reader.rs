@@ -11,7 +11,19 @@ use super::damage::ReadDamage;
 use super::error::RecordError;
 use super::events::{EventStream, MessageTap, RecordedEvent};
 use super::input::{check_magic, open_past_magic, Input, SeekFrom0};
-use crate::event::{DiagnosticKind, SourceEvent};
+use crate::event::{DiagnosticKind, Sample, SourceEvent};
+
+/// The most samples [`EventReader::for_each_run`] hands over in one run (20 kB of samples).
+pub const SAMPLE_RUN: usize = 256;
+
+/// A piece of a recording's events, in file order ([`EventReader::for_each_run`]).
+#[derive(Debug, Clone, Copy)]
+pub enum ReadItem<'a> {
+    /// Consecutive samples (at least one).
+    Samples(&'a [Sample]),
+    /// Any one event (a sample too).
+    Event(&'a RecordedEvent),
+}
 
 /// Iterator over the events of a recording (see [`read_events`]): the event state machine
 /// (`events::EventStream`) plus the logging of what it reports.
@@ -79,6 +91,35 @@ impl EventReader {
             }
             match self.next_other() {
                 Some(Ok(ev)) => f(&ev),
+                Some(Err(e)) => return Err(e),
+                None => return Ok(()),
+            }
+        }
+    }
+
+    /// [`Self::for_each_event`] with the samples in runs: each stretch of consecutive sample
+    /// records inside a chunk (up to [`SAMPLE_RUN`]) is decoded into one buffer and handed to
+    /// `f` as [`ReadItem::Samples`]; every other event (and a chunk's first sample, which the
+    /// slow path decodes) as [`ReadItem::Event`]. The events, in order, are exactly those of
+    /// [`Self::for_each_event`].
+    pub fn for_each_run(&mut self, mut f: impl FnMut(ReadItem<'_>)) -> Result<(), RecordError> {
+        let mut run: Vec<Sample> = Vec::with_capacity(SAMPLE_RUN);
+        loop {
+            run.clear();
+            while run.len() < SAMPLE_RUN {
+                match self.stream.next_sample() {
+                    Some(s) => run.push(s),
+                    None => break,
+                }
+            }
+            if !run.is_empty() {
+                f(ReadItem::Samples(&run));
+                if run.len() == SAMPLE_RUN {
+                    continue;
+                }
+            }
+            match self.next_other() {
+                Some(Ok(ev)) => f(ReadItem::Event(&ev)),
                 Some(Err(e)) => return Err(e),
                 None => return Ok(()),
             }

@@ -12,7 +12,8 @@ use tokio::sync::mpsc;
 use super::can::CanConfig;
 use super::SourceContext;
 use crate::clock::{SharedClock, SystemClock};
-use crate::event::{Diagnostic, DiagnosticKind, SourceEvent};
+use crate::event::{Diagnostic, DiagnosticKind, Sample, SourceEvent};
+use crate::recording::reader::ReadItem;
 use crate::recording::{read_events, RecordedEvent};
 
 /// Errors opening or reading a replayed file; they name the file (and the line / byte offset
@@ -319,6 +320,142 @@ impl EventIter {
             f(&ev?);
         }
         Ok(self.bad_rows.clone())
+    }
+}
+
+/// A piece of a replayed file's events, in file order ([`EventIter::drain_runs`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Replayed<'a> {
+    /// Consecutive samples (at least one; MCAP only, from one chunk).
+    Samples(&'a [Sample]),
+    /// Any one event (a sample too).
+    Event(&'a SourceEvent),
+}
+
+impl EventIter {
+    /// [`Self::drain`] with an MCAP's samples in runs
+    /// ([`crate::recording::EventReader::for_each_run`]); the other formats' events come one
+    /// at a time. The events, in order, are those of [`Self::drain`].
+    pub fn drain_runs(&mut self, mut f: impl FnMut(Replayed<'_>)) -> Result<BadRows, ReplayError> {
+        if let Inner::Mcap(reader) = &mut self.inner {
+            let path = &self.path;
+            reader
+                .for_each_run(|item| match item {
+                    ReadItem::Samples(run) => f(Replayed::Samples(run)),
+                    ReadItem::Event(RecordedEvent::Source(ev)) => f(Replayed::Event(ev)),
+                    ReadItem::Event(RecordedEvent::Result { .. }) => {}
+                })
+                .map_err(|source| ReplayError::Mcap {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+            return Ok(BadRows::default());
+        }
+        self.drain(|ev| f(Replayed::Event(ev)))
+    }
+}
+
+/// A replayed file whose sample rate was measured from its first [`SAMPLES_FOR_RATE`]
+/// samples' times, read ahead and held ([`MeasuredInput::open`]): the evaluation then starts
+/// with them and goes on from where the measuring stopped, so the file is read (and its
+/// first chunk decompressed) once.
+pub struct MeasuredInput {
+    /// The events read to measure the rate, in order.
+    head: Vec<SourceEvent>,
+    /// The error that ended the measuring early (with a given rate, only a warning then): the
+    /// evaluation stops at it after `head`, as a second reading of the file would.
+    head_error: Option<ReplayError>,
+    rest: EventIter,
+}
+
+impl MeasuredInput {
+    /// Open `path` and measure its rate: what [`resolve_sample_rate_hz`] gives, with the file
+    /// held for its evaluation.
+    pub fn open(
+        path: &Path,
+        opts: &ReplayOptions,
+        given: Option<f64>,
+        force: bool,
+    ) -> Result<(f64, MeasuredInput), ReplayError> {
+        Self::measure(open_file(path, opts)?, given, force)
+    }
+
+    /// Read `events` up to the [`SAMPLES_FOR_RATE`]th sample and take the rate from the
+    /// samples' times, as [`resolve_sample_rate_hz`] does: `given` must agree unless `force`;
+    /// an error before that many samples is the error without a given rate, and with one a
+    /// warning (evaluation stops at the error after the events before it).
+    pub fn measure(
+        mut events: EventIter,
+        given: Option<f64>,
+        force: bool,
+    ) -> Result<(f64, MeasuredInput), ReplayError> {
+        let mut head = Vec::new();
+        let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
+        let mut head_error = None;
+        while times.len() < SAMPLES_FOR_RATE {
+            match events.next() {
+                None => break,
+                Some(Ok(ev)) => {
+                    if let SourceEvent::Sample(s) = &ev {
+                        times.push(s.time_s());
+                    }
+                    head.push(ev);
+                }
+                Some(Err(e)) => {
+                    head_error = Some(e);
+                    break;
+                }
+            }
+        }
+        let fs = match (head_error.as_ref(), given) {
+            (Some(_), None) => return Err(head_error.take().expect("matched Some")),
+            (Some(e), Some(given)) => {
+                tracing::warn!("{e}; evaluating at the given {given} Hz");
+                given
+            }
+            (None, _) => reconcile_sample_rate_hz(
+                &events.path,
+                sample_rate_from_times(&events.path, &times),
+                given,
+                force,
+            )?,
+        };
+        Ok((
+            fs,
+            MeasuredInput {
+                head,
+                head_error,
+                rest: events,
+            },
+        ))
+    }
+
+    /// The file's events (its metadata and bad rows so far).
+    pub fn events(&self) -> &EventIter {
+        &self.rest
+    }
+
+    /// Every event, in file order, to `f` (the held ones first), stopping at the first error:
+    /// [`EventIter::drain_runs`] of the file from its start.
+    pub fn drain_runs(&mut self, mut f: impl FnMut(Replayed<'_>)) -> Result<BadRows, ReplayError> {
+        for ev in self.head.drain(..) {
+            f(Replayed::Event(&ev));
+        }
+        if let Some(e) = self.head_error.take() {
+            return Err(e);
+        }
+        self.rest.drain_runs(f)
+    }
+
+    /// [`Self::drain_runs`] with every event one at a time ([`EventIter::drain`]).
+    pub fn drain(&mut self, mut f: impl FnMut(&SourceEvent)) -> Result<BadRows, ReplayError> {
+        for ev in self.head.drain(..) {
+            f(&ev);
+        }
+        if let Some(e) = self.head_error.take() {
+            return Err(e);
+        }
+        self.rest.drain(f)
     }
 }
 

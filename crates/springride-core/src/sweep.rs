@@ -652,6 +652,39 @@ impl Sweep {
         }
     }
 
+    /// [`Self::push`] of each of `accel_mps2` in order, with the same `in_segment`: the samples
+    /// are copied into the block buffers a block's room at a time, each full block run where
+    /// `push` runs it (the drive and segment chains are independent, so the order of their
+    /// blocks between them does not matter).
+    pub fn push_slice(&mut self, accel_mps2: &[f64], in_segment: bool) {
+        if self.drive_on {
+            let mut rest = accel_mps2;
+            while !rest.is_empty() {
+                let k = (BLOCK - self.drive_pending).min(rest.len());
+                self.drive_in[self.drive_pending..self.drive_pending + k]
+                    .copy_from_slice(&rest[..k]);
+                self.drive_pending += k;
+                rest = &rest[k..];
+                if self.drive_pending == BLOCK {
+                    self.flush_drive();
+                }
+            }
+        }
+        if in_segment {
+            let mut rest = accel_mps2;
+            while !rest.is_empty() {
+                let k = (BLOCK - self.pending).min(rest.len());
+                self.seg_in[self.pending..self.pending + k].copy_from_slice(&rest[..k]);
+                self.pending += k;
+                self.seg_count += k as u64;
+                rest = &rest[k..];
+                if self.pending == BLOCK {
+                    self.flush_block();
+                }
+            }
+        }
+    }
+
     /// Feeds finite samples (m/s²) to the drive chain only, in order: as `push(a, false)` for
     /// each, without buffering them.
     pub fn push_drive(&mut self, accel_mps2: &[f64]) {

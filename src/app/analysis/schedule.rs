@@ -15,16 +15,18 @@ use crate::evaluate::evaluator::{Evaluator, InputTail, SegmentReport};
 use crate::evaluate::segment::SegmentSpec;
 use crate::event::SourceEvent;
 use crate::network::Model;
-use crate::sources::replay::{open_file, ReplayError, ReplayOptions};
+use crate::sources::replay::{MeasuredInput, ReplayError, Replayed};
 
 /// What every input's evaluation shares.
 pub(super) struct Run<'a> {
     pub(super) inputs: &'a [PathBuf],
-    pub(super) opts: &'a ReplayOptions,
     pub(super) cfg: &'a AnalysisConfig,
     /// The first input's sample rate (the models').
     pub(super) fs: f64,
-    pub(super) rate_of: &'a (dyn Fn(&Path) -> Result<f64, ReplayError> + Sync),
+    /// An input opened, its rate measured ([`MeasuredInput::open`]).
+    pub(super) open_of: &'a (dyn Fn(&Path) -> Result<(f64, MeasuredInput), ReplayError> + Sync),
+    /// The first input as measured for `fs`, until its evaluation takes it.
+    pub(super) first: Mutex<Option<MeasuredInput>>,
     pub(super) progress: &'a dyn Progress,
 }
 
@@ -54,6 +56,9 @@ enum Message {
 /// Events between two [`Message::Drive`] hand-overs (and progress reports).
 const HANDOVER_EVENTS: u64 = 65_536;
 
+/// Events between two progress reports of [`Run::sequential`].
+const PROGRESS_EVENTS: u64 = 65_536;
+
 /// An input's messages that came before the merge reached it.
 #[derive(Default)]
 struct Held {
@@ -62,20 +67,24 @@ struct Held {
 }
 
 impl Run<'_> {
-    /// The sample rate of input `i > 0` agrees with the first input's.
-    fn check_rate(&self, i: usize) -> anyhow::Result<()> {
+    /// Input `i`, opened with its first samples read ahead (the first input as its rate was
+    /// measured); the sample rate of input `i > 0` agrees with the first input's.
+    fn open_input(&self, i: usize) -> anyhow::Result<MeasuredInput> {
         let path = &self.inputs[i];
-        if i > 0 {
-            let file_fs = (self.rate_of)(path)?;
-            if (file_fs - self.fs).abs() > 1e-6 * self.fs {
-                bail!(
-                    "{}: sample rate {file_fs} Hz differs from the first input's {} Hz; analyse them separately",
-                    path.display(),
-                    self.fs
-                );
+        if i == 0 {
+            if let Some(first) = self.first.lock().unwrap_or_else(|e| e.into_inner()).take() {
+                return Ok(first);
             }
         }
-        Ok(())
+        let (file_fs, input) = (self.open_of)(path)?;
+        if i > 0 && (file_fs - self.fs).abs() > 1e-6 * self.fs {
+            bail!(
+                "{}: sample rate {file_fs} Hz differs from the first input's {} Hz; analyse them separately",
+                path.display(),
+                self.fs
+            );
+        }
+        Ok(input)
     }
 
     /// `--jobs 1` (or one input): the inputs one after another through the run's evaluator,
@@ -90,28 +99,47 @@ impl Run<'_> {
         let mut total: u64 = 0;
         let mut failed: Option<anyhow::Error> = None;
         for (i, path) in self.inputs.iter().enumerate() {
-            self.check_rate(i)?;
+            let mut input = self.open_input(i)?;
             if let Some(seg) = eval.begin_input(&input_label(path)) {
                 sink.emit(seg)?;
             }
             self.progress.input(path);
-            let each = |ev: &SourceEvent| {
-                if let Some(seg) = eval.push_event(ev) {
-                    if failed.is_none() {
-                        if let Err(e) = sink.emit(seg) {
-                            failed = Some(e);
-                        }
+            let mut emit = |seg: SegmentReport| {
+                if failed.is_none() {
+                    if let Err(e) = sink.emit(seg) {
+                        failed = Some(e);
                     }
                 }
-                total += 1;
-                if total % 65_536 == 0 {
-                    self.progress.events(path, total);
+            };
+            // Every 65,536 events, as one event at a time would report them.
+            let mut count = |n: u64| {
+                let before = total;
+                total += n;
+                if total / PROGRESS_EVENTS > before / PROGRESS_EVENTS {
+                    self.progress
+                        .events(path, total / PROGRESS_EVENTS * PROGRESS_EVENTS);
                 }
             };
             let bad = if pipelined {
-                self.read_pipelined(path, each)?
+                self.read_pipelined(input, |ev| {
+                    if let Some(seg) = eval.push_event(ev) {
+                        emit(seg);
+                    }
+                    count(1);
+                })?
             } else {
-                open_file(path, self.opts)?.for_each_event(each)?
+                input.drain_runs(|item| match item {
+                    Replayed::Event(ev) => {
+                        if let Some(seg) = eval.push_event(ev) {
+                            emit(seg);
+                        }
+                        count(1);
+                    }
+                    Replayed::Samples(run) => {
+                        eval.push_samples(run, &mut emit);
+                        count(run.len() as u64);
+                    }
+                })?
             };
             if let Some(e) = failed.take() {
                 return Err(e);
@@ -124,11 +152,11 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// The events of `path`, in order, to `f` — as `open_file(path)?.for_each_event(f)` —
-    /// read and decoded on a second thread, handed over in batches.
+    /// The events of `input`, in order, to `f` — as `input.drain(f)` — read and decoded on a
+    /// second thread, handed over in batches.
     fn read_pipelined(
         &self,
-        path: &Path,
+        mut input: MeasuredInput,
         mut f: impl FnMut(&SourceEvent),
     ) -> Result<crate::sources::replay::BadRows, ReplayError> {
         const BATCH: usize = 4096;
@@ -137,7 +165,7 @@ impl Run<'_> {
             let (empty_tx, empty_rx) = mpsc::channel::<Vec<SourceEvent>>();
             let reader = scope.spawn(move || {
                 let mut batch = Vec::with_capacity(BATCH);
-                let bad = open_file(path, self.opts)?.for_each_event(|ev| {
+                let bad = input.drain(|ev| {
                     batch.push(ev.clone());
                     if batch.len() == BATCH {
                         let next = empty_rx
@@ -179,15 +207,17 @@ impl Run<'_> {
         let path = &self.inputs[i];
         let mut reports = Vec::new();
         let mut last = None;
-        let rate = self.check_rate(i);
-        if rate.is_err() {
-            return Outcome {
-                rate,
-                reports,
-                last,
-                read: Ok(Default::default()),
-            };
-        }
+        let mut input = match self.open_input(i) {
+            Ok(input) => input,
+            Err(e) => {
+                return Outcome {
+                    rate: Err(e),
+                    reports,
+                    last,
+                    read: Ok(Default::default()),
+                }
+            }
+        };
         let mut read = || -> anyhow::Result<(InputTail, Option<String>)> {
             let mut eval =
                 Evaluator::for_one_input(self.cfg, self.fs, specs.clone(), model.clone())?;
@@ -196,16 +226,22 @@ impl Run<'_> {
                 eval.reuse_drive_tape(tape);
             }
             eval.begin_input(&input_label(path));
-            let mut keep = |mut seg: SegmentReport| {
+            let keep = |mut seg: SegmentReport| {
                 if !keep_plots {
                     seg.plots = Default::default();
                 }
                 seg
             };
             let mut n: u64 = 0;
-            let bad = open_file(path, self.opts)?.for_each_event(|ev| {
-                n += 1;
-                if n % HANDOVER_EVENTS == 0 {
+            let bad = input.drain_runs(|item| {
+                let before = n;
+                n += match item {
+                    Replayed::Event(_) => 1,
+                    Replayed::Samples(run) => run.len() as u64,
+                };
+                // A hand-over before the events that cross a multiple of HANDOVER_EVENTS (the
+                // drive chain takes its samples in order whatever the pieces).
+                if n / HANDOVER_EVENTS > before / HANDOVER_EVENTS {
                     if stop.load(Ordering::Relaxed) {
                         return;
                     }
@@ -218,8 +254,13 @@ impl Run<'_> {
                         let _ = tx.send((i, Message::Drive(piece)));
                     }
                 }
-                if let Some(seg) = eval.push_event(ev) {
-                    reports.push(keep(seg));
+                match item {
+                    Replayed::Event(ev) => {
+                        if let Some(seg) = eval.push_event(ev) {
+                            reports.push(keep(seg));
+                        }
+                    }
+                    Replayed::Samples(run) => eval.push_samples(run, |seg| reports.push(keep(seg))),
                 }
             })?;
             let (closed, tail) = eval.finish_input();
