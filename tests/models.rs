@@ -8,6 +8,8 @@
 
 mod common;
 
+#[path = "models/batch_path.rs"]
+mod batch_path;
 #[path = "models/design.rs"]
 mod design;
 #[path = "models/fatigue.rs"]

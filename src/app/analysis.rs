@@ -20,10 +20,7 @@ use crate::evaluate::evaluator::{DriveSummary, Evaluator, SegmentReport};
 use crate::evaluate::report;
 use crate::evaluate::segment::{read_segments_file, SegmentSpec};
 use crate::event::SourceEvent;
-use crate::sources::replay::{
-    open_file, resolve_sample_rate_hz, EventIter, MeasuredInput, ReplayOptions, Replayed,
-    SAMPLES_FOR_RATE,
-};
+use crate::sources::replay::{open_file, EventIter, MeasuredInput, ReplayOptions, Replayed};
 
 /// What a run writes to its text output as the segments end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -305,8 +302,8 @@ pub struct Analysis {
 
 /// Analyse one input read once front to back (a stream: the Python package's `analyze`), with
 /// the results `springride analyze INPUT` gives for it. The rate is checked as `analyze`
-/// checks it ([`resolve_sample_rate_hz`], [`MeasuredInput::measure`]): measured from the first
-/// [`SAMPLES_FOR_RATE`] samples' times, which are held meanwhile, as the CLI holds them.
+/// checks it ([`MeasuredInput::measure`]): measured from the first
+/// [`crate::sources::replay::SAMPLES_FOR_RATE`] samples' times, which are held meanwhile, as the CLI holds them.
 /// `force_sample_rate` is the CLI's `--force-sample-rate`.
 pub fn analyze_events(
     cfg: &Config,

@@ -1049,7 +1049,10 @@ impl Evaluator {
     /// [`Self::feed_sample`] of the `n` samples [`Self::plain_prefix`] found, each model over
     /// them in one loop.
     fn feed_plain(&mut self, n: usize) {
-        let open = self.open.as_mut().expect("plain samples need an open segment");
+        let open = self
+            .open
+            .as_mut()
+            .expect("plain samples need an open segment");
         let (a, t) = (&self.plain_accel[..n], &self.plain_t[..n]);
         self.samples += n as u64;
         open.samples += n as u64;

@@ -264,12 +264,12 @@ impl Run<'_> {
                 }
             })?;
             let (closed, tail) = eval.finish_input();
-            last = closed.map(&mut keep);
+            last = closed.map(keep);
             Ok((tail, bad.summary(path)))
         };
         let read = read();
         Outcome {
-            rate,
+            rate: Ok(()),
             reports,
             last,
             read,

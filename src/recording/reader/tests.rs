@@ -112,6 +112,27 @@ fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
         each.pop();
     }
     assert_eq!(each, items, "{}: for_each_event", path.display());
+    // The same events in runs of samples.
+    let mut runs = Vec::new();
+    let end = read_events(path)
+        .expect("open")
+        .strict(true)
+        .for_each_run(|item| match item {
+            ReadItem::Samples(run) => {
+                assert!(!run.is_empty() && run.len() <= SAMPLE_RUN);
+                runs.extend(
+                    run.iter()
+                        .map(|s| Ok(RecordedEvent::Source(SourceEvent::Sample(s.clone())))),
+                );
+            }
+            ReadItem::Event(ev) => runs.push(Ok(ev.clone())),
+        });
+    runs.extend(end.err().map(Err));
+    let mut runs = comparable(runs);
+    if at_boundary(&runs) {
+        runs.pop();
+    }
+    assert_eq!(runs, items, "{}: for_each_run", path.display());
     // A file never closed (a live trailer, or no footer after the data end) ends with the
     // reader's `not_closed` diagnostic: about the file, not a message in it.
     if let Some(Ok(RecordedEvent::Source(SourceEvent::Diagnostic(d)))) = items.last() {
