@@ -507,9 +507,12 @@ pub struct Evaluator {
     drive_accel: Option<AccelLevels>,
     /// [`Evaluator::push_samples`]' scratch: the accelerations and times of a stretch of
     /// plain samples.
-    plain_accel: Vec<f64>,
-    plain_t: Vec<f64>,
+    plain_accel: Box<[f64; PLAIN_RUN]>,
+    plain_t: Box<[f64; PLAIN_RUN]>,
 }
+
+/// The most samples [`Evaluator::push_samples`] feeds in one stretch.
+const PLAIN_RUN: usize = 256;
 
 /// What an input evaluated alone ([`Evaluator::for_one_input`]) leaves for the drive-level
 /// state that crosses inputs, merged in input order by [`Evaluator::absorb_input`].
@@ -700,8 +703,8 @@ impl Evaluator {
                 .spectra
                 .enabled
                 .then(|| AccelLevels::new(cfg.spectra.accel_bin_width_mps2)),
-            plain_accel: Vec::new(),
-            plain_t: Vec::new(),
+            plain_accel: Box::new([0.0; PLAIN_RUN]),
+            plain_t: Box::new([0.0; PLAIN_RUN]),
         })
     }
 
@@ -1014,9 +1017,9 @@ impl Evaluator {
         }
     }
 
-    /// How many samples at the start of `run` take [`Self::push_samples`]'s common path; their
-    /// accelerations and times (s from the input's first sample) are left in
-    /// [`Self::plain_accel`] and [`Self::plain_t`].
+    /// How many samples at the start of `run` (at most [`PLAIN_RUN`]) take
+    /// [`Self::push_samples`]'s common path; their accelerations and times (s from the input's
+    /// first sample) are left in [`Self::plain_accel`] and [`Self::plain_t`].
     #[inline]
     fn plain_prefix(&mut self, run: &[Sample]) -> usize {
         let (Some(t0), Some(open)) = (self.t0_s, self.open.as_ref()) else {
@@ -1028,9 +1031,9 @@ impl Evaluator {
         let (lo, hi) = self.segmenter.continuing();
         let max_abs = self.cfg.max_abs_accel_mps2;
         let armed = self.position.outage_armed();
-        self.plain_accel.clear();
-        self.plain_t.clear();
-        for s in run {
+        let (accel, times) = (&mut *self.plain_accel, &mut *self.plain_t);
+        let mut n = 0;
+        for (s, (a_k, t_k)) in run.iter().zip(accel.iter_mut().zip(times.iter_mut())) {
             let t = s.time_s() - t0;
             let a = s.az_mps2;
             // `!(x <= m)` also stops at NaN, as `feed_sample`'s checks do.
@@ -1040,10 +1043,11 @@ impl Evaluator {
             if armed && self.position.outage_due(data_time_ns(s)) {
                 break;
             }
-            self.plain_accel.push(a);
-            self.plain_t.push(t);
+            *a_k = a;
+            *t_k = t;
+            n += 1;
         }
-        self.plain_accel.len()
+        n
     }
 
     /// [`Self::feed_sample`] of the `n` samples [`Self::plain_prefix`] found, each model over
