@@ -1036,8 +1036,10 @@ impl Evaluator {
         for (s, (a_k, t_k)) in run.iter().zip(accel.iter_mut().zip(times.iter_mut())) {
             let t = s.time_s() - t0;
             let a = s.az_mps2;
-            // `!(x <= m)` also stops at NaN, as `feed_sample`'s checks do.
-            if !(t > lo && t < hi) || !a.is_finite() || !(a.abs() <= max_abs) {
+            // False at a NaN anywhere: such a sample takes `push_sample`, as do the ones
+            // `feed_sample` skips.
+            let plain = t > lo && t < hi && a.is_finite() && a.abs() <= max_abs;
+            if !plain {
                 break;
             }
             if armed && self.position.outage_due(data_time_ns(s)) {

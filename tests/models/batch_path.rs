@@ -132,7 +132,7 @@ fn evaluate(
     for ev in evs {
         match ev {
             SourceEvent::Sample(s) if batched => {
-                run.push(s.clone());
+                run.push(*s);
                 if run.len() == lengths[k % lengths.len()] {
                     e.push_samples(&run, |seg| segs.push(seg));
                     run.clear();

@@ -17,6 +17,9 @@ use crate::event::SourceEvent;
 use crate::network::Model;
 use crate::sources::replay::{MeasuredInput, ReplayError, Replayed};
 
+/// Opens an input and measures its rate ([`MeasuredInput::open`]).
+pub(super) type OpenInput = dyn Fn(&Path) -> Result<(f64, MeasuredInput), ReplayError> + Sync;
+
 /// What every input's evaluation shares.
 pub(super) struct Run<'a> {
     pub(super) inputs: &'a [PathBuf],
@@ -24,7 +27,7 @@ pub(super) struct Run<'a> {
     /// The first input's sample rate (the models').
     pub(super) fs: f64,
     /// An input opened, its rate measured ([`MeasuredInput::open`]).
-    pub(super) open_of: &'a (dyn Fn(&Path) -> Result<(f64, MeasuredInput), ReplayError> + Sync),
+    pub(super) open_of: &'a OpenInput,
     /// The first input as measured for `fs`, until its evaluation takes it.
     pub(super) first: Mutex<Option<MeasuredInput>>,
     pub(super) progress: &'a dyn Progress,

@@ -122,7 +122,7 @@ fn fast_events(path: &Path) -> Vec<Result<RecordedEvent, String>> {
                 assert!(!run.is_empty() && run.len() <= SAMPLE_RUN);
                 runs.extend(
                     run.iter()
-                        .map(|s| Ok(RecordedEvent::Source(SourceEvent::Sample(s.clone())))),
+                        .map(|s| Ok(RecordedEvent::Source(SourceEvent::Sample(*s)))),
                 );
             }
             ReadItem::Event(ev) => runs.push(Ok(ev.clone())),
