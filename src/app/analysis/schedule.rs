@@ -18,7 +18,8 @@ use crate::network::Model;
 use crate::sources::replay::{MeasuredInput, ReplayError, Replayed};
 
 /// Opens an input and measures its rate ([`MeasuredInput::open`]).
-pub(super) type OpenInput = dyn Fn(&Path) -> Result<(f64, MeasuredInput), ReplayError> + Sync;
+pub(super) type OpenInput<'a> =
+    dyn Fn(&Path) -> Result<(f64, MeasuredInput), ReplayError> + Sync + 'a;
 
 /// What every input's evaluation shares.
 pub(super) struct Run<'a> {
@@ -27,7 +28,7 @@ pub(super) struct Run<'a> {
     /// The first input's sample rate (the models').
     pub(super) fs: f64,
     /// An input opened, its rate measured ([`MeasuredInput::open`]).
-    pub(super) open_of: &'a OpenInput,
+    pub(super) open_of: &'a OpenInput<'a>,
     /// The first input as measured for `fs`, until its evaluation takes it.
     pub(super) first: Mutex<Option<MeasuredInput>>,
     pub(super) progress: &'a dyn Progress,
