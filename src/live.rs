@@ -18,11 +18,13 @@
 //! Every message's log time is its data time (ns since the Unix epoch), as in the recording.
 //!
 //! Isolation: the daemon only `try_send`s into a bounded queue ([`LiveConfig::queue_capacity`]
-//! messages — samples travel in batches, flushed whenever the daemon has drained its source
-//! queue, so the live thread wakes once per source burst, not per sample; position fixes ride
-//! in the next burst's batch, in their place among the samples (held at most [`FIX_HOLD`]
-//! when no samples come), so they do not wake it either; a full queue drops the message and
-//! counts its events, [`LiveServer::drops`]); one thread
+//! messages — samples travel in batches, handed over when the daemon has drained its source
+//! queue and they span [`SAMPLE_HOLD_NS`] (held at most [`SAMPLE_HOLD`]), so the live thread
+//! wakes at most once per source burst (every other of the synthetic road's), not per sample;
+//! position fixes ride in the next burst's batch, in their place among the samples, so they
+//! do not wake it either; `/accel/raw`, `/gps`, `/results` and `/live/metrics` messages are
+//! not sent while no client subscribes; a full queue drops the message and counts its
+//! events, [`LiveServer::drops`]); one thread
 //! (`springride-live`, its own single-threaded tokio runtime) encodes, publishes and runs the
 //! server. Each client has the SDK's bounded backlog ([`LiveConfig::client_backlog`]
 //! messages), which drops the oldest messages for a slow or stalled client. So neither a slow
@@ -184,12 +186,27 @@ pub enum LiveError {
     Start { bind: String, message: String },
 }
 
-/// Samples batched before they cross to the live thread, at most.
-const SAMPLE_BATCH: usize = 64;
+/// Samples batched before they cross to the live thread, at most: two of the synthetic road's
+/// 50 ms bursts at 1 kHz ([`SAMPLE_HOLD_NS`]) in one message, so one wake-up of the live thread
+/// (a queue of `queue_capacity` such messages holds at most 80 B × 128 each).
+const SAMPLE_BATCH: usize = 128;
 
 /// How long fixes without samples are held at most ([`LiveServer::burst_done`]): two of the
 /// synthetic source's bursts.
 pub const FIX_HOLD: Duration = Duration::from_millis(100);
+
+/// How long samples spanning less than [`SAMPLE_HOLD_NS`] are held at most when no burst
+/// follows ([`LiveServer::burst_done`]; a source that stalls). Longer than [`FIX_HOLD`]: the
+/// hold's timer is armed at every other burst and dropped at the next, and tokio's timer wheel
+/// wakes the thread at the start of the 64 ms slot a deadline falls in; from 250 ms that is
+/// always after the next 50 ms burst (with 100 ms: +4 wake-ups/s, measured).
+pub const SAMPLE_HOLD: Duration = Duration::from_millis(250);
+
+/// Samples are held for the next source burst while they span less than this much host time
+/// (25 ms): a source delivering bursts of 50 ms (the synthetic road's) crosses to the live
+/// thread every other burst, one wake-up and one WebSocket write per 100 ms; a source's
+/// bursts of ≥ 25 ms are not held.
+pub const SAMPLE_HOLD_NS: i64 = 25_000_000;
 
 enum LiveMsg {
     /// Samples, and the fixes that came among them: `(i, fix)` goes before `samples[i]`
@@ -263,6 +280,8 @@ pub struct LiveServer {
     batch: Vec<Sample>,
     /// Fixes batched with the samples (see [`LiveMsg::Batch`]).
     fixes: Vec<(usize, Box<Fix>)>,
+    /// Host time of the first sample in `batch` ([`LiveServer::burst_done`]).
+    held_since_ns: Option<i64>,
     /// Does a client subscribe to `/accel/raw`? Looked at once per batch (at each flush), not
     /// per sample: a new subscriber's samples start with the next batch.
     accel_on: bool,
@@ -270,6 +289,9 @@ pub struct LiveServer {
     /// thread at all (it would drop them), so it is not woken for them. None: always sent.
     accel: Option<Arc<RawChannel>>,
     gps: Option<Arc<RawChannel>>,
+    /// `/results` and `/live/metrics`, likewise (neither is replayed to a later subscriber).
+    results: Option<Arc<RawChannel>>,
+    metrics: Option<Arc<RawChannel>>,
     stop: Option<oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -309,7 +331,7 @@ impl LiveServer {
                 rt.block_on(serve(bind, backlog, services, rx, stop_rx, ready_tx));
             })
             .map_err(|e| start_err(format!("cannot start the thread: {e}")))?;
-        let (port, accel, gps) = match ready_rx.recv() {
+        let ready = match ready_rx.recv() {
             Ok(Ok(ready)) => ready,
             Ok(Err(message)) => return Err(start_err(message)),
             Err(_) => return Err(start_err("server thread ended".into())),
@@ -317,14 +339,17 @@ impl LiveServer {
         Ok(LiveServer {
             tx,
             drops: Arc::new(AtomicU64::new(0)),
-            addr: SocketAddr::new(bind.ip(), port),
+            addr: SocketAddr::new(bind.ip(), ready.port),
             decimation: cfg.accel_decimation.max(1),
             phase: 0,
             batch: Vec::with_capacity(SAMPLE_BATCH),
             fixes: Vec::new(),
-            accel_on: accel.has_sinks(),
-            accel: Some(accel),
-            gps: Some(gps),
+            held_since_ns: None,
+            accel_on: ready.accel.has_sinks(),
+            accel: Some(ready.accel),
+            gps: Some(ready.gps),
+            results: Some(ready.results),
+            metrics: Some(ready.metrics),
             stop: Some(stop_tx),
             thread: Some(thread),
         })
@@ -359,6 +384,7 @@ impl LiveServer {
             self.phase = 0;
         }
         if publish && self.accel_on {
+            self.held_since_ns.get_or_insert(s.host_time_ns);
             self.batch.push(*s);
             if self.batch.len() == SAMPLE_BATCH {
                 self.flush();
@@ -373,20 +399,28 @@ impl LiveServer {
             let f = std::mem::take(&mut self.fixes);
             self.offer(LiveMsg::Batch(b, f));
         }
+        self.held_since_ns = None;
         self.accel_on = subscribed(&self.accel);
     }
 
-    /// The daemon has drained its sources' queue: hand the batch over if it holds samples.
-    /// Fixes alone are held for the next samples (one wake-up of the live thread and one
-    /// WebSocket write per source burst, not one more per fix); returns true if some are
-    /// held: the caller flushes them ([`LiveServer::flush`]) within [`FIX_HOLD`] if no
-    /// samples come.
-    pub fn burst_done(&mut self) -> bool {
-        if self.batch.is_empty() && !self.fixes.is_empty() {
-            return true;
+    /// The daemon has drained its sources' queue: hand the samples over once they span
+    /// [`SAMPLE_HOLD_NS`] of host time (the last sample's against the first held). Fixes
+    /// alone, and samples spanning less, are held for the next burst (one wake-up of the live
+    /// thread and one WebSocket write per 25 ms or more of samples, not one per source burst
+    /// and one more per fix); returns how long they may wait if some are held
+    /// ([`SAMPLE_HOLD`] for samples, [`FIX_HOLD`] for fixes alone): the caller flushes them
+    /// ([`LiveServer::flush`]) then if no burst came.
+    pub fn burst_done(&mut self) -> Option<Duration> {
+        let hold = match (self.held_since_ns, self.batch.last().map(|s| s.host_time_ns)) {
+            (Some(first), Some(last)) => {
+                (last.saturating_sub(first) < SAMPLE_HOLD_NS).then_some(SAMPLE_HOLD)
+            }
+            _ => (!self.fixes.is_empty()).then_some(FIX_HOLD),
+        };
+        if hold.is_none() {
+            self.flush();
         }
-        self.flush();
-        false
+        hold
     }
 
     /// A diagnostic at data time `time_ns` (on `/diagnostics` and `/log`).
@@ -431,12 +465,18 @@ impl LiveServer {
 
     /// A segment's result (JSON, `springride.SegmentResult`) at data time `time_ns`.
     pub fn result(&mut self, json: &str, time_ns: u64) {
+        if !subscribed(&self.results) {
+            return;
+        }
         self.flush();
         self.offer(LiveMsg::Result(json.to_string(), time_ns));
     }
 
     /// A running-metrics snapshot (JSON, `springride.LiveMetrics`) at data time `time_ns`.
     pub fn metrics(&mut self, json: &str, time_ns: u64) {
+        if !subscribed(&self.metrics) {
+            return;
+        }
         self.flush();
         self.offer(LiveMsg::Metrics(json.to_string(), time_ns));
     }
@@ -656,7 +696,14 @@ impl foxglove::websocket::ServerListener for LogSubscribers {
 }
 
 /// What the live thread hands back once it listens: the port, `/accel/raw` and `/gps`.
-type Ready = (u16, Arc<RawChannel>, Arc<RawChannel>);
+/// The started server: its port and the channels whose subscription the daemon's side looks at.
+struct Ready {
+    port: u16,
+    accel: Arc<RawChannel>,
+    gps: Arc<RawChannel>,
+    results: Arc<RawChannel>,
+    metrics: Arc<RawChannel>,
+}
 
 /// The live thread: start the server, then publish queued events until told to stop.
 async fn serve(
@@ -712,11 +759,13 @@ async fn serve(
             return;
         }
     };
-    let _ = ready.send(Ok((
-        handle.port(),
-        channels.accel.clone(),
-        channels.gps.clone(),
-    )));
+    let _ = ready.send(Ok(Ready {
+        port: handle.port(),
+        accel: channels.accel.clone(),
+        gps: channels.gps.clone(),
+        results: channels.results.clone(),
+        metrics: channels.metrics.clone(),
+    }));
     let mut batch = Vec::with_capacity(256);
     let mut buf = Vec::with_capacity(256);
     let mut kept = VecDeque::with_capacity(LOG_REPLAY);
@@ -818,9 +867,12 @@ mod tests {
             phase: 0,
             batch: Vec::new(),
             fixes: Vec::new(),
+            held_since_ns: None,
             accel_on: true,
             accel: None,
             gps: None,
+            results: None,
+            metrics: None,
             stop: None,
             thread: None,
         }
@@ -868,16 +920,24 @@ mod tests {
         let fix = |t: i64| Fix::position(t, 48.0, 11.0);
         // A fix alone is held, not sent.
         live.fix(&fix(1));
-        assert!(live.burst_done(), "held");
+        assert_eq!(live.burst_done(), Some(FIX_HOLD), "held");
         assert!(rx.try_recv().is_err());
-        // The next burst carries it before its samples; a fix among them keeps its place.
+        // The next bursts carry it before their samples; a fix among them keeps its place.
+        // Samples spanning less than SAMPLE_HOLD_NS of host time are held for the next burst.
+        let at_ms = |i: u64, ms: i64| {
+            let mut s = Sample::vertical(i, None, 0.0);
+            s.host_time_ns = ms * 1_000_000;
+            s
+        };
         for i in 0..3 {
-            live.sample(&Sample::vertical(i, None, 0.0));
+            live.sample(&at_ms(i, 0));
         }
+        assert_eq!(live.burst_done(), Some(SAMPLE_HOLD), "one burst of samples is held");
+        assert!(rx.try_recv().is_err());
         live.fix(&fix(2));
-        live.sample(&Sample::vertical(3, None, 0.0));
+        live.sample(&at_ms(3, 50));
         live.fix(&fix(3));
-        assert!(!live.burst_done());
+        assert_eq!(live.burst_done(), None, "50 ms of samples go");
         let Ok(LiveMsg::Batch(batch, fixes)) = rx.try_recv() else {
             panic!("one batch")
         };
@@ -887,7 +947,7 @@ mod tests {
         // Held fixes go with a forced flush (the hold's deadline), and before any other
         // message (a diagnostic flushes first).
         live.fix(&fix(4));
-        assert!(live.burst_done());
+        assert_eq!(live.burst_done(), Some(FIX_HOLD));
         live.metrics("{}", 5);
         assert!(matches!(rx.try_recv(), Ok(LiveMsg::Batch(b, f)) if b.is_empty() && f.len() == 1));
         assert!(matches!(rx.try_recv(), Ok(LiveMsg::Metrics(..))));

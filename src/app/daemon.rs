@@ -458,8 +458,9 @@ impl Running {
         });
         let deadline_sleep = sleep_until_opt(deadline);
         tokio::pin!(deadline_sleep);
-        // Fixes the live view holds for the next burst, flushed by this if none comes (made
-        // only while some are held, dropped as soon as none is: no wake-up otherwise).
+        // What the live view holds for the next burst (fixes, samples spanning < 25 ms),
+        // flushed by this if none comes (made only while some are held, dropped as soon as
+        // none is: no wake-up otherwise).
         let mut live_hold: Option<std::pin::Pin<Box<tokio::time::Sleep>>> = None;
         let reason = loop {
             tokio::select! {
@@ -471,10 +472,12 @@ impl Running {
                         self.core.handle(ev);
                     }
                     if self.rx.is_empty() {
-                        if !self.core.burst_done() {
-                            live_hold = None;
-                        } else if live_hold.is_none() {
-                            live_hold = Some(Box::pin(tokio::time::sleep(crate::live::FIX_HOLD)));
+                        match self.core.burst_done() {
+                            None => live_hold = None,
+                            Some(d) if live_hold.is_none() => {
+                                live_hold = Some(Box::pin(tokio::time::sleep(d)));
+                            }
+                            Some(_) => {}
                         }
                     }
                     if self.deadline_reached() {
@@ -1041,11 +1044,10 @@ impl<R: RecordPort> DaemonCore<R> {
     }
 
     /// The sources' burst is handled: hand the batched samples to the live view. Returns
-    /// true if the live view holds fixes that came without samples
-    /// ([`LiveServer::burst_done`]): call [`DaemonCore::flush_live`] within
-    /// [`crate::live::FIX_HOLD`] if no burst comes.
-    pub fn burst_done(&mut self) -> bool {
-        self.out.live.as_mut().is_some_and(LiveServer::burst_done)
+    /// how long the live view may hold what it kept for the next burst
+    /// ([`LiveServer::burst_done`]): call [`DaemonCore::flush_live`] then if no burst came.
+    pub fn burst_done(&mut self) -> Option<Duration> {
+        self.out.live.as_mut().and_then(LiveServer::burst_done)
     }
 
     /// Hand everything batched to the live view now.

@@ -5,10 +5,12 @@
 //! event, counts it, and the writer records a `QueueDrop` diagnostic with the count before its
 //! next write. The producer never blocks, so a slow disk cannot stall a live source.
 //!
-//! The writer thread drains the queue, then sleeps a quarter of the flush interval (at most
-//! [`DRAIN_PERIOD`]) instead of blocking on it: a send never wakes it, so at 1 kHz with the
-//! default 1 s flush it wakes 4 times a second, not once per sample (wake-ups dominated the
-//! daemon's CPU time). A flush is therefore up to a quarter interval late.
+//! The writer thread drains the queue, then sleeps until its next timer duty is due
+//! ([`Recorder::next_tick_in`]: the next flush, at most one flush interval) instead of blocking
+//! on the queue: a send never wakes it, so at 1 kHz with the default 1 s flush it wakes once a
+//! second, not once per sample (wake-ups dominated the daemon's CPU time), and a flush is on
+//! time. A send that finds the queue full wakes it (the drop, or the wait of a lossless
+//! source, is then as short as the writer makes it).
 //!
 //! Only the waiting is real time: whether a flush, sync, retry or free-space check is due is
 //! decided by the recorder's [`crate::clock::Clock`]. [`RecorderHandle::sync`] (and
@@ -33,10 +35,6 @@ use super::writer::{
 };
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
-
-/// How long the writer thread sleeps when its queue is empty, at most (the default 65,536-event
-/// queue holds 65 s at 1 kHz).
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(250);
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
@@ -83,7 +81,7 @@ pub struct RecorderStatus {
 struct Shared {
     drops: AtomicU64,
     closed: AtomicBool,
-    /// Published by the writer thread when it idles and after a split (≤ one drain period
+    /// Published by the writer thread when it idles and after a split (≤ one flush interval
     /// old).
     status: std::sync::Mutex<RecorderStatus>,
 }
@@ -185,9 +183,6 @@ impl RecorderTask {
         shared.publish(&rec);
         let (done_tx, done_rx) = tokio::sync::oneshot::channel();
         let sh = shared.clone();
-        let poll = Duration::from_secs_f64(
-            (cfg.flush_interval_s / 4.0).clamp(0.001, DRAIN_PERIOD.as_secs_f64()),
-        );
         let delay = opts.write_delay;
         let thread = std::thread::Builder::new()
             .name("springride-recorder".into())
@@ -227,9 +222,9 @@ impl RecorderTask {
                         if sh.closed.load(Ordering::Acquire) {
                             break;
                         }
-                        // Empty queue: sleep instead of blocking on it (see the module doc);
-                        // only `sync` wakes the thread early.
-                        std::thread::park_timeout(poll);
+                        // Empty queue: sleep until the next duty instead of blocking on it
+                        // (see the module doc); `sync`, `split` and a full queue wake it early.
+                        std::thread::park_timeout(rec.next_tick_in());
                     }
                 }
                 // Drain what was queued before close, then finalise.
@@ -332,15 +327,15 @@ impl RecorderHandle {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        if self.wait {
-            if self.tx.send(m).is_err() {
-                self.shared.drops.fetch_add(1, Ordering::Relaxed);
-            }
-            return;
-        }
         match self.tx.try_send(m) {
             Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+            Err(TrySendError::Full(m)) => {
+                self.thread.unpark();
+                if !self.wait || self.tx.send(m).is_err() {
+                    self.shared.drops.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            Err(TrySendError::Disconnected(_)) => {
                 self.shared.drops.fetch_add(1, Ordering::Relaxed);
             }
         }
@@ -354,7 +349,16 @@ impl RecorderHandle {
     /// Queue an event, waiting while the queue is full (for as-fast-as-possible replay, where
     /// every sample must be recorded and the producer can simply slow down).
     pub fn send_event_blocking(&self, ev: SourceEvent) {
-        if self.tx.send(Msg::Event(ev)).is_err() {
+        let sent = match self.tx.try_send(Msg::Event(ev)) {
+            Ok(()) => true,
+            Err(TrySendError::Full(m)) => {
+                // Wake the writer rather than wait for its timer.
+                self.thread.unpark();
+                self.tx.send(m).is_ok()
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        };
+        if !sent {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -411,7 +415,7 @@ impl RecorderHandle {
     }
 
     /// The file being written and the last free-space reading (as the writer thread last
-    /// published them: at most a drain period old, current right after a split).
+    /// published them: at most one flush interval old, current right after a split).
     pub fn status(&self) -> RecorderStatus {
         self.shared
             .status

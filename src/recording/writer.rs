@@ -127,7 +127,7 @@ pub struct RecorderConfig {
     /// Vehicle name: first part of every file name; letters, digits, `-`, `_`, `.` only.
     pub vehicle: String,
     /// Close the chunk and hand it to the OS this often (bounds the loss on `kill -9`; the
-    /// writer thread checks every quarter interval, at most 250 ms, so a flush is up to that late).
+    /// writer thread sleeps until the next flush is due).
     pub flush_interval_s: f64,
     /// `fdatasync` at most this often after a flush (bounds the loss on power failure);
     /// 0 = after every flush.
@@ -1113,6 +1113,30 @@ impl Recorder {
             }
         }
         Ok(())
+    }
+
+    /// How long until [`Recorder::tick`] is due (the next flush and free-space check, a write
+    /// retry, the held early events' age limit) by the recorder's clock: the writer thread
+    /// sleeps that long, at least 1 ms and at most one flush interval.
+    pub fn next_tick_in(&self) -> Duration {
+        let now = self.clock.mono_ns();
+        let until = |due_ns: u64| Duration::from_nanos(due_ns.saturating_sub(now));
+        let mut d = self
+            .flush_every
+            .saturating_sub(elapsed(now, self.last_flush))
+            .min(self.flush_every.saturating_sub(elapsed(now, self.last_disk_check)));
+        // Only deadlines still ahead: one passed but not acted on (no file to retry) must not
+        // turn the sleep into a busy loop; the next flush looks at it again.
+        if let Some(t) = self.retry_at.filter(|t| *t > now) {
+            d = d.min(until(t));
+        }
+        if let Some((t, _)) = self.early.first() {
+            let age = elapsed(now, *t);
+            if age < EARLY_MAX_AGE {
+                d = d.min(EARLY_MAX_AGE - age);
+            }
+        }
+        d.clamp(Duration::from_millis(1), self.flush_every.max(Duration::from_millis(1)))
     }
 
     /// Before writing a message at `log_time`: timer duty, rotation by duration.
