@@ -462,6 +462,7 @@ impl Running {
         // flushed by this if none comes (made only while some are held, dropped as soon as
         // none is: no wake-up otherwise).
         let mut live_hold: Option<std::pin::Pin<Box<tokio::time::Sleep>>> = None;
+        let mut live_hold_for = Duration::ZERO;
         let reason = loop {
             tokio::select! {
                 n = self.rx.recv_many(&mut burst, BURST_MAX) => {
@@ -472,10 +473,14 @@ impl Running {
                         self.core.handle(ev);
                     }
                     if self.rx.is_empty() {
+                        // Armed anew when what is held changes (fixes alone to samples): a
+                        // fix's 100 ms timer kept over two bursts would often wake the
+                        // loop at the start of its 64 ms timer-wheel slot.
                         match self.core.burst_done() {
                             None => live_hold = None,
-                            Some(d) if live_hold.is_none() => {
+                            Some(d) if live_hold.is_none() || live_hold_for != d => {
                                 live_hold = Some(Box::pin(tokio::time::sleep(d)));
+                                live_hold_for = d;
                             }
                             Some(_) => {}
                         }

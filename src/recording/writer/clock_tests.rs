@@ -327,3 +327,41 @@ fn writer_thread_flushes_when_the_manual_clock_says() {
     assert_eq!(files.unwrap().len(), 1);
     assert!(handle.sync_blocking().is_none(), "finished");
 }
+
+#[test]
+fn the_writer_thread_sleeps_until_the_next_flush_is_due() {
+    let dir = tempfile::tempdir().unwrap();
+    let clock = ManualClock::new(7 * S, T0_NS);
+    let cfg = config(dir.path());
+    let (mut rec, _, _) = recorder(dir.path(), &cfg, &clock);
+    let ms = std::time::Duration::from_millis;
+    assert_eq!(rec.next_tick_in(), ms(1000), "a whole flush interval after the start");
+    rec.write_event(&SourceEvent::Sample(sample(1))).unwrap();
+    clock.advance_ns(S * 3 / 10);
+    assert_eq!(rec.next_tick_in(), ms(700));
+    // Due (or overdue): at least 1 ms, never a busy loop.
+    clock.advance_ns(S);
+    assert_eq!(rec.next_tick_in(), ms(1));
+    rec.tick().unwrap();
+    assert_eq!(rec.stats().flushes, 1);
+    assert_eq!(rec.next_tick_in(), ms(1000), "the next flush, one interval on");
+    // Held early events are released at their age limit: the sleep ends then if sooner.
+    let dir2 = tempfile::tempdir().unwrap();
+    let slow = RecorderConfig {
+        flush_interval_s: 5.0,
+        ..config(dir2.path())
+    };
+    let (mut rec2, _, _) = recorder(dir2.path(), &slow, &clock);
+    clock.advance_ns(S / 2);
+    let d = Diagnostic {
+        mono_time_ns: 0,
+        kind: DiagnosticKind::Other,
+        detail: "early".into(),
+    };
+    rec2.write_event(&SourceEvent::Diagnostic(d)).unwrap();
+    assert_eq!(rec2.next_tick_in(), ms(2000), "the early events' 2 s, not the 4.5 s flush");
+    clock.advance_ns(S * 3 / 2);
+    assert_eq!(rec2.next_tick_in(), ms(500));
+    rec.finish().unwrap();
+    rec2.finish().unwrap();
+}
