@@ -411,7 +411,10 @@ impl LiveServer {
     /// ([`SAMPLE_HOLD`] for samples, [`FIX_HOLD`] for fixes alone): the caller flushes them
     /// ([`LiveServer::flush`]) then if no burst came.
     pub fn burst_done(&mut self) -> Option<Duration> {
-        let hold = match (self.held_since_ns, self.batch.last().map(|s| s.host_time_ns)) {
+        let hold = match (
+            self.held_since_ns,
+            self.batch.last().map(|s| s.host_time_ns),
+        ) {
             (Some(first), Some(last)) => {
                 (last.saturating_sub(first) < SAMPLE_HOLD_NS).then_some(SAMPLE_HOLD)
             }
@@ -932,7 +935,11 @@ mod tests {
         for i in 0..3 {
             live.sample(&at_ms(i, 0));
         }
-        assert_eq!(live.burst_done(), Some(SAMPLE_HOLD), "one burst of samples is held");
+        assert_eq!(
+            live.burst_done(),
+            Some(SAMPLE_HOLD),
+            "one burst of samples is held"
+        );
         assert!(rx.try_recv().is_err());
         live.fix(&fix(2));
         live.sample(&at_ms(3, 50));

@@ -1124,7 +1124,10 @@ impl Recorder {
         let mut d = self
             .flush_every
             .saturating_sub(elapsed(now, self.last_flush))
-            .min(self.flush_every.saturating_sub(elapsed(now, self.last_disk_check)));
+            .min(
+                self.flush_every
+                    .saturating_sub(elapsed(now, self.last_disk_check)),
+            );
         // Only deadlines still ahead: one passed but not acted on (no file to retry) must not
         // turn the sleep into a busy loop; the next flush looks at it again.
         if let Some(t) = self.retry_at.filter(|t| *t > now) {
@@ -1136,7 +1139,10 @@ impl Recorder {
                 d = d.min(EARLY_MAX_AGE - age);
             }
         }
-        d.clamp(Duration::from_millis(1), self.flush_every.max(Duration::from_millis(1)))
+        d.clamp(
+            Duration::from_millis(1),
+            self.flush_every.max(Duration::from_millis(1)),
+        )
     }
 
     /// Before writing a message at `log_time`: timer duty, rotation by duration.

@@ -335,7 +335,11 @@ fn the_writer_thread_sleeps_until_the_next_flush_is_due() {
     let cfg = config(dir.path());
     let (mut rec, _, _) = recorder(dir.path(), &cfg, &clock);
     let ms = std::time::Duration::from_millis;
-    assert_eq!(rec.next_tick_in(), ms(1000), "a whole flush interval after the start");
+    assert_eq!(
+        rec.next_tick_in(),
+        ms(1000),
+        "a whole flush interval after the start"
+    );
     rec.write_event(&SourceEvent::Sample(sample(1))).unwrap();
     clock.advance_ns(S * 3 / 10);
     assert_eq!(rec.next_tick_in(), ms(700));
@@ -344,7 +348,11 @@ fn the_writer_thread_sleeps_until_the_next_flush_is_due() {
     assert_eq!(rec.next_tick_in(), ms(1));
     rec.tick().unwrap();
     assert_eq!(rec.stats().flushes, 1);
-    assert_eq!(rec.next_tick_in(), ms(1000), "the next flush, one interval on");
+    assert_eq!(
+        rec.next_tick_in(),
+        ms(1000),
+        "the next flush, one interval on"
+    );
     // Held early events are released at their age limit: the sleep ends then if sooner.
     let dir2 = tempfile::tempdir().unwrap();
     let slow = RecorderConfig {
@@ -359,7 +367,11 @@ fn the_writer_thread_sleeps_until_the_next_flush_is_due() {
         detail: "early".into(),
     };
     rec2.write_event(&SourceEvent::Diagnostic(d)).unwrap();
-    assert_eq!(rec2.next_tick_in(), ms(2000), "the early events' 2 s, not the 4.5 s flush");
+    assert_eq!(
+        rec2.next_tick_in(),
+        ms(2000),
+        "the early events' 2 s, not the 4.5 s flush"
+    );
     clock.advance_ns(S * 3 / 2);
     assert_eq!(rec2.next_tick_in(), ms(500));
     rec.finish().unwrap();
