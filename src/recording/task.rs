@@ -36,6 +36,10 @@ use super::writer::{
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 
+/// Messages the writer thread handles between two timer duties at most, when its queue never
+/// empties (an as-fast-as-possible replay): a flush is then late by at most this many messages.
+const TICK_EVERY: usize = 1024;
+
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
 enum Msg {
@@ -188,6 +192,10 @@ impl RecorderTask {
             .name("springride-recorder".into())
             .spawn(move || {
                 let mut reported = 0u64;
+                // The timer duty runs after each drain (and every TICK_EVERY messages of a
+                // queue that never empties), not before the first message drained.
+                rec.defer_ticks(true);
+                let mut since_tick = 0usize;
                 loop {
                     let msg = match rx.try_recv() {
                         Ok(m) => Some(m),
@@ -209,8 +217,16 @@ impl RecorderTask {
                             sh.publish(&rec);
                             reply(r);
                         }
-                        Some(m) => handle(&mut rec, m),
+                        Some(m) => {
+                            handle(&mut rec, m);
+                            since_tick += 1;
+                            if since_tick == TICK_EVERY {
+                                since_tick = 0;
+                                let _ = rec.tick();
+                            }
+                        }
                         None => {
+                            since_tick = 0;
                             let _ = rec.tick();
                             sh.publish(&rec);
                         }
@@ -445,6 +461,10 @@ impl RecorderJoin {
     /// finalising the last one failed (the daemon reports the loss and exits non-zero).
     pub async fn finish_with_stats(mut self) -> FinishResult {
         self.shared.closed.store(true, Ordering::Release);
+        // It may sleep until its next flush is due: finish now.
+        if let Some(t) = &self.thread {
+            t.thread().unpark();
+        }
         let res = match (&mut self.done).await {
             Ok(r) => r,
             Err(_) => (

@@ -431,6 +431,8 @@ pub struct Recorder {
     /// After a write error: no writing before this monotonic clock reading, ns (samples are
     /// counted as lost).
     retry_at: Option<u64>,
+    /// The timer duty is not run before each write ([`Recorder::defer_ticks`]).
+    ticks_deferred: bool,
     backoff: Duration,
     /// Samples lost since the last write error (reported when writing works again).
     lost_since_error: u64,
@@ -677,6 +679,7 @@ impl Recorder {
             clock,
             file: None,
             retry_at: None,
+            ticks_deferred: false,
             backoff: Duration::ZERO,
             lost_since_error: 0,
             next_index: 0,
@@ -1145,9 +1148,19 @@ impl Recorder {
         )
     }
 
+    /// With `on`, writes no longer run the timer duty first: the caller calls
+    /// [`Recorder::tick`] itself (the writer thread, after draining its queue, so a flush that
+    /// fell due while it slept takes what was queued before it, not only what came before it
+    /// woke).
+    pub fn defer_ticks(&mut self, on: bool) {
+        self.ticks_deferred = on;
+    }
+
     /// Before writing a message at `log_time`: timer duty, rotation by duration.
     fn before_write(&mut self, log_time: u64) {
-        let _ = self.tick();
+        if !self.ticks_deferred {
+            let _ = self.tick();
+        }
         let max_ns = self.cfg.max_file_duration_s * 1e9;
         let rotate = self.writable()
             && self.file.as_ref().is_some_and(|f| {
@@ -1739,6 +1752,7 @@ pub fn write_events_as(
         ring: None,
         snapshots: Vec::new(),
         finalised: None,
+        ticks_deferred: false,
     };
     let opened = rec.init_file(path.to_path_buf(), file)?;
     rec.file = Some(opened);
