@@ -5,10 +5,12 @@
 //! event, counts it, and the writer records a `QueueDrop` diagnostic with the count before its
 //! next write. The producer never blocks, so a slow disk cannot stall a live source.
 //!
-//! The writer thread drains the queue, then sleeps a quarter of the flush interval (at most
-//! [`DRAIN_PERIOD`]) instead of blocking on it: a send never wakes it, so at 1 kHz with the
-//! default 1 s flush it wakes 4 times a second, not once per sample (wake-ups dominated the
-//! daemon's CPU time). A flush is therefore up to a quarter interval late.
+//! The writer thread drains the queue, then sleeps until its next timer duty is due
+//! ([`Recorder::next_tick_in`]: the next flush, at most one flush interval) instead of blocking
+//! on the queue: a send never wakes it, so at 1 kHz with the default 1 s flush it wakes once a
+//! second, not once per sample (wake-ups dominated the daemon's CPU time), and a flush is on
+//! time. A send that finds the queue full wakes it (the drop, or the wait of a lossless
+//! source, is then as short as the writer makes it).
 //!
 //! Only the waiting is real time: whether a flush, sync, retry or free-space check is due is
 //! decided by the recorder's [`crate::clock::Clock`]. [`RecorderHandle::sync`] (and
@@ -34,9 +36,9 @@ use super::writer::{
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
 
-/// How long the writer thread sleeps when its queue is empty, at most (the default 65,536-event
-/// queue holds 65 s at 1 kHz).
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(250);
+/// Messages the writer thread handles between two timer duties at most, when its queue never
+/// empties (an as-fast-as-possible replay): a flush is then late by at most this many messages.
+const TICK_EVERY: usize = 1024;
 
 type FinishResult = (Vec<PathBuf>, RecorderStats, Option<RecordError>);
 
@@ -83,7 +85,7 @@ pub struct RecorderStatus {
 struct Shared {
     drops: AtomicU64,
     closed: AtomicBool,
-    /// Published by the writer thread when it idles and after a split (≤ one drain period
+    /// Published by the writer thread when it idles and after a split (≤ one flush interval
     /// old).
     status: std::sync::Mutex<RecorderStatus>,
 }
@@ -185,14 +187,15 @@ impl RecorderTask {
         shared.publish(&rec);
         let (done_tx, done_rx) = tokio::sync::oneshot::channel();
         let sh = shared.clone();
-        let poll = Duration::from_secs_f64(
-            (cfg.flush_interval_s / 4.0).clamp(0.001, DRAIN_PERIOD.as_secs_f64()),
-        );
         let delay = opts.write_delay;
         let thread = std::thread::Builder::new()
             .name("springride-recorder".into())
             .spawn(move || {
                 let mut reported = 0u64;
+                // The timer duty runs after each drain (and every TICK_EVERY messages of a
+                // queue that never empties), not before the first message drained.
+                rec.defer_ticks(true);
+                let mut since_tick = 0usize;
                 loop {
                     let msg = match rx.try_recv() {
                         Ok(m) => Some(m),
@@ -214,8 +217,16 @@ impl RecorderTask {
                             sh.publish(&rec);
                             reply(r);
                         }
-                        Some(m) => handle(&mut rec, m),
+                        Some(m) => {
+                            handle(&mut rec, m);
+                            since_tick += 1;
+                            if since_tick == TICK_EVERY {
+                                since_tick = 0;
+                                let _ = rec.tick();
+                            }
+                        }
                         None => {
+                            since_tick = 0;
                             let _ = rec.tick();
                             sh.publish(&rec);
                         }
@@ -227,9 +238,9 @@ impl RecorderTask {
                         if sh.closed.load(Ordering::Acquire) {
                             break;
                         }
-                        // Empty queue: sleep instead of blocking on it (see the module doc);
-                        // only `sync` wakes the thread early.
-                        std::thread::park_timeout(poll);
+                        // Empty queue: sleep until the next duty instead of blocking on it
+                        // (see the module doc); `sync`, `split` and a full queue wake it early.
+                        std::thread::park_timeout(rec.next_tick_in());
                     }
                 }
                 // Drain what was queued before close, then finalise.
@@ -332,15 +343,15 @@ impl RecorderHandle {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        if self.wait {
-            if self.tx.send(m).is_err() {
-                self.shared.drops.fetch_add(1, Ordering::Relaxed);
-            }
-            return;
-        }
         match self.tx.try_send(m) {
             Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+            Err(TrySendError::Full(m)) => {
+                self.thread.unpark();
+                if !self.wait || self.tx.send(m).is_err() {
+                    self.shared.drops.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            Err(TrySendError::Disconnected(_)) => {
                 self.shared.drops.fetch_add(1, Ordering::Relaxed);
             }
         }
@@ -354,7 +365,16 @@ impl RecorderHandle {
     /// Queue an event, waiting while the queue is full (for as-fast-as-possible replay, where
     /// every sample must be recorded and the producer can simply slow down).
     pub fn send_event_blocking(&self, ev: SourceEvent) {
-        if self.tx.send(Msg::Event(ev)).is_err() {
+        let sent = match self.tx.try_send(Msg::Event(ev)) {
+            Ok(()) => true,
+            Err(TrySendError::Full(m)) => {
+                // Wake the writer rather than wait for its timer.
+                self.thread.unpark();
+                self.tx.send(m).is_ok()
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        };
+        if !sent {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -411,7 +431,7 @@ impl RecorderHandle {
     }
 
     /// The file being written and the last free-space reading (as the writer thread last
-    /// published them: at most a drain period old, current right after a split).
+    /// published them: at most one flush interval old, current right after a split).
     pub fn status(&self) -> RecorderStatus {
         self.shared
             .status
@@ -441,6 +461,10 @@ impl RecorderJoin {
     /// finalising the last one failed (the daemon reports the loss and exits non-zero).
     pub async fn finish_with_stats(mut self) -> FinishResult {
         self.shared.closed.store(true, Ordering::Release);
+        // It may sleep until its next flush is due: finish now.
+        if let Some(t) = &self.thread {
+            t.thread().unpark();
+        }
         let res = match (&mut self.done).await {
             Ok(r) => r,
             Err(_) => (

@@ -127,7 +127,7 @@ pub struct RecorderConfig {
     /// Vehicle name: first part of every file name; letters, digits, `-`, `_`, `.` only.
     pub vehicle: String,
     /// Close the chunk and hand it to the OS this often (bounds the loss on `kill -9`; the
-    /// writer thread checks every quarter interval, at most 250 ms, so a flush is up to that late).
+    /// writer thread sleeps until the next flush is due).
     pub flush_interval_s: f64,
     /// `fdatasync` at most this often after a flush (bounds the loss on power failure);
     /// 0 = after every flush.
@@ -431,6 +431,8 @@ pub struct Recorder {
     /// After a write error: no writing before this monotonic clock reading, ns (samples are
     /// counted as lost).
     retry_at: Option<u64>,
+    /// The timer duty is not run before each write ([`Recorder::defer_ticks`]).
+    ticks_deferred: bool,
     backoff: Duration,
     /// Samples lost since the last write error (reported when writing works again).
     lost_since_error: u64,
@@ -677,6 +679,7 @@ impl Recorder {
             clock,
             file: None,
             retry_at: None,
+            ticks_deferred: false,
             backoff: Duration::ZERO,
             lost_since_error: 0,
             next_index: 0,
@@ -1115,9 +1118,49 @@ impl Recorder {
         Ok(())
     }
 
+    /// How long until [`Recorder::tick`] is due (the next flush and free-space check, a write
+    /// retry, the held early events' age limit) by the recorder's clock: the writer thread
+    /// sleeps that long, at least 1 ms and at most one flush interval.
+    pub fn next_tick_in(&self) -> Duration {
+        let now = self.clock.mono_ns();
+        let until = |due_ns: u64| Duration::from_nanos(due_ns.saturating_sub(now));
+        let mut d = self
+            .flush_every
+            .saturating_sub(elapsed(now, self.last_flush))
+            .min(
+                self.flush_every
+                    .saturating_sub(elapsed(now, self.last_disk_check)),
+            );
+        // Only deadlines still ahead: one passed but not acted on (no file to retry) must not
+        // turn the sleep into a busy loop; the next flush looks at it again.
+        if let Some(t) = self.retry_at.filter(|t| *t > now) {
+            d = d.min(until(t));
+        }
+        if let Some((t, _)) = self.early.first() {
+            let age = elapsed(now, *t);
+            if age < EARLY_MAX_AGE {
+                d = d.min(EARLY_MAX_AGE - age);
+            }
+        }
+        d.clamp(
+            Duration::from_millis(1),
+            self.flush_every.max(Duration::from_millis(1)),
+        )
+    }
+
+    /// With `on`, writes no longer run the timer duty first: the caller calls
+    /// [`Recorder::tick`] itself (the writer thread, after draining its queue, so a flush that
+    /// fell due while it slept takes what was queued before it, not only what came before it
+    /// woke).
+    pub fn defer_ticks(&mut self, on: bool) {
+        self.ticks_deferred = on;
+    }
+
     /// Before writing a message at `log_time`: timer duty, rotation by duration.
     fn before_write(&mut self, log_time: u64) {
-        let _ = self.tick();
+        if !self.ticks_deferred {
+            let _ = self.tick();
+        }
         let max_ns = self.cfg.max_file_duration_s * 1e9;
         let rotate = self.writable()
             && self.file.as_ref().is_some_and(|f| {
@@ -1709,6 +1752,7 @@ pub fn write_events_as(
         ring: None,
         snapshots: Vec::new(),
         finalised: None,
+        ticks_deferred: false,
     };
     let opened = rec.init_file(path.to_path_buf(), file)?;
     rec.file = Some(opened);
