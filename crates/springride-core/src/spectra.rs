@@ -592,6 +592,7 @@ impl LevelCrossings {
 
 /// The first level key (clamped to the grid's levels, one past the last if none) whose centre
 /// is `≥ x` (`strict`: `> x`); the levels' centres increase with the key.
+#[inline]
 fn first_level(bins: &SpectrumBins, x: f64, strict: bool) -> i64 {
     let (kmin, kmax) = bins.level_keys();
     let above = |k: i64| {
@@ -603,20 +604,18 @@ fn first_level(bins: &SpectrumBins, x: f64, strict: bool) -> i64 {
         }
     };
     // `x`'s bin up to the rounding of `key` (off by one at most, at a bin edge, half a bin
-    // from any level): the first level is at most one key below it or two above. (Bounded
-    // steps, not a search loop the compiler would vectorise over the whole grid.)
-    let mut k = bins.key(x).max(kmin).min(kmax + 1);
-    for _ in 0..2 {
-        if k > kmin && above(k - 1) {
-            k -= 1;
-        }
-    }
-    for _ in 0..3 {
-        if k <= kmax && !above(k) {
-            k += 1;
-        }
-    }
-    k
+    // from any level): the first level is at most one key below it or two above. Bounded
+    // steps (not a search loop the compiler would vectorise over the whole grid): at most two
+    // down while the level below is above `x`, then at most three up while the level is not,
+    // each step taken only if the one before it was (after a step down the level is above
+    // `x`: no step up). Summed without branches: which way a run's end moves is data.
+    let k = bins.key(x).max(kmin).min(kmax + 1);
+    let d1 = (k > kmin) & above(k - 1);
+    let d2 = d1 & (k - 1 > kmin) & above(k - 2);
+    let u1 = !d1 & (k <= kmax) & !above(k);
+    let u2 = u1 & (k < kmax) & !above(k + 1);
+    let u3 = u2 & (k + 1 < kmax) & !above(k + 2);
+    k - i64::from(d1) - i64::from(d2) + i64::from(u1) + i64::from(u2) + i64::from(u3)
 }
 
 /// The first level keys whose centre is `≥ x` and `> x` ([`first_level`]; they differ only
@@ -631,9 +630,9 @@ fn first_levels(bins: &SpectrumBins, x: f64) -> (i64, i64) {
     }
 }
 
-/// Counts per integer key in `u32` cells, grown on demand: the sweep's per-sample tally of
-/// time-at-level (an integer increment per sample, whose store-to-load chain is shorter than a
-/// float add's), turned into a [`Dense`] when results are read.
+/// Counts per integer key in `u32` cells, grown on demand: the sweep's time-at-level tally
+/// (one integer add per sample or, in its run-length pass, per run of samples in one bin),
+/// turned into a [`Dense`] when results are read.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Tally {
     offset: i64,
@@ -644,16 +643,22 @@ impl Tally {
     /// One count at `key`.
     #[inline(always)]
     pub fn add(&mut self, key: i64) {
+        self.add_n(key, 1);
+    }
+
+    /// `n` counts at `key`.
+    #[inline(always)]
+    pub fn add_n(&mut self, key: i64, n: u32) {
         let i = key.wrapping_sub(self.offset) as usize;
         match self.counts.get_mut(i) {
-            Some(c) => *c += 1,
-            None => self.grow_add(key),
+            Some(c) => *c += n,
+            None => self.grow_add(key, n),
         }
     }
 
     #[cold]
     #[inline(never)]
-    fn grow_add(&mut self, key: i64) {
+    fn grow_add(&mut self, key: i64, n: u32) {
         if self.counts.is_empty() {
             self.offset = key;
             self.counts.push(0);
@@ -664,36 +669,7 @@ impl Tally {
         } else {
             self.counts.resize((key - self.offset) as usize + 1, 0);
         }
-        self.counts[(key - self.offset) as usize] += 1;
-    }
-
-    /// Grows it to hold the keys `lo..=hi` (`lo ≤ hi`), so that [`Tally::cells`] can be
-    /// indexed by `key − offset` for them.
-    #[inline]
-    pub fn cover(&mut self, lo: i64, hi: i64) {
-        if self.counts.is_empty() {
-            self.offset = lo;
-        } else if lo < self.offset {
-            let n = (self.offset - lo) as usize;
-            self.counts.splice(0..0, std::iter::repeat_n(0, n));
-            self.offset = lo;
-        }
-        let len = (hi - self.offset) as usize + 1;
-        if len > self.counts.len() {
-            self.counts.resize(len, 0);
-        }
-    }
-
-    /// The key of the first cell.
-    #[inline]
-    pub fn offset(&self) -> i64 {
-        self.offset
-    }
-
-    /// The cells, key `offset + i` at `i`.
-    #[inline]
-    pub fn cells(&mut self) -> &mut [u32] {
-        &mut self.counts
+        self.counts[(key - self.offset) as usize] += n;
     }
 
     /// Empties it (keeps the memory).

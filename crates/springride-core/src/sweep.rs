@@ -342,13 +342,19 @@ impl LevelTurns {
         }
     }
 
-    /// Takes force `f` (the flagged lanes through [`feed_levels`]).
+    /// Takes force `f` (the flagged lanes through [`feed_levels`]). By value, so that a loop
+    /// keeps the state in registers (through a `&mut` to the cold call it lived on the stack:
+    /// `prev`, stored in halves, was read back whole, a failed store-to-load forwarding per
+    /// sample).
     #[inline(always)]
-    fn step<const CHECKED: bool>(&mut self, f: V, counters: &mut [LevelCrossings], g: usize) {
+    fn step<const CHECKED: bool>(self, f: V, counters: &mut [LevelCrossings], g: usize) -> Self {
         if any(self.slow::<CHECKED>(f)) {
-            feed_levels::<CHECKED>(self, f, counters, g);
+            feed_levels::<CHECKED>(self, f, counters, g)
         } else {
-            self.prev = f;
+            LevelTurns {
+                prev: f,
+                dir: self.dir,
+            }
         }
     }
 }
@@ -731,10 +737,7 @@ impl Sweep {
                     // A non-finite force in the block (the rainflow counters skipped it):
                     // the checked pass.
                     let finite = rejected_samples(&self.seg_fatigue, g) == rejected;
-                    // The segment's force extremes so far (the force at its deflection
-                    // extremes: `spring_force_n` is non-decreasing).
-                    let span = (c.spring_force_n(s.defl_min), c.spring_force_n(s.defl_max));
-                    spectra_block(sp, &s.forces[..input.len()], g, finite, span);
+                    spectra_block(sp, &s.forces[..input.len()], g, finite);
                 }
             }
         }
@@ -1116,109 +1119,138 @@ type SegArgs<'s, 'i> = (
 /// scalar [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
 /// time-at-level tally, bin `⌊y⌋` of `y = min(max((x − lo)/w, 0), top)` ([`SpectrumBins::key`]).
 ///
-/// `finite` (no force of the block was non-finite): each tally is first grown to hold the
-/// bins of `span`, the segment's force extremes so far per lane (which hold every force of a
-/// block without NaN), so that the loop converts `y − offset` of all four lanes at once and
-/// increments the cells unchecked (`y − offset` is exact: both are integers or `y`'s
-/// fraction below 2¹⁷). Otherwise a checked pass: non-finite forces are skipped by the level
-/// crossings and tallied at `⌊y⌋`'s clamp as `key` does (NaN: bin 0).
+/// `finite` (no force of the block was non-finite): [`finite_pass`], the tallies run-length
+/// counted. Otherwise a checked pass: non-finite forces are skipped by the level crossings and
+/// tallied at `⌊y⌋`'s clamp as `key` does (NaN: bin 0).
 #[inline(always)]
-fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize, finite: bool, span: (V, V)) {
+fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize, finite: bool) {
     let real = real_lanes(sp.levels.len(), g);
     let bins = sp.bins;
     let (lo, inv) = bins.origin_and_inverse_width();
-    let top = V::splat(bins.key(f64::INFINITY) as f64);
+    let top = bins.key(f64::INFINITY);
     let mut turns = sp.turns[g];
     let levels = &mut sp.levels[..];
     let tallies = &mut sp.time[g * LANES..g * LANES + real];
-    // The span's bins inside the grid: no force of the block needs the clamp.
-    let inside = (0..real).all(|j| {
-        let (a, b) = (((span.0 .0[j] - lo) * inv), ((span.1 .0[j] - lo) * inv));
-        a >= 0.0 && b < top.0[0]
-    });
-    if !(finite && inside) {
-        for &force in forces {
-            turns.step::<true>(force, levels, g);
-            let y = ((force - lo) * inv).max(V::default()).min(top);
-            for (j, t) in tallies.iter_mut().enumerate() {
-                t.add(y.0[j] as i64);
-            }
-        }
-        sp.turns[g] = turns;
+    if finite {
+        sp.turns[g] = finite_pass((turns, levels, g, forces, lo, inv, top), tallies);
         return;
     }
-    let mut offset = V::default();
-    for (j, t) in tallies.iter_mut().enumerate() {
-        t.cover(bins.key(span.0 .0[j]), bins.key(span.1 .0[j]));
-        offset.0[j] = t.offset() as f64;
-    }
-    let cells: Vec<&mut [u32]> = tallies.iter_mut().map(Tally::cells).collect();
-    let pass = (&mut turns, levels, g, forces, offset, lo, inv);
-    match real {
-        4 => finite_pass::<4>(pass, cells.try_into().expect("4 lanes")),
-        3 => finite_pass::<3>(pass, cells.try_into().expect("3 lanes")),
-        2 => finite_pass::<2>(pass, cells.try_into().expect("2 lanes")),
-        _ => finite_pass::<1>(pass, cells.try_into().expect("1 lane")),
+    let top_v = V::splat(top as f64);
+    for &force in forces {
+        turns = turns.step::<true>(force, levels, g);
+        let y = ((force - lo) * inv).max(V::default()).min(top_v);
+        for (j, t) in tallies.iter_mut().enumerate() {
+            t.add(y.0[j] as i64);
+        }
     }
     sp.turns[g] = turns;
 }
 
 /// [`finite_pass`]'s state and block: the group's turning points, its level-crossing
-/// counters, the group, the forces, each lane's tally offset, the grid's origin and `1/w`.
+/// counters, the group, the forces, the grid's origin, `1/w` and top key.
 type FinitePass<'a> = (
-    &'a mut LevelTurns,
+    LevelTurns,
     &'a mut [LevelCrossings],
     usize,
     &'a [V],
-    V,
     f64,
     f64,
+    i64,
 );
 
-/// [`spectra_block`]'s pass over a block of finite forces inside the grid (no clamp), `REAL`
-/// lanes tallied into `cells` (covered for every force of the block).
+/// [`spectra_block`]'s pass over a block of finite forces; returns the turning points' state.
+///
+/// Time-at-level run-length counted: each lane keeps its bin's `y` interval `[lo, hi)` and the
+/// samples in it in registers, and adds them to its [`Tally`] only when the force leaves the
+/// bin (consecutive samples at 1 kHz nearly always stay: one increment per sample through the
+/// same address was a store-to-load chain) and at the block's end. The counts are integers, the
+/// same as one per sample.
 #[inline(always)]
-fn finite_pass<const REAL: usize>(
-    (turns, levels, g, forces, offset, lo, inv): FinitePass<'_>,
-    mut cells: [&mut [u32]; REAL],
-) {
-    let mut t = *turns;
+fn finite_pass(
+    (mut turns, levels, g, forces, lo, inv, top): FinitePass<'_>,
+    tallies: &mut [Tally],
+) -> LevelTurns {
+    let Some(&first) = forces.first() else {
+        return turns;
+    };
+    let mut runs = BinRuns::new((first - lo) * inv, tallies.len(), top);
     for &force in forces {
-        t.step::<false>(force, levels, g);
-        let k = truncate_lanes((force - lo) * inv - offset);
-        for (c, &k) in cells.iter_mut().zip(&k) {
-            let i = k as usize;
-            debug_assert!(i < c.len());
-            // SAFETY: a real lane's `y − offset` is in `0..len` of its cells (covered for the
-            // span that holds the force, inside the grid).
-            unsafe { *c.get_unchecked_mut(i) += 1 };
+        turns = turns.step::<false>(force, levels, g);
+        let y = (force - lo) * inv;
+        // `y < lo` or (a real lane) `!(y < hi)`.
+        let moved = or(runs.lo.gt(y), and_not(runs.real, runs.hi.gt(y)));
+        if any(moved) {
+            runs = runs.moved(moved, y, tallies);
         }
+        runs.n += V::splat(1.0);
     }
-    *turns = t;
+    runs.flush(tallies);
+    turns
 }
 
-/// `y` truncated to integers, lane by lane, for lanes in `0..2³¹` (others: unspecified); on
-/// x86-64 two SSE2 conversions of two lanes each.
-#[inline(always)]
-fn truncate_lanes(y: V) -> [u32; LANES] {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{
-            _mm_cvttpd_epi32, _mm_loadu_pd, _mm_storeu_si128, _mm_unpacklo_epi64,
+/// [`finite_pass`]'s run-length tally: per lane the current bin's key and its `y` interval
+/// `[lo, hi)` (`(−∞, 1)` for key 0 and `[top, ∞)` for the top key, the clamp of
+/// [`SpectrumBins::key`]), and the samples counted in it; padding lanes never move.
+#[derive(Clone, Copy, Debug)]
+struct BinRuns {
+    lo: V,
+    hi: V,
+    n: V,
+    real: Mask<LANES>,
+    key: [i64; LANES],
+    top: i64,
+}
+
+impl BinRuns {
+    /// Runs starting in the bins of `y`, no sample counted yet; `real` lanes.
+    fn new(y: V, real: usize, top: i64) -> Self {
+        let mut r = BinRuns {
+            lo: V::splat(f64::NEG_INFINITY),
+            hi: V::splat(f64::INFINITY),
+            n: V::default(),
+            real: [0; LANES],
+            key: [0; LANES],
+            top,
         };
-        let mut out = [0u32; LANES];
-        // SAFETY: SSE2 is part of x86-64; the loads read lanes 0–1 and 2–3 of `y`, the store
-        // writes the four `u32` of `out`.
-        unsafe {
-            let a = _mm_cvttpd_epi32(_mm_loadu_pd(y.0.as_ptr()));
-            let b = _mm_cvttpd_epi32(_mm_loadu_pd(y.0.as_ptr().add(2)));
-            _mm_storeu_si128(out.as_mut_ptr().cast(), _mm_unpacklo_epi64(a, b));
+        for j in 0..real {
+            r.real[j] = u64::MAX;
+            r.enter(j, y.0[j]);
         }
-        out
+        r
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        y.0.map(|v| v as u32)
+
+    /// Lane `j` into the bin of `y` (`(y as i64).clamp(0, top)`, as [`SpectrumBins::key`]).
+    #[inline(always)]
+    fn enter(&mut self, j: usize, y: f64) {
+        let k = (y as i64).clamp(0, self.top);
+        self.key[j] = k;
+        self.lo.0[j] = if k == 0 { f64::NEG_INFINITY } else { k as f64 };
+        self.hi.0[j] = if k == self.top {
+            f64::INFINITY
+        } else {
+            (k + 1) as f64
+        };
+        self.n.0[j] = 0.0;
+    }
+
+    /// The `moved` lanes' runs into their tallies, those lanes into the bins of `y`.
+    #[cold]
+    #[inline(never)]
+    fn moved(mut self, moved: Mask<LANES>, y: V, tallies: &mut [Tally]) -> Self {
+        for (j, t) in tallies.iter_mut().enumerate() {
+            if lane(&moved, j) {
+                t.add_n(self.key[j], self.n.0[j] as u32);
+                self.enter(j, y.0[j]);
+            }
+        }
+        self
+    }
+
+    /// Every run into its tally.
+    fn flush(&self, tallies: &mut [Tally]) {
+        for (j, t) in tallies.iter_mut().enumerate() {
+            t.add_n(self.key[j], self.n.0[j] as u32);
+        }
     }
 }
 
@@ -1281,11 +1313,11 @@ fn feed_counters(
 #[cold]
 #[inline(never)]
 fn feed_levels<const CHECKED: bool>(
-    t: &mut LevelTurns,
+    mut t: LevelTurns,
     f: V,
     counters: &mut [LevelCrossings],
     group: usize,
-) {
+) -> LevelTurns {
     let slow = t.slow::<CHECKED>(f);
     for (j, c) in counters
         .iter_mut()
@@ -1313,6 +1345,7 @@ fn feed_levels<const CHECKED: bool>(
     for j in real_lanes(counters.len(), group)..LANES {
         t.prev.0[j] = f.0[j];
     }
+    t
 }
 
 /// Whether the AVX2 + FMA build of the hot loop can run here.
