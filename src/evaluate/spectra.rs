@@ -295,7 +295,7 @@ pub fn summary(
                 .cycles
                 .from_to
                 .iter()
-                .map(|((a, b), cell)| (ix(*a), ix(*b), cell.count))
+                .map(|((a, b), cell)| (ix(a), ix(b), cell.count))
                 .collect();
             for (a, b, _) in &from_to {
                 lo = lo.min(*a.min(b));
@@ -326,7 +326,7 @@ pub fn summary(
                     .cycles
                     .range_mean
                     .iter()
-                    .map(|((r, m), cell)| (*r, ix(*m), cell.count))
+                    .map(|((r, m), cell)| (r, ix(m), cell.count))
                     .collect(),
                 level_crossing: levels
                     .map(|l| l.level_crossings.iter().map(|(k, n)| (ix(k), n)).collect())
@@ -401,16 +401,16 @@ pub fn rows(
     };
     for ((f, t), c) in &s.cycles.from_to {
         out.push(SpectrumRow {
-            from_n: Some(b.centre(*f)),
-            to_n: Some(b.centre(*t)),
+            from_n: Some(b.centre(f)),
+            to_n: Some(b.centre(t)),
             count: Some(c.count),
             ..row("from_to")
         });
     }
     for ((r, m), c) in &s.cycles.range_mean {
         out.push(SpectrumRow {
-            range_n: Some(b.range_centre(*r)),
-            mean_n: Some(b.centre(*m)),
+            range_n: Some(b.range_centre(r)),
+            mean_n: Some(b.centre(m)),
             count: Some(c.count),
             ..row("range_mean")
         });

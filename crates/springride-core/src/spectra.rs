@@ -215,45 +215,132 @@ pub struct Cell {
     pub damage: f64,
 }
 
-/// A cycle matrix: cells by `(row key, column key)`, in a hash map (one multiply per key to
-/// hash: a cycle's cell update costs a few dozen instructions, not a tree search); read in key
-/// order ([`Matrix::iter`], sorted when read, which is once per segment).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Matrix(HashMap<(i64, i64), Cell, BuildHasherDefault<KeyHasher>>);
+/// A cycle matrix: cells by `(row key, column key)`, read in key order ([`Matrix::iter`]).
+///
+/// Dense while the keys' span holds at most [`Matrix::DENSE_CELLS`] cells (a cycle's cell is
+/// one indexed load, grown to cover each new key; a force's cycles cover a few dozen bins),
+/// beyond it a hash map (one multiply per key to hash; sorted when read, once per segment).
+/// A cell is held once a cycle was added to it (its count is then > 0); equality compares
+/// the held cells.
+#[derive(Clone, Debug, Default)]
+pub struct Matrix {
+    /// The dense grid's first row and column keys, its columns and its cells, row-major.
+    row0: i64,
+    col0: i64,
+    rows: usize,
+    cols: usize,
+    cells: Vec<Cell>,
+    /// The cells once the dense grid would be too large (then the only ones).
+    sparse: Option<HashMap<(i64, i64), Cell, BuildHasherDefault<KeyHasher>>>,
+}
 
 impl Matrix {
+    /// The dense grid's largest size, cells (16 B each).
+    pub const DENSE_CELLS: usize = 1 << 12;
+
     /// The cell at `key`, created empty.
     #[inline]
     fn cell(&mut self, key: (i64, i64)) -> &mut Cell {
-        self.0.entry(key).or_default()
+        let r = key.0.wrapping_sub(self.row0) as usize;
+        let c = key.1.wrapping_sub(self.col0) as usize;
+        if r < self.rows && c < self.cols {
+            return &mut self.cells[r * self.cols + c];
+        }
+        self.cell_outside(key)
+    }
+
+    /// [`Matrix::cell`] outside the dense grid: grown to cover `key` (with room for a few
+    /// more keys on the side it grew, so that a segment's matrices grow a few times, not once
+    /// per new key), or the hash map.
+    #[cold]
+    #[inline(never)]
+    fn cell_outside(&mut self, key: (i64, i64)) -> &mut Cell {
+        if self.sparse.is_none() {
+            // The new (first, last) key of one axis, `pad` keys of room where it grew.
+            let span = |first: i64, n: usize, k: i64, pad: i64| {
+                let last = first + n as i64 - 1;
+                match n {
+                    0 => (k - pad, k + pad),
+                    _ if k < first => (k - pad, last),
+                    _ if k > last => (first, k + pad),
+                    _ => (first, last),
+                }
+            };
+            for pad in [4, 0] {
+                let (r0, r1) = span(self.row0, self.rows, key.0, pad);
+                let (c0, c1) = span(self.col0, self.cols, key.1, pad);
+                let (nr, nc) = ((r1 - r0 + 1) as usize, (c1 - c0 + 1) as usize);
+                if nr.saturating_mul(nc) > Self::DENSE_CELLS {
+                    continue;
+                }
+                let mut cells = vec![Cell::default(); nr * nc];
+                for (i, row) in self.cells.chunks_exact(self.cols.max(1)).enumerate() {
+                    let at = (self.row0 + i as i64 - r0) as usize * nc + (self.col0 - c0) as usize;
+                    cells[at..at + row.len()].copy_from_slice(row);
+                }
+                (self.row0, self.col0) = (r0, c0);
+                (self.rows, self.cols, self.cells) = (nr, nc, cells);
+                return self.cell(key);
+            }
+            let map = self.held().map(|(k, c)| (k, *c)).collect();
+            (self.rows, self.cols, self.cells) = (0, 0, Vec::new());
+            self.sparse = Some(map);
+        }
+        let map = self.sparse.as_mut().expect("the hash map");
+        map.entry(key).or_default()
+    }
+
+    /// The dense grid's held cells in key order.
+    fn held(&self) -> impl Iterator<Item = ((i64, i64), &Cell)> + '_ {
+        let cols = self.cols.max(1);
+        self.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.count != 0.0)
+            .map(move |(i, c)| {
+                let k = (self.row0 + (i / cols) as i64, self.col0 + (i % cols) as i64);
+                (k, c)
+            })
     }
 
     /// `(key, cell)` in key order.
-    pub fn iter(&self) -> std::vec::IntoIter<(&(i64, i64), &Cell)> {
-        let mut v: Vec<_> = self.0.iter().collect();
-        v.sort_unstable_by_key(|(k, _)| **k);
+    pub fn iter(&self) -> std::vec::IntoIter<((i64, i64), &Cell)> {
+        let mut v: Vec<_> = match &self.sparse {
+            Some(m) => m.iter().map(|(k, c)| (*k, c)).collect(),
+            None => return self.held().collect::<Vec<_>>().into_iter(),
+        };
+        v.sort_unstable_by_key(|(k, _)| *k);
         v.into_iter()
     }
 
     /// The cells (in no particular order).
     pub fn values(&self) -> impl Iterator<Item = &Cell> {
-        self.0.values()
+        self.iter().map(|(_, c)| c)
     }
 
     /// Number of cells.
     pub fn len(&self) -> usize {
-        self.0.len()
+        match &self.sparse {
+            Some(m) => m.len(),
+            None => self.held().count(),
+        }
     }
 
     /// Whether no cycle was counted.
     pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
+        self.len() == 0
+    }
+}
+
+impl PartialEq for Matrix {
+    fn eq(&self, o: &Matrix) -> bool {
+        self.iter().eq(o.iter())
     }
 }
 
 impl<'a> IntoIterator for &'a Matrix {
-    type Item = (&'a (i64, i64), &'a Cell);
-    type IntoIter = std::vec::IntoIter<(&'a (i64, i64), &'a Cell)>;
+    type Item = ((i64, i64), &'a Cell);
+    type IntoIter = std::vec::IntoIter<((i64, i64), &'a Cell)>;
     fn into_iter(self) -> Self::IntoIter {
         self.iter()
     }
@@ -261,8 +348,17 @@ impl<'a> IntoIterator for &'a Matrix {
 
 impl std::ops::Index<&(i64, i64)> for Matrix {
     type Output = Cell;
+    /// The held cell at `key` (panics if none).
     fn index(&self, key: &(i64, i64)) -> &Cell {
-        &self.0[key]
+        let c = match &self.sparse {
+            Some(m) => m.get(key),
+            None => {
+                let r = key.0.wrapping_sub(self.row0) as usize;
+                let c = key.1.wrapping_sub(self.col0) as usize;
+                (r < self.rows && c < self.cols).then(|| &self.cells[r * self.cols + c])
+            }
+        };
+        c.filter(|c| c.count != 0.0).expect("a held cell")
     }
 }
 
@@ -365,7 +461,7 @@ impl CycleSpectra {
             (&mut self.range_mean, &o.range_mean),
         ] {
             for (k, c) in om {
-                let cell = m.cell(*k);
+                let cell = m.cell(k);
                 cell.count += c.count;
                 cell.damage += c.damage;
             }
@@ -861,6 +957,48 @@ mod tests {
     }
 
     #[test]
+    fn the_matrix_holds_its_cells_dense_and_beyond_its_cap_in_a_map() {
+        // Keys in a small span (dense all along), then spreading past `DENSE_CELLS` (the
+        // map): every cell as a `BTreeMap` summed in the same order, read in key order.
+        let u = lcg(17, 6000);
+        let mut m = Matrix::default();
+        let mut map = Matrix {
+            sparse: Some(HashMap::default()),
+            ..Matrix::default()
+        };
+        let mut want: BTreeMap<(i64, i64), (f64, f64)> = BTreeMap::new();
+        for (i, w) in u.chunks_exact(3).enumerate() {
+            let span = if i < 1000 { 9.0 } else { 200.0 };
+            let key = (
+                (w[0] * span) as i64 - (span / 3.0) as i64,
+                (w[1] * span) as i64 + 7,
+            );
+            let c = m.cell(key);
+            c.count += 0.5;
+            c.damage += w[2];
+            let e = want.entry(key).or_default();
+            e.0 += 0.5;
+            e.1 += w[2];
+            if i < 1000 {
+                let c = map.cell(key);
+                c.count += 0.5;
+                c.damage += w[2];
+            }
+            if i == 999 {
+                // Dense, and equal to the same cells in a map.
+                assert!(m.sparse.is_none() && m.cells.len() <= Matrix::DENSE_CELLS);
+                assert_eq!(m, map);
+                assert_eq!(m.len(), map.len());
+                assert_eq!(m[&key], map[&key]);
+            }
+        }
+        assert!(m.sparse.is_some());
+        let got: Vec<_> = m.iter().map(|(k, c)| (k, (c.count, c.damage))).collect();
+        assert_eq!(got, want.into_iter().collect::<Vec<_>>());
+        assert_ne!(m, map);
+    }
+
+    #[test]
     fn the_damage_equivalent_load_has_its_closed_form() {
         // 10 cycles of 200 N and 1000 of 100 N, m = 4, N_eq = 1e6:
         // ΔF_eq = ((10·200⁴ + 1000·100⁴) / 1e6)^(1/4).
@@ -902,11 +1040,23 @@ mod tests {
         // With a reset band (the counters' per-level path) and without (the difference
         // array the sweep's turning points feed).
         for band in [50.0, 0.0] {
-            sweep_counts_as_the_scalar_models(band);
+            for portable in [false, true] {
+                sweep_counts_as_the_scalar_models(band, SpectrumBins::open(100.0), portable);
+            }
+        }
+        // A fixed grid narrower than the forces (its guard bins: the time-at-level's clamp in
+        // the sweep's run-length pass) and one of fine bins (a bin change nearly every sample).
+        for bins in [
+            SpectrumBins::fixed(3100.0, 3500.0, 7),
+            SpectrumBins::fixed(2000.0, 5000.0, 3000),
+        ] {
+            for portable in [false, true] {
+                sweep_counts_as_the_scalar_models(0.0, bins, portable);
+            }
         }
     }
 
-    fn sweep_counts_as_the_scalar_models(band: f64) {
+    fn sweep_counts_as_the_scalar_models(band: f64, bins: SpectrumBins, portable: bool) {
         use crate::fatigue::{FatigueParams, SpringFatigue};
         use crate::iso2631::Weighting;
         use crate::quarter_car::{QuarterCar, QuarterCarParams};
@@ -922,7 +1072,7 @@ mod tests {
             a.push(x);
         }
         let p = SpectraParams {
-            bins: SpectrumBins::open(100.0),
+            bins,
             reset_band_n: band,
             del_slope: 12.5,
             del_cycles: 1e6,
@@ -936,9 +1086,11 @@ mod tests {
                 ..QuarterCarParams::default()
             })
             .collect();
-        let mut sweep = Sweep::new(&cars, &fp, Weighting::Wk, fs)
-            .unwrap()
-            .with_spectra(&p, None, 0.5);
+        let mut sweep = Sweep::new(&cars, &fp, Weighting::Wk, fs).unwrap();
+        if portable {
+            sweep = sweep.portable();
+        }
+        let mut sweep = sweep.with_spectra(&p, None, 0.5);
         // A first segment, then the one checked (the spectra start again with it).
         sweep.start_segment();
         for &v in a.iter().rev().take(777) {
@@ -994,14 +1146,23 @@ mod tests {
             let rm_damage: f64 = sp.range_mean.values().map(|c| c.damage).sum();
             let cell_cycles: f64 = sp.from_to.values().map(|c| c.count).sum();
             assert!(want.damage > 0.0);
+            assert_eq!(t.samples.total(), a.len() as f64);
+            if bins.fixed_range().is_some() {
+                // The narrow grid's guard bins are reached; cycles out of a fixed grid are
+                // not in the matrices.
+                assert!(bins.width_n() < 10.0 || t.out_of_range(&bins) > 0.0);
+                continue;
+            }
             assert!((cell_damage - want.damage).abs() <= 1e-9 * want.damage);
             assert!((rm_damage - want.damage).abs() <= 1e-9 * want.damage);
             assert_eq!(cell_cycles, want.cycles);
             assert_eq!(sp.out_of_range, 0.0);
-            assert_eq!(t.samples.total(), a.len() as f64);
         }
         // Spectra on or off: the same damage, bit for bit.
         let mut plain = Sweep::new(&cars, &fp, Weighting::Wk, fs).unwrap();
+        if portable {
+            plain = plain.portable();
+        }
         plain.start_segment();
         for &v in &a {
             plain.push(v, true);
