@@ -1233,17 +1233,15 @@ impl BinRuns {
         self.n.0[j] = 0.0;
     }
 
-    /// The `moved` lanes' runs into their tallies, those lanes into the bins of `y`. Without
-    /// a branch per lane (which lanes moved is data): every lane re-enters the bin of `y` (a
-    /// lane that did not move is in it already) and adds its run or, if it did not move, 0.
+    /// The `moved` lanes' runs into their tallies, those lanes into the bins of `y`.
     #[cold]
     #[inline(never)]
     fn moved(mut self, moved: Mask<LANES>, y: V, tallies: &mut [Tally]) -> Self {
         for (j, t) in tallies.iter_mut().enumerate() {
-            let n = self.n.0[j];
-            t.add_n(self.key[j], (n as u32) & (moved[j] as u32));
-            self.enter(j, y.0[j]);
-            self.n.0[j] = f64::from_bits(n.to_bits() & !moved[j]);
+            if lane(&moved, j) {
+                t.add_n(self.key[j], self.n.0[j] as u32);
+                self.enter(j, y.0[j]);
+            }
         }
         self
     }
