@@ -249,16 +249,17 @@ impl Matrix {
         self.cell_outside(key)
     }
 
-    /// [`Matrix::cell`] outside the dense grid: grown to cover `key` (with room for a few
-    /// more keys on the side it grew, so that a segment's matrices grow a few times, not once
-    /// per new key), or the hash map.
+    /// [`Matrix::cell`] outside the dense grid: grown to cover `key` (with room for half as
+    /// many keys again on the side it grew, at least 4, so that a segment's matrices grow a
+    /// few times, not once per new key), or the hash map.
     #[cold]
     #[inline(never)]
     fn cell_outside(&mut self, key: (i64, i64)) -> &mut Cell {
         if self.sparse.is_none() {
-            // The new (first, last) key of one axis, `pad` keys of room where it grew.
+            // The new (first, last) key of one axis, room where it grew (none if `pad` 0).
             let span = |first: i64, n: usize, k: i64, pad: i64| {
                 let last = first + n as i64 - 1;
+                let pad = if pad == 0 { 0 } else { (n as i64 / 2).max(pad) };
                 match n {
                     0 => (k - pad, k + pad),
                     _ if k < first => (k - pad, last),
