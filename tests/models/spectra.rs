@@ -44,7 +44,7 @@ fn the_from_to_matrix_is_the_rainflow_package_s_cycles_binned() {
     x.iter().for_each(|&v| f.push(v));
     let got = f.finish(ResidueMode::Half);
     let sp = got.spectra.unwrap();
-    let ours: BTreeMap<(i64, i64), f64> = sp.from_to.iter().map(|(k, c)| (*k, c.count)).collect();
+    let ours: BTreeMap<(i64, i64), f64> = sp.from_to.iter().map(|(k, c)| (k, c.count)).collect();
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("signal.json");
