@@ -280,8 +280,6 @@ pub struct LiveServer {
     batch: Vec<Sample>,
     /// Fixes batched with the samples (see [`LiveMsg::Batch`]).
     fixes: Vec<(usize, Box<Fix>)>,
-    /// Host time of the first sample in `batch` ([`LiveServer::burst_done`]).
-    held_since_ns: Option<i64>,
     /// Does a client subscribe to `/accel/raw`? Looked at once per batch (at each flush), not
     /// per sample: a new subscriber's samples start with the next batch.
     accel_on: bool,
@@ -344,7 +342,6 @@ impl LiveServer {
             phase: 0,
             batch: Vec::with_capacity(SAMPLE_BATCH),
             fixes: Vec::new(),
-            held_since_ns: None,
             accel_on: ready.accel.has_sinks(),
             accel: Some(ready.accel),
             gps: Some(ready.gps),
@@ -384,7 +381,6 @@ impl LiveServer {
             self.phase = 0;
         }
         if publish && self.accel_on {
-            self.held_since_ns.get_or_insert(s.host_time_ns);
             self.batch.push(*s);
             if self.batch.len() == SAMPLE_BATCH {
                 self.flush();
@@ -399,7 +395,6 @@ impl LiveServer {
             let f = std::mem::take(&mut self.fixes);
             self.offer(LiveMsg::Batch(b, f));
         }
-        self.held_since_ns = None;
         self.accel_on = subscribed(&self.accel);
     }
 
@@ -411,13 +406,10 @@ impl LiveServer {
     /// ([`SAMPLE_HOLD`] for samples, [`FIX_HOLD`] for fixes alone): the caller flushes them
     /// ([`LiveServer::flush`]) then if no burst came.
     pub fn burst_done(&mut self) -> Option<Duration> {
-        let hold = match (
-            self.held_since_ns,
-            self.batch.last().map(|s| s.host_time_ns),
-        ) {
-            (Some(first), Some(last)) => {
-                (last.saturating_sub(first) < SAMPLE_HOLD_NS).then_some(SAMPLE_HOLD)
-            }
+        let hold = match (self.batch.first(), self.batch.last()) {
+            (Some(first), Some(last)) => (last.host_time_ns.saturating_sub(first.host_time_ns)
+                < SAMPLE_HOLD_NS)
+                .then_some(SAMPLE_HOLD),
             _ => (!self.fixes.is_empty()).then_some(FIX_HOLD),
         };
         if hold.is_none() {
@@ -698,8 +690,8 @@ impl foxglove::websocket::ServerListener for LogSubscribers {
     }
 }
 
-/// What the live thread hands back once it listens: the port, `/accel/raw` and `/gps`.
-/// The started server: its port and the channels whose subscription the daemon's side looks at.
+/// What the live thread hands back once it listens: its port and the channels whose
+/// subscription the daemon's side looks at.
 struct Ready {
     port: u16,
     accel: Arc<RawChannel>,
@@ -870,7 +862,6 @@ mod tests {
             phase: 0,
             batch: Vec::new(),
             fixes: Vec::new(),
-            held_since_ns: None,
             accel_on: true,
             accel: None,
             gps: None,
