@@ -343,17 +343,22 @@ impl RecorderHandle {
             self.shared.drops.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        match self.tx.try_send(m) {
-            Ok(()) => {}
+        self.enqueue(m, self.wait);
+    }
+
+    /// Queue `m`; a full queue wakes the writer thread (rather than leaving it to its timer),
+    /// then `m` waits for room if `wait`, else it is dropped. A drop is counted.
+    fn enqueue(&self, m: Msg, wait: bool) {
+        let sent = match self.tx.try_send(m) {
+            Ok(()) => true,
             Err(TrySendError::Full(m)) => {
                 self.thread.unpark();
-                if !self.wait || self.tx.send(m).is_err() {
-                    self.shared.drops.fetch_add(1, Ordering::Relaxed);
-                }
+                wait && self.tx.send(m).is_ok()
             }
-            Err(TrySendError::Disconnected(_)) => {
-                self.shared.drops.fetch_add(1, Ordering::Relaxed);
-            }
+            Err(TrySendError::Disconnected(_)) => false,
+        };
+        if !sent {
+            self.shared.drops.fetch_add(1, Ordering::Relaxed);
         }
     }
 
@@ -365,18 +370,7 @@ impl RecorderHandle {
     /// Queue an event, waiting while the queue is full (for as-fast-as-possible replay, where
     /// every sample must be recorded and the producer can simply slow down).
     pub fn send_event_blocking(&self, ev: SourceEvent) {
-        let sent = match self.tx.try_send(Msg::Event(ev)) {
-            Ok(()) => true,
-            Err(TrySendError::Full(m)) => {
-                // Wake the writer rather than wait for its timer.
-                self.thread.unpark();
-                self.tx.send(m).is_ok()
-            }
-            Err(TrySendError::Disconnected(_)) => false,
-        };
-        if !sent {
-            self.shared.drops.fetch_add(1, Ordering::Relaxed);
-        }
+        self.enqueue(Msg::Event(ev), true);
     }
 
     /// Queue a per-segment result (JSON text) logged at `time_ns`.
