@@ -493,18 +493,10 @@ pub fn open_file(path: &Path, opts: &ReplayOptions) -> Result<EventIter, ReplayE
     })
 }
 
-/// Estimate the sample rate of a file from the median interval of its first samples' times.
+/// Estimate the sample rate of a file from the median interval of its first samples' times
+/// ([`MeasuredInput::open`] without a given rate, the events it read dropped).
 pub fn estimate_sample_rate_hz(path: &Path, opts: &ReplayOptions) -> Result<f64, ReplayError> {
-    let mut times = Vec::with_capacity(SAMPLES_FOR_RATE);
-    for ev in open_file(path, opts)? {
-        if let SourceEvent::Sample(s) = ev? {
-            times.push(s.time_s());
-            if times.len() == SAMPLES_FOR_RATE {
-                break;
-            }
-        }
-    }
-    sample_rate_from_times(path, &times)
+    MeasuredInput::open(path, opts, None, false).map(|(fs, _)| fs)
 }
 
 /// How many samples from the start of a file [`estimate_sample_rate_hz`] looks at.
