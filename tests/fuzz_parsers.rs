@@ -22,6 +22,9 @@ use springride::codec::serial::{
     encode_ascii_marker, encode_ascii_sample, encode_marker, encode_sample, AxisValues,
     FrameDecoder, LineDecoder,
 };
+use springride::event::SourceEvent;
+use springride::recording::reader::{ReadItem, SAMPLE_RUN};
+use springride::recording::RecordedEvent;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -348,6 +351,34 @@ fn mcap(bytes: &[u8]) {
                 n += 1;
                 assert!(n <= bytes.len() + 1, "more events than bytes");
             }
+        }
+        // `analyze`'s path (samples in runs) gives exactly the events, and the end, of
+        // `for_each_event`.
+        let by_event = springride::recording::read_events(p).map(|mut r| {
+            let mut evs = Vec::new();
+            let end = r.for_each_event(|ev| evs.push(format!("{ev:?}")));
+            (evs, end.map_err(|e| e.to_string()))
+        });
+        let by_run = springride::recording::read_events(p).map(|mut r| {
+            let mut evs = Vec::new();
+            let end =
+                r.for_each_run(|item| match item {
+                    ReadItem::Samples(run) => {
+                        assert!(
+                            !run.is_empty() && run.len() <= SAMPLE_RUN,
+                            "run of {}",
+                            run.len()
+                        );
+                        evs.extend(run.iter().map(|s| {
+                            format!("{:?}", RecordedEvent::Source(SourceEvent::Sample(*s)))
+                        }));
+                    }
+                    ReadItem::Event(ev) => evs.push(format!("{ev:?}")),
+                });
+            (evs, end.map_err(|e| e.to_string()))
+        });
+        if let (Ok(a), Ok(b)) = (by_event, by_run) {
+            assert_eq!(a, b, "for_each_run against for_each_event");
         }
         let _ = springride::recording::inspect_file(p);
     });
