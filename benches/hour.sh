@@ -25,6 +25,7 @@ for f in hour.mcap hour-live.mcap; do
   declare -A wall=() user=() sum=()
   for ((r = 0; r < RUNS; r++)); do
     for b in "$@"; do
+      cat "$DIR/$f" >/dev/null # into the page cache (other builds evict it between runs)
       /usr/bin/time -o "$T" -f "%e %U" taskset -c "$CPU" "$b" analyze "$DIR/$f" --jobs 1 \
         --format json >"$T.json" 2>/dev/null
       wall[$b]+="$(cut -d' ' -f1 "$T") "; user[$b]+="$(cut -d' ' -f2 "$T") "

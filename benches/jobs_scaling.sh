@@ -3,7 +3,11 @@
 # layout; 10 variants): best and mean wall of N runs each, interleaved, and the ratios best
 # against best and mean against mean (goal ≥ 1.8 both), for each binary given; also user+sys
 # CPU, page faults and context switches of the last run (`/usr/bin/time`), and whether both
-# runs' `--format json` outputs are equal.
+# runs' `--format json` outputs are equal. The files are read into the page cache before every
+# timed run: on this VM other builds evict them (1.6 GB) between runs, and a cold start costs
+# `--jobs 2` far more than `--jobs 1` (two readers at ~280 MB/s each outrun the disk's ~480 MB/s;
+# cold two hour files: +0.8–1.5 s wall and 2× the sys time with `--jobs 2`, ~0 with `--jobs 1`),
+# which was the "one slow round" of the ratio.
 #
 #   benches/jobs_scaling.sh BIN [BIN …]
 #
@@ -23,6 +27,7 @@ declare -A w=() same=()
 for ((r = 0; r < RUNS; r++)); do
   for b in "$@"; do
     for j in 1 2; do
+      cat "$DIR"/h?.mcap >/dev/null
       /usr/bin/time -o "$T" -f "%e %U %S %R %c %w" "$b" analyze "$DIR"/h?.mcap --jobs $j \
         --format json >"$T.j$j" 2>/dev/null
       w[$b,$j]+="$(cut -d' ' -f1 "$T") "
