@@ -42,7 +42,7 @@ use crate::live::LiveServer;
 use crate::recording::{RecordError, Recorder, RecorderHandle, RecorderJoin, RecorderTask};
 use crate::recording::{RecorderStats, RecorderStatus, SinkWrapper, SplitReply, TaskOptions};
 use crate::sources::replay::{resolve_sample_rate_hz, RATE_TOLERANCE};
-use crate::sources::{Shutdown, Source, SourceContext, SourceError, SourceId, Tagged};
+use crate::sources::{Bursts, Shutdown, Source, SourceContext, SourceError, SourceId, Tagged};
 
 pub mod signals;
 mod triggers;
@@ -329,6 +329,7 @@ impl Daemon {
 
         let (tx, rx) = mpsc::channel::<Tagged>(QUEUE_EVENTS);
         let base = SourceContext::new(tx, ctx.shutdown.clone(), ctx.clock.clone());
+        let bursts = base.bursts.clone();
         let mut tasks = tokio::task::JoinSet::new();
         let mut kinds = Vec::with_capacity(sources.len());
         for (i, source) in sources.iter().enumerate() {
@@ -355,6 +356,7 @@ impl Daemon {
             tasks,
             kinds,
             ctx,
+            bursts,
             deadline_mono_ns,
             accel_result: None,
             control,
@@ -426,6 +428,8 @@ pub struct Running {
     tasks: tokio::task::JoinSet<(SourceId, Result<(), SourceError>)>,
     kinds: Vec<&'static str>,
     ctx: DaemonContext,
+    /// Notified after each burst with accelerometer samples ([`Bursts`]: gpsd is read then).
+    bursts: Bursts,
     deadline_mono_ns: Option<u64>,
     /// The accelerometer source's end, once it ended.
     accel_result: Option<Result<(), SourceError>>,
@@ -469,8 +473,13 @@ impl Running {
                     if n == 0 {
                         break StopReason::SourceEnded;
                     }
+                    let mut accel = false;
                     for ev in burst.drain(..) {
+                        accel |= ev.source == ACCEL_SOURCE;
                         self.core.handle(ev);
+                    }
+                    if accel {
+                        self.bursts.notify();
                     }
                     if self.rx.is_empty() {
                         // Armed anew when what is held changes (fixes alone to samples): a

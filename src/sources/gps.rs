@@ -3,8 +3,14 @@
 //! beside the accelerometer on the same clock and never ends the run.
 //!
 //! Events: `Connected` at the first connection, then [`SourceEvent::Fix`]es stamped with
-//! `host_time_ns` from the context's clock (the samples' clock: gpsd's `TPV` at its reception,
-//! an NMEA epoch at the reception of its first sentence). A receiver without a fix gives one
+//! `host_time_ns` on the context's clock (the samples' clock: gpsd's `TPV` at its arrival, an
+//! NMEA epoch at the reception of its first sentence).
+//!
+//! gpsd's socket does not wake the daemon: it is read at the daemon's next burst
+//! ([`super::Bursts`]), or [`GPSD_READ_FALLBACK`] after the last read when no burst comes,
+//! and each read is stamped with the arrival time the kernel recorded (`SO_TIMESTAMPNS`: the
+//! last TCP segment read, so never later than a stamp taken at the read), mapped onto the
+//! context's clock. A serial NMEA receiver is read as its bytes come (no such stamp). A receiver without a fix gives one
 //! `NoFix` diagnostic per no-fix period (the next fix ends the period), not one per sentence.
 //! Bad checksums (`CrcError`) and unparsable lines (`FramingError`) are aggregated into at most
 //! one diagnostic per kind per `error_report_interval_ms`, detail
@@ -12,6 +18,7 @@
 //! error) gives `Disconnected`; the source reconnects with a doubling back-off and sends
 //! `Reconnected { downtime_ms }` when back. Only an invalid configuration ends it with an error.
 
+use std::os::fd::{AsRawFd, RawFd};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -22,6 +29,7 @@ use tokio_serial::SerialPortBuilderExt;
 use super::serial::{
     diag, read_connection, validate_reconnect, Backoff, ConnectionEnd, ErrorTally, StreamSession,
 };
+use super::ticker::Ticker;
 use super::{SourceContext, Stopped};
 use crate::codec::gpsd::{GpsdDecoder, GpsdStep, WATCH_REQUEST};
 use crate::codec::nmea::{BadSentence, NmeaDecoder, NmeaStep};
@@ -30,6 +38,10 @@ use crate::field_error::FieldError;
 
 /// gpsd's default address.
 pub const DEFAULT_GPSD_ADDRESS: &str = "127.0.0.1:2947";
+
+/// gpsd's socket is read this long after the last read when no burst of the daemon came
+/// (a stalled or disconnected accelerometer): the bound on a fix's delay, not on its stamp.
+pub const GPSD_READ_FALLBACK: Duration = Duration::from_millis(100);
 
 /// Default NMEA baud rate: 9600, what most current receivers (u-blox, MediaTek, SiRF USB
 /// pucks) ship with; NMEA 0183's own 4800 must be set (`baud_rate = 4800`) for older ones.
@@ -321,13 +333,25 @@ impl Session {
     }
 }
 
-impl StreamSession for Session {
-    async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped> {
+impl Session {
+    /// `bytes` that arrived at `host_time_ns` (the context's wall clock).
+    async fn bytes_at(
+        &mut self,
+        bytes: &[u8],
+        host_time_ns: i64,
+        ctx: &SourceContext,
+    ) -> Result<(), Stopped> {
         let mut items = std::mem::take(&mut self.items);
-        self.decoder.feed(bytes, ctx.wall_ns(), &mut items);
+        self.decoder.feed(bytes, host_time_ns, &mut items);
         let sent = self.forward(&mut items, ctx).await;
         self.items = items;
         sent
+    }
+}
+
+impl StreamSession for Session {
+    async fn bytes(&mut self, bytes: &[u8], ctx: &SourceContext) -> Result<(), Stopped> {
+        self.bytes_at(bytes, ctx.wall_ns(), ctx).await
     }
 
     async fn flush_errors(&mut self, ctx: &SourceContext) -> Result<(), Stopped> {
@@ -348,21 +372,175 @@ impl StreamSession for Session {
 }
 
 /// An open input.
-type Input = Box<dyn AsyncRead + Unpin + Send>;
+enum Input {
+    /// Read as its bytes come (a serial receiver; gpsd where kernel stamps are unavailable).
+    Stream(Box<dyn AsyncRead + Unpin + Send>),
+    /// gpsd's socket, out of tokio's reactor, with `SO_TIMESTAMPNS` on: read at the bursts.
+    Stamped(std::net::TcpStream),
+}
 
 async fn connect(cfg: &GpsConfig) -> std::io::Result<Input> {
     match cfg.kind {
         GpsKind::Gpsd => {
             let mut s = tokio::net::TcpStream::connect(cfg.address()).await?;
             s.write_all(WATCH_REQUEST).await?;
-            Ok(Box::new(s))
+            if let Err(e) = enable_rx_timestamps(s.as_raw_fd()) {
+                tracing::warn!(error = %e, "no kernel receive stamps on gpsd's socket: fixes stamped at reception");
+                return Ok(Input::Stream(Box::new(s)));
+            }
+            // Leaves the reactor (and stays non-blocking): its data no longer wakes anyone.
+            Ok(Input::Stamped(s.into_std()?))
         }
         GpsKind::Nmea => {
             let device = cfg.device.as_deref().unwrap_or(std::path::Path::new(""));
             let port = tokio_serial::new(device.to_string_lossy(), cfg.baud_rate())
                 .open_native_async()
                 .map_err(std::io::Error::other)?;
-            Ok(Box::new(port))
+            Ok(Input::Stream(Box::new(port)))
+        }
+    }
+}
+
+/// `SO_TIMESTAMPNS` on `fd`: each `recvmsg` then carries the arrival time (`CLOCK_REALTIME`)
+/// of the last segment it read (TCP: `tcp_recv_timestamp`).
+fn enable_rx_timestamps(fd: RawFd) -> std::io::Result<()> {
+    let on: libc::c_int = 1;
+    // SAFETY: `on` outlives the call and its size is passed.
+    let r = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMPNS,
+            (&on as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// One non-blocking `recvmsg` into `buf`: the bytes read and the kernel's arrival stamp
+/// (ns since the UNIX epoch, `CLOCK_REALTIME`) if it gave one.
+fn recv_stamped(fd: RawFd, buf: &mut [u8]) -> std::io::Result<(usize, Option<i64>)> {
+    // Room for one `SCM_TIMESTAMPNS` (a cmsghdr and a timespec), 8-byte aligned.
+    let mut control = [0u64; 8];
+    let mut iov = libc::iovec {
+        iov_base: buf.as_mut_ptr().cast(),
+        iov_len: buf.len(),
+    };
+    // SAFETY: an all-zero msghdr is valid; its pointers are set to buffers that outlive the
+    // call, with their lengths.
+    let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+    msg.msg_iov = &mut iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control.as_mut_ptr().cast();
+    msg.msg_controllen = std::mem::size_of_val(&control) as _;
+    // SAFETY: `msg` describes writable buffers of the given lengths.
+    let n = unsafe { libc::recvmsg(fd, &mut msg, libc::MSG_DONTWAIT) };
+    if n < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let mut stamp = None;
+    // SAFETY: the CMSG_* macros walk the control data the kernel wrote within
+    // `msg_controllen`; a `SCM_TIMESTAMPNS` payload is one timespec, read unaligned.
+    unsafe {
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                let ts: libc::timespec = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast());
+                stamp = Some(ts.tv_sec as i64 * 1_000_000_000 + ts.tv_nsec as i64);
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+    }
+    Ok((n as usize, stamp))
+}
+
+/// The context's wall time of a kernel arrival stamp `stamp_ns` (`CLOCK_REALTIME`): now on
+/// the context's clock less the time since the arrival (never ahead of now).
+fn stamp_on_clock(stamp_ns: Option<i64>, ctx: &SourceContext) -> i64 {
+    let now = ctx.wall_ns();
+    let Some(stamp) = stamp_ns else { return now };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
+    let real_now = ts.tv_sec as i64 * 1_000_000_000 + ts.tv_nsec as i64;
+    now - real_now.saturating_sub(stamp).max(0)
+}
+
+/// Reads gpsd's stamped socket into `session` at each of the daemon's bursts (or
+/// [`GPSD_READ_FALLBACK`] after the last read without one) until it fails, returns EOF or
+/// the source is stopped; errors are reported as [`read_connection`] does.
+async fn read_at_bursts(
+    stream: std::net::TcpStream,
+    session: &mut Session,
+    report_every: Duration,
+    ctx: &SourceContext,
+) -> ConnectionEnd {
+    let fd = stream.as_raw_fd();
+    let mut buf = vec![0u8; 4096];
+    let mut bursts = ctx.bursts.subscribe();
+    let mut fallback = match Ticker::unarmed() {
+        Ok(t) => t,
+        Err(e) => return ConnectionEnd::Lost(format!("timerfd: {e}")),
+    };
+    let stopped = ctx.stopped();
+    tokio::pin!(stopped);
+    let report = tokio::time::sleep(Duration::ZERO);
+    tokio::pin!(report);
+    let mut armed = false;
+    loop {
+        // At every read: no wake-up while bursts come (one `timerfd_settime` each).
+        if let Err(e) = fallback.arm(GPSD_READ_FALLBACK, Duration::ZERO) {
+            return ConnectionEnd::Lost(format!("timerfd: {e}"));
+        }
+        if !armed && session.errors_pending() {
+            report
+                .as_mut()
+                .reset(tokio::time::Instant::now() + report_every);
+            armed = true;
+        }
+        tokio::select! {
+            r = bursts.changed() => {
+                if r.is_err() {
+                    return ConnectionEnd::Closed;
+                }
+            }
+            r = fallback.tick() => {
+                if let Err(e) = r {
+                    return ConnectionEnd::Lost(format!("timerfd: {e}"));
+                }
+            }
+            _ = &mut report, if armed => {
+                armed = false;
+                if session.flush_errors(ctx).await.is_err() {
+                    return ConnectionEnd::Closed;
+                }
+                continue;
+            }
+            _ = &mut stopped => return ConnectionEnd::Closed,
+        }
+        loop {
+            let (n, stamp) = match recv_stamped(fd, &mut buf) {
+                Ok((0, _)) => return ConnectionEnd::Lost("read returned 0 bytes (EOF)".into()),
+                Ok(r) => r,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
+            };
+            let host_time_ns = stamp_on_clock(stamp, ctx);
+            if session.bytes_at(&buf[..n], host_time_ns, ctx).await.is_err() {
+                return ConnectionEnd::Closed;
+            }
+            if n < buf.len() {
+                // All there was (no `EAGAIN` read to learn it); more comes at the next burst.
+                break;
+            }
         }
     }
 }
@@ -393,7 +571,7 @@ pub async fn run(cfg: GpsConfig, ctx: SourceContext) -> Result<(), GpsError> {
             _ = ctx.stopped() => return Ok(()),
             r = connect(&cfg) => r,
         };
-        let mut input = match connected {
+        let input = match connected {
             Ok(i) => i,
             Err(e) => {
                 failures += 1;
@@ -427,8 +605,12 @@ pub async fn run(cfg: GpsConfig, ctx: SourceContext) -> Result<(), GpsError> {
         if sent.is_err() {
             return Ok(());
         }
-        let end = read_connection(&mut input, &mut session, report_every, &ctx).await;
-        drop(input);
+        let end = match input {
+            Input::Stream(mut input) => {
+                read_connection(&mut input, &mut session, report_every, &ctx).await
+            }
+            Input::Stamped(stream) => read_at_bursts(stream, &mut session, report_every, &ctx).await,
+        };
         session.decoder.reset();
         if session.flush_errors(&ctx).await.is_err() {
             return Ok(());
@@ -476,6 +658,7 @@ impl super::Source for GpsConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sources::Tagged;
     use tokio::sync::mpsc;
 
     #[test]
@@ -583,5 +766,90 @@ mod tests {
             });
         }
         assert_eq!(kinds, ["no_fix", "fix", "no_fix", "framing_error"]);
+    }
+
+    fn wall_now_ns() -> i64 {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as i64
+    }
+
+    /// gpsd read at the daemon's bursts: a fix is stamped with its arrival (as a read at once
+    /// would stamp it, or earlier), however late it is read; without bursts it is read within
+    /// the fallback.
+    #[tokio::test]
+    async fn gpsd_read_at_bursts_keeps_the_arrival_stamp() {
+        use std::io::{Read, Write};
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (tx, mut rx) = mpsc::channel(64);
+        let ctx = SourceContext::system(tx);
+        let bursts = ctx.bursts.clone();
+        let shutdown = ctx.shutdown.clone();
+        let task = tokio::spawn(run(GpsConfig::gpsd(addr.to_string()), ctx));
+        let mut conn = tokio::task::spawn_blocking(move || {
+            let (mut c, _) = listener.accept().unwrap();
+            let mut watch = vec![0u8; WATCH_REQUEST.len()];
+            c.read_exact(&mut watch).unwrap();
+            c
+        })
+        .await
+        .unwrap();
+        let ev = rx.recv().await.unwrap();
+        assert!(
+            matches!(&ev.event, SourceEvent::Diagnostic(d) if matches!(d.kind, DiagnosticKind::Connected)),
+            "{ev:?}"
+        );
+        let tpv = b"{\"class\":\"TPV\",\"mode\":3,\"lat\":48.1,\"lon\":11.5}\n";
+        let fix = |ev: Tagged| match ev.event {
+            SourceEvent::Fix(f) => f,
+            other => panic!("{other:?}"),
+        };
+        // A burst re-arms the fallback; the fix that arrives then waits for the next burst.
+        bursts.notify();
+        tokio::time::sleep(Duration::from_millis(5)).await;
+        let before = wall_now_ns();
+        conn.write_all(tpv).unwrap();
+        let after = wall_now_ns();
+        tokio::time::sleep(Duration::from_millis(60)).await;
+        bursts.notify();
+        let f = fix(tokio::time::timeout(Duration::from_secs(2), rx.recv())
+            .await
+            .unwrap()
+            .unwrap());
+        let read_at = wall_now_ns();
+        assert!(
+            (before..=after + 1_000_000).contains(&f.host_time_ns),
+            "stamp {} not in the write's {before}..={after}",
+            f.host_time_ns
+        );
+        assert!(read_at - f.host_time_ns >= 50_000_000, "read late, stamped early");
+        // No burst: read by the fallback, stamped the same way.
+        let before = wall_now_ns();
+        conn.write_all(tpv).unwrap();
+        let after = wall_now_ns();
+        let f = fix(tokio::time::timeout(Duration::from_secs(2), rx.recv())
+            .await
+            .unwrap()
+            .unwrap());
+        assert!(
+            (before..=after + 1_000_000).contains(&f.host_time_ns),
+            "stamp {} not in the write's {before}..={after}",
+            f.host_time_ns
+        );
+        // The connection's end is seen at a read: `Disconnected`.
+        drop(conn);
+        bursts.notify();
+        let ev = tokio::time::timeout(Duration::from_secs(2), rx.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert!(
+            matches!(&ev.event, SourceEvent::Diagnostic(d) if matches!(d.kind, DiagnosticKind::Disconnected)),
+            "{ev:?}"
+        );
+        shutdown.request();
+        task.await.unwrap().unwrap();
     }
 }

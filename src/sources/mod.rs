@@ -29,7 +29,7 @@ use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use tokio::sync::{mpsc, Notify};
+use tokio::sync::{mpsc, watch, Notify};
 
 use crate::clock::{SharedClock, SystemClock};
 use crate::event::SourceEvent;
@@ -134,14 +134,41 @@ pub trait Source {
     fn build(&self, ctx: SourceContext) -> SourceTask;
 }
 
+/// "The daemon loop just handled a burst of the accelerometer's samples" (clones share it). A
+/// source that can read its input late without losing the reception time (gpsd's socket,
+/// stamped by the kernel on arrival: [`gps`]) reads it then, in a wake-up the daemon has
+/// anyway, instead of waking the daemon for each of its reports.
+#[derive(Debug, Clone)]
+pub struct Bursts(Arc<watch::Sender<()>>);
+
+impl Default for Bursts {
+    fn default() -> Self {
+        Bursts(Arc::new(watch::channel(()).0))
+    }
+}
+
+impl Bursts {
+    /// A burst was handled: wakes every subscriber (a queue push each, no syscall on the
+    /// daemon's own thread).
+    pub fn notify(&self) {
+        self.0.send_replace(());
+    }
+
+    /// A receiver whose `changed()` resolves at the next [`Bursts::notify`].
+    pub fn subscribe(&self) -> watch::Receiver<()> {
+        self.0.subscribe()
+    }
+}
+
 /// What a running source is handed: where its events go (tagged with its id), when to stop,
-/// and the clock it stamps host times with.
+/// the clock it stamps host times with, and the daemon's bursts.
 #[derive(Debug, Clone)]
 pub struct SourceContext {
     pub tx: mpsc::Sender<Tagged>,
     pub id: SourceId,
     pub shutdown: Shutdown,
     pub clock: SharedClock,
+    pub bursts: Bursts,
 }
 
 impl SourceContext {
@@ -151,6 +178,7 @@ impl SourceContext {
             id: SourceId::default(),
             shutdown,
             clock,
+            bursts: Bursts::default(),
         }
     }
 

@@ -22,7 +22,14 @@ pub struct Ticker {
 impl Ticker {
     /// A timer whose first tick is `period` from now, then every `period`.
     pub fn new(period: Duration) -> std::io::Result<Ticker> {
-        // SAFETY: plain syscalls on an fd this function owns; the struct is fully initialised.
+        let t = Ticker::unarmed()?;
+        t.arm(period, period)?;
+        Ok(t)
+    }
+
+    /// A timer that does not tick until [`Ticker::arm`]ed.
+    pub fn unarmed() -> std::io::Result<Ticker> {
+        // SAFETY: a plain syscall; the descriptor it returns is owned by the `OwnedFd`.
         let fd = unsafe {
             let raw = libc::timerfd_create(
                 libc::CLOCK_MONOTONIC,
@@ -33,22 +40,32 @@ impl Ticker {
             }
             OwnedFd::from_raw_fd(raw)
         };
-        let ts = libc::timespec {
-            tv_sec: period.as_secs() as libc::time_t,
-            tv_nsec: period.subsec_nanos() as libc::c_long,
-        };
-        let spec = libc::itimerspec {
-            it_interval: ts,
-            it_value: ts,
-        };
-        // SAFETY: `fd` is a timerfd; `spec` outlives the call.
-        if unsafe { libc::timerfd_settime(fd.as_raw_fd(), 0, &spec, std::ptr::null_mut()) } < 0 {
-            return Err(std::io::Error::last_os_error());
-        }
         // SAFETY: the `OwnedFd` is the timer's only owner and moves into the `AsyncFd`, so
         // the descriptor stays open and the same for the registration's lifetime.
         let fd = unsafe { AsyncFd::register_with_interest(fd, Interest::READABLE) }?;
         Ok(Ticker { fd })
+    }
+
+    /// (Re)arms the timer: its next tick is `first` from now (not zero), then every
+    /// `period` (`Duration::ZERO`: once). One `timerfd_settime`, no wake-up; expirations not
+    /// yet ticked are forgotten.
+    pub fn arm(&self, first: Duration, period: Duration) -> std::io::Result<()> {
+        let ts = |d: Duration| libc::timespec {
+            tv_sec: d.as_secs() as libc::time_t,
+            tv_nsec: d.subsec_nanos() as libc::c_long,
+        };
+        let spec = libc::itimerspec {
+            it_interval: ts(period),
+            it_value: ts(first.max(Duration::from_nanos(1))),
+        };
+        // SAFETY: `fd` is a timerfd; `spec` outlives the call.
+        if unsafe {
+            libc::timerfd_settime(self.fd.get_ref().as_raw_fd(), 0, &spec, std::ptr::null_mut())
+        } < 0
+        {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(())
     }
 
     /// Wait for the next expiry; returns the periods elapsed since the last tick (≥ 1).
@@ -99,5 +116,19 @@ mod tests {
             n as u128 * 20 >= dt.as_millis().saturating_sub(20),
             "{n} periods in {dt:?}"
         );
+    }
+
+    #[tokio::test]
+    async fn one_shot_rearmed_ticks_once_after_the_last_arm() {
+        let mut t = Ticker::unarmed().unwrap();
+        let t0 = std::time::Instant::now();
+        t.arm(Duration::from_millis(30), Duration::ZERO).unwrap();
+        tokio::time::sleep(Duration::from_millis(15)).await;
+        // Re-armed before it expired: it ticks 30 ms after this, not after the first arm.
+        t.arm(Duration::from_millis(30), Duration::ZERO).unwrap();
+        assert_eq!(t.tick().await.unwrap(), 1);
+        assert!(t0.elapsed() >= Duration::from_millis(44), "{:?}", t0.elapsed());
+        let again = tokio::time::timeout(Duration::from_millis(60), t.tick()).await;
+        assert!(again.is_err(), "a one-shot timer ticks once");
     }
 }
