@@ -534,7 +534,11 @@ async fn read_at_bursts(
                 Err(e) => return ConnectionEnd::Lost(format!("read failed: {e}")),
             };
             let host_time_ns = stamp_on_clock(stamp, ctx);
-            if session.bytes_at(&buf[..n], host_time_ns, ctx).await.is_err() {
+            if session
+                .bytes_at(&buf[..n], host_time_ns, ctx)
+                .await
+                .is_err()
+            {
                 return ConnectionEnd::Closed;
             }
             if n < buf.len() {
@@ -609,7 +613,9 @@ pub async fn run(cfg: GpsConfig, ctx: SourceContext) -> Result<(), GpsError> {
             Input::Stream(mut input) => {
                 read_connection(&mut input, &mut session, report_every, &ctx).await
             }
-            Input::Stamped(stream) => read_at_bursts(stream, &mut session, report_every, &ctx).await,
+            Input::Stamped(stream) => {
+                read_at_bursts(stream, &mut session, report_every, &ctx).await
+            }
         };
         session.decoder.reset();
         if session.flush_errors(&ctx).await.is_err() {
@@ -824,7 +830,10 @@ mod tests {
             "stamp {} not in the write's {before}..={after}",
             f.host_time_ns
         );
-        assert!(read_at - f.host_time_ns >= 50_000_000, "read late, stamped early");
+        assert!(
+            read_at - f.host_time_ns >= 50_000_000,
+            "read late, stamped early"
+        );
         // No burst: read by the fallback, stamped the same way.
         let before = wall_now_ns();
         conn.write_all(tpv).unwrap();

@@ -60,7 +60,12 @@ impl Ticker {
         };
         // SAFETY: `fd` is a timerfd; `spec` outlives the call.
         if unsafe {
-            libc::timerfd_settime(self.fd.get_ref().as_raw_fd(), 0, &spec, std::ptr::null_mut())
+            libc::timerfd_settime(
+                self.fd.get_ref().as_raw_fd(),
+                0,
+                &spec,
+                std::ptr::null_mut(),
+            )
         } < 0
         {
             return Err(std::io::Error::last_os_error());
@@ -127,7 +132,11 @@ mod tests {
         // Re-armed before it expired: it ticks 30 ms after this, not after the first arm.
         t.arm(Duration::from_millis(30), Duration::ZERO).unwrap();
         assert_eq!(t.tick().await.unwrap(), 1);
-        assert!(t0.elapsed() >= Duration::from_millis(44), "{:?}", t0.elapsed());
+        assert!(
+            t0.elapsed() >= Duration::from_millis(44),
+            "{:?}",
+            t0.elapsed()
+        );
         let again = tokio::time::timeout(Duration::from_millis(60), t.tick()).await;
         assert!(again.is_err(), "a one-shot timer ticks once");
     }
