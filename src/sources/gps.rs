@@ -450,7 +450,7 @@ fn recv_stamped(fd: RawFd, buf: &mut [u8]) -> std::io::Result<(usize, Option<i64
         while !c.is_null() {
             if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
                 let ts: libc::timespec = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast());
-                stamp = Some(ts.tv_sec as i64 * 1_000_000_000 + ts.tv_nsec as i64);
+                stamp = Some(ts.tv_sec * 1_000_000_000 + ts.tv_nsec);
             }
             c = libc::CMSG_NXTHDR(&msg, c);
         }
@@ -469,7 +469,7 @@ fn stamp_on_clock(stamp_ns: Option<i64>, ctx: &SourceContext) -> i64 {
     };
     // SAFETY: clock_gettime writes into the timespec we own.
     unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    let real_now = ts.tv_sec as i64 * 1_000_000_000 + ts.tv_nsec as i64;
+    let real_now = ts.tv_sec * 1_000_000_000 + ts.tv_nsec;
     now - real_now.saturating_sub(stamp).max(0)
 }
 
