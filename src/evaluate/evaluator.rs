@@ -1064,9 +1064,7 @@ impl Evaluator {
         open.samples += n as u64;
         open.last_s = t[n - 1];
         if let Some(qa) = open.qa.as_mut() {
-            for (&a, &t) in a.iter().zip(t) {
-                let _ = qa.push(a, t);
-            }
+            qa.push_run(a, t);
         }
         for &a in a {
             open.stats.push(a);

@@ -501,6 +501,71 @@ impl QaDetector {
         out
     }
 
+    /// [`QaDetector::push`] of each sample of `x` (at the times `t_s`, as long), the flags
+    /// not returned (`--qa report`: nothing consumes them). After the first block, a stretch of
+    /// samples that are not clipped, not equal to the one before and not beyond the threshold
+    /// with the difference before them (nothing to flag, no run to follow) is taken in one
+    /// loop with the sums and the block's differences in registers, in the same order as
+    /// `push` (the same sums, bit for bit); every other sample goes through `push`.
+    pub fn push_run(&mut self, x: &[f64], t_s: &[f64]) {
+        assert_eq!(x.len(), t_s.len());
+        let mut k = 0;
+        while k < x.len() {
+            if self.n > 0 && self.first_t.is_empty() {
+                let room = (self.block.len() - self.fill).min(x.len() - k);
+                let taken = self.push_plain(&x[k..k + room]);
+                if taken > 0 {
+                    self.prev_t = t_s[k + taken - 1];
+                    k += taken;
+                    if self.fill == self.block.len() {
+                        self.end_block();
+                    }
+                    continue;
+                }
+            }
+            let _ = self.push(x[k], t_s[k]);
+            k += 1;
+        }
+    }
+
+    /// The leading samples of `x` (all within the current block, after the first one) that
+    /// [`QaDetector::push`] would only add to the sums and the block: taken, and counted
+    /// (the caller sets `prev_t` and ends a full block).
+    #[inline]
+    fn push_plain(&mut self, x: &[f64]) -> usize {
+        let (clip_level, thr) = (self.clip_level, self.threshold);
+        let (mut n, mut sum_x, mut sum_ix, mut sum_dd) = (self.n, self.sum_x, self.sum_ix, self.sum_dd);
+        let (mut prev, mut d_prev, mut ad_prev2) = (self.prev, self.d_prev, self.ad_prev2);
+        let block = &mut self.block[self.fill..self.fill + x.len()];
+        let mut taken = 0;
+        for (&x, slot) in x.iter().zip(block) {
+            let d = x - prev;
+            let ad = d.abs();
+            let ad_prev = d_prev.abs();
+            // `push`'s branches: clipped, a spike to judge, a flat run.
+            if x.abs() >= clip_level || (ad > thr && ad_prev > thr) || x == prev {
+                break;
+            }
+            sum_x += x;
+            sum_ix += n as f64 * x;
+            n += 1;
+            sum_dd += d * d;
+            ad_prev2 = ad_prev;
+            d_prev = d;
+            *slot = ad.to_bits();
+            prev = x;
+            taken += 1;
+        }
+        if taken > 0 {
+            (self.n, self.sum_x, self.sum_ix, self.sum_dd) = (n, sum_x, sum_ix, sum_dd);
+            (self.prev, self.d_prev, self.ad_prev2) = (prev, d_prev, ad_prev2);
+            self.fill += taken;
+            self.clip.len = 0;
+            self.flat.len = 0;
+        }
+        taken
+    }
+
     /// Sample `at` (between `self.d_prev` and `d`, both beyond the threshold) is a spike if
     /// they have opposite signs and the jump in beats the one before it.
     #[cold]

@@ -310,3 +310,44 @@ fn exclude_interpolates_spikes_and_short_runs_only() {
     assert_eq!(replaced, 0);
     assert_eq!(y, x);
 }
+
+#[test]
+fn push_run_is_push_of_each_sample() {
+    // Spikes (one in the first block), a stuck run, clipping and a flat start, cut into runs
+    // of random lengths (1 to a few blocks): the same checks, sums and state as one `push`
+    // per sample.
+    let cfg = QaConfig {
+        full_scale_mps2: Some(156.9),
+        ..QaConfig::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for seed in [7u64, 8] {
+        let mut x = road(RoadPreset::Rural, seed, 40_000);
+        for &i in &[300usize, 5_000, 12_345, 30_001] {
+            x[i] = 0.5 * (x[i - 1] + x[i + 1]) + 40.0;
+        }
+        let v = x[20_000];
+        x[20_000..20_150].fill(v);
+        x[25_000..25_005].fill(156.9);
+        x[26_000..26_002].fill(-156.9);
+        let first = x[0];
+        x[..5].fill(first);
+        let t: Vec<f64> = (0..x.len()).map(at).collect();
+        let mut one = QaDetector::new(&cfg, 500.0);
+        for (&v, &t) in x.iter().zip(&t) {
+            one.push(v, t);
+        }
+        let mut runs = QaDetector::new(&cfg, 500.0);
+        let mut i = 0;
+        while i < x.len() {
+            let n = rng.random_range(1..3_000).min(x.len() - i);
+            runs.push_run(&x[i..i + n], &t[i..i + n]);
+            i += n;
+            assert_eq!(runs.samples(), i as u64);
+        }
+        assert_eq!(format!("{one:?}"), format!("{runs:?}"), "seed {seed}");
+        let (a, b) = (one.finish(), runs.finish());
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        assert!(a.spikes.check.count >= 3 && a.flat.samples >= 150 && a.clipped.runs.samples >= 5);
+    }
+}
