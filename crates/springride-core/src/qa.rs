@@ -534,30 +534,33 @@ impl QaDetector {
     #[inline]
     fn push_plain(&mut self, x: &[f64]) -> usize {
         let (clip_level, thr) = (self.clip_level, self.threshold);
-        let (mut n, mut sum_x, mut sum_ix, mut sum_dd) = (self.n, self.sum_x, self.sum_ix, self.sum_dd);
+        let (mut sum_x, mut sum_ix, mut sum_dd) = (self.sum_x, self.sum_ix, self.sum_dd);
         let (mut prev, mut d_prev, mut ad_prev2) = (self.prev, self.d_prev, self.ad_prev2);
+        // The sample's index `i as f64`, counted in f64 (exact below 2^53 samples).
+        let mut i_f = self.n as f64;
         let block = &mut self.block[self.fill..self.fill + x.len()];
-        let mut taken = 0;
-        for (&x, slot) in x.iter().zip(block) {
+        let mut taken = x.len();
+        for (j, (&x, slot)) in x.iter().zip(block).enumerate() {
             let d = x - prev;
             let ad = d.abs();
             let ad_prev = d_prev.abs();
-            // `push`'s branches: clipped, a spike to judge, a flat run.
-            if x.abs() >= clip_level || (ad > thr && ad_prev > thr) || x == prev {
+            // `push`'s branches (clipped, a spike to judge, a flat run), tested at once.
+            if (x.abs() >= clip_level) | ((ad > thr) & (ad_prev > thr)) | (x == prev) {
+                taken = j;
                 break;
             }
             sum_x += x;
-            sum_ix += n as f64 * x;
-            n += 1;
+            sum_ix += i_f * x;
+            i_f += 1.0;
             sum_dd += d * d;
             ad_prev2 = ad_prev;
             d_prev = d;
             *slot = ad.to_bits();
             prev = x;
-            taken += 1;
         }
         if taken > 0 {
-            (self.n, self.sum_x, self.sum_ix, self.sum_dd) = (n, sum_x, sum_ix, sum_dd);
+            self.n += taken as u64;
+            (self.sum_x, self.sum_ix, self.sum_dd) = (sum_x, sum_ix, sum_dd);
             (self.prev, self.d_prev, self.ad_prev2) = (prev, d_prev, ad_prev2);
             self.fill += taken;
             self.clip.len = 0;

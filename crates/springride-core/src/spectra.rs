@@ -23,9 +23,7 @@
 //! counts again only after the force went below `L_k − b`, a level below only after it went
 //! above `L_k + b`. Counted exactly from the signal's turning points (every strict local
 //! extreme, no hysteresis): between two of them the signal is monotone, so the levels it
-//! crosses are those between them. Without a reset band the count is also taken sample by
-//! sample ([`LevelCrossings::cross_to`], the sweep's form): the crossings of the monotone runs
-//! are the sums of those of their consecutive samples.
+//! crosses are those between them.
 //!
 //! **Time-at-level**: samples per force bin (× the sample interval = seconds).
 //!
@@ -568,43 +566,6 @@ impl LevelCrossings {
         }
     }
 
-    /// The per-sample form without a reset band (§5.1.1 pair by pair: `x[i−1] → x[i]` crosses
-    /// the levels between them, as [`LevelCrossings::push`]'s runs between turning points sum
-    /// to). For a caller that tests each sample itself: `x` (finite) is a sample that left the
-    /// open interval this returned for the one before (every sample before the first call);
-    /// the crossings from that sample to `x` are added, and the returned `(lo, hi)` is the
-    /// open interval of forces a next sample can take without crossing a level: between the
-    /// levels either side of `x`, `(x, x)` (empty) when `x` is a level. The samples inside it
-    /// need not be passed: they cross nothing, and a later sample crosses from any of them the
-    /// same levels as from `x`. Not to be mixed with [`LevelCrossings::push`] on one counter.
-    pub fn cross_to(&mut self, x: f64) -> (f64, f64) {
-        debug_assert!(self.reset_band_n <= 0.0 && self.dir == 0.0);
-        if self.started {
-            self.run(self.last, x);
-        } else {
-            self.started = true;
-            let (ge, gt) = first_levels(&self.bins, x);
-            self.end_levels = (x.to_bits(), ge, gt);
-        }
-        self.last = x;
-        let (_, ge, gt) = self.end_levels;
-        if ge != gt {
-            return (x, x);
-        }
-        let (kmin, kmax) = self.bins.level_keys();
-        let lo = if ge > kmin {
-            self.bins.centre(ge - 1)
-        } else {
-            f64::NEG_INFINITY
-        };
-        let hi = if ge <= kmax {
-            self.bins.centre(ge)
-        } else {
-            f64::INFINITY
-        };
-        (lo, hi)
-    }
-
     /// The pending excursion `(direction, extreme)` (as [`crate::rainflow::Rainflow::pending`],
     /// with no hysteresis): a sample `x` with `d·x ≥ d·e` only moves the extreme.
     pub fn pending(&self) -> Option<(f64, f64)> {
@@ -946,76 +907,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    /// [`LevelCrossings::cross_to`] as the sweep calls it: only the samples that left the
-    /// interval returned for the last one that did.
-    fn per_sample(bins: SpectrumBins, x: &[f64], r: f64) -> BTreeMap<i64, f64> {
-        let mut lc = LevelCrossings::new(bins, r, 0.0);
-        let (mut lo, mut hi) = (f64::NAN, f64::NAN);
-        for &v in x {
-            if v.is_finite() && !(v > lo && v < hi) {
-                (lo, hi) = lc.cross_to(v);
-            }
-        }
-        lc.counts().iter().collect()
-    }
-
-    #[test]
-    fn level_crossings_per_sample_match_the_turning_points_and_a_brute_force_count() {
-        for seed in 1..=6 {
-            let u = lcg(seed, 4000);
-            // A random walk with plateaus, a random signal, and samples on the levels
-            // themselves (each bin's centre, the same value repeated, values between them,
-            // beyond a fixed grid) with non-finite samples in between.
-            let mut walk = vec![0.0];
-            for (i, v) in u.iter().enumerate() {
-                let last = *walk.last().unwrap();
-                walk.push(if i % 17 == 0 {
-                    last
-                } else {
-                    last + (v - 0.5) * 0.7
-                });
-            }
-            let noise: Vec<f64> = u.iter().map(|v| (v - 0.5) * 6.0).collect();
-            for bins in [SpectrumBins::open(0.25), SpectrumBins::fixed(-2.0, 2.0, 9)] {
-                let k = bins.key(0.0);
-                let mut on: Vec<f64> = u
-                    .chunks_exact(2)
-                    .map(|w| {
-                        let c = bins.centre(k + (w[0] * 24.0) as i64 - 12);
-                        match (w[1] * 8.0) as u32 {
-                            0 => c + bins.width_n() * (w[1] - 0.0625),
-                            1 => f64::NAN,
-                            _ => c,
-                        }
-                    })
-                    .collect();
-                on.extend([1.0, 1.0, f64::INFINITY, -0.125, -0.125, 0.375, 0.375, -3.0]);
-                for x in [&walk, &noise, &on] {
-                    // The counters skip non-finite samples; the brute force sees the rest.
-                    let finite: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
-                    for r in [0.0, 0.6, -1.1, bins.centre(k + 1)] {
-                        let want = brute(&bins, &finite, r, 0.0);
-                        let got = per_sample(bins, x, r);
-                        assert_eq!(got, want, "seed {seed} reference {r} bins {bins:?}");
-                        assert_eq!(got, streamed(bins, x, r, 0.0));
-                    }
-                }
-                assert!(on.iter().any(|v| v.is_nan()) && !per_sample(bins, &on, 0.0).is_empty());
-            }
-        }
-        // By hand (levels at ±0.5, ±1.5, …; reference 0): from a level up, from it down, a
-        // plateau on a level, a move within a cell.
-        let bins = SpectrumBins::open(1.0);
-        let x = [0.5, 0.7, 0.5, 0.5, 1.5, 1.2, 0.6, 0.5, -0.5, -0.4, -1.6];
-        let c = per_sample(bins, &x, 0.0);
-        let at = |l: f64| c.get(&bins.key(l)).copied().unwrap_or(0.0);
-        // Up: 0.5→0.7 and 0.5→1.5 cross 0.5 (x[i−1] ≤ L < x[i]); 1.5 is reached, not crossed.
-        assert_eq!((at(0.5), at(1.5)), (2.0, 0.0));
-        // Down: 0.5→−0.5 does not cross −0.5 (x[i] < L), −0.4→−1.6 crosses −0.5 and −1.5.
-        assert_eq!((at(-0.5), at(-1.5)), (1.0, 1.0));
-        assert_eq!(c, brute(&bins, &x, 0.0, 0.0));
     }
 
     #[test]

@@ -299,15 +299,9 @@ struct SegSpectra {
     /// Level-crossing counters per variant as at a segment's start, and the running ones.
     fresh: Vec<LevelCrossings>,
     levels: Vec<LevelCrossings>,
-    /// Per group: the force's turning-point state with no hysteresis (every turning point),
-    /// with a reset band; without one, the intervals of [`LevelCells`] (the crossings counted
-    /// per sample).
+    /// Per group: the force's turning-point state with no hysteresis (every turning point).
     turns: Vec<LevelTurns>,
     turns_fresh: Vec<LevelTurns>,
-    cells: Vec<LevelCells>,
-    cells_fresh: Vec<LevelCells>,
-    /// No reset band: the level crossings by [`LevelCells`], else by [`LevelTurns`].
-    per_sample: bool,
     /// Time-at-level tallies per variant.
     time: Vec<Tally>,
     /// The input acceleration's time-at-level: bin `⌊a/w⌋`, `1/w` = `accel_inv_width`.
@@ -363,84 +357,6 @@ impl LevelTurns {
             }
         }
     }
-}
-
-/// The level crossings without a reset band in one lane group, per sample
-/// ([`LevelCrossings::cross_to`]): per lane the open interval of forces between the levels
-/// either side of the last sample that crossed one (empty on a level; NaN before the first
-/// finite sample, so every sample leaves it; `(−∞, ∞)` in padding lanes, never left by a
-/// finite force). A sample inside crosses nothing; one outside goes to [`cross_levels`],
-/// which counts the levels crossed since (a move across `k` levels: one range added to the
-/// difference array). At 1 kHz a force rarely leaves its interval between two samples, where
-/// a turning point (the [`LevelTurns`] form) came every third sample.
-#[derive(Clone, Copy, Debug)]
-struct LevelCells {
-    lo: V,
-    hi: V,
-}
-
-impl LevelCells {
-    fn new(n_real: usize) -> Self {
-        let mut c = LevelCells {
-            lo: V::splat(f64::NEG_INFINITY),
-            hi: V::splat(f64::INFINITY),
-        };
-        c.lo.0[..n_real].fill(f64::NAN);
-        c.hi.0[..n_real].fill(f64::NAN);
-        c
-    }
-}
-
-/// A group's level-crossing state, taking one force per lane per sample ([`LevelTurns`],
-/// [`LevelCells`]); `CHECKED`: `f` may hold a non-finite force (skipped).
-trait LevelTrack: Copy {
-    fn step<const CHECKED: bool>(self, f: V, counters: &mut [LevelCrossings], g: usize) -> Self;
-}
-
-impl LevelTrack for LevelTurns {
-    #[inline(always)]
-    fn step<const CHECKED: bool>(self, f: V, counters: &mut [LevelCrossings], g: usize) -> Self {
-        LevelTurns::step::<CHECKED>(self, f, counters, g)
-    }
-}
-
-impl LevelTrack for LevelCells {
-    /// `!(lo < f < hi)` in some lane: [`cross_levels`] (a non-finite `f` is outside, and
-    /// skipped there: either way `CHECKED` changes nothing).
-    #[inline(always)]
-    fn step<const CHECKED: bool>(self, f: V, counters: &mut [LevelCrossings], g: usize) -> Self {
-        let inside = and(f.gt(self.lo), self.hi.gt(f));
-        if any(and_not([u64::MAX; LANES], inside)) {
-            cross_levels(self, f, counters, g)
-        } else {
-            self
-        }
-    }
-}
-
-/// The lanes of `c` whose force `f` left its interval: [`LevelCrossings::cross_to`] (a
-/// non-finite force is skipped, its lane's interval kept).
-#[cold]
-#[inline(never)]
-fn cross_levels(
-    mut c: LevelCells,
-    f: V,
-    counters: &mut [LevelCrossings],
-    group: usize,
-) -> LevelCells {
-    for (j, lc) in counters
-        .iter_mut()
-        .skip(group * LANES)
-        .take(LANES)
-        .enumerate()
-    {
-        let x = f.0[j];
-        if (x > c.lo.0[j] && x < c.hi.0[j]) || !x.is_finite() {
-            continue;
-        }
-        (c.lo.0[j], c.hi.0[j]) = lc.cross_to(x);
-    }
-    c
 }
 
 /// Drive chain of one lane group.
@@ -626,9 +542,6 @@ impl Sweep {
         let turns: Vec<LevelTurns> = (0..self.cars.len())
             .map(|g| LevelTurns::new(real_lanes(self.len(), g)))
             .collect();
-        let cells: Vec<LevelCells> = (0..self.cars.len())
-            .map(|g| LevelCells::new(real_lanes(self.len(), g)))
-            .collect();
         let fresh: Vec<LevelCrossings> = (0..self.len())
             .map(|i| {
                 let c = &self.params[i];
@@ -646,9 +559,6 @@ impl Sweep {
             fresh,
             turns: turns.clone(),
             turns_fresh: turns,
-            cells: cells.clone(),
-            cells_fresh: cells,
-            per_sample: p.reset_band_n <= 0.0,
             time: vec![Tally::default(); self.len()],
             accel: Tally::default(),
             accel_inv_width: 1.0 / accel_bin_width_mps2,
@@ -718,7 +628,6 @@ impl Sweep {
         if let Some(sp) = self.spectra.as_mut() {
             sp.levels.clone_from(&sp.fresh);
             sp.turns.clone_from(&sp.turns_fresh);
-            sp.cells.clone_from(&sp.cells_fresh);
             sp.time.iter_mut().for_each(Tally::clear);
             sp.accel.clear();
         }
@@ -972,9 +881,7 @@ impl Sweep {
                     },
                     levels: self.spectra.as_ref().map(|sp| {
                         let mut lc = sp.levels[i].clone();
-                        if !sp.per_sample {
-                            lc.extend_pending(sp.turns[i / LANES].prev.0[j]);
-                        }
+                        lc.extend_pending(sp.turns[i / LANES].prev.0[j]);
                         LevelSpectra {
                             level_crossings: lc.counts(),
                             reference_n: lc.reference_n(),
@@ -1241,9 +1148,8 @@ type SegArgs<'s, 'i> = (
 );
 
 /// The spectra's pass over one group's block of spring forces (after [`seg_group`]): the
-/// level crossings (without a reset band per sample, [`LevelCells`]; with one from every
-/// turning point, no hysteresis: [`LevelTurns`] in SIMD lanes, the scalar [`LevelCrossings`]
-/// counts the levels between consecutive ones) and each real lane's
+/// level crossings from every turning point (no hysteresis: [`LevelTurns`] in SIMD lanes, the
+/// scalar [`LevelCrossings`] counts the levels between consecutive ones) and each real lane's
 /// time-at-level tally, bin `⌊y⌋` of `y = min(max((x − lo)/w, 0), top)` ([`SpectrumBins::key`]).
 ///
 /// `finite` (no force of the block was non-finite): [`finite_pass`], the tallies run-length
@@ -1255,29 +1161,13 @@ fn spectra_block(sp: &mut SegSpectra, forces: &[V], g: usize, finite: bool) {
     let bins = sp.bins;
     let (lo, inv) = bins.origin_and_inverse_width();
     let top = bins.key(f64::INFINITY);
+    let mut turns = sp.turns[g];
     let levels = &mut sp.levels[..];
     let tallies = &mut sp.time[g * LANES..g * LANES + real];
-    if sp.per_sample {
-        let cells = sp.cells[g];
-        sp.cells[g] = block_pass((cells, levels, g, forces, lo, inv, top), tallies, finite);
-    } else {
-        let turns = sp.turns[g];
-        sp.turns[g] = block_pass((turns, levels, g, forces, lo, inv, top), tallies, finite);
-    }
-}
-
-/// [`spectra_block`]'s pass with the level-crossing state `T`: [`finite_pass`] or the
-/// checked one.
-#[inline(always)]
-fn block_pass<T: LevelTrack>(
-    args: FinitePass<'_, T>,
-    tallies: &mut [Tally],
-    finite: bool,
-) -> T {
     if finite {
-        return finite_pass(args, tallies);
+        sp.turns[g] = finite_pass((turns, levels, g, forces, lo, inv, top), tallies);
+        return;
     }
-    let (mut turns, levels, g, forces, lo, inv, top) = args;
     let top_v = V::splat(top as f64);
     for &force in forces {
         turns = turns.step::<true>(force, levels, g);
@@ -1286,14 +1176,13 @@ fn block_pass<T: LevelTrack>(
             t.add(y.0[j] as i64);
         }
     }
-    turns
+    sp.turns[g] = turns;
 }
 
-/// [`finite_pass`]'s state and block: the group's level-crossing state (turning points or
-/// intervals), its level-crossing counters, the group, the forces, the grid's origin, `1/w`
-/// and top key.
-type FinitePass<'a, T> = (
-    T,
+/// [`finite_pass`]'s state and block: the group's turning points, its level-crossing
+/// counters, the group, the forces, the grid's origin, `1/w` and top key.
+type FinitePass<'a> = (
+    LevelTurns,
     &'a mut [LevelCrossings],
     usize,
     &'a [V],
@@ -1302,7 +1191,7 @@ type FinitePass<'a, T> = (
     i64,
 );
 
-/// [`spectra_block`]'s pass over a block of finite forces; returns the level-crossing state.
+/// [`spectra_block`]'s pass over a block of finite forces; returns the turning points' state.
 ///
 /// Time-at-level run-length counted: each lane keeps its bin's `y` interval `[lo, hi)` and the
 /// samples in it in registers, and adds them to its [`Tally`] only when the force leaves the
@@ -1310,10 +1199,10 @@ type FinitePass<'a, T> = (
 /// same address was a store-to-load chain) and at the block's end. The counts are integers, the
 /// same as one per sample.
 #[inline(always)]
-fn finite_pass<T: LevelTrack>(
-    (mut turns, levels, g, forces, lo, inv, top): FinitePass<'_, T>,
+fn finite_pass(
+    (mut turns, levels, g, forces, lo, inv, top): FinitePass<'_>,
     tallies: &mut [Tally],
-) -> T {
+) -> LevelTurns {
     let Some(&first) = forces.first() else {
         return turns;
     };
