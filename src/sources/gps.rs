@@ -27,7 +27,8 @@ use tokio::io::{AsyncRead, AsyncWriteExt};
 use tokio_serial::SerialPortBuilderExt;
 
 use super::serial::{
-    diag, read_connection, validate_reconnect, Backoff, ConnectionEnd, ErrorTally, StreamSession,
+    diag, read_connection, validate_reconnect, Backoff, ConnectionEnd, ErrorTally, ReportTimer,
+    StreamSession,
 };
 use super::ticker::Ticker;
 use super::{SourceContext, Stopped};
@@ -491,20 +492,13 @@ async fn read_at_bursts(
     };
     let stopped = ctx.stopped();
     tokio::pin!(stopped);
-    let report = tokio::time::sleep(Duration::ZERO);
-    tokio::pin!(report);
-    let mut armed = false;
+    let mut report = ReportTimer::new(report_every);
     loop {
         // At every read: no wake-up while bursts come (one `timerfd_settime` each).
         if let Err(e) = fallback.arm(GPSD_READ_FALLBACK, Duration::ZERO) {
             return ConnectionEnd::Lost(format!("timerfd: {e}"));
         }
-        if !armed && session.errors_pending() {
-            report
-                .as_mut()
-                .reset(tokio::time::Instant::now() + report_every);
-            armed = true;
-        }
+        report.arm_if_pending(session);
         tokio::select! {
             r = bursts.changed() => {
                 if r.is_err() {
@@ -516,8 +510,7 @@ async fn read_at_bursts(
                     return ConnectionEnd::Lost(format!("timerfd: {e}"));
                 }
             }
-            _ = &mut report, if armed => {
-                armed = false;
+            _ = report.due(), if report.armed() => {
                 if session.flush_errors(ctx).await.is_err() {
                     return ConnectionEnd::Closed;
                 }

@@ -373,6 +373,46 @@ pub(crate) trait StreamSession {
     fn errors_pending(&self) -> bool;
 }
 
+/// A connection's error-report timer: due `report_every` after the first error counted since
+/// the last report, never armed while there is none (an error-free input wakes its task only
+/// for its reads).
+pub(crate) struct ReportTimer {
+    sleep: std::pin::Pin<Box<tokio::time::Sleep>>,
+    every: Duration,
+    armed: bool,
+}
+
+impl ReportTimer {
+    pub(crate) fn new(every: Duration) -> Self {
+        ReportTimer {
+            sleep: Box::pin(tokio::time::sleep(Duration::ZERO)),
+            every,
+            armed: false,
+        }
+    }
+
+    /// Arms the timer when `session` has errors pending and it is not armed yet.
+    pub(crate) fn arm_if_pending<S: StreamSession>(&mut self, session: &S) {
+        if !self.armed && session.errors_pending() {
+            self.sleep
+                .as_mut()
+                .reset(tokio::time::Instant::now() + self.every);
+            self.armed = true;
+        }
+    }
+
+    /// Is a report due at [`ReportTimer::due`]? (A `select!` branch's precondition.)
+    pub(crate) fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// Waits for the armed timer, then disarms it.
+    pub(crate) async fn due(&mut self) {
+        self.sleep.as_mut().await;
+        self.armed = false;
+    }
+}
+
 /// How one connection ended.
 pub(crate) enum ConnectionEnd {
     /// The source was stopped (shutdown, or the daemon's queue closed).
@@ -395,21 +435,12 @@ pub(crate) async fn read_connection<R: AsyncRead + Unpin, S: StreamSession>(
     // Made once, not per read.
     let stopped = ctx.stopped();
     tokio::pin!(stopped);
-    let report = tokio::time::sleep(Duration::ZERO);
-    tokio::pin!(report);
-    // Is `report` set for errors counted since the last report?
-    let mut armed = false;
+    let mut report = ReportTimer::new(report_every);
     loop {
-        if !armed && session.errors_pending() {
-            report
-                .as_mut()
-                .reset(tokio::time::Instant::now() + report_every);
-            armed = true;
-        }
+        report.arm_if_pending(session);
         let read = tokio::select! {
             r = input.read(&mut buf) => r,
-            _ = &mut report, if armed => {
-                armed = false;
+            _ = report.due(), if report.armed() => {
                 if session.flush_errors(ctx).await.is_err() {
                     return ConnectionEnd::Closed;
                 }
