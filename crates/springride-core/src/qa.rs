@@ -13,7 +13,8 @@
 //!   the median absolute deviation of the first differences `d` of the previous block of
 //!   `spike_block_samples` differences, taken about zero (`median |d|`: the differences'
 //!   median is ≈ 0; 1.4826 = 1/Φ⁻¹(¾) makes it a standard deviation for Gaussian data); it is
-//!   computed once per block by one `select_nth_unstable` (O(B) per block, O(1) amortised
+//!   computed once per block by a histogram select around the last block's median (two
+//!   passes over the block and a select over a few values: O(B) per block, O(1) amortised
 //!   per sample). The first block of a segment is judged
 //!   against its own scale when it completes.
 //! * **Flat** (a stuck sensor): at least `flat_min_samples` identical consecutive samples
@@ -531,6 +532,11 @@ impl QaDetector {
     /// The leading samples of `x` (all within the current block, after the first one) that
     /// [`QaDetector::push`] would only add to the sums and the block: taken, and counted
     /// (the caller sets `prev_t` and ends a full block).
+    ///
+    /// Four samples at a time: their checks (the branches of `push`: clipped, a spike to
+    /// judge, a flat run) at once, lane by lane, then, when none fires, their sums in sample
+    /// order (the same additions as `push`, bit for bit). The four with a check that fires,
+    /// and the last fewer than four, one by one up to the first that fires.
     #[inline]
     fn push_plain(&mut self, x: &[f64]) -> usize {
         let (clip_level, thr) = (self.clip_level, self.threshold);
@@ -539,14 +545,37 @@ impl QaDetector {
         // The sample's index `i as f64`, counted in f64 (exact below 2^53 samples).
         let mut i_f = self.n as f64;
         let block = &mut self.block[self.fill..self.fill + x.len()];
-        let mut taken = x.len();
-        for (j, (&x, slot)) in x.iter().zip(block).enumerate() {
+        let mut taken = 0;
+        for (x4, slots) in x.chunks_exact(4).zip(block.chunks_exact_mut(4)) {
+            let x4: [f64; 4] = x4.try_into().expect("four samples");
+            let before = [prev, x4[0], x4[1], x4[2]];
+            let d: [f64; 4] = std::array::from_fn(|l| x4[l] - before[l]);
+            let ad = d.map(f64::abs);
+            let ad_before = [d_prev.abs(), ad[0], ad[1], ad[2]];
+            let mut fires = false;
+            for l in 0..4 {
+                fires |= (x4[l].abs() >= clip_level)
+                    | ((ad[l] > thr) & (ad_before[l] > thr))
+                    | (x4[l] == before[l]);
+            }
+            if fires {
+                break;
+            }
+            for l in 0..4 {
+                sum_x += x4[l];
+                sum_ix += i_f * x4[l];
+                i_f += 1.0;
+                sum_dd += d[l] * d[l];
+                slots[l] = ad[l].to_bits();
+            }
+            (prev, d_prev, ad_prev2) = (x4[3], d[3], ad[2]);
+            taken += 4;
+        }
+        for (&x, slot) in x[taken..].iter().zip(&mut block[taken..]) {
             let d = x - prev;
             let ad = d.abs();
             let ad_prev = d_prev.abs();
-            // `push`'s branches (clipped, a spike to judge, a flat run), tested at once.
             if (x.abs() >= clip_level) | ((ad > thr) & (ad_prev > thr)) | (x == prev) {
-                taken = j;
                 break;
             }
             sum_x += x;
@@ -557,6 +586,7 @@ impl QaDetector {
             d_prev = d;
             *slot = ad.to_bits();
             prev = x;
+            taken += 1;
         }
         if taken > 0 {
             self.n += taken as u64;
@@ -628,7 +658,7 @@ impl QaDetector {
     /// next block (and, for the first block, judges the first block itself).
     #[cold]
     fn end_block(&mut self) {
-        let raw = robust_scale_bits(&mut self.block, &mut self.median_guess, &mut self.scratch);
+        let raw = robust_scale_bits(&self.block, &mut self.median_guess, &mut self.scratch);
         self.fill = 0;
         self.raw_scale_min = Some(self.raw_scale_min.map_or(raw, |m| m.min(raw)));
         let s = raw.max(self.min_scale);
@@ -712,25 +742,20 @@ pub fn robust_scale(abs_d: &mut [f64]) -> f64 {
     MAD_TO_SIGMA * median_in_place(abs_d)
 }
 
-/// Relative half-width of the band around the last block's median in which
-/// [`robust_scale_bits`] looks for this block's middle values first.
-const MEDIAN_BAND: f64 = 0.2;
+/// [`robust_scale_bits`]' histogram: its buckets, and the low bits of a float's pattern one
+/// bucket spans (`2^47`: 32 buckets per binade, the top five mantissa bits), so the histogram
+/// spans 8 binades (a factor of 256) around its centre, the values beyond in its edge buckets.
+const SELECT_BUCKETS: usize = 256;
+const SELECT_SHIFT: u32 = 47;
 
-/// [`robust_scale`] of absolute differences stored as their bits (reorders them; non-negative
-/// floats order as their bits). With `guess`, the last block's median: one pass counts the
-/// values below `guess·(1 − MEDIAN_BAND)` and gathers those up to `guess·(1 + MEDIAN_BAND)` into
-/// `scratch`, and when the middle ranks fall among them a select over those (a tenth of the
-/// block, typically) finds them; otherwise a select over the block. The same values either
-/// way. `guess` becomes this block's median.
-fn robust_scale_bits(abs_bits: &mut [u64], guess: &mut Option<u64>, scratch: &mut Vec<u64>) -> f64 {
+/// [`robust_scale`] of absolute differences stored as their bits (non-negative floats order
+/// as their bits), by [`middle_pair`] around `guess`, the last block's median (the block's
+/// middle value without one). `guess` becomes this block's median.
+fn robust_scale_bits(abs_bits: &[u64], guess: &mut Option<u64>, scratch: &mut Vec<u64>) -> f64 {
     let n = abs_bits.len();
     let mid = n / 2;
-    let (below, upper) = guess
-        .and_then(|g| middle_in_band(abs_bits, mid, g, scratch))
-        .unwrap_or_else(|| {
-            let (lower, m, _) = abs_bits.select_nth_unstable(mid);
-            (lower.iter().copied().max(), *m)
-        });
+    let centre = guess.unwrap_or(abs_bits[mid]);
+    let (below, upper) = middle_pair(abs_bits, mid, centre, scratch);
     let upper = f64::from_bits(upper);
     let median = if n % 2 == 1 {
         upper
@@ -741,39 +766,60 @@ fn robust_scale_bits(abs_bits: &mut [u64], guess: &mut Option<u64>, scratch: &mu
     MAD_TO_SIGMA * median
 }
 
-/// The values (bits) at ranks `mid − 1` (`None` for `mid = 0`) and `mid` of `v`, if both are
-/// within the band around `guess` ([`robust_scale_bits`]).
-fn middle_in_band(
-    v: &[u64],
-    mid: usize,
-    guess: u64,
-    scratch: &mut Vec<u64>,
-) -> Option<(Option<u64>, u64)> {
-    let g = f64::from_bits(guess);
-    let (lo, hi) = (
-        (g * (1.0 - MEDIAN_BAND)).to_bits(),
-        (g * (1.0 + MEDIAN_BAND)).to_bits(),
-    );
-    scratch.resize(v.len(), 0);
-    let (mut below, mut k) = (0, 0);
+/// The values at ranks `mid − 1` (`None` for `mid = 0`) and `mid` of `v` (`mid < v.len()`),
+/// by a histogram select: one pass counts the values per bucket of their bit pattern
+/// (monotone in the value: [`SELECT_BUCKETS`] buckets of [`SELECT_SHIFT`] bits, the values
+/// below or above the span around `centre` in the edge buckets), the counts' prefix sums give
+/// the buckets holding the two ranks, a second pass gathers those buckets' values into
+/// `scratch`, and a select over them (a few values, for a `centre` near the median) finds
+/// the two. Exact for any `centre` (a far one only makes the gathered buckets larger).
+fn middle_pair(v: &[u64], mid: usize, centre: u64, scratch: &mut Vec<u64>) -> (Option<u64>, u64) {
+    let half = SELECT_BUCKETS as u64 / 2;
+    let base = (centre >> SELECT_SHIFT).saturating_sub(half);
+    let top = SELECT_BUCKETS as u64 - 1;
+    let bucket = |b: u64| ((b >> SELECT_SHIFT).saturating_sub(base)).min(top) as usize;
+    let mut counts = [0u32; SELECT_BUCKETS];
     for &b in v {
-        scratch[k] = b;
-        k += usize::from(b.wrapping_sub(lo) <= hi - lo);
-        below += usize::from(b < lo);
+        counts[bucket(b)] += 1;
     }
-    let band = &mut scratch[..k];
-    if mid.saturating_sub(1) < below || mid >= below + band.len() {
-        return None;
+    // The buckets of ranks `mid − 1` and `mid`, and the values below the first.
+    let first_rank = mid.saturating_sub(1);
+    let (mut k, mut below) = (0, 0);
+    while below + counts[k] as usize <= first_rank {
+        below += counts[k] as usize;
+        k += 1;
     }
-    let (lower, m, _) = band.select_nth_unstable(mid - below);
-    let upper = *m;
+    let (k_first, below_first) = (k, below);
+    while below + counts[k] as usize <= mid {
+        below += counts[k] as usize;
+        k += 1;
+    }
+    // Their bit patterns `lo..=hi` (the edge buckets reach to the ends).
+    let lo = if k_first == 0 {
+        0
+    } else {
+        (base + k_first as u64) << SELECT_SHIFT
+    };
+    let hi = if k as u64 == top {
+        u64::MAX
+    } else {
+        ((base + k as u64 + 1) << SELECT_SHIFT) - 1
+    };
+    scratch.resize(v.len(), 0);
+    let mut m = 0;
+    for &b in v {
+        scratch[m] = b;
+        m += usize::from(b.wrapping_sub(lo) <= hi - lo);
+    }
+    let gathered = &mut scratch[..m];
+    let (lower, upper, _) = gathered.select_nth_unstable(mid - below_first);
+    // Rank `mid − 1` is in the gathered buckets, just below `mid`: the largest of `lower`.
     let before = if mid == 0 {
         None
     } else {
-        // Rank `mid − 1` ≥ `below`: in the band, below `mid`.
         lower.iter().copied().max()
     };
-    Some((before, upper))
+    (before, *upper)
 }
 
 /// The median of `v` (mean of the two middle values for an even length), reordering `v`.

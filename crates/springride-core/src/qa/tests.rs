@@ -75,11 +75,63 @@ fn the_block_scale_with_a_guess_is_the_sorted_mad() {
                 Some(3.0 * m),
                 Some(0.0),
             ] {
-                let mut bits: Vec<u64> = v.iter().map(|x| x.abs().to_bits()).collect();
+                let bits: Vec<u64> = v.iter().map(|x| x.abs().to_bits()).collect();
                 let mut guess = g.map(f64::to_bits);
-                let got = robust_scale_bits(&mut bits, &mut guess, &mut scratch);
+                let got = robust_scale_bits(&bits, &mut guess, &mut scratch);
                 assert_eq!(got, want, "n {n} guess {g:?}");
                 assert_eq!(guess, Some(m.to_bits()));
+            }
+        }
+    }
+}
+
+/// The histogram select's two middle values are the sorted ones, for any centre (at the
+/// median, far below or above it, zero, the largest float) and values spread over many
+/// binades (beyond the histogram's span both sides), with ties (quantised differences, a
+/// constant block, zeros) and for the shortest lengths.
+#[test]
+fn the_histogram_select_finds_the_sorted_middle_values() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut scratch = Vec::new();
+    let spread = |rng: &mut ChaCha8Rng| {
+        rng.random_range(0.0..1.0) * rng.random_range(-300.0f64..300.0).exp2()
+    };
+    for n in [1usize, 2, 3, 4, 5, 16, 17, 1023, 1024] {
+        for case in 0..6 {
+            let v: Vec<f64> = (0..n)
+                .map(|_| match case {
+                    0 => rng.random_range(0.0..5.0) * rng.random_range(0.0f64..3.0).exp(),
+                    1 => spread(&mut rng),
+                    // Multiples of an LSB: many ties, zeros among them.
+                    2 => 0.0048 * rng.random_range(0..12) as f64,
+                    3 => 0.25,
+                    4 => 0.0,
+                    _ => {
+                        if rng.random_range(0..2) == 0 {
+                            1e-200
+                        } else {
+                            1e200
+                        }
+                    }
+                })
+                .collect();
+            let bits: Vec<u64> = v.iter().map(|x| x.to_bits()).collect();
+            let mut sorted = bits.clone();
+            sorted.sort_unstable();
+            let mid = n / 2;
+            let want = (mid.checked_sub(1).map(|i| sorted[i]), sorted[mid]);
+            for centre in [
+                sorted[mid],
+                sorted[0],
+                sorted[n - 1],
+                0,
+                1,
+                1e-3f64.to_bits(),
+                1e3f64.to_bits(),
+                f64::MAX.to_bits(),
+            ] {
+                let got = middle_pair(&bits, mid, centre, &mut scratch);
+                assert_eq!(got, want, "n {n} case {case} centre {centre:#x}");
             }
         }
     }
