@@ -806,12 +806,13 @@ fn middle_pair(v: &[u64], mid: usize, centre: u64, scratch: &mut Vec<u64>) -> (O
         ((base + k as u64 + 1) << SELECT_SHIFT) - 1
     };
     scratch.resize(v.len(), 0);
+    let out = &mut scratch[..];
     let mut m = 0;
     for &b in v {
-        scratch[m] = b;
+        out[m] = b;
         m += usize::from(b.wrapping_sub(lo) <= hi - lo);
     }
-    let gathered = &mut scratch[..m];
+    let gathered = &mut out[..m];
     let (lower, upper, _) = gathered.select_nth_unstable(mid - below_first);
     // Rank `mid − 1` is in the gathered buckets, just below `mid`: the largest of `lower`.
     let before = if mid == 0 {

@@ -435,19 +435,19 @@ impl CycleSpectra {
     /// Adds a counted cycle (force units, N) and its Miner damage.
     pub fn add(&mut self, c: &Cycle, damage: f64) {
         self.del_sum += c.count * c.range.powf(self.del_slope);
-        let b = &self.bins;
+        let b = self.bins;
         let (f, t) = (b.key(c.from), b.key(c.to));
         if !(b.holds(f) && b.holds(t)) {
             self.out_of_range += c.count;
             return;
         }
-        let add = |m: &mut Matrix, k| {
-            let cell = m.cell(k);
+        // Every key first, then the two cells.
+        let (r, m) = (b.range_key(c.range), b.key(c.mean));
+        for (matrix, key) in [(&mut self.from_to, (f, t)), (&mut self.range_mean, (r, m))] {
+            let cell = matrix.cell(key);
             cell.count += c.count;
             cell.damage += damage;
-        };
-        add(&mut self.from_to, (f, t));
-        add(&mut self.range_mean, (b.range_key(c.range), b.key(c.mean)));
+        }
     }
 
     /// The grid.
