@@ -482,6 +482,8 @@ pub fn damage_equivalent_load(del_sum: f64, slope: f64, cycles: f64) -> f64 {
 #[derive(Clone, Debug, PartialEq)]
 pub struct LevelCrossings {
     bins: SpectrumBins,
+    /// The grid's level keys for the run ends ([`LevelGrid::first_levels`]).
+    grid: LevelGrid,
     reference_n: f64,
     reset_band_n: f64,
     /// The last turning point (or the first sample).
@@ -510,6 +512,7 @@ impl LevelCrossings {
     pub fn new(bins: SpectrumBins, reference_n: f64, reset_band_n: f64) -> Self {
         LevelCrossings {
             bins,
+            grid: LevelGrid::new(bins),
             reference_n,
             reset_band_n,
             last: 0.0,
@@ -582,25 +585,39 @@ impl LevelCrossings {
     /// The monotone run `a → b`: its crossings and, with a reset band, the levels it arms.
     /// Without a reset band, rising: the levels `L ≥ F_ref` with `a ≤ L < b`, falling: those
     /// below `F_ref` with `b < L ≤ a` — contiguous key ranges, added to the difference array.
+    #[inline(always)]
     fn run(&mut self, a: f64, b: f64) {
         if self.reset_band_n <= 0.0 {
-            let (a_ge, a_gt) = match self.end_levels {
-                (bits, ge, gt) if bits == a.to_bits() => (ge, gt),
-                _ => first_levels(&self.bins, a),
-            };
-            let (b_ge, b_gt) = first_levels(&self.bins, b);
-            self.end_levels = (b.to_bits(), b_ge, b_gt);
-            let (k0, k1) = if b > a {
-                (a_ge.max(self.k_ref), b_ge)
-            } else {
-                (b_gt, a_gt.min(self.k_ref))
-            };
-            if k0 < k1 {
-                self.counts.add(k0, 1.0);
-                self.counts.add(k1, -1.0);
-            }
-            return;
+            self.run_levels(a, b);
+        } else {
+            self.run_band(a, b);
         }
+    }
+
+    /// [`LevelCrossings::run`] without a reset band (inline: the sweep's turning points'
+    /// path).
+    #[inline(always)]
+    fn run_levels(&mut self, a: f64, b: f64) {
+        let (a_ge, a_gt) = match self.end_levels {
+            (bits, ge, gt) if bits == a.to_bits() => (ge, gt),
+            _ => self.grid.first_levels(a),
+        };
+        let (b_ge, b_gt) = self.grid.first_levels(b);
+        self.end_levels = (b.to_bits(), b_ge, b_gt);
+        let (k0, k1) = if b > a {
+            (a_ge.max(self.k_ref), b_ge)
+        } else {
+            (b_gt, a_gt.min(self.k_ref))
+        };
+        if k0 < k1 {
+            self.counts.add(k0, 1.0);
+            self.counts.add(k1, -1.0);
+        }
+    }
+
+    /// [`LevelCrossings::run`] with a reset band: level by level.
+    #[inline(never)]
+    fn run_band(&mut self, a: f64, b: f64) {
         let bins = self.bins;
         let (kmin, kmax) = bins.level_keys();
         let band = self.reset_band_n;
@@ -725,6 +742,66 @@ fn first_levels(bins: &SpectrumBins, x: f64) -> (i64, i64) {
     } else {
         (ge, ge)
     }
+}
+
+/// The grid's level keys for [`LevelGrid::first_levels`], looked up once per counter instead
+/// of per run end: the levels `kmin..=kmax` and the clamp `kmin..=k_hi` of `x`'s key there
+/// (`k_hi = min(top, kmax + 1)`: [`first_level`]'s `key(x).max(kmin).min(kmax + 1)`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LevelGrid {
+    bins: SpectrumBins,
+    kmin: i64,
+    kmax: i64,
+    k_hi: i64,
+}
+
+impl LevelGrid {
+    fn new(bins: SpectrumBins) -> Self {
+        let (kmin, kmax) = bins.level_keys();
+        LevelGrid {
+            bins,
+            kmin,
+            kmax,
+            k_hi: bins.top().min(kmax + 1),
+        }
+    }
+
+    /// [`first_levels`] of `x`, from two centres: `x`'s clamped key `k` (as in
+    /// [`first_level`]) gives `ge = k` if the level `L_k ≥ x` (or `k` is past the last level),
+    /// else `k + 1`; that is the answer when the level on its other side confirms it (`ge` is
+    /// the first level: `L_{ge−1} < x` or `ge = kmin`, `L_{ge} ≥ x` or `ge > kmax`; the
+    /// centres are non-decreasing in the key, so the answer is unique). `k` is off by one at
+    /// most, at a bin edge, half a bin from any level, so the check nearly always holds;
+    /// otherwise [`first_levels`]' bounded steps decide, as before.
+    #[inline(always)]
+    fn first_levels(&self, x: f64) -> (i64, i64) {
+        let b = &self.bins;
+        let k = (((x - b.lo) * b.inv_width) as i64)
+            .max(self.kmin)
+            .min(self.k_hi);
+        let c = b.centre(k);
+        let up = k <= self.kmax && !(c >= x);
+        let ge = k + i64::from(up);
+        // The level on `ge`'s other side: `L_{k+1}` after a step up, `L_{k−1}` without.
+        let other = b.centre(if up { k + 1 } else { k - 1 });
+        let confirmed = if up {
+            ge > self.kmax || other >= x
+        } else {
+            k == self.kmin || !(other >= x)
+        };
+        if !confirmed {
+            return first_levels_cold(b, x);
+        }
+        let c_ge = if up { other } else { c };
+        (ge, ge + i64::from(ge <= self.kmax && c_ge == x))
+    }
+}
+
+/// [`first_levels`] out of line, for [`LevelGrid::first_levels`]' unconfirmed case.
+#[cold]
+#[inline(never)]
+fn first_levels_cold(bins: &SpectrumBins, x: f64) -> (i64, i64) {
+    first_levels(bins, x)
 }
 
 /// Counts per integer key in `u32` cells, grown on demand: the sweep's time-at-level tally
@@ -926,6 +1003,51 @@ mod tests {
         let c = streamed(bins, &x, 0.0, 0.6);
         let at = |l: f64| c.get(&bins.key(l)).copied().unwrap_or(0.0);
         assert_eq!((at(0.5), at(1.5), at(2.5)), (1.0, 2.0, 2.0));
+    }
+
+    #[test]
+    fn the_grid_s_first_levels_match_the_bounded_steps() {
+        // Random forces, the levels' exact centres and their neighbours one ulp either side,
+        // the bin edges, and forces beyond a fixed grid and far out of an open one.
+        let u = lcg(31, 20_000);
+        for bins in [
+            SpectrumBins::open(0.25),
+            SpectrumBins::open(37.0),
+            SpectrumBins::fixed(-2.0, 2.0, 9),
+            SpectrumBins::fixed(3100.0, 3500.0, 7),
+        ] {
+            let grid = LevelGrid::new(bins);
+            let (kmin, kmax) = bins.level_keys();
+            let w = bins.width_n();
+            let mut xs: Vec<f64> = u.iter().map(|v| (v - 0.5) * 400.0 * w).collect();
+            let k0 = bins.key(0.0);
+            for k in (k0 - 20).max(kmin)..=(k0 + 20).min(kmax) {
+                // An exact centre: its own key (≥) and the next (>).
+                let c = bins.centre(k);
+                assert_eq!(grid.first_levels(c), (k, k + 1), "centre {k} bins {bins:?}");
+                let edge = c - w / 2.0;
+                xs.extend([
+                    c.next_up(),
+                    c.next_down(),
+                    edge,
+                    edge.next_up(),
+                    edge.next_down(),
+                ]);
+            }
+            xs.extend([1e300, -1e300, bins.centre(0), bins.centre(bins.top())]);
+            xs.extend([
+                bins.centre(kmin - 1),
+                bins.centre(kmax + 1),
+                bins.centre(kmax),
+            ]);
+            for &x in &xs {
+                assert_eq!(
+                    grid.first_levels(x),
+                    first_levels(&bins, x),
+                    "x {x} bins {bins:?}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -1193,96 +1193,155 @@ type FinitePass<'a> = (
 
 /// [`spectra_block`]'s pass over a block of finite forces; returns the turning points' state.
 ///
-/// Time-at-level run-length counted: each lane keeps its bin's `y` interval `[lo, hi)` and the
-/// samples in it in registers, and adds them to its [`Tally`] only when the force leaves the
-/// bin (consecutive samples at 1 kHz nearly always stay: one increment per sample through the
-/// same address was a store-to-load chain) and at the block's end. The counts are integers, the
-/// same as one per sample.
+/// Turning points as [`LevelTurns::slow`], from `s = dir·f`: `dir·(f − prev) ≥ 0` is
+/// `dir·f ≥ dir·prev` (for `dir` = ±1 both are `f ≥ prev` or `f ≤ prev`, the products
+/// exact; NaN before the signal first moved: never; 0 in padding lanes: always), and the last
+/// sample's `s` is the next one's `dir·prev`, so the loop keeps `dir` and `s`, not `prev` (the
+/// previous force is the block's last one, or at its first sample the state's).
+///
+/// Time-at-level run-length counted: each lane keeps its bin's `y` interval `[lo, hi)` and adds
+/// the samples since it entered the bin to its [`Tally`] only when the force leaves the bin
+/// (consecutive samples at 1 kHz nearly always stay: one increment per sample through the
+/// same address was a store-to-load chain) and at the block's end. The counts are integers,
+/// the same as one per sample.
+///
+/// The two rare events — a turning point ([`feed_levels`]) and a bin change
+/// ([`BinRuns::moved`]) — take the block and the sample's index and return the vectors they
+/// change, so the loop stores nothing per sample; the runs' keys and start samples, touched
+/// only then, stay in [`BinRuns`].
 #[inline(always)]
 fn finite_pass(
-    (mut turns, levels, g, forces, lo, inv, top): FinitePass<'_>,
+    (turns, levels, g, forces, lo, inv, top): FinitePass<'_>,
     tallies: &mut [Tally],
 ) -> LevelTurns {
     let Some(&first) = forces.first() else {
         return turns;
     };
-    let mut runs = BinRuns::new((first - lo) * inv, tallies.len(), top);
-    for &force in forces {
-        turns = turns.step::<false>(force, levels, g);
-        let y = (force - lo) * inv;
-        // `y < lo` or (a real lane) `!(y < hi)`.
-        let moved = or(runs.lo.gt(y), and_not(runs.real, runs.hi.gt(y)));
-        if any(moved) {
-            runs = runs.moved(moved, y, tallies);
+    let grid = (V::splat(lo), V::splat(inv));
+    let y_of = |f: V| (f - grid.0) * grid.1;
+    let (mut runs, mut bin) = BinRuns::new(y_of(first), tallies.len(), top);
+    let real = runs.real_mask();
+    let mut dir = turns.dir;
+    // `dir · prev`.
+    let mut s_prev = dir * turns.prev;
+    for i in 0..forces.len() {
+        let force = forces[i];
+        let s = dir * force;
+        if any(s.not_ge(s_prev)) {
+            let prev = if i == 0 { turns.prev } else { forces[i - 1] };
+            dir = feed_levels::<false>(LevelTurns { prev, dir }, force, levels, g).dir;
+            s_prev = dir * force;
+        } else {
+            s_prev = s;
         }
-        runs.n += V::splat(1.0);
+        let y = y_of(force);
+        // `y < lo` or (a real lane) `!(y < hi)`.
+        if any(or(bin.lo.gt(y), and_not(real, bin.hi.gt(y)))) {
+            bin = runs.moved(bin, y_of, forces, i, tallies);
+        }
     }
-    runs.flush(tallies);
-    turns
+    runs.flush(forces.len(), tallies);
+    LevelTurns {
+        prev: forces[forces.len() - 1],
+        dir,
+    }
 }
 
-/// [`finite_pass`]'s run-length tally: per lane the current bin's key and its `y` interval
-/// `[lo, hi)` (`(−∞, 1)` for key 0 and `[top, ∞)` for the top key, the clamp of
-/// [`SpectrumBins::key`]), and the samples counted in it; padding lanes never move.
+/// Per lane the `y` interval `[lo, hi)` of [`finite_pass`]'s current bin (`(−∞, 1)` for key 0
+/// and `[top, ∞)` for the top key, the clamp of [`SpectrumBins::key`]; `(−∞, ∞)` in padding
+/// lanes).
 #[derive(Clone, Copy, Debug)]
-struct BinRuns {
+struct BinBounds {
     lo: V,
     hi: V,
-    n: V,
-    real: Mask<LANES>,
+}
+
+/// [`finite_pass`]'s run-length tally of the real lanes: per lane the current bin's key and
+/// the block's sample that entered it (the run's samples so far: the current sample's index
+/// minus it).
+#[derive(Clone, Copy, Debug)]
+struct BinRuns {
     key: [i64; LANES],
+    start: [usize; LANES],
+    real: usize,
     top: i64,
 }
 
 impl BinRuns {
-    /// Runs starting in the bins of `y`, no sample counted yet; `real` lanes.
-    fn new(y: V, real: usize, top: i64) -> Self {
+    /// Runs of the first `real` lanes starting at sample 0 in the bins of `y`, and their
+    /// bounds.
+    fn new(y: V, real: usize, top: i64) -> (Self, BinBounds) {
         let mut r = BinRuns {
-            lo: V::splat(f64::NEG_INFINITY),
-            hi: V::splat(f64::INFINITY),
-            n: V::default(),
-            real: [0; LANES],
             key: [0; LANES],
+            start: [0; LANES],
+            real,
             top,
         };
+        let mut b = BinBounds {
+            lo: V::splat(f64::NEG_INFINITY),
+            hi: V::splat(f64::INFINITY),
+        };
         for j in 0..real {
-            r.real[j] = u64::MAX;
-            r.enter(j, y.0[j]);
+            r.enter(&mut b, j, y.0[j], 0);
         }
-        r
+        (r, b)
     }
 
-    /// Lane `j` into the bin of `y` (`(y as i64).clamp(0, top)`, as [`SpectrumBins::key`]).
+    /// The real lanes as a mask.
+    fn real_mask(&self) -> Mask<LANES> {
+        let mut m = [0; LANES];
+        m[..self.real].fill(u64::MAX);
+        m
+    }
+
+    /// Lane `j` into the bin of `y` (`(y as i64).clamp(0, top)`, as [`SpectrumBins::key`]) at
+    /// sample `i`.
     #[inline(always)]
-    fn enter(&mut self, j: usize, y: f64) {
-        let k = (y as i64).clamp(0, self.top);
+    fn enter(&mut self, b: &mut BinBounds, j: usize, y: f64, i: usize) {
+        let k = (y as i64).max(0).min(self.top);
         self.key[j] = k;
-        self.lo.0[j] = if k == 0 { f64::NEG_INFINITY } else { k as f64 };
-        self.hi.0[j] = if k == self.top {
+        self.start[j] = i;
+        b.lo.0[j] = if k == 0 { f64::NEG_INFINITY } else { k as f64 };
+        b.hi.0[j] = if k == self.top {
             f64::INFINITY
         } else {
             (k + 1) as f64
         };
-        self.n.0[j] = 0.0;
     }
 
-    /// The `moved` lanes' runs into their tallies, those lanes into the bins of `y`.
+    /// At sample `i` of `forces` (`y` by `y_of`): the runs of the real lanes that left their
+    /// bin `b` into their tallies, those lanes into the bins of `y`; returns the new bounds.
     #[cold]
     #[inline(never)]
-    fn moved(mut self, moved: Mask<LANES>, y: V, tallies: &mut [Tally]) -> Self {
-        for (j, t) in tallies.iter_mut().enumerate() {
-            if lane(&moved, j) {
-                t.add_n(self.key[j], self.n.0[j] as u32);
-                self.enter(j, y.0[j]);
-            }
+    fn moved(
+        &mut self,
+        mut b: BinBounds,
+        y_of: impl Fn(V) -> V,
+        forces: &[V],
+        i: usize,
+        tallies: &mut [Tally],
+    ) -> BinBounds {
+        let y = y_of(forces[i]);
+        // The real lanes that left (as `finite_pass` tests), as bits: only those are visited.
+        let mut bits = 0u32;
+        for j in 0..LANES {
+            let v = y.0[j];
+            bits |= u32::from(b.lo.0[j] > v || !(b.hi.0[j] > v)) << j;
         }
-        self
+        bits &= (1 << self.real) - 1;
+        while bits != 0 {
+            let j = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            tallies[j].add_n(self.key[j], (i - self.start[j]) as u32);
+            self.enter(&mut b, j, y.0[j], i);
+        }
+        b
     }
 
-    /// Every run into its tally.
-    fn flush(&self, tallies: &mut [Tally]) {
-        for (j, t) in tallies.iter_mut().enumerate() {
-            t.add_n(self.key[j], self.n.0[j] as u32);
+    /// Every run, to the block's `end`, into its tally.
+    fn flush(&self, end: usize, tallies: &mut [Tally]) {
+        for (j, t) in tallies.iter_mut().enumerate().take(self.real) {
+            t.add_n(self.key[j], (end - self.start[j]) as u32);
         }
     }
 }
@@ -1346,39 +1405,34 @@ fn feed_counters(
 #[cold]
 #[inline(never)]
 fn feed_levels<const CHECKED: bool>(
-    mut t: LevelTurns,
+    t: LevelTurns,
     f: V,
     counters: &mut [LevelCrossings],
     group: usize,
 ) -> LevelTurns {
     let slow = t.slow::<CHECKED>(f);
-    for (j, c) in counters
-        .iter_mut()
-        .skip(group * LANES)
-        .take(LANES)
-        .enumerate()
-    {
-        let (x, p) = (f.0[j], t.prev.0[j]);
-        if lane(&slow, j) {
-            if !x.is_finite() {
-                continue;
-            }
-            if t.dir.0[j].is_nan() {
-                c.push(x);
-                let d = c.direction();
-                t.dir.0[j] = if d == 0.0 { f64::NAN } else { d };
-            } else {
-                c.turn(p, x);
-                t.dir.0[j] = -t.dir.0[j];
-            }
+    let (mut prev, mut dir) = (f, t.dir);
+    let real = real_lanes(counters.len(), group);
+    let counters = &mut counters[group * LANES..group * LANES + real];
+    for (j, c) in counters.iter_mut().enumerate() {
+        if !lane(&slow, j) {
+            continue;
         }
-        t.prev.0[j] = x;
+        let (x, p) = (f.0[j], t.prev.0[j]);
+        if CHECKED && !x.is_finite() {
+            prev.0[j] = p;
+            continue;
+        }
+        if dir.0[j].is_nan() {
+            c.push(x);
+            let d = c.direction();
+            dir.0[j] = if d == 0.0 { f64::NAN } else { d };
+        } else {
+            c.turn(p, x);
+            dir.0[j] = -dir.0[j];
+        }
     }
-    // Padding lanes.
-    for j in real_lanes(counters.len(), group)..LANES {
-        t.prev.0[j] = f.0[j];
-    }
-    t
+    LevelTurns { prev, dir }
 }
 
 /// Whether the AVX2 + FMA build of the hot loop can run here.
