@@ -774,6 +774,7 @@ impl LevelGrid {
     /// most, at a bin edge, half a bin from any level, so the check nearly always holds;
     /// otherwise [`first_levels`]' bounded steps decide, as before.
     #[inline(always)]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(c >= x)`: [`first_level`]'s `!above(k)`
     fn first_levels(&self, x: f64) -> (i64, i64) {
         let b = &self.bins;
         let k = (((x - b.lo) * b.inv_width) as i64)

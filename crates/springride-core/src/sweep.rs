@@ -1313,6 +1313,7 @@ impl BinRuns {
     /// bin `b` into their tallies, those lanes into the bins of `y`; returns the new bounds.
     #[cold]
     #[inline(never)]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(hi > y)`: the loop's mask, lane by lane
     fn moved(
         &mut self,
         mut b: BinBounds,
