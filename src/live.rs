@@ -852,6 +852,56 @@ mod tests {
         assert_eq!(c.validate().unwrap_err().field, "live.allow_control");
     }
 
+    /// Voluntary context switches (wake-ups) of this process's `springride-live` thread.
+    #[cfg(target_os = "linux")]
+    fn live_thread_wakeups() -> u64 {
+        let mut found = None;
+        for t in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+            let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+            if comm.trim() == "springride-live" {
+                let status = std::fs::read_to_string(t.path().join("status")).unwrap();
+                let n = status
+                    .lines()
+                    .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+                    .and_then(|v| v.trim().parse().ok())
+                    .expect("voluntary_ctxt_switches");
+                assert!(found.is_none(), "one live thread in this test process");
+                found = Some(n);
+            }
+        }
+        found.expect("the live thread")
+    }
+
+    /// An idle server's thread sleeps: the SDK's client-task reaper runs when a client's task
+    /// ends (vendor/foxglove/SPRINGRIDE.md, change 3), not on a 1 s interval (which woke the
+    /// thread ~2.4 times a second); connections still come and go.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn an_idle_server_does_not_wake_its_thread() {
+        use std::io::{Read, Write};
+        let cfg = LiveConfig {
+            bind: Some("127.0.0.1:0".into()),
+            ..LiveConfig::default()
+        };
+        let live = LiveServer::start(&cfg, None).unwrap();
+        // A connection that is not a WebSocket: its task ends (the handshake fails) and is
+        // reaped; the server then accepts the next one.
+        for _ in 0..2 {
+            let mut c = std::net::TcpStream::connect(live.local_addr()).unwrap();
+            c.write_all(b"not a websocket\r\n\r\n").unwrap();
+            c.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            let mut rest = Vec::new();
+            // The server closes the connection after the failed handshake.
+            let _ = c.read_to_end(&mut rest);
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let before = live_thread_wakeups();
+        std::thread::sleep(Duration::from_millis(2_500));
+        let woke = live_thread_wakeups() - before;
+        assert!(woke <= 1, "the idle live thread woke {woke} times in 2.5 s");
+        live.stop();
+    }
+
     /// A server's front end on `tx` with no server thread behind it.
     fn unstarted(tx: mpsc::Sender<LiveMsg>, decimation: u32) -> LiveServer {
         LiveServer {
