@@ -481,8 +481,7 @@ pub fn damage_equivalent_load(del_sum: f64, slope: f64, cycles: f64) -> f64 {
 /// `Clone` = snapshot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LevelCrossings {
-    bins: SpectrumBins,
-    /// The grid's level keys for the run ends ([`LevelGrid::first_levels`]).
+    /// The grid and its level keys for the run ends ([`LevelGrid::first_levels`]).
     grid: LevelGrid,
     reference_n: f64,
     reset_band_n: f64,
@@ -511,7 +510,6 @@ impl LevelCrossings {
     /// A counter on `bins` around `reference_n` with reset band `reset_band_n` (N, ≥ 0).
     pub fn new(bins: SpectrumBins, reference_n: f64, reset_band_n: f64) -> Self {
         LevelCrossings {
-            bins,
             grid: LevelGrid::new(bins),
             reference_n,
             reset_band_n,
@@ -618,7 +616,7 @@ impl LevelCrossings {
     /// [`LevelCrossings::run`] with a reset band: level by level.
     #[inline(never)]
     fn run_band(&mut self, a: f64, b: f64) {
-        let bins = self.bins;
+        let bins = self.grid.bins;
         let (kmin, kmax) = bins.level_keys();
         let band = self.reset_band_n;
         let keys = |x: f64, y: f64| {
